@@ -1,0 +1,215 @@
+//! Pinhole cameras in the OpenCV optical frame.
+//!
+//! A point `x_w` in the world frame maps to the camera frame by the rigid
+//! world→camera transform `T = [R | t]`: `x_c = R x_w + t`. The optical frame
+//! has x right, y down and z forward, so a point in front of the camera has
+//! `z_c > 0`, and projects to the pixel
+//!
+//! ```text
+//! u = fx · x_c / z_c + cx,    v = fy · y_c / z_c + cy,
+//! ```
+//!
+//! with pixel centres at integer coordinates: pixel `(u, v) = (0, 0)` covers
+//! `[-0.5, 0.5)²`.
+
+use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, Vector3};
+
+use crate::error::{Error, Result};
+
+/// Pinhole intrinsics and the image size they belong to, in pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point x, pixels (pixel centres at integers).
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+    /// Image width W, pixels.
+    pub width: usize,
+    /// Image height H, pixels.
+    pub height: usize,
+}
+
+impl Intrinsics {
+    /// Validated intrinsics: focal lengths positive and finite, principal
+    /// point finite, image size non-zero.
+    ///
+    /// ```
+    /// use d3fields_core::Intrinsics;
+    /// let k = Intrinsics::new(600.0, 600.0, 319.5, 239.5, 640, 480).unwrap();
+    /// assert_eq!(k.width, 640);
+    /// assert!(Intrinsics::new(0.0, 600.0, 319.5, 239.5, 640, 480).is_err());
+    /// ```
+    pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: usize, height: usize) -> Result<Self> {
+        for (name, value) in [("fx", fx), ("fy", fy)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(Error::InvalidIntrinsics { name, value, expected: "a positive finite focal length" });
+            }
+        }
+        for (name, value) in [("cx", cx), ("cy", cy)] {
+            if !value.is_finite() {
+                return Err(Error::InvalidIntrinsics { name, value, expected: "a finite principal point" });
+            }
+        }
+        for (name, value) in [("width", width), ("height", height)] {
+            if value == 0 || value > (1 << 24) {
+                return Err(Error::InvalidIntrinsics { name, value: value as f64, expected: "an image size in 1..=2^24" });
+            }
+        }
+        Ok(Self { fx, fy, cx, cy, width, height })
+    }
+
+    /// The 3×3 matrix `K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`.
+    pub fn matrix(&self) -> Matrix3<f64> {
+        Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
+    }
+}
+
+/// A calibrated camera: intrinsics and the rigid world→camera transform.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Camera {
+    intrinsics: Intrinsics,
+    world_to_camera: Matrix4<f64>,
+}
+
+impl Camera {
+    /// A camera from intrinsics and a 4×4 world→camera transform whose
+    /// rotation block is orthonormal with determinant +1 (within 1e-4), last
+    /// row `[0, 0, 0, 1]`, and all entries finite.
+    ///
+    /// ```
+    /// use d3fields_core::{Camera, Intrinsics};
+    /// use nalgebra::Matrix4;
+    /// let k = Intrinsics::new(600.0, 600.0, 319.5, 239.5, 640, 480).unwrap();
+    /// let cam = Camera::new(k, Matrix4::identity()).unwrap();
+    /// let (u, v, z) = cam.project([0.0, 0.0, 2.0].into());
+    /// assert_eq!((u, v, z), (319.5, 239.5, 2.0));
+    /// ```
+    pub fn new(intrinsics: Intrinsics, world_to_camera: Matrix4<f64>) -> Result<Self> {
+        validate_rigid(&world_to_camera, "world_to_camera")?;
+        Ok(Self { intrinsics, world_to_camera })
+    }
+
+    /// A camera at `eye` (world frame, metres) looking at `target`, with the
+    /// image's "up" (−y of the optical frame) as close to `up` as possible.
+    ///
+    /// ```
+    /// use d3fields_core::{Camera, Intrinsics};
+    /// let k = Intrinsics::new(600.0, 600.0, 319.5, 239.5, 640, 480).unwrap();
+    /// let cam = Camera::look_at(k, [0.8, 0.0, 0.6].into(), [0.0, 0.0, 0.0].into(), [0.0, 0.0, 1.0].into()).unwrap();
+    /// let (u, v, _) = cam.project([0.0, 0.0, 0.0].into());
+    /// assert!((u - 319.5).abs() < 1e-9 && (v - 239.5).abs() < 1e-9);
+    /// ```
+    pub fn look_at(intrinsics: Intrinsics, eye: Point3<f64>, target: Point3<f64>, up: Vector3<f64>) -> Result<Self> {
+        let forward = target - eye;
+        let z = forward
+            .try_normalize(1e-12)
+            .ok_or_else(|| Error::InvalidPose { argument: "target", reason: "target coincides with eye".into() })?;
+        let x = z
+            .cross(&up)
+            .try_normalize(1e-9)
+            .ok_or_else(|| Error::InvalidPose { argument: "up", reason: "up is parallel to the viewing direction".into() })?;
+        let y = z.cross(&x);
+        // Rows of R are the camera axes expressed in the world frame.
+        let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
+        let t = -(r * eye.coords);
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+        if !m.iter().all(|v| v.is_finite()) {
+            return Err(Error::InvalidPose { argument: "eye", reason: "non-finite eye or target".into() });
+        }
+        Self::new(intrinsics, m)
+    }
+
+    /// The intrinsics.
+    pub fn intrinsics(&self) -> &Intrinsics {
+        &self.intrinsics
+    }
+
+    /// The 4×4 world→camera transform.
+    pub fn world_to_camera(&self) -> &Matrix4<f64> {
+        &self.world_to_camera
+    }
+
+    /// The 4×4 camera→world transform (the camera's pose in the world).
+    pub fn camera_to_world(&self) -> Matrix4<f64> {
+        let r = self.rotation();
+        let t = self.translation();
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r.transpose());
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&(-(r.transpose() * t)));
+        m
+    }
+
+    /// Rotation block `R` of the world→camera transform.
+    pub fn rotation(&self) -> Matrix3<f64> {
+        self.world_to_camera.fixed_view::<3, 3>(0, 0).into_owned()
+    }
+
+    /// Translation `t` of the world→camera transform.
+    pub fn translation(&self) -> Vector3<f64> {
+        self.world_to_camera.fixed_view::<3, 1>(0, 3).into_owned()
+    }
+
+    /// The camera centre in the world frame, metres.
+    pub fn center_in_world(&self) -> Point3<f64> {
+        Point3::from(-(self.rotation().transpose() * self.translation()))
+    }
+
+    /// Transforms a world point into the camera frame.
+    pub fn to_camera(&self, point_in_world: Point3<f64>) -> Point3<f64> {
+        Point3::from(self.rotation() * point_in_world.coords + self.translation())
+    }
+
+    /// Projects a world point: `(u, v, z_c)`. `u, v` are meaningful only when
+    /// `z_c > 0`.
+    pub fn project(&self, point_in_world: Point3<f64>) -> (f64, f64, f64) {
+        let p = self.to_camera(point_in_world);
+        let k = &self.intrinsics;
+        (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, p.z)
+    }
+
+    /// The direction (unit, world frame) of the ray through pixel `(u, v)`,
+    /// and the factor `s` such that a point at z-depth `z` along it lies at
+    /// distance `z · s` from the camera centre.
+    pub fn pixel_ray_in_world(&self, u: f64, v: f64) -> (Vector3<f64>, f64) {
+        let k = &self.intrinsics;
+        let d_cam = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+        let s = d_cam.norm();
+        (self.rotation().transpose() * (d_cam / s), s)
+    }
+}
+
+/// Checks that a 4×4 matrix is a finite rigid transform with an orthonormal,
+/// right-handed rotation block (within 1e-4) and last row `[0, 0, 0, 1]`.
+pub fn validate_rigid(m: &Matrix4<f64>, argument: &'static str) -> Result<()> {
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(Error::InvalidPose { argument, reason: "non-finite entries".into() });
+    }
+    let last = m.fixed_view::<1, 4>(3, 0);
+    if (last[0].abs() + last[1].abs() + last[2].abs() + (last[3] - 1.0).abs()) > 1e-9 {
+        return Err(Error::InvalidPose { argument, reason: format!("last row must be [0, 0, 0, 1], got {last}") });
+    }
+    let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let err = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if err > 1e-4 {
+        return Err(Error::InvalidPose { argument, reason: format!("rotation block is not orthonormal (max |RᵀR − I| = {err:.2e})") });
+    }
+    if r.determinant() < 0.0 {
+        return Err(Error::InvalidPose { argument, reason: "rotation block is a reflection (det < 0)".into() });
+    }
+    Ok(())
+}
+
+/// A rigid transform from a rotation and a translation (convenience for tests
+/// and scene construction).
+pub fn rigid_from_parts(rotation: &Rotation3<f64>, translation: &Vector3<f64>) -> Matrix4<f64> {
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(rotation.matrix());
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(translation);
+    m
+}

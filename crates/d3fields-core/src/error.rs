@@ -1,0 +1,76 @@
+//! The error type of the core crate.
+
+/// Everything that can go wrong when building cameras, views and fields or
+/// evaluating them. No input a caller can pass makes this crate panic; it
+/// returns one of these instead.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    /// An intrinsic parameter is out of range (non-positive or non-finite focal
+    /// length, non-finite principal point, zero image size).
+    #[error("invalid intrinsics: {name} = {value} ({expected})")]
+    InvalidIntrinsics {
+        /// The parameter, e.g. `fx`.
+        name: &'static str,
+        /// Its value as given.
+        value: f64,
+        /// What was expected.
+        expected: &'static str,
+    },
+    /// A pose is not a finite rigid transform.
+    #[error("invalid pose `{argument}`: {reason}")]
+    InvalidPose {
+        /// The argument holding the pose.
+        argument: &'static str,
+        /// Why it was rejected.
+        reason: String,
+    },
+    /// An array does not have the shape its camera or the other arrays imply.
+    #[error("{location}`{argument}` has shape {actual}, expected {expected}")]
+    Shape {
+        /// `"view 2: "` when the array belongs to a view, empty otherwise.
+        location: String,
+        /// The argument, e.g. `depth_m`.
+        argument: &'static str,
+        /// The expected shape, e.g. `[480, 640]`.
+        expected: String,
+        /// The shape that was passed.
+        actual: String,
+    },
+    /// A value that must be finite (or otherwise constrained) is not.
+    #[error("{location}`{argument}`: {reason}")]
+    InvalidValue {
+        /// `"view 2: "` when the value belongs to a view, `"point 17: "` for a query point, empty otherwise.
+        location: String,
+        /// The argument, e.g. `points_in_world`.
+        argument: &'static str,
+        /// Why it was rejected.
+        reason: String,
+    },
+    /// A field needs at least one view.
+    #[error("a field needs at least one view, got none")]
+    NoViews,
+    /// Views of one field disagree on something that must be shared
+    /// (descriptor channel count, instance count, presence of colour).
+    #[error("view {view}: {what} is {actual}, but view 0 has {expected}")]
+    InconsistentViews {
+        /// The offending view's index.
+        view: usize,
+        /// What differs, e.g. `descriptor channels`.
+        what: &'static str,
+        /// Value in view 0.
+        expected: String,
+        /// Value in this view.
+        actual: String,
+    },
+    /// A query asked for an output the views do not carry (e.g. colour).
+    #[error("the views carry no {0}")]
+    Missing(&'static str),
+}
+
+/// `Result` with this crate's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Builds a [`Error::Shape`] for an argument that is not in a view.
+pub(crate) fn shape_error(argument: &'static str, expected: impl std::fmt::Debug, actual: impl std::fmt::Debug) -> Error {
+    Error::Shape { location: String::new(), argument, expected: format!("{expected:?}"), actual: format!("{actual:?}") }
+}

@@ -1,0 +1,27 @@
+//! # d3fields-core
+//!
+//! The D³Fields descriptor field (Wang et al., CoRL 2024): cameras, views, and
+//! the fused field `F(x) → (d, f, p)` — a truncated signed distance, a
+//! descriptor and instance probabilities — evaluated at arbitrary 3D points
+//! from several calibrated RGB-D views, with analytic gradients.
+//!
+//! Conventions: metres, seconds, radians; depth is f32 z-depth along the
+//! optical axis (0 or non-finite = no reading); cameras are pinhole in the
+//! OpenCV optical frame with 4×4 world→camera extrinsics; pixel centres are at
+//! integer coordinates; images are row-major `H × W (× C)`. The signed
+//! distance is positive in free space in front of the observed surface.
+//!
+//! The field equations live in [`field::reference`], a plain f64
+//! implementation written for reading and testing; [`Field`] evaluates the
+//! same equations in f32 with SIMD and threads.
+
+pub mod camera;
+pub mod error;
+pub mod field;
+pub mod params;
+pub mod view;
+
+pub use camera::{Camera, Intrinsics};
+pub use error::{Error, Result};
+pub use params::{DepthInterp, FieldParams};
+pub use view::{DescriptorMap, DescriptorStorage, InstanceMasks, View};
