@@ -70,7 +70,3 @@ pub enum Error {
 /// `Result` with this crate's [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 
-/// Builds a [`Error::Shape`] for an argument that is not in a view.
-pub(crate) fn shape_error(argument: &'static str, expected: impl std::fmt::Debug, actual: impl std::fmt::Debug) -> Error {
-    Error::Shape { location: String::new(), argument, expected: format!("{expected:?}"), actual: format!("{actual:?}") }
-}

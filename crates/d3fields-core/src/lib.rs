@@ -18,10 +18,16 @@
 pub mod camera;
 pub mod error;
 pub mod field;
+pub mod grid;
 pub mod params;
+pub mod simd;
+pub mod synthetic;
 pub mod view;
 
 pub use camera::{Camera, Intrinsics};
 pub use error::{Error, Result};
+pub use field::{Cotangents, Field, Geometry, QueryOutputs, Samples};
+pub use grid::Grid;
 pub use params::{DepthInterp, FieldParams};
+pub use simd::SimdLevel;
 pub use view::{DescriptorMap, DescriptorStorage, InstanceMasks, View};

@@ -1,0 +1,192 @@
+//! The geometry pass: `d` and `valid` for every query point (no descriptors).
+//!
+//! Per point and view this is a rigid transform, a projection, one (nearest)
+//! or four (bilinear) depth reads and a few compares — see
+//! [`super::reference`] for the equations. The AVX2 kernel does 8 points at a
+//! time with gathers for the points and the depth reads; the scalar fallback
+//! does one. One explicit `match` on [`SimdLevel`] chooses.
+
+use super::projection::{term, Consts, ViewKernel};
+use crate::params::DepthInterp;
+use crate::simd::SimdLevel;
+
+/// `d` and `valid` for `points` into the output slices (same length).
+pub(crate) fn geometry_chunk(
+    simd: SimdLevel,
+    kernels: &[ViewKernel],
+    depths_rel: &[&[f32]],
+    consts: &Consts,
+    points: &[[f32; 3]],
+    out_d: &mut [f32],
+    out_valid: &mut [bool],
+) {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the level was detected on this CPU.
+        SimdLevel::Avx2 | SimdLevel::Avx512 => unsafe { geometry_avx2(kernels, depths_rel, consts, points, out_d, out_valid) },
+        _ => geometry_scalar(kernels, depths_rel, consts, points, out_d, out_valid),
+    }
+}
+
+pub(crate) fn geometry_scalar(
+    kernels: &[ViewKernel],
+    depths_rel: &[&[f32]],
+    consts: &Consts,
+    points: &[[f32; 3]],
+    out_d: &mut [f32],
+    out_valid: &mut [bool],
+) {
+    for ((x, d), valid) in points.iter().zip(out_d.iter_mut()).zip(out_valid.iter_mut()) {
+        let mut d_sum = 0.0f32;
+        let mut v_sum = 0.0f32;
+        for (kernel, depth) in kernels.iter().zip(depths_rel) {
+            let t = term(kernel, depth, consts, *x);
+            if t.visible {
+                d_sum += t.d.clamp(-consts.mu, consts.mu);
+                v_sum += 1.0;
+            }
+        }
+        *valid = v_sum > 0.0;
+        *d = if *valid { d_sum / (consts.delta + v_sum) } else { consts.mu };
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn geometry_avx2(
+    kernels: &[ViewKernel],
+    depths_rel: &[&[f32]],
+    consts: &Consts,
+    points: &[[f32; 3]],
+    out_d: &mut [f32],
+    out_valid: &mut [bool],
+) {
+    use std::arch::x86_64::*;
+    let n = points.len().min(out_d.len()).min(out_valid.len());
+    let full = n / 8 * 8;
+    if full < n {
+        // The tail goes through the same 8-lane body, padded, so a point's
+        // result does not depend on its position in the batch.
+        let mut p = [points[full]; 8];
+        p[..n - full].copy_from_slice(&points[full..n]);
+        let (mut d, mut v) = ([0.0f32; 8], [false; 8]);
+        // SAFETY: same CPU features as this function; 8 points in the buffers.
+        unsafe { geometry_avx2(kernels, depths_rel, consts, &p, &mut d, &mut v) };
+        out_d[full..n].copy_from_slice(&d[..n - full]);
+        out_valid[full..n].copy_from_slice(&v[..n - full]);
+    }
+    let stride3 = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
+    let zero = _mm256_setzero_ps();
+    let one = _mm256_set1_ps(1.0);
+    let half = _mm256_set1_ps(0.5);
+    let mu = _mm256_set1_ps(consts.mu);
+    let neg_mu = _mm256_set1_ps(-consts.mu);
+    let min_z = _mm256_set1_ps(1e-4);
+    let delta = _mm256_set1_ps(consts.delta);
+    let bilinear = consts.interp == DepthInterp::Bilinear;
+    let mut base = 0;
+    while base < full {
+        // SAFETY: points[base..base + 8] is in bounds; 24 f32 from its start.
+        let (x, y, z) = unsafe {
+            let p = points.as_ptr().add(base) as *const f32;
+            (
+                _mm256_i32gather_ps::<4>(p, stride3),
+                _mm256_i32gather_ps::<4>(p.add(1), stride3),
+                _mm256_i32gather_ps::<4>(p.add(2), stride3),
+            )
+        };
+        let mut d_sum = zero;
+        let mut v_sum = zero;
+        for (k, depth) in kernels.iter().zip(depths_rel) {
+            let r = &k.rot;
+            let xc = _mm256_fmadd_ps(_mm256_set1_ps(r[0]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[1]), y, _mm256_fmadd_ps(_mm256_set1_ps(r[2]), z, _mm256_set1_ps(k.trans[0]))));
+            let yc = _mm256_fmadd_ps(_mm256_set1_ps(r[3]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[4]), y, _mm256_fmadd_ps(_mm256_set1_ps(r[5]), z, _mm256_set1_ps(k.trans[1]))));
+            let zc = _mm256_fmadd_ps(_mm256_set1_ps(r[6]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[7]), y, _mm256_fmadd_ps(_mm256_set1_ps(r[8]), z, _mm256_set1_ps(k.trans[2]))));
+            let in_front = _mm256_cmp_ps::<_CMP_GT_OQ>(zc, min_z);
+            let inv = _mm256_div_ps(one, zc);
+            let u = _mm256_fmadd_ps(_mm256_set1_ps(k.fx), _mm256_mul_ps(xc, inv), _mm256_set1_ps(k.cx));
+            let v = _mm256_fmadd_ps(_mm256_set1_ps(k.fy), _mm256_mul_ps(yc, inv), _mm256_set1_ps(k.cy));
+            let wm1 = _mm256_set1_ps((k.width - 1) as f32);
+            let hm1 = _mm256_set1_ps((k.height - 1) as f32);
+            let width = _mm256_set1_epi32(k.width as i32);
+            let dp = depth.as_ptr();
+            let (reading, dep) = if !bilinear {
+                let pu = _mm256_floor_ps(_mm256_add_ps(u, half));
+                let pv = _mm256_floor_ps(_mm256_add_ps(v, half));
+                let inside = _mm256_and_ps(
+                    _mm256_and_ps(in_front, _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(pu, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(pu, wm1))),
+                    _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(pv, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(pv, hm1)),
+                );
+                let iu = _mm256_cvttps_epi32(_mm256_and_ps(pu, inside));
+                let iv = _mm256_cvttps_epi32(_mm256_and_ps(pv, inside));
+                let idx = _mm256_add_epi32(_mm256_mullo_epi32(iv, width), iu);
+                // SAFETY: lanes outside `inside` are not read; the others index the depth image.
+                let dep = unsafe { _mm256_mask_i32gather_ps::<4>(zero, dp, idx, inside) };
+                (reading_ok(inside, dep), dep)
+            } else {
+                let inside = _mm256_and_ps(
+                    _mm256_and_ps(in_front, _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(u, wm1))),
+                    _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(v, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(v, hm1)),
+                );
+                let u_in = _mm256_and_ps(u, inside);
+                let v_in = _mm256_and_ps(v, inside);
+                let wm2 = _mm256_set1_ps(k.width.saturating_sub(2) as f32);
+                let hm2 = _mm256_set1_ps(k.height.saturating_sub(2) as f32);
+                let u0 = _mm256_min_ps(_mm256_floor_ps(u_in), wm2);
+                let v0 = _mm256_min_ps(_mm256_floor_ps(v_in), hm2);
+                let a = _mm256_sub_ps(u_in, u0);
+                let b = _mm256_sub_ps(v_in, v0);
+                let iu0 = _mm256_cvttps_epi32(u0);
+                let iv0 = _mm256_cvttps_epi32(v0);
+                let du = _mm256_set1_epi32(i32::from(k.width > 1));
+                let dv = _mm256_set1_epi32(if k.height > 1 { k.width as i32 } else { 0 });
+                let i00 = _mm256_add_epi32(_mm256_mullo_epi32(iv0, width), iu0);
+                let i01 = _mm256_add_epi32(i00, du);
+                let i10 = _mm256_add_epi32(i00, dv);
+                let i11 = _mm256_add_epi32(i10, du);
+                // SAFETY: masked lanes are not read; the others index pixels of the image.
+                let (d00, d01, d10, d11) = unsafe {
+                    (
+                        _mm256_mask_i32gather_ps::<4>(zero, dp, i00, inside),
+                        _mm256_mask_i32gather_ps::<4>(zero, dp, i01, inside),
+                        _mm256_mask_i32gather_ps::<4>(zero, dp, i10, inside),
+                        _mm256_mask_i32gather_ps::<4>(zero, dp, i11, inside),
+                    )
+                };
+                let ok = reading_ok(reading_ok(reading_ok(reading_ok(inside, d00), d01), d10), d11);
+                // d00 + a·e01 + b·(e10 + a·(e11 − e10 − e01)), as the scalar path.
+                let e01 = _mm256_sub_ps(d01, d00);
+                let e10 = _mm256_sub_ps(d10, d00);
+                let e11 = _mm256_sub_ps(d11, d00);
+                let cross = _mm256_sub_ps(_mm256_sub_ps(e11, e10), e01);
+                let dep = _mm256_add_ps(d00, _mm256_fmadd_ps(a, e01, _mm256_mul_ps(b, _mm256_fmadd_ps(a, cross, e10))));
+                (ok, dep)
+            };
+            // d = (r' − t_z) − R₃·x (see projection.rs: depth relative to the world origin).
+            let r_rel = _mm256_fmadd_ps(_mm256_set1_ps(r[6]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[7]), y, _mm256_mul_ps(_mm256_set1_ps(r[8]), z)));
+            let di = _mm256_sub_ps(dep, r_rel);
+            let vis = _mm256_and_ps(reading, _mm256_cmp_ps::<_CMP_GT_OQ>(di, neg_mu));
+            let dcl = _mm256_min_ps(_mm256_max_ps(di, neg_mu), mu);
+            d_sum = _mm256_add_ps(d_sum, _mm256_and_ps(vis, dcl));
+            v_sum = _mm256_add_ps(v_sum, _mm256_and_ps(vis, one));
+        }
+        let valid = _mm256_cmp_ps::<_CMP_GT_OQ>(v_sum, zero);
+        let d = _mm256_blendv_ps(mu, _mm256_div_ps(d_sum, _mm256_add_ps(delta, v_sum)), valid);
+        // SAFETY: base + 8 <= n.
+        unsafe { _mm256_storeu_ps(out_d.as_mut_ptr().add(base), d) };
+        let bits = _mm256_movemask_ps(valid);
+        for (lane, out) in out_valid[base..base + 8].iter_mut().enumerate() {
+            *out = (bits >> lane) & 1 == 1;
+        }
+        base += 8;
+    }
+}
+
+/// `mask & (depth is not NaN)` (NaN marks no reading in the relative-depth image).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn reading_ok(mask: std::arch::x86_64::__m256, depth_rel: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    _mm256_and_ps(mask, _mm256_cmp_ps::<_CMP_ORD_Q>(depth_rel, depth_rel))
+}

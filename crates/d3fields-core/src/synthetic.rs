@@ -1,0 +1,193 @@
+//! An analytic synthetic tabletop — a plane and a few boxes — rendered into
+//! [`View`]s by exact ray casting, with no files and no simulator.
+//!
+//! It is the fixture of this crate's tests, benchmark and `fuse` example: the
+//! depth is exact (so the field's signed distance can be checked against the
+//! true surface), labels are box index + 1 (0 = table), and the descriptor of a
+//! surface point is a fixed smooth function of its world position
+//! (`sin(ω_c · x + φ_c)` with seeded random `ω_c`, `φ_c`), sampled at each
+//! descriptor cell centre's ray. These descriptors are synthetic, not DINOv2.
+
+use nalgebra::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::camera::{Camera, Intrinsics};
+use crate::error::Result;
+use crate::view::{DescriptorMap, InstanceMasks, View};
+
+/// An axis-aligned box resting on (or floating above) the table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisBox {
+    /// Minimum corner, metres.
+    pub min: [f64; 3],
+    /// Maximum corner, metres.
+    pub max: [f64; 3],
+}
+
+/// The tabletop: the plane `z = table_z` and boxes, with a descriptor function.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tabletop {
+    /// Height of the table plane, metres.
+    pub table_z: f64,
+    /// The boxes; box `k` has instance label `k + 1`.
+    pub boxes: Vec<AxisBox>,
+    /// Descriptor channels C.
+    pub channels: usize,
+    frequencies: Vec<[f64; 3]>,
+    phases: Vec<f64>,
+}
+
+/// What to render for one camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderSpec {
+    /// Descriptor grid rows h.
+    pub grid_rows: usize,
+    /// Descriptor grid columns w.
+    pub grid_cols: usize,
+    /// Attach an RGB image (colour by label).
+    pub color: bool,
+}
+
+impl Default for RenderSpec {
+    fn default() -> Self {
+        Self { grid_rows: 48, grid_cols: 64, color: true }
+    }
+}
+
+impl Tabletop {
+    /// The default scene: a table at z = 0 with three boxes, descriptors of
+    /// `channels` channels from `seed`.
+    ///
+    /// ```
+    /// use d3fields_core::synthetic::Tabletop;
+    /// let scene = Tabletop::new(16, 7);
+    /// assert_eq!(scene.boxes.len(), 3);
+    /// ```
+    pub fn new(channels: usize, seed: u64) -> Self {
+        let boxes = vec![
+            AxisBox { min: [-0.20, -0.15, 0.0], max: [-0.05, 0.00, 0.10] },
+            AxisBox { min: [0.05, 0.05, 0.0], max: [0.20, 0.15, 0.06] },
+            AxisBox { min: [-0.05, -0.30, 0.0], max: [0.10, -0.20, 0.14] },
+        ];
+        Self::with_boxes(0.0, boxes, channels, seed)
+    }
+
+    /// A scene with the given table height and boxes.
+    pub fn with_boxes(table_z: f64, boxes: Vec<AxisBox>, channels: usize, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let frequencies = (0..channels).map(|_| std::array::from_fn(|_| rng.random_range(-30.0..30.0))).collect();
+        let phases = (0..channels).map(|_| rng.random_range(0.0..std::f64::consts::TAU)).collect();
+        Self { table_z, boxes, channels, frequencies, phases }
+    }
+
+    /// The first surface hit along `origin + s·dir` (`dir` unit): distance
+    /// `s` and label (0 = table), or `None`.
+    pub fn cast(&self, origin: Point3<f64>, dir: Vector3<f64>) -> Option<(f64, u16)> {
+        let mut best: Option<(f64, u16)> = None;
+        if dir.z.abs() > 1e-12 {
+            let s = (self.table_z - origin.z) / dir.z;
+            if s > 0.0 {
+                best = Some((s, 0));
+            }
+        }
+        for (k, b) in self.boxes.iter().enumerate() {
+            if let Some(s) = slab(origin, dir, b).filter(|&s| best.is_none_or(|(sb, _)| s < sb)) {
+                best = Some((s, k as u16 + 1));
+            }
+        }
+        best
+    }
+
+    /// The synthetic descriptor of a surface point.
+    pub fn descriptor(&self, x: Point3<f64>, out: &mut [f32]) {
+        for ((o, w), p) in out.iter_mut().zip(&self.frequencies).zip(&self.phases) {
+            *o = (w[0] * x.x + w[1] * x.y + w[2] * x.z + p).sin() as f32;
+        }
+    }
+
+    /// Renders a [`View`]: exact z-depth (0 where nothing is hit), the label
+    /// image, descriptors at each cell centre's ray, and colour if asked.
+    pub fn render(&self, camera: &Camera, spec: &RenderSpec) -> Result<View> {
+        let k = *camera.intrinsics();
+        let (h, w) = (k.height, k.width);
+        let center = camera.center_in_world();
+        let mut depth = vec![0.0f32; h * w];
+        let mut labels = vec![0u16; h * w];
+        for v in 0..h {
+            for u in 0..w {
+                let (dir, scale) = camera.pixel_ray_in_world(u as f64, v as f64);
+                if let Some((s, label)) = self.cast(center, dir) {
+                    depth[v * w + u] = (s / scale) as f32;
+                    labels[v * w + u] = label;
+                }
+            }
+        }
+        let (gh, gw) = (spec.grid_rows.min(h), spec.grid_cols.min(w));
+        let mut desc = vec![0.0f32; gh * gw * self.channels];
+        for i in 0..gh {
+            for j in 0..gw {
+                let u = (j as f64 + 0.5) * w as f64 / gw as f64 - 0.5;
+                let v = (i as f64 + 0.5) * h as f64 / gh as f64 - 0.5;
+                let (dir, _) = camera.pixel_ray_in_world(u, v);
+                let hit = self.cast(center, dir).map_or(center + dir, |(s, _)| center + dir * s);
+                let off = (i * gw + j) * self.channels;
+                self.descriptor(hit, &mut desc[off..off + self.channels]);
+            }
+        }
+        let masks = InstanceMasks::labels(labels.clone(), self.boxes.len() + 1)?;
+        let view = View::new(camera.clone(), depth, DescriptorMap::new(gh, gw, self.channels.max(1), desc)?, masks)?;
+        if spec.color {
+            let rgb = labels.iter().flat_map(|&l| label_color(l)).collect();
+            return view.with_color(rgb);
+        }
+        Ok(view)
+    }
+}
+
+/// A fixed colour per label.
+pub fn label_color(label: u16) -> [f32; 3] {
+    const PALETTE: [[f32; 3]; 8] = [
+        [0.8, 0.8, 0.8],
+        [0.9, 0.2, 0.2],
+        [0.2, 0.7, 0.3],
+        [0.2, 0.4, 0.9],
+        [0.9, 0.7, 0.1],
+        [0.7, 0.3, 0.8],
+        [0.1, 0.8, 0.8],
+        [0.6, 0.4, 0.2],
+    ];
+    PALETTE[label as usize % PALETTE.len()]
+}
+
+/// Ray–box intersection by slabs: the entry distance if positive.
+fn slab(o: Point3<f64>, d: Vector3<f64>, b: &AxisBox) -> Option<f64> {
+    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for a in 0..3 {
+        if d[a].abs() < 1e-15 {
+            if o[a] < b.min[a] || o[a] > b.max[a] {
+                return None;
+            }
+            continue;
+        }
+        let (mut lo, mut hi) = ((b.min[a] - o[a]) / d[a], (b.max[a] - o[a]) / d[a]);
+        if lo > hi {
+            std::mem::swap(&mut lo, &mut hi);
+        }
+        t0 = t0.max(lo);
+        t1 = t1.min(hi);
+    }
+    (t0 <= t1 && t0 > 0.0).then_some(t0)
+}
+
+/// The four corner cameras of the reference workload: `width × height`
+/// images, focal length `f`, at `distance` from the table centre horizontally
+/// and `height_m` above it, looking at `(0, 0, 0)`.
+pub fn corner_cameras(width: usize, height: usize, f: f64, distance: f64, height_m: f64) -> Result<Vec<Camera>> {
+    let k = Intrinsics::new(f, f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height)?;
+    let s = distance / std::f64::consts::SQRT_2;
+    [(s, s), (-s, s), (-s, -s), (s, -s)]
+        .iter()
+        .map(|&(x, y)| Camera::look_at(k, Point3::new(x, y, height_m), Point3::origin(), Vector3::z()))
+        .collect()
+}
