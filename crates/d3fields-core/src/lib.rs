@@ -20,6 +20,7 @@ pub mod error;
 pub mod field;
 pub mod grid;
 pub mod params;
+pub mod ply;
 pub mod simd;
 pub mod synthetic;
 pub mod view;

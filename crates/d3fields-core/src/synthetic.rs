@@ -191,3 +191,37 @@ pub fn corner_cameras(width: usize, height: usize, f: f64, distance: f64, height
         .map(|&(x, y)| Camera::look_at(k, Point3::new(x, y, height_m), Point3::origin(), Vector3::z()))
         .collect()
 }
+
+/// Workload W1, the reference implementation's default visualisation
+/// workload: a tabletop (table top at z = −0.15 m, four boxes on it) seen by
+/// 4 corner cameras of 480×640 (f = 600 px, 0.8 m from the centre
+/// horizontally, 0.6 m above the table, looking at the table centre), with
+/// 48×64×`channels` descriptor maps (DINOv2 ViT-L/14 patch grid size at
+/// `channels = 1024`).
+pub fn w1_views(channels: usize, seed: u64) -> Result<Vec<View>> {
+    let table_z = -0.15;
+    let boxes = vec![
+        AxisBox { min: [-0.25, -0.20, table_z], max: [-0.10, -0.05, table_z + 0.10] },
+        AxisBox { min: [0.05, 0.02, table_z], max: [0.22, 0.14, table_z + 0.06] },
+        AxisBox { min: [-0.05, -0.33, table_z], max: [0.10, -0.22, table_z + 0.12] },
+        AxisBox { min: [0.18, -0.25, table_z], max: [0.30, -0.10, table_z + 0.04] },
+    ];
+    let scene = Tabletop::with_boxes(table_z, boxes, channels, seed);
+    let k = Intrinsics::new(600.0, 600.0, 319.5, 239.5, 640, 480)?;
+    let s = 0.8 / std::f64::consts::SQRT_2;
+    let target = Point3::new(0.0, 0.0, table_z);
+    let spec = RenderSpec { grid_rows: 48, grid_cols: 64, color: true };
+    [(s, s), (-s, s), (-s, -s), (s, -s)]
+        .iter()
+        .map(|&(x, y)| {
+            let cam = Camera::look_at(k, Point3::new(x, y, table_z + 0.6), target, Vector3::z())?;
+            scene.render(&cam, &spec)
+        })
+        .collect()
+}
+
+/// The W1 query grid: x ∈ [−0.4, 0.4), y ∈ [−0.4, 0.3), z ∈ [−0.2, 0.02) m at
+/// 4 mm, 200 × 175 × 55 = 1.925 M points.
+pub fn w1_grid() -> crate::grid::Grid {
+    crate::grid::Grid { min: [-0.4, -0.4, -0.2], step: 0.004, dims: [200, 175, 55] }
+}

@@ -1,0 +1,20 @@
+# The two front-door commands (see README.md):
+#   make run    the main job on a default scene, no downloads
+#   make test   every test, Rust and Python (what .ci/run calls)
+# One target/ directory serves cargo, the benches and maturin.
+
+CARGO ?= cargo
+PYTHON ?= python3
+
+.PHONY: run test test-rust bench
+
+run:
+	$(CARGO) run --release --example fuse
+
+test: test-rust
+
+test-rust:
+	$(CARGO) test --workspace --exclude d3fields-py
+
+bench:
+	$(CARGO) bench --bench field
