@@ -10,7 +10,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use d3fields_core::synthetic::{w1_grid, w1_views};
-use d3fields_core::{Cotangents, Field, FieldParams, QueryOutputs, SimdLevel};
+use d3fields_core::{Cotangents, Field, FieldParams, SimdLevel};
 
 fn setup() -> (Field, Vec<[f32; 3]>) {
     let views = w1_views(1024, 0).expect("W1 views");
@@ -73,11 +73,15 @@ fn bench(c: &mut Criterion) {
     let grad_f = vec![0.01f32; keypoints.len() * field.channels()];
     let mut g = c.benchmark_group("W1 tracking iteration (100 keypoints × 1024 channels)");
     g.throughput(Throughput::Elements(keypoints.len() as u64));
+    // Preallocated workspaces, as the tracker uses them.
+    let (mut d, mut valid) = (vec![0.0; keypoints.len()], vec![false; keypoints.len()]);
+    let mut feats = vec![0.0; keypoints.len() * field.channels()];
+    let mut grad_x = vec![[0.0; 3]; keypoints.len()];
     g.bench_function("forward + backward", |b| {
         b.iter(|| {
-            let s = field.query(&keypoints, None, QueryOutputs { features: true, masks: false, color: false }).expect("query");
-            let grad = field.backward(&keypoints, Cotangents { grad_d: &s.d, grad_f: &grad_f, grad_p: &[] }).expect("backward");
-            (s, grad)
+            field.geometry_into(&keypoints, &mut d, &mut valid).expect("geometry");
+            field.describe_into(&keypoints, &mut feats, &mut [], &mut []).expect("describe");
+            field.backward_into(&keypoints, Cotangents { grad_d: &d, grad_f: &grad_f, grad_p: &[] }, &mut grad_x).expect("backward");
         })
     });
     g.finish();

@@ -63,14 +63,25 @@ impl Element for f16 {
     }
 }
 
+/// How a kernel writes its output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Store {
+    /// Ordinary stores: the output stays in cache for whoever reads it next.
+    Cached,
+    /// Non-temporal stores (AVX-512 only) for outputs far larger than the
+    /// caches, which are written once and read much later: they skip the
+    /// read-for-ownership and do not evict the descriptor maps.
+    Streaming,
+}
+
 /// `out[c] = Σ_k weights[k] · rows[k][c]`; every row has `out.len()` values.
-pub(crate) fn weighted_sum<T: Element>(simd: SimdLevel, out: &mut [f32], rows: &[&[T]], weights: &[f32]) {
+pub(crate) fn weighted_sum<T: Element>(simd: SimdLevel, out: &mut [f32], rows: &[&[T]], weights: &[f32], store: Store) {
     debug_assert_eq!(rows.len(), weights.len());
     debug_assert!(rows.iter().all(|r| r.len() == out.len()));
     match simd {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the level was detected on this CPU (see SimdLevel::at_most).
-        SimdLevel::Avx512 => unsafe { weighted_sum_avx512(out, rows, weights) },
+        SimdLevel::Avx512 => unsafe { weighted_sum_avx512(out, rows, weights, store) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         SimdLevel::Avx2 => unsafe { weighted_sum_avx2(out, rows, weights) },
@@ -148,13 +159,24 @@ unsafe fn weighted_sum_avx2<T: Element>(out: &mut [f32], rows: &[&[T]], weights:
     }
 }
 
-/// As the AVX2 variant with 4 accumulators of 16 lanes (64 channels).
+/// As the AVX2 variant with 4 accumulators of 16 lanes (64 channels). With
+/// [`Store::Streaming`], the first channels up to a 64-byte boundary are
+/// written normally and the 64-channel blocks with non-temporal stores,
+/// fenced before returning.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma,f16c")]
-unsafe fn weighted_sum_avx512<T: Element>(out: &mut [f32], rows: &[&[T]], weights: &[f32]) {
+unsafe fn weighted_sum_avx512<T: Element>(out: &mut [f32], rows: &[&[T]], weights: &[f32], store: Store) {
     use std::arch::x86_64::*;
     let n = out.len();
+    let addr = out.as_ptr() as usize;
+    let stream = store == Store::Streaming && addr % 4 == 0 && n >= 128;
     let mut c = 0;
+    if stream {
+        c = ((16 - (addr / 4) % 16) % 16).min(n);
+        for cc in 0..c {
+            out[cc] = rows.iter().zip(weights).map(|(row, &w)| w * row[cc].to_f32()).sum();
+        }
+    }
     while c + 64 <= n {
         let (mut a0, mut a1, mut a2, mut a3) = (_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
         for (row, &w) in rows.iter().zip(weights) {
@@ -169,14 +191,25 @@ unsafe fn weighted_sum_avx512<T: Element>(out: &mut [f32], rows: &[&[T]], weight
             }
         }
         let o = out.as_mut_ptr();
-        // SAFETY: c + 64 <= n = out.len().
+        // SAFETY: c + 64 <= n = out.len(); when streaming, o + c is 64-byte aligned.
         unsafe {
-            _mm512_storeu_ps(o.add(c), a0);
-            _mm512_storeu_ps(o.add(c + 16), a1);
-            _mm512_storeu_ps(o.add(c + 32), a2);
-            _mm512_storeu_ps(o.add(c + 48), a3);
+            if stream {
+                _mm512_stream_ps(o.add(c), a0);
+                _mm512_stream_ps(o.add(c + 16), a1);
+                _mm512_stream_ps(o.add(c + 32), a2);
+                _mm512_stream_ps(o.add(c + 48), a3);
+            } else {
+                _mm512_storeu_ps(o.add(c), a0);
+                _mm512_storeu_ps(o.add(c + 16), a1);
+                _mm512_storeu_ps(o.add(c + 32), a2);
+                _mm512_storeu_ps(o.add(c + 48), a3);
+            }
         }
         c += 64;
+    }
+    if stream {
+        // Non-temporal stores are weakly ordered: make them visible before returning.
+        _mm_sfence();
     }
     if c < n {
         // The remaining < 64 channels take the AVX2 path.
@@ -261,13 +294,16 @@ mod tests {
             for level in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512] {
                 let level = SimdLevel::at_most(level);
                 let mut out = vec![f32::NAN; c];
-                weighted_sum(level, &mut out, &refs, &weights);
+                weighted_sum(level, &mut out, &refs, &weights, Store::Cached);
+                let mut streamed = vec![f32::NAN; c + 5];
+                weighted_sum(level, &mut streamed[5..], &refs, &weights, Store::Streaming);
+                assert_eq!(&streamed[5..], &out[..], "{level:?} streaming c={c}");
                 for (a, b) in out.iter().zip(&expect) {
                     assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{level:?} c={c}: {a} vs {b}");
                 }
                 // Values are multiples of 1/4 and exact in f16.
                 let mut out16 = vec![f32::NAN; c];
-                weighted_sum(level, &mut out16, &hrefs, &weights);
+                weighted_sum(level, &mut out16, &hrefs, &weights, Store::Cached);
                 assert_eq!(out16, out, "{level:?} f16 c={c}");
                 let d = dot4(level, &g, [refs[0], refs[1], refs[2], refs[3]]);
                 for (a, b) in d.iter().zip(&dexpect) {

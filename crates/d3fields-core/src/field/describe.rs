@@ -6,7 +6,7 @@
 //! the descriptor maps, summed with one register-blocked FMA kernel
 //! ([`super::accumulate::weighted_sum`]).
 
-use super::accumulate::{weighted_sum, Element, MAX_ROWS};
+use super::accumulate::{weighted_sum, Element, Store, MAX_ROWS};
 use super::projection::{corners, term, Consts, Term, ViewKernel};
 use crate::simd::SimdLevel;
 use crate::view::{InstanceMasks, View};
@@ -21,6 +21,7 @@ pub(crate) struct Sources<'a, T> {
     pub channels: usize,
     pub instances: usize,
     pub simd: SimdLevel,
+    pub store: Store,
 }
 
 /// Outputs of one chunk of points; each slice holds `points.len()` rows or is empty.
@@ -74,7 +75,7 @@ impl<T: Element> Sources<'_, T> {
                         weights.push(t.w * inv_norm * b);
                     }
                 }
-                weighted_sum(self.simd, feat, &rows, &weights);
+                weighted_sum(self.simd, feat, &rows, &weights, self.store);
             }
             if let Some(mask) = mask {
                 mask.fill(0.0);

@@ -4,7 +4,7 @@
 use half::f16;
 use rayon::prelude::*;
 
-use super::accumulate::{Element, MAX_ROWS};
+use super::accumulate::{Element, Store, MAX_ROWS};
 use super::backward::{Backward, Upstream};
 use super::describe::{Outputs, Sources};
 use super::geometry::geometry_chunk;
@@ -19,6 +19,9 @@ use crate::view::{DescriptorStorage, View};
 const CHUNK_GEOMETRY: usize = 8192;
 const CHUNK_DESCRIBE: usize = 64;
 const CHUNK_BACKWARD: usize = 32;
+
+/// Descriptor outputs larger than this are written with non-temporal stores.
+const STREAMING_BYTES: usize = 32 << 20;
 
 /// The most views a field takes.
 pub const MAX_VIEWS: usize = MAX_ROWS / 4;
@@ -267,9 +270,11 @@ impl Field {
         if !color.is_empty() && !self.has_color {
             return Err(Error::Missing("colour"));
         }
+        // Outputs far beyond the caches are written with non-temporal stores.
+        let store = if features.len() * 4 > STREAMING_BYTES { Store::Streaming } else { Store::Cached };
         match self.storage() {
-            Storage::F32(data) => self.sources(data).describe_all(points_in_world, features, masks, color),
-            Storage::F16(data) => self.sources(data).describe_all(points_in_world, features, masks, color),
+            Storage::F32(data) => self.sources(data, store).describe_all(points_in_world, features, masks, color),
+            Storage::F16(data) => self.sources(data, store).describe_all(points_in_world, features, masks, color),
         }
         Ok(())
     }
@@ -333,7 +338,7 @@ impl Field {
         if f16s.is_empty() { Storage::F32(f32s) } else { Storage::F16(f16s) }
     }
 
-    fn sources<'a, T: Element>(&'a self, data: Vec<&'a [T]>) -> Sources<'a, T> {
+    fn sources<'a, T: Element>(&'a self, data: Vec<&'a [T]>, store: Store) -> Sources<'a, T> {
         Sources {
             kernels: &self.kernels,
             views: &self.views,
@@ -343,6 +348,7 @@ impl Field {
             channels: self.channels,
             instances: self.instances,
             simd: self.simd,
+            store,
         }
     }
 

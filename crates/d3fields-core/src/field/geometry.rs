@@ -2,9 +2,10 @@
 //!
 //! Per point and view this is a rigid transform, a projection, one (nearest)
 //! or four (bilinear) depth reads and a few compares — see
-//! [`super::reference`] for the equations. The AVX2 kernel does 8 points at a
-//! time with gathers for the points and the depth reads; the scalar fallback
-//! does one. One explicit `match` on [`SimdLevel`] chooses.
+//! [`super::reference`] for the equations. The AVX-512 kernel does 16 points
+//! at a time (points de-interleaved with two permutes per coordinate, masked
+//! gathers for the depth reads), the AVX2 kernel 8 (gathers for both), the
+//! scalar fallback one. One explicit `match` on [`SimdLevel`] chooses.
 
 use super::projection::{term, Consts, ViewKernel};
 use crate::params::DepthInterp;
@@ -23,7 +24,10 @@ pub(crate) fn geometry_chunk(
     match simd {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the level was detected on this CPU.
-        SimdLevel::Avx2 | SimdLevel::Avx512 => unsafe { geometry_avx2(kernels, depths_rel, consts, points, out_d, out_valid) },
+        SimdLevel::Avx512 => unsafe { geometry_avx512(kernels, depths_rel, consts, points, out_d, out_valid) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { geometry_avx2(kernels, depths_rel, consts, points, out_d, out_valid) },
         _ => geometry_scalar(kernels, depths_rel, consts, points, out_d, out_valid),
     }
 }
@@ -179,6 +183,150 @@ unsafe fn geometry_avx2(
             *out = (bits >> lane) & 1 == 1;
         }
         base += 8;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn geometry_avx512(
+    kernels: &[ViewKernel],
+    depths_rel: &[&[f32]],
+    consts: &Consts,
+    points: &[[f32; 3]],
+    out_d: &mut [f32],
+    out_valid: &mut [bool],
+) {
+    use std::arch::x86_64::*;
+    let n = points.len().min(out_d.len()).min(out_valid.len());
+    let full = n / 16 * 16;
+    if full < n {
+        // The tail goes through the same 16-lane body, padded, so a point's
+        // result does not depend on its position in the batch.
+        let mut p = [points[full]; 16];
+        p[..n - full].copy_from_slice(&points[full..n]);
+        let (mut d, mut v) = ([0.0f32; 16], [false; 16]);
+        // SAFETY: same CPU features as this function; 16 points in the buffers.
+        unsafe { geometry_avx512(kernels, depths_rel, consts, &p, &mut d, &mut v) };
+        out_d[full..n].copy_from_slice(&d[..n - full]);
+        out_valid[full..n].copy_from_slice(&v[..n - full]);
+    }
+    // De-interleave 16 xyz triples (48 floats in registers a, b, c): coordinate
+    // k of lane j is element g = 3j + k; the first permute takes g < 32 from
+    // (a, b), the second replaces the rest from c.
+    let perm = |k: usize| -> (__m512i, __m512i) {
+        let mut first = [0i32; 16];
+        let mut second = [0i32; 16];
+        for j in 0..16 {
+            let g = 3 * j + k;
+            first[j] = if g < 32 { g as i32 } else { 0 };
+            second[j] = if g < 32 { j as i32 } else { 16 + (g - 32) as i32 };
+        }
+        // SAFETY: 16 i32 = 64 bytes each.
+        unsafe { (_mm512_loadu_si512(first.as_ptr() as *const _), _mm512_loadu_si512(second.as_ptr() as *const _)) }
+    };
+    let (px1, px2) = perm(0);
+    let (py1, py2) = perm(1);
+    let (pz1, pz2) = perm(2);
+    let zero = _mm512_setzero_ps();
+    let one = _mm512_set1_ps(1.0);
+    let half = _mm512_set1_ps(0.5);
+    let mu = _mm512_set1_ps(consts.mu);
+    let neg_mu = _mm512_set1_ps(-consts.mu);
+    let min_z = _mm512_set1_ps(1e-4);
+    let delta = _mm512_set1_ps(consts.delta);
+    let bilinear = consts.interp == DepthInterp::Bilinear;
+    const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
+    let mut base = 0;
+    while base < full {
+        // SAFETY: points[base..base + 16] is in bounds: 48 f32 from its start.
+        let (x, y, z) = unsafe {
+            let p = points.as_ptr().add(base) as *const f32;
+            let (a, b, c) = (_mm512_loadu_ps(p), _mm512_loadu_ps(p.add(16)), _mm512_loadu_ps(p.add(32)));
+            (
+                _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, px1, b), px2, c),
+                _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, py1, b), py2, c),
+                _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, pz1, b), pz2, c),
+            )
+        };
+        let mut d_sum = zero;
+        let mut v_sum = zero;
+        for (k, depth) in kernels.iter().zip(depths_rel) {
+            let r = &k.rot;
+            let s = _mm512_set1_ps;
+            let xc = _mm512_fmadd_ps(s(r[0]), x, _mm512_fmadd_ps(s(r[1]), y, _mm512_fmadd_ps(s(r[2]), z, s(k.trans[0]))));
+            let yc = _mm512_fmadd_ps(s(r[3]), x, _mm512_fmadd_ps(s(r[4]), y, _mm512_fmadd_ps(s(r[5]), z, s(k.trans[1]))));
+            let r_rel = _mm512_fmadd_ps(s(r[6]), x, _mm512_fmadd_ps(s(r[7]), y, _mm512_mul_ps(s(r[8]), z)));
+            let zc = _mm512_add_ps(r_rel, s(k.trans[2]));
+            let in_front = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(zc, min_z);
+            let inv = _mm512_div_ps(one, zc);
+            let u = _mm512_fmadd_ps(s(k.fx), _mm512_mul_ps(xc, inv), s(k.cx));
+            let v = _mm512_fmadd_ps(s(k.fy), _mm512_mul_ps(yc, inv), s(k.cy));
+            let wm1 = s((k.width - 1) as f32);
+            let hm1 = s((k.height - 1) as f32);
+            let width = _mm512_set1_epi32(k.width as i32);
+            let dp = depth.as_ptr();
+            let within = |m: __mmask16, a: __m512, b: __m512| -> __mmask16 {
+                let m = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(m, a, zero);
+                let m = _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(m, a, wm1);
+                let m = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(m, b, zero);
+                _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(m, b, hm1)
+            };
+            let (reading, dep) = if !bilinear {
+                let pu = _mm512_roundscale_ps::<FLOOR>(_mm512_add_ps(u, half));
+                let pv = _mm512_roundscale_ps::<FLOOR>(_mm512_add_ps(v, half));
+                let inside = within(in_front, pu, pv);
+                let idx = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_cvttps_epi32(pv), width), _mm512_cvttps_epi32(pu));
+                // SAFETY: lanes outside `inside` are not read; the others index the depth image.
+                let dep = unsafe { _mm512_mask_i32gather_ps::<4>(zero, inside, idx, dp) };
+                (_mm512_mask_cmp_ps_mask::<_CMP_ORD_Q>(inside, dep, dep), dep)
+            } else {
+                let inside = within(in_front, u, v);
+                let wm2 = s(k.width.saturating_sub(2) as f32);
+                let hm2 = s(k.height.saturating_sub(2) as f32);
+                let u0 = _mm512_min_ps(_mm512_roundscale_ps::<FLOOR>(u), wm2);
+                let v0 = _mm512_min_ps(_mm512_roundscale_ps::<FLOOR>(v), hm2);
+                let a = _mm512_sub_ps(u, u0);
+                let b = _mm512_sub_ps(v, v0);
+                let du = _mm512_set1_epi32(i32::from(k.width > 1));
+                let dv = _mm512_set1_epi32(if k.height > 1 { k.width as i32 } else { 0 });
+                let i00 = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_cvttps_epi32(v0), width), _mm512_cvttps_epi32(u0));
+                let i01 = _mm512_add_epi32(i00, du);
+                let i10 = _mm512_add_epi32(i00, dv);
+                let i11 = _mm512_add_epi32(i10, du);
+                // SAFETY: masked lanes are not read; the others index pixels of the image.
+                let (d00, d01, d10, d11) = unsafe {
+                    (
+                        _mm512_mask_i32gather_ps::<4>(zero, inside, i00, dp),
+                        _mm512_mask_i32gather_ps::<4>(zero, inside, i01, dp),
+                        _mm512_mask_i32gather_ps::<4>(zero, inside, i10, dp),
+                        _mm512_mask_i32gather_ps::<4>(zero, inside, i11, dp),
+                    )
+                };
+                let mut ok = _mm512_mask_cmp_ps_mask::<_CMP_ORD_Q>(inside, d00, d01);
+                ok = _mm512_mask_cmp_ps_mask::<_CMP_ORD_Q>(ok, d10, d11);
+                // d00 + a·e01 + b·(e10 + a·(e11 − e10 − e01)), as the scalar path.
+                let e01 = _mm512_sub_ps(d01, d00);
+                let e10 = _mm512_sub_ps(d10, d00);
+                let e11 = _mm512_sub_ps(d11, d00);
+                let cross = _mm512_sub_ps(_mm512_sub_ps(e11, e10), e01);
+                let dep = _mm512_add_ps(d00, _mm512_fmadd_ps(a, e01, _mm512_mul_ps(b, _mm512_fmadd_ps(a, cross, e10))));
+                (ok, dep)
+            };
+            // d = (r' − t_z) − R₃·x (see projection.rs: depth relative to the world origin).
+            let di = _mm512_sub_ps(dep, r_rel);
+            let vis = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(reading, di, neg_mu);
+            let dcl = _mm512_min_ps(_mm512_max_ps(di, neg_mu), mu);
+            d_sum = _mm512_mask_add_ps(d_sum, vis, d_sum, dcl);
+            v_sum = _mm512_mask_add_ps(v_sum, vis, v_sum, one);
+        }
+        let valid = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v_sum, zero);
+        let d = _mm512_mask_blend_ps(valid, mu, _mm512_div_ps(d_sum, _mm512_add_ps(delta, v_sum)));
+        // SAFETY: base + 16 <= n.
+        unsafe { _mm512_storeu_ps(out_d.as_mut_ptr().add(base), d) };
+        for (lane, out) in out_valid[base..base + 16].iter_mut().enumerate() {
+            *out = (valid >> lane) & 1 == 1;
+        }
+        base += 16;
     }
 }
 
