@@ -65,6 +65,35 @@ pub enum Error {
     /// A query asked for an output the views do not carry (e.g. colour).
     #[error("the views carry no {0}")]
     Missing(&'static str),
+    /// Reading or writing a file or stream failed.
+    #[error("{path}: {reason}")]
+    Io {
+        /// The file (or stream) concerned.
+        path: String,
+        /// The underlying I/O error, as text.
+        reason: String,
+    },
+    /// A file's contents are not what was expected (wrong magic, dtype,
+    /// shape, schema, or a decoding error).
+    #[error("{path}: {reason}")]
+    Format {
+        /// The file (or stream, or channel) concerned.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl Error {
+    /// An [`Error::Io`] for `path`.
+    pub fn io(path: impl std::fmt::Display, err: impl std::fmt::Display) -> Self {
+        Self::Io { path: path.to_string(), reason: err.to_string() }
+    }
+
+    /// An [`Error::Format`] for `path`.
+    pub fn format(path: impl std::fmt::Display, reason: impl std::fmt::Display) -> Self {
+        Self::Format { path: path.to_string(), reason: reason.to_string() }
+    }
 }
 
 /// `Result` with this crate's [`Error`].

@@ -15,11 +15,20 @@
 //! implementation written for reading and testing; [`Field`] evaluates the
 //! same equations in f32 with SIMD and threads.
 
+pub mod association;
 pub mod camera;
+#[cfg(all(feature = "png", feature = "npy"))]
+pub mod dataset;
+pub mod descriptor_provider;
 pub mod error;
+pub mod export;
 pub mod field;
 pub mod grid;
+pub mod mesh;
 pub mod params;
+pub mod pca;
+#[cfg(feature = "mcap")]
+pub mod record;
 pub mod ply;
 pub mod simd;
 pub mod synthetic;

@@ -25,13 +25,43 @@ pub struct AxisBox {
     pub max: [f64; 3],
 }
 
-/// The tabletop: the plane `z = table_z` and boxes, with a descriptor function.
+/// A sphere. Rays from outside hit its outer surface; rays from inside hit it
+/// from within, so a large sphere around the cameras acts as a "room" that
+/// gives every ray a background reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sphere {
+    /// Centre, metres.
+    pub center: [f64; 3],
+    /// Radius, metres.
+    pub radius: f64,
+}
+
+impl Sphere {
+    /// The smallest positive `s` with `|origin + s·dir − center| = radius`
+    /// (`dir` unit), if any.
+    pub fn cast(&self, origin: Point3<f64>, dir: Vector3<f64>) -> Option<f64> {
+        let oc = origin - Point3::from(self.center);
+        let b = oc.dot(&dir);
+        let c = oc.norm_squared() - self.radius * self.radius;
+        let disc = b * b - c;
+        if disc < 0.0 {
+            return None;
+        }
+        let root = disc.sqrt();
+        [-b - root, -b + root].into_iter().find(|&s| s > 0.0)
+    }
+}
+
+/// The tabletop: the plane `z = table_z`, boxes and spheres, with a
+/// descriptor function.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tabletop {
-    /// Height of the table plane, metres.
+    /// Height of the table plane, metres; NaN for no table.
     pub table_z: f64,
     /// The boxes; box `k` has instance label `k + 1`.
     pub boxes: Vec<AxisBox>,
+    /// The spheres; sphere `k` has instance label `boxes.len() + k + 1`.
+    pub spheres: Vec<Sphere>,
     /// Descriptor channels C.
     pub channels: usize,
     frequencies: Vec<[f64; 3]>,
@@ -78,7 +108,24 @@ impl Tabletop {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let frequencies = (0..channels).map(|_| std::array::from_fn(|_| rng.random_range(-30.0..30.0))).collect();
         let phases = (0..channels).map(|_| rng.random_range(0.0..std::f64::consts::TAU)).collect();
-        Self { table_z, boxes, channels, frequencies, phases }
+        Self { table_z, boxes, spheres: Vec::new(), channels, frequencies, phases }
+    }
+
+    /// The same scene with `spheres` added (labelled after the boxes).
+    ///
+    /// ```
+    /// use d3fields_core::synthetic::{Sphere, Tabletop};
+    /// let scene = Tabletop::with_boxes(f64::NAN, vec![], 4, 0).with_spheres(vec![Sphere { center: [0.0; 3], radius: 0.05 }]);
+    /// assert_eq!(scene.num_labels(), 2);
+    /// ```
+    pub fn with_spheres(mut self, spheres: Vec<Sphere>) -> Self {
+        self.spheres.extend(spheres);
+        self
+    }
+
+    /// Number of instance labels, background (the table, label 0) included.
+    pub fn num_labels(&self) -> usize {
+        self.boxes.len() + self.spheres.len() + 1
     }
 
     /// The first surface hit along `origin + s·dir` (`dir` unit): distance
@@ -94,6 +141,12 @@ impl Tabletop {
         for (k, b) in self.boxes.iter().enumerate() {
             if let Some(s) = slab(origin, dir, b).filter(|&s| best.is_none_or(|(sb, _)| s < sb)) {
                 best = Some((s, k as u16 + 1));
+            }
+        }
+        let first_sphere = self.boxes.len() as u16 + 1;
+        for (k, sp) in self.spheres.iter().enumerate() {
+            if let Some(s) = sp.cast(origin, dir).filter(|&s| best.is_none_or(|(sb, _)| s < sb)) {
+                best = Some((s, first_sphere + k as u16));
             }
         }
         best
@@ -135,7 +188,7 @@ impl Tabletop {
                 self.descriptor(hit, &mut desc[off..off + self.channels]);
             }
         }
-        let masks = InstanceMasks::labels(labels.clone(), self.boxes.len() + 1)?;
+        let masks = InstanceMasks::labels(labels.clone(), self.num_labels())?;
         let view = View::new(camera.clone(), depth, DescriptorMap::new(gh, gw, self.channels.max(1), desc)?, masks)?;
         if spec.color {
             let rgb = labels.iter().flat_map(|&l| label_color(l)).collect();

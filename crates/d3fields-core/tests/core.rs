@@ -8,4 +8,11 @@ mod core {
     pub mod fast_vs_reference;
     pub mod invariants;
     pub mod scenes;
+    pub mod mesh;
+    pub mod pca;
+    pub mod association;
+    #[cfg(all(feature = "png", feature = "npy"))]
+    pub mod dataset;
+    #[cfg(feature = "mcap")]
+    pub mod record;
 }

@@ -1,0 +1,211 @@
+//! The reference implementation's data layout (feature `png` + `npy`):
+//!
+//! ```text
+//! <root>/camera_<i>/color/<t>.png          8-bit colour (written by OpenCV from BGR arrays,
+//!                                           so the file itself is ordinary RGB)
+//! <root>/camera_<i>/depth/<t>.png          16-bit depth, millimetres (0 = no reading)
+//! <root>/camera_<i>/camera_extrinsics.npy  float64 4×4 world→camera
+//! <root>/camera_<i>/camera_params.npy      float64 (fx, fy, cx, cy)
+//! ```
+//!
+//! [`ReferenceLayout::load_frame`] turns frame `<t>` of all cameras into
+//! [`View`]s; [`write_frame`] writes views in the same layout (from the
+//! synthetic scene now, the simulator later), so the two round-trip up to the
+//! 8-bit colour and 1 mm depth quantisation. Recorded data carries no
+//! descriptors: the caller passes a [`DescriptorProvider`];
+//! [`color_descriptor`] is a simple stand-in (patch-mean colour), not DINOv2.
+//! Loaded views have no segmentation (every pixel background, one instance
+//! channel) unless a label provider is given.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Matrix4;
+use npyz::WriterBuilder;
+
+use crate::camera::{Camera, Intrinsics};
+pub use crate::descriptor_provider::{color_descriptor, ColorImage, DescriptorProvider};
+use crate::error::{Error, Result};
+use crate::view::{InstanceMasks, View};
+
+/// A folder in the reference layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceLayout {
+    root: PathBuf,
+    cameras: usize,
+}
+
+impl ReferenceLayout {
+    /// Opens `root`, counting the cameras `camera_0, camera_1, …` (consecutive
+    /// from 0; at least one).
+    ///
+    /// ```no_run
+    /// use d3fields_core::dataset::ReferenceLayout;
+    /// let data = ReferenceLayout::open("data/2023-09-15-13-21-56-171587").unwrap();
+    /// println!("{} cameras, frames {:?}", data.num_cameras(), data.frames().unwrap());
+    /// ```
+    pub fn open(root: impl AsRef<Path>) -> Result<Self> {
+        let root = root.as_ref().to_path_buf();
+        if !root.is_dir() {
+            return Err(Error::io(root.display(), "not a directory"));
+        }
+        let cameras = (0..).take_while(|i| root.join(format!("camera_{i}")).is_dir()).count();
+        if cameras == 0 {
+            return Err(Error::format(root.join("camera_0").display(), "no camera_0 folder"));
+        }
+        Ok(Self { root, cameras })
+    }
+
+    /// Number of cameras.
+    pub fn num_cameras(&self) -> usize {
+        self.cameras
+    }
+
+    /// The root folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The frame names `<t>` of `camera_0/color/*.png`, numerically sorted
+    /// where they are numbers.
+    pub fn frames(&self) -> Result<Vec<String>> {
+        let dir = self.root.join("camera_0").join("color");
+        let entries = std::fs::read_dir(&dir).map_err(|e| Error::io(dir.display(), e))?;
+        let mut names: Vec<String> = entries
+            .filter_map(|e| e.ok())
+            .filter_map(|e| {
+                let p = e.path();
+                (p.extension().and_then(|x| x.to_str()) == Some("png")).then(|| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned)).flatten()
+            })
+            .collect();
+        names.sort_by(|a, b| match (a.parse::<f64>(), b.parse::<f64>()) {
+            (Ok(x), Ok(y)) => x.total_cmp(&y),
+            _ => a.cmp(b),
+        });
+        Ok(names)
+    }
+
+    /// The camera of `camera_<i>` from its two `.npy` files; the image size
+    /// is `width × height`.
+    pub fn camera(&self, i: usize, width: usize, height: usize) -> Result<Camera> {
+        let dir = self.root.join(format!("camera_{i}"));
+        let ext_path = dir.join("camera_extrinsics.npy");
+        let ext = read_f64_npy(&ext_path, &[4, 4])?;
+        let par_path = dir.join("camera_params.npy");
+        let par = read_f64_npy(&par_path, &[4])?;
+        let k = Intrinsics::new(par[0], par[1], par[2], par[3], width, height).map_err(|e| Error::format(par_path.display(), e))?;
+        Camera::new(k, Matrix4::from_row_slice(&ext)).map_err(|e| Error::format(ext_path.display(), e))
+    }
+
+    /// Frame `t` of every camera as views: colour, depth, camera, descriptors
+    /// from `descriptors`, and labels from `labels` (per camera index and
+    /// colour image → `(H × W labels, number of instances)`), or all
+    /// background when `None`.
+    pub fn load_frame(&self, t: &str, descriptors: &DescriptorProvider<'_>, labels: Option<&dyn Fn(usize, ColorImage<'_>) -> Result<(Vec<u16>, usize)>>) -> Result<Vec<View>> {
+        (0..self.cameras)
+            .map(|i| {
+                let dir = self.root.join(format!("camera_{i}"));
+                let color_path = dir.join("color").join(format!("{t}.png"));
+                let (w, h, rgb) = read_color_png(&color_path)?;
+                let depth_path = dir.join("depth").join(format!("{t}.png"));
+                let depth = read_depth_png(&depth_path, w, h)?;
+                let camera = self.camera(i, w, h)?;
+                let image = ColorImage { width: w, height: h, rgb: &rgb };
+                let map = descriptors(image)?;
+                let masks = match labels {
+                    Some(f) => {
+                        let (l, m) = f(i, image)?;
+                        InstanceMasks::labels(l, m)?
+                    }
+                    None => InstanceMasks::labels(vec![0; w * h], 1)?,
+                };
+                View::new(camera, depth, map, masks)?.with_color(rgb)
+            })
+            .collect()
+    }
+}
+
+/// Writes frame `t` of `views` in the reference layout under `root`
+/// (creating folders; the `.npy` files are rewritten each time). Colour is
+/// required; values in \[0, 1\] are stored as 8 bits; depth is rounded to
+/// millimetres (readings beyond 65.535 m or missing become 0).
+pub fn write_frame(root: impl AsRef<Path>, t: &str, views: &[View]) -> Result<()> {
+    let root = root.as_ref();
+    for (i, view) in views.iter().enumerate() {
+        let dir = root.join(format!("camera_{i}"));
+        for sub in ["color", "depth"] {
+            let d = dir.join(sub);
+            std::fs::create_dir_all(&d).map_err(|e| Error::io(d.display(), e))?;
+        }
+        let k = view.camera().intrinsics();
+        let (w, h) = (k.width as u32, k.height as u32);
+        let rgb = view.color().ok_or(Error::Missing("colour"))?;
+        let bytes: Vec<u8> = rgb.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+        let color_path = dir.join("color").join(format!("{t}.png"));
+        let img = image::RgbImage::from_raw(w, h, bytes).ok_or_else(|| Error::format(color_path.display(), "colour size"))?;
+        img.save(&color_path).map_err(|e| Error::io(color_path.display(), e))?;
+        let mm: Vec<u16> = view.depth_m().iter().map(|&d| if d.is_finite() && d > 0.0 && d * 1000.0 < 65535.5 { (d * 1000.0).round() as u16 } else { 0 }).collect();
+        let depth_path = dir.join("depth").join(format!("{t}.png"));
+        let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, mm).ok_or_else(|| Error::format(depth_path.display(), "depth size"))?;
+        img.save(&depth_path).map_err(|e| Error::io(depth_path.display(), e))?;
+        let ext: Vec<f64> = view.camera().world_to_camera().transpose().iter().copied().collect();
+        write_f64_npy(&dir.join("camera_extrinsics.npy"), &[4, 4], &ext)?;
+        write_f64_npy(&dir.join("camera_params.npy"), &[4], &[k.fx, k.fy, k.cx, k.cy])?;
+    }
+    Ok(())
+}
+
+fn read_f64_npy(path: &Path, shape: &[u64]) -> Result<Vec<f64>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path.display(), e))?;
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::format(path.display(), format!("not an .npy file: {e}")))?;
+    let descr = npy.dtype().descr();
+    if !matches!(descr.as_str(), "'<f8'" | "'>f8'") {
+        return Err(Error::format(path.display(), format!("dtype {descr}, expected float64 ('<f8')")));
+    }
+    if npy.shape() != shape {
+        return Err(Error::format(path.display(), format!("shape {:?}, expected {shape:?}", npy.shape())));
+    }
+    if npy.order() != npyz::Order::C {
+        return Err(Error::format(path.display(), "Fortran order, expected C order"));
+    }
+    npy.into_vec::<f64>().map_err(|e| Error::format(path.display(), e))
+}
+
+fn write_f64_npy(path: &Path, shape: &[u64], data: &[f64]) -> Result<()> {
+    let mut buf = Vec::new();
+    let io = |e: std::io::Error| Error::io(path.display(), e);
+    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut buf).begin_nd().map_err(io)?;
+    w.extend(data.iter().copied()).map_err(io)?;
+    w.finish().map_err(io)?;
+    std::fs::write(path, buf).map_err(io)
+}
+
+fn open_png(path: &Path) -> Result<image::DynamicImage> {
+    if !path.exists() {
+        return Err(Error::io(path.display(), "file not found"));
+    }
+    image::open(path).map_err(|e| Error::format(path.display(), e))
+}
+
+/// An 8-bit colour PNG as `(W, H, H × W × 3 values in [0, 1])`.
+fn read_color_png(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+    let img = open_png(path)?;
+    if !matches!(img.color(), image::ColorType::Rgb8 | image::ColorType::Rgba8) {
+        return Err(Error::format(path.display(), format!("colour type {:?}, expected 8-bit RGB", img.color())));
+    }
+    let rgb = img.into_rgb8();
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    Ok((w, h, rgb.into_raw().iter().map(|&b| b as f32 / 255.0).collect()))
+}
+
+/// A 16-bit millimetre depth PNG of `W × H` as metres.
+fn read_depth_png(path: &Path, w: usize, h: usize) -> Result<Vec<f32>> {
+    let img = open_png(path)?;
+    if img.color() != image::ColorType::L16 {
+        return Err(Error::format(path.display(), format!("colour type {:?}, expected 16-bit grey (millimetres)", img.color())));
+    }
+    let d = img.into_luma16();
+    if (d.width() as usize, d.height() as usize) != (w, h) {
+        return Err(Error::format(path.display(), format!("size {}×{}, but the colour image is {w}×{h}", d.width(), d.height())));
+    }
+    Ok(d.into_raw().iter().map(|&mm| mm as f32 * 1e-3).collect())
+}

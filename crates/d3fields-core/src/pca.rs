@@ -1,0 +1,285 @@
+//! A 3-component PCA of descriptors, mapped to RGB: the usual way to look at
+//! a descriptor field.
+//!
+//! # Fit
+//! Given descriptors `f_k ∈ R^C` (rows), the mean `m = (1/N) Σ f_k` and the
+//! covariance `Σ = (1/(N−1)) Σ (f_k − m)(f_k − m)ᵀ` are formed in f64 (at most
+//! [`PcaParams::max_samples`] rows, a seeded random subset beyond that), and
+//! its eigenvectors of the three largest eigenvalues `u_1, u_2, u_3` (faer's
+//! self-adjoint eigensolver) are the components, each with its sign fixed so
+//! that its largest-magnitude entry is positive.
+//!
+//! # Colour
+//! `y_j = u_jᵀ (f − m)`, and channel `j` of the colour is
+//! `(y_j − lo_j) / (hi_j − lo_j)` clamped to \[0, 1\], with `lo_j`, `hi_j` the
+//! minimum and maximum of `y_j` over all the rows the PCA was fitted on.
+//! Background rows (instance 0) are grey 0.8. Mean, components and ranges are
+//! saved together ([`Pca::write`], [`Pca::save`]) so that one basis colours
+//! many scenes consistently.
+
+use std::io::{Read, Write};
+use std::path::Path;
+
+use faer::{Mat, Side};
+use rand::seq::index::sample;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+
+/// The grey of background rows, per channel in \[0, 1\].
+pub const BACKGROUND_GREY: f32 = 0.8;
+
+const MAGIC: &[u8; 8] = b"D3PCA\0\0\x01";
+
+/// Parameters of [`Pca::fit`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PcaParams {
+    /// At most this many rows enter the covariance (a seeded random subset
+    /// beyond it). Default 20 000.
+    pub max_samples: usize,
+    /// Seed of the subset.
+    pub seed: u64,
+}
+
+impl Default for PcaParams {
+    fn default() -> Self {
+        Self { max_samples: 20_000, seed: 0 }
+    }
+}
+
+/// A fitted 3-component PCA with per-component colour ranges.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pca {
+    channels: usize,
+    mean: Vec<f32>,
+    /// Row-major 3 × C.
+    components: Vec<f32>,
+    ranges: [[f32; 2]; 3],
+}
+
+impl Pca {
+    /// Fits on all rows of `features` (`N × channels`, row-major, finite).
+    ///
+    /// ```
+    /// use d3fields_core::pca::{Pca, PcaParams};
+    /// // Points spread along channel 1 (most), then 0, then 2.
+    /// let rows: Vec<f32> = (0..100).flat_map(|k| {
+    ///     let t = k as f32 / 100.0 - 0.5;
+    ///     [2.0 * (7.0 * t).sin(), 5.0 * t, 0.5 * (13.0 * t).cos(), 1.0]
+    /// }).collect();
+    /// let pca = Pca::fit(&rows, 4, &PcaParams::default()).unwrap();
+    /// assert!(pca.components()[1] > 0.99);
+    /// ```
+    pub fn fit(features: &[f32], channels: usize, params: &PcaParams) -> Result<Self> {
+        let rows = check_features(features, channels)?;
+        let all: Vec<usize> = (0..rows).collect();
+        Self::fit_rows(features, channels, &all, params)
+    }
+
+    /// Fits on the foreground rows (`instances[k] != 0`) of `features`.
+    pub fn fit_foreground(features: &[f32], channels: usize, instances: &[u16], params: &PcaParams) -> Result<Self> {
+        let rows = check_features(features, channels)?;
+        check_instances(instances, rows)?;
+        let fg: Vec<usize> = (0..rows).filter(|&k| instances[k] != 0).collect();
+        Self::fit_rows(features, channels, &fg, params)
+    }
+
+    fn fit_rows(features: &[f32], channels: usize, rows: &[usize], params: &PcaParams) -> Result<Self> {
+        if rows.len() < 2 {
+            return Err(Error::InvalidValue { location: String::new(), argument: "features", reason: format!("a PCA needs at least 2 rows, got {}", rows.len()) });
+        }
+        let c = channels;
+        let row = |k: usize| &features[k * c..(k + 1) * c];
+        let picked: Vec<usize> = if rows.len() > params.max_samples.max(2) {
+            let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+            let mut idx: Vec<usize> = sample(&mut rng, rows.len(), params.max_samples.max(2)).into_iter().map(|i| rows[i]).collect();
+            idx.sort_unstable();
+            idx
+        } else {
+            rows.to_vec()
+        };
+        let n = picked.len();
+        let mut mean = vec![0.0f64; c];
+        for &k in &picked {
+            for (m, &v) in mean.iter_mut().zip(row(k)) {
+                *m += v as f64;
+            }
+        }
+        mean.iter_mut().for_each(|m| *m /= n as f64);
+        let x = Mat::<f64>::from_fn(n, c, |i, j| row(picked[i])[j] as f64 - mean[j]);
+        let cov = faer::Scale(1.0 / (n as f64 - 1.0)) * (x.transpose() * &x);
+        let eig = cov
+            .self_adjoint_eigen(Side::Lower)
+            .map_err(|e| Error::InvalidValue { location: String::new(), argument: "features", reason: format!("eigendecomposition failed: {e:?}") })?;
+        let u = eig.U();
+        // Eigenvalues ascend: the last columns are the principal directions.
+        let mut components = vec![0.0f32; 3 * c];
+        for j in 0..3.min(c) {
+            let col = c - 1 - j;
+            let mut v: Vec<f64> = (0..c).map(|i| u[(i, col)]).collect();
+            let big = v.iter().copied().fold(0.0f64, |a, b| if b.abs() > a.abs() { b } else { a });
+            if big < 0.0 {
+                v.iter_mut().for_each(|x| *x = -*x);
+            }
+            for (o, x) in components[j * c..(j + 1) * c].iter_mut().zip(v) {
+                *o = x as f32;
+            }
+        }
+        let mut pca = Self { channels: c, mean: mean.iter().map(|&m| m as f32).collect(), components, ranges: [[f32::INFINITY, f32::NEG_INFINITY]; 3] };
+        for &k in rows {
+            let y = pca.project(row(k));
+            for j in 0..3 {
+                pca.ranges[j][0] = pca.ranges[j][0].min(y[j]);
+                pca.ranges[j][1] = pca.ranges[j][1].max(y[j]);
+            }
+        }
+        Ok(pca)
+    }
+
+    /// A PCA from its parts: `mean` (C), `components` (3 × C row-major) and
+    /// per-component `[min, max]` ranges, all finite.
+    ///
+    /// ```
+    /// use d3fields_core::pca::Pca;
+    /// let pca = Pca::from_parts(vec![0.0; 3], vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], [[-1.0, 1.0]; 3]).unwrap();
+    /// assert_eq!(pca.color(&[1.0, -1.0, 0.0]), [1.0, 0.0, 0.5]);
+    /// ```
+    pub fn from_parts(mean: Vec<f32>, components: Vec<f32>, ranges: [[f32; 2]; 3]) -> Result<Self> {
+        let c = mean.len();
+        if c == 0 || components.len() != 3 * c {
+            return Err(Error::Shape { location: String::new(), argument: "components", expected: format!("[3, {c}] with C ≥ 1"), actual: format!("{} elements", components.len()) });
+        }
+        if !mean.iter().chain(&components).chain(ranges.iter().flatten()).all(|v| v.is_finite()) {
+            return Err(Error::InvalidValue { location: String::new(), argument: "pca", reason: "mean, components and ranges must be finite".into() });
+        }
+        Ok(Self { channels: c, mean, components, ranges })
+    }
+
+    /// Descriptor channels C.
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+    /// The mean descriptor (C values).
+    pub fn mean(&self) -> &[f32] {
+        &self.mean
+    }
+    /// The components, row-major 3 × C (unit rows, by decreasing variance).
+    pub fn components(&self) -> &[f32] {
+        &self.components
+    }
+    /// Per-component `[min, max]` of the projections over the fitted rows.
+    pub fn ranges(&self) -> [[f32; 2]; 3] {
+        self.ranges
+    }
+
+    /// The projection `y_j = u_jᵀ (f − m)`. `feature` must have C values
+    /// (extra values are ignored, missing ones count as the mean).
+    pub fn project(&self, feature: &[f32]) -> [f32; 3] {
+        let c = self.channels;
+        std::array::from_fn(|j| {
+            let u = &self.components[j * c..(j + 1) * c];
+            u.iter().zip(feature.iter().zip(&self.mean)).map(|(u, (f, m))| u * (f - m)).sum()
+        })
+    }
+
+    /// The colour of one descriptor, RGB in \[0, 1\].
+    pub fn color(&self, feature: &[f32]) -> [f32; 3] {
+        let y = self.project(feature);
+        std::array::from_fn(|j| {
+            let [lo, hi] = self.ranges[j];
+            if hi > lo { ((y[j] - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.5 }
+        })
+    }
+
+    /// 8-bit colours of `features` (`N × C`); rows with `instances[k] == 0`
+    /// are [`BACKGROUND_GREY`] when `instances` is given.
+    pub fn colors(&self, features: &[f32], instances: Option<&[u16]>) -> Result<Vec<[u8; 3]>> {
+        let rows = check_features(features, self.channels)?;
+        if let Some(inst) = instances {
+            check_instances(inst, rows)?;
+        }
+        let grey = to_u8([BACKGROUND_GREY; 3]);
+        Ok((0..rows)
+            .map(|k| {
+                if instances.is_some_and(|i| i[k] == 0) {
+                    grey
+                } else {
+                    to_u8(self.color(&features[k * self.channels..(k + 1) * self.channels]))
+                }
+            })
+            .collect())
+    }
+
+    /// Writes the PCA as little-endian binary: 8-byte magic `D3PCA\0\0\x01`,
+    /// u64 C, then f32 mean (C), components (3 × C), ranges (3 × 2).
+    pub fn write(&self, mut out: impl Write) -> Result<()> {
+        let mut buf = Vec::with_capacity(16 + 4 * (4 * self.channels + 6));
+        buf.extend_from_slice(MAGIC);
+        buf.extend_from_slice(&(self.channels as u64).to_le_bytes());
+        for v in self.mean.iter().chain(&self.components).chain(self.ranges.iter().flatten()) {
+            buf.extend_from_slice(&v.to_le_bytes());
+        }
+        out.write_all(&buf).map_err(|e| Error::io("pca", e))
+    }
+
+    /// Reads a PCA written by [`Pca::write`].
+    pub fn read(mut input: impl Read) -> Result<Self> {
+        let mut buf = Vec::new();
+        input.read_to_end(&mut buf).map_err(|e| Error::io("pca", e))?;
+        Self::from_bytes(&buf, "pca")
+    }
+
+    /// Saves to a file ([`Pca::write`]'s format).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        let mut buf = Vec::new();
+        self.write(&mut buf)?;
+        std::fs::write(path, buf).map_err(|e| Error::io(path.display(), e))
+    }
+
+    /// Loads from a file written by [`Pca::save`].
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let buf = std::fs::read(path).map_err(|e| Error::io(path.display(), e))?;
+        Self::from_bytes(&buf, &path.display().to_string())
+    }
+
+    fn from_bytes(buf: &[u8], name: &str) -> Result<Self> {
+        if buf.len() < 16 || &buf[..8] != MAGIC {
+            return Err(Error::format(name, "not a D3PCA file (bad magic)"));
+        }
+        let mut c8 = [0u8; 8];
+        c8.copy_from_slice(&buf[8..16]);
+        let c = u64::from_le_bytes(c8) as usize;
+        let expected = c.checked_mul(16).and_then(|b| b.checked_add(16 + 24));
+        if c == 0 || expected != Some(buf.len()) {
+            return Err(Error::format(name, format!("{} bytes for C = {c}", buf.len())));
+        }
+        let vals: Vec<f32> = buf[16..].chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        let ranges = [[vals[4 * c], vals[4 * c + 1]], [vals[4 * c + 2], vals[4 * c + 3]], [vals[4 * c + 4], vals[4 * c + 5]]];
+        Self::from_parts(vals[..c].to_vec(), vals[c..4 * c].to_vec(), ranges).map_err(|e| Error::format(name, e))
+    }
+}
+
+/// An RGB colour in \[0, 1\] as 8 bits per channel (rounded, clamped).
+pub fn to_u8(rgb: [f32; 3]) -> [u8; 3] {
+    rgb.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+}
+
+fn check_features(features: &[f32], channels: usize) -> Result<usize> {
+    if channels == 0 || !features.len().is_multiple_of(channels) {
+        return Err(Error::Shape { location: String::new(), argument: "features", expected: format!("[N, {channels}] with C ≥ 1"), actual: format!("{} elements", features.len()) });
+    }
+    if let Some(k) = features.iter().position(|v| !v.is_finite()) {
+        return Err(Error::InvalidValue { location: String::new(), argument: "features", reason: format!("element {k} is not finite") });
+    }
+    Ok(features.len() / channels)
+}
+
+fn check_instances(instances: &[u16], rows: usize) -> Result<()> {
+    if instances.len() != rows {
+        return Err(Error::Shape { location: String::new(), argument: "instances", expected: format!("{rows} elements"), actual: format!("{} elements", instances.len()) });
+    }
+    Ok(())
+}

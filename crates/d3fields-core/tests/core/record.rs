@@ -1,0 +1,110 @@
+//! MCAP recording of an episode, read back with the `mcap` crate (counts,
+//! schemas, timestamps) and replayed into views.
+
+use std::collections::BTreeMap;
+
+use d3fields_core::descriptor_provider::color_descriptor;
+use d3fields_core::mesh::{MarchingCubes, MeshParams};
+use d3fields_core::record::{LinkFrame, Push, Recorder, Replay};
+use d3fields_core::synthetic::{RenderSpec, Tabletop};
+use d3fields_core::{Field, FieldParams, Grid, View};
+use nalgebra::Matrix4;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::scenes::random_camera;
+
+#[test]
+fn episode_round_trip() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let scene = Tabletop::new(4, 21);
+    let views: Vec<View> = (0..2).map(|_| scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 6, grid_cols: 8, color: true }).unwrap()).collect();
+    let field = Field::new(views.clone(), FieldParams::default()).unwrap();
+    let grid = Grid::new([-0.3, -0.35, -0.05], [0.3, 0.25, 0.2], 0.01).unwrap();
+    let g = field.geometry(&grid.points()).unwrap();
+    let mesh = MarchingCubes::new().extract(&grid, &g.d, &g.valid, &MeshParams::default()).unwrap();
+    assert!(mesh.num_triangles() > 0);
+
+    let path = std::env::temp_dir().join(format!("d3fields_episode_{}.mcap", std::process::id()));
+    let steps = 3u64;
+    let t0 = 1_700_000_000_000_000_000u64;
+    let dt = 100_000_000u64;
+    let mut rec = Recorder::create(&path).unwrap();
+    for s in 0..steps {
+        let t = t0 + s * dt;
+        rec.log_views(t, &views).unwrap();
+        let colors = vec![[200u8, 10, 10]; mesh.num_vertices()];
+        rec.log_point_cloud(t, &mesh.positions_in_world, &colors).unwrap();
+        rec.log_mesh(t, "scene", &mesh.positions_in_world, &mesh.triangles, &colors).unwrap();
+        let mut link = Matrix4::identity();
+        link[(2, 3)] = 0.3 + 0.01 * s as f64;
+        rec.log_link_frames(t, &[LinkFrame { parent: "world".into(), child: "panda_hand".into(), parent_from_child: link }]).unwrap();
+        rec.log_joint_states(t, &["j1", "j2"], &[0.1 * s as f64, -0.2]).unwrap();
+        rec.log_keypoints(t, &mesh.positions_in_world[..5], 0.005, [0, 255, 0]).unwrap();
+        rec.log_pushes(t, &[Push { start_in_world: [0.0, 0.0, 0.05], end_in_world: [0.1, 0.0, 0.05] }]).unwrap();
+    }
+    // Bad input is an error, not a panic.
+    assert!(rec.log_point_cloud(t0, &mesh.positions_in_world, &[]).is_err());
+    assert!(rec.log_joint_states(t0, &["a"], &[]).is_err());
+    rec.finish().unwrap();
+
+    let bytes = std::fs::read(&path).unwrap();
+    let mut counts: BTreeMap<String, (String, usize)> = BTreeMap::new();
+    let mut times: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    for msg in mcap::MessageStream::new(&bytes).unwrap() {
+        let msg = msg.unwrap();
+        let schema = msg.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "protobuf");
+        assert_eq!(msg.channel.message_encoding, "protobuf");
+        let e = counts.entry(msg.channel.topic.clone()).or_insert((schema.name.clone(), 0));
+        assert_eq!(e.0, schema.name);
+        e.1 += 1;
+        times.entry(msg.channel.topic.clone()).or_default().push(msg.log_time);
+    }
+    let n = steps as usize;
+    let expected = [
+        ("/camera_0/color/image", "foxglove.RawImage", n),
+        ("/camera_0/depth/image", "foxglove.RawImage", n),
+        ("/camera_0/calibration", "foxglove.CameraCalibration", n),
+        ("/camera_1/color/image", "foxglove.RawImage", n),
+        ("/camera_1/depth/image", "foxglove.RawImage", n),
+        ("/camera_1/calibration", "foxglove.CameraCalibration", n),
+        ("/tf", "foxglove.FrameTransforms", 2 * n),
+        ("/field/points", "foxglove.PointCloud", n),
+        ("/field/mesh", "foxglove.SceneUpdate", n),
+        ("/robot/joint_states", "foxglove.JointStates", n),
+        ("/keypoints", "foxglove.SceneUpdate", n),
+        ("/plan/pushes", "foxglove.SceneUpdate", n),
+    ];
+    assert_eq!(counts.len(), expected.len(), "{counts:?}");
+    for (topic, schema, count) in expected {
+        assert_eq!(counts.get(topic), Some(&(schema.to_string(), count)), "{topic}");
+        let mut ts = times[topic].clone();
+        ts.dedup();
+        assert_eq!(ts, (0..steps).map(|s| t0 + s * dt).collect::<Vec<_>>(), "{topic}");
+    }
+    // The summary agrees.
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert_eq!(summary.stats.unwrap().message_count, (13 * n) as u64);
+
+    // Replay: the views come back (8-bit colour, exact f32 depth, cameras to ~1e-9).
+    let replay = Replay::open(&path).unwrap();
+    assert_eq!(replay.times_ns(), (0..steps).map(|s| t0 + s * dt).collect::<Vec<_>>());
+    let back = replay.load(t0 + dt, &color_descriptor).unwrap();
+    assert_eq!(back.len(), 2);
+    for (a, b) in views.iter().zip(&back) {
+        assert_eq!(a.camera().intrinsics(), b.camera().intrinsics());
+        let e = (a.camera().world_to_camera() - b.camera().world_to_camera()).abs().max();
+        assert!(e < 1e-6, "extrinsics differ by {e}");
+        assert_eq!(a.depth_m(), b.depth_m());
+        for (&x, &y) in a.color().unwrap().iter().zip(b.color().unwrap()) {
+            assert!((x - y).abs() <= 0.5 / 255.0 + 1e-6);
+        }
+    }
+    // And the replayed frame fuses into the same geometry.
+    let f2 = Field::new(back, FieldParams::default()).unwrap();
+    let g2 = f2.geometry(&grid.points()).unwrap();
+    let same = g.valid.iter().zip(&g2.valid).filter(|(a, b)| a == b).count();
+    assert!(same as f64 / g.valid.len() as f64 > 0.999);
+    std::fs::remove_file(&path).ok();
+}
