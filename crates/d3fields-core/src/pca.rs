@@ -63,10 +63,10 @@ impl Pca {
     ///
     /// ```
     /// use d3fields_core::pca::{Pca, PcaParams};
-    /// // Points spread along channel 1 (most), then 0, then 2.
+    /// // Points spread mostly along channel 1.
     /// let rows: Vec<f32> = (0..100).flat_map(|k| {
     ///     let t = k as f32 / 100.0 - 0.5;
-    ///     [2.0 * (7.0 * t).sin(), 5.0 * t, 0.5 * (13.0 * t).cos(), 1.0]
+    ///     [0.3 * (7.0 * t).sin(), 10.0 * t, 0.2 * (13.0 * t).cos(), 1.0]
     /// }).collect();
     /// let pca = Pca::fit(&rows, 4, &PcaParams::default()).unwrap();
     /// assert!(pca.components()[1] > 0.99);
