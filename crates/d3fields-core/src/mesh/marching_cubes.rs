@@ -192,55 +192,80 @@ impl MarchingCubes {
         if n > (u32::MAX / 4) as usize {
             return Err(Error::InvalidValue { location: String::new(), argument: "grid", reason: format!("{n} nodes exceed the u32 vertex index range") });
         }
-        if let Some(k) = (0..n).find(|&k| valid[k] && !d[k].is_finite()) {
-            return Err(Error::InvalidValue { location: format!("node {k}: "), argument: "d", reason: format!("{} at a valid node", d[k]) });
-        }
         let table = case_table();
         let [nx, ny, nz] = grid.dims;
         let layer_len = nx * ny;
         let iso = params.iso_m;
 
-        // Node flags.
+        // Node flags, and the first valid node with a non-finite d, if any.
         self.flags.resize(n, 0);
-        self.flags.par_chunks_mut(layer_len).zip(d.par_chunks(layer_len).zip(valid.par_chunks(layer_len))).for_each(|(f, (d, v))| {
-            for ((f, &d), &v) in f.iter_mut().zip(d).zip(v) {
-                *f = if v { VALID | u8::from(d < iso) } else { 0 };
-            }
-        });
+        let bad = self
+            .flags
+            .par_chunks_mut(layer_len)
+            .zip(d.par_chunks(layer_len).zip(valid.par_chunks(layer_len)))
+            .enumerate()
+            .filter_map(|(iz, (f, (d, v)))| {
+                let mut any_bad = false;
+                for ((f, &d), &v) in f.iter_mut().zip(d).zip(v) {
+                    let v8 = u8::from(v);
+                    *f = v8 * VALID | v8 & u8::from(d < iso);
+                    any_bad |= v & !d.is_finite();
+                }
+                // Rare path: locate the offending node.
+                any_bad.then(|| (0..d.len()).find(|&k| v[k] && !d[k].is_finite()).map_or(0, |k| iz * layer_len + k))
+            })
+            .min();
+        if let Some(k) = bad {
+            return Err(Error::InvalidValue { location: format!("node {k}: "), argument: "d", reason: format!("{} at a valid node", d[k]) });
+        }
 
         // Pass 1: vertices on the crossing edges owned by each node layer.
-        self.edge_vertex.resize(3 * n, 0);
+        if self.edge_vertex.len() != 3 * n {
+            // Entries are read only where pass 1 wrote them: a fresh zeroed
+            // allocation (lazily zeroed pages) avoids writing 12 bytes per node.
+            self.edge_vertex = vec![0; 3 * n];
+        }
         self.layers.resize_with(nz, Layer::default);
         let flags = &self.flags;
         self.layers.par_iter_mut().zip(self.edge_vertex.par_chunks_mut(3 * layer_len)).enumerate().for_each(|(iz, (layer, ev))| {
             layer.positions.clear();
             layer.triangles.clear();
             let base = iz * layer_len;
-            let strides = [1, nx, layer_len];
-            let limits = [nx, ny, nz];
+            let this = &flags[base..base + layer_len];
+            let above = (iz + 1 < nz).then(|| &flags[base + layer_len..base + 2 * layer_len]);
+            // A crossing edge: both ends valid, inside bits different.
+            let crossing = |fa: u8, fb: u8| fa != fb && (fa & fb & VALID) != 0;
+            let emit = |layer: &mut Layer, ev: &mut [u32], ix: usize, iy: usize, axis: usize, kb: usize| {
+                let k = base + iy * nx + ix;
+                let (da, db) = (d[k] - iso, d[kb] - iso);
+                let t = (da / (da - db)).clamp(0.0, 1.0);
+                let mut p = grid.node(ix, iy, iz);
+                p[axis] += t * grid.step;
+                ev[3 * (iy * nx + ix) + axis] = layer.positions.len() as u32;
+                layer.positions.push(p);
+            };
             for iy in 0..ny {
+                let row = &this[iy * nx..(iy + 1) * nx];
+                let next_row = (iy + 1 < ny).then(|| &this[(iy + 1) * nx..(iy + 2) * nx]);
+                let row_above = above.map(|a| &a[iy * nx..(iy + 1) * nx]);
                 for ix in 0..nx {
-                    let k = base + iy * nx + ix;
-                    let fa = flags[k];
+                    let fa = row[ix];
                     if fa & VALID == 0 {
                         continue;
                     }
-                    let idx = [ix, iy, iz];
-                    for axis in 0..3 {
-                        if idx[axis] + 1 >= limits[axis] {
-                            continue;
+                    let k = base + iy * nx + ix;
+                    if ix + 1 < nx && crossing(fa, row[ix + 1]) {
+                        emit(layer, ev, ix, iy, 0, k + 1);
+                    }
+                    if let Some(r) = next_row {
+                        if crossing(fa, r[ix]) {
+                            emit(layer, ev, ix, iy, 1, k + nx);
                         }
-                        let kb = k + strides[axis];
-                        let fb = flags[kb];
-                        if fb & VALID == 0 || (fa ^ fb) & INSIDE == 0 {
-                            continue;
+                    }
+                    if let Some(r) = row_above {
+                        if crossing(fa, r[ix]) {
+                            emit(layer, ev, ix, iy, 2, k + layer_len);
                         }
-                        let (da, db) = (d[k] - iso, d[kb] - iso);
-                        let t = (da / (da - db)).clamp(0.0, 1.0);
-                        let mut p = grid.node(ix, iy, iz);
-                        p[axis] += t * grid.step;
-                        ev[3 * (iy * nx + ix) + axis] = layer.positions.len() as u32;
-                        layer.positions.push(p);
                     }
                 }
             }
@@ -257,18 +282,31 @@ impl MarchingCubes {
         let corner_offset: [usize; 8] = std::array::from_fn(|c| (c & 1) + ((c >> 1) & 1) * nx + ((c >> 2) & 1) * layer_len);
         self.layers.par_iter_mut().enumerate().take(nz.saturating_sub(1)).for_each(|(iz, layer)| {
             for iy in 0..ny.saturating_sub(1) {
-                for ix in 0..nx.saturating_sub(1) {
-                    let k0 = (iz * ny + iy) * nx + ix;
-                    let mut case = 0usize;
-                    let mut all = VALID;
-                    for (c, off) in corner_offset.iter().enumerate() {
-                        let f = flags[k0 + off];
-                        all &= f;
-                        case |= ((f & INSIDE) as usize) << c;
+                // The four node rows of this cell row, j = dy + 2·dz.
+                let rows: [&[u8]; 4] = std::array::from_fn(|j| {
+                    let start = ((iz + j / 2) * ny + iy + j % 2) * nx;
+                    &flags[start..start + nx]
+                });
+                // Column code of node column ix: bits 0–3 inside, bits 4–7 valid, per row j.
+                let column = |ix: usize| -> u8 {
+                    let mut c = 0u8;
+                    for (j, row) in rows.iter().enumerate() {
+                        let f = row[ix];
+                        c |= (f & INSIDE) << j | ((f & VALID) >> 1) << (4 + j);
                     }
-                    if all & VALID == 0 || case == 0 || case == 255 {
+                    c
+                };
+                let mut left = column(0);
+                for ix in 0..nx.saturating_sub(1) {
+                    let right = column(ix + 1);
+                    let (a, b) = (left, right);
+                    left = right;
+                    if (a & b) >> 4 != 0xF || (a & 0xF == b & 0xF && (a & 0xF == 0 || a & 0xF == 0xF)) {
                         continue;
                     }
+                    // Corner c = dx + 2j: the left column gives the even corners, the right the odd.
+                    let case = SPREAD[(a & 0xF) as usize] as usize | (SPREAD[(b & 0xF) as usize] as usize) << 1;
+                    let k0 = (iz * ny + iy) * nx + ix;
                     let entry = &table[case];
                     let vertex = |e: u8| -> u32 {
                         let (c0, axis) = EDGES[e as usize];
@@ -335,6 +373,23 @@ const EDGES: [(u8, u8); 12] = {
         axis += 1;
     }
     e
+};
+
+/// Bit j of a 4-bit column code moved to bit 2j.
+const SPREAD: [u8; 16] = {
+    let mut t = [0u8; 16];
+    let mut v = 0;
+    while v < 16 {
+        let mut j = 0;
+        while j < 4 {
+            if v >> j & 1 == 1 {
+                t[v] |= 1 << (2 * j);
+            }
+            j += 1;
+        }
+        v += 1;
+    }
+    t
 };
 
 /// One case of the table: up to 10 triangles of cube-edge indices.
