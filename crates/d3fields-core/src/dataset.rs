@@ -27,6 +27,10 @@ pub use crate::descriptor_provider::{color_descriptor, ColorImage, DescriptorPro
 use crate::error::{Error, Result};
 use crate::view::{InstanceMasks, View};
 
+/// Computes camera `i`'s segmentation from its colour image: an `H × W`
+/// label image (0 = background) and its number of instance channels.
+pub type LabelProvider<'a> = dyn Fn(usize, ColorImage<'_>) -> Result<(Vec<u16>, usize)> + 'a;
+
 /// A folder in the reference layout.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReferenceLayout {
@@ -100,7 +104,7 @@ impl ReferenceLayout {
     /// from `descriptors`, and labels from `labels` (per camera index and
     /// colour image → `(H × W labels, number of instances)`), or all
     /// background when `None`.
-    pub fn load_frame(&self, t: &str, descriptors: &DescriptorProvider<'_>, labels: Option<&dyn Fn(usize, ColorImage<'_>) -> Result<(Vec<u16>, usize)>>) -> Result<Vec<View>> {
+    pub fn load_frame(&self, t: &str, descriptors: &DescriptorProvider<'_>, labels: Option<&LabelProvider<'_>>) -> Result<Vec<View>> {
         (0..self.cameras)
             .map(|i| {
                 let dir = self.root.join(format!("camera_{i}"));

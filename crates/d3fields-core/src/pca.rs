@@ -129,9 +129,9 @@ impl Pca {
         let mut pca = Self { channels: c, mean: mean.iter().map(|&m| m as f32).collect(), components, ranges: [[f32::INFINITY, f32::NEG_INFINITY]; 3] };
         for &k in rows {
             let y = pca.project(row(k));
-            for j in 0..3 {
-                pca.ranges[j][0] = pca.ranges[j][0].min(y[j]);
-                pca.ranges[j][1] = pca.ranges[j][1].max(y[j]);
+            for (range, y) in pca.ranges.iter_mut().zip(y) {
+                range[0] = range[0].min(y);
+                range[1] = range[1].max(y);
             }
         }
         Ok(pca)

@@ -208,7 +208,7 @@ impl MarchingCubes {
                 let mut any_bad = false;
                 for ((f, &d), &v) in f.iter_mut().zip(d).zip(v) {
                     let v8 = u8::from(v);
-                    *f = v8 * VALID | v8 & u8::from(d < iso);
+                    *f = (v8 * VALID) | (v8 & u8::from(d < iso));
                     any_bad |= v & !d.is_finite();
                 }
                 // Rare path: locate the offending node.
@@ -257,15 +257,11 @@ impl MarchingCubes {
                     if ix + 1 < nx && crossing(fa, row[ix + 1]) {
                         emit(layer, ev, ix, iy, 0, k + 1);
                     }
-                    if let Some(r) = next_row {
-                        if crossing(fa, r[ix]) {
-                            emit(layer, ev, ix, iy, 1, k + nx);
-                        }
+                    if next_row.is_some_and(|r| crossing(fa, r[ix])) {
+                        emit(layer, ev, ix, iy, 1, k + nx);
                     }
-                    if let Some(r) = row_above {
-                        if crossing(fa, r[ix]) {
-                            emit(layer, ev, ix, iy, 2, k + layer_len);
-                        }
+                    if row_above.is_some_and(|r| crossing(fa, r[ix])) {
+                        emit(layer, ev, ix, iy, 2, k + layer_len);
                     }
                 }
             }
@@ -430,7 +426,7 @@ fn build_case(case: usize) -> Case {
                 }
                 let entry = edge_index(face[k], face[(k + 1) % 4]);
                 let mut m = (k + 1) % 4;
-                while !(inside(face[m]) && !inside(face[(m + 1) % 4])) {
+                while !inside(face[m]) || inside(face[(m + 1) % 4]) {
                     m = (m + 1) % 4;
                 }
                 next[entry] = edge_index(face[m], face[(m + 1) % 4]);

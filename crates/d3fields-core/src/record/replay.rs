@@ -22,6 +22,9 @@ use crate::descriptor_provider::{ColorImage, DescriptorProvider};
 use crate::error::{Error, Result};
 use crate::view::{InstanceMasks, View};
 
+/// A camera's colour and depth images at one time.
+type ImagePair = (Option<RawImage>, Option<RawImage>);
+
 /// The RGB-D content of a recording, indexed for loading frames.
 #[derive(Debug, Clone, Default)]
 pub struct Replay {
@@ -30,7 +33,7 @@ pub struct Replay {
     /// child → (parent, parent_T_child).
     transforms: HashMap<String, (String, Matrix4<f64>)>,
     /// t_ns → frame id → (colour, depth).
-    images: BTreeMap<u64, BTreeMap<String, (Option<RawImage>, Option<RawImage>)>>,
+    images: BTreeMap<u64, BTreeMap<String, ImagePair>>,
 }
 
 fn decode<T: Decode>(data: &[u8], what: &str, source: &str) -> Result<T> {
@@ -90,8 +93,8 @@ impl Replay {
     }
 
     fn add_transform(&mut self, t: &FrameTransform) {
-        let tr = t.translation.clone().unwrap_or_default();
-        let q = t.rotation.clone().map_or(UnitQuaternion::identity(), |q| UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)));
+        let tr = t.translation.unwrap_or_default();
+        let q = t.rotation.map_or(UnitQuaternion::identity(), |q| UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)));
         let m = Translation3::new(tr.x, tr.y, tr.z).to_homogeneous() * q.to_homogeneous();
         self.transforms.insert(t.child_frame_id.clone(), (t.parent_frame_id.clone(), m));
     }
@@ -148,7 +151,7 @@ impl Replay {
     }
 }
 
-fn rows<'a>(img: &'a RawImage, bpp: usize, w: usize, h: usize) -> std::result::Result<impl Iterator<Item = &'a [u8]>, String> {
+fn rows(img: &RawImage, bpp: usize, w: usize, h: usize) -> std::result::Result<impl Iterator<Item = &[u8]>, String> {
     let step = img.step as usize;
     if step < w * bpp || img.data.len() < step * h.saturating_sub(1) + w * bpp {
         return Err(format!("{} bytes with step {step} for {w}×{h}×{bpp}", img.data.len()));
