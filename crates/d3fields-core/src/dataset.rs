@@ -42,10 +42,17 @@ impl ReferenceLayout {
     /// Opens `root`, counting the cameras `camera_0, camera_1, …` (consecutive
     /// from 0; at least one).
     ///
-    /// ```no_run
-    /// use d3fields_core::dataset::ReferenceLayout;
-    /// let data = ReferenceLayout::open("data/2023-09-15-13-21-56-171587").unwrap();
-    /// println!("{} cameras, frames {:?}", data.num_cameras(), data.frames().unwrap());
+    /// ```
+    /// use d3fields_core::dataset::{color_descriptor, write_frame, ReferenceLayout};
+    /// use d3fields_core::synthetic::{corner_cameras, RenderSpec, Tabletop};
+    /// let scene = Tabletop::new(3, 0);
+    /// let views: Vec<_> = corner_cameras(40, 30, 40.0, 0.8, 0.6).unwrap().iter()
+    ///     .map(|c| scene.render(c, &RenderSpec { grid_rows: 3, grid_cols: 4, color: true }).unwrap()).collect();
+    /// let dir = std::env::temp_dir().join("d3fields_doctest_layout");
+    /// write_frame(&dir, "7", &views).unwrap();
+    /// let data = ReferenceLayout::open(&dir).unwrap();
+    /// assert_eq!((data.num_cameras(), data.frames().unwrap()), (4, vec!["7".to_string()]));
+    /// assert_eq!(data.load_frame("7", &color_descriptor, None).unwrap().len(), 4);
     /// ```
     pub fn open(root: impl AsRef<Path>) -> Result<Self> {
         let root = root.as_ref().to_path_buf();

@@ -78,6 +78,14 @@ impl Pca {
     }
 
     /// Fits on the foreground rows (`instances[k] != 0`) of `features`.
+    ///
+    /// ```
+    /// use d3fields_core::pca::{Pca, PcaParams};
+    /// // Two foreground rows and a background row far away, which is ignored.
+    /// let rows = [0.0, 0.0, 1.0, 1.0, 100.0, -100.0];
+    /// let pca = Pca::fit_foreground(&rows, 2, &[1, 2, 0], &PcaParams::default()).unwrap();
+    /// assert_eq!(pca.mean(), &[0.5, 0.5]);
+    /// ```
     pub fn fit_foreground(features: &[f32], channels: usize, instances: &[u16], params: &PcaParams) -> Result<Self> {
         let rows = check_features(features, channels)?;
         check_instances(instances, rows)?;

@@ -186,6 +186,14 @@ impl MarchingCubes {
                 return Err(Error::Shape { location: String::new(), argument, expected: format!("{n} elements (grid {:?})", grid.dims), actual: format!("{len} elements") });
             }
         }
+        if !(grid.step.is_finite() && grid.step > 0.0) || !grid.min.iter().all(|v| v.is_finite()) {
+            return Err(Error::InvalidValue { location: String::new(), argument: "grid", reason: format!("needs a positive finite step and a finite min, got {grid:?}") });
+        }
+        if n == 0 {
+            mesh.positions_in_world.clear();
+            mesh.triangles.clear();
+            return Ok(());
+        }
         if !params.iso_m.is_finite() {
             return Err(Error::InvalidValue { location: String::new(), argument: "iso_m", reason: format!("must be finite, got {}", params.iso_m) });
         }

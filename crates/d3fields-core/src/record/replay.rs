@@ -55,6 +55,22 @@ impl Replay {
     }
 
     /// Indexes an MCAP held in memory; `source` names it in errors.
+    ///
+    /// ```
+    /// use d3fields_core::descriptor_provider::color_descriptor;
+    /// use d3fields_core::record::{Recorder, Replay};
+    /// use d3fields_core::synthetic::{corner_cameras, RenderSpec, Tabletop};
+    /// let cam = &corner_cameras(40, 30, 40.0, 0.8, 0.6).unwrap()[0];
+    /// let view = Tabletop::new(3, 0).render(cam, &RenderSpec { grid_rows: 3, grid_cols: 4, color: true }).unwrap();
+    /// let path = std::env::temp_dir().join("d3fields_doctest_replay.mcap");
+    /// let mut rec = Recorder::create(&path).unwrap();
+    /// rec.log_views(5, &[view.clone()]).unwrap();
+    /// rec.finish().unwrap();
+    /// let replay = Replay::from_bytes(&std::fs::read(&path).unwrap(), "doctest").unwrap();
+    /// assert_eq!(replay.times_ns(), vec![5]);
+    /// let views = replay.load(5, &color_descriptor).unwrap();
+    /// assert_eq!(views[0].depth_m(), view.depth_m());
+    /// ```
     pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Self> {
         let mut out = Self { source: source.into(), ..Self::default() };
         let stream = mcap::MessageStream::new(bytes).map_err(|e| Error::format(source, e))?;

@@ -148,3 +148,16 @@ fn box_seen_by_four_views() {
     assert!(rec.mesh.open_edges().is_empty(), "{} open edges", rec.mesh.open_edges().len());
 }
 
+
+#[test]
+fn degenerate_grids_are_errors_or_empty() {
+    let grid = Grid { min: [0.0; 3], step: 0.1, dims: [0, 3, 3] };
+    let mesh = MarchingCubes::new().extract(&grid, &[], &[], &MeshParams::default()).unwrap();
+    assert_eq!(mesh.num_vertices(), 0);
+    let grid = Grid { min: [0.0; 3], step: f32::NAN, dims: [2, 2, 2] };
+    assert!(MarchingCubes::new().extract(&grid, &[0.0; 8], &[true; 8], &MeshParams::default()).is_err());
+    // A single-layer grid has no cells.
+    let grid = Grid { min: [0.0; 3], step: 0.1, dims: [4, 4, 1] };
+    let d: Vec<f32> = (0..16).map(|k| k as f32 - 7.5).collect();
+    assert_eq!(MarchingCubes::new().extract(&grid, &d, &[true; 16], &MeshParams::default()).unwrap().num_triangles(), 0);
+}
