@@ -15,14 +15,18 @@
 //! implementation written for reading and testing; [`Field`] evaluates the
 //! same equations in f32 with SIMD and threads.
 
+pub mod adam;
 pub mod camera;
 pub mod error;
 pub mod field;
 pub mod grid;
+pub mod keypoints;
 pub mod params;
 pub mod ply;
 pub mod simd;
+pub mod so3;
 pub mod synthetic;
+pub mod tracking;
 pub mod view;
 
 pub use camera::{Camera, Intrinsics};

@@ -25,13 +25,26 @@ pub struct AxisBox {
     pub max: [f64; 3],
 }
 
+/// A planar rigid motion of a box: a rotation by `yaw` about the vertical axis
+/// through the box's centre, then a translation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Motion {
+    /// Rotation about +z, radians.
+    pub yaw: f64,
+    /// Translation, metres.
+    pub translation: [f64; 3],
+}
+
 /// The tabletop: the plane `z = table_z` and boxes, with a descriptor function.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tabletop {
     /// Height of the table plane, metres.
     pub table_z: f64,
-    /// The boxes; box `k` has instance label `k + 1`.
+    /// The boxes in their object frames (the frame they were placed in); box
+    /// `k` has instance label `k + 1`.
     pub boxes: Vec<AxisBox>,
+    /// Each box's motion from its object frame to the world (identity at first).
+    pub motions: Vec<Motion>,
     /// Descriptor channels C.
     pub channels: usize,
     frequencies: Vec<[f64; 3]>,
@@ -78,7 +91,8 @@ impl Tabletop {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let frequencies = (0..channels).map(|_| std::array::from_fn(|_| rng.random_range(-30.0..30.0))).collect();
         let phases = (0..channels).map(|_| rng.random_range(0.0..std::f64::consts::TAU)).collect();
-        Self { table_z, boxes, channels, frequencies, phases }
+        let motions = vec![Motion::default(); boxes.len()];
+        Self { table_z, boxes, motions, channels, frequencies, phases }
     }
 
     /// The first surface hit along `origin + s·dir` (`dir` unit): distance
@@ -91,12 +105,38 @@ impl Tabletop {
                 best = Some((s, 0));
             }
         }
-        for (k, b) in self.boxes.iter().enumerate() {
-            if let Some(s) = slab(origin, dir, b).filter(|&s| best.is_none_or(|(sb, _)| s < sb)) {
+        for k in 0..self.boxes.len() {
+            // Cast in the box's object frame; rigid motions keep distances.
+            let o = self.world_to_object(k, origin);
+            let d = self.rotation(k).transpose() * dir;
+            if let Some(s) = slab(o, d, &self.boxes[k]).filter(|&s| best.is_none_or(|(sb, _)| s < sb)) {
                 best = Some((s, k as u16 + 1));
             }
         }
         best
+    }
+
+    fn rotation(&self, k: usize) -> nalgebra::Rotation3<f64> {
+        nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), self.motions.get(k).map_or(0.0, |m| m.yaw))
+    }
+
+    fn box_center(&self, k: usize) -> Vector3<f64> {
+        let b = &self.boxes[k];
+        Vector3::new((b.min[0] + b.max[0]) / 2.0, (b.min[1] + b.max[1]) / 2.0, 0.0)
+    }
+
+    /// A point of box `k`'s object frame in the world.
+    pub fn object_to_world(&self, k: usize, p: Point3<f64>) -> Point3<f64> {
+        let c = self.box_center(k);
+        let t = self.motions.get(k).map_or([0.0; 3], |m| m.translation);
+        Point3::from(self.rotation(k) * (p.coords - c) + c + Vector3::from(t))
+    }
+
+    /// A world point in box `k`'s object frame.
+    pub fn world_to_object(&self, k: usize, p: Point3<f64>) -> Point3<f64> {
+        let c = self.box_center(k);
+        let t = self.motions.get(k).map_or([0.0; 3], |m| m.translation);
+        Point3::from(self.rotation(k).transpose() * (p.coords - c - Vector3::from(t)) + c)
     }
 
     /// The synthetic descriptor of a surface point.
@@ -130,7 +170,12 @@ impl Tabletop {
                 let u = (j as f64 + 0.5) * w as f64 / gw as f64 - 0.5;
                 let v = (i as f64 + 0.5) * h as f64 / gh as f64 - 0.5;
                 let (dir, _) = camera.pixel_ray_in_world(u, v);
-                let hit = self.cast(center, dir).map_or(center + dir, |(s, _)| center + dir * s);
+                // Descriptors live in the hit object's frame (the table's is the world).
+                let hit = match self.cast(center, dir) {
+                    Some((s, 0)) => center + dir * s,
+                    Some((s, label)) => self.world_to_object(label as usize - 1, center + dir * s),
+                    None => center + dir,
+                };
                 let off = (i * gw + j) * self.channels;
                 self.descriptor(hit, &mut desc[off..off + self.channels]);
             }
@@ -192,13 +237,8 @@ pub fn corner_cameras(width: usize, height: usize, f: f64, distance: f64, height
         .collect()
 }
 
-/// Workload W1, the reference implementation's default visualisation
-/// workload: a tabletop (table top at z = −0.15 m, four boxes on it) seen by
-/// 4 corner cameras of 480×640 (f = 600 px, 0.8 m from the centre
-/// horizontally, 0.6 m above the table, looking at the table centre), with
-/// 48×64×`channels` descriptor maps (DINOv2 ViT-L/14 patch grid size at
-/// `channels = 1024`).
-pub fn w1_views(channels: usize, seed: u64) -> Result<Vec<View>> {
+/// The W1 tabletop: table top at z = −0.15 m with four boxes on it.
+pub fn w1_scene(channels: usize, seed: u64) -> Tabletop {
     let table_z = -0.15;
     let boxes = vec![
         AxisBox { min: [-0.25, -0.20, table_z], max: [-0.10, -0.05, table_z + 0.10] },
@@ -206,18 +246,31 @@ pub fn w1_views(channels: usize, seed: u64) -> Result<Vec<View>> {
         AxisBox { min: [-0.05, -0.33, table_z], max: [0.10, -0.22, table_z + 0.12] },
         AxisBox { min: [0.18, -0.25, table_z], max: [0.30, -0.10, table_z + 0.04] },
     ];
-    let scene = Tabletop::with_boxes(table_z, boxes, channels, seed);
-    let k = Intrinsics::new(600.0, 600.0, 319.5, 239.5, 640, 480)?;
+    Tabletop::with_boxes(table_z, boxes, channels, seed)
+}
+
+/// The W1 cameras at another resolution: 4 corner cameras 0.8 m from the
+/// table centre horizontally and 0.6 m above the table, looking at its centre,
+/// `width × height` pixels with focal length `f` (W1: 640 × 480, f = 600).
+pub fn w1_cameras(width: usize, height: usize, f: f64) -> Result<Vec<Camera>> {
+    let table_z = -0.15;
+    let k = Intrinsics::new(f, f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height)?;
     let s = 0.8 / std::f64::consts::SQRT_2;
     let target = Point3::new(0.0, 0.0, table_z);
-    let spec = RenderSpec { grid_rows: 48, grid_cols: 64, color: true };
     [(s, s), (-s, s), (-s, -s), (s, -s)]
         .iter()
-        .map(|&(x, y)| {
-            let cam = Camera::look_at(k, Point3::new(x, y, table_z + 0.6), target, Vector3::z())?;
-            scene.render(&cam, &spec)
-        })
+        .map(|&(x, y)| Camera::look_at(k, Point3::new(x, y, table_z + 0.6), target, Vector3::z()))
         .collect()
+}
+
+/// Workload W1, the reference implementation's default visualisation
+/// workload: [`w1_scene`] seen by [`w1_cameras`] at 480×640 (f = 600 px), with
+/// 48×64×`channels` descriptor maps (DINOv2 ViT-L/14 patch grid size at
+/// `channels = 1024`).
+pub fn w1_views(channels: usize, seed: u64) -> Result<Vec<View>> {
+    let scene = w1_scene(channels, seed);
+    let spec = RenderSpec { grid_rows: 48, grid_cols: 64, color: true };
+    w1_cameras(640, 480, 600.0)?.iter().map(|cam| scene.render(cam, &spec)).collect()
 }
 
 /// The W1 query grid: x ∈ [−0.4, 0.4), y ∈ [−0.4, 0.3), z ∈ [−0.2, 0.02) m at

@@ -8,4 +8,5 @@ mod core {
     pub mod fast_vs_reference;
     pub mod invariants;
     pub mod scenes;
+    pub mod tracking;
 }

@@ -169,7 +169,7 @@ unsafe fn weighted_sum_avx512<T: Element>(out: &mut [f32], rows: &[&[T]], weight
     use std::arch::x86_64::*;
     let n = out.len();
     let addr = out.as_ptr() as usize;
-    let stream = store == Store::Streaming && addr % 4 == 0 && n >= 128;
+    let stream = store == Store::Streaming && addr.is_multiple_of(4) && n >= 128;
     let mut c = 0;
     if stream {
         c = ((16 - (addr / 4) % 16) % 16).min(n);

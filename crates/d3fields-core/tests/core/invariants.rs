@@ -69,7 +69,7 @@ proptest! {
             prop_assert!(out.features.unwrap().iter().all(|v| v.is_finite()));
             prop_assert!(out.masks.unwrap().iter().all(|v| v.is_finite()));
             prop_assert!(out.color.unwrap().iter().all(|v| v.is_finite()));
-            let g = field.backward(&p, d3fields_core::Cotangents { grad_d: &[1.0, 1.0], grad_f: &vec![1.0; 2 * 12], grad_p: &[] }).unwrap();
+            let g = field.backward(&p, d3fields_core::Cotangents { grad_d: &[1.0, 1.0], grad_f: &[1.0; 2 * 12], grad_p: &[] }).unwrap();
             prop_assert!(g.iter().flatten().all(|v| v.is_finite()));
         }
     }

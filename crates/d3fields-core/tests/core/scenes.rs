@@ -94,7 +94,7 @@ pub fn near_discontinuity(field: &Field, x: [f64; 3], eps_px: f64, eps_m: f64) -
     let mu = field.params().mu;
     field.views().iter().any(|view| {
         let t = view_term(view, field.params(), x);
-        if !(t.r > 1e-4 - eps_m) || !t.uv.iter().all(|c| c.is_finite()) {
+        if t.r <= 1e-4 - eps_m || !t.uv.iter().all(|c| c.is_finite()) {
             return t.r.abs() < 1e-3;
         }
         let k = view.camera().intrinsics();
