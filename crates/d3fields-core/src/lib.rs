@@ -17,8 +17,10 @@
 
 pub mod adam;
 pub mod camera;
+pub mod correspondence;
 pub mod error;
 pub mod field;
+pub mod goal_cost;
 pub mod grid;
 pub mod keypoints;
 pub mod params;

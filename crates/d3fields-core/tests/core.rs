@@ -6,6 +6,7 @@ mod core {
     pub mod backward;
     pub mod errors;
     pub mod fast_vs_reference;
+    pub mod goals;
     pub mod invariants;
     pub mod scenes;
     pub mod tracking;

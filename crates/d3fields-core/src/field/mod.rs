@@ -4,7 +4,7 @@
 //! them fast. The fast path is split by pass: [`geometry`] (d, valid),
 //! `describe` (f, p, colour), [`backward`] (the vector–Jacobian product).
 
-mod accumulate;
+pub(crate) mod accumulate;
 pub mod backward;
 mod describe;
 mod fused_field;
