@@ -65,54 +65,55 @@ impl<T: Element> Backward<'_, T> {
             let gd = up.grad_d[n];
             let gf = up.grad_f.get(n * c..(n + 1) * c);
             let gp = up.grad_p.get(n * m..(n + 1) * m);
-            let mut g_cam_total = [0.0f32; 3];
+            let mut samples: [Option<(Corners, [f32; 4])>; 2] = [None, None];
             for (((t, k), view), data) in terms.iter().zip(self.kernels).zip(self.views).zip(&self.descriptor_data) {
                 if !t.visible {
                     continue;
                 }
-                let [xc, yc, zc] = t.xc;
-                let inv = 1.0 / zc;
-                let du_dxc = [k.fx * inv, 0.0, -k.fx * xc * inv * inv];
-                let dv_dxc = [0.0, k.fy * inv, -k.fy * yc * inv * inv];
-                let [ddu, ddv] = t.depth_grad_uv;
-                let dd_dxc: [f32; 3] = std::array::from_fn(|a| ddu * du_dxc[a] + ddv * dv_dxc[a] - if a == 2 { 1.0 } else { 0.0 });
-                // Coefficients of ∂d_i/∂x_c, ∂u/∂x_c and ∂v/∂x_c in this view's contribution.
-                let mut coef_d = if t.d < mu { gd } else { 0.0 };
-                let mut coef_u = 0.0f32;
-                let mut coef_v = 0.0f32;
-                let dw_dd = if t.d.abs() > mu { -t.d.signum() * t.w / mu } else { 0.0 };
                 let intr = view.camera().intrinsics();
-                if let Some(gf) = gf {
+                samples[0] = gf.map(|gf| {
                     let desc = view.descriptors();
                     let cs = corners(desc.rows(), desc.cols(), intr.height, intr.width, t.uv);
                     let rows = cs.index.map(|idx| &data[idx * c..(idx + 1) * c]);
-                    let s = dot4(self.simd, gf, rows);
-                    let g_fi: f32 = s.iter().zip(cs.weight).map(|(s, b)| s * b).sum();
-                    let [duv_u, duv_v] = bilinear_duv(&cs, s);
-                    coef_d += g_fi * dw_dd;
-                    coef_u += t.w * duv_u;
-                    coef_v += t.w * duv_v;
-                }
-                if let Some(gp) = gp {
-                    let (cs, s) = mask_corner_dots(view, t, gp);
-                    let g_pi: f32 = s.iter().zip(cs.weight).map(|(s, b)| s * b).sum();
-                    let [duv_u, duv_v] = bilinear_duv(&cs, s);
-                    coef_d += g_pi * dw_dd;
-                    coef_u += t.w * duv_u;
-                    coef_v += t.w * duv_v;
-                }
+                    (cs, dot4(self.simd, gf, rows))
+                });
+                samples[1] = gp.map(|gp| mask_corner_dots(view, t, gp));
+                let g = view_gradient(k, t, inv_norm, mu, gd, samples.iter().flatten());
                 for a in 0..3 {
-                    g_cam_total[a] += inv_norm * (coef_d * dd_dxc[a] + coef_u * du_dxc[a] + coef_v * dv_dxc[a]);
+                    g_out[a] += g[a];
                 }
-                // Rotate this view's camera-frame gradient back to the world: ∂L/∂x = Rᵀ ∂L/∂x_c.
-                let r = &k.rot;
-                for a in 0..3 {
-                    g_out[a] += r[a] * g_cam_total[0] + r[3 + a] * g_cam_total[1] + r[6 + a] * g_cam_total[2];
-                }
-                g_cam_total = [0.0; 3];
             }
         }
     }
+}
+
+/// One visible view's contribution to `∂L/∂x` (world frame), given `∂L/∂d`
+/// (`gd`) and, for each bilinearly sampled quantity (descriptors, masks), its
+/// corners and the upstream gradient's dot product with each corner value
+/// (`s_k = g·F(corner k)`). `inv_norm = 1/(δ + Σ v)`.
+pub(crate) fn view_gradient<'s>(k: &ViewKernel, t: &Term, inv_norm: f32, mu: f32, gd: f32, samples: impl Iterator<Item = &'s (Corners, [f32; 4])>) -> [f32; 3] {
+    let [xc, yc, zc] = t.xc;
+    let inv = 1.0 / zc;
+    let du_dxc = [k.fx * inv, 0.0, -k.fx * xc * inv * inv];
+    let dv_dxc = [0.0, k.fy * inv, -k.fy * yc * inv * inv];
+    let [ddu, ddv] = t.depth_grad_uv;
+    let dd_dxc: [f32; 3] = std::array::from_fn(|a| ddu * du_dxc[a] + ddv * dv_dxc[a] - if a == 2 { 1.0 } else { 0.0 });
+    // Coefficients of ∂d_i/∂x_c, ∂u/∂x_c and ∂v/∂x_c in this view's contribution.
+    let mut coef_d = if t.d < mu { gd } else { 0.0 };
+    let mut coef_u = 0.0f32;
+    let mut coef_v = 0.0f32;
+    let dw_dd = if t.d.abs() > mu { -t.d.signum() * t.w / mu } else { 0.0 };
+    for (cs, s) in samples {
+        let g_i: f32 = s.iter().zip(cs.weight).map(|(s, b)| s * b).sum();
+        let [duv_u, duv_v] = bilinear_duv(cs, *s);
+        coef_d += g_i * dw_dd;
+        coef_u += t.w * duv_u;
+        coef_v += t.w * duv_v;
+    }
+    let g_cam: [f32; 3] = std::array::from_fn(|a| inv_norm * (coef_d * dd_dxc[a] + coef_u * du_dxc[a] + coef_v * dv_dxc[a]));
+    // Rotate back to the world: ∂L/∂x = Rᵀ ∂L/∂x_c.
+    let r = &k.rot;
+    std::array::from_fn(|a| r[a] * g_cam[0] + r[3 + a] * g_cam[1] + r[6 + a] * g_cam[2])
 }
 
 /// The mask grid's bilinear corners at `u_i` and `g·p(corner)` for each.

@@ -185,8 +185,18 @@ impl Field {
         self.has_color
     }
 
-    fn consts(&self) -> Consts {
+    pub(crate) fn consts(&self) -> Consts {
         Consts::new(&self.params)
+    }
+
+    /// Per-view f32 camera constants.
+    pub(crate) fn kernels(&self) -> &[ViewKernel] {
+        &self.kernels
+    }
+
+    /// Per-view `r' − t_z` images (NaN = no reading).
+    pub(crate) fn depths_rel(&self) -> &[Vec<f32>] {
+        &self.depths_rel
     }
 
     fn depths(&self) -> Vec<&[f32]> {
@@ -326,7 +336,7 @@ impl Field {
         points_in_world.iter().map(|&x| reference::evaluate(&self.views, &self.params, x)).collect()
     }
 
-    fn storage(&self) -> Storage<'_> {
+    pub(crate) fn storage(&self) -> Storage<'_> {
         // Field::new checked that every view uses the same storage.
         let (mut f32s, mut f16s) = (Vec::new(), Vec::new());
         for v in &self.views {
@@ -366,7 +376,8 @@ impl Field {
     }
 }
 
-enum Storage<'a> {
+/// The views' descriptor data, borrowed, in its storage type.
+pub(crate) enum Storage<'a> {
     F32(Vec<&'a [f32]>),
     F16(Vec<&'a [f16]>),
 }

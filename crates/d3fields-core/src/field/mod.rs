@@ -6,11 +6,12 @@
 
 pub(crate) mod accumulate;
 pub mod backward;
-mod describe;
+pub(crate) mod describe;
 mod fused_field;
 pub mod geometry;
-mod projection;
+pub(crate) mod projection;
 pub mod reference;
 
 pub use fused_field::{Cotangents, Field, Geometry, QueryOutputs, Samples, MAX_VIEWS};
+pub(crate) use fused_field::Storage;
 pub use reference::ReferenceSample;

@@ -32,9 +32,12 @@ use rayon::prelude::*;
 
 use crate::adam::{Adam, AdamParams};
 use crate::error::{Error, Result};
-use crate::field::{Cotangents, Field};
+use super::gram::{GramLoss, PointTerms};
+use crate::field::accumulate::Element;
+use crate::field::{Field, Storage};
 use crate::keypoints::Keypoints;
 use crate::so3;
+
 
 /// How keypoints may move between frames.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -128,25 +131,13 @@ pub struct Tracker {
 /// Buffers reused across iterations of one track's optimisation.
 struct Workspace {
     moved: Vec<[f32; 3]>,
-    d: Vec<f32>,
-    valid: Vec<bool>,
-    features: Vec<f32>,
-    grad_d: Vec<f32>,
-    grad_f: Vec<f32>,
+    point: Vec<PointTerms>,
     grad_x: Vec<[f32; 3]>,
 }
 
 impl Workspace {
-    fn new(n: usize, c: usize) -> Self {
-        Self {
-            moved: vec![[0.0; 3]; n],
-            d: vec![0.0; n],
-            valid: vec![false; n],
-            features: vec![0.0; n * c],
-            grad_d: vec![0.0; n],
-            grad_f: vec![0.0; n * c],
-            grad_x: vec![[0.0; 3]; n],
-        }
+    fn new(n: usize) -> Self {
+        Self { moved: vec![[0.0; 3]; n], point: vec![PointTerms::default(); n], grad_x: vec![[0.0; 3]; n] }
     }
 }
 
@@ -236,47 +227,39 @@ enum Average {
     All,
 }
 
-/// Data terms `w_f · mean ‖f − f_src‖ + w_d · mean |d|` at `ws.moved`, filling
-/// `ws.grad_d`, `ws.grad_f` and (by the field's backward pass) `ws.grad_x`.
+/// Data terms `w_f · mean ‖f − f_src‖ + w_d · mean |d|` at `ws.moved`
+/// (through the Gram form of [`super::gram`]), filling `ws.grad_x`.
 /// Returns (loss, number of valid points).
-fn data_terms(field: &Field, params: &TrackerParams, source: &[f32], average: Average, ws: &mut Workspace) -> Result<(f32, usize)> {
-    let c = field.channels();
-    field.geometry_into(&ws.moved, &mut ws.d, &mut ws.valid)?;
-    field.describe_into(&ws.moved, &mut ws.features, &mut [], &mut [])?;
-    let n_valid = ws.valid.iter().filter(|v| **v).count();
-    ws.grad_d.fill(0.0);
-    ws.grad_f.fill(0.0);
-    if n_valid == 0 {
-        ws.grad_x.fill([0.0; 3]);
-        return Ok((0.0, 0));
+fn data_terms<T: Element>(loss: &mut GramLoss<'_, T>, params: &TrackerParams, mu: f32, source: &[f32], average: Average, ws: &mut Workspace) -> (f32, usize) {
+    let n = ws.moved.len();
+    let c = source.len() / n.max(1);
+    let mut total_desc = 0.0f32;
+    let mut total_d = 0.0f32;
+    let mut n_valid = 0;
+    for (j, (x, p)) in ws.moved.iter().zip(ws.point.iter_mut()).enumerate() {
+        *p = loss.evaluate(j, *x);
+        if p.valid {
+            n_valid += 1;
+            total_desc += p.descriptor_error;
+            total_d += p.d.abs();
+        } else if average == Average::All {
+            total_desc += source[j * c..(j + 1) * c].iter().map(|v| v * v).sum::<f32>().sqrt();
+            total_d += mu;
+        }
     }
-    let inv_n = match average {
-        Average::Valid => 1.0 / n_valid as f32,
-        Average::All => 1.0 / ws.moved.len() as f32,
+    let count = match average {
+        Average::Valid => n_valid,
+        Average::All => n,
     };
-    let mut loss = 0.0;
-    if average == Average::All {
-        let mu = field.params().mu as f32;
-        for j in (0..ws.moved.len()).filter(|&j| !ws.valid[j]) {
-            let src_norm = source[j * c..(j + 1) * c].iter().map(|v| v * v).sum::<f32>().sqrt();
-            loss += (params.descriptor_weight * src_norm + params.distance_weight * mu) * inv_n;
-        }
+    if n_valid == 0 || count == 0 {
+        ws.grad_x.fill([0.0; 3]);
+        return (0.0, 0);
     }
-    for j in (0..ws.moved.len()).filter(|&j| ws.valid[j]) {
-        let f = &ws.features[j * c..(j + 1) * c];
-        let s = &source[j * c..(j + 1) * c];
-        let norm = f.iter().zip(s).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt();
-        loss += params.descriptor_weight * norm * inv_n + params.distance_weight * ws.d[j].abs() * inv_n;
-        if norm > 1e-12 {
-            let scale = params.descriptor_weight * inv_n / norm;
-            for ((g, a), b) in ws.grad_f[j * c..(j + 1) * c].iter_mut().zip(f).zip(s) {
-                *g = scale * (a - b);
-            }
-        }
-        ws.grad_d[j] = params.distance_weight * inv_n * ws.d[j].signum();
+    let (wf, wd) = (params.descriptor_weight / count as f32, params.distance_weight / count as f32);
+    for (g, p) in ws.grad_x.iter_mut().zip(&ws.point) {
+        *g = std::array::from_fn(|a| if p.valid { wf * p.grad_descriptor[a] + wd * p.grad_abs_d[a] } else { 0.0 });
     }
-    field.backward_into(&ws.moved, Cotangents { grad_d: &ws.grad_d, grad_f: &ws.grad_f, grad_p: &[] }, &mut ws.grad_x)?;
-    Ok((loss, n_valid))
+    (wf * total_desc + wd * total_d, n_valid)
 }
 
 fn norm3(v: [f32; 3]) -> f32 {
@@ -297,21 +280,29 @@ fn learning_rate(params: &TrackerParams, i: usize) -> f32 {
 }
 
 fn track_one(field: &Field, params: &TrackerParams, track: &mut Track) -> Result<TrackStep> {
-    let n = track.points_in_world.len();
-    let mut ws = Workspace::new(n, field.channels());
+    // The Gram cache reads the descriptor rows in their storage type.
+    let source = track.source_descriptors.clone();
+    match field.storage() {
+        Storage::F32(data) => track_with(&mut GramLoss::new(field, data, &source), field.params().mu as f32, params, track),
+        Storage::F16(data) => track_with(&mut GramLoss::new(field, data, &source), field.params().mu as f32, params, track),
+    }
+}
+
+fn track_with<T: Element>(loss: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, track: &mut Track) -> Result<TrackStep> {
+    let mut ws = Workspace::new(track.points_in_world.len());
     match params.mode {
-        TrackingMode::Rigid => track_rigid(field, params, track, &mut ws),
+        TrackingMode::Rigid => track_rigid(loss, mu, params, track, &mut ws),
         TrackingMode::NonRigid { rigidity_weight, offset_lr, .. } => {
-            let rigid = track_rigid(field, params, track, &mut ws)?;
+            let rigid = track_rigid(loss, mu, params, track, &mut ws)?;
             let offsets = TrackerParams { lr: offset_lr, lr_final: params.lr_final * offset_lr / params.lr, ..*params };
-            let refined = track_non_rigid(field, &offsets, rigidity_weight, track, &mut ws)?;
+            let refined = track_non_rigid(loss, mu, &offsets, rigidity_weight, track, &mut ws)?;
             Ok(TrackStep { loss_before: rigid.loss_before, translation_m: rigid.translation_m, rotation_rad: rigid.rotation_rad, ..refined })
         }
     }
 }
 
 /// The rigid loss and its gradient in `(t, ω)` at `theta`; leaves the moved points in `ws.moved`.
-fn rigid_loss(field: &Field, params: &TrackerParams, track: &Track, centroid: [f32; 3], theta: &[f32; 6], ws: &mut Workspace) -> Result<(f32, usize, [f32; 6])> {
+fn rigid_loss<T: Element>(loss: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, track: &Track, centroid: [f32; 3], theta: &[f32; 6], ws: &mut Workspace) -> (f32, usize, [f32; 6]) {
     let t = [theta[0], theta[1], theta[2]];
     let omega = [theta[3], theta[4], theta[5]];
     let r = so3::exp(omega);
@@ -320,8 +311,8 @@ fn rigid_loss(field: &Field, params: &TrackerParams, track: &Track, centroid: [f
         let ry = so3::apply(&r, y);
         *m = [ry[0] + centroid[0] + t[0], ry[1] + centroid[1] + t[1], ry[2] + centroid[2] + t[2]];
     }
-    let (data, n_valid) = data_terms(field, params, &track.source_descriptors, Average::Valid, ws)?;
-    let loss = data + params.regularizer_weight * (norm3(t) + norm3(omega));
+    let (data, n_valid) = data_terms(loss, params, mu, &track.source_descriptors, Average::Valid, ws);
+    let total = data + params.regularizer_weight * (norm3(t) + norm3(omega));
     let mut g_t = norm_grad(t, params.regularizer_weight);
     let mut sum_rot = [0.0f32; 3];
     for (g, x) in ws.grad_x.iter().zip(&track.points_in_world) {
@@ -335,10 +326,10 @@ fn rigid_loss(field: &Field, params: &TrackerParams, track: &Track, centroid: [f
     }
     let g_w = so3::apply_transpose(&so3::right_jacobian(omega), sum_rot);
     let g_reg = norm_grad(omega, params.regularizer_weight);
-    Ok((loss, n_valid, [g_t[0], g_t[1], g_t[2], g_w[0] + g_reg[0], g_w[1] + g_reg[1], g_w[2] + g_reg[2]]))
+    (total, n_valid, [g_t[0], g_t[1], g_t[2], g_w[0] + g_reg[0], g_w[1] + g_reg[1], g_w[2] + g_reg[2]])
 }
 
-fn track_rigid(field: &Field, params: &TrackerParams, track: &mut Track, ws: &mut Workspace) -> Result<TrackStep> {
+fn track_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, track: &mut Track, ws: &mut Workspace) -> Result<TrackStep> {
     let n = track.points_in_world.len() as f32;
     let centroid: [f32; 3] = std::array::from_fn(|k| track.points_in_world.iter().map(|p| p[k]).sum::<f32>() / n);
     let mut theta = [0.0f32; 6];
@@ -346,7 +337,7 @@ fn track_rigid(field: &Field, params: &TrackerParams, track: &mut Track, ws: &mu
     let mut best = (f32::INFINITY, theta, 0usize);
     let mut first = None;
     for i in 0..params.iterations.max(1) {
-        let (loss, n_valid, grad) = rigid_loss(field, params, track, centroid, &theta, ws)?;
+        let (loss, n_valid, grad) = rigid_loss(gram, mu, params, track, centroid, &theta, ws);
         first.get_or_insert(loss);
         if n_valid > 0 && loss < best.0 {
             best = (loss, theta, n_valid);
@@ -373,7 +364,7 @@ fn track_rigid(field: &Field, params: &TrackerParams, track: &mut Track, ws: &mu
     })
 }
 
-fn track_non_rigid(field: &Field, params: &TrackerParams, rigidity: f32, track: &mut Track, ws: &mut Workspace) -> Result<TrackStep> {
+fn track_non_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, rigidity: f32, track: &mut Track, ws: &mut Workspace) -> Result<TrackStep> {
     let n = track.points_in_world.len();
     let mut delta = vec![0.0f32; 3 * n];
     let mut grad = vec![0.0f32; 3 * n];
@@ -386,7 +377,7 @@ fn track_non_rigid(field: &Field, params: &TrackerParams, rigidity: f32, track: 
         for (j, (m, x)) in ws.moved.iter_mut().zip(&track.points_in_world).enumerate() {
             *m = std::array::from_fn(|k| x[k] + delta[3 * j + k]);
         }
-        let (data, n_valid) = data_terms(field, params, &track.source_descriptors, Average::All, ws)?;
+        let (data, n_valid) = data_terms(gram, params, mu, &track.source_descriptors, Average::All, ws);
         let mut loss = data;
         for (j, g) in ws.grad_x.iter().enumerate() {
             let dj = [delta[3 * j], delta[3 * j + 1], delta[3 * j + 2]];
