@@ -1,2 +1,32 @@
 //! A rapier tabletop with a Kinova Gen3 arm: RGB-D, instance and synthetic
 //! descriptor rendering from corner cameras, and push execution.
+//!
+//! See the crate README for the world frame, the robot placement, the camera
+//! defaults and the caveat that the descriptor maps are **synthetic**
+//! stand-ins for DINOv2 features.
+
+pub mod camera_rig;
+pub mod convert;
+pub mod descriptors;
+pub mod error;
+pub mod ik;
+pub mod image_io;
+pub mod kinematics;
+pub mod objects;
+pub mod push;
+pub mod render;
+pub mod robot;
+pub mod scene;
+pub mod urdf;
+
+pub use camera_rig::{centred_intrinsics, CameraRig, CornerRigParams, NamedCamera};
+pub use descriptors::{DescriptorCodebook, DescriptorParams};
+pub use error::{Result, SimError};
+pub use ik::{solve_tool_ik, IkParams, IkSolution, IkTarget, GEN3_HOME_Q, GEN3_PARK_Q};
+pub use kinematics::{ChainPoses, ToolJacobian};
+pub use objects::{CanonicalGeometry, Category, InstanceVariation, ObjectBody, Part, PartShape, SceneObject};
+pub use push::{Push, PushParams, PushReport};
+pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
+pub use robot::{MotorParams, RobotArm};
+pub use scene::{ObjectSpec, PhysicsParams, Scene, SceneSpec};
+pub use urdf::{ChainJoint, JointKind, RobotModel, GEN3_BASE_LINK, GEN3_END_EFFECTOR_LINK, GEN3_PUSHER_LINK, GEN3_URDF};

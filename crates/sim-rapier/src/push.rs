@@ -1,0 +1,285 @@
+//! The push skill.
+//!
+//! A push `start → end` on the table plane is executed at tip height `h`
+//! (default 1 cm) as four segments: a joint-space transit from the current
+//! posture to above the start (at `h_a`), a straight descent to
+//! `(start, h)`, a straight line to `(end, h)` at `v` (default 0.1 m/s), and
+//! a straight lift to `(end, h_a)`; optionally a joint-space return to the
+//! parked posture. Straight segments are sampled every `Δs` and solved by
+//! [IK](crate::ik) with each solution seeding the next; the whole plan is
+//! solved before anything moves, and any unreachable waypoint is an error.
+//! Waypoint `k` of a straight segment is reached at
+//!
+//! ```text
+//! t_k = t_{k−1} + max( Δs / v ,  maxᵢ |q_k,i − q_{k−1},i| / (η · q̇_max,i) )
+//! ```
+//!
+//! so the tip never exceeds `v` and no joint exceeds the fraction `η` of its
+//! velocity limit. The motors track the piecewise-linear `q*(t)` with the
+//! velocity feed-forward `q̇*(t)`.
+
+use std::time::Instant;
+
+use nalgebra::{Point3, Vector3};
+
+use crate::error::{Result, SimError};
+use crate::ik::{solve_tool_ik, IkParams, IkTarget, GEN3_PARK_Q};
+use crate::scene::Scene;
+
+/// A push on the table plane, world frame, metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Push {
+    /// Where the tip comes down, `(x, y)`.
+    pub start: [f64; 2],
+    /// Where the tip stops, `(x, y)`.
+    pub end: [f64; 2],
+}
+
+impl Push {
+    /// A push from `start` to `end`.
+    ///
+    /// ```
+    /// let p = sim_rapier::Push::new([0.0, -0.1], [0.0, 0.1]);
+    /// assert!((p.length_m() - 0.2).abs() < 1e-12);
+    /// ```
+    pub fn new(start: [f64; 2], end: [f64; 2]) -> Self {
+        Self { start, end }
+    }
+
+    /// The push length, metres.
+    pub fn length_m(&self) -> f64 {
+        ((self.end[0] - self.start[0]).powi(2) + (self.end[1] - self.start[1]).powi(2)).sqrt()
+    }
+}
+
+/// Settings of the push skill.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushParams {
+    /// Tip height `h` above the table during the push, metres.
+    pub tip_height_m: f64,
+    /// Tip height `h_a` of the approach and lift, metres.
+    pub approach_height_m: f64,
+    /// Tip speed `v` along the push, m/s.
+    pub speed_m_s: f64,
+    /// Tip speed of the descent and lift, m/s.
+    pub vertical_speed_m_s: f64,
+    /// The arm's Cartesian speed limit; `speed_m_s` and `vertical_speed_m_s`
+    /// above it are rejected, m/s.
+    pub max_cartesian_speed_m_s: f64,
+    /// Fraction `η` of the joint velocity limits the plan may use.
+    pub joint_speed_fraction: f64,
+    /// Waypoint spacing `Δs` of straight segments, metres.
+    pub waypoint_spacing_m: f64,
+    /// Steps held at the end of the plan so the arm and objects settle.
+    pub settle_steps: usize,
+    /// The posture the arm returns to afterwards (`None`: stay above the end).
+    pub return_to: Option<Vec<f64>>,
+    /// IK settings.
+    pub ik: IkParams,
+}
+
+impl Default for PushParams {
+    fn default() -> Self {
+        Self {
+            tip_height_m: 0.01,
+            approach_height_m: 0.12,
+            speed_m_s: 0.1,
+            vertical_speed_m_s: 0.1,
+            max_cartesian_speed_m_s: 0.5,
+            joint_speed_fraction: 0.5,
+            waypoint_spacing_m: 0.005,
+            settle_steps: 120,
+            return_to: Some(GEN3_PARK_Q.to_vec()),
+            ik: IkParams::default(),
+        }
+    }
+}
+
+/// What a push did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushReport {
+    /// The planned tip waypoints, world frame (straight segments only).
+    pub planned_tip_path_in_world: Vec<Point3<f64>>,
+    /// `(time since the push began in s, tip position)` of the executed
+    /// motion as rapier simulated it, one per physics step, world frame.
+    pub tip_path_in_world: Vec<(f64, Point3<f64>)>,
+    /// Largest distance between the simulated and the planned tip during the
+    /// straight line `start → end`, metres.
+    pub max_push_tracking_error_m: f64,
+    /// Physics steps taken.
+    pub steps: usize,
+    /// Simulated duration, seconds.
+    pub sim_duration_s: f64,
+    /// Wall-clock time spent planning (IK), seconds.
+    pub planning_wall_s: f64,
+    /// Wall-clock time spent stepping the physics, seconds.
+    pub physics_wall_s: f64,
+}
+
+/// A joint-space knot of the plan.
+#[derive(Debug, Clone)]
+struct Knot {
+    t_s: f64,
+    q: Vec<f64>,
+    /// Whether the segment ending at this knot is the push line.
+    pushing: bool,
+}
+
+impl Scene {
+    /// Plans and executes `push`. Nothing moves if any waypoint is
+    /// unreachable ([`SimError::Unreachable`]) or the settings are invalid
+    /// ([`SimError::InvalidArgument`]).
+    pub fn execute_push(&mut self, push: &Push, params: &PushParams) -> Result<PushReport> {
+        check(push, params)?;
+        let planning_started = Instant::now();
+        let (knots, planned) = self.plan_push(push, params)?;
+        let planning_wall_s = planning_started.elapsed().as_secs_f64();
+
+        let model = self.robot.model().clone();
+        let base = *self.robot.base_in_world();
+        let dt = self.dt_s();
+        let end_t = knots.last().map_or(0.0, |k| k.t_s);
+        let total_steps = (end_t / dt).ceil() as usize + params.settle_steps;
+        let mut tip_path = Vec::with_capacity(total_steps);
+        let mut max_err: f64 = 0.0;
+        let mut physics_wall_s = 0.0;
+        let mut segment = 1;
+        for step in 1..=total_steps {
+            let t = step as f64 * dt;
+            while segment + 1 < knots.len() && knots[segment].t_s < t {
+                segment += 1;
+            }
+            let (a, b) = (&knots[segment - 1], &knots[segment]);
+            let span = (b.t_s - a.t_s).max(1e-9);
+            let s = ((t - a.t_s) / span).clamp(0.0, 1.0);
+            let moving = t <= b.t_s;
+            let q_target: Vec<f64> = a.q.iter().zip(&b.q).map(|(x, y)| x + s * (y - x)).collect();
+            let qd_target: Vec<f64> =
+                a.q.iter().zip(&b.q).map(|(x, y)| if moving { (y - x) / span } else { 0.0 }).collect();
+            self.robot.set_motor_targets(&mut self.world, &q_target, &qd_target)?;
+            let started = Instant::now();
+            self.step()?;
+            physics_wall_s += started.elapsed().as_secs_f64();
+            let tip = self.tool_point_in_world()?;
+            if b.pushing && moving {
+                let planned_tip = base * model.forward_kinematics(&q_target)?.tool_point_in_base;
+                max_err = max_err.max((tip - planned_tip).norm());
+            }
+            tip_path.push((t, tip));
+        }
+        Ok(PushReport {
+            planned_tip_path_in_world: planned,
+            tip_path_in_world: tip_path,
+            max_push_tracking_error_m: max_err,
+            steps: total_steps,
+            sim_duration_s: total_steps as f64 * dt,
+            planning_wall_s,
+            physics_wall_s,
+        })
+    }
+
+    fn plan_push(&self, push: &Push, params: &PushParams) -> Result<(Vec<Knot>, Vec<Point3<f64>>)> {
+        let model = self.robot.model();
+        let base_inv = self.robot.base_in_world().inverse();
+        let down_in_base = base_inv * -Vector3::z();
+        let vel_limits = model.velocity_limits_rad_s();
+        let eta = params.joint_speed_fraction;
+        let joint_time = |a: &[f64], b: &[f64]| -> f64 {
+            a.iter().zip(b).zip(&vel_limits).map(|((x, y), v)| (y - x).abs() / (eta * v.max(1e-6))).fold(0.0, f64::max)
+        };
+        let solve = |p_world: Point3<f64>, seed: &[f64]| -> Result<Vec<f64>> {
+            let target = IkTarget { tool_point_in_base: base_inv * p_world, tool_axis_in_base: down_in_base };
+            match solve_tool_ik(model, &target, seed, &params.ik) {
+                Ok(sol) => Ok(sol.q),
+                Err(SimError::Unreachable { error_m, pointing_error_rad, .. }) => {
+                    Err(SimError::Unreachable { target_m: p_world.coords.into(), error_m, pointing_error_rad })
+                }
+                Err(e) => Err(e),
+            }
+        };
+        let above_start = Point3::new(push.start[0], push.start[1], params.approach_height_m);
+        let at_start = Point3::new(push.start[0], push.start[1], params.tip_height_m);
+        let at_end = Point3::new(push.end[0], push.end[1], params.tip_height_m);
+        let above_end = Point3::new(push.end[0], push.end[1], params.approach_height_m);
+
+        let q_now = self.robot_joint_positions()?;
+        let q_above_start = solve(above_start, &params.ik.home_q)?;
+        let mut knots = vec![Knot { t_s: 0.0, q: q_now.clone(), pushing: false }];
+        // Joint-space transit, split into short knots so the motors follow a smooth ramp.
+        let transit = joint_time(&q_now, &q_above_start).max(0.5);
+        let pieces = 20;
+        for k in 1..=pieces {
+            let s = k as f64 / pieces as f64;
+            let blend = 0.5 - 0.5 * (std::f64::consts::PI * s).cos();
+            let q = q_now.iter().zip(&q_above_start).map(|(a, b)| a + blend * (b - a)).collect();
+            knots.push(Knot { t_s: transit * s * 1.5, q, pushing: false });
+        }
+        let mut planned = Vec::new();
+        let segments = [
+            (above_start, at_start, params.vertical_speed_m_s, false),
+            (at_start, at_end, params.speed_m_s, true),
+            (at_end, above_end, params.vertical_speed_m_s, false),
+        ];
+        for (from, to, speed, pushing) in segments {
+            let length = (to - from).norm();
+            let n = (length / params.waypoint_spacing_m).ceil().max(1.0) as usize;
+            for k in 1..=n {
+                let p = from + (to - from) * (k as f64 / n as f64);
+                let previous = knots.last().map_or_else(|| q_now.clone(), |k| k.q.clone());
+                let q = solve(p, &previous)?;
+                let dt = (length / n as f64 / speed).max(joint_time(&previous, &q));
+                let t_s = knots.last().map_or(0.0, |k| k.t_s) + dt;
+                planned.push(p);
+                knots.push(Knot { t_s, q, pushing });
+            }
+        }
+        if let Some(q_back) = &params.return_to {
+            model.check_q(q_back).map_err(|_| SimError::InvalidArgument {
+                argument: "PushParams::return_to",
+                reason: format!("expected {} finite joint values", model.dof()),
+            })?;
+            let q_from = knots.last().map_or_else(|| q_now.clone(), |k| k.q.clone());
+            let t0 = knots.last().map_or(0.0, |k| k.t_s);
+            let transit = joint_time(&q_from, q_back).max(0.5) * 1.5;
+            for k in 1..=pieces {
+                let s = k as f64 / pieces as f64;
+                let blend = 0.5 - 0.5 * (std::f64::consts::PI * s).cos();
+                let q = q_from.iter().zip(q_back).map(|(a, b)| a + blend * (b - a)).collect();
+                knots.push(Knot { t_s: t0 + transit * s, q, pushing: false });
+            }
+        }
+        Ok((knots, planned))
+    }
+}
+
+fn check(push: &Push, params: &PushParams) -> Result<()> {
+    if push.start.iter().chain(&push.end).any(|v| !v.is_finite()) {
+        return Err(SimError::InvalidArgument { argument: "push", reason: "non-finite start or end".into() });
+    }
+    let speeds = [("speed_m_s", params.speed_m_s), ("vertical_speed_m_s", params.vertical_speed_m_s)];
+    for (name, v) in speeds {
+        if !(v.is_finite() && v > 0.0 && v <= params.max_cartesian_speed_m_s) {
+            return Err(SimError::InvalidArgument {
+                argument: "PushParams",
+                reason: format!("{name} = {v} must be in (0, {}] m/s", params.max_cartesian_speed_m_s),
+            });
+        }
+    }
+    let heights_ok = params.tip_height_m.is_finite()
+        && params.tip_height_m >= 0.0
+        && params.approach_height_m.is_finite()
+        && params.approach_height_m >= params.tip_height_m;
+    if !heights_ok {
+        return Err(SimError::InvalidArgument {
+            argument: "PushParams",
+            reason: "tip_height_m must be ≥ 0 and approach_height_m ≥ tip_height_m".into(),
+        });
+    }
+    if !(params.waypoint_spacing_m.is_finite() && params.waypoint_spacing_m >= 1e-4) {
+        return Err(SimError::InvalidArgument { argument: "PushParams::waypoint_spacing_m", reason: "must be ≥ 0.1 mm".into() });
+    }
+    if !(params.joint_speed_fraction > 0.0 && params.joint_speed_fraction <= 1.0) {
+        return Err(SimError::InvalidArgument { argument: "PushParams::joint_speed_fraction", reason: "must be in (0, 1]".into() });
+    }
+    Ok(())
+}

@@ -1,0 +1,309 @@
+//! Ray-cast rendering of the rapier collider set: z-depth, instance labels,
+//! Lambertian RGB and the synthetic descriptor map.
+//!
+//! Pixel `(u, v)` casts the ray `x(t) = c + t·d` from the camera centre `c`
+//! along the unit direction `d` of [`Camera::pixel_ray_in_world`] into the
+//! broad-phase BVH of the collider set (parry's query pipeline); rows are
+//! rendered in parallel with rayon. At the first hit `t*` with unit normal
+//! `n`:
+//!
+//! - z-depth `z = t* / s`, where `s = ‖K⁻¹(u, v, 1)ᵀ‖` (so `z` is the
+//!   optical-axis depth, metres; 0 = no hit);
+//! - label: the hit collider's instance id (0 = table, the robot its own id);
+//! - colour `ρ · (a + (1 − a)·max(0, n·ℓ))` with the albedo `ρ` of the
+//!   instance, ambient `a` and light direction `ℓ`;
+//! - descriptor: the [synthetic descriptor](crate::descriptors) of the hit
+//!   point's canonical normalised coordinates, average-pooled over the cells
+//!   of an `h × w` patch grid (default 48 × 64, DINOv2's ViT-14 grid for a
+//!   672 × 896 input) from `m × m` stratified samples per cell; a sample
+//!   whose ray misses everything contributes zeros.
+
+use d3fields_core::{Camera, DescriptorMap, InstanceMasks, View};
+use nalgebra::{Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+use rayon::prelude::*;
+
+use crate::convert::vector_from_glam;
+use crate::descriptors::{DescriptorCodebook, DescriptorParams};
+use crate::error::{Result, SimError};
+
+/// What a collider looks like to the renderer; a collider's user data is
+/// the index of its material in the scene's material table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceMaterial {
+    /// Instance label (0 = table/background).
+    pub label: u16,
+    /// Descriptor category code.
+    pub descriptor_category: usize,
+    /// Albedo, RGB in \[0, 1\].
+    pub rgb: [f32; 3],
+    /// Half extents that normalise body-frame points into canonical
+    /// coordinates, metres.
+    pub half_extents_m: Vector3<f32>,
+}
+
+/// Gaussian depth noise and dropout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthNoise {
+    /// Standard deviation of the additive z-depth noise, metres (0 = none).
+    pub sigma_m: f64,
+    /// Probability that a valid pixel reads 0 (no reading).
+    pub dropout_probability: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+}
+
+impl Default for DepthNoise {
+    fn default() -> Self {
+        Self { sigma_m: 0.0, dropout_probability: 0.0, seed: 0 }
+    }
+}
+
+/// Rendering settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderParams {
+    /// The synthetic descriptor.
+    pub descriptor: DescriptorParams,
+    /// Descriptor grid rows h.
+    pub grid_rows: usize,
+    /// Descriptor grid columns w.
+    pub grid_cols: usize,
+    /// Samples per cell axis m (m × m samples per cell).
+    pub descriptor_samples_per_axis: usize,
+    /// Depth noise (none by default).
+    pub depth_noise: DepthNoise,
+    /// Rays stop at this distance, metres.
+    pub max_distance_m: f64,
+    /// Direction towards the light, world frame (normalised internally).
+    pub light_dir_in_world: Vector3<f64>,
+    /// Ambient fraction `a`.
+    pub ambient: f64,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        Self {
+            descriptor: DescriptorParams::default(),
+            grid_rows: 48,
+            grid_cols: 64,
+            descriptor_samples_per_axis: 3,
+            depth_noise: DepthNoise::default(),
+            max_distance_m: 10.0,
+            light_dir_in_world: Vector3::new(0.3, 0.2, 1.0),
+            ambient: 0.3,
+        }
+    }
+}
+
+/// The images one camera sees.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rendering {
+    /// Image width W, pixels.
+    pub width: usize,
+    /// Image height H, pixels.
+    pub height: usize,
+    /// `H × W` z-depth, metres (0 = no reading).
+    pub depth_m: Vec<f32>,
+    /// `H × W` instance labels (0 = table/background).
+    pub labels: Vec<u16>,
+    /// `H × W × 3` RGB in \[0, 1\].
+    pub rgb: Vec<f32>,
+    /// `h × w × C` synthetic descriptors, row-major, channels last.
+    pub descriptors: Vec<f32>,
+    /// Grid rows h.
+    pub grid_rows: usize,
+    /// Grid columns w.
+    pub grid_cols: usize,
+    /// Channels C.
+    pub channels: usize,
+}
+
+impl Rendering {
+    /// A core [`View`]: depth, the descriptor grid as a [`DescriptorMap`],
+    /// the label image as [`InstanceMasks::labels`] with `num_instances`
+    /// channels (background included; every label must be smaller), and the
+    /// colour attached.
+    pub fn to_view(&self, camera: &Camera, num_instances: usize) -> d3fields_core::Result<View> {
+        let descriptors = DescriptorMap::new(self.grid_rows, self.grid_cols, self.channels, self.descriptors.clone())?;
+        let masks = InstanceMasks::labels(self.labels.clone(), num_instances)?;
+        View::new(camera.clone(), self.depth_m.clone(), descriptors, masks)?.with_color(self.rgb.clone())
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Pixel {
+    depth_m: f32,
+    label: u16,
+    rgb: [f32; 3],
+    /// Material index + 1 (0 = miss).
+    material: u32,
+    canonical: Vector3<f32>,
+}
+
+const MISS: Pixel = Pixel { depth_m: 0.0, label: 0, rgb: [0.0; 3], material: 0, canonical: Vector3::new(0.0, 0.0, 0.0) };
+
+/// Renders `camera`'s view of `world`. Colliders whose user data is not a
+/// valid index into `materials` render as label 0 in grey without
+/// descriptor. Errors on a degenerate grid or out-of-range settings.
+pub fn render_world(
+    world: &PhysicsWorld,
+    materials: &[SurfaceMaterial],
+    codebook: &DescriptorCodebook,
+    camera: &Camera,
+    params: &RenderParams,
+) -> Result<Rendering> {
+    let k = camera.intrinsics();
+    let (w, h) = (k.width, k.height);
+    check_params(params, w, h)?;
+    let centre = camera.center_in_world();
+    let origin = Vector::new(centre.x as f32, centre.y as f32, centre.z as f32);
+    let light = params.light_dir_in_world.try_normalize(1e-12).unwrap_or(Vector3::z()).cast::<f32>();
+    let ambient = params.ambient as f32;
+    let max_toi = params.max_distance_m as f32;
+    let noise = params.depth_noise;
+    let dispatcher = world.narrow_phase.query_dispatcher();
+
+    let mut pixels = vec![MISS; w * h];
+    pixels.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
+        let query = world.broad_phase.as_query_pipeline(dispatcher, &world.bodies, &world.colliders, QueryFilter::default());
+        let mut rng = ChaCha8Rng::seed_from_u64(noise.seed ^ (row as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        for (col, px) in out.iter_mut().enumerate() {
+            let (dir, scale) = camera.pixel_ray_in_world(col as f64, row as f64);
+            let ray = Ray::new(origin, Vector::new(dir.x as f32, dir.y as f32, dir.z as f32));
+            let Some((handle, hit)) = query.cast_ray_and_get_normal(&ray, max_toi, true) else {
+                continue;
+            };
+            let mut depth = hit.time_of_impact as f64 / scale;
+            if noise.sigma_m > 0.0 {
+                depth += noise.sigma_m * gaussian(&mut rng);
+            }
+            if noise.dropout_probability > 0.0 && rng.random::<f64>() < noise.dropout_probability {
+                depth = 0.0;
+            }
+            *px = shade(world, materials, handle, &ray, &hit, depth as f32, light, ambient);
+        }
+    });
+
+    let mut depth_m = Vec::with_capacity(w * h);
+    let mut labels = Vec::with_capacity(w * h);
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    for px in &pixels {
+        depth_m.push(px.depth_m);
+        labels.push(px.label);
+        rgb.extend_from_slice(&px.rgb);
+    }
+    let descriptors = pool_descriptors(&pixels, materials, codebook, w, h, params);
+    Ok(Rendering {
+        width: w,
+        height: h,
+        depth_m,
+        labels,
+        rgb,
+        descriptors,
+        grid_rows: params.grid_rows,
+        grid_cols: params.grid_cols,
+        channels: codebook.channels(),
+    })
+}
+
+fn check_params(params: &RenderParams, w: usize, h: usize) -> Result<()> {
+    if params.grid_rows == 0 || params.grid_cols == 0 || params.grid_rows > h || params.grid_cols > w {
+        return Err(SimError::InvalidArgument {
+            argument: "RenderParams::grid_rows/grid_cols",
+            reason: format!("grid {}×{} must be non-empty and at most the image {h}×{w}", params.grid_rows, params.grid_cols),
+        });
+    }
+    if params.descriptor_samples_per_axis == 0 {
+        return Err(SimError::InvalidArgument { argument: "RenderParams::descriptor_samples_per_axis", reason: "must be ≥ 1".into() });
+    }
+    let noise = &params.depth_noise;
+    if !(noise.sigma_m.is_finite() && noise.sigma_m >= 0.0 && (0.0..=1.0).contains(&noise.dropout_probability)) {
+        return Err(SimError::InvalidArgument {
+            argument: "RenderParams::depth_noise",
+            reason: "sigma must be finite and ≥ 0, dropout in [0, 1]".into(),
+        });
+    }
+    if !(params.max_distance_m.is_finite() && params.max_distance_m > 0.0) {
+        return Err(SimError::InvalidArgument { argument: "RenderParams::max_distance_m", reason: "must be positive".into() });
+    }
+    if !(0.0..=1.0).contains(&params.ambient) {
+        return Err(SimError::InvalidArgument { argument: "RenderParams::ambient", reason: "must be in [0, 1]".into() });
+    }
+    Ok(())
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn shade(
+    world: &PhysicsWorld,
+    materials: &[SurfaceMaterial],
+    handle: ColliderHandle,
+    ray: &Ray,
+    hit: &RayIntersection,
+    depth_m: f32,
+    light: Vector3<f32>,
+    ambient: f32,
+) -> Pixel {
+    let Some(collider) = world.colliders.get(handle) else {
+        return MISS;
+    };
+    let index = usize::try_from(collider.user_data).ok();
+    let material = index.and_then(|i| materials.get(i));
+    let normal = vector_from_glam(hit.normal).cast::<f32>();
+    let lambert = normal.dot(&light).max(0.0);
+    let intensity = ambient + (1.0 - ambient) * lambert;
+    let Some((i, material)) = index.zip(material) else {
+        return Pixel { depth_m, label: 0, rgb: [0.5 * intensity; 3], material: 0, canonical: Vector3::zeros() };
+    };
+    let point = ray.point_at(hit.time_of_impact);
+    let body_pose = collider.parent().and_then(|b| world.bodies.get(b)).map_or(*collider.position(), |b| *b.position());
+    let local = body_pose.inverse_transform_point(point);
+    let canonical = Vector3::new(local.x, local.y, local.z).component_div(&material.half_extents_m.map(|v| v.max(1e-6)));
+    Pixel {
+        depth_m,
+        label: material.label,
+        rgb: material.rgb.map(|c| (c * intensity).clamp(0.0, 1.0)),
+        material: i as u32 + 1,
+        canonical,
+    }
+}
+
+fn pool_descriptors(
+    pixels: &[Pixel],
+    materials: &[SurfaceMaterial],
+    codebook: &DescriptorCodebook,
+    w: usize,
+    h: usize,
+    params: &RenderParams,
+) -> Vec<f32> {
+    let (rows, cols, c) = (params.grid_rows, params.grid_cols, codebook.channels());
+    let m = params.descriptor_samples_per_axis;
+    let mut out = vec![0.0f32; rows * cols * c];
+    out.par_chunks_mut(cols * c).enumerate().for_each(|(i, row_out)| {
+        for (j, cell) in row_out.chunks_mut(c).enumerate() {
+            let weight = 1.0 / (m * m) as f32;
+            for a in 0..m {
+                for b in 0..m {
+                    // Stratified sample (a, b) of the cell's pixel footprint.
+                    let y = ((i as f64 + (a as f64 + 0.5) / m as f64) * h as f64 / rows as f64).floor() as usize;
+                    let x = ((j as f64 + (b as f64 + 0.5) / m as f64) * w as f64 / cols as f64).floor() as usize;
+                    let px = &pixels[y.min(h - 1) * w + x.min(w - 1)];
+                    if px.material == 0 {
+                        continue;
+                    }
+                    if let Some(mat) = materials.get(px.material as usize - 1) {
+                        codebook.accumulate(mat.descriptor_category, px.canonical, weight, cell);
+                    }
+                }
+            }
+        }
+    });
+    out
+}

@@ -1,0 +1,576 @@
+//! The tabletop scene.
+//!
+//! **World frame**: z up, origin at the centre of the table top, so the top
+//! is the plane `z = 0` and the table spans `x ∈ [−L/2, L/2]`,
+//! `y ∈ [−W/2, W/2]` (default 1.0 × 0.8 m). The Gen3 base stands just off
+//! the `−x` edge at `(x_b, y_b, 0)` (default `(−0.56, 0, 0)`), its base
+//! frame axis-aligned with the world, so the arm reaches over the table
+//! towards `+x`. Objects spawn at seeded positions and yaws (or where the
+//! spec puts them), resting on the table, and settle for a number of
+//! physics steps before the scene is returned.
+//!
+//! The scene is deterministic: rapier is built with `enhanced-determinism`,
+//! all random choices come from the spec's seed, and bodies are inserted in
+//! spec order, so the same spec and the same actions give bit-identical
+//! poses.
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::*;
+
+use crate::camera_rig::{CameraRig, CornerRigParams};
+use crate::convert::{isometry_from_pose, pose_from_isometry};
+use crate::descriptors::{DescriptorCodebook, DescriptorParams, ROBOT_DESCRIPTOR_CATEGORY, TABLE_DESCRIPTOR_CATEGORY};
+use crate::error::{Result, SimError};
+use crate::ik::GEN3_PARK_Q;
+use crate::objects::{category_geometry, Category, InstanceVariation, ObjectBody, PartShape, SceneObject};
+use crate::render::{render_world, RenderParams, Rendering, SurfaceMaterial};
+use crate::robot::{MotorParams, RobotArm};
+use crate::urdf::RobotModel;
+
+/// One object of a scene spec.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectSpec {
+    /// The category.
+    pub category: Category,
+    /// Where to put the object's centre on the table, world frame, metres
+    /// (`None`: a seeded free spot in the spawn region).
+    pub position_xy_m: Option<[f64; 2]>,
+    /// Its yaw about world z, radians (`None`: seeded).
+    pub yaw_rad: Option<f64>,
+}
+
+impl ObjectSpec {
+    /// An object placed by the seed.
+    ///
+    /// ```
+    /// let spec = sim_rapier::ObjectSpec::new(sim_rapier::Category::Shoe);
+    /// assert!(spec.position_xy_m.is_none());
+    /// ```
+    pub fn new(category: Category) -> Self {
+        Self { category, position_xy_m: None, yaw_rad: None }
+    }
+
+    /// An object at `(x, y)` with yaw `yaw_rad`.
+    ///
+    /// ```
+    /// let spec = sim_rapier::ObjectSpec::at(sim_rapier::Category::Box, 0.1, 0.0, 0.0);
+    /// assert_eq!(spec.position_xy_m, Some([0.1, 0.0]));
+    /// ```
+    pub fn at(category: Category, x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
+        Self { category, position_xy_m: Some([x_m, y_m]), yaw_rad: Some(yaw_rad) }
+    }
+}
+
+/// Physics settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhysicsParams {
+    /// Time step, seconds.
+    pub dt_s: f64,
+    /// Gravity magnitude (along world −z), m/s².
+    pub gravity_m_s2: f64,
+    /// Solver iterations per step.
+    pub solver_iterations: usize,
+    /// Friction coefficient of objects.
+    pub object_friction: f64,
+    /// Friction coefficient of the table top.
+    pub table_friction: f64,
+    /// Steps run after spawning so objects come to rest.
+    pub settle_steps: usize,
+}
+
+impl Default for PhysicsParams {
+    fn default() -> Self {
+        Self {
+            dt_s: 1.0 / 240.0,
+            gravity_m_s2: 9.81,
+            solver_iterations: 8,
+            object_friction: 0.5,
+            table_friction: 0.5,
+            settle_steps: 360,
+        }
+    }
+}
+
+/// Everything a scene is built from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneSpec {
+    /// Seed of every random choice (placement, yaw, instance variation, debris).
+    pub seed: u64,
+    /// The objects, in insertion order; instance ids are 1, 2, … in this order.
+    pub objects: Vec<ObjectSpec>,
+    /// Table length along x, metres.
+    pub table_length_m: f64,
+    /// Table width along y, metres.
+    pub table_width_m: f64,
+    /// Robot base position on the table-top plane, world frame, metres.
+    pub robot_base_xy_m: [f64; 2],
+    /// Seeded placements are drawn from `x ∈ [x0, x1]`, `y ∈ [y0, y1]`, metres.
+    pub spawn_region_m: [[f64; 2]; 2],
+    /// Debris piece count (`None`: seeded in 50..=300).
+    pub debris_count: Option<usize>,
+    /// Physics settings.
+    pub physics: PhysicsParams,
+    /// Joint motor gains.
+    pub motor: MotorParams,
+    /// The four corner cameras.
+    pub cameras: CornerRigParams,
+}
+
+impl Default for SceneSpec {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            objects: Vec::new(),
+            table_length_m: 1.0,
+            table_width_m: 0.8,
+            robot_base_xy_m: [-0.56, 0.0],
+            spawn_region_m: [[-0.2, 0.15], [-0.22, 0.22]],
+            debris_count: None,
+            physics: PhysicsParams::default(),
+            motor: MotorParams::default(),
+            cameras: CornerRigParams::default(),
+        }
+    }
+}
+
+impl SceneSpec {
+    /// The default spec with `objects` and `seed`.
+    ///
+    /// ```
+    /// use sim_rapier::{Category, ObjectSpec, SceneSpec};
+    /// let spec = SceneSpec::with_objects(7, vec![ObjectSpec::new(Category::Mug)]);
+    /// assert_eq!(spec.objects.len(), 1);
+    /// ```
+    pub fn with_objects(seed: u64, objects: Vec<ObjectSpec>) -> Self {
+        Self { seed, objects, ..Self::default() }
+    }
+}
+
+/// The simulated tabletop.
+pub struct Scene {
+    pub(crate) world: PhysicsWorld,
+    pub(crate) robot: RobotArm,
+    objects: Vec<SceneObject>,
+    materials: Vec<SurfaceMaterial>,
+    rig: CameraRig,
+    spec: SceneSpec,
+    steps: u64,
+    codebook: DescriptorCodebook,
+}
+
+impl Scene {
+    /// Builds the scene: table, robot in the parked posture, objects, then
+    /// `settle_steps` physics steps. Errors on bad settings or when the
+    /// objects do not fit in the spawn region.
+    ///
+    /// ```
+    /// use sim_rapier::{Category, ObjectSpec, Scene, SceneSpec};
+    /// let scene = Scene::new(&SceneSpec::with_objects(1, vec![ObjectSpec::new(Category::Box)])).unwrap();
+    /// assert_eq!(scene.objects()[0].instance_id, 1);
+    /// ```
+    pub fn new(spec: &SceneSpec) -> Result<Self> {
+        check_spec(spec)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -spec.physics.gravity_m_s2 as f32);
+        world.integration_parameters.dt = spec.physics.dt_s as f32;
+        world.integration_parameters.num_solver_iterations = spec.physics.solver_iterations;
+
+        let robot_label = u16::try_from(spec.objects.len() + 1)
+            .map_err(|_| SimError::InvalidArgument { argument: "objects", reason: "too many objects".into() })?;
+        let mut materials = vec![
+            SurfaceMaterial {
+                label: 0,
+                descriptor_category: TABLE_DESCRIPTOR_CATEGORY,
+                rgb: [0.62, 0.5, 0.38],
+                half_extents_m: Vector3::new(spec.table_length_m as f32 / 2.0, spec.table_width_m as f32 / 2.0, 0.02),
+            },
+            SurfaceMaterial {
+                label: robot_label,
+                descriptor_category: ROBOT_DESCRIPTOR_CATEGORY,
+                rgb: [0.25, 0.25, 0.28],
+                half_extents_m: Vector3::repeat(0.1),
+            },
+        ];
+
+        // The table: a fixed slab whose top face is z = 0.
+        let table = world.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.02)));
+        world.insert_collider(
+            ColliderBuilder::cuboid(spec.table_length_m as f32 / 2.0, spec.table_width_m as f32 / 2.0, 0.02)
+                .friction(spec.physics.table_friction as f32)
+                .user_data(0),
+            Some(table),
+        );
+
+        let base_in_world = Isometry3::translation(spec.robot_base_xy_m[0], spec.robot_base_xy_m[1], 0.0);
+        let robot = RobotArm::insert(RobotModel::gen3()?, base_in_world, &GEN3_PARK_Q, 1, spec.motor, &mut world)?;
+
+        let mut objects = Vec::with_capacity(spec.objects.len());
+        let mut occupied: Vec<([f64; 2], f64)> = Vec::new();
+        for (index, object_spec) in spec.objects.iter().enumerate() {
+            let instance_id = (index + 1) as u16;
+            let variation = InstanceVariation::sample(object_spec.category, &mut rng);
+            let object = spawn_object(
+                &mut world,
+                &mut materials,
+                &mut rng,
+                spec,
+                object_spec,
+                instance_id,
+                variation,
+                &mut occupied,
+            )?;
+            objects.push(object);
+        }
+        let codebook = DescriptorCodebook::new(&DescriptorParams::default())?;
+        let rig = CameraRig::corners(&spec.cameras)?;
+        let mut scene = Self { world, robot, objects, materials, rig, spec: spec.clone(), steps: 0, codebook };
+        scene.step_n(spec.physics.settle_steps.max(1))?;
+        Ok(scene)
+    }
+
+    /// Advances the physics by one step of `dt_s`. Errors if any body pose
+    /// became non-finite.
+    pub fn step(&mut self) -> Result<()> {
+        self.world.step();
+        self.steps += 1;
+        if self.steps % 64 == 0 {
+            self.check_finite()?;
+        }
+        Ok(())
+    }
+
+    /// Advances the physics by `n` steps.
+    pub fn step_n(&mut self, n: usize) -> Result<()> {
+        for _ in 0..n {
+            self.world.step();
+            self.steps += 1;
+        }
+        self.check_finite()
+    }
+
+    fn check_finite(&self) -> Result<()> {
+        for (_, body) in self.world.bodies.iter() {
+            if !body.position().is_finite() {
+                return Err(SimError::Diverged(format!("a body pose is not finite after {} steps", self.steps)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Steps taken since construction (settling included).
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The time step, seconds.
+    pub fn dt_s(&self) -> f64 {
+        self.spec.physics.dt_s
+    }
+
+    /// The spec the scene was built from.
+    pub fn spec(&self) -> &SceneSpec {
+        &self.spec
+    }
+
+    /// The objects, in instance-id order.
+    pub fn objects(&self) -> &[SceneObject] {
+        &self.objects
+    }
+
+    /// The object with `instance_id`.
+    pub fn object(&self, instance_id: u16) -> Result<&SceneObject> {
+        self.objects
+            .iter()
+            .find(|o| o.instance_id == instance_id)
+            .ok_or(SimError::UnknownInstance(instance_id))
+    }
+
+    /// The label the robot has in label images (number of objects + 1).
+    pub fn robot_label(&self) -> u16 {
+        self.materials.get(1).map_or(0, |m| m.label)
+    }
+
+    /// Number of label channels of a rendered view: background, every
+    /// object and the robot.
+    pub fn num_labels(&self) -> usize {
+        self.objects.len() + 2
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &RobotArm {
+        &self.robot
+    }
+
+    /// The robot's current joint angles, radians.
+    pub fn robot_joint_positions(&self) -> Result<Vec<f64>> {
+        self.robot.joint_positions(&self.world)
+    }
+
+    /// The pose of a URDF link as rapier reports it, world frame.
+    pub fn robot_link_pose_in_world(&self, link: &str) -> Result<Isometry3<f64>> {
+        self.robot.link_pose_in_world(&self.world, link)
+    }
+
+    /// The pusher tip as rapier reports it, world frame.
+    pub fn tool_point_in_world(&self) -> Result<Point3<f64>> {
+        self.robot.tool_point_in_world(&self.world)
+    }
+
+    /// The pose of an object's frame in the world. For debris, the frame is
+    /// at the centroid of the pieces with the world's orientation.
+    pub fn pose_in_world(&self, instance_id: u16) -> Result<Isometry3<f64>> {
+        let object = self.object(instance_id)?;
+        let poses = self.body_poses_in_world(instance_id)?;
+        if object.category == Category::Debris {
+            let n = poses.len().max(1) as f64;
+            let centroid = poses.iter().fold(Vector3::zeros(), |acc, p| acc + p.translation.vector) / n;
+            return Ok(Isometry3::from_parts(Translation3::from(centroid), UnitQuaternion::identity()));
+        }
+        poses.first().copied().ok_or(SimError::UnknownInstance(instance_id))
+    }
+
+    /// The poses of all rigid bodies of an object (one per debris piece).
+    pub fn body_poses_in_world(&self, instance_id: u16) -> Result<Vec<Isometry3<f64>>> {
+        let object = self.object(instance_id)?;
+        object
+            .bodies
+            .iter()
+            .map(|b| {
+                self.world
+                    .bodies
+                    .get(b.handle)
+                    .map(|body| isometry_from_pose(body.position()))
+                    .ok_or(SimError::UnknownInstance(instance_id))
+            })
+            .collect()
+    }
+
+    /// Ground-truth keypoints: object-frame points mapped to the world,
+    /// `x_w = T_world←object · p`.
+    pub fn keypoints_in_world(&self, instance_id: u16, points_in_object: &[Point3<f64>]) -> Result<Vec<Point3<f64>>> {
+        let pose = self.pose_in_world(instance_id)?;
+        Ok(points_in_object.iter().map(|p| pose * p).collect())
+    }
+
+    /// The camera rig.
+    pub fn camera_rig(&self) -> &CameraRig {
+        &self.rig
+    }
+
+    /// The camera rig, for adding user cameras.
+    pub fn camera_rig_mut(&mut self) -> &mut CameraRig {
+        &mut self.rig
+    }
+
+    /// The surface materials; a collider's user data indexes this table.
+    pub fn materials(&self) -> &[SurfaceMaterial] {
+        &self.materials
+    }
+
+    /// The rapier world (read-only).
+    pub fn world(&self) -> &PhysicsWorld {
+        &self.world
+    }
+
+    /// Renders what `camera` sees now (see [`crate::render`]).
+    pub fn render(&self, camera: &d3fields_core::Camera, params: &RenderParams) -> Result<Rendering> {
+        if params.descriptor == DescriptorParams::default() {
+            render_world(&self.world, &self.materials, &self.codebook, camera, params)
+        } else {
+            let codebook = DescriptorCodebook::new(&params.descriptor)?;
+            render_world(&self.world, &self.materials, &codebook, camera, params)
+        }
+    }
+
+    /// Renders every camera of the rig, in rig order.
+    pub fn render_rig(&self, params: &RenderParams) -> Result<Vec<Rendering>> {
+        self.rig.cameras().iter().map(|c| self.render(&c.camera, params)).collect()
+    }
+
+    /// Moves the robot to `q` instantly (zero velocity, motors aimed at `q`)
+    /// and runs one physics step so the colliders follow.
+    pub fn teleport_robot(&mut self, q: &[f64]) -> Result<()> {
+        self.robot.teleport(&mut self.world, q)?;
+        self.step()
+    }
+}
+
+fn check_spec(spec: &SceneSpec) -> Result<()> {
+    let p = &spec.physics;
+    let positive = [
+        ("table_length_m", spec.table_length_m),
+        ("table_width_m", spec.table_width_m),
+        ("physics.dt_s", p.dt_s),
+    ];
+    for (argument, value) in positive {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(SimError::InvalidArgument { argument: "SceneSpec", reason: format!("{argument} = {value} must be positive") });
+        }
+    }
+    if p.dt_s > 0.05 || p.solver_iterations == 0 || !p.gravity_m_s2.is_finite() {
+        return Err(SimError::InvalidArgument {
+            argument: "SceneSpec::physics",
+            reason: "dt_s must be ≤ 0.05, solver_iterations ≥ 1, gravity finite".into(),
+        });
+    }
+    let flat = [spec.robot_base_xy_m[0], spec.robot_base_xy_m[1], spec.spawn_region_m[0][0], spec.spawn_region_m[0][1], spec.spawn_region_m[1][0], spec.spawn_region_m[1][1]];
+    if flat.iter().any(|v| !v.is_finite()) || spec.spawn_region_m[0][0] > spec.spawn_region_m[0][1] || spec.spawn_region_m[1][0] > spec.spawn_region_m[1][1] {
+        return Err(SimError::InvalidArgument { argument: "SceneSpec", reason: "robot base and spawn region must be finite, lo ≤ hi".into() });
+    }
+    for (i, o) in spec.objects.iter().enumerate() {
+        let bad_xy = o.position_xy_m.is_some_and(|xy| xy.iter().any(|v| !v.is_finite()));
+        let bad_yaw = o.yaw_rad.is_some_and(|y| !y.is_finite());
+        if bad_xy || bad_yaw {
+            return Err(SimError::InvalidArgument { argument: "SceneSpec::objects", reason: format!("object {i} has a non-finite placement") });
+        }
+    }
+    if let Some(n) = spec.debris_count {
+        if !(1..=2000).contains(&n) {
+            return Err(SimError::InvalidArgument { argument: "SceneSpec::debris_count", reason: format!("{n} is not in 1..=2000") });
+        }
+    }
+    Ok(())
+}
+
+fn collider_for(shape: &PartShape) -> ColliderBuilder {
+    match *shape {
+        PartShape::Cuboid { half_extents_m: h } => ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32),
+        PartShape::Cylinder { half_height_m, radius_m } => ColliderBuilder::cylinder(half_height_m as f32, radius_m as f32),
+        PartShape::Ball { radius_m } => ColliderBuilder::ball(radius_m as f32),
+    }
+}
+
+/// rapier cylinders run along y; object-frame cylinders along z.
+fn shape_frame(shape: &PartShape) -> Isometry3<f64> {
+    match shape {
+        PartShape::Cylinder { .. } => Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
+        _ => Isometry3::identity(),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn spawn_object(
+    world: &mut PhysicsWorld,
+    materials: &mut Vec<SurfaceMaterial>,
+    rng: &mut ChaCha8Rng,
+    spec: &SceneSpec,
+    object_spec: &ObjectSpec,
+    instance_id: u16,
+    variation: InstanceVariation,
+    occupied: &mut Vec<([f64; 2], f64)>,
+) -> Result<SceneObject> {
+    let category = object_spec.category;
+    let rgb = variation.rgb.map(|c| c as f32);
+    let friction = spec.physics.object_friction as f32;
+    if category == Category::Debris {
+        let count = spec.debris_count.unwrap_or_else(|| rng.random_range(50..=300));
+        let piece = category_geometry(category, &variation, false);
+        let size = piece.half_extents_m.x * 2.0;
+        let spacing = size * 1.5;
+        let per_layer_side = (count as f64).sqrt().ceil().min(9.0) as usize;
+        let radius = per_layer_side as f64 * spacing * 0.5 * std::f64::consts::SQRT_2;
+        let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
+        let _ = yaw;
+        let mut bodies = Vec::with_capacity(count);
+        let mut mass_kg = 0.0;
+        for k in 0..count {
+            let layer = k / (per_layer_side * per_layer_side);
+            let within = k % (per_layer_side * per_layer_side);
+            let (gx, gy) = (within % per_layer_side, within / per_layer_side);
+            let offset = (per_layer_side as f64 - 1.0) / 2.0;
+            let jitter_x: f64 = rng.random_range(-0.1..0.1) * size;
+            let jitter_y: f64 = rng.random_range(-0.1..0.1) * size;
+            let x = centre[0] + (gx as f64 - offset) * spacing + jitter_x;
+            let y = centre[1] + (gy as f64 - offset) * spacing + jitter_y;
+            let z = size / 2.0 + 0.0005 + layer as f64 * size * 1.2;
+            let is_ball = rng.random_bool(0.5);
+            let geometry = category_geometry(category, &variation, is_ball);
+            let material_index = materials.len();
+            materials.push(SurfaceMaterial {
+                label: instance_id,
+                descriptor_category: category.code(),
+                rgb,
+                half_extents_m: geometry.half_extents_m.cast::<f32>(),
+            });
+            let piece_mass = category.nominal_mass_kg() * variation.scale.powi(3);
+            let density = piece_mass / geometry.volume_m3();
+            let body_yaw: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let pose = Isometry3::new(Vector3::new(x, y, z), Vector3::z() * body_yaw);
+            let handle = world.insert_body(RigidBodyBuilder::dynamic().pose(pose_from_isometry(&pose)));
+            for part in &geometry.parts {
+                let local = part.pose_in_object * shape_frame(&part.shape);
+                world.insert_collider(
+                    collider_for(&part.shape)
+                        .position(pose_from_isometry(&local))
+                        .density(density as f32)
+                        .friction(friction)
+                        .restitution(0.0)
+                        .user_data(material_index as u128),
+                    Some(handle),
+                );
+            }
+            mass_kg += piece_mass;
+            bodies.push(ObjectBody { handle, geometry });
+        }
+        return Ok(SceneObject { instance_id, category, variation, bodies, mass_kg });
+    }
+    let geometry = category_geometry(category, &variation, false);
+    let h = geometry.half_extents_m;
+    let radius = (h.x * h.x + h.y * h.y).sqrt();
+    let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
+    let material_index = materials.len();
+    materials.push(SurfaceMaterial {
+        label: instance_id,
+        descriptor_category: category.code(),
+        rgb,
+        half_extents_m: h.cast::<f32>(),
+    });
+    let mass_kg = category.nominal_mass_kg() * variation.scale.powi(3);
+    let density = mass_kg / geometry.volume_m3();
+    let pose = Isometry3::new(Vector3::new(centre[0], centre[1], h.z + 0.0005), Vector3::z() * yaw);
+    let handle = world.insert_body(RigidBodyBuilder::dynamic().pose(pose_from_isometry(&pose)));
+    for part in &geometry.parts {
+        let local = part.pose_in_object * shape_frame(&part.shape);
+        world.insert_collider(
+            collider_for(&part.shape)
+                .position(pose_from_isometry(&local))
+                .density(density as f32)
+                .friction(friction)
+                .restitution(0.0)
+                .user_data(material_index as u128),
+            Some(handle),
+        );
+    }
+    Ok(SceneObject { instance_id, category, variation, bodies: vec![ObjectBody { handle, geometry }], mass_kg })
+}
+
+/// Picks a yaw and a free centre for an object of bounding radius `radius`.
+fn place(
+    rng: &mut ChaCha8Rng,
+    spec: &SceneSpec,
+    object_spec: &ObjectSpec,
+    radius: f64,
+    occupied: &mut Vec<([f64; 2], f64)>,
+) -> Result<(f64, [f64; 2])> {
+    let yaw = object_spec.yaw_rad.unwrap_or_else(|| rng.random_range(-std::f64::consts::PI..std::f64::consts::PI));
+    if let Some(xy) = object_spec.position_xy_m {
+        occupied.push((xy, radius));
+        return Ok((yaw, xy));
+    }
+    let [[x0, x1], [y0, y1]] = spec.spawn_region_m;
+    for _ in 0..500 {
+        let xy = [rng.random_range(x0..=x1), rng.random_range(y0..=y1)];
+        let free = occupied.iter().all(|(c, r)| ((c[0] - xy[0]).powi(2) + (c[1] - xy[1]).powi(2)).sqrt() > r + radius + 0.01);
+        if free {
+            occupied.push((xy, radius));
+            return Ok((yaw, xy));
+        }
+    }
+    Err(SimError::InvalidArgument {
+        argument: "SceneSpec::objects",
+        reason: format!("no free spot for a {} in the spawn region", object_spec.category.name()),
+    })
+}
