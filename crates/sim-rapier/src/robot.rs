@@ -181,7 +181,7 @@ impl RobotArm {
         if let Some(link_id) = body.and_then(|b| world.multibody_joints.rigid_body_link(b).copied()) {
             if let Some(mb) = world.multibody_joints.get_multibody_mut(link_id.multibody) {
                 mb.generalized_velocity_mut().fill(0.0);
-                mb.forward_kinematics(&world.bodies, false);
+                mb.forward_kinematics(&world.bodies, true);
                 mb.update_rigid_bodies(&mut world.bodies, true);
             }
         }

@@ -1,0 +1,16 @@
+//! Integration tests of sim-rapier (one test binary).
+
+#![allow(clippy::unwrap_used)]
+
+#[path = "sim/ik.rs"]
+mod ik;
+#[path = "sim/kinematics.rs"]
+mod kinematics;
+#[path = "sim/push.rs"]
+mod push;
+#[path = "sim/render.rs"]
+mod render;
+#[path = "sim/scene.rs"]
+mod scene;
+#[path = "sim/urdf.rs"]
+mod urdf;

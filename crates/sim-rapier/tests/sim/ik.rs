@@ -1,0 +1,44 @@
+use nalgebra::Point3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sim_rapier::{solve_tool_ik, IkParams, IkTarget, RobotModel, SceneSpec, SimError, GEN3_HOME_Q};
+
+#[test]
+fn ik_reaches_fifty_random_table_targets_within_2mm() {
+    let model = RobotModel::gen3().unwrap();
+    let spec = SceneSpec::default();
+    let base = spec.robot_base_xy_m;
+    let limits = model.joint_limits_rad();
+    let mut rng = ChaCha8Rng::seed_from_u64(50);
+    let params = IkParams::default();
+    let mut q_seed = GEN3_HOME_Q.to_vec();
+    let mut worst: f64 = 0.0;
+    for k in 0..50 {
+        // Reachable targets on the table: 0.3–0.62 m from the base, within ±60° of +x.
+        let r: f64 = rng.random_range(0.3..0.62);
+        let a: f64 = rng.random_range(-1.0..1.0);
+        let (x, y) = (base[0] + r * a.cos(), base[1] + r * a.sin());
+        let (x, y) = (x.clamp(-0.48, 0.48), y.clamp(-0.38, 0.38));
+        let z: f64 = rng.random_range(0.01..0.12);
+        let target = IkTarget::pointing_down(Point3::new(x - base[0], y - base[1], z));
+        let sol = solve_tool_ik(&model, &target, &q_seed, &params).unwrap_or_else(|e| panic!("target {k}: {e}"));
+        let reached = model.forward_kinematics(&sol.q).unwrap().tool_point_in_base;
+        let err = (reached - target.tool_point_in_base).norm();
+        worst = worst.max(err);
+        assert!(err <= 2e-3, "target {k}: error {err}");
+        assert!(sol.pointing_error_rad < 0.01);
+        for (q, (lo, hi)) in sol.q.iter().zip(&limits) {
+            assert!(q >= lo && q <= hi, "joint limits violated: {:?}", sol.q);
+        }
+        q_seed = sol.q;
+    }
+    eprintln!("worst IK error over 50 targets: {worst:.2e} m");
+}
+
+#[test]
+fn ik_reports_unreachable_target() {
+    let model = RobotModel::gen3().unwrap();
+    let target = IkTarget::pointing_down(Point3::new(1.5, 0.0, 0.0));
+    let err = solve_tool_ik(&model, &target, &GEN3_HOME_Q, &IkParams::default()).unwrap_err();
+    assert!(matches!(err, SimError::Unreachable { .. }), "{err:?}");
+}
