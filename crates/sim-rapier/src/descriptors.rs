@@ -9,7 +9,8 @@
 //! f(cat, u) = [ α · code(cat) ;  β · sin(2π bₖ·u + φₖ), β · cos(2π bₖ·u + φₖ)  (k = 1..K) ]
 //! ```
 //!
-//! `code(cat)` is a unit vector of `C_cat = max(1, C/4)` channels, and `bₖ`,
+//! `code(cat)` is a unit vector of `C_cat = max(1, C/4)` channels (the
+//! codes of different categories are orthogonal when `C_cat ≥ 7`), and `bₖ`,
 //! `φₖ` are random Fourier frequencies and phases; all of them are drawn once
 //! from a fixed seed ([`DescriptorParams::codebook_seed`]), not from the
 //! scene seed, so that every scene, instance and camera agrees. `α = 1` and
@@ -92,13 +93,21 @@ impl DescriptorCodebook {
             let u2: f64 = rng.random_range(0.0..1.0);
             (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
         };
-        let codes = (0..NUM_DESCRIPTOR_CATEGORIES)
-            .map(|_| {
-                let v: Vec<f64> = (0..category_channels).map(|_| gaussian()).collect();
-                let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
-                v.iter().map(|x| (x / norm) as f32).collect()
-            })
-            .collect();
+        // Random unit codes, made mutually orthogonal (Gram–Schmidt) while the
+        // channel count allows it.
+        let mut codes_f64: Vec<Vec<f64>> = Vec::with_capacity(NUM_DESCRIPTOR_CATEGORIES);
+        for _ in 0..NUM_DESCRIPTOR_CATEGORIES {
+            let mut v: Vec<f64> = (0..category_channels).map(|_| gaussian()).collect();
+            if codes_f64.len() < category_channels {
+                for prev in &codes_f64 {
+                    let dot: f64 = v.iter().zip(prev).map(|(a, b)| a * b).sum();
+                    v.iter_mut().zip(prev).for_each(|(a, b)| *a -= dot * b);
+                }
+            }
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+            codes_f64.push(v.iter().map(|x| x / norm).collect());
+        }
+        let codes = codes_f64.iter().map(|v| v.iter().map(|x| *x as f32).collect()).collect();
         let frequencies = (0..num_frequencies)
             .map(|_| {
                 Vector3::new(gaussian(), gaussian(), gaussian()).map(|x| (x * params.frequency_scale) as f32)

@@ -172,7 +172,7 @@ pub fn render_world(
         for (col, px) in out.iter_mut().enumerate() {
             let (dir, scale) = camera.pixel_ray_in_world(col as f64, row as f64);
             let ray = Ray::new(origin, Vector::new(dir.x as f32, dir.y as f32, dir.z as f32));
-            let Some((handle, hit)) = query.cast_ray_and_get_normal(&ray, max_toi, true) else {
+            let Some((handle, hit)) = cast(world, &query, &ray, max_toi) else {
                 continue;
             };
             let mut depth = hit.time_of_impact as f64 / scale;
@@ -232,6 +232,90 @@ fn check_params(params: &RenderParams, w: usize, h: usize) -> Result<()> {
         return Err(SimError::InvalidArgument { argument: "RenderParams::ambient", reason: "must be in [0, 1]".into() });
     }
     Ok(())
+}
+
+/// The first hit of `ray`, with hits on cylinders recomputed in closed
+/// form: parry casts rays on cylinders iteratively (GJK), which can stop a
+/// few millimetres off the surface or report grazing rays that miss. A
+/// cylinder the exact test misses is skipped and the ray cast again.
+fn cast(world: &PhysicsWorld, query: &QueryPipeline<'_>, ray: &Ray, max_toi: f32) -> Option<(ColliderHandle, RayIntersection)> {
+    let (handle, mut hit) = query.cast_ray_and_get_normal(ray, max_toi, true)?;
+    match exact_cylinder_hit(world, handle, ray) {
+        CylinderHit::NotACylinder => return Some((handle, hit)),
+        CylinderHit::Hit(t, normal) => {
+            hit.time_of_impact = t;
+            hit.normal = normal;
+            return Some((handle, hit));
+        }
+        CylinderHit::Miss => {}
+    }
+    let mut excluded = vec![handle];
+    for _ in 0..4 {
+        let predicate = |h: ColliderHandle, _: &Collider| !excluded.contains(&h);
+        let filtered = query.with_filter(QueryFilter::default().predicate(&predicate));
+        let (handle, mut hit) = filtered.cast_ray_and_get_normal(ray, max_toi, true)?;
+        match exact_cylinder_hit(world, handle, ray) {
+            CylinderHit::NotACylinder => return Some((handle, hit)),
+            CylinderHit::Hit(t, normal) => {
+                hit.time_of_impact = t;
+                hit.normal = normal;
+                return Some((handle, hit));
+            }
+            CylinderHit::Miss => excluded.push(handle),
+        }
+    }
+    None
+}
+
+enum CylinderHit {
+    NotACylinder,
+    Hit(f32, Vector),
+    Miss,
+}
+
+/// In the cylinder's frame (axis y, half height `h`, radius `r`) the ray
+/// `o + t·d` meets the side where `(o_x + t d_x)² + (o_z + t d_z)² = r²`
+/// with `|o_y + t d_y| ≤ h`, and a cap where `o_y + t d_y = ±h` with
+/// `(o_x + t d_x)² + (o_z + t d_z)² ≤ r²`; the smallest `t ≥ 0` wins.
+fn exact_cylinder_hit(world: &PhysicsWorld, handle: ColliderHandle, ray: &Ray) -> CylinderHit {
+    let Some(collider) = world.colliders.get(handle) else { return CylinderHit::NotACylinder };
+    let Some(cylinder) = collider.shape().as_cylinder() else { return CylinderHit::NotACylinder };
+    let pose = collider.position();
+    let o = pose.inverse_transform_point(ray.origin).as_dvec3();
+    let d = pose.inverse_transform_vector(ray.dir).as_dvec3();
+    let (h, r) = (cylinder.half_height as f64, cylinder.radius as f64);
+    let mut best: Option<(f64, [f64; 3])> = None;
+    let mut consider = |t: f64, n: [f64; 3]| {
+        if t >= 0.0 && best.is_none_or(|(b, _)| t < b) {
+            best = Some((t, n));
+        }
+    };
+    let a = d.x * d.x + d.z * d.z;
+    if a > 1e-18 {
+        let b = o.x * d.x + o.z * d.z;
+        let c = o.x * o.x + o.z * o.z - r * r;
+        let disc = b * b - a * c;
+        if disc >= 0.0 {
+            let t = (-b - disc.sqrt()) / a;
+            let y = o.y + t * d.y;
+            if y.abs() <= h {
+                consider(t, [(o.x + t * d.x) / r, 0.0, (o.z + t * d.z) / r]);
+            }
+        }
+    }
+    if d.y.abs() > 1e-18 {
+        for cap in [-h, h] {
+            let t = (cap - o.y) / d.y;
+            let (x, z) = (o.x + t * d.x, o.z + t * d.z);
+            if x * x + z * z <= r * r {
+                consider(t, [0.0, cap.signum(), 0.0]);
+            }
+        }
+    }
+    match best {
+        Some((t, n)) => CylinderHit::Hit(t as f32, pose.transform_vector(Vector::new(n[0] as f32, n[1] as f32, n[2] as f32))),
+        None => CylinderHit::Miss,
+    }
 }
 
 fn gaussian(rng: &mut ChaCha8Rng) -> f64 {

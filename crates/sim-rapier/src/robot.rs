@@ -35,7 +35,7 @@ pub struct MotorParams {
 
 impl Default for MotorParams {
     fn default() -> Self {
-        Self { stiffness: 4000.0, damping: 120.0 }
+        Self { stiffness: 40_000.0, damping: 400.0 }
     }
 }
 
@@ -69,6 +69,8 @@ impl RobotArm {
             squeeze_empty_fixed_links: false,
             shift: pose_from_isometry(&base_in_world),
             collider_blueprint: ColliderBuilder::default().density(0.0).friction(0.4).user_data(collider_user_data),
+            // A sleeping multibody would ignore new motor targets.
+            rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
             ..UrdfLoaderOptions::default()
         };
         let robot = UrdfRobot::from_robot(model.urdf(), options, Path::new("."));

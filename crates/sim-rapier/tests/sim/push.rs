@@ -1,0 +1,38 @@
+use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
+
+#[test]
+fn push_moves_the_box_along_the_push_direction() {
+    let mut scene = Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])).unwrap();
+    let before = scene.pose_in_world(1).unwrap();
+    let push = Push::new([-0.2, 0.0], [-0.02, 0.0]);
+    let report = scene.execute_push(&push, &PushParams::default()).unwrap();
+    let after = scene.pose_in_world(1).unwrap();
+    let moved = after.translation.vector - before.translation.vector;
+    eprintln!(
+        "box moved {moved:?}; max tracking error {:.4} m; {} steps ({:.2} s sim) in {:.3} s wall",
+        report.max_push_tracking_error_m, report.steps, report.sim_duration_s, report.physics_wall_s
+    );
+    assert!(moved.x > 0.04, "box moved {moved:?}");
+    assert!(moved.y.abs() < 0.03 && moved.z.abs() < 5e-3, "box moved sideways or up: {moved:?}");
+    assert!(report.max_push_tracking_error_m < 5e-3, "tracking {}", report.max_push_tracking_error_m);
+    // The tip came down to about 1 cm and never exceeded the Cartesian limit.
+    let min_z = report.tip_path_in_world.iter().map(|(_, p)| p.z).fold(f64::INFINITY, f64::min);
+    assert!((min_z - 0.01).abs() < 4e-3, "lowest tip height {min_z}");
+    let dt = scene.dt_s();
+    let max_speed = report.tip_path_in_world.windows(2).map(|w| (w[1].1 - w[0].1).norm() / dt).fold(0.0, f64::max);
+    assert!(max_speed < 0.5, "tip speed peaked at {max_speed} m/s");
+    assert!(report.planned_tip_path_in_world.len() > 30);
+}
+
+#[test]
+fn unreachable_push_is_an_error_and_nothing_moves() {
+    let mut scene = Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::new(Category::Box)])).unwrap();
+    let q0 = scene.robot_joint_positions().unwrap();
+    let steps = scene.steps();
+    let err = scene.execute_push(&Push::new([0.3, 0.0], [0.9, 0.0]), &PushParams::default()).unwrap_err();
+    assert!(matches!(err, SimError::Unreachable { .. }), "{err:?}");
+    assert_eq!(scene.steps(), steps);
+    assert_eq!(scene.robot_joint_positions().unwrap(), q0);
+    let too_fast = PushParams { speed_m_s: 0.8, ..PushParams::default() };
+    assert!(matches!(scene.execute_push(&Push::new([-0.2, 0.0], [-0.1, 0.0]), &too_fast), Err(SimError::InvalidArgument { .. })));
+}
