@@ -144,7 +144,7 @@ impl CanonicalGeometry {
     /// let part = Part { shape: PartShape::Ball { radius_m: 0.1 }, pose_in_object: Isometry3::translation(1.0, 0.0, 0.0) };
     /// let g = CanonicalGeometry::centred(vec![part]);
     /// assert!(g.parts[0].pose_in_object.translation.vector.norm() < 1e-12);
-    /// assert_eq!(g.half_extents_m, Vector3::repeat(0.1));
+    /// assert!((g.half_extents_m - Vector3::repeat(0.1)).norm() < 1e-12);
     /// ```
     pub fn centred(mut parts: Vec<Part>) -> Self {
         let mut lo = Vector3::repeat(f64::INFINITY);

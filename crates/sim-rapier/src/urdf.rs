@@ -277,7 +277,8 @@ fn extract_chain(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) -> Res
                     return Err(SimError::UnsupportedJoint { joint: joint.name.clone(), joint_type: format!("{other:?}") });
                 }
             };
-            let axis = Unit::try_new(Vector3::from(joint.axis.xyz.0), 1e-9).unwrap_or(Vector3::z_axis());
+            let axis = Unit::try_new(Vector3::from(joint.axis.xyz.0), 1e-9)
+                .ok_or_else(|| SimError::InvalidTree(format!("joint `{}` has a zero axis", joint.name)))?;
             let actuated = !matches!(kind, JointKind::Fixed);
             Ok(ChainJoint {
                 name: joint.name.clone(),
