@@ -3,7 +3,8 @@
 //!
 //! Pixel `(u, v)` casts the ray `x(t) = c + t·d` from the camera centre `c`
 //! along the unit direction `d` of [`Camera::pixel_ray_in_world`] into the
-//! broad-phase BVH of the collider set (parry's query pipeline); rows are
+//! broad-phase BVH of the collider set (parry's BVH ray traversal with each
+//! leaf's exact shape ray cast; cylinders in closed form); rows are
 //! rendered in parallel with rayon. At the first hit `t*` with unit normal
 //! `n`:
 //!
@@ -19,9 +20,11 @@
 //!   whose ray misses everything contributes zeros.
 
 use d3fields_core::{Camera, DescriptorMap, InstanceMasks, View};
-use nalgebra::{Vector3};
+use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rapier3d::parry::partitioning::Bvh;
+use rapier3d::parry::shape::Cylinder;
 use rapier3d::prelude::*;
 use rayon::prelude::*;
 
@@ -167,22 +170,22 @@ pub fn render_world(
 
     let mut pixels = vec![MISS; w * h];
     pixels.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
-        let query = world.broad_phase.as_query_pipeline(dispatcher, &world.bodies, &world.colliders, QueryFilter::default());
+        let bvh = world.broad_phase.as_query_pipeline(dispatcher, &world.bodies, &world.colliders, QueryFilter::default()).bvh;
         let mut rng = ChaCha8Rng::seed_from_u64(noise.seed ^ (row as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         for (col, px) in out.iter_mut().enumerate() {
             let (dir, scale) = camera.pixel_ray_in_world(col as f64, row as f64);
             let ray = Ray::new(origin, Vector::new(dir.x as f32, dir.y as f32, dir.z as f32));
-            let Some((handle, hit)) = cast(world, &query, &ray, max_toi) else {
+            let Some((handle, toi, normal)) = cast(world, bvh, &ray, max_toi) else {
                 continue;
             };
-            let mut depth = hit.time_of_impact as f64 / scale;
+            let mut depth = toi as f64 / scale;
             if noise.sigma_m > 0.0 {
                 depth += noise.sigma_m * gaussian(&mut rng);
             }
             if noise.dropout_probability > 0.0 && rng.random::<f64>() < noise.dropout_probability {
                 depth = 0.0;
             }
-            *px = shade(world, materials, handle, &ray, &hit, depth as f32, light, ambient);
+            *px = shade(world, materials, handle, &ray, toi, normal, depth as f32, light, ambient);
         }
     });
 
@@ -234,56 +237,42 @@ fn check_params(params: &RenderParams, w: usize, h: usize) -> Result<()> {
     Ok(())
 }
 
-/// The first hit of `ray`, with hits on cylinders recomputed in closed
-/// form: parry casts rays on cylinders iteratively (GJK), which can stop a
-/// few millimetres off the surface or report grazing rays that miss. A
-/// cylinder the exact test misses is skipped and the ray cast again.
-fn cast(world: &PhysicsWorld, query: &QueryPipeline<'_>, ray: &Ray, max_toi: f32) -> Option<(ColliderHandle, RayIntersection)> {
-    let (handle, mut hit) = query.cast_ray_and_get_normal(ray, max_toi, true)?;
-    match exact_cylinder_hit(world, handle, ray) {
-        CylinderHit::NotACylinder => return Some((handle, hit)),
-        CylinderHit::Hit(t, normal) => {
-            hit.time_of_impact = t;
-            hit.normal = normal;
-            return Some((handle, hit));
+/// The first hit of `ray` in the broad-phase BVH: `(collider, t, normal)`.
+/// Cylinders are intersected in closed form ([`cylinder_hit`]) instead of
+/// parry's iterative (GJK) ray cast, which is slower and can stop a few
+/// millimetres off the surface or report grazing rays that miss.
+fn cast(world: &PhysicsWorld, bvh: &Bvh, ray: &Ray, max_toi: f32) -> Option<(ColliderHandle, f32, Vector)> {
+    let check = |id: u32, best: f32| -> Option<f32> {
+        let (collider, _) = world.colliders.get_unknown_gen(id)?;
+        match collider.shape().as_cylinder() {
+            Some(cylinder) => cylinder_hit(collider.position(), cylinder, ray).map(|(t, _)| t).filter(|&t| t <= best),
+            None => collider.shape().cast_ray(collider.position(), ray, best, true),
         }
-        CylinderHit::Miss => {}
-    }
-    let mut excluded = vec![handle];
-    for _ in 0..4 {
-        let predicate = |h: ColliderHandle, _: &Collider| !excluded.contains(&h);
-        let filtered = query.with_filter(QueryFilter::default().predicate(&predicate));
-        let (handle, mut hit) = filtered.cast_ray_and_get_normal(ray, max_toi, true)?;
-        match exact_cylinder_hit(world, handle, ray) {
-            CylinderHit::NotACylinder => return Some((handle, hit)),
-            CylinderHit::Hit(t, normal) => {
-                hit.time_of_impact = t;
-                hit.normal = normal;
-                return Some((handle, hit));
-            }
-            CylinderHit::Miss => excluded.push(handle),
-        }
-    }
-    None
-}
-
-enum CylinderHit {
-    NotACylinder,
-    Hit(f32, Vector),
-    Miss,
+    };
+    let (id, toi) = bvh.cast_ray(ray, max_toi, check)?;
+    let (collider, handle) = world.colliders.get_unknown_gen(id)?;
+    let normal = match collider.shape().as_cylinder() {
+        Some(cylinder) => cylinder_hit(collider.position(), cylinder, ray).map(|(_, n)| n),
+        None => collider
+            .shape()
+            .cast_ray_and_get_normal(collider.position(), ray, toi + 1e-4, true)
+            .map(|hit| hit.normal),
+    };
+    Some((handle, toi, normal.unwrap_or(-ray.dir)))
 }
 
 /// In the cylinder's frame (axis y, half height `h`, radius `r`) the ray
 /// `o + t·d` meets the side where `(o_x + t d_x)² + (o_z + t d_z)² = r²`
 /// with `|o_y + t d_y| ≤ h`, and a cap where `o_y + t d_y = ±h` with
-/// `(o_x + t d_x)² + (o_z + t d_z)² ≤ r²`; the smallest `t ≥ 0` wins.
-fn exact_cylinder_hit(world: &PhysicsWorld, handle: ColliderHandle, ray: &Ray) -> CylinderHit {
-    let Some(collider) = world.colliders.get(handle) else { return CylinderHit::NotACylinder };
-    let Some(cylinder) = collider.shape().as_cylinder() else { return CylinderHit::NotACylinder };
-    let pose = collider.position();
+/// `(o_x + t d_x)² + (o_z + t d_z)² ≤ r²`; the smallest `t ≥ 0` wins (a ray
+/// starting inside hits at `t = 0`). Returns `t` and the world normal.
+fn cylinder_hit(pose: &Pose, cylinder: &Cylinder, ray: &Ray) -> Option<(f32, Vector)> {
     let o = pose.inverse_transform_point(ray.origin).as_dvec3();
     let d = pose.inverse_transform_vector(ray.dir).as_dvec3();
     let (h, r) = (cylinder.half_height as f64, cylinder.radius as f64);
+    if o.y.abs() <= h && o.x * o.x + o.z * o.z <= r * r {
+        return Some((0.0, -ray.dir));
+    }
     let mut best: Option<(f64, [f64; 3])> = None;
     let mut consider = |t: f64, n: [f64; 3]| {
         if t >= 0.0 && best.is_none_or(|(b, _)| t < b) {
@@ -312,10 +301,7 @@ fn exact_cylinder_hit(world: &PhysicsWorld, handle: ColliderHandle, ray: &Ray) -
             }
         }
     }
-    match best {
-        Some((t, n)) => CylinderHit::Hit(t as f32, pose.transform_vector(Vector::new(n[0] as f32, n[1] as f32, n[2] as f32))),
-        None => CylinderHit::Miss,
-    }
+    best.map(|(t, n)| (t as f32, pose.transform_vector(Vector::new(n[0] as f32, n[1] as f32, n[2] as f32))))
 }
 
 fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
@@ -330,7 +316,8 @@ fn shade(
     materials: &[SurfaceMaterial],
     handle: ColliderHandle,
     ray: &Ray,
-    hit: &RayIntersection,
+    toi: f32,
+    normal: Vector,
     depth_m: f32,
     light: Vector3<f32>,
     ambient: f32,
@@ -340,13 +327,13 @@ fn shade(
     };
     let index = usize::try_from(collider.user_data).ok();
     let material = index.and_then(|i| materials.get(i));
-    let normal = vector_from_glam(hit.normal).cast::<f32>();
+    let normal = vector_from_glam(normal).cast::<f32>();
     let lambert = normal.dot(&light).max(0.0);
     let intensity = ambient + (1.0 - ambient) * lambert;
     let Some((i, material)) = index.zip(material) else {
         return Pixel { depth_m, label: 0, rgb: [0.5 * intensity; 3], material: 0, canonical: Vector3::zeros() };
     };
-    let point = ray.point_at(hit.time_of_impact);
+    let point = ray.point_at(toi);
     let body_pose = collider.parent().and_then(|b| world.bodies.get(b)).map_or(*collider.position(), |b| *b.position());
     let local = body_pose.inverse_transform_point(point);
     let canonical = Vector3::new(local.x, local.y, local.z).component_div(&material.half_extents_m.map(|v| v.max(1e-6)));
