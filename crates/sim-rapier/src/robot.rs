@@ -180,12 +180,11 @@ impl RobotArm {
             joint.data.set_motor(JointAxis::AngX, q[i] as f32, 0.0, k, c);
         })?;
         let body = self.joint_bodies.first().copied();
-        if let Some(link_id) = body.and_then(|b| world.multibody_joints.rigid_body_link(b).copied()) {
-            if let Some(mb) = world.multibody_joints.get_multibody_mut(link_id.multibody) {
-                mb.generalized_velocity_mut().fill(0.0);
-                mb.forward_kinematics(&world.bodies, true);
-                mb.update_rigid_bodies(&mut world.bodies, true);
-            }
+        let link_id = body.and_then(|b| world.multibody_joints.rigid_body_link(b).copied());
+        if let Some(mb) = link_id.and_then(|l| world.multibody_joints.get_multibody_mut(l.multibody)) {
+            mb.generalized_velocity_mut().fill(0.0);
+            mb.forward_kinematics(&world.bodies, true);
+            mb.update_rigid_bodies(&mut world.bodies, true);
         }
         Ok(())
     }

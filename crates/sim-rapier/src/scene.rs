@@ -236,7 +236,7 @@ impl Scene {
     pub fn step(&mut self) -> Result<()> {
         self.world.step();
         self.steps += 1;
-        if self.steps % 64 == 0 {
+        if self.steps.is_multiple_of(64) {
             self.check_finite()?;
         }
         Ok(())
@@ -427,10 +427,10 @@ fn check_spec(spec: &SceneSpec) -> Result<()> {
             return Err(SimError::InvalidArgument { argument: "SceneSpec::objects", reason: format!("object {i} has a non-finite placement") });
         }
     }
-    if let Some(n) = spec.debris_count {
-        if !(1..=2000).contains(&n) {
-            return Err(SimError::InvalidArgument { argument: "SceneSpec::debris_count", reason: format!("{n} is not in 1..=2000") });
-        }
+    if let Some(n) = spec.debris_count
+        && !(1..=2000).contains(&n)
+    {
+        return Err(SimError::InvalidArgument { argument: "SceneSpec::debris_count", reason: format!("{n} is not in 1..=2000") });
     }
     Ok(())
 }
