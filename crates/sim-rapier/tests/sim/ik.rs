@@ -14,7 +14,7 @@ fn ik_reaches_fifty_random_table_targets_within_2mm() {
     let mut q_seed = GEN3_HOME_Q.to_vec();
     let mut worst: f64 = 0.0;
     for k in 0..50 {
-        // Reachable targets on the table: 0.3–0.62 m from the base, within ±60° of +x.
+        // Reachable targets on the table: 0.3–0.62 m from the base, within ±1 rad of +x, 1–12 cm high.
         let r: f64 = rng.random_range(0.3..0.62);
         let a: f64 = rng.random_range(-1.0..1.0);
         let (x, y) = (base[0] + r * a.cos(), base[1] + r * a.sin());
