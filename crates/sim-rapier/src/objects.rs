@@ -231,10 +231,20 @@ fn cuboid(hx: f64, hy: f64, hz: f64, x: f64, y: f64, z: f64, k: &Vector3<f64>) -
     }
 }
 
+/// The shape of one debris piece.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DebrisPiece {
+    /// A cube.
+    #[default]
+    Cube,
+    /// A sphere.
+    Ball,
+}
+
 /// The canonical geometry of one rigid body of `category` under
-/// `variation` (for [`Category::Debris`], one piece; `piece_is_ball`
-/// chooses a sphere or a cube).
-pub fn category_geometry(category: Category, variation: &InstanceVariation, piece_is_ball: bool) -> CanonicalGeometry {
+/// `variation` (for [`Category::Debris`], one piece of shape `piece`; other
+/// categories ignore `piece`).
+pub fn category_geometry(category: Category, variation: &InstanceVariation, piece: DebrisPiece) -> CanonicalGeometry {
     let k = variation.stretch();
     let parts = match category {
         Category::Box => vec![cuboid(0.04, 0.03, 0.025, 0.0, 0.0, 0.0, &k)],
@@ -273,7 +283,7 @@ pub fn category_geometry(category: Category, variation: &InstanceVariation, piec
         ],
         Category::Debris => {
             let size = 0.006 * variation.scale;
-            if piece_is_ball {
+            if piece == DebrisPiece::Ball {
                 vec![Part { shape: PartShape::Ball { radius_m: size }, pose_in_object: Isometry3::identity() }]
             } else {
                 vec![Part { shape: PartShape::Cuboid { half_extents_m: Vector3::repeat(size) }, pose_in_object: Isometry3::identity() }]

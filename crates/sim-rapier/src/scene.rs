@@ -24,7 +24,7 @@ use crate::convert::{isometry_from_pose, pose_from_isometry};
 use crate::descriptors::{DescriptorCodebook, DescriptorParams, ROBOT_DESCRIPTOR_CATEGORY, TABLE_DESCRIPTOR_CATEGORY};
 use crate::error::{Result, SimError};
 use crate::ik::GEN3_PARK_Q;
-use crate::objects::{category_geometry, Category, InstanceVariation, ObjectBody, PartShape, SceneObject};
+use crate::objects::{category_geometry, Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject};
 use crate::render::{render_world, RenderParams, Rendering, SurfaceMaterial};
 use crate::robot::{MotorParams, RobotArm};
 use crate::urdf::RobotModel;
@@ -467,7 +467,7 @@ fn spawn_object(
     let friction = spec.physics.object_friction as f32;
     if category == Category::Debris {
         let count = spec.debris_count.unwrap_or_else(|| rng.random_range(50..=300));
-        let piece = category_geometry(category, &variation, false);
+        let piece = category_geometry(category, &variation, DebrisPiece::Cube);
         let size = piece.half_extents_m.x * 2.0;
         let spacing = size * 1.5;
         let per_layer_side = (count as f64).sqrt().ceil().min(9.0) as usize;
@@ -486,8 +486,8 @@ fn spawn_object(
             let x = centre[0] + (gx as f64 - offset) * spacing + jitter_x;
             let y = centre[1] + (gy as f64 - offset) * spacing + jitter_y;
             let z = size / 2.0 + 0.0005 + layer as f64 * size * 1.2;
-            let is_ball = rng.random_bool(0.5);
-            let geometry = category_geometry(category, &variation, is_ball);
+            let shape = if rng.random_bool(0.5) { DebrisPiece::Ball } else { DebrisPiece::Cube };
+            let geometry = category_geometry(category, &variation, shape);
             let material_index = materials.len();
             materials.push(SurfaceMaterial {
                 label: instance_id,
@@ -517,7 +517,7 @@ fn spawn_object(
         }
         return Ok(SceneObject { instance_id, category, variation, bodies, mass_kg });
     }
-    let geometry = category_geometry(category, &variation, false);
+    let geometry = category_geometry(category, &variation, DebrisPiece::Cube);
     let h = geometry.half_extents_m;
     let radius = (h.x * h.x + h.y * h.y).sqrt();
     let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
