@@ -1,0 +1,241 @@
+"""Type stubs of the compiled core ``d3fields._core``.
+
+Shapes are given as (N, 3) etc.; units are metres and pixels. Every argument
+typed ``ArrayLike`` accepts any array-like: C-contiguous float32 (uint16 for
+labels) is read in place, anything else is converted once. Wrong shapes raise
+``ValueError``, wrong dtypes ``TypeError``, both naming the argument.
+"""
+
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__version__: str
+#: The most views a Field takes.
+MAX_VIEWS: int
+
+class Camera:
+    """A pinhole camera (OpenCV optical frame) with a (4, 4) world→camera pose."""
+
+    def __init__(
+        self,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        world_to_camera: ArrayLike,
+    ) -> None:
+        """fx, fy, cx, cy in pixels; image size W × H; world_to_camera (4, 4)."""
+    @staticmethod
+    def look_at(
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        eye: ArrayLike,
+        target: ArrayLike,
+        up: Optional[ArrayLike] = None,
+    ) -> Camera:
+        """A camera at eye (3,) looking at target (3,), image up near up (3,) (default +z)."""
+    @property
+    def fx(self) -> float:
+        """Focal length along x, pixels."""
+    @property
+    def fy(self) -> float:
+        """Focal length along y, pixels."""
+    @property
+    def cx(self) -> float:
+        """Principal point x, pixels."""
+    @property
+    def cy(self) -> float:
+        """Principal point y, pixels."""
+    @property
+    def width(self) -> int:
+        """Image width W, pixels."""
+    @property
+    def height(self) -> int:
+        """Image height H, pixels."""
+    @property
+    def intrinsic_matrix(self) -> NDArray[np.float64]:
+        """(3, 3) K."""
+    @property
+    def world_to_camera(self) -> NDArray[np.float64]:
+        """(4, 4) world→camera transform."""
+    @property
+    def camera_to_world(self) -> NDArray[np.float64]:
+        """(4, 4) camera→world transform (the camera's pose)."""
+    @property
+    def center(self) -> NDArray[np.float64]:
+        """(3,) camera centre in the world, metres."""
+    def project(self, points: ArrayLike) -> Tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """points (N, 3) -> (uv (N, 2) pixels, z (N,) metres)."""
+
+class View:
+    """One observation: camera, depth (H, W), features (h, w, C), masks, colour."""
+
+    def __init__(
+        self,
+        camera: Camera,
+        depth: ArrayLike,
+        features: ArrayLike,
+        masks: ArrayLike,
+        color: Optional[ArrayLike] = None,
+        num_instances: Optional[int] = None,
+    ) -> None:
+        """depth (H, W) metres; features (h, w, C); masks (H, W) integer labels
+        or (h, w, M) probabilities; color (H, W, 3) or None."""
+    @property
+    def camera(self) -> Camera:
+        """The camera."""
+    @property
+    def height(self) -> int:
+        """Image height H."""
+    @property
+    def width(self) -> int:
+        """Image width W."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def num_instances(self) -> int:
+        """Instance channels M."""
+    @property
+    def grid_shape(self) -> Tuple[int, int]:
+        """Descriptor grid (h, w)."""
+    @property
+    def features_dtype(self) -> str:
+        """"float32" or "float16" storage."""
+    @property
+    def has_color(self) -> bool:
+        """Whether the view carries colour."""
+    @property
+    def depth(self) -> NDArray[np.float32]:
+        """(H, W) depth, metres (a copy)."""
+    @property
+    def features(self) -> NDArray[np.float32]:
+        """(h, w, C) descriptors (a copy)."""
+    @property
+    def masks(self) -> NDArray[np.generic]:
+        """(H, W) uint16 labels or (h, w, M) float32 probabilities (a copy)."""
+    @property
+    def color(self) -> Optional[NDArray[np.float32]]:
+        """(H, W, 3) colour (a copy) or None."""
+
+class Grid:
+    """A regular grid covering [min, max) at step; x fastest, volume shape (nz, ny, nx)."""
+
+    def __init__(self, bounds: ArrayLike, step: float) -> None:
+        """bounds (2, 3) [[xmin, ymin, zmin], [xmax, ymax, zmax]], step in metres."""
+    @property
+    def min(self) -> NDArray[np.float32]:
+        """(3,) first node."""
+    @property
+    def step(self) -> float:
+        """Node spacing, metres."""
+    @property
+    def dims(self) -> Tuple[int, int, int]:
+        """(nx, ny, nz)."""
+    @property
+    def shape(self) -> Tuple[int, int, int]:
+        """(nz, ny, nx)."""
+    def __len__(self) -> int: ...
+    def points(self) -> NDArray[np.float32]:
+        """(N, 3) nodes, x fastest."""
+
+class Field:
+    """The fused field F(x) -> (d, f, p[, colour]) over several views."""
+
+    def __init__(
+        self,
+        views: Sequence[View],
+        mu: float = 0.02,
+        delta: float = 1e-6,
+        depth_interp: str = "nearest",
+        simd: Optional[str] = None,
+    ) -> None:
+        """views: 1 to MAX_VIEWS Views; mu metres; depth_interp "nearest" | "bilinear";
+        simd None | "scalar" | "avx2" | "avx512"."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def num_instances(self) -> int:
+        """Instance channels M."""
+    @property
+    def has_color(self) -> bool:
+        """Whether the views carry colour."""
+    @property
+    def num_views(self) -> int:
+        """Number of views."""
+    @property
+    def mu(self) -> float:
+        """Truncation distance, metres."""
+    @property
+    def delta(self) -> float:
+        """Denominator regulariser."""
+    @property
+    def depth_interp(self) -> str:
+        """"nearest" or "bilinear"."""
+    @property
+    def simd(self) -> str:
+        """Instruction set in use."""
+    @property
+    def views(self) -> List[View]:
+        """The views (copies)."""
+    def geometry(self, points: ArrayLike) -> Tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        """points (N, 3) -> (d (N,) metres, valid (N,))."""
+    def query(
+        self,
+        points: ArrayLike,
+        features: bool = True,
+        masks: bool = True,
+        color: bool = False,
+        indices: Optional[ArrayLike] = None,
+    ) -> Dict[str, NDArray[np.generic]]:
+        """points (N, 3) -> {"d": (N,), "valid": (N,), "features": (N, C),
+        "masks": (N, M), "color": (N, 3)} as asked."""
+    def backward(
+        self,
+        points: ArrayLike,
+        grad_d: Optional[ArrayLike] = None,
+        grad_f: Optional[ArrayLike] = None,
+        grad_p: Optional[ArrayLike] = None,
+    ) -> NDArray[np.float32]:
+        """dL/dx (N, 3) from grad_d (N,), grad_f (N, C), grad_p (N, M)."""
+    def reference(self, points: ArrayLike) -> Dict[str, NDArray[np.generic]]:
+        """The float64 reference evaluation: d, valid, features, masks, weight[, color]."""
+    def grid(
+        self, bounds: ArrayLike, step: float
+    ) -> Tuple[Grid, NDArray[np.float32], NDArray[np.bool_]]:
+        """(Grid(bounds, step), d (nz, ny, nx), valid (nz, ny, nx))."""
+
+class Tabletop:
+    """The core's analytic tabletop scene (a plane and three boxes)."""
+
+    def __init__(self, channels: int = 16, seed: int = 0) -> None:
+        """A scene with `channels` synthetic descriptor channels from `seed`."""
+    @property
+    def table_z(self) -> float:
+        """Table height, metres."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def boxes(self) -> List[Tuple[Tuple[float, float, float], Tuple[float, float, float]]]:
+        """((min), (max)) per box, metres; box k has label k + 1."""
+    def render(self, camera: Camera, grid_rows: int = 48, grid_cols: int = 64, color: bool = True) -> View:
+        """A View with exact depth, labels, descriptors and colour."""
+    def descriptor(self, points: ArrayLike) -> NDArray[np.float32]:
+        """(N, 3) -> (N, C) synthetic descriptors."""
+    def cast(self, origin: ArrayLike, direction: ArrayLike) -> Optional[Tuple[float, int]]:
+        """First hit (distance, label) along a ray, or None."""
+
+def corner_cameras(
+    width: int = 640, height: int = 480, f: float = 600.0, distance: float = 0.8, height_m: float = 0.6
+) -> List[Camera]:
+    """The four corner cameras of the reference workload."""

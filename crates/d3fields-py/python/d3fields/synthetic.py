@@ -1,0 +1,11 @@
+"""The analytic synthetic tabletop of the Rust core (for tests and examples).
+
+``Tabletop(channels, seed).render(camera, grid_rows, grid_cols, color)`` gives a
+:class:`d3fields.View` with exact depth, labels (box index + 1, 0 = table) and
+smooth synthetic descriptors; :func:`corner_cameras` gives the four corner
+cameras of the reference workload.
+"""
+
+from ._core import Tabletop, corner_cameras
+
+__all__ = ["Tabletop", "corner_cameras"]

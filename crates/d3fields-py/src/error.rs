@@ -1,0 +1,69 @@
+//! The one error adapter between the core crate and Python.
+//!
+//! * A core [`d3fields_core::Error`] becomes `ValueError` carrying the core's
+//!   message (it names the argument and, for shapes, the expected and actual
+//!   shape).
+//! * Problems found while converting Python objects become `ValueError`
+//!   (wrong shape or value) or `TypeError` (wrong dtype or type), built by the
+//!   helpers here so every message has the same form.
+//! * Heavy calls run through [`compute`], which releases the GIL and turns a
+//!   Rust panic (a bug: the core promises not to panic) into `RuntimeError`
+//!   instead of letting it reach Python as a `PanicException`.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+
+/// Converts a core result into a Python result.
+pub(crate) trait ToPyResult<T> {
+    /// The value, or the core error as `ValueError`.
+    fn to_py(self) -> PyResult<T>;
+}
+
+impl<T> ToPyResult<T> for d3fields_core::Result<T> {
+    fn to_py(self) -> PyResult<T> {
+        self.map_err(core_error)
+    }
+}
+
+/// A core error as `ValueError` with the core's message.
+pub(crate) fn core_error(err: d3fields_core::Error) -> PyErr {
+    PyValueError::new_err(err.to_string())
+}
+
+/// `` `argument` has shape (actual), expected (expected)`` as `ValueError`.
+pub(crate) fn shape_error(argument: &str, expected: &str, actual: &str) -> PyErr {
+    PyValueError::new_err(format!("`{argument}` has shape {actual}, expected {expected}"))
+}
+
+/// `` `argument` has dtype actual, expected expected`` as `TypeError`.
+pub(crate) fn dtype_error(argument: &str, expected: &str, actual: &str) -> PyErr {
+    PyTypeError::new_err(format!("`{argument}` has dtype {actual}, expected {expected}"))
+}
+
+/// `` `argument`: reason`` as `ValueError`.
+pub(crate) fn value_error(argument: &str, reason: &str) -> PyErr {
+    PyValueError::new_err(format!("`{argument}`: {reason}"))
+}
+
+/// `` `argument`: reason`` as `TypeError`.
+pub(crate) fn type_error(argument: &str, reason: &str) -> PyErr {
+    PyTypeError::new_err(format!("`{argument}`: {reason}"))
+}
+
+/// Runs `f` with the GIL released, turning a panic into `RuntimeError`.
+pub(crate) fn compute<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    F: Send + FnOnce() -> T,
+    T: Send,
+{
+    py.detach(|| catch_unwind(AssertUnwindSafe(f))).map_err(|payload| {
+        let msg = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        PyRuntimeError::new_err(format!("d3fields internal error (please report): {msg}"))
+    })
+}

@@ -1,0 +1,290 @@
+//! `Field`: the fused descriptor field over several views (binds
+//! [`d3fields_core::Field`]).
+
+use d3fields_core::{Cotangents, DepthInterp, Field, FieldParams, QueryOutputs, SimdLevel, View};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert::{self, Dim};
+use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::grid::{grid_from, PyGrid};
+use crate::view::PyView;
+
+/// Field(views, mu=0.02, delta=1e-6, depth_interp="nearest", simd=None)
+///
+/// The fused D³Fields field `F(x) -> (d, f, p)` over 1 to `MAX_VIEWS` (64) views: at a
+/// world point x (metres) the truncated signed distance d (metres, positive
+/// in free space in front of the observed surface, in [-mu, mu]; mu where
+/// no view observes x), the fused descriptor f (C values), instance
+/// probabilities p (M values) and, when every view has one, colour.
+///
+/// * `views`: a sequence of `View` that agree on C, M, descriptor storage and
+///   whether they carry colour (copied into the field once).
+/// * `mu`: truncation distance μ, metres (> 0).
+/// * `delta`: denominator regulariser δ (≥ 0).
+/// * `depth_interp`: "nearest" (default) or "bilinear" depth lookup.
+/// * `simd`: None (best available) or "scalar", "avx2", "avx512" to cap the
+///   instruction set (for tests and benchmarks; capped to what the CPU has).
+///
+/// All evaluation methods release the GIL and run on Rust threads. Point
+/// arrays that are C-contiguous float32 are read in place; anything else is
+/// converted once. Returned arrays own their Rust buffers (no copy).
+#[pyclass(frozen, name = "Field", module = "d3fields")]
+#[derive(Debug)]
+pub struct PyField {
+    inner: Field,
+}
+
+fn parse_interp(name: &str) -> PyResult<DepthInterp> {
+    match name {
+        "nearest" => Ok(DepthInterp::Nearest),
+        "bilinear" => Ok(DepthInterp::Bilinear),
+        other => Err(value_error("depth_interp", &format!("expected \"nearest\" or \"bilinear\", got {other:?}"))),
+    }
+}
+
+fn parse_simd(name: &str) -> PyResult<SimdLevel> {
+    match name {
+        "scalar" => Ok(SimdLevel::Scalar),
+        "avx2" => Ok(SimdLevel::Avx2),
+        "avx512" => Ok(SimdLevel::Avx512),
+        other => Err(value_error("simd", &format!("expected None, \"scalar\", \"avx2\" or \"avx512\", got {other:?}"))),
+    }
+}
+
+fn simd_name(level: SimdLevel) -> &'static str {
+    match level {
+        SimdLevel::Scalar => "scalar",
+        SimdLevel::Avx2 => "avx2",
+        SimdLevel::Avx512 => "avx512",
+    }
+}
+
+/// The elements of an optional input (empty when absent).
+fn or_empty<'a>(g: &'a Option<convert::Input<'_, f32>>) -> PyResult<&'a [f32]> {
+    match g {
+        Some(g) => g.as_slice(),
+        None => Ok(&[]),
+    }
+}
+
+/// An optional `(N, width)` (or `(N,)` when `width` is None) upstream gradient.
+fn gradient<'py>(obj: Option<&Bound<'py, PyAny>>, argument: &str, n: usize, width: Option<usize>) -> PyResult<Option<convert::Input<'py, f32>>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else { return Ok(None) };
+    let dims = match width {
+        None => vec![Dim::Is(n)],
+        Some(w) => vec![Dim::Is(n), Dim::Is(w)],
+    };
+    convert::floats(obj, argument, &dims).map(Some)
+}
+
+#[pymethods]
+impl PyField {
+    /// A field over `views`.
+    #[new]
+    #[pyo3(signature = (views, mu = 0.02, delta = 1e-6, depth_interp = "nearest", simd = None))]
+    fn new(py: Python<'_>, views: &Bound<'_, PyAny>, mu: f64, delta: f64, depth_interp: &str, simd: Option<&str>) -> PyResult<Self> {
+        let params = FieldParams { mu, delta, depth_interp: parse_interp(depth_interp)? };
+        let simd = simd.map(parse_simd).transpose()?;
+        let mut list: Vec<View> = Vec::new();
+        let iter = views.try_iter().map_err(|_| type_error("views", &format!("expected a sequence of d3fields.View, got {}", views.get_type())))?;
+        for (i, item) in iter.enumerate() {
+            let item = item?;
+            let view = item
+                .cast::<PyView>()
+                .map_err(|_| type_error(&format!("views[{i}]"), &format!("expected a d3fields.View, got {}", item.get_type())))?;
+            list.push(view.get().inner.clone());
+        }
+        let field = compute(py, move || Field::new(list, params))?.to_py()?;
+        Ok(Self { inner: match simd { Some(level) => field.with_simd(level), None => field } })
+    }
+
+    /// Descriptor channels C.
+    #[getter]
+    fn channels(&self) -> usize {
+        self.inner.channels()
+    }
+    /// Instance channels M.
+    #[getter]
+    fn num_instances(&self) -> usize {
+        self.inner.instances()
+    }
+    /// Whether the views carry colour (so `query(..., color=True)` works).
+    #[getter]
+    fn has_color(&self) -> bool {
+        self.inner.has_color()
+    }
+    /// Number of views.
+    #[getter]
+    fn num_views(&self) -> usize {
+        self.inner.views().len()
+    }
+    /// Truncation distance μ, metres.
+    #[getter]
+    fn mu(&self) -> f64 {
+        self.inner.params().mu
+    }
+    /// Denominator regulariser δ.
+    #[getter]
+    fn delta(&self) -> f64 {
+        self.inner.params().delta
+    }
+    /// "nearest" or "bilinear".
+    #[getter]
+    fn depth_interp(&self) -> &'static str {
+        match self.inner.params().depth_interp {
+            DepthInterp::Nearest => "nearest",
+            DepthInterp::Bilinear => "bilinear",
+        }
+    }
+    /// The instruction set in use: "scalar", "avx2" or "avx512".
+    #[getter]
+    fn simd(&self) -> &'static str {
+        simd_name(self.inner.simd())
+    }
+    /// The views (copies).
+    #[getter]
+    fn views(&self) -> Vec<PyView> {
+        self.inner.views().iter().map(|v| PyView { inner: v.clone() }).collect()
+    }
+
+    /// geometry(points: (N, 3)) -> (d: (N,) float32 metres, valid: (N,) bool)
+    ///
+    /// The truncated signed distance and whether any view observes each
+    /// point (the geometry pass only; fastest).
+    fn geometry<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let input = convert::points(points, "points")?;
+        let pts = convert::rows3(input.as_slice()?);
+        let n = pts.len();
+        let g = compute(py, || self.inner.geometry(pts))?.to_py()?;
+        Ok((convert::owned(py, g.d, &[n])?, convert::owned(py, g.valid, &[n])?))
+    }
+
+    /// query(points: (N, 3), features=True, masks=True, color=False, indices=None) -> dict
+    ///
+    /// The field at the points (or at `points[indices]`, in that order, for
+    /// (K,) integer `indices`). Keys: "d" (N,) float32 metres, "valid" (N,)
+    /// bool, and as asked "features" (N, C) float32, "masks" (N, M) float32,
+    /// "color" (N, 3) float32 (a `ValueError` if the views carry no colour).
+    /// Invalid points get d = mu and zeros elsewhere.
+    #[pyo3(signature = (points, features = true, masks = true, color = false, indices = None))]
+    fn query<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        features: bool,
+        masks: bool,
+        color: bool,
+        indices: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let input = convert::points(points, "points")?;
+        let pts = convert::rows3(input.as_slice()?);
+        let indices = indices.filter(|i| !i.is_none()).map(|i| convert::indices(i, "indices")).transpose()?;
+        let outputs = QueryOutputs { features, masks, color };
+        let s = compute(py, || self.inner.query(pts, indices.as_deref(), outputs))?.to_py()?;
+        let n = s.d.len();
+        let out = PyDict::new(py);
+        out.set_item("d", convert::owned(py, s.d, &[n])?)?;
+        out.set_item("valid", convert::owned(py, s.valid, &[n])?)?;
+        if let Some(f) = s.features {
+            out.set_item("features", convert::owned(py, f, &[n, self.inner.channels()])?)?;
+        }
+        if let Some(m) = s.masks {
+            out.set_item("masks", convert::owned(py, m, &[n, self.inner.instances()])?)?;
+        }
+        if let Some(c) = s.color {
+            out.set_item("color", convert::owned(py, c, &[n, 3])?)?;
+        }
+        Ok(out)
+    }
+
+    /// backward(points: (N, 3), grad_d=None, grad_f=None, grad_p=None) -> (N, 3) float32
+    ///
+    /// The vector–Jacobian product dL/dx given the upstream gradients
+    /// `grad_d` (N,) = dL/dd, `grad_f` (N, C) = dL/df and `grad_p` (N, M) =
+    /// dL/dp (None = zero). Invalid points get zero.
+    #[pyo3(signature = (points, grad_d = None, grad_f = None, grad_p = None))]
+    fn backward<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        grad_d: Option<&Bound<'py, PyAny>>,
+        grad_f: Option<&Bound<'py, PyAny>>,
+        grad_p: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let input = convert::points(points, "points")?;
+        let pts = convert::rows3(input.as_slice()?);
+        let n = pts.len();
+        let gd = gradient(grad_d, "grad_d", n, None)?;
+        let gf = gradient(grad_f, "grad_f", n, Some(self.inner.channels()))?;
+        let gp = gradient(grad_p, "grad_p", n, Some(self.inner.instances()))?;
+        let cot = Cotangents { grad_d: or_empty(&gd)?, grad_f: or_empty(&gf)?, grad_p: or_empty(&gp)? };
+        let grad_x = compute(py, || self.inner.backward(pts, cot))?.to_py()?;
+        convert::owned(py, grad_x.into_flattened(), &[n, 3])
+    }
+
+    /// reference(points: (N, 3)) -> dict
+    ///
+    /// The field by the plain scalar float64 reference implementation (slow;
+    /// for tests). Keys: "d" (N,) float64, "valid" (N,) bool, "features"
+    /// (N, C), "masks" (N, M), "weight" (N,) (Σ v·w / (δ + Σ v)) and, when the
+    /// views carry colour, "color" (N, 3), all float64. Points are converted
+    /// to float64.
+    fn reference<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
+        let pts = convert::rows3(input.as_slice()?);
+        let samples = compute(py, || self.inner.reference(pts))?;
+        let (n, c, m) = (samples.len(), self.inner.channels(), self.inner.instances());
+        let mut d = Vec::with_capacity(n);
+        let mut valid = Vec::with_capacity(n);
+        let mut weight = Vec::with_capacity(n);
+        let mut features = Vec::with_capacity(n * c);
+        let mut masks = Vec::with_capacity(n * m);
+        let mut color = Vec::with_capacity(if self.inner.has_color() { n * 3 } else { 0 });
+        for s in samples {
+            d.push(s.d);
+            valid.push(s.valid);
+            weight.push(s.weight);
+            features.extend(s.features);
+            masks.extend(s.masks);
+            if let Some(rgb) = s.color {
+                color.extend(rgb);
+            }
+        }
+        let out = PyDict::new(py);
+        out.set_item("d", convert::owned(py, d, &[n])?)?;
+        out.set_item("valid", convert::owned(py, valid, &[n])?)?;
+        out.set_item("features", convert::owned(py, features, &[n, c])?)?;
+        out.set_item("masks", convert::owned(py, masks, &[n, m])?)?;
+        out.set_item("weight", convert::owned(py, weight, &[n])?)?;
+        if self.inner.has_color() {
+            out.set_item("color", convert::owned(py, color, &[n, 3])?)?;
+        }
+        Ok(out)
+    }
+
+    /// grid(bounds: (2, 3), step: float) -> (Grid, d: (nz, ny, nx) float32, valid: (nz, ny, nx) bool)
+    ///
+    /// The geometry pass on the regular grid `Grid(bounds, step)`: the
+    /// signed-distance volume (index `[iz, iy, ix]`) for e.g. marching cubes.
+    fn grid<'py>(&self, py: Python<'py>, bounds: &Bound<'py, PyAny>, step: f32) -> PyResult<(PyGrid, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let grid = grid_from(bounds, step)?;
+        let g = compute(py, || self.inner.geometry(&grid.points()))?.to_py()?;
+        let [nx, ny, nz] = grid.dims;
+        Ok((PyGrid { inner: grid }, convert::owned(py, g.d, &[nz, ny, nx])?, convert::owned(py, g.valid, &[nz, ny, nx])?))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Field(num_views={}, channels={}, num_instances={}, color={}, mu={}, delta={}, depth_interp={:?}, simd={:?})",
+            self.num_views(),
+            self.channels(),
+            self.num_instances(),
+            self.has_color(),
+            self.mu(),
+            self.delta(),
+            self.depth_interp(),
+            self.simd()
+        )
+    }
+}

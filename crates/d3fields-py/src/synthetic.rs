@@ -1,0 +1,114 @@
+//! `d3fields.synthetic`: the core's analytic tabletop scene (binds
+//! [`d3fields_core::synthetic`]), for tests and examples without data files.
+
+use d3fields_core::synthetic::{corner_cameras as core_corner_cameras, RenderSpec, Tabletop};
+use nalgebra::{Point3, Vector3};
+use pyo3::prelude::*;
+
+use crate::camera::PyCamera;
+use crate::convert::{self, Dim};
+use crate::error::{compute, type_error, ToPyResult};
+use crate::view::PyView;
+
+/// Tabletop(channels=16, seed=0)
+///
+/// An analytic scene — the table plane z = 0 and three axis-aligned boxes —
+/// rendered into `View`s by exact ray casting. Labels are box index + 1
+/// (0 = table); the descriptor of a surface point x is
+/// `sin(ω_c · x + φ_c)` per channel c with ω, φ drawn from `seed`
+/// (synthetic, not DINOv2).
+#[pyclass(frozen, name = "Tabletop", module = "d3fields.synthetic")]
+#[derive(Debug, Clone)]
+pub struct PyTabletop {
+    inner: Tabletop,
+}
+
+#[pymethods]
+impl PyTabletop {
+    /// The default tabletop with `channels` descriptor channels.
+    #[new]
+    #[pyo3(signature = (channels = 16, seed = 0))]
+    fn new(channels: usize, seed: u64) -> Self {
+        Self { inner: Tabletop::new(channels, seed) }
+    }
+
+    /// Height of the table plane, metres.
+    #[getter]
+    fn table_z(&self) -> f64 {
+        self.inner.table_z
+    }
+    /// Descriptor channels C.
+    #[getter]
+    fn channels(&self) -> usize {
+        self.inner.channels
+    }
+    /// The boxes as ((xmin, ymin, zmin), (xmax, ymax, zmax)), metres; box k has label k + 1.
+    #[getter]
+    fn boxes(&self) -> Vec<([f64; 3], [f64; 3])> {
+        self.inner.boxes.iter().map(|b| (b.min, b.max)).collect()
+    }
+
+    /// render(camera, grid_rows=48, grid_cols=64, color=True) -> View
+    ///
+    /// Exact z-depth (0 where nothing is hit), the (H, W) label image with
+    /// M = boxes + 1 instances, (grid_rows, grid_cols, C) descriptors sampled
+    /// at each cell centre's ray, and an (H, W, 3) colour by label if `color`.
+    #[pyo3(signature = (camera, grid_rows = 48, grid_cols = 64, color = true))]
+    fn render(&self, py: Python<'_>, camera: &Bound<'_, PyAny>, grid_rows: usize, grid_cols: usize, color: bool) -> PyResult<PyView> {
+        let camera = camera
+            .cast::<PyCamera>()
+            .map_err(|_| type_error("camera", &format!("expected a d3fields.Camera, got {}", camera.get_type())))?;
+        let camera = &camera.get().inner;
+        let spec = RenderSpec { grid_rows, grid_cols, color };
+        let view = compute(py, || self.inner.render(camera, &spec))?.to_py()?;
+        Ok(PyView { inner: view })
+    }
+
+    /// descriptor(points: (N, 3)) -> (N, C) float32
+    ///
+    /// The synthetic descriptor function at world points (metres; converted
+    /// to float64).
+    fn descriptor<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
+        let pts = convert::rows3(input.as_slice()?);
+        let c = self.inner.channels;
+        let mut out = vec![0.0f32; pts.len() * c];
+        if c > 0 {
+            for (p, o) in pts.iter().zip(out.chunks_mut(c)) {
+                self.inner.descriptor(Point3::new(p[0], p[1], p[2]), o);
+            }
+        }
+        convert::owned(py, out, &[pts.len(), c])
+    }
+
+    /// cast(origin: (3,), direction: (3,)) -> (distance, label) | None
+    ///
+    /// The first surface hit along `origin + s * direction` (`direction` is
+    /// normalised): distance s in metres and the label (0 = table).
+    fn cast(&self, origin: &Bound<'_, PyAny>, direction: &Bound<'_, PyAny>) -> PyResult<Option<(f64, u16)>> {
+        let o = convert::floats64(origin, "origin", &[Dim::Is(3)])?;
+        let d = convert::floats64(direction, "direction", &[Dim::Is(3)])?;
+        let dir = Vector3::from_column_slice(d.as_slice()?);
+        let Some(dir) = dir.try_normalize(1e-12) else {
+            return Err(crate::error::value_error("direction", "must be a non-zero finite vector"));
+        };
+        Ok(self.inner.cast(Point3::from_slice(o.as_slice()?), dir))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Tabletop(channels={}, boxes={})", self.inner.channels, self.inner.boxes.len())
+    }
+}
+
+/// corner_cameras(width=640, height=480, f=600.0, distance=0.8, height_m=0.6) -> list[Camera]
+///
+/// The four corner cameras of the reference workload: W × H images, focal
+/// length `f` pixels, principal point at the image centre, at `distance`
+/// metres from the table centre horizontally and `height_m` metres above it,
+/// looking at the origin with +z up.
+#[pyfunction]
+#[pyo3(signature = (width = 640, height = 480, f = 600.0, distance = 0.8, height_m = 0.6))]
+pub fn corner_cameras(width: usize, height: usize, f: f64, distance: f64, height_m: f64) -> PyResult<Vec<PyCamera>> {
+    let cams = core_corner_cameras(width, height, f, distance, height_m).to_py()?;
+    Ok(cams.into_iter().map(|inner| PyCamera { inner }).collect())
+}

@@ -1,0 +1,45 @@
+"""A short user script, checked by `mypy --strict` against the stubs (it is
+also run by test_typing_example.py)."""
+
+from typing import Dict, List, Tuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+import d3fields
+from d3fields.features import DINOv2Extractor, FeatureExtractor
+from d3fields.synthetic import Tabletop, corner_cameras
+
+
+def stand_in(x: NDArray[np.float32]) -> NDArray[np.float32]:
+    h, w = x.shape[2] // 14, x.shape[3] // 14
+    return np.zeros((1, h * w, 4), dtype=np.float32)
+
+
+def build() -> Tuple[d3fields.Field, NDArray[np.float32]]:
+    cams: List[d3fields.Camera] = corner_cameras(80, 60, 75.0, 0.8, 0.6)
+    scene = Tabletop(channels=8, seed=7)
+    views: List[d3fields.View] = [scene.render(c, grid_rows=6, grid_cols=8, color=True) for c in cams]
+    field = d3fields.Field(views, mu=0.02, depth_interp="nearest")
+    points: NDArray[np.float32] = d3fields.Grid([[-0.3, -0.3, 0.0], [0.3, 0.3, 0.1]], 0.05).points()
+    return field, points
+
+
+def main() -> float:
+    field, points = build()
+    d, valid = field.geometry(points)
+    out: Dict[str, NDArray[np.generic]] = field.query(points, features=True, masks=True, color=True)
+    grad: NDArray[np.float32] = field.backward(points, grad_d=np.ones(len(points)))
+    grid, volume, _ = field.grid(np.array([[-0.3, -0.3, 0.0], [0.3, 0.3, 0.1]]), 0.05)
+    extractor: FeatureExtractor = DINOv2Extractor(stand_in)
+    feats: NDArray[np.float32] = extractor(np.zeros((60, 80, 3), dtype=np.uint8))
+    cam = d3fields.Camera(75.0, 75.0, 39.5, 29.5, 80, 60, np.eye(4))
+    view = d3fields.View(cam, np.ones((60, 80)), feats, np.zeros((60, 80), dtype=np.uint16), num_instances=2)
+    uv, z = cam.project(points)
+    front = z > 0
+    total = float(d[valid].sum()) + float(grad.sum()) + float(volume.sum()) + float(uv[front].sum())
+    return total + len(out) + len(grid) + view.channels
+
+
+if __name__ == "__main__":
+    print(main())
