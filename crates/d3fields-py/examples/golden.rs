@@ -8,7 +8,7 @@
 //! change of the core's numerics:
 //!
 //! ```text
-//! cargo run --release -p d3fields-py --example golden -- crates/d3fields-py/tests/data/golden
+//! cargo run -p d3fields-py --example golden -- crates/d3fields-py/tests/data/golden
 //! ```
 
 use std::io::Write;

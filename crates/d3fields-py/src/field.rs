@@ -78,6 +78,13 @@ fn gradient<'py>(obj: Option<&Bound<'py, PyAny>>, argument: &str, n: usize, widt
     convert::floats(obj, argument, &dims).map(Some)
 }
 
+impl PyField {
+    /// The core field.
+    pub(crate) fn inner(&self) -> &Field {
+        &self.inner
+    }
+}
+
 #[pymethods]
 impl PyField {
     /// A field over `views`.

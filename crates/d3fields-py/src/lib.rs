@@ -4,16 +4,24 @@
 
 mod camera;
 mod convert;
+mod correspondence;
 mod error;
 mod field;
+mod goal_cost;
 mod grid;
+mod keypoints;
 mod synthetic;
+mod tracking;
 mod view;
 
 pub use camera::PyCamera;
+pub use correspondence::PyGoalImage;
 pub use field::PyField;
+pub use goal_cost::PyGoalCost;
 pub use grid::PyGrid;
+pub use keypoints::PyKeypoints;
 pub use synthetic::PyTabletop;
+pub use tracking::PyTracker;
 pub use view::PyView;
 
 use pyo3::prelude::*;
@@ -28,6 +36,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyField>()?;
     m.add_class::<PyGrid>()?;
     m.add_class::<PyTabletop>()?;
+    m.add_class::<PyKeypoints>()?;
+    m.add_class::<PyTracker>()?;
+    m.add_class::<PyGoalImage>()?;
+    m.add_class::<PyGoalCost>()?;
+    m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
+    m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
+    m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::corner_cameras, m)?)?;
+    m.add_function(wrap_pyfunction!(synthetic::w1_cameras, m)?)?;
     Ok(())
 }

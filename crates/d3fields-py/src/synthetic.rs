@@ -1,13 +1,13 @@
 //! `d3fields.synthetic`: the core's analytic tabletop scene (binds
 //! [`d3fields_core::synthetic`]), for tests and examples without data files.
 
-use d3fields_core::synthetic::{corner_cameras as core_corner_cameras, RenderSpec, Tabletop};
+use d3fields_core::synthetic::{corner_cameras as core_corner_cameras, w1_cameras as core_w1_cameras, w1_scene, Motion, RenderSpec, Tabletop};
 use nalgebra::{Point3, Vector3};
 use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, ToPyResult};
+use crate::error::{compute, type_error, value_error, ToPyResult};
 use crate::view::PyView;
 
 /// Tabletop(channels=16, seed=0)
@@ -30,6 +30,67 @@ impl PyTabletop {
     #[pyo3(signature = (channels = 16, seed = 0))]
     fn new(channels: usize, seed: u64) -> Self {
         Self { inner: Tabletop::new(channels, seed) }
+    }
+
+    /// Tabletop.w1(channels=16, seed=0) -> Tabletop
+    ///
+    /// The W1 workload's scene: table top at z = −0.15 m with four boxes.
+    #[staticmethod]
+    #[pyo3(signature = (channels = 16, seed = 0))]
+    fn w1(channels: usize, seed: u64) -> Self {
+        Self { inner: w1_scene(channels, seed) }
+    }
+
+    /// with_motion(box, yaw, translation) -> Tabletop
+    ///
+    /// A copy of the scene with box `box` (0-based; label box + 1) rotated by
+    /// `yaw` radians about the vertical axis through its centre, then moved
+    /// by `translation` (3,) metres, from its original placement. Its
+    /// descriptors move with it (they live in the box's frame).
+    fn with_motion(&self, r#box: usize, yaw: f64, translation: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let t = convert::floats64(translation, "translation", &[Dim::Is(3)])?;
+        let t = t.as_slice()?;
+        let mut inner = self.inner.clone();
+        let n = inner.boxes.len();
+        let slot = inner.motions.get_mut(r#box).ok_or_else(|| value_error("box", &format!("index {} is out of range for {n} boxes", r#box)))?;
+        *slot = Motion { yaw, translation: [t[0], t[1], t[2]] };
+        Ok(Self { inner })
+    }
+
+    /// Each box's motion as (yaw radians, (tx, ty, tz) metres).
+    #[getter]
+    fn motions(&self) -> Vec<(f64, [f64; 3])> {
+        self.inner.motions.iter().map(|m| (m.yaw, m.translation)).collect()
+    }
+
+    /// object_to_world(box, points: (N, 3)) -> (N, 3) float64: points of box
+    /// `box`'s original frame in the world after its motion.
+    fn object_to_world<'py>(&self, py: Python<'py>, r#box: usize, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        if r#box >= self.inner.boxes.len() {
+            return Err(value_error("box", &format!("index {} is out of range for {} boxes", r#box, self.inner.boxes.len())));
+        }
+        let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
+        let pts = convert::rows3(input.as_slice()?);
+        let out: Vec<f64> = pts.iter().flat_map(|p| {
+            let q = self.inner.object_to_world(r#box, Point3::new(p[0], p[1], p[2]));
+            [q.x, q.y, q.z]
+        }).collect();
+        convert::owned(py, out, &[pts.len(), 3])
+    }
+
+    /// world_to_object(box, points: (N, 3)) -> (N, 3) float64: world points in
+    /// box `box`'s original frame (the inverse of `object_to_world`).
+    fn world_to_object<'py>(&self, py: Python<'py>, r#box: usize, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        if r#box >= self.inner.boxes.len() {
+            return Err(value_error("box", &format!("index {} is out of range for {} boxes", r#box, self.inner.boxes.len())));
+        }
+        let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
+        let pts = convert::rows3(input.as_slice()?);
+        let out: Vec<f64> = pts.iter().flat_map(|p| {
+            let q = self.inner.world_to_object(r#box, Point3::new(p[0], p[1], p[2]));
+            [q.x, q.y, q.z]
+        }).collect();
+        convert::owned(py, out, &[pts.len(), 3])
     }
 
     /// Height of the table plane, metres.
@@ -110,5 +171,16 @@ impl PyTabletop {
 #[pyo3(signature = (width = 640, height = 480, f = 600.0, distance = 0.8, height_m = 0.6))]
 pub fn corner_cameras(width: usize, height: usize, f: f64, distance: f64, height_m: f64) -> PyResult<Vec<PyCamera>> {
     let cams = core_corner_cameras(width, height, f, distance, height_m).to_py()?;
+    Ok(cams.into_iter().map(|inner| PyCamera { inner }).collect())
+}
+
+/// w1_cameras(width=640, height=480, f=600.0) -> list[Camera]
+///
+/// The W1 workload's four corner cameras: 0.8 m from the table centre
+/// horizontally, 0.6 m above the table (z = −0.15 m), looking at its centre.
+#[pyfunction]
+#[pyo3(signature = (width = 640, height = 480, f = 600.0))]
+pub fn w1_cameras(width: usize, height: usize, f: f64) -> PyResult<Vec<PyCamera>> {
+    let cams = core_w1_cameras(width, height, f).to_py()?;
     Ok(cams.into_iter().map(|inner| PyCamera { inner }).collect())
 }

@@ -8,6 +8,10 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 * :class:`Field` — ``geometry``, ``query``, ``backward``, ``reference``,
   ``grid`` over a list of views.
 * :class:`Grid` — a regular grid of query points.
+* :func:`sample_keypoints`, :class:`Keypoints`, :class:`Tracker` — keypoints
+  on an instance and their tracking through frames.
+* :class:`GoalImage`, :func:`goal_correspondence`, :class:`GoalCost` — goal
+  correspondence (Eq. 7) and the reference-camera cost (Eq. 8).
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
@@ -15,7 +19,37 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 Units: metres, pixels; images are row-major (H, W[, C]).
 """
 
-from ._core import MAX_VIEWS, Camera, Field, Grid, View, __version__
+from ._core import (
+    MAX_VIEWS,
+    Camera,
+    Field,
+    GoalCost,
+    GoalImage,
+    Grid,
+    Keypoints,
+    Tracker,
+    View,
+    __version__,
+    farthest_point_sampling,
+    goal_correspondence,
+    sample_keypoints,
+)
 from . import features, synthetic
 
-__all__ = ["MAX_VIEWS", "Camera", "View", "Field", "Grid", "features", "synthetic", "__version__"]
+__all__ = [
+    "MAX_VIEWS",
+    "Camera",
+    "View",
+    "Field",
+    "Grid",
+    "Keypoints",
+    "sample_keypoints",
+    "farthest_point_sampling",
+    "Tracker",
+    "GoalImage",
+    "goal_correspondence",
+    "GoalCost",
+    "features",
+    "synthetic",
+    "__version__",
+]

@@ -6,7 +6,7 @@ labels) is read in place, anything else is converted once. Wrong shapes raise
 ``ValueError``, wrong dtypes ``TypeError``, both naming the argument.
 """
 
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -219,6 +219,18 @@ class Tabletop:
 
     def __init__(self, channels: int = 16, seed: int = 0) -> None:
         """A scene with `channels` synthetic descriptor channels from `seed`."""
+    @staticmethod
+    def w1(channels: int = 16, seed: int = 0) -> Tabletop:
+        """The W1 workload's scene (table at z = -0.15 m, four boxes)."""
+    def with_motion(self, box: int, yaw: float, translation: ArrayLike) -> Tabletop:
+        """A copy with box `box` rotated by yaw (rad) about its vertical axis, then moved by translation (3,)."""
+    @property
+    def motions(self) -> List[Tuple[float, Tuple[float, float, float]]]:
+        """(yaw, translation) per box."""
+    def object_to_world(self, box: int, points: ArrayLike) -> NDArray[np.float64]:
+        """(N, 3) points of the box's original frame -> world, after its motion."""
+    def world_to_object(self, box: int, points: ArrayLike) -> NDArray[np.float64]:
+        """(N, 3) world points -> the box's original frame."""
     @property
     def table_z(self) -> float:
         """Table height, metres."""
@@ -234,6 +246,110 @@ class Tabletop:
         """(N, 3) -> (N, C) synthetic descriptors."""
     def cast(self, origin: ArrayLike, direction: ArrayLike) -> Optional[Tuple[float, int]]:
         """First hit (distance, label) along a ray, or None."""
+
+class Keypoints:
+    """Keypoints of one instance: points (n, 3) metres and descriptors (n, C)."""
+
+    def __init__(self, instance: int, points: ArrayLike, descriptors: ArrayLike) -> None:
+        """instance channel; points (n, 3); descriptors (n, C)."""
+    @property
+    def instance(self) -> int:
+        """Instance channel."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def points(self) -> NDArray[np.float32]:
+        """(n, 3) positions (a copy)."""
+    @property
+    def descriptors(self) -> NDArray[np.float32]:
+        """(n, C) descriptors (a copy)."""
+    def __len__(self) -> int: ...
+
+def sample_keypoints(
+    field: Field,
+    instance: int,
+    bounds: ArrayLike,
+    count: int = 100,
+    max_abs_d: float = 0.005,
+    min_instance_probability: float = 0.6,
+    coarse_step: float = 0.01,
+    fine_step: float = 0.0025,
+    seed: int = 0,
+) -> Keypoints:
+    """Up to `count` keypoints on instance `instance`'s surface inside bounds (2, 3)."""
+
+def farthest_point_sampling(points: ArrayLike, count: int, seed: int = 0) -> NDArray[np.int64]:
+    """Indices of min(count, N) points chosen by farthest-point sampling."""
+
+class Tracker:
+    """Tracks keypoints of several instances through frames (Adam on the field)."""
+
+    def __init__(
+        self,
+        lr: float = 0.01,
+        lr_final: float = 0.001,
+        iterations: int = 100,
+        descriptor_weight: float = 1.0,
+        distance_weight: float = 100.0,
+        regularizer_weight: float = 1.0,
+        mode: str = "rigid",
+        rigidity_weight: float = 1e4,
+        neighbours: int = 6,
+        offset_lr: float = 0.001,
+    ) -> None:
+        """mode "rigid" | "non_rigid"; the last three are for non-rigid mode."""
+    def add(self, keypoints: Keypoints) -> int:
+        """Starts a track; returns its index."""
+    @property
+    def num_tracks(self) -> int:
+        """Number of tracks."""
+    def points(self, track: int) -> NDArray[np.float32]:
+        """(n, 3) current keypoints of a track."""
+    def instance(self, track: int) -> int:
+        """A track's instance channel."""
+    def step(self, field: Field) -> List[Dict[str, Any]]:
+        """Tracks into the frame of `field`; per track loss_before, loss_after,
+        valid_fraction, translation (3,), rotation (3,)."""
+
+class GoalImage:
+    """A goal image's (h, w, C) descriptors tiling a width × height image, optional labels."""
+
+    def __init__(self, features: ArrayLike, width: int, height: int, labels: Optional[ArrayLike] = None) -> None:
+        """features (h, w, C); labels (height, width) integers or None."""
+    def cell_center(self, i: int, j: int) -> Tuple[float, float]:
+        """Pixel coordinates of cell (i, j)'s centre."""
+    @property
+    def cell_width(self) -> float:
+        """Cell width, pixels."""
+
+def goal_correspondence(
+    goal: GoalImage, keypoint_descriptors: ArrayLike, scale: float = 10.0, instance: Optional[int] = None
+) -> Dict[str, NDArray[np.float32]]:
+    """Eq. 7: {"points": (n, 2) pixels, "confidence": (n,), "spread": (n,) pixels}."""
+
+class GoalCost:
+    """Eq. 8: sum over terms of w_j |pi(s_j) - g_j|^2 in reference cameras."""
+
+    def __init__(
+        self, n_keypoints: int, terms: Sequence[Tuple[Camera, ArrayLike, ArrayLike, ArrayLike]]
+    ) -> None:
+        """terms: (camera, keypoint_indices (k,), goal_px (k, 2), weights (k,))."""
+    @property
+    def n_keypoints(self) -> int:
+        """Keypoints per set."""
+    @property
+    def num_terms(self) -> int:
+        """Number of terms."""
+    def cost(self, keypoints: ArrayLike) -> float:
+        """Cost of one (n, 3) keypoint set, pixels^2."""
+    def cost_and_gradient(self, keypoints: ArrayLike) -> Tuple[float, NDArray[np.float32]]:
+        """(cost, dc/ds (n, 3))."""
+    def cost_batch(self, sets: ArrayLike) -> NDArray[np.float32]:
+        """(B, n, 3) -> (B,) costs."""
+
+def w1_cameras(width: int = 640, height: int = 480, f: float = 600.0) -> List[Camera]:
+    """The W1 workload's four corner cameras."""
 
 def corner_cameras(
     width: int = 640, height: int = 480, f: float = 600.0, distance: float = 0.8, height_m: float = 0.6

@@ -1,0 +1,111 @@
+//! `Keypoints`, `sample_keypoints`, `farthest_point_sampling` (binds
+//! [`d3fields_core::keypoints`]).
+
+use d3fields_core::keypoints::{farthest_point_sampling as core_fps, sample_keypoints as core_sample, KeypointParams, Keypoints};
+use pyo3::prelude::*;
+
+use crate::convert::{self, Dim};
+use crate::error::{compute, ToPyResult};
+use crate::field::PyField;
+
+/// Keypoints(instance, points, descriptors)
+///
+/// Keypoints of one instance and their descriptors (the sources of
+/// tracking): `instance` is the instance channel, `points` (n, 3) world
+/// positions in metres, `descriptors` (n, C) float32. Usually made by
+/// `sample_keypoints`.
+#[pyclass(frozen, name = "Keypoints", module = "d3fields")]
+#[derive(Debug, Clone)]
+pub struct PyKeypoints {
+    pub(crate) inner: Keypoints,
+}
+
+#[pymethods]
+impl PyKeypoints {
+    /// Keypoints from arrays.
+    #[new]
+    fn new(instance: usize, points: &Bound<'_, PyAny>, descriptors: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let p = convert::points(points, "points")?;
+        let n = p.shape()[0];
+        let d = convert::floats(descriptors, "descriptors", &[Dim::Is(n), Dim::Any("C")])?;
+        let channels = d.shape()[1];
+        let points_in_world = convert::rows3(p.as_slice()?).to_vec();
+        Ok(Self { inner: Keypoints { instance, points_in_world, descriptors: d.as_slice()?.to_vec(), channels } })
+    }
+
+    /// The instance channel.
+    #[getter]
+    fn instance(&self) -> usize {
+        self.inner.instance
+    }
+    /// Descriptor channels C.
+    #[getter]
+    fn channels(&self) -> usize {
+        self.inner.channels
+    }
+    /// (n, 3) float32 positions, metres (a copy).
+    #[getter]
+    fn points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.points_in_world.len();
+        convert::owned(py, self.inner.points_in_world.as_flattened().to_vec(), &[n, 3])
+    }
+    /// (n, C) float32 descriptors (a copy).
+    #[getter]
+    fn descriptors<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.points_in_world.len();
+        convert::owned(py, self.inner.descriptors.clone(), &[n, self.inner.channels])
+    }
+    fn __len__(&self) -> usize {
+        self.inner.points_in_world.len()
+    }
+    fn __repr__(&self) -> String {
+        format!("Keypoints(instance={}, n={}, channels={})", self.inner.instance, self.inner.points_in_world.len(), self.inner.channels)
+    }
+}
+
+/// sample_keypoints(field, instance, bounds, count=100, max_abs_d=0.005,
+/// min_instance_probability=0.6, coarse_step=0.01, fine_step=0.0025, seed=0) -> Keypoints
+///
+/// Samples up to `count` keypoints on the observed surface of instance
+/// channel `instance` (1.. for objects) inside `bounds` (2, 3) metres:
+/// candidates have |d| < `max_abs_d` metres and normalised instance
+/// probability > `min_instance_probability`, found on a `coarse_step` grid
+/// refined at `fine_step`; farthest-point sampling from a seeded first point
+/// picks among them. `ValueError` if there is no candidate. Releases the GIL.
+#[pyfunction]
+#[pyo3(signature = (field, instance, bounds, count = 100, max_abs_d = 0.005, min_instance_probability = 0.6, coarse_step = 0.01, fine_step = 0.0025, seed = 0))]
+#[allow(clippy::too_many_arguments)]
+pub fn sample_keypoints(
+    py: Python<'_>,
+    field: PyRef<'_, PyField>,
+    instance: usize,
+    bounds: &Bound<'_, PyAny>,
+    count: usize,
+    max_abs_d: f32,
+    min_instance_probability: f32,
+    coarse_step: f32,
+    fine_step: f32,
+    seed: u64,
+) -> PyResult<PyKeypoints> {
+    let b = convert::floats(bounds, "bounds", &[Dim::Is(2), Dim::Is(3)])?;
+    let b = b.as_slice()?;
+    let bounds = ([b[0], b[1], b[2]], [b[3], b[4], b[5]]);
+    let params = KeypointParams { count, max_abs_d_m: max_abs_d, min_instance_probability, coarse_step_m: coarse_step, fine_step_m: fine_step, seed };
+    let field = field.inner();
+    let kp = compute(py, || core_sample(field, instance, bounds, &params))?.to_py()?;
+    Ok(PyKeypoints { inner: kp })
+}
+
+/// farthest_point_sampling(points: (N, 3), count, seed=0) -> (min(count, N),) int64
+///
+/// Indices chosen by farthest-point sampling from a seeded random first
+/// point: each next point maximises the distance to those already chosen.
+#[pyfunction]
+#[pyo3(signature = (points, count, seed = 0))]
+pub fn farthest_point_sampling<'py>(py: Python<'py>, points: &Bound<'py, PyAny>, count: usize, seed: u64) -> PyResult<Bound<'py, PyAny>> {
+    let p = convert::points(points, "points")?;
+    let pts = convert::rows3(p.as_slice()?);
+    let chosen = compute(py, || core_fps(pts, count, seed))?;
+    let n = chosen.len();
+    convert::owned(py, chosen.into_iter().map(|i| i as i64).collect(), &[n])
+}

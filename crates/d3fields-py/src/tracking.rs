@@ -1,0 +1,129 @@
+//! `Tracker`: keypoint tracking through frames on the differentiable field
+//! (binds [`d3fields_core::tracking`]).
+
+use d3fields_core::tracking::{Tracker, TrackerParams, TrackingMode};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert;
+use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::field::PyField;
+use crate::keypoints::PyKeypoints;
+
+/// Tracker(lr=0.01, lr_final=0.001, iterations=100, descriptor_weight=1.0,
+/// distance_weight=100.0, regularizer_weight=1.0, mode="rigid",
+/// rigidity_weight=1e4, neighbours=6, offset_lr=0.001)
+///
+/// Tracks the keypoints of several instances through frames by minimising,
+/// with Adam (learning rate decaying from `lr` to `lr_final` over
+/// `iterations` per frame), `descriptor_weight`·‖f(x) − f_source‖² +
+/// `distance_weight`·d(x)² + `regularizer_weight`·(motion regulariser).
+/// `mode` "rigid" moves each instance by one rigid increment per frame;
+/// "non_rigid" moves every keypoint, keeping distances to its `neighbours`
+/// nearest neighbours with weight `rigidity_weight` (offsets learned at
+/// `offset_lr` metres). The `rigidity_weight`, `neighbours` and `offset_lr`
+/// arguments are used in non-rigid mode only.
+#[pyclass(name = "Tracker", module = "d3fields")]
+#[derive(Debug, Clone)]
+pub struct PyTracker {
+    inner: Tracker,
+}
+
+#[pymethods]
+impl PyTracker {
+    /// A tracker with no tracks.
+    #[new]
+    #[pyo3(signature = (lr = 0.01, lr_final = 0.001, iterations = 100, descriptor_weight = 1.0, distance_weight = 100.0, regularizer_weight = 1.0, mode = "rigid", rigidity_weight = 1e4, neighbours = 6, offset_lr = 0.001))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        lr: f32,
+        lr_final: f32,
+        iterations: usize,
+        descriptor_weight: f32,
+        distance_weight: f32,
+        regularizer_weight: f32,
+        mode: &str,
+        rigidity_weight: f32,
+        neighbours: usize,
+        offset_lr: f32,
+    ) -> PyResult<Self> {
+        let mode = match mode {
+            "rigid" => TrackingMode::Rigid,
+            "non_rigid" => TrackingMode::NonRigid { rigidity_weight, neighbours, offset_lr },
+            other => return Err(value_error("mode", &format!("expected \"rigid\" or \"non_rigid\", got {other:?}"))),
+        };
+        let params = TrackerParams { lr, lr_final, iterations, descriptor_weight, distance_weight, regularizer_weight, mode };
+        Ok(Self { inner: Tracker::new(params) })
+    }
+
+    /// add(keypoints: Keypoints) -> int
+    ///
+    /// Starts tracking `keypoints` (their descriptors become the sources);
+    /// returns the track's index.
+    fn add(&mut self, keypoints: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let kp = keypoints
+            .cast::<PyKeypoints>()
+            .map_err(|_| type_error("keypoints", &format!("expected a d3fields.Keypoints, got {}", keypoints.get_type())))?;
+        self.inner.add(kp.get().inner.clone()).to_py()
+    }
+
+    /// Number of tracks.
+    #[getter]
+    fn num_tracks(&self) -> usize {
+        self.inner.tracks().len()
+    }
+
+    /// points(track: int) -> (n, 3) float32: the track's current keypoints, metres (a copy).
+    fn points<'py>(&self, py: Python<'py>, track: usize) -> PyResult<Bound<'py, PyAny>> {
+        let t = self
+            .inner
+            .tracks()
+            .get(track)
+            .ok_or_else(|| value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len())))?;
+        let n = t.points_in_world.len();
+        convert::owned(py, t.points_in_world.as_flattened().to_vec(), &[n, 3])
+    }
+
+    /// instance(track: int) -> int: the track's instance channel.
+    fn instance(&self, track: usize) -> PyResult<usize> {
+        self.inner
+            .tracks()
+            .get(track)
+            .map(|t| t.instance)
+            .ok_or_else(|| value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len())))
+    }
+
+    /// step(field: Field) -> list[dict]
+    ///
+    /// Tracks every instance into the frame observed by `field` (instances in
+    /// parallel, GIL released), updating the keypoints. Per track a dict with
+    /// "loss_before", "loss_after", "valid_fraction" (floats) and the rigid
+    /// increment "translation" (3,) metres and "rotation" (3,) rotation
+    /// vector in radians (zero in non-rigid mode).
+    fn step<'py>(&mut self, py: Python<'py>, field: PyRef<'py, PyField>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let field = field.inner();
+        let tracker = &mut self.inner;
+        let steps = compute(py, move || tracker.step(field))?.to_py()?;
+        steps
+            .into_iter()
+            .map(|s| {
+                let d = PyDict::new(py);
+                d.set_item("loss_before", s.loss_before)?;
+                d.set_item("loss_after", s.loss_after)?;
+                d.set_item("valid_fraction", s.valid_fraction)?;
+                d.set_item("translation", convert::owned(py, s.translation_m.to_vec(), &[3])?)?;
+                d.set_item("rotation", convert::owned(py, s.rotation_rad.to_vec(), &[3])?)?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    fn __repr__(&self) -> String {
+        let p = self.inner.params();
+        let mode = match p.mode {
+            TrackingMode::Rigid => "rigid",
+            TrackingMode::NonRigid { .. } => "non_rigid",
+        };
+        format!("Tracker(tracks={}, mode={mode:?}, iterations={}, lr={})", self.inner.tracks().len(), p.iterations, p.lr)
+    }
+}
