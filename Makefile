@@ -6,7 +6,7 @@
 CARGO ?= cargo
 PYTHON ?= python3
 
-.PHONY: run test test-rust bench
+.PHONY: run test test-rust test-python bench
 
 run:
 	$(CARGO) run --release --example fuse
@@ -15,6 +15,11 @@ test: test-rust
 
 test-rust:
 	$(CARGO) test --workspace --exclude d3fields-py
+
+# The Python extension: build + install the wheel, then its pytest suite.
+test-python:
+	$(PYTHON) -m pip install ./crates/d3fields-py
+	$(PYTHON) -m pytest crates/d3fields-py/tests -q
 
 bench:
 	$(CARGO) bench --bench field

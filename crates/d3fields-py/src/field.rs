@@ -7,7 +7,7 @@ use pyo3::types::PyDict;
 
 use crate::convert::{self, Dim};
 use crate::error::{compute, type_error, value_error, ToPyResult};
-use crate::grid::{grid_from, PyGrid};
+use crate::grid::{check_materialise, grid_from, PyGrid};
 use crate::view::PyView;
 
 /// Field(views, mu=0.02, delta=1e-6, depth_interp="nearest", simd=None)
@@ -274,8 +274,10 @@ impl PyField {
     ///
     /// The geometry pass on the regular grid `Grid(bounds, step)`: the
     /// signed-distance volume (index `[iz, iy, ix]`) for e.g. marching cubes.
+    /// `ValueError` beyond 2^28 nodes.
     fn grid<'py>(&self, py: Python<'py>, bounds: &Bound<'py, PyAny>, step: f32) -> PyResult<(PyGrid, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let grid = grid_from(bounds, step)?;
+        check_materialise(&grid)?;
         let g = compute(py, || self.inner.geometry(&grid.points()))?.to_py()?;
         let [nx, ny, nz] = grid.dims;
         Ok((PyGrid { inner: grid }, convert::owned(py, g.d, &[nz, ny, nx])?, convert::owned(py, g.valid, &[nz, ny, nx])?))

@@ -273,3 +273,12 @@ def test_synthetic_errors_are_value_errors_not_panics() -> None:
         Tabletop().render("camera")
     with pytest.raises(ValueError, match=r"`direction`"):
         Tabletop().cast([0, 0, 1], [0, 0, 0])
+
+
+def test_huge_grids_raise_instead_of_aborting() -> None:
+    grid = d3fields.Grid([[0, 0, 0], [1, 1, 1]], 1.1e-5)  # ~9e4 nodes per axis
+    assert len(grid) > 2**28
+    with pytest.raises(ValueError, match=r"`step`: the grid has .* nodes, more than the 268435456"):
+        grid.points()
+    with pytest.raises(ValueError, match=r"`step`: the grid has"):
+        field().grid([[0, 0, 0], [1, 1, 1]], 1.1e-5)
