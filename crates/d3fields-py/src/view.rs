@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim, Kinds};
-use crate::error::{dtype_error, shape_error, type_error, value_error, ToPyResult};
+use crate::error::{compute, dtype_error, shape_error, type_error, value_error, ToPyResult};
 
 /// View(camera, depth, features, masks, color=None, num_instances=None)
 ///
@@ -43,6 +43,7 @@ impl PyView {
     #[new]
     #[pyo3(signature = (camera, depth, features, masks, color = None, num_instances = None))]
     fn new(
+        py: Python<'_>,
         camera: &Bound<'_, PyAny>,
         depth: &Bound<'_, PyAny>,
         features: &Bound<'_, PyAny>,
@@ -70,17 +71,20 @@ impl PyView {
             ));
         }
         let half = features.source_dtype == "float16";
-        let descriptors = DescriptorMap::new(fh, fw, fc, features.as_slice()?.to_vec()).to_py()?;
-
         let masks = instance_masks(masks, h, w, num_instances)?;
-        let mut view = View::new(camera, depth.as_slice()?.to_vec(), descriptors, masks).to_py()?;
-        if let Some(color) = color {
-            let rgb = convert::floats(color, "color", &[Dim::Is(h), Dim::Is(w), Dim::Is(3)])?;
-            view = view.with_color(rgb.as_slice()?.to_vec()).to_py()?;
-        }
-        if half {
-            view = view.with_f16_descriptors();
-        }
+        let rgb = color.map(|c| convert::floats(c, "color", &[Dim::Is(h), Dim::Is(w), Dim::Is(3)])).transpose()?;
+        let (depth, features) = (depth.as_slice()?, features.as_slice()?);
+        let rgb = rgb.as_ref().map(|c| c.as_slice()).transpose()?;
+        // Copies and finiteness checks of large arrays: without the GIL.
+        let view = compute(py, move || -> d3fields_core::Result<View> {
+            let descriptors = DescriptorMap::new(fh, fw, fc, features.to_vec())?;
+            let mut view = View::new(camera, depth.to_vec(), descriptors, masks)?;
+            if let Some(rgb) = rgb {
+                view = view.with_color(rgb.to_vec())?;
+            }
+            Ok(if half { view.with_f16_descriptors() } else { view })
+        })?
+        .to_py()?;
         Ok(Self { inner: view })
     }
 

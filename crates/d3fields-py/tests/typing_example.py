@@ -27,6 +27,7 @@ def build() -> Tuple[d3fields.Field, NDArray[np.float32]]:
 
 def main() -> float:
     field, points = build()
+    cams = corner_cameras(80, 60, 75.0, 0.8, 0.6)
     d, valid = field.geometry(points)
     out: Dict[str, NDArray[np.generic]] = field.query(points, features=True, masks=True, color=True)
     grad: NDArray[np.float32] = field.backward(points, grad_d=np.ones(len(points)))
@@ -37,7 +38,16 @@ def main() -> float:
     view = d3fields.View(cam, np.ones((60, 80)), feats, np.zeros((60, 80), dtype=np.uint16), num_instances=2)
     uv, z = cam.project(points)
     front = z > 0
-    total = float(d[valid].sum()) + float(grad.sum()) + float(volume.sum()) + float(uv[front].sum())
+    keypoints: d3fields.Keypoints = d3fields.sample_keypoints(field, 1, [[-0.25, -0.2, -0.02], [0.0, 0.05, 0.15]], count=20)
+    tracker = d3fields.Tracker(iterations=5)
+    track: int = tracker.add(keypoints)
+    steps = tracker.step(field)
+    loss: float = float(steps[0]["loss_after"])
+    goal = d3fields.GoalImage(np.zeros((6, 8, 8), dtype=np.float32), 80, 60)
+    match = d3fields.goal_correspondence(goal, keypoints.descriptors, scale=10.0)
+    cost = d3fields.GoalCost(len(keypoints), [(cams[0], np.arange(len(keypoints)), match["points"], match["confidence"])])
+    c, dc = cost.cost_and_gradient(tracker.points(track))
+    total = loss + c + float(dc.sum()) + float(d[valid].sum()) + float(grad.sum()) + float(volume.sum()) + float(uv[front].sum())
     return total + len(out) + len(grid) + view.channels
 
 
