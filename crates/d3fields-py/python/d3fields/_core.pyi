@@ -6,20 +6,41 @@ labels) is read in place, anything else is converted once. Wrong shapes raise
 ``ValueError``, wrong dtypes ``TypeError``, both naming the argument.
 """
 
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple, final
+
+from typing_extensions import Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = [
+    "__version__",
+    "MAX_VIEWS",
+    "Camera",
+    "View",
+    "Field",
+    "Grid",
+    "Tabletop",
+    "Keypoints",
+    "Tracker",
+    "GoalImage",
+    "GoalCost",
+    "sample_keypoints",
+    "farthest_point_sampling",
+    "goal_correspondence",
+    "corner_cameras",
+    "w1_cameras",
+]
 __version__: str
 #: The most views a Field takes.
 MAX_VIEWS: int
 
+@final
 class Camera:
     """A pinhole camera (OpenCV optical frame) with a (4, 4) world→camera pose."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         fx: float,
         fy: float,
         cx: float,
@@ -27,7 +48,7 @@ class Camera:
         width: int,
         height: int,
         world_to_camera: ArrayLike,
-    ) -> None:
+    ) -> Self:
         """fx, fy, cx, cy in pixels; image size W × H; world_to_camera (4, 4)."""
     @staticmethod
     def look_at(
@@ -75,18 +96,19 @@ class Camera:
     def project(self, points: ArrayLike) -> Tuple[NDArray[np.float64], NDArray[np.float64]]:
         """points (N, 3) -> (uv (N, 2) pixels, z (N,) metres)."""
 
+@final
 class View:
     """One observation: camera, depth (H, W), features (h, w, C), masks, colour."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         camera: Camera,
         depth: ArrayLike,
         features: ArrayLike,
         masks: ArrayLike,
         color: Optional[ArrayLike] = None,
         num_instances: Optional[int] = None,
-    ) -> None:
+    ) -> Self:
         """depth (H, W) metres; features (h, w, C); masks (H, W) integer labels
         or (h, w, M) probabilities; color (H, W, 3) or None."""
     @property
@@ -126,10 +148,11 @@ class View:
     def color(self) -> Optional[NDArray[np.float32]]:
         """(H, W, 3) colour (a copy) or None."""
 
+@final
 class Grid:
     """A regular grid covering [min, max) at step; x fastest, volume shape (nz, ny, nx)."""
 
-    def __init__(self, bounds: ArrayLike, step: float) -> None:
+    def __new__(cls, bounds: ArrayLike, step: float) -> Self:
         """bounds (2, 3) [[xmin, ymin, zmin], [xmax, ymax, zmax]], step in metres."""
     @property
     def min(self) -> NDArray[np.float32]:
@@ -147,17 +170,18 @@ class Grid:
     def points(self) -> NDArray[np.float32]:
         """(N, 3) nodes, x fastest."""
 
+@final
 class Field:
     """The fused field F(x) -> (d, f, p[, colour]) over several views."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         views: Sequence[View],
         mu: float = 0.02,
         delta: float = 1e-6,
         depth_interp: str = "nearest",
         simd: Optional[str] = None,
-    ) -> None:
+    ) -> Self:
         """views: 1 to MAX_VIEWS Views; mu metres; depth_interp "nearest" | "bilinear";
         simd None | "scalar" | "avx2" | "avx512"."""
     @property
@@ -214,10 +238,11 @@ class Field:
     ) -> Tuple[Grid, NDArray[np.float32], NDArray[np.bool_]]:
         """(Grid(bounds, step), d (nz, ny, nx), valid (nz, ny, nx))."""
 
+@final
 class Tabletop:
     """The core's analytic tabletop scene (a plane and three boxes)."""
 
-    def __init__(self, channels: int = 16, seed: int = 0) -> None:
+    def __new__(cls, channels: int = 16, seed: int = 0) -> Self:
         """A scene with `channels` synthetic descriptor channels from `seed`."""
     @staticmethod
     def w1(channels: int = 16, seed: int = 0) -> Tabletop:
@@ -247,10 +272,11 @@ class Tabletop:
     def cast(self, origin: ArrayLike, direction: ArrayLike) -> Optional[Tuple[float, int]]:
         """First hit (distance, label) along a ray, or None."""
 
+@final
 class Keypoints:
     """Keypoints of one instance: points (n, 3) metres and descriptors (n, C)."""
 
-    def __init__(self, instance: int, points: ArrayLike, descriptors: ArrayLike) -> None:
+    def __new__(cls, instance: int, points: ArrayLike, descriptors: ArrayLike) -> Self:
         """instance channel; points (n, 3); descriptors (n, C)."""
     @property
     def instance(self) -> int:
@@ -282,11 +308,12 @@ def sample_keypoints(
 def farthest_point_sampling(points: ArrayLike, count: int, seed: int = 0) -> NDArray[np.int64]:
     """Indices of min(count, N) points chosen by farthest-point sampling."""
 
+@final
 class Tracker:
     """Tracks keypoints of several instances through frames (Adam on the field)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         lr: float = 0.01,
         lr_final: float = 0.001,
         iterations: int = 100,
@@ -297,7 +324,7 @@ class Tracker:
         rigidity_weight: float = 1e4,
         neighbours: int = 6,
         offset_lr: float = 0.001,
-    ) -> None:
+    ) -> Self:
         """mode "rigid" | "non_rigid"; the last three are for non-rigid mode."""
     def add(self, keypoints: Keypoints) -> int:
         """Starts a track; returns its index."""
@@ -312,10 +339,11 @@ class Tracker:
         """Tracks into the frame of `field`; per track loss_before, loss_after,
         valid_fraction, translation (3,), rotation (3,)."""
 
+@final
 class GoalImage:
     """A goal image's (h, w, C) descriptors tiling a width × height image, optional labels."""
 
-    def __init__(self, features: ArrayLike, width: int, height: int, labels: Optional[ArrayLike] = None) -> None:
+    def __new__(cls, features: ArrayLike, width: int, height: int, labels: Optional[ArrayLike] = None) -> Self:
         """features (h, w, C); labels (height, width) integers or None."""
     def cell_center(self, i: int, j: int) -> Tuple[float, float]:
         """Pixel coordinates of cell (i, j)'s centre."""
@@ -328,12 +356,13 @@ def goal_correspondence(
 ) -> Dict[str, NDArray[np.float32]]:
     """Eq. 7: {"points": (n, 2) pixels, "confidence": (n,), "spread": (n,) pixels}."""
 
+@final
 class GoalCost:
     """Eq. 8: sum over terms of w_j |pi(s_j) - g_j|^2 in reference cameras."""
 
-    def __init__(
-        self, n_keypoints: int, terms: Sequence[Tuple[Camera, ArrayLike, ArrayLike, ArrayLike]]
-    ) -> None:
+    def __new__(
+        cls, n_keypoints: int, terms: Sequence[Tuple[Camera, ArrayLike, ArrayLike, ArrayLike]]
+    ) -> Self:
         """terms: (camera, keypoint_indices (k,), goal_px (k, 2), weights (k,))."""
     @property
     def n_keypoints(self) -> int:
