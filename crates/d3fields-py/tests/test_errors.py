@@ -282,3 +282,98 @@ def test_huge_grids_raise_instead_of_aborting() -> None:
         grid.points()
     with pytest.raises(ValueError, match=r"`step`: the grid has"):
         field().grid([[0, 0, 0], [1, 1, 1]], 1.1e-5)
+
+
+# --- no panic reaches Python -------------------------------------------------
+
+BAD_VALUES = [
+    None,
+    "x",
+    [],
+    [[1, 2], [3]],
+    np.zeros(0),
+    np.zeros((0, 3)),
+    np.zeros((2, 3), complex),
+    np.full((2, 3), np.nan),
+    np.full((4, 4), np.inf),
+    np.zeros((3, 3, 3)),
+    np.zeros((6, 8, 0)),
+    np.ones((2, 3), bool),
+    -1,
+    0,
+    1e30,
+    float("nan"),
+]
+
+
+def calls():
+    v = view(color=np.zeros((6, 8, 3)))
+    f = d3fields.Field([v])
+    pts = np.zeros((4, 3))
+    scene = Tabletop(2, 0)
+    kp = d3fields.Keypoints(1, pts, np.zeros((4, 2)))
+    goal = d3fields.GoalImage(np.zeros((2, 2, 2)), 8, 6)
+    cost = d3fields.GoalCost(4, [(cam(), [0], [[0.0, 0.0]], [1.0])])
+    return [
+        (lambda a: d3fields.Camera(10.0, 10.0, 3.5, 2.5, 8, 6, a)),
+        (lambda a: d3fields.Camera(a, 10.0, 3.5, 2.5, 8, 6, np.eye(4))),
+        (lambda a: d3fields.Camera.look_at(10.0, 10.0, 3.5, 2.5, 8, 6, a, [0, 0, 0])),
+        (lambda a: view(depth=a)),
+        (lambda a: view(features=a)),
+        (lambda a: view(masks=a)),
+        (lambda a: view(color=a)),
+        (lambda a: view(num_instances=a)),
+        (lambda a: d3fields.Field(a)),
+        (lambda a: d3fields.Field([v], mu=a)),
+        (lambda a: d3fields.Field([v], delta=a)),
+        (lambda a: f.geometry(a)),
+        (lambda a: f.query(a, color=True)),
+        (lambda a: f.query(pts, indices=a)),
+        (lambda a: f.backward(pts, grad_d=a)),
+        (lambda a: f.backward(pts, grad_f=a)),
+        (lambda a: f.backward(pts, grad_p=a)),
+        (lambda a: f.reference(a)),
+        (lambda a: f.grid(a, 0.1)),
+        (lambda a: f.grid([[0, 0, 0], [1, 1, 1]], a)),
+        (lambda a: d3fields.Grid(a, 0.1)),
+        (lambda a: Tabletop(a)),
+        (lambda a: scene.render(cam(), grid_rows=a)),
+        (lambda a: scene.descriptor(a)),
+        (lambda a: scene.cast(a, [0, 0, -1])),
+        (lambda a: scene.with_motion(0, a, [0, 0, 0])),
+        (lambda a: scene.with_motion(a, 0.0, [0, 0, 0])),
+        (lambda a: scene.object_to_world(0, a)),
+        (lambda a: corner_cameras(8, 6, a)),
+        (lambda a: d3fields.sample_keypoints(f, 1, a)),
+        (lambda a: d3fields.sample_keypoints(f, a, [[0, 0, 0], [1, 1, 1]])),
+        (lambda a: d3fields.farthest_point_sampling(a, 3)),
+        (lambda a: d3fields.Keypoints(1, a, np.zeros((4, 2)))),
+        (lambda a: d3fields.Tracker(lr=a).add(kp)),
+        (lambda a: d3fields.Tracker().points(a)),
+        (lambda a: d3fields.GoalImage(a, 8, 6)),
+        (lambda a: d3fields.GoalImage(np.zeros((2, 2, 2)), 8, 6, a)),
+        (lambda a: d3fields.goal_correspondence(goal, a)),
+        (lambda a: d3fields.goal_correspondence(goal, np.zeros((1, 2)), scale=a)),
+        (lambda a: d3fields.GoalCost(4, a)),
+        (lambda a: d3fields.GoalCost(4, [(cam(), [0], a, [1.0])])),
+        (lambda a: cost.cost(a)),
+        (lambda a: cost.cost_and_gradient(a)),
+        (lambda a: cost.cost_batch(a)),
+    ]
+
+
+def test_bad_inputs_raise_python_errors_never_panics() -> None:
+    """Every call with every bad value either works or raises ValueError,
+    TypeError or OverflowError (negative ints for sizes; the traceback note
+    names the argument) — never PanicException or RuntimeError."""
+    allowed = (ValueError, TypeError, OverflowError)
+    failures = []
+    for k, call in enumerate(calls()):
+        for value in BAD_VALUES:
+            try:
+                call(value)
+            except allowed:
+                pass
+            except BaseException as e:  # PanicException derives from BaseException
+                failures.append(f"call {k} with {value!r}: {type(e).__name__}: {e}")
+    assert not failures, "\n".join(failures)
