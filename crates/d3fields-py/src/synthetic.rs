@@ -23,6 +23,13 @@ pub struct PyTabletop {
     inner: Tabletop,
 }
 
+/// Three coordinates, as a Python tuple.
+type Triple = (f64, f64, f64);
+
+fn triple(v: [f64; 3]) -> Triple {
+    (v[0], v[1], v[2])
+}
+
 #[pymethods]
 impl PyTabletop {
     /// The default tabletop with `channels` descriptor channels.
@@ -59,8 +66,8 @@ impl PyTabletop {
 
     /// Each box's motion as (yaw radians, (tx, ty, tz) metres).
     #[getter]
-    fn motions(&self) -> Vec<(f64, [f64; 3])> {
-        self.inner.motions.iter().map(|m| (m.yaw, m.translation)).collect()
+    fn motions(&self) -> Vec<(f64, Triple)> {
+        self.inner.motions.iter().map(|m| (m.yaw, triple(m.translation))).collect()
     }
 
     /// object_to_world(box, points: (N, 3)) -> (N, 3) float64: points of box
@@ -105,8 +112,8 @@ impl PyTabletop {
     }
     /// The boxes as ((xmin, ymin, zmin), (xmax, ymax, zmax)), metres; box k has label k + 1.
     #[getter]
-    fn boxes(&self) -> Vec<([f64; 3], [f64; 3])> {
-        self.inner.boxes.iter().map(|b| (b.min, b.max)).collect()
+    fn boxes(&self) -> Vec<(Triple, Triple)> {
+        self.inner.boxes.iter().map(|b| (triple(b.min), triple(b.max))).collect()
     }
 
     /// render(camera, grid_rows=48, grid_cols=64, color=True) -> View

@@ -76,3 +76,20 @@ def test_view_is_immutable(plane) -> None:
     d = plane.depth
     d[:] = 5.0
     assert plane.depth[0, 0] == pytest.approx(1.0)
+
+
+def test_tabletop_accessors() -> None:
+    from d3fields.synthetic import Tabletop
+
+    scene = Tabletop(4, 1)
+    assert scene.channels == 4 and scene.table_z == 0.0 and len(scene.boxes) == 3
+    lo, hi = scene.boxes[0]
+    assert isinstance(lo, tuple) and len(lo) == 3 and all(a < b for a, b in zip(lo, hi))
+    moved = scene.with_motion(1, 0.5, (0.01, 0.02, 0.0))
+    assert moved.motions[1] == (0.5, (0.01, 0.02, 0.0)) and scene.motions[1] == (0.0, (0.0, 0.0, 0.0))
+    p = np.array([[0.1, 0.1, 0.03]])
+    np.testing.assert_allclose(moved.world_to_object(1, moved.object_to_world(1, p)), p, atol=1e-12)
+    hit = scene.cast([0.0, 0.0, 1.0], [0.0, 0.0, -1.0])
+    assert hit is not None and hit[1] == 0 and hit[0] == pytest.approx(1.0)
+    assert scene.descriptor(np.zeros((5, 3))).shape == (5, 4)
+    assert len(Tabletop.w1(4, 0).boxes) == 4
