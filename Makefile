@@ -11,7 +11,7 @@ PYTHON ?= python3
 run:
 	$(CARGO) run --release --example fuse
 
-test: test-rust
+test: test-rust test-python
 
 test-rust:
 	$(CARGO) test --workspace --exclude d3fields-py
