@@ -207,3 +207,26 @@ def test_f16_descriptors_close_to_f32(plane) -> None:
     a = d3fields.Field([plane]).query(pts)["features"]
     b = d3fields.Field([half]).query(pts)["features"]
     np.testing.assert_allclose(a, b, rtol=1e-3)
+
+
+def test_float32_points_are_not_copied(tabletop) -> None:
+    """numpy reports its allocations to tracemalloc; Rust's do not. A
+    C-contiguous float32 input is read in place (no numpy allocation), a
+    float64 one is converted once (N · 12 bytes)."""
+    import tracemalloc
+
+    field, _ = tabletop
+    n = 200_000
+    pts32 = np.random.default_rng(9).uniform(-0.3, 0.3, (n, 3)).astype(np.float32)
+    pts64 = pts32.astype(np.float64)
+
+    def peak(points) -> int:
+        tracemalloc.start()
+        tracemalloc.reset_peak()
+        field.geometry(points)
+        _, top = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return top
+
+    assert peak(pts32) < 64 * 1024
+    assert peak(pts64) >= n * 12
