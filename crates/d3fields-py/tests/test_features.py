@@ -123,3 +123,66 @@ def test_from_hub_without_torch_raises_import_error(tmp_path) -> None:
         pass
     with pytest.raises(ImportError, match="needs torch"):
         F.DINOv2Extractor.from_hub(tmp_path, tmp_path / "w.pth")
+
+
+def test_from_hub_with_a_stand_in_torch(tmp_path, monkeypatch) -> None:
+    """from_hub's torch calls, against a stand-in `torch` module: the model
+    comes from the local repo with pretrained=False (no download), the
+    weights from the given file, and the patch tokens become the grid."""
+    import contextlib
+    import sys
+    import types
+
+    calls: dict = {}
+
+    class Tensor:
+        def __init__(self, a: np.ndarray) -> None:
+            self.a = a
+
+        def to(self, device: str) -> "Tensor":
+            calls["device"] = device
+            return self
+
+        def float(self) -> "Tensor":
+            return self
+
+        def cpu(self) -> "Tensor":
+            return self
+
+        def numpy(self) -> np.ndarray:
+            return self.a
+
+    class Model:
+        def load_state_dict(self, state: dict) -> None:
+            calls["state"] = state
+
+        def to(self, device: str) -> "Model":
+            return self
+
+        def eval(self) -> "Model":
+            return self
+
+        def forward_features(self, x: Tensor) -> dict:
+            return {"x_norm_patchtokens": Tensor(patch_mean_model(x.a))}
+
+    def hub_load(repo: str, name: str, source: str, pretrained: bool) -> Model:
+        calls["hub"] = (repo, name, source, pretrained)
+        return Model()
+
+    torch = types.ModuleType("torch")
+    torch.hub = types.SimpleNamespace(load=hub_load)  # type: ignore[attr-defined]
+    torch.load = lambda path, map_location: {"weights": path}  # type: ignore[attr-defined]
+    torch.from_numpy = Tensor  # type: ignore[attr-defined]
+    torch.inference_mode = contextlib.nullcontext  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "torch", torch)
+
+    weights = tmp_path / "dinov2_vits14_pretrain.pth"
+    weights.write_bytes(b"")
+    ext = F.DINOv2Extractor.from_hub(tmp_path, weights, name="dinov2_vits14", device="cpu")
+    assert calls["hub"] == (str(tmp_path), "dinov2_vits14", "local", False)
+    assert calls["state"] == {"weights": str(weights)}
+    img = np.zeros((60, 80, 3), np.uint8)
+    img[..., 0] = 255
+    feats = ext(img)
+    assert feats.shape == (6, 8, 3)
+    np.testing.assert_allclose(feats[0, 0], [(1 - 0.485) / 0.229, -0.456 / 0.224, -0.406 / 0.225], rtol=1e-5)
