@@ -93,16 +93,19 @@ impl PyField {
     fn new(py: Python<'_>, views: &Bound<'_, PyAny>, mu: f64, delta: f64, depth_interp: &str, simd: Option<&str>) -> PyResult<Self> {
         let params = FieldParams { mu, delta, depth_interp: parse_interp(depth_interp)? };
         let simd = simd.map(parse_simd).transpose()?;
-        let mut list: Vec<View> = Vec::new();
+        let mut items: Vec<Bound<'_, PyView>> = Vec::new();
         let iter = views.try_iter().map_err(|_| type_error("views", &format!("expected a sequence of d3fields.View, got {}", views.get_type())))?;
         for (i, item) in iter.enumerate() {
             let item = item?;
             let view = item
-                .cast::<PyView>()
-                .map_err(|_| type_error(&format!("views[{i}]"), &format!("expected a d3fields.View, got {}", item.get_type())))?;
-            list.push(view.get().inner.clone());
+                .cast_into::<PyView>()
+                .map_err(|e| type_error(&format!("views[{i}]"), &format!("expected a d3fields.View, got {}", e.into_inner().get_type())))?;
+            items.push(view);
         }
-        let field = compute(py, move || Field::new(list, params))?.to_py()?;
+        // Views are immutable, so their data can be read (and copied into
+        // the field) with the GIL released.
+        let refs: Vec<&View> = items.iter().map(|v| &v.get().inner).collect();
+        let field = compute(py, move || Field::new(refs.into_iter().cloned().collect(), params))?.to_py()?;
         Ok(Self { inner: match simd { Some(level) => field.with_simd(level), None => field } })
     }
 
