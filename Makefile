@@ -18,6 +18,7 @@ test-rust:
 
 # The Python extension: build + install the wheel, then its pytest suite.
 test-python:
+	$(PYTHON) -m pip install -q pytest numpy
 	$(PYTHON) -m pip install ./crates/d3fields-py
 	$(PYTHON) -m pytest crates/d3fields-py/tests -q
 
