@@ -348,6 +348,23 @@ impl Scene {
             .collect()
     }
 
+    /// Teleports object `instance_id` (not debris) to `pose_in_world` at
+    /// rest (zero velocities), then runs one physics step so the colliders
+    /// follow. For scripted motions in tests and examples; a teleport into
+    /// another body is resolved by the solver on that step.
+    pub fn set_pose_in_world(&mut self, instance_id: u16, pose_in_world: &Isometry3<f64>) -> Result<()> {
+        let object = self.object(instance_id)?;
+        if object.category == Category::Debris {
+            return Err(SimError::InvalidArgument { argument: "instance_id", reason: format!("{instance_id} is a debris pile, which has no single pose") });
+        }
+        let handle = object.bodies.first().map(|b| b.handle).ok_or(SimError::UnknownInstance(instance_id))?;
+        let body = self.world.bodies.get_mut(handle).ok_or(SimError::UnknownInstance(instance_id))?;
+        body.set_position(pose_from_isometry(pose_in_world), true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(Vector::ZERO, true);
+        self.step()
+    }
+
     /// Ground-truth keypoints: object-frame points mapped to the world,
     /// `x_w = T_world←object · p`.
     pub fn keypoints_in_world(&self, instance_id: u16, points_in_object: &[Point3<f64>]) -> Result<Vec<Point3<f64>>> {

@@ -1,0 +1,9 @@
+//! Workspace integration tests: the core field, tracking and correspondence
+//! on scenes rendered by the simulator, whose ground truth is known.
+#![allow(clippy::unwrap_used)] // test code: a panic is a failed test
+
+mod d3fields {
+    pub mod common;
+    pub mod correspondence_sim;
+    pub mod tracking_sim;
+}
