@@ -1,0 +1,508 @@
+//! Model predictive path integral control (MPPI), the whole loop in one file.
+//!
+//! Given the current state `x₀`, a nominal action sequence `U ∈ R^{T×nu}`, and
+//! the planner's [`BatchDynamics`] `f` and [`BatchCost`] `(c, φ)`, one
+//! [`Mppi::command`] does, for `iterations` rounds:
+//!
+//! 1. **Sample** `K` noise sequences `ε_k ~ N(μ, Σ)` ([`NoiseSampler`]), form the
+//!    perturbed actions `v_k = clamp(U + ε_k)` and keep the *clamped* noise
+//!    `ε_k ← v_k − U` (so clipping is not penalised). Optionally sample `K−1`
+//!    is the null action `v = 0` and the next one the nominal `v = U`.
+//! 2. **Roll out** each `v_k` `M` times from `x₀`
+//!    (`x_{t+1} = f(x_t, v_{k,t}, t)`), in parallel chunks of samples, and
+//!    score it with
+//!
+//!    `S_k = mean_m(C_{k,m}) + γ · var_m(C_{k,m}) + λ Σ_t U_tᵀ Σ⁻¹ ε_{k,t}`,
+//!    `C_{k,m} = Σ_t c(x_{t+1}, v_{k,t}, t) + φ(x_T)`,
+//!
+//!    where `γ` is `rollout_var_cost` (only meaningful for stochastic dynamics).
+//! 3. **Weight** the samples `w_k = exp(−(S_k − min S)/λ) / η`,
+//!    `η = Σ_k exp(−(S_k − min S)/λ)` (non-finite costs get weight zero).
+//! 4. **Update** `U ← clamp(U + Σ_k w_k ε_k)`.
+//!
+//! It then returns `U_0` and warm-starts the next call by shifting
+//! `U_t ← U_{t+1}`, `U_{T−1} ← u_init`.
+//!
+//! Every random draw comes from a generator seeded by `(seed, iteration,
+//! chunk)`, so results are identical for the same seed whatever the number of
+//! threads. All buffers are made in [`Mppi::new`]; `command` allocates nothing.
+
+use crate::dynamics::{BatchCost, BatchDynamics, PlannerRng};
+use crate::error::{Error, Result, check_len};
+use crate::noise::{Covariance, NoiseSampler, NoiseShape};
+use rand::SeedableRng;
+use rayon::prelude::*;
+
+/// Box bounds `lower ≤ u ≤ upper` on every action component.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bounds {
+    /// Lower bounds, one per action component.
+    pub lower: Vec<f32>,
+    /// Upper bounds, one per action component.
+    pub upper: Vec<f32>,
+}
+
+/// The planner's parameters (pytorch_mppi names in brackets).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MppiParams {
+    /// Number of samples `K` (`num_samples`).
+    pub samples: usize,
+    /// Horizon `T` (`horizon`).
+    pub horizon: usize,
+    /// Temperature `λ > 0` (`lambda_`).
+    pub lambda: f32,
+    /// Noise covariance `Σ` (`noise_sigma`).
+    pub covariance: Covariance,
+    /// Noise mean `μ`; zero when `None` (`noise_mu`).
+    pub noise_mean: Option<Vec<f32>>,
+    /// Independent or kernel-smoothed noise along the horizon.
+    pub noise_shape: NoiseShape,
+    /// Action bounds (`u_min`, `u_max`).
+    pub bounds: Option<Bounds>,
+    /// The action appended when shifting; zero when `None` (`u_init`).
+    pub u_init: Option<Vec<f32>>,
+    /// Rollouts `M` per sample (`rollout_samples`).
+    pub rollouts_per_sample: usize,
+    /// Weight `γ ≥ 0` of the variance of the `M` rollout costs (`rollout_var_cost`).
+    pub rollout_var_cost: f32,
+    /// Make sample `K−1` the null action `v = 0` (`sample_null_action`).
+    pub sample_null_action: bool,
+    /// Make one more sample the unperturbed nominal `v = U`.
+    pub sample_nominal: bool,
+    /// Sample-and-update rounds per `command` (1 in pytorch_mppi).
+    pub iterations: usize,
+    /// Samples per parallel task; results do not depend on the thread count,
+    /// but do depend on this (it decides how random streams are split).
+    pub chunk_size: usize,
+    /// Seed of every random draw.
+    pub seed: u64,
+}
+
+impl Default for MppiParams {
+    fn default() -> Self {
+        Self {
+            samples: 500,
+            horizon: 15,
+            lambda: 1.0,
+            covariance: Covariance::default(),
+            noise_mean: None,
+            noise_shape: NoiseShape::Independent,
+            bounds: None,
+            u_init: None,
+            rollouts_per_sample: 1,
+            rollout_var_cost: 0.0,
+            sample_null_action: false,
+            sample_nominal: false,
+            iterations: 1,
+            chunk_size: 32,
+            seed: 0,
+        }
+    }
+}
+
+/// Per-task scratch memory, made once.
+struct Chunk<W> {
+    workspace: W,
+    noise_scratch: Vec<f32>,
+    states: Vec<f32>,
+    next: Vec<f32>,
+    actions: Vec<f32>,
+    step_cost: Vec<f32>,
+    rollout_cost: Vec<f32>,
+}
+
+/// Read-only data shared by the parallel tasks of one round.
+struct Round<'a, D, C> {
+    dynamics: &'a D,
+    cost: &'a C,
+    noise: &'a NoiseSampler,
+    nominal: &'a [f32],
+    state: &'a [f32],
+    bounds: Option<&'a Bounds>,
+    params: &'a MppiParams,
+    iteration: u64,
+    nx: usize,
+    nu: usize,
+}
+
+/// The MPPI planner (see the module docs for the algorithm).
+pub struct Mppi<D: BatchDynamics, C: BatchCost> {
+    dynamics: D,
+    cost: C,
+    params: MppiParams,
+    noise: NoiseSampler,
+    nx: usize,
+    nu: usize,
+    u_init: Vec<f32>,
+    nominal: Vec<f32>,
+    noise_buf: Vec<f32>,
+    perturbed: Vec<f32>,
+    costs: Vec<f32>,
+    weights: Vec<f32>,
+    chunks: Vec<Chunk<D::Workspace>>,
+    action: Vec<f32>,
+    iteration: u64,
+}
+
+/// SplitMix64 finaliser, used to derive independent seeds.
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn invalid(name: &'static str, reason: impl Into<String>) -> Error {
+    Error::InvalidParameter { name, reason: reason.into() }
+}
+
+impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
+    /// Makes a planner; the nominal sequence starts at `u_init` everywhere.
+    ///
+    /// ```
+    /// use d3fields_mppi::{FnCost, FnDynamics, Mppi, MppiParams};
+    /// // Drive a 1D integrator x' = x + u to zero.
+    /// let f = FnDynamics::new(1, 1, |x: &[f32], u: &[f32], n: &mut [f32]| n[0] = x[0] + u[0]);
+    /// let c = FnCost::new(1, 1, |x: &[f32], u: &[f32], _t: usize| x[0] * x[0] + 0.1 * u[0] * u[0]);
+    /// let mut mppi = Mppi::new(f, c, MppiParams { samples: 100, horizon: 10, ..Default::default() })?;
+    /// let u = mppi.command(&[1.0])?;
+    /// assert!(u[0] < 0.0);
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn new(dynamics: D, cost: C, params: MppiParams) -> Result<Self> {
+        let (nx, nu) = (dynamics.state_dim(), dynamics.action_dim());
+        let p = &params;
+        if nx == 0 {
+            return Err(invalid("state_dim", "must be at least 1"));
+        }
+        if p.samples == 0 {
+            return Err(invalid("samples", "must be at least 1"));
+        }
+        if p.samples < 1 + usize::from(p.sample_null_action) + usize::from(p.sample_nominal) {
+            return Err(invalid("samples", "too few for the null and nominal samples"));
+        }
+        if !(p.lambda > 0.0) || !p.lambda.is_finite() {
+            return Err(invalid("lambda", format!("must be positive and finite, got {}", p.lambda)));
+        }
+        if p.rollouts_per_sample == 0 {
+            return Err(invalid("rollouts_per_sample", "must be at least 1"));
+        }
+        if !(p.rollout_var_cost >= 0.0) || !p.rollout_var_cost.is_finite() {
+            return Err(invalid("rollout_var_cost", "must be non-negative and finite"));
+        }
+        if p.iterations == 0 {
+            return Err(invalid("iterations", "must be at least 1"));
+        }
+        if p.chunk_size == 0 {
+            return Err(invalid("chunk_size", "must be at least 1"));
+        }
+        let noise = NoiseSampler::new(nu, p.horizon, &p.covariance, p.noise_mean.as_deref(), &p.noise_shape)?;
+        if let Some(b) = &p.bounds {
+            check_len("bounds.lower", b.lower.len(), nu)?;
+            check_len("bounds.upper", b.upper.len(), nu)?;
+            if b.lower.iter().zip(&b.upper).any(|(l, u)| !(l <= u)) {
+                return Err(invalid("bounds", "need lower ≤ upper (and no NaN)"));
+            }
+        }
+        let u_init = match &p.u_init {
+            Some(u) => {
+                check_len("u_init", u.len(), nu)?;
+                if let Some(b) = &p.bounds {
+                    if u.iter().zip(b.lower.iter().zip(&b.upper)).any(|(x, (l, h))| x < l || x > h) {
+                        return Err(invalid("u_init", "outside the bounds"));
+                    }
+                }
+                u.clone()
+            }
+            None => {
+                let mut u = vec![0.0f32; nu];
+                if let Some(b) = &p.bounds {
+                    for i in 0..nu {
+                        u[i] = u[i].clamp(b.lower[i], b.upper[i]);
+                    }
+                }
+                u
+            }
+        };
+        let (k, t, m) = (p.samples, p.horizon, p.rollouts_per_sample);
+        let n_chunks = k.div_ceil(p.chunk_size);
+        let rows = p.chunk_size.min(k) * m;
+        let chunks = (0..n_chunks)
+            .map(|_| Chunk {
+                workspace: dynamics.workspace(rows),
+                noise_scratch: vec![0.0; noise.scratch_len()],
+                states: vec![0.0; rows * nx],
+                next: vec![0.0; rows * nx],
+                actions: vec![0.0; rows * nu],
+                step_cost: vec![0.0; rows],
+                rollout_cost: vec![0.0; rows],
+            })
+            .collect();
+        let nominal = u_init.repeat(t);
+        Ok(Self {
+            dynamics,
+            cost,
+            noise,
+            nx,
+            nu,
+            u_init,
+            nominal,
+            noise_buf: vec![0.0; k * t * nu],
+            perturbed: vec![0.0; k * t * nu],
+            costs: vec![0.0; k],
+            weights: vec![0.0; k],
+            chunks,
+            action: vec![0.0; nu],
+            iteration: 0,
+            params,
+        })
+    }
+
+    /// Plans from `state` and returns the first action of the improved nominal
+    /// sequence, then shifts the sequence for the next call (warm start).
+    pub fn command(&mut self, state: &[f32]) -> Result<&[f32]> {
+        check_len("state", state.len(), self.nx)?;
+        if state.iter().any(|x| !x.is_finite()) {
+            return Err(invalid("state", "must be finite"));
+        }
+        for _ in 0..self.params.iterations {
+            self.improve(state)?;
+        }
+        let nu = self.nu;
+        self.action.copy_from_slice(&self.nominal[..nu]);
+        self.nominal.copy_within(nu.., 0);
+        let t = self.params.horizon;
+        self.nominal[(t - 1) * nu..].copy_from_slice(&self.u_init);
+        Ok(&self.action)
+    }
+
+    /// One sample–rollout–weight–update round (steps 1–4 of the module docs).
+    fn improve(&mut self, state: &[f32]) -> Result<()> {
+        let (nu, t) = (self.nu, self.params.horizon);
+        let chunk = self.params.chunk_size;
+        let round = Round {
+            dynamics: &self.dynamics,
+            cost: &self.cost,
+            noise: &self.noise,
+            nominal: &self.nominal,
+            state,
+            bounds: self.params.bounds.as_ref(),
+            params: &self.params,
+            iteration: self.iteration,
+            nx: self.nx,
+            nu,
+        };
+        self.noise_buf
+            .par_chunks_mut(chunk * t * nu)
+            .zip(self.perturbed.par_chunks_mut(chunk * t * nu))
+            .zip(self.costs.par_chunks_mut(chunk))
+            .zip(self.chunks.par_iter_mut())
+            .enumerate()
+            .for_each(|(index, (((eps, pert), costs), scratch))| {
+                round.rollout_chunk(index, eps, pert, costs, scratch);
+            });
+        self.iteration += 1;
+
+        // Weights w_k = exp(−(S_k − min S)/λ)/η.
+        let lambda = self.params.lambda;
+        let min = self.costs.iter().copied().filter(|c| c.is_finite()).fold(f32::INFINITY, f32::min);
+        if !min.is_finite() {
+            return Err(Error::NonFiniteCost { samples: self.params.samples });
+        }
+        let mut eta = 0.0f64;
+        for (w, &c) in self.weights.iter_mut().zip(&self.costs) {
+            *w = if c.is_finite() { (-(c - min) / lambda).exp() } else { 0.0 };
+            eta += f64::from(*w);
+        }
+        let inv_eta = (1.0 / eta) as f32;
+        // U ← clamp(U + Σ_k w_k ε_k).
+        let len = t * nu;
+        for (w, eps) in self.weights.iter_mut().zip(self.noise_buf.chunks_exact(len)) {
+            *w *= inv_eta;
+            if *w > 0.0 {
+                for (u, e) in self.nominal.iter_mut().zip(eps) {
+                    *u += *w * e;
+                }
+            }
+        }
+        if let Some(b) = &self.params.bounds {
+            for row in self.nominal.chunks_exact_mut(nu) {
+                for i in 0..nu {
+                    row[i] = row[i].clamp(b.lower[i], b.upper[i]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The current nominal sequence `U` (row-major `T × nu`).
+    pub fn nominal(&self) -> &[f32] {
+        &self.nominal
+    }
+
+    /// Replaces the nominal sequence (clamped to the bounds).
+    pub fn set_nominal(&mut self, nominal: &[f32]) -> Result<()> {
+        check_len("nominal", nominal.len(), self.nominal.len())?;
+        if nominal.iter().any(|x| !x.is_finite()) {
+            return Err(invalid("nominal", "must be finite"));
+        }
+        self.nominal.copy_from_slice(nominal);
+        if let Some(b) = &self.params.bounds {
+            let nu = self.nu;
+            for row in self.nominal.chunks_exact_mut(nu) {
+                for i in 0..nu {
+                    row[i] = row[i].clamp(b.lower[i], b.upper[i]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Resets the nominal sequence to `u_init` and the random streams to their
+    /// start, so the next commands repeat those of a fresh planner.
+    pub fn reset(&mut self) {
+        for row in self.nominal.chunks_exact_mut(self.nu) {
+            row.copy_from_slice(&self.u_init);
+        }
+        self.iteration = 0;
+    }
+
+    /// The perturbed action sequences `v_k` of the last round (row-major `K × T × nu`).
+    pub fn sampled_actions(&self) -> &[f32] {
+        &self.perturbed
+    }
+    /// The clamped noise `ε_k = v_k − U` of the last round (row-major `K × T × nu`).
+    pub fn sampled_noise(&self) -> &[f32] {
+        &self.noise_buf
+    }
+    /// The sample costs `S_k` of the last round.
+    pub fn costs(&self) -> &[f32] {
+        &self.costs
+    }
+    /// The normalised weights `w_k` of the last round.
+    pub fn weights(&self) -> &[f32] {
+        &self.weights
+    }
+    /// The parameters.
+    pub fn params(&self) -> &MppiParams {
+        &self.params
+    }
+    /// The dynamics.
+    pub fn dynamics(&self) -> &D {
+        &self.dynamics
+    }
+    /// The cost.
+    pub fn cost(&self) -> &C {
+        &self.cost
+    }
+}
+
+impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
+    /// Samples, rolls out and scores the samples of chunk `index`.
+    fn rollout_chunk(
+        &self,
+        index: usize,
+        eps: &mut [f32],
+        pert: &mut [f32],
+        costs: &mut [f32],
+        scratch: &mut Chunk<D::Workspace>,
+    ) {
+        let (nx, nu) = (self.nx, self.nu);
+        let p = self.params;
+        let (k_total, t_len, m) = (p.samples, p.horizon, p.rollouts_per_sample);
+        let len = t_len * nu;
+        let first = index * p.chunk_size;
+        let n = costs.len();
+        let seed = splitmix(p.seed ^ splitmix(self.iteration.wrapping_add(splitmix(index as u64))));
+        let mut rng = PlannerRng::seed_from_u64(seed);
+        let null_index = if p.sample_null_action { Some(k_total - 1) } else { None };
+        let nominal_index =
+            if p.sample_nominal { Some(k_total - 1 - usize::from(p.sample_null_action)) } else { None };
+        let precision = self.noise.precision();
+
+        // 1. Sample, clamp, and keep the clamped noise; action cost λ Σ_t U_tᵀ Σ⁻¹ ε_t.
+        for i in 0..n {
+            let k = first + i;
+            let e = &mut eps[i * len..(i + 1) * len];
+            let v = &mut pert[i * len..(i + 1) * len];
+            self.noise.sample(&mut rng, &mut scratch.noise_scratch, e);
+            if Some(k) == null_index {
+                v.fill(0.0);
+            } else if Some(k) == nominal_index {
+                v.copy_from_slice(self.nominal);
+            } else {
+                for ((vj, ej), uj) in v.iter_mut().zip(e.iter()).zip(self.nominal) {
+                    *vj = uj + ej;
+                }
+            }
+            if let Some(b) = self.bounds {
+                for row in v.chunks_exact_mut(nu) {
+                    for a in 0..nu {
+                        row[a] = row[a].clamp(b.lower[a], b.upper[a]);
+                    }
+                }
+            }
+            let mut action_cost = 0.0f32;
+            for ((ej, vj), uj) in e.chunks_exact_mut(nu).zip(v.chunks_exact(nu)).zip(self.nominal.chunks_exact(nu)) {
+                for a in 0..nu {
+                    ej[a] = vj[a] - uj[a];
+                }
+                for a in 0..nu {
+                    let mut s = 0.0;
+                    for b in 0..nu {
+                        s += precision[a * nu + b] * ej[b];
+                    }
+                    action_cost += uj[a] * s;
+                }
+            }
+            costs[i] = p.lambda * action_cost;
+        }
+
+        // 2. Roll out every sample M times.
+        let rows = n * m;
+        let states = &mut scratch.states[..rows * nx];
+        for row in states.chunks_exact_mut(nx) {
+            row.copy_from_slice(self.state);
+        }
+        scratch.rollout_cost[..rows].fill(0.0);
+        for t in 0..t_len {
+            let actions = &mut scratch.actions[..rows * nu];
+            for i in 0..n {
+                let u = &pert[i * len + t * nu..i * len + (t + 1) * nu];
+                for r in 0..m {
+                    let row = i * m + r;
+                    actions[row * nu..(row + 1) * nu].copy_from_slice(u);
+                }
+            }
+            self.dynamics.step(
+                &mut scratch.workspace,
+                &scratch.states[..rows * nx],
+                &scratch.actions[..rows * nu],
+                t,
+                &mut rng,
+                &mut scratch.next[..rows * nx],
+            );
+            self.cost.running(&scratch.next[..rows * nx], &scratch.actions[..rows * nu], t, &mut scratch.step_cost[..rows]);
+            for (acc, c) in scratch.rollout_cost[..rows].iter_mut().zip(&scratch.step_cost[..rows]) {
+                *acc += c;
+            }
+            std::mem::swap(&mut scratch.states, &mut scratch.next);
+        }
+        self.cost.terminal(&scratch.states[..rows * nx], &mut scratch.step_cost[..rows]);
+        for (acc, c) in scratch.rollout_cost[..rows].iter_mut().zip(&scratch.step_cost[..rows]) {
+            *acc += c;
+        }
+
+        // Mean and variance over the M rollouts of each sample.
+        for (i, cost) in costs.iter_mut().enumerate() {
+            let rc = &scratch.rollout_cost[i * m..(i + 1) * m];
+            let mean = rc.iter().sum::<f32>() / m as f32;
+            let mut total = *cost + mean;
+            if m > 1 && p.rollout_var_cost > 0.0 {
+                let var = rc.iter().map(|c| (c - mean) * (c - mean)).sum::<f32>() / m as f32;
+                total += p.rollout_var_cost * var;
+            }
+            *cost = if total.is_nan() { f32::INFINITY } else { total };
+        }
+    }
+}

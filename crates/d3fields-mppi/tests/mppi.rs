@@ -1,0 +1,6 @@
+//! Integration tests of d3fields-mppi (one binary; the modules are below).
+
+mod mppi {
+    pub mod common;
+    pub mod planner;
+}
