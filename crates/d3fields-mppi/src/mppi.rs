@@ -29,7 +29,7 @@
 
 use crate::dynamics::{BatchCost, BatchDynamics, PlannerRng};
 use crate::error::{Error, Result, check_len};
-use crate::noise::{Covariance, NoiseSampler, NoiseShape};
+use crate::noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape};
 use rand::SeedableRng;
 use rayon::prelude::*;
 
@@ -103,7 +103,7 @@ impl Default for MppiParams {
 /// Per-task scratch memory, made once.
 struct Chunk<W> {
     workspace: W,
-    noise_scratch: Vec<f32>,
+    noise_scratch: NoiseScratch,
     states: Vec<f32>,
     next: Vec<f32>,
     actions: Vec<f32>,
@@ -117,8 +117,10 @@ struct Round<'a, D, C> {
     cost: &'a C,
     noise: &'a NoiseSampler,
     nominal: &'a [f32],
+    action_cost_weights: &'a [f32],
+    lower: &'a [f32],
+    upper: &'a [f32],
     state: &'a [f32],
-    bounds: Option<&'a Bounds>,
     params: &'a MppiParams,
     iteration: u64,
     nx: usize,
@@ -141,6 +143,11 @@ pub struct Mppi<D: BatchDynamics, C: BatchCost> {
     weights: Vec<f32>,
     chunks: Vec<Chunk<D::Workspace>>,
     action: Vec<f32>,
+    /// `λ Σ⁻¹ U_t` for every `t` (row-major `T × nu`), so `λ U_tᵀΣ⁻¹ε_t = g_t·ε_t`.
+    action_cost_weights: Vec<f32>,
+    /// Bounds repeated over the horizon (`T·nu` each), ±∞ when unbounded.
+    lower: Vec<f32>,
+    upper: Vec<f32>,
     iteration: u64,
 }
 
@@ -230,7 +237,7 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
         let chunks = (0..n_chunks)
             .map(|_| Chunk {
                 workspace: dynamics.workspace(rows),
-                noise_scratch: vec![0.0; noise.scratch_len()],
+                noise_scratch: noise.scratch(p.chunk_size.min(k)),
                 states: vec![0.0; rows * nx],
                 next: vec![0.0; rows * nx],
                 actions: vec![0.0; rows * nu],
@@ -239,7 +246,14 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
             })
             .collect();
         let nominal = u_init.repeat(t);
+        let (lower, upper) = match &p.bounds {
+            Some(b) => (b.lower.repeat(t), b.upper.repeat(t)),
+            None => (vec![f32::NEG_INFINITY; t * nu], vec![f32::INFINITY; t * nu]),
+        };
         Ok(Self {
+            action_cost_weights: vec![0.0; t * nu],
+            lower,
+            upper,
             dynamics,
             cost,
             noise,
@@ -280,13 +294,21 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
     fn improve(&mut self, state: &[f32]) -> Result<()> {
         let (nu, t) = (self.nu, self.params.horizon);
         let chunk = self.params.chunk_size;
+        let precision = self.noise.precision();
+        for (g, u) in self.action_cost_weights.chunks_exact_mut(nu).zip(self.nominal.chunks_exact(nu)) {
+            for a in 0..nu {
+                g[a] = self.params.lambda * (0..nu).map(|b| precision[a * nu + b] * u[b]).sum::<f32>();
+            }
+        }
         let round = Round {
             dynamics: &self.dynamics,
             cost: &self.cost,
             noise: &self.noise,
             nominal: &self.nominal,
+            action_cost_weights: &self.action_cost_weights,
+            lower: &self.lower,
+            upper: &self.upper,
             state,
-            bounds: self.params.bounds.as_ref(),
             params: &self.params,
             iteration: self.iteration,
             nx: self.nx,
@@ -418,14 +440,13 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
         let null_index = if p.sample_null_action { Some(k_total - 1) } else { None };
         let nominal_index =
             if p.sample_nominal { Some(k_total - 1 - usize::from(p.sample_null_action)) } else { None };
-        let precision = self.noise.precision();
 
         // 1. Sample, clamp, and keep the clamped noise; action cost λ Σ_t U_tᵀ Σ⁻¹ ε_t.
+        self.noise.sample_batch(&mut rng, n, &mut scratch.noise_scratch, eps);
         for i in 0..n {
             let k = first + i;
             let e = &mut eps[i * len..(i + 1) * len];
             let v = &mut pert[i * len..(i + 1) * len];
-            self.noise.sample(&mut rng, &mut scratch.noise_scratch, e);
             if Some(k) == null_index {
                 v.fill(0.0);
             } else if Some(k) == nominal_index {
@@ -435,27 +456,16 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
                     *vj = uj + ej;
                 }
             }
-            if let Some(b) = self.bounds {
-                for row in v.chunks_exact_mut(nu) {
-                    for a in 0..nu {
-                        row[a] = row[a].clamp(b.lower[a], b.upper[a]);
-                    }
-                }
-            }
+            // Clamp, keep ε = v − U, and the action cost g·ε in one pass.
             let mut action_cost = 0.0f32;
-            for ((ej, vj), uj) in e.chunks_exact_mut(nu).zip(v.chunks_exact(nu)).zip(self.nominal.chunks_exact(nu)) {
-                for a in 0..nu {
-                    ej[a] = vj[a] - uj[a];
-                }
-                for a in 0..nu {
-                    let mut s = 0.0;
-                    for b in 0..nu {
-                        s += precision[a * nu + b] * ej[b];
-                    }
-                    action_cost += uj[a] * s;
-                }
+            for j in 0..len {
+                let vj = v[j].clamp(self.lower[j], self.upper[j]);
+                v[j] = vj;
+                let ej = vj - self.nominal[j];
+                e[j] = ej;
+                action_cost += self.action_cost_weights[j] * ej;
             }
-            costs[i] = p.lambda * action_cost;
+            costs[i] = action_cost;
         }
 
         // 2. Roll out every sample M times.

@@ -14,8 +14,7 @@
 //! so `ε` passes through every `θ_j` and varies smoothly in between.
 
 use crate::error::{Error, Result};
-use rand::Rng;
-use rand_distr::StandardNormal;
+use rand::RngCore;
 
 /// The covariance `Σ` of the exploration noise (one action step).
 #[derive(Clone, Debug, PartialEq)]
@@ -230,62 +229,141 @@ impl NoiseSampler {
     pub fn mean(&self) -> &[f32] {
         &self.mean
     }
-    /// The scratch length [`NoiseSampler::sample`] needs: `S·nu` (0 for
-    /// independent noise).
-    pub fn scratch_len(&self) -> usize {
-        if self.interp.is_empty() { 0 } else { self.support * self.nu }
+    /// The number of standard normals one sequence needs: `S·nu`.
+    fn normals_per_sequence(&self) -> usize {
+        self.support * self.nu
     }
 
-    /// Draws `θ = μ + L z` into `out` (length a multiple of `nu`).
-    #[inline]
-    fn draw_gaussian<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [f32]) {
-        let nu = self.nu;
-        if self.diagonal {
-            for row in out.chunks_exact_mut(nu) {
-                for i in 0..nu {
-                    let z: f32 = rng.sample(StandardNormal);
-                    row[i] = self.mean[i] + self.chol[i * nu + i] * z;
-                }
-            }
-        } else {
-            for row in out.chunks_exact_mut(nu) {
-                for r in row.iter_mut() {
-                    *r = rng.sample(StandardNormal);
-                }
-                // In place from the last component down: L is lower-triangular,
-                // so component i needs z_0..z_i, which are not yet overwritten.
-                for i in (0..nu).rev() {
-                    let mut s = self.mean[i];
-                    for k in 0..=i {
-                        s += self.chol[i * nu + k] * row[k];
-                    }
-                    row[i] = s;
-                }
-            }
-        }
+    /// Scratch memory for [`NoiseSampler::sample_batch`] of up to `max_sequences`.
+    pub fn scratch(&self, max_sequences: usize) -> NoiseScratch {
+        let n = (max_sequences * self.normals_per_sequence()).div_ceil(2) * 2;
+        NoiseScratch { bits: vec![0; n / 2], z: vec![0.0; n], max_sequences }
     }
 
-    /// Draws one sequence `ε ∈ R^{T×nu}` into `out` (row-major, length `T·nu`),
-    /// using `scratch` (length [`NoiseSampler::scratch_len`]). Lengths are
-    /// the caller's responsibility (the planner sizes them once).
-    #[inline]
-    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R, scratch: &mut [f32], out: &mut [f32]) {
-        if self.interp.is_empty() {
-            self.draw_gaussian(rng, out);
+    /// Draws `sequences` noise sequences `ε ∈ R^{T×nu}` into `out` (row-major
+    /// `sequences × T × nu`). `out.len()` must be `sequences·T·nu` and
+    /// `sequences` at most the scratch's `max_sequences` (the planner sizes
+    /// them once); otherwise nothing is drawn.
+    pub fn sample_batch<R: RngCore + ?Sized>(&self, rng: &mut R, sequences: usize, scratch: &mut NoiseScratch, out: &mut [f32]) {
+        let (nu, s, t) = (self.nu, self.support, self.horizon);
+        if sequences > scratch.max_sequences || out.len() != sequences * t * nu {
             return;
         }
-        let (nu, s) = (self.nu, self.support);
-        let theta = &mut scratch[..s * nu];
-        self.draw_gaussian(rng, theta);
-        for (t, row) in out.chunks_exact_mut(nu).enumerate() {
-            row.fill(0.0);
-            let h = &self.interp[t * s..(t + 1) * s];
-            for (j, &hj) in h.iter().enumerate() {
+        let count = (sequences * s * nu).div_ceil(2) * 2;
+        standard_normals(rng, &mut scratch.bits[..count / 2], &mut scratch.z[..count]);
+        let z = &mut scratch.z[..sequences * s * nu];
+        // θ = μ + L z, in place (row i needs z_0..z_i, overwritten from the top).
+        for row in z.chunks_exact_mut(nu) {
+            if self.diagonal {
                 for i in 0..nu {
-                    row[i] += hj * theta[j * nu + i];
+                    row[i] = self.mean[i] + self.chol[i * nu + i] * row[i];
+                }
+            } else {
+                for i in (0..nu).rev() {
+                    let mut acc = self.mean[i];
+                    for k in 0..=i {
+                        acc += self.chol[i * nu + k] * row[k];
+                    }
+                    row[i] = acc;
                 }
             }
         }
+        if self.interp.is_empty() {
+            out.copy_from_slice(z);
+            return;
+        }
+        for (theta, seq) in z.chunks_exact(s * nu).zip(out.chunks_exact_mut(t * nu)) {
+            for (ti, row) in seq.chunks_exact_mut(nu).enumerate() {
+                row.fill(0.0);
+                let h = &self.interp[ti * s..(ti + 1) * s];
+                for (j, &hj) in h.iter().enumerate() {
+                    for i in 0..nu {
+                        row[i] += hj * theta[j * nu + i];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Scratch memory of [`NoiseSampler::sample_batch`].
+#[derive(Clone, Debug)]
+pub struct NoiseScratch {
+    bits: Vec<u64>,
+    z: Vec<f32>,
+    max_sequences: usize,
+}
+
+/// Fills `out` (even length, `2·bits.len()`) with standard normal draws by a
+/// vectorisable Box–Muller transform: each 64-bit draw gives `u ∈ [2⁻²⁴, 1]`
+/// (24 bits), `f ∈ [0, 1)` (24 bits) and two sign bits, and
+/// `(z₁, z₂) = (±r cos φ, ±r sin φ)`, `r = √(−2 ln u)`, `φ = f·π/2` — the
+/// random signs reflect `φ` into all four quadrants. `ln`, `sin` and `cos` are
+/// polynomials accurate to about 4·10⁻⁶; `|z| ≤ 5.77` (the tail beyond has
+/// probability 8·10⁻⁹).
+pub fn standard_normals<R: RngCore + ?Sized>(rng: &mut R, bits: &mut [u64], out: &mut [f32]) {
+    for b in bits.iter_mut() {
+        *b = rng.next_u64();
+    }
+    let half = bits.len().min(out.len() / 2);
+    let (lo, hi) = out.split_at_mut(half);
+    let bits = &bits[..half];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F, checked just above.
+            unsafe { box_muller_avx512(bits, lo, hi) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            unsafe { box_muller_avx2(bits, lo, hi) };
+            return;
+        }
+    }
+    box_muller(bits, lo, hi);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn box_muller_avx512(bits: &[u64], lo: &mut [f32], hi: &mut [f32]) {
+    box_muller(bits, lo, hi);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn box_muller_avx2(bits: &[u64], lo: &mut [f32], hi: &mut [f32]) {
+    box_muller(bits, lo, hi);
+}
+
+/// The transform of [`standard_normals`], written so that it vectorises.
+#[inline(always)]
+fn box_muller(bits: &[u64], lo: &mut [f32], hi: &mut [f32]) {
+    const LN2: f32 = std::f32::consts::LN_2;
+    const SCALE: f32 = 1.0 / 16_777_216.0;
+    for ((&b, z1), z2) in bits.iter().zip(lo.iter_mut()).zip(hi.iter_mut()) {
+        let (w0, w1) = (b as u32, (b >> 32) as u32);
+        let u = ((w0 & 0xff_ffff) as i32 as f32 + 1.0) * SCALE;
+        let f = ((w1 >> 8) as i32 as f32) * SCALE;
+        // ln u = e ln 2 + ln m, m ∈ [1, 2), ln m = 2 atanh((m − 1)/(m + 1)).
+        let ub = u.to_bits();
+        let e = ((ub >> 23) & 0xff) as i32 - 127;
+        let m = f32::from_bits((ub & 0x7f_ffff) | 0x3f80_0000);
+        let t = (m - 1.0) / (m + 1.0);
+        let t2 = t * t;
+        let ln_m = 2.0 * t * (1.0 + t2 * (1.0 / 3.0 + t2 * (0.2 + t2 * (1.0 / 7.0 + t2 * (1.0 / 9.0)))));
+        let ln_u = e as f32 * LN2 + ln_m;
+        let r = (-2.0 * ln_u).max(0.0).sqrt();
+        let x = f * std::f32::consts::FRAC_PI_2;
+        let x2 = x * x;
+        let sin = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
+        let cos = 1.0
+            - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0) * (1.0 - x2 * (1.0 / 90.0)))));
+        // Random signs from bits 24 and 25 of the low word.
+        let s1 = f32::from_bits(r.to_bits() | ((w0 >> 24) & 1) << 31);
+        let s2 = f32::from_bits(r.to_bits() | ((w0 >> 25) & 1) << 31);
+        *z1 = s1 * cos;
+        *z2 = s2 * sin;
     }
 }
 

@@ -2,5 +2,6 @@
 
 mod mppi {
     pub mod common;
+    pub mod noise;
     pub mod planner;
 }

@@ -1,0 +1,322 @@
+//! The particle graph the dynamics network runs on: nodes (object keypoints and
+//! pusher points), edges built each step with a spatial hash, and the node and
+//! edge input features.
+//!
+//! **Nodes.** Each scene contributes its object keypoints, then
+//! `pusher.points` pusher nodes on a circle of radius `pusher.radius` around
+//! the pusher centre (in the `xy` plane). Node input (`NODE_INPUTS = 5`):
+//! `[is_object, is_pusher, Δx/s, Δy/s, Δz/s]`, the displacement this step
+//! (zero for objects, the pusher's prescribed motion for pusher nodes) divided
+//! by the displacement scale `s`.
+//!
+//! **Edges** `sender → receiver`: every object node receives from the (at most
+//! `max_neighbors`) nearest other nodes within `radius` — objects of the same or
+//! of other instances, and pusher nodes. Pusher nodes receive nothing. Edge
+//! input (`EDGE_INPUTS = 8`): `[(x_r − x_s)/radius (3), same_instance,
+//! receiver is_object, receiver is_pusher, sender is_object, sender is_pusher]`.
+//! Edges are stored sorted by receiver (`recv_start` indexes them).
+
+use crate::error::{Error, Result, check_len};
+
+/// The number of node input features.
+pub const NODE_INPUTS: usize = 5;
+/// The number of edge input features.
+pub const EDGE_INPUTS: usize = 8;
+/// The instance id given to pusher nodes.
+pub const PUSHER_INSTANCE: u32 = u32::MAX;
+
+/// The pusher's shape in the graph.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PusherShape {
+    /// Radius of the circle the pusher nodes lie on (m).
+    pub radius: f32,
+    /// Number of pusher nodes on the circle.
+    pub points: usize,
+}
+
+impl Default for PusherShape {
+    fn default() -> Self {
+        Self { radius: 0.01, points: 8 }
+    }
+}
+
+/// How edges and features are built.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraphParams {
+    /// Connection radius (m), default 5 cm.
+    pub radius: f32,
+    /// At most this many senders per receiver (the nearest), default 10.
+    pub max_neighbors: usize,
+    /// Displacement scale `s` (m) dividing node displacement inputs.
+    pub displacement_scale: f32,
+    /// The pusher's nodes.
+    pub pusher: PusherShape,
+}
+
+impl Default for GraphParams {
+    fn default() -> Self {
+        Self { radius: 0.05, max_neighbors: 10, displacement_scale: 0.02, pusher: PusherShape::default() }
+    }
+}
+
+impl GraphParams {
+    /// Checks the values are in range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, reason: &str| Err(Error::InvalidParameter { name, reason: reason.into() });
+        if !(self.radius > 0.0) || !self.radius.is_finite() {
+            return bad("radius", "must be positive");
+        }
+        if self.max_neighbors == 0 {
+            return bad("max_neighbors", "must be at least 1");
+        }
+        if !(self.displacement_scale > 0.0) || !self.displacement_scale.is_finite() {
+            return bad("displacement_scale", "must be positive");
+        }
+        if !(self.pusher.radius >= 0.0) || !self.pusher.radius.is_finite() {
+            return bad("pusher.radius", "must be non-negative");
+        }
+        Ok(())
+    }
+}
+
+/// One scene to put in a batch: object keypoints and the pusher this step.
+#[derive(Clone, Copy, Debug)]
+pub struct Scene<'a> {
+    /// Object keypoint positions, row-major `N × 3`.
+    pub objects: &'a [f32],
+    /// The instance id of each keypoint (`N`).
+    pub instance_ids: &'a [u32],
+    /// The pusher centre at the start of the step.
+    pub pusher: [f32; 3],
+    /// The pusher's displacement during the step.
+    pub pusher_displacement: [f32; 3],
+}
+
+/// A batch of scenes as one block-diagonal graph.
+#[derive(Clone, Debug, Default)]
+pub struct GraphBatch {
+    /// Node positions, row-major `N × 3`.
+    pub positions: Vec<f32>,
+    /// Instance id per node ([`PUSHER_INSTANCE`] for pusher nodes).
+    pub instance: Vec<u32>,
+    /// Whether each node is an object keypoint.
+    pub is_object: Vec<bool>,
+    /// Node inputs, row-major `N × NODE_INPUTS`.
+    pub node_features: Vec<f32>,
+    /// Edge inputs, row-major `E × EDGE_INPUTS`.
+    pub edge_features: Vec<f32>,
+    /// Receiver node of each edge (sorted).
+    pub receivers: Vec<u32>,
+    /// Sender node of each edge.
+    pub senders: Vec<u32>,
+    /// Edges of receiver `i` are `recv_start[i]..recv_start[i + 1]` (`N + 1`).
+    pub recv_start: Vec<u32>,
+    /// First node of each scene (`scenes + 1` entries).
+    pub scene_start: Vec<usize>,
+    /// Number of object nodes of each scene (they come first in the scene).
+    pub scene_objects: Vec<usize>,
+}
+
+impl GraphBatch {
+    /// The number of nodes `N`.
+    pub fn num_nodes(&self) -> usize {
+        self.instance.len()
+    }
+    /// The number of edges `E`.
+    pub fn num_edges(&self) -> usize {
+        self.receivers.len()
+    }
+    /// The number of scenes.
+    pub fn num_scenes(&self) -> usize {
+        self.scene_objects.len()
+    }
+}
+
+/// Builds [`GraphBatch`]es, keeping its spatial-hash buffers between calls.
+#[derive(Clone, Debug, Default)]
+pub struct GraphBuilder {
+    params: GraphParams,
+    cell: Vec<[i32; 3]>,
+    bucket: Vec<u32>,
+    bucket_start: Vec<u32>,
+    order: Vec<u32>,
+    cursor: Vec<u32>,
+    candidates: Vec<(f32, u32)>,
+}
+
+fn hash_cell(c: [i32; 3], mask: u32) -> u32 {
+    let h = (c[0] as u32).wrapping_mul(73_856_093) ^ (c[1] as u32).wrapping_mul(19_349_663) ^ (c[2] as u32).wrapping_mul(83_492_791);
+    h & mask
+}
+
+impl GraphBuilder {
+    /// Makes a builder.
+    ///
+    /// ```
+    /// use d3fields_mppi::{GraphBatch, GraphBuilder, GraphParams, Scene};
+    /// let mut builder = GraphBuilder::new(GraphParams::default())?;
+    /// let mut batch = GraphBatch::default();
+    /// let objects = [0.0, 0.0, 0.0, 0.01, 0.0, 0.0];
+    /// let scene = Scene { objects: &objects, instance_ids: &[0, 0], pusher: [0.5, 0.0, 0.0], pusher_displacement: [0.0; 3] };
+    /// builder.build(&[scene], &mut batch)?;
+    /// assert_eq!(batch.num_nodes(), 2 + 8);
+    /// assert_eq!(batch.num_edges(), 2); // the two keypoints see each other; the pusher is far
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn new(params: GraphParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Self { params, ..Default::default() })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &GraphParams {
+        &self.params
+    }
+
+    /// Clears `batch` and fills it with `scenes` (reusing its memory).
+    pub fn build(&mut self, scenes: &[Scene<'_>], batch: &mut GraphBatch) -> Result<()> {
+        for s in scenes {
+            check_len("objects", s.objects.len(), s.instance_ids.len() * 3)?;
+            if s.objects.iter().chain(&s.pusher).chain(&s.pusher_displacement).any(|x| !x.is_finite()) {
+                return Err(Error::InvalidParameter { name: "scene", reason: "positions must be finite".into() });
+            }
+            if s.instance_ids.contains(&PUSHER_INSTANCE) {
+                return Err(Error::InvalidParameter { name: "instance_ids", reason: "u32::MAX is reserved".into() });
+            }
+        }
+        batch.positions.clear();
+        batch.instance.clear();
+        batch.is_object.clear();
+        batch.node_features.clear();
+        batch.edge_features.clear();
+        batch.receivers.clear();
+        batch.senders.clear();
+        batch.recv_start.clear();
+        batch.scene_start.clear();
+        batch.scene_objects.clear();
+        let p = self.params.clone();
+        let inv_s = 1.0 / p.displacement_scale;
+        for s in scenes {
+            let first = batch.instance.len();
+            batch.scene_start.push(first);
+            let n_obj = s.instance_ids.len();
+            batch.scene_objects.push(n_obj);
+            batch.positions.extend_from_slice(s.objects);
+            batch.instance.extend_from_slice(s.instance_ids);
+            batch.is_object.extend(std::iter::repeat_n(true, n_obj));
+            for _ in 0..n_obj {
+                batch.node_features.extend_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0]);
+            }
+            let np = p.pusher.points;
+            for k in 0..np {
+                let a = std::f32::consts::TAU * k as f32 / np as f32;
+                batch.positions.extend_from_slice(&[
+                    s.pusher[0] + p.pusher.radius * a.cos(),
+                    s.pusher[1] + p.pusher.radius * a.sin(),
+                    s.pusher[2],
+                ]);
+                batch.instance.push(PUSHER_INSTANCE);
+                batch.is_object.push(false);
+                let d = s.pusher_displacement;
+                batch.node_features.extend_from_slice(&[0.0, 1.0, d[0] * inv_s, d[1] * inv_s, d[2] * inv_s]);
+            }
+            self.build_edges(first, n_obj + np, n_obj, batch);
+        }
+        batch.scene_start.push(batch.instance.len());
+        batch.recv_start.push(batch.receivers.len() as u32);
+        Ok(())
+    }
+
+    /// Edges of the scene occupying nodes `first..first + n` (objects first).
+    fn build_edges(&mut self, first: usize, n: usize, n_obj: usize, batch: &mut GraphBatch) {
+        let p = &self.params;
+        let r2 = p.radius * p.radius;
+        let inv_r = 1.0 / p.radius;
+        let pos = &batch.positions[first * 3..(first + n) * 3];
+        // Counting sort of nodes into hashed cells of side `radius`.
+        let table = (2 * n).next_power_of_two().max(16);
+        let mask = (table - 1) as u32;
+        self.cell.clear();
+        self.bucket.clear();
+        for i in 0..n {
+            let c = [0, 1, 2].map(|d| (pos[i * 3 + d] * inv_r).floor() as i32);
+            self.cell.push(c);
+            self.bucket.push(hash_cell(c, mask));
+        }
+        self.bucket_start.clear();
+        self.bucket_start.resize(table + 1, 0);
+        for &b in &self.bucket {
+            self.bucket_start[b as usize + 1] += 1;
+        }
+        for i in 0..table {
+            self.bucket_start[i + 1] += self.bucket_start[i];
+        }
+        self.order.clear();
+        self.order.resize(n, 0);
+        self.cursor.clear();
+        self.cursor.extend_from_slice(&self.bucket_start[..table]);
+        for (i, &b) in self.bucket.iter().enumerate() {
+            self.order[self.cursor[b as usize] as usize] = i as u32;
+            self.cursor[b as usize] += 1;
+        }
+        for i in 0..n {
+            batch.recv_start.push(batch.receivers.len() as u32);
+            if i >= n_obj {
+                continue; // pusher nodes receive nothing
+            }
+            self.candidates.clear();
+            let c = self.cell[i];
+            let mut seen = [u32::MAX; 27];
+            let mut n_seen = 0;
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let b = hash_cell([c[0] + dx, c[1] + dy, c[2] + dz], mask);
+                        if seen[..n_seen].contains(&b) {
+                            continue;
+                        }
+                        seen[n_seen] = b;
+                        n_seen += 1;
+                        let (s0, s1) = (self.bucket_start[b as usize] as usize, self.bucket_start[b as usize + 1] as usize);
+                        for &j in &self.order[s0..s1] {
+                            let j = j as usize;
+                            if j == i {
+                                continue;
+                            }
+                            let d2 = (0..3).map(|d| (pos[i * 3 + d] - pos[j * 3 + d]).powi(2)).sum::<f32>();
+                            if d2 < r2 {
+                                self.candidates.push((d2, j as u32));
+                            }
+                        }
+                    }
+                }
+            }
+            let k = p.max_neighbors;
+            if self.candidates.len() > k {
+                self.candidates.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                self.candidates.truncate(k);
+            }
+            self.candidates.sort_unstable_by_key(|c| c.1);
+            let gi = first + i;
+            for &(_, j) in &self.candidates {
+                let gj = first + j as usize;
+                batch.receivers.push(gi as u32);
+                batch.senders.push(gj as u32);
+                let pi = &batch.positions[gi * 3..gi * 3 + 3];
+                let pj = &batch.positions[gj * 3..gj * 3 + 3];
+                let same = batch.instance[gi] == batch.instance[gj];
+                let sender_obj = batch.is_object[gj];
+                batch.edge_features.extend_from_slice(&[
+                    (pi[0] - pj[0]) * inv_r,
+                    (pi[1] - pj[1]) * inv_r,
+                    (pi[2] - pj[2]) * inv_r,
+                    f32::from(u8::from(same)),
+                    1.0,
+                    0.0,
+                    f32::from(u8::from(sender_obj)),
+                    f32::from(u8::from(!sender_obj)),
+                ]);
+            }
+        }
+    }
+}

@@ -1,0 +1,218 @@
+//! Linear layers and MLPs over a flat parameter vector, with their backward
+//! passes, and the dense matrix products (faer gemm) they run on.
+//!
+//! A [`Linear`] layer computes `Y = X Wᵀ + b` for a batch `X ∈ R^{n×in}`
+//! (row-major), with `W ∈ R^{out×in}` row-major (PyTorch's `nn.Linear` layout)
+//! and `b ∈ R^{out}`, both stored at offsets of one flat parameter vector so
+//! that optimisers and checkpoints see a single slice. Its backward pass, given
+//! `dY`, accumulates `dW += dYᵀ X`, `db += Σ_rows dY` and returns `dX = dY W`.
+
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// A linear layer's place in the flat parameter vector.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Linear {
+    /// The PyTorch-style name prefix, e.g. `node_encoder.0`.
+    pub name: String,
+    /// Input width.
+    pub in_dim: usize,
+    /// Output width.
+    pub out_dim: usize,
+    /// Offset of `W` (`out × in`, row-major).
+    pub weight: usize,
+    /// Offset of `b` (`out`).
+    pub bias: usize,
+}
+
+impl Linear {
+    /// Places a layer at offset `*offset`, advancing it past the layer.
+    pub(crate) fn place(name: String, in_dim: usize, out_dim: usize, offset: &mut usize) -> Self {
+        let weight = *offset;
+        let bias = weight + in_dim * out_dim;
+        *offset = bias + out_dim;
+        Self { name, in_dim, out_dim, weight, bias }
+    }
+    /// The number of parameters.
+    pub fn len(&self) -> usize {
+        self.in_dim * self.out_dim + self.out_dim
+    }
+    /// Whether the layer has no parameters.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// A block of columns `col0..col0 + cols` of `W`.
+    pub(crate) fn block<'a>(&self, params: &'a [f32], col0: usize, cols: usize) -> Block<'a> {
+        Block { w: &params[self.weight + col0..self.weight + self.in_dim * self.out_dim], stride: self.in_dim, rows: self.out_dim, cols }
+    }
+    /// `Y = X Wᵀ + b` for `n` rows (or `Y += …` when `accumulate`).
+    pub(crate) fn forward(&self, params: &[f32], x: &[f32], n: usize, y: &mut [f32], par: Par) {
+        let b = &params[self.bias..self.bias + self.out_dim];
+        for row in y[..n * self.out_dim].chunks_exact_mut(self.out_dim) {
+            row.copy_from_slice(b);
+        }
+        xwt(y, n, x, self.block(params, 0, self.in_dim), Accum::Add, par);
+    }
+    /// Accumulates `dW += dYᵀ X`, `db += Σ dY`, and writes `dX = dY W` when
+    /// `dx` is given.
+    pub(crate) fn backward(&self, params: &[f32], grads: &mut [f32], x: &[f32], dy: &[f32], n: usize, dx: Option<&mut [f32]>, par: Par) {
+        add_colsum(&mut grads[self.bias..self.bias + self.out_dim], dy, n);
+        dw(grads, self, 0, self.in_dim, dy, x, n, par);
+        if let Some(dx) = dx {
+            dyw(dx, n, dy, self.block(params, 0, self.in_dim), Accum::Replace, par);
+        }
+    }
+    /// `out·in + out` multiply-adds per row.
+    pub fn multiply_adds(&self) -> u64 {
+        (self.in_dim * self.out_dim) as u64
+    }
+}
+
+/// A column block of a row-major weight matrix.
+#[derive(Clone, Copy)]
+pub(crate) struct Block<'a> {
+    w: &'a [f32],
+    stride: usize,
+    rows: usize,
+    cols: usize,
+}
+
+impl<'a> Block<'a> {
+    fn view(&self) -> MatRef<'a, f32> {
+        MatRef::from_row_major_slice_with_stride(self.w, self.rows, self.cols, self.stride)
+    }
+}
+
+/// `Y (n × rows) ←/+= X (n × cols) · Bᵀ`.
+pub(crate) fn xwt(y: &mut [f32], n: usize, x: &[f32], b: Block<'_>, accum: Accum, par: Par) {
+    if n == 0 || b.rows == 0 {
+        return;
+    }
+    let dst = MatMut::from_row_major_slice_mut(&mut y[..n * b.rows], n, b.rows);
+    let lhs = MatRef::from_row_major_slice(&x[..n * b.cols], n, b.cols);
+    faer::linalg::matmul::matmul(dst, accum, lhs, b.view().transpose(), 1.0f32, par);
+}
+
+/// `dX (n × cols) ←/+= dY (n × rows) · B`.
+pub(crate) fn dyw(dx: &mut [f32], n: usize, dy: &[f32], b: Block<'_>, accum: Accum, par: Par) {
+    if n == 0 || b.cols == 0 {
+        return;
+    }
+    let dst = MatMut::from_row_major_slice_mut(&mut dx[..n * b.cols], n, b.cols);
+    let lhs = MatRef::from_row_major_slice(&dy[..n * b.rows], n, b.rows);
+    faer::linalg::matmul::matmul(dst, accum, lhs, b.view(), 1.0f32, par);
+}
+
+/// `dW[:, col0..col0+cols] += dYᵀ (rows × n) · X (n × cols)`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn dw(grads: &mut [f32], layer: &Linear, col0: usize, cols: usize, dy: &[f32], x: &[f32], n: usize, par: Par) {
+    if n == 0 {
+        return;
+    }
+    let end = layer.weight + layer.in_dim * layer.out_dim;
+    let dst = MatMut::from_row_major_slice_with_stride_mut(&mut grads[layer.weight + col0..end], layer.out_dim, cols, layer.in_dim);
+    let lhs = MatRef::from_row_major_slice(&dy[..n * layer.out_dim], n, layer.out_dim).transpose();
+    let rhs = MatRef::from_row_major_slice(&x[..n * cols], n, cols);
+    faer::linalg::matmul::matmul(dst, Accum::Add, lhs, rhs, 1.0f32, par);
+}
+
+/// `acc += Σ_rows m` for a row-major `n × acc.len()` matrix.
+pub(crate) fn add_colsum(acc: &mut [f32], m: &[f32], n: usize) {
+    let w = acc.len();
+    for row in m[..n * w].chunks_exact(w) {
+        for (a, v) in acc.iter_mut().zip(row) {
+            *a += v;
+        }
+    }
+}
+
+/// `x ← max(x, 0)`.
+pub(crate) fn relu(x: &mut [f32]) {
+    for v in x {
+        *v = v.max(0.0);
+    }
+}
+
+/// `g ← g ⊙ [y > 0]` (ReLU backward from its output `y`).
+pub(crate) fn relu_backward(g: &mut [f32], y: &[f32]) {
+    for (g, y) in g.iter_mut().zip(y) {
+        if *y <= 0.0 {
+            *g = 0.0;
+        }
+    }
+}
+
+/// A multilayer perceptron: linear layers with ReLU between them, and after the
+/// last one too when `relu_last` (encoders) — not for decoders.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mlp {
+    /// The layers; PyTorch names `prefix.0`, `prefix.2`, … (an `nn.Sequential`
+    /// of `Linear, ReLU, Linear, …`).
+    pub layers: Vec<Linear>,
+    /// Whether a ReLU follows the last layer.
+    pub relu_last: bool,
+}
+
+impl Mlp {
+    /// Places an MLP of widths `dims[0] → dims[1] → …` at `*offset`.
+    pub(crate) fn place(prefix: &str, dims: &[usize], relu_last: bool, offset: &mut usize) -> Self {
+        let layers = dims.windows(2).enumerate().map(|(i, w)| Linear::place(format!("{prefix}.{}", 2 * i), w[0], w[1], offset)).collect();
+        Self { layers, relu_last }
+    }
+    /// The output width.
+    pub fn out_dim(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.out_dim)
+    }
+    /// Multiply-adds per row.
+    pub fn multiply_adds(&self) -> u64 {
+        self.layers.iter().map(Linear::multiply_adds).sum()
+    }
+    /// Runs `n` rows of `x`, keeping every layer's output in `acts` (resized).
+    pub(crate) fn forward(&self, params: &[f32], x: &[f32], n: usize, acts: &mut Vec<Vec<f32>>, par: Par) {
+        acts.resize_with(self.layers.len(), Vec::new);
+        for (i, layer) in self.layers.iter().enumerate() {
+            let (before, rest) = acts.split_at_mut(i);
+            let y = &mut rest[0];
+            y.resize(n * layer.out_dim, 0.0);
+            let input: &[f32] = if i == 0 { x } else { &before[i - 1] };
+            layer.forward(params, input, n, y, par);
+            if i + 1 < self.layers.len() || self.relu_last {
+                relu(y);
+            }
+        }
+    }
+    /// Backward from `dy` (the gradient of the last output, consumed), writing
+    /// `dX` into `dx` when given. `scratch` holds intermediate gradients.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn backward(
+        &self,
+        params: &[f32],
+        grads: &mut [f32],
+        x: &[f32],
+        acts: &[Vec<f32>],
+        dy: &mut Vec<f32>,
+        n: usize,
+        dx: Option<&mut Vec<f32>>,
+        scratch: &mut Vec<f32>,
+        par: Par,
+    ) {
+        let last = self.layers.len() - 1;
+        let mut dx = dx;
+        for i in (0..self.layers.len()).rev() {
+            let layer = &self.layers[i];
+            if i < last || self.relu_last {
+                relu_backward(&mut dy[..n * layer.out_dim], &acts[i]);
+            }
+            let input: &[f32] = if i == 0 { x } else { &acts[i - 1] };
+            if i > 0 {
+                scratch.resize(n * layer.in_dim, 0.0);
+                layer.backward(params, grads, input, dy, n, Some(scratch), par);
+                std::mem::swap(dy, scratch);
+            } else if let Some(d) = dx.as_deref_mut() {
+                d.resize(n * layer.in_dim, 0.0);
+                layer.backward(params, grads, input, dy, n, Some(d), par);
+            } else {
+                layer.backward(params, grads, input, dy, n, None, par);
+            }
+        }
+    }
+}

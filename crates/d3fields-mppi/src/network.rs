@@ -1,0 +1,463 @@
+//! The propagation network (PropNet / DPI-Net style) over a [`GraphBatch`]:
+//! encoders, `P` rounds of relation and particle propagation with residuals,
+//! and a decoder predicting each node's displacement.
+//!
+//! With hidden width `H`, node inputs `v_i` and edge inputs `e_ij`
+//! (see [`crate::graph`]):
+//!
+//! - node encoder `c_i = MLP_n(v_i)`, edge encoder `a_ij = MLP_e(e_ij)`
+//!   (ReLU after every layer), `h_i⁰ = c_i`;
+//! - for `p = 1..P`: relation propagator
+//!   `r_ijᵖ = ReLU(W_r [a_ij; h_iᵖ⁻¹; h_jᵖ⁻¹] + b_r)` (`i` receiver, `j` sender),
+//!   particle propagator `h_iᵖ = ReLU(W_p [c_i; Σ_j r_ijᵖ] + b_p) + h_iᵖ⁻¹`;
+//! - decoder `Δx_i = s · MLP_d(h_iᴾ)` (no ReLU on the output; `s` the
+//!   displacement scale).
+//!
+//! The concatenations are never formed: `W_r = [W_ra | W_rr | W_rs]` is applied
+//! block-wise, `a W_raᵀ + b_r` once per forward (it does not change with `p`)
+//! and `h W_rrᵀ`, `h W_rsᵀ` per node before gathering onto edges, so each round
+//! costs `3·N·H²` multiply-adds in dense products plus `O(E·H)` gathers and
+//! scatters. All products are faer gemms over the whole batch of graphs.
+//!
+//! [`PropNet::backward`] is the hand-written reverse pass of the same
+//! computation, including the gradient with respect to node positions (through
+//! the relative-position edge inputs), so multi-step rollouts can be trained
+//! through time.
+
+use crate::error::{Error, Result, check_len};
+use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS};
+use crate::layers::{Linear, Mlp, add_colsum, dw, dyw, relu_backward, xwt};
+use faer::{Accum, Par};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+
+/// The network's shape and its graph's parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NetworkConfig {
+    /// Hidden width `H`, default 64.
+    pub hidden: usize,
+    /// Layers of each encoder and of the decoder (2 or 3), default 2.
+    pub mlp_layers: usize,
+    /// Propagation rounds `P`, default 3.
+    pub propagation_steps: usize,
+    /// How graphs are built and features scaled.
+    pub graph: GraphParams,
+    /// Threads for the dense products and edge kernels: 0 = rayon's pool, 1 = sequential.
+    pub threads: usize,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        Self { hidden: 64, mlp_layers: 2, propagation_steps: 3, graph: GraphParams::default(), threads: 0 }
+    }
+}
+
+impl NetworkConfig {
+    /// Checks the values are in range.
+    pub fn validate(&self) -> Result<()> {
+        self.graph.validate()?;
+        let bad = |name, reason: &str| Err(Error::InvalidParameter { name, reason: reason.into() });
+        if self.hidden == 0 {
+            return bad("hidden", "must be at least 1");
+        }
+        if !(2..=3).contains(&self.mlp_layers) {
+            return bad("mlp_layers", "must be 2 or 3");
+        }
+        if self.propagation_steps == 0 {
+            return bad("propagation_steps", "must be at least 1");
+        }
+        Ok(())
+    }
+    fn par(&self) -> Par {
+        match self.threads {
+            1 => Par::Seq,
+            0 => Par::rayon(rayon::current_num_threads()),
+            n => Par::rayon(n),
+        }
+    }
+}
+
+/// What a forward pass keeps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Record {
+    /// Only what the next round needs (planning).
+    Inference,
+    /// Every intermediate, for [`PropNet::backward`] (training).
+    Training,
+}
+
+/// Forward activations and backward scratch, reused across calls.
+#[derive(Clone, Debug)]
+pub struct Activations {
+    record: Record,
+    node: Vec<Vec<f32>>,
+    edge: Vec<Vec<f32>>,
+    a_rel: Vec<f32>,
+    c_part: Vec<f32>,
+    h: Vec<Vec<f32>>,
+    r: Vec<Vec<f32>>,
+    agg: Vec<Vec<f32>>,
+    q: Vec<Vec<f32>>,
+    proj_r: Vec<f32>,
+    proj_s: Vec<f32>,
+    dec: Vec<Vec<f32>>,
+    output: Vec<f32>,
+    nodes: usize,
+    edges: usize,
+    back: Vec<Vec<f32>>,
+}
+
+impl Activations {
+    /// Empty activations for `record` (they grow on first use).
+    ///
+    /// ```
+    /// use d3fields_mppi::{Activations, Record};
+    /// let acts = Activations::new(Record::Inference);
+    /// assert!(acts.output().is_empty());
+    /// ```
+    pub fn new(record: Record) -> Self {
+        Self {
+            record,
+            node: Vec::new(),
+            edge: Vec::new(),
+            a_rel: Vec::new(),
+            c_part: Vec::new(),
+            h: Vec::new(),
+            r: Vec::new(),
+            agg: Vec::new(),
+            q: Vec::new(),
+            proj_r: Vec::new(),
+            proj_s: Vec::new(),
+            dec: Vec::new(),
+            output: Vec::new(),
+            nodes: 0,
+            edges: 0,
+            back: Vec::new(),
+        }
+    }
+    /// The predicted displacements of the last forward pass (`N × 3`; rows of
+    /// pusher nodes are predicted too but meaningless).
+    pub fn output(&self) -> &[f32] {
+        &self.output
+    }
+}
+
+/// The propagation network with its parameters (see the module docs).
+#[derive(Clone, Debug)]
+pub struct PropNet {
+    config: NetworkConfig,
+    params: Vec<f32>,
+    node_encoder: Mlp,
+    edge_encoder: Mlp,
+    relation: Linear,
+    particle: Linear,
+    decoder: Mlp,
+}
+
+impl PropNet {
+    /// Makes a network with PyTorch's default initialisation
+    /// (`U(−1/√in, 1/√in)` for weights and biases), seeded.
+    ///
+    /// ```
+    /// use d3fields_mppi::{NetworkConfig, PropNet};
+    /// let net = PropNet::new(NetworkConfig::default(), 0)?;
+    /// assert!(net.num_params() > 20_000);
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn new(config: NetworkConfig, seed: u64) -> Result<Self> {
+        let mut net = Self::zeros(config)?;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        for layer in net.linears().into_iter().cloned().collect::<Vec<_>>() {
+            let bound = 1.0 / (layer.in_dim as f32).sqrt();
+            for v in &mut net.params[layer.weight..layer.bias + layer.out_dim] {
+                *v = rng.random_range(-bound..bound);
+            }
+        }
+        Ok(net)
+    }
+
+    /// A network of the given shape with all parameters zero.
+    pub fn zeros(config: NetworkConfig) -> Result<Self> {
+        config.validate()?;
+        let h = config.hidden;
+        let mut dims = vec![h; config.mlp_layers + 1];
+        let mut offset = 0;
+        dims[0] = NODE_INPUTS;
+        let node_encoder = Mlp::place("node_encoder", &dims, true, &mut offset);
+        dims[0] = EDGE_INPUTS;
+        let edge_encoder = Mlp::place("edge_encoder", &dims, true, &mut offset);
+        let relation = Linear::place("relation_propagator".into(), 3 * h, h, &mut offset);
+        let particle = Linear::place("particle_propagator".into(), 2 * h, h, &mut offset);
+        dims[0] = h;
+        dims[config.mlp_layers] = 3;
+        let decoder = Mlp::place("decoder", &dims, false, &mut offset);
+        Ok(Self { config, params: vec![0.0; offset], node_encoder, edge_encoder, relation, particle, decoder })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &NetworkConfig {
+        &self.config
+    }
+    /// All parameters as one flat vector (layout given by [`PropNet::linears`]).
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+    /// Mutable access to the parameters.
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+    /// The number of parameters.
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+    /// Every linear layer, in parameter order.
+    pub fn linears(&self) -> Vec<&Linear> {
+        let mut v: Vec<&Linear> = self.node_encoder.layers.iter().chain(&self.edge_encoder.layers).collect();
+        v.push(&self.relation);
+        v.push(&self.particle);
+        v.extend(&self.decoder.layers);
+        v
+    }
+
+    /// The multiply-adds of one forward pass over `nodes` nodes and `edges`
+    /// edges (dense products only; gathers, scatters and ReLUs not counted).
+    pub fn multiply_adds(&self, nodes: usize, edges: usize) -> u64 {
+        let h = self.config.hidden as u64;
+        let (n, e, p) = (nodes as u64, edges as u64, self.config.propagation_steps as u64);
+        n * (self.node_encoder.multiply_adds() + h * h + p * 3 * h * h + self.decoder.multiply_adds())
+            + e * (self.edge_encoder.multiply_adds() + h * h)
+    }
+
+    /// Runs the network on `batch`; the displacements are in
+    /// [`Activations::output`] (also returned).
+    pub fn forward<'a>(&self, batch: &GraphBatch, acts: &'a mut Activations) -> Result<&'a [f32]> {
+        let (n, e, h) = (batch.num_nodes(), batch.num_edges(), self.config.hidden);
+        check_len("node_features", batch.node_features.len(), n * NODE_INPUTS)?;
+        check_len("edge_features", batch.edge_features.len(), e * EDGE_INPUTS)?;
+        check_len("senders", batch.senders.len(), e)?;
+        check_len("recv_start", batch.recv_start.len(), n + 1)?;
+        if batch.senders.iter().chain(&batch.receivers).any(|&i| i as usize >= n) {
+            return Err(Error::InvalidParameter { name: "senders", reason: "node index out of range".into() });
+        }
+        let par = self.config.par();
+        let p_steps = self.config.propagation_steps;
+        let training = acts.record == Record::Training;
+        let prm = &self.params;
+        acts.nodes = n;
+        acts.edges = e;
+
+        self.node_encoder.forward(prm, &batch.node_features, n, &mut acts.node, par);
+        self.edge_encoder.forward(prm, &batch.edge_features, e, &mut acts.edge, par);
+        let c = acts.node.last().map(Vec::as_slice).unwrap_or(&[]);
+        let a = acts.edge.last().map(Vec::as_slice).unwrap_or(&[]);
+
+        broadcast(&mut acts.a_rel, &prm[self.relation.bias..self.relation.bias + h], e);
+        xwt(&mut acts.a_rel, e, a, self.relation.block(prm, 0, h), Accum::Add, par);
+        broadcast(&mut acts.c_part, &prm[self.particle.bias..self.particle.bias + h], n);
+        xwt(&mut acts.c_part, n, c, self.particle.block(prm, 0, h), Accum::Add, par);
+
+        let slots = if training { p_steps + 1 } else { 2 };
+        acts.h.resize_with(slots, Vec::new);
+        let inner = if training { p_steps } else { 1 };
+        acts.agg.resize_with(inner, Vec::new);
+        acts.q.resize_with(inner, Vec::new);
+        acts.r.resize_with(if training { p_steps } else { 0 }, Vec::new);
+        acts.h[0].clear();
+        acts.h[0].extend_from_slice(c);
+        acts.proj_r.resize(n * h, 0.0);
+        acts.proj_s.resize(n * h, 0.0);
+        for p in 0..p_steps {
+            let (hi, ho, k) = if training { (p, p + 1, p) } else { (p % 2, (p + 1) % 2, 0) };
+            let hp = std::mem::take(&mut acts.h[hi]);
+            xwt(&mut acts.proj_r, n, &hp, self.relation.block(prm, h, h), Accum::Replace, par);
+            xwt(&mut acts.proj_s, n, &hp, self.relation.block(prm, 2 * h, h), Accum::Replace, par);
+            let mut agg = std::mem::take(&mut acts.agg[k]);
+            agg.resize(n * h, 0.0);
+            if training {
+                let mut r = std::mem::take(&mut acts.r[k]);
+                r.resize(e * h, 0.0);
+                edge_kernel(batch, &acts.a_rel, &acts.proj_r, &acts.proj_s, h, &mut agg, Some(&mut r), Par::Seq);
+                acts.r[k] = r;
+            } else {
+                edge_kernel(batch, &acts.a_rel, &acts.proj_r, &acts.proj_s, h, &mut agg, None, par);
+            }
+            let mut q = std::mem::take(&mut acts.q[k]);
+            q.clear();
+            q.extend_from_slice(&acts.c_part);
+            xwt(&mut q, n, &agg, self.particle.block(prm, h, h), Accum::Add, par);
+            let mut out = std::mem::take(&mut acts.h[ho]);
+            out.resize(n * h, 0.0);
+            for ((o, qv), hv) in out.iter_mut().zip(q.iter_mut()).zip(&hp) {
+                *qv = qv.max(0.0);
+                *o = *qv + hv;
+            }
+            acts.h[hi] = hp;
+            acts.h[ho] = out;
+            acts.agg[k] = agg;
+            acts.q[k] = q;
+        }
+        let last = if training { p_steps } else { p_steps % 2 };
+        self.decoder.forward(prm, &acts.h[last], n, &mut acts.dec, par);
+        let s = self.config.graph.displacement_scale;
+        acts.output.clear();
+        if let Some(d) = acts.dec.last() {
+            acts.output.extend(d.iter().map(|v| v * s));
+        }
+        Ok(&acts.output)
+    }
+
+    /// The reverse pass of the last [`PropNet::forward`] (which must have used
+    /// [`Record::Training`] on the same `batch`): given `d_output = ∂L/∂Δx`
+    /// (`N × 3`), accumulates `∂L/∂θ` into `grads` (length
+    /// [`PropNet::num_params`]) and `∂L/∂x` (through the edge inputs) into
+    /// `d_positions` (`N × 3`).
+    pub fn backward(
+        &self,
+        batch: &GraphBatch,
+        acts: &mut Activations,
+        d_output: &[f32],
+        grads: &mut [f32],
+        d_positions: &mut [f32],
+    ) -> Result<()> {
+        let (n, e, h) = (acts.nodes, acts.edges, self.config.hidden);
+        if acts.record != Record::Training || n != batch.num_nodes() || e != batch.num_edges() || acts.h.len() != self.config.propagation_steps + 1 {
+            return Err(Error::InvalidParameter { name: "acts", reason: "need a training forward pass on this batch".into() });
+        }
+        check_len("d_output", d_output.len(), n * 3)?;
+        check_len("grads", grads.len(), self.params.len())?;
+        check_len("d_positions", d_positions.len(), n * 3)?;
+        let par = self.config.par();
+        let prm = &self.params;
+        let p_steps = self.config.propagation_steps;
+        acts.back.resize_with(9, Vec::new);
+        let mut b = std::mem::take(&mut acts.back);
+        let [dy, dh, scratch, dq, dagg, dr, ds, da_rel, dc_part] = &mut b[..] else {
+            return Err(Error::InvalidParameter { name: "acts", reason: "scratch".into() });
+        };
+        let s = self.config.graph.displacement_scale;
+        dy.clear();
+        dy.extend(d_output.iter().map(|v| v * s));
+        self.decoder.backward(prm, grads, &acts.h[p_steps], &acts.dec, dy, n, Some(dh), scratch, par);
+        zero(da_rel, e * h);
+        zero(dc_part, n * h);
+        for p in (0..p_steps).rev() {
+            // h^{p+1} = q^p + h^p with q^p = ReLU(c_part + agg^p W_paᵀ).
+            dq.clear();
+            dq.extend_from_slice(dh);
+            relu_backward(dq, &acts.q[p]);
+            for (a, v) in dc_part.iter_mut().zip(dq.iter()) {
+                *a += v;
+            }
+            dw(grads, &self.particle, h, h, dq, &acts.agg[p], n, par);
+            zero(dagg, n * h);
+            dyw(dagg, n, dq, self.particle.block(prm, h, h), Accum::Replace, par);
+            // r_e = ReLU(a_rel_e + R_recv + S_send), agg_i = Σ_{recv e = i} r_e.
+            zero(dr, n * h);
+            zero(ds, n * h);
+            let r = &acts.r[p];
+            for (ei, (&ri, &si)) in batch.receivers.iter().zip(&batch.senders).enumerate() {
+                let (ri, si) = (ri as usize, si as usize);
+                for k in 0..h {
+                    if r[ei * h + k] > 0.0 {
+                        let g = dagg[ri * h + k];
+                        da_rel[ei * h + k] += g;
+                        dr[ri * h + k] += g;
+                        ds[si * h + k] += g;
+                    }
+                }
+            }
+            dw(grads, &self.relation, h, h, dr, &acts.h[p], n, par);
+            dw(grads, &self.relation, 2 * h, h, ds, &acts.h[p], n, par);
+            dyw(dh, n, dr, self.relation.block(prm, h, h), Accum::Add, par);
+            dyw(dh, n, ds, self.relation.block(prm, 2 * h, h), Accum::Add, par);
+        }
+        // h⁰ = c, and c_part = c W_pcᵀ + b_p.
+        let c = acts.node.last().map(Vec::as_slice).unwrap_or(&[]);
+        add_colsum(&mut grads[self.particle.bias..self.particle.bias + h], dc_part, n);
+        dw(grads, &self.particle, 0, h, dc_part, c, n, par);
+        dyw(dh, n, dc_part, self.particle.block(prm, 0, h), Accum::Add, par);
+        self.node_encoder.backward(prm, grads, &batch.node_features, &acts.node, dh, n, None, scratch, par);
+        // a_rel = a W_raᵀ + b_r.
+        let a = acts.edge.last().map(Vec::as_slice).unwrap_or(&[]);
+        add_colsum(&mut grads[self.relation.bias..self.relation.bias + h], da_rel, e);
+        dw(grads, &self.relation, 0, h, da_rel, a, e, par);
+        zero(dy, e * h);
+        dyw(dy, e, da_rel, self.relation.block(prm, 0, h), Accum::Replace, par);
+        let mut d_edge = std::mem::take(dq);
+        self.edge_encoder.backward(prm, grads, &batch.edge_features, &acts.edge, dy, e, Some(&mut d_edge), scratch, par);
+        let inv_r = 1.0 / self.config.graph.radius;
+        for (ei, (&ri, &si)) in batch.receivers.iter().zip(&batch.senders).enumerate() {
+            for d in 0..3 {
+                let g = d_edge[ei * EDGE_INPUTS + d] * inv_r;
+                d_positions[ri as usize * 3 + d] += g;
+                d_positions[si as usize * 3 + d] -= g;
+            }
+        }
+        *dq = d_edge;
+        acts.back = b;
+        Ok(())
+    }
+}
+
+fn zero(v: &mut Vec<f32>, len: usize) {
+    v.clear();
+    v.resize(len, 0.0);
+}
+
+fn broadcast(dst: &mut Vec<f32>, row: &[f32], n: usize) {
+    dst.clear();
+    for _ in 0..n {
+        dst.extend_from_slice(row);
+    }
+}
+
+/// `agg_i = Σ_{e: recv e = i} ReLU(a_rel_e + R_i + S_{send e})`, storing the
+/// edge messages in `r` when given.
+#[allow(clippy::too_many_arguments)]
+fn edge_kernel(batch: &GraphBatch, a_rel: &[f32], proj_r: &[f32], proj_s: &[f32], h: usize, agg: &mut [f32], r: Option<&mut [f32]>, par: Par) {
+    let one = |i: usize, out: &mut [f32], mut r: Option<&mut [f32]>| {
+        out.fill(0.0);
+        let (e0, e1) = (batch.recv_start[i] as usize, batch.recv_start[i + 1] as usize);
+        let ri = &proj_r[i * h..(i + 1) * h];
+        for e in e0..e1 {
+            let s = batch.senders[e] as usize;
+            let sj = &proj_s[s * h..(s + 1) * h];
+            let ae = &a_rel[e * h..(e + 1) * h];
+            match r.as_deref_mut() {
+                Some(r) => {
+                    let re = &mut r[e * h..(e + 1) * h];
+                    for k in 0..h {
+                        let v = (ae[k] + ri[k] + sj[k]).max(0.0);
+                        re[k] = v;
+                        out[k] += v;
+                    }
+                }
+                None => {
+                    for k in 0..h {
+                        out[k] += (ae[k] + ri[k] + sj[k]).max(0.0);
+                    }
+                }
+            }
+        }
+    };
+    match (r, par) {
+        (Some(r), _) => {
+            for (i, out) in agg.chunks_exact_mut(h).enumerate() {
+                one(i, out, Some(&mut *r));
+            }
+        }
+        (None, Par::Seq) => {
+            for (i, out) in agg.chunks_exact_mut(h).enumerate() {
+                one(i, out, None);
+            }
+        }
+        (None, _) => {
+            const BLOCK: usize = 128;
+            agg.par_chunks_mut(BLOCK * h).enumerate().for_each(|(b, rows)| {
+                for (j, out) in rows.chunks_exact_mut(h).enumerate() {
+                    one(b * BLOCK + j, out, None);
+                }
+            });
+        }
+    }
+}
