@@ -175,15 +175,17 @@ impl GraphBuilder {
 
     /// Clears `batch` and fills it with `scenes` (reusing its memory).
     pub fn build(&mut self, scenes: &[Scene<'_>], batch: &mut GraphBatch) -> Result<()> {
+        Self::clear(batch);
         for s in scenes {
-            check_len("objects", s.objects.len(), s.instance_ids.len() * 3)?;
-            if s.objects.iter().chain(&s.pusher).chain(&s.pusher_displacement).any(|x| !x.is_finite()) {
-                return Err(Error::InvalidParameter { name: "scene", reason: "positions must be finite".into() });
-            }
-            if s.instance_ids.contains(&PUSHER_INSTANCE) {
-                return Err(Error::InvalidParameter { name: "instance_ids", reason: "u32::MAX is reserved".into() });
-            }
+            self.push_scene(s, batch)?;
         }
+        Self::finish(batch);
+        Ok(())
+    }
+
+    /// Empties `batch`, keeping its memory (then [`GraphBuilder::push_scene`]
+    /// each scene and [`GraphBuilder::finish`]).
+    pub fn clear(batch: &mut GraphBatch) {
         batch.positions.clear();
         batch.instance.clear();
         batch.is_object.clear();
@@ -194,36 +196,44 @@ impl GraphBuilder {
         batch.recv_start.clear();
         batch.scene_start.clear();
         batch.scene_objects.clear();
-        let p = self.params.clone();
-        let inv_s = 1.0 / p.displacement_scale;
-        for s in scenes {
-            let first = batch.instance.len();
-            batch.scene_start.push(first);
-            let n_obj = s.instance_ids.len();
-            batch.scene_objects.push(n_obj);
-            batch.positions.extend_from_slice(s.objects);
-            batch.instance.extend_from_slice(s.instance_ids);
-            batch.is_object.extend(std::iter::repeat_n(true, n_obj));
-            for _ in 0..n_obj {
-                batch.node_features.extend_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0]);
-            }
-            let np = p.pusher.points;
-            for k in 0..np {
-                let a = std::f32::consts::TAU * k as f32 / np as f32;
-                batch.positions.extend_from_slice(&[
-                    s.pusher[0] + p.pusher.radius * a.cos(),
-                    s.pusher[1] + p.pusher.radius * a.sin(),
-                    s.pusher[2],
-                ]);
-                batch.instance.push(PUSHER_INSTANCE);
-                batch.is_object.push(false);
-                let d = s.pusher_displacement;
-                batch.node_features.extend_from_slice(&[0.0, 1.0, d[0] * inv_s, d[1] * inv_s, d[2] * inv_s]);
-            }
-            self.build_edges(first, n_obj + np, n_obj, batch);
-        }
+    }
+
+    /// Closes a batch filled by [`GraphBuilder::push_scene`].
+    pub fn finish(batch: &mut GraphBatch) {
         batch.scene_start.push(batch.instance.len());
         batch.recv_start.push(batch.receivers.len() as u32);
+    }
+
+    /// Appends one scene (its nodes, edges and features) to `batch`.
+    pub fn push_scene(&mut self, s: &Scene<'_>, batch: &mut GraphBatch) -> Result<()> {
+        check_len("objects", s.objects.len(), s.instance_ids.len() * 3)?;
+        if s.objects.iter().chain(&s.pusher).chain(&s.pusher_displacement).any(|x| !x.is_finite()) {
+            return Err(Error::InvalidParameter { name: "scene", reason: "positions must be finite".into() });
+        }
+        if s.instance_ids.contains(&PUSHER_INSTANCE) {
+            return Err(Error::InvalidParameter { name: "instance_ids", reason: "u32::MAX is reserved".into() });
+        }
+        let inv_s = 1.0 / self.params.displacement_scale;
+        let (np, pr) = (self.params.pusher.points, self.params.pusher.radius);
+        let first = batch.instance.len();
+        batch.scene_start.push(first);
+        let n_obj = s.instance_ids.len();
+        batch.scene_objects.push(n_obj);
+        batch.positions.extend_from_slice(s.objects);
+        batch.instance.extend_from_slice(s.instance_ids);
+        batch.is_object.extend(std::iter::repeat_n(true, n_obj));
+        for _ in 0..n_obj {
+            batch.node_features.extend_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0]);
+        }
+        for k in 0..np {
+            let a = std::f32::consts::TAU * k as f32 / np as f32;
+            batch.positions.extend_from_slice(&[s.pusher[0] + pr * a.cos(), s.pusher[1] + pr * a.sin(), s.pusher[2]]);
+            batch.instance.push(PUSHER_INSTANCE);
+            batch.is_object.push(false);
+            let d = s.pusher_displacement;
+            batch.node_features.extend_from_slice(&[0.0, 1.0, d[0] * inv_s, d[1] * inv_s, d[2] * inv_s]);
+        }
+        self.build_edges(first, n_obj + np, n_obj, batch);
         Ok(())
     }
 

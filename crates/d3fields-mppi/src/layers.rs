@@ -109,7 +109,10 @@ pub(crate) fn dw(grads: &mut [f32], layer: &Linear, col0: usize, cols: usize, dy
         return;
     }
     let end = layer.weight + layer.in_dim * layer.out_dim;
-    let dst = MatMut::from_row_major_slice_with_stride_mut(&mut grads[layer.weight + col0..end], layer.out_dim, cols, layer.in_dim);
+    // Note: faer 0.24.4's `MatMut::from_row_major_slice_with_stride_mut` lays the
+    // view out column-major (row stride 1); build the row-major view by hand.
+    let dst = MatMut::from_column_major_slice_with_stride_mut(&mut grads[layer.weight + col0..end], cols, layer.out_dim, layer.in_dim)
+        .transpose_mut();
     let lhs = MatRef::from_row_major_slice(&dy[..n * layer.out_dim], n, layer.out_dim).transpose();
     let rhs = MatRef::from_row_major_slice(&x[..n * cols], n, cols);
     faer::linalg::matmul::matmul(dst, Accum::Add, lhs, rhs, 1.0f32, par);
@@ -213,6 +216,26 @@ impl Mlp {
             } else {
                 layer.backward(params, grads, input, dy, n, None, par);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn dw_matches_naive() {
+        // Guards against faer's strided mutable row-major view (see `dw`).
+        for &(n, out, inp) in &[(10usize, 6usize, 5usize), (63, 6, 8), (10, 3, 6), (10, 6, 6), (40, 6, 6)] {
+            let layer = Linear { name: "x".into(), in_dim: inp, out_dim: out, weight: 0, bias: inp * out };
+            let dy: Vec<f32> = (0..n * out).map(|i| ((i * 7 % 13) as f32) - 6.0).collect();
+            let x: Vec<f32> = (0..n * inp).map(|i| ((i * 5 % 11) as f32) - 5.0).collect();
+            let mut g = vec![0.0; layer.len()];
+            dw(&mut g, &layer, 0, inp, &dy, &x, n, Par::Seq);
+            for r in 0..out { for c in 0..inp {
+                let want: f32 = (0..n).map(|k| dy[k * out + r] * x[k * inp + c]).sum();
+                assert_eq!(g[r * inp + c], want, "n {n} out {out} in {inp} r {r} c {c}");
+            }}
         }
     }
 }

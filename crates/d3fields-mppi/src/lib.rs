@@ -4,9 +4,16 @@
 //! - [`mppi`]: the planner [`Mppi`], generic over [`BatchDynamics`] and
 //!   [`BatchCost`] ([`dynamics`]), with exploration noise from [`noise`].
 //! - [`graph`], [`layers`], [`network`]: the propagation network [`PropNet`]
-//!   over keypoint graphs, batched across many graphs.
+//!   over keypoint graphs, batched across many graphs; [`rigid`] projects
+//!   predictions onto rigid motions; [`push`] rolls pushes out with it as
+//!   [`PushDynamics`] for the planner.
+//! - [`dataset`], [`train`], [`adam`], [`checkpoint`]: push data sets,
+//!   training with backpropagation through time, and safetensors weights.
 #![warn(missing_docs)]
 
+pub mod adam;
+pub mod checkpoint;
+pub mod dataset;
 pub mod dynamics;
 pub mod error;
 pub mod graph;
@@ -14,7 +21,12 @@ pub mod layers;
 pub mod mppi;
 pub mod network;
 pub mod noise;
+pub mod push;
+pub mod rigid;
+pub mod train;
 
+pub use adam::{Adam, AdamParams};
+pub use dataset::{Dataset, Sequence, Window};
 pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};
 pub use error::{Error, Result};
 pub use graph::{EDGE_INPUTS, GraphBatch, GraphBuilder, GraphParams, NODE_INPUTS, PUSHER_INSTANCE, PusherShape, Scene};
@@ -22,3 +34,6 @@ pub use layers::{Linear, Mlp};
 pub use mppi::{Bounds, Mppi, MppiParams};
 pub use network::{Activations, NetworkConfig, PropNet, Record};
 pub use noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape, standard_normals};
+pub use push::{Push, PushDynamics, PushParams, PushWorkspace, RigidProjection};
+pub use rigid::{project_rigid, rigid_fit};
+pub use train::{Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train};

@@ -3,5 +3,6 @@
 mod mppi {
     pub mod common;
     pub mod noise;
+    pub mod network;
     pub mod planner;
 }

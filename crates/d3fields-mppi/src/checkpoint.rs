@@ -1,0 +1,107 @@
+//! Saving and loading [`PropNet`] weights as safetensors, loadable from PyTorch.
+//!
+//! Tensor names follow a PyTorch module with `nn.Sequential` MLPs of
+//! `Linear, ReLU, Linear, …` (so linear layers sit at even indices) and
+//! `nn.Linear` weights of shape `[out, in]`:
+//!
+//! | name | shape |
+//! |---|---|
+//! | `node_encoder.{0,2[,4]}.weight` / `.bias` | `[H, 5]` then `[H, H]` / `[H]` |
+//! | `edge_encoder.{0,2[,4]}.weight` / `.bias` | `[H, 8]` then `[H, H]` / `[H]` |
+//! | `relation_propagator.weight` / `.bias` | `[H, 3H]` (input `[a_ij; h_recv; h_send]`) / `[H]` |
+//! | `particle_propagator.weight` / `.bias` | `[H, 2H]` (input `[c_i; Σ_j r_ij]`) / `[H]` |
+//! | `decoder.{0[,2],2|4}.weight` / `.bias` | `[H, H]` …, last `[3, H]` / `[3]` |
+//!
+//! Metadata holds the configuration: `format = "d3fields-propnet-v1"`,
+//! `hidden`, `mlp_layers`, `propagation_steps`, `radius`, `max_neighbors`,
+//! `displacement_scale`, `pusher_radius`, `pusher_points`. In Python:
+//! `safetensors.torch.load_file(path)` gives the state dict.
+
+use crate::dataset::{bytes_f32, f32_bytes};
+use crate::error::{Error, Result};
+use crate::graph::{GraphParams, PusherShape};
+use crate::network::{NetworkConfig, PropNet};
+use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+use std::collections::HashMap;
+use std::path::Path;
+
+const FORMAT: &str = "d3fields-propnet-v1";
+
+/// Serialises the network's weights and configuration to safetensors bytes.
+pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
+    let prm = net.params();
+    let mut bufs = Vec::new();
+    for l in net.linears() {
+        bufs.push((format!("{}.weight", l.name), vec![l.out_dim, l.in_dim], f32_bytes(&prm[l.weight..l.bias])));
+        bufs.push((format!("{}.bias", l.name), vec![l.out_dim], f32_bytes(&prm[l.bias..l.bias + l.out_dim])));
+    }
+    let mut views = Vec::new();
+    for (name, shape, data) in &bufs {
+        views.push((name.clone(), TensorView::new(Dtype::F32, shape.clone(), data)?));
+    }
+    let c = net.config();
+    let meta = HashMap::from([
+        ("format".to_string(), FORMAT.to_string()),
+        ("hidden".to_string(), c.hidden.to_string()),
+        ("mlp_layers".to_string(), c.mlp_layers.to_string()),
+        ("propagation_steps".to_string(), c.propagation_steps.to_string()),
+        ("radius".to_string(), c.graph.radius.to_string()),
+        ("max_neighbors".to_string(), c.graph.max_neighbors.to_string()),
+        ("displacement_scale".to_string(), c.graph.displacement_scale.to_string()),
+        ("pusher_radius".to_string(), c.graph.pusher.radius.to_string()),
+        ("pusher_points".to_string(), c.graph.pusher.points.to_string()),
+    ]);
+    Ok(safetensors::serialize(views, Some(meta))?)
+}
+
+fn meta_value<T: std::str::FromStr>(meta: &HashMap<String, String>, key: &str) -> Result<T> {
+    meta.get(key).and_then(|v| v.parse().ok()).ok_or_else(|| Error::Safetensors(format!("missing or bad metadata `{key}`")))
+}
+
+/// Rebuilds a network from [`to_safetensors`] bytes.
+pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
+    let (_, meta) = SafeTensors::read_metadata(bytes)?;
+    let meta = meta.metadata().clone().unwrap_or_default();
+    if meta.get("format").map(String::as_str) != Some(FORMAT) {
+        return Err(Error::Safetensors(format!("not a {FORMAT} file")));
+    }
+    let config = NetworkConfig {
+        hidden: meta_value(&meta, "hidden")?,
+        mlp_layers: meta_value(&meta, "mlp_layers")?,
+        propagation_steps: meta_value(&meta, "propagation_steps")?,
+        graph: GraphParams {
+            radius: meta_value(&meta, "radius")?,
+            max_neighbors: meta_value(&meta, "max_neighbors")?,
+            displacement_scale: meta_value(&meta, "displacement_scale")?,
+            pusher: PusherShape { radius: meta_value(&meta, "pusher_radius")?, points: meta_value(&meta, "pusher_points")? },
+        },
+        threads: 0,
+    };
+    let mut net = PropNet::zeros(config)?;
+    let st = SafeTensors::deserialize(bytes)?;
+    let layers: Vec<_> = net.linears().into_iter().cloned().collect();
+    for l in layers {
+        for (suffix, shape, start, len) in
+            [("weight", vec![l.out_dim, l.in_dim], l.weight, l.out_dim * l.in_dim), ("bias", vec![l.out_dim], l.bias, l.out_dim)]
+        {
+            let name = format!("{}.{suffix}", l.name);
+            let t = st.tensor(&name)?;
+            if t.dtype() != Dtype::F32 || t.shape() != shape.as_slice() {
+                return Err(Error::Safetensors(format!("`{name}` has {:?} {:?}, expected F32 {shape:?}", t.dtype(), t.shape())));
+            }
+            net.params_mut()[start..start + len].copy_from_slice(&bytes_f32(t.data()));
+        }
+    }
+    Ok(net)
+}
+
+/// Writes the network to `path` (see [`to_safetensors`]).
+pub fn save(net: &PropNet, path: &Path) -> Result<()> {
+    std::fs::write(path, to_safetensors(net)?)?;
+    Ok(())
+}
+
+/// Reads a network from `path` (see [`from_safetensors`]).
+pub fn load(path: &Path) -> Result<PropNet> {
+    from_safetensors(&std::fs::read(path)?)
+}

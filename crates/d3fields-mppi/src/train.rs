@@ -1,0 +1,347 @@
+//! Training the propagation network on push data: multi-step rollout loss with
+//! backpropagation through time, minibatches, Adam with learning-rate decay, a
+//! train/validation split by sequence, early stopping and a progress bar.
+//!
+//! **Loss.** For a window starting at frame `f`, the network is rolled out
+//! `L` sub-steps from the recorded keypoints `x^0 = X_f`, feeding back its own
+//! predictions (`x^{l+1} = x^l + Δx(x^l, pusher_{f+l} → pusher_{f+l+1})`), and
+//!
+//! `loss = 1/(L·3N) Σ_{l=1..L} Σ_i |x_i^l − X_{f+l,i}|² / s²`
+//!
+//! (`s` the displacement scale, so the loss is in units of one sub-step's
+//! travel squared), averaged over the windows of a minibatch. Gradients flow
+//! through the predicted positions into later steps' edge inputs. The
+//! *no-motion baseline* is the same loss for `x^l = X_f` (nothing moves).
+
+use crate::adam::{Adam, AdamParams};
+use crate::dataset::{Dataset, Window};
+use crate::error::{Error, Result};
+use crate::graph::{GraphBatch, GraphBuilder, Scene};
+use crate::network::{Activations, PropNet, Record};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+
+/// Whether training shows a progress bar.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Progress {
+    /// An indicatif bar with the epoch's losses.
+    #[default]
+    Bar,
+    /// Nothing.
+    Hidden,
+}
+
+/// Training parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainParams {
+    /// Maximum epochs, default 100.
+    pub epochs: usize,
+    /// Windows per minibatch, default 16.
+    pub batch_size: usize,
+    /// Initial learning rate, default 1e-3.
+    pub learning_rate: f32,
+    /// Learning-rate factor per epoch, default 0.98.
+    pub lr_decay: f32,
+    /// Rollout length `L` of the loss, default 5 sub-steps.
+    pub rollout_steps: usize,
+    /// Fraction of sequences held out for validation, default 0.2.
+    pub validation_fraction: f32,
+    /// Stop after this many epochs without a better validation loss, default 10.
+    pub patience: usize,
+    /// Clip the gradient to this global norm (0 = no clipping), default 10.
+    pub max_grad_norm: f32,
+    /// Adam's other hyper-parameters.
+    pub adam: AdamParams,
+    /// Seed of the split and the shuffles.
+    pub seed: u64,
+    /// Progress display.
+    pub progress: Progress,
+}
+
+impl Default for TrainParams {
+    fn default() -> Self {
+        Self {
+            epochs: 100,
+            batch_size: 16,
+            learning_rate: 1e-3,
+            lr_decay: 0.98,
+            rollout_steps: 5,
+            validation_fraction: 0.2,
+            patience: 10,
+            max_grad_norm: 10.0,
+            adam: AdamParams::default(),
+            seed: 0,
+            progress: Progress::Bar,
+        }
+    }
+}
+
+/// What training did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainReport {
+    /// Mean training loss per epoch.
+    pub train_loss: Vec<f32>,
+    /// Validation loss per epoch.
+    pub validation_loss: Vec<f32>,
+    /// The epoch whose weights were kept (best validation loss).
+    pub best_epoch: usize,
+    /// Its validation loss.
+    pub best_validation_loss: f32,
+    /// The no-motion baseline on the validation windows.
+    pub baseline_validation_loss: f32,
+}
+
+/// Buffers for [`rollout_loss`], reused between minibatches.
+#[derive(Debug)]
+pub struct RolloutWorkspace {
+    builder: GraphBuilder,
+    batches: Vec<GraphBatch>,
+    acts: Vec<Activations>,
+    states: Vec<Vec<f32>>,
+    offsets: Vec<usize>,
+    gx: Vec<f32>,
+    d_out: Vec<f32>,
+    d_pos: Vec<f32>,
+}
+
+impl RolloutWorkspace {
+    /// Buffers for `net`.
+    ///
+    /// ```
+    /// use d3fields_mppi::{NetworkConfig, PropNet, RolloutWorkspace};
+    /// let net = PropNet::new(NetworkConfig::default(), 0)?;
+    /// let _ws = RolloutWorkspace::new(&net)?;
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn new(net: &PropNet) -> Result<Self> {
+        Ok(Self {
+            builder: GraphBuilder::new(net.config().graph.clone())?,
+            batches: Vec::new(),
+            acts: Vec::new(),
+            states: Vec::new(),
+            offsets: Vec::new(),
+            gx: Vec::new(),
+            d_out: Vec::new(),
+            d_pos: Vec::new(),
+        })
+    }
+}
+
+fn check_windows(data: &Dataset, windows: &[Window], steps: usize) -> Result<()> {
+    if steps == 0 {
+        return Err(Error::InvalidParameter { name: "rollout_steps", reason: "must be at least 1".into() });
+    }
+    for w in windows {
+        let ok = data.sequences().get(w.sequence).is_some_and(|s| w.frame + steps < s.num_frames());
+        if !ok {
+            return Err(Error::Dataset(format!("window {w:?} does not fit {steps} steps")));
+        }
+    }
+    Ok(())
+}
+
+/// The multi-step rollout loss of the module docs over `windows`; when `grads`
+/// is given, adds `∂loss/∂θ` to it (backpropagation through time).
+pub fn rollout_loss(
+    net: &PropNet,
+    data: &Dataset,
+    windows: &[Window],
+    steps: usize,
+    ws: &mut RolloutWorkspace,
+    grads: Option<&mut [f32]>,
+) -> Result<f32> {
+    check_windows(data, windows, steps)?;
+    if windows.is_empty() {
+        return Ok(0.0);
+    }
+    let seqs = data.sequences();
+    ws.offsets.clear();
+    let mut total = 0;
+    for w in windows {
+        ws.offsets.push(total);
+        total += seqs[w.sequence].num_points() * 3;
+    }
+    ws.states.resize_with(steps + 1, Vec::new);
+    ws.batches.resize_with(steps, GraphBatch::default);
+    ws.acts.resize_with(steps, || Activations::new(Record::Training));
+    ws.states[0].clear();
+    for w in windows {
+        ws.states[0].extend_from_slice(seqs[w.sequence].frame(w.frame));
+    }
+    let s = net.config().graph.displacement_scale;
+    let norm = 1.0 / ((steps * total) as f64 * f64::from(s * s));
+    let mut loss = 0.0f64;
+    for l in 0..steps {
+        let (done, rest) = ws.states.split_at_mut(l + 1);
+        let (x, next) = (&done[l], &mut rest[0]);
+        let batch = &mut ws.batches[l];
+        GraphBuilder::clear(batch);
+        for (wi, w) in windows.iter().enumerate() {
+            let seq = &seqs[w.sequence];
+            let (p0, p1) = (seq.pusher_at(w.frame + l), seq.pusher_at(w.frame + l + 1));
+            let n3 = seq.num_points() * 3;
+            let scene = Scene {
+                objects: &x[ws.offsets[wi]..ws.offsets[wi] + n3],
+                instance_ids: &seq.instance_ids,
+                pusher: p0,
+                pusher_displacement: [p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]],
+            };
+            ws.builder.push_scene(&scene, batch)?;
+        }
+        GraphBuilder::finish(batch);
+        let out = net.forward(batch, &mut ws.acts[l])?;
+        next.clear();
+        next.extend_from_slice(x);
+        for (wi, w) in windows.iter().enumerate() {
+            let seq = &seqs[w.sequence];
+            let n3 = seq.num_points() * 3;
+            let first = batch.scene_start[wi] * 3;
+            let off = ws.offsets[wi];
+            let gt = seq.frame(w.frame + l + 1);
+            for j in 0..n3 {
+                next[off + j] += out[first + j];
+                loss += f64::from(next[off + j] - gt[j]).powi(2);
+            }
+        }
+    }
+    let Some(grads) = grads else {
+        return Ok((loss * norm) as f32);
+    };
+    ws.gx.clear();
+    ws.gx.resize(total, 0.0);
+    for l in (0..steps).rev() {
+        let batch = &ws.batches[l];
+        let n_nodes = batch.num_nodes();
+        ws.d_out.clear();
+        ws.d_out.resize(n_nodes * 3, 0.0);
+        for (wi, w) in windows.iter().enumerate() {
+            let seq = &seqs[w.sequence];
+            let n3 = seq.num_points() * 3;
+            let (off, first) = (ws.offsets[wi], batch.scene_start[wi] * 3);
+            let gt = seq.frame(w.frame + l + 1);
+            for j in 0..n3 {
+                ws.gx[off + j] += (2.0 * f64::from(ws.states[l + 1][off + j] - gt[j]) * norm) as f32;
+                ws.d_out[first + j] = ws.gx[off + j];
+            }
+        }
+        ws.d_pos.clear();
+        ws.d_pos.resize(n_nodes * 3, 0.0);
+        net.backward(batch, &mut ws.acts[l], &ws.d_out, grads, &mut ws.d_pos)?;
+        for (wi, w) in windows.iter().enumerate() {
+            let n3 = seqs[w.sequence].num_points() * 3;
+            let (off, first) = (ws.offsets[wi], batch.scene_start[wi] * 3);
+            for j in 0..n3 {
+                ws.gx[off + j] += ws.d_pos[first + j];
+            }
+        }
+    }
+    Ok((loss * norm) as f32)
+}
+
+/// The no-motion baseline: the loss of predicting that nothing moves.
+pub fn no_motion_loss(data: &Dataset, windows: &[Window], steps: usize, displacement_scale: f32) -> Result<f32> {
+    check_windows(data, windows, steps)?;
+    let mut loss = 0.0f64;
+    let mut count = 0usize;
+    for w in windows {
+        let seq = &data.sequences()[w.sequence];
+        let x0 = seq.frame(w.frame);
+        for l in 1..=steps {
+            loss += seq.frame(w.frame + l).iter().zip(x0).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>();
+        }
+        count += steps * x0.len();
+    }
+    Ok((loss / (count.max(1) as f64 * f64::from(displacement_scale).powi(2))) as f32)
+}
+
+/// The mean loss over `windows` in minibatches of `batch_size` (no gradients).
+pub fn evaluate(net: &PropNet, data: &Dataset, windows: &[Window], steps: usize, batch_size: usize, ws: &mut RolloutWorkspace) -> Result<f32> {
+    let mut sum = 0.0f64;
+    for chunk in windows.chunks(batch_size.max(1)) {
+        sum += f64::from(rollout_loss(net, data, chunk, steps, ws, None)?) * chunk.len() as f64;
+    }
+    Ok((sum / windows.len().max(1) as f64) as f32)
+}
+
+/// Trains `net` on `data`; keeps the weights of the best validation epoch.
+pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<TrainReport> {
+    let steps = params.rollout_steps;
+    let (train_seq, val_seq) = data.split(params.validation_fraction, params.seed);
+    let mut train_w = data.windows(&train_seq, steps);
+    let mut val_w = data.windows(&val_seq, steps);
+    if train_w.is_empty() {
+        return Err(Error::Dataset(format!("no training window of {steps} steps")));
+    }
+    if val_w.is_empty() {
+        val_w = train_w.clone();
+    }
+    if params.batch_size == 0 || params.epochs == 0 {
+        return Err(Error::InvalidParameter { name: "batch_size", reason: "batch_size and epochs must be at least 1".into() });
+    }
+    if !(params.learning_rate > 0.0) || !params.learning_rate.is_finite() {
+        return Err(Error::InvalidParameter { name: "learning_rate", reason: "must be positive".into() });
+    }
+    let scale = net.config().graph.displacement_scale;
+    let baseline = no_motion_loss(data, &val_w, steps, scale)?;
+    let mut ws = RolloutWorkspace::new(net)?;
+    let mut adam = Adam::new(net.num_params(), params.adam.clone());
+    let mut grads = vec![0.0f32; net.num_params()];
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(params.seed ^ 0x5eed);
+    let bar = match params.progress {
+        Progress::Bar => ProgressBar::new(params.epochs as u64),
+        Progress::Hidden => ProgressBar::hidden(),
+    };
+    if let Ok(style) = ProgressStyle::with_template("{bar:30} {pos}/{len} epochs {msg}") {
+        bar.set_style(style);
+    }
+    let mut report = TrainReport {
+        train_loss: Vec::new(),
+        validation_loss: Vec::new(),
+        best_epoch: 0,
+        best_validation_loss: f32::INFINITY,
+        baseline_validation_loss: baseline,
+    };
+    let mut best = net.params().to_vec();
+    let mut since_best = 0;
+    for epoch in 0..params.epochs {
+        train_w.shuffle(&mut rng);
+        let lr = params.learning_rate * params.lr_decay.powi(epoch as i32);
+        let mut sum = 0.0f64;
+        for chunk in train_w.chunks(params.batch_size) {
+            grads.fill(0.0);
+            sum += f64::from(rollout_loss(net, data, chunk, steps, &mut ws, Some(&mut grads))?) * chunk.len() as f64;
+            if params.max_grad_norm > 0.0 {
+                let norm = grads.iter().map(|g| f64::from(*g).powi(2)).sum::<f64>().sqrt() as f32;
+                if norm > params.max_grad_norm {
+                    let k = params.max_grad_norm / norm;
+                    grads.iter_mut().for_each(|g| *g *= k);
+                }
+            }
+            adam.step(net.params_mut(), &grads, lr)?;
+        }
+        let train_loss = (sum / train_w.len() as f64) as f32;
+        let val = evaluate(net, data, &val_w, steps, params.batch_size, &mut ws)?;
+        report.train_loss.push(train_loss);
+        report.validation_loss.push(val);
+        bar.set_message(format!("train {train_loss:.4} val {val:.4} (no motion {baseline:.4})"));
+        bar.inc(1);
+        if val < report.best_validation_loss {
+            report.best_validation_loss = val;
+            report.best_epoch = epoch;
+            best.copy_from_slice(net.params());
+            since_best = 0;
+        } else {
+            since_best += 1;
+            if since_best >= params.patience.max(1) {
+                break;
+            }
+        }
+        if !val.is_finite() {
+            break;
+        }
+    }
+    bar.finish_and_clear();
+    net.params_mut().copy_from_slice(&best);
+    Ok(report)
+}

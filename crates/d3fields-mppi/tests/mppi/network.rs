@@ -1,0 +1,279 @@
+//! Tests of graph building, the network's forward/backward, rigid fitting,
+//! checkpoints and data sets.
+
+use d3fields_mppi::{
+    Activations, Dataset, GraphBatch, GraphBuilder, GraphParams, NetworkConfig, PropNet, PusherShape, Record,
+    RolloutWorkspace, Scene, Sequence, checkpoint, project_rigid, rigid_fit, rollout_loss,
+};
+use rand::{Rng, SeedableRng};
+
+fn rng(seed: u64) -> rand_pcg::Pcg64Mcg {
+    rand_pcg::Pcg64Mcg::seed_from_u64(seed)
+}
+
+fn random_points(r: &mut rand_pcg::Pcg64Mcg, n: usize, half: f32) -> Vec<f32> {
+    (0..n * 3).map(|i| if i % 3 == 2 { r.random_range(0.0..0.01) } else { r.random_range(-half..half) }).collect()
+}
+
+/// Edges are exactly the ≤ k nearest within the radius (brute force), object
+/// receivers only, with the documented features.
+#[test]
+fn edges_match_brute_force() {
+    let params = GraphParams { radius: 0.03, max_neighbors: 6, pusher: PusherShape { radius: 0.01, points: 4 }, ..Default::default() };
+    let mut builder = GraphBuilder::new(params.clone()).expect("builder");
+    let mut r = rng(1);
+    let n = 120;
+    let objects = random_points(&mut r, n, 0.08);
+    let ids: Vec<u32> = (0..n).map(|i| (i % 3) as u32).collect();
+    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0, 0.0, 0.005], pusher_displacement: [0.01, 0.0, 0.0] };
+    let mut batch = GraphBatch::default();
+    // Two copies: the second scene's edges are the first's shifted by its node offset.
+    builder.build(&[scene, scene], &mut batch).expect("build");
+    let per_scene = n + 4;
+    assert_eq!(batch.num_nodes(), 2 * per_scene);
+    let pos = &batch.positions;
+    let d2 = |i: usize, j: usize| (0..3).map(|d| (pos[3 * i + d] - pos[3 * j + d]).powi(2)).sum::<f32>();
+    for i in 0..per_scene {
+        let mut expected: Vec<(f32, usize)> = if i < n {
+            (0..per_scene).filter(|&j| j != i && d2(i, j) < 0.03 * 0.03).map(|j| (d2(i, j), j)).collect()
+        } else {
+            Vec::new()
+        };
+        expected.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        expected.truncate(6);
+        let mut expected: Vec<usize> = expected.into_iter().map(|e| e.1).collect();
+        expected.sort_unstable();
+        for copy in 0..2 {
+            let gi = i + copy * per_scene;
+            let (e0, e1) = (batch.recv_start[gi] as usize, batch.recv_start[gi + 1] as usize);
+            let got: Vec<usize> = batch.senders[e0..e1].iter().map(|&s| s as usize - copy * per_scene).collect();
+            assert_eq!(got, expected, "receiver {i} copy {copy}");
+            for e in e0..e1 {
+                assert_eq!(batch.receivers[e] as usize, gi);
+                let s = batch.senders[e] as usize;
+                let f = &batch.edge_features[e * 8..e * 8 + 8];
+                for d in 0..3 {
+                    assert!((f[d] - (pos[3 * gi + d] - pos[3 * s + d]) / 0.03).abs() < 1e-5);
+                }
+                assert_eq!(f[3], f32::from(u8::from(batch.instance[gi] == batch.instance[s])));
+                assert_eq!(&f[4..6], &[1.0, 0.0]);
+                assert_eq!(f[6] + f[7], 1.0);
+            }
+        }
+    }
+    // Pusher nodes carry the prescribed displacement / scale.
+    let k = n;
+    assert_eq!(&batch.node_features[k * 5..k * 5 + 5], &[0.0, 1.0, 0.5, 0.0, 0.0]);
+}
+
+fn small_config() -> NetworkConfig {
+    NetworkConfig {
+        hidden: 6,
+        mlp_layers: 3,
+        propagation_steps: 2,
+        graph: GraphParams { radius: 0.2, max_neighbors: 64, displacement_scale: 0.02, pusher: PusherShape { radius: 0.01, points: 3 } },
+        threads: 1,
+    }
+}
+
+/// A tiny data set: one sequence of random keypoint targets.
+fn tiny_dataset(r: &mut rand_pcg::Pcg64Mcg, frames: usize) -> Dataset {
+    let n = 7;
+    let mut keypoints = Vec::new();
+    let base = random_points(r, n, 0.03);
+    for f in 0..frames {
+        keypoints.extend(base.iter().map(|&x| x + 0.004 * f as f32 + r.random_range(-0.003..0.003)));
+    }
+    let pusher: Vec<f32> = (0..frames).flat_map(|f| [-0.04 + 0.01 * f as f32, 0.002, 0.005]).collect();
+    Dataset::new(vec![Sequence { instance_ids: vec![0, 0, 0, 1, 1, 1, 1], keypoints, pusher, seed: 0 }]).expect("data")
+}
+
+/// The hand-written backward pass matches central finite differences of the
+/// multi-step rollout loss (which goes through predicted positions).
+#[test]
+fn backward_matches_finite_differences() {
+    let mut r = rng(2);
+    let data = tiny_dataset(&mut r, 4);
+    let windows = data.windows(&[0], 3);
+    let mut net = PropNet::new(small_config(), 3).expect("net");
+    // Larger weights than the default initialisation so every path matters.
+    for v in net.params_mut() {
+        *v *= 2.0;
+    }
+    let mut ws = RolloutWorkspace::new(&net).expect("ws");
+    let mut grads = vec![0.0f32; net.num_params()];
+    let loss = rollout_loss(&net, &data, &windows, 3, &mut ws, Some(&mut grads)).expect("loss");
+    assert!(loss > 0.0);
+    let eps = 1e-3f32;
+    let (mut num2, mut diff2) = (0.0f64, 0.0f64);
+    let mut bad = 0;
+    for i in 0..net.num_params() {
+        let orig = net.params()[i];
+        net.params_mut()[i] = orig + eps;
+        let lp = rollout_loss(&net, &data, &windows, 3, &mut ws, None).expect("loss");
+        net.params_mut()[i] = orig - eps;
+        let lm = rollout_loss(&net, &data, &windows, 3, &mut ws, None).expect("loss");
+        net.params_mut()[i] = orig;
+        let numeric = f64::from(lp - lm) / (2.0 * f64::from(eps));
+        let analytic = f64::from(grads[i]);
+        num2 += numeric * numeric;
+        diff2 += (numeric - analytic).powi(2);
+        if (numeric - analytic).abs() > 2e-2 * numeric.abs().max(analytic.abs()) + 2e-3 {
+            bad += 1;
+            if std::env::var("GRAD_DEBUG").is_ok() {
+                let l = net.linears().into_iter().find(|l| i >= l.weight && i < l.bias + l.out_dim).map(|l| (l.name.clone(), i >= l.bias));
+                eprintln!("{i} {l:?}: numeric {numeric:.5} analytic {analytic:.5}");
+            }
+        }
+    }
+    let rel = (diff2 / num2).sqrt();
+    eprintln!("{} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
+    assert!(rel < 1e-2, "relative error {rel}");
+    assert!(bad * 50 <= net.num_params(), "{bad} of {} parameters disagree", net.num_params());
+}
+
+/// `d_positions` from the backward pass matches finite differences with respect
+/// to object positions (the graph is rebuilt for each perturbation).
+#[test]
+fn position_gradient_matches_finite_differences() {
+    let mut r = rng(4);
+    let net = PropNet::new(small_config(), 5).expect("net");
+    let n = 6;
+    let objects = random_points(&mut r, n, 0.03);
+    let ids = [0u32, 0, 0, 1, 1, 1];
+    let weights: Vec<f32> = (0..(n + 3) * 3).map(|_| r.random_range(-1.0..1.0)).collect();
+    let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
+    let mut batch = GraphBatch::default();
+    let mut acts = Activations::new(Record::Training);
+    let mut eval = |objs: &[f32], acts: &mut Activations, batch: &mut GraphBatch| -> f64 {
+        let scene = Scene { objects: objs, instance_ids: &ids, pusher: [-0.02, 0.0, 0.005], pusher_displacement: [0.01, 0.0, 0.0] };
+        builder.build(&[scene], batch).expect("build");
+        let out = net.forward(batch, acts).expect("forward");
+        out[..n * 3].iter().zip(&weights).map(|(o, w)| f64::from(o * w)).sum::<f64>() / 0.02
+    };
+    eval(&objects, &mut acts, &mut batch);
+    let mut d_out: Vec<f32> = weights.iter().map(|w| w / 0.02).collect();
+    d_out[n * 3..].fill(0.0);
+    let mut grads = vec![0.0; net.num_params()];
+    let mut d_pos = vec![0.0; batch.num_nodes() * 3];
+    net.backward(&batch, &mut acts, &d_out, &mut grads, &mut d_pos).expect("backward");
+    let eps = 1e-4f32;
+    for i in 0..n * 3 {
+        let mut p = objects.clone();
+        p[i] += eps;
+        let lp = eval(&p, &mut acts, &mut batch);
+        p[i] -= 2.0 * eps;
+        let lm = eval(&p, &mut acts, &mut batch);
+        let numeric = (lp - lm) / (2.0 * f64::from(eps));
+        let analytic = f64::from(d_pos[i]);
+        assert!((numeric - analytic).abs() < 2e-2 * numeric.abs().max(1.0), "position {i}: {numeric} vs {analytic}");
+    }
+}
+
+/// One batched forward over several scenes equals separate forwards.
+#[test]
+fn batched_forward_equals_separate_forwards() {
+    let mut r = rng(6);
+    let net = PropNet::new(NetworkConfig { hidden: 16, ..Default::default() }, 7).expect("net");
+    let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
+    let objs: Vec<Vec<f32>> = (0..5).map(|_| random_points(&mut r, 40, 0.05)).collect();
+    let ids: Vec<u32> = (0..40).map(|i| (i / 20) as u32).collect();
+    let scenes: Vec<Scene> = objs
+        .iter()
+        .enumerate()
+        .map(|(k, o)| Scene { objects: o, instance_ids: &ids, pusher: [0.01 * k as f32, 0.0, 0.0], pusher_displacement: [0.02, 0.0, 0.0] })
+        .collect();
+    let mut batch = GraphBatch::default();
+    builder.build(&scenes, &mut batch).expect("build");
+    let mut acts = Activations::new(Record::Inference);
+    let all = net.forward(&batch, &mut acts).expect("forward").to_vec();
+    for (k, s) in scenes.iter().enumerate() {
+        let mut one = GraphBatch::default();
+        builder.build(std::slice::from_ref(s), &mut one).expect("build");
+        let mut a = Activations::new(Record::Training);
+        let out = net.forward(&one, &mut a).expect("forward");
+        let first = batch.scene_start[k] * 3;
+        for (x, y) in out.iter().zip(&all[first..first + out.len()]) {
+            assert!((x - y).abs() < 1e-5 * (1.0 + x.abs()), "{x} vs {y}");
+        }
+    }
+}
+
+/// Kabsch recovers a known rigid motion, and projection turns a noisy
+/// displacement field into a rigid one.
+#[test]
+fn rigid_fit_recovers_motion() {
+    let mut r = rng(8);
+    let pts = random_points(&mut r, 30, 0.05);
+    let (c, s) = (0.3f32.cos(), 0.3f32.sin());
+    let rot = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+    let t = [0.01, -0.02, 0.003];
+    let idx: Vec<usize> = (0..30).collect();
+    let mut disp = vec![0.0; 90];
+    for i in 0..30 {
+        for d in 0..3 {
+            let moved: f32 = (0..3).map(|k| rot[d][k] * pts[3 * i + k]).sum::<f32>() + t[d];
+            disp[3 * i + d] = moved - pts[3 * i + d];
+        }
+    }
+    let (rf, tf) = rigid_fit(&pts, &disp, &idx);
+    for d in 0..3 {
+        assert!((tf[d] - t[d]).abs() < 1e-5);
+        for k in 0..3 {
+            assert!((rf[d][k] - rot[d][k]).abs() < 1e-5);
+        }
+    }
+    let clean = disp.clone();
+    for v in &mut disp {
+        *v += r.random_range(-1e-3..1e-3);
+    }
+    project_rigid(&pts, &mut disp, &idx);
+    let err = disp.iter().zip(&clean).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(err < 1e-3, "{err}");
+}
+
+/// Weights survive a safetensors round trip (bytes and file) with the
+/// documented names and shapes; bad files are errors.
+#[test]
+fn checkpoint_round_trip() {
+    let net = PropNet::new(NetworkConfig { hidden: 12, mlp_layers: 3, ..Default::default() }, 9).expect("net");
+    let bytes = checkpoint::to_safetensors(&net).expect("save");
+    let back = checkpoint::from_safetensors(&bytes).expect("load");
+    assert_eq!(back.params(), net.params());
+    assert_eq!(back.config(), net.config());
+    let st = safetensors::SafeTensors::deserialize(&bytes).expect("parse");
+    assert_eq!(st.tensor("relation_propagator.weight").expect("tensor").shape(), &[12, 36]);
+    assert_eq!(st.tensor("node_encoder.0.weight").expect("tensor").shape(), &[12, 5]);
+    assert_eq!(st.tensor("edge_encoder.4.weight").expect("tensor").shape(), &[12, 12]);
+    assert_eq!(st.tensor("decoder.4.weight").expect("tensor").shape(), &[3, 12]);
+    let dir = std::env::temp_dir().join(format!("d3fields-mppi-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("net.safetensors");
+    checkpoint::save(&net, &path).expect("save");
+    assert_eq!(checkpoint::load(&path).expect("load").params(), net.params());
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(checkpoint::from_safetensors(&bytes[..bytes.len() / 2]).is_err());
+    assert!(checkpoint::from_safetensors(b"garbage").is_err());
+}
+
+/// Data sets survive a safetensors round trip with their seed manifest.
+#[test]
+fn dataset_round_trip() {
+    let mut r = rng(10);
+    let mut seqs = Vec::new();
+    for k in 0..3u64 {
+        let d = tiny_dataset(&mut r, 5);
+        let mut s = d.sequences()[0].clone();
+        s.seed = 100 + k;
+        seqs.push(s);
+    }
+    let data = Dataset::new(seqs).expect("data");
+    let back = Dataset::from_bytes(&data.to_bytes().expect("bytes")).expect("parse");
+    assert_eq!(back, data);
+    assert_eq!(back.seeds(), vec![100, 101, 102]);
+    let (train, val) = data.split(0.34, 1);
+    assert_eq!(train.len() + val.len(), 3);
+    assert_eq!(val.len(), 1);
+    let bad = Sequence { instance_ids: vec![0], keypoints: vec![0.0; 5], pusher: vec![0.0; 6], seed: 0 };
+    assert!(Dataset::new(vec![bad]).is_err());
+}
