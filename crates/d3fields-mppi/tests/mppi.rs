@@ -5,4 +5,5 @@ mod mppi {
     pub mod noise;
     pub mod network;
     pub mod planner;
+    pub mod train;
 }

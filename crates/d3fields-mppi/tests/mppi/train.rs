@@ -1,0 +1,136 @@
+//! Training on a toy rigid-push data set, and planning with the learned model.
+
+use d3fields_mppi::{
+    Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams,
+    PusherShape, RigidProjection, Sequence, TrainParams, Covariance, Bounds, train,
+};
+use rand::{Rng, SeedableRng};
+
+const PUSHER_RADIUS: f32 = 0.01;
+const STEP: f32 = 0.01;
+
+/// A 5 × 5 grid square (1 cm spacing) pushed along +x by a pusher of radius
+/// 1 cm moving 1 cm per sub-step: once the pusher's front passes the square's
+/// left edge (and the pusher is level with the square), the square translates
+/// rigidly by the penetration. Randomised: square centre, pusher start gap and
+/// lateral offset (some pushes miss).
+fn toy_sequence(seed: u64, frames: usize) -> Sequence {
+    let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+    let centre = [r.random_range(-0.01..0.01f32), r.random_range(-0.01..0.01f32)];
+    let mut pts: Vec<f32> = Vec::new();
+    for i in 0..5 {
+        for j in 0..5 {
+            pts.extend_from_slice(&[centre[0] + 0.01 * (i as f32 - 2.0), centre[1] + 0.01 * (j as f32 - 2.0), 0.0]);
+        }
+    }
+    let y = centre[1] + r.random_range(-0.035..0.035f32);
+    let mut px = centre[0] - 0.02 - PUSHER_RADIUS - r.random_range(0.0..0.02f32);
+    let mut keypoints = pts.clone();
+    let mut pusher = vec![px, y, 0.0];
+    for _ in 1..frames {
+        px += STEP;
+        let left = pts.chunks_exact(3).map(|p| p[0]).fold(f32::INFINITY, f32::min);
+        let (lo, hi) = (centre[1] - 0.02 - PUSHER_RADIUS, centre[1] + 0.02 + PUSHER_RADIUS);
+        let pen = px + PUSHER_RADIUS - left;
+        if pen > 0.0 && y > lo && y < hi {
+            for p in pts.chunks_exact_mut(3) {
+                p[0] += pen;
+            }
+        }
+        keypoints.extend_from_slice(&pts);
+        pusher.extend_from_slice(&[px, y, 0.0]);
+    }
+    Sequence { instance_ids: vec![0; 25], keypoints, pusher, seed }
+}
+
+fn toy_config() -> NetworkConfig {
+    NetworkConfig {
+        hidden: 32,
+        mlp_layers: 2,
+        propagation_steps: 3,
+        graph: GraphParams {
+            radius: 0.025,
+            max_neighbors: 10,
+            displacement_scale: STEP,
+            pusher: PusherShape { radius: PUSHER_RADIUS, points: 8 },
+        },
+        threads: 1,
+    }
+}
+
+/// Training on the toy pushes brings the validation rollout loss well below the
+/// no-motion baseline.
+#[test]
+fn training_beats_no_motion_baseline() {
+    let data = Dataset::new((0..48).map(|s| toy_sequence(s, 8)).collect()).expect("data");
+    let mut net = PropNet::new(toy_config(), 1).expect("net");
+    let params = TrainParams {
+        epochs: 40,
+        batch_size: 16,
+        learning_rate: 3e-3,
+        lr_decay: 0.97,
+        rollout_steps: 3,
+        validation_fraction: 0.25,
+        patience: 8,
+        seed: 2,
+        progress: Progress::Hidden,
+        ..Default::default()
+    };
+    let report = train(&mut net, &data, &params).expect("train");
+    eprintln!(
+        "epochs {}, best epoch {}, validation {:.4} vs no-motion {:.4}; first/last train {:.4}/{:.4}",
+        report.validation_loss.len(),
+        report.best_epoch,
+        report.best_validation_loss,
+        report.baseline_validation_loss,
+        report.train_loss[0],
+        report.train_loss.last().copied().unwrap_or(f32::NAN)
+    );
+    assert!(report.best_validation_loss < 0.5 * report.baseline_validation_loss);
+    assert!(report.train_loss.last().copied().unwrap_or(f32::INFINITY) < report.train_loss[0]);
+}
+
+/// MPPI plans pushes through the learned dynamics (`BatchDynamics` with the
+/// GNN): with an untrained network the plan is arbitrary, but the planner runs,
+/// stays in bounds and is deterministic.
+#[test]
+fn mppi_plans_with_push_dynamics() {
+    let net = PropNet::new(NetworkConfig { hidden: 16, ..toy_config() }, 3).expect("net");
+    let seq = toy_sequence(5, 2);
+    let x0 = seq.frame(0).to_vec();
+    let make = || {
+        let dynamics = PushDynamics::new(net.clone(), vec![0; 25], PushParams { step_length: 0.02, rigid: RigidProjection::PerInstance, ..Default::default() })
+            .expect("dynamics");
+        // Move the square's centroid to x = 0.05.
+        let cost = FnCost::new(75, 4, |x: &[f32], _u: &[f32], _t: usize| {
+            let cx = x.chunks_exact(3).map(|p| p[0]).sum::<f32>() / 25.0;
+            (cx - 0.05).powi(2) * 1e3
+        });
+        let params = MppiParams {
+            samples: 32,
+            horizon: 1,
+            lambda: 0.1,
+            covariance: Covariance::Isotropic(1e-3),
+            bounds: Some(Bounds { lower: vec![-0.1; 4], upper: vec![0.1; 4] }),
+            u_init: Some(vec![-0.04, 0.0, 0.04, 0.0]),
+            chunk_size: 32,
+            seed: 9,
+            ..Default::default()
+        };
+        Mppi::new(dynamics, cost, params).expect("planner")
+    };
+    let mut a = make();
+    let mut b = make();
+    let ua = a.command(&x0).expect("command").to_vec();
+    let ub = b.command(&x0).expect("command").to_vec();
+    assert_eq!(ua, ub);
+    assert!(ua.iter().all(|v| v.abs() <= 0.1));
+    // Rigid projection keeps the square's shape: pairwise distances unchanged.
+    let mut ws = <PushDynamics as d3fields_mppi::BatchDynamics>::workspace(a.dynamics(), 1);
+    let mut x = x0.clone();
+    a.dynamics().apply(&mut ws, &mut x, &d3fields_mppi::Push { start: [-0.04, 0.0], end: [0.04, 0.0] }).expect("apply");
+    let d = |p: &[f32], i: usize, j: usize| (0..3).map(|k| (p[3 * i + k] - p[3 * j + k]).powi(2)).sum::<f32>().sqrt();
+    for (i, j) in [(0, 24), (3, 17), (5, 9)] {
+        assert!((d(&x, i, j) - d(&x0, i, j)).abs() < 1e-4);
+    }
+}
