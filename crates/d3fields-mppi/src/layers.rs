@@ -44,13 +44,12 @@ impl Linear {
     pub(crate) fn block<'a>(&self, params: &'a [f32], col0: usize, cols: usize) -> Block<'a> {
         Block { w: &params[self.weight + col0..self.weight + self.in_dim * self.out_dim], stride: self.in_dim, rows: self.out_dim, cols }
     }
-    /// `Y = X Wᵀ + b` for `n` rows (or `Y += …` when `accumulate`).
-    pub(crate) fn forward(&self, params: &[f32], x: &[f32], n: usize, y: &mut [f32], par: Par) {
+    /// `Y = X Wᵀ + b` for `n` rows, followed by a ReLU when `relu`.
+    pub(crate) fn forward(&self, params: &[f32], x: &[f32], n: usize, y: &mut [f32], relu: bool, par: Par) {
         let b = &params[self.bias..self.bias + self.out_dim];
-        for row in y[..n * self.out_dim].chunks_exact_mut(self.out_dim) {
-            row.copy_from_slice(b);
-        }
-        xwt(y, n, x, self.block(params, 0, self.in_dim), Accum::Add, par);
+        xwt(y, n, x, self.block(params, 0, self.in_dim), Accum::Replace, par);
+        let y = &mut y[..n * self.out_dim];
+        if relu { crate::kernels::bias_relu(y, b) } else { crate::kernels::bias_add(y, b) }
     }
     /// Accumulates `dW += dYᵀ X`, `db += Σ dY`, and writes `dX = dY W` when
     /// `dx` is given.
@@ -82,39 +81,46 @@ impl<'a> Block<'a> {
     }
 }
 
-/// `Y (n × rows) ←/+= X (n × cols) · Bᵀ`.
+// The products below are handed to faer in their transposed, column-major
+// form (a row-major `n × k` batch is a column-major `k × n` matrix), so that the
+// long batch dimension is faer's column dimension and its microkernels store
+// contiguous columns of the hidden width.
+
+/// `Y (n × rows) ←/+= X (n × cols) · Bᵀ`, computed as `Yᵀ = B Xᵀ`.
 pub(crate) fn xwt(y: &mut [f32], n: usize, x: &[f32], b: Block<'_>, accum: Accum, par: Par) {
     if n == 0 || b.rows == 0 {
         return;
     }
-    let dst = MatMut::from_row_major_slice_mut(&mut y[..n * b.rows], n, b.rows);
-    let lhs = MatRef::from_row_major_slice(&x[..n * b.cols], n, b.cols);
-    faer::linalg::matmul::matmul(dst, accum, lhs, b.view().transpose(), 1.0f32, par);
+    let dst = MatMut::from_column_major_slice_mut(&mut y[..n * b.rows], b.rows, n);
+    let rhs = MatRef::from_column_major_slice(&x[..n * b.cols], b.cols, n);
+    faer::linalg::matmul::matmul(dst, accum, b.view(), rhs, 1.0f32, par);
 }
 
-/// `dX (n × cols) ←/+= dY (n × rows) · B`.
+/// `dX (n × cols) ←/+= dY (n × rows) · B`, computed as `dXᵀ = Bᵀ dYᵀ`.
 pub(crate) fn dyw(dx: &mut [f32], n: usize, dy: &[f32], b: Block<'_>, accum: Accum, par: Par) {
     if n == 0 || b.cols == 0 {
         return;
     }
-    let dst = MatMut::from_row_major_slice_mut(&mut dx[..n * b.cols], n, b.cols);
-    let lhs = MatRef::from_row_major_slice(&dy[..n * b.rows], n, b.rows);
-    faer::linalg::matmul::matmul(dst, accum, lhs, b.view(), 1.0f32, par);
+    let dst = MatMut::from_column_major_slice_mut(&mut dx[..n * b.cols], b.cols, n);
+    let rhs = MatRef::from_column_major_slice(&dy[..n * b.rows], b.rows, n);
+    faer::linalg::matmul::matmul(dst, accum, b.view().transpose(), rhs, 1.0f32, par);
 }
 
-/// `dW[:, col0..col0+cols] += dYᵀ (rows × n) · X (n × cols)`.
+/// `dW[:, col0..col0+cols] += dYᵀ (rows × n) · X (n × cols)`, computed as
+/// `dWᵀ += Xᵀ dY` on the column-major view of the row-major weight block.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn dw(grads: &mut [f32], layer: &Linear, col0: usize, cols: usize, dy: &[f32], x: &[f32], n: usize, par: Par) {
     if n == 0 {
         return;
     }
     let end = layer.weight + layer.in_dim * layer.out_dim;
-    // Note: faer 0.24.4's `MatMut::from_row_major_slice_with_stride_mut` lays the
-    // view out column-major (row stride 1); build the row-major view by hand.
-    let dst = MatMut::from_column_major_slice_with_stride_mut(&mut grads[layer.weight + col0..end], cols, layer.out_dim, layer.in_dim)
-        .transpose_mut();
-    let lhs = MatRef::from_row_major_slice(&dy[..n * layer.out_dim], n, layer.out_dim).transpose();
-    let rhs = MatRef::from_row_major_slice(&x[..n * cols], n, cols);
+    // A row-major `out × in` block with row stride `in_dim` is a column-major
+    // `cols × out` matrix with column stride `in_dim`. (faer 0.24.4's
+    // `MatMut::from_row_major_slice_with_stride_mut` lays its view out
+    // column-major, so it is not used here.)
+    let dst = MatMut::from_column_major_slice_with_stride_mut(&mut grads[layer.weight + col0..end], cols, layer.out_dim, layer.in_dim);
+    let lhs = MatRef::from_column_major_slice(&x[..n * cols], cols, n);
+    let rhs = MatRef::from_row_major_slice(&dy[..n * layer.out_dim], n, layer.out_dim);
     faer::linalg::matmul::matmul(dst, Accum::Add, lhs, rhs, 1.0f32, par);
 }
 
@@ -125,13 +131,6 @@ pub(crate) fn add_colsum(acc: &mut [f32], m: &[f32], n: usize) {
         for (a, v) in acc.iter_mut().zip(row) {
             *a += v;
         }
-    }
-}
-
-/// `x ← max(x, 0)`.
-pub(crate) fn relu(x: &mut [f32]) {
-    for v in x {
-        *v = v.max(0.0);
     }
 }
 
@@ -177,10 +176,7 @@ impl Mlp {
             let y = &mut rest[0];
             y.resize(n * layer.out_dim, 0.0);
             let input: &[f32] = if i == 0 { x } else { &before[i - 1] };
-            layer.forward(params, input, n, y, par);
-            if i + 1 < self.layers.len() || self.relu_last {
-                relu(y);
-            }
+            layer.forward(params, input, n, y, i + 1 < self.layers.len() || self.relu_last, par);
         }
     }
     /// Backward from `dy` (the gradient of the last output, consumed), writing

@@ -17,6 +17,7 @@ pub mod dataset;
 pub mod dynamics;
 pub mod error;
 pub mod graph;
+mod kernels;
 pub mod layers;
 pub mod mppi;
 pub mod network;

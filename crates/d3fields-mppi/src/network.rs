@@ -26,6 +26,7 @@
 
 use crate::error::{Error, Result, check_len};
 use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS};
+use crate::kernels::{bias_add, edge_messages, residual_relu};
 use crate::layers::{Linear, Mlp, add_colsum, dw, dyw, relu_backward, xwt};
 use faer::{Accum, Par};
 use rand::{Rng, SeedableRng};
@@ -251,10 +252,12 @@ impl PropNet {
         let c = acts.node.last().map(Vec::as_slice).unwrap_or(&[]);
         let a = acts.edge.last().map(Vec::as_slice).unwrap_or(&[]);
 
-        broadcast(&mut acts.a_rel, &prm[self.relation.bias..self.relation.bias + h], e);
-        xwt(&mut acts.a_rel, e, a, self.relation.block(prm, 0, h), Accum::Add, par);
-        broadcast(&mut acts.c_part, &prm[self.particle.bias..self.particle.bias + h], n);
-        xwt(&mut acts.c_part, n, c, self.particle.block(prm, 0, h), Accum::Add, par);
+        // a W_raᵀ (the relation bias is added on the receiver side, R_i below).
+        acts.a_rel.resize(e * h, 0.0);
+        xwt(&mut acts.a_rel, e, a, self.relation.block(prm, 0, h), Accum::Replace, par);
+        acts.c_part.resize(n * h, 0.0);
+        xwt(&mut acts.c_part, n, c, self.particle.block(prm, 0, h), Accum::Replace, par);
+        bias_add(&mut acts.c_part, &prm[self.particle.bias..self.particle.bias + h]);
 
         let slots = if training { p_steps + 1 } else { 2 };
         acts.h.resize_with(slots, Vec::new);
@@ -270,6 +273,7 @@ impl PropNet {
             let (hi, ho, k) = if training { (p, p + 1, p) } else { (p % 2, (p + 1) % 2, 0) };
             let hp = std::mem::take(&mut acts.h[hi]);
             xwt(&mut acts.proj_r, n, &hp, self.relation.block(prm, h, h), Accum::Replace, par);
+            bias_add(&mut acts.proj_r, &prm[self.relation.bias..self.relation.bias + h]);
             xwt(&mut acts.proj_s, n, &hp, self.relation.block(prm, 2 * h, h), Accum::Replace, par);
             let mut agg = std::mem::take(&mut acts.agg[k]);
             agg.resize(n * h, 0.0);
@@ -282,15 +286,11 @@ impl PropNet {
                 edge_kernel(batch, &acts.a_rel, &acts.proj_r, &acts.proj_s, h, &mut agg, None, par);
             }
             let mut q = std::mem::take(&mut acts.q[k]);
-            q.clear();
-            q.extend_from_slice(&acts.c_part);
-            xwt(&mut q, n, &agg, self.particle.block(prm, h, h), Accum::Add, par);
+            q.resize(n * h, 0.0);
+            xwt(&mut q, n, &agg, self.particle.block(prm, h, h), Accum::Replace, par);
             let mut out = std::mem::take(&mut acts.h[ho]);
             out.resize(n * h, 0.0);
-            for ((o, qv), hv) in out.iter_mut().zip(q.iter_mut()).zip(&hp) {
-                *qv = qv.max(0.0);
-                *o = *qv + hv;
-            }
+            residual_relu(&mut q, &acts.c_part, &hp, &mut out);
             acts.h[hi] = hp;
             acts.h[ho] = out;
             acts.agg[k] = agg;
@@ -404,59 +404,19 @@ fn zero(v: &mut Vec<f32>, len: usize) {
     v.resize(len, 0.0);
 }
 
-fn broadcast(dst: &mut Vec<f32>, row: &[f32], n: usize) {
-    dst.clear();
-    for _ in 0..n {
-        dst.extend_from_slice(row);
-    }
-}
 
 /// `agg_i = Σ_{e: recv e = i} ReLU(a_rel_e + R_i + S_{send e})`, storing the
 /// edge messages in `r` when given.
 #[allow(clippy::too_many_arguments)]
 fn edge_kernel(batch: &GraphBatch, a_rel: &[f32], proj_r: &[f32], proj_s: &[f32], h: usize, agg: &mut [f32], r: Option<&mut [f32]>, par: Par) {
-    let one = |i: usize, out: &mut [f32], mut r: Option<&mut [f32]>| {
-        out.fill(0.0);
-        let (e0, e1) = (batch.recv_start[i] as usize, batch.recv_start[i + 1] as usize);
-        let ri = &proj_r[i * h..(i + 1) * h];
-        for e in e0..e1 {
-            let s = batch.senders[e] as usize;
-            let sj = &proj_s[s * h..(s + 1) * h];
-            let ae = &a_rel[e * h..(e + 1) * h];
-            match r.as_deref_mut() {
-                Some(r) => {
-                    let re = &mut r[e * h..(e + 1) * h];
-                    for k in 0..h {
-                        let v = (ae[k] + ri[k] + sj[k]).max(0.0);
-                        re[k] = v;
-                        out[k] += v;
-                    }
-                }
-                None => {
-                    for k in 0..h {
-                        out[k] += (ae[k] + ri[k] + sj[k]).max(0.0);
-                    }
-                }
-            }
-        }
-    };
+    let (rs, snd) = (&batch.recv_start, &batch.senders);
     match (r, par) {
-        (Some(r), _) => {
-            for (i, out) in agg.chunks_exact_mut(h).enumerate() {
-                one(i, out, Some(&mut *r));
-            }
-        }
-        (None, Par::Seq) => {
-            for (i, out) in agg.chunks_exact_mut(h).enumerate() {
-                one(i, out, None);
-            }
-        }
+        (Some(r), _) => edge_messages(0, rs, snd, a_rel, proj_r, proj_s, h, agg, r),
+        (None, Par::Seq) => edge_messages(0, rs, snd, a_rel, proj_r, proj_s, h, agg, &mut []),
         (None, _) => {
-            const BLOCK: usize = 128;
+            const BLOCK: usize = 256;
             agg.par_chunks_mut(BLOCK * h).enumerate().for_each(|(b, rows)| {
-                for (j, out) in rows.chunks_exact_mut(h).enumerate() {
-                    one(b * BLOCK + j, out, None);
-                }
+                edge_messages(b * BLOCK, rs, snd, a_rel, proj_r, proj_s, h, rows, &mut []);
             });
         }
     }
