@@ -8,7 +8,9 @@
 //!   `PropNet::multiply_adds`).
 //! - `gnn/graph_build_k128`: building those 128 graphs (spatial hash, features).
 //! - `mppi/gnn_k128_push5`: one MPPI planning iteration with the GNN: K = 128
-//!   samples, horizon 1 push of exactly 5 sub-steps, 2 instances × 50 keypoints.
+//!   samples, horizon 1 push of exactly 5 sub-steps, 2 instances × 50 keypoints
+//!   (two parallel chunks of 64 samples, each a batched single-threaded GNN call
+//!   per sub-step).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use d3fields_mppi::{
@@ -106,7 +108,11 @@ fn gnn(c: &mut Criterion) {
     // One MPPI iteration with the GNN; max_substeps = 5 and a tiny step length
     // make every sampled push exactly 5 sub-steps.
     let push = PushParams { step_length: 1e-3, max_substeps: 5, ..Default::default() };
-    let dynamics = match PushDynamics::new(net.clone(), ids.clone(), push) {
+    // Each rayon task (chunk of 64 samples) runs its own batched network calls
+    // single-threaded: two chunks keep both cores busy without barriers.
+    let mut planning_net = net.clone();
+    planning_net.set_threads(1);
+    let dynamics = match PushDynamics::new(planning_net, ids.clone(), push) {
         Ok(d) => d,
         Err(e) => panic!("dynamics: {e}"),
     };
@@ -127,7 +133,7 @@ fn gnn(c: &mut Criterion) {
         covariance: Covariance::Isotropic(1e-4),
         bounds: Some(Bounds { lower: vec![-0.2; 4], upper: vec![0.2; 4] }),
         u_init: Some(vec![-0.015, 0.0, 0.085, 0.0]),
-        chunk_size: 128,
+        chunk_size: 64,
         seed: 3,
         ..Default::default()
     };

@@ -106,6 +106,7 @@ pub struct Activations {
     nodes: usize,
     edges: usize,
     back: Vec<Vec<f32>>,
+    tiles: Vec<(Vec<f32>, Vec<f32>)>,
 }
 
 impl Activations {
@@ -134,6 +135,7 @@ impl Activations {
             nodes: 0,
             edges: 0,
             back: Vec::new(),
+            tiles: Vec::new(),
         }
     }
     /// The predicted displacements of the last forward pass (`N × 3`; rows of
@@ -195,6 +197,11 @@ impl PropNet {
         Ok(Self { config, params: vec![0.0; offset], node_encoder, edge_encoder, relation, particle, decoder })
     }
 
+    /// Sets [`NetworkConfig::threads`] (e.g. 1 when the planner already runs
+    /// chunks of samples in parallel).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.config.threads = threads;
+    }
     /// The configuration.
     pub fn config(&self) -> &NetworkConfig {
         &self.config
@@ -248,13 +255,16 @@ impl PropNet {
         acts.edges = e;
 
         self.node_encoder.forward(prm, &batch.node_features, n, &mut acts.node, par);
-        self.edge_encoder.forward(prm, &batch.edge_features, e, &mut acts.edge, par);
-        let c = acts.node.last().map(Vec::as_slice).unwrap_or(&[]);
-        let a = acts.edge.last().map(Vec::as_slice).unwrap_or(&[]);
-
         // a W_raᵀ (the relation bias is added on the receiver side, R_i below).
         acts.a_rel.resize(e * h, 0.0);
-        xwt(&mut acts.a_rel, e, a, self.relation.block(prm, 0, h), Accum::Replace, par);
+        if training {
+            self.edge_encoder.forward(prm, &batch.edge_features, e, &mut acts.edge, par);
+            let a = acts.edge.last().map(Vec::as_slice).unwrap_or(&[]);
+            xwt(&mut acts.a_rel, e, a, self.relation.block(prm, 0, h), Accum::Replace, par);
+        } else {
+            self.edge_pipeline_tiled(batch, &mut acts.a_rel, &mut acts.tiles, par);
+        }
+        let c = acts.node.last().map(Vec::as_slice).unwrap_or(&[]);
         acts.c_part.resize(n * h, 0.0);
         xwt(&mut acts.c_part, n, c, self.particle.block(prm, 0, h), Accum::Replace, par);
         bias_add(&mut acts.c_part, &prm[self.particle.bias..self.particle.bias + h]);
@@ -304,6 +314,45 @@ impl PropNet {
             acts.output.extend(d.iter().map(|v| v * s));
         }
         Ok(&acts.output)
+    }
+
+    /// Inference only: the edge encoder and `a W_raᵀ` fused over tiles of
+    /// edges that stay in cache, so only `a W_raᵀ` is written to memory. Each
+    /// thread runs its contiguous range of tiles with its own scratch.
+    fn edge_pipeline_tiled(&self, batch: &GraphBatch, a_rel: &mut [f32], tiles: &mut Vec<(Vec<f32>, Vec<f32>)>, par: Par) {
+        const TILE: usize = 512;
+        let (h, e) = (self.config.hidden, batch.num_edges());
+        if e == 0 {
+            return;
+        }
+        let threads = match par {
+            Par::Seq => 1,
+            _ => rayon::current_num_threads().max(1),
+        };
+        let per_thread = e.div_ceil(threads).div_ceil(TILE) * TILE;
+        tiles.resize_with(threads, || (Vec::new(), Vec::new()));
+        let prm = &self.params;
+        let run = |(ti, (out, (s0, s1))): (usize, (&mut [f32], &mut (Vec<f32>, Vec<f32>)))| {
+            let first = ti * per_thread;
+            for (k, out_tile) in out.chunks_mut(TILE * h).enumerate() {
+                let start = first + k * TILE;
+                let rows = out_tile.len() / h;
+                let x = &batch.edge_features[start * EDGE_INPUTS..(start + rows) * EDGE_INPUTS];
+                let layers = &self.edge_encoder.layers;
+                for (i, layer) in layers.iter().enumerate() {
+                    s1.resize(rows * layer.out_dim, 0.0);
+                    let input: &[f32] = if i == 0 { x } else { s0 };
+                    layer.forward(prm, input, rows, s1, true, Par::Seq);
+                    std::mem::swap(s0, s1);
+                }
+                xwt(out_tile, rows, s0, self.relation.block(prm, 0, h), Accum::Replace, Par::Seq);
+            }
+        };
+        if threads == 1 {
+            run((0, (a_rel, &mut tiles[0])));
+        } else {
+            a_rel.par_chunks_mut(per_thread * h).zip(tiles.par_iter_mut()).enumerate().for_each(run);
+        }
     }
 
     /// The reverse pass of the last [`PropNet::forward`] (which must have used
