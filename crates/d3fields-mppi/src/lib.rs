@@ -10,6 +10,9 @@
 //! - [`dataset`], [`train`], [`adam`], [`checkpoint`]: push data sets,
 //!   training with backpropagation through time, and safetensors weights.
 #![warn(missing_docs)]
+// Negated comparisons (`!(x > 0.0)`) are deliberate: they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+#![allow(clippy::needless_range_loop)]
 
 pub mod adam;
 pub mod checkpoint;
