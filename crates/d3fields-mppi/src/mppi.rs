@@ -31,7 +31,6 @@ use crate::dynamics::{BatchCost, BatchDynamics, PlannerRng};
 use crate::error::{Error, Result, check_len};
 use crate::noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape};
 use rand::SeedableRng;
-use rayon::prelude::*;
 
 /// Box bounds `lower ≤ u ≤ upper` on every action component.
 #[derive(Clone, Debug, PartialEq)]
@@ -314,15 +313,49 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
             nx: self.nx,
             nu,
         };
-        self.noise_buf
-            .par_chunks_mut(chunk * t * nu)
-            .zip(self.perturbed.par_chunks_mut(chunk * t * nu))
-            .zip(self.costs.par_chunks_mut(chunk))
-            .zip(self.chunks.par_iter_mut())
-            .enumerate()
-            .for_each(|(index, (((eps, pert), costs), scratch))| {
-                round.rollout_chunk(index, eps, pert, costs, scratch);
+        // Split the chunks into one contiguous group per thread; the calling
+        // thread runs the first group itself (no hand-off to the pool for it,
+        // and no hand-off at all on one thread), the others are spawned.
+        let n_chunks = self.chunks.len();
+        let threads = rayon::current_num_threads().clamp(1, n_chunks.max(1));
+        let per_group = n_chunks.div_ceil(threads);
+        let round = &round;
+        let run = move |first: usize, eps: &mut [f32], pert: &mut [f32], costs: &mut [f32], chunks: &mut [Chunk<D::Workspace>]| {
+            let len = chunk * t * nu;
+            let parts = eps.chunks_mut(len).zip(pert.chunks_mut(len)).zip(costs.chunks_mut(chunk)).zip(chunks.iter_mut());
+            for (i, (((e, p), c), scratch)) in parts.enumerate() {
+                round.rollout_chunk(first + i, e, p, c, scratch);
+            }
+        };
+        let (mut eps, mut pert, mut costs, mut chunks) =
+            (&mut self.noise_buf[..], &mut self.perturbed[..], &mut self.costs[..], &mut self.chunks[..]);
+        if threads == 1 {
+            run(0, eps, pert, costs, chunks);
+        } else {
+            rayon::in_place_scope(|scope| {
+                let mut first = 0;
+                let mut own = None;
+                for g in 0..threads {
+                    let n_c = per_group.min(chunks.len());
+                    let n_s = (n_c * chunk).min(costs.len());
+                    let (ch, ct) = std::mem::take(&mut chunks).split_at_mut(n_c);
+                    let (eh, et) = std::mem::take(&mut eps).split_at_mut(n_s * t * nu);
+                    let (ph, pt) = std::mem::take(&mut pert).split_at_mut(n_s * t * nu);
+                    let (cth, ctt) = std::mem::take(&mut costs).split_at_mut(n_s);
+                    (chunks, eps, pert, costs) = (ct, et, pt, ctt);
+                    let start = first;
+                    first += n_c;
+                    if g == 0 {
+                        own = Some((start, eh, ph, cth, ch));
+                    } else if n_c > 0 {
+                        scope.spawn(move |_| run(start, eh, ph, cth, ch));
+                    }
+                }
+                if let Some((start, eh, ph, cth, ch)) = own {
+                    run(start, eh, ph, cth, ch);
+                }
             });
+        }
         self.iteration += 1;
 
         // Weights w_k = exp(−(S_k − min S)/λ)/η.
