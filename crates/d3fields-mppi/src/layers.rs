@@ -60,7 +60,7 @@ impl Linear {
             dyw(dx, n, dy, self.block(params, 0, self.in_dim), Accum::Replace, par);
         }
     }
-    /// `out·in + out` multiply-adds per row.
+    /// `out·in` multiply-adds per row (the bias additions are not counted).
     pub fn multiply_adds(&self) -> u64 {
         (self.in_dim * self.out_dim) as u64
     }

@@ -491,12 +491,13 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
             }
             // Clamp, keep ε = v − U, and the action cost g·ε in one pass.
             let mut action_cost = 0.0f32;
-            for j in 0..len {
-                let vj = v[j].clamp(self.lower[j], self.upper[j]);
-                v[j] = vj;
-                let ej = vj - self.nominal[j];
-                e[j] = ej;
-                action_cost += self.action_cost_weights[j] * ej;
+            let bounds = self.lower.iter().zip(self.upper);
+            let nominal = self.nominal.iter().zip(self.action_cost_weights);
+            for (((vj, ej), (lo, hi)), (uj, gj)) in v.iter_mut().zip(e.iter_mut()).zip(bounds).zip(nominal) {
+                let x = vj.max(*lo).min(*hi);
+                *vj = x;
+                *ej = x - uj;
+                action_cost += gj * *ej;
             }
             costs[i] = action_cost;
         }
@@ -505,16 +506,19 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
         let rows = n * m;
         let states = &mut scratch.states[..rows * nx];
         for row in states.chunks_exact_mut(nx) {
-            row.copy_from_slice(self.state);
+            for (x, x0) in row.iter_mut().zip(self.state) {
+                *x = *x0;
+            }
         }
         scratch.rollout_cost[..rows].fill(0.0);
         for t in 0..t_len {
             let actions = &mut scratch.actions[..rows * nu];
             for i in 0..n {
                 let u = &pert[i * len + t * nu..i * len + (t + 1) * nu];
-                for r in 0..m {
-                    let row = i * m + r;
-                    actions[row * nu..(row + 1) * nu].copy_from_slice(u);
+                for row in actions[i * m * nu..(i + 1) * m * nu].chunks_exact_mut(nu) {
+                    for (a, b) in row.iter_mut().zip(u) {
+                        *a = *b;
+                    }
                 }
             }
             self.dynamics.step(

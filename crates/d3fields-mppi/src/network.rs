@@ -179,7 +179,16 @@ impl PropNet {
         Ok(net)
     }
 
-    /// A network of the given shape with all parameters zero.
+    /// A network of the given shape with all parameters zero (to be filled,
+    /// e.g. by [`crate::checkpoint::from_safetensors`]).
+    ///
+    /// ```
+    /// use d3fields_mppi::{NetworkConfig, PropNet};
+    /// let net = PropNet::zeros(NetworkConfig { hidden: 4, ..Default::default() })?;
+    /// assert!(net.params().iter().all(|&p| p == 0.0));
+    /// assert!(PropNet::zeros(NetworkConfig { mlp_layers: 1, ..Default::default() }).is_err());
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
     pub fn zeros(config: NetworkConfig) -> Result<Self> {
         config.validate()?;
         let h = config.hidden;

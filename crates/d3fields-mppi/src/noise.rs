@@ -60,6 +60,8 @@ pub struct NoiseSampler {
     chol: Vec<f32>,
     /// `Σ⁻¹` (row-major `nu × nu`).
     precision: Vec<f32>,
+    /// The diagonal of `L` (the standard deviations when `Σ` is diagonal).
+    std_dev: Vec<f32>,
     mean: Vec<f32>,
     /// `H` (row-major `T × S`); empty for independent noise.
     interp: Vec<f32>,
@@ -207,6 +209,7 @@ impl NoiseSampler {
             support,
             diagonal,
             chol: l.iter().map(|&x| x as f32).collect(),
+            std_dev: (0..nu).map(|i| l[i * nu + i] as f32).collect(),
             precision: precision.iter().map(|&x| x as f32).collect(),
             mean,
             interp,
@@ -235,6 +238,17 @@ impl NoiseSampler {
     }
 
     /// Scratch memory for [`NoiseSampler::sample_batch`] of up to `max_sequences`.
+    ///
+    /// ```
+    /// use d3fields_mppi::{Covariance, NoiseSampler, NoiseShape, PlannerRng};
+    /// use rand::SeedableRng;
+    /// let s = NoiseSampler::new(2, 5, &Covariance::Isotropic(1.0), None, &NoiseShape::Independent)?;
+    /// let mut scratch = s.scratch(3);
+    /// let mut out = vec![0.0; 3 * 5 * 2];
+    /// s.sample_batch(&mut PlannerRng::seed_from_u64(0), 3, &mut scratch, &mut out);
+    /// assert!(out.iter().all(|x| x.is_finite() && *x != 0.0));
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
     pub fn scratch(&self, max_sequences: usize) -> NoiseScratch {
         let n = (max_sequences * self.normals_per_sequence()).div_ceil(2) * 2;
         NoiseScratch { bits: vec![0; n / 2], z: vec![0.0; n], max_sequences }
@@ -255,8 +269,8 @@ impl NoiseSampler {
         // θ = μ + L z, in place (row i needs z_0..z_i, overwritten from the top).
         for row in z.chunks_exact_mut(nu) {
             if self.diagonal {
-                for i in 0..nu {
-                    row[i] = self.mean[i] + self.chol[i * nu + i] * row[i];
+                for ((r, m), sd) in row.iter_mut().zip(&self.mean).zip(&self.std_dev) {
+                    *r = m + sd * *r;
                 }
             } else {
                 for i in (0..nu).rev() {
