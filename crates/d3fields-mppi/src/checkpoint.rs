@@ -6,11 +6,12 @@
 //!
 //! | name | shape |
 //! |---|---|
-//! | `node_encoder.{0,2[,4]}.weight` / `.bias` | `[H, 5]` then `[H, H]` / `[H]` |
-//! | `edge_encoder.{0,2[,4]}.weight` / `.bias` | `[H, 8]` then `[H, H]` / `[H]` |
+//! | `node_encoder.0`, `.2` (and `.4`) `.weight` / `.bias` | `[H, 5]` then `[H, H]` / `[H]` |
+//! | `edge_encoder.0`, `.2` (and `.4`) `.weight` / `.bias` | `[H, 8]` then `[H, H]` / `[H]` |
 //! | `relation_propagator.weight` / `.bias` | `[H, 3H]` (input `[a_ij; h_recv; h_send]`) / `[H]` |
 //! | `particle_propagator.weight` / `.bias` | `[H, 2H]` (input `[c_i; Σ_j r_ij]`) / `[H]` |
-//! | `decoder.{0[,2],2|4}.weight` / `.bias` | `[H, H]` …, last `[3, H]` / `[3]` |
+//! | `decoder.0.weight` (and `decoder.2` with 3 layers) / `.bias` | `[H, H]` / `[H]` |
+//! | last decoder layer, `decoder.2` (`decoder.4` with 3 layers) | `[3, H]` / `[3]` |
 //!
 //! Metadata holds the configuration: `format = "d3fields-propnet-v1"`,
 //! `hidden`, `mlp_layers`, `propagation_steps`, `radius`, `max_neighbors`,

@@ -7,7 +7,7 @@
 //!   over keypoint graphs, batched across many graphs; [`rigid`] projects
 //!   predictions onto rigid motions; [`push`] rolls pushes out with it as
 //!   [`PushDynamics`] for the planner.
-//! - [`dataset`], [`train`], [`adam`], [`checkpoint`]: push data sets,
+//! - [`dataset`], [`mod@train`], [`adam`], [`checkpoint`]: push data sets,
 //!   training with backpropagation through time, and safetensors weights.
 #![warn(missing_docs)]
 // Negated comparisons (`!(x > 0.0)`) are deliberate: they also reject NaN.
