@@ -110,8 +110,6 @@ pub fn lqr() -> ([[f64; 4]; 4], [[f64; 4]; 2]) {
         let mut np = [[0.0; 4]; 4];
         for i in 0..4 {
             for j in 0..4 {
-                let pabk: f64 = (0..4).map(|l| p[i][l] * abk[l][j]).sum::<f64>();
-                let _ = pabk;
                 np[i][j] = (0..4)
                     .map(|l| a[l][i] * (0..4).map(|m| p[l][m] * abk[m][j]).sum::<f64>())
                     .sum::<f64>()
