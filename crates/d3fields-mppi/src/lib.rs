@@ -1,2 +1,43 @@
 //! MPPI (model predictive path integral) planning and a learned message-passing
-//! dynamics model over object keypoints. Filled in by the MPPI/dynamics work.
+//! dynamics model over object keypoints.
+//!
+//! - [`mppi`]: the planner [`Mppi`], generic over [`BatchDynamics`] and
+//!   [`BatchCost`] ([`dynamics`]), with exploration noise from [`noise`].
+//! - [`graph`], [`layers`], [`network`]: the propagation network [`PropNet`]
+//!   over keypoint graphs, batched across many graphs; [`rigid`] projects
+//!   predictions onto rigid motions; [`push`] rolls pushes out with it as
+//!   [`PushDynamics`] for the planner.
+//! - [`dataset`], [`mod@train`], [`adam`], [`checkpoint`]: push data sets,
+//!   training with backpropagation through time, and safetensors weights.
+#![warn(missing_docs)]
+// Negated comparisons (`!(x > 0.0)`) are deliberate: they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+#![allow(clippy::needless_range_loop)]
+
+pub mod adam;
+pub mod checkpoint;
+pub mod dataset;
+pub mod dynamics;
+pub mod error;
+pub mod graph;
+mod kernels;
+pub mod layers;
+pub mod mppi;
+pub mod network;
+pub mod noise;
+pub mod push;
+pub mod rigid;
+pub mod train;
+
+pub use adam::{Adam, AdamParams};
+pub use dataset::{Dataset, Sequence, Window};
+pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};
+pub use error::{Error, Result};
+pub use graph::{EDGE_INPUTS, GraphBatch, GraphBuilder, GraphParams, NODE_INPUTS, PUSHER_INSTANCE, PusherShape, Scene};
+pub use layers::{Linear, Mlp};
+pub use mppi::{Bounds, Mppi, MppiParams};
+pub use network::{Activations, NetworkConfig, PropNet, Record};
+pub use noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape, standard_normals};
+pub use push::{Push, PushDynamics, PushParams, PushWorkspace, RigidProjection};
+pub use rigid::{project_rigid, rigid_fit};
+pub use train::{Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train};
