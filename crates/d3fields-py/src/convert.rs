@@ -220,3 +220,21 @@ pub(crate) fn owned<'py, T: Element>(py: Python<'py>, data: Vec<T>, shape: &[usi
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("d3fields internal error: output shape {shape:?}: {e}")))?;
     Ok(array.into_pyarray(py).into_any())
 }
+
+/// Integer colour bytes as u8, checking the range: a C-contiguous uint8
+/// array is read in place, other integer arrays are converted once.
+pub(crate) fn bytes<'py>(obj: &Bound<'py, PyAny>, argument: &str, expected: &[Dim]) -> PyResult<Vec<u8>> {
+    let array = as_ndarray(obj, argument)?;
+    check_kind(&array, argument, Kinds::Integer, "uint8")?;
+    check_shape(&array, argument, expected)?;
+    if array.cast::<PyArrayDyn<u8>>().is_ok() {
+        let input = contiguous::<u8>(&array, argument, Kinds::Integer, "uint8")?;
+        return Ok(input.as_slice()?.to_vec());
+    }
+    let input = contiguous::<i64>(&array, argument, Kinds::Integer, "uint8")?;
+    let wide = input.as_slice()?;
+    match wide.iter().position(|&v| !(0..=255).contains(&v)) {
+        Some(k) => Err(value_error(argument, &format!("value {} at flat index {k} is outside 0..=255", wide[k]))),
+        None => Ok(wide.iter().map(|&v| v as u8).collect()),
+    }
+}

@@ -6,6 +6,10 @@
 //! * Problems found while converting Python objects become `ValueError`
 //!   (wrong shape or value) or `TypeError` (wrong dtype or type), built by the
 //!   helpers here so every message has the same form.
+//! * A simulator [`sim_rapier::SimError`] becomes `ValueError` for bad
+//!   arguments, unknown instances, unreachable push targets and core errors,
+//!   and `RuntimeError` otherwise (a diverged physics state, a broken URDF,
+//!   an image write), always with the simulator's message.
 //! * Heavy calls run through [`compute`], which releases the GIL and turns a
 //!   Rust panic (a bug: the core promises not to panic) into `RuntimeError`
 //!   instead of letting it reach Python as a `PanicException`.
@@ -24,6 +28,25 @@ pub(crate) trait ToPyResult<T> {
 impl<T> ToPyResult<T> for d3fields_core::Result<T> {
     fn to_py(self) -> PyResult<T> {
         self.map_err(core_error)
+    }
+}
+
+impl<T> ToPyResult<T> for sim_rapier::Result<T> {
+    fn to_py(self) -> PyResult<T> {
+        self.map_err(sim_error)
+    }
+}
+
+/// A simulator error as `ValueError` (caller input) or `RuntimeError`, with
+/// the simulator's message.
+pub(crate) fn sim_error(err: sim_rapier::SimError) -> PyErr {
+    use sim_rapier::SimError;
+    match err {
+        SimError::Core(e) => core_error(e),
+        e @ (SimError::InvalidArgument { .. } | SimError::Unreachable { .. } | SimError::UnknownInstance(_)) => {
+            PyValueError::new_err(e.to_string())
+        }
+        e => PyRuntimeError::new_err(e.to_string()),
     }
 }
 

@@ -10,6 +10,8 @@ mod field;
 mod goal_cost;
 mod grid;
 mod keypoints;
+mod ply;
+mod sim;
 mod synthetic;
 mod tracking;
 mod view;
@@ -20,6 +22,7 @@ pub use field::PyField;
 pub use goal_cost::PyGoalCost;
 pub use grid::PyGrid;
 pub use keypoints::PyKeypoints;
+pub use sim::PySim;
 pub use synthetic::PyTabletop;
 pub use tracking::PyTracker;
 pub use view::PyView;
@@ -40,10 +43,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTracker>()?;
     m.add_class::<PyGoalImage>()?;
     m.add_class::<PyGoalCost>()?;
+    m.add_class::<PySim>()?;
     m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::corner_cameras, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::w1_cameras, m)?)?;
+    m.add_function(wrap_pyfunction!(ply::write_point_cloud_ply, m)?)?;
     Ok(())
 }

@@ -12,6 +12,10 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
   on an instance and their tracking through frames.
 * :class:`GoalImage`, :func:`goal_correspondence`, :class:`GoalCost` — goal
   correspondence (Eq. 7) and the reference-camera cost (Eq. 8).
+* :class:`Sim` — the rapier tabletop with a Gen3 arm: renders (depth,
+  labels, RGB, synthetic descriptors), ``views()`` for a :class:`Field`,
+  ``step``, ``pose``, ``keypoints``, ``push``.
+* :func:`write_point_cloud_ply` — a coloured point cloud as binary PLY.
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
@@ -27,12 +31,14 @@ from ._core import (
     GoalImage,
     Grid,
     Keypoints,
+    Sim,
     Tracker,
     View,
     __version__,
     farthest_point_sampling,
     goal_correspondence,
     sample_keypoints,
+    write_point_cloud_ply,
 )
 from . import features, synthetic
 
@@ -49,6 +55,8 @@ __all__ = [
     "GoalImage",
     "goal_correspondence",
     "GoalCost",
+    "Sim",
+    "write_point_cloud_ply",
     "features",
     "synthetic",
     "__version__",

@@ -6,7 +6,8 @@ labels) is read in place, anything else is converted once. Wrong shapes raise
 ``ValueError``, wrong dtypes ``TypeError``, both naming the argument.
 """
 
-from typing import Any, Dict, List, Optional, Sequence, Tuple, final
+from os import PathLike
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, final
 
 from typing_extensions import Self
 
@@ -30,6 +31,8 @@ __all__ = [
     "goal_correspondence",
     "corner_cameras",
     "w1_cameras",
+    "Sim",
+    "write_point_cloud_ply",
 ]
 __version__: str
 #: The most views a Field takes.
@@ -384,3 +387,90 @@ def corner_cameras(
     width: int = 640, height: int = 480, f: float = 600.0, distance: float = 0.8, height_m: float = 0.6
 ) -> List[Camera]:
     """The four corner cameras of the reference workload."""
+
+#: An object of a Sim: a category name ("box", "t_block", "mug", "shoe",
+#: "debris") or (name, x, y, yaw) placing its centre at (x, y) m with yaw rad.
+_ObjectArg = Union[str, Tuple[str, float, float, float]]
+
+@final
+class Sim:
+    """The rapier tabletop with a Gen3 arm and four corner cameras (synthetic descriptors)."""
+
+    def __new__(
+        cls, seed: int = 0, objects: Optional[Sequence[_ObjectArg]] = None, debris_count: Optional[int] = None
+    ) -> Self:
+        """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...)."""
+    @property
+    def seed(self) -> int:
+        """The scene's seed."""
+    @property
+    def objects(self) -> List[Dict[str, Any]]:
+        """Per object: instance_id, category, mass_kg, half_extents_m (3,), scale, num_bodies."""
+    @property
+    def num_labels(self) -> int:
+        """Label channels M of a view: table 0, objects, robot last."""
+    @property
+    def robot_label(self) -> int:
+        """The robot's label."""
+    @property
+    def steps(self) -> int:
+        """Physics steps taken (settling included)."""
+    @property
+    def dt_s(self) -> float:
+        """Physics time step, seconds."""
+    @property
+    def cameras(self) -> List[Tuple[str, Camera]]:
+        """The rig's (name, Camera), corner cameras first."""
+    def add_camera(self, name: str, camera: Camera) -> None:
+        """Adds a camera to the rig."""
+    @staticmethod
+    def top_down_camera(
+        width: int = 640,
+        height: int = 480,
+        focal_px: float = 600.0,
+        target: Optional[ArrayLike] = None,
+        height_m: float = 1.2,
+    ) -> Camera:
+        """A camera height_m above target (3,) (default origin) looking down, image up = +y."""
+    def render(
+        self,
+        camera: Camera,
+        channels: int = 64,
+        grid_rows: int = 48,
+        grid_cols: int = 64,
+        depth_noise_m: float = 0.0,
+        dropout: float = 0.0,
+        seed: int = 0,
+    ) -> Dict[str, NDArray[Any]]:
+        """{"depth": (H, W) f32 m, "labels": (H, W) u16, "rgb": (H, W, 3) f32,
+        "features": (grid_rows, grid_cols, channels) f32}."""
+    def views(
+        self,
+        channels: int = 64,
+        grid_rows: int = 48,
+        grid_cols: int = 64,
+        depth_noise_m: float = 0.0,
+        dropout: float = 0.0,
+        seed: int = 0,
+    ) -> List[View]:
+        """One View per rig camera (labels with num_labels instances, colour)."""
+    def step(self, n: int = 1) -> None:
+        """Advances the physics by n steps."""
+    def pose(self, instance_id: int) -> NDArray[np.float64]:
+        """(4, 4) object→world transform."""
+    def keypoints(self, instance_id: int, points_in_object: ArrayLike) -> NDArray[np.float64]:
+        """(N, 3) object-frame points -> (N, 3) world points."""
+    def push(
+        self, start: ArrayLike, end: ArrayLike, speed_m_s: float = 0.1, height_m: float = 0.01
+    ) -> Dict[str, Any]:
+        """Executes a push start (2,) -> end (2,); tip_path (K, 3), times_s (K,),
+        planned_tip_path (P, 3), max_tracking_error_m, steps, sim_duration_s,
+        planning_wall_s, physics_wall_s."""
+    @property
+    def joint_positions(self) -> NDArray[np.float64]:
+        """(7,) joint angles, radians."""
+
+def write_point_cloud_ply(
+    path: Union[str, PathLike[str]], points: ArrayLike, colors: Optional[ArrayLike] = None
+) -> None:
+    """Binary little-endian PLY: points (N, 3) float32, colors (N, 3) uint8 (default white)."""

@@ -1,0 +1,383 @@
+//! `Sim`: the rapier tabletop with the Gen3 arm (binds
+//! [`sim_rapier::Scene`]): build a seeded scene, render RGB-D, labels and
+//! synthetic descriptors, turn the rig's renderings into `View`s, step the
+//! physics and execute pushes. No simulation logic lives here: every call
+//! forwards to the simulator crate.
+
+use d3fields_core::View;
+use nalgebra::{Isometry3, Matrix4, Point3};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyString};
+use sim_rapier::{
+    centred_intrinsics, CameraRig, Category, DepthNoise, DescriptorParams, ObjectSpec, Push, PushParams, RenderParams, Scene,
+    SceneSpec,
+};
+
+use crate::camera::PyCamera;
+use crate::convert::{self, Dim};
+use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::view::PyView;
+
+/// Sim(seed=0, objects=None, debris_count=None)
+///
+/// The simulated tabletop: a fixed 1.0 × 0.8 m table whose top is the plane
+/// z = 0 (world frame, z up, metres), a Kinova Gen3 arm parked off its −x
+/// edge, the objects, and a camera rig with the four corner cameras
+/// `corner_0..3` (480 × 640, f = 600 px, 0.8 m out and 0.6 m up, looking at
+/// the table centre).
+///
+/// * `seed`: seed of every random choice (placement, yaw, instance size and
+///   colour, debris).
+/// * `objects`: a sequence of category names (`"box"`, `"t_block"`,
+///   `"mug"`, `"shoe"`, `"debris"`), placed at seeded free spots, or
+///   `(name, x, y, yaw)` tuples placing the object's centre at (x, y) metres
+///   with yaw radians; default `["shoe", "mug"]`. Instance ids (= labels)
+///   are 1, 2, … in this order; 0 is the table and `num_labels - 1` the robot.
+/// * `debris_count`: pieces of a `"debris"` object (1..=2000; default
+///   seeded in 50..=300).
+///
+/// The scene is built and settled (360 physics steps) with the GIL released.
+/// The same arguments give bit-identical scenes, renderings and pushes.
+/// Raises `ValueError` for an unknown category or a placement that does not
+/// fit, `TypeError` for entries of the wrong type.
+///
+/// The descriptors are **synthetic** stand-ins for DINOv2 features (a fixed
+/// function of category and canonical object coordinates), not a model's.
+#[pyclass(name = "Sim", module = "d3fields")]
+pub struct PySim {
+    inner: Scene,
+}
+
+/// The category named `name`, or `ValueError` naming `argument`.
+fn category(name: &str, argument: &str) -> PyResult<Category> {
+    Category::ALL.into_iter().find(|c| c.name() == name).ok_or_else(|| {
+        let names: Vec<&str> = Category::ALL.iter().map(|c| c.name()).collect();
+        value_error(argument, &format!("unknown category {name:?}, expected one of {}", names.join(", ")))
+    })
+}
+
+/// The object specs of the `objects` argument.
+fn object_specs(objects: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<ObjectSpec>> {
+    let Some(objects) = objects.filter(|o| !o.is_none()) else {
+        return Ok(vec![ObjectSpec::new(Category::Shoe), ObjectSpec::new(Category::Mug)]);
+    };
+    let expected = "expected a sequence of category names or (name, x, y, yaw) tuples";
+    if objects.is_instance_of::<PyString>() {
+        return Err(type_error("objects", &format!("{expected}, got a str")));
+    }
+    let iter = objects.try_iter().map_err(|_| type_error("objects", &format!("{expected}, got {}", objects.get_type())))?;
+    let mut specs = Vec::new();
+    for (i, item) in iter.enumerate() {
+        let item = item?;
+        let argument = format!("objects[{i}]");
+        if let Ok(name) = item.cast::<PyString>() {
+            specs.push(ObjectSpec::new(category(&name.to_cow()?, &argument)?));
+        } else if let Ok((name, x, y, yaw)) = item.extract::<(String, f64, f64, f64)>() {
+            specs.push(ObjectSpec::at(category(&name, &argument)?, x, y, yaw));
+        } else {
+            return Err(type_error(
+                &argument,
+                &format!("expected a category name or a (name, x, y, yaw) tuple of str and 3 floats, got {}", item.get_type()),
+            ));
+        }
+    }
+    Ok(specs)
+}
+
+/// `camera` as a core camera, or `TypeError` naming it.
+fn camera_arg(camera: &Bound<'_, PyAny>) -> PyResult<d3fields_core::Camera> {
+    Ok(camera
+        .cast::<PyCamera>()
+        .map_err(|_| type_error("camera", &format!("expected a d3fields.Camera, got {}", camera.get_type())))?
+        .get()
+        .inner
+        .clone())
+}
+
+/// An instance id as the simulator's u16, or `ValueError` naming it.
+fn instance_id(id: i64) -> PyResult<u16> {
+    u16::try_from(id).map_err(|_| value_error("instance_id", &format!("{id} is not an instance id (0..=65535)")))
+}
+
+/// A (4, 4) row-major homogeneous matrix.
+fn matrix4(iso: &Isometry3<f64>) -> Vec<f64> {
+    let m: Matrix4<f64> = iso.to_homogeneous();
+    m.transpose().as_slice().to_vec()
+}
+
+/// Rendering settings from the Python keywords (the rest: crate defaults).
+fn render_params(channels: usize, grid_rows: usize, grid_cols: usize, depth_noise_m: f64, dropout: f64, seed: u64) -> RenderParams {
+    RenderParams {
+        descriptor: DescriptorParams { channels, ..DescriptorParams::default() },
+        grid_rows,
+        grid_cols,
+        depth_noise: DepthNoise { sigma_m: depth_noise_m, dropout_probability: dropout, seed },
+        ..RenderParams::default()
+    }
+}
+
+/// Rows of three f64 as a flat vector.
+fn flat3<'a>(points: impl Iterator<Item = &'a Point3<f64>>) -> Vec<f64> {
+    points.flat_map(|p| [p.x, p.y, p.z]).collect()
+}
+
+#[pymethods]
+impl PySim {
+    /// A seeded, settled scene.
+    #[new]
+    #[pyo3(signature = (seed = 0, objects = None, debris_count = None))]
+    fn new(py: Python<'_>, seed: u64, objects: Option<&Bound<'_, PyAny>>, debris_count: Option<usize>) -> PyResult<Self> {
+        let spec = SceneSpec { debris_count, ..SceneSpec::with_objects(seed, object_specs(objects)?) };
+        let scene = compute(py, || Scene::new(&spec))?.to_py()?;
+        Ok(Self { inner: scene })
+    }
+
+    /// The seed the scene was built from.
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.spec().seed
+    }
+
+    /// The objects, in instance-id order: dicts with `instance_id` (int, its
+    /// label), `category` (str), `mass_kg` (float), `half_extents_m`
+    /// ((3,) tuple, object frame; for debris one piece's), `scale` (its
+    /// seeded size factor) and `num_bodies` (1, or the debris pieces).
+    #[getter]
+    fn objects<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        self.inner
+            .objects()
+            .iter()
+            .map(|o| {
+                let d = PyDict::new(py);
+                d.set_item("instance_id", o.instance_id)?;
+                d.set_item("category", o.category.name())?;
+                d.set_item("mass_kg", o.mass_kg)?;
+                let h = o.bodies.first().map_or([0.0; 3], |b| b.geometry.half_extents_m.into());
+                d.set_item("half_extents_m", (h[0], h[1], h[2]))?;
+                d.set_item("scale", o.variation.scale)?;
+                d.set_item("num_bodies", o.bodies.len())?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// Label channels M of a rendered view: the table (0), every object and
+    /// the robot (the last label).
+    #[getter]
+    fn num_labels(&self) -> usize {
+        self.inner.num_labels()
+    }
+
+    /// The robot's label in label images (number of objects + 1).
+    #[getter]
+    fn robot_label(&self) -> u16 {
+        self.inner.robot_label()
+    }
+
+    /// Physics steps taken since construction (settling included).
+    #[getter]
+    fn steps(&self) -> u64 {
+        self.inner.steps()
+    }
+
+    /// The physics time step, seconds.
+    #[getter]
+    fn dt_s(&self) -> f64 {
+        self.inner.dt_s()
+    }
+
+    /// The rig's cameras as (name, Camera), corner cameras first (copies).
+    #[getter]
+    fn cameras(&self) -> Vec<(String, PyCamera)> {
+        self.inner.camera_rig().cameras().iter().map(|c| (c.name.clone(), PyCamera { inner: c.camera.clone() })).collect()
+    }
+
+    /// add_camera(name, camera)
+    ///
+    /// Adds `camera` to the rig under `name`; `views()` renders it too.
+    fn add_camera(&mut self, name: String, camera: &Bound<'_, PyAny>) -> PyResult<()> {
+        let camera = camera_arg(camera)?;
+        self.inner.camera_rig_mut().add(name, camera);
+        Ok(())
+    }
+
+    /// Sim.top_down_camera(width=640, height=480, focal_px=600.0, target=(0, 0, 0), height_m=1.2) -> Camera
+    ///
+    /// A camera `height_m` metres straight above `target` (3,) looking down,
+    /// image right = world +x and image up = world +y, with `fx = fy =
+    /// focal_px` and the principal point at the image centre.
+    #[staticmethod]
+    #[pyo3(signature = (width = 640, height = 480, focal_px = 600.0, target = None, height_m = 1.2))]
+    fn top_down_camera(width: usize, height: usize, focal_px: f64, target: Option<&Bound<'_, PyAny>>, height_m: f64) -> PyResult<PyCamera> {
+        let target = match target {
+            Some(t) => {
+                let t = convert::floats64(t, "target", &[Dim::Is(3)])?;
+                Point3::from_slice(t.as_slice()?)
+            }
+            None => Point3::origin(),
+        };
+        let k = centred_intrinsics(focal_px, width, height).to_py()?;
+        Ok(PyCamera { inner: CameraRig::top_down(k, target, height_m).to_py()? })
+    }
+
+    /// render(camera, channels=64, grid_rows=48, grid_cols=64, depth_noise_m=0.0, dropout=0.0, seed=0) -> dict
+    ///
+    /// What `camera` (image W × H) sees now, ray cast with the GIL released:
+    /// `depth` (H, W) float32 z-depth in metres (0 = no reading), `labels`
+    /// (H, W) uint16 instance labels, `rgb` (H, W, 3) float32 in [0, 1] and
+    /// `features` (grid_rows, grid_cols, channels) float32 synthetic
+    /// descriptors. `depth_noise_m` is the standard deviation of Gaussian
+    /// depth noise (metres), `dropout` the probability that a pixel reads 0,
+    /// `seed` their seed. The arrays own the rendered buffers (no copy).
+    #[pyo3(signature = (camera, channels = 64, grid_rows = 48, grid_cols = 64, depth_noise_m = 0.0, dropout = 0.0, seed = 0))]
+    #[allow(clippy::too_many_arguments)]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        camera: &Bound<'py, PyAny>,
+        channels: usize,
+        grid_rows: usize,
+        grid_cols: usize,
+        depth_noise_m: f64,
+        dropout: f64,
+        seed: u64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let camera = camera_arg(camera)?;
+        let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
+        let scene = &self.inner;
+        let r = compute(py, || scene.render(&camera, &params))?.to_py()?;
+        let (h, w) = (r.height, r.width);
+        let out = PyDict::new(py);
+        out.set_item("depth", convert::owned(py, r.depth_m, &[h, w])?)?;
+        out.set_item("labels", convert::owned(py, r.labels, &[h, w])?)?;
+        out.set_item("rgb", convert::owned(py, r.rgb, &[h, w, 3])?)?;
+        out.set_item("features", convert::owned(py, r.descriptors, &[r.grid_rows, r.grid_cols, r.channels])?)?;
+        Ok(out)
+    }
+
+    /// views(channels=64, grid_rows=48, grid_cols=64, depth_noise_m=0.0, dropout=0.0, seed=0) -> list[View]
+    ///
+    /// Renders every rig camera (in `cameras` order) as a `View` with depth,
+    /// the (grid_rows, grid_cols, channels) descriptors, the label image with
+    /// `num_labels` instance channels and the colour, so that
+    /// `Field(sim.views())` works. Arguments as for `render` (the same noise
+    /// seed for every camera).
+    #[pyo3(signature = (channels = 64, grid_rows = 48, grid_cols = 64, depth_noise_m = 0.0, dropout = 0.0, seed = 0))]
+    #[allow(clippy::too_many_arguments)]
+    fn views(
+        &self,
+        py: Python<'_>,
+        channels: usize,
+        grid_rows: usize,
+        grid_cols: usize,
+        depth_noise_m: f64,
+        dropout: f64,
+        seed: u64,
+    ) -> PyResult<Vec<PyView>> {
+        let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
+        let scene = &self.inner;
+        let views = compute(py, || -> sim_rapier::Result<Vec<View>> {
+            let n = scene.num_labels();
+            scene
+                .camera_rig()
+                .cameras()
+                .iter()
+                .map(|c| Ok(scene.render(&c.camera, &params)?.to_view(&c.camera, n)?))
+                .collect()
+        })?
+        .to_py()?;
+        Ok(views.into_iter().map(|inner| PyView { inner }).collect())
+    }
+
+    /// step(n=1)
+    ///
+    /// Advances the physics by `n` steps of `dt_s` (GIL released). Raises
+    /// `RuntimeError` if the physics diverged.
+    #[pyo3(signature = (n = 1))]
+    fn step(&mut self, py: Python<'_>, n: usize) -> PyResult<()> {
+        let scene = &mut self.inner;
+        compute(py, || scene.step_n(n))?.to_py()
+    }
+
+    /// pose(instance_id) -> (4, 4) float64
+    ///
+    /// The object's object→world transform now (for debris: at the pieces'
+    /// centroid, world-aligned). Raises `ValueError` for an unknown id.
+    fn pose<'py>(&self, py: Python<'py>, instance_id: i64) -> PyResult<Bound<'py, PyAny>> {
+        let pose = self.inner.pose_in_world(self::instance_id(instance_id)?).to_py()?;
+        convert::owned(py, matrix4(&pose), &[4, 4])
+    }
+
+    /// keypoints(instance_id, points_in_object: (N, 3)) -> (N, 3) float64
+    ///
+    /// Ground-truth keypoints: object-frame points (metres) mapped to the
+    /// world by the object's current pose.
+    fn keypoints<'py>(&self, py: Python<'py>, instance_id: i64, points_in_object: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let id = self::instance_id(instance_id)?;
+        let input = convert::floats64(points_in_object, "points_in_object", &[Dim::Any("N"), Dim::Is(3)])?;
+        let pts: Vec<Point3<f64>> = convert::rows3(input.as_slice()?).iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+        let world = self.inner.keypoints_in_world(id, &pts).to_py()?;
+        convert::owned(py, flat3(world.iter()), &[world.len(), 3])
+    }
+
+    /// push(start: (2,), end: (2,), speed_m_s=0.1, height_m=0.01) -> dict
+    ///
+    /// Plans (IK) and executes a push of the pusher tip from `start` to `end`
+    /// (x, y on the table, metres) at tip height `height_m` and speed
+    /// `speed_m_s`, then returns the arm to its parked posture; the physics
+    /// runs with the GIL released. Returns `tip_path` (K, 3) float64, the
+    /// simulated tip per physics step, `times_s` (K,) since the push began,
+    /// `planned_tip_path` (P, 3) (straight segments), and the floats
+    /// `max_tracking_error_m`, `sim_duration_s`, `planning_wall_s`,
+    /// `physics_wall_s` and the int `steps`. Raises `ValueError` (and moves
+    /// nothing) if a waypoint is unreachable or a setting is invalid.
+    #[pyo3(signature = (start, end, speed_m_s = 0.1, height_m = 0.01))]
+    fn push<'py>(
+        &mut self,
+        py: Python<'py>,
+        start: &Bound<'py, PyAny>,
+        end: &Bound<'py, PyAny>,
+        speed_m_s: f64,
+        height_m: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let s = convert::floats64(start, "start", &[Dim::Is(2)])?;
+        let e = convert::floats64(end, "end", &[Dim::Is(2)])?;
+        let (s, e) = (s.as_slice()?, e.as_slice()?);
+        let push = Push::new([s[0], s[1]], [e[0], e[1]]);
+        let params = PushParams { speed_m_s, tip_height_m: height_m, ..PushParams::default() };
+        let scene = &mut self.inner;
+        let report = compute(py, || scene.execute_push(&push, &params))?.to_py()?;
+        let k = report.tip_path_in_world.len();
+        let times: Vec<f64> = report.tip_path_in_world.iter().map(|(t, _)| *t).collect();
+        let out = PyDict::new(py);
+        out.set_item("tip_path", convert::owned(py, flat3(report.tip_path_in_world.iter().map(|(_, p)| p)), &[k, 3])?)?;
+        out.set_item("times_s", convert::owned(py, times, &[k])?)?;
+        let p = report.planned_tip_path_in_world.len();
+        out.set_item("planned_tip_path", convert::owned(py, flat3(report.planned_tip_path_in_world.iter()), &[p, 3])?)?;
+        out.set_item("max_tracking_error_m", report.max_push_tracking_error_m)?;
+        out.set_item("steps", report.steps)?;
+        out.set_item("sim_duration_s", report.sim_duration_s)?;
+        out.set_item("planning_wall_s", report.planning_wall_s)?;
+        out.set_item("physics_wall_s", report.physics_wall_s)?;
+        Ok(out)
+    }
+
+    /// The robot's joint angles now, (7,) float64 radians.
+    #[getter]
+    fn joint_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let q = self.inner.robot_joint_positions().to_py()?;
+        let n = q.len();
+        convert::owned(py, q, &[n])
+    }
+
+    fn __repr__(&self) -> String {
+        let names: Vec<&str> = self.inner.objects().iter().map(|o| o.category.name()).collect();
+        format!(
+            "Sim(seed={}, objects=[{}], cameras={}, steps={})",
+            self.inner.spec().seed,
+            names.join(", "),
+            self.inner.camera_rig().cameras().len(),
+            self.inner.steps()
+        )
+    }
+}
