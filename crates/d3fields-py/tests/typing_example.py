@@ -47,13 +47,13 @@ def main() -> float:
     match = d3fields.goal_correspondence(goal, keypoints.descriptors, scale=10.0)
     cost = d3fields.GoalCost(len(keypoints), [(cams[0], np.arange(len(keypoints)), match["points"], match["confidence"])])
     c, dc = cost.cost_and_gradient(tracker.points(track))
-    sim = d3fields.Sim(seed=1, objects=["box", ("mug", 0.1, 0.1, 0.0)])
+    sim = d3fields.Sim(seed=1, objects=[("mug", 0.1, 0.1, 0.0), "box"])
     small = d3fields.Sim.top_down_camera(32, 24, 20.0, height_m=1.0)
     sim.add_camera("top", small)
     rendered: Dict[str, NDArray[np.generic]] = sim.render(small, channels=4, grid_rows=3, grid_cols=4)
     names: List[str] = [name for name, _ in sim.cameras]
     pose: NDArray[np.float64] = sim.pose(1)
-    world: NDArray[np.float64] = sim.keypoints(1, np.zeros((2, 3)))
+    world: NDArray[np.float64] = sim.keypoints(2, np.zeros((2, 3)))
     q: NDArray[np.float64] = sim.joint_positions
     sim.step(2)
     d3fields.write_point_cloud_ply("/dev/null", points, np.zeros((len(points), 3), dtype=np.uint8))

@@ -441,7 +441,7 @@ class Sim:
         depth_noise_m: float = 0.0,
         dropout: float = 0.0,
         seed: int = 0,
-    ) -> Dict[str, NDArray[Any]]:
+    ) -> Dict[str, NDArray[np.generic]]:
         """{"depth": (H, W) f32 m, "labels": (H, W) u16, "rgb": (H, W, 3) f32,
         "features": (grid_rows, grid_cols, channels) f32}."""
     def views(
