@@ -20,18 +20,24 @@ pub mod camera;
 #[cfg(all(feature = "png", feature = "npy"))]
 pub mod dataset;
 pub mod descriptor_provider;
+pub mod adam;
+pub mod correspondence;
 pub mod error;
 pub mod export;
 pub mod field;
+pub mod goal_cost;
 pub mod grid;
 pub mod mesh;
+pub mod keypoints;
 pub mod params;
 pub mod pca;
 #[cfg(feature = "mcap")]
 pub mod record;
 pub mod ply;
 pub mod simd;
+pub mod so3;
 pub mod synthetic;
+pub mod tracking;
 pub mod view;
 
 pub use camera::{Camera, Intrinsics};

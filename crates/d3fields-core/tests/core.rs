@@ -6,8 +6,10 @@ mod core {
     pub mod backward;
     pub mod errors;
     pub mod fast_vs_reference;
+    pub mod goals;
     pub mod invariants;
     pub mod scenes;
+    pub mod tracking;
     pub mod mesh;
     pub mod pca;
     pub mod association;

@@ -1,1 +1,54 @@
-//! Python bindings of d3fields: numpy in, numpy out. Filled in by the Python-binding work.
+//! Python bindings of d3fields (module `d3fields._core`): numpy in, numpy
+//! out. Module registration only; each bound core module has its own file,
+//! conversions live in [`convert`] and the one error adapter in [`error`].
+
+mod camera;
+mod convert;
+mod correspondence;
+mod error;
+mod field;
+mod goal_cost;
+mod grid;
+mod keypoints;
+mod ply;
+mod sim;
+mod synthetic;
+mod tracking;
+mod view;
+
+pub use camera::PyCamera;
+pub use correspondence::PyGoalImage;
+pub use field::PyField;
+pub use goal_cost::PyGoalCost;
+pub use grid::PyGrid;
+pub use keypoints::PyKeypoints;
+pub use sim::PySim;
+pub use synthetic::PyTabletop;
+pub use tracking::PyTracker;
+pub use view::PyView;
+
+use pyo3::prelude::*;
+
+/// The compiled core of the `d3fields` package; import `d3fields` instead.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("MAX_VIEWS", d3fields_core::field::MAX_VIEWS)?;
+    m.add_class::<PyCamera>()?;
+    m.add_class::<PyView>()?;
+    m.add_class::<PyField>()?;
+    m.add_class::<PyGrid>()?;
+    m.add_class::<PyTabletop>()?;
+    m.add_class::<PyKeypoints>()?;
+    m.add_class::<PyTracker>()?;
+    m.add_class::<PyGoalImage>()?;
+    m.add_class::<PyGoalCost>()?;
+    m.add_class::<PySim>()?;
+    m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
+    m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
+    m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;
+    m.add_function(wrap_pyfunction!(synthetic::corner_cameras, m)?)?;
+    m.add_function(wrap_pyfunction!(synthetic::w1_cameras, m)?)?;
+    m.add_function(wrap_pyfunction!(ply::write_point_cloud_ply, m)?)?;
+    Ok(())
+}

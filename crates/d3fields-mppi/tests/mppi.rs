@@ -1,0 +1,9 @@
+//! Integration tests of d3fields-mppi (one binary; the modules are below).
+
+mod mppi {
+    pub mod common;
+    pub mod noise;
+    pub mod network;
+    pub mod planner;
+    pub mod train;
+}

@@ -1,0 +1,476 @@
+"""Type stubs of the compiled core ``d3fields._core``.
+
+Shapes are given as (N, 3) etc.; units are metres and pixels. Every argument
+typed ``ArrayLike`` accepts any array-like: C-contiguous float32 (uint16 for
+labels) is read in place, anything else is converted once. Wrong shapes raise
+``ValueError``, wrong dtypes ``TypeError``, both naming the argument.
+"""
+
+from os import PathLike
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, final
+
+from typing_extensions import Self
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "__version__",
+    "MAX_VIEWS",
+    "Camera",
+    "View",
+    "Field",
+    "Grid",
+    "Tabletop",
+    "Keypoints",
+    "Tracker",
+    "GoalImage",
+    "GoalCost",
+    "sample_keypoints",
+    "farthest_point_sampling",
+    "goal_correspondence",
+    "corner_cameras",
+    "w1_cameras",
+    "Sim",
+    "write_point_cloud_ply",
+]
+__version__: str
+#: The most views a Field takes.
+MAX_VIEWS: int
+
+@final
+class Camera:
+    """A pinhole camera (OpenCV optical frame) with a (4, 4) world→camera pose."""
+
+    def __new__(
+        cls,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        world_to_camera: ArrayLike,
+    ) -> Self:
+        """fx, fy, cx, cy in pixels; image size W × H; world_to_camera (4, 4)."""
+    @staticmethod
+    def look_at(
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        eye: ArrayLike,
+        target: ArrayLike,
+        up: Optional[ArrayLike] = None,
+    ) -> Camera:
+        """A camera at eye (3,) looking at target (3,), image up near up (3,) (default +z)."""
+    @property
+    def fx(self) -> float:
+        """Focal length along x, pixels."""
+    @property
+    def fy(self) -> float:
+        """Focal length along y, pixels."""
+    @property
+    def cx(self) -> float:
+        """Principal point x, pixels."""
+    @property
+    def cy(self) -> float:
+        """Principal point y, pixels."""
+    @property
+    def width(self) -> int:
+        """Image width W, pixels."""
+    @property
+    def height(self) -> int:
+        """Image height H, pixels."""
+    @property
+    def intrinsic_matrix(self) -> NDArray[np.float64]:
+        """(3, 3) K."""
+    @property
+    def world_to_camera(self) -> NDArray[np.float64]:
+        """(4, 4) world→camera transform."""
+    @property
+    def camera_to_world(self) -> NDArray[np.float64]:
+        """(4, 4) camera→world transform (the camera's pose)."""
+    @property
+    def center(self) -> NDArray[np.float64]:
+        """(3,) camera centre in the world, metres."""
+    def project(self, points: ArrayLike) -> Tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """points (N, 3) -> (uv (N, 2) pixels, z (N,) metres)."""
+
+@final
+class View:
+    """One observation: camera, depth (H, W), features (h, w, C), masks, colour."""
+
+    def __new__(
+        cls,
+        camera: Camera,
+        depth: ArrayLike,
+        features: ArrayLike,
+        masks: ArrayLike,
+        color: Optional[ArrayLike] = None,
+        num_instances: Optional[int] = None,
+    ) -> Self:
+        """depth (H, W) metres; features (h, w, C); masks (H, W) integer labels
+        or (h, w, M) probabilities; color (H, W, 3) or None."""
+    @property
+    def camera(self) -> Camera:
+        """The camera."""
+    @property
+    def height(self) -> int:
+        """Image height H."""
+    @property
+    def width(self) -> int:
+        """Image width W."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def num_instances(self) -> int:
+        """Instance channels M."""
+    @property
+    def grid_shape(self) -> Tuple[int, int]:
+        """Descriptor grid (h, w)."""
+    @property
+    def features_dtype(self) -> str:
+        """"float32" or "float16" storage."""
+    @property
+    def has_color(self) -> bool:
+        """Whether the view carries colour."""
+    @property
+    def depth(self) -> NDArray[np.float32]:
+        """(H, W) depth, metres (a copy)."""
+    @property
+    def features(self) -> NDArray[np.float32]:
+        """(h, w, C) descriptors (a copy)."""
+    @property
+    def masks(self) -> NDArray[np.generic]:
+        """(H, W) uint16 labels or (h, w, M) float32 probabilities (a copy)."""
+    @property
+    def color(self) -> Optional[NDArray[np.float32]]:
+        """(H, W, 3) colour (a copy) or None."""
+
+@final
+class Grid:
+    """A regular grid covering [min, max) at step; x fastest, volume shape (nz, ny, nx)."""
+
+    def __new__(cls, bounds: ArrayLike, step: float) -> Self:
+        """bounds (2, 3) [[xmin, ymin, zmin], [xmax, ymax, zmax]], step in metres."""
+    @property
+    def min(self) -> NDArray[np.float32]:
+        """(3,) first node."""
+    @property
+    def step(self) -> float:
+        """Node spacing, metres."""
+    @property
+    def dims(self) -> Tuple[int, int, int]:
+        """(nx, ny, nz)."""
+    @property
+    def shape(self) -> Tuple[int, int, int]:
+        """(nz, ny, nx)."""
+    def __len__(self) -> int: ...
+    def points(self) -> NDArray[np.float32]:
+        """(N, 3) nodes, x fastest."""
+
+@final
+class Field:
+    """The fused field F(x) -> (d, f, p[, colour]) over several views."""
+
+    def __new__(
+        cls,
+        views: Sequence[View],
+        mu: float = 0.02,
+        delta: float = 1e-6,
+        depth_interp: str = "nearest",
+        simd: Optional[str] = None,
+    ) -> Self:
+        """views: 1 to MAX_VIEWS Views; mu metres; depth_interp "nearest" | "bilinear";
+        simd None | "scalar" | "avx2" | "avx512"."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def num_instances(self) -> int:
+        """Instance channels M."""
+    @property
+    def has_color(self) -> bool:
+        """Whether the views carry colour."""
+    @property
+    def num_views(self) -> int:
+        """Number of views."""
+    @property
+    def mu(self) -> float:
+        """Truncation distance, metres."""
+    @property
+    def delta(self) -> float:
+        """Denominator regulariser."""
+    @property
+    def depth_interp(self) -> str:
+        """"nearest" or "bilinear"."""
+    @property
+    def simd(self) -> str:
+        """Instruction set in use."""
+    @property
+    def views(self) -> List[View]:
+        """The views (copies)."""
+    def geometry(self, points: ArrayLike) -> Tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        """points (N, 3) -> (d (N,) metres, valid (N,))."""
+    def query(
+        self,
+        points: ArrayLike,
+        features: bool = True,
+        masks: bool = True,
+        color: bool = False,
+        indices: Optional[ArrayLike] = None,
+    ) -> Dict[str, NDArray[np.generic]]:
+        """points (N, 3) -> {"d": (N,), "valid": (N,), "features": (N, C),
+        "masks": (N, M), "color": (N, 3)} as asked."""
+    def backward(
+        self,
+        points: ArrayLike,
+        grad_d: Optional[ArrayLike] = None,
+        grad_f: Optional[ArrayLike] = None,
+        grad_p: Optional[ArrayLike] = None,
+    ) -> NDArray[np.float32]:
+        """dL/dx (N, 3) from grad_d (N,), grad_f (N, C), grad_p (N, M)."""
+    def reference(self, points: ArrayLike) -> Dict[str, NDArray[np.generic]]:
+        """The float64 reference evaluation: d, valid, features, masks, weight[, color]."""
+    def grid(
+        self, bounds: ArrayLike, step: float
+    ) -> Tuple[Grid, NDArray[np.float32], NDArray[np.bool_]]:
+        """(Grid(bounds, step), d (nz, ny, nx), valid (nz, ny, nx))."""
+
+@final
+class Tabletop:
+    """The core's analytic tabletop scene (a plane and three boxes)."""
+
+    def __new__(cls, channels: int = 16, seed: int = 0) -> Self:
+        """A scene with `channels` synthetic descriptor channels from `seed`."""
+    @staticmethod
+    def w1(channels: int = 16, seed: int = 0) -> Tabletop:
+        """The W1 workload's scene (table at z = -0.15 m, four boxes)."""
+    def with_motion(self, box: int, yaw: float, translation: ArrayLike) -> Tabletop:
+        """A copy with box `box` rotated by yaw (rad) about its vertical axis, then moved by translation (3,)."""
+    @property
+    def motions(self) -> List[Tuple[float, Tuple[float, float, float]]]:
+        """(yaw, translation) per box."""
+    def object_to_world(self, box: int, points: ArrayLike) -> NDArray[np.float64]:
+        """(N, 3) points of the box's original frame -> world, after its motion."""
+    def world_to_object(self, box: int, points: ArrayLike) -> NDArray[np.float64]:
+        """(N, 3) world points -> the box's original frame."""
+    @property
+    def table_z(self) -> float:
+        """Table height, metres."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def boxes(self) -> List[Tuple[Tuple[float, float, float], Tuple[float, float, float]]]:
+        """((min), (max)) per box, metres; box k has label k + 1."""
+    def render(self, camera: Camera, grid_rows: int = 48, grid_cols: int = 64, color: bool = True) -> View:
+        """A View with exact depth, labels, descriptors and colour."""
+    def descriptor(self, points: ArrayLike) -> NDArray[np.float32]:
+        """(N, 3) -> (N, C) synthetic descriptors."""
+    def cast(self, origin: ArrayLike, direction: ArrayLike) -> Optional[Tuple[float, int]]:
+        """First hit (distance, label) along a ray, or None."""
+
+@final
+class Keypoints:
+    """Keypoints of one instance: points (n, 3) metres and descriptors (n, C)."""
+
+    def __new__(cls, instance: int, points: ArrayLike, descriptors: ArrayLike) -> Self:
+        """instance channel; points (n, 3); descriptors (n, C)."""
+    @property
+    def instance(self) -> int:
+        """Instance channel."""
+    @property
+    def channels(self) -> int:
+        """Descriptor channels C."""
+    @property
+    def points(self) -> NDArray[np.float32]:
+        """(n, 3) positions (a copy)."""
+    @property
+    def descriptors(self) -> NDArray[np.float32]:
+        """(n, C) descriptors (a copy)."""
+    def __len__(self) -> int: ...
+
+def sample_keypoints(
+    field: Field,
+    instance: int,
+    bounds: ArrayLike,
+    count: int = 100,
+    max_abs_d: float = 0.005,
+    min_instance_probability: float = 0.6,
+    coarse_step: float = 0.01,
+    fine_step: float = 0.0025,
+    seed: int = 0,
+) -> Keypoints:
+    """Up to `count` keypoints on instance `instance`'s surface inside bounds (2, 3)."""
+
+def farthest_point_sampling(points: ArrayLike, count: int, seed: int = 0) -> NDArray[np.int64]:
+    """Indices of min(count, N) points chosen by farthest-point sampling."""
+
+@final
+class Tracker:
+    """Tracks keypoints of several instances through frames (Adam on the field)."""
+
+    def __new__(
+        cls,
+        lr: float = 0.01,
+        lr_final: float = 0.001,
+        iterations: int = 100,
+        descriptor_weight: float = 1.0,
+        distance_weight: float = 100.0,
+        regularizer_weight: float = 1.0,
+        mode: str = "rigid",
+        rigidity_weight: float = 1e4,
+        neighbours: int = 6,
+        offset_lr: float = 0.001,
+    ) -> Self:
+        """mode "rigid" | "non_rigid"; the last three are for non-rigid mode."""
+    def add(self, keypoints: Keypoints) -> int:
+        """Starts a track; returns its index."""
+    @property
+    def num_tracks(self) -> int:
+        """Number of tracks."""
+    def points(self, track: int) -> NDArray[np.float32]:
+        """(n, 3) current keypoints of a track."""
+    def instance(self, track: int) -> int:
+        """A track's instance channel."""
+    def step(self, field: Field) -> List[Dict[str, Any]]:
+        """Tracks into the frame of `field`; per track loss_before, loss_after,
+        valid_fraction, translation (3,), rotation (3,)."""
+
+@final
+class GoalImage:
+    """A goal image's (h, w, C) descriptors tiling a width × height image, optional labels."""
+
+    def __new__(cls, features: ArrayLike, width: int, height: int, labels: Optional[ArrayLike] = None) -> Self:
+        """features (h, w, C); labels (height, width) integers or None."""
+    def cell_center(self, i: int, j: int) -> Tuple[float, float]:
+        """Pixel coordinates of cell (i, j)'s centre."""
+    @property
+    def cell_width(self) -> float:
+        """Cell width, pixels."""
+
+def goal_correspondence(
+    goal: GoalImage, keypoint_descriptors: ArrayLike, scale: float = 10.0, instance: Optional[int] = None
+) -> Dict[str, NDArray[np.float32]]:
+    """Eq. 7: {"points": (n, 2) pixels, "confidence": (n,), "spread": (n,) pixels}."""
+
+@final
+class GoalCost:
+    """Eq. 8: sum over terms of w_j |pi(s_j) - g_j|^2 in reference cameras."""
+
+    def __new__(
+        cls, n_keypoints: int, terms: Sequence[Tuple[Camera, ArrayLike, ArrayLike, ArrayLike]]
+    ) -> Self:
+        """terms: (camera, keypoint_indices (k,), goal_px (k, 2), weights (k,))."""
+    @property
+    def n_keypoints(self) -> int:
+        """Keypoints per set."""
+    @property
+    def num_terms(self) -> int:
+        """Number of terms."""
+    def cost(self, keypoints: ArrayLike) -> float:
+        """Cost of one (n, 3) keypoint set, pixels^2."""
+    def cost_and_gradient(self, keypoints: ArrayLike) -> Tuple[float, NDArray[np.float32]]:
+        """(cost, dc/ds (n, 3))."""
+    def cost_batch(self, sets: ArrayLike) -> NDArray[np.float32]:
+        """(B, n, 3) -> (B,) costs."""
+
+def w1_cameras(width: int = 640, height: int = 480, f: float = 600.0) -> List[Camera]:
+    """The W1 workload's four corner cameras."""
+
+def corner_cameras(
+    width: int = 640, height: int = 480, f: float = 600.0, distance: float = 0.8, height_m: float = 0.6
+) -> List[Camera]:
+    """The four corner cameras of the reference workload."""
+
+#: An object of a Sim: a category name ("box", "t_block", "mug", "shoe",
+#: "debris") or (name, x, y, yaw) placing its centre at (x, y) m with yaw rad.
+_ObjectArg = Union[str, Tuple[str, float, float, float]]
+
+@final
+class Sim:
+    """The rapier tabletop with a Gen3 arm and four corner cameras (synthetic descriptors)."""
+
+    def __new__(
+        cls, seed: int = 0, objects: Optional[Sequence[_ObjectArg]] = None, debris_count: Optional[int] = None
+    ) -> Self:
+        """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...)."""
+    @property
+    def seed(self) -> int:
+        """The scene's seed."""
+    @property
+    def objects(self) -> List[Dict[str, Any]]:
+        """Per object: instance_id, category, mass_kg, half_extents_m (3,), scale, num_bodies."""
+    @property
+    def num_labels(self) -> int:
+        """Label channels M of a view: table 0, objects, robot last."""
+    @property
+    def robot_label(self) -> int:
+        """The robot's label."""
+    @property
+    def steps(self) -> int:
+        """Physics steps taken (settling included)."""
+    @property
+    def dt_s(self) -> float:
+        """Physics time step, seconds."""
+    @property
+    def cameras(self) -> List[Tuple[str, Camera]]:
+        """The rig's (name, Camera), corner cameras first."""
+    def add_camera(self, name: str, camera: Camera) -> None:
+        """Adds a camera to the rig."""
+    @staticmethod
+    def top_down_camera(
+        width: int = 640,
+        height: int = 480,
+        focal_px: float = 600.0,
+        target: Optional[ArrayLike] = None,
+        height_m: float = 1.2,
+    ) -> Camera:
+        """A camera height_m above target (3,) (default origin) looking down, image up = +y."""
+    def render(
+        self,
+        camera: Camera,
+        channels: int = 64,
+        grid_rows: int = 48,
+        grid_cols: int = 64,
+        depth_noise_m: float = 0.0,
+        dropout: float = 0.0,
+        seed: int = 0,
+    ) -> Dict[str, NDArray[np.generic]]:
+        """{"depth": (H, W) f32 m, "labels": (H, W) u16, "rgb": (H, W, 3) f32,
+        "features": (grid_rows, grid_cols, channels) f32}."""
+    def views(
+        self,
+        channels: int = 64,
+        grid_rows: int = 48,
+        grid_cols: int = 64,
+        depth_noise_m: float = 0.0,
+        dropout: float = 0.0,
+        seed: int = 0,
+    ) -> List[View]:
+        """One View per rig camera (labels with num_labels instances, colour)."""
+    def step(self, n: int = 1) -> None:
+        """Advances the physics by n steps."""
+    def pose(self, instance_id: int) -> NDArray[np.float64]:
+        """(4, 4) object→world transform."""
+    def keypoints(self, instance_id: int, points_in_object: ArrayLike) -> NDArray[np.float64]:
+        """(N, 3) object-frame points -> (N, 3) world points."""
+    def push(
+        self, start: ArrayLike, end: ArrayLike, speed_m_s: float = 0.1, height_m: float = 0.01
+    ) -> Dict[str, Any]:
+        """Executes a push start (2,) -> end (2,); tip_path (K, 3), times_s (K,),
+        planned_tip_path (P, 3), max_tracking_error_m, steps, sim_duration_s,
+        planning_wall_s, physics_wall_s."""
+    @property
+    def joint_positions(self) -> NDArray[np.float64]:
+        """(7,) joint angles, radians."""
+
+def write_point_cloud_ply(
+    path: Union[str, PathLike[str]], points: ArrayLike, colors: Optional[ArrayLike] = None
+) -> None:
+    """Binary little-endian PLY: points (N, 3) float32, colors (N, 3) uint8 (default white)."""
