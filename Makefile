@@ -9,7 +9,7 @@ PYTHON ?= python3
 .PHONY: run test test-rust test-python bench
 
 run:
-	$(CARGO) run --release --example fuse
+	$(CARGO) run --release --example reconstruct
 
 test: test-rust test-python
 
@@ -23,4 +23,4 @@ test-python:
 	$(PYTHON) -m pytest crates/d3fields-py/tests -q
 
 bench:
-	$(CARGO) bench --bench field
+	$(CARGO) bench
