@@ -18,9 +18,8 @@
 //! edge cells.
 
 use super::accumulate::{dot4, Element};
-use super::describe::terms_at;
-use super::projection::{corners, Consts, Corners, Term, ViewKernel};
-use crate::simd::SimdLevel;
+use super::describe::{terms_at, Sources};
+use super::projection::{corners, Corners, Term, ViewKernel};
 use crate::view::{InstanceMasks, View};
 
 /// Upstream gradients for one chunk of points.
@@ -41,19 +40,9 @@ fn bilinear_duv(cs: &Corners, s: [f32; 4]) -> [f32; 2] {
     [d_da * cs.dcell_duv[0], d_db * cs.dcell_duv[1]]
 }
 
-pub(crate) struct Backward<'a, T> {
-    pub kernels: &'a [ViewKernel],
-    pub views: &'a [View],
-    pub depths_rel: &'a [Vec<f32>],
-    pub descriptor_data: Vec<&'a [T]>,
-    pub consts: Consts,
-    pub channels: usize,
-    pub instances: usize,
-    pub simd: SimdLevel,
-}
-
-impl<T: Element> Backward<'_, T> {
-    pub(crate) fn chunk(&self, points: &[[f32; 3]], up: Upstream<'_>, out: &mut [[f32; 3]]) {
+impl<T: Element> Sources<'_, T> {
+    /// The vector–Jacobian product for one chunk of points.
+    pub(crate) fn backward_chunk(&self, points: &[[f32; 3]], up: Upstream<'_>, out: &mut [[f32; 3]]) {
         let mut terms = vec![Term::default(); self.kernels.len()];
         let (c, m) = (self.channels, self.instances);
         let mu = self.consts.mu;

@@ -11,7 +11,8 @@ use super::projection::{corners, term, Consts, Term, ViewKernel};
 use crate::simd::SimdLevel;
 use crate::view::{InstanceMasks, View};
 
-/// What the descriptor pass reads, borrowed from the field's views.
+/// What the descriptor and backward passes read, borrowed from the field's
+/// views (`store` matters to the descriptor pass only).
 pub(crate) struct Sources<'a, T> {
     pub kernels: &'a [ViewKernel],
     pub views: &'a [View],

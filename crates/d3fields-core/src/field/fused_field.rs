@@ -5,7 +5,7 @@ use half::f16;
 use rayon::prelude::*;
 
 use super::accumulate::{Element, Store, MAX_ROWS};
-use super::backward::{Backward, Upstream};
+use super::backward::Upstream;
 use super::describe::{Outputs, Sources};
 use super::geometry::geometry_chunk;
 use super::projection::{relative_depth, Consts, ViewKernel};
@@ -324,8 +324,8 @@ impl Field {
         }
         let cot = Cotangents { grad_d, ..cotangents };
         match self.storage() {
-            Storage::F32(data) => self.backward_op(data).all(points_in_world, cot, grad_x),
-            Storage::F16(data) => self.backward_op(data).all(points_in_world, cot, grad_x),
+            Storage::F32(data) => self.sources(data, Store::Cached).backward_all(points_in_world, cot, grad_x),
+            Storage::F16(data) => self.sources(data, Store::Cached).backward_all(points_in_world, cot, grad_x),
         }
         Ok(())
     }
@@ -362,18 +362,6 @@ impl Field {
         }
     }
 
-    fn backward_op<'a, T: Element>(&'a self, data: Vec<&'a [T]>) -> Backward<'a, T> {
-        Backward {
-            kernels: &self.kernels,
-            views: &self.views,
-            depths_rel: &self.depths_rel,
-            descriptor_data: data,
-            consts: self.consts(),
-            channels: self.channels,
-            instances: self.instances,
-            simd: self.simd,
-        }
-    }
 }
 
 /// The views' descriptor data, borrowed, in its storage type.
@@ -399,12 +387,12 @@ impl<T: Element> Sources<'_, T> {
     }
 }
 
-impl<T: Element> Backward<'_, T> {
-    fn all(&self, points: &[[f32; 3]], cot: Cotangents<'_>, out: &mut [[f32; 3]]) {
+impl<T: Element> Sources<'_, T> {
+    fn backward_all(&self, points: &[[f32; 3]], cot: Cotangents<'_>, out: &mut [[f32; 3]]) {
         let (c, m) = (self.channels, self.instances);
         out.par_chunks_mut(CHUNK_BACKWARD).zip(points.par_chunks(CHUNK_BACKWARD)).enumerate().for_each(|(k, (o, p))| {
             let up = Upstream { grad_d: piece(cot.grad_d, 1, k), grad_f: piece(cot.grad_f, c, k), grad_p: piece(cot.grad_p, m, k) };
-            self.chunk(p, up, o);
+            self.backward_chunk(p, up, o);
         });
     }
 }
