@@ -25,7 +25,7 @@ pub use error::{Result, SimError};
 pub use ik::{solve_tool_ik, IkParams, IkSolution, IkTarget, GEN3_HOME_Q, GEN3_PARK_Q};
 pub use kinematics::{ChainPoses, ToolJacobian};
 pub use objects::{category_geometry, CanonicalGeometry, Category, DebrisPiece, InstanceVariation, ObjectBody, Part, PartShape, SceneObject};
-pub use push::{Push, PushParams, PushReport};
+pub use push::{Push, PushParams, PushReport, PushStep};
 pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
 pub use robot::{MotorParams, RobotArm};
 pub use scene::{ObjectSpec, PhysicsParams, Scene, SceneSpec};

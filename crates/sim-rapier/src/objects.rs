@@ -174,6 +174,137 @@ impl CanonicalGeometry {
     pub fn volume_m3(&self) -> f64 {
         self.parts.iter().map(|p| p.shape.volume_m3()).sum()
     }
+
+    /// `n` points on the outer surface of the parts, object frame, spread
+    /// evenly: `max(40·n, 2000)` area-weighted random surface samples (those
+    /// inside another part dropped), then farthest-point subsampling from the
+    /// first. Deterministic for a given `seed`. Fewer than `n` points only if
+    /// the geometry has no surface.
+    ///
+    /// ```
+    /// use sim_rapier::{category_geometry, Category, DebrisPiece, InstanceVariation};
+    /// let g = category_geometry(Category::Box, &InstanceVariation::nominal(Category::Box), DebrisPiece::Cube);
+    /// let points = g.surface_points(100, 7);
+    /// assert_eq!(points.len(), 100);
+    /// // Every point lies on a face of the 8 × 6 × 5 cm box.
+    /// let h = g.half_extents_m;
+    /// assert!(points.iter().all(|p| (0..3).any(|a| (p[a].abs() - h[a]).abs() < 1e-9)));
+    /// assert_eq!(points, g.surface_points(100, 7));
+    /// ```
+    pub fn surface_points(&self, n: usize, seed: u64) -> Vec<Point3<f64>> {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let areas: Vec<f64> = self.parts.iter().map(|p| surface_area(&p.shape)).collect();
+        let total: f64 = areas.iter().sum();
+        if n == 0 || !(total > 0.0) {
+            return Vec::new();
+        }
+        let want = (40 * n).max(2000);
+        let mut candidates = Vec::with_capacity(want);
+        for _ in 0..want * 4 {
+            if candidates.len() >= want {
+                break;
+            }
+            let mut pick = rng.random_range(0.0..total);
+            let mut index = 0;
+            while index + 1 < areas.len() && pick >= areas[index] {
+                pick -= areas[index];
+                index += 1;
+            }
+            let part = &self.parts[index];
+            let p = part.pose_in_object * sample_surface(&part.shape, &mut rng);
+            let buried = self.parts.iter().enumerate().any(|(j, q)| j != index && strictly_inside(q, &p));
+            if !buried {
+                candidates.push(p);
+            }
+        }
+        farthest_points(&candidates, n)
+    }
+}
+
+fn surface_area(shape: &PartShape) -> f64 {
+    match *shape {
+        PartShape::Cuboid { half_extents_m: h } => 8.0 * (h.x * h.y + h.y * h.z + h.x * h.z),
+        PartShape::Cylinder { half_height_m, radius_m } => {
+            std::f64::consts::TAU * radius_m * (2.0 * half_height_m) + 2.0 * std::f64::consts::PI * radius_m * radius_m
+        }
+        PartShape::Ball { radius_m } => 4.0 * std::f64::consts::PI * radius_m * radius_m,
+    }
+}
+
+/// A uniform random point on the surface of `shape`, in its part frame.
+fn sample_surface(shape: &PartShape, rng: &mut impl Rng) -> Point3<f64> {
+    match *shape {
+        PartShape::Cuboid { half_extents_m: h } => {
+            // Faces normal to x, y, z have areas 4·h_y·h_z, 4·h_x·h_z, 4·h_x·h_y.
+            let face = [h.y * h.z, h.x * h.z, h.x * h.y];
+            let mut pick = rng.random_range(0.0..face.iter().sum::<f64>().max(1e-18));
+            let mut axis = 0;
+            while axis < 2 && pick >= face[axis] {
+                pick -= face[axis];
+                axis += 1;
+            }
+            let mut p = [0.0; 3];
+            for a in 0..3 {
+                p[a] = if a == axis {
+                    if rng.random_bool(0.5) { h[a] } else { -h[a] }
+                } else {
+                    rng.random_range(-1.0..=1.0) * h[a]
+                };
+            }
+            Point3::from(p)
+        }
+        PartShape::Cylinder { half_height_m: hh, radius_m: r } => {
+            let side = 2.0 * hh;
+            let cap = r / 2.0; // each cap's area over 2πr
+            let pick = rng.random_range(0.0..(side + 2.0 * cap).max(1e-18));
+            let angle = rng.random_range(0.0..std::f64::consts::TAU);
+            if pick < side {
+                Point3::new(r * angle.cos(), r * angle.sin(), pick - hh)
+            } else {
+                let rho = r * rng.random_range(0.0f64..=1.0).sqrt();
+                let z = if pick < side + cap { hh } else { -hh };
+                Point3::new(rho * angle.cos(), rho * angle.sin(), z)
+            }
+        }
+        PartShape::Ball { radius_m } => {
+            let z: f64 = rng.random_range(-1.0..=1.0);
+            let angle = rng.random_range(0.0..std::f64::consts::TAU);
+            let rho = (1.0 - z * z).max(0.0).sqrt();
+            Point3::new(radius_m * rho * angle.cos(), radius_m * rho * angle.sin(), radius_m * z)
+        }
+    }
+}
+
+/// Whether an object-frame point is inside `part` by more than 0.1 mm.
+fn strictly_inside(part: &Part, p: &Point3<f64>) -> bool {
+    let eps = 1e-4;
+    let q = part.pose_in_object.inverse() * p;
+    match part.shape {
+        PartShape::Cuboid { half_extents_m: h } => (0..3).all(|a| q[a].abs() < h[a] - eps),
+        PartShape::Cylinder { half_height_m, radius_m } => {
+            q.z.abs() < half_height_m - eps && q.x.hypot(q.y) < radius_m - eps
+        }
+        PartShape::Ball { radius_m } => q.coords.norm() < radius_m - eps,
+    }
+}
+
+/// Farthest-point subsampling of `points` to `n`, starting from the first.
+fn farthest_points(points: &[Point3<f64>], n: usize) -> Vec<Point3<f64>> {
+    let Some(first) = points.first() else {
+        return Vec::new();
+    };
+    let mut chosen = vec![*first];
+    let mut dist: Vec<f64> = points.iter().map(|p| (p - first).norm_squared()).collect();
+    while chosen.len() < n.min(points.len()) {
+        let (best, _) = dist.iter().enumerate().fold((0, -1.0), |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc });
+        let b = points[best];
+        chosen.push(b);
+        for (d, p) in dist.iter_mut().zip(points) {
+            *d = d.min((p - b).norm_squared());
+        }
+    }
+    chosen
 }
 
 fn part_aabb(part: &Part) -> (Vector3<f64>, Vector3<f64>) {

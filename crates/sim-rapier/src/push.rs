@@ -18,6 +18,7 @@
 //! velocity limit. The motors track the piecewise-linear `q*(t)` with the
 //! velocity feed-forward `q̇*(t)`.
 
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
@@ -125,11 +126,56 @@ struct Knot {
     pushing: bool,
 }
 
+/// One physics step of an executing push, as [`Scene::execute_push_observed`]
+/// reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PushStep {
+    /// Physics steps taken since the push began (1 for the first).
+    pub step: usize,
+    /// Time since the push began, seconds.
+    pub t_s: f64,
+    /// The simulated tip after this step, world frame.
+    pub tip_in_world: Point3<f64>,
+    /// During the straight line `start → end`: how far along it the *planned*
+    /// tip is, metres (`0` at `start`, the push length at `end`); `None` in
+    /// the other segments.
+    pub push_progress_m: Option<f64>,
+}
+
 impl Scene {
     /// Plans and executes `push`. Nothing moves if any waypoint is
     /// unreachable ([`SimError::Unreachable`]) or the settings are invalid
     /// ([`SimError::InvalidArgument`]).
     pub fn execute_push(&mut self, push: &Push, params: &PushParams) -> Result<PushReport> {
+        self.execute_push_observed(push, params, |_, _| ControlFlow::Continue(()))
+    }
+
+    /// [`Scene::execute_push`], calling `observe` with the scene after every
+    /// physics step, e.g. to record object poses part-way along the push.
+    /// Returning [`ControlFlow::Break`] stops the push there (the arm stays
+    /// where it is; the report covers the steps taken).
+    ///
+    /// ```
+    /// use std::ops::ControlFlow;
+    /// use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec};
+    /// let mut scene = Scene::new(&SceneSpec::with_objects(1, vec![ObjectSpec::at(Category::Box, 0.0, 0.0, 0.0)])).unwrap();
+    /// let mut halfway = None;
+    /// let push = Push::new([-0.1, 0.0], [0.0, 0.0]);
+    /// scene.execute_push_observed(&push, &PushParams::default(), |scene, step| {
+    ///     if step.push_progress_m.is_some_and(|s| s >= 0.05) {
+    ///         halfway = Some(scene.pose_in_world(1).unwrap());
+    ///         return ControlFlow::Break(());
+    ///     }
+    ///     ControlFlow::Continue(())
+    /// }).unwrap();
+    /// assert!(halfway.is_some());
+    /// ```
+    pub fn execute_push_observed(
+        &mut self,
+        push: &Push,
+        params: &PushParams,
+        mut observe: impl FnMut(&Scene, &PushStep) -> ControlFlow<()>,
+    ) -> Result<PushReport> {
         check(push, params)?;
         let planning_started = Instant::now();
         let (knots, planned) = self.plan_push(push, params)?;
@@ -144,6 +190,9 @@ impl Scene {
         let mut max_err: f64 = 0.0;
         let mut physics_wall_s = 0.0;
         let mut segment = 1;
+        let length = push.length_m().max(1e-12);
+        let direction = [(push.end[0] - push.start[0]) / length, (push.end[1] - push.start[1]) / length];
+        let mut taken = 0;
         for step in 1..=total_steps {
             let t = step as f64 * dt;
             while segment + 1 < knots.len() && knots[segment].t_s < t {
@@ -161,18 +210,25 @@ impl Scene {
             self.step()?;
             physics_wall_s += started.elapsed().as_secs_f64();
             let tip = self.tool_point_in_world()?;
+            let mut push_progress_m = None;
             if b.pushing && moving {
                 let planned_tip = base * model.forward_kinematics(&q_target)?.tool_point_in_base;
                 max_err = max_err.max((tip - planned_tip).norm());
+                let along = (planned_tip.x - push.start[0]) * direction[0] + (planned_tip.y - push.start[1]) * direction[1];
+                push_progress_m = Some(along);
             }
             tip_path.push((t, tip));
+            taken = step;
+            if observe(self, &PushStep { step, t_s: t, tip_in_world: tip, push_progress_m }).is_break() {
+                break;
+            }
         }
         Ok(PushReport {
             planned_tip_path_in_world: planned,
             tip_path_in_world: tip_path,
             max_push_tracking_error_m: max_err,
-            steps: total_steps,
-            sim_duration_s: total_steps as f64 * dt,
+            steps: taken,
+            sim_duration_s: taken as f64 * dt,
             planning_wall_s,
             physics_wall_s,
         })

@@ -1,0 +1,408 @@
+//! Generates a push data set from the simulator, trains the propagation-network
+//! dynamics on it and reports the error on held-out pushes next to two
+//! baselines.
+//!
+//! 1. **Data.** Scene `i` has one object of category `[box, t_block, shoe,
+//!    mug][i % 4]` built with simulator seed `seed_base + i` (instance size,
+//!    aspect, placement and yaw all follow from the seed). Its keypoints are
+//!    100 farthest-point-sampled surface points of the object's canonical
+//!    parts (`CanonicalGeometry::surface_points`), moved by the true pose. A
+//!    random feasible push (direction, lateral offset across the object,
+//!    starting 0.5–3 cm before first contact, seeded) of `--push-cm` is
+//!    executed once, continuously, and the keypoints are recorded each time
+//!    the planned tip has travelled another 2 cm sub-step
+//!    (`Scene::execute_push_observed`). Unreachable pushes are redrawn.
+//! 2. **Training.** `d3fields_mppi::train` (5-sub-step rollout loss through
+//!    time) on the training scenes; the data set (safetensors, with the seed
+//!    manifest) and a text manifest go to `--data-dir`.
+//! 3. **Evaluation.** Held-out 10 cm pushes on scenes with seeds
+//!    `test_seed_base + j` (instances never seen in training): median keypoint
+//!    error after the full push, for the learned model rolled out sub-step by
+//!    sub-step, the no-motion baseline, and the rigid "move what the pusher
+//!    touches" baseline.
+//!
+//! `cargo run --release --example train_dynamics [-- --flag value ...]`; flags
+//! (defaults in brackets): `--train N` training scenes [320], `--test N`
+//! held-out pushes per category [12], `--epochs N` [40], `--hidden N` [64],
+//! `--propagation N` [4], `--radius M` [0.06], `--lr X` [0.002],
+//! `--batch N` [16], `--patience N` [10], `--push-cm X` [10], `--seed-base N`
+//! [1000], `--test-seed-base N` [900000], `--model PATH`
+//! [crates/d3fields-mppi/assets/push_dynamics.safetensors], `--data-dir PATH`
+//! [target/train_dynamics], `--no-train` (evaluate the existing `--model`).
+//! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
+//! out with `PushParams { pusher_height: PUSHER_Z, .. }` (0 m, the default).
+
+use std::error::Error;
+use std::fmt::Write as _;
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use d3fields_mppi::{
+    BatchDynamics, Dataset, GraphParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
+    RigidProjection, Sequence, TrainParams, checkpoint,
+};
+use nalgebra::Point3;
+use rayon::prelude::*;
+use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
+
+type AnyError = Box<dyn Error + Send + Sync>;
+
+/// The categories of the data set, cycled by scene index.
+const CATEGORIES: [Category; 4] = [Category::Box, Category::TBlock, Category::Shoe, Category::Mug];
+/// Keypoints per instance.
+const KEYPOINTS: usize = 100;
+/// Pusher travel per recorded sub-step (m).
+const SUBSTEP_M: f64 = 0.02;
+/// The height the pusher nodes are given in the graph (m); `PushParams::default().pusher_height`.
+const PUSHER_Z: f32 = 0.0;
+/// The pusher rod's radius (m), as in the simulator's URDF.
+const PUSHER_RADIUS: f64 = 0.01;
+
+/// Settings of one run.
+#[derive(Clone, Debug)]
+struct Settings {
+    train: usize,
+    test: usize,
+    epochs: usize,
+    hidden: usize,
+    propagation: usize,
+    radius: f32,
+    lr: f32,
+    batch: usize,
+    patience: usize,
+    push_m: f64,
+    seed_base: u64,
+    test_seed_base: u64,
+    model: PathBuf,
+    data_dir: PathBuf,
+    no_train: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            train: 320,
+            test: 12,
+            epochs: 40,
+            hidden: 64,
+            propagation: 4,
+            radius: 0.06,
+            lr: 2e-3,
+            batch: 16,
+            patience: 10,
+            push_m: 0.10,
+            seed_base: 1000,
+            test_seed_base: 900_000,
+            model: PathBuf::from("crates/d3fields-mppi/assets/push_dynamics.safetensors"),
+            data_dir: PathBuf::from("target/train_dynamics"),
+            no_train: false,
+        }
+    }
+}
+
+impl Settings {
+    fn from_args() -> Result<Self, AnyError> {
+        let mut s = Self::default();
+        let mut args = std::env::args().skip(1);
+        while let Some(flag) = args.next() {
+            if flag == "--no-train" {
+                s.no_train = true;
+                continue;
+            }
+            let value = args.next().ok_or_else(|| format!("{flag} needs a value"))?;
+            match flag.as_str() {
+                "--train" => s.train = value.parse()?,
+                "--test" => s.test = value.parse()?,
+                "--epochs" => s.epochs = value.parse()?,
+                "--hidden" => s.hidden = value.parse()?,
+                "--propagation" => s.propagation = value.parse()?,
+                "--radius" => s.radius = value.parse()?,
+                "--lr" => s.lr = value.parse()?,
+                "--batch" => s.batch = value.parse()?,
+                "--patience" => s.patience = value.parse()?,
+                "--push-cm" => s.push_m = value.parse::<f64>()? / 100.0,
+                "--seed-base" => s.seed_base = value.parse()?,
+                "--test-seed-base" => s.test_seed_base = value.parse()?,
+                "--model" => s.model = PathBuf::from(value),
+                "--data-dir" => s.data_dir = PathBuf::from(value),
+                other => return Err(format!("unknown flag {other}").into()),
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// SplitMix64: a small seeded generator for the push choices.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in `[lo, hi)`.
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// One recorded push.
+struct Sample {
+    category: Category,
+    push: Push,
+    sequence: Sequence,
+}
+
+/// Chooses a push that meets the object: a random direction, a lateral offset
+/// across the object's extent perpendicular to it, and a start 0.5–3 cm before
+/// the first point of the (densely sampled) surface the pusher disk would touch.
+fn choose_push(dense_xy: &[[f64; 2]], length: f64, rng: &mut SplitMix) -> Push {
+    let theta = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
+    let (dir, perp) = ([theta.cos(), theta.sin()], [-theta.sin(), theta.cos()]);
+    let lateral = |p: &[f64; 2]| p[0] * perp[0] + p[1] * perp[1];
+    let along = |p: &[f64; 2]| p[0] * dir[0] + p[1] * dir[1];
+    let (lo, hi) = dense_xy.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(lateral(p)), hi.max(lateral(p))));
+    let mid = (lo + hi) / 2.0;
+    let b = mid + rng.uniform(-0.5, 0.5) * (hi - lo) * 0.9;
+    let contact = dense_xy
+        .iter()
+        .filter(|p| (lateral(p) - b).abs() < PUSHER_RADIUS)
+        .map(|p| along(p) - (PUSHER_RADIUS.powi(2) - (lateral(p) - b).powi(2)).sqrt())
+        .fold(f64::INFINITY, f64::min);
+    let contact = if contact.is_finite() { contact } else { dense_xy.iter().map(along).fold(f64::INFINITY, f64::min) };
+    let s0 = contact - rng.uniform(0.005, 0.03);
+    let start = [dir[0] * s0 + perp[0] * b, dir[1] * s0 + perp[1] * b];
+    Push::new(start, [start[0] + dir[0] * length, start[1] + dir[1] * length])
+}
+
+/// Builds scene `seed` with one `category` object and records one push.
+/// `Ok(None)` when no reachable push was found in a few tries.
+fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>, AnyError> {
+    let spec = SceneSpec::with_objects(seed, vec![ObjectSpec::new(category)]);
+    let mut rng = SplitMix(seed ^ 0xD3F1_E1D5);
+    let base = Scene::new(&spec)?;
+    let geometry = base.objects()[0].bodies[0].geometry.clone();
+    let keypoints_in_object = geometry.surface_points(KEYPOINTS, seed);
+    let dense = base.keypoints_in_world(1, &geometry.surface_points(400, seed ^ 1))?;
+    let dense_xy: Vec<[f64; 2]> = dense.iter().map(|p| [p.x, p.y]).collect();
+    let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, ..PushParams::default() };
+    let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
+    for _attempt in 0..6 {
+        let push = choose_push(&dense_xy, length, &mut rng);
+        let mut scene = Scene::new(&spec)?;
+        let mut frames: Vec<Vec<Point3<f64>>> = Vec::with_capacity(substeps + 1);
+        let mut failure = None;
+        let result = scene.execute_push_observed(&push, &params, |scene, step| {
+            let Some(progress) = step.push_progress_m else { return ControlFlow::Continue(()) };
+            let next = frames.len();
+            // Half a physics step of travel (0.4 mm at 0.1 m/s) of tolerance: the
+            // last planned waypoint falls between steps.
+            if progress + 5e-4 >= next as f64 * length / substeps as f64 {
+                match scene.keypoints_in_world(1, &keypoints_in_object) {
+                    Ok(k) => frames.push(k),
+                    Err(e) => {
+                        failure = Some(e);
+                        return ControlFlow::Break(());
+                    }
+                }
+                if frames.len() > substeps {
+                    return ControlFlow::Break(());
+                }
+            }
+            ControlFlow::Continue(())
+        });
+        match result {
+            Err(e @ SimError::Unreachable { .. }) => {
+                if std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
+                    eprintln!("seed {seed}: {e}");
+                }
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+            Ok(_) => {}
+        }
+        if let Some(e) = failure {
+            return Err(e.into());
+        }
+        if frames.len() != substeps + 1 {
+            if std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
+                eprintln!("seed {seed}: {} frames", frames.len());
+            }
+            continue;
+        }
+        let mut keypoints = Vec::with_capacity(frames.len() * KEYPOINTS * 3);
+        let mut pusher = Vec::with_capacity(frames.len() * 3);
+        for (k, frame) in frames.iter().enumerate() {
+            keypoints.extend(frame.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]));
+            let s = k as f64 / substeps as f64;
+            let at = [push.start[0] + (push.end[0] - push.start[0]) * s, push.start[1] + (push.end[1] - push.start[1]) * s];
+            pusher.extend([at[0] as f32, at[1] as f32, PUSHER_Z]);
+        }
+        let sequence = Sequence { instance_ids: vec![0; keypoints_in_object.len()], keypoints, pusher, seed };
+        return Ok(Some(Sample { category, push, sequence }));
+    }
+    Ok(None)
+}
+
+/// Generates scenes `base + i` for `i < count` in parallel.
+fn generate_many(base: u64, count: usize, length: f64) -> Result<Vec<Sample>, AnyError> {
+    let results: Vec<Result<Option<Sample>, AnyError>> =
+        (0..count).into_par_iter().map(|i| generate(base + i as u64, CATEGORIES[i % CATEGORIES.len()], length)).collect();
+    let mut samples = Vec::with_capacity(count);
+    for r in results {
+        if let Some(s) = r? {
+            samples.push(s);
+        }
+    }
+    Ok(samples)
+}
+
+/// The rigid "move what the pusher touches" baseline: the first sub-step
+/// fraction at which the pusher disk (radius + 5 mm for the keypoints'
+/// spacing) reaches a keypoint decides contact; from then on every keypoint
+/// of the instance moves with the pusher along the push.
+fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2]) -> Vec<f32> {
+    let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
+    let length = dx.hypot(dy).max(1e-9);
+    let (dir, perp) = ([dx / length, dy / length], [-dy / length, dx / length]);
+    let r = PUSHER_RADIUS as f32 + 0.005;
+    let contact = keypoints
+        .chunks_exact(3)
+        .filter_map(|p| {
+            let q = [p[0] - start[0], p[1] - start[1]];
+            let lat = q[0] * perp[0] + q[1] * perp[1];
+            let along = q[0] * dir[0] + q[1] * dir[1];
+            (lat.abs() < r).then(|| along - (r * r - lat * lat).sqrt())
+        })
+        .filter(|&s| s >= -r)
+        .fold(f32::INFINITY, f32::min);
+    let travel = if contact < length { length - contact.max(0.0) } else { 0.0 };
+    let mut out = keypoints.to_vec();
+    for p in out.chunks_exact_mut(3) {
+        p[0] += dir[0] * travel;
+        p[1] += dir[1] * travel;
+    }
+    out
+}
+
+fn errors(pred: &[f32], truth: &[f32], out: &mut Vec<f64>) {
+    out.extend(pred.chunks_exact(3).zip(truth.chunks_exact(3)).map(|(a, b)| {
+        f64::from((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    }));
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() -> Result<(), AnyError> {
+    let s = Settings::from_args()?;
+    let t_all = Instant::now();
+    std::fs::create_dir_all(&s.data_dir)?;
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown".into());
+    println!("CPU: {cpu}, {} rayon threads; settings {s:?}", rayon::current_num_threads());
+
+    let net = if s.no_train {
+        checkpoint::load(&s.model)?
+    } else {
+        let t_gen = Instant::now();
+        let samples = generate_many(s.seed_base, s.train, s.push_m)?;
+        let gen_s = t_gen.elapsed().as_secs_f64();
+        let mut manifest = String::from("# seed category start_x start_y end_x end_y (m)\n");
+        for x in &samples {
+            let _ = writeln!(manifest, "{} {} {:.4} {:.4} {:.4} {:.4}", x.sequence.seed, x.category.name(), x.push.start[0], x.push.start[1], x.push.end[0], x.push.end[1]);
+        }
+        let data = Dataset::new(samples.into_iter().map(|x| x.sequence).collect())?;
+        let data_path = s.data_dir.join("dataset.safetensors");
+        data.save(&data_path)?;
+        std::fs::write(s.data_dir.join("manifest.txt"), manifest)?;
+        let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
+        println!(
+            "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
+            data.sequences().len(),
+            s.train,
+            std::fs::metadata(&data_path)?.len(),
+            data_path.display()
+        );
+        let config = NetworkConfig {
+            hidden: s.hidden,
+            mlp_layers: 2,
+            propagation_steps: s.propagation,
+            graph: GraphParams { radius: s.radius, max_neighbors: 10, displacement_scale: 0.02, pusher: PusherShape { radius: PUSHER_RADIUS as f32, points: 8 } },
+            threads: 0,
+        };
+        let mut net = PropNet::new(config, 0)?;
+        let params = TrainParams {
+            epochs: s.epochs,
+            batch_size: s.batch,
+            learning_rate: s.lr,
+            lr_decay: 0.97,
+            patience: s.patience,
+            progress: Progress::Bar,
+            ..TrainParams::default()
+        };
+        let t_train = Instant::now();
+        let report = d3fields_mppi::train(&mut net, &data, &params)?;
+        let train_s = t_train.elapsed().as_secs_f64();
+        println!(
+            "training: {} epochs in {train_s:.1} s ({:.2} s/epoch); best epoch {} validation loss {:.4} (no motion {:.4}); last train loss {:.4}",
+            report.train_loss.len(),
+            train_s / report.train_loss.len().max(1) as f64,
+            report.best_epoch + 1,
+            report.best_validation_loss,
+            report.baseline_validation_loss,
+            report.train_loss.last().copied().unwrap_or(f32::NAN)
+        );
+        if let Some(dir) = s.model.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        checkpoint::save(&net, &s.model)?;
+        println!("model: {} ({} parameters, {} bytes)", s.model.display(), net.num_params(), std::fs::metadata(&s.model)?.len());
+        net
+    };
+
+    // Held-out pushes on unseen instances.
+    let t_eval = Instant::now();
+    let tests = generate_many(s.test_seed_base, s.test * CATEGORIES.len(), 0.10)?;
+    println!("held-out: {} pushes of 10 cm (seeds from {}), generated in {:.1} s", tests.len(), s.test_seed_base, t_eval.elapsed().as_secs_f64());
+    println!();
+    println!("median keypoint error after the full 10 cm push (mm), pooled over the held-out pushes' keypoints:");
+    println!("| category | pushes | learned | learned + rigid projection | no motion | rigid touch |");
+    println!("|---|---|---|---|---|---|");
+    for category in CATEGORIES {
+        let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+        let mut count = 0;
+        for t in tests.iter().filter(|t| t.category == category) {
+            count += 1;
+            let seq = &t.sequence;
+            let (x0, xf) = (seq.frame(0), seq.frame(seq.num_frames() - 1));
+            let push = d3fields_mppi::Push { start: [t.push.start[0] as f32, t.push.start[1] as f32], end: [t.push.end[0] as f32, t.push.end[1] as f32] };
+            for (slot, rigid) in [(0, RigidProjection::None), (1, RigidProjection::PerInstance)] {
+                let params = NetPushParams { step_length: SUBSTEP_M as f32, pusher_height: PUSHER_Z, rigid, ..NetPushParams::default() };
+                let dynamics = PushDynamics::new(net.clone(), seq.instance_ids.clone(), params)?;
+                let mut ws = dynamics.workspace(1);
+                let mut x = x0.to_vec();
+                dynamics.apply(&mut ws, &mut x, &push)?;
+                errors(&x, xf, &mut e[slot]);
+            }
+            errors(x0, xf, &mut e[2]);
+            errors(&rigid_touch(x0, push.start, push.end), xf, &mut e[3]);
+        }
+        let m: Vec<f64> = e.iter_mut().map(|v| 1000.0 * median(v)).collect();
+        println!("| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} |", category.name(), m[0], m[1], m[2], m[3]);
+    }
+    println!();
+    println!("evaluation {:.1} s; total {:.1} s", t_eval.elapsed().as_secs_f64(), t_all.elapsed().as_secs_f64());
+    Ok(())
+}
