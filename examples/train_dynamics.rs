@@ -12,8 +12,8 @@
 //!    executed once, continuously, and the keypoints are recorded each time
 //!    the planned tip has travelled another 2 cm sub-step
 //!    (`Scene::execute_push_observed`). Unreachable pushes are redrawn.
-//! 2. **Training.** `d3fields_mppi::train` (5-sub-step rollout loss through
-//!    time) on the training scenes; the data set (safetensors, with the seed
+//! 2. **Training.** `d3fields_mppi::train` (rollout loss over `--rollout`
+//!    sub-steps, through time when more than one) on the training scenes; the data set (safetensors, with the seed
 //!    manifest) and a text manifest go to `--data-dir`.
 //! 3. **Evaluation.** Held-out 10 cm pushes on scenes with seeds
 //!    `test_seed_base + j` (instances never seen in training): median keypoint
@@ -25,7 +25,7 @@
 //! (defaults in brackets): `--train N` training scenes [320], `--test N`
 //! held-out pushes per category [12], `--epochs N` [40], `--hidden N` [64],
 //! `--propagation N` [4], `--radius M` [0.06], `--lr X` [0.002],
-//! `--batch N` [16], `--patience N` [10], `--push-cm X` [10], `--seed-base N`
+//! `--batch N` [8], `--rollout N` rollout steps of the loss [1], `--patience N` [10], `--push-cm X` [10], `--seed-base N`
 //! [1000], `--test-seed-base N` [900000], `--model PATH`
 //! [crates/d3fields-mppi/assets/push_dynamics.safetensors], `--data-dir PATH`
 //! [target/train_dynamics], `--no-train` (evaluate the existing `--model`).
@@ -70,6 +70,7 @@ struct Settings {
     radius: f32,
     lr: f32,
     batch: usize,
+    rollout: usize,
     patience: usize,
     push_m: f64,
     seed_base: u64,
@@ -89,7 +90,8 @@ impl Default for Settings {
             propagation: 4,
             radius: 0.06,
             lr: 2e-3,
-            batch: 16,
+            batch: 8,
+            rollout: 1,
             patience: 10,
             push_m: 0.10,
             seed_base: 1000,
@@ -120,6 +122,7 @@ impl Settings {
                 "--radius" => s.radius = value.parse()?,
                 "--lr" => s.lr = value.parse()?,
                 "--batch" => s.batch = value.parse()?,
+                "--rollout" => s.rollout = value.parse()?,
                 "--patience" => s.patience = value.parse()?,
                 "--push-cm" => s.push_m = value.parse::<f64>()? / 100.0,
                 "--seed-base" => s.seed_base = value.parse()?,
@@ -349,6 +352,7 @@ fn main() -> Result<(), AnyError> {
             learning_rate: s.lr,
             lr_decay: 0.97,
             patience: s.patience,
+            rollout_steps: s.rollout,
             progress: Progress::Bar,
             ..TrainParams::default()
         };

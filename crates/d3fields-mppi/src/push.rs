@@ -30,10 +30,16 @@ pub struct Push {
 
 impl Push {
     /// The number of sub-steps `max(1, ⌈|end − start| / step_length⌉)`, at
-    /// most `max_substeps`.
+    /// most `max_substeps`. A length within 0.1 % above a multiple of
+    /// `step_length` (f32 rounding of the end points) does not add a step.
+    ///
+    /// ```
+    /// let push = d3fields_mppi::Push { start: [0.1234, -0.0517], end: [0.1234 + 0.06, -0.0517 + 0.08] };
+    /// assert_eq!(push.substeps(0.02, 20), 5);
+    /// ```
     pub fn substeps(&self, step_length: f32, max_substeps: usize) -> usize {
         let len = ((self.end[0] - self.start[0]).powi(2) + (self.end[1] - self.start[1]).powi(2)).sqrt();
-        let n = (len / step_length).ceil();
+        let n = (len / step_length - 1e-3).ceil();
         if n.is_finite() && n >= 1.0 { (n as usize).min(max_substeps.max(1)) } else { 1 }
     }
 }
