@@ -3,7 +3,8 @@
 //! computed here with `d3fields-core` alone (no Python), with the scalar
 //! instruction set so that the numbers do not depend on the CPU.
 //!
-//! `tests/test_field.py::test_golden_*` builds the same scene through the
+//! `tests/test_field.py::test_golden_*` (and `tests/test_mesh.py`, the
+//! `mesh_*` files) builds the same scene through the
 //! binding and requires the same numbers, bit for bit. Regenerate after a
 //! change of the core's numerics:
 //!
@@ -14,6 +15,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use d3fields_core::mesh::{MarchingCubes, MeshParams, VertexAttributes, VertexOutputs};
 use d3fields_core::synthetic::{corner_cameras, RenderSpec, Tabletop};
 use d3fields_core::{Cotangents, Field, FieldParams, Grid, QueryOutputs, SimdLevel};
 
@@ -51,6 +53,16 @@ fn f32s(path: &Path, shape: &[usize], v: &[f32]) -> std::io::Result<()> {
     write_npy(path, "<f4", shape, &bytes)
 }
 
+fn u32s(path: &Path, shape: &[usize], v: &[u32]) -> std::io::Result<()> {
+    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    write_npy(path, "<u4", shape, &bytes)
+}
+
+fn u16s(path: &Path, shape: &[usize], v: &[u16]) -> std::io::Result<()> {
+    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    write_npy(path, "<u2", shape, &bytes)
+}
+
 fn bools(path: &Path, shape: &[usize], v: &[bool]) -> std::io::Result<()> {
     let bytes: Vec<u8> = v.iter().map(|&b| b as u8).collect();
     write_npy(path, "|b1", shape, &bytes)
@@ -86,6 +98,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     f32s(&out.join("grad_f.npy"), &[n, c], &grad_f)?;
     f32s(&out.join("grad_p.npy"), &[n, m], &grad_p)?;
     f32s(&out.join("grad_x.npy"), &[n, 3], grad_x.as_flattened())?;
+    // The mesh of the same field on the same grid (`Field.mesh(GOLDEN_BOUNDS,
+    // GOLDEN_STEP)` in Python, default normals, features and masks).
+    let grid = Grid::new(BOUNDS_MIN, BOUNDS_MAX, STEP)?;
+    let mesh = MarchingCubes::new().extract(&grid, &s.d, &s.valid, &MeshParams::default())?;
+    let a = VertexAttributes::evaluate(&field, &mesh, &VertexOutputs { color: false, ..VertexOutputs::default() })?;
+    let v = mesh.num_vertices();
+    f32s(&out.join("mesh_vertices.npy"), &[v, 3], mesh.positions_in_world.as_flattened())?;
+    u32s(&out.join("mesh_faces.npy"), &[mesh.num_triangles(), 3], mesh.triangles.as_flattened())?;
+    f32s(&out.join("mesh_normals.npy"), &[v, 3], a.normals_in_world.as_flattened())?;
+    f32s(&out.join("mesh_features.npy"), &[v, c], &a.features)?;
+    u16s(&out.join("mesh_instances.npy"), &[v], &a.instances)?;
+    println!("mesh: {v} vertices, {} triangles", mesh.num_triangles());
     println!("{n} points, {} valid, written to {}", s.valid.iter().filter(|&&v| v).count(), out.display());
     Ok(())
 }

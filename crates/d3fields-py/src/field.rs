@@ -1,6 +1,7 @@
 //! `Field`: the fused descriptor field over several views (binds
 //! [`d3fields_core::Field`]).
 
+use d3fields_core::mesh::VertexOutputs;
 use d3fields_core::{Cotangents, DepthInterp, Field, FieldParams, QueryOutputs, SimdLevel, View};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -8,6 +9,7 @@ use pyo3::types::PyDict;
 use crate::convert::{self, Dim};
 use crate::error::{compute, type_error, value_error, ToPyResult};
 use crate::grid::{check_materialise, grid_from, PyGrid};
+use crate::mesh::PyMesh;
 use crate::view::PyView;
 
 /// Field(views, mu=0.02, delta=1e-6, depth_interp="nearest", simd=None)
@@ -284,6 +286,22 @@ impl PyField {
         let g = compute(py, || self.inner.geometry(&grid.points()))?.to_py()?;
         let [nx, ny, nz] = grid.dims;
         Ok((PyGrid { inner: grid }, convert::owned(py, g.d, &[nz, ny, nx])?, convert::owned(py, g.valid, &[nz, ny, nx])?))
+    }
+
+    /// mesh(bounds: (2, 3), step: float, iso=0.0, normals="central", features=True, masks=True, color=False) -> Mesh
+    ///
+    /// The level set d = `iso` (metres; 0 = the observed surface) by
+    /// marching cubes on `Grid(bounds, step)`, cells with an unobserved
+    /// corner skipped, and the field at its vertices: `normals` "central"
+    /// (central differences of d, h = 6 mm) or "analytic" (`backward` with
+    /// dL/dd = 1), and as asked descriptors, instance probabilities (with
+    /// the argmax instance) and colour (only if the views carry colour).
+    /// Runs with the GIL released; `ValueError` beyond 2^28 grid nodes.
+    #[pyo3(signature = (bounds, step, iso = 0.0, normals = "central", features = true, masks = true, color = false))]
+    #[allow(clippy::too_many_arguments)]
+    fn mesh(&self, py: Python<'_>, bounds: &Bound<'_, PyAny>, step: f32, iso: f32, normals: &str, features: bool, masks: bool, color: bool) -> PyResult<PyMesh> {
+        let outputs = VertexOutputs { normals: crate::mesh::parse_normals(normals)?, features, masks, color };
+        crate::mesh::field_mesh(py, &self.inner, bounds, step, iso, outputs)
     }
 
     fn __repr__(&self) -> String {

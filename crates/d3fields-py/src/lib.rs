@@ -2,6 +2,7 @@
 //! out. Module registration only; each bound core module has its own file,
 //! conversions live in [`convert`] and the one error adapter in [`error`].
 
+mod association;
 mod camera;
 mod convert;
 mod correspondence;
@@ -10,6 +11,8 @@ mod field;
 mod goal_cost;
 mod grid;
 mod keypoints;
+mod mesh;
+mod pca;
 mod ply;
 mod sim;
 mod synthetic;
@@ -22,6 +25,8 @@ pub use field::PyField;
 pub use goal_cost::PyGoalCost;
 pub use grid::PyGrid;
 pub use keypoints::PyKeypoints;
+pub use mesh::PyMesh;
+pub use pca::PyPca;
 pub use sim::PySim;
 pub use synthetic::PyTabletop;
 pub use tracking::PyTracker;
@@ -44,11 +49,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyGoalImage>()?;
     m.add_class::<PyGoalCost>()?;
     m.add_class::<PySim>()?;
+    m.add_class::<PyMesh>()?;
+    m.add_class::<PyPca>()?;
     m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::corner_cameras, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::w1_cameras, m)?)?;
     m.add_function(wrap_pyfunction!(ply::write_point_cloud_ply, m)?)?;
+    m.add_function(wrap_pyfunction!(association::associate, m)?)?;
     Ok(())
 }

@@ -15,6 +15,10 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 * :class:`Sim` — the rapier tabletop with a Gen3 arm: renders (depth,
   labels, RGB, synthetic descriptors), ``views()`` for a :class:`Field`,
   ``step``, ``pose``, ``keypoints``, ``push``.
+* :meth:`Field.mesh` → :class:`Mesh` — marching cubes of the field with
+  vertex normals, descriptors, instances; ``Mesh.save_ply``.
+* :class:`Pca` — descriptor PCA colours (fit, project, colors, save/load).
+* :func:`associate` — consensus instance ids across views.
 * :func:`write_point_cloud_ply` — a coloured point cloud as binary PLY.
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
@@ -31,10 +35,13 @@ from ._core import (
     GoalImage,
     Grid,
     Keypoints,
+    Mesh,
+    Pca,
     Sim,
     Tracker,
     View,
     __version__,
+    associate,
     farthest_point_sampling,
     goal_correspondence,
     sample_keypoints,
@@ -56,6 +63,9 @@ __all__ = [
     "goal_correspondence",
     "GoalCost",
     "Sim",
+    "Mesh",
+    "Pca",
+    "associate",
     "write_point_cloud_ply",
     "features",
     "synthetic",

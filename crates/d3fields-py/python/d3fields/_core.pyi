@@ -240,6 +240,102 @@ class Field:
         self, bounds: ArrayLike, step: float
     ) -> Tuple[Grid, NDArray[np.float32], NDArray[np.bool_]]:
         """(Grid(bounds, step), d (nz, ny, nx), valid (nz, ny, nx))."""
+    def mesh(
+        self,
+        bounds: ArrayLike,
+        step: float,
+        iso: float = 0.0,
+        normals: str = "central",
+        features: bool = True,
+        masks: bool = True,
+        color: bool = False,
+    ) -> Mesh:
+        """Marching cubes of d = iso (metres) on Grid(bounds, step) with vertex
+        attributes; normals "central" | "analytic"."""
+
+@final
+class Mesh:
+    """A triangle mesh of the field's level set with per-vertex attributes."""
+
+    @property
+    def num_vertices(self) -> int:
+        """V."""
+    @property
+    def num_faces(self) -> int:
+        """F."""
+    @property
+    def vertices(self) -> NDArray[np.float32]:
+        """(V, 3) metres, world frame."""
+    @property
+    def faces(self) -> NDArray[np.uint32]:
+        """(F, 3) vertex indices."""
+    @property
+    def normals(self) -> NDArray[np.float32]:
+        """(V, 3) unit normals along grad d."""
+    @property
+    def features(self) -> NDArray[np.float32]:
+        """(V, C) descriptors."""
+    @property
+    def masks(self) -> NDArray[np.float32]:
+        """(V, M) instance probabilities."""
+    @property
+    def instances(self) -> NDArray[np.uint16]:
+        """(V,) argmax instance (0 = background)."""
+    @property
+    def colors(self) -> NDArray[np.float32]:
+        """(V, 3) colour in [0, 1]."""
+    def open_edges(self) -> NDArray[np.uint32]:
+        """(E, 2) edges used by one triangle."""
+    def save_ply(
+        self,
+        path: Union[str, PathLike[str]],
+        colors: Union[None, str, ArrayLike] = None,
+        pca: Optional[Pca] = None,
+    ) -> None:
+        """Binary PLY (x y z, nx ny nz[, red green blue]; faces); colors None |
+        "instances" | "pca" | "color" | (V, 3) uint8."""
+    def __len__(self) -> int: ...
+
+@final
+class Pca:
+    """A 3-component descriptor PCA with colour ranges."""
+
+    @classmethod
+    def fit(
+        cls,
+        features: ArrayLike,
+        instances: Optional[ArrayLike] = None,
+        max_samples: int = 20000,
+        seed: int = 0,
+    ) -> Pca:
+        """Fits on features (N, C), or on rows with instances (N,) != 0."""
+    @classmethod
+    def load(cls, path: Union[str, PathLike[str]]) -> Pca:
+        """Reads a file written by save."""
+    def save(self, path: Union[str, PathLike[str]]) -> None:
+        """Writes mean, components, ranges (binary)."""
+    @property
+    def channels(self) -> int:
+        """C."""
+    @property
+    def mean(self) -> NDArray[np.float32]:
+        """(C,)."""
+    @property
+    def components(self) -> NDArray[np.float32]:
+        """(3, C) unit rows."""
+    @property
+    def ranges(self) -> NDArray[np.float32]:
+        """(3, 2) [min, max] per component."""
+    def project(self, features: ArrayLike) -> NDArray[np.float32]:
+        """(N, C) -> (N, 3)."""
+    def colors(self, features: ArrayLike, instances: Optional[ArrayLike] = None) -> NDArray[np.uint8]:
+        """(N, C) -> (N, 3) RGB bytes; background grey where instances == 0."""
+
+def associate(
+    segmentations: Sequence[Tuple[Any, ...]], voxel_m: float = 0.03, iou: float = 0.2
+) -> List[NDArray[np.uint16]]:
+    """Consensus instance ids: (camera, depth (H, W), labels (H, W)[, classes (L,)])
+    per view -> relabelled (H, W) masks."""
 
 @final
 class Tabletop:

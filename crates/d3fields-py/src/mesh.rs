@@ -1,0 +1,212 @@
+//! `Field.mesh` and `Mesh`: the field's zero level set by marching cubes with
+//! per-vertex attributes (binds [`d3fields_core::mesh`] and
+//! [`d3fields_core::ply::save_mesh`]).
+
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+
+use d3fields_core::mesh::{MarchingCubes, Mesh, MeshParams, NormalMethod, VertexAttributes, VertexOutputs};
+use d3fields_core::pca::{to_u8, Pca, PcaParams};
+use d3fields_core::ply::{write_mesh, MeshAttributes};
+use d3fields_core::synthetic::label_color;
+use d3fields_core::Field;
+use pyo3::prelude::*;
+
+use crate::convert::{self, Dim};
+use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::grid::{check_materialise, grid_from};
+use crate::pca::PyPca;
+
+/// The normal method named `name`.
+pub(crate) fn parse_normals(name: &str) -> PyResult<NormalMethod> {
+    match name {
+        "central" => Ok(NormalMethod::default()),
+        "analytic" => Ok(NormalMethod::Analytic),
+        other => Err(value_error("normals", &format!("expected \"central\" or \"analytic\", got {other:?}"))),
+    }
+}
+
+/// The mesh of `field`'s level set `d = iso` on the grid `(bounds, step)`
+/// and its vertex attributes (the work of `Field.mesh`).
+pub(crate) fn field_mesh(py: Python<'_>, field: &Field, bounds: &Bound<'_, PyAny>, step: f32, iso: f32, outputs: VertexOutputs) -> PyResult<PyMesh> {
+    let grid = grid_from(bounds, step)?;
+    check_materialise(&grid)?;
+    let (mesh, attributes) = compute(py, || -> d3fields_core::Result<(Mesh, VertexAttributes)> {
+        let g = field.geometry(&grid.points())?;
+        let mesh = MarchingCubes::new().extract(&grid, &g.d, &g.valid, &MeshParams { iso_m: iso })?;
+        let attributes = VertexAttributes::evaluate(field, &mesh, &outputs)?;
+        Ok((mesh, attributes))
+    })?
+    .to_py()?;
+    Ok(PyMesh { mesh, attributes, has_features: outputs.features, has_masks: outputs.masks, has_color: outputs.color && field.has_color() })
+}
+
+/// Mesh
+///
+/// A triangle mesh of the field's zero level set (from `Field.mesh`), with
+/// per-vertex attributes. V vertices, F triangles; every property returns a
+/// new numpy array.
+///
+/// * `vertices` (V, 3) float32, metres, world frame (on the grid edges,
+///   linearly interpolated).
+/// * `faces` (F, 3) uint32 vertex indices, counter-clockwise seen from free
+///   space.
+/// * `normals` (V, 3) float32 unit normals along ∇d (out of objects).
+/// * `features` (V, C) float32, `masks` (V, M) float32, `instances` (V,)
+///   uint16 (argmax of `masks`, 0 = background), `colors` (V, 3) float32 in
+///   [0, 1] — each only if it was asked for (`ValueError` otherwise).
+#[pyclass(frozen, name = "Mesh", module = "d3fields")]
+#[derive(Debug)]
+pub struct PyMesh {
+    mesh: Mesh,
+    attributes: VertexAttributes,
+    has_features: bool,
+    has_masks: bool,
+    has_color: bool,
+}
+
+impl PyMesh {
+    fn need(&self, present: bool, what: &str, flag: &str) -> PyResult<()> {
+        if present { Ok(()) } else { Err(value_error(what, &format!("not computed; call Field.mesh(..., {flag}=True)"))) }
+    }
+}
+
+#[pymethods]
+impl PyMesh {
+    /// Number of vertices V.
+    #[getter]
+    fn num_vertices(&self) -> usize {
+        self.mesh.num_vertices()
+    }
+    /// Number of triangles F.
+    #[getter]
+    fn num_faces(&self) -> usize {
+        self.mesh.num_triangles()
+    }
+    /// (V, 3) float32 vertex positions, metres, world frame.
+    #[getter]
+    fn vertices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = self.mesh.num_vertices();
+        convert::owned(py, self.mesh.positions_in_world.as_flattened().to_vec(), &[v, 3])
+    }
+    /// (F, 3) uint32 vertex indices per triangle.
+    #[getter]
+    fn faces<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let f = self.mesh.num_triangles();
+        convert::owned(py, self.mesh.triangles.as_flattened().to_vec(), &[f, 3])
+    }
+    /// (V, 3) float32 unit normals, world frame (along ∇d, out of objects).
+    #[getter]
+    fn normals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let v = self.mesh.num_vertices();
+        convert::owned(py, self.attributes.normals_in_world.as_flattened().to_vec(), &[v, 3])
+    }
+    /// (V, C) float32 fused descriptors at the vertices.
+    #[getter]
+    fn features<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.need(self.has_features, "features", "features")?;
+        convert::owned(py, self.attributes.features.clone(), &[self.mesh.num_vertices(), self.attributes.channels])
+    }
+    /// (V, M) float32 instance probabilities at the vertices.
+    #[getter]
+    fn masks<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.need(self.has_masks, "masks", "masks")?;
+        convert::owned(py, self.attributes.masks.clone(), &[self.mesh.num_vertices(), self.attributes.num_instances])
+    }
+    /// (V,) uint16 most probable instance per vertex (0 = background).
+    #[getter]
+    fn instances<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.need(self.has_masks, "instances", "masks")?;
+        convert::owned(py, self.attributes.instances.clone(), &[self.mesh.num_vertices()])
+    }
+    /// (V, 3) float32 colour in [0, 1] (needs `color=True` and views with colour).
+    #[getter]
+    fn colors<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.need(self.has_color, "colors", "color")?;
+        convert::owned(py, self.attributes.color.clone(), &[self.mesh.num_vertices(), 3])
+    }
+
+    /// open_edges() -> (E, 2) uint32
+    ///
+    /// Edges used by exactly one triangle (empty for a closed mesh).
+    fn open_edges<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let edges = compute(py, || self.mesh.open_edges())?;
+        let n = edges.len();
+        convert::owned(py, edges.into_iter().flat_map(|(a, b)| [a, b]).collect(), &[n, 2])
+    }
+
+    /// save_ply(path, colors=None, pca=None) -> None
+    ///
+    /// Writes the mesh to `path` as a binary little-endian PLY: vertices
+    /// (float `x y z`, float `nx ny nz`, and with colours uchar `red green
+    /// blue`), faces (`vertex_indices`, a uchar-counted list of int).
+    /// `colors` is None (no colour), "instances" (a fixed colour per
+    /// instance; needs masks), "pca" (descriptor PCA colours, background grey;
+    /// by `pca` when given, else a `Pca` fitted on the foreground vertices;
+    /// needs features and masks), "color" (the field's colour; needs
+    /// `color=True`) or a (V, 3) array of RGB bytes. The file is written with
+    /// the GIL released; `OSError` if it cannot be created, `ValueError`
+    /// for a wrong colour shape or a missing attribute, `TypeError` for a
+    /// float colour array or `pca` without `colors="pca"`.
+    #[pyo3(signature = (path, colors = None, pca = None))]
+    fn save_ply(&self, py: Python<'_>, path: PathBuf, colors: Option<&Bound<'_, PyAny>>, pca: Option<PyRef<'_, PyPca>>) -> PyResult<()> {
+        let v = self.mesh.num_vertices();
+        let wants_pca = colors.is_some_and(|c| c.extract::<String>().is_ok_and(|n| n == "pca"));
+        if pca.is_some() && !wants_pca {
+            return Err(type_error("pca", "only used with colors=\"pca\""));
+        }
+        let colors: Option<Vec<[u8; 3]>> = match colors.filter(|c| !c.is_none()) {
+            None => None,
+            Some(c) => match c.extract::<String>() {
+                Ok(name) => Some(match name.as_str() {
+                    "instances" => {
+                        self.need(self.has_masks, "colors", "masks")?;
+                        self.attributes.instances.iter().map(|&l| to_u8(label_color(l))).collect()
+                    }
+                    "color" => {
+                        self.need(self.has_color, "colors", "color")?;
+                        self.attributes.color.as_chunks::<3>().0.iter().map(|&c| to_u8(c)).collect()
+                    }
+                    "pca" => {
+                        self.need(self.has_features, "colors", "features")?;
+                        self.need(self.has_masks, "colors", "masks")?;
+                        let (f, c, inst) = (&self.attributes.features, self.attributes.channels, &self.attributes.instances);
+                        let fitted;
+                        let basis = match &pca {
+                            Some(p) => &p.inner,
+                            None => {
+                                fitted = compute(py, || Pca::fit_foreground(f, c, inst, &PcaParams::default()))?.to_py()?;
+                                &fitted
+                            }
+                        };
+                        compute(py, || basis.colors(f, Some(inst)))?.to_py()?
+                    }
+                    other => return Err(value_error("colors", &format!("expected None, \"instances\", \"pca\", \"color\" or a (V, 3) uint8 array, got {other:?}"))),
+                }),
+                Err(_) => Some(convert::bytes(c, "colors", &[Dim::Is(v), Dim::Is(3)])?.as_chunks::<3>().0.to_vec()),
+            },
+        };
+        compute(py, || -> PyResult<()> {
+            let attributes = MeshAttributes { normals: Some(&self.attributes.normals_in_world), colors: colors.as_deref() };
+            let mut out = BufWriter::new(std::fs::File::create(&path)?);
+            write_mesh(&mut out, &self.mesh.positions_in_world, &self.mesh.triangles, attributes).to_py()?;
+            out.flush()?;
+            Ok(())
+        })?
+    }
+
+    fn __len__(&self) -> usize {
+        self.mesh.num_vertices()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Mesh(num_vertices={}, num_faces={}, channels={}, num_instances={}, color={})",
+            self.mesh.num_vertices(),
+            self.mesh.num_triangles(),
+            self.attributes.channels,
+            self.attributes.num_instances,
+            self.has_color
+        )
+    }
+}
