@@ -57,7 +57,14 @@ def main() -> float:
     q: NDArray[np.float64] = sim.joint_positions
     sim.step(2)
     d3fields.write_point_cloud_ply("/dev/null", points, np.zeros((len(points), 3), dtype=np.uint8))
-    extra = float(rendered["depth"].sum()) + len(names) + float(pose[0, 0] + world.sum() + q.sum()) + len(sim.objects)
+    mesh: d3fields.Mesh = field.mesh([[-0.3, -0.3, -0.05], [0.3, 0.3, 0.15]], 0.05, normals="central")
+    verts: NDArray[np.float32] = mesh.vertices
+    faces: NDArray[np.uint32] = mesh.faces
+    mesh.save_ply("/dev/null", colors="instances")
+    pca = d3fields.Pca.fit(np.random.default_rng(0).standard_normal((10, 4)))
+    rgb: NDArray[np.uint8] = pca.colors(np.zeros((2, 4)))
+    relabelled: List[NDArray[np.uint16]] = d3fields.associate([(cam, np.ones((60, 80)), np.ones((60, 80), dtype=np.uint16))])
+    extra = float(verts.sum()) + len(faces) + int(rgb.sum()) + len(relabelled) + float(rendered["depth"].sum()) + len(names) + float(pose[0, 0] + world.sum() + q.sum()) + len(sim.objects)
     total = extra + loss + c + float(dc.sum()) + float(d[valid].sum()) + float(grad.sum()) + float(volume.sum()) + float(uv[front].sum())
     return total + len(out) + len(grid) + view.channels
 
