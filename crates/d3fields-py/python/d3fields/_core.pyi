@@ -32,6 +32,9 @@ __all__ = [
     "corner_cameras",
     "w1_cameras",
     "Sim",
+    "Mesh",
+    "Pca",
+    "associate",
     "write_point_cloud_ply",
 ]
 __version__: str
