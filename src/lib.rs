@@ -1,5 +1,10 @@
-//! Umbrella crate of the d3fields workspace: it re-exports the member crates and
-//! owns the workspace-level `examples/`, `benches/` and `tests/`.
+//! Umbrella crate of the d3fields workspace: it re-exports the member crates,
+//! holds the end-to-end [`rearrange`] loop that uses all of them, and owns the
+//! workspace-level `examples/`, `benches/` and `tests/`.
+#![warn(missing_docs)]
+
 pub use d3fields_core as core;
 pub use d3fields_mppi as mppi;
 pub use sim_rapier as sim;
+
+pub mod rearrange;

@@ -6,5 +6,6 @@ mod d3fields {
     pub mod common;
     pub mod correspondence_sim;
     pub mod dynamics_sim;
+    pub mod rearrange_sim;
     pub mod tracking_sim;
 }

@@ -1,0 +1,191 @@
+//! The main job: zero-shot rearrangement from a goal image in the simulator.
+//!
+//! Builds a seeded task (default `push_single`, seed 0), renders its goal
+//! image from another instance of the object at the goal pose, and runs the
+//! loop of `d3fields::rearrange::run_episode`: field → keypoints →
+//! correspondence to the goal image → MPPI over pushes through the learned
+//! dynamics (or the simulator oracle) → Gen3 push → re-observe and track.
+//! Prints the goal cost and the ground-truth error after every push and
+//! writes, under `--out` (default `out/`):
+//!
+//! - `rearrange.mcap`: views, keypoints, goal points, pushes, joint states
+//!   (open in Foxglove); skipped with `--no-record`;
+//! - `rearrange.png`: the reference camera before | after | the goal image;
+//! - `metrics.json`: the numbers printed.
+//!
+//! `cargo run --release --example rearrange [-- --task push_single|push_multi|compositional
+//! --seed N --dynamics gnn|sim --budget N --samples N --iterations N --out DIR --record PATH --no-record]`
+
+use std::error::Error;
+use std::path::PathBuf;
+
+use d3fields::core::record::Recorder;
+use d3fields::rearrange::{run_episode, DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec};
+use d3fields::sim::Rendering;
+
+struct Args {
+    task: Task,
+    seed: u64,
+    dynamics: DynamicsChoice,
+    budget: Option<usize>,
+    samples: Option<usize>,
+    iterations: Option<usize>,
+    out: PathBuf,
+    record: Option<PathBuf>,
+}
+
+fn parse() -> Result<Args, Box<dyn Error>> {
+    let mut a = Args { task: Task::PushSingle, seed: 0, dynamics: DynamicsChoice::Learned, budget: None, samples: None, iterations: None, out: PathBuf::from("out"), record: None };
+    let mut record = Some(None);
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        if flag == "--no-record" {
+            record = None;
+            continue;
+        }
+        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
+        match flag.as_str() {
+            "--task" => a.task = value.parse()?,
+            "--seed" => a.seed = value.parse()?,
+            "--dynamics" => {
+                a.dynamics = match value.as_str() {
+                    "gnn" => DynamicsChoice::Learned,
+                    "sim" => DynamicsChoice::Simulator,
+                    other => return Err(format!("--dynamics {other}: expected gnn or sim").into()),
+                }
+            }
+            "--budget" => a.budget = Some(value.parse()?),
+            "--samples" => a.samples = Some(value.parse()?),
+            "--iterations" => a.iterations = Some(value.parse()?),
+            "--out" => a.out = PathBuf::from(value),
+            "--record" => record = Some(Some(PathBuf::from(value))),
+            other => return Err(format!("unknown flag {other}").into()),
+        }
+    }
+    a.record = record.map(|r| r.unwrap_or_else(|| a.out.join("rearrange.mcap")));
+    Ok(a)
+}
+
+/// `images` side by side (all of the same height).
+fn side_by_side(images: &[&Rendering]) -> Rendering {
+    let height = images.iter().map(|r| r.height).max().unwrap_or(0);
+    let width: usize = images.iter().map(|r| r.width).sum();
+    let mut rgb = vec![1.0; width * height * 3];
+    let mut x0 = 0;
+    for r in images {
+        for y in 0..r.height.min(height) {
+            let src = &r.rgb[y * r.width * 3..(y + 1) * r.width * 3];
+            rgb[(y * width + x0) * 3..(y * width + x0 + r.width) * 3].copy_from_slice(src);
+        }
+        x0 += r.width;
+    }
+    Rendering { width, height, depth_m: Vec::new(), labels: Vec::new(), rgb, descriptors: Vec::new(), grid_rows: 0, grid_cols: 0, channels: 0 }
+}
+
+fn metrics(report: &EpisodeReport) -> serde_json::Value {
+    serde_json::json!({
+        "task": report.task.name(),
+        "seed": report.seed,
+        "dynamics": report.dynamics,
+        "success": report.success,
+        "initial_error_m": report.initial_error_m,
+        "final_error_m": report.final_error_m,
+        "final_error_per_object_m": report.final_error_per_object_m,
+        "initial_cost_px2": report.initial_cost,
+        "final_cost_px2": report.final_cost,
+        "pushes_executed": report.pushes_executed(),
+        "stop": report.stop.name(),
+        "mean_planning_s": report.mean_planning_s(),
+        "wall_s": report.wall_s,
+        "pushes": report.pushes.iter().map(|p| serde_json::json!({
+            "push_m": p.push,
+            "cost_before_px2": p.cost_before,
+            "predicted_cost_px2": p.predicted_cost,
+            "cost_after_px2": p.cost_after,
+            "error_before_m": p.error_before_m,
+            "error_after_m": p.error_after_m,
+            "executed": p.executed,
+            "planning_s": p.planning_s,
+        })).collect::<Vec<_>>(),
+    })
+}
+
+fn main() -> Result<(), Box<dyn Error>> {
+    let args = parse()?;
+    std::fs::create_dir_all(&args.out)?;
+    let task = TaskSpec::new(args.task, args.seed)?;
+    let mut params = RearrangeParams { dynamics: args.dynamics, ..RearrangeParams::default() };
+    if let Some(b) = args.budget {
+        params.push_budget = b;
+    }
+    if matches!(params.dynamics, DynamicsChoice::Simulator) {
+        // Each oracle rollout is a full simulated push: far fewer samples.
+        params.planner.samples = 8;
+        params.planner.iterations = 1;
+        params.planner.proposal_angles_deg = vec![0.0, -30.0, 30.0];
+        params.planner.proposal_offsets = vec![0.0, -0.5, 0.5];
+        params.planner.proposal_travel = vec![1.0];
+        params.planner.chunk_size = 1;
+    }
+    if let Some(k) = args.samples {
+        params.planner.samples = k;
+    }
+    if let Some(i) = args.iterations {
+        params.planner.iterations = i;
+    }
+    for o in &task.objects {
+        println!(
+            "{} {}: start ({:+.3}, {:+.3}, {:+.0}°) → goal ({:+.3}, {:+.3}, {:+.0}°)",
+            task.task,
+            o.category.name(),
+            o.start.x_m,
+            o.start.y_m,
+            o.start.yaw_rad.to_degrees(),
+            o.goal.x_m,
+            o.goal.y_m,
+            o.goal.yaw_rad.to_degrees()
+        );
+    }
+    let mut recorder = args.record.as_ref().map(Recorder::create).transpose()?;
+    let report = run_episode(&task, &params, None, recorder.as_mut())?;
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
+    println!("start: goal cost {:.0} px² (rms {:.1} px), ground-truth error {:.1} mm", report.initial_cost, report.initial_cost.sqrt(), report.initial_error_m * 1e3);
+    for (k, p) in report.pushes.iter().enumerate() {
+        println!(
+            "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}), error {:.1} → {:.1} mm, planned in {:.2} s",
+            k + 1,
+            p.push[0],
+            p.push[1],
+            p.push[2],
+            p.push[3],
+            if p.executed { "" } else { "UNREACHABLE" },
+            p.cost_before,
+            p.cost_after,
+            p.predicted_cost,
+            p.error_before_m * 1e3,
+            p.error_after_m * 1e3,
+            p.planning_s
+        );
+    }
+    println!(
+        "{} {} seed {} ({} dynamics): {} after {} pushes ({}); error {:.1} → {:.1} mm; {:.1} s",
+        task.task,
+        if report.success { "SUCCESS" } else { "FAILURE" },
+        task.seed,
+        report.dynamics,
+        if report.success { "reached" } else { "not reached" },
+        report.pushes_executed(),
+        report.stop.name(),
+        report.initial_error_m * 1e3,
+        report.final_error_m * 1e3,
+        report.wall_s
+    );
+    let mut images = vec![&report.reference_before, &report.reference_after];
+    images.extend(report.goal_renderings.iter());
+    side_by_side(&images).save_rgb_png(&args.out.join("rearrange.png"))?;
+    std::fs::write(args.out.join("metrics.json"), serde_json::to_string_pretty(&metrics(&report))?)?;
+    println!("wrote {}/rearrange.png, metrics.json{}", args.out.display(), args.record.map_or(String::new(), |p| format!(", {}", p.display())));
+    Ok(())
+}

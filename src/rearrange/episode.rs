@@ -1,0 +1,448 @@
+//! The rearrangement loop (paper Sec. 3.4, Fig. 2c) in the simulator.
+//!
+//! 1. Render the 4 corner views, build the field, sample keypoints on every
+//!    task object (first frame) and track them on every later frame.
+//! 2. Match the keypoints' descriptors to the goal image(s) (Eq. 7) and build
+//!    the reference-camera cost (Eq. 8).
+//! 3. Plan one push ([`plan_push`]) through the chosen dynamics.
+//! 4. Execute it with the Gen3 arm in rapier, re-observe, and repeat until the
+//!    goal cost's RMS pixel error falls below `stop_rms_px`, no push is
+//!    predicted to improve the cost by `min_improvement` in `patience + 1`
+//!    successive plans (each with wider noise), or `push_budget` pushes are spent.
+//!
+//! Success is measured with the simulator's ground truth: the mean distance
+//! between each object's canonical surface points (100 per object) at its
+//! current pose and at its goal pose, in 3D, ≤ `success_m` (2 cm).
+
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+use d3fields_core::correspondence::CorrespondenceParams;
+use d3fields_core::keypoints::{sample_keypoints, KeypointParams, Keypoints};
+use d3fields_core::record::{Push as RecordedPush, Recorder};
+use d3fields_core::tracking::{Tracker, TrackerParams};
+use d3fields_core::{Field, FieldParams, View};
+use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection};
+use nalgebra::{Isometry3, Point3};
+use sim_rapier::{Push, PushParams, RenderParams, Rendering, Scene};
+
+use super::error::{RearrangeError, Result};
+use super::goal::{goal_cost, reference_camera, render_goals, GoalView};
+use super::oracle::SimDynamics;
+use super::planner::{plan_push, PlannerParams};
+use super::task::{Task, TaskSpec};
+
+/// The trained push dynamics shipped with the crate
+/// (`crates/d3fields-mppi/assets/push_dynamics.safetensors`, made by
+/// `cargo run --release --example train_dynamics`).
+pub const SHIPPED_MODEL: &[u8] = include_bytes!("../../crates/d3fields-mppi/assets/push_dynamics.safetensors");
+
+/// The shipped model, loaded.
+pub fn shipped_model() -> Result<PropNet> {
+    Ok(checkpoint::from_safetensors(SHIPPED_MODEL)?)
+}
+
+/// Which dynamics the planner rolls pushes out with.
+#[derive(Debug, Clone, Default)]
+pub enum DynamicsChoice {
+    /// The learned propagation network (the shipped model when `None`).
+    #[default]
+    Learned,
+    /// A given network.
+    Network(Box<PropNet>),
+    /// The oracle: copies of the simulator ([`SimDynamics`]).
+    Simulator,
+}
+
+impl DynamicsChoice {
+    /// `gnn` or `sim`, as the command line spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            DynamicsChoice::Learned | DynamicsChoice::Network(_) => "gnn",
+            DynamicsChoice::Simulator => "sim",
+        }
+    }
+}
+
+/// Settings of one rearrangement.
+#[derive(Debug, Clone)]
+pub struct RearrangeParams {
+    /// The dynamics the planner uses.
+    pub dynamics: DynamicsChoice,
+    /// At most this many pushes.
+    pub push_budget: usize,
+    /// Stop when the goal cost's RMS error is below this, pixels.
+    pub stop_rms_px: f32,
+    /// Stop when the best push is predicted to lower the cost by less than
+    /// this fraction.
+    pub min_improvement: f32,
+    /// Re-plans (with `σ` widened by one more multiple each time) allowed
+    /// after a plan predicted too little improvement, before stopping.
+    pub patience: usize,
+    /// During a push, the keypoints are tracked every this much pusher
+    /// travel, metres.
+    pub track_every_m: f64,
+    /// Whether the learned model's predictions are projected onto rigid
+    /// motions per object (default: yes; every task object is rigid).
+    pub rigid_projection: RigidProjection,
+    /// Success threshold of the ground-truth mean keypoint error, metres.
+    pub success_m: f64,
+    /// The planner.
+    pub planner: PlannerParams,
+    /// Rendering of the corner views and the goal images.
+    pub render: RenderParams,
+    /// The field.
+    pub field: FieldParams,
+    /// Keypoint sampling (the seed is offset by the object index).
+    pub keypoints: KeypointParams,
+    /// Tracking.
+    pub tracker: TrackerParams,
+    /// Goal correspondence (the instance is set per object).
+    pub correspondence: CorrespondenceParams,
+    /// The arm's push skill.
+    pub push: PushParams,
+    /// The region keypoints are sampled in, `(min, max)` corners, world, metres.
+    pub keypoint_bounds_m: ([f32; 3], [f32; 3]),
+}
+
+impl Default for RearrangeParams {
+    fn default() -> Self {
+        Self {
+            dynamics: DynamicsChoice::Learned,
+            push_budget: 15,
+            stop_rms_px: 8.0,
+            min_improvement: 0.03,
+            patience: 2,
+            track_every_m: 0.03,
+            rigid_projection: RigidProjection::PerInstance,
+            success_m: 0.02,
+            planner: PlannerParams::default(),
+            render: RenderParams::default(),
+            field: FieldParams::default(),
+            keypoints: KeypointParams::default(),
+            tracker: TrackerParams::default(),
+            correspondence: CorrespondenceParams { scale: 20.0, ..CorrespondenceParams::default() },
+            push: PushParams::default(),
+            keypoint_bounds_m: ([-0.45, -0.38, 0.0], [0.42, 0.38, 0.2]),
+        }
+    }
+}
+
+/// What one push of the loop did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushRecord {
+    /// `[sx, sy, ex, ey]`, world, metres.
+    pub push: [f32; 4],
+    /// Goal cost before the push (pixels², mean over keypoints).
+    pub cost_before: f32,
+    /// The model's prediction of the cost after it (with penalties).
+    pub predicted_cost: f32,
+    /// Goal cost after it, from the tracked keypoints.
+    pub cost_after: f32,
+    /// Ground-truth mean keypoint error before the push, metres.
+    pub error_before_m: f64,
+    /// Ground-truth mean keypoint error after it, metres.
+    pub error_after_m: f64,
+    /// Whether the arm could execute it (false: unreachable, nothing moved).
+    pub executed: bool,
+    /// Planning wall time, seconds.
+    pub planning_s: f64,
+}
+
+/// Why the loop stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The goal cost fell below the threshold.
+    GoalReached,
+    /// No push was predicted to improve the cost enough.
+    NoImprovement,
+    /// The push budget was spent.
+    BudgetSpent,
+}
+
+impl StopReason {
+    /// A short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            StopReason::GoalReached => "goal_reached",
+            StopReason::NoImprovement => "no_improvement",
+            StopReason::BudgetSpent => "budget_spent",
+        }
+    }
+}
+
+/// The outcome of one rearrangement.
+#[derive(Debug, Clone)]
+pub struct EpisodeReport {
+    /// The task.
+    pub task: Task,
+    /// Its seed.
+    pub seed: u64,
+    /// `gnn` or `sim`.
+    pub dynamics: &'static str,
+    /// Ground-truth mean keypoint error at the start, metres.
+    pub initial_error_m: f64,
+    /// … at the end, metres.
+    pub final_error_m: f64,
+    /// Per object, the final error, metres.
+    pub final_error_per_object_m: Vec<f64>,
+    /// Whether `final_error_m ≤ success_m`.
+    pub success: bool,
+    /// Goal cost at the start and the end (pixels²).
+    pub initial_cost: f32,
+    /// … at the end.
+    pub final_cost: f32,
+    /// The pushes, in order.
+    pub pushes: Vec<PushRecord>,
+    /// Why it stopped.
+    pub stop: StopReason,
+    /// Wall-clock time of the whole episode, seconds.
+    pub wall_s: f64,
+    /// The reference camera's view at the start, at the end, and of each goal image.
+    pub reference_before: Rendering,
+    /// … at the end.
+    pub reference_after: Rendering,
+    /// … of each goal image (empty when goal views were given).
+    pub goal_renderings: Vec<Rendering>,
+}
+
+impl EpisodeReport {
+    /// Pushes executed (unreachable ones not counted).
+    pub fn pushes_executed(&self) -> usize {
+        self.pushes.iter().filter(|p| p.executed).count()
+    }
+    /// Mean planning time per push, seconds.
+    pub fn mean_planning_s(&self) -> f64 {
+        if self.pushes.is_empty() { 0.0 } else { self.pushes.iter().map(|p| p.planning_s).sum::<f64>() / self.pushes.len() as f64 }
+    }
+}
+
+/// Renders the corner rig and builds the field.
+fn observe(scene: &Scene, params: &RearrangeParams) -> Result<(Field, Vec<View>)> {
+    let renderings = scene.render_rig(&params.render)?;
+    let views = scene
+        .camera_rig()
+        .cameras()
+        .iter()
+        .zip(&renderings)
+        .map(|(c, r)| r.to_view(&c.camera, scene.num_labels()))
+        .collect::<d3fields_core::Result<Vec<_>>>()?;
+    Ok((Field::new(views.clone(), params.field)?, views))
+}
+
+/// Ground truth: each object's canonical surface points, and its goal pose.
+struct Truth {
+    points_in_object: Vec<Vec<Point3<f64>>>,
+    goal_in_world: Vec<Isometry3<f64>>,
+}
+
+impl Truth {
+    fn new(task: &TaskSpec, scene: &Scene) -> Result<Self> {
+        let mut points_in_object = Vec::new();
+        let mut goal_in_world = Vec::new();
+        for (i, object) in task.objects.iter().enumerate() {
+            let id = (i + 1) as u16;
+            let body = scene.object(id)?.bodies.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "task", reason: format!("object {id} has no body") })?;
+            points_in_object.push(body.geometry.surface_points(100, 0));
+            let now = scene.pose_in_world(id)?;
+            goal_in_world.push(object.goal.at_height(now.translation.z));
+        }
+        Ok(Self { points_in_object, goal_in_world })
+    }
+
+    /// Per object, the mean distance of its points to their goal positions.
+    fn errors_m(&self, scene: &Scene) -> Result<Vec<f64>> {
+        self.points_in_object
+            .iter()
+            .zip(&self.goal_in_world)
+            .enumerate()
+            .map(|(i, (points, goal))| {
+                let pose = scene.pose_in_world((i + 1) as u16)?;
+                Ok(points.iter().map(|p| (pose * p - goal * p).norm()).sum::<f64>() / points.len().max(1) as f64)
+            })
+            .collect()
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn time_ns(scene: &Scene) -> u64 {
+    (scene.steps() as f64 * scene.dt_s() * 1e9) as u64
+}
+
+fn log_frame(recorder: &mut Option<&mut Recorder>, scene: &Scene, views: &[View], keypoints: &[[f32; 3]]) -> Result<()> {
+    if let Some(rec) = recorder.as_deref_mut() {
+        let t = time_ns(scene);
+        rec.log_views(t, views)?;
+        rec.log_keypoints(t, keypoints, 0.004, [40, 220, 90])?;
+        let q = scene.robot_joint_positions()?;
+        let names: Vec<String> = (1..=q.len()).map(|i| format!("joint_{i}")).collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        rec.log_joint_states(t, &names, &q)?;
+    }
+    Ok(())
+}
+
+/// Runs one rearrangement of `task`. `goal_views` replaces the rendered goal
+/// images (e.g. descriptor maps from a foundation model); `recorder` receives
+/// views, keypoints, goal points, the considered and chosen pushes, and the
+/// arm's joint states.
+pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option<Vec<GoalView>>, mut recorder: Option<&mut Recorder>) -> Result<EpisodeReport> {
+    let started = Instant::now();
+    if task.task == Task::Debris {
+        return Err(RearrangeError::InvalidArgument { argument: "task", reason: "the debris task is not implemented yet (no region goal cost)".into() });
+    }
+    if params.push_budget == 0 {
+        return Err(RearrangeError::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
+    }
+    let mut scene = Scene::new(&task.scene_spec())?;
+    let reference = reference_camera()?;
+    let (views, goal_renderings) = match goal_views {
+        Some(v) => (v, Vec::new()),
+        None => {
+            let rendered = render_goals(task, &reference, &params.render)?;
+            let renderings = rendered.iter().map(|g| g.rendering.clone()).collect();
+            (rendered.into_iter().map(|g| g.view).collect(), renderings)
+        }
+    };
+    let truth = Truth::new(task, &scene)?;
+
+    // First frame: keypoints per object.
+    let (field, field_views) = observe(&scene, params)?;
+    let mut tracker = Tracker::new(params.tracker);
+    let mut keypoints: Vec<Keypoints> = Vec::new();
+    for i in 0..task.objects.len() {
+        let kp = sample_keypoints(&field, i + 1, params.keypoint_bounds_m, &KeypointParams { seed: params.keypoints.seed + i as u64, ..params.keypoints })?;
+        tracker.add(kp.clone())?;
+        keypoints.push(kp);
+    }
+    let goal = goal_cost(&views, &keypoints, &params.correspondence)?;
+    let instance_of: Vec<usize> = keypoints.iter().enumerate().flat_map(|(i, k)| std::iter::repeat_n(i, k.points_in_world.len())).collect();
+    let current = |tracker: &Tracker| -> Vec<f32> { tracker.tracks().iter().flat_map(|t| t.points_in_world.iter().flatten().copied()).collect() };
+    let mut state = current(&tracker);
+    if let Some(rec) = recorder.as_deref_mut() {
+        let goal_points: Vec<[f32; 3]> = goal.targets_xy.iter().zip(state.chunks_exact(3)).filter_map(|(g, p)| g.map(|g| [g[0], g[1], p[2]])).collect();
+        rec.log_point_cloud(time_ns(&scene), &goal_points, &vec![[255, 60, 200]; goal_points.len()])?;
+    }
+    log_frame(&mut recorder, &scene, &field_views, &tracker.tracks().iter().flat_map(|t| t.points_in_world.clone()).collect::<Vec<_>>())?;
+
+    let learned = match &params.dynamics {
+        DynamicsChoice::Learned => Some(shipped_model()?),
+        DynamicsChoice::Network(net) => Some((**net).clone()),
+        DynamicsChoice::Simulator => None,
+    };
+    let learned = learned
+        .map(|net| PushDynamics::new(net, instance_of.iter().map(|&i| i as u32).collect(), ModelPushParams { step_length: 0.02, pusher_height: 0.0, rigid: params.rigid_projection, ..ModelPushParams::default() }))
+        .transpose()?;
+
+    let reference_before = scene.render(&reference, &params.render)?;
+    let rows = |s: &[f32]| -> Vec<[f32; 3]> { s.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
+    let initial_cost = goal.cost.cost(&rows(&state))?;
+    let initial_error_m = mean(&truth.errors_m(&scene)?);
+    let mut pushes = Vec::new();
+    let mut stop = StopReason::BudgetSpent;
+    let mut cost_now = initial_cost;
+    let mut stalls = 0;
+    let mut tabu: Vec<[f32; 4]> = Vec::new();
+    for k in 0..params.push_budget + params.patience {
+        if pushes.len() >= params.push_budget {
+            break;
+        }
+        if cost_now.max(0.0).sqrt() <= params.stop_rms_px {
+            stop = StopReason::GoalReached;
+            break;
+        }
+        let error_before_m = mean(&truth.errors_m(&scene)?);
+        // After a plan that promised too little, search wider before giving up.
+        let widen = 1.0 + stalls as f32;
+        let planner = PlannerParams { seed: params.planner.seed.wrapping_add(k as u64), sigma_m: params.planner.sigma_m * widen, ..params.planner.clone() };
+        let plan = match &learned {
+            Some(model) => plan_push(model, &goal.cost, &state, &instance_of, &goal.targets_xy, &tabu, &planner)?,
+            None => {
+                let poses = (0..task.objects.len()).map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?))).collect::<Result<Vec<_>>>()?;
+                let oracle = SimDynamics::new(task.scene_spec(), poses, instance_of.clone(), params.push.clone());
+                plan_push(&oracle, &goal.cost, &state, &instance_of, &goal.targets_xy, &tabu, &planner)?
+            }
+        };
+        if plan.predicted_cost > cost_now * (1.0 - params.min_improvement) {
+            stalls += 1;
+            if stalls > params.patience {
+                stop = StopReason::NoImprovement;
+                break;
+            }
+            continue;
+        }
+        stalls = 0;
+        if let Some(rec) = recorder.as_deref_mut() {
+            let as_push = |u: &[f32; 4]| RecordedPush { start_in_world: [u[0] as f64, u[1] as f64, 0.01], end_in_world: [u[2] as f64, u[3] as f64, 0.01] };
+            let mut logged: Vec<RecordedPush> = plan.considered.iter().take(64).map(as_push).collect();
+            logged.push(as_push(&plan.push));
+            rec.log_pushes(time_ns(&scene), &logged)?;
+        }
+        let u = plan.push;
+        // Track part-way along the push too: the tracker follows small
+        // inter-frame motions, not a whole push at once.
+        let mut next_mark = params.track_every_m;
+        let mut failure: Option<RearrangeError> = None;
+        let executed = scene
+            .execute_push_observed(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &params.push, |scene, step| {
+                if step.push_progress_m.is_some_and(|s| s >= next_mark) {
+                    next_mark += params.track_every_m;
+                    let tracked = observe(scene, params).and_then(|(field, _)| Ok(tracker.step(&field)?));
+                    if let Err(e) = tracked {
+                        failure = Some(e);
+                        return ControlFlow::Break(());
+                    }
+                }
+                ControlFlow::Continue(())
+            })
+            .is_ok();
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        if executed {
+            let (field, field_views) = observe(&scene, params)?;
+            tracker.step(&field)?;
+            state = current(&tracker);
+            log_frame(&mut recorder, &scene, &field_views, &rows(&state))?;
+        }
+        let cost_after = goal.cost.cost(&rows(&state))?;
+        // A push that changed (almost) nothing showed the model wrong there.
+        if !executed || (cost_after - cost_now).abs() < 0.01 * cost_now {
+            tabu.push(u);
+        }
+        let error_after_m = mean(&truth.errors_m(&scene)?);
+        pushes.push(PushRecord {
+            push: u,
+            cost_before: cost_now,
+            predicted_cost: plan.predicted_cost,
+            cost_after,
+            error_before_m,
+            error_after_m,
+            executed,
+            planning_s: plan.planning_s,
+        });
+        cost_now = cost_after;
+    }
+    let per_object = truth.errors_m(&scene)?;
+    let final_error_m = mean(&per_object);
+    Ok(EpisodeReport {
+        task: task.task,
+        seed: task.seed,
+        dynamics: params.dynamics.name(),
+        initial_error_m,
+        final_error_m,
+        final_error_per_object_m: per_object,
+        success: final_error_m <= params.success_m,
+        initial_cost,
+        final_cost: cost_now,
+        pushes,
+        stop,
+        wall_s: started.elapsed().as_secs_f64(),
+        reference_before,
+        reference_after: scene.render(&reference, &params.render)?,
+        goal_renderings,
+    })
+}

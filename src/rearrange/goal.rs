@@ -1,0 +1,142 @@
+//! Goals given as 2D images, turned into the planning cost (paper Eq. 7–8).
+//!
+//! A [`GoalView`] is a goal image's descriptor map (and optional instance
+//! labels) seen by a known reference camera, plus which goal label shows
+//! which task object. [`goal_cost`] matches each object's keypoint
+//! descriptors to the cells of that object's label (Eq. 7) and sums, over
+//! views and objects, the squared pixel distances between the projected
+//! keypoints and their goal points (Eq. 8). Keypoint `j` of one of the `m`
+//! constrained objects is weighted `w_j = (σ_j² + σ₀²)⁻¹ / (m Σ_k (σ_k² + σ₀²)⁻¹)`,
+//! with `σ_j` the spread of its match (Eq. 7's softmax, pixels) and `σ₀` half
+//! a goal-image patch: keypoints on faces the goal image does not show match
+//! diffusely and count little. The cost is a weighted mean squared pixel
+//! error, in pixels².
+
+use d3fields_core::correspondence::{goal_correspondence, CorrespondenceParams, GoalImage};
+use d3fields_core::goal_cost::{GoalCost, GoalTerm};
+use d3fields_core::keypoints::Keypoints;
+use d3fields_core::{Camera, DescriptorMap};
+use nalgebra::{Point3, Vector3};
+use sim_rapier::{centred_intrinsics, CameraRig, RenderParams, Rendering, Scene};
+
+use super::error::{RearrangeError, Result};
+use super::task::TaskSpec;
+
+/// One goal image as the planner uses it.
+#[derive(Debug, Clone)]
+pub struct GoalView {
+    /// The reference camera the goal image is seen from.
+    pub camera: Camera,
+    /// Its descriptor map (and labels, if any).
+    pub image: GoalImage,
+    /// `(goal label, task object index)`: which cells show which object.
+    /// With no labels in the image, the label is ignored and every cell is a
+    /// candidate.
+    pub objects: Vec<(u16, usize)>,
+}
+
+/// The virtual reference camera: 0.75 m straight above the workspace centre,
+/// 640 × 480 pixels, focal length 600 px; image right = world `+x`.
+///
+/// ```
+/// let cam = d3fields::rearrange::reference_camera().unwrap();
+/// let (u, v, z) = cam.project(nalgebra::Point3::new(-0.04, 0.0, 0.0));
+/// assert!((u - 319.5).abs() < 1e-9 && (v - 239.5).abs() < 1e-9 && (z - 0.75).abs() < 1e-12);
+/// ```
+pub fn reference_camera() -> Result<Camera> {
+    Ok(CameraRig::top_down(centred_intrinsics(600.0, 640, 480)?, Point3::new(-0.04, 0.0, 0.0), 0.75)?)
+}
+
+/// A rendered goal: the rendering (for pictures) and its [`GoalView`].
+#[derive(Debug, Clone)]
+pub struct RenderedGoal {
+    /// What the reference camera saw in the goal scene.
+    pub rendering: Rendering,
+    /// The goal view made from it.
+    pub view: GoalView,
+}
+
+/// Renders every goal image of `task` from `camera`: the goal scene (other
+/// instances at the goal poses) with the simulator's synthetic descriptors.
+pub fn render_goals(task: &TaskSpec, camera: &Camera, params: &RenderParams) -> Result<Vec<RenderedGoal>> {
+    (0..task.goal_images.len())
+        .map(|g| {
+            let scene = Scene::new(&task.goal_scene_spec(g)?)?;
+            let rendering = scene.render(camera, params)?;
+            let map = DescriptorMap::new(rendering.grid_rows, rendering.grid_cols, rendering.channels, rendering.descriptors.clone())?;
+            let image = GoalImage::new(map, rendering.width, rendering.height, Some(rendering.labels.clone()))?;
+            let objects = task.goal_images[g].objects.iter().enumerate().map(|(k, &i)| ((k + 1) as u16, i)).collect();
+            Ok(RenderedGoal { rendering, view: GoalView { camera: camera.clone(), image, objects } })
+        })
+        .collect()
+}
+
+/// The goal of one rearrangement: the cost over the concatenated keypoints of
+/// all objects and, per keypoint, its goal point on the table (the goal
+/// pixel's ray cut at the keypoint's height) for push proposals.
+#[derive(Debug, Clone)]
+pub struct Goal {
+    /// Eq. 8 over all keypoints.
+    pub cost: GoalCost,
+    /// Per keypoint: its goal position `(x, y)` (world, metres), if some view
+    /// constrains it.
+    pub targets_xy: Vec<Option<[f32; 2]>>,
+}
+
+/// Builds the goal from `views` for the objects' keypoints (`keypoints[i]`
+/// belongs to task object `i`; the cost indexes their concatenation).
+pub fn goal_cost(views: &[GoalView], keypoints: &[Keypoints], params: &CorrespondenceParams) -> Result<Goal> {
+    let offsets: Vec<usize> = keypoints.iter().scan(0, |acc, k| {
+        let o = *acc;
+        *acc += k.points_in_world.len();
+        Some(o)
+    }).collect();
+    let total: usize = keypoints.iter().map(|k| k.points_in_world.len()).sum();
+    let constrained: usize = views.iter().map(|v| v.objects.len()).sum();
+    if constrained == 0 {
+        return Err(RearrangeError::InvalidArgument { argument: "views", reason: "no goal view constrains any object".into() });
+    }
+    let mut terms = Vec::new();
+    let mut targets_xy = vec![None; total];
+    for view in views {
+        for &(label, object) in &view.objects {
+            let kp = keypoints.get(object).ok_or_else(|| RearrangeError::InvalidArgument {
+                argument: "views",
+                reason: format!("goal view names object {object}, but there are {} keypoint sets", keypoints.len()),
+            })?;
+            let corr = goal_correspondence(&view.image, &kp.descriptors, &CorrespondenceParams { instance: Some(label), ..*params })?;
+            let n = kp.points_in_world.len();
+            // Inverse-variance weights: a keypoint whose match is spread over
+            // the image (a face the goal image does not show) counts little.
+            let floor_px = 0.5 * view.image.cell_width_px();
+            let inv: Vec<f32> = corr.spread_px.iter().map(|s| 1.0 / (s * s + floor_px * floor_px)).collect();
+            let total_inv: f32 = inv.iter().sum();
+            for (j, (px, p)) in corr.points_px.iter().zip(&kp.points_in_world).enumerate() {
+                targets_xy[offsets[object] + j] = ray_at_height(&view.camera, *px, p[2] as f64).map(|q| [q[0] as f32, q[1] as f32]);
+            }
+            terms.push(GoalTerm {
+                camera: view.camera.clone(),
+                keypoint_indices: (offsets[object]..offsets[object] + n).collect(),
+                goal_px: corr.points_px,
+                weights: inv.iter().map(|w| w / (total_inv * constrained as f32)).collect(),
+            });
+        }
+    }
+    Ok(Goal { cost: GoalCost::new(total, terms)?, targets_xy })
+}
+
+/// Where the ray through pixel `px` of `camera` meets the plane `z = height_m`
+/// (world frame), if it does in front of the camera.
+pub fn ray_at_height(camera: &Camera, px: [f32; 2], height_m: f64) -> Option<[f64; 2]> {
+    let k = camera.intrinsics();
+    let dir_cam = Vector3::new((px[0] as f64 - k.cx) / k.fx, (px[1] as f64 - k.cy) / k.fy, 1.0);
+    let cam_to_world = camera.camera_to_world();
+    let r = cam_to_world.fixed_view::<3, 3>(0, 0);
+    let origin = Vector3::new(cam_to_world[(0, 3)], cam_to_world[(1, 3)], cam_to_world[(2, 3)]);
+    let dir = r * dir_cam;
+    if dir.z.abs() < 1e-12 {
+        return None;
+    }
+    let s = (height_m - origin.z) / dir.z;
+    (s > 0.0).then(|| [origin.x + s * dir.x, origin.y + s * dir.y])
+}

@@ -1,0 +1,19 @@
+//! Zero-shot rearrangement end to end: a goal image → D³Fields keypoints and
+//! correspondence → MPPI over pushes through learned (or simulated) dynamics
+//! → Gen3 pushes in rapier, until the keypoints match the goal.
+
+mod episode;
+mod error;
+mod goal;
+mod hull;
+mod oracle;
+mod planner;
+mod task;
+
+pub use episode::{run_episode, shipped_model, DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, StopReason, SHIPPED_MODEL};
+pub use error::{RearrangeError, Result};
+pub use goal::{goal_cost, ray_at_height, reference_camera, render_goals, Goal, GoalView, RenderedGoal};
+pub use hull::{convex_hull, signed_distance};
+pub use oracle::SimDynamics;
+pub use planner::{evaluate, plan_push, proposals, Borrowed, PlannedPush, PlannerParams, PushCost};
+pub use task::{wrap, GoalImageSpec, PlanarPose, Task, TaskObject, TaskSpec, WORKSPACE_M};

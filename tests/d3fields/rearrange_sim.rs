@@ -1,0 +1,149 @@
+//! The rearrangement loop and its parts, checked against the simulator's
+//! ground truth and independent computations.
+
+use d3fields::rearrange::{
+    convex_hull, goal_cost, proposals, ray_at_height, reference_camera, render_goals, run_episode, signed_distance, wrap, RearrangeParams, Task, TaskSpec,
+};
+use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
+use nalgebra::Point3;
+use sim_rapier::{RenderParams, Scene};
+
+use super::common::{field_of, rig};
+
+#[test]
+fn tasks_are_seeded_and_within_their_ranges() {
+    for seed in 0..30 {
+        let a = TaskSpec::new(Task::PushSingle, seed).unwrap();
+        assert_eq!(a, TaskSpec::new(Task::PushSingle, seed).unwrap());
+        let o = &a.objects[0];
+        let d = (o.goal.x_m - o.start.x_m).hypot(o.goal.y_m - o.start.y_m);
+        assert!((0.1..=0.25).contains(&d), "seed {seed}: distance {d}");
+        assert!(wrap(o.goal.yaw_rad - o.start.yaw_rad).abs() <= std::f64::consts::FRAC_PI_2 + 1e-9);
+        let multi = TaskSpec::new(Task::PushMulti, seed).unwrap();
+        assert!((2..=3).contains(&multi.objects.len()));
+        for (i, p) in multi.objects.iter().enumerate() {
+            for q in &multi.objects[i + 1..] {
+                assert!((p.start.x_m - q.start.x_m).hypot(p.start.y_m - q.start.y_m) > 0.1);
+                assert!((p.goal.x_m - q.goal.x_m).hypot(p.goal.y_m - q.goal.y_m) > 0.1);
+            }
+        }
+        let comp = TaskSpec::new(Task::Compositional, seed).unwrap();
+        let shown: Vec<usize> = comp.goal_images.iter().flat_map(|g| g.objects.clone()).collect();
+        assert_eq!(comp.goal_images.len(), 2);
+        assert_eq!(shown, (0..comp.objects.len()).collect::<Vec<_>>(), "every object in exactly one image");
+    }
+    assert!("push_multi".parse::<Task>().is_ok() && "pushmulti".parse::<Task>().is_err());
+}
+
+#[test]
+fn signed_distance_to_the_hull_matches_brute_force() {
+    // A T-shaped point set: the hull covers the notches.
+    let mut points = Vec::new();
+    for i in 0..=12 {
+        for j in 0..=2 {
+            points.push([i as f32 * 0.01 - 0.06, 0.04 + j as f32 * 0.01]);
+        }
+    }
+    for i in 0..=2 {
+        for j in 0..=6 {
+            points.push([i as f32 * 0.01 - 0.01, j as f32 * 0.01 - 0.03]);
+        }
+    }
+    let hull = convex_hull(points.clone());
+    // Every point is inside or on the hull; hull vertices are input points.
+    assert!(points.iter().all(|p| signed_distance(&hull, *p) <= 1e-6));
+    assert!(hull.iter().all(|h| points.contains(h)));
+    // Far away, the distance is the distance to the nearest hull vertex or
+    // edge: compare with a dense sampling of the hull's boundary.
+    for q in [[0.2f32, 0.0], [0.0, -0.2], [-0.15, 0.1], [0.07, 0.07]] {
+        let mut best = f32::INFINITY;
+        for k in 0..hull.len() {
+            let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
+            for s in 0..=1000 {
+                let t = s as f32 / 1000.0;
+                best = best.min((q[0] - a[0] - t * (b[0] - a[0])).hypot(q[1] - a[1] - t * (b[1] - a[1])));
+            }
+        }
+        assert!((signed_distance(&hull, q) - best).abs() < 1e-4, "{q:?}: {} vs {best}", signed_distance(&hull, q));
+    }
+    // The notch between the bar and the stem is inside the hull.
+    assert!(signed_distance(&hull, [-0.03, 0.02]) < 0.0);
+}
+
+#[test]
+fn the_goal_pixel_ray_meets_the_table_where_the_point_projects() {
+    let cam = reference_camera().unwrap();
+    for p in [Point3::new(0.1, -0.05, 0.03), Point3::new(-0.2, 0.15, 0.0), Point3::new(0.0, 0.0, 0.1)] {
+        let (u, v, _) = cam.project(p);
+        let q = ray_at_height(&cam, [u as f32, v as f32], p.z).unwrap();
+        assert!((q[0] - p.x).abs() < 1e-4 && (q[1] - p.y).abs() < 1e-4, "{p:?} → {q:?}");
+    }
+}
+
+/// Keypoints moved onto the true goal pose cost less than where they start,
+/// and the proposals push from outside the object toward the goal.
+#[test]
+fn the_goal_image_cost_is_lowest_at_the_true_goal_pose() {
+    for seed in [0, 1, 2] {
+        let task = TaskSpec::new(Task::PushSingle, seed).unwrap();
+        let scene = Scene::new(&task.scene_spec()).unwrap();
+        let params = RearrangeParams::default();
+        let goals = render_goals(&task, &reference_camera().unwrap(), &RenderParams::default()).unwrap();
+        let field = field_of(&scene, &rig(), &RenderParams::default());
+        let kp = sample_keypoints(&field, 1, params.keypoint_bounds_m, &KeypointParams::default()).unwrap();
+        let goal = goal_cost(&[goals[0].view.clone()], std::slice::from_ref(&kp), &params.correspondence).unwrap();
+        let pose = scene.pose_in_world(1).unwrap();
+        let to_goal = task.objects[0].goal.at_height(pose.translation.z) * pose.inverse();
+        let moved: Vec<[f32; 3]> = kp
+            .points_in_world
+            .iter()
+            .map(|p| {
+                let q = to_goal * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+            .collect();
+        let (start, at_goal) = (goal.cost.cost(&kp.points_in_world).unwrap(), goal.cost.cost(&moved).unwrap());
+        eprintln!("seed {seed}: cost {start:.0} px² at the start, {at_goal:.0} px² at the true goal pose");
+        assert!(at_goal < 0.1 * start, "seed {seed}: {at_goal} vs {start}");
+        // Rotating the goal pose by 30° more costs more than the goal pose.
+        let turned = task.objects[0].goal;
+        let turned = d3fields::rearrange::PlanarPose { yaw_rad: turned.yaw_rad + 0.5, ..turned }.at_height(pose.translation.z) * pose.inverse();
+        let moved_turned: Vec<[f32; 3]> = kp
+            .points_in_world
+            .iter()
+            .map(|p| {
+                let q = turned * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+            .collect();
+        assert!(goal.cost.cost(&moved_turned).unwrap() > at_goal);
+
+        let flat: Vec<f32> = kp.points_in_world.iter().flatten().copied().collect();
+        let props = proposals(&flat, &vec![0; kp.points_in_world.len()], &goal.targets_xy, &params.planner);
+        assert!(!props.is_empty());
+        let hull = convex_hull(kp.points_in_world.iter().map(|p| [p[0], p[1]]).collect());
+        let toward = [task.objects[0].goal.x_m - pose.translation.x, task.objects[0].goal.y_m - pose.translation.y];
+        let first = props[0];
+        assert!(signed_distance(&hull, [first[0], first[1]]) > params.planner.clearance_m * 0.9, "proposal starts on the object");
+        let along = (first[2] - first[0]) as f64 * toward[0] + (first[3] - first[1]) as f64 * toward[1];
+        assert!(along > 0.0, "the first proposal pushes toward the goal");
+    }
+}
+
+/// The README test of the loop: a short `push_single` with few MPPI samples
+/// and a small budget at least halves the ground-truth error.
+#[test]
+fn a_short_push_single_halves_the_ground_truth_error() {
+    let task = TaskSpec::new(Task::PushSingle, 0).unwrap();
+    let mut params = RearrangeParams { push_budget: 3, ..RearrangeParams::default() };
+    params.planner.samples = 32;
+    params.planner.iterations = 1;
+    let report = run_episode(&task, &params, None, None).unwrap();
+    for p in &report.pushes {
+        eprintln!("push {:?}: cost {:.0} → {:.0} px², error {:.1} → {:.1} mm", p.push, p.cost_before, p.cost_after, p.error_before_m * 1e3, p.error_after_m * 1e3);
+    }
+    assert!(report.pushes_executed() >= 1);
+    assert!(report.final_error_m <= 0.5 * report.initial_error_m, "error {:.1} → {:.1} mm", report.initial_error_m * 1e3, report.final_error_m * 1e3);
+    // The tracked keypoints agree with the cost the loop reports.
+    assert!(report.final_cost < report.initial_cost);
+}
