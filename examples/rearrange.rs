@@ -120,12 +120,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     }
     if matches!(params.dynamics, DynamicsChoice::Simulator) {
         // Each oracle rollout is a full simulated push: far fewer samples.
-        params.planner.samples = 8;
-        params.planner.iterations = 1;
-        params.planner.proposal_angles_deg = vec![0.0, -30.0, 30.0];
-        params.planner.proposal_offsets = vec![0.0, -0.5, 0.5];
-        params.planner.proposal_travel = vec![1.0];
-        params.planner.chunk_size = 1;
+        params.planner = params.planner.for_simulator();
     }
     if let Some(k) = args.samples {
         params.planner.samples = k;

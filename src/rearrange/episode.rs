@@ -143,7 +143,8 @@ pub struct PushRecord {
     pub error_before_m: f64,
     /// Ground-truth mean keypoint error after it, metres.
     pub error_after_m: f64,
-    /// Whether the arm could execute it (false: unreachable, nothing moved).
+    /// Whether the arm could execute it (false: unreachable, nothing moved;
+    /// an unreachable plan is normally replanned and not recorded).
     pub executed: bool,
     /// Planning wall time, seconds.
     pub planning_s: f64,
@@ -346,7 +347,8 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
     let mut cost_now = initial_cost;
     let mut stalls = 0;
     let mut tabu: Vec<[f32; 4]> = Vec::new();
-    for k in 0..params.push_budget + params.patience {
+    let mut unreachable = 0;
+    for k in 0..3 * params.push_budget + params.patience {
         if pushes.len() >= params.push_budget {
             break;
         }
@@ -386,7 +388,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         // inter-frame motions, not a whole push at once.
         let mut next_mark = params.track_every_m;
         let mut failure: Option<RearrangeError> = None;
-        let executed = scene
+        let pushed = scene
             .execute_push_observed(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &params.push, |scene, step| {
                 if step.push_progress_m.is_some_and(|s| s >= next_mark) {
                     next_mark += params.track_every_m;
@@ -397,11 +399,21 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
                     }
                 }
                 ControlFlow::Continue(())
-            })
-            .is_ok();
+            });
         if let Some(e) = failure {
             return Err(e);
         }
+        let executed = match pushed {
+            Ok(_) => true,
+            // Nothing moved: plan again without it, and without spending budget.
+            Err(sim_rapier::SimError::Unreachable { .. }) if unreachable < params.push_budget => {
+                unreachable += 1;
+                tabu.push(u);
+                continue;
+            }
+            Err(sim_rapier::SimError::Unreachable { .. }) => false,
+            Err(e) => return Err(e.into()),
+        };
         if executed {
             let (field, field_views) = observe(&scene, params)?;
             tracker.step(&field)?;

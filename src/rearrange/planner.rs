@@ -32,6 +32,10 @@ use rand::SeedableRng;
 use super::error::{RearrangeError, Result};
 use super::hull::{convex_hull, signed_distance};
 
+/// Half width of the band a pusher of radius 1 cm sweeps, with 1 cm for the
+/// keypoints' spacing, metres.
+const PUSHER_BAND_M: f32 = 0.02;
+
 /// Settings of the push planner.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannerParams {
@@ -73,12 +77,34 @@ impl Default for PlannerParams {
             max_push_m: 0.2,
             clearance_m: 0.025,
             penalty: 4.0,
-            push_area_m: [[-0.34, 0.24], [-0.3, 0.3]],
+            push_area_m: [[-0.4, 0.16], [-0.32, 0.32]],
             proposal_angles_deg: vec![0.0, -30.0, 30.0, -60.0, 60.0],
             proposal_offsets: vec![0.0, -0.4, 0.4, -0.8, 0.8],
             proposal_travel: vec![0.5, 1.0],
             chunk_size: 16,
             seed: 0,
+        }
+    }
+}
+
+impl PlannerParams {
+    /// Settings for the simulator oracle, whose every rollout is a full
+    /// simulated push (~0.2 s): 8 samples, one iteration, 9 translation
+    /// proposals, one rollout per task.
+    ///
+    /// ```
+    /// let p = d3fields::rearrange::PlannerParams::default().for_simulator();
+    /// assert_eq!((p.samples, p.chunk_size), (8, 1));
+    /// ```
+    pub fn for_simulator(self) -> Self {
+        Self {
+            samples: 8,
+            iterations: 1,
+            proposal_angles_deg: vec![0.0, -30.0, 30.0],
+            proposal_offsets: vec![0.0, -0.5, 0.5],
+            proposal_travel: vec![1.0],
+            chunk_size: 1,
+            ..self
         }
     }
 }
@@ -230,9 +256,17 @@ pub fn proposals(keypoints: &[f32], instance_of: &[usize], targets_xy: &[Option<
                     let b = mid + offset * half;
                     let back = along_min - params.clearance_m - 0.01;
                     let start = [c[0] + dir[0] * back + perp[0] * b, c[1] + dir[1] * back + perp[1] * b];
+                    // The first keypoint within the pusher's band at offset `b`.
+                    let contact = pairs
+                        .iter()
+                        .map(|(p, _)| [p[0] - c[0], p[1] - c[1]])
+                        .filter(|q| (q[0] * perp[0] + q[1] * perp[1] - b).abs() < PUSHER_BAND_M)
+                        .map(|q| q[0] * dir[0] + q[1] * dir[1])
+                        .fold(f32::INFINITY, f32::min);
+                    let contact = if contact.is_finite() { contact } else { along_min };
                     for &travel in &params.proposal_travel {
-                        // The pusher meets the object after `along_min − back`.
-                        let len = ((along_min - back) + travel * dist.max(0.02)).min(params.max_push_m);
+                        // The pusher meets the object after `contact − back`.
+                        let len = ((contact - back) + travel * dist.max(0.02)).min(params.max_push_m);
                         let end = [start[0] + dir[0] * len, start[1] + dir[1] * len];
                         out.push(clamp_push([start[0], start[1], end[0], end[1]], params));
                     }
@@ -257,7 +291,7 @@ pub fn proposals(keypoints: &[f32], instance_of: &[usize], targets_xy: &[Option<
                     // The object's extent behind `at` along −dir.
                     let behind = pairs
                         .iter()
-                        .filter(|(p, _)| ((p[0] - at[0]) * e[0] + (p[1] - at[1]) * e[1]).abs() < 0.02)
+                        .filter(|(p, _)| ((p[0] - at[0]) * e[0] + (p[1] - at[1]) * e[1]).abs() < PUSHER_BAND_M)
                         .map(|(p, _)| (p[0] - at[0]) * dir[0] + (p[1] - at[1]) * dir[1])
                         .fold(0.0f32, f32::min);
                     let back = behind - params.clearance_m - 0.01;

@@ -136,7 +136,7 @@ pub struct TaskSpec {
 
 /// Where object centres start and end, world frame, metres: inside what the
 /// reference camera sees and the arm reaches comfortably.
-pub const WORKSPACE_M: [[f64; 2]; 2] = [[-0.22, 0.14], [-0.2, 0.2]];
+pub const WORKSPACE_M: [[f64; 2]; 2] = [[-0.26, 0.08], [-0.2, 0.2]];
 
 /// A keep-out radius per category for placing objects apart, metres.
 fn footprint_radius_m(category: Category) -> f64 {
@@ -216,7 +216,7 @@ impl TaskSpec {
     /// assert!((0.1..=0.25).contains(&d));
     /// ```
     pub fn new(task: Task, seed: u64) -> Result<Self> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F_7A5C);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005E_ED0F_7A5C);
         let goal_seed = seed.wrapping_mul(7919).wrapping_add(1_000_003);
         let (objects, goal_images, goal_radius_m, debris_count) = match task {
             Task::PushSingle => {
@@ -226,7 +226,7 @@ impl TaskSpec {
             }
             Task::PushMulti | Task::Compositional => {
                 let categories: &[Category] =
-                    if seed % 2 == 0 { &[Category::Shoe, Category::Mug, Category::Box] } else { &[Category::Shoe, Category::Box] };
+                    if seed.is_multiple_of(2) { &[Category::Shoe, Category::Mug, Category::Box] } else { &[Category::Shoe, Category::Box] };
                 let objects = draw_objects(&mut rng, categories, (0.10, 0.20), FRAC_PI_2 / 2.0)?;
                 let images = if task == Task::PushMulti {
                     vec![GoalImageSpec { scene_seed: goal_seed, objects: (0..objects.len()).collect() }]

@@ -1,0 +1,107 @@
+//! The success benchmark of the rearrangement loop: every task over N seeds,
+//! with the learned dynamics and with the simulator oracle.
+//!
+//! Writes `OUT/rearrange_bench.md` (the table) and `OUT/rearrange_bench.json`
+//! (every episode) and prints the table: success rate, final ground-truth
+//! error (median, p90), pushes executed (mean) and planning time per push
+//! (mean).
+//!
+//! `cargo run --release --example rearrange_bench [-- --seeds N (20) --first-seed N (0)
+//! --tasks push_single,push_multi,compositional --dynamics gnn,sim --budget N (15) --out DIR (out)]`
+
+use std::error::Error;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use d3fields::rearrange::{run_episode, DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec};
+
+fn percentile(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
+}
+
+fn params_for(dynamics: &str, budget: usize) -> Result<RearrangeParams, Box<dyn Error>> {
+    let mut params = RearrangeParams { push_budget: budget, ..RearrangeParams::default() };
+    match dynamics {
+        "gnn" => {}
+        "sim" => {
+            params.dynamics = DynamicsChoice::Simulator;
+            params.planner = params.planner.for_simulator();
+        }
+        other => return Err(format!("--dynamics {other}: expected gnn or sim").into()),
+    }
+    Ok(params)
+}
+
+fn main() -> Result<(), Box<dyn Error>> {
+    let (mut seeds, mut first, mut budget, mut out) = (20u64, 0u64, 15usize, PathBuf::from("out"));
+    let mut tasks = vec![Task::PushSingle, Task::PushMulti, Task::Compositional];
+    let mut dynamics = vec!["gnn".to_string(), "sim".to_string()];
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
+        match flag.as_str() {
+            "--seeds" => seeds = value.parse()?,
+            "--first-seed" => first = value.parse()?,
+            "--budget" => budget = value.parse()?,
+            "--out" => out = PathBuf::from(value),
+            "--tasks" => tasks = value.split(',').map(str::parse).collect::<Result<_, _>>()?,
+            "--dynamics" => dynamics = value.split(',').map(String::from).collect(),
+            other => return Err(format!("unknown flag {other}").into()),
+        }
+    }
+    std::fs::create_dir_all(&out)?;
+    let mut table = String::from("| task | dynamics | episodes | success | final error median (mm) | p90 (mm) | pushes (mean) | planning per push (s) |\n|---|---|---|---|---|---|---|---|\n");
+    let mut episodes = Vec::new();
+    for &task in &tasks {
+        if task == Task::Debris {
+            println!("debris: skipped (not implemented: no region goal cost yet)");
+            continue;
+        }
+        for dyn_name in &dynamics {
+            let params = params_for(dyn_name, budget)?;
+            let mut reports: Vec<EpisodeReport> = Vec::new();
+            for seed in first..first + seeds {
+                let spec = TaskSpec::new(task, seed)?;
+                match run_episode(&spec, &params, None, None) {
+                    Ok(r) => {
+                        println!(
+                            "{task} {dyn_name} seed {seed}: {} error {:.1} → {:.1} mm, {} pushes, {:.1} s",
+                            if r.success { "success" } else { "failure" },
+                            r.initial_error_m * 1e3,
+                            r.final_error_m * 1e3,
+                            r.pushes_executed(),
+                            r.wall_s
+                        );
+                        episodes.push(serde_json::json!({
+                            "task": task.name(), "dynamics": dyn_name, "seed": seed, "success": r.success,
+                            "initial_error_m": r.initial_error_m, "final_error_m": r.final_error_m,
+                            "pushes": r.pushes_executed(), "stop": r.stop.name(), "mean_planning_s": r.mean_planning_s(), "wall_s": r.wall_s,
+                        }));
+                        reports.push(r);
+                    }
+                    Err(e) => println!("{task} {dyn_name} seed {seed}: error: {e}"),
+                }
+            }
+            let n = reports.len().max(1) as f64;
+            let errors: Vec<f64> = reports.iter().map(|r| r.final_error_m * 1e3).collect();
+            let line = format!(
+                "| {task} | {dyn_name} | {} | {:.0}% | {:.1} | {:.1} | {:.1} | {:.2} |",
+                reports.len(),
+                100.0 * reports.iter().filter(|r| r.success).count() as f64 / n,
+                percentile(&errors, 0.5),
+                percentile(&errors, 0.9),
+                reports.iter().map(|r| r.pushes_executed() as f64).sum::<f64>() / n,
+                reports.iter().map(|r| r.mean_planning_s()).sum::<f64>() / n,
+            );
+            println!("{line}");
+            writeln!(table, "{line}")?;
+        }
+    }
+    println!("\n{table}");
+    std::fs::write(out.join("rearrange_bench.md"), &table)?;
+    std::fs::write(out.join("rearrange_bench.json"), serde_json::to_string_pretty(&episodes)?)?;
+    println!("wrote {}/rearrange_bench.md, rearrange_bench.json", out.display());
+    Ok(())
+}
