@@ -177,6 +177,11 @@ impl Scene {
         world.gravity = Vector::new(0.0, 0.0, -spec.physics.gravity_m_s2 as f32);
         world.integration_parameters.dt = spec.physics.dt_s as f32;
         world.integration_parameters.num_solver_iterations = spec.physics.solver_iterations;
+        // rapier's default `Simplified` friction adds a "twist" constraint per
+        // contact manifold that removes rotation in the contact plane: a box
+        // pushed at its corner slid 6 cm and turned 0.3°. Pushing needs the
+        // objects to turn, so every contact point gets its own Coulomb cone.
+        world.integration_parameters.friction_model = FrictionModel::Coulomb;
 
         let robot_label = u16::try_from(spec.objects.len() + 1)
             .map_err(|_| SimError::InvalidArgument { argument: "objects", reason: "too many objects".into() })?;

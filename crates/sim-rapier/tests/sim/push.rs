@@ -36,3 +36,21 @@ fn unreachable_push_is_an_error_and_nothing_moves() {
     let too_fast = PushParams { speed_m_s: 0.8, ..PushParams::default() };
     assert!(matches!(scene.execute_push(&Push::new([-0.2, 0.0], [-0.1, 0.0]), &too_fast), Err(SimError::InvalidArgument { .. })));
 }
+
+#[test]
+fn off_centre_push_turns_the_box_the_way_the_torque_says() {
+    // Regression for rapier's default `Simplified` friction, whose twist
+    // constraint kept a box pushed at its corner from turning (0.3°).
+    // Pushing +x at y = +2.5 cm (box half-width 3 cm) gives a torque
+    // τ_z = −y·F_x < 0, so the yaw must decrease noticeably.
+    let mut scene = Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])).unwrap();
+    let yaw_of = |scene: &Scene| {
+        let r = scene.pose_in_world(1).unwrap().rotation.to_rotation_matrix();
+        r[(1, 0)].atan2(r[(0, 0)])
+    };
+    let before = yaw_of(&scene);
+    scene.execute_push(&Push::new([-0.2, 0.025], [-0.04, 0.025]), &PushParams::default()).unwrap();
+    let turned = yaw_of(&scene) - before;
+    eprintln!("box turned {:.1}°", turned.to_degrees());
+    assert!(turned < -10f64.to_radians(), "box turned {:.1}°", turned.to_degrees());
+}
