@@ -91,6 +91,7 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
         "initial_error_m": report.initial_error_m,
         "final_error_m": report.final_error_m,
         "final_error_per_object_m": report.final_error_per_object_m,
+        "final_planar_error_m_rad": report.final_planar_error,
         "initial_cost_px2": report.initial_cost,
         "final_cost_px2": report.final_cost,
         "pushes_executed": report.pushes_executed(),
@@ -177,6 +178,9 @@ fn main() -> Result<(), Box<dyn Error>> {
         report.final_error_m * 1e3,
         report.wall_s
     );
+    for (o, (d, yaw)) in task.objects.iter().zip(&report.final_planar_error) {
+        println!("  {}: {:.1} mm and {:.1}° from its goal pose", o.category.name(), d * 1e3, yaw.to_degrees());
+    }
     let mut images = vec![&report.reference_before, &report.reference_after];
     images.extend(report.goal_renderings.iter());
     side_by_side(&images).save_rgb_png(&args.out.join("rearrange.png"))?;

@@ -30,7 +30,7 @@ use super::error::{RearrangeError, Result};
 use super::goal::{goal_cost, reference_camera, render_goals, GoalView};
 use super::oracle::SimDynamics;
 use super::planner::{plan_push, PlannerParams};
-use super::task::{Task, TaskSpec};
+use super::task::{wrap, PlanarPose, Task, TaskSpec};
 
 /// The trained push dynamics shipped with the crate
 /// (`crates/d3fields-mppi/assets/push_dynamics.safetensors`, made by
@@ -187,6 +187,9 @@ pub struct EpisodeReport {
     pub final_error_m: f64,
     /// Per object, the final error, metres.
     pub final_error_per_object_m: Vec<f64>,
+    /// Per object, the final `(position error m, |yaw error| rad)` on the
+    /// table plane.
+    pub final_planar_error: Vec<(f64, f64)>,
     /// Whether `final_error_m ≤ success_m`.
     pub success: bool,
     /// Goal cost at the start and the end (pixels²).
@@ -439,6 +442,15 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         cost_now = cost_after;
     }
     let per_object = truth.errors_m(&scene)?;
+    let final_planar_error = task
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let now = PlanarPose::of(&scene.pose_in_world((i + 1) as u16)?);
+            Ok(((now.x_m - o.goal.x_m).hypot(now.y_m - o.goal.y_m), wrap(now.yaw_rad - o.goal.yaw_rad).abs()))
+        })
+        .collect::<Result<Vec<_>>>()?;
     let final_error_m = mean(&per_object);
     Ok(EpisodeReport {
         task: task.task,
@@ -447,6 +459,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         initial_error_m,
         final_error_m,
         final_error_per_object_m: per_object,
+        final_planar_error,
         success: final_error_m <= params.success_m,
         initial_cost,
         final_cost: cost_now,
