@@ -2,7 +2,8 @@
 //! dynamics model over object keypoints.
 //!
 //! - [`mppi`]: the planner [`Mppi`], generic over [`BatchDynamics`] and
-//!   [`BatchCost`] ([`dynamics`]), with exploration noise from [`noise`].
+//!   [`BatchCost`] ([`dynamics`]), with exploration noise from [`noise`];
+//!   [`goal_cost`] makes the paper's goal cost a [`BatchCost`].
 //! - [`graph`], [`layers`], [`network`]: the propagation network [`PropNet`]
 //!   over keypoint graphs, batched across many graphs; [`rigid`] projects
 //!   predictions onto rigid motions; [`push`] rolls pushes out with it as
@@ -19,6 +20,7 @@ pub mod checkpoint;
 pub mod dataset;
 pub mod dynamics;
 pub mod error;
+pub mod goal_cost;
 pub mod graph;
 mod kernels;
 pub mod layers;
@@ -33,6 +35,7 @@ pub use adam::{Adam, AdamParams};
 pub use dataset::{Dataset, Sequence, Window};
 pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};
 pub use error::{Error, Result};
+pub use goal_cost::GoalBatchCost;
 pub use graph::{EDGE_INPUTS, GraphBatch, GraphBuilder, GraphParams, NODE_INPUTS, PUSHER_INSTANCE, PusherShape, Scene};
 pub use layers::{Linear, Mlp};
 pub use mppi::{Bounds, Mppi, MppiParams};
