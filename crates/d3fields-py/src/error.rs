@@ -2,7 +2,11 @@
 //!
 //! * A core [`d3fields_core::Error`] becomes `ValueError` carrying the core's
 //!   message (it names the argument and, for shapes, the expected and actual
-//!   shape).
+//!   shape), except an I/O failure (`Error::Io`: a missing or unwritable
+//!   file), which becomes `OSError`.
+//! * A planner/dynamics [`d3fields_mppi::Error`] becomes `ValueError` (bad
+//!   parameters, shapes, an unreadable checkpoint, every sample's cost
+//!   non-finite) or `OSError` (a checkpoint file that cannot be read).
 //! * Problems found while converting Python objects become `ValueError`
 //!   (wrong shape or value) or `TypeError` (wrong dtype or type), built by the
 //!   helpers here so every message has the same form.
@@ -16,7 +20,7 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 /// Converts a core result into a Python result.
@@ -28,6 +32,12 @@ pub(crate) trait ToPyResult<T> {
 impl<T> ToPyResult<T> for d3fields_core::Result<T> {
     fn to_py(self) -> PyResult<T> {
         self.map_err(core_error)
+    }
+}
+
+impl<T> ToPyResult<T> for d3fields_mppi::Result<T> {
+    fn to_py(self) -> PyResult<T> {
+        self.map_err(mppi_error)
     }
 }
 
@@ -50,9 +60,21 @@ pub(crate) fn sim_error(err: sim_rapier::SimError) -> PyErr {
     }
 }
 
-/// A core error as `ValueError` with the core's message.
+/// A core error as `ValueError` (`OSError` for I/O) with the core's message.
 pub(crate) fn core_error(err: d3fields_core::Error) -> PyErr {
-    PyValueError::new_err(err.to_string())
+    match err {
+        e @ d3fields_core::Error::Io { .. } => PyOSError::new_err(e.to_string()),
+        e => PyValueError::new_err(e.to_string()),
+    }
+}
+
+/// A planner/dynamics error as `ValueError` (`OSError` for I/O) with the
+/// crate's message.
+pub(crate) fn mppi_error(err: d3fields_mppi::Error) -> PyErr {
+    match err {
+        e @ d3fields_mppi::Error::Io(_) => PyOSError::new_err(e.to_string()),
+        e => PyValueError::new_err(e.to_string()),
+    }
 }
 
 /// `` `argument` has shape (actual), expected (expected)`` as `ValueError`.

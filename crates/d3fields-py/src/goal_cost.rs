@@ -18,7 +18,7 @@ use crate::error::{compute, type_error, ToPyResult};
 #[pyclass(frozen, name = "GoalCost", module = "d3fields")]
 #[derive(Debug, Clone)]
 pub struct PyGoalCost {
-    inner: GoalCost,
+    pub(crate) inner: GoalCost,
 }
 
 #[pymethods]

@@ -6,14 +6,19 @@ mod association;
 mod camera;
 mod convert;
 mod correspondence;
+mod dataset;
+mod descriptor_provider;
+mod dynamics;
 mod error;
 mod field;
 mod goal_cost;
 mod grid;
 mod keypoints;
 mod mesh;
+mod mppi;
 mod pca;
 mod ply;
+mod record;
 mod sim;
 mod synthetic;
 mod tracking;
@@ -21,12 +26,16 @@ mod view;
 
 pub use camera::PyCamera;
 pub use correspondence::PyGoalImage;
+pub use dataset::PyReferenceLayout;
+pub use dynamics::PyPushDynamics;
 pub use field::PyField;
 pub use goal_cost::PyGoalCost;
 pub use grid::PyGrid;
 pub use keypoints::PyKeypoints;
 pub use mesh::PyMesh;
+pub use mppi::PyPushPlanner;
 pub use pca::PyPca;
+pub use record::{PyRecorder, PyReplay};
 pub use sim::PySim;
 pub use synthetic::PyTabletop;
 pub use tracking::PyTracker;
@@ -51,6 +60,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySim>()?;
     m.add_class::<PyMesh>()?;
     m.add_class::<PyPca>()?;
+    m.add_class::<PyRecorder>()?;
+    m.add_class::<PyReplay>()?;
+    m.add_class::<PyReferenceLayout>()?;
+    m.add_class::<PyPushDynamics>()?;
+    m.add_class::<PyPushPlanner>()?;
     m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;
@@ -58,5 +72,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(synthetic::w1_cameras, m)?)?;
     m.add_function(wrap_pyfunction!(ply::write_point_cloud_ply, m)?)?;
     m.add_function(wrap_pyfunction!(association::associate, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset::load_reference_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset::write_reference_frame, m)?)?;
     Ok(())
 }

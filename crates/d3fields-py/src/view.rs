@@ -214,3 +214,15 @@ fn instance_masks(masks: &Bound<'_, PyAny>, h: usize, w: usize, num_instances: O
         _ => Err(shape_error("masks", &format!("({h}, {w}) labels or (h, w, M) probabilities"), &convert::fmt_shape(array.shape()))),
     }
 }
+
+/// A sequence of `View`s (argument `views`) as core views (one copy each).
+pub(crate) fn views_arg(views: &Bound<'_, PyAny>) -> PyResult<Vec<View>> {
+    let iter = views.try_iter().map_err(|_| type_error("views", "expected a sequence of d3fields.View"))?;
+    iter.enumerate()
+        .map(|(i, v)| {
+            let v = v?;
+            let view = v.cast::<PyView>().map_err(|_| type_error(&format!("views[{i}]"), &format!("expected a d3fields.View, got {}", v.get_type())))?;
+            Ok(view.get().inner.clone())
+        })
+        .collect()
+}

@@ -1,6 +1,8 @@
 """A short user script, checked by `mypy --strict` against the stubs (it is
 also run by test_typing_example.py)."""
 
+import tempfile
+from pathlib import Path
 from typing import Dict, List, Tuple
 
 import numpy as np
@@ -23,6 +25,32 @@ def build() -> Tuple[d3fields.Field, NDArray[np.float32]]:
     field = d3fields.Field(views, mu=0.02, depth_interp="nearest")
     points: NDArray[np.float32] = d3fields.Grid([[-0.3, -0.3, 0.0], [0.3, 0.3, 0.1]], 0.05).points()
     return field, points
+
+
+def record_load_plan(views: List[d3fields.View]) -> float:
+    """Recorder/Replay, the reference layout, and the push planner."""
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        with d3fields.Recorder(root / "scene.mcap") as rec:
+            rec.log_views(1, views)
+            rec.log_keypoints(1, np.zeros((2, 3), dtype=np.float32), radius_m=0.01)
+            rec.log_pushes(2, np.zeros((1, 2, 3)))
+        replay = d3fields.Replay(root / "scene.mcap")
+        times: List[int] = replay.times_ns
+        replayed: List[d3fields.View] = replay.load(times[0], features=lambda rgb: np.zeros((3, 4, 2), dtype=np.float32))
+        d3fields.write_reference_frame(root / "data", "0", views)
+        layout = d3fields.ReferenceLayout(root / "data")
+        loaded: List[d3fields.View] = layout.load_frame(layout.frames()[0])
+        again = d3fields.load_reference_frame(root / "data", "0", labels=lambda i, rgb: np.zeros(rgb.shape[:2], dtype=np.uint16), num_instances=1)
+    dynamics = d3fields.PushDynamics.load()
+    kp = np.array([[0.0, 0.0, 0.02], [0.02, 0.0, 0.02], [0.0, 0.02, 0.02]], dtype=np.float32)
+    ids = np.ones(3, dtype=np.uint32)
+    moved: NDArray[np.float32] = dynamics.apply(kp, ids, [-0.05, 0.01], [0.03, 0.01])
+    cam = d3fields.Sim.top_down_camera(64, 48, 60.0, height_m=1.0)
+    cost = d3fields.GoalCost(3, [(cam, np.arange(3), np.full((3, 2), 30.0, dtype=np.float32), np.ones(3, dtype=np.float32))])
+    planner = d3fields.PushPlanner(dynamics, cost, ids, samples=16, horizon=1, bounds=[[-0.1] * 4, [0.1] * 4], seed=3)
+    push: NDArray[np.float32] = planner.command(kp)
+    return float(moved.sum() + push.sum()) + len(replayed) + len(loaded) + len(again)
 
 
 def main() -> float:
@@ -66,7 +94,12 @@ def main() -> float:
     relabelled: List[NDArray[np.uint16]] = d3fields.associate([(cam, np.ones((60, 80)), np.ones((60, 80), dtype=np.uint16))])
     extra = float(verts.sum()) + len(faces) + int(rgb.sum()) + len(relabelled) + float(rendered["depth"].sum()) + len(names) + float(pose[0, 0] + world.sum() + q.sum()) + len(sim.objects)
     total = extra + loss + c + float(dc.sum()) + float(d[valid].sum()) + float(grad.sum()) + float(volume.sum()) + float(uv[front].sum())
-    return total + len(out) + len(grid) + view.channels
+    return total + len(out) + len(grid) + view.channels + record_load_plan(views_of(cams))
+
+
+def views_of(cams: List[d3fields.Camera]) -> List[d3fields.View]:
+    scene = Tabletop(channels=4, seed=7)
+    return [scene.render(c, grid_rows=6, grid_cols=8, color=True) for c in cams]
 
 
 if __name__ == "__main__":

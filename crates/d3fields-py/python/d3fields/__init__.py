@@ -20,6 +20,14 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 * :class:`Pca` — descriptor PCA colours (fit, project, colors, save/load).
 * :func:`associate` — consensus instance ids across views.
 * :func:`write_point_cloud_ply` — a coloured point cloud as binary PLY.
+* :class:`Recorder`, :class:`Replay` — MCAP recordings with Foxglove
+  schemas (views, point clouds, meshes, keypoints, pushes) and RGB-D frames
+  loaded back into views.
+* :class:`ReferenceLayout`, :func:`load_reference_frame`,
+  :func:`write_reference_frame` — the reference implementation's data
+  layout (colour/depth PNGs, extrinsics/intrinsics ``.npy``).
+* :class:`PushDynamics`, :class:`PushPlanner` — the learned push dynamics
+  over keypoints and MPPI planning of pushes towards a :class:`GoalCost`.
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
@@ -37,6 +45,11 @@ from ._core import (
     Keypoints,
     Mesh,
     Pca,
+    PushDynamics,
+    PushPlanner,
+    Recorder,
+    ReferenceLayout,
+    Replay,
     Sim,
     Tracker,
     View,
@@ -44,8 +57,10 @@ from ._core import (
     associate,
     farthest_point_sampling,
     goal_correspondence,
+    load_reference_frame,
     sample_keypoints,
     write_point_cloud_ply,
+    write_reference_frame,
 )
 from . import features, synthetic
 
@@ -67,6 +82,13 @@ __all__ = [
     "Pca",
     "associate",
     "write_point_cloud_ply",
+    "Recorder",
+    "Replay",
+    "ReferenceLayout",
+    "load_reference_frame",
+    "write_reference_frame",
+    "PushDynamics",
+    "PushPlanner",
     "features",
     "synthetic",
     "__version__",

@@ -7,7 +7,8 @@ labels) is read in place, anything else is converted once. Wrong shapes raise
 """
 
 from os import PathLike
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, final
+from types import TracebackType
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Type, Union, final
 
 from typing_extensions import Self
 
@@ -36,6 +37,13 @@ __all__ = [
     "Pca",
     "associate",
     "write_point_cloud_ply",
+    "Recorder",
+    "Replay",
+    "ReferenceLayout",
+    "load_reference_frame",
+    "write_reference_frame",
+    "PushDynamics",
+    "PushPlanner",
 ]
 __version__: str
 #: The most views a Field takes.
@@ -573,3 +581,189 @@ def write_point_cloud_ply(
     path: Union[str, PathLike[str]], points: ArrayLike, colors: Optional[ArrayLike] = None
 ) -> None:
     """Binary little-endian PLY: points (N, 3) float32, colors (N, 3) uint8 (default white)."""
+
+_Path = Union[str, PathLike[str]]
+#: A feature extractor: (H, W, 3) uint8 RGB -> (h, w, C) descriptors.
+_Features = Callable[[NDArray[np.uint8]], ArrayLike]
+#: A segmenter: (camera index, (H, W, 3) uint8 RGB) -> (H, W) integer labels.
+_Labels = Callable[[int, NDArray[np.uint8]], ArrayLike]
+
+@final
+class Recorder:
+    """An MCAP file with Foxglove schemas; times t_ns in nanoseconds."""
+
+    def __new__(cls, path: _Path) -> Self:
+        """Creates (truncates) the file; OSError if it cannot."""
+    @property
+    def path(self) -> str:
+        """The file's path."""
+    @property
+    def finished(self) -> bool:
+        """Whether finish() was called."""
+    def log_views(self, t_ns: int, views: Sequence[View]) -> None:
+        """Colour (rgb8), depth (32FC1 m), calibration and /tf of every view."""
+    def log_point_cloud(self, t_ns: int, points: ArrayLike, colors: ArrayLike) -> None:
+        """(N, 3) world points, metres, with (N, 3) uint8 colours."""
+    def log_mesh(self, t_ns: int, id: str, vertices: ArrayLike, faces: ArrayLike, colors: ArrayLike) -> None:
+        """(V, 3) vertices, (F, 3) indices, (V, 3) uint8 colours as entity id."""
+    def log_link_frames(self, t_ns: int, links: Sequence[Tuple[str, str, ArrayLike]]) -> None:
+        """(parent, child, parent_from_child (4, 4)) on /tf."""
+    def log_joint_states(self, t_ns: int, names: Sequence[str], positions: ArrayLike) -> None:
+        """Joint positions (rad or m) by name."""
+    def log_keypoints(
+        self, t_ns: int, points: ArrayLike, radius_m: float = 0.005, color: Optional[Tuple[int, int, int]] = None
+    ) -> None:
+        """(N, 3) keypoints as spheres of radius_m; color RGB bytes (default red)."""
+    def log_pushes(self, t_ns: int, pushes: ArrayLike) -> None:
+        """(P, 2, 3) push start and end points, metres, as arrows."""
+    def finish(self) -> None:
+        """Writes the summary and closes the file."""
+    def __enter__(self) -> Self: ...
+    def __exit__(
+        self,
+        exc_type: Optional[Type[BaseException]],
+        exc: Optional[BaseException],
+        tb: Optional[TracebackType],
+    ) -> bool: ...
+
+@final
+class Replay:
+    """RGB-D frames of an MCAP recording (foxglove RawImage, CameraCalibration, FrameTransform(s))."""
+
+    def __new__(cls, path: _Path) -> Self:
+        """Reads and indexes the file; OSError if unreadable, ValueError if not MCAP."""
+    @property
+    def times_ns(self) -> List[int]:
+        """Log times (ns) with a colour and a depth image."""
+    def load(self, t_ns: int, features: Optional[_Features] = None) -> List[View]:
+        """Views at t_ns; descriptors from features(rgb) or the colour stand-in."""
+
+@final
+class ReferenceLayout:
+    """camera_<i>/color/<t>.png, depth/<t>.png (mm), camera_extrinsics.npy, camera_params.npy."""
+
+    def __new__(cls, root: _Path) -> Self:
+        """Opens root; OSError if not a directory, ValueError without camera_0."""
+    @property
+    def root(self) -> str:
+        """The root folder."""
+    @property
+    def num_cameras(self) -> int:
+        """Number of cameras."""
+    def frames(self) -> List[str]:
+        """Frame names t, numerically sorted."""
+    def camera(self, i: int, width: int, height: int) -> Camera:
+        """Camera i from its .npy files."""
+    def load_frame(
+        self,
+        t: str,
+        features: Optional[_Features] = None,
+        labels: Optional[_Labels] = None,
+        num_instances: Optional[int] = None,
+    ) -> List[View]:
+        """Frame t of every camera as views."""
+
+def load_reference_frame(
+    root: _Path,
+    t: str,
+    features: Optional[_Features] = None,
+    labels: Optional[_Labels] = None,
+    num_instances: Optional[int] = None,
+) -> List[View]:
+    """ReferenceLayout(root).load_frame(t, ...)."""
+
+def write_reference_frame(root: _Path, t: str, views: Sequence[View]) -> None:
+    """Writes views (with colour) as frame t in the reference layout."""
+
+@final
+class PushDynamics:
+    """The learned push dynamics over keypoints (message-passing network)."""
+
+    @classmethod
+    def load(
+        cls,
+        path: Optional[_Path] = None,
+        step_length_m: float = 0.02,
+        max_substeps: int = 20,
+        pusher_height_m: float = 0.0,
+        rigid: bool = False,
+    ) -> "PushDynamics":
+        """A safetensors checkpoint, or the shipped model when path is None."""
+    def apply(self, keypoints: ArrayLike, instance_ids: ArrayLike, start: ArrayLike, end: ArrayLike) -> NDArray[np.float32]:
+        """(N, 3) keypoints after a push start (2,) -> end (2,), metres."""
+    def substeps(self, start: ArrayLike, end: ArrayLike) -> int:
+        """Sub-steps of a push."""
+    @property
+    def step_length_m(self) -> float:
+        """Pusher travel per sub-step, m."""
+    @property
+    def max_substeps(self) -> int:
+        """Most sub-steps per push."""
+    @property
+    def pusher_height_m(self) -> float:
+        """Pusher height, m."""
+    @property
+    def rigid(self) -> bool:
+        """Per-instance rigid projection."""
+    @property
+    def hidden(self) -> int:
+        """Hidden width H."""
+    @property
+    def num_params(self) -> int:
+        """Number of network parameters."""
+
+@final
+class PushPlanner:
+    """MPPI over pushes [sx, sy, ex, ey] (m) with PushDynamics and a GoalCost."""
+
+    def __new__(
+        cls,
+        dynamics: PushDynamics,
+        cost: GoalCost,
+        instance_ids: ArrayLike,
+        samples: int = 128,
+        horizon: int = 1,
+        lambda_: float = 1.0,
+        noise_std_m: Optional[Union[float, ArrayLike]] = None,
+        noise_covariance: Optional[ArrayLike] = None,
+        noise_mean: Optional[ArrayLike] = None,
+        noise_support_points: Optional[int] = None,
+        noise_bandwidth: float = 1.0,
+        bounds: Optional[ArrayLike] = None,
+        u_init: Optional[ArrayLike] = None,
+        iterations: int = 1,
+        chunk_size: int = 32,
+        seed: int = 0,
+        running_weight: float = 0.0,
+        terminal_weight: float = 1.0,
+        sample_null_action: bool = False,
+        sample_nominal: bool = False,
+    ) -> Self:
+        """noise_std_m default 0.05 m; bounds (2, 4) lower/upper."""
+    def command(self, keypoints: ArrayLike) -> NDArray[np.float32]:
+        """(N, 3) keypoints -> the first push (4,), then warm-start shift."""
+    @property
+    def nominal(self) -> NDArray[np.float32]:
+        """(T, 4) nominal pushes."""
+    def set_nominal(self, nominal: ArrayLike) -> None:
+        """Replaces the (T, 4) nominal sequence (clamped)."""
+    def reset(self) -> None:
+        """Back to u_init and the start of the random streams."""
+    @property
+    def costs(self) -> NDArray[np.float32]:
+        """(K,) sample costs of the last round."""
+    @property
+    def weights(self) -> NDArray[np.float32]:
+        """(K,) sample weights of the last round."""
+    @property
+    def sampled_actions(self) -> NDArray[np.float32]:
+        """(K, T, 4) sampled push sequences of the last round."""
+    @property
+    def samples(self) -> int:
+        """K."""
+    @property
+    def horizon(self) -> int:
+        """T."""
+    @property
+    def n_keypoints(self) -> int:
+        """N."""

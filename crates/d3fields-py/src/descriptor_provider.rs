@@ -1,0 +1,89 @@
+//! Python callables as the core's descriptor and label providers
+//! ([`d3fields_core::descriptor_provider`], [`d3fields_core::dataset::LabelProvider`])
+//! for views loaded from recordings and datasets.
+//!
+//! A loader runs with the GIL released; each provider call takes the GIL
+//! back, hands the callable the colour image as (H, W, 3) uint8 RGB and
+//! converts what it returns. A Python exception raised by the callable (or a
+//! wrong return shape) is kept and re-raised as it is once the loader
+//! returns.
+
+use std::sync::Mutex;
+
+use d3fields_core::descriptor_provider::{color_descriptor, ColorImage};
+use d3fields_core::{DescriptorMap, Error};
+use pyo3::prelude::*;
+
+use crate::convert::{self, Dim};
+use crate::error::{shape_error, type_error};
+
+/// The first Python error raised by a provider during one load.
+#[derive(Default)]
+pub(crate) struct Pending(Mutex<Option<PyErr>>);
+
+impl Pending {
+    /// Keeps `err` (if none is kept yet) and returns a core error that stops
+    /// the loader.
+    fn keep(&self, argument: &'static str, err: PyErr) -> Error {
+        let reason = err.to_string();
+        if let Ok(mut slot) = self.0.lock() {
+            slot.get_or_insert(err);
+        }
+        Error::InvalidValue { location: String::new(), argument, reason }
+    }
+
+    /// The loader's result, or the kept Python error if there is one.
+    pub(crate) fn finish<T>(self, result: d3fields_core::Result<T>) -> PyResult<T> {
+        if let Some(err) = self.0.into_inner().ok().flatten() {
+            return Err(err);
+        }
+        crate::error::ToPyResult::to_py(result)
+    }
+}
+
+/// A callable argument, checked to be callable (or None).
+pub(crate) fn callable(obj: Option<&Bound<'_, PyAny>>, argument: &str) -> PyResult<Option<Py<PyAny>>> {
+    match obj.filter(|o| !o.is_none()) {
+        None => Ok(None),
+        Some(o) if o.is_callable() => Ok(Some(o.clone().unbind())),
+        Some(o) => Err(type_error(argument, &format!("expected a callable, got {}", o.get_type()))),
+    }
+}
+
+/// The image as (H, W, 3) uint8 (the loaders' values are bytes / 255).
+fn rgb_u8<'py>(py: Python<'py>, image: &ColorImage<'_>) -> PyResult<Bound<'py, PyAny>> {
+    let bytes: Vec<u8> = image.rgb.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+    convert::owned(py, bytes, &[image.height, image.width, 3])
+}
+
+/// The descriptor map of `image`: `features(rgb)` → (h, w, C) when a
+/// callable is given, the core's colour stand-in otherwise.
+pub(crate) fn descriptors(features: Option<&Py<PyAny>>, pending: &Pending, image: ColorImage<'_>) -> d3fields_core::Result<DescriptorMap> {
+    let Some(f) = features else { return color_descriptor(image) };
+    Python::attach(|py| -> PyResult<DescriptorMap> {
+        let out = f.bind(py).call1((rgb_u8(py, &image)?,))?;
+        let name = "features(rgb)";
+        let a = convert::floats(&out, name, &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
+        let [h, w, c] = [a.shape()[0], a.shape()[1], a.shape()[2]];
+        if h == 0 || w == 0 || c == 0 || h > image.height || w > image.width {
+            let expected = format!("(h, w, C) with 1 ≤ h ≤ {}, 1 ≤ w ≤ {}, C ≥ 1", image.height, image.width);
+            return Err(shape_error(name, &expected, &convert::fmt_shape(a.shape())));
+        }
+        crate::error::ToPyResult::to_py(DescriptorMap::new(h, w, c, a.as_slice()?.to_vec()))
+    })
+    .map_err(|e| pending.keep("features", e))
+}
+
+/// The labels of camera `camera`: `labels(camera, rgb)` → (H, W) integers,
+/// with `num_instances` channels.
+pub(crate) fn labels(labels: &Py<PyAny>, num_instances: usize, pending: &Pending, camera: usize, image: ColorImage<'_>) -> d3fields_core::Result<(Vec<u16>, usize)> {
+    Python::attach(|py| -> PyResult<(Vec<u16>, usize)> {
+        let out = labels.bind(py).call1((camera, rgb_u8(py, &image)?))?;
+        let name = "labels(camera, rgb)";
+        let a = convert::as_ndarray(&out, name)?;
+        convert::check_kind(&a, name, convert::Kinds::Integer, "uint16")?;
+        convert::check_shape(&a, name, &[Dim::Is(image.height), Dim::Is(image.width)])?;
+        Ok((convert::labels(&a, name)?, num_instances))
+    })
+    .map_err(|e| pending.keep("labels", e))
+}

@@ -1,0 +1,225 @@
+//! `PushPlanner`: MPPI over pushes with the learned dynamics and the goal
+//! cost (binds [`d3fields_mppi::Mppi`] with [`d3fields_mppi::PushDynamics`]
+//! and [`d3fields_mppi::GoalBatchCost`]).
+
+use d3fields_mppi::{Bounds, Covariance, GoalBatchCost, Mppi, MppiParams, NoiseShape, PushDynamics};
+use numpy::prelude::*;
+use pyo3::prelude::*;
+
+use crate::convert::{self, Dim};
+use crate::dynamics::{instance_ids, PyPushDynamics};
+use crate::error::{compute, shape_error, ToPyResult};
+use crate::goal_cost::PyGoalCost;
+
+/// Action components: a push `[start_x, start_y, end_x, end_y]` (metres).
+const NU: usize = 4;
+
+/// PushPlanner(dynamics, cost, instance_ids, samples=128, horizon=1, lambda_=1.0, noise_std_m=0.05, ...)
+///
+/// Model predictive path integral planning of pushes. An action is a push
+/// `[start_x, start_y, end_x, end_y]` (world table plane, metres); the state
+/// is the (N, 3) keypoints with their `instance_ids` (N,). Each `command`
+/// samples `samples` sequences of `horizon` pushes around the nominal
+/// sequence (Gaussian noise, clamped to `bounds`), rolls every one out with
+/// `dynamics` and scores it with the goal `cost` (Eq. 8, pixels²):
+/// `Σ_t running_weight · c(x_{t+1}) + terminal_weight · c(x_T)` plus MPPI's
+/// action term; the nominal sequence moves to the exp(−S/λ)-weighted mean
+/// (`iterations` times), its first push is returned and the sequence shifts
+/// by one (warm start).
+///
+/// * `noise_std_m`: noise standard deviation per component, a float or
+///   (4,); `noise_covariance`: a full (4, 4) covariance (m²) instead.
+/// * `noise_mean`: (4,) noise mean (default 0).
+/// * `noise_support_points`, `noise_bandwidth`: kernel-smoothed noise along
+///   the horizon (`support_points` draws, RBF bandwidth in steps) instead of
+///   independent draws.
+/// * `bounds`: (2, 4) lower and upper limits of every action component.
+/// * `u_init`: (4,) the push appended when shifting (default 0, clamped).
+/// * `sample_null_action`, `sample_nominal`: make the last samples the zero
+///   action and the unperturbed nominal.
+/// * `chunk_size`: samples per parallel task; with `seed` it fixes every
+///   random draw, so the same arguments give the same pushes on any number
+///   of threads.
+///
+/// Raises `ValueError` for parameters out of range or shapes that disagree
+/// (`cost.n_keypoints` must equal N), `TypeError` for wrong types.
+#[pyclass(name = "PushPlanner", module = "d3fields")]
+pub struct PyPushPlanner {
+    inner: Mppi<PushDynamics, GoalBatchCost>,
+    n: usize,
+}
+
+fn covariance(std: &Bound<'_, PyAny>, full: Option<&Bound<'_, PyAny>>) -> PyResult<Covariance> {
+    if let Some(full) = full.filter(|f| !f.is_none()) {
+        let c = convert::floats(full, "noise_covariance", &[Dim::Is(NU), Dim::Is(NU)])?;
+        return Ok(Covariance::Full(c.as_slice()?.to_vec()));
+    }
+    if let Ok(s) = std.extract::<f32>() {
+        return Ok(Covariance::Isotropic(s * s));
+    }
+    let s = convert::floats(std, "noise_std_m", &[Dim::Is(NU)])?;
+    Ok(Covariance::Diagonal(s.as_slice()?.iter().map(|v| v * v).collect()))
+}
+
+fn vec4(obj: Option<&Bound<'_, PyAny>>, argument: &str) -> PyResult<Option<Vec<f32>>> {
+    obj.filter(|o| !o.is_none()).map(|o| Ok(convert::floats(o, argument, &[Dim::Is(NU)])?.as_slice()?.to_vec())).transpose()
+}
+
+#[pymethods]
+impl PyPushPlanner {
+    /// A planner; the nominal sequence starts at `u_init` everywhere.
+    #[new]
+    #[pyo3(signature = (
+        dynamics, cost, instance_ids, samples = 128, horizon = 1, lambda_ = 1.0, noise_std_m = None,
+        noise_covariance = None, noise_mean = None, noise_support_points = None, noise_bandwidth = 1.0,
+        bounds = None, u_init = None, iterations = 1, chunk_size = 32, seed = 0, running_weight = 0.0,
+        terminal_weight = 1.0, sample_null_action = false, sample_nominal = false
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        dynamics: PyRef<'_, PyPushDynamics>,
+        cost: PyRef<'_, PyGoalCost>,
+        instance_ids: &Bound<'_, PyAny>,
+        samples: usize,
+        horizon: usize,
+        lambda_: f32,
+        noise_std_m: Option<&Bound<'_, PyAny>>,
+        noise_covariance: Option<&Bound<'_, PyAny>>,
+        noise_mean: Option<&Bound<'_, PyAny>>,
+        noise_support_points: Option<usize>,
+        noise_bandwidth: f32,
+        bounds: Option<&Bound<'_, PyAny>>,
+        u_init: Option<&Bound<'_, PyAny>>,
+        iterations: usize,
+        chunk_size: usize,
+        seed: u64,
+        running_weight: f32,
+        terminal_weight: f32,
+        sample_null_action: bool,
+        sample_nominal: bool,
+    ) -> PyResult<Self> {
+        let n = cost.inner.n_keypoints();
+        let ids_obj = convert::as_ndarray(instance_ids, "instance_ids")?;
+        if ids_obj.shape() != [n] {
+            return Err(shape_error("instance_ids", &format!("({n},) (cost.n_keypoints)"), &convert::fmt_shape(ids_obj.shape())));
+        }
+        let ids = self::instance_ids(instance_ids, n)?;
+        let default_std;
+        let std = match noise_std_m {
+            Some(s) if !s.is_none() => s,
+            _ => {
+                default_std = 0.05f32.into_pyobject(py)?.into_any();
+                &default_std
+            }
+        };
+        let bounds = bounds
+            .filter(|b| !b.is_none())
+            .map(|b| -> PyResult<Bounds> {
+                let a = convert::floats(b, "bounds", &[Dim::Is(2), Dim::Is(NU)])?;
+                let s = a.as_slice()?;
+                Ok(Bounds { lower: s[..NU].to_vec(), upper: s[NU..].to_vec() })
+            })
+            .transpose()?;
+        let noise_shape = match noise_support_points {
+            Some(support_points) => NoiseShape::Kernel { support_points, bandwidth: noise_bandwidth },
+            None => NoiseShape::Independent,
+        };
+        let params = MppiParams {
+            samples,
+            horizon,
+            lambda: lambda_,
+            covariance: covariance(std, noise_covariance)?,
+            noise_mean: vec4(noise_mean, "noise_mean")?,
+            noise_shape,
+            bounds,
+            u_init: vec4(u_init, "u_init")?,
+            rollouts_per_sample: 1,
+            rollout_var_cost: 0.0,
+            sample_null_action,
+            sample_nominal,
+            iterations,
+            chunk_size,
+            seed,
+        };
+        let goal = GoalBatchCost::new(cost.inner.clone(), running_weight, terminal_weight).to_py()?;
+        let dynamics = dynamics.for_instances(ids)?;
+        let inner = compute(py, || Mppi::new(dynamics, goal, params))?.to_py()?;
+        Ok(Self { inner, n })
+    }
+
+    /// command(keypoints) -> (4,) float32
+    ///
+    /// Plans from the (N, 3) keypoints (world, metres) and returns the first
+    /// push `[start_x, start_y, end_x, end_y]` of the improved nominal
+    /// sequence, then shifts the sequence (warm start). GIL released. Raises
+    /// `ValueError` for a wrong shape, non-finite keypoints, or when every
+    /// sample's cost is non-finite.
+    fn command<'py>(&mut self, py: Python<'py>, keypoints: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let k = convert::floats(keypoints, "keypoints", &[Dim::Is(self.n), Dim::Is(3)])?;
+        let state = k.as_slice()?;
+        let mppi = &mut self.inner;
+        let u = compute(py, || mppi.command(state).map(<[f32]>::to_vec))?.to_py()?;
+        convert::owned(py, u, &[NU])
+    }
+
+    /// The nominal push sequence (T, 4) float32, metres (a copy).
+    #[getter]
+    fn nominal<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        convert::owned(py, self.inner.nominal().to_vec(), &[self.inner.params().horizon, NU])
+    }
+
+    /// set_nominal(nominal: (T, 4)) -> None: replaces the nominal sequence
+    /// (clamped to the bounds).
+    fn set_nominal(&mut self, nominal: &Bound<'_, PyAny>) -> PyResult<()> {
+        let a = convert::floats(nominal, "nominal", &[Dim::Is(self.inner.params().horizon), Dim::Is(NU)])?;
+        self.inner.set_nominal(a.as_slice()?).to_py()
+    }
+
+    /// reset() -> None: the nominal sequence back to `u_init` and the random
+    /// streams to their start, so the next commands repeat a fresh planner's.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// The sample costs S_k of the last round (K,) float32 (a copy).
+    #[getter]
+    fn costs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        convert::owned(py, self.inner.costs().to_vec(), &[self.inner.params().samples])
+    }
+
+    /// The normalised sample weights w_k of the last round (K,) float32 (a copy).
+    #[getter]
+    fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        convert::owned(py, self.inner.weights().to_vec(), &[self.inner.params().samples])
+    }
+
+    /// The sampled (clamped) push sequences of the last round (K, T, 4)
+    /// float32, metres (a copy).
+    #[getter]
+    fn sampled_actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let p = self.inner.params();
+        convert::owned(py, self.inner.sampled_actions().to_vec(), &[p.samples, p.horizon, NU])
+    }
+
+    /// Number of samples K.
+    #[getter]
+    fn samples(&self) -> usize {
+        self.inner.params().samples
+    }
+    /// Horizon T (pushes per sequence).
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.params().horizon
+    }
+    /// Keypoints N.
+    #[getter]
+    fn n_keypoints(&self) -> usize {
+        self.n
+    }
+
+    fn __repr__(&self) -> String {
+        let p = self.inner.params();
+        format!("PushPlanner(samples={}, horizon={}, lambda_={}, seed={}, n_keypoints={})", p.samples, p.horizon, p.lambda, p.seed, self.n)
+    }
+}
