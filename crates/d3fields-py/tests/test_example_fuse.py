@@ -1,0 +1,69 @@
+"""examples/python/fuse_dinov2.py on its synthetic path (no torch, no data
+dir): it writes a reference-layout frame from the simulator, loads it, and
+writes a PCA-coloured mesh PLY that a plain parser reads back."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Dict, List, Tuple
+
+import numpy as np
+
+import d3fields
+
+SCRIPT = Path(__file__).resolve().parents[3] / "examples" / "python" / "fuse_dinov2.py"
+
+PLY_TYPES = {"float": "<f4", "uchar": "u1", "int": "<i4", "uint": "<u4"}
+
+
+def read_ply_vertices(path: Path) -> Tuple[Dict[str, np.ndarray], int]:
+    """Vertex properties of a binary little-endian PLY, and the face count."""
+    data = path.read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode("ascii").splitlines()
+    assert header[0] == "ply" and header[1] == "format binary_little_endian 1.0"
+    props: List[Tuple[str, str]] = []
+    n_vertices = n_faces = 0
+    element = ""
+    for line in header:
+        parts = line.split()
+        if parts[0] == "element":
+            element = parts[1]
+            if element == "vertex":
+                n_vertices = int(parts[2])
+            elif element == "face":
+                n_faces = int(parts[2])
+        elif parts[0] == "property" and element == "vertex":
+            props.append((parts[2], PLY_TYPES[parts[1]]))
+    vertices = np.frombuffer(data, dtype=np.dtype(props), count=n_vertices, offset=end)
+    return {name: vertices[name] for name, _ in props}, n_faces
+
+
+def test_synthetic_path_writes_a_pca_coloured_mesh(tmp_path: Path) -> None:
+    out = tmp_path / "mesh.ply"
+    workdir = tmp_path / "frame"
+    r = subprocess.run(
+        [sys.executable, str(SCRIPT), "--workdir", str(workdir), "--out", str(out), "--step", "0.01", "--channels", "8"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "synthetic descriptors" in r.stdout
+    # The frame it wrote is in the reference layout and loads.
+    layout = d3fields.ReferenceLayout(workdir)
+    assert layout.num_cameras == 4 and layout.frames() == ["0"]
+    # The mesh: many vertices on the table top, colours from a PCA of the
+    # descriptors (several distinct colours, grey background).
+    v, n_faces = read_ply_vertices(out)
+    assert set(v) >= {"x", "y", "z", "red", "green", "blue"}
+    n = len(v["x"])
+    assert n > 1000 and n_faces > n
+    xyz = np.stack([v["x"], v["y"], v["z"]], axis=1)
+    assert np.isfinite(xyz).all()
+    assert (xyz >= np.array([-0.35, -0.35, -0.02]) - 1e-6).all() and (xyz <= np.array([0.35, 0.35, 0.2]) + 1e-6).all()
+    rgb = np.stack([v["red"], v["green"], v["blue"]], axis=1)
+    colours = {tuple(c) for c in rgb}
+    assert len(colours) > 50
+    grey = (rgb[:, 0] == rgb[:, 1]) & (rgb[:, 1] == rgb[:, 2])
+    assert 0 < grey.sum() < n  # background grey, objects coloured
