@@ -12,8 +12,12 @@
 //! cargo run -p d3fields-py --example golden -- crates/d3fields-py/tests/data/golden
 //! ```
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
+#[path = "support/npy.rs"]
+mod npy;
+
+use std::path::PathBuf;
+
+use npy::{bools, f32s, u16s, u32s};
 
 use d3fields_core::mesh::{MarchingCubes, MeshParams, VertexAttributes, VertexOutputs};
 use d3fields_core::synthetic::{corner_cameras, RenderSpec, Tabletop};
@@ -32,41 +36,6 @@ const GRID_COLS: usize = 8;
 const BOUNDS_MIN: [f32; 3] = [-0.3, -0.3, -0.05];
 const BOUNDS_MAX: [f32; 3] = [0.3, 0.3, 0.15];
 const STEP: f32 = 0.025;
-
-/// A minimal `.npy` (format 1.0) writer for little-endian f32 / bool arrays.
-fn write_npy(path: &Path, descr: &str, shape: &[usize], bytes: &[u8]) -> std::io::Result<()> {
-    let dims: Vec<String> = shape.iter().map(|n| n.to_string()).collect();
-    let shape = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
-    let total = 10 + header.len() + 1;
-    header.push_str(&" ".repeat((64 - total % 64) % 64));
-    header.push('\n');
-    let mut f = std::fs::File::create(path)?;
-    f.write_all(b"\x93NUMPY\x01\x00")?;
-    f.write_all(&(header.len() as u16).to_le_bytes())?;
-    f.write_all(header.as_bytes())?;
-    f.write_all(bytes)
-}
-
-fn f32s(path: &Path, shape: &[usize], v: &[f32]) -> std::io::Result<()> {
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    write_npy(path, "<f4", shape, &bytes)
-}
-
-fn u32s(path: &Path, shape: &[usize], v: &[u32]) -> std::io::Result<()> {
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    write_npy(path, "<u4", shape, &bytes)
-}
-
-fn u16s(path: &Path, shape: &[usize], v: &[u16]) -> std::io::Result<()> {
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    write_npy(path, "<u2", shape, &bytes)
-}
-
-fn bools(path: &Path, shape: &[usize], v: &[bool]) -> std::io::Result<()> {
-    let bytes: Vec<u8> = v.iter().map(|&b| b as u8).collect();
-    write_npy(path, "|b1", shape, &bytes)
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out: PathBuf = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| "crates/d3fields-py/tests/data/golden".into());

@@ -10,8 +10,12 @@
 //! cargo run -p d3fields-py --example sim_golden -- crates/d3fields-py/tests/data/sim_golden
 //! ```
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
+#[path = "support/npy.rs"]
+mod npy;
+
+use std::path::PathBuf;
+
+use npy::{f32s, u16s};
 
 use d3fields_core::Camera;
 use nalgebra::{Point3, Vector3};
@@ -30,31 +34,6 @@ const GRID_ROWS: usize = 6;
 const GRID_COLS: usize = 8;
 /// The noisy rendering: `depth_noise_m`, `dropout`, `seed`.
 const NOISE: (f64, f64, u64) = (0.002, 0.05, 5);
-
-/// A minimal `.npy` (format 1.0) writer.
-fn write_npy(path: &Path, descr: &str, shape: &[usize], bytes: &[u8]) -> std::io::Result<()> {
-    let dims: Vec<String> = shape.iter().map(|n| n.to_string()).collect();
-    let shape = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
-    let total = 10 + header.len() + 1;
-    header.push_str(&" ".repeat((64 - total % 64) % 64));
-    header.push('\n');
-    let mut f = std::fs::File::create(path)?;
-    f.write_all(b"\x93NUMPY\x01\x00")?;
-    f.write_all(&(header.len() as u16).to_le_bytes())?;
-    f.write_all(header.as_bytes())?;
-    f.write_all(bytes)
-}
-
-fn f32s(path: &Path, shape: &[usize], v: &[f32]) -> std::io::Result<()> {
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    write_npy(path, "<f4", shape, &bytes)
-}
-
-fn u16s(path: &Path, shape: &[usize], v: &[u16]) -> std::io::Result<()> {
-    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    write_npy(path, "<u2", shape, &bytes)
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out: PathBuf = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| "crates/d3fields-py/tests/data/sim_golden".into());

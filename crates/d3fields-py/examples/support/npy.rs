@@ -1,5 +1,7 @@
 //! A minimal `.npy` (format 1.0) writer for the golden examples:
-//! little-endian `f32`, `f64` and `u32` arrays.
+//! little-endian `f32`, `f64`, `u32`, `u16` and `bool` arrays. Each example
+//! uses some of them.
+#![allow(dead_code)]
 
 use std::io::Write;
 use std::path::Path;
@@ -31,4 +33,14 @@ pub fn f64s(path: &Path, shape: &[usize], v: &[f64]) -> std::io::Result<()> {
 /// Writes `v` as a little-endian uint32 array of `shape`.
 pub fn u32s(path: &Path, shape: &[usize], v: &[u32]) -> std::io::Result<()> {
     write_npy(path, "<u4", shape, &v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>())
+}
+
+/// Writes `v` as a little-endian uint16 array of `shape`.
+pub fn u16s(path: &Path, shape: &[usize], v: &[u16]) -> std::io::Result<()> {
+    write_npy(path, "<u2", shape, &v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>())
+}
+
+/// Writes `v` as a numpy bool array of `shape`.
+pub fn bools(path: &Path, shape: &[usize], v: &[bool]) -> std::io::Result<()> {
+    write_npy(path, "|b1", shape, &v.iter().map(|&b| b as u8).collect::<Vec<u8>>())
 }
