@@ -12,9 +12,12 @@
 //!    executed once, continuously, and the keypoints are recorded each time
 //!    the planned tip has travelled another 2 cm sub-step
 //!    (`Scene::execute_push_observed`). Unreachable pushes are redrawn.
-//! 2. **Training.** `d3fields_mppi::train` (rollout loss over `--rollout`
-//!    sub-steps, through time when more than one) on the training scenes; the data set (safetensors, with the seed
-//!    manifest) and a text manifest go to `--data-dir`.
+//! 2. **Training.** Sequences in which the object tipped, flipped or fell
+//!    (a keypoint moved more than 3 cm, or more than 1 cm in height, in one
+//!    sub-step) are dropped; `d3fields_mppi::train` (rollout loss over
+//!    `--rollout` sub-steps, through time when more than one) on the rest.
+//!    The data set as simulated (safetensors, with the seed manifest) and a
+//!    text manifest go to `--data-dir`.
 //! 3. **Evaluation.** Held-out 10 cm pushes on scenes with seeds
 //!    `test_seed_base + j` (instances never seen in training): median keypoint
 //!    error after the full push, for the learned model rolled out sub-step by
@@ -23,12 +26,18 @@
 //!
 //! `cargo run --release --example train_dynamics [-- --flag value ...]`; flags
 //! (defaults in brackets): `--train N` training scenes [320], `--test N`
-//! held-out pushes per category [12], `--epochs N` [40], `--hidden N` [64],
-//! `--propagation N` [4], `--radius M` [0.06], `--lr X` [0.002],
-//! `--batch N` [8], `--rollout N` rollout steps of the loss [1], `--patience N` [10], `--push-cm X` [10], `--seed-base N`
-//! [1000], `--test-seed-base N` [900000], `--model PATH`
+//! held-out pushes per category [12], `--epochs N` [50], `--hidden N` [64],
+//! `--propagation N` [4], `--radius M` [0.06], `--lr X` [0.002], `--lr-decay X`
+//! per epoch [0.97], `--batch N` [8], `--rollout N` rollout steps of the loss
+//! [1], `--patience N` [10], `--roots BOOL` instance root nodes [true],
+//! `--pusher-neighbors N` pusher senders per keypoint outside the
+//! `max_neighbors` cap, 0 = shared cap as in the first model [8], `--limit N`
+//! train on at most N sequences (for overfitting checks), `--push-cm X` [10],
+//! `--seed-base N` [1000], `--test-seed-base N` [900000], `--model PATH`
 //! [crates/d3fields-mppi/assets/push_dynamics.safetensors], `--data-dir PATH`
-//! [target/train_dynamics], `--no-train` (evaluate the existing `--model`).
+//! [target/train_dynamics], `--reuse-data` (load `--data-dir`'s data set
+//! instead of simulating it again), `--no-train` (evaluate the existing
+//! `--model`). `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
 //! out with `PushParams { pusher_height: PUSHER_Z, .. }` (0 m, the default).
 
@@ -59,6 +68,22 @@ const PUSHER_Z: f32 = 0.0;
 /// The pusher rod's radius (m), as in the simulator's URDF.
 const PUSHER_RADIUS: f64 = 0.01;
 
+/// A training sequence is kept only if no keypoint moves more than this in a sub-step (m).
+const MAX_STEP_MOTION_M: f32 = 0.03;
+/// ... nor changes height by more than this in a sub-step (m).
+const MAX_STEP_DZ_M: f32 = 0.01;
+
+/// Whether `q` is a planar push: no keypoint moves more than
+/// [`MAX_STEP_MOTION_M`], or more than [`MAX_STEP_DZ_M`] in height, in any sub-step.
+fn is_planar_push(q: &Sequence) -> bool {
+    (1..q.num_frames()).all(|f| {
+        q.frame(f).chunks_exact(3).zip(q.frame(f - 1).chunks_exact(3)).all(|(a, b)| {
+            let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2);
+            d2 <= MAX_STEP_MOTION_M * MAX_STEP_MOTION_M && (a[2] - b[2]).abs() <= MAX_STEP_DZ_M
+        })
+    })
+}
+
 /// Settings of one run.
 #[derive(Clone, Debug)]
 struct Settings {
@@ -78,6 +103,12 @@ struct Settings {
     model: PathBuf,
     data_dir: PathBuf,
     no_train: bool,
+    reuse_data: bool,
+    roots: bool,
+    pusher_neighbors: usize,
+    limit: usize,
+    lr_decay: f32,
+    augment: bool,
 }
 
 impl Default for Settings {
@@ -85,7 +116,7 @@ impl Default for Settings {
         Self {
             train: 320,
             test: 12,
-            epochs: 40,
+            epochs: 50,
             hidden: 64,
             propagation: 4,
             radius: 0.06,
@@ -99,6 +130,12 @@ impl Default for Settings {
             model: PathBuf::from("crates/d3fields-mppi/assets/push_dynamics.safetensors"),
             data_dir: PathBuf::from("target/train_dynamics"),
             no_train: false,
+            reuse_data: false,
+            roots: true,
+            pusher_neighbors: 8,
+            limit: usize::MAX,
+            lr_decay: 0.97,
+            augment: true,
         }
     }
 }
@@ -110,6 +147,10 @@ impl Settings {
         while let Some(flag) = args.next() {
             if flag == "--no-train" {
                 s.no_train = true;
+                continue;
+            }
+            if flag == "--reuse-data" {
+                s.reuse_data = true;
                 continue;
             }
             let value = args.next().ok_or_else(|| format!("{flag} needs a value"))?;
@@ -124,6 +165,11 @@ impl Settings {
                 "--batch" => s.batch = value.parse()?,
                 "--rollout" => s.rollout = value.parse()?,
                 "--patience" => s.patience = value.parse()?,
+                "--roots" => s.roots = value.parse()?,
+                "--limit" => s.limit = value.parse()?,
+                "--lr-decay" => s.lr_decay = value.parse()?,
+                "--augment" => s.augment = value.parse()?,
+                "--pusher-neighbors" => s.pusher_neighbors = value.parse()?,
                 "--push-cm" => s.push_m = value.parse::<f64>()? / 100.0,
                 "--seed-base" => s.seed_base = value.parse()?,
                 "--test-seed-base" => s.test_seed_base = value.parse()?,
@@ -320,16 +366,28 @@ fn main() -> Result<(), AnyError> {
         checkpoint::load(&s.model)?
     } else {
         let t_gen = Instant::now();
-        let samples = generate_many(s.seed_base, s.train, s.push_m)?;
-        let gen_s = t_gen.elapsed().as_secs_f64();
-        let mut manifest = String::from("# seed category start_x start_y end_x end_y (m)\n");
-        for x in &samples {
-            let _ = writeln!(manifest, "{} {} {:.4} {:.4} {:.4} {:.4}", x.sequence.seed, x.category.name(), x.push.start[0], x.push.start[1], x.push.end[0], x.push.end[1]);
-        }
-        let data = Dataset::new(samples.into_iter().map(|x| x.sequence).collect())?;
         let data_path = s.data_dir.join("dataset.safetensors");
-        data.save(&data_path)?;
-        std::fs::write(s.data_dir.join("manifest.txt"), manifest)?;
+        let data = if s.reuse_data && data_path.exists() {
+            Dataset::load(&data_path)?
+        } else {
+            let samples = generate_many(s.seed_base, s.train, s.push_m)?;
+            let mut manifest = String::from("# seed category start_x start_y end_x end_y (m)\n");
+            for x in &samples {
+                let _ = writeln!(manifest, "{} {} {:.4} {:.4} {:.4} {:.4}", x.sequence.seed, x.category.name(), x.push.start[0], x.push.start[1], x.push.end[0], x.push.end[1]);
+            }
+            let data = Dataset::new(samples.into_iter().map(|x| x.sequence).collect())?;
+            data.save(&data_path)?;
+            std::fs::write(s.data_dir.join("manifest.txt"), manifest)?;
+            data
+        };
+        let gen_s = t_gen.elapsed().as_secs_f64();
+        // Sequences where the object tips, flips or falls off the table are
+        // dropped: a few keypoints moving 5–25× a sub-step dominate a squared
+        // loss (measured: with them the training loss stayed 3× the
+        // validation loss and the model plateaued at 2–3 cm).
+        let total = data.sequences().len();
+        let data = Dataset::new(data.sequences().iter().filter(|q| is_planar_push(q)).take(s.limit).cloned().collect())?;
+        println!("kept {} of {total} sequences (the rest tipped, flipped or fell: a keypoint moved > {MAX_STEP_MOTION_M} m or > {MAX_STEP_DZ_M} m in z in one sub-step)", data.sequences().len());
         let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
         println!(
             "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
@@ -342,7 +400,14 @@ fn main() -> Result<(), AnyError> {
             hidden: s.hidden,
             mlp_layers: 2,
             propagation_steps: s.propagation,
-            graph: GraphParams { radius: s.radius, max_neighbors: 10, displacement_scale: 0.02, pusher: PusherShape { radius: PUSHER_RADIUS as f32, points: 8 } },
+            graph: GraphParams {
+                radius: s.radius,
+                max_neighbors: 10,
+                displacement_scale: 0.02,
+                pusher: PusherShape { radius: PUSHER_RADIUS as f32, points: 8 },
+                max_pusher_neighbors: s.pusher_neighbors,
+                instance_roots: s.roots,
+            },
             threads: 0,
         };
         let mut net = PropNet::new(config, 0)?;
@@ -350,15 +415,19 @@ fn main() -> Result<(), AnyError> {
             epochs: s.epochs,
             batch_size: s.batch,
             learning_rate: s.lr,
-            lr_decay: 0.97,
+            lr_decay: s.lr_decay,
             patience: s.patience,
             rollout_steps: s.rollout,
             progress: Progress::Bar,
+            augment_yaw: s.augment,
             ..TrainParams::default()
         };
         let t_train = Instant::now();
         let report = d3fields_mppi::train(&mut net, &data, &params)?;
         let train_s = t_train.elapsed().as_secs_f64();
+        if std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
+            eprintln!("train loss per epoch {:?}\nvalidation loss per epoch {:?}", report.train_loss, report.validation_loss);
+        }
         println!(
             "training: {} epochs in {train_s:.1} s ({:.2} s/epoch); best epoch {} validation loss {:.4} (no motion {:.4}); last train loss {:.4}",
             report.train_loss.len(),
@@ -399,6 +468,25 @@ fn main() -> Result<(), AnyError> {
                 let mut x = x0.to_vec();
                 dynamics.apply(&mut ws, &mut x, &push)?;
                 errors(&x, xf, &mut e[slot]);
+                if slot == 0 && std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
+                    // Centroid travel: predicted, true, rigid touch (mm), and the
+                    // frame-by-frame centroid error of the learned rollout.
+                    let c = |v: &[f32]| {
+                        let n = (v.len() / 3) as f32;
+                        [0, 1].map(|d| v.chunks_exact(3).map(|p| p[d]).sum::<f32>() / n)
+                    };
+                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end)));
+                    let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
+                    eprintln!(
+                        "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm",
+                        category.name(),
+                        seq.seed,
+                        len(cp),
+                        len(cf),
+                        len(cr),
+                        1000.0 * (cp[0] - cf[0]).hypot(cp[1] - cf[1])
+                    );
+                }
             }
             errors(x0, xf, &mut e[2]);
             errors(&rigid_touch(x0, push.start, push.end), xf, &mut e[3]);

@@ -13,9 +13,12 @@
 //! | `decoder.0.weight` (and `decoder.2` with 3 layers) / `.bias` | `[H, H]` / `[H]` |
 //! | last decoder layer, `decoder.2` (`decoder.4` with 3 layers) | `[3, H]` / `[3]` |
 //!
-//! Metadata holds the configuration: `format = "d3fields-propnet-v1"`,
+//! Metadata holds the configuration: `format = "d3fields-propnet-v2"`,
 //! `hidden`, `mlp_layers`, `propagation_steps`, `radius`, `max_neighbors`,
-//! `displacement_scale`, `pusher_radius`, `pusher_points`. In Python:
+//! `displacement_scale`, `pusher_radius`, `pusher_points`,
+//! `max_pusher_neighbors`, `instance_roots` (`true`/`false`). Version-1
+//! files (without the last two) load with the graph rules they were trained
+//! with ([`GraphParams::legacy`]). In Python:
 //! `safetensors.torch.load_file(path)` gives the state dict.
 
 use crate::dataset::{bytes_f32, f32_bytes};
@@ -26,7 +29,8 @@ use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use std::collections::HashMap;
 use std::path::Path;
 
-const FORMAT: &str = "d3fields-propnet-v1";
+const FORMAT: &str = "d3fields-propnet-v2";
+const FORMAT_V1: &str = "d3fields-propnet-v1";
 
 /// Serialises the network's weights and configuration to safetensors bytes.
 pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
@@ -51,6 +55,8 @@ pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
         ("displacement_scale".to_string(), c.graph.displacement_scale.to_string()),
         ("pusher_radius".to_string(), c.graph.pusher.radius.to_string()),
         ("pusher_points".to_string(), c.graph.pusher.points.to_string()),
+        ("max_pusher_neighbors".to_string(), c.graph.max_pusher_neighbors.to_string()),
+        ("instance_roots".to_string(), c.graph.instance_roots.to_string()),
     ]);
     Ok(safetensors::serialize(views, Some(meta))?)
 }
@@ -63,19 +69,26 @@ fn meta_value<T: std::str::FromStr>(meta: &HashMap<String, String>, key: &str) -
 pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
     let (_, meta) = SafeTensors::read_metadata(bytes)?;
     let meta = meta.metadata().clone().unwrap_or_default();
-    if meta.get("format").map(String::as_str) != Some(FORMAT) {
-        return Err(Error::Safetensors(format!("not a {FORMAT} file")));
+    let v1 = match meta.get("format").map(String::as_str) {
+        Some(FORMAT) => false,
+        Some(FORMAT_V1) => true,
+        _ => return Err(Error::Safetensors(format!("not a {FORMAT} (or {FORMAT_V1}) file"))),
+    };
+    let mut graph = GraphParams::legacy(
+        meta_value(&meta, "radius")?,
+        meta_value(&meta, "max_neighbors")?,
+        meta_value(&meta, "displacement_scale")?,
+        PusherShape { radius: meta_value(&meta, "pusher_radius")?, points: meta_value(&meta, "pusher_points")? },
+    );
+    if !v1 {
+        graph.max_pusher_neighbors = meta_value(&meta, "max_pusher_neighbors")?;
+        graph.instance_roots = meta_value(&meta, "instance_roots")?;
     }
     let config = NetworkConfig {
         hidden: meta_value(&meta, "hidden")?,
         mlp_layers: meta_value(&meta, "mlp_layers")?,
         propagation_steps: meta_value(&meta, "propagation_steps")?,
-        graph: GraphParams {
-            radius: meta_value(&meta, "radius")?,
-            max_neighbors: meta_value(&meta, "max_neighbors")?,
-            displacement_scale: meta_value(&meta, "displacement_scale")?,
-            pusher: PusherShape { radius: meta_value(&meta, "pusher_radius")?, points: meta_value(&meta, "pusher_points")? },
-        },
+        graph,
         threads: 0,
     };
     let mut net = PropNet::zeros(config)?;

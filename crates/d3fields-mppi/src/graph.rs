@@ -7,14 +7,25 @@
 //! the pusher centre (in the `xy` plane). Node input (`NODE_INPUTS = 5`):
 //! `[is_object, is_pusher, Δx/s, Δy/s, Δz/s]`, the displacement this step
 //! (zero for objects, the pusher's prescribed motion for pusher nodes) divided
-//! by the displacement scale `s`.
+//! by the displacement scale `s`. With [`GraphParams::instance_roots`], each
+//! instance of the scene also gets one *root* node at its keypoints' centroid
+//! (after the pusher nodes), with input all zeros (neither object nor pusher).
 //!
 //! **Edges** `sender → receiver`: every object node receives from the (at most
-//! `max_neighbors`) nearest other nodes within `radius` — objects of the same or
-//! of other instances, and pusher nodes. Pusher nodes receive nothing. Edge
-//! input (`EDGE_INPUTS = 8`): `[(x_r − x_s)/radius (3), same_instance,
-//! receiver is_object, receiver is_pusher, sender is_object, sender is_pusher]`.
-//! Edges are stored sorted by receiver (`recv_start` indexes them).
+//! `max_neighbors`) nearest other object nodes within `radius` — of the same or
+//! of other instances — and from pusher nodes within `radius`: with
+//! `max_pusher_neighbors = k > 0` the `k` nearest pusher nodes on top of the
+//! object neighbours, with `0` pusher and object nodes compete for the same
+//! `max_neighbors` slots (the first model's rule). With roots, every keypoint
+//! also receives from its instance's root and the root from every keypoint of
+//! its instance (whatever the distance), so one round carries the push to the
+//! whole instance: without them, information travels only about one
+//! neighbour spacing per propagation round and a rigid object's far side
+//! cannot know it is pushed. Pusher nodes receive nothing. Edge input
+//! (`EDGE_INPUTS = 8`): `[(x_r − x_s)/radius (3), same_instance, receiver
+//! is_object, receiver is_pusher, sender is_object, sender is_pusher]` (a root
+//! has both of its type flags zero). Edges are stored sorted by receiver
+//! (`recv_start` indexes them).
 
 use crate::error::{Error, Result, check_len};
 
@@ -51,11 +62,33 @@ pub struct GraphParams {
     pub displacement_scale: f32,
     /// The pusher's nodes.
     pub pusher: PusherShape,
+    /// At most this many pusher senders per object receiver (nearest within
+    /// `radius`), chosen separately from the object senders; 0 = pusher and
+    /// object senders share the `max_neighbors` slots. Default 8.
+    pub max_pusher_neighbors: usize,
+    /// One root node per instance, connected both ways to all its keypoints
+    /// (see the module docs). Default true.
+    pub instance_roots: bool,
 }
 
 impl Default for GraphParams {
     fn default() -> Self {
-        Self { radius: 0.05, max_neighbors: 10, displacement_scale: 0.02, pusher: PusherShape::default() }
+        Self {
+            radius: 0.05,
+            max_neighbors: 10,
+            displacement_scale: 0.02,
+            pusher: PusherShape::default(),
+            max_pusher_neighbors: 8,
+            instance_roots: true,
+        }
+    }
+}
+
+impl GraphParams {
+    /// The first model's graph rules (no roots, pusher senders competing for
+    /// `max_neighbors`), which files without these settings were trained with.
+    pub fn legacy(radius: f32, max_neighbors: usize, displacement_scale: f32, pusher: PusherShape) -> Self {
+        Self { radius, max_neighbors, displacement_scale, pusher, max_pusher_neighbors: 0, instance_roots: false }
     }
 }
 
@@ -115,6 +148,14 @@ pub struct GraphBatch {
     pub scene_start: Vec<usize>,
     /// Number of object nodes of each scene (they come first in the scene).
     pub scene_objects: Vec<usize>,
+    /// Root nodes (global index), one per instance and scene, when
+    /// [`GraphParams::instance_roots`] is set.
+    pub roots: Vec<u32>,
+    /// The members of root `k` are `root_members[root_start[k]..root_start[k + 1]]`
+    /// (`roots.len() + 1` entries once the batch is finished).
+    pub root_start: Vec<u32>,
+    /// Member keypoints (global indices) of the roots, root by root.
+    pub root_members: Vec<u32>,
 }
 
 impl GraphBatch {
@@ -142,6 +183,10 @@ pub struct GraphBuilder {
     order: Vec<u32>,
     cursor: Vec<u32>,
     candidates: Vec<(f32, u32)>,
+    pusher_candidates: Vec<(f32, u32)>,
+    instances: Vec<(u32, usize, [f64; 3])>,
+    root_of: Vec<u32>,
+    pos: Vec<f32>,
 }
 
 fn hash_cell(c: [i32; 3], mask: u32) -> u32 {
@@ -159,8 +204,9 @@ impl GraphBuilder {
     /// let objects = [0.0, 0.0, 0.0, 0.01, 0.0, 0.0];
     /// let scene = Scene { objects: &objects, instance_ids: &[0, 0], pusher: [0.5, 0.0, 0.0], pusher_displacement: [0.0; 3] };
     /// builder.build(&[scene], &mut batch)?;
-    /// assert_eq!(batch.num_nodes(), 2 + 8);
-    /// assert_eq!(batch.num_edges(), 2); // the two keypoints see each other; the pusher is far
+    /// assert_eq!(batch.num_nodes(), 2 + 8 + 1); // keypoints, pusher ring, the instance's root
+    /// // The two keypoints see each other and their root, the root sees both; the pusher is far.
+    /// assert_eq!(batch.num_edges(), 2 + 2 + 2);
     /// # Ok::<(), d3fields_mppi::Error>(())
     /// ```
     pub fn new(params: GraphParams) -> Result<Self> {
@@ -196,12 +242,16 @@ impl GraphBuilder {
         batch.recv_start.clear();
         batch.scene_start.clear();
         batch.scene_objects.clear();
+        batch.roots.clear();
+        batch.root_start.clear();
+        batch.root_members.clear();
     }
 
     /// Closes a batch filled by [`GraphBuilder::push_scene`].
     pub fn finish(batch: &mut GraphBatch) {
         batch.scene_start.push(batch.instance.len());
         batch.recv_start.push(batch.receivers.len() as u32);
+        batch.root_start.push(batch.root_members.len() as u32);
     }
 
     /// Appends one scene (its nodes, edges and features) to `batch`.
@@ -233,6 +283,33 @@ impl GraphBuilder {
             let d = s.pusher_displacement;
             batch.node_features.extend_from_slice(&[0.0, 1.0, d[0] * inv_s, d[1] * inv_s, d[2] * inv_s]);
         }
+        // Roots: one per instance, in order of first appearance, at the centroid.
+        self.instances.clear();
+        self.root_of.clear();
+        if self.params.instance_roots {
+            for (i, &id) in s.instance_ids.iter().enumerate() {
+                let k = match self.instances.iter().position(|e| e.0 == id) {
+                    Some(k) => k,
+                    None => {
+                        self.instances.push((id, 0, [0.0; 3]));
+                        self.instances.len() - 1
+                    }
+                };
+                let e = &mut self.instances[k];
+                e.1 += 1;
+                for d in 0..3 {
+                    e.2[d] += f64::from(s.objects[3 * i + d]);
+                }
+                self.root_of.push(k as u32);
+            }
+            for &(id, count, sum) in &self.instances {
+                let c = sum.map(|v| (v / count as f64) as f32);
+                batch.positions.extend_from_slice(&c);
+                batch.instance.push(id);
+                batch.is_object.push(false);
+                batch.node_features.extend_from_slice(&[0.0; NODE_INPUTS]);
+            }
+        }
         self.build_edges(first, n_obj + np, n_obj, batch);
         Ok(())
     }
@@ -242,7 +319,9 @@ impl GraphBuilder {
         let p = &self.params;
         let r2 = p.radius * p.radius;
         let inv_r = 1.0 / p.radius;
-        let pos = &batch.positions[first * 3..(first + n) * 3];
+        self.pos.clear();
+        self.pos.extend_from_slice(&batch.positions[first * 3..(first + n) * 3]);
+        let pos = &self.pos;
         // Counting sort of nodes into hashed cells of side `radius`.
         let table = (2 * n).next_power_of_two().max(16);
         let mask = (table - 1) as u32;
@@ -301,32 +380,70 @@ impl GraphBuilder {
                     }
                 }
             }
-            let k = p.max_neighbors;
-            if self.candidates.len() > k {
-                self.candidates.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                self.candidates.truncate(k);
+            if p.max_pusher_neighbors > 0 {
+                self.pusher_candidates.clear();
+                self.pusher_candidates.extend(self.candidates.iter().filter(|c| c.1 as usize >= n_obj));
+                self.candidates.retain(|c| (c.1 as usize) < n_obj);
+                keep_nearest(&mut self.pusher_candidates, p.max_pusher_neighbors);
             }
+            keep_nearest(&mut self.candidates, p.max_neighbors);
+            self.candidates.append(&mut self.pusher_candidates);
             self.candidates.sort_unstable_by_key(|c| c.1);
             let gi = first + i;
             for &(_, j) in &self.candidates {
-                let gj = first + j as usize;
-                batch.receivers.push(gi as u32);
-                batch.senders.push(gj as u32);
-                let pi = &batch.positions[gi * 3..gi * 3 + 3];
-                let pj = &batch.positions[gj * 3..gj * 3 + 3];
-                let same = batch.instance[gi] == batch.instance[gj];
-                let sender_obj = batch.is_object[gj];
-                batch.edge_features.extend_from_slice(&[
-                    (pi[0] - pj[0]) * inv_r,
-                    (pi[1] - pj[1]) * inv_r,
-                    (pi[2] - pj[2]) * inv_r,
-                    f32::from(u8::from(same)),
-                    1.0,
-                    0.0,
-                    f32::from(u8::from(sender_obj)),
-                    f32::from(u8::from(!sender_obj)),
-                ]);
+                push_edge(batch, gi, first + j as usize, inv_r);
+            }
+            if !self.root_of.is_empty() {
+                push_edge(batch, gi, first + n + self.root_of[i] as usize, inv_r);
+            }
+        }
+        // Roots receive from every keypoint of their instance.
+        for k in 0..self.instances.len() {
+            let gr = first + n + k;
+            batch.recv_start.push(batch.receivers.len() as u32);
+            batch.roots.push(gr as u32);
+            batch.root_start.push(batch.root_members.len() as u32);
+            for i in (0..n_obj).filter(|&i| self.root_of[i] as usize == k) {
+                push_edge(batch, gr, first + i, inv_r);
+                batch.root_members.push((first + i) as u32);
             }
         }
     }
+}
+
+/// Keeps the `k` nearest candidates (ties by index).
+fn keep_nearest(candidates: &mut Vec<(f32, u32)>, k: usize) {
+    if candidates.len() > k {
+        candidates.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        candidates.truncate(k);
+    }
+}
+
+/// Appends the edge `gj → gi` with its features (see the module docs).
+fn push_edge(batch: &mut GraphBatch, gi: usize, gj: usize, inv_r: f32) {
+    batch.receivers.push(gi as u32);
+    batch.senders.push(gj as u32);
+    let pi = &batch.positions[gi * 3..gi * 3 + 3];
+    let pj = &batch.positions[gj * 3..gj * 3 + 3];
+    let same = batch.instance[gi] == batch.instance[gj];
+    let kind = |g: usize| {
+        if batch.is_object[g] {
+            [1.0, 0.0]
+        } else if batch.instance[g] == PUSHER_INSTANCE {
+            [0.0, 1.0]
+        } else {
+            [0.0, 0.0]
+        }
+    };
+    let (kr, ks) = (kind(gi), kind(gj));
+    batch.edge_features.extend_from_slice(&[
+        (pi[0] - pj[0]) * inv_r,
+        (pi[1] - pj[1]) * inv_r,
+        (pi[2] - pj[2]) * inv_r,
+        f32::from(u8::from(same)),
+        kr[0],
+        kr[1],
+        ks[0],
+        ks[1],
+    ]);
 }

@@ -368,7 +368,8 @@ impl PropNet {
     /// [`Record::Training`] on the same `batch`): given `d_output = ∂L/∂Δx`
     /// (`N × 3`), accumulates `∂L/∂θ` into `grads` (length
     /// [`PropNet::num_params`]) and `∂L/∂x` (through the edge inputs) into
-    /// `d_positions` (`N × 3`).
+    /// `d_positions` (`N × 3`). Instance roots' positions are treated as
+    /// the centroids of their members: their gradient goes to the members.
     pub fn backward(
         &self,
         batch: &GraphBatch,
@@ -444,11 +445,27 @@ impl PropNet {
         let mut d_edge = std::mem::take(dq);
         self.edge_encoder.backward(prm, grads, &batch.edge_features, &acts.edge, dy, e, Some(&mut d_edge), scratch, par);
         let inv_r = 1.0 / self.config.graph.radius;
+        // Root positions are their members' centroid: their gradient is spread
+        // evenly over the members (and the roots' own entries are left as given).
+        let saved: Vec<[f32; 3]> = batch.roots.iter().map(|&r| [0, 1, 2].map(|d| d_positions[r as usize * 3 + d])).collect();
         for (ei, (&ri, &si)) in batch.receivers.iter().zip(&batch.senders).enumerate() {
             for d in 0..3 {
                 let g = d_edge[ei * EDGE_INPUTS + d] * inv_r;
                 d_positions[ri as usize * 3 + d] += g;
                 d_positions[si as usize * 3 + d] -= g;
+            }
+        }
+        for (k, &r) in batch.roots.iter().enumerate() {
+            let (m0, m1) = (batch.root_start[k] as usize, batch.root_start[k + 1] as usize);
+            let r = r as usize;
+            let g = [0, 1, 2].map(|d| (d_positions[r * 3 + d] - saved[k][d]) / (m1 - m0).max(1) as f32);
+            for &m in &batch.root_members[m0..m1] {
+                for d in 0..3 {
+                    d_positions[m as usize * 3 + d] += g[d];
+                }
+            }
+            for d in 0..3 {
+                d_positions[r * 3 + d] = saved[k][d];
             }
         }
         *dq = d_edge;

@@ -7,7 +7,9 @@
 //! the graph from the current keypoints and the pusher at `start + s·δ`, runs
 //! the network, and adds the predicted displacement to every keypoint —
 //! optionally replaced, per rigid instance, by the best rigid motion
-//! ([`crate::rigid`]).
+//! ([`crate::rigid`]). A sample whose keypoints are all out of the graph's
+//! reach of the pusher (farther than `radius + pusher.radius` from its
+//! centre) skips the network for that sub-step: nothing moves.
 //!
 //! [`PushDynamics`] is this rollout as [`BatchDynamics`]: the state is the
 //! keypoints (`N × 3` flattened), the action a push `[sx, sy, ex, ey]`, and a
@@ -144,9 +146,28 @@ impl PushDynamics {
         }
         let max_n = ws.substeps.iter().copied().max().unwrap_or(0);
         let z = self.params.pusher_height;
+        let g = &self.net.config().graph;
+        let reach2 = (g.radius + g.pusher.radius).powi(2);
         for s in 0..max_n {
             ws.active.clear();
-            ws.active.extend((0..b_total).filter(|&b| ws.substeps[b] > s));
+            for b in 0..b_total {
+                if ws.substeps[b] <= s {
+                    continue;
+                }
+                let a = &actions[b * 4..b * 4 + 4];
+                let n = ws.substeps[b] as f32;
+                let p = [a[0] + s as f32 * (a[2] - a[0]) / n, a[1] + s as f32 * (a[3] - a[1]) / n, z];
+                let x = &next[b * nx..(b + 1) * nx];
+                let near = x.chunks_exact(3).any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2) < reach2);
+                // No keypoint within reach of a pusher node: the graph would have
+                // no pusher edge, nothing is pushed, the keypoints stay.
+                if near {
+                    ws.active.push(b);
+                }
+            }
+            if ws.active.is_empty() {
+                continue;
+            }
             GraphBuilder::clear(&mut ws.batch);
             for &b in &ws.active {
                 let a = &actions[b * 4..b * 4 + 4];

@@ -57,6 +57,11 @@ pub struct TrainParams {
     pub seed: u64,
     /// Progress display.
     pub progress: Progress,
+    /// Rotate every training sequence by a fresh random yaw (about the world
+    /// `z` axis) each epoch, default false. Pushes on a level table are
+    /// invariant to it and the graph inputs to translation, so this multiplies
+    /// the data. Validation uses the sequences as recorded.
+    pub augment_yaw: bool,
 }
 
 impl Default for TrainParams {
@@ -73,6 +78,7 @@ impl Default for TrainParams {
             adam: AdamParams::default(),
             seed: 0,
             progress: Progress::Bar,
+            augment_yaw: false,
         }
     }
 }
@@ -264,6 +270,26 @@ pub fn evaluate(net: &PropNet, data: &Dataset, windows: &[Window], steps: usize,
     Ok((sum / windows.len().max(1) as f64) as f32)
 }
 
+/// Every sequence rotated by its own random yaw about the world `z` axis.
+fn rotate_yaw(data: &Dataset, rng: &mut rand_pcg::Pcg64Mcg) -> Result<Dataset> {
+    use rand::Rng;
+    let rot = |v: &mut [f32], c: f32, s: f32| {
+        for p in v.chunks_exact_mut(3) {
+            let (x, y) = (p[0], p[1]);
+            p[0] = c * x - s * y;
+            p[1] = s * x + c * y;
+        }
+    };
+    let mut seqs = data.sequences().to_vec();
+    for q in &mut seqs {
+        let a: f32 = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+        let (s, c) = a.sin_cos();
+        rot(&mut q.keypoints, c, s);
+        rot(&mut q.pusher, c, s);
+    }
+    Dataset::new(seqs)
+}
+
 /// Trains `net` on `data`; keeps the weights of the best validation epoch.
 pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<TrainReport> {
     let steps = params.rollout_steps;
@@ -306,11 +332,18 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
     let mut since_best = 0;
     for epoch in 0..params.epochs {
         train_w.shuffle(&mut rng);
+        let rotated;
+        let train_data = if params.augment_yaw {
+            rotated = rotate_yaw(data, &mut rng)?;
+            &rotated
+        } else {
+            data
+        };
         let lr = params.learning_rate * params.lr_decay.powi(epoch as i32);
         let mut sum = 0.0f64;
         for chunk in train_w.chunks(params.batch_size) {
             grads.fill(0.0);
-            sum += f64::from(rollout_loss(net, data, chunk, steps, &mut ws, Some(&mut grads))?) * chunk.len() as f64;
+            sum += f64::from(rollout_loss(net, train_data, chunk, steps, &mut ws, Some(&mut grads))?) * chunk.len() as f64;
             if params.max_grad_norm > 0.0 {
                 let norm = grads.iter().map(|g| f64::from(*g).powi(2)).sum::<f64>().sqrt() as f32;
                 if norm > params.max_grad_norm {

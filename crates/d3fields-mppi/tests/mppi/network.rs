@@ -15,11 +15,12 @@ fn random_points(r: &mut rand_pcg::Pcg64Mcg, n: usize, half: f32) -> Vec<f32> {
     (0..n * 3).map(|i| if i % 3 == 2 { r.random_range(0.0..0.01) } else { r.random_range(-half..half) }).collect()
 }
 
-/// Edges are exactly the ≤ k nearest within the radius (brute force), object
-/// receivers only, with the documented features.
+/// First-model rules: edges are exactly the ≤ k nearest within the radius
+/// (brute force, pusher and object senders together), object receivers only,
+/// with the documented features.
 #[test]
 fn edges_match_brute_force() {
-    let params = GraphParams { radius: 0.03, max_neighbors: 6, pusher: PusherShape { radius: 0.01, points: 4 }, ..Default::default() };
+    let params = GraphParams::legacy(0.03, 6, 0.02, PusherShape { radius: 0.01, points: 4 });
     let mut builder = GraphBuilder::new(params.clone()).expect("builder");
     let mut r = rng(1);
     let n = 120;
@@ -66,12 +67,82 @@ fn edges_match_brute_force() {
     assert_eq!(&batch.node_features[k * 5..k * 5 + 5], &[0.0, 1.0, 0.5, 0.0, 0.0]);
 }
 
+/// Default rules: ≤ k nearest object senders plus ≤ k_p nearest pusher
+/// senders within the radius, plus the instance's root; roots sit at their
+/// instance's centroid and receive from all its keypoints.
+#[test]
+fn edges_with_roots_match_brute_force() {
+    let params = GraphParams { radius: 0.03, max_neighbors: 6, max_pusher_neighbors: 3, pusher: PusherShape { radius: 0.01, points: 4 }, ..Default::default() };
+    assert!(params.instance_roots);
+    let mut builder = GraphBuilder::new(params).expect("builder");
+    let mut r = rng(11);
+    let n = 90;
+    let objects = random_points(&mut r, n, 0.05);
+    let ids: Vec<u32> = (0..n).map(|i| [7u32, 2, 5][i % 3]).collect();
+    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0, 0.0, 0.005], pusher_displacement: [0.01, 0.0, 0.0] };
+    let mut batch = GraphBatch::default();
+    builder.build(&[scene, scene], &mut batch).expect("build");
+    let per_scene = n + 4 + 3;
+    assert_eq!(batch.num_nodes(), 2 * per_scene);
+    assert_eq!(batch.roots.len(), 6);
+    let pos = &batch.positions;
+    let d2 = |i: usize, j: usize| (0..3).map(|d| (pos[3 * i + d] - pos[3 * j + d]).powi(2)).sum::<f32>();
+    let nearest = |i: usize, range: std::ops::Range<usize>, k: usize| {
+        let mut c: Vec<(f32, usize)> = range.filter(|&j| j != i && d2(i, j) < 0.03 * 0.03).map(|j| (d2(i, j), j)).collect();
+        c.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        c.truncate(k);
+        c.into_iter().map(|e| e.1).collect::<Vec<_>>()
+    };
+    let mut pusher_edges = 0;
+    for copy in 0..2 {
+        let off = copy * per_scene;
+        for k in 0..3 {
+            let root = off + n + 4 + k;
+            assert_eq!(batch.roots[copy * 3 + k] as usize, root);
+            let members: Vec<usize> = (0..n).filter(|&i| ids[i] == [7, 2, 5][k]).collect();
+            for d in 0..3 {
+                let c = members.iter().map(|&i| objects[3 * i + d]).sum::<f32>() / members.len() as f32;
+                assert!((pos[3 * root + d] - c).abs() < 1e-6);
+            }
+            let (e0, e1) = (batch.recv_start[root] as usize, batch.recv_start[root + 1] as usize);
+            let got: Vec<usize> = batch.senders[e0..e1].iter().map(|&s| s as usize - off).collect();
+            assert_eq!(got, members, "root {k}");
+            assert_eq!(&batch.edge_features[e0 * 8 + 3..e0 * 8 + 8], &[1.0, 0.0, 0.0, 1.0, 0.0]);
+            let m = &batch.root_members[batch.root_start[copy * 3 + k] as usize..batch.root_start[copy * 3 + k + 1] as usize];
+            assert_eq!(m.iter().map(|&s| s as usize - off).collect::<Vec<_>>(), members);
+        }
+        for i in 0..n + 4 {
+            let gi = off + i;
+            let mut expected = Vec::new();
+            if i < n {
+                expected = nearest(gi, off..off + n, 6);
+                let p = nearest(gi, off + n..off + n + 4, 3);
+                pusher_edges += p.len();
+                expected.extend(p);
+                expected.sort_unstable();
+                expected.push(off + n + 4 + (i % 3));
+            }
+            let (e0, e1) = (batch.recv_start[gi] as usize, batch.recv_start[gi + 1] as usize);
+            assert_eq!(batch.senders[e0..e1].iter().map(|&s| s as usize).collect::<Vec<_>>(), expected, "receiver {i} copy {copy}");
+            if i < n {
+                // The root edge: same instance, receiver object, sender neither type.
+                let f = &batch.edge_features[(e1 - 1) * 8..e1 * 8];
+                assert_eq!(&f[3..8], &[1.0, 1.0, 0.0, 0.0, 0.0]);
+            }
+        }
+    }
+    assert!(pusher_edges > 0, "the test should exercise pusher edges");
+    // Roots' node inputs are all zero.
+    let root = n + 4;
+    assert_eq!(&batch.node_features[root * 5..root * 5 + 5], &[0.0; 5]);
+}
+
 fn small_config() -> NetworkConfig {
     NetworkConfig {
         hidden: 6,
         mlp_layers: 3,
         propagation_steps: 2,
-        graph: GraphParams { radius: 0.2, max_neighbors: 64, displacement_scale: 0.02, pusher: PusherShape { radius: 0.01, points: 3 } },
+        graph: GraphParams { radius: 0.2, max_neighbors: 64, displacement_scale: 0.02, pusher: PusherShape { radius: 0.01, points: 3 }, ..Default::default() },
         threads: 1,
     }
 }
@@ -95,7 +166,10 @@ fn backward_matches_finite_differences() {
     let mut r = rng(2);
     let data = tiny_dataset(&mut r, 4);
     let windows = data.windows(&[0], 3);
-    let mut net = PropNet::new(small_config(), 3).expect("net");
+    // Seed 4: with seed 3 and instance roots one decoder unit sits within the
+    // step (1e-3) of its ReLU kink, which central differences cannot resolve
+    // (seeds 4–7 all pass).
+    let mut net = PropNet::new(small_config(), 4).expect("net");
     // Larger weights than the default initialisation so every path matters.
     for v in net.params_mut() {
         *v *= 2.0;
@@ -104,7 +178,7 @@ fn backward_matches_finite_differences() {
     let mut grads = vec![0.0f32; net.num_params()];
     let loss = rollout_loss(&net, &data, &windows, 3, &mut ws, Some(&mut grads)).expect("loss");
     assert!(loss > 0.0);
-    let eps = 1e-3f32;
+    let eps: f32 = std::env::var("FD_EPS").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-3);
     let (mut num2, mut diff2) = (0.0f64, 0.0f64);
     let mut bad = 0;
     for i in 0..net.num_params() {
@@ -152,8 +226,11 @@ fn position_gradient_matches_finite_differences() {
         out[..n * 3].iter().zip(&weights).map(|(o, w)| f64::from(o * w)).sum::<f64>() / 0.02
     };
     eval(&objects, &mut acts, &mut batch);
+    // Only the keypoints' outputs enter; pusher and root outputs get zero.
     let mut d_out: Vec<f32> = weights.iter().map(|w| w / 0.02).collect();
     d_out[n * 3..].fill(0.0);
+    d_out.resize(batch.num_nodes() * 3, 0.0);
+    assert_eq!(batch.roots.len(), 2, "the test should exercise instance roots");
     let mut grads = vec![0.0; net.num_params()];
     let mut d_pos = vec![0.0; batch.num_nodes() * 3];
     net.backward(&batch, &mut acts, &d_out, &mut grads, &mut d_pos).expect("backward");
@@ -254,6 +331,31 @@ fn checkpoint_round_trip() {
     std::fs::remove_dir_all(&dir).ok();
     assert!(checkpoint::from_safetensors(&bytes[..bytes.len() / 2]).is_err());
     assert!(checkpoint::from_safetensors(b"garbage").is_err());
+    // A version-1 file (no graph-rule keys) loads with the legacy rules.
+    let mut meta = st_metadata(&bytes);
+    meta.insert("format".into(), "d3fields-propnet-v1".into());
+    meta.remove("instance_roots");
+    meta.remove("max_pusher_neighbors");
+    let v1 = checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect("v1");
+    let g = &net.config().graph;
+    assert_eq!(v1.config().graph, GraphParams::legacy(g.radius, g.max_neighbors, g.displacement_scale, g.pusher.clone()));
+    assert_eq!(v1.params(), net.params());
+    // A version-2 file must carry them.
+    let mut meta = st_metadata(&bytes);
+    meta.remove("instance_roots");
+    assert!(checkpoint::from_safetensors(&with_metadata(&bytes, meta)).is_err());
+}
+
+fn st_metadata(bytes: &[u8]) -> std::collections::HashMap<String, String> {
+    let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).expect("metadata");
+    meta.metadata().clone().expect("some metadata")
+}
+
+/// The same tensors with other metadata.
+fn with_metadata(bytes: &[u8], meta: std::collections::HashMap<String, String>) -> Vec<u8> {
+    let st = safetensors::SafeTensors::deserialize(bytes).expect("parse");
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = st.tensors();
+    safetensors::serialize(views, Some(meta)).expect("serialize")
 }
 
 /// Data sets survive a safetensors round trip with their seed manifest.

@@ -53,6 +53,7 @@ fn toy_config() -> NetworkConfig {
             max_neighbors: 10,
             displacement_scale: STEP,
             pusher: PusherShape { radius: PUSHER_RADIUS, points: 8 },
+            ..Default::default()
         },
         threads: 1,
     }
@@ -133,4 +134,20 @@ fn mppi_plans_with_push_dynamics() {
     for (i, j) in [(0, 24), (3, 17), (5, 9)] {
         assert!((d(&x, i, j) - d(&x0, i, j)).abs() < 1e-4);
     }
+}
+
+/// A push that never comes within the graph's reach of the keypoints leaves
+/// them exactly where they are (the network is skipped), while a push through
+/// them runs the network.
+#[test]
+fn far_pushes_move_nothing() {
+    let net = PropNet::new(NetworkConfig { hidden: 16, ..toy_config() }, 4).expect("net");
+    let x0 = toy_sequence(6, 2).frame(0).to_vec();
+    let dynamics = PushDynamics::new(net, vec![0; 25], PushParams::default()).expect("dynamics");
+    let mut ws = <PushDynamics as d3fields_mppi::BatchDynamics>::workspace(&dynamics, 1);
+    let mut x = x0.clone();
+    dynamics.apply(&mut ws, &mut x, &d3fields_mppi::Push { start: [0.3, 0.3], end: [0.3, 0.4] }).expect("apply");
+    assert_eq!(x, x0);
+    dynamics.apply(&mut ws, &mut x, &d3fields_mppi::Push { start: [-0.04, 0.0], end: [0.04, 0.0] }).expect("apply");
+    assert_ne!(x, x0);
 }
