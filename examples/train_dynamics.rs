@@ -25,8 +25,8 @@
 //!    touches" baseline.
 //!
 //! `cargo run --release --example train_dynamics [-- --flag value ...]`; flags
-//! (defaults in brackets): `--train N` training scenes [320], `--test N`
-//! held-out pushes per category [12], `--epochs N` [50], `--hidden N` [64],
+//! (defaults in brackets): `--train N` training scenes [560], `--test N`
+//! held-out pushes per category [12], `--epochs N` [70], `--hidden N` [64],
 //! `--propagation N` [4], `--radius M` [0.06], `--lr X` [0.002], `--lr-decay X`
 //! per epoch [0.97], `--batch N` [8], `--rollout N` rollout steps of the loss
 //! [1], `--patience N` [10], `--roots BOOL` instance root nodes [true],
@@ -114,9 +114,9 @@ struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Self {
-            train: 320,
+            train: 560,
             test: 12,
-            epochs: 50,
+            epochs: 70,
             hidden: 64,
             propagation: 4,
             radius: 0.06,
