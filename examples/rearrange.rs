@@ -14,7 +14,7 @@
 //! - `metrics.json`: the numbers printed.
 //!
 //! `cargo run --release --example rearrange [-- --task push_single|push_multi|compositional
-//! --seed N --dynamics gnn|sim --budget N --samples N --iterations N --out DIR --record PATH --no-record]`
+//! --seed N --dynamics gnn|sim --budget N --samples N --iterations N --track-every-m M --out DIR --record PATH --no-record]`
 
 use std::error::Error;
 use std::path::PathBuf;
@@ -30,12 +30,13 @@ struct Args {
     budget: Option<usize>,
     samples: Option<usize>,
     iterations: Option<usize>,
+    track_every_m: Option<f64>,
     out: PathBuf,
     record: Option<PathBuf>,
 }
 
 fn parse() -> Result<Args, Box<dyn Error>> {
-    let mut a = Args { task: Task::PushSingle, seed: 0, dynamics: DynamicsChoice::Learned, budget: None, samples: None, iterations: None, out: PathBuf::from("out"), record: None };
+    let mut a = Args { task: Task::PushSingle, seed: 0, dynamics: DynamicsChoice::Learned, budget: None, samples: None, iterations: None, track_every_m: None, out: PathBuf::from("out"), record: None };
     let mut record = Some(None);
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -57,6 +58,7 @@ fn parse() -> Result<Args, Box<dyn Error>> {
             "--budget" => a.budget = Some(value.parse()?),
             "--samples" => a.samples = Some(value.parse()?),
             "--iterations" => a.iterations = Some(value.parse()?),
+            "--track-every-m" => a.track_every_m = Some(value.parse()?),
             "--out" => a.out = PathBuf::from(value),
             "--record" => record = Some(Some(PathBuf::from(value))),
             other => return Err(format!("unknown flag {other}").into()),
@@ -95,6 +97,7 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
         "initial_cost_px2": report.initial_cost,
         "final_cost_px2": report.final_cost,
         "pushes_executed": report.pushes_executed(),
+        "redetections": report.redetections,
         "stop": report.stop.name(),
         "mean_planning_s": report.mean_planning_s(),
         "wall_s": report.wall_s,
@@ -105,6 +108,7 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
             "cost_after_px2": p.cost_after,
             "error_before_m": p.error_before_m,
             "error_after_m": p.error_after_m,
+            "tracking_error_m": p.tracking_error_m,
             "executed": p.executed,
             "planning_s": p.planning_s,
         })).collect::<Vec<_>>(),
@@ -129,6 +133,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     if let Some(i) = args.iterations {
         params.planner.iterations = i;
     }
+    if let Some(t) = args.track_every_m {
+        params.track_every_m = t;
+    }
     for o in &task.objects {
         println!(
             "{} {}: start ({:+.3}, {:+.3}, {:+.0}°) → goal ({:+.3}, {:+.3}, {:+.0}°)",
@@ -150,7 +157,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     println!("start: goal cost {:.0} px² (rms {:.1} px), ground-truth error {:.1} mm", report.initial_cost, report.initial_cost.sqrt(), report.initial_error_m * 1e3);
     for (k, p) in report.pushes.iter().enumerate() {
         println!(
-            "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}), error {:.1} → {:.1} mm, planned in {:.2} s",
+            "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}), error {:.1} → {:.1} mm (tracking {:.1} mm), planned in {:.2} s",
             k + 1,
             p.push[0],
             p.push[1],
@@ -162,11 +169,12 @@ fn main() -> Result<(), Box<dyn Error>> {
             p.predicted_cost,
             p.error_before_m * 1e3,
             p.error_after_m * 1e3,
+            p.tracking_error_m * 1e3,
             p.planning_s
         );
     }
     println!(
-        "{} {} seed {} ({} dynamics): {} after {} pushes ({}); error {:.1} → {:.1} mm; {:.1} s",
+        "{} {} seed {} ({} dynamics): {} after {} pushes ({}, {} re-detections); error {:.1} → {:.1} mm; {:.1} s",
         task.task,
         if report.success { "SUCCESS" } else { "FAILURE" },
         task.seed,
@@ -174,6 +182,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         if report.success { "reached" } else { "not reached" },
         report.pushes_executed(),
         report.stop.name(),
+        report.redetections,
         report.initial_error_m * 1e3,
         report.final_error_m * 1e3,
         report.wall_s

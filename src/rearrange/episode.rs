@@ -21,7 +21,7 @@ use d3fields_core::correspondence::CorrespondenceParams;
 use d3fields_core::keypoints::{sample_keypoints, KeypointParams, Keypoints};
 use d3fields_core::record::{Push as RecordedPush, Recorder};
 use d3fields_core::tracking::{Tracker, TrackerParams};
-use d3fields_core::{Field, FieldParams, View};
+use d3fields_core::{Field, FieldParams, QueryOutputs, View};
 use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection};
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::{Push, PushParams, RenderParams, Rendering, Scene};
@@ -82,6 +82,11 @@ pub struct RearrangeParams {
     /// During a push, the keypoints are tracked every this much pusher
     /// travel, metres.
     pub track_every_m: f64,
+    /// After a push, an object whose tracked keypoints lie on its observed
+    /// surface (valid, `|d| < 1 cm`, its label) less often than this
+    /// fraction is re-detected: fresh keypoints, matched to the goal again.
+    /// 0 turns re-detection off.
+    pub redetect_below: f32,
     /// Whether the learned model's predictions are projected onto rigid
     /// motions per object (default: yes; every task object is rigid).
     pub rigid_projection: RigidProjection,
@@ -111,9 +116,10 @@ impl Default for RearrangeParams {
             dynamics: DynamicsChoice::Learned,
             push_budget: 15,
             stop_rms_px: 8.0,
-            min_improvement: 0.03,
+            min_improvement: 0.01,
             patience: 2,
-            track_every_m: 0.03,
+            track_every_m: 0.01,
+            redetect_below: 0.5,
             rigid_projection: RigidProjection::PerInstance,
             success_m: 0.02,
             planner: PlannerParams::default(),
@@ -143,6 +149,11 @@ pub struct PushRecord {
     pub error_before_m: f64,
     /// Ground-truth mean keypoint error after it, metres.
     pub error_after_m: f64,
+    /// After it, the mean distance between the tracked keypoints and where
+    /// the simulator's true poses put them (each keypoint fixed in its
+    /// object's frame at the first frame), metres: large values mean the
+    /// tracker lost the object, not that the plan was bad.
+    pub tracking_error_m: f64,
     /// Whether the arm could execute it (false: unreachable, nothing moved;
     /// an unreachable plan is normally replanned and not recorded).
     pub executed: bool,
@@ -190,6 +201,9 @@ pub struct EpisodeReport {
     /// Per object, the final `(position error m, |yaw error| rad)` on the
     /// table plane.
     pub final_planar_error: Vec<(f64, f64)>,
+    /// How many times a lost track was re-detected (see
+    /// [`RearrangeParams::redetect_below`]).
+    pub redetections: usize,
     /// Whether `final_error_m ≤ success_m`.
     pub success: bool,
     /// Goal cost at the start and the end (pixels²).
@@ -222,6 +236,48 @@ impl EpisodeReport {
 }
 
 /// Renders the corner rig and builds the field.
+/// For each keypoint (concatenated over objects), its object's index.
+fn instance_of_keypoints(keypoints: &[Keypoints]) -> Vec<usize> {
+    keypoints.iter().enumerate().flat_map(|(i, k)| std::iter::repeat_n(i, k.points_in_world.len())).collect()
+}
+
+/// Each keypoint of `state` in its object's frame at the scene's true poses
+/// (for the ground-truth tracking error).
+fn in_object_frames(scene: &Scene, state: &[f32], instance_of: &[usize]) -> Result<Vec<Point3<f64>>> {
+    state
+        .chunks_exact(3)
+        .zip(instance_of)
+        .map(|(p, &i)| Ok(scene.pose_in_world((i + 1) as u16)?.inverse_transform_point(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))))
+        .collect()
+}
+
+/// Mean distance between the tracked keypoints and where the true poses put
+/// them, metres.
+fn tracking_error_m(scene: &Scene, state: &[f32], instance_of: &[usize], in_object: &[Point3<f64>]) -> Result<f64> {
+    let mut sum = 0.0;
+    for ((p, &i), q) in state.chunks_exact(3).zip(instance_of).zip(in_object) {
+        let pose = scene.pose_in_world((i + 1) as u16)?;
+        sum += (Point3::new(p[0] as f64, p[1] as f64, p[2] as f64) - pose * q).norm();
+    }
+    Ok(sum / instance_of.len().max(1) as f64)
+}
+
+/// Fraction of `points` the field sees on `instance`'s surface: valid,
+/// `|d| < 1 cm` and normalised instance probability above ½.
+fn on_instance_fraction(field: &Field, points: &[[f32; 3]], instance: usize) -> Result<f32> {
+    let s = field.query(points, None, QueryOutputs { features: false, masks: true, color: false })?;
+    let m = field.instances();
+    let p = s.masks.unwrap_or_default();
+    let on = (0..points.len())
+        .filter(|&k| {
+            let row = &p[k * m..(k + 1) * m];
+            let total: f32 = row.iter().sum();
+            s.valid[k] && s.d[k].abs() < 0.01 && total > 0.0 && row.get(instance).is_some_and(|&q| q / total > 0.5)
+        })
+        .count();
+    Ok(on as f32 / points.len().max(1) as f32)
+}
+
 fn observe(scene: &Scene, params: &RearrangeParams) -> Result<(Field, Vec<View>)> {
     let renderings = scene.render_rig(&params.render)?;
     let views = scene
@@ -322,24 +378,30 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         tracker.add(kp.clone())?;
         keypoints.push(kp);
     }
-    let goal = goal_cost(&views, &keypoints, &params.correspondence)?;
-    let instance_of: Vec<usize> = keypoints.iter().enumerate().flat_map(|(i, k)| std::iter::repeat_n(i, k.points_in_world.len())).collect();
+    let mut goal = goal_cost(&views, &keypoints, &params.correspondence)?;
+    let mut instance_of = instance_of_keypoints(&keypoints);
     let current = |tracker: &Tracker| -> Vec<f32> { tracker.tracks().iter().flat_map(|t| t.points_in_world.iter().flatten().copied()).collect() };
     let mut state = current(&tracker);
+    let mut keypoints_in_object = in_object_frames(&scene, &state, &instance_of)?;
     if let Some(rec) = recorder.as_deref_mut() {
         let goal_points: Vec<[f32; 3]> = goal.targets_xy.iter().zip(state.chunks_exact(3)).filter_map(|(g, p)| g.map(|g| [g[0], g[1], p[2]])).collect();
         rec.log_point_cloud(time_ns(&scene), &goal_points, &vec![[255, 60, 200]; goal_points.len()])?;
     }
     log_frame(&mut recorder, &scene, &field_views, &tracker.tracks().iter().flat_map(|t| t.points_in_world.clone()).collect::<Vec<_>>())?;
 
-    let learned = match &params.dynamics {
+    let net = match &params.dynamics {
         DynamicsChoice::Learned => Some(shipped_model()?),
         DynamicsChoice::Network(net) => Some((**net).clone()),
         DynamicsChoice::Simulator => None,
     };
-    let learned = learned
-        .map(|net| PushDynamics::new(net, instance_of.iter().map(|&i| i as u32).collect(), ModelPushParams { step_length: 0.02, pusher_height: 0.0, rigid: params.rigid_projection, ..ModelPushParams::default() }))
-        .transpose()?;
+    let model_for = |instance_of: &[usize]| -> Result<Option<PushDynamics>> {
+        Ok(net
+            .clone()
+            .map(|net| PushDynamics::new(net, instance_of.iter().map(|&i| i as u32).collect(), ModelPushParams { step_length: 0.02, pusher_height: 0.0, rigid: params.rigid_projection, ..ModelPushParams::default() }))
+            .transpose()?)
+    };
+    let mut learned = model_for(&instance_of)?;
+    let mut redetections = 0;
 
     let reference_before = scene.render(&reference, &params.render)?;
     let rows = |s: &[f32]| -> Vec<[f32; 3]> { s.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
@@ -420,6 +482,34 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         if executed {
             let (field, field_views) = observe(&scene, params)?;
             tracker.step(&field)?;
+            // A track whose keypoints no longer sit on their object's
+            // observed surface is lost (a fast turn can leave the tracker's
+            // local optimum): sample that object's keypoints afresh and
+            // match them to the goal again.
+            let mut lost = false;
+            for (i, track) in tracker.tracks().iter().enumerate() {
+                let frac = on_instance_fraction(&field, &track.points_in_world, track.instance)?;
+                if frac < params.redetect_below {
+                    let seed = params.keypoints.seed + i as u64 + 1000 * (pushes.len() as u64 + 1);
+                    keypoints[i] = sample_keypoints(&field, track.instance, params.keypoint_bounds_m, &KeypointParams { seed, ..params.keypoints })?;
+                    lost = true;
+                } else {
+                    keypoints[i] = Keypoints { points_in_world: track.points_in_world.clone(), ..keypoints[i].clone() };
+                }
+            }
+            if lost {
+                redetections += 1;
+                tracker = Tracker::new(params.tracker);
+                for k in &keypoints {
+                    tracker.add(k.clone())?;
+                }
+                goal = goal_cost(&views, &keypoints, &params.correspondence)?;
+                instance_of = instance_of_keypoints(&keypoints);
+                learned = model_for(&instance_of)?;
+                keypoints_in_object = in_object_frames(&scene, &current(&tracker), &instance_of)?;
+                // The pushes that moved nothing were judged with the lost keypoints.
+                tabu.clear();
+            }
             state = current(&tracker);
             log_frame(&mut recorder, &scene, &field_views, &rows(&state))?;
         }
@@ -429,6 +519,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             tabu.push(u);
         }
         let error_after_m = mean(&truth.errors_m(&scene)?);
+        let tracking_error_m = tracking_error_m(&scene, &state, &instance_of, &keypoints_in_object)?;
         pushes.push(PushRecord {
             push: u,
             cost_before: cost_now,
@@ -436,6 +527,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             cost_after,
             error_before_m,
             error_after_m,
+            tracking_error_m,
             executed,
             planning_s: plan.planning_s,
         });
@@ -460,6 +552,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         final_error_m,
         final_error_per_object_m: per_object,
         final_planar_error,
+        redetections,
         success: final_error_m <= params.success_m,
         initial_cost,
         final_cost: cost_now,

@@ -140,7 +140,20 @@ fn a_short_push_single_halves_the_ground_truth_error() {
     params.planner.iterations = 1;
     let report = run_episode(&task, &params, None, None).unwrap();
     for p in &report.pushes {
-        eprintln!("push {:?}: cost {:.0} → {:.0} px², error {:.1} → {:.1} mm", p.push, p.cost_before, p.cost_after, p.error_before_m * 1e3, p.error_after_m * 1e3);
+        eprintln!(
+            "push {:?}: cost {:.0} → {:.0} px², error {:.1} → {:.1} mm, tracking {:.1} mm",
+            p.push,
+            p.cost_before,
+            p.cost_after,
+            p.error_before_m * 1e3,
+            p.error_after_m * 1e3,
+            p.tracking_error_m * 1e3
+        );
+    }
+    // After every push the keypoints are where the true poses put them
+    // (tracked, or re-detected when lost), within a centimetre.
+    for p in &report.pushes {
+        assert!(p.tracking_error_m < 0.01, "tracking error {:.1} mm", p.tracking_error_m * 1e3);
     }
     assert!(report.pushes_executed() >= 1);
     assert!(report.final_error_m <= 0.5 * report.initial_error_m, "error {:.1} → {:.1} mm", report.initial_error_m * 1e3, report.final_error_m * 1e3);
