@@ -17,7 +17,7 @@ use crate::error::{compute, type_error, ToPyResult};
 #[pyclass(frozen, name = "GoalImage", module = "d3fields")]
 #[derive(Debug, Clone)]
 pub struct PyGoalImage {
-    inner: GoalImage,
+    pub(crate) inner: GoalImage,
 }
 
 #[pymethods]

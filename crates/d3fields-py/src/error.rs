@@ -14,6 +14,9 @@
 //!   arguments, unknown instances, unreachable push targets and core errors,
 //!   and `RuntimeError` otherwise (a diverged physics state, a broken URDF,
 //!   an image write), always with the simulator's message.
+//! * A rearrangement [`d3fields::rearrange::RearrangeError`] is mapped by
+//!   its source (core, planner, simulator as above); an invalid argument
+//!   becomes `ValueError`, a failed output write `OSError`.
 //! * Heavy calls run through [`compute`], which releases the GIL and turns a
 //!   Rust panic (a bug: the core promises not to panic) into `RuntimeError`
 //!   instead of letting it reach Python as a `PanicException`.
@@ -44,6 +47,24 @@ impl<T> ToPyResult<T> for d3fields_mppi::Result<T> {
 impl<T> ToPyResult<T> for sim_rapier::Result<T> {
     fn to_py(self) -> PyResult<T> {
         self.map_err(sim_error)
+    }
+}
+
+impl<T> ToPyResult<T> for d3fields::rearrange::Result<T> {
+    fn to_py(self) -> PyResult<T> {
+        self.map_err(rearrange_error)
+    }
+}
+
+/// A rearrangement error, mapped by its source.
+pub(crate) fn rearrange_error(err: d3fields::rearrange::RearrangeError) -> PyErr {
+    use d3fields::rearrange::RearrangeError;
+    match err {
+        RearrangeError::Core(e) => core_error(e),
+        RearrangeError::Mppi(e) => mppi_error(e),
+        RearrangeError::Sim(e) => sim_error(e),
+        e @ RearrangeError::InvalidArgument { .. } => PyValueError::new_err(e.to_string()),
+        e @ RearrangeError::Io { .. } => PyOSError::new_err(e.to_string()),
     }
 }
 

@@ -18,6 +18,7 @@ mod mesh;
 mod mppi;
 mod pca;
 mod ply;
+mod rearrange;
 mod record;
 mod sim;
 mod synthetic;
@@ -74,5 +75,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(association::associate, m)?)?;
     m.add_function(wrap_pyfunction!(dataset::load_reference_frame, m)?)?;
     m.add_function(wrap_pyfunction!(dataset::write_reference_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(rearrange::reference_camera, m)?)?;
+    m.add_function(wrap_pyfunction!(rearrange::rearrange_task, m)?)?;
+    m.add_function(wrap_pyfunction!(rearrange::render_goals, m)?)?;
+    m.add_function(wrap_pyfunction!(rearrange::rearrange, m)?)?;
     Ok(())
 }

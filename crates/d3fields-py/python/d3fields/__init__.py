@@ -28,6 +28,10 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
   layout (colour/depth PNGs, extrinsics/intrinsics ``.npy``).
 * :class:`PushDynamics`, :class:`PushPlanner` — the learned push dynamics
   over keypoints and MPPI planning of pushes towards a :class:`GoalCost`.
+* :func:`rearrange`, :func:`rearrange_task`, :func:`render_goals`,
+  :func:`reference_camera` — the zero-shot rearrangement loop in the
+  simulator (goal image → field keypoints → MPPI pushes → Gen3), with goal
+  descriptors from your own model if you like.
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
@@ -58,6 +62,10 @@ from ._core import (
     farthest_point_sampling,
     goal_correspondence,
     load_reference_frame,
+    rearrange,
+    rearrange_task,
+    reference_camera,
+    render_goals,
     sample_keypoints,
     write_point_cloud_ply,
     write_reference_frame,
@@ -89,6 +97,10 @@ __all__ = [
     "write_reference_frame",
     "PushDynamics",
     "PushPlanner",
+    "reference_camera",
+    "rearrange_task",
+    "render_goals",
+    "rearrange",
     "features",
     "synthetic",
     "__version__",

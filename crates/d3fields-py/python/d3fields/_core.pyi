@@ -44,6 +44,10 @@ __all__ = [
     "write_reference_frame",
     "PushDynamics",
     "PushPlanner",
+    "reference_camera",
+    "rearrange_task",
+    "render_goals",
+    "rearrange",
 ]
 __version__: str
 #: The most views a Field takes.
@@ -767,3 +771,24 @@ class PushPlanner:
     @property
     def n_keypoints(self) -> int:
         """N."""
+
+def reference_camera() -> Camera:
+    """The virtual reference camera of goals: top-down, 0.75 m above (-0.04, 0, 0), 640 × 480, f = 600."""
+
+def rearrange_task(task: str = "push_single", seed: int = 0) -> Dict[str, Any]:
+    """The seeded task: {"objects": [{"category", "start", "goal"}], "goal_images": [[object indices]]}; poses (x_m, y_m, yaw_rad)."""
+
+def render_goals(task: str = "push_single", seed: int = 0) -> List[Dict[str, Any]]:
+    """Goal images from the reference camera: "rgb" (480, 640, 3), "depth" (480, 640), "labels" (480, 640) uint16, "features" (48, 64, 64), "objects"."""
+
+def rearrange(
+    task: str = "push_single",
+    seed: int = 0,
+    dynamics: str = "gnn",
+    push_budget: int = 15,
+    samples: Optional[int] = None,
+    iterations: Optional[int] = None,
+    goal_images: Optional[Sequence[Union[Tuple[GoalImage, Sequence[Tuple[int, int]]], Tuple[GoalImage, Sequence[Tuple[int, int]], Camera]]]] = None,
+    record: Optional[_Path] = None,
+) -> Dict[str, Any]:
+    """The rearrangement loop in the simulator (dynamics "gnn" or "sim"); returns errors (m), costs (px²), pushes, before/after RGB."""

@@ -1,0 +1,78 @@
+"""rearrange: the end-to-end loop through the binding — seeded tasks, goal
+images rendered for a user's own feature extractor, a short push_single
+that lowers the ground-truth error, user-supplied goal descriptors giving
+the same run as the rendered ones, determinism, and the error paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import d3fields
+
+SHORT = dict(push_budget=2, samples=16, iterations=1)
+
+
+def test_tasks_are_seeded_and_described() -> None:
+    a = d3fields.rearrange_task("push_single", 3)
+    assert a == d3fields.rearrange_task("push_single", 3)
+    assert len(a["objects"]) == 1 and a["goal_images"] == [[0]]
+    o = a["objects"][0]
+    assert o["category"] in ("t_block", "shoe", "box")
+    dist = np.hypot(o["goal"][0] - o["start"][0], o["goal"][1] - o["start"][1])
+    assert 0.1 <= dist <= 0.25
+    comp = d3fields.rearrange_task("compositional", 0)
+    assert len(comp["goal_images"]) == 2
+
+
+def test_goal_images_show_the_goal_objects_where_the_task_says() -> None:
+    task = d3fields.rearrange_task("push_single", 0)
+    (goal,) = d3fields.render_goals("push_single", 0)
+    assert goal["rgb"].shape == (480, 640, 3) and goal["rgb"].dtype == np.float32
+    assert goal["features"].shape == (48, 64, 64)
+    assert goal["objects"] == [0]
+    # The labelled pixels' centre is where the goal position projects.
+    cam = d3fields.reference_camera()
+    v, u = np.nonzero(goal["labels"] == 1)
+    gx, gy, _ = task["objects"][0]["goal"]
+    uv, _ = cam.project(np.array([[gx, gy, 0.02]]))
+    pu, pv = uv[0]
+    assert abs(u.mean() - pu) < 25 and abs(v.mean() - pv) < 25
+
+
+@pytest.fixture(scope="module")
+def short_run() -> dict:
+    return d3fields.rearrange("push_single", 0, **SHORT)
+
+
+def test_a_short_push_single_lowers_the_ground_truth_error(short_run: dict) -> None:
+    r = short_run
+    assert r["task"] == "push_single" and r["dynamics"] == "gnn"
+    assert 1 <= len(r["pushes"]) <= 2
+    assert r["final_error_m"] < 0.6 * r["initial_error_m"]
+    assert r["final_cost"] < r["initial_cost"]
+    first = r["pushes"][0]
+    assert len(first["push"]) == 4 and first["error_before_m"] == pytest.approx(r["initial_error_m"])
+    assert r["before"].shape == (480, 640, 3) and r["after"].shape == (480, 640, 3)
+    assert not np.array_equal(r["before"], r["after"])
+
+
+def test_user_goal_descriptors_drive_the_same_run(short_run: dict) -> None:
+    (goal,) = d3fields.render_goals("push_single", 0)
+    image = d3fields.GoalImage(goal["features"], 640, 480, goal["labels"])
+    r = d3fields.rearrange("push_single", 0, goal_images=[(image, [(1, 0)])], **SHORT)
+    assert r["final_error_m"] == short_run["final_error_m"]
+    assert [p["push"] for p in r["pushes"]] == [p["push"] for p in short_run["pushes"]]
+
+
+def test_errors_name_the_argument() -> None:
+    with pytest.raises(ValueError, match="task"):
+        d3fields.rearrange("push_everything")
+    with pytest.raises(ValueError, match="dynamics"):
+        d3fields.rearrange("push_single", dynamics="physics")
+    with pytest.raises(TypeError, match="goal_images"):
+        d3fields.rearrange("push_single", goal_images=[("not an image", [(1, 0)])])
+    with pytest.raises(ValueError, match="push_budget"):
+        d3fields.rearrange("push_single", push_budget=0)
+    with pytest.raises(ValueError, match="debris"):
+        d3fields.rearrange("debris")
