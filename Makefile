@@ -9,7 +9,7 @@ PYTHON ?= python3
 .PHONY: run test test-rust test-python bench
 
 run:
-	$(CARGO) run --release --example reconstruct
+	$(CARGO) run --release --example rearrange
 
 test: test-rust test-python
 
