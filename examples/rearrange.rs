@@ -109,6 +109,7 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
             "error_before_m": p.error_before_m,
             "error_after_m": p.error_after_m,
             "tracking_error_m": p.tracking_error_m,
+            "redetected": p.redetected,
             "executed": p.executed,
             "planning_s": p.planning_s,
         })).collect::<Vec<_>>(),
@@ -157,7 +158,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     println!("start: goal cost {:.0} px² (rms {:.1} px), ground-truth error {:.1} mm", report.initial_cost, report.initial_cost.sqrt(), report.initial_error_m * 1e3);
     for (k, p) in report.pushes.iter().enumerate() {
         println!(
-            "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}), error {:.1} → {:.1} mm (tracking {:.1} mm), planned in {:.2} s",
+            "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}), error {:.1} → {:.1} mm (tracking {:.1} mm{}), planned in {:.2} s",
             k + 1,
             p.push[0],
             p.push[1],
@@ -170,6 +171,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             p.error_before_m * 1e3,
             p.error_after_m * 1e3,
             p.tracking_error_m * 1e3,
+            if p.redetected { ", re-detected" } else { "" },
             p.planning_s
         );
     }

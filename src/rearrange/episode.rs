@@ -152,8 +152,11 @@ pub struct PushRecord {
     /// After it, the mean distance between the tracked keypoints and where
     /// the simulator's true poses put them (each keypoint fixed in its
     /// object's frame at the first frame), metres: large values mean the
-    /// tracker lost the object, not that the plan was bad.
+    /// tracker lost the object, not that the plan was bad. Measured before
+    /// any re-detection.
     pub tracking_error_m: f64,
+    /// Whether a lost track was re-detected after this push.
+    pub redetected: bool,
     /// Whether the arm could execute it (false: unreachable, nothing moved;
     /// an unreachable plan is normally replanned and not recorded).
     pub executed: bool,
@@ -479,9 +482,12 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             Err(sim_rapier::SimError::Unreachable { .. }) => false,
             Err(e) => return Err(e.into()),
         };
+        let mut tracking_error_after_m = None;
+        let mut redetected = false;
         if executed {
             let (field, field_views) = observe(&scene, params)?;
             tracker.step(&field)?;
+            tracking_error_after_m = Some(tracking_error_m(&scene, &current(&tracker), &instance_of, &keypoints_in_object)?);
             // A track whose keypoints no longer sit on their object's
             // observed surface is lost (a fast turn can leave the tracker's
             // local optimum): sample that object's keypoints afresh and
@@ -499,6 +505,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             }
             if lost {
                 redetections += 1;
+                redetected = true;
                 tracker = Tracker::new(params.tracker);
                 for k in &keypoints {
                     tracker.add(k.clone())?;
@@ -519,7 +526,10 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             tabu.push(u);
         }
         let error_after_m = mean(&truth.errors_m(&scene)?);
-        let tracking_error_m = tracking_error_m(&scene, &state, &instance_of, &keypoints_in_object)?;
+        let tracking_error_m = match tracking_error_after_m {
+            Some(e) => e,
+            None => tracking_error_m(&scene, &state, &instance_of, &keypoints_in_object)?,
+        };
         pushes.push(PushRecord {
             push: u,
             cost_before: cost_now,
@@ -528,6 +538,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             error_before_m,
             error_after_m,
             tracking_error_m,
+            redetected,
             executed,
             planning_s: plan.planning_s,
         });

@@ -120,7 +120,8 @@ fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
 /// "final_cost" (pixels²), "stop", "wall_s", "pushes" (list of dicts with
 /// "push" (sx, sy, ex, ey) metres, "cost_before", "cost_after",
 /// "predicted_cost", "error_before_m", "error_after_m", "tracking_error_m"
-/// (tracked keypoints against their true positions), "executed",
+/// (tracked keypoints against their true positions, before any
+/// re-detection), "redetected", "executed",
 /// "planning_s"), "before" and "after" (480, 640, 3) reference-camera RGB.
 /// Releases the GIL.
 #[pyfunction]
@@ -186,6 +187,7 @@ pub fn rearrange<'py>(
         d.set_item("error_before_m", p.error_before_m)?;
         d.set_item("error_after_m", p.error_after_m)?;
         d.set_item("tracking_error_m", p.tracking_error_m)?;
+        d.set_item("redetected", p.redetected)?;
         d.set_item("executed", p.executed)?;
         d.set_item("planning_s", p.planning_s)?;
         pushes.append(d)?;
