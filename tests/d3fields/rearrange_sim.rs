@@ -93,29 +93,24 @@ fn the_goal_image_cost_is_lowest_at_the_true_goal_pose() {
         let kp = sample_keypoints(&field, 1, params.keypoint_bounds_m, &KeypointParams::default()).unwrap();
         let goal = goal_cost(&[goals[0].view.clone()], std::slice::from_ref(&kp), &params.correspondence).unwrap();
         let pose = scene.pose_in_world(1).unwrap();
-        let to_goal = task.objects[0].goal.at_height(pose.translation.z) * pose.inverse();
-        let moved: Vec<[f32; 3]> = kp
-            .points_in_world
-            .iter()
-            .map(|p| {
-                let q = to_goal * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-                [q.x as f32, q.y as f32, q.z as f32]
-            })
-            .collect();
+        // The keypoints as they would be with the object at `goal`.
+        let moved_to = |goal: d3fields::rearrange::PlanarPose| -> Vec<[f32; 3]> {
+            let transform = goal.at_height(pose.translation.z) * pose.inverse();
+            kp.points_in_world
+                .iter()
+                .map(|p| {
+                    let q = transform * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                    [q.x as f32, q.y as f32, q.z as f32]
+                })
+                .collect()
+        };
+        let moved = moved_to(task.objects[0].goal);
         let (start, at_goal) = (goal.cost.cost(&kp.points_in_world).unwrap(), goal.cost.cost(&moved).unwrap());
         eprintln!("seed {seed}: cost {start:.0} px² at the start, {at_goal:.0} px² at the true goal pose");
         assert!(at_goal < 0.1 * start, "seed {seed}: {at_goal} vs {start}");
         // Rotating the goal pose by 30° more costs more than the goal pose.
-        let turned = task.objects[0].goal;
-        let turned = d3fields::rearrange::PlanarPose { yaw_rad: turned.yaw_rad + 0.5, ..turned }.at_height(pose.translation.z) * pose.inverse();
-        let moved_turned: Vec<[f32; 3]> = kp
-            .points_in_world
-            .iter()
-            .map(|p| {
-                let q = turned * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-                [q.x as f32, q.y as f32, q.z as f32]
-            })
-            .collect();
+        let goal_pose = task.objects[0].goal;
+        let moved_turned = moved_to(d3fields::rearrange::PlanarPose { yaw_rad: goal_pose.yaw_rad + 0.5, ..goal_pose });
         assert!(goal.cost.cost(&moved_turned).unwrap() > at_goal);
 
         let flat: Vec<f32> = kp.points_in_world.iter().flatten().copied().collect();
