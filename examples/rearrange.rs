@@ -48,13 +48,7 @@ fn parse() -> Result<Args, Box<dyn Error>> {
         match flag.as_str() {
             "--task" => a.task = value.parse()?,
             "--seed" => a.seed = value.parse()?,
-            "--dynamics" => {
-                a.dynamics = match value.as_str() {
-                    "gnn" => DynamicsChoice::Learned,
-                    "sim" => DynamicsChoice::Simulator,
-                    other => return Err(format!("--dynamics {other}: expected gnn or sim").into()),
-                }
-            }
+            "--dynamics" => a.dynamics = value.parse()?,
             "--budget" => a.budget = Some(value.parse()?),
             "--samples" => a.samples = Some(value.parse()?),
             "--iterations" => a.iterations = Some(value.parse()?),
@@ -120,13 +114,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     let args = parse()?;
     std::fs::create_dir_all(&args.out)?;
     let task = TaskSpec::new(args.task, args.seed)?;
-    let mut params = RearrangeParams { dynamics: args.dynamics, ..RearrangeParams::default() };
+    let mut params = RearrangeParams::default().with_dynamics(args.dynamics);
     if let Some(b) = args.budget {
         params.push_budget = b;
-    }
-    if matches!(params.dynamics, DynamicsChoice::Simulator) {
-        // Each oracle rollout is a full simulated push: far fewer samples.
-        params.planner = params.planner.for_simulator();
     }
     if let Some(k) = args.samples {
         params.planner.samples = k;

@@ -13,7 +13,7 @@ use std::error::Error;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use d3fields::rearrange::{run_episode, DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec};
+use d3fields::rearrange::{run_episode, EpisodeReport, RearrangeParams, Task, TaskSpec};
 
 fn percentile(v: &[f64], q: f64) -> f64 {
     let mut v = v.to_vec();
@@ -22,16 +22,7 @@ fn percentile(v: &[f64], q: f64) -> f64 {
 }
 
 fn params_for(dynamics: &str, budget: usize) -> Result<RearrangeParams, Box<dyn Error>> {
-    let mut params = RearrangeParams { push_budget: budget, ..RearrangeParams::default() };
-    match dynamics {
-        "gnn" => {}
-        "sim" => {
-            params.dynamics = DynamicsChoice::Simulator;
-            params.planner = params.planner.for_simulator();
-        }
-        other => return Err(format!("--dynamics {other}: expected gnn or sim").into()),
-    }
-    Ok(params)
+    Ok(RearrangeParams { push_budget: budget, ..RearrangeParams::default().with_dynamics(dynamics.parse()?) })
 }
 
 fn main() -> Result<(), Box<dyn Error>> {

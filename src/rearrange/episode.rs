@@ -64,6 +64,18 @@ impl DynamicsChoice {
     }
 }
 
+impl std::str::FromStr for DynamicsChoice {
+    type Err = RearrangeError;
+    /// `gnn` (the shipped model) or `sim` (the oracle).
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "gnn" => Ok(DynamicsChoice::Learned),
+            "sim" => Ok(DynamicsChoice::Simulator),
+            other => Err(RearrangeError::InvalidArgument { argument: "dynamics", reason: format!("expected \"gnn\" or \"sim\", got {other:?}") }),
+        }
+    }
+}
+
 /// Settings of one rearrangement.
 #[derive(Debug, Clone)]
 pub struct RearrangeParams {
@@ -108,6 +120,22 @@ pub struct RearrangeParams {
     pub push: PushParams,
     /// The region keypoints are sampled in, `(min, max)` corners, world, metres.
     pub keypoint_bounds_m: ([f32; 3], [f32; 3]),
+}
+
+impl RearrangeParams {
+    /// These settings planning with `dynamics`; the oracle, whose every
+    /// rollout is a full simulated push, also gets
+    /// [`PlannerParams::for_simulator`].
+    ///
+    /// ```
+    /// use d3fields::rearrange::{DynamicsChoice, RearrangeParams};
+    /// let p = RearrangeParams::default().with_dynamics("sim".parse().unwrap());
+    /// assert_eq!((p.dynamics.name(), p.planner.samples), ("sim", 8));
+    /// ```
+    pub fn with_dynamics(self, dynamics: DynamicsChoice) -> Self {
+        let planner = if matches!(dynamics, DynamicsChoice::Simulator) { self.planner.for_simulator() } else { self.planner };
+        Self { dynamics, planner, ..self }
+    }
 }
 
 impl Default for RearrangeParams {

@@ -139,15 +139,7 @@ pub fn rearrange<'py>(
     record: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = task_spec(task, seed)?;
-    let mut params = RearrangeParams { push_budget, ..RearrangeParams::default() };
-    match dynamics {
-        "gnn" => {}
-        "sim" => {
-            params.dynamics = DynamicsChoice::Simulator;
-            params.planner = params.planner.for_simulator();
-        }
-        other => return Err(value_error("dynamics", &format!("expected \"gnn\" or \"sim\", got {other:?}"))),
-    }
+    let mut params = RearrangeParams { push_budget, ..RearrangeParams::default().with_dynamics(dynamics.parse::<DynamicsChoice>().to_py()?) };
     if let Some(k) = samples {
         params.planner.samples = k;
     }
