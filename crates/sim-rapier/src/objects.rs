@@ -58,7 +58,7 @@ impl Category {
             Category::TBlock => 0.15,
             Category::Mug => 0.30,
             Category::Shoe => 0.35,
-            Category::Debris => 0.002,
+            Category::Debris => 0.0005,
         }
     }
 
@@ -413,7 +413,7 @@ pub fn category_geometry(category: Category, variation: &InstanceVariation, piec
             cuboid(0.05, 0.04, 0.035, -0.065, 0.0, 0.051, &k),
         ],
         Category::Debris => {
-            let size = 0.006 * variation.scale;
+            let size = 0.003 * variation.scale;
             if piece == DebrisPiece::Ball {
                 vec![Part { shape: PartShape::Ball { radius_m: size }, pose_in_object: Isometry3::identity() }]
             } else {

@@ -78,6 +78,10 @@ pub struct PhysicsParams {
     pub table_friction: f64,
     /// Steps run after spawning so objects come to rest.
     pub settle_steps: usize,
+    /// Angular damping of debris pieces, 1/s. rapier has no rolling
+    /// resistance, so an undamped ball pushed once rolls off the table; this
+    /// stands in for it (a ball rolling at 0.1 m/s stops within about 2 cm).
+    pub debris_angular_damping: f64,
 }
 
 impl Default for PhysicsParams {
@@ -89,6 +93,7 @@ impl Default for PhysicsParams {
             object_friction: 0.5,
             table_friction: 0.5,
             settle_steps: 360,
+            debris_angular_damping: 5.0,
         }
     }
 }
@@ -432,10 +437,10 @@ fn check_spec(spec: &SceneSpec) -> Result<()> {
             return Err(SimError::InvalidArgument { argument: "SceneSpec", reason: format!("{argument} = {value} must be positive") });
         }
     }
-    if p.dt_s > 0.05 || p.solver_iterations == 0 || !p.gravity_m_s2.is_finite() {
+    if p.dt_s > 0.05 || p.solver_iterations == 0 || !p.gravity_m_s2.is_finite() || !(p.debris_angular_damping >= 0.0 && p.debris_angular_damping.is_finite()) {
         return Err(SimError::InvalidArgument {
             argument: "SceneSpec::physics",
-            reason: "dt_s must be ≤ 0.05, solver_iterations ≥ 1, gravity finite".into(),
+            reason: "dt_s must be ≤ 0.05, solver_iterations ≥ 1, gravity finite, debris_angular_damping finite and ≥ 0".into(),
         });
     }
     let flat = [spec.robot_base_xy_m[0], spec.robot_base_xy_m[1], spec.spawn_region_m[0][0], spec.spawn_region_m[0][1], spec.spawn_region_m[1][0], spec.spawn_region_m[1][1]];
@@ -491,23 +496,23 @@ fn spawn_object(
         let count = spec.debris_count.unwrap_or_else(|| rng.random_range(50..=300));
         let piece = category_geometry(category, &variation, DebrisPiece::Cube);
         let size = piece.half_extents_m.x * 2.0;
-        let spacing = size * 1.5;
-        let per_layer_side = (count as f64).sqrt().ceil().min(9.0) as usize;
-        let radius = per_layer_side as f64 * spacing * 0.5 * std::f64::consts::SQRT_2;
+        // One layer on a square grid with 60 % of a piece's size between
+        // neighbours, jittered: a scattered patch, not a stack that collapses.
+        let spacing = size * 1.6;
+        let side = (count as f64).sqrt().ceil() as usize;
+        let radius = side as f64 * spacing * 0.5 * std::f64::consts::SQRT_2;
         let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
         let _ = yaw;
         let mut bodies = Vec::with_capacity(count);
         let mut mass_kg = 0.0;
         for k in 0..count {
-            let layer = k / (per_layer_side * per_layer_side);
-            let within = k % (per_layer_side * per_layer_side);
-            let (gx, gy) = (within % per_layer_side, within / per_layer_side);
-            let offset = (per_layer_side as f64 - 1.0) / 2.0;
-            let jitter_x: f64 = rng.random_range(-0.1..0.1) * size;
-            let jitter_y: f64 = rng.random_range(-0.1..0.1) * size;
+            let (gx, gy) = (k % side, k / side);
+            let offset = (side as f64 - 1.0) / 2.0;
+            let jitter_x: f64 = rng.random_range(-0.2..0.2) * size;
+            let jitter_y: f64 = rng.random_range(-0.2..0.2) * size;
             let x = centre[0] + (gx as f64 - offset) * spacing + jitter_x;
             let y = centre[1] + (gy as f64 - offset) * spacing + jitter_y;
-            let z = size / 2.0 + 0.0005 + layer as f64 * size * 1.2;
+            let z = size / 2.0 + 0.0005;
             let shape = if rng.random_bool(0.5) { DebrisPiece::Ball } else { DebrisPiece::Cube };
             let geometry = category_geometry(category, &variation, shape);
             let material_index = materials.len();
@@ -521,7 +526,9 @@ fn spawn_object(
             let density = piece_mass / geometry.volume_m3();
             let body_yaw: f64 = rng.random_range(0.0..std::f64::consts::TAU);
             let pose = Isometry3::new(Vector3::new(x, y, z), Vector3::z() * body_yaw);
-            let handle = world.insert_body(RigidBodyBuilder::dynamic().pose(pose_from_isometry(&pose)));
+            let handle = world.insert_body(
+                RigidBodyBuilder::dynamic().pose(pose_from_isometry(&pose)).angular_damping(spec.physics.debris_angular_damping as f32),
+            );
             for part in &geometry.parts {
                 let local = part.pose_in_object * shape_frame(&part.shape);
                 world.insert_collider(
