@@ -69,6 +69,16 @@ impl GoalImage {
         &self.descriptors
     }
 
+    /// The label image (`height × width`), if any.
+    pub fn labels(&self) -> Option<&[u16]> {
+        self.labels.as_deref()
+    }
+
+    /// The image's `(width, height)`, pixels.
+    pub fn size_px(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
     /// Pixel coordinates of cell `(i, j)`'s centre.
     pub fn cell_center_px(&self, i: usize, j: usize) -> [f32; 2] {
         [

@@ -26,6 +26,7 @@ pub mod error;
 pub mod export;
 pub mod field;
 pub mod goal_cost;
+pub mod goal_region;
 pub mod grid;
 pub mod mesh;
 pub mod keypoints;

@@ -7,6 +7,7 @@ mod core {
     pub mod errors;
     pub mod fast_vs_reference;
     pub mod goals;
+    pub mod goal_region;
     pub mod invariants;
     pub mod scenes;
     pub mod tracking;
