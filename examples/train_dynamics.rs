@@ -61,6 +61,10 @@ type AnyError = Box<dyn Error + Send + Sync>;
 const CATEGORIES: [Category; 4] = [Category::Box, Category::TBlock, Category::Shoe, Category::Mug];
 /// Keypoints per instance.
 const KEYPOINTS: usize = 100;
+/// Where `--debris` writes its model.
+const DEBRIS_MODEL: &str = "crates/d3fields-mppi/assets/debris_dynamics.safetensors";
+/// Pusher tip height over debris (m): below the 6 mm pieces' tops.
+const DEBRIS_TIP_HEIGHT_M: f64 = 0.003;
 /// Pusher travel per recorded sub-step (m).
 const SUBSTEP_M: f64 = 0.02;
 /// The height the pusher nodes are given in the graph (m); `PushParams::default().pusher_height`.
@@ -109,6 +113,7 @@ struct Settings {
     limit: usize,
     lr_decay: f32,
     augment: bool,
+    debris: bool,
 }
 
 impl Default for Settings {
@@ -136,11 +141,17 @@ impl Default for Settings {
             limit: usize::MAX,
             lr_decay: 0.97,
             augment: true,
+            debris: false,
         }
     }
 }
 
 impl Settings {
+    /// The categories of the data set, cycled by scene index.
+    fn categories(&self) -> &'static [Category] {
+        if self.debris { &[Category::Debris] } else { &CATEGORIES }
+    }
+
     fn from_args() -> Result<Self, AnyError> {
         let mut s = Self::default();
         let mut args = std::env::args().skip(1);
@@ -151,6 +162,16 @@ impl Settings {
             }
             if flag == "--reuse-data" {
                 s.reuse_data = true;
+                continue;
+            }
+            if flag == "--debris" {
+                s.debris = true;
+                s.model = PathBuf::from(DEBRIS_MODEL);
+                s.data_dir = PathBuf::from("target/train_debris");
+                s.train = 400;
+                s.test = 12;
+                s.epochs = 40;
+                s.roots = false;
                 continue;
             }
             let value = args.next().ok_or_else(|| format!("{flag} needs a value"))?;
@@ -231,14 +252,34 @@ fn choose_push(dense_xy: &[[f64; 2]], length: f64, rng: &mut SplitMix) -> Push {
 /// Builds scene `seed` with one `category` object and records one push.
 /// `Ok(None)` when no reachable push was found in a few tries.
 fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>, AnyError> {
-    let spec = SceneSpec::with_objects(seed, vec![ObjectSpec::new(category)]);
+    let mut spec = SceneSpec::with_objects(seed, vec![ObjectSpec::new(category)]);
     let mut rng = SplitMix(seed ^ 0xD3F1_E1D5);
+    let debris = category == Category::Debris;
+    if debris {
+        spec.debris_count = Some(100 + (rng.next_u64() % 201) as usize);
+    }
     let base = Scene::new(&spec)?;
     let geometry = base.objects()[0].bodies[0].geometry.clone();
     let keypoints_in_object = geometry.surface_points(KEYPOINTS, seed);
-    let dense = base.keypoints_in_world(1, &geometry.surface_points(400, seed ^ 1))?;
-    let dense_xy: Vec<[f64; 2]> = dense.iter().map(|p| [p.x, p.y]).collect();
-    let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, ..PushParams::default() };
+    // Debris: the keypoints are the centres of 100 seeded pieces (every
+    // `count / 100`-th), the push aims at all pieces.
+    let pieces = base.body_poses_in_world(1)?;
+    let chosen: Vec<usize> = (0..KEYPOINTS.min(pieces.len())).map(|k| k * pieces.len() / KEYPOINTS.min(pieces.len())).collect();
+    let dense_xy: Vec<[f64; 2]> = if debris {
+        pieces.iter().map(|p| [p.translation.x, p.translation.y]).collect()
+    } else {
+        base.keypoints_in_world(1, &geometry.surface_points(400, seed ^ 1))?.iter().map(|p| [p.x, p.y]).collect()
+    };
+    let observe_keypoints = |scene: &Scene| -> sim_rapier::Result<Vec<Point3<f64>>> {
+        if debris {
+            let poses = scene.body_poses_in_world(1)?;
+            Ok(chosen.iter().map(|&i| Point3::from(poses[i].translation.vector)).collect())
+        } else {
+            scene.keypoints_in_world(1, &keypoints_in_object)
+        }
+    };
+    let tip_height_m = if debris { DEBRIS_TIP_HEIGHT_M } else { PushParams::default().tip_height_m };
+    let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, tip_height_m, ..PushParams::default() };
     let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
     for _attempt in 0..6 {
         let push = choose_push(&dense_xy, length, &mut rng);
@@ -251,7 +292,7 @@ fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>
             // Half a physics step of travel (0.4 mm at 0.1 m/s) of tolerance: the
             // last planned waypoint falls between steps.
             if progress + 5e-4 >= next as f64 * length / substeps as f64 {
-                match scene.keypoints_in_world(1, &keypoints_in_object) {
+                match observe_keypoints(scene) {
                     Ok(k) => frames.push(k),
                     Err(e) => {
                         failure = Some(e);
@@ -291,16 +332,16 @@ fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>
             let at = [push.start[0] + (push.end[0] - push.start[0]) * s, push.start[1] + (push.end[1] - push.start[1]) * s];
             pusher.extend([at[0] as f32, at[1] as f32, PUSHER_Z]);
         }
-        let sequence = Sequence { instance_ids: vec![0; keypoints_in_object.len()], keypoints, pusher, seed };
+        let sequence = Sequence { instance_ids: vec![0; frames[0].len()], keypoints, pusher, seed };
         return Ok(Some(Sample { category, push, sequence }));
     }
     Ok(None)
 }
 
 /// Generates scenes `base + i` for `i < count` in parallel.
-fn generate_many(base: u64, count: usize, length: f64) -> Result<Vec<Sample>, AnyError> {
+fn generate_many(base: u64, count: usize, length: f64, categories: &[Category]) -> Result<Vec<Sample>, AnyError> {
     let results: Vec<Result<Option<Sample>, AnyError>> =
-        (0..count).into_par_iter().map(|i| generate(base + i as u64, CATEGORIES[i % CATEGORIES.len()], length)).collect();
+        (0..count).into_par_iter().map(|i| generate(base + i as u64, categories[i % categories.len()], length)).collect();
     let mut samples = Vec::with_capacity(count);
     for r in results {
         if let Some(s) = r? {
@@ -344,6 +385,16 @@ fn errors(pred: &[f32], truth: &[f32], out: &mut Vec<f64>) {
     }));
 }
 
+/// [`errors`] of the keypoints whose true motion from `start` to `truth` exceeds 5 mm.
+fn errors_where_moved(pred: &[f32], start: &[f32], truth: &[f32], out: &mut Vec<f64>) {
+    for ((a, b), c) in pred.chunks_exact(3).zip(truth.chunks_exact(3)).zip(start.chunks_exact(3)) {
+        let travel = ((b[0] - c[0]).powi(2) + (b[1] - c[1]).powi(2) + (b[2] - c[2]).powi(2)).sqrt();
+        if travel > 0.005 {
+            errors(a, b, out);
+        }
+    }
+}
+
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -370,7 +421,7 @@ fn main() -> Result<(), AnyError> {
         let data = if s.reuse_data && data_path.exists() {
             Dataset::load(&data_path)?
         } else {
-            let samples = generate_many(s.seed_base, s.train, s.push_m)?;
+            let samples = generate_many(s.seed_base, s.train, s.push_m, s.categories())?;
             let mut manifest = String::from("# seed category start_x start_y end_x end_y (m)\n");
             for x in &samples {
                 let _ = writeln!(manifest, "{} {} {:.4} {:.4} {:.4} {:.4}", x.sequence.seed, x.category.name(), x.push.start[0], x.push.start[1], x.push.end[0], x.push.end[1]);
@@ -447,14 +498,17 @@ fn main() -> Result<(), AnyError> {
 
     // Held-out pushes on unseen instances.
     let t_eval = Instant::now();
-    let tests = generate_many(s.test_seed_base, s.test * CATEGORIES.len(), 0.10)?;
+    let tests = generate_many(s.test_seed_base, s.test * s.categories().len(), 0.10, s.categories())?;
     println!("held-out: {} pushes of 10 cm (seeds from {}), generated in {:.1} s", tests.len(), s.test_seed_base, t_eval.elapsed().as_secs_f64());
     println!();
     println!("median keypoint error after the full 10 cm push (mm), pooled over the held-out pushes' keypoints:");
     println!("| category | pushes | learned | learned + rigid projection | no motion | rigid touch |");
     println!("|---|---|---|---|---|---|");
-    for category in CATEGORIES {
+    for &category in s.categories() {
         let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+        // Debris: the errors of the keypoints that truly moved more than 5 mm
+        // (learned, no motion, each touched piece moves).
+        let mut moved = [Vec::new(), Vec::new(), Vec::new()];
         let mut count = 0;
         for t in tests.iter().filter(|t| t.category == category) {
             count += 1;
@@ -468,6 +522,9 @@ fn main() -> Result<(), AnyError> {
                 let mut x = x0.to_vec();
                 dynamics.apply(&mut ws, &mut x, &push)?;
                 errors(&x, xf, &mut e[slot]);
+                if slot == 0 && s.debris {
+                    errors_where_moved(&x, x0, xf, &mut moved[0]);
+                }
                 if slot == 0 && std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
                     // Centroid travel: predicted, true, rigid touch (mm), and the
                     // frame-by-frame centroid error of the learned rollout.
@@ -489,7 +546,29 @@ fn main() -> Result<(), AnyError> {
                 }
             }
             errors(x0, xf, &mut e[2]);
-            errors(&rigid_touch(x0, push.start, push.end), xf, &mut e[3]);
+            // Debris pieces move independently: each keypoint is its own "object".
+            let touched: Vec<f32> = if s.debris {
+                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end)).collect()
+            } else {
+                rigid_touch(x0, push.start, push.end)
+            };
+            errors(&touched, xf, &mut e[3]);
+            if s.debris {
+                errors_where_moved(x0, x0, xf, &mut moved[1]);
+                errors_where_moved(&touched, x0, xf, &mut moved[2]);
+            }
+        }
+        if s.debris {
+            let mean: Vec<f64> = e.iter().map(|v| 1000.0 * v.iter().sum::<f64>() / v.len().max(1) as f64).collect();
+            println!("(debris, mean instead of median: learned {:.1}, no motion {:.1}, each touched piece moves {:.1} mm)", mean[0], mean[2], mean[3]);
+            let m: Vec<f64> = moved.iter_mut().map(|v| 1000.0 * median(v)).collect();
+            println!(
+                "(debris, the {} keypoints that moved > 5 mm, median: learned {:.1}, no motion {:.1}, each touched piece moves {:.1} mm)",
+                moved[0].len(),
+                m[0],
+                m[1],
+                m[2]
+            );
         }
         let m: Vec<f64> = e.iter_mut().map(|v| 1000.0 * median(v)).collect();
         println!("| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} |", category.name(), m[0], m[1], m[2], m[3]);
