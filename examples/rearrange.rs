@@ -13,7 +13,7 @@
 //! - `rearrange.png`: the reference camera before | after | the goal image;
 //! - `metrics.json`: the numbers printed.
 //!
-//! `cargo run --release --example rearrange [-- --task push_single|push_multi|compositional
+//! `cargo run --release --example rearrange [-- --task push_single|push_multi|debris|compositional
 //! --seed N --dynamics gnn|sim --budget N --samples N --iterations N --track-every-m M --out DIR --record PATH --no-record]`
 
 use std::error::Error;
@@ -88,6 +88,8 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
         "final_error_m": report.final_error_m,
         "final_error_per_object_m": report.final_error_per_object_m,
         "final_planar_error_m_rad": report.final_planar_error,
+        "initial_fraction_inside": report.initial_fraction_inside,
+        "final_fraction_inside": report.final_fraction_inside,
         "initial_cost_px2": report.initial_cost,
         "final_cost_px2": report.final_cost,
         "pushes_executed": report.pushes_executed(),
@@ -179,8 +181,20 @@ fn main() -> Result<(), Box<dyn Error>> {
         report.final_error_m * 1e3,
         report.wall_s
     );
-    for (o, (d, yaw)) in task.objects.iter().zip(&report.final_planar_error) {
-        println!("  {}: {:.1} mm and {:.1}° from its goal pose", o.category.name(), d * 1e3, yaw.to_degrees());
+    if let (Some(a), Some(b)) = (report.initial_fraction_inside, report.final_fraction_inside) {
+        println!(
+            "  debris: {} pieces, {:.0} % → {:.0} % inside the goal region (radius {:.0} mm; success at ≥ {:.0} %); centroid {:.1} mm from its centre",
+            task.debris_count,
+            100.0 * a,
+            100.0 * b,
+            task.goal_radius_m * 1e3,
+            100.0 * params.debris_success_fraction,
+            report.final_planar_error.first().map_or(f64::NAN, |e| e.0 * 1e3)
+        );
+    } else {
+        for (o, (d, yaw)) in task.objects.iter().zip(&report.final_planar_error) {
+            println!("  {}: {:.1} mm and {:.1}° from its goal pose", o.category.name(), d * 1e3, yaw.to_degrees());
+        }
     }
     let mut images = vec![&report.reference_before, &report.reference_after];
     images.extend(report.goal_renderings.iter());

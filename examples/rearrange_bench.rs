@@ -3,11 +3,14 @@
 //!
 //! Writes `OUT/rearrange_bench.md` (the table) and `OUT/rearrange_bench.json`
 //! (every episode) and prints the table: success rate, final ground-truth
-//! error (median, p90), pushes executed (mean) and planning time per push
-//! (mean).
+//! error (median, p90; for debris the pieces' mean distance outside the goal
+//! region), the fraction of debris inside the region (median), pushes
+//! executed (mean) and planning time per push (mean). The oracle does not
+//! run debris (see `d3fields::rearrange`'s debris module): those rows are
+//! skipped and say so.
 //!
 //! `cargo run --release --example rearrange_bench [-- --seeds N (20) --first-seed N (0)
-//! --tasks push_single,push_multi,compositional --dynamics gnn,sim --budget N (15) --out DIR (out)]`
+//! --tasks push_single,push_multi,debris,compositional --dynamics gnn,sim --budget N (15) --out DIR (out)]`
 
 use std::error::Error;
 use std::fmt::Write as _;
@@ -27,7 +30,7 @@ fn params_for(dynamics: &str, budget: usize) -> Result<RearrangeParams, Box<dyn 
 
 fn main() -> Result<(), Box<dyn Error>> {
     let (mut seeds, mut first, mut budget, mut out) = (20u64, 0u64, 15usize, PathBuf::from("out"));
-    let mut tasks = vec![Task::PushSingle, Task::PushMulti, Task::Compositional];
+    let mut tasks = Task::ALL.to_vec();
     let mut dynamics = vec!["gnn".to_string(), "sim".to_string()];
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -43,22 +46,28 @@ fn main() -> Result<(), Box<dyn Error>> {
         }
     }
     std::fs::create_dir_all(&out)?;
-    let mut table = String::from("| task | dynamics | episodes | success | final error median (mm) | p90 (mm) | pushes (mean) | planning per push (s) |\n|---|---|---|---|---|---|---|---|\n");
+    let mut table = String::from(
+        "| task | dynamics | episodes | success | final error median (mm) | p90 (mm) | debris inside (median) | pushes (mean) | planning per push (s) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
     let mut episodes = Vec::new();
     for &task in &tasks {
-        if task == Task::Debris {
-            println!("debris: skipped (not implemented: no region goal cost yet)");
-            continue;
-        }
         for dyn_name in &dynamics {
+            if task == Task::Debris && dyn_name == "sim" {
+                println!("debris sim: skipped (the oracle does not copy debris scenes: one rollout of a 300-piece push takes 1–8 s)");
+                continue;
+            }
             let params = params_for(dyn_name, budget)?;
             let mut reports: Vec<EpisodeReport> = Vec::new();
             for seed in first..first + seeds {
                 let spec = TaskSpec::new(task, seed)?;
                 match run_episode(&spec, &params, None, None) {
                     Ok(r) => {
+                        let inside = match (r.initial_fraction_inside, r.final_fraction_inside) {
+                            (Some(a), Some(b)) => format!(", inside {:.0} % → {:.0} %", 100.0 * a, 100.0 * b),
+                            _ => String::new(),
+                        };
                         println!(
-                            "{task} {dyn_name} seed {seed}: {} error {:.1} → {:.1} mm, {} pushes, {:.1} s",
+                            "{task} {dyn_name} seed {seed}: {} error {:.1} → {:.1} mm{inside}, {} pushes, {:.1} s",
                             if r.success { "success" } else { "failure" },
                             r.initial_error_m * 1e3,
                             r.final_error_m * 1e3,
@@ -68,6 +77,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                         episodes.push(serde_json::json!({
                             "task": task.name(), "dynamics": dyn_name, "seed": seed, "success": r.success,
                             "initial_error_m": r.initial_error_m, "final_error_m": r.final_error_m,
+                            "initial_fraction_inside": r.initial_fraction_inside, "final_fraction_inside": r.final_fraction_inside,
                             "pushes": r.pushes_executed(), "stop": r.stop.name(), "mean_planning_s": r.mean_planning_s(), "wall_s": r.wall_s,
                         }));
                         reports.push(r);
@@ -77,8 +87,10 @@ fn main() -> Result<(), Box<dyn Error>> {
             }
             let n = reports.len().max(1) as f64;
             let errors: Vec<f64> = reports.iter().map(|r| r.final_error_m * 1e3).collect();
+            let inside: Vec<f64> = reports.iter().filter_map(|r| r.final_fraction_inside).collect();
+            let inside = if inside.is_empty() { "—".to_string() } else { format!("{:.0}%", 100.0 * percentile(&inside, 0.5)) };
             let line = format!(
-                "| {task} | {dyn_name} | {} | {:.0}% | {:.1} | {:.1} | {:.1} | {:.2} |",
+                "| {task} | {dyn_name} | {} | {:.0}% | {:.1} | {:.1} | {inside} | {:.1} | {:.2} |",
                 reports.len(),
                 100.0 * reports.iter().filter(|r| r.success).count() as f64 / n,
                 percentile(&errors, 0.5),

@@ -26,10 +26,11 @@ use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushPa
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::{Push, PushParams, RenderParams, Rendering, Scene};
 
+use super::debris::run_debris_episode;
 use super::error::{RearrangeError, Result};
 use super::goal::{goal_cost, reference_camera, render_goals, GoalView};
 use super::oracle::SimDynamics;
-use super::planner::{plan_push, PlannerParams};
+use super::planner::{plan_push, proposals, PlannedPush, PlannerParams};
 use super::task::{wrap, PlanarPose, Task, TaskSpec};
 
 /// The trained push dynamics shipped with the crate
@@ -120,6 +121,22 @@ pub struct RearrangeParams {
     pub push: PushParams,
     /// The region keypoints are sampled in, `(min, max)` corners, world, metres.
     pub keypoint_bounds_m: ([f32; 3], [f32; 3]),
+    /// Debris task: the pusher tip's height above the table, metres (below
+    /// the 6 mm pieces' tops; `push.tip_height_m` is for objects).
+    pub debris_tip_height_m: f64,
+    /// Debris task: success when at least this fraction of the pieces lies
+    /// in the goal region (ground truth).
+    pub debris_success_fraction: f64,
+    /// Debris task: proposal sweeps start at up to this many outlying keypoints.
+    pub debris_anchors: usize,
+    /// Debris task: the region cost's margin, pixels of the reference camera
+    /// ([`d3fields_core::goal_region::GoalRegion::with_margin_px`]): the plan
+    /// aims at the region eroded by this much, so pieces end inside, not on
+    /// the border (12 px = 1.5 cm on the table).
+    pub debris_margin_px: f32,
+    /// Debris task: the longest push, metres (replaces
+    /// `planner.max_push_m`: a sweep crosses the patch and the region).
+    pub debris_max_push_m: f32,
 }
 
 impl RearrangeParams {
@@ -158,6 +175,11 @@ impl Default for RearrangeParams {
             correspondence: CorrespondenceParams { scale: 20.0, ..CorrespondenceParams::default() },
             push: PushParams::default(),
             keypoint_bounds_m: ([-0.45, -0.38, 0.0], [0.42, 0.38, 0.2]),
+            debris_tip_height_m: 0.003,
+            debris_success_fraction: 0.8,
+            debris_anchors: 12,
+            debris_max_push_m: 0.3,
+            debris_margin_px: 12.0,
         }
     }
 }
@@ -181,7 +203,8 @@ pub struct PushRecord {
     /// the simulator's true poses put them (each keypoint fixed in its
     /// object's frame at the first frame), metres: large values mean the
     /// tracker lost the object, not that the plan was bad. Measured before
-    /// any re-detection.
+    /// any re-detection. 0 for debris, whose keypoints are sampled afresh on
+    /// every frame.
     pub tracking_error_m: f64,
     /// Whether a lost track was re-detected after this push.
     pub redetected: bool,
@@ -223,7 +246,8 @@ pub struct EpisodeReport {
     pub seed: u64,
     /// `gnn` or `sim`.
     pub dynamics: &'static str,
-    /// Ground-truth mean keypoint error at the start, metres.
+    /// Ground-truth mean keypoint error at the start, metres (debris: the
+    /// pieces' mean distance outside the goal region).
     pub initial_error_m: f64,
     /// … at the end, metres.
     pub final_error_m: f64,
@@ -235,8 +259,14 @@ pub struct EpisodeReport {
     /// How many times a lost track was re-detected (see
     /// [`RearrangeParams::redetect_below`]).
     pub redetections: usize,
-    /// Whether `final_error_m ≤ success_m`.
+    /// Whether `final_error_m ≤ success_m` (debris: whether
+    /// `final_fraction_inside ≥ debris_success_fraction`).
     pub success: bool,
+    /// Debris: the fraction of pieces in the goal region at the start
+    /// (ground truth); `None` for objects.
+    pub initial_fraction_inside: Option<f64>,
+    /// … at the end.
+    pub final_fraction_inside: Option<f64>,
     /// Goal cost at the start and the end (pixels²).
     pub initial_cost: f32,
     /// … at the end.
@@ -266,7 +296,6 @@ impl EpisodeReport {
     }
 }
 
-/// Renders the corner rig and builds the field.
 /// For each keypoint (concatenated over objects), its object's index.
 fn instance_of_keypoints(keypoints: &[Keypoints]) -> Vec<usize> {
     keypoints.iter().enumerate().flat_map(|(i, k)| std::iter::repeat_n(i, k.points_in_world.len())).collect()
@@ -309,7 +338,8 @@ fn on_instance_fraction(field: &Field, points: &[[f32; 3]], instance: usize) -> 
     Ok(on as f32 / points.len().max(1) as f32)
 }
 
-fn observe(scene: &Scene, params: &RearrangeParams) -> Result<(Field, Vec<View>)> {
+/// Renders the corner rig and builds the field.
+pub(super) fn observe(scene: &Scene, params: &RearrangeParams) -> Result<(Field, Vec<View>)> {
     let renderings = scene.render_rig(&params.render)?;
     let views = scene
         .camera_rig()
@@ -359,11 +389,11 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-fn time_ns(scene: &Scene) -> u64 {
+pub(super) fn time_ns(scene: &Scene) -> u64 {
     (scene.steps() as f64 * scene.dt_s() * 1e9) as u64
 }
 
-fn log_frame(recorder: &mut Option<&mut Recorder>, scene: &Scene, views: &[View], keypoints: &[[f32; 3]]) -> Result<()> {
+pub(super) fn log_frame(recorder: &mut Option<&mut Recorder>, scene: &Scene, views: &[View], keypoints: &[[f32; 3]]) -> Result<()> {
     if let Some(rec) = recorder.as_deref_mut() {
         let t = time_ns(scene);
         rec.log_views(t, views)?;
@@ -376,17 +406,28 @@ fn log_frame(recorder: &mut Option<&mut Recorder>, scene: &Scene, views: &[View]
     Ok(())
 }
 
+/// Logs the pushes a plan considered (the first 64) and the chosen one.
+pub(super) fn log_plan(recorder: &mut Option<&mut Recorder>, scene: &Scene, plan: &PlannedPush) -> Result<()> {
+    if let Some(rec) = recorder.as_deref_mut() {
+        let as_push = |u: &[f32; 4]| RecordedPush { start_in_world: [u[0] as f64, u[1] as f64, 0.01], end_in_world: [u[2] as f64, u[3] as f64, 0.01] };
+        let mut logged: Vec<RecordedPush> = plan.considered.iter().take(64).map(as_push).collect();
+        logged.push(as_push(&plan.push));
+        rec.log_pushes(time_ns(scene), &logged)?;
+    }
+    Ok(())
+}
+
 /// Runs one rearrangement of `task`. `goal_views` replaces the rendered goal
 /// images (e.g. descriptor maps from a foundation model); `recorder` receives
 /// views, keypoints, goal points, the considered and chosen pushes, and the
 /// arm's joint states.
 pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option<Vec<GoalView>>, mut recorder: Option<&mut Recorder>) -> Result<EpisodeReport> {
     let started = Instant::now();
-    if task.task == Task::Debris {
-        return Err(RearrangeError::InvalidArgument { argument: "task", reason: "the debris task is not implemented yet (no region goal cost)".into() });
-    }
     if params.push_budget == 0 {
         return Err(RearrangeError::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
+    }
+    if task.task == Task::Debris {
+        return run_debris_episode(task, params, goal_views, recorder);
     }
     let mut scene = Scene::new(&task.scene_spec())?;
     let reference = reference_camera()?;
@@ -457,11 +498,11 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         let widen = 1.0 + stalls as f32;
         let planner = PlannerParams { seed: params.planner.seed.wrapping_add(k as u64), sigma_m: params.planner.sigma_m * widen, ..params.planner.clone() };
         let plan = match &learned {
-            Some(model) => plan_push(model, &goal.cost, &state, &instance_of, &goal.targets_xy, &tabu, &planner)?,
+            Some(model) => plan_push(model, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &tabu, &planner)?,
             None => {
                 let poses = (0..task.objects.len()).map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?))).collect::<Result<Vec<_>>>()?;
                 let oracle = SimDynamics::new(task.scene_spec(), poses, instance_of.clone(), params.push.clone());
-                plan_push(&oracle, &goal.cost, &state, &instance_of, &goal.targets_xy, &tabu, &planner)?
+                plan_push(&oracle, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &tabu, &planner)?
             }
         };
         if plan.predicted_cost > cost_now * (1.0 - params.min_improvement) {
@@ -473,12 +514,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             continue;
         }
         stalls = 0;
-        if let Some(rec) = recorder.as_deref_mut() {
-            let as_push = |u: &[f32; 4]| RecordedPush { start_in_world: [u[0] as f64, u[1] as f64, 0.01], end_in_world: [u[2] as f64, u[3] as f64, 0.01] };
-            let mut logged: Vec<RecordedPush> = plan.considered.iter().take(64).map(as_push).collect();
-            logged.push(as_push(&plan.push));
-            rec.log_pushes(time_ns(&scene), &logged)?;
-        }
+        log_plan(&mut recorder, &scene, &plan)?;
         let u = plan.push;
         // Track part-way along the push too: the tracker follows small
         // inter-frame motions, not a whole push at once.
@@ -593,6 +629,8 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         final_planar_error,
         redetections,
         success: final_error_m <= params.success_m,
+        initial_fraction_inside: None,
+        final_fraction_inside: None,
         initial_cost,
         final_cost: cost_now,
         pushes,

@@ -14,13 +14,18 @@
 
 use d3fields_core::correspondence::{goal_correspondence, CorrespondenceParams, GoalImage};
 use d3fields_core::goal_cost::{GoalCost, GoalTerm};
+use d3fields_core::goal_region::GoalRegion;
 use d3fields_core::keypoints::Keypoints;
 use d3fields_core::{Camera, DescriptorMap};
 use nalgebra::{Point3, Vector3};
 use sim_rapier::{centred_intrinsics, CameraRig, RenderParams, Rendering, Scene};
 
 use super::error::{RearrangeError, Result};
-use super::task::TaskSpec;
+use super::task::{Task, TaskSpec};
+
+/// How the debris task's goal region is drawn into the goal image: this
+/// colour, blended half and half with the table.
+const REGION_RGB: [f32; 3] = [0.95, 0.85, 0.2];
 
 /// One goal image as the planner uses it.
 #[derive(Debug, Clone)]
@@ -58,17 +63,59 @@ pub struct RenderedGoal {
 
 /// Renders every goal image of `task` from `camera`: the goal scene (other
 /// instances at the goal poses) with the simulator's synthetic descriptors.
+/// For [`Task::Debris`], the empty table with the goal region (a disc of
+/// [`TaskSpec::goal_radius_m`] around the goal centre) drawn in: blended
+/// colour, and label 1 on its pixels.
 pub fn render_goals(task: &TaskSpec, camera: &Camera, params: &RenderParams) -> Result<Vec<RenderedGoal>> {
     (0..task.goal_images.len())
         .map(|g| {
             let scene = Scene::new(&task.goal_scene_spec(g)?)?;
-            let rendering = scene.render(camera, params)?;
+            let mut rendering = scene.render(camera, params)?;
+            if task.task == Task::Debris {
+                let o = &task.objects[0];
+                let region = GoalRegion::disc(camera.clone(), [o.goal.x_m, o.goal.y_m], task.goal_radius_m, 0.0)?;
+                for (i, _) in region.inside().iter().enumerate().filter(|(_, b)| **b) {
+                    rendering.labels[i] = 1;
+                    for (c, &r) in rendering.rgb[3 * i..3 * i + 3].iter_mut().zip(&REGION_RGB) {
+                        *c = 0.5 * *c + 0.5 * r;
+                    }
+                }
+            }
             let map = DescriptorMap::new(rendering.grid_rows, rendering.grid_cols, rendering.channels, rendering.descriptors.clone())?;
             let image = GoalImage::new(map, rendering.width, rendering.height, Some(rendering.labels.clone()))?;
             let objects = task.goal_images[g].objects.iter().enumerate().map(|(k, &i)| ((k + 1) as u16, i)).collect();
             Ok(RenderedGoal { rendering, view: GoalView { camera: camera.clone(), image, objects } })
         })
         .collect()
+}
+
+/// The goal region of a debris goal view: the pixels its labels give its
+/// first `(label, object)` pair. The image's size must be the camera's.
+pub fn goal_region(view: &GoalView) -> Result<GoalRegion> {
+    let &(label, _) = view.objects.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "the goal view names no object".into() })?;
+    let labels = view.image.labels().ok_or_else(|| RearrangeError::InvalidArgument {
+        argument: "views",
+        reason: "a debris goal image needs labels: the goal region's pixels carry its label".into(),
+    })?;
+    let k = view.camera.intrinsics();
+    if view.image.size_px() != (k.width, k.height) {
+        return Err(RearrangeError::InvalidArgument {
+            argument: "views",
+            reason: format!("goal image {:?} px, but its camera is {} × {}", view.image.size_px(), k.width, k.height),
+        });
+    }
+    Ok(GoalRegion::new(view.camera.clone(), labels.iter().map(|&l| l == label).collect())?)
+}
+
+/// The goal region on the plane `z = height_m`: the centre (where its pixel
+/// centroid's ray meets the plane) and the radius of the disc of equal area,
+/// metres; `None` if the rays miss the plane.
+pub fn region_on_table(region: &GoalRegion, height_m: f64) -> Option<([f64; 2], f64)> {
+    let c = region.centroid_px();
+    let r_px = (region.area_px() as f64 / std::f64::consts::PI).sqrt();
+    let centre = ray_at_height(region.camera(), [c[0] as f32, c[1] as f32], height_m)?;
+    let edge = ray_at_height(region.camera(), [(c[0] + r_px) as f32, c[1] as f32], height_m)?;
+    Some((centre, (edge[0] - centre[0]).hypot(edge[1] - centre[1])))
 }
 
 /// The goal of one rearrangement: the cost over the concatenated keypoints of

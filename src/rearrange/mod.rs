@@ -2,6 +2,7 @@
 //! correspondence → MPPI over pushes through learned (or simulated) dynamics
 //! → Gen3 pushes in rapier, until the keypoints match the goal.
 
+mod debris;
 mod episode;
 mod error;
 mod goal;
@@ -10,10 +11,11 @@ mod oracle;
 mod planner;
 mod task;
 
+pub use debris::{shipped_debris_model, SHIPPED_DEBRIS_MODEL};
 pub use episode::{run_episode, shipped_model, DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, StopReason, SHIPPED_MODEL};
 pub use error::{RearrangeError, Result};
-pub use goal::{goal_cost, ray_at_height, reference_camera, render_goals, Goal, GoalView, RenderedGoal};
+pub use goal::{goal_cost, goal_region, ray_at_height, reference_camera, region_on_table, render_goals, Goal, GoalView, RenderedGoal};
 pub use hull::{convex_hull, signed_distance};
 pub use oracle::SimDynamics;
-pub use planner::{evaluate, plan_push, proposals, Borrowed, PlannedPush, PlannerParams, PushCost};
-pub use task::{wrap, GoalImageSpec, PlanarPose, Task, TaskObject, TaskSpec, WORKSPACE_M};
+pub use planner::{debris_proposals, evaluate, plan_push, proposals, Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost};
+pub use task::{debris_region_radius_m, wrap, GoalImageSpec, DEBRIS_PIECE_M, PlanarPose, Task, TaskObject, TaskSpec, WORKSPACE_M};

@@ -26,6 +26,7 @@
 use std::time::Instant;
 
 use d3fields_core::goal_cost::GoalCost;
+use d3fields_core::goal_region::GoalRegion;
 use d3fields_mppi::{BatchCost, BatchDynamics, Bounds, Covariance, Mppi, MppiParams, PlannerRng};
 use rand::SeedableRng;
 
@@ -109,10 +110,38 @@ impl PlannerParams {
     }
 }
 
+/// A cost of a keypoint set that a plan minimises: the goal image's Eq. 8
+/// ([`GoalCost`]) or a goal region ([`GoalRegion`]), pixels².
+pub trait KeypointCost: Sync {
+    /// The keypoint count the cost is defined for (`None`: any).
+    fn n_keypoints(&self) -> Option<usize>;
+    /// The cost of `keypoints_in_world`.
+    fn cost(&self, keypoints_in_world: &[[f32; 3]]) -> Result<f32>;
+}
+
+impl KeypointCost for GoalCost {
+    fn n_keypoints(&self) -> Option<usize> {
+        Some(GoalCost::n_keypoints(self))
+    }
+    fn cost(&self, keypoints_in_world: &[[f32; 3]]) -> Result<f32> {
+        Ok(GoalCost::cost(self, keypoints_in_world)?)
+    }
+}
+
+impl KeypointCost for GoalRegion {
+    fn n_keypoints(&self) -> Option<usize> {
+        None
+    }
+    fn cost(&self, keypoints_in_world: &[[f32; 3]]) -> Result<f32> {
+        Ok(GoalRegion::cost(self, keypoints_in_world)?)
+    }
+}
+
 /// The push cost `J` above as a batched cost over one-push rollouts.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct PushCost<'a> {
-    goal: &'a GoalCost,
+    goal: &'a dyn KeypointCost,
+    state_len: usize,
     hulls: Vec<Vec<[f32; 2]>>,
     tabu: Vec<[f32; 4]>,
     weight: f32,
@@ -126,12 +155,12 @@ impl<'a> PushCost<'a> {
     /// `penalty · c_goal(keypoints)`. The start's clearance is measured to the
     /// convex hull of each object's keypoints on the table plane; pushes
     /// within 1.5 cm (every coordinate) of a `tabu` push are penalised too.
-    pub fn new(goal: &'a GoalCost, keypoints: &[f32], instance_of: &[usize], tabu: &[[f32; 4]], params: &PlannerParams) -> Result<Self> {
+    pub fn new(goal: &'a dyn KeypointCost, keypoints: &[f32], instance_of: &[usize], tabu: &[[f32; 4]], params: &PlannerParams) -> Result<Self> {
         let (rows, rest) = keypoints.as_chunks::<3>();
-        if !rest.is_empty() || rows.len() != goal.n_keypoints() || instance_of.len() != rows.len() {
+        if !rest.is_empty() || rows.is_empty() || goal.n_keypoints().is_some_and(|n| n != rows.len()) || instance_of.len() != rows.len() {
             return Err(RearrangeError::InvalidArgument {
                 argument: "keypoints",
-                reason: format!("{} values and {} instance ids for a goal over {} keypoints × 3", keypoints.len(), instance_of.len(), goal.n_keypoints()),
+                reason: format!("{} values and {} instance ids for a goal over {:?} keypoints × 3", keypoints.len(), instance_of.len(), goal.n_keypoints()),
             });
         }
         let current = goal.cost(rows)?;
@@ -141,6 +170,7 @@ impl<'a> PushCost<'a> {
             .collect();
         Ok(Self {
             goal,
+            state_len: keypoints.len(),
             hulls,
             tabu: tabu.to_vec(),
             weight: params.penalty * current.max(1.0),
@@ -169,8 +199,7 @@ impl<'a> PushCost<'a> {
 
 impl BatchCost for PushCost<'_> {
     fn running(&self, states: &[f32], actions: &[f32], _t: usize, out: &mut [f32]) {
-        let n = self.goal.n_keypoints() * 3;
-        for ((x, u), o) in states.chunks_exact(n).zip(actions.chunks_exact(4)).zip(out.iter_mut()) {
+        for ((x, u), o) in states.chunks_exact(self.state_len).zip(actions.chunks_exact(4)).zip(out.iter_mut()) {
             let (rows, _) = x.as_chunks::<3>();
             // A failed evaluation (non-finite keypoints) makes the sample worthless.
             *o = self.goal.cost(rows).map_or(f32::INFINITY, |c| c + self.penalty(u));
@@ -320,6 +349,49 @@ fn principal_angle(pairs: &[([f32; 2], [f32; 2])], c: [f32; 2]) -> f32 {
     0.5 * (2.0 * sxy).atan2(sxx - syy) + std::f32::consts::FRAC_PI_2
 }
 
+/// Proposal pushes that sweep debris into a goal region (centre
+/// `centre_xy`, radius `radius_m`, on the table): from up to
+/// `anchors` keypoints outside the region, spread by farthest-point
+/// sampling, pushes toward the centre at lateral offsets
+/// `{0, ±PUSHER_BAND_M}`, starting `r_clear` behind the keypoint and
+/// ending at the centre or `½ · radius` short of it.
+pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, anchors: usize, params: &PlannerParams) -> Vec<[f32; 4]> {
+    let (rows, _) = keypoints.as_chunks::<3>();
+    let dist = |p: &[f32; 3]| (p[0] - centre_xy[0]).hypot(p[1] - centre_xy[1]);
+    let outside: Vec<[f32; 2]> = rows.iter().filter(|p| dist(p) > radius_m).map(|p| [p[0], p[1]]).collect();
+    // Farthest-point sampling, from the keypoint farthest from the centre.
+    let mut chosen: Vec<[f32; 2]> = Vec::new();
+    let mut gap: Vec<f32> = vec![f32::INFINITY; outside.len()];
+    let far = |q: &[f32; 2]| (q[0] - centre_xy[0]).hypot(q[1] - centre_xy[1]);
+    let mut next = outside.iter().enumerate().max_by(|a, b| far(a.1).total_cmp(&far(b.1))).map(|(i, _)| i);
+    while let Some(i) = next {
+        if chosen.len() >= anchors {
+            break;
+        }
+        let a = outside[i];
+        chosen.push(a);
+        for (g, q) in gap.iter_mut().zip(&outside) {
+            *g = g.min((q[0] - a[0]).hypot(q[1] - a[1]));
+        }
+        next = gap.iter().enumerate().filter(|(_, g)| **g > 0.01).max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i);
+    }
+    let mut out = Vec::new();
+    for a in chosen {
+        let (dx, dy) = (centre_xy[0] - a[0], centre_xy[1] - a[1]);
+        let d = dx.hypot(dy).max(1e-6);
+        let (dir, perp) = ([dx / d, dy / d], [-dy / d, dx / d]);
+        for offset in [0.0, -PUSHER_BAND_M, PUSHER_BAND_M] {
+            let back = params.clearance_m;
+            let start = [a[0] - dir[0] * back + perp[0] * offset, a[1] - dir[1] * back + perp[1] * offset];
+            for short in [0.0, 0.5] {
+                let len = (back + d - short * radius_m).clamp(0.02, params.max_push_m);
+                out.push(clamp_push([start[0], start[1], start[0] + dir[0] * len, start[1] + dir[1] * len], params));
+            }
+        }
+    }
+    out
+}
+
 fn clamp_push(u: [f32; 4], params: &PlannerParams) -> [f32; 4] {
     let [[x0, x1], [y0, y1]] = params.push_area_m;
     [u[0].clamp(x0, x1), u[1].clamp(y0, y1), u[2].clamp(x0, x1), u[3].clamp(y0, y1)]
@@ -345,16 +417,18 @@ pub fn evaluate<D: BatchDynamics>(dynamics: &D, cost: &PushCost<'_>, keypoints: 
         .collect()
 }
 
-/// Plans one push from `keypoints` (`N × 3`) toward `goal`.
+/// Plans one push from `keypoints` (`N × 3`; keypoint `j` on object
+/// `instance_of[j]`, whose hull the push must start clear of) toward `goal`,
+/// starting from `proposals` ([`proposals`] or [`debris_proposals`]).
 ///
 /// `tabu` lists pushes that were executed and moved nothing, so the model
 /// was wrong about them; they are penalised.
 pub fn plan_push<D: BatchDynamics>(
     dynamics: &D,
-    goal: &GoalCost,
+    goal: &dyn KeypointCost,
     keypoints: &[f32],
     instance_of: &[usize],
-    targets_xy: &[Option<[f32; 2]>],
+    proposals: Vec<[f32; 4]>,
     tabu: &[[f32; 4]],
     params: &PlannerParams,
 ) -> Result<PlannedPush> {
@@ -365,15 +439,15 @@ pub fn plan_push<D: BatchDynamics>(
             reason: format!("state/action dims {}/{} for {} keypoint values and 4-value pushes", dynamics.state_dim(), dynamics.action_dim(), keypoints.len()),
         });
     }
-    if instance_of.len() * 3 != keypoints.len() || targets_xy.len() * 3 != keypoints.len() {
-        return Err(RearrangeError::InvalidArgument { argument: "instance_of/targets_xy", reason: "need one entry per keypoint".into() });
+    if instance_of.len() * 3 != keypoints.len() {
+        return Err(RearrangeError::InvalidArgument { argument: "instance_of", reason: "need one entry per keypoint".into() });
     }
     let cost = PushCost::new(goal, keypoints, instance_of, tabu, params)?;
     let (rows, _) = keypoints.as_chunks::<3>();
     let current_cost = goal.cost(rows)?;
-    let mut considered = proposals(keypoints, instance_of, targets_xy, params);
+    let mut considered = proposals;
     if considered.is_empty() {
-        return Err(RearrangeError::InvalidArgument { argument: "targets_xy", reason: "no object has goal points to push toward".into() });
+        return Err(RearrangeError::InvalidArgument { argument: "proposals", reason: "no push to start from (no object has goal points to push toward?)".into() });
     }
     let costs = evaluate(dynamics, &cost, keypoints, &considered, params.chunk_size);
     let (best, best_cost) = argmin(&costs);

@@ -104,7 +104,8 @@ pub struct TaskObject {
     pub category: Category,
     /// Where it starts.
     pub start: PlanarPose,
-    /// Where it should end (for debris: the centre of the goal region).
+    /// Where it should end (for debris: the centre of the goal region; the
+    /// debris "pose" is the pieces' centroid).
     pub goal: PlanarPose,
 }
 
@@ -128,7 +129,8 @@ pub struct TaskSpec {
     pub objects: Vec<TaskObject>,
     /// The goal images.
     pub goal_images: Vec<GoalImageSpec>,
-    /// For [`Task::Debris`]: the radius of the goal region, metres.
+    /// For [`Task::Debris`]: the radius of the goal region, metres
+    /// ([`debris_region_radius_m`]).
     pub goal_radius_m: f64,
     /// For [`Task::Debris`]: the number of debris pieces.
     pub debris_count: usize,
@@ -193,6 +195,34 @@ fn draw_objects(rng: &mut ChaCha8Rng, categories: &[Category], distance_m: (f64,
     Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no non-overlapping placement found".into() })
 }
 
+/// The nominal edge of a debris piece at scale 1, metres (the simulator's
+/// pieces are 6 mm cubes and balls, scaled by 0.8–1.2).
+pub const DEBRIS_PIECE_M: f64 = 0.006;
+
+/// The goal region's radius for `count` debris pieces: a disc of 3 × their
+/// footprint, `r = √(3 n s² / π)` with `s` = [`DEBRIS_PIECE_M`] (59 mm for
+/// 100 pieces, 102 mm for 300). The simulator lays the pieces out on a grid
+/// with 1.6 s pitch, so the start patch would fit about as well.
+pub fn debris_region_radius_m(count: usize) -> f64 {
+    (3.0 * count as f64 * DEBRIS_PIECE_M * DEBRIS_PIECE_M / PI).sqrt()
+}
+
+/// The debris patch's start and the goal region's centre 10–16 cm away,
+/// both at least half the region's radius inside the workspace.
+fn draw_debris(rng: &mut ChaCha8Rng, radius_m: f64) -> Result<Vec<TaskObject>> {
+    let margin = 0.5 * radius_m;
+    for _ in 0..2000 {
+        let (x, y) = (rng.random_range(WORKSPACE_M[0][0]..WORKSPACE_M[0][1]), rng.random_range(WORKSPACE_M[1][0]..WORKSPACE_M[1][1]));
+        let d = rng.random_range(0.10..=0.16);
+        let heading: f64 = rng.random_range(-PI..PI);
+        let (gx, gy) = (x + d * heading.cos(), y + d * heading.sin());
+        if inside(x, y, margin) && inside(gx, gy, margin) {
+            return Ok(vec![TaskObject { category: Category::Debris, start: PlanarPose::new(x, y, 0.0), goal: PlanarPose::new(gx, gy, 0.0) }]);
+        }
+    }
+    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no debris placement found".into() })
+}
+
 /// `a` wrapped into `(−π, π]`.
 pub fn wrap(a: f64) -> f64 {
     let mut a = a % (2.0 * PI);
@@ -240,8 +270,9 @@ impl TaskSpec {
             }
             Task::Debris => {
                 let count = rng.random_range(100..=300);
-                let objects = draw_objects(&mut rng, &[Category::Debris], (0.12, 0.20), 0.0)?;
-                (objects, vec![GoalImageSpec { scene_seed: goal_seed, objects: vec![0] }], 0.08, count)
+                let radius = debris_region_radius_m(count);
+                let objects = draw_debris(&mut rng, radius)?;
+                (objects, vec![GoalImageSpec { scene_seed: goal_seed, objects: vec![0] }], radius, count)
             }
         };
         Ok(Self { task, seed, objects, goal_images, goal_radius_m, debris_count })
@@ -259,12 +290,16 @@ impl TaskSpec {
 
     /// The goal scene of goal image `image`: other instances of its objects
     /// at their goal poses (instance ids `1..` in the order of
-    /// [`GoalImageSpec::objects`]).
+    /// [`GoalImageSpec::objects`]). For [`Task::Debris`], the empty table:
+    /// the goal region is drawn onto its image ([`super::render_goals`]).
     pub fn goal_scene_spec(&self, image: usize) -> Result<SceneSpec> {
         let spec = self.goal_images.get(image).ok_or_else(|| RearrangeError::InvalidArgument {
             argument: "image",
             reason: format!("{image} ≥ {} goal images", self.goal_images.len()),
         })?;
+        if self.task == Task::Debris {
+            return Ok(SceneSpec::with_objects(spec.scene_seed, Vec::new()));
+        }
         let objects = spec
             .objects
             .iter()
@@ -273,10 +308,6 @@ impl TaskSpec {
                 ObjectSpec::at(o.category, o.goal.x_m, o.goal.y_m, o.goal.yaw_rad)
             })
             .collect();
-        let mut scene = SceneSpec::with_objects(spec.scene_seed, objects);
-        if self.task == Task::Debris {
-            scene.debris_count = Some(self.debris_count);
-        }
-        Ok(scene)
+        Ok(SceneSpec::with_objects(spec.scene_seed, objects))
     }
 }

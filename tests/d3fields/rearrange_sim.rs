@@ -2,7 +2,8 @@
 //! ground truth and independent computations.
 
 use d3fields::rearrange::{
-    convex_hull, goal_cost, proposals, ray_at_height, reference_camera, render_goals, run_episode, signed_distance, wrap, RearrangeParams, Task, TaskSpec,
+    convex_hull, debris_proposals, debris_region_radius_m, goal_cost, goal_region, proposals, ray_at_height, reference_camera, region_on_table, render_goals,
+    run_episode, signed_distance, wrap, PlannerParams, RearrangeParams, Task, TaskSpec,
 };
 use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
 use nalgebra::Point3;
@@ -154,4 +155,82 @@ fn a_short_push_single_halves_the_ground_truth_error() {
     assert!(report.final_error_m <= 0.5 * report.initial_error_m, "error {:.1} → {:.1} mm", report.initial_error_m * 1e3, report.final_error_m * 1e3);
     // The tracked keypoints agree with the cost the loop reports.
     assert!(report.final_cost < report.initial_cost);
+}
+
+#[test]
+fn two_debris_pushes_gather_pieces_into_the_region() {
+    // Seed 6: 140 pieces, a 69 mm region 113 mm away.
+    let task = TaskSpec::new(Task::Debris, 6).unwrap();
+    let mut params = RearrangeParams { push_budget: 2, ..RearrangeParams::default() };
+    params.planner.samples = 16;
+    params.planner.iterations = 1;
+    let report = run_episode(&task, &params, None, None).unwrap();
+    let (before, after) = (report.initial_fraction_inside.unwrap(), report.final_fraction_inside.unwrap());
+    eprintln!(
+        "debris seed 6: inside {:.0} % → {:.0} %, outside distance {:.1} → {:.1} mm, cost {:.0} → {:.0} px², {} pushes",
+        100.0 * before,
+        100.0 * after,
+        report.initial_error_m * 1e3,
+        report.final_error_m * 1e3,
+        report.initial_cost,
+        report.final_cost,
+        report.pushes_executed()
+    );
+    assert_eq!(report.pushes_executed(), 2);
+    // Ground truth: more pieces inside, the rest closer; and the keypoints'
+    // region cost agrees.
+    assert!(after >= before + 0.05, "inside {before:.2} → {after:.2}");
+    assert!(report.final_error_m <= 0.85 * report.initial_error_m);
+    assert!(report.final_cost < report.initial_cost);
+    assert_eq!(report.success, after >= params.debris_success_fraction);
+    // The oracle is refused with a reason.
+    let e = run_episode(&task, &params.clone().with_dynamics(d3fields::rearrange::DynamicsChoice::Simulator), None, None).unwrap_err();
+    assert!(e.to_string().contains("dynamics"), "{e}");
+}
+
+#[test]
+fn the_debris_goal_image_draws_the_task_disc() {
+    let reference = reference_camera().unwrap();
+    for seed in 0..3 {
+        let task = TaskSpec::new(Task::Debris, seed).unwrap();
+        assert!((100..=300).contains(&task.debris_count));
+        assert_eq!(task.goal_radius_m, debris_region_radius_m(task.debris_count));
+        let (start, goal) = (task.objects[0].start, task.objects[0].goal);
+        let d = (goal.x_m - start.x_m).hypot(goal.y_m - start.y_m);
+        assert!((0.10..=0.16).contains(&d), "seed {seed}: {d}");
+        let goals = render_goals(&task, &reference, &RenderParams::default()).unwrap();
+        assert_eq!(goals.len(), 1);
+        // What the planner reads back from the image is the task's disc.
+        let region = goal_region(&goals[0].view).unwrap();
+        let (centre, radius) = region_on_table(&region, 0.0).unwrap();
+        assert!((centre[0] - goal.x_m).hypot(centre[1] - goal.y_m) < 0.002, "seed {seed}: centre {centre:?} vs {goal:?}");
+        assert!((radius - task.goal_radius_m).abs() < 0.002, "seed {seed}: radius {radius} vs {}", task.goal_radius_m);
+        // The empty goal table has no debris; the scene has the pieces.
+        let scene = Scene::new(&task.scene_spec()).unwrap();
+        assert_eq!(scene.object(1).unwrap().bodies.len(), task.debris_count);
+    }
+}
+
+#[test]
+fn debris_proposals_sweep_outlying_keypoints_toward_the_region() {
+    let params = PlannerParams::default();
+    let centre = [0.0f32, 0.0];
+    // A ring of keypoints at 0.15 m around a region of 0.05 m; one inside.
+    let mut keypoints: Vec<f32> = (0..24).flat_map(|k| {
+        let a = k as f32 * std::f32::consts::TAU / 24.0;
+        [0.15 * a.cos(), 0.15 * a.sin(), 0.003]
+    }).collect();
+    keypoints.extend([0.01, 0.0, 0.003]);
+    let props = debris_proposals(&keypoints, centre, 0.05, 6, &params);
+    assert_eq!(props.len(), 6 * 3 * 2);
+    for u in &props {
+        let (s, e) = ([u[0], u[1]], [u[2], u[3]]);
+        // Each starts outside the ring's radius and moves toward the centre.
+        assert!(s[0].hypot(s[1]) > 0.15, "{u:?}");
+        assert!(e[0].hypot(e[1]) < s[0].hypot(s[1]) - 0.05, "{u:?}");
+        let len = (e[0] - s[0]).hypot(e[1] - s[1]);
+        assert!(len <= params.max_push_m + 1e-6);
+    }
+    // Nothing outside: nothing to sweep.
+    assert!(debris_proposals(&[0.01, 0.0, 0.0], centre, 0.05, 6, &params).is_empty());
 }

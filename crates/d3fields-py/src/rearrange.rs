@@ -30,8 +30,10 @@ pub fn reference_camera() -> PyResult<PyCamera> {
 /// rearrange_task(task="push_single", seed=0) -> dict
 ///
 /// The seeded task: "objects" (list of dicts with "category", "start" and
-/// "goal" as (x_m, y_m, yaw_rad)) and "goal_images" (list of lists of the
-/// object indices each goal image shows).
+/// "goal" as (x_m, y_m, yaw_rad)), "goal_images" (list of lists of the
+/// object indices each goal image shows), and for "debris" the pieces'
+/// "debris_count" and the goal region's "goal_radius_m" around the goal
+/// position (both 0 for the other tasks).
 #[pyfunction]
 #[pyo3(signature = (task = "push_single", seed = 0))]
 pub fn rearrange_task<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<Bound<'py, PyDict>> {
@@ -47,6 +49,8 @@ pub fn rearrange_task<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<B
     }
     out.set_item("objects", objects)?;
     out.set_item("goal_images", spec.goal_images.iter().map(|g| g.objects.clone()).collect::<Vec<_>>())?;
+    out.set_item("debris_count", spec.debris_count)?;
+    out.set_item("goal_radius_m", spec.goal_radius_m)?;
     Ok(out)
 }
 
@@ -57,8 +61,9 @@ pub fn rearrange_task<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<B
 /// [0, 1], "depth" (480, 640) metres, "labels" (480, 640) uint16 (label k + 1
 /// shows object `objects[k]`), "features" (48, 64, 64) synthetic descriptors
 /// and "objects" (the task object indices). Run your own feature extractor
-/// on "rgb" and pass the result to `rearrange(goal_images=...)`. Releases
-/// the GIL.
+/// on "rgb" and pass the result to `rearrange(goal_images=...)`. For
+/// "debris" the image is the empty table with the goal region drawn in
+/// (label 1 on its pixels). Releases the GIL.
 #[pyfunction]
 #[pyo3(signature = (task = "push_single", seed = 0))]
 pub fn render_goals<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<Bound<'py, PyList>> {
@@ -114,8 +119,13 @@ fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
 /// the rendered goals with your own descriptor maps (see `render_goals`), as
 /// a list of `(GoalImage, [(label, object_index), ...])` or
 /// `(GoalImage, [...], Camera)` (default camera: `reference_camera()`);
-/// `record` is an MCAP path. Keys: "success", "initial_error_m",
-/// "final_error_m", "final_error_per_object_m", "final_planar_error"
+/// for "debris", one view whose GoalImage labels mark the goal region with
+/// the label of its `(label, 0)` pair (a region you draw; the image must be
+/// the camera's size). `record` is an MCAP path. Keys: "success",
+/// "initial_error_m", "final_error_m" (debris: the pieces' mean distance
+/// outside the region), "initial_fraction_inside" and
+/// "final_fraction_inside" (debris pieces in the region; None for objects),
+/// "final_error_per_object_m", "final_planar_error"
 /// (per object (position m, |yaw| rad)), "initial_cost",
 /// "final_cost" (pixels²), "stop", "wall_s", "pushes" (list of dicts with
 /// "push" (sx, sy, ex, ey) metres, "cost_before", "cost_after",
@@ -163,6 +173,8 @@ pub fn rearrange<'py>(
     out.set_item("success", report.success)?;
     out.set_item("initial_error_m", report.initial_error_m)?;
     out.set_item("final_error_m", report.final_error_m)?;
+    out.set_item("initial_fraction_inside", report.initial_fraction_inside)?;
+    out.set_item("final_fraction_inside", report.final_fraction_inside)?;
     out.set_item("final_error_per_object_m", report.final_error_per_object_m.clone())?;
     out.set_item("final_planar_error", report.final_planar_error.clone())?;
     out.set_item("initial_cost", report.initial_cost)?;

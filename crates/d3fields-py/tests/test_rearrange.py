@@ -40,6 +40,41 @@ def test_goal_images_show_the_goal_objects_where_the_task_says() -> None:
     assert abs(u.mean() - pu) < 25 and abs(v.mean() - pv) < 25
 
 
+def debris_disc_labels(task: dict) -> np.ndarray:
+    """The task's goal disc drawn by hand: label 1 where a pixel's ray meets
+    the table within the radius of the goal position."""
+    cam = d3fields.reference_camera()
+    gx, gy, _ = task["objects"][0]["goal"]
+    # Top-down camera: project the disc's centre and a point on its rim.
+    uv, _ = cam.project(np.array([[gx, gy, 0.0], [gx + task["goal_radius_m"], gy, 0.0]]))
+    (cu, cv), (ru, _) = uv
+    v, u = np.mgrid[0:480, 0:640]
+    return (np.hypot(u - cu, v - cv) <= abs(ru - cu)).astype(np.uint16)
+
+
+def test_the_debris_goal_image_shows_the_goal_region() -> None:
+    task = d3fields.rearrange_task("debris", 0)
+    assert 100 <= task["debris_count"] <= 300 and task["goal_radius_m"] > 0.05
+    (goal,) = d3fields.render_goals("debris", 0)
+    drawn = debris_disc_labels(task)
+    rendered = goal["labels"] == 1
+    # The rendered region is the hand-drawn disc up to its rim's pixels.
+    differ = np.count_nonzero(rendered != (drawn == 1))
+    assert differ < 0.05 * np.count_nonzero(rendered), (differ, np.count_nonzero(rendered))
+
+
+def test_a_debris_goal_region_drawn_by_the_user_drives_a_push() -> None:
+    task = d3fields.rearrange_task("debris", 0)
+    (goal,) = d3fields.render_goals("debris", 0)
+    image = d3fields.GoalImage(goal["features"], 640, 480, debris_disc_labels(task))
+    r = d3fields.rearrange("debris", 0, goal_images=[(image, [(1, 0)])], push_budget=1, samples=8, iterations=1)
+    assert r["task"] == "debris" and len(r["pushes"]) <= 1
+    assert 0.0 <= r["initial_fraction_inside"] <= 1.0 and 0.0 <= r["final_fraction_inside"] <= 1.0
+    assert r["success"] == (r["final_fraction_inside"] >= 0.8)
+    for p in r["pushes"]:
+        assert p["predicted_cost"] < p["cost_before"]
+
+
 @pytest.fixture(scope="module")
 def short_run() -> dict:
     return d3fields.rearrange("push_single", 0, **SHORT)
@@ -74,5 +109,5 @@ def test_errors_name_the_argument() -> None:
         d3fields.rearrange("push_single", goal_images=[("not an image", [(1, 0)])])
     with pytest.raises(ValueError, match="push_budget"):
         d3fields.rearrange("push_single", push_budget=0)
-    with pytest.raises(ValueError, match="debris"):
-        d3fields.rearrange("debris")
+    with pytest.raises(ValueError, match="dynamics"):
+        d3fields.rearrange("debris", dynamics="sim")
