@@ -15,8 +15,9 @@
 //!
 //! Success, from the simulator's ground truth: at least
 //! [`RearrangeParams::debris_success_fraction`] of the pieces' centres lie
-//! within the task's disc. The reported error is the pieces' mean distance
-//! outside the disc, metres (0 inside).
+//! within the task's disc (for goal views the caller gives, the disc of the
+//! region's area at its centroid on the table). The reported error is the
+//! pieces' mean distance outside the disc, metres (0 inside).
 
 use std::time::Instant;
 
@@ -108,7 +109,12 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     let radius_px = (region.area_px() as f64 / std::f64::consts::PI).sqrt();
     let aim_radius_m = radius_m * (1.0 - params.debris_margin_px as f64 / radius_px).max(0.2);
     let o = task.objects.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "task", reason: "no debris object".into() })?;
-    let truth = DebrisTruth { centre_xy: [o.goal.x_m, o.goal.y_m], radius_m: task.goal_radius_m };
+    // A region the caller drew is judged as the disc of its area at its centroid.
+    let truth = if goal_renderings.is_empty() {
+        DebrisTruth { centre_xy, radius_m }
+    } else {
+        DebrisTruth { centre_xy: [o.goal.x_m, o.goal.y_m], radius_m: task.goal_radius_m }
+    };
     if let Some(rec) = recorder.as_deref_mut() {
         let ring: Vec<[f32; 3]> = (0..72)
             .map(|k| {
