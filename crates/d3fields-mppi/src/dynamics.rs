@@ -7,6 +7,76 @@
 /// The random-number generator handed to rollouts (seeded by the planner).
 pub type PlannerRng = rand_pcg::Pcg64Mcg;
 
+/// [`PlannerRng`] with its state in view, for drawing many values at once:
+/// the same stream as `PlannerRng::seed_from_u64(seed)` (PCG-64 MCG, XSL-RR
+/// output), computed four draws at a time from jumped-ahead states so the
+/// 128-bit multiplications overlap.
+pub(crate) struct BlockRng {
+    state: u128,
+}
+
+/// The multiplier of `rand_pcg`'s `Mcg128Xsl64` and its powers.
+const MCG_MUL: u128 = 0x2360_ED05_1FC6_5DA4_4385_DF64_9FCC_F645;
+const MCG_MUL2: u128 = MCG_MUL.wrapping_mul(MCG_MUL);
+const MCG_MUL3: u128 = MCG_MUL2.wrapping_mul(MCG_MUL);
+const MCG_MUL4: u128 = MCG_MUL2.wrapping_mul(MCG_MUL2);
+
+#[inline(always)]
+fn xsl_rr(state: u128) -> u64 {
+    let rot = (state >> 122) as u32;
+    (((state >> 64) as u64) ^ (state as u64)).rotate_right(rot)
+}
+
+impl BlockRng {
+    /// The state `rand_core`'s default `seed_from_u64` gives `Mcg128Xsl64`:
+    /// four PCG-32 outputs as the little-endian bytes of the 128-bit state,
+    /// low bit set.
+    pub(crate) fn seed_from_u64(mut seed: u64) -> Self {
+        let mut pcg32 = || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(11_634_580_027_462_260_723);
+            let s = seed;
+            let xorshifted = (((s >> 18) ^ s) >> 27) as u32;
+            xorshifted.rotate_right((s >> 59) as u32)
+        };
+        let mut state = 0u128;
+        for i in 0..4 {
+            state |= u128::from(pcg32()) << (32 * i);
+        }
+        Self { state: state | 1 }
+    }
+
+    /// Fills `out` with the next `out.len()` draws (`next_u64` in turn).
+    pub(crate) fn fill(&mut self, out: &mut [u64]) {
+        let mut blocks = out.chunks_exact_mut(4);
+        let s = self.state;
+        let (mut s0, mut s1, mut s2, mut s3) =
+            (s.wrapping_mul(MCG_MUL), s.wrapping_mul(MCG_MUL2), s.wrapping_mul(MCG_MUL3), s.wrapping_mul(MCG_MUL4));
+        let mut last = s;
+        for b in &mut blocks {
+            b[0] = xsl_rr(s0);
+            b[1] = xsl_rr(s1);
+            b[2] = xsl_rr(s2);
+            b[3] = xsl_rr(s3);
+            last = s3;
+            s0 = s0.wrapping_mul(MCG_MUL4);
+            s1 = s1.wrapping_mul(MCG_MUL4);
+            s2 = s2.wrapping_mul(MCG_MUL4);
+            s3 = s3.wrapping_mul(MCG_MUL4);
+        }
+        let mut state = last;
+        for b in blocks.into_remainder() {
+            state = state.wrapping_mul(MCG_MUL);
+            *b = xsl_rr(state);
+        }
+        self.state = state;
+    }
+
+    /// The generator continuing from here.
+    pub(crate) fn into_rng(self) -> PlannerRng {
+        PlannerRng::new(self.state)
+    }
+}
+
 /// Batched discrete-time dynamics `x_{t+1} = f(x_t, u_t, t)` applied to `B`
 /// independent rows at once. `B` varies between calls (the planner splits its
 /// samples into chunks and runs chunks in parallel).
@@ -167,6 +237,29 @@ where
         let nx = self.state_dim.max(1);
         for (x, o) in states.chunks_exact(nx).zip(out.iter_mut()) {
             *o = (self.terminal)(x);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngCore, SeedableRng};
+
+    /// `BlockRng` gives `PlannerRng`'s stream and hands over its state.
+    #[test]
+    fn block_rng_matches_planner_rng() {
+        for seed in [0u64, 1, 7, 0xdead_beef, u64::MAX] {
+            for n in [0usize, 1, 3, 4, 5, 17, 960] {
+                let mut want = PlannerRng::seed_from_u64(seed);
+                let expected: Vec<u64> = (0..n + 5).map(|_| want.next_u64()).collect();
+                let mut block = BlockRng::seed_from_u64(seed);
+                let mut got = vec![0u64; n];
+                block.fill(&mut got);
+                let mut rest = block.into_rng();
+                got.extend((0..5).map(|_| rest.next_u64()));
+                assert_eq!(got, expected, "seed {seed}, n {n}");
+            }
         }
     }
 }

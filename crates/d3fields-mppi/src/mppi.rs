@@ -27,10 +27,9 @@
 //! chunk)`, so results are identical for the same seed whatever the number of
 //! threads. All buffers are made in [`Mppi::new`]; `command` allocates nothing.
 
-use crate::dynamics::{BatchCost, BatchDynamics, PlannerRng};
+use crate::dynamics::{BatchCost, BatchDynamics, BlockRng};
 use crate::error::{Error, Result, check_len};
 use crate::noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape};
-use rand::SeedableRng;
 
 /// Box bounds `lower ≤ u ≤ upper` on every action component.
 #[derive(Clone, Debug, PartialEq)]
@@ -105,6 +104,11 @@ struct Chunk<W> {
     noise_scratch: NoiseScratch,
     states: Vec<f32>,
     next: Vec<f32>,
+    /// The chunk's perturbed actions time-major (`T × n × nu`), so that one
+    /// step's actions are contiguous.
+    actions_by_time: Vec<f32>,
+    /// One step's actions with every sample's row repeated `M` times (only
+    /// used when `M > 1`).
     actions: Vec<f32>,
     step_cost: Vec<f32>,
     rollout_cost: Vec<f32>,
@@ -239,7 +243,8 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
                 noise_scratch: noise.scratch(p.chunk_size.min(k)),
                 states: vec![0.0; rows * nx],
                 next: vec![0.0; rows * nx],
-                actions: vec![0.0; rows * nu],
+                actions_by_time: vec![0.0; p.chunk_size.min(k) * t * nu],
+                actions: vec![0.0; if m > 1 { rows * nu } else { 0 }],
                 step_cost: vec![0.0; rows],
                 rollout_cost: vec![0.0; rows],
             })
@@ -469,38 +474,46 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
         let first = index * p.chunk_size;
         let n = costs.len();
         let seed = splitmix(p.seed ^ splitmix(self.iteration.wrapping_add(splitmix(index as u64))));
-        let mut rng = PlannerRng::seed_from_u64(seed);
+        let mut block_rng = BlockRng::seed_from_u64(seed);
         let null_index = if p.sample_null_action { Some(k_total - 1) } else { None };
         let nominal_index =
             if p.sample_nominal { Some(k_total - 1 - usize::from(p.sample_null_action)) } else { None };
 
-        // 1. Sample, clamp, and keep the clamped noise; action cost λ Σ_t U_tᵀ Σ⁻¹ ε_t.
-        self.noise.sample_batch(&mut rng, n, &mut scratch.noise_scratch, eps);
+        // 1. Sample, clamp, and keep the clamped noise.
+        // The same draws as `sample_batch(&mut PlannerRng::seed_from_u64(seed), ..)`.
+        self.noise.sample_batch_with(|bits| block_rng.fill(bits), n, &mut scratch.noise_scratch, eps);
+        let mut rng = block_rng.into_rng();
         for i in 0..n {
             let k = first + i;
             let e = &mut eps[i * len..(i + 1) * len];
             let v = &mut pert[i * len..(i + 1) * len];
-            if Some(k) == null_index {
-                v.fill(0.0);
-            } else if Some(k) == nominal_index {
-                v.copy_from_slice(self.nominal);
+            let bounds = self.lower.iter().zip(self.upper);
+            if Some(k) == null_index || Some(k) == nominal_index {
+                if Some(k) == null_index {
+                    v.fill(0.0);
+                } else {
+                    v.copy_from_slice(self.nominal);
+                }
+                for (((vj, ej), (lo, hi)), uj) in v.iter_mut().zip(e.iter_mut()).zip(bounds).zip(self.nominal) {
+                    let x = vj.max(*lo).min(*hi);
+                    *vj = x;
+                    *ej = x - uj;
+                }
             } else {
-                for ((vj, ej), uj) in v.iter_mut().zip(e.iter()).zip(self.nominal) {
-                    *vj = uj + ej;
+                // v = clamp(U + ε), ε ← v − U, element-wise (vectorises).
+                for (((vj, ej), (lo, hi)), uj) in v.iter_mut().zip(e.iter_mut()).zip(bounds).zip(self.nominal) {
+                    let x = (uj + *ej).max(*lo).min(*hi);
+                    *vj = x;
+                    *ej = x - uj;
                 }
             }
-            // Clamp, keep ε = v − U, and the action cost g·ε in one pass.
-            let mut action_cost = 0.0f32;
-            let bounds = self.lower.iter().zip(self.upper);
-            let nominal = self.nominal.iter().zip(self.action_cost_weights);
-            for (((vj, ej), (lo, hi)), (uj, gj)) in v.iter_mut().zip(e.iter_mut()).zip(bounds).zip(nominal) {
-                let x = vj.max(*lo).min(*hi);
-                *vj = x;
-                *ej = x - uj;
-                action_cost += gj * *ej;
-            }
-            costs[i] = action_cost;
         }
+        // The action cost λ Σ_t U_tᵀ Σ⁻¹ ε_t = Σ_j g_j ε_j, summed in order j
+        // for each sample; LANES samples at a time so that their sums are
+        // independent chains (same additions, same order as one at a time).
+        action_costs(&eps[..n * len], self.action_cost_weights, costs);
+        // The same actions time-major, so each step reads one contiguous block.
+        time_major(&pert[..n * len], n, nu, &mut scratch.actions_by_time[..n * len]);
 
         // 2. Roll out every sample M times.
         let rows = n * m;
@@ -512,24 +525,20 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
         }
         scratch.rollout_cost[..rows].fill(0.0);
         for t in 0..t_len {
-            let actions = &mut scratch.actions[..rows * nu];
-            for i in 0..n {
-                let u = &pert[i * len + t * nu..i * len + (t + 1) * nu];
-                for row in actions[i * m * nu..(i + 1) * m * nu].chunks_exact_mut(nu) {
-                    for (a, b) in row.iter_mut().zip(u) {
-                        *a = *b;
+            let step_actions = &scratch.actions_by_time[t * n * nu..(t + 1) * n * nu];
+            let actions: &[f32] = if m == 1 {
+                step_actions
+            } else {
+                let actions = &mut scratch.actions[..rows * nu];
+                for (u, rep) in step_actions.chunks_exact(nu).zip(actions.chunks_exact_mut(m * nu)) {
+                    for row in rep.chunks_exact_mut(nu) {
+                        row.copy_from_slice(u);
                     }
                 }
-            }
-            self.dynamics.step(
-                &mut scratch.workspace,
-                &scratch.states[..rows * nx],
-                &scratch.actions[..rows * nu],
-                t,
-                &mut rng,
-                &mut scratch.next[..rows * nx],
-            );
-            self.cost.running(&scratch.next[..rows * nx], &scratch.actions[..rows * nu], t, &mut scratch.step_cost[..rows]);
+                &scratch.actions[..rows * nu]
+            };
+            self.dynamics.step(&mut scratch.workspace, &scratch.states[..rows * nx], actions, t, &mut rng, &mut scratch.next[..rows * nx]);
+            self.cost.running(&scratch.next[..rows * nx], actions, t, &mut scratch.step_cost[..rows]);
             for (acc, c) in scratch.rollout_cost[..rows].iter_mut().zip(&scratch.step_cost[..rows]) {
                 *acc += c;
             }
@@ -550,6 +559,66 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
                 total += p.rollout_var_cost * var;
             }
             *cost = if total.is_nan() { f32::INFINITY } else { total };
+        }
+    }
+}
+
+/// `costs[i] = Σ_j g_j ε_{i,j}` for the rows `ε_i` of `eps` (row length
+/// `g.len()`), each sum taken in the order `j = 0, 1, …` from `0.0`.
+/// `LANES` rows run side by side so that their (serial) sums overlap.
+fn action_costs(eps: &[f32], g: &[f32], costs: &mut [f32]) {
+    const LANES: usize = 8;
+    let len = g.len();
+    if len == 0 {
+        costs.fill(0.0);
+        return;
+    }
+    let mut blocks = eps.chunks_exact(LANES * len);
+    let mut out = costs.chunks_exact_mut(LANES);
+    for (block, out) in (&mut blocks).zip(&mut out) {
+        let mut acc = [0.0f32; LANES];
+        for (j, gj) in g.iter().enumerate() {
+            for (l, a) in acc.iter_mut().enumerate() {
+                *a += gj * block[l * len + j];
+            }
+        }
+        out.copy_from_slice(&acc);
+    }
+    for (row, c) in blocks.remainder().chunks_exact(len).zip(out.into_remainder()) {
+        let mut acc = 0.0f32;
+        for (gj, ej) in g.iter().zip(row) {
+            acc += gj * ej;
+        }
+        *c = acc;
+    }
+}
+
+/// Reorders `n` sequences of `T` rows of width `nu` (row-major `n × T × nu`)
+/// into `T × n × nu` in `out`; the common small widths get a fixed-size copy.
+fn time_major(seqs: &[f32], n: usize, nu: usize, out: &mut [f32]) {
+    match nu {
+        1 => time_major_fixed::<1>(seqs, n, out),
+        2 => time_major_fixed::<2>(seqs, n, out),
+        3 => time_major_fixed::<3>(seqs, n, out),
+        4 => time_major_fixed::<4>(seqs, n, out),
+        _ => {
+            let len = if n == 0 { 0 } else { seqs.len() / n };
+            for (i, seq) in seqs.chunks_exact(len.max(1)).enumerate() {
+                for (t, src) in seq.chunks_exact(nu.max(1)).enumerate() {
+                    out[(t * n + i) * nu..(t * n + i + 1) * nu].copy_from_slice(src);
+                }
+            }
+        }
+    }
+}
+
+fn time_major_fixed<const NU: usize>(seqs: &[f32], n: usize, out: &mut [f32]) {
+    let (seqs, _) = seqs.as_chunks::<NU>();
+    let (out, _) = out.as_chunks_mut::<NU>();
+    let t_len = if n == 0 { 0 } else { seqs.len() / n };
+    for (i, seq) in seqs.chunks_exact(t_len.max(1)).enumerate() {
+        for (t, src) in seq.iter().enumerate() {
+            out[t * n + i] = *src;
         }
     }
 }

@@ -60,11 +60,13 @@ pub struct NoiseSampler {
     chol: Vec<f32>,
     /// `Σ⁻¹` (row-major `nu × nu`).
     precision: Vec<f32>,
-    /// The diagonal of `L` (the standard deviations when `Σ` is diagonal).
-    std_dev: Vec<f32>,
     mean: Vec<f32>,
     /// `H` (row-major `T × S`); empty for independent noise.
     interp: Vec<f32>,
+    /// `μ` and the diagonal of `L` (the standard deviations when `Σ` is
+    /// diagonal) repeated `S` times (one sequence of draws).
+    mean_seq: Vec<f32>,
+    std_dev_seq: Vec<f32>,
 }
 
 /// Lower Cholesky factor of a row-major SPD matrix, in f64; `None` if not SPD.
@@ -203,13 +205,15 @@ impl NoiseSampler {
                 (s, kernel_interpolation(horizon, s, f64::from(*bandwidth)))
             }
         };
+        let std_dev: Vec<f32> = (0..nu).map(|i| l[i * nu + i] as f32).collect();
         Ok(Self {
             nu,
             horizon,
             support,
             diagonal,
             chol: l.iter().map(|&x| x as f32).collect(),
-            std_dev: (0..nu).map(|i| l[i * nu + i] as f32).collect(),
+            mean_seq: mean.repeat(support),
+            std_dev_seq: std_dev.repeat(support),
             precision: precision.iter().map(|&x| x as f32).collect(),
             mean,
             interp,
@@ -254,34 +258,70 @@ impl NoiseSampler {
         NoiseScratch { bits: vec![0; n / 2], z: vec![0.0; n], max_sequences }
     }
 
+    /// `θ = μ + L z` for every `nu`-row of `z` (whole sequences of `S` rows), in place.
+    fn transform(&self, z: &mut [f32]) {
+        let nu = self.nu;
+        if self.diagonal {
+            // `μ` and the standard deviations repeated over one sequence, so the
+            // loop runs over whole sequences (the same `m + sd·z` per entry).
+            let (mean, sd) = (&self.mean_seq, &self.std_dev_seq);
+            for seq in z.chunks_exact_mut(mean.len()) {
+                for ((r, m), sd) in seq.iter_mut().zip(mean).zip(sd) {
+                    *r = m + sd * *r;
+                }
+            }
+            return;
+        }
+        // Row i needs z_0..z_i: overwritten from the top.
+        for row in z.chunks_exact_mut(nu) {
+            for i in (0..nu).rev() {
+                let mut acc = self.mean[i];
+                for k in 0..=i {
+                    acc += self.chol[i * nu + k] * row[k];
+                }
+                row[i] = acc;
+            }
+        }
+    }
+
     /// Draws `sequences` noise sequences `ε ∈ R^{T×nu}` into `out` (row-major
     /// `sequences × T × nu`). `out.len()` must be `sequences·T·nu` and
     /// `sequences` at most the scratch's `max_sequences` (the planner sizes
     /// them once); otherwise nothing is drawn.
     pub fn sample_batch<R: RngCore + ?Sized>(&self, rng: &mut R, sequences: usize, scratch: &mut NoiseScratch, out: &mut [f32]) {
+        self.sample_batch_with(
+            |bits| {
+                for b in bits.iter_mut() {
+                    *b = rng.next_u64();
+                }
+            },
+            sequences,
+            scratch,
+            out,
+        );
+    }
+
+    /// [`NoiseSampler::sample_batch`] with the 64-bit draws written by `fill`
+    /// (which must give what `next_u64` would, in order).
+    pub(crate) fn sample_batch_with(&self, fill: impl FnOnce(&mut [u64]), sequences: usize, scratch: &mut NoiseScratch, out: &mut [f32]) {
         let (nu, s, t) = (self.nu, self.support, self.horizon);
         if sequences > scratch.max_sequences || out.len() != sequences * t * nu {
             return;
         }
         let count = (sequences * s * nu).div_ceil(2) * 2;
-        standard_normals(rng, &mut scratch.bits[..count / 2], &mut scratch.z[..count]);
-        let z = &mut scratch.z[..sequences * s * nu];
-        // θ = μ + L z, in place (row i needs z_0..z_i, overwritten from the top).
-        for row in z.chunks_exact_mut(nu) {
-            if self.diagonal {
-                for ((r, m), sd) in row.iter_mut().zip(&self.mean).zip(&self.std_dev) {
-                    *r = m + sd * *r;
-                }
-            } else {
-                for i in (0..nu).rev() {
-                    let mut acc = self.mean[i];
-                    for k in 0..=i {
-                        acc += self.chol[i * nu + k] * row[k];
-                    }
-                    row[i] = acc;
-                }
-            }
+        // Independent noise with an even count: draw straight into `out` (the
+        // same values as through the scratch, without the copy).
+        let direct = self.interp.is_empty() && count == out.len();
+        let bits = &mut scratch.bits[..count / 2];
+        fill(bits);
+        if direct {
+            normals_from_bits(bits, out);
+            self.transform(out);
+            return;
         }
+        normals_from_bits(bits, &mut scratch.z[..count]);
+        let z = &mut scratch.z[..sequences * s * nu];
+        self.transform(z);
         if self.interp.is_empty() {
             out.copy_from_slice(z);
             return;
@@ -319,6 +359,11 @@ pub fn standard_normals<R: RngCore + ?Sized>(rng: &mut R, bits: &mut [u64], out:
     for b in bits.iter_mut() {
         *b = rng.next_u64();
     }
+    normals_from_bits(bits, out);
+}
+
+/// The transform of [`standard_normals`] from given 64-bit draws.
+fn normals_from_bits(bits: &[u64], out: &mut [f32]) {
     let half = bits.len().min(out.len() / 2);
     let (lo, hi) = out.split_at_mut(half);
     let bits = &bits[..half];
