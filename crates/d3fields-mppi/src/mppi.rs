@@ -217,10 +217,10 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
         let u_init = match &p.u_init {
             Some(u) => {
                 check_len("u_init", u.len(), nu)?;
-                if let Some(b) = &p.bounds {
-                    if u.iter().zip(b.lower.iter().zip(&b.upper)).any(|(x, (l, h))| x < l || x > h) {
-                        return Err(invalid("u_init", "outside the bounds"));
-                    }
+                if let Some(b) = &p.bounds
+                    && u.iter().zip(b.lower.iter().zip(&b.upper)).any(|(x, (l, h))| x < l || x > h)
+                {
+                    return Err(invalid("u_init", "outside the bounds"));
                 }
                 u.clone()
             }
@@ -602,7 +602,7 @@ fn time_major(seqs: &[f32], n: usize, nu: usize, out: &mut [f32]) {
         3 => time_major_fixed::<3>(seqs, n, out),
         4 => time_major_fixed::<4>(seqs, n, out),
         _ => {
-            let len = if n == 0 { 0 } else { seqs.len() / n };
+            let len = seqs.len().checked_div(n).unwrap_or(0);
             for (i, seq) in seqs.chunks_exact(len.max(1)).enumerate() {
                 for (t, src) in seq.chunks_exact(nu.max(1)).enumerate() {
                     out[(t * n + i) * nu..(t * n + i + 1) * nu].copy_from_slice(src);
@@ -615,7 +615,7 @@ fn time_major(seqs: &[f32], n: usize, nu: usize, out: &mut [f32]) {
 fn time_major_fixed<const NU: usize>(seqs: &[f32], n: usize, out: &mut [f32]) {
     let (seqs, _) = seqs.as_chunks::<NU>();
     let (out, _) = out.as_chunks_mut::<NU>();
-    let t_len = if n == 0 { 0 } else { seqs.len() / n };
+    let t_len = seqs.len().checked_div(n).unwrap_or(0);
     for (i, seq) in seqs.chunks_exact(t_len.max(1)).enumerate() {
         for (t, src) in seq.iter().enumerate() {
             out[t * n + i] = *src;
