@@ -83,6 +83,10 @@ dispatch! {
         r: &mut [f32],
     ) {
         let store = !r.is_empty();
+        if !store && h.is_multiple_of(MESSAGE_BLOCK) {
+            edge_messages_blocked(first, recv_start, senders, a_rel, proj_r, proj_s, h, out);
+            return;
+        }
         for (j, acc) in out.chunks_exact_mut(h).enumerate() {
             let i = first + j;
             acc.fill(0.0);
@@ -105,6 +109,357 @@ dispatch! {
                     }
                 }
             }
+        }
+    }
+}
+
+/// How many edges ahead [`edge_messages_blocked`] prefetches `a_rel` (read
+/// once per round, it streams from the last-level cache or memory).
+const PREFETCH_EDGES: usize = 6;
+
+/// A hint to fetch the 64 floats from `p` into the cache (a no-op elsewhere
+/// than x86-64; never faults, whatever the address).
+#[inline(always)]
+fn prefetch(p: *const f32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        for line in 0..4 {
+            // SAFETY: prefetching is a hint that never faults, whatever the address.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(16 * line).cast::<i8>()) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
+
+/// The hidden-width block of [`edge_messages_blocked`]: 64 floats, four
+/// AVX-512 (eight AVX2) registers of running sums.
+const MESSAGE_BLOCK: usize = 64;
+
+/// [`edge_messages`] without stored messages for `h` a multiple of
+/// [`MESSAGE_BLOCK`]: each receiver's sums over its edges are kept in a
+/// fixed-size block (registers) instead of being re-read and re-written in
+/// `out` per edge. Every entry gets the same additions in the same edge order,
+/// so the result is bit-identical to the plain loop.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn edge_messages_blocked(
+    first: usize,
+    recv_start: &[u32],
+    senders: &[u32],
+    a_rel: &[f32],
+    proj_r: &[f32],
+    proj_s: &[f32],
+    h: usize,
+    out: &mut [f32],
+) {
+    const B: usize = MESSAGE_BLOCK;
+    for (j, out_row) in out.chunks_exact_mut(h).enumerate() {
+        let i = first + j;
+        let (e0, e1) = (recv_start[i] as usize, recv_start[i + 1] as usize);
+        let ri = &proj_r[i * h..(i + 1) * h];
+        for (k0, (out_block, r_block)) in out_row.as_chunks_mut::<B>().0.iter_mut().zip(ri.as_chunks::<B>().0).enumerate() {
+            let k0 = k0 * B;
+            let mut acc = [0.0f32; B];
+            for e in e0..e1 {
+                prefetch(a_rel.as_ptr().wrapping_add((e + PREFETCH_EDGES) * h + k0));
+                let s = senders[e] as usize;
+                let (Some(sj), Some(ae)) =
+                    (proj_s[s * h + k0..].first_chunk::<B>(), a_rel[e * h + k0..].first_chunk::<B>())
+                else {
+                    continue;
+                };
+                for k in 0..B {
+                    acc[k] += (ae[k] + r_block[k] + sj[k]).max(0.0);
+                }
+            }
+            *out_block = acc;
+        }
+    }
+}
+
+/// The hidden width of the fused inference edge pipeline.
+pub(crate) const FUSED_WIDTH: usize = 64;
+/// Edges the fused pipeline carries through all its layers together.
+const FUSED_ROWS: usize = 4;
+
+/// One dense layer of the fused pipeline, `y = x Wᵀ (+ b, ReLU)`, with `W`
+/// given transposed (`wt`: `in_dim × 64`, row-major).
+#[derive(Clone, Copy)]
+pub(crate) struct DenseT<'a> {
+    /// `Wᵀ`, row-major `in_dim × 64`.
+    pub wt: &'a [f32],
+    /// The bias (64), followed by a ReLU; empty for a plain product.
+    pub bias: &'a [f32],
+    /// The input width.
+    pub in_dim: usize,
+}
+
+/// Whether [`edge_pipeline_fused`] runs on this CPU (it needs FMA to give
+/// faer's results: faer's f32 products are in-order fused multiply-add chains).
+pub(crate) fn fused_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            || (std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The inference edge pipeline for hidden width 64: every row of `x` (row
+/// width `layers[0].in_dim`) through all `layers` in turn, kept in registers
+/// and a small stack buffer, written to `out` (`rows × 64`). Each output is
+/// `Σ_k x_k w_k` as one in-order FMA chain from zero, then `+ b` and the ReLU:
+/// the same operations as faer's gemm followed by `bias_relu`, so the results
+/// are bit-identical (checked in the tests). AVX-512 runs 6 rows at a time
+/// with explicit intrinsics, anything else [`edge_pipeline_rows`].
+pub(crate) fn edge_pipeline_fused(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F, checked just above.
+            unsafe { edge_pipeline_avx512(x, layers, out) };
+            return;
+        }
+    }
+    edge_pipeline_rows(x, layers, out);
+}
+
+/// [`edge_pipeline_fused`] with `AVX512_ROWS` rows at a time, the products by
+/// [`dense_rows_avx512`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn edge_pipeline_avx512(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
+    const R: usize = AVX512_ROWS;
+    const H: usize = FUSED_WIDTH;
+    let Some(in0) = layers.first().map(|l| l.in_dim) else { return };
+    let rows = out.len() / H;
+    let mut bufs = Rows([[[0.0f32; H]; R]; 3]);
+    let mut one = Rows([[[0.0f32; H]; 1]; 3]);
+    let mut r0 = 0;
+    while r0 < rows {
+        if r0 + R <= rows {
+            fused_rows(&x[r0 * in0..(r0 + R) * in0], layers, &mut bufs.0, &mut out[r0 * H..(r0 + R) * H], |x, l, acc| dense_rows_avx512::<R>(x, l, acc));
+            r0 += R;
+        } else {
+            fused_rows(&x[r0 * in0..(r0 + 1) * in0], layers, &mut one.0, &mut out[r0 * H..(r0 + 1) * H], |x, l, acc| dense_rows_avx512::<1>(x, l, acc));
+            r0 += 1;
+        }
+    }
+}
+
+/// Rows the AVX-512 pipeline carries together: 6 × 4 accumulator registers
+/// and 4 of weights, so each weight load serves 6 FMAs.
+const AVX512_ROWS: usize = 6;
+
+/// `acc[r] = Σ_k x[r][k] · Wᵀ[k]` with AVX-512 intrinsics: the same in-order
+/// FMA chain per entry as [`dense_rows`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+fn dense_rows_avx512<const R: usize>(x: &[f32], l: &DenseT<'_>, out: &mut [[f32; FUSED_WIDTH]; R]) {
+    use std::arch::x86_64::{__m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps};
+    let n = l.in_dim;
+    let mut acc: [[__m512; 4]; R] = [[_mm512_setzero_ps(); 4]; R];
+    let x = &x[..R * n];
+    for (k, w) in l.wt.as_chunks::<FUSED_WIDTH>().0.iter().enumerate().take(n) {
+        // SAFETY: `w` holds 64 floats, read as four 16-float vectors.
+        let wv: [__m512; 4] = std::array::from_fn(|q| unsafe { _mm512_loadu_ps(w.as_ptr().add(16 * q)) });
+        for (r, acc_r) in acc.iter_mut().enumerate() {
+            let xv = _mm512_set1_ps(x[r * n + k]);
+            for (a, wq) in acc_r.iter_mut().zip(&wv) {
+                *a = _mm512_fmadd_ps(xv, *wq, *a);
+            }
+        }
+    }
+    for (o, a) in out.iter_mut().zip(&acc) {
+        for (q, v) in a.iter().enumerate() {
+            // SAFETY: `o` holds 64 floats, written as four 16-float vectors.
+            unsafe { _mm512_storeu_ps(o.as_mut_ptr().add(16 * q), *v) };
+        }
+    }
+}
+
+dispatch! {
+    /// [`edge_pipeline_fused`] in portable code (compiled for AVX2+FMA where
+    /// present), 4 rows at a time.
+    fn edge_pipeline_rows(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
+        const H: usize = FUSED_WIDTH;
+        let Some(in0) = layers.first().map(|l| l.in_dim) else { return };
+        let rows = out.len() / H;
+        let mut bufs = Rows([[[0.0f32; H]; FUSED_ROWS]; 3]);
+        let mut one = Rows([[[0.0f32; H]; 1]; 3]);
+        let mut r0 = 0;
+        while r0 < rows {
+            if r0 + FUSED_ROWS <= rows {
+                fused_rows(&x[r0 * in0..(r0 + FUSED_ROWS) * in0], layers, &mut bufs.0, &mut out[r0 * H..(r0 + FUSED_ROWS) * H], dense_rows::<FUSED_ROWS>);
+                r0 += FUSED_ROWS;
+            } else {
+                fused_rows(&x[r0 * in0..(r0 + 1) * in0], layers, &mut one.0, &mut out[r0 * H..(r0 + 1) * H], dense_rows::<1>);
+                r0 += 1;
+            }
+        }
+    }
+}
+
+/// Intermediate rows of the fused pipeline, on whole cache lines.
+#[repr(align(64))]
+struct Rows<const R: usize>([[[f32; FUSED_WIDTH]; R]; 3]);
+
+/// `R` rows through every layer of the fused pipeline, the products by
+/// `dense` into `acc` (the first `R` rows of `bufs[2]`), the layers' outputs
+/// alternately in `bufs[0]` and `bufs[1]`, the last in `out`.
+#[inline(always)]
+fn fused_rows<const R: usize>(
+    x: &[f32],
+    layers: &[DenseT<'_>],
+    bufs: &mut [[[f32; FUSED_WIDTH]; R]; 3],
+    out: &mut [f32],
+    dense: impl Fn(&[f32], &DenseT<'_>, &mut [[f32; FUSED_WIDTH]; R]),
+) {
+    let last = layers.len() - 1;
+    let [ping, pong, acc] = bufs;
+    for (i, l) in layers.iter().enumerate() {
+        let (src, dst) = if i % 2 == 0 { (&*pong, &mut *ping) } else { (&*ping, &mut *pong) };
+        let input: &[f32] = if i == 0 { x } else { src.as_flattened() };
+        dense(input, l, acc);
+        let dst: &mut [f32] = if i == last { &mut *out } else { dst.as_flattened_mut() };
+        if l.bias.len() == FUSED_WIDTH {
+            for (d, row) in dst.chunks_exact_mut(FUSED_WIDTH).zip(acc.iter()) {
+                for ((d, v), bi) in d.iter_mut().zip(row).zip(l.bias) {
+                    *d = (*v + bi).max(0.0);
+                }
+            }
+        } else {
+            for (d, row) in dst.chunks_exact_mut(FUSED_WIDTH).zip(acc.iter()) {
+                d.copy_from_slice(row);
+            }
+        }
+    }
+}
+
+/// `acc[r] = Σ_k x[r][k] · Wᵀ[k]` for `R` rows of width `l.in_dim`, each
+/// entry one FMA chain over `k = 0, 1, …` from zero.
+#[inline(always)]
+fn dense_rows<const R: usize>(x: &[f32], l: &DenseT<'_>, acc: &mut [[f32; FUSED_WIDTH]; R]) {
+    for row in acc.iter_mut() {
+        row.fill(0.0);
+    }
+    let n = l.in_dim;
+    for (k, w) in l.wt.as_chunks::<FUSED_WIDTH>().0.iter().enumerate().take(n) {
+        for (r, acc_r) in acc.iter_mut().enumerate() {
+            let xv = x[r * n + k];
+            for (a, wj) in acc_r.iter_mut().zip(w) {
+                *a = xv.mul_add(*wj, *a);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The blocked no-store path against the plain per-edge loop (the store
+    /// path), bit for bit, for widths with and without whole blocks.
+    #[test]
+    fn blocked_edge_messages_match_plain_loop() {
+        let mut seed = 7u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        for &h in &[64usize, 128, 16, 40] {
+            let n = 37;
+            // Receiver i has i % 5 edges (some none), senders spread over all nodes.
+            let mut recv_start = vec![0u32];
+            let mut senders = Vec::new();
+            for i in 0..n {
+                for k in 0..i % 5 {
+                    senders.push(((i * 7 + k * 11) % n) as u32);
+                }
+                recv_start.push(senders.len() as u32);
+            }
+            let e = senders.len();
+            let a_rel: Vec<f32> = (0..e * h).map(|_| rnd()).collect();
+            let proj_r: Vec<f32> = (0..n * h).map(|_| rnd()).collect();
+            let proj_s: Vec<f32> = (0..n * h).map(|_| rnd()).collect();
+            let mut plain = vec![f32::NAN; n * h];
+            let mut r = vec![0.0; e * h];
+            edge_messages(0, &recv_start, &senders, &a_rel, &proj_r, &proj_s, h, &mut plain, &mut r);
+            // The whole range at once and a sub-range starting at receiver 5.
+            let mut fast = vec![f32::NAN; n * h];
+            edge_messages(0, &recv_start, &senders, &a_rel, &proj_r, &proj_s, h, &mut fast, &mut []);
+            let mut part = vec![f32::NAN; (n - 5) * h];
+            edge_messages(5, &recv_start, &senders, &a_rel, &proj_r, &proj_s, h, &mut part, &mut []);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fast), bits(&plain), "h {h}");
+            assert_eq!(bits(&part), bits(&plain[5 * h..]), "h {h}");
+            // The portable build of the same kernel (no SIMD dispatch).
+            let mut slow = vec![0.0; n * h];
+            for i in 0..n {
+                for e in recv_start[i] as usize..recv_start[i + 1] as usize {
+                    let s = senders[e] as usize;
+                    for k in 0..h {
+                        slow[i * h + k] += (a_rel[e * h + k] + proj_r[i * h + k] + proj_s[s * h + k]).max(0.0);
+                    }
+                }
+            }
+            assert_eq!(bits(&slow), bits(&plain), "h {h}");
+        }
+    }
+
+    /// The fused edge pipeline against in-order FMA chains (faer's order,
+    /// see `layers.rs`) plus bias and ReLU, bit for bit, with a row count
+    /// that leaves a partial block.
+    #[test]
+    fn fused_edge_pipeline_matches_fma_chains() {
+        if !fused_available() {
+            return;
+        }
+        const H: usize = FUSED_WIDTH;
+        let mut seed = 3u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        let (rows, in0) = (23usize, 8usize);
+        let x: Vec<f32> = (0..rows * in0).map(|_| rnd()).collect();
+        // Three layers: 8 → 64 (bias, ReLU), 64 → 64 (bias, ReLU), 64 → 64 (plain).
+        let dims = [in0, H, H];
+        let wts: Vec<Vec<f32>> = dims.iter().map(|&d| (0..d * H).map(|_| rnd()).collect()).collect();
+        let biases: Vec<Vec<f32>> = (0..2).map(|_| (0..H).map(|_| rnd()).collect()).collect();
+        let layers = [
+            DenseT { wt: &wts[0], bias: &biases[0], in_dim: in0 },
+            DenseT { wt: &wts[1], bias: &biases[1], in_dim: H },
+            DenseT { wt: &wts[2], bias: &[], in_dim: H },
+        ];
+        let mut out = vec![f32::NAN; rows * H];
+        edge_pipeline_fused(&x, &layers, &mut out);
+        let mut portable = vec![f32::NAN; rows * H];
+        edge_pipeline_rows(&x, &layers, &mut portable);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&portable), bits(&out));
+        for r in 0..rows {
+            let mut v: Vec<f32> = x[r * in0..(r + 1) * in0].to_vec();
+            for l in &layers {
+                let mut y = vec![0.0f32; H];
+                for (j, yj) in y.iter_mut().enumerate() {
+                    let mut acc = 0.0f32;
+                    for k in 0..l.in_dim {
+                        acc = v[k].mul_add(l.wt[k * H + j], acc);
+                    }
+                    *yj = if l.bias.is_empty() { acc } else { (acc + l.bias[j]).max(0.0) };
+                }
+                v = y;
+            }
+            let got: Vec<u32> = out[r * H..(r + 1) * H].iter().map(|x| x.to_bits()).collect();
+            let want: Vec<u32> = v.iter().map(|x| x.to_bits()).collect();
+            assert_eq!(got, want, "row {r}");
         }
     }
 }

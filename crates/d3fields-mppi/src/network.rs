@@ -26,7 +26,7 @@
 
 use crate::error::{Error, Result, check_len};
 use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS};
-use crate::kernels::{bias_add, edge_messages, residual_relu};
+use crate::kernels::{DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu};
 use crate::layers::{Linear, Mlp, add_colsum, dw, dyw, relu_backward, xwt};
 use faer::{Accum, Par};
 use rand::{Rng, SeedableRng};
@@ -78,6 +78,9 @@ impl NetworkConfig {
     }
 }
 
+/// One thread's ping-pong buffers of the tiled edge pipeline.
+type TileScratch = (Vec<f32>, Vec<f32>);
+
 /// What a forward pass keeps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Record {
@@ -106,7 +109,9 @@ pub struct Activations {
     nodes: usize,
     edges: usize,
     back: Vec<Vec<f32>>,
-    tiles: Vec<(Vec<f32>, Vec<f32>)>,
+    tiles: Vec<TileScratch>,
+    /// The edge pipeline's weights transposed, for the fused kernel.
+    fused_wt: Vec<f32>,
 }
 
 impl Activations {
@@ -136,6 +141,7 @@ impl Activations {
             edges: 0,
             back: Vec::new(),
             tiles: Vec::new(),
+            fused_wt: Vec::new(),
         }
     }
     /// The predicted displacements of the last forward pass (`N × 3`; rows of
@@ -271,7 +277,7 @@ impl PropNet {
             let a = acts.edge.last().map(Vec::as_slice).unwrap_or(&[]);
             xwt(&mut acts.a_rel, e, a, self.relation.block(prm, 0, h), Accum::Replace, par);
         } else {
-            self.edge_pipeline_tiled(batch, &mut acts.a_rel, &mut acts.tiles, par);
+            self.edge_pipeline_tiled(batch, &mut acts.a_rel, &mut acts.tiles, &mut acts.fused_wt, par);
         }
         let c = acts.node.last().map(Vec::as_slice).unwrap_or(&[]);
         acts.c_part.resize(n * h, 0.0);
@@ -328,7 +334,14 @@ impl PropNet {
     /// Inference only: the edge encoder and `a W_raᵀ` fused over tiles of
     /// edges that stay in cache, so only `a W_raᵀ` is written to memory. Each
     /// thread runs its contiguous range of tiles with its own scratch.
-    fn edge_pipeline_tiled(&self, batch: &GraphBatch, a_rel: &mut [f32], tiles: &mut Vec<(Vec<f32>, Vec<f32>)>, par: Par) {
+    fn edge_pipeline_tiled(
+        &self,
+        batch: &GraphBatch,
+        a_rel: &mut [f32],
+        tiles: &mut Vec<TileScratch>,
+        fused_wt: &mut Vec<f32>,
+        par: Par,
+    ) {
         const TILE: usize = 512;
         let (h, e) = (self.config.hidden, batch.num_edges());
         if e == 0 {
@@ -339,9 +352,13 @@ impl PropNet {
             _ => rayon::current_num_threads().max(1),
         };
         let per_thread = e.div_ceil(threads).div_ceil(TILE) * TILE;
+        if h == FUSED_WIDTH && self.edge_encoder.layers.len() < 4 && fused_available() {
+            self.edge_pipeline_fused(batch, a_rel, fused_wt, threads, per_thread);
+            return;
+        }
         tiles.resize_with(threads, || (Vec::new(), Vec::new()));
         let prm = &self.params;
-        let run = |(ti, (out, (s0, s1))): (usize, (&mut [f32], &mut (Vec<f32>, Vec<f32>)))| {
+        let run = |(ti, (out, (s0, s1))): (usize, (&mut [f32], &mut TileScratch))| {
             let first = ti * per_thread;
             for (k, out_tile) in out.chunks_mut(TILE * h).enumerate() {
                 let start = first + k * TILE;
@@ -361,6 +378,55 @@ impl PropNet {
             run((0, (a_rel, &mut tiles[0])));
         } else {
             a_rel.par_chunks_mut(per_thread * h).zip(tiles.par_iter_mut()).enumerate().for_each(run);
+        }
+    }
+
+    /// [`PropNet::edge_pipeline_tiled`] for `H = 64` on a CPU with FMA: every
+    /// edge through the edge encoder and `W_ra` in one kernel that keeps the
+    /// intermediate rows in registers (bit-identical to the faer path).
+    fn edge_pipeline_fused(&self, batch: &GraphBatch, a_rel: &mut [f32], fused_wt: &mut Vec<f32>, threads: usize, per_thread: usize) {
+        let h = self.config.hidden;
+        let prm = &self.params;
+        // Wᵀ of each encoder layer, then of W_ra (columns 0..h of W_r), from a
+        // 64-byte boundary so that every 64-float row is whole cache lines
+        // (the capacity is reserved first, so the buffer does not move).
+        let total: usize = self.edge_encoder.layers.iter().map(|l| l.in_dim * h).sum::<usize>() + h * h;
+        fused_wt.clear();
+        fused_wt.reserve(total + 16);
+        let pad = fused_wt.as_ptr().align_offset(64).min(16);
+        fused_wt.resize(pad, 0.0);
+        for l in &self.edge_encoder.layers {
+            for k in 0..l.in_dim {
+                fused_wt.extend((0..l.out_dim).map(|j| prm[l.weight + j * l.in_dim + k]));
+            }
+        }
+        let stride = self.relation.in_dim;
+        for k in 0..h {
+            fused_wt.extend((0..h).map(|j| prm[self.relation.weight + j * stride + k]));
+        }
+        // At most 3 encoder layers (NetworkConfig::validate) and W_ra.
+        let empty = DenseT { wt: &[], bias: &[], in_dim: 0 };
+        let mut layers = [empty; 4];
+        let n_layers = self.edge_encoder.layers.len() + 1;
+        if n_layers > layers.len() {
+            return;
+        }
+        let mut start = pad;
+        for (slot, l) in layers.iter_mut().zip(&self.edge_encoder.layers) {
+            *slot = DenseT { wt: &fused_wt[start..start + l.in_dim * h], bias: &prm[l.bias..l.bias + h], in_dim: l.in_dim };
+            start += l.in_dim * h;
+        }
+        layers[n_layers - 1] = DenseT { wt: &fused_wt[start..start + h * h], bias: &[], in_dim: h };
+        let layers = &layers[..n_layers];
+        let run = |(ti, out): (usize, &mut [f32])| {
+            let first = ti * per_thread;
+            let rows = out.len() / h;
+            edge_pipeline_fused(&batch.edge_features[first * EDGE_INPUTS..(first + rows) * EDGE_INPUTS], layers, out);
+        };
+        if threads == 1 {
+            run((0, a_rel));
+        } else {
+            a_rel.par_chunks_mut(per_thread * h).enumerate().for_each(run);
         }
     }
 

@@ -379,3 +379,31 @@ fn dataset_round_trip() {
     let bad = Sequence { instance_ids: vec![0], keypoints: vec![0.0; 5], pusher: vec![0.0; 6], seed: 0 };
     assert!(Dataset::new(vec![bad]).is_err());
 }
+
+/// The inference forward (fused edge pipeline on CPUs with FMA, blocked edge
+/// messages) gives the training forward's outputs (faer products over all
+/// edges, the plain message loop) bit for bit, sequential and parallel.
+#[test]
+fn inference_forward_equals_training_forward_bitwise() {
+    let mut r = rng(9);
+    let objs: Vec<Vec<f32>> = (0..3).map(|_| random_points(&mut r, 45, 0.04)).collect();
+    let ids: Vec<u32> = (0..45).map(|i| (i / 15) as u32).collect();
+    let scenes: Vec<Scene> = objs
+        .iter()
+        .enumerate()
+        .map(|(k, o)| Scene { objects: o, instance_ids: &ids, pusher: [0.01 * k as f32 - 0.05, 0.0, 0.0], pusher_displacement: [0.03, 0.01, 0.0] })
+        .collect();
+    for (hidden, mlp_layers, threads) in [(64, 2, 1), (64, 2, 0), (64, 3, 1), (16, 2, 1), (32, 3, 0)] {
+        let mut net = PropNet::new(NetworkConfig { hidden, mlp_layers, ..Default::default() }, 11).expect("net");
+        net.set_threads(threads);
+        let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
+        let mut batch = GraphBatch::default();
+        builder.build(&scenes, &mut batch).expect("build");
+        assert!(batch.num_edges() % 4 != 0 || batch.num_edges() > 4);
+        let mut inf = Activations::new(Record::Inference);
+        let mut tr = Activations::new(Record::Training);
+        let a: Vec<u32> = net.forward(&batch, &mut inf).expect("forward").iter().map(|x| x.to_bits()).collect();
+        let b: Vec<u32> = net.forward(&batch, &mut tr).expect("forward").iter().map(|x| x.to_bits()).collect();
+        assert_eq!(a, b, "hidden {hidden}, layers {mlp_layers}, threads {threads}");
+    }
+}
