@@ -27,9 +27,9 @@ use d3fields_core::record::Recorder;
 use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection};
 use sim_rapier::{Push, PushParams, Scene};
 
-use super::episode::{log_frame, log_plan, observe, time_ns, DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, StopReason};
+use super::episode::{executed, goal_views_or_rendered, log_frame, log_plan, observe, time_ns, DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, StopReason};
 use super::error::{RearrangeError, Result};
-use super::goal::{goal_region, reference_camera, region_on_table, render_goals, GoalView};
+use super::goal::{goal_region, reference_camera, region_on_table, GoalView};
 use super::planner::{debris_proposals, plan_push, PlannerParams};
 use super::task::TaskSpec;
 
@@ -93,14 +93,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     };
     let mut scene = Scene::new(&task.scene_spec())?;
     let reference = reference_camera()?;
-    let (views, goal_renderings) = match goal_views {
-        Some(v) => (v, Vec::new()),
-        None => {
-            let rendered = render_goals(task, &reference, &params.render)?;
-            let renderings = rendered.iter().map(|g| g.rendering.clone()).collect();
-            (rendered.into_iter().map(|g| g.view).collect(), renderings)
-        }
-    };
+    let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, params)?;
     let view = views.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
     let region: GoalRegion = goal_region(view)?.with_margin_px(params.debris_margin_px)?;
     let (centre_xy, radius_m) =
@@ -176,15 +169,10 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         log_plan(&mut recorder, &scene, &plan)?;
         let u = plan.push;
         let error_before_m = truth.error_m(&scene)?;
-        let executed = match scene.execute_push(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &push_params) {
-            Ok(_) => true,
-            Err(sim_rapier::SimError::Unreachable { .. }) if unreachable < params.push_budget => {
-                unreachable += 1;
-                tabu.push(u);
-                continue;
-            }
-            Err(sim_rapier::SimError::Unreachable { .. }) => false,
-            Err(e) => return Err(e.into()),
+        let pushed = scene.execute_push(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &push_params);
+        let Some(executed) = executed(pushed, &mut unreachable, params.push_budget)? else {
+            tabu.push(u);
+            continue;
         };
         if executed {
             state = debris_keypoints(&scene, params, pushes.len() as u64 + 1, &mut recorder)?;

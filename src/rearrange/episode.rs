@@ -406,6 +406,35 @@ pub(super) fn log_frame(recorder: &mut Option<&mut Recorder>, scene: &Scene, vie
     Ok(())
 }
 
+/// The caller's goal views, or the task's rendered goal images (with their
+/// renderings, for pictures).
+pub(super) fn goal_views_or_rendered(task: &TaskSpec, goal_views: Option<Vec<GoalView>>, reference: &d3fields_core::Camera, params: &RearrangeParams) -> Result<(Vec<GoalView>, Vec<Rendering>)> {
+    Ok(match goal_views {
+        Some(v) => (v, Vec::new()),
+        None => {
+            let rendered = render_goals(task, reference, &params.render)?;
+            let renderings = rendered.iter().map(|g| g.rendering.clone()).collect();
+            (rendered.into_iter().map(|g| g.view).collect(), renderings)
+        }
+    })
+}
+
+/// Whether an attempted push was executed: `Some(true)`; `None` when the arm
+/// could not reach it and nothing moved — plan again without it, and without
+/// spending budget — up to `budget` times, then `Some(false)` (recorded as
+/// not executed).
+pub(super) fn executed(pushed: std::result::Result<sim_rapier::PushReport, sim_rapier::SimError>, unreachable: &mut usize, budget: usize) -> Result<Option<bool>> {
+    match pushed {
+        Ok(_) => Ok(Some(true)),
+        Err(sim_rapier::SimError::Unreachable { .. }) if *unreachable < budget => {
+            *unreachable += 1;
+            Ok(None)
+        }
+        Err(sim_rapier::SimError::Unreachable { .. }) => Ok(Some(false)),
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// Logs the pushes a plan considered (the first 64) and the chosen one.
 pub(super) fn log_plan(recorder: &mut Option<&mut Recorder>, scene: &Scene, plan: &PlannedPush) -> Result<()> {
     if let Some(rec) = recorder.as_deref_mut() {
@@ -431,14 +460,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
     }
     let mut scene = Scene::new(&task.scene_spec())?;
     let reference = reference_camera()?;
-    let (views, goal_renderings) = match goal_views {
-        Some(v) => (v, Vec::new()),
-        None => {
-            let rendered = render_goals(task, &reference, &params.render)?;
-            let renderings = rendered.iter().map(|g| g.rendering.clone()).collect();
-            (rendered.into_iter().map(|g| g.view).collect(), renderings)
-        }
-    };
+    let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, params)?;
     let truth = Truth::new(task, &scene)?;
 
     // First frame: keypoints per object.
@@ -535,16 +557,9 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         if let Some(e) = failure {
             return Err(e);
         }
-        let executed = match pushed {
-            Ok(_) => true,
-            // Nothing moved: plan again without it, and without spending budget.
-            Err(sim_rapier::SimError::Unreachable { .. }) if unreachable < params.push_budget => {
-                unreachable += 1;
-                tabu.push(u);
-                continue;
-            }
-            Err(sim_rapier::SimError::Unreachable { .. }) => false,
-            Err(e) => return Err(e.into()),
+        let Some(executed) = executed(pushed, &mut unreachable, params.push_budget)? else {
+            tabu.push(u);
+            continue;
         };
         let mut tracking_error_after_m = None;
         let mut redetected = false;
