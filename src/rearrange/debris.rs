@@ -93,6 +93,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     };
     let mut scene = Scene::new(&task.scene_spec())?;
     let reference = reference_camera()?;
+    let caller_views = goal_views.is_some();
     let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, params)?;
     let view = views.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
     let region: GoalRegion = goal_region(view)?.with_margin_px(params.debris_margin_px)?;
@@ -103,7 +104,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     let aim_radius_m = radius_m * (1.0 - params.debris_margin_px as f64 / radius_px).max(0.2);
     let o = task.objects.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "task", reason: "no debris object".into() })?;
     // A region the caller drew is judged as the disc of its area at its centroid.
-    let truth = if goal_renderings.is_empty() {
+    let truth = if caller_views {
         DebrisTruth { centre_xy, radius_m }
     } else {
         DebrisTruth { centre_xy: [o.goal.x_m, o.goal.y_m], radius_m: task.goal_radius_m }
@@ -121,9 +122,8 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     let push_params = PushParams { tip_height_m: params.debris_tip_height_m, ..params.push.clone() };
     let model_params = ModelPushParams { step_length: 0.02, pusher_height: 0.0, rigid: RigidProjection::None, ..ModelPushParams::default() };
     let reference_before = scene.render(&reference, &params.render)?;
-    let rows = |s: &[f32]| -> Vec<[f32; 3]> { s.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
     let mut state = debris_keypoints(&scene, params, 0, &mut recorder)?;
-    let initial_cost = region.cost(&rows(&state))?;
+    let initial_cost = region.cost(state.as_chunks::<3>().0)?;
     let initial_error_m = truth.error_m(&scene)?;
     let initial_fraction = truth.fraction_inside(&scene)?;
     let mut cost_now = initial_cost;
@@ -177,7 +177,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         if executed {
             state = debris_keypoints(&scene, params, pushes.len() as u64 + 1, &mut recorder)?;
         }
-        let cost_after = region.cost(&rows(&state))?;
+        let cost_after = region.cost(state.as_chunks::<3>().0)?;
         if !executed || (cost_after - cost_now).abs() < 0.01 * cost_now {
             tabu.push(u);
         }

@@ -498,8 +498,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
     let mut redetections = 0;
 
     let reference_before = scene.render(&reference, &params.render)?;
-    let rows = |s: &[f32]| -> Vec<[f32; 3]> { s.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
-    let initial_cost = goal.cost.cost(&rows(&state))?;
+    let initial_cost = goal.cost.cost(state.as_chunks::<3>().0)?;
     let initial_error_m = mean(&truth.errors_m(&scene)?);
     let mut pushes = Vec::new();
     let mut stop = StopReason::BudgetSpent;
@@ -597,9 +596,9 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
                 tabu.clear();
             }
             state = current(&tracker);
-            log_frame(&mut recorder, &scene, &field_views, &rows(&state))?;
+            log_frame(&mut recorder, &scene, &field_views, state.as_chunks::<3>().0)?;
         }
-        let cost_after = goal.cost.cost(&rows(&state))?;
+        let cost_after = goal.cost.cost(state.as_chunks::<3>().0)?;
         // A push that changed (almost) nothing showed the model wrong there.
         if !executed || (cost_after - cost_now).abs() < 0.01 * cost_now {
             tabu.push(u);

@@ -17,7 +17,7 @@ use d3fields_core::goal_cost::{GoalCost, GoalTerm};
 use d3fields_core::goal_region::GoalRegion;
 use d3fields_core::keypoints::Keypoints;
 use d3fields_core::{Camera, DescriptorMap};
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 use sim_rapier::{centred_intrinsics, CameraRig, RenderParams, Rendering, Scene};
 
 use super::error::{RearrangeError, Result};
@@ -175,15 +175,5 @@ pub fn goal_cost(views: &[GoalView], keypoints: &[Keypoints], params: &Correspon
 /// Where the ray through pixel `px` of `camera` meets the plane `z = height_m`
 /// (world frame), if it does in front of the camera.
 pub fn ray_at_height(camera: &Camera, px: [f32; 2], height_m: f64) -> Option<[f64; 2]> {
-    let k = camera.intrinsics();
-    let dir_cam = Vector3::new((px[0] as f64 - k.cx) / k.fx, (px[1] as f64 - k.cy) / k.fy, 1.0);
-    let cam_to_world = camera.camera_to_world();
-    let r = cam_to_world.fixed_view::<3, 3>(0, 0);
-    let origin = Vector3::new(cam_to_world[(0, 3)], cam_to_world[(1, 3)], cam_to_world[(2, 3)]);
-    let dir = r * dir_cam;
-    if dir.z.abs() < 1e-12 {
-        return None;
-    }
-    let s = (height_m - origin.z) / dir.z;
-    (s > 0.0).then(|| [origin.x + s * dir.x, origin.y + s * dir.y])
+    camera.pixel_on_plane_z(px[0] as f64, px[1] as f64, height_m).map(|p| [p.x, p.y])
 }

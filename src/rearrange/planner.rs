@@ -357,12 +357,11 @@ fn principal_angle(pairs: &[([f32; 2], [f32; 2])], c: [f32; 2]) -> f32 {
 /// ending at the centre or `½ · radius` short of it.
 pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, anchors: usize, params: &PlannerParams) -> Vec<[f32; 4]> {
     let (rows, _) = keypoints.as_chunks::<3>();
-    let dist = |p: &[f32; 3]| (p[0] - centre_xy[0]).hypot(p[1] - centre_xy[1]);
-    let outside: Vec<[f32; 2]> = rows.iter().filter(|p| dist(p) > radius_m).map(|p| [p[0], p[1]]).collect();
+    let far = |q: &[f32; 2]| (q[0] - centre_xy[0]).hypot(q[1] - centre_xy[1]);
+    let outside: Vec<[f32; 2]> = rows.iter().map(|p| [p[0], p[1]]).filter(|q| far(q) > radius_m).collect();
     // Farthest-point sampling, from the keypoint farthest from the centre.
     let mut chosen: Vec<[f32; 2]> = Vec::new();
     let mut gap: Vec<f32> = vec![f32::INFINITY; outside.len()];
-    let far = |q: &[f32; 2]| (q[0] - centre_xy[0]).hypot(q[1] - centre_xy[1]);
     let mut next = outside.iter().enumerate().max_by(|a, b| far(a.1).total_cmp(&far(b.1))).map(|(i, _)| i);
     while let Some(i) = next {
         if chosen.len() >= anchors {

@@ -173,6 +173,32 @@ impl Camera {
         (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, p.z)
     }
 
+    /// Where the ray through pixel `(u, v)` meets the plane `z = z_m` (world
+    /// frame), if it does in front of the camera.
+    ///
+    /// ```
+    /// use d3fields_core::{Camera, Intrinsics};
+    /// // 1 m above the origin, looking down.
+    /// let m = nalgebra::Matrix4::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+    /// let cam = Camera::new(Intrinsics::new(100.0, 100.0, 50.0, 50.0, 100, 100)?, m)?;
+    /// let p = cam.pixel_on_plane_z(60.0, 50.0, 0.0).unwrap();
+    /// assert!((p.x - 0.1).abs() < 1e-12 && p.y.abs() < 1e-12 && p.z == 0.0);
+    /// assert!(cam.pixel_on_plane_z(60.0, 50.0, 2.0).is_none()); // behind the camera
+    /// # Ok::<(), d3fields_core::Error>(())
+    /// ```
+    pub fn pixel_on_plane_z(&self, u: f64, v: f64, z_m: f64) -> Option<Point3<f64>> {
+        let k = &self.intrinsics;
+        let dir_cam = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+        let cam_to_world = self.camera_to_world();
+        let dir = cam_to_world.fixed_view::<3, 3>(0, 0) * dir_cam;
+        let origin = Vector3::new(cam_to_world[(0, 3)], cam_to_world[(1, 3)], cam_to_world[(2, 3)]);
+        if dir.z.abs() < 1e-12 {
+            return None;
+        }
+        let s = (z_m - origin.z) / dir.z;
+        (s > 0.0).then(|| Point3::new(origin.x + s * dir.x, origin.y + s * dir.y, z_m))
+    }
+
     /// The direction (unit, world frame) of the ray through pixel `(u, v)`,
     /// and the factor `s` such that a point at z-depth `z` along it lies at
     /// distance `z · s` from the camera centre.

@@ -204,15 +204,11 @@ impl GoalRegion {
             return Err(Error::InvalidValue { location: String::new(), argument: "radius_m", reason: format!("need a finite radius > 0 and a finite centre and height, got {radius_m}") });
         }
         let (w, h) = (camera.intrinsics().width, camera.intrinsics().height);
-        let eye = camera.center_in_world();
         let inside = (0..w * h)
             .map(|i| {
-                let (dir, _) = camera.pixel_ray_in_world((i % w) as f64, (i / w) as f64);
-                if dir.z.abs() < 1e-12 {
-                    return false;
-                }
-                let s = (height_m - eye.z) / dir.z;
-                s > 0.0 && (eye.x + s * dir.x - centre_in_world[0]).hypot(eye.y + s * dir.y - centre_in_world[1]) <= radius_m
+                camera
+                    .pixel_on_plane_z((i % w) as f64, (i / w) as f64, height_m)
+                    .is_some_and(|p| (p.x - centre_in_world[0]).hypot(p.y - centre_in_world[1]) <= radius_m)
             })
             .collect();
         Self::new(camera, inside)
