@@ -68,13 +68,18 @@ dispatch! {
 }
 
 dispatch! {
-    /// For receivers `first..first + out.len()/h`:
-    /// `out_i = Σ_{e: recv e = i} max(a_e + R_i + S_{send e}, 0)`, storing each
-    /// message in `r` (indexed by global edge) when `r` is non-empty.
+    /// For the receivers `j = 0..out.len()/h` of a range of nodes:
+    /// `out_j = Σ_{e ∈ recv_start[j]..recv_start[j+1]} max(a_e + R_j + S_{send e}, 0)`,
+    /// storing each message in `r` when `r` is non-empty. Edge `e` (a value of
+    /// `recv_start`) is entry `e − edge_base` of `senders`, `a_rel` and `r`;
+    /// sender `s` is row `s − node_base` of `proj_s`; `proj_r` has one row per
+    /// receiver. (A whole batch: `edge_base = node_base = 0`; one chunk of
+    /// whole scenes: its own slices, based at its first edge and node.)
     fn edge_messages(
-        first: usize,
         recv_start: &[u32],
+        edge_base: usize,
         senders: &[u32],
+        node_base: usize,
         a_rel: &[f32],
         proj_r: &[f32],
         proj_s: &[f32],
@@ -84,16 +89,15 @@ dispatch! {
     ) {
         let store = !r.is_empty();
         if !store && h.is_multiple_of(MESSAGE_BLOCK) {
-            edge_messages_blocked(first, recv_start, senders, a_rel, proj_r, proj_s, h, out);
+            edge_messages_blocked(recv_start, edge_base, senders, node_base, a_rel, proj_r, proj_s, h, out);
             return;
         }
         for (j, acc) in out.chunks_exact_mut(h).enumerate() {
-            let i = first + j;
             acc.fill(0.0);
-            let (e0, e1) = (recv_start[i] as usize, recv_start[i + 1] as usize);
-            let ri = &proj_r[i * h..(i + 1) * h];
+            let (e0, e1) = (recv_start[j] as usize - edge_base, recv_start[j + 1] as usize - edge_base);
+            let ri = &proj_r[j * h..(j + 1) * h];
             for e in e0..e1 {
-                let s = senders[e] as usize;
+                let s = senders[e] as usize - node_base;
                 let sj = &proj_s[s * h..(s + 1) * h];
                 let ae = &a_rel[e * h..(e + 1) * h];
                 if store {
@@ -145,9 +149,10 @@ const MESSAGE_BLOCK: usize = 64;
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn edge_messages_blocked(
-    first: usize,
     recv_start: &[u32],
+    edge_base: usize,
     senders: &[u32],
+    node_base: usize,
     a_rel: &[f32],
     proj_r: &[f32],
     proj_s: &[f32],
@@ -156,15 +161,14 @@ fn edge_messages_blocked(
 ) {
     const B: usize = MESSAGE_BLOCK;
     for (j, out_row) in out.chunks_exact_mut(h).enumerate() {
-        let i = first + j;
-        let (e0, e1) = (recv_start[i] as usize, recv_start[i + 1] as usize);
-        let ri = &proj_r[i * h..(i + 1) * h];
+        let (e0, e1) = (recv_start[j] as usize - edge_base, recv_start[j + 1] as usize - edge_base);
+        let ri = &proj_r[j * h..(j + 1) * h];
         for (k0, (out_block, r_block)) in out_row.as_chunks_mut::<B>().0.iter_mut().zip(ri.as_chunks::<B>().0).enumerate() {
             let k0 = k0 * B;
             let mut acc = [0.0f32; B];
             for e in e0..e1 {
                 prefetch(a_rel.as_ptr().wrapping_add((e + PREFETCH_EDGES) * h + k0));
-                let s = senders[e] as usize;
+                let s = senders[e] as usize - node_base;
                 let (Some(sj), Some(ae)) =
                     (proj_s[s * h + k0..].first_chunk::<B>(), a_rel[e * h + k0..].first_chunk::<B>())
                 else {
@@ -390,15 +394,26 @@ mod tests {
             let proj_s: Vec<f32> = (0..n * h).map(|_| rnd()).collect();
             let mut plain = vec![f32::NAN; n * h];
             let mut r = vec![0.0; e * h];
-            edge_messages(0, &recv_start, &senders, &a_rel, &proj_r, &proj_s, h, &mut plain, &mut r);
+            edge_messages(&recv_start, 0, &senders, 0, &a_rel, &proj_r, &proj_s, h, &mut plain, &mut r);
             // The whole range at once and a sub-range starting at receiver 5.
             let mut fast = vec![f32::NAN; n * h];
-            edge_messages(0, &recv_start, &senders, &a_rel, &proj_r, &proj_s, h, &mut fast, &mut []);
+            edge_messages(&recv_start, 0, &senders, 0, &a_rel, &proj_r, &proj_s, h, &mut fast, &mut []);
             let mut part = vec![f32::NAN; (n - 5) * h];
-            edge_messages(5, &recv_start, &senders, &a_rel, &proj_r, &proj_s, h, &mut part, &mut []);
+            edge_messages(&recv_start[5..], 0, &senders, 0, &a_rel, &proj_r[5 * h..], &proj_s, h, &mut part, &mut []);
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&fast), bits(&plain), "h {h}");
             assert_eq!(bits(&part), bits(&plain[5 * h..]), "h {h}");
+            // Local slices based at edge `e5` and node 3 (every sender ≥ 3
+            // after shifting them up: the shifted graph's messages are the same).
+            let shifted: Vec<u32> = senders.iter().map(|&s| s + 3).collect();
+            let e5 = recv_start[5] as usize;
+            let mut local = vec![f32::NAN; (n - 5) * h];
+            let mut r_local = vec![0.0; (e - e5) * h];
+            edge_messages(&recv_start[5..], e5, &shifted[e5..], 3, &a_rel[e5 * h..], &proj_r[5 * h..], &proj_s, h, &mut local, &mut []);
+            assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h}");
+            edge_messages(&recv_start[5..], e5, &shifted[e5..], 3, &a_rel[e5 * h..], &proj_r[5 * h..], &proj_s, h, &mut local, &mut r_local);
+            assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h}");
+            assert_eq!(bits(&r_local), bits(&r[e5 * h..]), "h {h}");
             // The portable build of the same kernel (no SIMD dispatch).
             let mut slow = vec![0.0; n * h];
             for i in 0..n {

@@ -234,4 +234,44 @@ mod tests {
             }}
         }
     }
+
+    /// What the chunked inference forward relies on (see `network.rs`): each
+    /// row of [`xwt`] is the in-order FMA chain `Σ_k x_k w_k` from zero
+    /// whatever the row count `n ≥ 2` and the offset of the rows, sequential
+    /// or parallel, for the network's shapes (`out × in`). (One row goes
+    /// through faer's matrix-vector path, which sums in another order: the
+    /// network never makes such a call for part of a batch.)
+    #[test]
+    fn xwt_rows_do_not_depend_on_row_count() {
+        let mut seed = 5u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let big = 2100;
+        for &(m, k) in &[(64usize, 5usize), (64, 8), (64, 64), (3, 64), (16, 16), (3, 16), (40, 40), (40, 8), (3, 40), (64, 128)] {
+            let w: Vec<f32> = (0..m * k).map(|_| rnd()).collect();
+            let x: Vec<f32> = (0..big * k).map(|_| rnd()).collect();
+            let b = Block { w: &w, stride: k, rows: m, cols: k };
+            let mut full = vec![0.0f32; big * m];
+            xwt(&mut full, big, &x, b, Accum::Replace, Par::rayon(2));
+            let mut seq = vec![0.0f32; big * m];
+            xwt(&mut seq, big, &x, b, Accum::Replace, Par::Seq);
+            assert_eq!(bits(&full), bits(&seq), "{m} × {k}: sequential vs parallel");
+            for r in 0..big {
+                for j in 0..m {
+                    let chain = (0..k).fold(0.0f32, |acc, kk| x[r * k + kk].mul_add(w[j * k + kk], acc));
+                    assert_eq!(chain.to_bits(), full[r * m + j].to_bits(), "{m} × {k}: row {r}, entry {j}");
+                }
+            }
+            for n in (2..=140).chain([255, 511, 512, 513, 1000]) {
+                for off in [0usize, 7, 100] {
+                    let mut y = vec![f32::NAN; n * m];
+                    xwt(&mut y, n, &x[off * k..], b, Accum::Replace, Par::Seq);
+                    assert_eq!(bits(&y), bits(&full[off * m..(off + n) * m]), "{m} × {k}: {n} rows from {off}");
+                }
+            }
+        }
+    }
 }

@@ -17,7 +17,27 @@
 //! block-wise, `a W_raᵀ + b_r` once per forward (it does not change with `p`)
 //! and `h W_rrᵀ`, `h W_rsᵀ` per node before gathering onto edges, so each round
 //! costs `3·N·H²` multiply-adds in dense products plus `O(E·H)` gathers and
-//! scatters. All products are faer gemms over the whole batch of graphs.
+//! scatters.
+//!
+//! **Training** ([`Record::Training`]) runs every step over the whole batch
+//! of graphs (faer gemms over all nodes or all edges), keeping every
+//! intermediate for the backward pass. **Inference** ([`Record::Inference`])
+//! splits the batch into chunks of whole scenes (every edge's sender and
+//! receiver lie in one scene, see [`crate::graph`]) of about 768 KiB of
+//! working set: the chunk's `E_c·H` floats of `a W_raᵀ` plus about ten
+//! `N_c·H` node arrays, well inside a core's L2. Each chunk runs the whole
+//! pipeline — node encoder, fused edge pipeline, `c W_pcᵀ + b_p`, all `P`
+//! rounds, decoder — in per-worker scratch before the next one starts, so
+//! `a W_raᵀ` is written and read `P` times in cache instead of streaming
+//! `E·H` floats through memory each round. Chunks run in parallel (rayon,
+//! one scratch per worker) unless `threads = 1`. The results are the training
+//! forward's bit for bit: every kernel computes each output row by the same
+//! operations whatever the rows around it, and faer's products are in-order
+//! FMA chains per entry for any row count `n ≥ 2` (for `n = 1` faer takes a
+//! matrix-vector path with another summation order, so chunks and edge tiles
+//! never have exactly one row unless the whole batch has). A batch without
+//! that scene structure (hand-built, with edges between scenes) runs the
+//! inference steps over the whole batch instead.
 //!
 //! [`PropNet::backward`] is the hand-written reverse pass of the same
 //! computation, including the gradient with respect to node positions (through
@@ -31,6 +51,7 @@ use crate::layers::{Linear, Mlp, add_colsum, dw, dyw, relu_backward, xwt};
 use faer::{Accum, Par};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
+use std::sync::{Mutex, PoisonError, TryLockError};
 
 /// The network's shape and its graph's parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -81,6 +102,49 @@ impl NetworkConfig {
 /// One thread's ping-pong buffers of the tiled edge pipeline.
 type TileScratch = (Vec<f32>, Vec<f32>);
 
+/// Edges per tile of the portable edge pipeline (encoder layers and `W_ra`
+/// applied tile by tile, the intermediate rows staying in cache).
+const EDGE_TILE: usize = 512;
+
+/// The working set a chunk of the chunked inference forward aims at, in
+/// bytes: `4·H·(E_c + CHUNK_NODE_ARRAYS·N_c)` for `E_c` edges and `N_c`
+/// nodes (a chunk is at least one scene, whatever its size).
+const CHUNK_BYTES: usize = 768 * 1024;
+/// The node arrays of `N_c × H` floats a chunk keeps, for sizing it: two
+/// encoder layers, `c_part`, `h` twice, `proj_r`, `proj_s`, `agg`, `q`, the
+/// decoder's hidden layer.
+const CHUNK_NODE_ARRAYS: usize = 10;
+
+/// One worker's buffers for the chunked inference forward, reused from
+/// chunk to chunk and call to call (they grow to the largest chunk).
+#[derive(Clone, Debug, Default)]
+struct ChunkScratch {
+    node: Vec<Vec<f32>>,
+    a_rel: Vec<f32>,
+    c_part: Vec<f32>,
+    h: [Vec<f32>; 2],
+    proj_r: Vec<f32>,
+    proj_s: Vec<f32>,
+    agg: Vec<f32>,
+    q: Vec<f32>,
+    dec: Vec<Vec<f32>>,
+    tile: TileScratch,
+}
+
+/// One [`ChunkScratch`] per rayon worker; a chunk run by worker `w` uses
+/// slot `w` (the locks are never contended: a worker runs one chunk at a
+/// time and a chunk makes no rayon calls).
+#[derive(Debug, Default)]
+struct ScratchPool(Vec<Mutex<ChunkScratch>>);
+
+impl Clone for ScratchPool {
+    /// Fresh, empty scratch of the same number of slots (scratch holds no
+    /// state between calls).
+    fn clone(&self) -> Self {
+        Self(self.0.iter().map(|_| Mutex::default()).collect())
+    }
+}
+
 /// What a forward pass keeps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Record {
@@ -112,6 +176,10 @@ pub struct Activations {
     tiles: Vec<TileScratch>,
     /// The edge pipeline's weights transposed, for the fused kernel.
     fused_wt: Vec<f32>,
+    /// The chunked inference forward's chunks (node ranges of whole scenes).
+    chunks: Vec<(usize, usize)>,
+    /// The chunked inference forward's per-worker scratch.
+    pool: ScratchPool,
 }
 
 impl Activations {
@@ -142,6 +210,8 @@ impl Activations {
             back: Vec::new(),
             tiles: Vec::new(),
             fused_wt: Vec::new(),
+            chunks: Vec::new(),
+            pool: ScratchPool::default(),
         }
     }
     /// The predicted displacements of the last forward pass (`N × 3`; rows of
@@ -268,6 +338,10 @@ impl PropNet {
         let prm = &self.params;
         acts.nodes = n;
         acts.edges = e;
+        if !training && plan_chunks(batch, h, &mut acts.chunks) {
+            self.forward_chunked(batch, acts);
+            return Ok(&acts.output);
+        }
 
         self.node_encoder.forward(prm, &batch.node_features, n, &mut acts.node, par);
         // a W_raᵀ (the relation bias is added on the receiver side, R_i below).
@@ -342,7 +416,6 @@ impl PropNet {
         fused_wt: &mut Vec<f32>,
         par: Par,
     ) {
-        const TILE: usize = 512;
         let (h, e) = (self.config.hidden, batch.num_edges());
         if e == 0 {
             return;
@@ -351,28 +424,16 @@ impl PropNet {
             Par::Seq => 1,
             _ => rayon::current_num_threads().max(1),
         };
-        let per_thread = e.div_ceil(threads).div_ceil(TILE) * TILE;
-        if h == FUSED_WIDTH && self.edge_encoder.layers.len() < 4 && fused_available() {
+        let per_thread = e.div_ceil(threads).div_ceil(EDGE_TILE) * EDGE_TILE;
+        if self.fused_edges() {
             self.edge_pipeline_fused(batch, a_rel, fused_wt, threads, per_thread);
             return;
         }
         tiles.resize_with(threads, || (Vec::new(), Vec::new()));
-        let prm = &self.params;
-        let run = |(ti, (out, (s0, s1))): (usize, (&mut [f32], &mut TileScratch))| {
+        let run = |(ti, (out, tile)): (usize, (&mut [f32], &mut TileScratch))| {
             let first = ti * per_thread;
-            for (k, out_tile) in out.chunks_mut(TILE * h).enumerate() {
-                let start = first + k * TILE;
-                let rows = out_tile.len() / h;
-                let x = &batch.edge_features[start * EDGE_INPUTS..(start + rows) * EDGE_INPUTS];
-                let layers = &self.edge_encoder.layers;
-                for (i, layer) in layers.iter().enumerate() {
-                    s1.resize(rows * layer.out_dim, 0.0);
-                    let input: &[f32] = if i == 0 { x } else { s0 };
-                    layer.forward(prm, input, rows, s1, true, Par::Seq);
-                    std::mem::swap(s0, s1);
-                }
-                xwt(out_tile, rows, s0, self.relation.block(prm, 0, h), Accum::Replace, Par::Seq);
-            }
+            let rows = out.len() / h;
+            self.edge_tiles(&batch.edge_features[first * EDGE_INPUTS..(first + rows) * EDGE_INPUTS], out, tile);
         };
         if threads == 1 {
             run((0, (a_rel, &mut tiles[0])));
@@ -381,15 +442,174 @@ impl PropNet {
         }
     }
 
+    /// Whether the inference edge pipeline runs in the fused kernel
+    /// (`H = 64`, at most 3 encoder layers, a CPU with FMA).
+    fn fused_edges(&self) -> bool {
+        self.config.hidden == FUSED_WIDTH && self.edge_encoder.layers.len() < 4 && fused_available()
+    }
+
+    /// The portable inference edge pipeline over the edges whose inputs are
+    /// `x` (`rows × EDGE_INPUTS`): `out = MLP_e(x) W_raᵀ` (`rows × H`), in
+    /// tiles of [`EDGE_TILE`] edges through faer with `s0`, `s1` as the
+    /// tiles' intermediate rows. A last tile of one edge joins the one before
+    /// (faer's one-row product sums in another order, see the module docs).
+    fn edge_tiles(&self, x: &[f32], out: &mut [f32], (s0, s1): &mut TileScratch) {
+        let h = self.config.hidden;
+        let prm = &self.params;
+        let rows = out.len() / h;
+        let mut start = 0;
+        while start < rows {
+            let mut end = (start + EDGE_TILE).min(rows);
+            if rows - end == 1 {
+                end = rows;
+            }
+            let n = end - start;
+            let xt = &x[start * EDGE_INPUTS..end * EDGE_INPUTS];
+            for (i, layer) in self.edge_encoder.layers.iter().enumerate() {
+                s1.resize(n * layer.out_dim, 0.0);
+                let input: &[f32] = if i == 0 { xt } else { s0 };
+                layer.forward(prm, input, n, s1, true, Par::Seq);
+                std::mem::swap(s0, s1);
+            }
+            xwt(&mut out[start * h..end * h], n, s0, self.relation.block(prm, 0, h), Accum::Replace, Par::Seq);
+            start = end;
+        }
+    }
+
+    /// The inference forward over the chunks of whole scenes in
+    /// `acts.chunks` (see the module docs): each chunk through the whole
+    /// network in one worker's [`ChunkScratch`], the chunks in turn when
+    /// `threads = 1`, else in parallel.
+    fn forward_chunked(&self, batch: &GraphBatch, acts: &mut Activations) {
+        let fused_store = if self.fused_edges() {
+            let pad = self.fused_weights(&mut acts.fused_wt);
+            Some(self.fused_layers(&acts.fused_wt[pad..]))
+        } else {
+            None
+        };
+        let fused = fused_store.as_ref().map(|(layers, k)| &layers[..*k]);
+        acts.output.clear();
+        acts.output.resize(batch.num_nodes() * 3, 0.0);
+        if self.config.threads == 1 {
+            acts.pool.0.resize_with(1, Mutex::default);
+            let Some(slot) = acts.pool.0.first_mut() else { return };
+            let scratch = slot.get_mut().unwrap_or_else(PoisonError::into_inner);
+            for &(n0, n1) in &acts.chunks {
+                self.chunk_forward(batch, (n0, n1), fused, scratch, &mut acts.output[n0 * 3..n1 * 3]);
+            }
+        } else {
+            acts.pool.0.resize_with(rayon::current_num_threads().max(1), Mutex::default);
+            self.run_chunks(batch, &acts.chunks, &mut acts.output, 0, &acts.pool.0, fused);
+        }
+    }
+
+    /// [`PropNet::forward_chunked`]'s parallel part: `chunks` (whose output
+    /// rows are `out`, from node `base`) split in halves by `rayon::join`
+    /// down to single chunks, each run in its worker's slot of `pool`.
+    fn run_chunks(&self, batch: &GraphBatch, chunks: &[(usize, usize)], out: &mut [f32], base: usize, pool: &[Mutex<ChunkScratch>], fused: Option<&[DenseT<'_>]>) {
+        match chunks {
+            [] => {}
+            &[(n0, n1)] => {
+                let slot = rayon::current_thread_index().unwrap_or(0) % pool.len().max(1);
+                let mut guard = match pool.get(slot).map(Mutex::try_lock) {
+                    Some(Ok(g)) => Some(g),
+                    Some(Err(TryLockError::Poisoned(p))) => Some(p.into_inner()),
+                    Some(Err(TryLockError::WouldBlock)) | None => None,
+                };
+                let mut own = ChunkScratch::default();
+                let scratch = guard.as_deref_mut().unwrap_or(&mut own);
+                self.chunk_forward(batch, (n0, n1), fused, scratch, &mut out[(n0 - base) * 3..(n1 - base) * 3]);
+            }
+            _ => {
+                let (left, right) = chunks.split_at(chunks.len() / 2);
+                let mid = right[0].0;
+                let (out_l, out_r) = out.split_at_mut((mid - base) * 3);
+                rayon::join(
+                    || self.run_chunks(batch, left, out_l, base, pool, fused),
+                    || self.run_chunks(batch, right, out_r, mid, pool, fused),
+                );
+            }
+        }
+    }
+
+    /// The whole inference forward for the nodes `n0..n1` (whole scenes, so
+    /// their edges are `recv_start[n0]..recv_start[n1]` and have senders in
+    /// the range), sequentially in `s`; `out` receives the `(n1 − n0) × 3`
+    /// displacements. The same operations per row as the whole-batch forward.
+    fn chunk_forward(&self, batch: &GraphBatch, (n0, n1): (usize, usize), fused: Option<&[DenseT<'_>]>, s: &mut ChunkScratch, out: &mut [f32]) {
+        let h = self.config.hidden;
+        let prm = &self.params;
+        let rs = &batch.recv_start;
+        let (e0, e1) = (rs[n0] as usize, rs[n1] as usize);
+        let nc = n1 - n0;
+        let ChunkScratch { node, a_rel, c_part, h: hs, proj_r, proj_s, agg, q, dec, tile } = s;
+        self.node_encoder.forward(prm, &batch.node_features[n0 * NODE_INPUTS..n1 * NODE_INPUTS], nc, node, Par::Seq);
+        // a W_raᵀ (the relation bias is added on the receiver side, R_i below).
+        a_rel.resize((e1 - e0) * h, 0.0);
+        let x = &batch.edge_features[e0 * EDGE_INPUTS..e1 * EDGE_INPUTS];
+        match fused {
+            Some(layers) => edge_pipeline_fused(x, layers, a_rel),
+            None => self.edge_tiles(x, a_rel, tile),
+        }
+        let c = node.last().map(Vec::as_slice).unwrap_or(&[]);
+        c_part.resize(nc * h, 0.0);
+        xwt(c_part, nc, c, self.particle.block(prm, 0, h), Accum::Replace, Par::Seq);
+        bias_add(c_part, &prm[self.particle.bias..self.particle.bias + h]);
+        let [h0, h1] = hs;
+        h0.clear();
+        h0.extend_from_slice(c);
+        h1.resize(nc * h, 0.0);
+        for buf in [&mut *proj_r, &mut *proj_s, &mut *agg, &mut *q] {
+            buf.resize(nc * h, 0.0);
+        }
+        let (recv, senders) = (&rs[n0..=n1], &batch.senders[e0..e1]);
+        for p in 0..self.config.propagation_steps {
+            let (hp, ho) = if p % 2 == 0 { (&*h0, &mut *h1) } else { (&*h1, &mut *h0) };
+            xwt(proj_r, nc, hp, self.relation.block(prm, h, h), Accum::Replace, Par::Seq);
+            bias_add(proj_r, &prm[self.relation.bias..self.relation.bias + h]);
+            xwt(proj_s, nc, hp, self.relation.block(prm, 2 * h, h), Accum::Replace, Par::Seq);
+            edge_messages(recv, e0, senders, n0, a_rel, proj_r, proj_s, h, agg, &mut []);
+            xwt(q, nc, agg, self.particle.block(prm, h, h), Accum::Replace, Par::Seq);
+            residual_relu(q, c_part, hp, ho);
+        }
+        let last = if self.config.propagation_steps.is_multiple_of(2) { &*h0 } else { &*h1 };
+        self.decoder.forward(prm, last, nc, dec, Par::Seq);
+        let scale = self.config.graph.displacement_scale;
+        if let Some(d) = dec.last() {
+            for (o, v) in out.iter_mut().zip(d) {
+                *o = v * scale;
+            }
+        }
+    }
+
     /// [`PropNet::edge_pipeline_tiled`] for `H = 64` on a CPU with FMA: every
     /// edge through the edge encoder and `W_ra` in one kernel that keeps the
     /// intermediate rows in registers (bit-identical to the faer path).
     fn edge_pipeline_fused(&self, batch: &GraphBatch, a_rel: &mut [f32], fused_wt: &mut Vec<f32>, threads: usize, per_thread: usize) {
+        let pad = self.fused_weights(fused_wt);
+        let (layers, n_layers) = self.fused_layers(&fused_wt[pad..]);
+        let layers = &layers[..n_layers];
+        let h = self.config.hidden;
+        let run = |(ti, out): (usize, &mut [f32])| {
+            let first = ti * per_thread;
+            let rows = out.len() / h;
+            edge_pipeline_fused(&batch.edge_features[first * EDGE_INPUTS..(first + rows) * EDGE_INPUTS], layers, out);
+        };
+        if threads == 1 {
+            run((0, a_rel));
+        } else {
+            a_rel.par_chunks_mut(per_thread * h).enumerate().for_each(run);
+        }
+    }
+
+    /// Fills `fused_wt` with the fused edge pipeline's weights: `Wᵀ` of each
+    /// edge encoder layer, then of `W_ra` (columns `0..H` of `W_r`), from a
+    /// 64-byte boundary so that every 64-float row is whole cache lines (the
+    /// capacity is reserved first, so the buffer does not move). Returns the
+    /// offset of that boundary.
+    fn fused_weights(&self, fused_wt: &mut Vec<f32>) -> usize {
         let h = self.config.hidden;
         let prm = &self.params;
-        // Wᵀ of each encoder layer, then of W_ra (columns 0..h of W_r), from a
-        // 64-byte boundary so that every 64-float row is whole cache lines
-        // (the capacity is reserved first, so the buffer does not move).
         let total: usize = self.edge_encoder.layers.iter().map(|l| l.in_dim * h).sum::<usize>() + h * h;
         fused_wt.clear();
         fused_wt.reserve(total + 16);
@@ -404,30 +624,26 @@ impl PropNet {
         for k in 0..h {
             fused_wt.extend((0..h).map(|j| prm[self.relation.weight + j * stride + k]));
         }
-        // At most 3 encoder layers (NetworkConfig::validate) and W_ra.
+        pad
+    }
+
+    /// The fused pipeline's layers over `wt` (as laid out by
+    /// [`PropNet::fused_weights`], from its boundary), and how many there
+    /// are: the edge encoder's (bias and ReLU) and `W_ra` (plain). At most 3
+    /// encoder layers ([`NetworkConfig::validate`]); a fourth would be left out.
+    fn fused_layers<'a>(&'a self, wt: &'a [f32]) -> ([DenseT<'a>; 4], usize) {
+        let h = self.config.hidden;
+        let prm = &self.params;
         let empty = DenseT { wt: &[], bias: &[], in_dim: 0 };
         let mut layers = [empty; 4];
-        let n_layers = self.edge_encoder.layers.len() + 1;
-        if n_layers > layers.len() {
-            return;
-        }
-        let mut start = pad;
-        for (slot, l) in layers.iter_mut().zip(&self.edge_encoder.layers) {
-            *slot = DenseT { wt: &fused_wt[start..start + l.in_dim * h], bias: &prm[l.bias..l.bias + h], in_dim: l.in_dim };
+        let n_layers = (self.edge_encoder.layers.len() + 1).min(layers.len());
+        let mut start = 0;
+        for (slot, l) in layers.iter_mut().zip(&self.edge_encoder.layers).take(n_layers - 1) {
+            *slot = DenseT { wt: &wt[start..start + l.in_dim * h], bias: &prm[l.bias..l.bias + h], in_dim: l.in_dim };
             start += l.in_dim * h;
         }
-        layers[n_layers - 1] = DenseT { wt: &fused_wt[start..start + h * h], bias: &[], in_dim: h };
-        let layers = &layers[..n_layers];
-        let run = |(ti, out): (usize, &mut [f32])| {
-            let first = ti * per_thread;
-            let rows = out.len() / h;
-            edge_pipeline_fused(&batch.edge_features[first * EDGE_INPUTS..(first + rows) * EDGE_INPUTS], layers, out);
-        };
-        if threads == 1 {
-            run((0, a_rel));
-        } else {
-            a_rel.par_chunks_mut(per_thread * h).enumerate().for_each(run);
-        }
+        layers[n_layers - 1] = DenseT { wt: &wt[start..start + h * h], bias: &[], in_dim: h };
+        (layers, n_layers)
     }
 
     /// The reverse pass of the last [`PropNet::forward`] (which must have used
@@ -552,13 +768,136 @@ fn zero(v: &mut Vec<f32>, len: usize) {
 fn edge_kernel(batch: &GraphBatch, a_rel: &[f32], proj_r: &[f32], proj_s: &[f32], h: usize, agg: &mut [f32], r: Option<&mut [f32]>, par: Par) {
     let (rs, snd) = (&batch.recv_start, &batch.senders);
     match (r, par) {
-        (Some(r), _) => edge_messages(0, rs, snd, a_rel, proj_r, proj_s, h, agg, r),
-        (None, Par::Seq) => edge_messages(0, rs, snd, a_rel, proj_r, proj_s, h, agg, &mut []),
+        (Some(r), _) => edge_messages(rs, 0, snd, 0, a_rel, proj_r, proj_s, h, agg, r),
+        (None, Par::Seq) => edge_messages(rs, 0, snd, 0, a_rel, proj_r, proj_s, h, agg, &mut []),
         (None, _) => {
             const BLOCK: usize = 256;
             agg.par_chunks_mut(BLOCK * h).enumerate().for_each(|(b, rows)| {
-                edge_messages(b * BLOCK, rs, snd, a_rel, proj_r, proj_s, h, rows, &mut []);
+                let first = b * BLOCK;
+                edge_messages(&rs[first..], 0, snd, 0, a_rel, &proj_r[first * h..], proj_s, h, rows, &mut []);
             });
+        }
+    }
+}
+
+/// Splits `batch` into chunks of whole consecutive scenes for the chunked
+/// inference forward, as node ranges in `chunks`, each of about
+/// [`CHUNK_BYTES`] of working set for hidden width `h`. A chunk has at least
+/// two nodes and never exactly one edge, unless it is the whole batch (faer's
+/// one-row products sum in another order than its many-row ones). Returns
+/// false, leaving the whole-batch path to run, when the batch lacks that
+/// structure: no scenes, scene or receiver ranges out of order, or an edge
+/// whose sender lies outside its receiver's scene.
+fn plan_chunks(batch: &GraphBatch, h: usize, chunks: &mut Vec<(usize, usize)>) -> bool {
+    chunks.clear();
+    let (n, e) = (batch.num_nodes(), batch.num_edges());
+    let (ss, rs) = (&batch.scene_start, &batch.recv_start);
+    let ordered = |v: &[usize]| v.windows(2).all(|w| w[0] <= w[1]);
+    if ss.len() < 2 || ss.first() != Some(&0) || ss.last() != Some(&n) || !ordered(ss) {
+        return false;
+    }
+    if rs.first() != Some(&0) || rs.get(n).map(|&x| x as usize) != Some(e) || rs.windows(2).any(|w| w[0] > w[1]) {
+        return false;
+    }
+    for w in ss.windows(2) {
+        let (s0, s1) = (w[0], w[1]);
+        if batch.senders[rs[s0] as usize..rs[s1] as usize].iter().any(|&s| !(s0..s1).contains(&(s as usize))) {
+            return false;
+        }
+    }
+    let edges = |n0: usize, n1: usize| (rs[n1] - rs[n0]) as usize;
+    let bytes = |n0: usize, n1: usize| 4 * h * (edges(n0, n1) + CHUNK_NODE_ARRAYS * (n1 - n0));
+    let whole_rows = |n0: usize, n1: usize| n1 - n0 >= 2 && edges(n0, n1) != 1;
+    let (mut start, mut end) = (0, 0);
+    for &s1 in &ss[1..] {
+        if end > start && bytes(start, s1) > CHUNK_BYTES && whole_rows(start, end) {
+            chunks.push((start, end));
+            start = end;
+        }
+        end = s1;
+    }
+    chunks.push((start, end));
+    // A last chunk short of rows joins the ones before until it is not.
+    while chunks.len() > 1 && chunks.last().is_some_and(|&(a, b)| !whole_rows(a, b)) {
+        if let Some((_, b)) = chunks.pop()
+            && let Some(prev) = chunks.last_mut()
+        {
+            prev.1 = b;
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::{GraphBuilder, Scene};
+
+    fn batch(sizes: &[usize], params: GraphParams) -> GraphBatch {
+        let objs: Vec<Vec<f32>> = sizes.iter().map(|&n| (0..n * 3).map(|i| 0.004 * (i % 7) as f32 + 0.001 * (i / 3) as f32).collect()).collect();
+        let ids: Vec<Vec<u32>> = sizes.iter().map(|&n| vec![0; n]).collect();
+        let scenes: Vec<Scene> = (0..sizes.len())
+            .map(|k| Scene { objects: &objs[k], instance_ids: &ids[k], pusher: [0.0; 3], pusher_displacement: [0.01, 0.0, 0.0] })
+            .collect();
+        let mut b = GraphBatch::default();
+        GraphBuilder::new(params).expect("builder").build(&scenes, &mut b).expect("build");
+        b
+    }
+
+    /// Chunks are consecutive whole scenes covering the batch, near the byte
+    /// budget, never of one node or one edge; a batch whose edges cross
+    /// scenes, or that has no scenes, is not chunked.
+    #[test]
+    fn chunks_are_whole_scenes_within_budget() {
+        let b = batch(&[60; 40], GraphParams::default());
+        let mut chunks = Vec::new();
+        assert!(plan_chunks(&b, 64, &mut chunks));
+        assert!(chunks.len() > 4, "{chunks:?}");
+        assert_eq!(chunks.first().map(|c| c.0), Some(0));
+        assert_eq!(chunks.last().map(|c| c.1), Some(b.num_nodes()));
+        let rs = &b.recv_start;
+        for (w, &(n0, n1)) in chunks.windows(2).zip(&chunks) {
+            assert_eq!(w[0].1, w[1].0);
+            assert!(b.scene_start.contains(&n0) && b.scene_start.contains(&n1));
+            let bytes = 4 * 64 * ((rs[n1] - rs[n0]) as usize + CHUNK_NODE_ARRAYS * (n1 - n0));
+            assert!(bytes <= CHUNK_BYTES || b.scene_start.iter().filter(|&&s| n0 < s && s < n1).count() == 0, "{bytes}");
+        }
+        // One-node scenes (no pusher nodes, no roots): chunks of at least two.
+        let tiny = GraphParams { pusher: crate::graph::PusherShape { radius: 0.0, points: 0 }, instance_roots: false, ..Default::default() };
+        let b = batch(&[1; 5], tiny);
+        assert!(plan_chunks(&b, 1 << 16, &mut chunks));
+        assert!(chunks.iter().all(|&(n0, n1)| n1 - n0 >= 2), "{chunks:?}");
+        // One-edge scenes (an object and one pusher node in reach): no one-edge chunk.
+        let one = GraphParams { pusher: crate::graph::PusherShape { radius: 0.0, points: 1 }, instance_roots: false, ..Default::default() };
+        let b = batch(&[1; 5], one);
+        assert_eq!(b.num_edges(), 5);
+        assert!(plan_chunks(&b, 1 << 16, &mut chunks));
+        assert!(chunks.len() > 1 && chunks.iter().all(|&(n0, n1)| b.recv_start[n1] - b.recv_start[n0] != 1), "{chunks:?}");
+        // Edges across scenes, or no scenes: the whole-batch path.
+        let mut b = batch(&[20, 20], GraphParams::default());
+        b.senders[0] = (b.num_nodes() - 1) as u32;
+        assert!(!plan_chunks(&b, 64, &mut chunks));
+        b.scene_start.clear();
+        assert!(!plan_chunks(&b, 64, &mut chunks));
+    }
+
+    /// The chunked forward, the whole-batch inference forward (which runs
+    /// for batches without scenes) and the training forward agree bit for
+    /// bit, on a batch of one-edge scenes.
+    #[test]
+    fn whole_batch_inference_path_still_matches() {
+        let one = GraphParams { pusher: crate::graph::PusherShape { radius: 0.0, points: 1 }, instance_roots: false, ..Default::default() };
+        let mut b = batch(&[1, 1, 3, 1, 1], one.clone());
+        for hidden in [64, 24] {
+            let net = PropNet::new(NetworkConfig { hidden, graph: one.clone(), threads: 1, ..Default::default() }, 3).expect("net");
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let want = bits(net.forward(&b, &mut Activations::new(Record::Training)).expect("forward"));
+            let chunked = bits(net.forward(&b, &mut Activations::new(Record::Inference)).expect("forward"));
+            let saved = std::mem::take(&mut b.scene_start);
+            let whole = bits(net.forward(&b, &mut Activations::new(Record::Inference)).expect("forward"));
+            b.scene_start = saved;
+            assert_eq!(chunked, want, "hidden {hidden}");
+            assert_eq!(whole, want, "hidden {hidden}");
         }
     }
 }

@@ -407,3 +407,45 @@ fn inference_forward_equals_training_forward_bitwise() {
         assert_eq!(a, b, "hidden {hidden}, layers {mlp_layers}, threads {threads}");
     }
 }
+
+/// The chunked inference forward (chunks of whole scenes through the whole
+/// network, in parallel or in turn) gives the training forward's outputs
+/// (every step over the whole batch) bit for bit: 1, 3 and 128 scenes of
+/// varied sizes (empty, single keypoints, up to 70), with and without
+/// instance roots, sequential and parallel, for the fused width 64 and the
+/// portable path (24), and again on a second call reusing the scratch.
+#[test]
+fn chunked_inference_equals_whole_batch_forward_bitwise() {
+    let mut r = rng(12);
+    let sizes: Vec<usize> = (0..128).map(|k| match k % 9 { 0 => 1, 4 => 0, _ => r.random_range(2..70) }).collect();
+    let objs: Vec<Vec<f32>> = sizes.iter().map(|&n| random_points(&mut r, n, 0.04)).collect();
+    let ids: Vec<Vec<u32>> = sizes.iter().map(|&n| (0..n).map(|i| (i % 3) as u32).collect()).collect();
+    let scenes: Vec<Scene> = (0..128)
+        .map(|k| Scene {
+            objects: &objs[k],
+            instance_ids: &ids[k],
+            pusher: [0.02 * (k % 5) as f32 - 0.04, 0.01 * (k % 3) as f32, 0.0],
+            pusher_displacement: [0.03, -0.01 * (k % 2) as f32, 0.0],
+        })
+        .collect();
+    for roots in [true, false] {
+        let graph = GraphParams { instance_roots: roots, ..Default::default() };
+        let mut builder = GraphBuilder::new(graph.clone()).expect("builder");
+        for count in [1usize, 3, 128] {
+            let mut batch = GraphBatch::default();
+            // Scene 0 has a single keypoint; start the small batches at a larger one.
+            builder.build(&scenes[128 - count..], &mut batch).expect("build");
+            for (hidden, threads) in [(64, 1), (64, 0), (24, 1), (24, 0)] {
+                let config = NetworkConfig { hidden, graph: graph.clone(), threads, ..Default::default() };
+                let net = PropNet::new(config, 13).expect("net");
+                let mut tr = Activations::new(Record::Training);
+                let want: Vec<u32> = net.forward(&batch, &mut tr).expect("forward").iter().map(|x| x.to_bits()).collect();
+                let mut inf = Activations::new(Record::Inference);
+                for call in 0..2 {
+                    let got: Vec<u32> = net.forward(&batch, &mut inf).expect("forward").iter().map(|x| x.to_bits()).collect();
+                    assert_eq!(got, want, "roots {roots}, {count} scenes, hidden {hidden}, threads {threads}, call {call}");
+                }
+            }
+        }
+    }
+}
