@@ -131,6 +131,32 @@ struct ChunkScratch {
     tile: TileScratch,
 }
 
+impl ChunkScratch {
+    /// Grows every buffer to what a chunk of `nodes` nodes and `edges` edges
+    /// of `net` needs, so that no chunk allocates, whichever worker runs it.
+    fn reserve(&mut self, net: &PropNet, nodes: usize, edges: usize) {
+        fn ensure(v: &mut Vec<f32>, len: usize) {
+            v.reserve(len.saturating_sub(v.len()));
+        }
+        let h = net.config.hidden;
+        for (bufs, mlp) in [(&mut self.node, &net.node_encoder), (&mut self.dec, &net.decoder)] {
+            bufs.resize_with(mlp.layers.len(), Vec::new);
+            for (v, l) in bufs.iter_mut().zip(&mlp.layers) {
+                ensure(v, nodes * l.out_dim);
+            }
+        }
+        ensure(&mut self.a_rel, edges * h);
+        let [h0, h1] = &mut self.h;
+        for v in [&mut self.c_part, h0, h1, &mut self.proj_r, &mut self.proj_s, &mut self.agg, &mut self.q] {
+            ensure(v, nodes * h);
+        }
+        // Tiles of the portable edge pipeline: at most EDGE_TILE + 1 edges.
+        for v in [&mut self.tile.0, &mut self.tile.1] {
+            ensure(v, (EDGE_TILE + 1).min(edges) * h);
+        }
+    }
+}
+
 /// One [`ChunkScratch`] per rayon worker; a chunk run by worker `w` uses
 /// slot `w` (the locks are never contended: a worker runs one chunk at a
 /// time and a chunk makes no rayon calls).
@@ -490,15 +516,21 @@ impl PropNet {
         let fused = fused_store.as_ref().map(|(layers, k)| &layers[..*k]);
         acts.output.clear();
         acts.output.resize(batch.num_nodes() * 3, 0.0);
+        let slots = if self.config.threads == 1 { 1 } else { rayon::current_num_threads().max(1) };
+        acts.pool.0.resize_with(slots, Mutex::default);
+        let rs = &batch.recv_start;
+        let nodes = acts.chunks.iter().map(|&(n0, n1)| n1 - n0).max().unwrap_or(0);
+        let edges = acts.chunks.iter().map(|&(n0, n1)| (rs[n1] - rs[n0]) as usize).max().unwrap_or(0);
+        for slot in &mut acts.pool.0 {
+            slot.get_mut().unwrap_or_else(PoisonError::into_inner).reserve(self, nodes, edges);
+        }
         if self.config.threads == 1 {
-            acts.pool.0.resize_with(1, Mutex::default);
             let Some(slot) = acts.pool.0.first_mut() else { return };
             let scratch = slot.get_mut().unwrap_or_else(PoisonError::into_inner);
             for &(n0, n1) in &acts.chunks {
                 self.chunk_forward(batch, (n0, n1), fused, scratch, &mut acts.output[n0 * 3..n1 * 3]);
             }
         } else {
-            acts.pool.0.resize_with(rayon::current_num_threads().max(1), Mutex::default);
             self.run_chunks(batch, &acts.chunks, &mut acts.output, 0, &acts.pool.0, fused);
         }
     }
