@@ -29,4 +29,4 @@ pub use push::{Push, PushParams, PushReport, PushStep};
 pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
 pub use robot::{MotorParams, RobotArm};
 pub use scene::{ObjectSpec, PhysicsParams, Scene, SceneSpec};
-pub use urdf::{ChainJoint, JointKind, RobotModel, GEN3_BASE_LINK, GEN3_END_EFFECTOR_LINK, GEN3_PUSHER_LINK, GEN3_URDF};
+pub use urdf::{ChainJoint, JointKind, RobotModel, GEN3_BASE_LINK, GEN3_END_EFFECTOR_LINK, GEN3_PUSHER_LINK, GEN3_PUSHER_RADIUS_M, GEN3_URDF};

@@ -27,7 +27,7 @@ use crate::ik::GEN3_PARK_Q;
 use crate::objects::{category_geometry, Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject};
 use crate::render::{render_world, RenderParams, Rendering, SurfaceMaterial};
 use crate::robot::{MotorParams, RobotArm};
-use crate::urdf::RobotModel;
+use crate::urdf::{RobotModel, GEN3_PUSHER_RADIUS_M};
 
 /// One object of a scene spec.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,6 +121,9 @@ pub struct SceneSpec {
     pub motor: MotorParams,
     /// The four corner cameras.
     pub cameras: CornerRigParams,
+    /// Radius of the arm's pusher rod, metres (default the URDF's
+    /// [`GEN3_PUSHER_RADIUS_M`]; see [`RobotModel::with_pusher_radius`]).
+    pub pusher_radius_m: f64,
 }
 
 impl Default for SceneSpec {
@@ -136,6 +139,7 @@ impl Default for SceneSpec {
             physics: PhysicsParams::default(),
             motor: MotorParams::default(),
             cameras: CornerRigParams::default(),
+            pusher_radius_m: GEN3_PUSHER_RADIUS_M,
         }
     }
 }
@@ -215,7 +219,7 @@ impl Scene {
         );
 
         let base_in_world = Isometry3::translation(spec.robot_base_xy_m[0], spec.robot_base_xy_m[1], 0.0);
-        let robot = RobotArm::insert(RobotModel::gen3()?, base_in_world, &GEN3_PARK_Q, 1, spec.motor, &mut world)?;
+        let robot = RobotArm::insert(RobotModel::gen3()?.with_pusher_radius(spec.pusher_radius_m)?, base_in_world, &GEN3_PARK_Q, 1, spec.motor, &mut world)?;
 
         let mut objects = Vec::with_capacity(spec.objects.len());
         let mut occupied: Vec<([f64; 2], f64)> = Vec::new();
@@ -453,6 +457,12 @@ fn check_spec(spec: &SceneSpec) -> Result<()> {
         if bad_xy || bad_yaw {
             return Err(SimError::InvalidArgument { argument: "SceneSpec::objects", reason: format!("object {i} has a non-finite placement") });
         }
+    }
+    if !(0.002..=0.08).contains(&spec.pusher_radius_m) {
+        return Err(SimError::InvalidArgument {
+            argument: "SceneSpec::pusher_radius_m",
+            reason: format!("{} is not in [0.002, 0.08] m", spec.pusher_radius_m),
+        });
     }
     if let Some(n) = spec.debris_count
         && !(1..=2000).contains(&n)

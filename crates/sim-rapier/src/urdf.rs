@@ -27,6 +27,9 @@ pub const GEN3_URDF: &str = include_str!("../assets/gen3.urdf");
 pub const GEN3_BASE_LINK: &str = "base_link";
 /// The Gen3 tool flange link.
 pub const GEN3_END_EFFECTOR_LINK: &str = "end_effector_link";
+/// The pusher rod's radius in the shipped URDF, metres.
+pub const GEN3_PUSHER_RADIUS_M: f64 = 0.01;
+
 /// The pusher rod link (fixed under `end_effector_link`).
 pub const GEN3_PUSHER_LINK: &str = "pusher_link";
 
@@ -124,6 +127,41 @@ impl RobotModel {
     /// ```
     pub fn gen3() -> Result<Self> {
         Self::from_urdf_str(GEN3_URDF, GEN3_BASE_LINK, GEN3_PUSHER_LINK)
+    }
+
+    /// This model with the tip link's cylinders (the pusher rod's visual and
+    /// collision shapes) given radius `radius_m`; its length, the tool point
+    /// and the kinematics are unchanged. A wider rod sweeps a wider band:
+    /// the debris task uses one.
+    ///
+    /// ```
+    /// let model = sim_rapier::RobotModel::gen3().unwrap().with_pusher_radius(0.03).unwrap();
+    /// assert!((model.tool_point_in_tip().z - 0.12).abs() < 1e-12);
+    /// assert!(sim_rapier::RobotModel::gen3().unwrap().with_pusher_radius(0.5).is_err());
+    /// ```
+    pub fn with_pusher_radius(mut self, radius_m: f64) -> Result<Self> {
+        if !(0.002..=0.08).contains(&radius_m) {
+            return Err(SimError::InvalidArgument { argument: "radius_m", reason: format!("{radius_m} is not in [0.002, 0.08] m") });
+        }
+        let tip = self.tip_link.clone();
+        let link = self
+            .robot
+            .links
+            .iter_mut()
+            .find(|l| l.name == tip)
+            .ok_or_else(|| SimError::MissingLink { link: tip.clone(), referenced_by: "with_pusher_radius".to_owned() })?;
+        let geometries = link.visual.iter_mut().map(|v| &mut v.geometry).chain(link.collision.iter_mut().map(|c| &mut c.geometry));
+        let mut found = false;
+        for geometry in geometries {
+            if let urdf_rs::Geometry::Cylinder { radius, .. } = geometry {
+                *radius = radius_m;
+                found = true;
+            }
+        }
+        if !found {
+            return Err(SimError::InvalidArgument { argument: "radius_m", reason: format!("tip link `{tip}` has no cylinder to resize") });
+        }
+        Ok(self)
     }
 
     /// The parsed URDF.

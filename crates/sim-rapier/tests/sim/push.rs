@@ -54,3 +54,24 @@ fn off_centre_push_turns_the_box_the_way_the_torque_says() {
     eprintln!("box turned {:.1}°", turned.to_degrees());
     assert!(turned < -10f64.to_radians(), "box turned {:.1}°", turned.to_degrees());
 }
+
+#[test]
+fn a_wider_rod_sweeps_what_the_default_rod_passes_by() {
+    // A push along +x whose line passes 2 cm beside the box: the default
+    // 1 cm rod clears it by 1 cm, a 3 cm rod overlaps it by 1 cm.
+    let moved_with = |radius_m: f64| {
+        let spec = SceneSpec { pusher_radius_m: radius_m, ..SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)]) };
+        let mut scene = Scene::new(&spec).unwrap();
+        let half_y = scene.objects()[0].bodies[0].geometry.half_extents_m.y;
+        let before = scene.pose_in_world(1).unwrap().translation.vector;
+        let y = half_y + 0.02;
+        scene.execute_push(&Push::new([-0.2, y], [-0.03, y]), &PushParams::default()).unwrap();
+        (scene.pose_in_world(1).unwrap().translation.vector - before).norm()
+    };
+    let (thin, wide) = (moved_with(sim_rapier::GEN3_PUSHER_RADIUS_M), moved_with(0.03));
+    eprintln!("box moved {:.1} mm by the 1 cm rod, {:.1} mm by the 3 cm rod", 1e3 * thin, 1e3 * wide);
+    assert!(thin < 5e-3, "the 1 cm rod moved the box {thin} m");
+    assert!(wide > 0.02, "the 3 cm rod moved the box only {wide} m");
+    let bad = SceneSpec { pusher_radius_m: 0.2, ..SceneSpec::with_objects(6, vec![ObjectSpec::new(Category::Box)]) };
+    assert!(matches!(Scene::new(&bad), Err(SimError::InvalidArgument { argument: "SceneSpec::pusher_radius_m", .. })));
+}
