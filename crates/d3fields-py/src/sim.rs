@@ -10,7 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use sim_rapier::{
     centred_intrinsics, CameraRig, Category, DepthNoise, DescriptorParams, ObjectSpec, Push, PushParams, RenderParams, Scene,
-    SceneSpec,
+    SceneSpec, GEN3_PUSHER_RADIUS_M,
 };
 
 use crate::camera::PyCamera;
@@ -125,9 +125,9 @@ fn flat3<'a>(points: impl Iterator<Item = &'a Point3<f64>>) -> Vec<f64> {
 impl PySim {
     /// A seeded, settled scene.
     #[new]
-    #[pyo3(signature = (seed = 0, objects = None, debris_count = None))]
-    fn new(py: Python<'_>, seed: u64, objects: Option<&Bound<'_, PyAny>>, debris_count: Option<usize>) -> PyResult<Self> {
-        let spec = SceneSpec { debris_count, ..SceneSpec::with_objects(seed, object_specs(objects)?) };
+    #[pyo3(signature = (seed = 0, objects = None, debris_count = None, pusher_radius_m = GEN3_PUSHER_RADIUS_M))]
+    fn new(py: Python<'_>, seed: u64, objects: Option<&Bound<'_, PyAny>>, debris_count: Option<usize>, pusher_radius_m: f64) -> PyResult<Self> {
+        let spec = SceneSpec { debris_count, pusher_radius_m, ..SceneSpec::with_objects(seed, object_specs(objects)?) };
         let scene = compute(py, || Scene::new(&spec))?.to_py()?;
         Ok(Self { inner: scene })
     }
@@ -136,6 +136,12 @@ impl PySim {
     #[getter]
     fn seed(&self) -> u64 {
         self.inner.spec().seed
+    }
+
+    /// Radius of the arm's pusher rod, metres.
+    #[getter]
+    fn pusher_radius_m(&self) -> f64 {
+        self.inner.spec().pusher_radius_m
     }
 
     /// The objects, in instance-id order: dicts with `instance_id` (int, its

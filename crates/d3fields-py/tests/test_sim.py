@@ -284,6 +284,12 @@ def test_step_advances_the_physics() -> None:
     assert s.steps == n + 11
 
 
+def test_pusher_radius_is_the_scenes() -> None:
+    wide = d3fields.Sim(seed=3, objects=["box"], pusher_radius_m=0.03)
+    assert wide.pusher_radius_m == 0.03
+    assert d3fields.Sim(seed=3, objects=["box"]).pusher_radius_m == 0.01
+
+
 # --- errors ---------------------------------------------------------------------
 
 
@@ -300,6 +306,8 @@ def test_errors_name_the_argument(sim: d3fields.Sim) -> None:
         d3fields.Sim(objects=[("box", 0.0, 0.0)])  # type: ignore[list-item]
     with pytest.raises(ValueError, match="debris_count"):
         d3fields.Sim(objects=["debris"], debris_count=0)
+    with pytest.raises(ValueError, match="pusher_radius_m"):
+        d3fields.Sim(objects=["box"], pusher_radius_m=0.5)
     with pytest.raises(TypeError, match="`camera`"):
         sim.render("corner_0")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="`camera`"):

@@ -508,12 +508,21 @@ class Sim:
     """The rapier tabletop with a Gen3 arm and four corner cameras (synthetic descriptors)."""
 
     def __new__(
-        cls, seed: int = 0, objects: Optional[Sequence[_ObjectArg]] = None, debris_count: Optional[int] = None
+        cls,
+        seed: int = 0,
+        objects: Optional[Sequence[_ObjectArg]] = None,
+        debris_count: Optional[int] = None,
+        pusher_radius_m: float = 0.01,
     ) -> Self:
-        """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...)."""
+        """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...).
+
+        pusher_radius_m: the arm's pusher rod radius in [0.002, 0.08] m (the debris task uses 0.03)."""
     @property
     def seed(self) -> int:
         """The scene's seed."""
+    @property
+    def pusher_radius_m(self) -> float:
+        """Radius of the arm's pusher rod, metres."""
     @property
     def objects(self) -> List[Dict[str, Any]]:
         """Per object: instance_id, category, mass_kg, half_extents_m (3,), scale, num_bodies."""
