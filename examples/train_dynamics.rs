@@ -38,6 +38,10 @@
 //! [target/train_dynamics], `--reuse-data` (load `--data-dir`'s data set
 //! instead of simulating it again), `--no-train` (evaluate the existing
 //! `--model`). `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
+//! `--debris` trains the debris task's model instead: 400 scenes of 100–300
+//! pieces pushed by the debris task's 3 cm rod (`DEBRIS_PUSHER_RADIUS_M`)
+//! 3 mm above the table, no instance roots, at most 40 epochs, written to
+//! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`.
 //! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
 //! out with `PushParams { pusher_height: PUSHER_Z, .. }` (0 m, the default).
 
@@ -53,7 +57,8 @@ use d3fields_mppi::{
 };
 use nalgebra::Point3;
 use rayon::prelude::*;
-use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
+use d3fields::rearrange::DEBRIS_PUSHER_RADIUS_M;
+use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError, GEN3_PUSHER_RADIUS_M};
 
 type AnyError = Box<dyn Error + Send + Sync>;
 
@@ -69,8 +74,11 @@ const DEBRIS_TIP_HEIGHT_M: f64 = 0.003;
 const SUBSTEP_M: f64 = 0.02;
 /// The height the pusher nodes are given in the graph (m); `PushParams::default().pusher_height`.
 const PUSHER_Z: f32 = 0.0;
-/// The pusher rod's radius (m), as in the simulator's URDF.
-const PUSHER_RADIUS: f64 = 0.01;
+/// The pusher rod's radius (m): the simulator URDF's for objects, the
+/// debris task's wider rod for debris.
+fn pusher_radius_m(debris: bool) -> f64 {
+    if debris { DEBRIS_PUSHER_RADIUS_M } else { GEN3_PUSHER_RADIUS_M }
+}
 
 /// A training sequence is kept only if no keypoint moves more than this in a sub-step (m).
 const MAX_STEP_MOTION_M: f32 = 0.03;
@@ -230,7 +238,7 @@ struct Sample {
 /// Chooses a push that meets the object: a random direction, a lateral offset
 /// across the object's extent perpendicular to it, and a start 0.5–3 cm before
 /// the first point of the (densely sampled) surface the pusher disk would touch.
-fn choose_push(dense_xy: &[[f64; 2]], length: f64, rng: &mut SplitMix) -> Push {
+fn choose_push(dense_xy: &[[f64; 2]], length: f64, radius_m: f64, rng: &mut SplitMix) -> Push {
     let theta = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
     let (dir, perp) = ([theta.cos(), theta.sin()], [-theta.sin(), theta.cos()]);
     let lateral = |p: &[f64; 2]| p[0] * perp[0] + p[1] * perp[1];
@@ -240,8 +248,8 @@ fn choose_push(dense_xy: &[[f64; 2]], length: f64, rng: &mut SplitMix) -> Push {
     let b = mid + rng.uniform(-0.5, 0.5) * (hi - lo) * 0.9;
     let contact = dense_xy
         .iter()
-        .filter(|p| (lateral(p) - b).abs() < PUSHER_RADIUS)
-        .map(|p| along(p) - (PUSHER_RADIUS.powi(2) - (lateral(p) - b).powi(2)).sqrt())
+        .filter(|p| (lateral(p) - b).abs() < radius_m)
+        .map(|p| along(p) - (radius_m.powi(2) - (lateral(p) - b).powi(2)).sqrt())
         .fold(f64::INFINITY, f64::min);
     let contact = if contact.is_finite() { contact } else { dense_xy.iter().map(along).fold(f64::INFINITY, f64::min) };
     let s0 = contact - rng.uniform(0.005, 0.03);
@@ -257,6 +265,7 @@ fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>
     let debris = category == Category::Debris;
     if debris {
         spec.debris_count = Some(100 + (rng.next_u64() % 201) as usize);
+        spec.pusher_radius_m = DEBRIS_PUSHER_RADIUS_M;
     }
     let base = Scene::new(&spec)?;
     let geometry = base.objects()[0].bodies[0].geometry.clone();
@@ -282,7 +291,7 @@ fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>
     let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, tip_height_m, ..PushParams::default() };
     let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
     for _attempt in 0..6 {
-        let push = choose_push(&dense_xy, length, &mut rng);
+        let push = choose_push(&dense_xy, length, spec.pusher_radius_m, &mut rng);
         let mut scene = Scene::new(&spec)?;
         let mut frames: Vec<Vec<Point3<f64>>> = Vec::with_capacity(substeps + 1);
         let mut failure = None;
@@ -355,11 +364,11 @@ fn generate_many(base: u64, count: usize, length: f64, categories: &[Category]) 
 /// fraction at which the pusher disk (radius + 5 mm for the keypoints'
 /// spacing) reaches a keypoint decides contact; from then on every keypoint
 /// of the instance moves with the pusher along the push.
-fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2]) -> Vec<f32> {
+fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2], radius_m: f64) -> Vec<f32> {
     let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
     let length = dx.hypot(dy).max(1e-9);
     let (dir, perp) = ([dx / length, dy / length], [-dy / length, dx / length]);
-    let r = PUSHER_RADIUS as f32 + 0.005;
+    let r = radius_m as f32 + 0.005;
     let contact = keypoints
         .chunks_exact(3)
         .filter_map(|p| {
@@ -455,7 +464,8 @@ fn main() -> Result<(), AnyError> {
                 radius: s.radius,
                 max_neighbors: 10,
                 displacement_scale: 0.02,
-                pusher: PusherShape { radius: PUSHER_RADIUS as f32, points: 8 },
+                // Pusher nodes 0.8 cm apart on the 1 cm rod, 1.6 cm on the 3 cm one.
+                pusher: PusherShape { radius: pusher_radius_m(s.debris) as f32, points: if s.debris { 12 } else { 8 } },
                 max_pusher_neighbors: s.pusher_neighbors,
                 instance_roots: s.roots,
             },
@@ -532,7 +542,7 @@ fn main() -> Result<(), AnyError> {
                         let n = (v.len() / 3) as f32;
                         [0, 1].map(|d| v.chunks_exact(3).map(|p| p[d]).sum::<f32>() / n)
                     };
-                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end)));
+                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris))));
                     let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
                     eprintln!(
                         "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm",
@@ -548,9 +558,9 @@ fn main() -> Result<(), AnyError> {
             errors(x0, xf, &mut e[2]);
             // Debris pieces move independently: each keypoint is its own "object".
             let touched: Vec<f32> = if s.debris {
-                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end)).collect()
+                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end, pusher_radius_m(s.debris))).collect()
             } else {
-                rigid_touch(x0, push.start, push.end)
+                rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris))
             };
             errors(&touched, xf, &mut e[3]);
             if s.debris {

@@ -9,9 +9,10 @@
 //! so no correspondence is needed. Pushes are planned
 //! as for objects ([`plan_push`]) from [`debris_proposals`] (sweeps of the
 //! outlying keypoints toward the region's centre), through the learned debris
-//! dynamics ([`shipped_debris_model`]). The pusher's tip runs
-//! [`RearrangeParams::debris_tip_height_m`] above the table, below the pieces'
-//! tops.
+//! dynamics ([`shipped_debris_model`]). The arm carries a rod of radius
+//! [`DEBRIS_PUSHER_RADIUS_M`] (3 cm, against the object tasks' 1 cm), whose
+//! tip runs [`RearrangeParams::debris_tip_height_m`] above the table, below
+//! the pieces' tops; pushes start clear of every piece.
 //!
 //! Success, from the simulator's ground truth: at least
 //! [`RearrangeParams::debris_success_fraction`] of the pieces' centres lie
@@ -32,6 +33,8 @@ use super::error::{RearrangeError, Result};
 use super::goal::{goal_region, reference_camera, region_on_table, GoalView};
 use super::planner::{debris_proposals, plan_push, PlannerParams};
 use super::task::TaskSpec;
+#[cfg(doc)]
+use super::task::DEBRIS_PUSHER_RADIUS_M;
 
 /// The trained debris dynamics shipped with the crate
 /// (`crates/d3fields-mppi/assets/debris_dynamics.safetensors`, made by
@@ -91,7 +94,9 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
             })
         }
     };
-    let mut scene = Scene::new(&task.scene_spec())?;
+    let spec = task.scene_spec();
+    let pusher_radius_m = spec.pusher_radius_m as f32;
+    let mut scene = Scene::new(&spec)?;
     let reference = reference_camera()?;
     let caller_views = goal_views.is_some();
     let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, params)?;
@@ -146,9 +151,11 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
             seed: params.planner.seed.wrapping_add(k as u64),
             sigma_m: params.planner.sigma_m * widen,
             max_push_m: params.debris_max_push_m,
+            // The rod comes down clear of every piece.
+            clearance_m: params.planner.clearance_m.max(pusher_radius_m + 0.01),
             ..params.planner.clone()
         };
-        let proposals = debris_proposals(&state, [centre_xy[0] as f32, centre_xy[1] as f32], aim_radius_m as f32, params.debris_anchors, &planner);
+        let proposals = debris_proposals(&state, [centre_xy[0] as f32, centre_xy[1] as f32], aim_radius_m as f32, pusher_radius_m, params.debris_anchors, &planner);
         if proposals.is_empty() {
             // Every keypoint is already inside the region.
             stop = StopReason::GoalReached;

@@ -352,10 +352,12 @@ fn principal_angle(pairs: &[([f32; 2], [f32; 2])], c: [f32; 2]) -> f32 {
 /// Proposal pushes that sweep debris into a goal region (centre
 /// `centre_xy`, radius `radius_m`, on the table): from up to
 /// `anchors` keypoints outside the region, spread by farthest-point
-/// sampling, pushes toward the centre at lateral offsets
-/// `{0, ±PUSHER_BAND_M}`, starting `r_clear` behind the keypoint and
-/// ending at the centre or `½ · radius` short of it.
-pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, anchors: usize, params: &PlannerParams) -> Vec<[f32; 4]> {
+/// sampling, pushes toward the centre at lateral offsets `{0, ±b}` with
+/// `b = max(PUSHER_BAND_M, r_p)` for a rod of radius `r_p =
+/// pusher_radius_m`, starting `r_clear` behind the keypoint and ending with
+/// the rod's centre at the region's centre, `r_p` short of it (so the
+/// pieces in front of the rod stop at the centre) or `½ · radius` short.
+pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, pusher_radius_m: f32, anchors: usize, params: &PlannerParams) -> Vec<[f32; 4]> {
     let (rows, _) = keypoints.as_chunks::<3>();
     let far = |q: &[f32; 2]| (q[0] - centre_xy[0]).hypot(q[1] - centre_xy[1]);
     let outside: Vec<[f32; 2]> = rows.iter().map(|p| [p[0], p[1]]).filter(|q| far(q) > radius_m).collect();
@@ -379,11 +381,12 @@ pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, a
         let (dx, dy) = (centre_xy[0] - a[0], centre_xy[1] - a[1]);
         let d = dx.hypot(dy).max(1e-6);
         let (dir, perp) = ([dx / d, dy / d], [-dy / d, dx / d]);
-        for offset in [0.0, -PUSHER_BAND_M, PUSHER_BAND_M] {
+        let band = PUSHER_BAND_M.max(pusher_radius_m);
+        for offset in [0.0, -band, band] {
             let back = params.clearance_m;
             let start = [a[0] - dir[0] * back + perp[0] * offset, a[1] - dir[1] * back + perp[1] * offset];
-            for short in [0.0, 0.5] {
-                let len = (back + d - short * radius_m).clamp(0.02, params.max_push_m);
+            for short in [0.0, pusher_radius_m, 0.5 * radius_m] {
+                let len = (back + d - short).clamp(0.02, params.max_push_m);
                 out.push(clamp_push([start[0], start[1], start[0] + dir[0] * len, start[1] + dir[1] * len], params));
             }
         }

@@ -199,6 +199,10 @@ fn draw_objects(rng: &mut ChaCha8Rng, categories: &[Category], distance_m: (f64,
 /// pieces are 6 mm cubes and balls, scaled by 0.8–1.2).
 pub const DEBRIS_PIECE_M: f64 = 0.006;
 
+/// Radius of the pusher rod in debris scenes, metres: a 6 cm rod sweeps a
+/// band of pieces three times as wide as the 2 cm rod of the object tasks.
+pub const DEBRIS_PUSHER_RADIUS_M: f64 = 0.03;
+
 /// The goal region's radius for `count` debris pieces: a disc of 3 × their
 /// footprint, `r = √(3 n s² / π)` with `s` = [`DEBRIS_PIECE_M`] (59 mm for
 /// 100 pieces, 102 mm for 300). The simulator lays the pieces out on a grid
@@ -284,6 +288,7 @@ impl TaskSpec {
         let mut spec = SceneSpec::with_objects(self.seed, objects);
         if self.task == Task::Debris {
             spec.debris_count = Some(self.debris_count);
+            spec.pusher_radius_m = DEBRIS_PUSHER_RADIUS_M;
         }
         spec
     }

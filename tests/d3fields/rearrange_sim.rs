@@ -221,8 +221,8 @@ fn debris_proposals_sweep_outlying_keypoints_toward_the_region() {
         [0.15 * a.cos(), 0.15 * a.sin(), 0.003]
     }).collect();
     keypoints.extend([0.01, 0.0, 0.003]);
-    let props = debris_proposals(&keypoints, centre, 0.05, 6, &params);
-    assert_eq!(props.len(), 6 * 3 * 2);
+    let props = debris_proposals(&keypoints, centre, 0.05, 0.01, 6, &params);
+    assert_eq!(props.len(), 6 * 3 * 3);
     for u in &props {
         let (s, e) = ([u[0], u[1]], [u[2], u[3]]);
         // Each starts outside the ring's radius and moves toward the centre.
@@ -232,5 +232,5 @@ fn debris_proposals_sweep_outlying_keypoints_toward_the_region() {
         assert!(len <= params.max_push_m + 1e-6);
     }
     // Nothing outside: nothing to sweep.
-    assert!(debris_proposals(&[0.01, 0.0, 0.0], centre, 0.05, 6, &params).is_empty());
+    assert!(debris_proposals(&[0.01, 0.0, 0.0], centre, 0.05, 0.01, 6, &params).is_empty());
 }
