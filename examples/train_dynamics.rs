@@ -265,8 +265,8 @@ fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>
     let debris = category == Category::Debris;
     if debris {
         spec.debris_count = Some(100 + (rng.next_u64() % 201) as usize);
-        spec.pusher_radius_m = DEBRIS_PUSHER_RADIUS_M;
     }
+    spec.pusher_radius_m = pusher_radius_m(debris);
     let base = Scene::new(&spec)?;
     let geometry = base.objects()[0].bodies[0].geometry.clone();
     let keypoints_in_object = geometry.surface_points(KEYPOINTS, seed);

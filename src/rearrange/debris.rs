@@ -10,7 +10,7 @@
 //! as for objects ([`plan_push`]) from [`debris_proposals`] (sweeps of the
 //! outlying keypoints toward the region's centre), through the learned debris
 //! dynamics ([`shipped_debris_model`]). The arm carries a rod of radius
-//! [`DEBRIS_PUSHER_RADIUS_M`] (3 cm, against the object tasks' 1 cm), whose
+//! [`DEBRIS_PUSHER_RADIUS_M`](super::DEBRIS_PUSHER_RADIUS_M) (3 cm, against the object tasks' 1 cm), whose
 //! tip runs [`RearrangeParams::debris_tip_height_m`] above the table, below
 //! the pieces' tops; pushes start clear of every piece.
 //!
@@ -28,13 +28,14 @@ use d3fields_core::record::Recorder;
 use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection};
 use sim_rapier::{Push, PushParams, Scene};
 
-use super::episode::{executed, goal_views_or_rendered, log_frame, log_plan, observe, time_ns, DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, StopReason};
+use super::episode::{
+    attempt_planner, executed, goal_views_or_rendered, is_tabu, judge_plan, log_frame, log_plan, observe, time_ns, DynamicsChoice, EpisodeReport, PlanVerdict, PushRecord,
+    RearrangeParams, StopReason,
+};
 use super::error::{RearrangeError, Result};
 use super::goal::{goal_region, reference_camera, region_on_table, GoalView};
 use super::planner::{debris_proposals, plan_push, PlannerParams};
 use super::task::TaskSpec;
-#[cfg(doc)]
-use super::task::DEBRIS_PUSHER_RADIUS_M;
 
 /// The trained debris dynamics shipped with the crate
 /// (`crates/d3fields-mppi/assets/debris_dynamics.safetensors`, made by
@@ -146,14 +147,12 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         }
         let n = state.len() / 3;
         let dynamics = PushDynamics::new(net.clone(), vec![0; n], model_params.clone())?;
-        let widen = 1.0 + stalls as f32;
+        let attempt = attempt_planner(params, k, stalls);
         let planner = PlannerParams {
-            seed: params.planner.seed.wrapping_add(k as u64),
-            sigma_m: params.planner.sigma_m * widen,
             max_push_m: params.debris_max_push_m,
             // The rod comes down clear of every piece.
-            clearance_m: params.planner.clearance_m.max(pusher_radius_m + 0.01),
-            ..params.planner.clone()
+            clearance_m: attempt.clearance_m.max(pusher_radius_m + 0.01),
+            ..attempt
         };
         let proposals = debris_proposals(&state, [centre_xy[0] as f32, centre_xy[1] as f32], aim_radius_m as f32, pusher_radius_m, params.debris_anchors, &planner);
         if proposals.is_empty() {
@@ -164,15 +163,14 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         // Each piece is its own obstacle for the start's clearance.
         let pointwise: Vec<usize> = (0..n).collect();
         let plan = plan_push(&dynamics, &region, &state, &pointwise, proposals, &tabu, &planner)?;
-        if plan.predicted_cost > cost_now * (1.0 - params.min_improvement) {
-            stalls += 1;
-            if stalls > params.patience {
+        match judge_plan(plan.predicted_cost, cost_now, &mut stalls, params) {
+            PlanVerdict::Execute => {}
+            PlanVerdict::Retry => continue,
+            PlanVerdict::GiveUp => {
                 stop = StopReason::NoImprovement;
                 break;
             }
-            continue;
         }
-        stalls = 0;
         log_plan(&mut recorder, &scene, &plan)?;
         let u = plan.push;
         let error_before_m = truth.error_m(&scene)?;
@@ -185,7 +183,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
             state = debris_keypoints(&scene, params, pushes.len() as u64 + 1, &mut recorder)?;
         }
         let cost_after = region.cost(state.as_chunks::<3>().0)?;
-        if !executed || (cost_after - cost_now).abs() < 0.01 * cost_now {
+        if is_tabu(executed, cost_now, cost_after) {
             tabu.push(u);
         }
         pushes.push(PushRecord {

@@ -435,6 +435,42 @@ pub(super) fn executed(pushed: std::result::Result<sim_rapier::PushReport, sim_r
     }
 }
 
+/// What a loop does with a planned push.
+pub(super) enum PlanVerdict {
+    /// Execute it.
+    Execute,
+    /// Plan again (wider, see [`attempt_planner`]).
+    Retry,
+    /// Stop: [`StopReason::NoImprovement`].
+    GiveUp,
+}
+
+/// Judges a plan predicted to reach `predicted` from `cost_now`: one that
+/// promises less than [`RearrangeParams::min_improvement`] is a stall, and
+/// more than [`RearrangeParams::patience`] stalls in a row give up; any
+/// other plan is executed and resets `stalls`.
+pub(super) fn judge_plan(predicted: f32, cost_now: f32, stalls: &mut usize, params: &RearrangeParams) -> PlanVerdict {
+    if predicted > cost_now * (1.0 - params.min_improvement) {
+        *stalls += 1;
+        return if *stalls > params.patience { PlanVerdict::GiveUp } else { PlanVerdict::Retry };
+    }
+    *stalls = 0;
+    PlanVerdict::Execute
+}
+
+/// The planner of attempt `k` after `stalls` stalls in a row: its own seed,
+/// and after a plan that promised too little, a wider search (`σ · (1 +
+/// stalls)`) before giving up.
+pub(super) fn attempt_planner(params: &RearrangeParams, k: usize, stalls: usize) -> PlannerParams {
+    PlannerParams { seed: params.planner.seed.wrapping_add(k as u64), sigma_m: params.planner.sigma_m * (1.0 + stalls as f32), ..params.planner.clone() }
+}
+
+/// Whether a push showed the model wrong where it was planned — it was not
+/// executed, or changed the cost by less than 1 % — so later plans avoid it.
+pub(super) fn is_tabu(executed: bool, cost_before: f32, cost_after: f32) -> bool {
+    !executed || (cost_after - cost_before).abs() < 0.01 * cost_before
+}
+
 /// Logs the pushes a plan considered (the first 64) and the chosen one.
 pub(super) fn log_plan(recorder: &mut Option<&mut Recorder>, scene: &Scene, plan: &PlannedPush) -> Result<()> {
     if let Some(rec) = recorder.as_deref_mut() {
@@ -515,9 +551,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             break;
         }
         let error_before_m = mean(&truth.errors_m(&scene)?);
-        // After a plan that promised too little, search wider before giving up.
-        let widen = 1.0 + stalls as f32;
-        let planner = PlannerParams { seed: params.planner.seed.wrapping_add(k as u64), sigma_m: params.planner.sigma_m * widen, ..params.planner.clone() };
+        let planner = attempt_planner(params, k, stalls);
         let plan = match &learned {
             Some(model) => plan_push(model, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &tabu, &planner)?,
             None => {
@@ -526,15 +560,14 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
                 plan_push(&oracle, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &tabu, &planner)?
             }
         };
-        if plan.predicted_cost > cost_now * (1.0 - params.min_improvement) {
-            stalls += 1;
-            if stalls > params.patience {
+        match judge_plan(plan.predicted_cost, cost_now, &mut stalls, params) {
+            PlanVerdict::Execute => {}
+            PlanVerdict::Retry => continue,
+            PlanVerdict::GiveUp => {
                 stop = StopReason::NoImprovement;
                 break;
             }
-            continue;
         }
-        stalls = 0;
         log_plan(&mut recorder, &scene, &plan)?;
         let u = plan.push;
         // Track part-way along the push too: the tracker follows small
@@ -599,8 +632,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             log_frame(&mut recorder, &scene, &field_views, state.as_chunks::<3>().0)?;
         }
         let cost_after = goal.cost.cost(state.as_chunks::<3>().0)?;
-        // A push that changed (almost) nothing showed the model wrong there.
-        if !executed || (cost_after - cost_now).abs() < 0.01 * cost_now {
+        if is_tabu(executed, cost_now, cost_after) {
             tabu.push(u);
         }
         let error_after_m = mean(&truth.errors_m(&scene)?);

@@ -27,7 +27,7 @@ use crate::ik::GEN3_PARK_Q;
 use crate::objects::{category_geometry, Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject};
 use crate::render::{render_world, RenderParams, Rendering, SurfaceMaterial};
 use crate::robot::{MotorParams, RobotArm};
-use crate::urdf::{RobotModel, GEN3_PUSHER_RADIUS_M};
+use crate::urdf::{check_pusher_radius, RobotModel, GEN3_PUSHER_RADIUS_M};
 
 /// One object of a scene spec.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -458,12 +458,7 @@ fn check_spec(spec: &SceneSpec) -> Result<()> {
             return Err(SimError::InvalidArgument { argument: "SceneSpec::objects", reason: format!("object {i} has a non-finite placement") });
         }
     }
-    if !(0.002..=0.08).contains(&spec.pusher_radius_m) {
-        return Err(SimError::InvalidArgument {
-            argument: "SceneSpec::pusher_radius_m",
-            reason: format!("{} is not in [0.002, 0.08] m", spec.pusher_radius_m),
-        });
-    }
+    check_pusher_radius(spec.pusher_radius_m, "SceneSpec::pusher_radius_m")?;
     if let Some(n) = spec.debris_count
         && !(1..=2000).contains(&n)
     {

@@ -140,9 +140,7 @@ impl RobotModel {
     /// assert!(sim_rapier::RobotModel::gen3().unwrap().with_pusher_radius(0.5).is_err());
     /// ```
     pub fn with_pusher_radius(mut self, radius_m: f64) -> Result<Self> {
-        if !(0.002..=0.08).contains(&radius_m) {
-            return Err(SimError::InvalidArgument { argument: "radius_m", reason: format!("{radius_m} is not in [0.002, 0.08] m") });
-        }
+        check_pusher_radius(radius_m, "radius_m")?;
         let tip = self.tip_link.clone();
         let link = self
             .robot
@@ -232,6 +230,15 @@ impl RobotModel {
             return Err(SimError::InvalidArgument { argument: "q", reason: format!("entry {k} is not finite") });
         }
         Ok(())
+    }
+}
+
+/// Checks a pusher rod radius is in `[0.002, 0.08]` m, naming `argument`.
+pub(crate) fn check_pusher_radius(radius_m: f64, argument: &'static str) -> Result<()> {
+    if (0.002..=0.08).contains(&radius_m) {
+        Ok(())
+    } else {
+        Err(SimError::InvalidArgument { argument, reason: format!("{radius_m} is not in [0.002, 0.08] m") })
     }
 }
 
