@@ -37,7 +37,11 @@
 //! [crates/d3fields-mppi/assets/push_dynamics.safetensors], `--data-dir PATH`
 //! [target/train_dynamics], `--reuse-data` (load `--data-dir`'s data set
 //! instead of simulating it again), `--no-train` (evaluate the existing
-//! `--model`). `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
+//! `--model`), `--init PATH` (start training from that model's weights and
+//! configuration, e.g. to fine-tune with `--rollout 5`), `--sensitivity-mm X`
+//! (add a column: the simulator's own spread when each held-out push is
+//! moved X mm sideways, a floor for any predictor that knows the push only
+//! that well). `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's 3 cm rod (`DEBRIS_PUSHER_RADIUS_M`)
 //! 3 mm above the table, no instance roots, at most 40 epochs, written to
@@ -122,6 +126,8 @@ struct Settings {
     lr_decay: f32,
     augment: bool,
     debris: bool,
+    init: Option<PathBuf>,
+    sensitivity_mm: f64,
 }
 
 impl Default for Settings {
@@ -150,6 +156,8 @@ impl Default for Settings {
             lr_decay: 0.97,
             augment: true,
             debris: false,
+            init: None,
+            sensitivity_mm: 0.0,
         }
     }
 }
@@ -204,6 +212,8 @@ impl Settings {
                 "--test-seed-base" => s.test_seed_base = value.parse()?,
                 "--model" => s.model = PathBuf::from(value),
                 "--data-dir" => s.data_dir = PathBuf::from(value),
+                "--init" => s.init = Some(PathBuf::from(value)),
+                "--sensitivity-mm" => s.sensitivity_mm = value.parse()?,
                 other => return Err(format!("unknown flag {other}").into()),
             }
         }
@@ -257,9 +267,10 @@ fn choose_push(dense_xy: &[[f64; 2]], length: f64, radius_m: f64, rng: &mut Spli
     Push::new(start, [start[0] + dir[0] * length, start[1] + dir[1] * length])
 }
 
-/// Builds scene `seed` with one `category` object and records one push.
-/// `Ok(None)` when no reachable push was found in a few tries.
-fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>, AnyError> {
+/// Builds scene `seed` with one `category` object and records one push
+/// (`fixed`, or drawn from the seed). `Ok(None)` when no reachable push was
+/// found in a few tries (or `fixed` is unreachable).
+fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> Result<Option<Sample>, AnyError> {
     let mut spec = SceneSpec::with_objects(seed, vec![ObjectSpec::new(category)]);
     let mut rng = SplitMix(seed ^ 0xD3F1_E1D5);
     let debris = category == Category::Debris;
@@ -290,8 +301,11 @@ fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>
     let tip_height_m = if debris { DEBRIS_TIP_HEIGHT_M } else { PushParams::default().tip_height_m };
     let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, tip_height_m, ..PushParams::default() };
     let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
-    for _attempt in 0..6 {
-        let push = choose_push(&dense_xy, length, spec.pusher_radius_m, &mut rng);
+    for _attempt in 0..if fixed.is_some() { 1 } else { 6 } {
+        let push = match &fixed {
+            Some(p) => *p,
+            None => choose_push(&dense_xy, length, spec.pusher_radius_m, &mut rng),
+        };
         let mut scene = Scene::new(&spec)?;
         let mut frames: Vec<Vec<Point3<f64>>> = Vec::with_capacity(substeps + 1);
         let mut failure = None;
@@ -350,7 +364,7 @@ fn generate(seed: u64, category: Category, length: f64) -> Result<Option<Sample>
 /// Generates scenes `base + i` for `i < count` in parallel.
 fn generate_many(base: u64, count: usize, length: f64, categories: &[Category]) -> Result<Vec<Sample>, AnyError> {
     let results: Vec<Result<Option<Sample>, AnyError>> =
-        (0..count).into_par_iter().map(|i| generate(base + i as u64, categories[i % categories.len()], length)).collect();
+        (0..count).into_par_iter().map(|i| generate(base + i as u64, categories[i % categories.len()], length, None)).collect();
     let mut samples = Vec::with_capacity(count);
     for r in results {
         if let Some(s) = r? {
@@ -358,6 +372,31 @@ fn generate_many(base: u64, count: usize, length: f64, categories: &[Category]) 
         }
     }
     Ok(samples)
+}
+
+/// The simulator's own sensitivity: the median distance between each
+/// keypoint after a held-out push of `category` and after the same push
+/// moved `shift_m` sideways (both signs), pooled — a floor for any predictor
+/// whose push or object pose is known only to within `shift_m`.
+fn sensitivity(tests: &[Sample], category: Category, shift_m: f64) -> Result<f64, AnyError> {
+    let jobs: Vec<(&Sample, f64)> = tests.iter().filter(|t| t.category == category).flat_map(|t| [(t, shift_m), (t, -shift_m)]).collect();
+    let finals: Vec<Option<(Vec<f32>, Vec<f32>)>> = jobs
+        .par_iter()
+        .map(|&(t, d)| -> Result<_, AnyError> {
+            let (dx, dy) = (t.push.end[0] - t.push.start[0], t.push.end[1] - t.push.start[1]);
+            let len = dx.hypot(dy).max(1e-9);
+            let (px, py) = (-dy / len * d, dx / len * d);
+            let shifted = Push::new([t.push.start[0] + px, t.push.start[1] + py], [t.push.end[0] + px, t.push.end[1] + py]);
+            let seq = &t.sequence;
+            let last = seq.frame(seq.num_frames() - 1).to_vec();
+            Ok(generate(seq.seed, t.category, 0.10, Some(shifted))?.map(|o| (o.sequence.frame(o.sequence.num_frames() - 1).to_vec(), last)))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut e = Vec::new();
+    for (a, b) in finals.iter().flatten() {
+        errors(a, b, &mut e);
+    }
+    Ok(median(&mut e))
 }
 
 /// The rigid "move what the pusher touches" baseline: the first sub-step
@@ -471,7 +510,10 @@ fn main() -> Result<(), AnyError> {
             },
             threads: 0,
         };
-        let mut net = PropNet::new(config, 0)?;
+        let mut net = match &s.init {
+            Some(path) => checkpoint::load(path)?,
+            None => PropNet::new(config, 0)?,
+        };
         let params = TrainParams {
             epochs: s.epochs,
             batch_size: s.batch,
@@ -512,8 +554,9 @@ fn main() -> Result<(), AnyError> {
     println!("held-out: {} pushes of 10 cm (seeds from {}), generated in {:.1} s", tests.len(), s.test_seed_base, t_eval.elapsed().as_secs_f64());
     println!();
     println!("median keypoint error after the full 10 cm push (mm), pooled over the held-out pushes' keypoints:");
-    println!("| category | pushes | learned | learned + rigid projection | no motion | rigid touch |");
-    println!("|---|---|---|---|---|---|");
+    let floor_head = if s.sensitivity_mm > 0.0 { format!(" simulator, push {} mm sideways |", s.sensitivity_mm) } else { String::new() };
+    println!("| category | pushes | learned | learned + rigid projection | no motion | rigid touch |{floor_head}");
+    println!("|---|---|---|---|---|---|{}", if s.sensitivity_mm > 0.0 { "---|" } else { "" });
     for &category in s.categories() {
         let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
         // Debris: the errors of the keypoints that truly moved more than 5 mm
@@ -581,7 +624,8 @@ fn main() -> Result<(), AnyError> {
             );
         }
         let m: Vec<f64> = e.iter_mut().map(|v| 1000.0 * median(v)).collect();
-        println!("| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} |", category.name(), m[0], m[1], m[2], m[3]);
+        let floor = if s.sensitivity_mm > 0.0 { format!(" {:.1} |", 1000.0 * sensitivity(&tests, category, s.sensitivity_mm / 1000.0)?) } else { String::new() };
+        println!("| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} |{floor}", category.name(), m[0], m[1], m[2], m[3]);
     }
     println!();
     println!("evaluation {:.1} s; total {:.1} s", t_eval.elapsed().as_secs_f64(), t_all.elapsed().as_secs_f64());
