@@ -28,6 +28,7 @@ use d3fields_core::record::Recorder;
 use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection};
 use sim_rapier::{Push, PushParams, Scene};
 
+use super::avoidance::Avoidance;
 use super::episode::{
     attempt_planner, executed, goal_views_or_rendered, is_tabu, judge_plan, log_frame, log_plan, observe, time_ns, DynamicsChoice, EpisodeReport, PlanVerdict, PushRecord,
     RearrangeParams, StopReason,
@@ -136,7 +137,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     let mut pushes = Vec::new();
     let mut stop = StopReason::BudgetSpent;
     let (mut stalls, mut unreachable) = (0, 0);
-    let mut tabu: Vec<[f32; 4]> = Vec::new();
+    let mut avoid = Avoidance::new();
     for k in 0..3 * params.push_budget + params.patience {
         if pushes.len() >= params.push_budget {
             break;
@@ -162,7 +163,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         }
         // Each piece is its own obstacle for the start's clearance.
         let pointwise: Vec<usize> = (0..n).collect();
-        let plan = plan_push(&dynamics, &region, &state, &pointwise, proposals, &tabu, &planner)?;
+        let plan = plan_push(&dynamics, &region, &state, &pointwise, proposals, &avoid, &planner)?;
         match judge_plan(plan.predicted_cost, cost_now, &mut stalls, params) {
             PlanVerdict::Execute => {}
             PlanVerdict::Retry => continue,
@@ -175,8 +176,8 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         let u = plan.push;
         let error_before_m = truth.error_m(&scene)?;
         let pushed = scene.execute_push(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &push_params);
-        let Some(executed) = executed(pushed, &mut unreachable, params.push_budget)? else {
-            tabu.push(u);
+        let Some(executed) = executed(pushed, &mut unreachable, params.push_budget, &mut avoid)? else {
+            avoid.tabu.push(u);
             continue;
         };
         if executed {
@@ -184,7 +185,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         }
         let cost_after = region.cost(state.as_chunks::<3>().0)?;
         if is_tabu(executed, cost_now, cost_after) {
-            tabu.push(u);
+            avoid.tabu.push(u);
         }
         pushes.push(PushRecord {
             push: u,

@@ -26,6 +26,7 @@ use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushPa
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::{Push, PushParams, RenderParams, Rendering, Scene};
 
+use super::avoidance::Avoidance;
 use super::debris::run_debris_episode;
 use super::error::{RearrangeError, Result};
 use super::goal::{goal_cost, reference_camera, render_goals, GoalView};
@@ -422,8 +423,16 @@ pub(super) fn goal_views_or_rendered(task: &TaskSpec, goal_views: Option<Vec<Goa
 /// Whether an attempted push was executed: `Some(true)`; `None` when the arm
 /// could not reach it and nothing moved — plan again without it, and without
 /// spending budget — up to `budget` times, then `Some(false)` (recorded as
-/// not executed).
-pub(super) fn executed(pushed: std::result::Result<sim_rapier::PushReport, sim_rapier::SimError>, unreachable: &mut usize, budget: usize) -> Result<Option<bool>> {
+/// not executed). The waypoint it failed at goes to `avoid`.
+pub(super) fn executed(
+    pushed: std::result::Result<sim_rapier::PushReport, sim_rapier::SimError>,
+    unreachable: &mut usize,
+    budget: usize,
+    avoid: &mut Avoidance,
+) -> Result<Option<bool>> {
+    if let Err(sim_rapier::SimError::Unreachable { target_m, .. }) = &pushed {
+        avoid.unreachable_xy.push([target_m[0] as f32, target_m[1] as f32]);
+    }
     match pushed {
         Ok(_) => Ok(Some(true)),
         Err(sim_rapier::SimError::Unreachable { .. }) if *unreachable < budget => {
@@ -540,7 +549,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
     let mut stop = StopReason::BudgetSpent;
     let mut cost_now = initial_cost;
     let mut stalls = 0;
-    let mut tabu: Vec<[f32; 4]> = Vec::new();
+    let mut avoid = Avoidance::new();
     let mut unreachable = 0;
     for k in 0..3 * params.push_budget + params.patience {
         if pushes.len() >= params.push_budget {
@@ -553,11 +562,11 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         let error_before_m = mean(&truth.errors_m(&scene)?);
         let planner = attempt_planner(params, k, stalls);
         let plan = match &learned {
-            Some(model) => plan_push(model, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &tabu, &planner)?,
+            Some(model) => plan_push(model, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &avoid, &planner)?,
             None => {
                 let poses = (0..task.objects.len()).map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?))).collect::<Result<Vec<_>>>()?;
                 let oracle = SimDynamics::new(task.scene_spec(), poses, instance_of.clone(), params.push.clone());
-                plan_push(&oracle, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &tabu, &planner)?
+                plan_push(&oracle, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &avoid, &planner)?
             }
         };
         match judge_plan(plan.predicted_cost, cost_now, &mut stalls, params) {
@@ -589,8 +598,8 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         if let Some(e) = failure {
             return Err(e);
         }
-        let Some(executed) = executed(pushed, &mut unreachable, params.push_budget)? else {
-            tabu.push(u);
+        let Some(executed) = executed(pushed, &mut unreachable, params.push_budget, &mut avoid)? else {
+            avoid.tabu.push(u);
             continue;
         };
         let mut tracking_error_after_m = None;
@@ -626,14 +635,14 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
                 learned = model_for(&instance_of)?;
                 keypoints_in_object = in_object_frames(&scene, &current(&tracker), &instance_of)?;
                 // The pushes that moved nothing were judged with the lost keypoints.
-                tabu.clear();
+                avoid.tabu.clear();
             }
             state = current(&tracker);
             log_frame(&mut recorder, &scene, &field_views, state.as_chunks::<3>().0)?;
         }
         let cost_after = goal.cost.cost(state.as_chunks::<3>().0)?;
         if is_tabu(executed, cost_now, cost_after) {
-            tabu.push(u);
+            avoid.tabu.push(u);
         }
         let error_after_m = mean(&truth.errors_m(&scene)?);
         let tracking_error_m = match tracking_error_after_m {

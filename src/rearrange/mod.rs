@@ -2,6 +2,7 @@
 //! correspondence → MPPI over pushes through learned (or simulated) dynamics
 //! → Gen3 pushes in rapier, until the keypoints match the goal.
 
+mod avoidance;
 mod debris;
 mod episode;
 mod error;
@@ -11,6 +12,7 @@ mod oracle;
 mod planner;
 mod task;
 
+pub use avoidance::{Avoidance, UNREACHABLE_RADIUS_M};
 pub use debris::{shipped_debris_model, SHIPPED_DEBRIS_MODEL};
 pub use episode::{run_episode, shipped_model, DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, StopReason, SHIPPED_MODEL};
 pub use error::{RearrangeError, Result};

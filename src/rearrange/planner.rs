@@ -30,6 +30,7 @@ use d3fields_core::goal_region::GoalRegion;
 use d3fields_mppi::{BatchCost, BatchDynamics, Bounds, Covariance, Mppi, MppiParams, PlannerRng};
 use rand::SeedableRng;
 
+use super::avoidance::Avoidance;
 use super::error::{RearrangeError, Result};
 use super::hull::{convex_hull, signed_distance};
 
@@ -143,7 +144,7 @@ pub struct PushCost<'a> {
     goal: &'a dyn KeypointCost,
     state_len: usize,
     hulls: Vec<Vec<[f32; 2]>>,
-    tabu: Vec<[f32; 4]>,
+    avoid: Avoidance,
     weight: f32,
     clearance_m: f32,
     max_push_m: f32,
@@ -154,8 +155,9 @@ impl<'a> PushCost<'a> {
     /// on object `instance_of[j]`), with penalties weighted
     /// `penalty · c_goal(keypoints)`. The start's clearance is measured to the
     /// convex hull of each object's keypoints on the table plane; pushes
-    /// within 1.5 cm (every coordinate) of a `tabu` push are penalised too.
-    pub fn new(goal: &'a dyn KeypointCost, keypoints: &[f32], instance_of: &[usize], tabu: &[[f32; 4]], params: &PlannerParams) -> Result<Self> {
+    /// that are tabu in `avoid`, or start or end where the arm is presumed
+    /// not to reach ([`Avoidance`]), are penalised too.
+    pub fn new(goal: &'a dyn KeypointCost, keypoints: &[f32], instance_of: &[usize], avoid: &Avoidance, params: &PlannerParams) -> Result<Self> {
         let (rows, rest) = keypoints.as_chunks::<3>();
         if !rest.is_empty() || rows.is_empty() || goal.n_keypoints().is_some_and(|n| n != rows.len()) || instance_of.len() != rows.len() {
             return Err(RearrangeError::InvalidArgument {
@@ -172,7 +174,7 @@ impl<'a> PushCost<'a> {
             goal,
             state_len: keypoints.len(),
             hulls,
-            tabu: tabu.to_vec(),
+            avoid: avoid.clone(),
             weight: params.penalty * current.max(1.0),
             clearance_m: params.clearance_m,
             max_push_m: params.max_push_m,
@@ -192,8 +194,9 @@ impl<'a> PushCost<'a> {
             .sum();
         let len = (u[2] - u[0]).hypot(u[3] - u[1]);
         let over = ((len - self.max_push_m).max(0.0) / self.max_push_m).powi(2);
-        let tabu = self.tabu.iter().filter(|t| t.iter().zip(u).all(|(a, b)| (a - b).abs() < 0.015)).count() as f32;
-        self.weight * (clear + over + tabu)
+        let tabu = self.avoid.tabu_hits(u) as f32;
+        let unreachable = self.avoid.unreachable_ends(u) as f32;
+        self.weight * (clear + over + tabu + unreachable)
     }
 }
 
@@ -423,15 +426,16 @@ pub fn evaluate<D: BatchDynamics>(dynamics: &D, cost: &PushCost<'_>, keypoints: 
 /// `instance_of[j]`, whose hull the push must start clear of) toward `goal`,
 /// starting from `proposals` ([`proposals`] or [`debris_proposals`]).
 ///
-/// `tabu` lists pushes that were executed and moved nothing, so the model
-/// was wrong about them; they are penalised.
+/// `avoid` lists pushes that were executed and moved nothing, so the model
+/// was wrong about them, and places the arm failed to reach; pushes near
+/// them are penalised.
 pub fn plan_push<D: BatchDynamics>(
     dynamics: &D,
     goal: &dyn KeypointCost,
     keypoints: &[f32],
     instance_of: &[usize],
     proposals: Vec<[f32; 4]>,
-    tabu: &[[f32; 4]],
+    avoid: &Avoidance,
     params: &PlannerParams,
 ) -> Result<PlannedPush> {
     let started = Instant::now();
@@ -444,7 +448,7 @@ pub fn plan_push<D: BatchDynamics>(
     if instance_of.len() * 3 != keypoints.len() {
         return Err(RearrangeError::InvalidArgument { argument: "instance_of", reason: "need one entry per keypoint".into() });
     }
-    let cost = PushCost::new(goal, keypoints, instance_of, tabu, params)?;
+    let cost = PushCost::new(goal, keypoints, instance_of, avoid, params)?;
     let (rows, _) = keypoints.as_chunks::<3>();
     let current_cost = goal.cost(rows)?;
     let mut considered = proposals;

@@ -234,3 +234,38 @@ fn debris_proposals_sweep_outlying_keypoints_toward_the_region() {
     // Nothing outside: nothing to sweep.
     assert!(debris_proposals(&[0.01, 0.0, 0.0], centre, 0.05, 0.01, 6, &params).is_empty());
 }
+
+/// A cost that is zero everywhere, so a push's cost is its penalty alone.
+struct Zero;
+
+impl d3fields::rearrange::KeypointCost for Zero {
+    fn n_keypoints(&self) -> Option<usize> {
+        None
+    }
+    fn cost(&self, _: &[[f32; 3]]) -> d3fields::rearrange::Result<f32> {
+        Ok(0.0)
+    }
+}
+
+#[test]
+fn pushes_near_a_waypoint_the_arm_failed_to_reach_are_penalised() {
+    use d3fields::rearrange::{Avoidance, PushCost, UNREACHABLE_RADIUS_M};
+    // 1.2 m from the base: the first waypoint, over the start, fails.
+    let mut scene = Scene::new(&sim_rapier::SceneSpec::default()).unwrap();
+    let far = sim_rapier::Push::new([0.6, 0.3], [0.5, 0.3]);
+    let Err(sim_rapier::SimError::Unreachable { target_m, .. }) = scene.execute_push(&far, &sim_rapier::PushParams::default()) else {
+        panic!("a push 1.2 m from the base was executed");
+    };
+    assert!((target_m[0] - 0.6).abs() < 1e-9 && (target_m[1] - 0.3).abs() < 1e-9, "failed at {target_m:?}");
+    let params = PlannerParams::default();
+    let keypoints = [-0.2f32, -0.2, 0.01];
+    let mut avoid = Avoidance::new();
+    let near = [0.6 - 0.9 * UNREACHABLE_RADIUS_M, 0.3, 0.45, 0.3];
+    let (elsewhere, both) = ([0.1, 0.1, 0.0, 0.1], [0.61, 0.3, 0.59, 0.31]);
+    let before = PushCost::new(&Zero, &keypoints, &[0], &avoid, &params).unwrap();
+    assert_eq!([before.penalty(&near), before.penalty(&elsewhere), before.penalty(&both)], [0.0; 3]);
+    avoid.unreachable_xy.push([target_m[0] as f32, target_m[1] as f32]);
+    let after = PushCost::new(&Zero, &keypoints, &[0], &avoid, &params).unwrap();
+    // Weight: `penalty` × max(current cost, 1) per end near the failure.
+    assert_eq!([after.penalty(&near), after.penalty(&elsewhere), after.penalty(&both)], [params.penalty, 0.0, 2.0 * params.penalty]);
+}
