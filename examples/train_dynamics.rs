@@ -74,6 +74,8 @@ const KEYPOINTS: usize = 100;
 const DEBRIS_MODEL: &str = "crates/d3fields-mppi/assets/debris_dynamics.safetensors";
 /// Pusher tip height over debris (m): below the 6 mm pieces' tops.
 const DEBRIS_TIP_HEIGHT_M: f64 = 0.003;
+/// Length of the held-out evaluation pushes (m).
+const HELD_OUT_PUSH_M: f64 = 0.10;
 /// Pusher travel per recorded sub-step (m).
 const SUBSTEP_M: f64 = 0.02;
 /// The height the pusher nodes are given in the graph (m); `PushParams::default().pusher_height`.
@@ -389,7 +391,7 @@ fn sensitivity(tests: &[Sample], category: Category, shift_m: f64) -> Result<f64
             let shifted = Push::new([t.push.start[0] + px, t.push.start[1] + py], [t.push.end[0] + px, t.push.end[1] + py]);
             let seq = &t.sequence;
             let last = seq.frame(seq.num_frames() - 1).to_vec();
-            Ok(generate(seq.seed, t.category, 0.10, Some(shifted))?.map(|o| (o.sequence.frame(o.sequence.num_frames() - 1).to_vec(), last)))
+            Ok(generate(seq.seed, t.category, HELD_OUT_PUSH_M, Some(shifted))?.map(|o| (o.sequence.frame(o.sequence.num_frames() - 1).to_vec(), last)))
         })
         .collect::<Result<_, _>>()?;
     let mut e = Vec::new();
@@ -550,7 +552,7 @@ fn main() -> Result<(), AnyError> {
 
     // Held-out pushes on unseen instances.
     let t_eval = Instant::now();
-    let tests = generate_many(s.test_seed_base, s.test * s.categories().len(), 0.10, s.categories())?;
+    let tests = generate_many(s.test_seed_base, s.test * s.categories().len(), HELD_OUT_PUSH_M, s.categories())?;
     println!("held-out: {} pushes of 10 cm (seeds from {}), generated in {:.1} s", tests.len(), s.test_seed_base, t_eval.elapsed().as_secs_f64());
     println!();
     println!("median keypoint error after the full 10 cm push (mm), pooled over the held-out pushes' keypoints:");

@@ -39,7 +39,7 @@ impl Avoidance {
     /// assert_eq!(a.unreachable_ends(&[0.0, 0.0, 0.21, 0.0]), 1);
     /// ```
     pub fn new() -> Self {
-        Self { tabu: Vec::new(), unreachable_xy: Vec::new() }
+        Self::default()
     }
 
     /// How many tabu pushes `u` is close to.

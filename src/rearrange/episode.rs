@@ -430,16 +430,17 @@ pub(super) fn executed(
     budget: usize,
     avoid: &mut Avoidance,
 ) -> Result<Option<bool>> {
-    if let Err(sim_rapier::SimError::Unreachable { target_m, .. }) = &pushed {
-        avoid.unreachable_xy.push([target_m[0] as f32, target_m[1] as f32]);
-    }
     match pushed {
         Ok(_) => Ok(Some(true)),
-        Err(sim_rapier::SimError::Unreachable { .. }) if *unreachable < budget => {
-            *unreachable += 1;
-            Ok(None)
+        Err(sim_rapier::SimError::Unreachable { target_m, .. }) => {
+            avoid.unreachable_xy.push([target_m[0] as f32, target_m[1] as f32]);
+            if *unreachable < budget {
+                *unreachable += 1;
+                Ok(None)
+            } else {
+                Ok(Some(false))
+            }
         }
-        Err(sim_rapier::SimError::Unreachable { .. }) => Ok(Some(false)),
         Err(e) => Err(e.into()),
     }
 }

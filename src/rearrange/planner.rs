@@ -144,7 +144,7 @@ pub struct PushCost<'a> {
     goal: &'a dyn KeypointCost,
     state_len: usize,
     hulls: Vec<Vec<[f32; 2]>>,
-    avoid: Avoidance,
+    avoid: &'a Avoidance,
     weight: f32,
     clearance_m: f32,
     max_push_m: f32,
@@ -157,7 +157,7 @@ impl<'a> PushCost<'a> {
     /// convex hull of each object's keypoints on the table plane; pushes
     /// that are tabu in `avoid`, or start or end where the arm is presumed
     /// not to reach ([`Avoidance`]), are penalised too.
-    pub fn new(goal: &'a dyn KeypointCost, keypoints: &[f32], instance_of: &[usize], avoid: &Avoidance, params: &PlannerParams) -> Result<Self> {
+    pub fn new(goal: &'a dyn KeypointCost, keypoints: &[f32], instance_of: &[usize], avoid: &'a Avoidance, params: &PlannerParams) -> Result<Self> {
         let (rows, rest) = keypoints.as_chunks::<3>();
         if !rest.is_empty() || rows.is_empty() || goal.n_keypoints().is_some_and(|n| n != rows.len()) || instance_of.len() != rows.len() {
             return Err(RearrangeError::InvalidArgument {
@@ -174,7 +174,7 @@ impl<'a> PushCost<'a> {
             goal,
             state_len: keypoints.len(),
             hulls,
-            avoid: avoid.clone(),
+            avoid,
             weight: params.penalty * current.max(1.0),
             clearance_m: params.clearance_m,
             max_push_m: params.max_push_m,
