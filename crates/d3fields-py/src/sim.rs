@@ -125,9 +125,9 @@ fn flat3<'a>(points: impl Iterator<Item = &'a Point3<f64>>) -> Vec<f64> {
 impl PySim {
     /// A seeded, settled scene.
     #[new]
-    #[pyo3(signature = (seed = 0, objects = None, debris_count = None, pusher_radius_m = GEN3_PUSHER_RADIUS_M))]
-    fn new(py: Python<'_>, seed: u64, objects: Option<&Bound<'_, PyAny>>, debris_count: Option<usize>, pusher_radius_m: f64) -> PyResult<Self> {
-        let spec = SceneSpec { debris_count, pusher_radius_m, ..SceneSpec::with_objects(seed, object_specs(objects)?) };
+    #[pyo3(signature = (seed = 0, objects = None, debris_count = None, pusher_radius_m = GEN3_PUSHER_RADIUS_M, pusher_width_m = 0.0))]
+    fn new(py: Python<'_>, seed: u64, objects: Option<&Bound<'_, PyAny>>, debris_count: Option<usize>, pusher_radius_m: f64, pusher_width_m: f64) -> PyResult<Self> {
+        let spec = SceneSpec { debris_count, pusher_radius_m, pusher_width_m, ..SceneSpec::with_objects(seed, object_specs(objects)?) };
         let scene = compute(py, || Scene::new(&spec))?.to_py()?;
         Ok(Self { inner: scene })
     }
@@ -142,6 +142,12 @@ impl PySim {
     #[getter]
     fn pusher_radius_m(&self) -> f64 {
         self.inner.spec().pusher_radius_m
+    }
+
+    /// Width of the arm's paddle, metres (0: the round rod).
+    #[getter]
+    fn pusher_width_m(&self) -> f64 {
+        self.inner.spec().pusher_width_m
     }
 
     /// The objects, in instance-id order: dicts with `instance_id` (int, its

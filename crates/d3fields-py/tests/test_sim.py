@@ -288,6 +288,9 @@ def test_pusher_radius_is_the_scenes() -> None:
     wide = d3fields.Sim(seed=3, objects=["box"], pusher_radius_m=0.03)
     assert wide.pusher_radius_m == 0.03
     assert d3fields.Sim(seed=3, objects=["box"]).pusher_radius_m == 0.01
+    paddle = d3fields.Sim(seed=3, objects=["box"], pusher_width_m=0.12)
+    assert paddle.pusher_width_m == 0.12
+    assert d3fields.Sim(seed=3, objects=["box"]).pusher_width_m == 0.0
 
 
 # --- errors ---------------------------------------------------------------------
@@ -308,6 +311,8 @@ def test_errors_name_the_argument(sim: d3fields.Sim) -> None:
         d3fields.Sim(objects=["debris"], debris_count=0)
     with pytest.raises(ValueError, match="pusher_radius_m"):
         d3fields.Sim(objects=["box"], pusher_radius_m=0.5)
+    with pytest.raises(ValueError, match="pusher_width_m"):
+        d3fields.Sim(objects=["box"], pusher_width_m=0.5)
     with pytest.raises(TypeError, match="`camera`"):
         sim.render("corner_0")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="`camera`"):

@@ -12,7 +12,16 @@
 //! e = [ e_p ; w·xᵀe_a ; w·yᵀe_a ],     J = [ J_v ; w·xᵀJ_ω ; w·yᵀJ_ω ]     (5 × n)
 //! ```
 //!
-//! (the rotation about the tool axis itself is free). Each iteration takes
+//! (the rotation about the tool axis itself is free). A target that also
+//! fixes the tool's `x` axis to `x*` (a paddle held across the push) makes
+//! the task six-dimensional, with the full orientation error
+//!
+//! ```text
+//! e_a = ½ (x × x* + y × y* + z × z*),   y* = z* × x*,
+//! e = [ e_p ; w·e_a ],     J = [ J_v ; w·J_ω ]     (6 × n).
+//! ```
+//!
+//! Each iteration takes
 //! the damped-least-squares step with a null-space pull towards the home
 //! posture `q_h`:
 //!
@@ -89,6 +98,10 @@ pub struct IkTarget {
     pub tool_point_in_base: Point3<f64>,
     /// Where the tool axis must point (normalised internally), base frame.
     pub tool_axis_in_base: Vector3<f64>,
+    /// Where the tool's `x` axis must point, base frame (its component
+    /// along `tool_axis_in_base` is dropped, the rest normalised); `None`
+    /// leaves the rotation about the tool axis free.
+    pub tool_x_in_base: Option<Vector3<f64>>,
 }
 
 impl IkTarget {
@@ -99,7 +112,17 @@ impl IkTarget {
     /// assert_eq!(t.tool_axis_in_base.z, -1.0);
     /// ```
     pub fn pointing_down(tool_point_in_base: Point3<f64>) -> Self {
-        Self { tool_point_in_base, tool_axis_in_base: -Vector3::z() }
+        Self { tool_point_in_base, tool_axis_in_base: -Vector3::z(), tool_x_in_base: None }
+    }
+
+    /// This target with the tool's `x` axis also fixed to `tool_x_in_base`.
+    ///
+    /// ```
+    /// let t = sim_rapier::IkTarget::pointing_down([0.4, 0.0, 0.05].into()).with_tool_x([0.0, 1.0, 0.0].into());
+    /// assert_eq!(t.tool_x_in_base.map(|x| x.y), Some(1.0));
+    /// ```
+    pub fn with_tool_x(self, tool_x_in_base: Vector3<f64>) -> Self {
+        Self { tool_x_in_base: Some(tool_x_in_base), ..self }
     }
 }
 
@@ -110,7 +133,9 @@ pub struct IkSolution {
     pub q: Vec<f64>,
     /// Remaining tool-point error, metres.
     pub position_error_m: f64,
-    /// Remaining angle between tool axis and target axis, radians.
+    /// Remaining angle between tool axis and target axis, radians (with a
+    /// target `x` axis, the larger of that angle and the one between the
+    /// `x` axes).
     pub pointing_error_rad: f64,
     /// Iterations used, over all attempts.
     pub iterations: usize,
@@ -137,6 +162,13 @@ pub fn solve_tool_ik(model: &RobotModel, target: &IkTarget, q_start: &[f64], par
         argument: "tool_axis_in_base",
         reason: "zero or non-finite direction".into(),
     })?;
+    let x_target = match target.tool_x_in_base {
+        None => None,
+        Some(x) => Some((x - axis_target * x.dot(&axis_target)).try_normalize(1e-6).ok_or_else(|| SimError::InvalidArgument {
+            argument: "tool_x_in_base",
+            reason: "zero, non-finite or parallel to tool_axis_in_base".into(),
+        })?),
+    };
     if !target.tool_point_in_base.coords.iter().all(|v| v.is_finite()) {
         return Err(SimError::InvalidArgument { argument: "tool_point_in_base", reason: "non-finite".into() });
     }
@@ -158,7 +190,7 @@ pub fn solve_tool_ik(model: &RobotModel, target: &IkTarget, q_start: &[f64], par
     let mut best: Option<IkSolution> = None;
     let mut total_iterations = 0;
     for start in starts {
-        let attempt = descend(model, target.tool_point_in_base, axis_target, start, &limits, params)?;
+        let attempt = descend(model, target.tool_point_in_base, (axis_target, x_target), start, &limits, params)?;
         total_iterations += attempt.iterations;
         let converged = attempt.position_error_m <= params.position_tolerance_m
             && attempt.pointing_error_rad <= params.pointing_tolerance_rad;
@@ -191,7 +223,7 @@ fn clamp_to_limits(q: &[f64], limits: &[(f64, f64)]) -> Vec<f64> {
 fn descend(
     model: &RobotModel,
     point: Point3<f64>,
-    axis_target: Vector3<f64>,
+    (axis_target, x_target): (Vector3<f64>, Option<Vector3<f64>>),
     mut q: Vec<f64>,
     limits: &[(f64, f64)],
     params: &IkParams,
@@ -204,31 +236,44 @@ fn descend(
         let tip = poses.tip_in_base();
         let (x_axis, y_axis, z_axis) = (tip * Vector3::x(), tip * Vector3::y(), tip * Vector3::z());
         let e_p = point - poses.tool_point_in_base;
-        let e_a = z_axis.cross(&axis_target);
-        let pointing_error_rad = z_axis.dot(&axis_target).clamp(-1.0, 1.0).acos();
+        let e_a = match x_target {
+            None => z_axis.cross(&axis_target),
+            Some(x_t) => 0.5 * (x_axis.cross(&x_t) + y_axis.cross(&axis_target.cross(&x_t)) + z_axis.cross(&axis_target)),
+        };
+        let angle = |a: &Vector3<f64>, b: &Vector3<f64>| a.dot(b).clamp(-1.0, 1.0).acos();
+        let pointing_error_rad = x_target.map_or(0.0, |x_t| angle(&x_axis, &x_t)).max(angle(&z_axis, &axis_target));
         let position_error_m = e_p.norm();
         let done = position_error_m <= params.position_tolerance_m * 0.2 && pointing_error_rad <= params.pointing_tolerance_rad * 0.2;
         if done || iterations >= params.max_iterations {
             return Ok(IkSolution { q, position_error_m, pointing_error_rad, iterations });
         }
         iterations += 1;
-        let mut j = DMatrix::zeros(5, n);
-        let mut e = DVector::zeros(5);
+        // Orientation rows: the error's components along the tool's x and y
+        // (the axis itself free), or all three when x is fixed too.
+        let (all_rows, m) = match x_target {
+            None => ([x_axis, y_axis, Vector3::zeros()], 5),
+            Some(_) => ([Vector3::x(), Vector3::y(), Vector3::z()], 6),
+        };
+        let rows = &all_rows[..m - 3];
+        let mut j = DMatrix::zeros(m, n);
+        let mut e = DVector::zeros(m);
         for r in 0..3 {
             e[r] = e_p[r];
         }
-        e[3] = w * x_axis.dot(&e_a);
-        e[4] = w * y_axis.dot(&e_a);
+        for (k, axis) in rows.iter().enumerate() {
+            e[3 + k] = w * axis.dot(&e_a);
+        }
         for c in 0..n {
             for r in 0..3 {
                 j[(r, c)] = jac.linear[(r, c)];
             }
             let omega = jac.angular.column(c);
-            j[(3, c)] = w * x_axis.dot(&omega);
-            j[(4, c)] = w * y_axis.dot(&omega);
+            for (k, axis) in rows.iter().enumerate() {
+                j[(3 + k, c)] = w * axis.dot(&omega);
+            }
         }
         let jt = j.transpose();
-        let gram = &j * &jt + DMatrix::identity(5, 5) * (params.damping * params.damping);
+        let gram = &j * &jt + DMatrix::identity(m, m) * (params.damping * params.damping);
         let Some(gram_inv) = gram.try_inverse() else {
             return Ok(IkSolution { q, position_error_m, pointing_error_rad, iterations });
         };

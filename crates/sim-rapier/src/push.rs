@@ -17,6 +17,10 @@
 //! so the tip never exceeds `v` and no joint exceeds the fraction `η` of its
 //! velocity limit. The motors track the piecewise-linear `q*(t)` with the
 //! velocity feed-forward `q̇*(t)`.
+//!
+//! With a paddle ([`SceneSpec::pusher_width_m`](crate::SceneSpec::pusher_width_m) > 0) every
+//! waypoint also holds the tool's `x` axis along the push direction, so the
+//! paddle's face stays across it.
 
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -238,13 +242,20 @@ impl Scene {
         let model = self.robot.model();
         let base_inv = self.robot.base_in_world().inverse();
         let down_in_base = base_inv * -Vector3::z();
+        let length = push.length_m();
+        let along_in_world = if length > 1e-9 {
+            Vector3::new((push.end[0] - push.start[0]) / length, (push.end[1] - push.start[1]) / length, 0.0)
+        } else {
+            Vector3::x()
+        };
+        let tool_x_in_base = (self.spec().pusher_width_m > 0.0).then(|| base_inv * along_in_world);
         let vel_limits = model.velocity_limits_rad_s();
         let eta = params.joint_speed_fraction;
         let joint_time = |a: &[f64], b: &[f64]| -> f64 {
             a.iter().zip(b).zip(&vel_limits).map(|((x, y), v)| (y - x).abs() / (eta * v.max(1e-6))).fold(0.0, f64::max)
         };
         let solve = |p_world: Point3<f64>, seed: &[f64]| -> Result<Vec<f64>> {
-            let target = IkTarget { tool_point_in_base: base_inv * p_world, tool_axis_in_base: down_in_base };
+            let target = IkTarget { tool_point_in_base: base_inv * p_world, tool_axis_in_base: down_in_base, tool_x_in_base };
             match solve_tool_ik(model, &target, seed, &params.ik) {
                 Ok(sol) => Ok(sol.q),
                 Err(SimError::Unreachable { error_m, pointing_error_rad, .. }) => {

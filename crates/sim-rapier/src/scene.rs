@@ -27,7 +27,7 @@ use crate::ik::GEN3_PARK_Q;
 use crate::objects::{category_geometry, Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject};
 use crate::render::{render_world, RenderParams, Rendering, SurfaceMaterial};
 use crate::robot::{MotorParams, RobotArm};
-use crate::urdf::{check_pusher_radius, RobotModel, GEN3_PUSHER_RADIUS_M};
+use crate::urdf::{check_pusher_radius, check_pusher_width, RobotModel, GEN3_PUSHER_RADIUS_M};
 
 /// One object of a scene spec.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,6 +124,11 @@ pub struct SceneSpec {
     /// Radius of the arm's pusher rod, metres (default the URDF's
     /// [`GEN3_PUSHER_RADIUS_M`]; see [`RobotModel::with_pusher_radius`]).
     pub pusher_radius_m: f64,
+    /// Width of a flat paddle in place of the round rod, metres (0, the
+    /// default: the rod). The paddle is `2 · pusher_radius_m` thick and
+    /// pushes hold its face across the push direction
+    /// ([`RobotModel::with_pusher_paddle`]).
+    pub pusher_width_m: f64,
 }
 
 impl Default for SceneSpec {
@@ -140,6 +145,7 @@ impl Default for SceneSpec {
             motor: MotorParams::default(),
             cameras: CornerRigParams::default(),
             pusher_radius_m: GEN3_PUSHER_RADIUS_M,
+            pusher_width_m: 0.0,
         }
     }
 }
@@ -219,7 +225,11 @@ impl Scene {
         );
 
         let base_in_world = Isometry3::translation(spec.robot_base_xy_m[0], spec.robot_base_xy_m[1], 0.0);
-        let robot = RobotArm::insert(RobotModel::gen3()?.with_pusher_radius(spec.pusher_radius_m)?, base_in_world, &GEN3_PARK_Q, 1, spec.motor, &mut world)?;
+        let mut model = RobotModel::gen3()?.with_pusher_radius(spec.pusher_radius_m)?;
+        if spec.pusher_width_m > 0.0 {
+            model = model.with_pusher_paddle(spec.pusher_width_m)?;
+        }
+        let robot = RobotArm::insert(model, base_in_world, &GEN3_PARK_Q, 1, spec.motor, &mut world)?;
 
         let mut objects = Vec::with_capacity(spec.objects.len());
         let mut occupied: Vec<([f64; 2], f64)> = Vec::new();
@@ -459,6 +469,7 @@ fn check_spec(spec: &SceneSpec) -> Result<()> {
         }
     }
     check_pusher_radius(spec.pusher_radius_m, "SceneSpec::pusher_radius_m")?;
+    check_pusher_width(spec.pusher_width_m, "SceneSpec::pusher_width_m")?;
     if let Some(n) = spec.debris_count
         && !(1..=2000).contains(&n)
     {

@@ -141,25 +141,56 @@ impl RobotModel {
     /// ```
     pub fn with_pusher_radius(mut self, radius_m: f64) -> Result<Self> {
         check_pusher_radius(radius_m, "radius_m")?;
+        self.replace_tip_cylinders("with_pusher_radius", "radius_m", |_, length| urdf_rs::Geometry::Cylinder { radius: radius_m, length })?;
+        Ok(self)
+    }
+
+    /// This model with the tip link's cylinders replaced by boxes — a paddle
+    /// `2r` thick along the tool's `x` axis, `width_m` wide along its `y`
+    /// axis, as long as the rod — so that holding the tool's `x` along a
+    /// push sweeps a band `width_m` wide with a flat face. The tool point and
+    /// the kinematics are unchanged.
+    ///
+    /// ```
+    /// let model = sim_rapier::RobotModel::gen3().unwrap().with_pusher_paddle(0.1).unwrap();
+    /// assert!((model.tool_point_in_tip().z - 0.12).abs() < 1e-12);
+    /// assert!(sim_rapier::RobotModel::gen3().unwrap().with_pusher_paddle(0.0).is_err());
+    /// ```
+    pub fn with_pusher_paddle(mut self, width_m: f64) -> Result<Self> {
+        check_pusher_width(width_m, "width_m")?;
+        if width_m == 0.0 {
+            return Err(SimError::InvalidArgument { argument: "width_m", reason: "a paddle needs a positive width".into() });
+        }
+        self.replace_tip_cylinders("with_pusher_paddle", "width_m", |radius, length| urdf_rs::Geometry::Box {
+            size: urdf_rs::Vec3([2.0 * radius, width_m, length]),
+        })?;
+        Ok(self)
+    }
+
+    /// Replaces every cylinder `(radius, length)` among the tip link's
+    /// visual and collision geometries by `shape(radius, length)`; an error
+    /// naming `argument` if there is none.
+    fn replace_tip_cylinders(&mut self, caller: &str, argument: &'static str, shape: impl Fn(f64, f64) -> urdf_rs::Geometry) -> Result<()> {
         let tip = self.tip_link.clone();
         let link = self
             .robot
             .links
             .iter_mut()
             .find(|l| l.name == tip)
-            .ok_or_else(|| SimError::MissingLink { link: tip.clone(), referenced_by: "with_pusher_radius".to_owned() })?;
+            .ok_or_else(|| SimError::MissingLink { link: tip.clone(), referenced_by: caller.to_owned() })?;
         let geometries = link.visual.iter_mut().map(|v| &mut v.geometry).chain(link.collision.iter_mut().map(|c| &mut c.geometry));
         let mut found = false;
         for geometry in geometries {
-            if let urdf_rs::Geometry::Cylinder { radius, .. } = geometry {
-                *radius = radius_m;
+            if let urdf_rs::Geometry::Cylinder { radius, length } = *geometry {
+                *geometry = shape(radius, length);
                 found = true;
             }
         }
-        if !found {
-            return Err(SimError::InvalidArgument { argument: "radius_m", reason: format!("tip link `{tip}` has no cylinder to resize") });
+        if found {
+            Ok(())
+        } else {
+            Err(SimError::InvalidArgument { argument, reason: format!("tip link `{tip}` has no cylinder to replace") })
         }
-        Ok(self)
     }
 
     /// The parsed URDF.
@@ -239,6 +270,16 @@ pub(crate) fn check_pusher_radius(radius_m: f64, argument: &'static str) -> Resu
         Ok(())
     } else {
         Err(SimError::InvalidArgument { argument, reason: format!("{radius_m} is not in [0.002, 0.08] m") })
+    }
+}
+
+/// Checks a paddle width is in `[0, 0.3]` m (0: the round rod), naming
+/// `argument`.
+pub(crate) fn check_pusher_width(width_m: f64, argument: &'static str) -> Result<()> {
+    if (0.0..=0.3).contains(&width_m) {
+        Ok(())
+    } else {
+        Err(SimError::InvalidArgument { argument, reason: format!("{width_m} is not in [0, 0.3] m") })
     }
 }
 

@@ -513,16 +513,23 @@ class Sim:
         objects: Optional[Sequence[_ObjectArg]] = None,
         debris_count: Optional[int] = None,
         pusher_radius_m: float = 0.01,
+        pusher_width_m: float = 0.0,
     ) -> Self:
         """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...).
 
-        pusher_radius_m: the arm's pusher rod radius in [0.002, 0.08] m (the debris task uses 0.03)."""
+        pusher_radius_m: the arm's pusher rod radius in [0.002, 0.08] m.
+        pusher_width_m: in (0, 0.3] m, a flat paddle this wide and 2 * pusher_radius_m thick
+        replaces the rod, its face held across every push (the debris task uses 0.12 × 0.02 m);
+        0 keeps the rod."""
     @property
     def seed(self) -> int:
         """The scene's seed."""
     @property
     def pusher_radius_m(self) -> float:
-        """Radius of the arm's pusher rod, metres."""
+        """Radius of the arm's pusher rod, metres (a paddle's half thickness)."""
+    @property
+    def pusher_width_m(self) -> float:
+        """Width of the arm's paddle, metres (0: the round rod)."""
     @property
     def objects(self) -> List[Dict[str, Any]]:
         """Per object: instance_id, category, mass_kg, half_extents_m (3,), scale, num_bodies."""

@@ -75,3 +75,35 @@ fn a_wider_rod_sweeps_what_the_default_rod_passes_by() {
     let bad = SceneSpec { pusher_radius_m: 0.2, ..SceneSpec::with_objects(6, vec![ObjectSpec::new(Category::Box)]) };
     assert!(matches!(Scene::new(&bad), Err(SimError::InvalidArgument { argument: "SceneSpec::pusher_radius_m", .. })));
 }
+
+#[test]
+fn a_paddle_held_across_the_push_sweeps_what_the_rod_passes_by_in_any_direction() {
+    // Push lines 4.5 cm beside the box, along +x and along +y: the 1 cm rod
+    // clears the box by 3.5 cm both times; a 12 cm paddle (reaching 6 cm to
+    // each side when its face is across the push) overlaps it by 1.5 cm.
+    // Held at a fixed yaw instead, it would pass edge-on (1 cm) one of the
+    // two times and miss.
+    let moved_with = |width_m: f64, along_y: bool| {
+        let spec = SceneSpec { pusher_width_m: width_m, ..SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)]) };
+        let mut scene = Scene::new(&spec).unwrap();
+        let half = scene.objects()[0].bodies[0].geometry.half_extents_m;
+        let before = scene.pose_in_world(1).unwrap().translation.vector;
+        let push = if along_y {
+            let x = -0.1 + half.x + 0.045;
+            Push::new([x, -half.y - 0.08], [x, half.y - 0.03])
+        } else {
+            let y = half.y + 0.045;
+            Push::new([-0.1 - half.x - 0.08, y], [-0.1 + half.x - 0.03, y])
+        };
+        scene.execute_push(&push, &PushParams::default()).unwrap();
+        (scene.pose_in_world(1).unwrap().translation.vector - before).norm()
+    };
+    for along_y in [false, true] {
+        let (rod, paddle) = (moved_with(0.0, along_y), moved_with(0.12, along_y));
+        eprintln!("push along {}: box moved {:.1} mm by the rod, {:.1} mm by the paddle", if along_y { "y" } else { "x" }, 1e3 * rod, 1e3 * paddle);
+        assert!(rod < 5e-3, "the rod moved the box {rod} m");
+        assert!(paddle > 0.02, "the paddle moved the box only {paddle} m");
+    }
+    let bad = SceneSpec { pusher_width_m: 0.5, ..SceneSpec::with_objects(6, vec![ObjectSpec::new(Category::Box)]) };
+    assert!(matches!(Scene::new(&bad), Err(SimError::InvalidArgument { argument: "SceneSpec::pusher_width_m", .. })));
+}
