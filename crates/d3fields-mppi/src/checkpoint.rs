@@ -16,8 +16,9 @@
 //! Metadata holds the configuration: `format = "d3fields-propnet-v2"`,
 //! `hidden`, `mlp_layers`, `propagation_steps`, `radius`, `max_neighbors`,
 //! `displacement_scale`, `pusher_radius`, `pusher_points`,
-//! `max_pusher_neighbors`, `instance_roots` (`true`/`false`). Version-1
-//! files (without the last two) load with the graph rules they were trained
+//! `max_pusher_neighbors`, `instance_roots` (`true`/`false`), and for a
+//! paddle `pusher_half_width` (files without it have a round rod). Version-1
+//! files (without `max_pusher_neighbors` and `instance_roots`) load with the graph rules they were trained
 //! with ([`GraphParams::legacy`]). In Python:
 //! `safetensors.torch.load_file(path)` gives the state dict.
 
@@ -55,6 +56,7 @@ pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
         ("displacement_scale".to_string(), c.graph.displacement_scale.to_string()),
         ("pusher_radius".to_string(), c.graph.pusher.radius.to_string()),
         ("pusher_points".to_string(), c.graph.pusher.points.to_string()),
+        ("pusher_half_width".to_string(), c.graph.pusher.half_width.to_string()),
         ("max_pusher_neighbors".to_string(), c.graph.max_pusher_neighbors.to_string()),
         ("instance_roots".to_string(), c.graph.instance_roots.to_string()),
     ]);
@@ -78,7 +80,12 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
         meta_value(&meta, "radius")?,
         meta_value(&meta, "max_neighbors")?,
         meta_value(&meta, "displacement_scale")?,
-        PusherShape { radius: meta_value(&meta, "pusher_radius")?, points: meta_value(&meta, "pusher_points")? },
+        PusherShape {
+            radius: meta_value(&meta, "pusher_radius")?,
+            points: meta_value(&meta, "pusher_points")?,
+            // Files from before paddles have a round rod.
+            half_width: if meta.contains_key("pusher_half_width") { meta_value(&meta, "pusher_half_width")? } else { 0.0 },
+        },
     );
     if !v1 {
         graph.max_pusher_neighbors = meta_value(&meta, "max_pusher_neighbors")?;

@@ -3,8 +3,11 @@
 //! edge input features.
 //!
 //! **Nodes.** Each scene contributes its object keypoints, then
-//! `pusher.points` pusher nodes on a circle of radius `pusher.radius` around
-//! the pusher centre (in the `xy` plane). Node input (`NODE_INPUTS = 5`):
+//! `pusher.points` pusher nodes on the pusher's outline in the `xy` plane
+//! ([`PusherShape::node_offsets`]): a circle of radius `pusher.radius`
+//! around the pusher centre, or for a paddle (`pusher.half_width > 0`) the
+//! stadium of that radius around a segment of half-length `half_width`
+//! held across the pusher's displacement. Node input (`NODE_INPUTS = 5`):
 //! `[is_object, is_pusher, Δx/s, Δy/s, Δz/s]`, the displacement this step
 //! (zero for objects, the pusher's prescribed motion for pusher nodes) divided
 //! by the displacement scale `s`. With [`GraphParams::instance_roots`], each
@@ -39,15 +42,100 @@ pub const PUSHER_INSTANCE: u32 = u32::MAX;
 /// The pusher's shape in the graph.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PusherShape {
-    /// Radius of the circle the pusher nodes lie on (m).
+    /// Radius of the circle the pusher nodes lie on (m); for a paddle, its
+    /// half thickness.
     pub radius: f32,
-    /// Number of pusher nodes on the circle.
+    /// Number of pusher nodes on the outline.
     pub points: usize,
+    /// Half-length of the segment, across the direction of motion, that the
+    /// outline surrounds (m): 0 for a round rod, `w/2 − radius` for a
+    /// paddle `w` wide.
+    pub half_width: f32,
 }
 
 impl Default for PusherShape {
     fn default() -> Self {
-        Self { radius: 0.01, points: 8 }
+        Self { radius: 0.01, points: 8, half_width: 0.0 }
+    }
+}
+
+impl PusherShape {
+    /// A round rod of `radius` with `points` nodes on its circle.
+    ///
+    /// ```
+    /// let rod = d3fields_mppi::PusherShape::rod(0.01, 8);
+    /// assert_eq!(rod.half_width, 0.0);
+    /// ```
+    pub fn rod(radius: f32, points: usize) -> Self {
+        Self { radius, points, half_width: 0.0 }
+    }
+
+    /// A flat paddle `width` wide and `2 · radius` thick, held across its
+    /// motion, with `points` nodes on its outline.
+    ///
+    /// ```
+    /// let paddle = d3fields_mppi::PusherShape::paddle(0.01, 0.12, 16);
+    /// assert!((paddle.half_width - 0.05).abs() < 1e-7);
+    /// ```
+    pub fn paddle(radius: f32, width: f32, points: usize) -> Self {
+        Self { radius, points, half_width: (0.5 * width - radius).max(0.0) }
+    }
+
+    /// How far the outline reaches from the pusher centre (m).
+    pub fn reach(&self) -> f32 {
+        self.radius + self.half_width
+    }
+
+    /// The node offsets from the pusher centre in the `xy` plane, for a
+    /// pusher moving along `direction` (need not be unit; zero means `+x`).
+    /// A rod: `r (cos 2πk/n, sin 2πk/n)`. A paddle: `n` points evenly spaced
+    /// by arc length along the stadium `{ p : dist(p, segment) = r }`, the
+    /// segment from `−h·a` to `h·a` with `a` the direction turned by +90°,
+    /// starting at the front face's centre `r·d̂`.
+    ///
+    /// ```
+    /// let offsets = d3fields_mppi::PusherShape::paddle(0.01, 0.12, 12).node_offsets([0.0, 1.0]);
+    /// assert_eq!(offsets.len(), 12);
+    /// assert!(offsets.iter().all(|o| o[0].abs() <= 0.06 + 1e-6 && o[1].abs() <= 0.01 + 1e-6));
+    /// ```
+    pub fn node_offsets(&self, direction: [f32; 2]) -> Vec<[f32; 2]> {
+        (0..self.points).map(|k| self.node_offset(k, direction)).collect()
+    }
+
+    /// Offset `k` of [`Self::node_offsets`] (no allocation, for the graph
+    /// builder's hot loop).
+    pub fn node_offset(&self, k: usize, direction: [f32; 2]) -> [f32; 2] {
+        let (n, r, h) = (self.points, self.radius, self.half_width);
+        if h <= 0.0 {
+            let a = std::f32::consts::TAU * k as f32 / n as f32;
+            return [r * a.cos(), r * a.sin()];
+        }
+        let norm = direction[0].hypot(direction[1]);
+        let d = if norm > 1e-12 { [direction[0] / norm, direction[1] / norm] } else { [1.0, 0.0] };
+        let across = [-d[1], d[0]];
+        // The outline in the pusher's frame (u along d, v along `across`),
+        // walked from (r, 0): front face to v = h, arc round the end, back
+        // face to v = −h, arc, front face back to the start.
+        let arc = std::f32::consts::PI * r;
+        let perimeter = 4.0 * h + 2.0 * arc;
+        let mut s = perimeter * k as f32 / n as f32;
+        let (u, v) = if s < h {
+            (r, s)
+        } else if s < h + arc {
+            s -= h;
+            let a = s / r.max(1e-12);
+            (r * a.cos(), h + r * a.sin())
+        } else if s < 3.0 * h + arc {
+            s -= h + arc;
+            (-r, h - s)
+        } else if s < 3.0 * h + 2.0 * arc {
+            s -= 3.0 * h + arc;
+            let a = s / r.max(1e-12);
+            (-r * a.cos(), -h - r * a.sin())
+        } else {
+            (r, s - 4.0 * h - 2.0 * arc)
+        };
+        [u * d[0] + v * across[0], u * d[1] + v * across[1]]
     }
 }
 
@@ -107,6 +195,9 @@ impl GraphParams {
         }
         if !(self.pusher.radius >= 0.0) || !self.pusher.radius.is_finite() {
             return bad("pusher.radius", "must be non-negative");
+        }
+        if !(self.pusher.half_width >= 0.0) || !self.pusher.half_width.is_finite() {
+            return bad("pusher.half_width", "must be non-negative");
         }
         Ok(())
     }
@@ -264,7 +355,6 @@ impl GraphBuilder {
             return Err(Error::InvalidParameter { name: "instance_ids", reason: "u32::MAX is reserved".into() });
         }
         let inv_s = 1.0 / self.params.displacement_scale;
-        let (np, pr) = (self.params.pusher.points, self.params.pusher.radius);
         let first = batch.instance.len();
         batch.scene_start.push(first);
         let n_obj = s.instance_ids.len();
@@ -275,12 +365,13 @@ impl GraphBuilder {
         for _ in 0..n_obj {
             batch.node_features.extend_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0]);
         }
+        let d = s.pusher_displacement;
+        let np = self.params.pusher.points;
         for k in 0..np {
-            let a = std::f32::consts::TAU * k as f32 / np as f32;
-            batch.positions.extend_from_slice(&[s.pusher[0] + pr * a.cos(), s.pusher[1] + pr * a.sin(), s.pusher[2]]);
+            let offset = self.params.pusher.node_offset(k, [d[0], d[1]]);
+            batch.positions.extend_from_slice(&[s.pusher[0] + offset[0], s.pusher[1] + offset[1], s.pusher[2]]);
             batch.instance.push(PUSHER_INSTANCE);
             batch.is_object.push(false);
-            let d = s.pusher_displacement;
             batch.node_features.extend_from_slice(&[0.0, 1.0, d[0] * inv_s, d[1] * inv_s, d[2] * inv_s]);
         }
         // Roots: one per instance, in order of first appearance, at the centroid.

@@ -895,12 +895,12 @@ mod tests {
             assert!(bytes <= CHUNK_BYTES || b.scene_start.iter().filter(|&&s| n0 < s && s < n1).count() == 0, "{bytes}");
         }
         // One-node scenes (no pusher nodes, no roots): chunks of at least two.
-        let tiny = GraphParams { pusher: crate::graph::PusherShape { radius: 0.0, points: 0 }, instance_roots: false, ..Default::default() };
+        let tiny = GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 0), instance_roots: false, ..Default::default() };
         let b = batch(&[1; 5], tiny);
         assert!(plan_chunks(&b, 1 << 16, &mut chunks));
         assert!(chunks.iter().all(|&(n0, n1)| n1 - n0 >= 2), "{chunks:?}");
         // One-edge scenes (an object and one pusher node in reach): no one-edge chunk.
-        let one = GraphParams { pusher: crate::graph::PusherShape { radius: 0.0, points: 1 }, instance_roots: false, ..Default::default() };
+        let one = GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 1), instance_roots: false, ..Default::default() };
         let b = batch(&[1; 5], one);
         assert_eq!(b.num_edges(), 5);
         assert!(plan_chunks(&b, 1 << 16, &mut chunks));
@@ -918,7 +918,7 @@ mod tests {
     /// bit, on a batch of one-edge scenes.
     #[test]
     fn whole_batch_inference_path_still_matches() {
-        let one = GraphParams { pusher: crate::graph::PusherShape { radius: 0.0, points: 1 }, instance_roots: false, ..Default::default() };
+        let one = GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 1), instance_roots: false, ..Default::default() };
         let mut b = batch(&[1, 1, 3, 1, 1], one.clone());
         for hidden in [64, 24] {
             let net = PropNet::new(NetworkConfig { hidden, graph: one.clone(), threads: 1, ..Default::default() }, 3).expect("net");

@@ -8,7 +8,7 @@
 //! the network, and adds the predicted displacement to every keypoint —
 //! optionally replaced, per rigid instance, by the best rigid motion
 //! ([`crate::rigid`]). A sample whose keypoints are all out of the graph's
-//! reach of the pusher (farther than `radius + pusher.radius` from its
+//! reach of the pusher (farther than `radius + pusher.reach()` from its
 //! centre) skips the network for that sub-step: nothing moves.
 //!
 //! [`PushDynamics`] is this rollout as [`BatchDynamics`]: the state is the
@@ -147,7 +147,7 @@ impl PushDynamics {
         let max_n = ws.substeps.iter().copied().max().unwrap_or(0);
         let z = self.params.pusher_height;
         let g = &self.net.config().graph;
-        let reach2 = (g.radius + g.pusher.radius).powi(2);
+        let reach2 = (g.radius + g.pusher.reach()).powi(2);
         for s in 0..max_n {
             ws.active.clear();
             for b in 0..b_total {

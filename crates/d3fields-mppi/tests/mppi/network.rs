@@ -20,7 +20,7 @@ fn random_points(r: &mut rand_pcg::Pcg64Mcg, n: usize, half: f32) -> Vec<f32> {
 /// with the documented features.
 #[test]
 fn edges_match_brute_force() {
-    let params = GraphParams::legacy(0.03, 6, 0.02, PusherShape { radius: 0.01, points: 4 });
+    let params = GraphParams::legacy(0.03, 6, 0.02, PusherShape::rod(0.01, 4));
     let mut builder = GraphBuilder::new(params.clone()).expect("builder");
     let mut r = rng(1);
     let n = 120;
@@ -72,7 +72,7 @@ fn edges_match_brute_force() {
 /// instance's centroid and receive from all its keypoints.
 #[test]
 fn edges_with_roots_match_brute_force() {
-    let params = GraphParams { radius: 0.03, max_neighbors: 6, max_pusher_neighbors: 3, pusher: PusherShape { radius: 0.01, points: 4 }, ..Default::default() };
+    let params = GraphParams { radius: 0.03, max_neighbors: 6, max_pusher_neighbors: 3, pusher: PusherShape::rod(0.01, 4), ..Default::default() };
     assert!(params.instance_roots);
     let mut builder = GraphBuilder::new(params).expect("builder");
     let mut r = rng(11);
@@ -142,7 +142,7 @@ fn small_config() -> NetworkConfig {
         hidden: 6,
         mlp_layers: 3,
         propagation_steps: 2,
-        graph: GraphParams { radius: 0.2, max_neighbors: 64, displacement_scale: 0.02, pusher: PusherShape { radius: 0.01, points: 3 }, ..Default::default() },
+        graph: GraphParams { radius: 0.2, max_neighbors: 64, displacement_scale: 0.02, pusher: PusherShape::rod(0.01, 3), ..Default::default() },
         threads: 1,
     }
 }
@@ -344,6 +344,55 @@ fn checkpoint_round_trip() {
     let mut meta = st_metadata(&bytes);
     meta.remove("instance_roots");
     assert!(checkpoint::from_safetensors(&with_metadata(&bytes, meta)).is_err());
+    // A paddle's half width survives; a file without the key has a rod.
+    let mut config = net.config().clone();
+    config.graph.pusher = PusherShape::paddle(0.01, 0.12, 16);
+    let paddle = PropNet::new(config, 9).expect("net");
+    let back = checkpoint::from_safetensors(&checkpoint::to_safetensors(&paddle).expect("save")).expect("load");
+    assert_eq!(back.config().graph.pusher, PusherShape::paddle(0.01, 0.12, 16));
+    let mut meta = st_metadata(&checkpoint::to_safetensors(&paddle).expect("save"));
+    meta.remove("pusher_half_width");
+    let old = checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect("without half width");
+    assert_eq!(old.config().graph.pusher.half_width, 0.0);
+}
+
+/// A paddle's nodes lie on its stadium outline (distance `r` from the
+/// segment across the motion), evenly spaced along it, and the outline
+/// turns with the motion; a rod's lie on its circle.
+#[test]
+fn paddle_nodes_lie_on_the_outline_across_the_motion() {
+    let (r, width, n) = (0.01_f32, 0.12_f32, 24);
+    let paddle = PusherShape::paddle(r, width, n);
+    let h = paddle.half_width;
+    for angle in [0.0_f32, 0.7, 2.0, -2.5] {
+        let d = [angle.cos(), angle.sin()];
+        let across = [-d[1], d[0]];
+        let offsets = paddle.node_offsets([3.0 * d[0], 3.0 * d[1]]);
+        assert_eq!(offsets.len(), n);
+        let mut extent_across: f32 = 0.0;
+        for o in &offsets {
+            let (u, v) = (o[0] * d[0] + o[1] * d[1], o[0] * across[0] + o[1] * across[1]);
+            // Distance to the segment {(0, t) : |t| ≤ h} in the (u, v) frame.
+            let dist = u.hypot((v.abs() - h).max(0.0));
+            assert!((dist - r).abs() < 1e-5, "angle {angle}: node {o:?} at {dist} from the segment");
+            extent_across = extent_across.max(v.abs());
+        }
+        assert!((extent_across - (h + r)).abs() < 0.004, "angle {angle}: reaches {extent_across} across, width/2 = {}", width / 2.0);
+        // Evenly spaced: consecutive chords equal to within the arcs' sag.
+        let chord = |a: &[f32; 2], b: &[f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let spacing = (4.0 * h + 2.0 * std::f32::consts::PI * r) / n as f32;
+        for k in 0..n {
+            let c = chord(&offsets[k], &offsets[(k + 1) % n]);
+            assert!(c <= spacing + 1e-5 && c >= 0.8 * spacing, "angle {angle}: chord {k} is {c}, spacing {spacing}");
+        }
+        // The first node is the front face's centre.
+        assert!((offsets[0][0] - r * d[0]).abs() < 1e-6 && (offsets[0][1] - r * d[1]).abs() < 1e-6);
+    }
+    let rod = PusherShape::rod(0.02, 8);
+    for o in rod.node_offsets([0.0, 1.0]) {
+        assert!((o[0].hypot(o[1]) - 0.02).abs() < 1e-6);
+    }
+    assert_eq!(rod.node_offsets([0.0, 1.0]), rod.node_offsets([1.0, 0.0]), "a rod does not turn");
 }
 
 fn st_metadata(bytes: &[u8]) -> std::collections::HashMap<String, String> {

@@ -52,7 +52,7 @@ fn toy_config() -> NetworkConfig {
             radius: 0.025,
             max_neighbors: 10,
             displacement_scale: STEP,
-            pusher: PusherShape { radius: PUSHER_RADIUS, points: 8 },
+            pusher: PusherShape::rod(PUSHER_RADIUS, 8),
             ..Default::default()
         },
         threads: 1,
