@@ -43,8 +43,9 @@
 //! moved X mm sideways, a floor for any predictor that knows the push only
 //! that well). `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
-//! pieces pushed by the debris task's 3 cm rod (`DEBRIS_PUSHER_RADIUS_M`)
-//! 3 mm above the table, no instance roots, at most 40 epochs, written to
+//! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
+//! `2 · DEBRIS_PUSHER_RADIUS_M` thick, held across the push) 3 mm above the
+//! table (`RearrangeParams::debris_tip_height_m`), no instance roots, at most 40 epochs, written to
 //! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`.
 //! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
 //! out with `PushParams { pusher_height: PUSHER_Z, .. }` (0 m, the default).
@@ -61,7 +62,7 @@ use d3fields_mppi::{
 };
 use nalgebra::Point3;
 use rayon::prelude::*;
-use d3fields::rearrange::DEBRIS_PUSHER_RADIUS_M;
+use d3fields::rearrange::{RearrangeParams, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M};
 use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError, GEN3_PUSHER_RADIUS_M};
 
 type AnyError = Box<dyn Error + Send + Sync>;
@@ -72,8 +73,6 @@ const CATEGORIES: [Category; 4] = [Category::Box, Category::TBlock, Category::Sh
 const KEYPOINTS: usize = 100;
 /// Where `--debris` writes its model.
 const DEBRIS_MODEL: &str = "crates/d3fields-mppi/assets/debris_dynamics.safetensors";
-/// Pusher tip height over debris (m): below the 6 mm pieces' tops.
-const DEBRIS_TIP_HEIGHT_M: f64 = 0.003;
 /// Length of the held-out evaluation pushes (m).
 const HELD_OUT_PUSH_M: f64 = 0.10;
 /// Pusher travel per recorded sub-step (m).
@@ -81,9 +80,33 @@ const SUBSTEP_M: f64 = 0.02;
 /// The height the pusher nodes are given in the graph (m); `PushParams::default().pusher_height`.
 const PUSHER_Z: f32 = 0.0;
 /// The pusher rod's radius (m): the simulator URDF's for objects, the
-/// debris task's wider rod for debris.
+/// debris task's paddle's half thickness for debris.
 fn pusher_radius_m(debris: bool) -> f64 {
     if debris { DEBRIS_PUSHER_RADIUS_M } else { GEN3_PUSHER_RADIUS_M }
+}
+
+/// The paddle's width (m), 0 for the objects' round rod.
+fn pusher_width_m(debris: bool) -> f64 {
+    if debris { DEBRIS_PUSHER_WIDTH_M } else { 0.0 }
+}
+
+/// The pusher's shape in the graph: the rod's circle (8 nodes, 0.8 cm
+/// apart), or the paddle's outline (20 nodes, about 1.3 cm apart).
+fn pusher_shape(debris: bool) -> PusherShape {
+    if debris {
+        PusherShape::paddle(DEBRIS_PUSHER_RADIUS_M as f32, DEBRIS_PUSHER_WIDTH_M as f32, 20)
+    } else {
+        PusherShape::rod(GEN3_PUSHER_RADIUS_M as f32, 8)
+    }
+}
+
+/// How far ahead of the pusher's centre its front reaches at lateral offset
+/// `lat` from the push line (m), for a rod of radius `r` round a segment of
+/// half-length `h` across the push (`h = 0`: a round rod); `None` when
+/// `lat` passes beside it.
+fn front_reach_m(lat: f64, r: f64, h: f64) -> Option<f64> {
+    let e = (lat.abs() - h).max(0.0);
+    (e < r).then(|| (r * r - e * e).sqrt())
 }
 
 /// A training sequence is kept only if no keypoint moves more than this in a sub-step (m).
@@ -250,7 +273,8 @@ struct Sample {
 /// Chooses a push that meets the object: a random direction, a lateral offset
 /// across the object's extent perpendicular to it, and a start 0.5–3 cm before
 /// the first point of the (densely sampled) surface the pusher disk would touch.
-fn choose_push(dense_xy: &[[f64; 2]], length: f64, radius_m: f64, rng: &mut SplitMix) -> Push {
+fn choose_push(dense_xy: &[[f64; 2]], length: f64, shape: &PusherShape, rng: &mut SplitMix) -> Push {
+    let (radius_m, half_width_m) = (f64::from(shape.radius), f64::from(shape.half_width));
     let theta = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
     let (dir, perp) = ([theta.cos(), theta.sin()], [-theta.sin(), theta.cos()]);
     let lateral = |p: &[f64; 2]| p[0] * perp[0] + p[1] * perp[1];
@@ -260,8 +284,7 @@ fn choose_push(dense_xy: &[[f64; 2]], length: f64, radius_m: f64, rng: &mut Spli
     let b = mid + rng.uniform(-0.5, 0.5) * (hi - lo) * 0.9;
     let contact = dense_xy
         .iter()
-        .filter(|p| (lateral(p) - b).abs() < radius_m)
-        .map(|p| along(p) - (radius_m.powi(2) - (lateral(p) - b).powi(2)).sqrt())
+        .filter_map(|p| front_reach_m(lateral(p) - b, radius_m, half_width_m).map(|f| along(p) - f))
         .fold(f64::INFINITY, f64::min);
     let contact = if contact.is_finite() { contact } else { dense_xy.iter().map(along).fold(f64::INFINITY, f64::min) };
     let s0 = contact - rng.uniform(0.005, 0.03);
@@ -280,6 +303,7 @@ fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> 
         spec.debris_count = Some(100 + (rng.next_u64() % 201) as usize);
     }
     spec.pusher_radius_m = pusher_radius_m(debris);
+    spec.pusher_width_m = pusher_width_m(debris);
     let base = Scene::new(&spec)?;
     let geometry = base.objects()[0].bodies[0].geometry.clone();
     let keypoints_in_object = geometry.surface_points(KEYPOINTS, seed);
@@ -300,13 +324,13 @@ fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> 
             scene.keypoints_in_world(1, &keypoints_in_object)
         }
     };
-    let tip_height_m = if debris { DEBRIS_TIP_HEIGHT_M } else { PushParams::default().tip_height_m };
+    let tip_height_m = if debris { RearrangeParams::default().debris_tip_height_m } else { PushParams::default().tip_height_m };
     let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, tip_height_m, ..PushParams::default() };
     let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
     for _attempt in 0..if fixed.is_some() { 1 } else { 6 } {
         let push = match &fixed {
             Some(p) => *p,
-            None => choose_push(&dense_xy, length, spec.pusher_radius_m, &mut rng),
+            None => choose_push(&dense_xy, length, &pusher_shape(debris), &mut rng),
         };
         let mut scene = Scene::new(&spec)?;
         let mut frames: Vec<Vec<Point3<f64>>> = Vec::with_capacity(substeps + 1);
@@ -402,23 +426,23 @@ fn sensitivity(tests: &[Sample], category: Category, shift_m: f64) -> Result<f64
 }
 
 /// The rigid "move what the pusher touches" baseline: the first sub-step
-/// fraction at which the pusher disk (radius + 5 mm for the keypoints'
+/// fraction at which the pusher (its radius + 5 mm for the keypoints'
 /// spacing) reaches a keypoint decides contact; from then on every keypoint
 /// of the instance moves with the pusher along the push.
-fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2], radius_m: f64) -> Vec<f32> {
+fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2], shape: &PusherShape) -> Vec<f32> {
     let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
     let length = dx.hypot(dy).max(1e-9);
     let (dir, perp) = ([dx / length, dy / length], [-dy / length, dx / length]);
-    let r = radius_m as f32 + 0.005;
+    let r = f64::from(shape.radius) + 0.005;
     let contact = keypoints
         .chunks_exact(3)
         .filter_map(|p| {
             let q = [p[0] - start[0], p[1] - start[1]];
             let lat = q[0] * perp[0] + q[1] * perp[1];
             let along = q[0] * dir[0] + q[1] * dir[1];
-            (lat.abs() < r).then(|| along - (r * r - lat * lat).sqrt())
+            front_reach_m(f64::from(lat), r, f64::from(shape.half_width)).map(|f| along - f as f32)
         })
-        .filter(|&s| s >= -r)
+        .filter(|&s| s >= -r as f32)
         .fold(f32::INFINITY, f32::min);
     let travel = if contact < length { length - contact.max(0.0) } else { 0.0 };
     let mut out = keypoints.to_vec();
@@ -505,8 +529,7 @@ fn main() -> Result<(), AnyError> {
                 radius: s.radius,
                 max_neighbors: 10,
                 displacement_scale: 0.02,
-                // Pusher nodes 0.8 cm apart on the 1 cm rod, 1.6 cm on the 3 cm one.
-                pusher: PusherShape { radius: pusher_radius_m(s.debris) as f32, points: if s.debris { 12 } else { 8 } },
+                pusher: pusher_shape(s.debris),
                 max_pusher_neighbors: s.pusher_neighbors,
                 instance_roots: s.roots,
             },
@@ -587,7 +610,7 @@ fn main() -> Result<(), AnyError> {
                         let n = (v.len() / 3) as f32;
                         [0, 1].map(|d| v.chunks_exact(3).map(|p| p[d]).sum::<f32>() / n)
                     };
-                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris))));
+                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end, &pusher_shape(s.debris))));
                     let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
                     eprintln!(
                         "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm",
@@ -603,9 +626,9 @@ fn main() -> Result<(), AnyError> {
             errors(x0, xf, &mut e[2]);
             // Debris pieces move independently: each keypoint is its own "object".
             let touched: Vec<f32> = if s.debris {
-                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end, pusher_radius_m(s.debris))).collect()
+                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end, &pusher_shape(s.debris))).collect()
             } else {
-                rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris))
+                rigid_touch(x0, push.start, push.end, &pusher_shape(s.debris))
             };
             errors(&touched, xf, &mut e[3]);
             if s.debris {

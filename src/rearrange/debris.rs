@@ -9,10 +9,13 @@
 //! so no correspondence is needed. Pushes are planned
 //! as for objects ([`plan_push`]) from [`debris_proposals`] (sweeps of the
 //! outlying keypoints toward the region's centre), through the learned debris
-//! dynamics ([`shipped_debris_model`]). The arm carries a rod of radius
-//! [`DEBRIS_PUSHER_RADIUS_M`](super::DEBRIS_PUSHER_RADIUS_M) (3 cm, against the object tasks' 1 cm), whose
-//! tip runs [`RearrangeParams::debris_tip_height_m`] above the table, below
-//! the pieces' tops; pushes start clear of every piece.
+//! dynamics ([`shipped_debris_model`]). The arm carries a paddle
+//! [`DEBRIS_PUSHER_WIDTH_M`](super::DEBRIS_PUSHER_WIDTH_M) (12 cm) wide and
+//! `2 ·` [`DEBRIS_PUSHER_RADIUS_M`](super::DEBRIS_PUSHER_RADIUS_M) (2 cm)
+//! thick instead of the object tasks' round rod, its face held across every
+//! push; its bottom runs [`RearrangeParams::debris_tip_height_m`] above the
+//! table, below the pieces' tops; pushes start with the whole face clear of
+//! every piece.
 //!
 //! Success, from the simulator's ground truth: at least
 //! [`RearrangeParams::debris_success_fraction`] of the pieces' centres lie
@@ -98,6 +101,8 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     };
     let spec = task.scene_spec();
     let pusher_radius_m = spec.pusher_radius_m as f32;
+    // A paddle's centre line, across the push (0 for a round rod).
+    let pusher_half_width_m = (0.5 * spec.pusher_width_m as f32 - pusher_radius_m).max(0.0);
     let mut scene = Scene::new(&spec)?;
     let reference = reference_camera()?;
     let caller_views = goal_views.is_some();
@@ -151,8 +156,9 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         let attempt = attempt_planner(params, k, stalls);
         let planner = PlannerParams {
             max_push_m: params.debris_max_push_m,
-            // The rod comes down clear of every piece.
+            // The pusher comes down clear of every piece.
             clearance_m: attempt.clearance_m.max(pusher_radius_m + 0.01),
+            pusher_half_width_m,
             ..attempt
         };
         let proposals = debris_proposals(&state, [centre_xy[0] as f32, centre_xy[1] as f32], aim_radius_m as f32, pusher_radius_m, params.debris_anchors, &planner);

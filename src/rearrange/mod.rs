@@ -20,4 +20,4 @@ pub use goal::{goal_cost, goal_region, ray_at_height, reference_camera, region_o
 pub use hull::{convex_hull, signed_distance};
 pub use oracle::SimDynamics;
 pub use planner::{debris_proposals, evaluate, plan_push, proposals, Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost};
-pub use task::{debris_region_radius_m, wrap, GoalImageSpec, DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, PlanarPose, Task, TaskObject, TaskSpec, WORKSPACE_M};
+pub use task::{debris_region_radius_m, wrap, GoalImageSpec, DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, PlanarPose, Task, TaskObject, TaskSpec, WORKSPACE_M};

@@ -51,8 +51,13 @@ pub struct PlannerParams {
     pub lambda_rel: f32,
     /// The longest push `L_max`, metres.
     pub max_push_m: f32,
-    /// The start's clearance `r_clear` from every keypoint, metres.
+    /// The start's clearance `r_clear` from every keypoint, metres: from the
+    /// pusher's centre, or for a paddle from its face's centre line.
     pub clearance_m: f32,
+    /// Half the length of a paddle's centre line, held across the push
+    /// (`w/2 − r` for a paddle `w` wide and `2r` thick), metres; 0 (the
+    /// default) for a round rod.
+    pub pusher_half_width_m: f32,
     /// Penalty weight relative to the current cost.
     pub penalty: f32,
     /// Reachable push area `[[x_min, x_max], [y_min, y_max]]`, metres.
@@ -78,6 +83,7 @@ impl Default for PlannerParams {
             lambda_rel: 0.05,
             max_push_m: 0.2,
             clearance_m: 0.025,
+            pusher_half_width_m: 0.0,
             penalty: 4.0,
             push_area_m: [[-0.4, 0.16], [-0.32, 0.32]],
             proposal_angles_deg: vec![0.0, -30.0, 30.0, -60.0, 60.0],
@@ -147,6 +153,7 @@ pub struct PushCost<'a> {
     avoid: &'a Avoidance,
     weight: f32,
     clearance_m: f32,
+    half_width_m: f32,
     max_push_m: f32,
 }
 
@@ -177,6 +184,7 @@ impl<'a> PushCost<'a> {
             avoid,
             weight: params.penalty * current.max(1.0),
             clearance_m: params.clearance_m,
+            half_width_m: params.pusher_half_width_m,
             max_push_m: params.max_push_m,
         })
     }
@@ -188,7 +196,7 @@ impl<'a> PushCost<'a> {
             .hulls
             .iter()
             .map(|h| {
-                let d = signed_distance(h, [u[0], u[1]]);
+                let d = self.start_distance(h, u);
                 if d < r { ((r - d) / r).powi(2) } else { 0.0 }
             })
             .sum();
@@ -197,6 +205,28 @@ impl<'a> PushCost<'a> {
         let tabu = self.avoid.tabu_hits(u) as f32;
         let unreachable = self.avoid.unreachable_ends(u) as f32;
         self.weight * (clear + over + tabu + unreachable)
+    }
+}
+
+impl PushCost<'_> {
+    /// The distance from the pusher at the start of `u` to `hull`: from its
+    /// centre for a rod; for a paddle, the least over points at most 1 cm
+    /// apart along its centre line, across the push.
+    fn start_distance(&self, hull: &[[f32; 2]], u: &[f32]) -> f32 {
+        let h = self.half_width_m;
+        if h <= 0.0 {
+            return signed_distance(hull, [u[0], u[1]]);
+        }
+        let (dx, dy) = (u[2] - u[0], u[3] - u[1]);
+        let len = dx.hypot(dy);
+        let across = if len > 1e-9 { [-dy / len, dx / len] } else { [0.0, 1.0] };
+        let pieces = (2.0 * h / 0.01).ceil().max(1.0) as usize;
+        (0..=pieces)
+            .map(|k| {
+                let t = -h + 2.0 * h * k as f32 / pieces as f32;
+                signed_distance(hull, [u[0] + t * across[0], u[1] + t * across[1]])
+            })
+            .fold(f32::INFINITY, f32::min)
     }
 }
 
@@ -356,10 +386,12 @@ fn principal_angle(pairs: &[([f32; 2], [f32; 2])], c: [f32; 2]) -> f32 {
 /// `centre_xy`, radius `radius_m`, on the table): from up to
 /// `anchors` keypoints outside the region, spread by farthest-point
 /// sampling, pushes toward the centre at lateral offsets `{0, ±b}` with
-/// `b = max(PUSHER_BAND_M, r_p)` for a rod of radius `r_p =
-/// pusher_radius_m`, starting `r_clear` behind the keypoint and ending with
-/// the rod's centre at the region's centre, `r_p` short of it (so the
-/// pieces in front of the rod stop at the centre) or `½ · radius` short.
+/// `b = max(PUSHER_BAND_M, r_p) + h/2` for a rod of radius `r_p =
+/// pusher_radius_m` (a paddle: its half thickness, with `h` =
+/// [`PlannerParams::pusher_half_width_m`]), starting `r_clear` behind the
+/// keypoint and ending with the pusher's centre at the region's centre,
+/// `r_p` short of it (so the pieces in front of it stop at the centre) or
+/// `½ · radius` short.
 pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, pusher_radius_m: f32, anchors: usize, params: &PlannerParams) -> Vec<[f32; 4]> {
     let (rows, _) = keypoints.as_chunks::<3>();
     let far = |q: &[f32; 2]| (q[0] - centre_xy[0]).hypot(q[1] - centre_xy[1]);
@@ -384,7 +416,7 @@ pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, p
         let (dx, dy) = (centre_xy[0] - a[0], centre_xy[1] - a[1]);
         let d = dx.hypot(dy).max(1e-6);
         let (dir, perp) = ([dx / d, dy / d], [-dy / d, dx / d]);
-        let band = PUSHER_BAND_M.max(pusher_radius_m);
+        let band = PUSHER_BAND_M.max(pusher_radius_m) + 0.5 * params.pusher_half_width_m;
         for offset in [0.0, -band, band] {
             let back = params.clearance_m;
             let start = [a[0] - dir[0] * back + perp[0] * offset, a[1] - dir[1] * back + perp[1] * offset];

@@ -199,9 +199,14 @@ fn draw_objects(rng: &mut ChaCha8Rng, categories: &[Category], distance_m: (f64,
 /// pieces are 6 mm cubes and balls, scaled by 0.8–1.2).
 pub const DEBRIS_PIECE_M: f64 = 0.006;
 
-/// Radius of the pusher rod in debris scenes, metres: a 6 cm rod sweeps a
-/// band of pieces three times as wide as the 2 cm rod of the object tasks.
-pub const DEBRIS_PUSHER_RADIUS_M: f64 = 0.03;
+/// Half the thickness of the debris task's paddle, metres (its
+/// `SceneSpec::pusher_radius_m`): 2 cm thick, like the objects' rod.
+pub const DEBRIS_PUSHER_RADIUS_M: f64 = 0.01;
+
+/// Width of the debris task's paddle, held across every push, metres: it
+/// carries a band of pieces twice as wide as the 6 cm rod it replaced, with
+/// a flat face that spills fewer of them sideways.
+pub const DEBRIS_PUSHER_WIDTH_M: f64 = 0.12;
 
 /// The goal region's radius for `count` debris pieces: a disc of 3 × their
 /// footprint, `r = √(3 n s² / π)` with `s` = [`DEBRIS_PIECE_M`] (59 mm for
@@ -289,6 +294,7 @@ impl TaskSpec {
         if self.task == Task::Debris {
             spec.debris_count = Some(self.debris_count);
             spec.pusher_radius_m = DEBRIS_PUSHER_RADIUS_M;
+            spec.pusher_width_m = DEBRIS_PUSHER_WIDTH_M;
         }
         spec
     }

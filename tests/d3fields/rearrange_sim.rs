@@ -233,6 +233,21 @@ fn debris_proposals_sweep_outlying_keypoints_toward_the_region() {
     }
     // Nothing outside: nothing to sweep.
     assert!(debris_proposals(&[0.01, 0.0, 0.0], centre, 0.05, 0.01, 6, &params).is_empty());
+    // A paddle's lateral offsets widen by half its centre line: the same
+    // directions, starts 2 + 2.5 cm beside the anchor's line instead of 2.
+    let paddle = PlannerParams { pusher_half_width_m: 0.05, ..params.clone() };
+    let wide = debris_proposals(&keypoints, centre, 0.05, 0.01, 6, &paddle);
+    assert_eq!(wide.len(), props.len());
+    let lateral = |u: &[f32; 4]| {
+        let (dx, dy) = (u[2] - u[0], u[3] - u[1]);
+        let len = dx.hypot(dy);
+        // Signed distance of the push line from the region's centre.
+        (u[0] * dy - u[1] * dx) / len
+    };
+    // Pushes clamped to the push area (x ≤ 0.16) are left out: clamping moves their lines.
+    let widest = |v: &[[f32; 4]]| v.iter().filter(|u| u[0] < 0.15 && u[2] < 0.15).map(|u| lateral(u).abs()).fold(0.0, f32::max);
+    let (narrow_max, wide_max) = (widest(&props), widest(&wide));
+    assert!((narrow_max - 0.02).abs() < 1e-3 && (wide_max - 0.045).abs() < 1e-3, "{narrow_max} {wide_max}");
 }
 
 /// A cost that is zero everywhere, so a push's cost is its penalty alone.
@@ -268,4 +283,29 @@ fn pushes_near_a_waypoint_the_arm_failed_to_reach_are_penalised() {
     let after = PushCost::new(&Zero, &keypoints, &[0], &avoid, &params).unwrap();
     // Weight: `penalty` × max(current cost, 1) per end near the failure.
     assert_eq!([after.penalty(&near), after.penalty(&elsewhere), after.penalty(&both)], [params.penalty, 0.0, 2.0 * params.penalty]);
+}
+
+#[test]
+fn a_paddle_starts_clear_of_pieces_beside_its_centre_not_just_ahead() {
+    use d3fields::rearrange::{Avoidance, PushCost};
+    // One piece at the origin; pushes along +x starting 4 cm from it, either
+    // beside the piece (across the push) or behind it (along the push).
+    let keypoints = [0.0f32, 0.0, 0.003];
+    let avoid = Avoidance::new();
+    let beside = [0.0, -0.04, 0.1, -0.04];
+    let behind = [-0.04, 0.0, 0.06, 0.0];
+    let rod = PlannerParams { clearance_m: 0.02, ..PlannerParams::default() };
+    let paddle = PlannerParams { pusher_half_width_m: 0.05, ..rod.clone() };
+    let with_rod = PushCost::new(&Zero, &keypoints, &[0], &avoid, &rod).unwrap();
+    let with_paddle = PushCost::new(&Zero, &keypoints, &[0], &avoid, &paddle).unwrap();
+    // The rod's centre is 4 cm away both times: clear.
+    assert_eq!([with_rod.penalty(&beside), with_rod.penalty(&behind)], [0.0, 0.0]);
+    // The paddle's face runs across the push: beside, it comes down on the
+    // piece (distance 0, the full penalty); behind, it is 4 cm clear.
+    assert_eq!(with_paddle.penalty(&behind), 0.0);
+    assert!((with_paddle.penalty(&beside) - rod.penalty).abs() < 1e-4, "{}", with_paddle.penalty(&beside));
+    // 5.5 cm beside: 5 mm past the face's end, within the 2 cm clearance:
+    // penalty · ((2 − 0.5) / 2)².
+    let past_the_end = with_paddle.penalty(&[0.0, -0.055, 0.1, -0.055]);
+    assert!((past_the_end - rod.penalty * 0.75f32.powi(2)).abs() < 1e-3, "{past_the_end}");
 }
