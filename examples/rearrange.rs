@@ -94,6 +94,7 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
         "final_cost_px2": report.final_cost,
         "pushes_executed": report.pushes_executed(),
         "redetections": report.redetections,
+        "unreachable_attempts": report.unreachable_attempts,
         "stop": report.stop.name(),
         "mean_planning_s": report.mean_planning_s(),
         "wall_s": report.wall_s,
@@ -168,7 +169,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         );
     }
     println!(
-        "{} {} seed {} ({} dynamics): {} after {} pushes ({}, {} re-detections); error {:.1} → {:.1} mm; {:.1} s",
+        "{} {} seed {} ({} dynamics): {} after {} pushes ({}, {} re-detections, {} unreachable attempts); error {:.1} → {:.1} mm; {:.1} s",
         task.task,
         if report.success { "SUCCESS" } else { "FAILURE" },
         task.seed,
@@ -177,6 +178,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         report.pushes_executed(),
         report.stop.name(),
         report.redetections,
+        report.unreachable_attempts,
         report.initial_error_m * 1e3,
         report.final_error_m * 1e3,
         report.wall_s

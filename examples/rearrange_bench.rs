@@ -67,18 +67,19 @@ fn main() -> Result<(), Box<dyn Error>> {
                             _ => String::new(),
                         };
                         println!(
-                            "{task} {dyn_name} seed {seed}: {} error {:.1} → {:.1} mm{inside}, {} pushes, {:.1} s",
+                            "{task} {dyn_name} seed {seed}: {} error {:.1} → {:.1} mm{inside}, {} pushes ({} unreachable attempts), {:.1} s",
                             if r.success { "success" } else { "failure" },
                             r.initial_error_m * 1e3,
                             r.final_error_m * 1e3,
                             r.pushes_executed(),
+                            r.unreachable_attempts,
                             r.wall_s
                         );
                         episodes.push(serde_json::json!({
                             "task": task.name(), "dynamics": dyn_name, "seed": seed, "success": r.success,
                             "initial_error_m": r.initial_error_m, "final_error_m": r.final_error_m,
                             "initial_fraction_inside": r.initial_fraction_inside, "final_fraction_inside": r.final_fraction_inside,
-                            "pushes": r.pushes_executed(), "stop": r.stop.name(), "mean_planning_s": r.mean_planning_s(), "wall_s": r.wall_s,
+                            "pushes": r.pushes_executed(), "unreachable_attempts": r.unreachable_attempts, "stop": r.stop.name(), "mean_planning_s": r.mean_planning_s(), "wall_s": r.wall_s,
                         }));
                         reports.push(r);
                     }

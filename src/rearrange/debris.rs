@@ -219,6 +219,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         final_error_per_object_m: vec![final_error_m],
         final_planar_error: vec![((centroid.x - truth.centre_xy[0]).hypot(centroid.y - truth.centre_xy[1]), 0.0)],
         redetections: 0,
+        unreachable_attempts: avoid.unreachable_xy.len(),
         success: final_fraction >= params.debris_success_fraction,
         initial_fraction_inside: Some(initial_fraction),
         final_fraction_inside: Some(final_fraction),

@@ -260,6 +260,10 @@ pub struct EpisodeReport {
     /// How many times a lost track was re-detected (see
     /// [`RearrangeParams::redetect_below`]).
     pub redetections: usize,
+    /// Planned pushes the arm could not reach (nothing moved; each was
+    /// replanned without spending budget, and the waypoint it failed at
+    /// avoided afterwards, see [`super::Avoidance`]).
+    pub unreachable_attempts: usize,
     /// Whether `final_error_m ≤ success_m` (debris: whether
     /// `final_fraction_inside ≥ debris_success_fraction`).
     pub success: bool,
@@ -684,6 +688,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         final_error_per_object_m: per_object,
         final_planar_error,
         redetections,
+        unreachable_attempts: avoid.unreachable_xy.len(),
         success: final_error_m <= params.success_m,
         initial_fraction_inside: None,
         final_fraction_inside: None,
@@ -696,4 +701,42 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         reference_after: scene.render(&reference, &params.render)?,
         goal_renderings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unreachable_at(x: f64, y: f64) -> std::result::Result<sim_rapier::PushReport, sim_rapier::SimError> {
+        Err(sim_rapier::SimError::Unreachable { target_m: [x, y, 0.12], error_m: 0.05, pointing_error_rad: 0.0 })
+    }
+
+    #[test]
+    fn executed_replans_unreachable_pushes_within_the_budget_and_records_where_they_failed() {
+        let mut avoid = Avoidance::new();
+        let mut unreachable = 0;
+        // Two replans allowed: the first two failures plan again (None), the
+        // third is recorded as not executed; every failure's waypoint is kept.
+        assert_eq!(executed(unreachable_at(0.5, 0.1), &mut unreachable, 2, &mut avoid).unwrap(), None);
+        assert_eq!(executed(unreachable_at(0.6, 0.2), &mut unreachable, 2, &mut avoid).unwrap(), None);
+        assert_eq!(executed(unreachable_at(0.7, 0.3), &mut unreachable, 2, &mut avoid).unwrap(), Some(false));
+        assert_eq!(unreachable, 2);
+        assert_eq!(avoid.unreachable_xy, vec![[0.5, 0.1], [0.6, 0.2], [0.7, 0.3]]);
+        assert!(avoid.presumed_unreachable([0.51, 0.1]) && !avoid.presumed_unreachable([0.0, 0.0]));
+        // A push that ran is executed and changes nothing.
+        let ran = sim_rapier::PushReport {
+            planned_tip_path_in_world: Vec::new(),
+            tip_path_in_world: Vec::new(),
+            max_push_tracking_error_m: 0.0,
+            steps: 1,
+            sim_duration_s: 0.0,
+            planning_wall_s: 0.0,
+            physics_wall_s: 0.0,
+        };
+        assert_eq!(executed(Ok(ran), &mut unreachable, 2, &mut avoid).unwrap(), Some(true));
+        assert_eq!(avoid.unreachable_xy.len(), 3);
+        // Any other simulator error is an error.
+        let diverged = Err(sim_rapier::SimError::Diverged("test".into()));
+        assert!(executed(diverged, &mut unreachable, 2, &mut avoid).is_err());
+    }
 }

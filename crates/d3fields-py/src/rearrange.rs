@@ -127,7 +127,9 @@ fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
 /// "final_fraction_inside" (debris pieces in the region; None for objects),
 /// "final_error_per_object_m", "final_planar_error"
 /// (per object (position m, |yaw| rad)), "initial_cost",
-/// "final_cost" (pixels²), "stop", "wall_s", "pushes" (list of dicts with
+/// "final_cost" (pixels²), "redetections" (lost tracks re-detected),
+/// "unreachable_attempts" (planned pushes the arm could not reach, replanned
+/// without spending budget), "stop", "wall_s", "pushes" (list of dicts with
 /// "push" (sx, sy, ex, ey) metres, "cost_before", "cost_after",
 /// "predicted_cost", "error_before_m", "error_after_m", "tracking_error_m"
 /// (tracked keypoints against their true positions, before any
@@ -179,6 +181,8 @@ pub fn rearrange<'py>(
     out.set_item("final_planar_error", report.final_planar_error.clone())?;
     out.set_item("initial_cost", report.initial_cost)?;
     out.set_item("final_cost", report.final_cost)?;
+    out.set_item("redetections", report.redetections)?;
+    out.set_item("unreachable_attempts", report.unreachable_attempts)?;
     out.set_item("stop", report.stop.name())?;
     out.set_item("wall_s", report.wall_s)?;
     let pushes = PyList::empty(py);

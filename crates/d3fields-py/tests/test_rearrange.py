@@ -86,6 +86,8 @@ def test_a_short_push_single_lowers_the_ground_truth_error(short_run: dict) -> N
     assert 1 <= len(r["pushes"]) <= 2
     assert r["final_error_m"] < 0.6 * r["initial_error_m"]
     assert r["final_cost"] < r["initial_cost"]
+    assert isinstance(r["unreachable_attempts"], int) and r["unreachable_attempts"] >= 0
+    assert isinstance(r["redetections"], int) and r["redetections"] >= 0
     first = r["pushes"][0]
     assert len(first["push"]) == 4 and first["error_before_m"] == pytest.approx(r["initial_error_m"])
     assert r["before"].shape == (480, 640, 3) and r["after"].shape == (480, 640, 3)

@@ -807,4 +807,4 @@ def rearrange(
     goal_images: Optional[Sequence[Union[Tuple[GoalImage, Sequence[Tuple[int, int]]], Tuple[GoalImage, Sequence[Tuple[int, int]], Camera]]]] = None,
     record: Optional[_Path] = None,
 ) -> Dict[str, Any]:
-    """The rearrangement loop in the simulator (dynamics "gnn" or "sim"; "debris" with "gnn" only); returns errors (m), debris fractions inside the goal region, costs (px²), pushes, before/after RGB."""
+    """The rearrangement loop in the simulator (dynamics "gnn" or "sim"; "debris" with "gnn" only); returns errors (m), debris fractions inside the goal region, costs (px²), re-detections, unreachable attempts, pushes, before/after RGB."""
