@@ -131,8 +131,8 @@ impl RobotModel {
 
     /// This model with the tip link's cylinders (the pusher rod's visual and
     /// collision shapes) given radius `radius_m`; its length, the tool point
-    /// and the kinematics are unchanged. A wider rod sweeps a wider band:
-    /// the debris task uses one.
+    /// and the kinematics are unchanged. A wider rod sweeps a wider band
+    /// (for debris, [`Self::with_pusher_paddle`] does better).
     ///
     /// ```
     /// let model = sim_rapier::RobotModel::gen3().unwrap().with_pusher_radius(0.03).unwrap();
