@@ -90,6 +90,13 @@ fn pusher_width_m(debris: bool) -> f64 {
     if debris { DEBRIS_PUSHER_WIDTH_M } else { 0.0 }
 }
 
+/// Half the length of the paddle's centre line (m), 0 for the rod
+/// (`PusherShape::half_width`, in f64 so that the rod's pushes are drawn
+/// exactly as before paddles existed).
+fn pusher_half_width_m(debris: bool) -> f64 {
+    (0.5 * pusher_width_m(debris) - pusher_radius_m(debris)).max(0.0)
+}
+
 /// The pusher's shape in the graph: the rod's circle (8 nodes, 0.8 cm
 /// apart), or the paddle's outline (20 nodes, about 1.3 cm apart).
 fn pusher_shape(debris: bool) -> PusherShape {
@@ -273,8 +280,7 @@ struct Sample {
 /// Chooses a push that meets the object: a random direction, a lateral offset
 /// across the object's extent perpendicular to it, and a start 0.5–3 cm before
 /// the first point of the (densely sampled) surface the pusher disk would touch.
-fn choose_push(dense_xy: &[[f64; 2]], length: f64, shape: &PusherShape, rng: &mut SplitMix) -> Push {
-    let (radius_m, half_width_m) = (f64::from(shape.radius), f64::from(shape.half_width));
+fn choose_push(dense_xy: &[[f64; 2]], length: f64, radius_m: f64, half_width_m: f64, rng: &mut SplitMix) -> Push {
     let theta = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
     let (dir, perp) = ([theta.cos(), theta.sin()], [-theta.sin(), theta.cos()]);
     let lateral = |p: &[f64; 2]| p[0] * perp[0] + p[1] * perp[1];
@@ -330,7 +336,7 @@ fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> 
     for _attempt in 0..if fixed.is_some() { 1 } else { 6 } {
         let push = match &fixed {
             Some(p) => *p,
-            None => choose_push(&dense_xy, length, &pusher_shape(debris), &mut rng),
+            None => choose_push(&dense_xy, length, spec.pusher_radius_m, pusher_half_width_m(debris), &mut rng),
         };
         let mut scene = Scene::new(&spec)?;
         let mut frames: Vec<Vec<Point3<f64>>> = Vec::with_capacity(substeps + 1);
@@ -429,18 +435,18 @@ fn sensitivity(tests: &[Sample], category: Category, shift_m: f64) -> Result<f64
 /// fraction at which the pusher (its radius + 5 mm for the keypoints'
 /// spacing) reaches a keypoint decides contact; from then on every keypoint
 /// of the instance moves with the pusher along the push.
-fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2], shape: &PusherShape) -> Vec<f32> {
+fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2], radius_m: f64, half_width_m: f64) -> Vec<f32> {
     let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
     let length = dx.hypot(dy).max(1e-9);
     let (dir, perp) = ([dx / length, dy / length], [-dy / length, dx / length]);
-    let r = f64::from(shape.radius) + 0.005;
+    let r = radius_m + 0.005;
     let contact = keypoints
         .chunks_exact(3)
         .filter_map(|p| {
             let q = [p[0] - start[0], p[1] - start[1]];
             let lat = q[0] * perp[0] + q[1] * perp[1];
             let along = q[0] * dir[0] + q[1] * dir[1];
-            front_reach_m(f64::from(lat), r, f64::from(shape.half_width)).map(|f| along - f as f32)
+            front_reach_m(f64::from(lat), r, half_width_m).map(|f| along - f as f32)
         })
         .filter(|&s| s >= -r as f32)
         .fold(f32::INFINITY, f32::min);
@@ -610,7 +616,7 @@ fn main() -> Result<(), AnyError> {
                         let n = (v.len() / 3) as f32;
                         [0, 1].map(|d| v.chunks_exact(3).map(|p| p[d]).sum::<f32>() / n)
                     };
-                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end, &pusher_shape(s.debris))));
+                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))));
                     let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
                     eprintln!(
                         "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm",
@@ -626,9 +632,9 @@ fn main() -> Result<(), AnyError> {
             errors(x0, xf, &mut e[2]);
             // Debris pieces move independently: each keypoint is its own "object".
             let touched: Vec<f32> = if s.debris {
-                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end, &pusher_shape(s.debris))).collect()
+                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))).collect()
             } else {
-                rigid_touch(x0, push.start, push.end, &pusher_shape(s.debris))
+                rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))
             };
             errors(&touched, xf, &mut e[3]);
             if s.debris {
