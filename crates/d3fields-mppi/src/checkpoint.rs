@@ -22,7 +22,7 @@
 //! with ([`GraphParams::legacy`]). In Python:
 //! `safetensors.torch.load_file(path)` gives the state dict.
 
-use crate::dataset::{bytes_f32, f32_bytes};
+use crate::dataset::{bytes_f32, f32_bytes, serialize_sorted};
 use crate::error::{Error, Result};
 use crate::graph::{GraphParams, PusherShape};
 use crate::network::{NetworkConfig, PropNet};
@@ -60,7 +60,7 @@ pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
         ("max_pusher_neighbors".to_string(), c.graph.max_pusher_neighbors.to_string()),
         ("instance_roots".to_string(), c.graph.instance_roots.to_string()),
     ]);
-    Ok(safetensors::serialize(views, Some(meta))?)
+    serialize_sorted(views, meta)
 }
 
 fn meta_value<T: std::str::FromStr>(meta: &HashMap<String, String>, key: &str) -> Result<T> {

@@ -157,7 +157,7 @@ impl Dataset {
             ("num_sequences".to_string(), self.sequences.len().to_string()),
             ("seeds".to_string(), seeds.join(",")),
         ]);
-        Ok(safetensors::serialize(views, Some(meta))?)
+        serialize_sorted(views, meta)
     }
 
     /// Parses safetensors bytes written by [`Dataset::to_bytes`].
@@ -199,6 +199,34 @@ impl Dataset {
     pub fn load(path: &Path) -> Result<Self> {
         Self::from_bytes(&std::fs::read(path)?)
     }
+}
+
+/// `safetensors::serialize`, with the header's keys (and the metadata's)
+/// rewritten in sorted order, so that the same content gives the same bytes:
+/// the crate takes the metadata as a `HashMap`, whose order changes from run
+/// to run. The rewritten header has the same entries and so the same length.
+pub(crate) fn serialize_sorted<'a>(views: Vec<(String, TensorView<'a>)>, meta: HashMap<String, String>) -> Result<Vec<u8>> {
+    use serde_json::{Map, Value};
+    let mut bytes = safetensors::serialize(views, Some(meta))?;
+    let bad = || Error::Safetensors("unexpected header from safetensors::serialize".into());
+    let n = bytes.get(..8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes).ok_or_else(bad)? as usize;
+    let header = bytes.get(8..8 + n).ok_or_else(bad)?;
+    let Value::Object(entries) = serde_json::from_slice::<Value>(header).map_err(|e| Error::Safetensors(e.to_string()))? else {
+        return Err(bad());
+    };
+    let sorted = |m: Map<String, Value>| -> Map<String, Value> {
+        let mut m: Vec<(String, Value)> = m.into_iter().collect();
+        m.sort_by(|a, b| a.0.cmp(&b.0));
+        m.into_iter().collect()
+    };
+    let entries = sorted(entries).into_iter().map(|(k, v)| (k, if let Value::Object(m) = v { Value::Object(sorted(m)) } else { v }));
+    let text = serde_json::to_string(&Value::Object(entries.collect())).map_err(|e| Error::Safetensors(e.to_string()))?;
+    if text.len() > n {
+        return Err(bad());
+    }
+    bytes[8..8 + n].fill(b' ');
+    bytes[8..8 + text.len()].copy_from_slice(text.as_bytes());
+    Ok(bytes)
 }
 
 pub(crate) fn f32_bytes(v: &[f32]) -> Vec<u8> {

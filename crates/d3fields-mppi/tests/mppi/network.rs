@@ -317,6 +317,12 @@ fn checkpoint_round_trip() {
     let bytes = checkpoint::to_safetensors(&net).expect("save");
     let back = checkpoint::from_safetensors(&bytes).expect("load");
     assert_eq!(back.params(), net.params());
+    // The same network gives the same bytes (the metadata is a HashMap,
+    // whose order changes from one map to the next), and so does its copy.
+    for _ in 0..4 {
+        assert_eq!(checkpoint::to_safetensors(&net).expect("save"), bytes);
+    }
+    assert_eq!(checkpoint::to_safetensors(&back).expect("save"), bytes);
     assert_eq!(back.config(), net.config());
     let st = safetensors::SafeTensors::deserialize(&bytes).expect("parse");
     assert_eq!(st.tensor("relation_propagator.weight").expect("tensor").shape(), &[12, 36]);
@@ -419,8 +425,12 @@ fn dataset_round_trip() {
         seqs.push(s);
     }
     let data = Dataset::new(seqs).expect("data");
-    let back = Dataset::from_bytes(&data.to_bytes().expect("bytes")).expect("parse");
+    let bytes = data.to_bytes().expect("bytes");
+    let back = Dataset::from_bytes(&bytes).expect("parse");
     assert_eq!(back, data);
+    for _ in 0..4 {
+        assert_eq!(data.to_bytes().expect("bytes"), bytes, "the same data set gives the same bytes");
+    }
     assert_eq!(back.seeds(), vec![100, 101, 102]);
     let (train, val) = data.split(0.34, 1);
     assert_eq!(train.len() + val.len(), 3);
