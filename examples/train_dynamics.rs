@@ -41,7 +41,10 @@
 //! configuration, e.g. to fine-tune with `--rollout 5`), `--sensitivity-mm X`
 //! (add a column: the simulator's own spread when each held-out push is
 //! moved X mm sideways, a floor for any predictor that knows the push only
-//! that well). `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
+//! that well), `--huber-mm X` (the pseudo-Huber penalty of the loss:
+//! quadratic below X mm of keypoint error, linear above; 0 = squared error,
+//! as the shipped models were trained) [0].
+//! `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
 //! `2 · DEBRIS_PUSHER_RADIUS_M` thick, held across the push) 3 mm above the
@@ -57,7 +60,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use d3fields_mppi::{
-    BatchDynamics, Dataset, GraphParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
+    BatchDynamics, Dataset, GraphParams, NetworkConfig, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
     RigidProjection, Sequence, TrainParams, checkpoint,
 };
 use nalgebra::Point3;
@@ -160,6 +163,7 @@ struct Settings {
     debris: bool,
     init: Option<PathBuf>,
     sensitivity_mm: f64,
+    huber_mm: f32,
 }
 
 impl Default for Settings {
@@ -190,6 +194,7 @@ impl Default for Settings {
             debris: false,
             init: None,
             sensitivity_mm: 0.0,
+            huber_mm: 0.0,
         }
     }
 }
@@ -246,6 +251,7 @@ impl Settings {
                 "--data-dir" => s.data_dir = PathBuf::from(value),
                 "--init" => s.init = Some(PathBuf::from(value)),
                 "--sensitivity-mm" => s.sensitivity_mm = value.parse()?,
+                "--huber-mm" => s.huber_mm = value.parse()?,
                 other => return Err(format!("unknown flag {other}").into()),
             }
         }
@@ -554,6 +560,7 @@ fn main() -> Result<(), AnyError> {
             rollout_steps: s.rollout,
             progress: Progress::Bar,
             augment_yaw: s.augment,
+            loss: if s.huber_mm > 0.0 { PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) } } else { PointLoss::Squared },
             ..TrainParams::default()
         };
         let t_train = Instant::now();
@@ -618,14 +625,28 @@ fn main() -> Result<(), AnyError> {
                     };
                     let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))));
                     let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
+                    // The turn about the table normal that best maps x0 onto v
+                    // (2D Procrustes about the centroids), degrees.
+                    let turn = |v: &[f32]| {
+                        let (ca, cb) = (c(x0), c(v));
+                        let (mut cross, mut dot) = (0.0f64, 0.0f64);
+                        for (a, b) in x0.chunks_exact(3).zip(v.chunks_exact(3)) {
+                            let (ax, ay, bx, by) = (a[0] - ca[0], a[1] - ca[1], b[0] - cb[0], b[1] - cb[1]);
+                            cross += f64::from(ax * by - ay * bx);
+                            dot += f64::from(ax * bx + ay * by);
+                        }
+                        cross.atan2(dot).to_degrees()
+                    };
                     eprintln!(
-                        "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm",
+                        "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm; turn learned {:.1} true {:.1} deg",
                         category.name(),
                         seq.seed,
                         len(cp),
                         len(cf),
                         len(cr),
-                        1000.0 * (cp[0] - cf[0]).hypot(cp[1] - cf[1])
+                        1000.0 * (cp[0] - cf[0]).hypot(cp[1] - cf[1]),
+                        turn(&x),
+                        turn(xf)
                     );
                 }
             }

@@ -43,4 +43,4 @@ pub use network::{Activations, NetworkConfig, PropNet, Record};
 pub use noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape, standard_normals};
 pub use push::{Push, PushDynamics, PushParams, PushWorkspace, RigidProjection};
 pub use rigid::{project_rigid, rigid_fit};
-pub use train::{Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train};
+pub use train::{PointLoss, Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train};

@@ -9,7 +9,12 @@
 //! `loss = 1/(L·3N) Σ_{l=1..L} Σ_i |x_i^l − X_{f+l,i}|² / s²`
 //!
 //! (`s` the displacement scale, so the loss is in units of one sub-step's
-//! travel squared), averaged over the windows of a minibatch. Gradients flow
+//! travel squared), averaged over the windows of a minibatch. With
+//! [`PointLoss::PseudoHuber`] each keypoint's term is instead
+//! `3 (√(|e|²/s² + δ²) − δ)` for its error `e`: quadratic below `δ·s`,
+//! linear above, so the fit follows the typical outcome of a push rather
+//! than the mean of its possible outcomes (the median keypoint error is
+//! what the held-out evaluation reports). Gradients flow
 //! through the predicted positions into later steps' edge inputs. The
 //! *no-motion baseline* is the same loss for `x^l = X_f` (nothing moves).
 
@@ -30,6 +35,55 @@ pub enum Progress {
     Bar,
     /// Nothing.
     Hidden,
+}
+
+/// The per-keypoint penalty of the rollout loss (module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum PointLoss {
+    /// `|e|² / s²`, the mean squared error.
+    #[default]
+    Squared,
+    /// `3 (√(|e|²/s² + δ²) − δ)`: about `|e|²/(2δs²)·3` for `|e| ≪ δs`
+    /// and `3|e|/s` for `|e| ≫ δs`; `delta` is δ in units of `s`.
+    PseudoHuber {
+        /// The error (in units of the displacement scale) where the
+        /// penalty turns from quadratic to linear.
+        delta: f32,
+    },
+}
+
+impl PointLoss {
+    /// Adds one keypoint's penalty for its error `e_m` (metres) to `sum`,
+    /// in units of metres² (the caller divides by `s²` once), and returns
+    /// its gradient with respect to `e_m` in the same units; `s` is the
+    /// displacement scale. The squared penalty adds coordinate by coordinate,
+    /// as the first trainer did, so its sums are bit for bit the same.
+    fn accumulate(self, e_m: [f64; 3], s: f64, sum: &mut f64) -> [f64; 3] {
+        match self {
+            PointLoss::Squared => {
+                for v in e_m {
+                    *sum += v.powi(2);
+                }
+                e_m.map(|v| 2.0 * v)
+            }
+            PointLoss::PseudoHuber { delta } => {
+                // 3 s² (√(|e|²/s² + δ²) − δ), gradient 3 e / √(|e|²/s² + δ²).
+                let d = f64::from(delta);
+                let r = ((e_m[0] * e_m[0] + e_m[1] * e_m[1] + e_m[2] * e_m[2]) / (s * s) + d * d).sqrt();
+                *sum += 3.0 * s * s * (r - d);
+                e_m.map(|v| 3.0 * v / r)
+            }
+        }
+    }
+
+    fn check(self) -> Result<()> {
+        match self {
+            PointLoss::PseudoHuber { delta } if !(delta > 0.0 && delta.is_finite()) => {
+                Err(Error::InvalidParameter { name: "loss", reason: format!("PseudoHuber delta must be positive and finite, got {delta}") })
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// Training parameters.
@@ -62,6 +116,9 @@ pub struct TrainParams {
     /// invariant to it and the graph inputs to translation, so this multiplies
     /// the data. Validation uses the sequences as recorded.
     pub augment_yaw: bool,
+    /// The per-keypoint penalty, default [`PointLoss::Squared`]; early
+    /// stopping and the no-motion baseline use the same one.
+    pub loss: PointLoss,
 }
 
 impl Default for TrainParams {
@@ -79,6 +136,7 @@ impl Default for TrainParams {
             seed: 0,
             progress: Progress::Bar,
             augment_yaw: false,
+            loss: PointLoss::Squared,
         }
     }
 }
@@ -147,17 +205,21 @@ fn check_windows(data: &Dataset, windows: &[Window], steps: usize) -> Result<()>
     Ok(())
 }
 
-/// The multi-step rollout loss of the module docs over `windows`; when `grads`
-/// is given, adds `∂loss/∂θ` to it (backpropagation through time).
+/// The multi-step rollout loss of the module docs over `windows` with the
+/// per-keypoint penalty `loss`; when `grads` is given, adds `∂loss/∂θ` to it
+/// (backpropagation through time).
 pub fn rollout_loss(
     net: &PropNet,
     data: &Dataset,
     windows: &[Window],
     steps: usize,
+    loss: PointLoss,
     ws: &mut RolloutWorkspace,
     grads: Option<&mut [f32]>,
 ) -> Result<f32> {
     check_windows(data, windows, steps)?;
+    loss.check()?;
+    let point_loss = loss;
     if windows.is_empty() {
         return Ok(0.0);
     }
@@ -207,7 +269,9 @@ pub fn rollout_loss(
             let gt = seq.frame(w.frame + l + 1);
             for j in 0..n3 {
                 next[off + j] += out[first + j];
-                loss += f64::from(next[off + j] - gt[j]).powi(2);
+            }
+            for (p, g) in next[off..off + n3].chunks_exact(3).zip(gt.chunks_exact(3)) {
+                point_loss.accumulate([0, 1, 2].map(|c| f64::from(p[c] - g[c])), f64::from(s), &mut loss);
             }
         }
     }
@@ -226,9 +290,13 @@ pub fn rollout_loss(
             let n3 = seq.num_points() * 3;
             let (off, first) = (ws.offsets[wi], batch.scene_start[wi] * 3);
             let gt = seq.frame(w.frame + l + 1);
-            for j in 0..n3 {
-                ws.gx[off + j] += (2.0 * f64::from(ws.states[l + 1][off + j] - gt[j]) * norm) as f32;
-                ws.d_out[first + j] = ws.gx[off + j];
+            for j in (0..n3).step_by(3) {
+                let e_m = [0, 1, 2].map(|c| f64::from(ws.states[l + 1][off + j + c] - gt[j + c]));
+                let de = point_loss.accumulate(e_m, f64::from(s), &mut 0.0);
+                for c in 0..3 {
+                    ws.gx[off + j + c] += (de[c] * norm) as f32;
+                    ws.d_out[first + j + c] = ws.gx[off + j + c];
+                }
             }
         }
         ws.d_pos.clear();
@@ -245,27 +313,42 @@ pub fn rollout_loss(
     Ok((loss * norm) as f32)
 }
 
-/// The no-motion baseline: the loss of predicting that nothing moves.
-pub fn no_motion_loss(data: &Dataset, windows: &[Window], steps: usize, displacement_scale: f32) -> Result<f32> {
+/// The no-motion baseline: the loss (with penalty `loss`) of predicting
+/// that nothing moves.
+pub fn no_motion_loss(data: &Dataset, windows: &[Window], steps: usize, displacement_scale: f32, loss: PointLoss) -> Result<f32> {
     check_windows(data, windows, steps)?;
-    let mut loss = 0.0f64;
+    loss.check()?;
+    let s = f64::from(displacement_scale);
+    let mut sum = 0.0f64;
     let mut count = 0usize;
     for w in windows {
         let seq = &data.sequences()[w.sequence];
         let x0 = seq.frame(w.frame);
         for l in 1..=steps {
-            loss += seq.frame(w.frame + l).iter().zip(x0).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>();
+            let mut window = 0.0f64;
+            for (a, b) in seq.frame(w.frame + l).chunks_exact(3).zip(x0.chunks_exact(3)) {
+                loss.accumulate([0, 1, 2].map(|c| f64::from(a[c] - b[c])), s, &mut window);
+            }
+            sum += window;
         }
         count += steps * x0.len();
     }
-    Ok((loss / (count.max(1) as f64 * f64::from(displacement_scale).powi(2))) as f32)
+    Ok((sum / (count.max(1) as f64 * s.powi(2))) as f32)
 }
 
 /// The mean loss over `windows` in minibatches of `batch_size` (no gradients).
-pub fn evaluate(net: &PropNet, data: &Dataset, windows: &[Window], steps: usize, batch_size: usize, ws: &mut RolloutWorkspace) -> Result<f32> {
+pub fn evaluate(
+    net: &PropNet,
+    data: &Dataset,
+    windows: &[Window],
+    steps: usize,
+    loss: PointLoss,
+    batch_size: usize,
+    ws: &mut RolloutWorkspace,
+) -> Result<f32> {
     let mut sum = 0.0f64;
     for chunk in windows.chunks(batch_size.max(1)) {
-        sum += f64::from(rollout_loss(net, data, chunk, steps, ws, None)?) * chunk.len() as f64;
+        sum += f64::from(rollout_loss(net, data, chunk, steps, loss, ws, None)?) * chunk.len() as f64;
     }
     Ok((sum / windows.len().max(1) as f64) as f32)
 }
@@ -309,7 +392,7 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         return Err(Error::InvalidParameter { name: "learning_rate", reason: "must be positive".into() });
     }
     let scale = net.config().graph.displacement_scale;
-    let baseline = no_motion_loss(data, &val_w, steps, scale)?;
+    let baseline = no_motion_loss(data, &val_w, steps, scale, params.loss)?;
     let mut ws = RolloutWorkspace::new(net)?;
     let mut adam = Adam::new(net.num_params(), params.adam.clone());
     let mut grads = vec![0.0f32; net.num_params()];
@@ -343,7 +426,7 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         let mut sum = 0.0f64;
         for chunk in train_w.chunks(params.batch_size) {
             grads.fill(0.0);
-            sum += f64::from(rollout_loss(net, train_data, chunk, steps, &mut ws, Some(&mut grads))?) * chunk.len() as f64;
+            sum += f64::from(rollout_loss(net, train_data, chunk, steps, params.loss, &mut ws, Some(&mut grads))?) * chunk.len() as f64;
             if params.max_grad_norm > 0.0 {
                 let norm = grads.iter().map(|g| f64::from(*g).powi(2)).sum::<f64>().sqrt() as f32;
                 if norm > params.max_grad_norm {
@@ -354,7 +437,7 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
             adam.step(net.params_mut(), &grads, lr)?;
         }
         let train_loss = (sum / train_w.len() as f64) as f32;
-        let val = evaluate(net, data, &val_w, steps, params.batch_size, &mut ws)?;
+        let val = evaluate(net, data, &val_w, steps, params.loss, params.batch_size, &mut ws)?;
         report.train_loss.push(train_loss);
         report.validation_loss.push(val);
         bar.set_message(format!("train {train_loss:.4} val {val:.4} (no motion {baseline:.4})"));

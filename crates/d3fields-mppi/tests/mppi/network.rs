@@ -3,7 +3,7 @@
 
 use d3fields_mppi::{
     Activations, Dataset, GraphBatch, GraphBuilder, GraphParams, NetworkConfig, PropNet, PusherShape, Record,
-    RolloutWorkspace, Scene, Sequence, checkpoint, project_rigid, rigid_fit, rollout_loss,
+    PointLoss, RolloutWorkspace, Scene, Sequence, checkpoint, project_rigid, rigid_fit, rollout_loss,
 };
 use rand::{Rng, SeedableRng};
 
@@ -160,9 +160,18 @@ fn tiny_dataset(r: &mut rand_pcg::Pcg64Mcg, frames: usize) -> Dataset {
 }
 
 /// The hand-written backward pass matches central finite differences of the
-/// multi-step rollout loss (which goes through predicted positions).
+/// multi-step rollout loss (which goes through predicted positions), for
+/// both per-keypoint penalties.
 #[test]
 fn backward_matches_finite_differences() {
+    // δ = 0.1 (2 mm at s = 2 cm): the tiny data set's errors lie on both
+    // sides of it, so both branches of the pseudo-Huber penalty are checked.
+    for penalty in [PointLoss::Squared, PointLoss::PseudoHuber { delta: 0.1 }] {
+        backward_matches_finite_differences_for(penalty);
+    }
+}
+
+fn backward_matches_finite_differences_for(penalty: PointLoss) {
     let mut r = rng(2);
     let data = tiny_dataset(&mut r, 4);
     let windows = data.windows(&[0], 3);
@@ -176,7 +185,7 @@ fn backward_matches_finite_differences() {
     }
     let mut ws = RolloutWorkspace::new(&net).expect("ws");
     let mut grads = vec![0.0f32; net.num_params()];
-    let loss = rollout_loss(&net, &data, &windows, 3, &mut ws, Some(&mut grads)).expect("loss");
+    let loss = rollout_loss(&net, &data, &windows, 3, penalty, &mut ws, Some(&mut grads)).expect("loss");
     assert!(loss > 0.0);
     let eps: f32 = std::env::var("FD_EPS").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-3);
     let (mut num2, mut diff2) = (0.0f64, 0.0f64);
@@ -184,9 +193,9 @@ fn backward_matches_finite_differences() {
     for i in 0..net.num_params() {
         let orig = net.params()[i];
         net.params_mut()[i] = orig + eps;
-        let lp = rollout_loss(&net, &data, &windows, 3, &mut ws, None).expect("loss");
+        let lp = rollout_loss(&net, &data, &windows, 3, penalty, &mut ws, None).expect("loss");
         net.params_mut()[i] = orig - eps;
-        let lm = rollout_loss(&net, &data, &windows, 3, &mut ws, None).expect("loss");
+        let lm = rollout_loss(&net, &data, &windows, 3, penalty, &mut ws, None).expect("loss");
         net.params_mut()[i] = orig;
         let numeric = f64::from(lp - lm) / (2.0 * f64::from(eps));
         let analytic = f64::from(grads[i]);
@@ -201,7 +210,7 @@ fn backward_matches_finite_differences() {
         }
     }
     let rel = (diff2 / num2).sqrt();
-    eprintln!("{} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
+    eprintln!("{penalty:?}: {} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
     assert!(rel < 1e-2, "relative error {rel}");
     assert!(bad * 50 <= net.num_params(), "{bad} of {} parameters disagree", net.num_params());
 }

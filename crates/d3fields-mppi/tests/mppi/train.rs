@@ -2,7 +2,8 @@
 
 use d3fields_mppi::{
     Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams,
-    PusherShape, RigidProjection, Sequence, TrainParams, Covariance, Bounds, train,
+    PointLoss, PusherShape, RigidProjection, RolloutWorkspace, Sequence, TrainParams, Covariance, Bounds, no_motion_loss,
+    rollout_loss, train,
 };
 use rand::{Rng, SeedableRng};
 
@@ -89,6 +90,42 @@ fn training_beats_no_motion_baseline() {
     );
     assert!(report.best_validation_loss < 0.5 * report.baseline_validation_loss);
     assert!(report.train_loss.last().copied().unwrap_or(f32::INFINITY) < report.train_loss[0]);
+}
+
+/// The no-motion loss with either penalty equals its formula on keypoints
+/// that move a known distance per frame, and a non-positive pseudo-Huber δ
+/// is refused by both losses.
+#[test]
+fn no_motion_loss_follows_the_penalty_formula() {
+    // Two keypoints; keypoint i moves (i + 1) · 1 cm along x per frame.
+    let frames = 3;
+    let keypoints: Vec<f32> = (0..frames)
+        .flat_map(|f| [0.01 * f as f32, 0.0, 0.0, 0.05 + 0.02 * f as f32, 0.0, 0.0])
+        .collect();
+    let pusher: Vec<f32> = (0..frames).flat_map(|f| [-0.05 + 0.01 * f as f32, 0.0, 0.0]).collect();
+    let data = Dataset::new(vec![Sequence { instance_ids: vec![0, 0], keypoints, pusher, seed: 0 }]).expect("data");
+    let windows = data.windows(&[0], 2);
+    assert_eq!(windows.len(), 1);
+    let (s, delta) = (0.02f64, 0.1f64);
+    // Window from frame 0, steps l = 1, 2: errors l·(i + 1)·1 cm.
+    let errors: Vec<f64> = [1.0, 2.0].iter().flat_map(|&l| [0.01 * l, 0.02 * l]).collect();
+    let squared = errors.iter().map(|e| (e / s).powi(2)).sum::<f64>() / (2.0 * 6.0);
+    let huber = errors.iter().map(|e| 3.0 * (((e / s).powi(2) + delta * delta).sqrt() - delta)).sum::<f64>() / (2.0 * 6.0);
+    let got_squared = no_motion_loss(&data, &windows, 2, s as f32, PointLoss::Squared).expect("loss");
+    let got_huber = no_motion_loss(&data, &windows, 2, s as f32, PointLoss::PseudoHuber { delta: delta as f32 }).expect("loss");
+    assert!((f64::from(got_squared) - squared).abs() < 1e-5 * squared, "{got_squared} vs {squared}");
+    assert!((f64::from(got_huber) - huber).abs() < 1e-5 * huber, "{got_huber} vs {huber}");
+    // Beyond δ the penalty grows linearly, so the large errors weigh less.
+    assert!(huber < 3.0 * squared);
+
+    let net = PropNet::new(toy_config(), 0).expect("net");
+    let mut ws = RolloutWorkspace::new(&net).expect("ws");
+    for delta in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        let bad = PointLoss::PseudoHuber { delta };
+        assert!(no_motion_loss(&data, &windows, 2, 0.02, bad).is_err(), "delta {delta}");
+        assert!(rollout_loss(&net, &data, &windows, 2, bad, &mut ws, None).is_err(), "delta {delta}");
+    }
+    assert!(rollout_loss(&net, &data, &windows, 2, PointLoss::PseudoHuber { delta: 0.1 }, &mut ws, None).is_ok());
 }
 
 /// MPPI plans pushes through the learned dynamics (`BatchDynamics` with the
