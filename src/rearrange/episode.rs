@@ -221,7 +221,9 @@ pub struct PushRecord {
 pub enum StopReason {
     /// The goal cost fell below the threshold.
     GoalReached,
-    /// No push was predicted to improve the cost enough.
+    /// No push was predicted to improve the cost enough, or there was none
+    /// to propose (the goal matches put every object within 5 mm and 2° of
+    /// its goal pose, or too few of its keypoints matched the goal).
     NoImprovement,
     /// The push budget was spent.
     BudgetSpent,
@@ -566,12 +568,19 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         }
         let error_before_m = mean(&truth.errors_m(&scene)?);
         let planner = attempt_planner(params, k, stalls);
+        let candidates = proposals(&state, &instance_of, &goal.targets_xy, &planner);
+        if candidates.is_empty() {
+            // The goal matches put every object within 5 mm and 2° of its
+            // goal (or too few keypoints matched): nothing to propose.
+            stop = StopReason::NoImprovement;
+            break;
+        }
         let plan = match &learned {
-            Some(model) => plan_push(model, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &avoid, &planner)?,
+            Some(model) => plan_push(model, &goal.cost, &state, &instance_of, candidates, &avoid, &planner)?,
             None => {
                 let poses = (0..task.objects.len()).map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?))).collect::<Result<Vec<_>>>()?;
                 let oracle = SimDynamics::new(task.scene_spec(), poses, instance_of.clone(), params.push.clone());
-                plan_push(&oracle, &goal.cost, &state, &instance_of, proposals(&state, &instance_of, &goal.targets_xy, &planner), &avoid, &planner)?
+                plan_push(&oracle, &goal.cost, &state, &instance_of, candidates, &avoid, &planner)?
             }
         };
         match judge_plan(plan.predicted_cost, cost_now, &mut stalls, params) {
