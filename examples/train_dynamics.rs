@@ -94,8 +94,8 @@ fn pusher_width_m(debris: bool) -> f64 {
 }
 
 /// Half the length of the paddle's centre line (m), 0 for the rod
-/// (`PusherShape::half_width`, in f64 so that the rod's pushes are drawn
-/// exactly as before paddles existed).
+/// (`PusherShape::paddle_half_width` in f64: the pushes of both shipped
+/// models were drawn with these f64 dimensions).
 fn pusher_half_width_m(debris: bool) -> f64 {
     (0.5 * pusher_width_m(debris) - pusher_radius_m(debris)).max(0.0)
 }

@@ -28,7 +28,7 @@ use std::time::Instant;
 use d3fields_core::goal_region::GoalRegion;
 use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
 use d3fields_core::record::Recorder;
-use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection};
+use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, PusherShape, RigidProjection};
 use sim_rapier::{Push, PushParams, Scene};
 
 use super::avoidance::Avoidance;
@@ -102,7 +102,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     let spec = task.scene_spec();
     let pusher_radius_m = spec.pusher_radius_m as f32;
     // A paddle's centre line, across the push (0 for a round rod).
-    let pusher_half_width_m = (0.5 * spec.pusher_width_m as f32 - pusher_radius_m).max(0.0);
+    let pusher_half_width_m = PusherShape::paddle_half_width(pusher_radius_m, spec.pusher_width_m as f32);
     let mut scene = Scene::new(&spec)?;
     let reference = reference_camera()?;
     let caller_views = goal_views.is_some();

@@ -78,7 +78,20 @@ impl PusherShape {
     /// assert!((paddle.half_width - 0.05).abs() < 1e-7);
     /// ```
     pub fn paddle(radius: f32, width: f32, points: usize) -> Self {
-        Self { radius, points, half_width: (0.5 * width - radius).max(0.0) }
+        Self { radius, points, half_width: Self::paddle_half_width(radius, width) }
+    }
+
+    /// Half the length of the centre line of a paddle `width` wide and
+    /// `2 · radius` thick: `max(width/2 − radius, 0)` (0 for a round rod,
+    /// `width = 0`). The planner's clearance uses the same value.
+    ///
+    /// ```
+    /// use d3fields_mppi::PusherShape;
+    /// assert_eq!(PusherShape::paddle_half_width(0.01, 0.12), PusherShape::paddle(0.01, 0.12, 16).half_width);
+    /// assert_eq!(PusherShape::paddle_half_width(0.01, 0.0), 0.0);
+    /// ```
+    pub fn paddle_half_width(radius: f32, width: f32) -> f32 {
+        (0.5 * width - radius).max(0.0)
     }
 
     /// How far the outline reaches from the pusher centre (m).
