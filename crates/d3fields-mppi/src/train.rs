@@ -53,27 +53,41 @@ pub enum PointLoss {
 }
 
 impl PointLoss {
-    /// Adds one keypoint's penalty for its error `e_m` (metres) to `sum`,
-    /// in units of metres² (the caller divides by `s²` once), and returns
-    /// its gradient with respect to `e_m` in the same units; `s` is the
+    /// Adds one keypoint's penalty for its error `e_m` (metres) to `sum`, in
+    /// units of metres² (the caller divides by `s²` once); `s` is the
     /// displacement scale. The squared penalty adds coordinate by coordinate,
     /// as the first trainer did, so its sums are bit for bit the same.
-    fn accumulate(self, e_m: [f64; 3], s: f64, sum: &mut f64) -> [f64; 3] {
+    fn accumulate(self, e_m: [f64; 3], s: f64, sum: &mut f64) {
         match self {
             PointLoss::Squared => {
                 for v in e_m {
                     *sum += v.powi(2);
                 }
-                e_m.map(|v| 2.0 * v)
             }
             PointLoss::PseudoHuber { delta } => {
-                // 3 s² (√(|e|²/s² + δ²) − δ), gradient 3 e / √(|e|²/s² + δ²).
+                // 3 s² (√(|e|²/s² + δ²) − δ).
                 let d = f64::from(delta);
-                let r = ((e_m[0] * e_m[0] + e_m[1] * e_m[1] + e_m[2] * e_m[2]) / (s * s) + d * d).sqrt();
-                *sum += 3.0 * s * s * (r - d);
+                *sum += 3.0 * s * s * (Self::huber_root(e_m, s, d) - d);
+            }
+        }
+    }
+
+    /// The gradient of [`Self::accumulate`]'s term with respect to `e_m`, in
+    /// the same units.
+    fn gradient(self, e_m: [f64; 3], s: f64) -> [f64; 3] {
+        match self {
+            PointLoss::Squared => e_m.map(|v| 2.0 * v),
+            // 3 e / √(|e|²/s² + δ²).
+            PointLoss::PseudoHuber { delta } => {
+                let r = Self::huber_root(e_m, s, f64::from(delta));
                 e_m.map(|v| 3.0 * v / r)
             }
         }
+    }
+
+    /// `√(|e|²/s² + δ²)`.
+    fn huber_root(e_m: [f64; 3], s: f64, delta: f64) -> f64 {
+        ((e_m[0] * e_m[0] + e_m[1] * e_m[1] + e_m[2] * e_m[2]) / (s * s) + delta * delta).sqrt()
     }
 
     fn check(self) -> Result<()> {
@@ -219,7 +233,6 @@ pub fn rollout_loss(
 ) -> Result<f32> {
     check_windows(data, windows, steps)?;
     loss.check()?;
-    let point_loss = loss;
     if windows.is_empty() {
         return Ok(0.0);
     }
@@ -239,7 +252,7 @@ pub fn rollout_loss(
     }
     let s = net.config().graph.displacement_scale;
     let norm = 1.0 / ((steps * total) as f64 * f64::from(s * s));
-    let mut loss = 0.0f64;
+    let mut sum = 0.0f64;
     for l in 0..steps {
         let (done, rest) = ws.states.split_at_mut(l + 1);
         let (x, next) = (&done[l], &mut rest[0]);
@@ -271,12 +284,12 @@ pub fn rollout_loss(
                 next[off + j] += out[first + j];
             }
             for (p, g) in next[off..off + n3].chunks_exact(3).zip(gt.chunks_exact(3)) {
-                point_loss.accumulate([0, 1, 2].map(|c| f64::from(p[c] - g[c])), f64::from(s), &mut loss);
+                loss.accumulate([0, 1, 2].map(|c| f64::from(p[c] - g[c])), f64::from(s), &mut sum);
             }
         }
     }
     let Some(grads) = grads else {
-        return Ok((loss * norm) as f32);
+        return Ok((sum * norm) as f32);
     };
     ws.gx.clear();
     ws.gx.resize(total, 0.0);
@@ -292,7 +305,7 @@ pub fn rollout_loss(
             let gt = seq.frame(w.frame + l + 1);
             for j in (0..n3).step_by(3) {
                 let e_m = [0, 1, 2].map(|c| f64::from(ws.states[l + 1][off + j + c] - gt[j + c]));
-                let de = point_loss.accumulate(e_m, f64::from(s), &mut 0.0);
+                let de = loss.gradient(e_m, f64::from(s));
                 for c in 0..3 {
                     ws.gx[off + j + c] += (de[c] * norm) as f32;
                     ws.d_out[first + j + c] = ws.gx[off + j + c];
@@ -310,7 +323,7 @@ pub fn rollout_loss(
             }
         }
     }
-    Ok((loss * norm) as f32)
+    Ok((sum * norm) as f32)
 }
 
 /// The no-motion baseline: the loss (with penalty `loss`) of predicting
