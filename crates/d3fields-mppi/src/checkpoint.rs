@@ -16,8 +16,10 @@
 //! Metadata holds the configuration: `format = "d3fields-propnet-v2"`,
 //! `hidden`, `mlp_layers`, `propagation_steps`, `radius`, `max_neighbors`,
 //! `displacement_scale`, `pusher_radius`, `pusher_points`,
-//! `max_pusher_neighbors`, `instance_roots` (`true`/`false`), and for a
-//! paddle `pusher_half_width` (files without it have a round rod). Version-1
+//! `max_pusher_neighbors`, `instance_roots` (`true`/`false`), for a
+//! paddle `pusher_half_width` (files without it have a round rod), and for
+//! the planar rigid output head `head = "planar_rigid"` (files without it
+//! have the displacement head, [`OutputHead`]). Version-1
 //! files (without `max_pusher_neighbors` and `instance_roots`) load with the graph rules they were trained
 //! with ([`GraphParams::legacy`]). In Python:
 //! `safetensors.torch.load_file(path)` gives the state dict.
@@ -25,6 +27,7 @@
 use crate::dataset::{bytes_f32, f32_bytes, serialize_sorted};
 use crate::error::{Error, Result};
 use crate::graph::{GraphParams, PusherShape};
+use crate::head::OutputHead;
 use crate::network::{NetworkConfig, PropNet};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use std::collections::HashMap;
@@ -46,7 +49,7 @@ pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
         views.push((name.clone(), TensorView::new(Dtype::F32, shape.clone(), data)?));
     }
     let c = net.config();
-    let meta = HashMap::from([
+    let mut meta = HashMap::from([
         ("format".to_string(), FORMAT.to_string()),
         ("hidden".to_string(), c.hidden.to_string()),
         ("mlp_layers".to_string(), c.mlp_layers.to_string()),
@@ -60,6 +63,11 @@ pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
         ("max_pusher_neighbors".to_string(), c.graph.max_pusher_neighbors.to_string()),
         ("instance_roots".to_string(), c.graph.instance_roots.to_string()),
     ]);
+    // Written only when not the default, so displacement-head files keep the
+    // bytes they had before heads existed.
+    if c.head != OutputHead::Displacement {
+        meta.insert("head".to_string(), c.head.name().to_string());
+    }
     serialize_sorted(views, meta)
 }
 
@@ -97,6 +105,10 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
         propagation_steps: meta_value(&meta, "propagation_steps")?,
         graph,
         threads: 0,
+        head: match meta.get("head") {
+            None => OutputHead::Displacement,
+            Some(name) => OutputHead::from_name(name).ok_or_else(|| Error::Safetensors(format!("unknown output head `{name}`")))?,
+        },
     };
     let mut net = PropNet::zeros(config)?;
     let st = SafeTensors::deserialize(bytes)?;

@@ -22,6 +22,7 @@ pub mod dynamics;
 pub mod error;
 pub mod goal_cost;
 pub mod graph;
+pub mod head;
 mod kernels;
 pub mod layers;
 pub mod mppi;
@@ -37,6 +38,7 @@ pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, Pla
 pub use error::{Error, Result};
 pub use goal_cost::GoalBatchCost;
 pub use graph::{EDGE_INPUTS, GraphBatch, GraphBuilder, GraphParams, NODE_INPUTS, PUSHER_INSTANCE, PusherShape, Scene};
+pub use head::{OutputHead, TURN_ARM_M};
 pub use layers::{Linear, Mlp};
 pub use mppi::{Bounds, Mppi, MppiParams};
 pub use network::{Activations, NetworkConfig, PropNet, Record};

@@ -1,6 +1,6 @@
 //! The propagation network (PropNet / DPI-Net style) over a [`GraphBatch`]:
 //! encoders, `P` rounds of relation and particle propagation with residuals,
-//! and a decoder predicting each node's displacement.
+//! a decoder, and an output head giving each node's displacement.
 //!
 //! With hidden width `H`, node inputs `v_i` and edge inputs `e_ij`
 //! (see [`crate::graph`]):
@@ -10,8 +10,10 @@
 //! - for `p = 1..P`: relation propagator
 //!   `r_ijᵖ = ReLU(W_r [a_ij; h_iᵖ⁻¹; h_jᵖ⁻¹] + b_r)` (`i` receiver, `j` sender),
 //!   particle propagator `h_iᵖ = ReLU(W_p [c_i; Σ_j r_ijᵖ] + b_p) + h_iᵖ⁻¹`;
-//! - decoder `Δx_i = s · MLP_d(h_iᴾ)` (no ReLU on the output; `s` the
-//!   displacement scale).
+//! - decoder `y_i = s · MLP_d(h_iᴾ)` (no ReLU on the output; `s` the
+//!   displacement scale), and the output head ([`crate::head`]) turning the
+//!   `y_i` into displacements `Δx_i`: `Δx_i = y_i`, or one planar rigid
+//!   motion per instance decoded at its root.
 //!
 //! The concatenations are never formed: `W_r = [W_ra | W_rr | W_rs]` is applied
 //! block-wise, `a W_raᵀ + b_r` once per forward (it does not change with `p`)
@@ -46,6 +48,7 @@
 
 use crate::error::{Error, Result, check_len};
 use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS};
+use crate::head::OutputHead;
 use crate::kernels::{DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu};
 use crate::layers::{Linear, Mlp, add_colsum, dw, dyw, relu_backward, xwt};
 use faer::{Accum, Par};
@@ -66,11 +69,14 @@ pub struct NetworkConfig {
     pub graph: GraphParams,
     /// Threads for the dense products and edge kernels: 0 = rayon's pool, 1 = sequential.
     pub threads: usize,
+    /// How decoded outputs become displacements, default
+    /// [`OutputHead::Displacement`].
+    pub head: OutputHead,
 }
 
 impl Default for NetworkConfig {
     fn default() -> Self {
-        Self { hidden: 64, mlp_layers: 2, propagation_steps: 3, graph: GraphParams::default(), threads: 0 }
+        Self { hidden: 64, mlp_layers: 2, propagation_steps: 3, graph: GraphParams::default(), threads: 0, head: OutputHead::Displacement }
     }
 }
 
@@ -87,6 +93,9 @@ impl NetworkConfig {
         }
         if self.propagation_steps == 0 {
             return bad("propagation_steps", "must be at least 1");
+        }
+        if self.head == OutputHead::PlanarRigid && !self.graph.instance_roots {
+            return bad("head", "the planar rigid head needs instance roots (graph.instance_roots)");
         }
         Ok(())
     }
@@ -358,6 +367,7 @@ impl PropNet {
         if batch.senders.iter().chain(&batch.receivers).any(|&i| i as usize >= n) {
             return Err(Error::InvalidParameter { name: "senders", reason: "node index out of range".into() });
         }
+        check_roots(batch, n)?;
         let par = self.config.par();
         let p_steps = self.config.propagation_steps;
         let training = acts.record == Record::Training;
@@ -366,6 +376,7 @@ impl PropNet {
         acts.edges = e;
         if !training && plan_chunks(batch, h, &mut acts.chunks) {
             self.forward_chunked(batch, acts);
+            self.config.head.apply(batch, &mut acts.output);
             return Ok(&acts.output);
         }
 
@@ -428,6 +439,7 @@ impl PropNet {
         if let Some(d) = acts.dec.last() {
             acts.output.extend(d.iter().map(|v| v * s));
         }
+        self.config.head.apply(batch, &mut acts.output);
         Ok(&acts.output)
     }
 
@@ -681,7 +693,8 @@ impl PropNet {
     /// The reverse pass of the last [`PropNet::forward`] (which must have used
     /// [`Record::Training`] on the same `batch`): given `d_output = ∂L/∂Δx`
     /// (`N × 3`), accumulates `∂L/∂θ` into `grads` (length
-    /// [`PropNet::num_params`]) and `∂L/∂x` (through the edge inputs) into
+    /// [`PropNet::num_params`]) and `∂L/∂x` (through the edge inputs and
+    /// the [`OutputHead`]) into
     /// `d_positions` (`N × 3`). Instance roots' positions are treated as
     /// the centroids of their members: their gradient goes to the members.
     pub fn backward(
@@ -699,17 +712,19 @@ impl PropNet {
         check_len("d_output", d_output.len(), n * 3)?;
         check_len("grads", grads.len(), self.params.len())?;
         check_len("d_positions", d_positions.len(), n * 3)?;
+        check_roots(batch, n)?;
         let par = self.config.par();
         let prm = &self.params;
         let p_steps = self.config.propagation_steps;
-        acts.back.resize_with(9, Vec::new);
+        acts.back.resize_with(10, Vec::new);
         let mut b = std::mem::take(&mut acts.back);
-        let [dy, dh, scratch, dq, dagg, dr, ds, da_rel, dc_part] = &mut b[..] else {
+        let [dy, dh, scratch, dq, dagg, dr, ds, da_rel, dc_part, d_decoded] = &mut b[..] else {
             return Err(Error::InvalidParameter { name: "acts", reason: "scratch".into() });
         };
+        self.config.head.backward(batch, &acts.output, d_output, d_decoded, d_positions);
         let s = self.config.graph.displacement_scale;
         dy.clear();
-        dy.extend(d_output.iter().map(|v| v * s));
+        dy.extend(d_decoded.iter().map(|v| v * s));
         self.decoder.backward(prm, grads, &acts.h[p_steps], &acts.dec, dy, n, Some(dh), scratch, par);
         zero(da_rel, e * h);
         zero(dc_part, n * h);
@@ -786,6 +801,27 @@ impl PropNet {
         acts.back = b;
         Ok(())
     }
+}
+
+/// The roots' arrays index within the batch: `root_start` has one entry
+/// more than `roots` (or none, for a batch without roots), rises to
+/// `root_members.len()`, and every root and member is a node.
+fn check_roots(batch: &GraphBatch, n: usize) -> Result<()> {
+    let bad = |reason: &str| Err(Error::InvalidParameter { name: "roots", reason: reason.into() });
+    let starts = &batch.root_start;
+    if batch.roots.is_empty() && batch.root_members.is_empty() && starts.len() <= 1 {
+        return Ok(());
+    }
+    if starts.len() != batch.roots.len() + 1 || starts.first() != Some(&0) || starts.last().map(|&v| v as usize) != Some(batch.root_members.len()) {
+        return bad("root_start must have roots.len() + 1 entries from 0 to root_members.len()");
+    }
+    if starts.windows(2).any(|w| w[0] > w[1]) {
+        return bad("root_start must not decrease");
+    }
+    if batch.roots.iter().chain(&batch.root_members).any(|&i| i as usize >= n) {
+        return bad("node index out of range");
+    }
+    Ok(())
 }
 
 fn zero(v: &mut Vec<f32>, len: usize) {

@@ -2,8 +2,8 @@
 //! checkpoints and data sets.
 
 use d3fields_mppi::{
-    Activations, Dataset, GraphBatch, GraphBuilder, GraphParams, NetworkConfig, PropNet, PusherShape, Record,
-    PointLoss, RolloutWorkspace, Scene, Sequence, checkpoint, project_rigid, rigid_fit, rollout_loss,
+    Activations, Dataset, GraphBatch, GraphBuilder, GraphParams, NetworkConfig, OutputHead, PointLoss, PropNet, PusherShape,
+    Record, RolloutWorkspace, Scene, Sequence, TURN_ARM_M, checkpoint, project_rigid, rigid_fit, rollout_loss,
 };
 use rand::{Rng, SeedableRng};
 
@@ -144,6 +144,7 @@ fn small_config() -> NetworkConfig {
         propagation_steps: 2,
         graph: GraphParams { radius: 0.2, max_neighbors: 64, displacement_scale: 0.02, pusher: PusherShape::rod(0.01, 3), ..Default::default() },
         threads: 1,
+        head: OutputHead::Displacement,
     }
 }
 
@@ -161,27 +162,33 @@ fn tiny_dataset(r: &mut rand_pcg::Pcg64Mcg, frames: usize) -> Dataset {
 
 /// The hand-written backward pass matches central finite differences of the
 /// multi-step rollout loss (which goes through predicted positions), for
-/// both per-keypoint penalties.
+/// both per-keypoint penalties and both output heads.
 #[test]
 fn backward_matches_finite_differences() {
     // δ = 0.1 (2 mm at s = 2 cm): the tiny data set's errors lie on both
     // sides of it, so both branches of the pseudo-Huber penalty are checked.
     for penalty in [PointLoss::Squared, PointLoss::PseudoHuber { delta: 0.1 }] {
-        backward_matches_finite_differences_for(penalty);
+        backward_matches_finite_differences_for(penalty, OutputHead::Displacement);
     }
+    backward_matches_finite_differences_for(PointLoss::Squared, OutputHead::PlanarRigid);
 }
 
-fn backward_matches_finite_differences_for(penalty: PointLoss) {
+fn backward_matches_finite_differences_for(penalty: PointLoss, head: OutputHead) {
     let mut r = rng(2);
     let data = tiny_dataset(&mut r, 4);
     let windows = data.windows(&[0], 3);
     // Seed 4: with seed 3 and instance roots one decoder unit sits within the
     // step (1e-3) of its ReLU kink, which central differences cannot resolve
     // (seeds 4–7 all pass).
-    let mut net = PropNet::new(small_config(), 4).expect("net");
+    let mut net = PropNet::new(NetworkConfig { head, ..small_config() }, 4).expect("net");
     // Larger weights than the default initialisation so every path matters.
+    // Not for the rigid head: doubled weights decode turns of radians per
+    // step, and over 3 steps central differences of the f32 loss lose
+    // their accuracy (relative error 1.2e-2 at ×2, 1.4e-3 at ×1.5, 1.1e-4
+    // at ×1, while one step agrees to 2.0e-4 at ×2).
+    let scale = if head == OutputHead::PlanarRigid { 1.0 } else { 2.0 };
     for v in net.params_mut() {
-        *v *= 2.0;
+        *v *= scale;
     }
     let mut ws = RolloutWorkspace::new(&net).expect("ws");
     let mut grads = vec![0.0f32; net.num_params()];
@@ -210,7 +217,7 @@ fn backward_matches_finite_differences_for(penalty: PointLoss) {
         }
     }
     let rel = (diff2 / num2).sqrt();
-    eprintln!("{penalty:?}: {} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
+    eprintln!("{penalty:?} {head:?}: {} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
     assert!(rel < 1e-2, "relative error {rel}");
     assert!(bad * 50 <= net.num_params(), "{bad} of {} parameters disagree", net.num_params());
 }
@@ -219,8 +226,14 @@ fn backward_matches_finite_differences_for(penalty: PointLoss) {
 /// to object positions (the graph is rebuilt for each perturbation).
 #[test]
 fn position_gradient_matches_finite_differences() {
+    for head in [OutputHead::Displacement, OutputHead::PlanarRigid] {
+        position_gradient_matches_finite_differences_for(head);
+    }
+}
+
+fn position_gradient_matches_finite_differences_for(head: OutputHead) {
     let mut r = rng(4);
-    let net = PropNet::new(small_config(), 5).expect("net");
+    let net = PropNet::new(NetworkConfig { head, ..small_config() }, 5).expect("net");
     let n = 6;
     let objects = random_points(&mut r, n, 0.03);
     let ids = [0u32, 0, 0, 1, 1, 1];
@@ -252,7 +265,7 @@ fn position_gradient_matches_finite_differences() {
         let lm = eval(&p, &mut acts, &mut batch);
         let numeric = (lp - lm) / (2.0 * f64::from(eps));
         let analytic = f64::from(d_pos[i]);
-        assert!((numeric - analytic).abs() < 2e-2 * numeric.abs().max(1.0), "position {i}: {numeric} vs {analytic}");
+        assert!((numeric - analytic).abs() < 2e-2 * numeric.abs().max(1.0), "{head:?} position {i}: {numeric} vs {analytic}");
     }
 }
 
@@ -369,6 +382,97 @@ fn checkpoint_round_trip() {
     meta.remove("pusher_half_width");
     let old = checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect("without half width");
     assert_eq!(old.config().graph.pusher.half_width, 0.0);
+    // The planar rigid head is stored by name; the displacement head writes
+    // no key (so files from before heads keep their bytes), and an unknown
+    // name is an error.
+    assert!(!st_metadata(&bytes).contains_key("head"));
+    let rigid = PropNet::new(NetworkConfig { head: OutputHead::PlanarRigid, ..net.config().clone() }, 9).expect("net");
+    let rigid_bytes = checkpoint::to_safetensors(&rigid).expect("save");
+    assert_eq!(checkpoint::from_safetensors(&rigid_bytes).expect("load").config().head, OutputHead::PlanarRigid);
+    let mut meta = st_metadata(&rigid_bytes);
+    meta.insert("head".into(), "wobbly".into());
+    assert!(checkpoint::from_safetensors(&with_metadata(&rigid_bytes, meta)).is_err());
+}
+
+/// With the planar rigid head every instance's keypoints move by one planar
+/// rigid motion, the one its root's decoded row gives (checked with a
+/// rotation matrix in f64), and vertically by their own rows; the head
+/// refuses a graph without roots.
+#[test]
+fn planar_rigid_head_moves_each_instance_rigidly() {
+    let mut r = rng(21);
+    let n = 30;
+    let objects = random_points(&mut r, n, 0.05);
+    let ids: Vec<u32> = (0..n).map(|i| (i % 2) as u32).collect();
+    let mut net = PropNet::new(NetworkConfig { head: OutputHead::PlanarRigid, ..Default::default() }, 22).expect("net");
+    // Scale the weights up so the decoded turns are far from zero.
+    for v in net.params_mut() {
+        *v *= 3.0;
+    }
+    // The same weights with the displacement head: its rows are the decoded ones.
+    let mut raw_net = PropNet::new(NetworkConfig { head: OutputHead::Displacement, ..net.config().clone() }, 0).expect("net");
+    raw_net.params_mut().copy_from_slice(net.params());
+    let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
+    let mut batch = GraphBatch::default();
+    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [-0.06, 0.0, 0.0], pusher_displacement: [0.02, 0.005, 0.0] };
+    builder.build(&[scene], &mut batch).expect("build");
+    let out = net.forward(&batch, &mut Activations::new(Record::Inference)).expect("forward").to_vec();
+    let raw = raw_net.forward(&batch, &mut Activations::new(Record::Training)).expect("forward").to_vec();
+    assert_eq!(batch.roots.len(), 2);
+    let mut turns = Vec::new();
+    for &root in &batch.roots {
+        let root = root as usize;
+        let theta = f64::from(raw[root * 3 + 2]) / f64::from(TURN_ARM_M);
+        turns.push(theta);
+        let rot = [[theta.cos(), -theta.sin()], [theta.sin(), theta.cos()]];
+        let c = [0, 1].map(|d| f64::from(batch.positions[root * 3 + d]));
+        for i in (0..n).filter(|&i| batch.instance[i] == batch.instance[root]) {
+            let x = [0, 1].map(|d| f64::from(objects[i * 3 + d]) - c[d]);
+            for d in 0..2 {
+                let want = rot[d][0] * x[0] + rot[d][1] * x[1] - x[d] + f64::from(raw[root * 3 + d]);
+                assert!((f64::from(out[i * 3 + d]) - want).abs() < 1e-6, "keypoint {i} axis {d}: {} vs {want}", out[i * 3 + d]);
+            }
+            assert_eq!(out[i * 3 + 2], raw[i * 3 + 2], "the vertical row is the node's own");
+        }
+        // The root's own row passes through.
+        assert_eq!(&out[root * 3..root * 3 + 3], &raw[root * 3..root * 3 + 3]);
+    }
+    assert!(turns.iter().all(|t| t.abs() > 1e-3), "turns {turns:?} should be non-trivial");
+    let no_roots = NetworkConfig { head: OutputHead::PlanarRigid, graph: GraphParams { instance_roots: false, ..Default::default() }, ..Default::default() };
+    assert!(PropNet::new(no_roots, 0).is_err());
+}
+
+/// A batch whose root arrays do not index within it is an error, not a
+/// panic, in the forward and the backward pass.
+#[test]
+fn malformed_roots_are_errors() {
+    let mut r = rng(23);
+    let objects = random_points(&mut r, 8, 0.03);
+    let ids = [0u32, 0, 0, 0, 1, 1, 1, 1];
+    let net = PropNet::new(NetworkConfig { head: OutputHead::PlanarRigid, ..small_config() }, 1).expect("net");
+    let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
+    let mut good = GraphBatch::default();
+    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.0, 0.0] };
+    builder.build(&[scene], &mut good).expect("build");
+    let mut acts = Activations::new(Record::Training);
+    net.forward(&good, &mut acts).expect("a built batch is fine");
+    let n = good.num_nodes() as u32;
+    let corruptions: [&dyn Fn(&mut GraphBatch); 4] = [
+        &|b| {
+            b.root_start.pop();
+        },
+        &|b| b.root_members[0] = n,
+        &|b| b.roots[1] = n + 5,
+        &|b| b.root_start.swap(1, 2),
+    ];
+    for (i, corrupt) in corruptions.iter().enumerate() {
+        let mut bad = good.clone();
+        corrupt(&mut bad);
+        assert!(net.forward(&bad, &mut Activations::new(Record::Training)).is_err(), "corruption {i} in forward");
+        let (mut grads, mut d_pos) = (vec![0.0; net.num_params()], vec![0.0; good.num_nodes() * 3]);
+        let d_out = vec![0.0; good.num_nodes() * 3];
+        assert!(net.backward(&bad, &mut acts, &d_out, &mut grads, &mut d_pos).is_err(), "corruption {i} in backward");
+    }
 }
 
 /// A paddle's nodes lie on its stadium outline (distance `r` from the

@@ -57,6 +57,7 @@ fn toy_config() -> NetworkConfig {
             ..Default::default()
         },
         threads: 1,
+        ..Default::default()
     }
 }
 
