@@ -26,7 +26,7 @@
 //!
 //! `cargo run --release --example train_dynamics [-- --flag value ...]`; flags
 //! (defaults in brackets): `--train N` training scenes [560], `--test N`
-//! held-out pushes per category [12], `--epochs N` [70], `--hidden N` [64],
+//! held-out pushes per category [12], `--epochs N` [100], `--hidden N` [64],
 //! `--propagation N` [4], `--radius M` [0.06], `--lr X` [0.002], `--lr-decay X`
 //! per epoch [0.97], `--batch N` [8], `--rollout N` rollout steps of the loss
 //! [1], `--patience N` [10], `--roots BOOL` instance root nodes [true],
@@ -43,7 +43,10 @@
 //! moved X mm sideways, a floor for any predictor that knows the push only
 //! that well), `--huber-mm X` (the pseudo-Huber penalty of the loss:
 //! quadratic below X mm of keypoint error, linear above; 0 = squared error,
-//! as the shipped models were trained) [0].
+//! as the shipped models were trained) [0], `--head NAME` the output head,
+//! `displacement` (one displacement per keypoint) or `planar_rigid` (one
+//! planar rigid motion per instance, decoded at its root; `OutputHead`)
+//! [planar_rigid; the debris model, without roots, keeps displacement].
 //! `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
@@ -60,7 +63,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use d3fields_mppi::{
-    BatchDynamics, Dataset, GraphParams, NetworkConfig, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
+    BatchDynamics, Dataset, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
     RigidProjection, Sequence, TrainParams, checkpoint,
 };
 use nalgebra::Point3;
@@ -164,6 +167,7 @@ struct Settings {
     init: Option<PathBuf>,
     sensitivity_mm: f64,
     huber_mm: f32,
+    head: OutputHead,
 }
 
 impl Default for Settings {
@@ -171,7 +175,7 @@ impl Default for Settings {
         Self {
             train: 560,
             test: 12,
-            epochs: 70,
+            epochs: 100,
             hidden: 64,
             propagation: 4,
             radius: 0.06,
@@ -195,6 +199,7 @@ impl Default for Settings {
             init: None,
             sensitivity_mm: 0.0,
             huber_mm: 0.0,
+            head: OutputHead::PlanarRigid,
         }
     }
 }
@@ -225,6 +230,7 @@ impl Settings {
                 s.test = 12;
                 s.epochs = 40;
                 s.roots = false;
+                s.head = OutputHead::Displacement;
                 continue;
             }
             let value = args.next().ok_or_else(|| format!("{flag} needs a value"))?;
@@ -252,6 +258,7 @@ impl Settings {
                 "--init" => s.init = Some(PathBuf::from(value)),
                 "--sensitivity-mm" => s.sensitivity_mm = value.parse()?,
                 "--huber-mm" => s.huber_mm = value.parse()?,
+                "--head" => s.head = OutputHead::from_name(&value).ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?,
                 other => return Err(format!("unknown flag {other}").into()),
             }
         }
@@ -546,6 +553,7 @@ fn main() -> Result<(), AnyError> {
                 instance_roots: s.roots,
             },
             threads: 0,
+            head: s.head,
         };
         let mut net = match &s.init {
             Some(path) => checkpoint::load(path)?,
@@ -593,10 +601,14 @@ fn main() -> Result<(), AnyError> {
     println!();
     println!("median keypoint error after the full 10 cm push (mm), pooled over the held-out pushes' keypoints:");
     let floor_head = if s.sensitivity_mm > 0.0 { format!(" simulator, push {} mm sideways |", s.sensitivity_mm) } else { String::new() };
-    println!("| category | pushes | learned | learned + rigid projection | no motion | rigid touch |{floor_head}");
-    println!("|---|---|---|---|---|---|{}", if s.sensitivity_mm > 0.0 { "---|" } else { "" });
+    println!("| category | pushes | learned | learned + rigid projection | no motion | rigid touch | learned, planar pushes (count) |{floor_head}");
+    println!("|---|---|---|---|---|---|---|{}", if s.sensitivity_mm > 0.0 { "---|" } else { "" });
     for &category in s.categories() {
         let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+        // The learned errors of the pushes that stayed planar (the training
+        // filter, `is_planar_push`): a tip or flip is outside what a model
+        // trained on planar pushes can predict.
+        let (mut planar, mut planar_count) = (Vec::new(), 0);
         // Debris: the errors of the keypoints that truly moved more than 5 mm
         // (learned, no motion, each touched piece moves).
         let mut moved = [Vec::new(), Vec::new(), Vec::new()];
@@ -613,6 +625,10 @@ fn main() -> Result<(), AnyError> {
                 let mut x = x0.to_vec();
                 dynamics.apply(&mut ws, &mut x, &push)?;
                 errors(&x, xf, &mut e[slot]);
+                if slot == 0 && is_planar_push(seq) {
+                    planar_count += 1;
+                    errors(&x, xf, &mut planar);
+                }
                 if slot == 0 && s.debris {
                     errors_where_moved(&x, x0, xf, &mut moved[0]);
                 }
@@ -677,7 +693,7 @@ fn main() -> Result<(), AnyError> {
         }
         let m: Vec<f64> = e.iter_mut().map(|v| 1000.0 * median(v)).collect();
         let floor = if s.sensitivity_mm > 0.0 { format!(" {:.1} |", 1000.0 * sensitivity(&tests, category, s.sensitivity_mm / 1000.0)?) } else { String::new() };
-        println!("| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} |{floor}", category.name(), m[0], m[1], m[2], m[3]);
+        println!("| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} ({planar_count}) |{floor}", category.name(), m[0], m[1], m[2], m[3], 1000.0 * median(&mut planar));
     }
     println!();
     println!("evaluation {:.1} s; total {:.1} s", t_eval.elapsed().as_secs_f64(), t_all.elapsed().as_secs_f64());
