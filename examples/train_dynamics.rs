@@ -46,7 +46,10 @@
 //! as the shipped models were trained) [0], `--head NAME` the output head,
 //! `displacement` (one displacement per keypoint) or `planar_rigid` (one
 //! planar rigid motion per instance, decoded at its root; `OutputHead`)
-//! [planar_rigid; the debris model, without roots, keeps displacement].
+//! [planar_rigid; the debris model, without roots, keeps displacement],
+//! `--max-step-mm X` the training filter: drop sequences in which a keypoint
+//! moves more than X mm in one sub-step [30] (also the held-out table's
+//! "planar pushes" column).
 //! `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
@@ -122,18 +125,20 @@ fn front_reach_m(lat: f64, r: f64, h: f64) -> Option<f64> {
     (e < r).then(|| (r * r - e * e).sqrt())
 }
 
-/// A training sequence is kept only if no keypoint moves more than this in a sub-step (m).
+/// A training sequence is kept only if no keypoint moves more than this in a
+/// sub-step (m), by default (`--max-step-mm`).
 const MAX_STEP_MOTION_M: f32 = 0.03;
 /// ... nor changes height by more than this in a sub-step (m).
 const MAX_STEP_DZ_M: f32 = 0.01;
 
 /// Whether `q` is a planar push: no keypoint moves more than
-/// [`MAX_STEP_MOTION_M`], or more than [`MAX_STEP_DZ_M`] in height, in any sub-step.
-fn is_planar_push(q: &Sequence) -> bool {
+/// `max_step_m` ([`MAX_STEP_MOTION_M`] by default), or more than
+/// [`MAX_STEP_DZ_M`] in height, in any sub-step.
+fn is_planar_push(q: &Sequence, max_step_m: f32) -> bool {
     (1..q.num_frames()).all(|f| {
         q.frame(f).chunks_exact(3).zip(q.frame(f - 1).chunks_exact(3)).all(|(a, b)| {
             let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2);
-            d2 <= MAX_STEP_MOTION_M * MAX_STEP_MOTION_M && (a[2] - b[2]).abs() <= MAX_STEP_DZ_M
+            d2 <= max_step_m * max_step_m && (a[2] - b[2]).abs() <= MAX_STEP_DZ_M
         })
     })
 }
@@ -168,6 +173,7 @@ struct Settings {
     sensitivity_mm: f64,
     huber_mm: f32,
     head: OutputHead,
+    max_step_m: f32,
 }
 
 impl Default for Settings {
@@ -200,6 +206,7 @@ impl Default for Settings {
             sensitivity_mm: 0.0,
             huber_mm: 0.0,
             head: OutputHead::PlanarRigid,
+            max_step_m: MAX_STEP_MOTION_M,
         }
     }
 }
@@ -258,6 +265,7 @@ impl Settings {
                 "--init" => s.init = Some(PathBuf::from(value)),
                 "--sensitivity-mm" => s.sensitivity_mm = value.parse()?,
                 "--huber-mm" => s.huber_mm = value.parse()?,
+                "--max-step-mm" => s.max_step_m = value.parse::<f32>()? / 1000.0,
                 "--head" => s.head = OutputHead::from_name(&value).ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?,
                 other => return Err(format!("unknown flag {other}").into()),
             }
@@ -530,8 +538,8 @@ fn main() -> Result<(), AnyError> {
         // loss (measured: with them the training loss stayed 3× the
         // validation loss and the model plateaued at 2–3 cm).
         let total = data.sequences().len();
-        let data = Dataset::new(data.sequences().iter().filter(|q| is_planar_push(q)).take(s.limit).cloned().collect())?;
-        println!("kept {} of {total} sequences (the rest tipped, flipped or fell: a keypoint moved > {MAX_STEP_MOTION_M} m or > {MAX_STEP_DZ_M} m in z in one sub-step)", data.sequences().len());
+        let data = Dataset::new(data.sequences().iter().filter(|q| is_planar_push(q, s.max_step_m)).take(s.limit).cloned().collect())?;
+        println!("kept {} of {total} sequences (the rest tipped, flipped or fell: a keypoint moved > {} m or > {MAX_STEP_DZ_M} m in z in one sub-step)", data.sequences().len(), s.max_step_m);
         let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
         println!(
             "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
@@ -625,7 +633,7 @@ fn main() -> Result<(), AnyError> {
                 let mut x = x0.to_vec();
                 dynamics.apply(&mut ws, &mut x, &push)?;
                 errors(&x, xf, &mut e[slot]);
-                if slot == 0 && is_planar_push(seq) {
+                if slot == 0 && is_planar_push(seq, s.max_step_m) {
                     planar_count += 1;
                     errors(&x, xf, &mut planar);
                 }
