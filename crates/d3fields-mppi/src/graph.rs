@@ -275,6 +275,11 @@ impl GraphBatch {
     pub fn num_scenes(&self) -> usize {
         self.scene_objects.len()
     }
+    /// The members (global node indices) of root `k`; the caller has checked
+    /// the root arrays (`PropNet::forward` does) and `k < roots.len()`.
+    pub(crate) fn root_members_of(&self, k: usize) -> &[u32] {
+        &self.root_members[self.root_start[k] as usize..self.root_start[k + 1] as usize]
+    }
 }
 
 /// Builds [`GraphBatch`]es, keeping its spatial-hash buffers between calls.

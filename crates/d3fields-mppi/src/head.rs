@@ -68,7 +68,7 @@ impl OutputHead {
         }
         for (k, &root) in batch.roots.iter().enumerate() {
             let motion = RootMotion::new(output, root as usize);
-            for &m in members(batch, k) {
+            for &m in batch.root_members_of(k) {
                 let m = m as usize;
                 let d = motion.displacement(batch, m);
                 output[m * 3] = d[0];
@@ -95,7 +95,8 @@ impl OutputHead {
             let c = 1.0 + cm1;
             let (mut d_t, mut d_theta) = ([0.0f32; 2], 0.0f32);
             let mut d_centroid = [0.0f32; 2];
-            for &m in members(batch, k) {
+            let members = batch.root_members_of(k);
+            for &m in members {
                 let m = m as usize;
                 let g = [d_output[m * 3], d_output[m * 3 + 1]];
                 let r = motion.arm(batch, m);
@@ -111,8 +112,8 @@ impl OutputHead {
                 d_decoded[m * 3] = 0.0;
                 d_decoded[m * 3 + 1] = 0.0;
             }
-            let count = members(batch, k).len().max(1) as f32;
-            for &m in members(batch, k) {
+            let count = members.len().max(1) as f32;
+            for &m in members {
                 d_positions[m as usize * 3] += d_centroid[0] / count;
                 d_positions[m as usize * 3 + 1] += d_centroid[1] / count;
             }
@@ -121,11 +122,6 @@ impl OutputHead {
             d_decoded[root * 3 + 2] += d_theta / TURN_ARM_M;
         }
     }
-}
-
-/// The members (global node indices) of root `k`.
-fn members(batch: &GraphBatch, k: usize) -> &[u32] {
-    &batch.root_members[batch.root_start[k] as usize..batch.root_start[k + 1] as usize]
 }
 
 /// One root's decoded planar motion.

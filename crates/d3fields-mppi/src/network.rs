@@ -785,10 +785,10 @@ impl PropNet {
             }
         }
         for (k, &r) in batch.roots.iter().enumerate() {
-            let (m0, m1) = (batch.root_start[k] as usize, batch.root_start[k + 1] as usize);
+            let members = batch.root_members_of(k);
             let r = r as usize;
-            let g = [0, 1, 2].map(|d| (d_positions[r * 3 + d] - saved[k][d]) / (m1 - m0).max(1) as f32);
-            for &m in &batch.root_members[m0..m1] {
+            let g = [0, 1, 2].map(|d| (d_positions[r * 3 + d] - saved[k][d]) / members.len().max(1) as f32);
+            for &m in members {
                 for d in 0..3 {
                     d_positions[m as usize * 3 + d] += g[d];
                 }
