@@ -12,9 +12,9 @@
 //!    executed once, continuously, and the keypoints are recorded each time
 //!    the planned tip has travelled another 2 cm sub-step
 //!    (`Scene::execute_push_observed`). Unreachable pushes are redrawn.
-//! 2. **Training.** Sequences in which the object tipped, flipped or fell
-//!    (a keypoint moved more than 3 cm, or more than 1 cm in height, in one
-//!    sub-step) are dropped; `d3fields_mppi::train` (rollout loss over
+//! 2. **Training.** Sequences in which the object tipped, flipped, fell or
+//!    spun fast (a keypoint moved more than 3 cm, or more than 1 cm in
+//!    height, in one sub-step) are dropped; `d3fields_mppi::train` (rollout loss over
 //!    `--rollout` sub-steps, through time when more than one) on the rest.
 //!    The data set as simulated (safetensors, with the seed manifest) and a
 //!    text manifest go to `--data-dir`.
@@ -533,13 +533,13 @@ fn main() -> Result<(), AnyError> {
             data
         };
         let gen_s = t_gen.elapsed().as_secs_f64();
-        // Sequences where the object tips, flips or falls off the table are
-        // dropped: a few keypoints moving 5–25× a sub-step dominate a squared
+        // Sequences where the object tips, flips, falls off the table or
+        // spins fast (most of the t_block's) are dropped: a few keypoints moving 5–25× a sub-step dominate a squared
         // loss (measured: with them the training loss stayed 3× the
         // validation loss and the model plateaued at 2–3 cm).
         let total = data.sequences().len();
         let data = Dataset::new(data.sequences().iter().filter(|q| is_planar_push(q, s.max_step_m)).take(s.limit).cloned().collect())?;
-        println!("kept {} of {total} sequences (the rest tipped, flipped or fell: a keypoint moved > {} m or > {MAX_STEP_DZ_M} m in z in one sub-step)", data.sequences().len(), s.max_step_m);
+        println!("kept {} of {total} sequences (the rest tipped, flipped, fell or spun fast: a keypoint moved > {} m or > {MAX_STEP_DZ_M} m in z in one sub-step)", data.sequences().len(), s.max_step_m);
         let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
         println!(
             "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
@@ -613,9 +613,9 @@ fn main() -> Result<(), AnyError> {
     println!("|---|---|---|---|---|---|---|{}", if s.sensitivity_mm > 0.0 { "---|" } else { "" });
     for &category in s.categories() {
         let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
-        // The learned errors of the pushes that stayed planar (the training
-        // filter, `is_planar_push`): a tip or flip is outside what a model
-        // trained on planar pushes can predict.
+        // The learned errors of the pushes that pass the training filter
+        // (`is_planar_push`): a tip, flip or fast spin is a push of a kind
+        // the model never trained on.
         let (mut planar, mut planar_count) = (Vec::new(), 0);
         // Debris: the errors of the keypoints that truly moved more than 5 mm
         // (learned, no motion, each touched piece moves).
