@@ -49,12 +49,19 @@
 //! [planar_rigid; the debris model, without roots, keeps displacement],
 //! `--max-step-mm X` the training filter: drop sequences in which a keypoint
 //! moves more than X mm in one sub-step [30] (also the held-out table's
-//! "planar pushes" column).
+//! "planar pushes" column), `--frame NAME` the graph's feature frame,
+//! `world` or `push` (each sub-step's features turned so the pusher moves
+//! along `+x`, which makes the network exactly equivariant to turns of the
+//! scene; `GraphFrame`) [world],
+//! `--augment BOOL` a random yaw per training sequence and epoch [true],
+//! `--mirror BOOL` also mirror half the training sequences each epoch
+//! (`TrainParams::augment_mirror`) [false].
 //! `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
 //! `2 · DEBRIS_PUSHER_RADIUS_M` thick, held across the push) 3 mm above the
-//! table (`RearrangeParams::debris_tip_height_m`), no instance roots, at most 40 epochs, written to
+//! table (`RearrangeParams::debris_tip_height_m`), no instance roots, world-frame
+//! features, at most 40 epochs, written to
 //! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`.
 //! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
 //! out with `PushParams { pusher_height: PUSHER_Z, .. }` (0 m, the default).
@@ -66,7 +73,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use d3fields_mppi::{
-    BatchDynamics, Dataset, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
+    BatchDynamics, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
     RigidProjection, Sequence, TrainParams, checkpoint,
 };
 use nalgebra::Point3;
@@ -174,6 +181,8 @@ struct Settings {
     huber_mm: f32,
     head: OutputHead,
     max_step_m: f32,
+    frame: GraphFrame,
+    mirror: bool,
 }
 
 impl Default for Settings {
@@ -207,6 +216,8 @@ impl Default for Settings {
             huber_mm: 0.0,
             head: OutputHead::PlanarRigid,
             max_step_m: MAX_STEP_MOTION_M,
+            frame: GraphFrame::World,
+            mirror: false,
         }
     }
 }
@@ -238,6 +249,7 @@ impl Settings {
                 s.epochs = 40;
                 s.roots = false;
                 s.head = OutputHead::Displacement;
+                s.frame = GraphFrame::World;
                 continue;
             }
             let value = args.next().ok_or_else(|| format!("{flag} needs a value"))?;
@@ -266,6 +278,8 @@ impl Settings {
                 "--sensitivity-mm" => s.sensitivity_mm = value.parse()?,
                 "--huber-mm" => s.huber_mm = value.parse()?,
                 "--max-step-mm" => s.max_step_m = value.parse::<f32>()? / 1000.0,
+                "--mirror" => s.mirror = value.parse()?,
+                "--frame" => s.frame = GraphFrame::from_name(&value).ok_or_else(|| format!("--frame takes world or push, got {value}"))?,
                 "--head" => s.head = OutputHead::from_name(&value).ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?,
                 other => return Err(format!("unknown flag {other}").into()),
             }
@@ -559,6 +573,7 @@ fn main() -> Result<(), AnyError> {
                 pusher: pusher_shape(s.debris),
                 max_pusher_neighbors: s.pusher_neighbors,
                 instance_roots: s.roots,
+                frame: s.frame,
             },
             threads: 0,
             head: s.head,
@@ -576,6 +591,7 @@ fn main() -> Result<(), AnyError> {
             rollout_steps: s.rollout,
             progress: Progress::Bar,
             augment_yaw: s.augment,
+            augment_mirror: s.mirror,
             loss: if s.huber_mm > 0.0 { PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) } } else { PointLoss::Squared },
             ..TrainParams::default()
         };

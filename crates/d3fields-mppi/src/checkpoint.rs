@@ -19,13 +19,16 @@
 //! `max_pusher_neighbors`, `instance_roots` (`true`/`false`), for a
 //! paddle `pusher_half_width` (files without it have a round rod), and for
 //! the planar rigid output head `head = "planar_rigid"` (files without it
-//! have the displacement head, [`OutputHead`]). Version-1
+//! have the displacement head, [`OutputHead`]), and for push-frame
+//! features `frame = "push"` (files without it use world-frame features,
+//! [`GraphFrame`]). Version-1
 //! files (without `max_pusher_neighbors` and `instance_roots`) load with the graph rules they were trained
 //! with ([`GraphParams::legacy`]). In Python:
 //! `safetensors.torch.load_file(path)` gives the state dict.
 
 use crate::dataset::{bytes_f32, f32_bytes, serialize_sorted};
 use crate::error::{Error, Result};
+use crate::frame::GraphFrame;
 use crate::graph::{GraphParams, PusherShape};
 use crate::head::OutputHead;
 use crate::network::{NetworkConfig, PropNet};
@@ -68,6 +71,9 @@ pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
     if c.head != OutputHead::Displacement {
         meta.insert("head".to_string(), c.head.name().to_string());
     }
+    if c.graph.frame != GraphFrame::World {
+        meta.insert("frame".to_string(), c.graph.frame.name().to_string());
+    }
     serialize_sorted(views, meta)
 }
 
@@ -98,6 +104,9 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
     if !v1 {
         graph.max_pusher_neighbors = meta_value(&meta, "max_pusher_neighbors")?;
         graph.instance_roots = meta_value(&meta, "instance_roots")?;
+    }
+    if let Some(name) = meta.get("frame") {
+        graph.frame = GraphFrame::from_name(name).ok_or_else(|| Error::Safetensors(format!("unknown feature frame `{name}`")))?;
     }
     let config = NetworkConfig {
         hidden: meta_value(&meta, "hidden")?,

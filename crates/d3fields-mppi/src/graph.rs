@@ -29,8 +29,14 @@
 //! is_object, receiver is_pusher, sender is_object, sender is_pusher]` (a root
 //! has both of its type flags zero). Edges are stored sorted by receiver
 //! (`recv_start` indexes them).
+//!
+//! **Frame.** With [`GraphParams::frame`] = [`GraphFrame::Push`] the planar
+//! parts of the relative positions and of the pusher's displacement input
+//! are turned into the frame of each step's push, and a rod's pusher nodes
+//! turn with it ([`crate::frame`]).
 
 use crate::error::{Error, Result, check_len};
+use crate::frame::{GraphFrame, IDENTITY, turn, turn_back};
 
 /// The number of node input features.
 pub const NODE_INPUTS: usize = 5;
@@ -170,6 +176,9 @@ pub struct GraphParams {
     /// One root node per instance, connected both ways to all its keypoints
     /// (see the module docs). Default true.
     pub instance_roots: bool,
+    /// The frame of the planar features ([`crate::frame`]). Default
+    /// [`GraphFrame::World`].
+    pub frame: GraphFrame,
 }
 
 impl Default for GraphParams {
@@ -181,6 +190,7 @@ impl Default for GraphParams {
             pusher: PusherShape::default(),
             max_pusher_neighbors: 8,
             instance_roots: true,
+            frame: GraphFrame::World,
         }
     }
 }
@@ -189,7 +199,7 @@ impl GraphParams {
     /// The first model's graph rules (no roots, pusher senders competing for
     /// `max_neighbors`), which files without these settings were trained with.
     pub fn legacy(radius: f32, max_neighbors: usize, displacement_scale: f32, pusher: PusherShape) -> Self {
-        Self { radius, max_neighbors, displacement_scale, pusher, max_pusher_neighbors: 0, instance_roots: false }
+        Self { radius, max_neighbors, displacement_scale, pusher, max_pusher_neighbors: 0, instance_roots: false, frame: GraphFrame::World }
     }
 }
 
@@ -260,6 +270,10 @@ pub struct GraphBatch {
     pub root_start: Vec<u32>,
     /// Member keypoints (global indices) of the roots, root by root.
     pub root_members: Vec<u32>,
+    /// The heading `(cos φ, sin φ)` of each scene's feature frame, with
+    /// [`GraphFrame::Push`]; empty when every scene is in the world frame
+    /// ([`crate::frame`]).
+    pub scene_heading: Vec<[f32; 2]>,
 }
 
 impl GraphBatch {
@@ -354,6 +368,7 @@ impl GraphBuilder {
         batch.roots.clear();
         batch.root_start.clear();
         batch.root_members.clear();
+        batch.scene_heading.clear();
     }
 
     /// Closes a batch filled by [`GraphBuilder::push_scene`].
@@ -385,12 +400,21 @@ impl GraphBuilder {
         }
         let d = s.pusher_displacement;
         let np = self.params.pusher.points;
+        let cs = self.params.frame.heading(d);
+        if self.params.frame == GraphFrame::Push {
+            batch.scene_heading.push(cs);
+        }
+        // The displacement input in the scene's frame: (|d_xy|, 0, d_z) with a push frame.
+        let d_in = if cs == IDENTITY { [d[0], d[1]] } else { turn_back([d[0], d[1]], cs) };
         for k in 0..np {
-            let offset = self.params.pusher.node_offset(k, [d[0], d[1]]);
+            let offset = match self.params.frame {
+                GraphFrame::World => self.params.pusher.node_offset(k, [d[0], d[1]]),
+                GraphFrame::Push => turn(self.params.pusher.node_offset(k, [1.0, 0.0]), cs),
+            };
             batch.positions.extend_from_slice(&[s.pusher[0] + offset[0], s.pusher[1] + offset[1], s.pusher[2]]);
             batch.instance.push(PUSHER_INSTANCE);
             batch.is_object.push(false);
-            batch.node_features.extend_from_slice(&[0.0, 1.0, d[0] * inv_s, d[1] * inv_s, d[2] * inv_s]);
+            batch.node_features.extend_from_slice(&[0.0, 1.0, d_in[0] * inv_s, d_in[1] * inv_s, d[2] * inv_s]);
         }
         // Roots: one per instance, in order of first appearance, at the centroid.
         self.instances.clear();
@@ -419,12 +443,12 @@ impl GraphBuilder {
                 batch.node_features.extend_from_slice(&[0.0; NODE_INPUTS]);
             }
         }
-        self.build_edges(first, n_obj + np, n_obj, batch);
+        self.build_edges(first, n_obj + np, n_obj, cs, batch);
         Ok(())
     }
 
     /// Edges of the scene occupying nodes `first..first + n` (objects first).
-    fn build_edges(&mut self, first: usize, n: usize, n_obj: usize, batch: &mut GraphBatch) {
+    fn build_edges(&mut self, first: usize, n: usize, n_obj: usize, cs: [f32; 2], batch: &mut GraphBatch) {
         let p = &self.params;
         let r2 = p.radius * p.radius;
         let inv_r = 1.0 / p.radius;
@@ -500,10 +524,10 @@ impl GraphBuilder {
             self.candidates.sort_unstable_by_key(|c| c.1);
             let gi = first + i;
             for &(_, j) in &self.candidates {
-                push_edge(batch, gi, first + j as usize, inv_r);
+                push_edge(batch, gi, first + j as usize, inv_r, cs);
             }
             if !self.root_of.is_empty() {
-                push_edge(batch, gi, first + n + self.root_of[i] as usize, inv_r);
+                push_edge(batch, gi, first + n + self.root_of[i] as usize, inv_r, cs);
             }
         }
         // Roots receive from every keypoint of their instance.
@@ -513,7 +537,7 @@ impl GraphBuilder {
             batch.roots.push(gr as u32);
             batch.root_start.push(batch.root_members.len() as u32);
             for i in (0..n_obj).filter(|&i| self.root_of[i] as usize == k) {
-                push_edge(batch, gr, first + i, inv_r);
+                push_edge(batch, gr, first + i, inv_r, cs);
                 batch.root_members.push((first + i) as u32);
             }
         }
@@ -528,8 +552,9 @@ fn keep_nearest(candidates: &mut Vec<(f32, u32)>, k: usize) {
     }
 }
 
-/// Appends the edge `gj → gi` with its features (see the module docs).
-fn push_edge(batch: &mut GraphBatch, gi: usize, gj: usize, inv_r: f32) {
+/// Appends the edge `gj → gi` with its features (see the module docs), the
+/// relative position in the frame of heading `cs`.
+fn push_edge(batch: &mut GraphBatch, gi: usize, gj: usize, inv_r: f32, cs: [f32; 2]) {
     batch.receivers.push(gi as u32);
     batch.senders.push(gj as u32);
     let pi = &batch.positions[gi * 3..gi * 3 + 3];
@@ -545,9 +570,10 @@ fn push_edge(batch: &mut GraphBatch, gi: usize, gj: usize, inv_r: f32) {
         }
     };
     let (kr, ks) = (kind(gi), kind(gj));
+    let rel = if cs == IDENTITY { [pi[0] - pj[0], pi[1] - pj[1]] } else { turn_back([pi[0] - pj[0], pi[1] - pj[1]], cs) };
     batch.edge_features.extend_from_slice(&[
-        (pi[0] - pj[0]) * inv_r,
-        (pi[1] - pj[1]) * inv_r,
+        rel[0] * inv_r,
+        rel[1] * inv_r,
         (pi[2] - pj[2]) * inv_r,
         f32::from(u8::from(same)),
         kr[0],

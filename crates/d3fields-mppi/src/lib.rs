@@ -4,8 +4,9 @@
 //! - [`mppi`]: the planner [`Mppi`], generic over [`BatchDynamics`] and
 //!   [`BatchCost`] ([`dynamics`]), with exploration noise from [`noise`];
 //!   [`goal_cost`] makes the paper's goal cost a [`BatchCost`].
-//! - [`graph`], [`layers`], [`network`]: the propagation network [`PropNet`]
-//!   over keypoint graphs, batched across many graphs; [`rigid`] projects
+//! - [`graph`], [`frame`], [`layers`], [`network`], [`head`]: the
+//!   propagation network [`PropNet`] over keypoint graphs, batched across
+//!   many graphs; [`rigid`] projects
 //!   predictions onto rigid motions; [`push`] rolls pushes out with it as
 //!   [`PushDynamics`] for the planner.
 //! - [`dataset`], [`mod@train`], [`adam`], [`checkpoint`]: push data sets,
@@ -20,6 +21,7 @@ pub mod checkpoint;
 pub mod dataset;
 pub mod dynamics;
 pub mod error;
+pub mod frame;
 pub mod goal_cost;
 pub mod graph;
 pub mod head;
@@ -36,6 +38,7 @@ pub use adam::{Adam, AdamParams};
 pub use dataset::{Dataset, Sequence, Window};
 pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};
 pub use error::{Error, Result};
+pub use frame::GraphFrame;
 pub use goal_cost::GoalBatchCost;
 pub use graph::{EDGE_INPUTS, GraphBatch, GraphBuilder, GraphParams, NODE_INPUTS, PUSHER_INSTANCE, PusherShape, Scene};
 pub use head::{OutputHead, TURN_ARM_M};

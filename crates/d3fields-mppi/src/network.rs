@@ -47,6 +47,7 @@
 //! through time.
 
 use crate::error::{Error, Result, check_len};
+use crate::frame::{Direction, check_frames, heading_of_node, turn, turn_rows};
 use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS};
 use crate::head::OutputHead;
 use crate::kernels::{DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu};
@@ -368,6 +369,7 @@ impl PropNet {
             return Err(Error::InvalidParameter { name: "senders", reason: "node index out of range".into() });
         }
         check_roots(batch, n)?;
+        check_frames(batch, n)?;
         let par = self.config.par();
         let p_steps = self.config.propagation_steps;
         let training = acts.record == Record::Training;
@@ -376,6 +378,7 @@ impl PropNet {
         acts.edges = e;
         if !training && plan_chunks(batch, h, &mut acts.chunks) {
             self.forward_chunked(batch, acts);
+            turn_rows(batch, &mut acts.output, Direction::ToWorld);
             self.config.head.apply(batch, &mut acts.output);
             return Ok(&acts.output);
         }
@@ -439,6 +442,7 @@ impl PropNet {
         if let Some(d) = acts.dec.last() {
             acts.output.extend(d.iter().map(|v| v * s));
         }
+        turn_rows(batch, &mut acts.output, Direction::ToWorld);
         self.config.head.apply(batch, &mut acts.output);
         Ok(&acts.output)
     }
@@ -713,6 +717,7 @@ impl PropNet {
         check_len("grads", grads.len(), self.params.len())?;
         check_len("d_positions", d_positions.len(), n * 3)?;
         check_roots(batch, n)?;
+        check_frames(batch, n)?;
         let par = self.config.par();
         let prm = &self.params;
         let p_steps = self.config.propagation_steps;
@@ -722,6 +727,7 @@ impl PropNet {
             return Err(Error::InvalidParameter { name: "acts", reason: "scratch".into() });
         };
         self.config.head.backward(batch, &acts.output, d_output, d_decoded, d_positions);
+        turn_rows(batch, d_decoded, Direction::ToFrame);
         let s = self.config.graph.displacement_scale;
         dy.clear();
         dy.extend(d_decoded.iter().map(|v| v * s));
@@ -778,10 +784,12 @@ impl PropNet {
         // evenly over the members (and the roots' own entries are left as given).
         let saved: Vec<[f32; 3]> = batch.roots.iter().map(|&r| [0, 1, 2].map(|d| d_positions[r as usize * 3 + d])).collect();
         for (ei, (&ri, &si)) in batch.receivers.iter().zip(&batch.senders).enumerate() {
+            // The relative position entered in the receiver's scene frame.
+            let planar = turn([d_edge[ei * EDGE_INPUTS], d_edge[ei * EDGE_INPUTS + 1]], heading_of_node(batch, ri as usize));
+            let g = [planar[0], planar[1], d_edge[ei * EDGE_INPUTS + 2]].map(|v| v * inv_r);
             for d in 0..3 {
-                let g = d_edge[ei * EDGE_INPUTS + d] * inv_r;
-                d_positions[ri as usize * 3 + d] += g;
-                d_positions[si as usize * 3 + d] -= g;
+                d_positions[ri as usize * 3 + d] += g[d];
+                d_positions[si as usize * 3 + d] -= g[d];
             }
         }
         for (k, &r) in batch.roots.iter().enumerate() {

@@ -130,6 +130,13 @@ pub struct TrainParams {
     /// invariant to it and the graph inputs to translation, so this multiplies
     /// the data. Validation uses the sequences as recorded.
     pub augment_yaw: bool,
+    /// Mirror every training sequence, with probability ½ each epoch, in
+    /// the vertical plane `x = 0` (keypoints and pusher `x ↦ −x`), default
+    /// false. Coulomb friction on a level table is symmetric under a
+    /// reflection, so a mirrored push of an object is the push of its
+    /// mirror image (a left shoe becomes a right one). Validation uses the
+    /// sequences as recorded.
+    pub augment_mirror: bool,
     /// The per-keypoint penalty, default [`PointLoss::Squared`]; early
     /// stopping and the no-motion baseline use the same one.
     pub loss: PointLoss,
@@ -150,6 +157,7 @@ impl Default for TrainParams {
             seed: 0,
             progress: Progress::Bar,
             augment_yaw: false,
+            augment_mirror: false,
             loss: PointLoss::Squared,
         }
     }
@@ -366,8 +374,11 @@ pub fn evaluate(
     Ok((sum / windows.len().max(1) as f64) as f32)
 }
 
-/// Every sequence rotated by its own random yaw about the world `z` axis.
-fn rotate_yaw(data: &Dataset, rng: &mut rand_pcg::Pcg64Mcg) -> Result<Dataset> {
+/// Every sequence rotated by its own random yaw about the world `z` axis
+/// (with `yaw`), then mirrored `x ↦ −x` with probability ½ (with
+/// `mirror`); the draws are made only for the augmentations asked for, so
+/// yaw alone draws what it always did.
+fn augment(data: &Dataset, yaw: bool, mirror: bool, rng: &mut rand_pcg::Pcg64Mcg) -> Result<Dataset> {
     use rand::Rng;
     let rot = |v: &mut [f32], c: f32, s: f32| {
         for p in v.chunks_exact_mut(3) {
@@ -376,12 +387,19 @@ fn rotate_yaw(data: &Dataset, rng: &mut rand_pcg::Pcg64Mcg) -> Result<Dataset> {
             p[1] = s * x + c * y;
         }
     };
+    let flip = |v: &mut [f32]| v.iter_mut().step_by(3).for_each(|x| *x = -*x);
     let mut seqs = data.sequences().to_vec();
     for q in &mut seqs {
-        let a: f32 = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
-        let (s, c) = a.sin_cos();
-        rot(&mut q.keypoints, c, s);
-        rot(&mut q.pusher, c, s);
+        if yaw {
+            let a: f32 = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+            let (s, c) = a.sin_cos();
+            rot(&mut q.keypoints, c, s);
+            rot(&mut q.pusher, c, s);
+        }
+        if mirror && rng.random_bool(0.5) {
+            flip(&mut q.keypoints);
+            flip(&mut q.pusher);
+        }
     }
     Dataset::new(seqs)
 }
@@ -429,8 +447,8 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
     for epoch in 0..params.epochs {
         train_w.shuffle(&mut rng);
         let rotated;
-        let train_data = if params.augment_yaw {
-            rotated = rotate_yaw(data, &mut rng)?;
+        let train_data = if params.augment_yaw || params.augment_mirror {
+            rotated = augment(data, params.augment_yaw, params.augment_mirror, &mut rng)?;
             &rotated
         } else {
             data
@@ -473,4 +491,56 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
     bar.finish_and_clear();
     net.params_mut().copy_from_slice(&best);
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::Sequence;
+    use rand::SeedableRng;
+
+    fn data() -> Dataset {
+        let seqs = (0..64)
+            .map(|k| {
+                let x = k as f32 * 0.01;
+                Sequence { instance_ids: vec![0, 0], keypoints: vec![x, 0.1, 0.2, x + 0.3, 0.4, 0.5, x, 0.1, 0.2, x + 0.3, 0.4, 0.5], pusher: vec![0.6, 0.7, 0.0, 0.65, 0.7, 0.0], seed: k }
+            })
+            .collect();
+        Dataset::new(seqs).expect("data")
+    }
+
+    /// Mirroring negates `x` (keypoints and pusher) of about half the
+    /// sequences and keeps every other coordinate; with both
+    /// augmentations, every sequence is a turned copy of the recorded one
+    /// or of its mirror image (distances and heights kept).
+    #[test]
+    fn augmentations_mirror_about_half_and_keep_shapes() {
+        let data = data();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let mirrored = augment(&data, false, true, &mut rng).expect("augment");
+        let mut flipped = 0;
+        for (a, b) in data.sequences().iter().zip(mirrored.sequences()) {
+            let all: Vec<f32> = a.keypoints.iter().chain(&a.pusher).copied().collect();
+            let got: Vec<f32> = b.keypoints.iter().chain(&b.pusher).copied().collect();
+            let is_flipped = got[3] == -all[3];
+            flipped += usize::from(is_flipped);
+            for (i, (x, y)) in all.iter().zip(&got).enumerate() {
+                let want = if i % 3 == 0 && is_flipped { -x } else { *x };
+                assert_eq!(*y, want, "coordinate {i}");
+            }
+        }
+        assert!((20..=44).contains(&flipped), "{flipped} of 64 mirrored");
+        let both = augment(&data, true, true, &mut rng).expect("augment");
+        for (a, b) in data.sequences().iter().zip(both.sequences()) {
+            let pa: Vec<&[f32]> = a.keypoints.chunks_exact(3).chain(a.pusher.chunks_exact(3)).collect();
+            let pb: Vec<&[f32]> = b.keypoints.chunks_exact(3).chain(b.pusher.chunks_exact(3)).collect();
+            for i in 0..pa.len() {
+                assert!((pa[i][2] - pb[i][2]).abs() < 1e-6, "height");
+                for j in 0..i {
+                    let d = |p: &[&[f32]]| ((p[i][0] - p[j][0]).powi(2) + (p[i][1] - p[j][1]).powi(2)).sqrt();
+                    assert!((d(&pa) - d(&pb)).abs() < 1e-5, "planar distance {i}-{j}");
+                }
+            }
+        }
+    }
 }

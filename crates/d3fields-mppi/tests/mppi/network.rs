@@ -2,7 +2,7 @@
 //! checkpoints and data sets.
 
 use d3fields_mppi::{
-    Activations, Dataset, GraphBatch, GraphBuilder, GraphParams, NetworkConfig, OutputHead, PointLoss, PropNet, PusherShape,
+    Activations, Dataset, GraphBatch, GraphBuilder, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, PropNet, PusherShape,
     Record, RolloutWorkspace, Scene, Sequence, TURN_ARM_M, checkpoint, project_rigid, rigid_fit, rollout_loss,
 };
 use rand::{Rng, SeedableRng};
@@ -148,45 +148,60 @@ fn small_config() -> NetworkConfig {
     }
 }
 
-/// A tiny data set: one sequence of random keypoint targets.
+/// A tiny data set: one sequence of random keypoint targets, the pusher
+/// moving 1 cm along `+x` per frame.
 fn tiny_dataset(r: &mut rand_pcg::Pcg64Mcg, frames: usize) -> Dataset {
+    tiny_dataset_pushed(r, frames, [0.01, 0.0])
+}
+
+/// [`tiny_dataset`] with the pusher moving by `step` per frame.
+fn tiny_dataset_pushed(r: &mut rand_pcg::Pcg64Mcg, frames: usize, step: [f32; 2]) -> Dataset {
     let n = 7;
     let mut keypoints = Vec::new();
     let base = random_points(r, n, 0.03);
     for f in 0..frames {
         keypoints.extend(base.iter().map(|&x| x + 0.004 * f as f32 + r.random_range(-0.003..0.003)));
     }
-    let pusher: Vec<f32> = (0..frames).flat_map(|f| [-0.04 + 0.01 * f as f32, 0.002, 0.005]).collect();
+    let pusher: Vec<f32> = (0..frames).flat_map(|f| [-0.04 + step[0] * f as f32, 0.002 + step[1] * f as f32, 0.005]).collect();
     Dataset::new(vec![Sequence { instance_ids: vec![0, 0, 0, 1, 1, 1, 1], keypoints, pusher, seed: 0 }]).expect("data")
 }
 
 /// The hand-written backward pass matches central finite differences of the
 /// multi-step rollout loss (which goes through predicted positions), for
-/// both per-keypoint penalties and both output heads.
+/// both per-keypoint penalties, both output heads and both feature frames
+/// (the push-frame cases push diagonally, so the frame is not the world's).
 #[test]
 fn backward_matches_finite_differences() {
     // δ = 0.1 (2 mm at s = 2 cm): the tiny data set's errors lie on both
     // sides of it, so both branches of the pseudo-Huber penalty are checked.
     for penalty in [PointLoss::Squared, PointLoss::PseudoHuber { delta: 0.1 }] {
-        backward_matches_finite_differences_for(penalty, OutputHead::Displacement);
+        backward_matches_finite_differences_for(penalty, OutputHead::Displacement, GraphFrame::World);
     }
-    backward_matches_finite_differences_for(PointLoss::Squared, OutputHead::PlanarRigid);
+    backward_matches_finite_differences_for(PointLoss::Squared, OutputHead::PlanarRigid, GraphFrame::World);
+    backward_matches_finite_differences_for(PointLoss::Squared, OutputHead::Displacement, GraphFrame::Push);
+    backward_matches_finite_differences_for(PointLoss::Squared, OutputHead::PlanarRigid, GraphFrame::Push);
 }
 
-fn backward_matches_finite_differences_for(penalty: PointLoss, head: OutputHead) {
+fn backward_matches_finite_differences_for(penalty: PointLoss, head: OutputHead, frame: GraphFrame) {
     let mut r = rng(2);
-    let data = tiny_dataset(&mut r, 4);
+    let step = if frame == GraphFrame::Push { [0.006, 0.008] } else { [0.01, 0.0] };
+    let data = tiny_dataset_pushed(&mut r, 4, step);
     let windows = data.windows(&[0], 3);
     // Seed 4: with seed 3 and instance roots one decoder unit sits within the
     // step (1e-3) of its ReLU kink, which central differences cannot resolve
     // (seeds 4–7 all pass).
-    let mut net = PropNet::new(NetworkConfig { head, ..small_config() }, 4).expect("net");
+    let mut config = NetworkConfig { head, ..small_config() };
+    config.graph.frame = frame;
+    let mut net = PropNet::new(config, 4).expect("net");
     // Larger weights than the default initialisation so every path matters.
     // Not for the rigid head: doubled weights decode turns of radians per
     // step, and over 3 steps central differences of the f32 loss lose
     // their accuracy (relative error 1.2e-2 at ×2, 1.4e-3 at ×1.5, 1.1e-4
-    // at ×1, while one step agrees to 2.0e-4 at ×2).
-    let scale = if head == OutputHead::PlanarRigid { 1.0 } else { 2.0 };
+    // at ×1, while one step agrees to 2.0e-4 at ×2). Nor in the push frame,
+    // whose diagonal pushes at ×2 drive the rollout to losses with
+    // gradients in the hundreds (relative error 3.3e-3 at ε = 1e-3 but
+    // 0.4 at ε = 3e-3: curvature, not a wrong gradient).
+    let scale = if head == OutputHead::PlanarRigid || frame == GraphFrame::Push { 1.0 } else { 2.0 };
     for v in net.params_mut() {
         *v *= scale;
     }
@@ -217,23 +232,35 @@ fn backward_matches_finite_differences_for(penalty: PointLoss, head: OutputHead)
         }
     }
     let rel = (diff2 / num2).sqrt();
-    eprintln!("{penalty:?} {head:?}: {} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
+    eprintln!("{penalty:?} {head:?} {frame:?}: {} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
     assert!(rel < 1e-2, "relative error {rel}");
     assert!(bad * 50 <= net.num_params(), "{bad} of {} parameters disagree", net.num_params());
 }
 
 /// `d_positions` from the backward pass matches finite differences with respect
-/// to object positions (the graph is rebuilt for each perturbation).
+/// to object positions (the graph is rebuilt for each perturbation), for
+/// both heads and both feature frames.
 #[test]
 fn position_gradient_matches_finite_differences() {
     for head in [OutputHead::Displacement, OutputHead::PlanarRigid] {
-        position_gradient_matches_finite_differences_for(head);
+        for frame in [GraphFrame::World, GraphFrame::Push] {
+            position_gradient_matches_finite_differences_for(head, frame);
+        }
     }
 }
 
-fn position_gradient_matches_finite_differences_for(head: OutputHead) {
+fn position_gradient_matches_finite_differences_for(head: OutputHead, frame: GraphFrame) {
     let mut r = rng(4);
-    let net = PropNet::new(NetworkConfig { head, ..small_config() }, 5).expect("net");
+    let mut config = NetworkConfig { head, ..small_config() };
+    config.graph.frame = frame;
+    let mut net = PropNet::new(config, 5).expect("net");
+    // Larger weights, so the gradient through the edges' relative positions
+    // is well above the f32 noise of the differences.
+    for v in net.params_mut() {
+        *v *= 2.0;
+    }
+    // A diagonal push, so the push frame is turned from the world's.
+    let push = if frame == GraphFrame::Push { [0.006, 0.008, 0.0] } else { [0.01, 0.0, 0.0] };
     let n = 6;
     let objects = random_points(&mut r, n, 0.03);
     let ids = [0u32, 0, 0, 1, 1, 1];
@@ -242,7 +269,7 @@ fn position_gradient_matches_finite_differences_for(head: OutputHead) {
     let mut batch = GraphBatch::default();
     let mut acts = Activations::new(Record::Training);
     let mut eval = |objs: &[f32], acts: &mut Activations, batch: &mut GraphBatch| -> f64 {
-        let scene = Scene { objects: objs, instance_ids: &ids, pusher: [-0.02, 0.0, 0.005], pusher_displacement: [0.01, 0.0, 0.0] };
+        let scene = Scene { objects: objs, instance_ids: &ids, pusher: [-0.02, 0.0, 0.005], pusher_displacement: push };
         builder.build(&[scene], batch).expect("build");
         let out = net.forward(batch, acts).expect("forward");
         out[..n * 3].iter().zip(&weights).map(|(o, w)| f64::from(o * w)).sum::<f64>() / 0.02
@@ -256,7 +283,8 @@ fn position_gradient_matches_finite_differences_for(head: OutputHead) {
     let mut grads = vec![0.0; net.num_params()];
     let mut d_pos = vec![0.0; batch.num_nodes() * 3];
     net.backward(&batch, &mut acts, &d_out, &mut grads, &mut d_pos).expect("backward");
-    let eps = 1e-4f32;
+    let eps = 1e-3f32;
+    let (mut num2, mut diff2) = (0.0f64, 0.0f64);
     for i in 0..n * 3 {
         let mut p = objects.clone();
         p[i] += eps;
@@ -265,8 +293,13 @@ fn position_gradient_matches_finite_differences_for(head: OutputHead) {
         let lm = eval(&p, &mut acts, &mut batch);
         let numeric = (lp - lm) / (2.0 * f64::from(eps));
         let analytic = f64::from(d_pos[i]);
-        assert!((numeric - analytic).abs() < 2e-2 * numeric.abs().max(1.0), "{head:?} position {i}: {numeric} vs {analytic}");
+        num2 += numeric * numeric;
+        diff2 += (numeric - analytic).powi(2);
+        assert!((numeric - analytic).abs() < 2e-2 * numeric.abs().max(1.0), "{head:?} {frame:?} position {i}: {numeric} vs {analytic}");
     }
+    let rel = (diff2 / num2).sqrt();
+    eprintln!("{head:?} {frame:?}: position gradient norm {:.3e}, relative error {rel:.2e}", num2.sqrt());
+    assert!(rel < 2e-2, "{head:?} {frame:?}: relative error {rel}");
 }
 
 /// One batched forward over several scenes equals separate forwards.
@@ -392,6 +425,119 @@ fn checkpoint_round_trip() {
     let mut meta = st_metadata(&rigid_bytes);
     meta.insert("head".into(), "wobbly".into());
     assert!(checkpoint::from_safetensors(&with_metadata(&rigid_bytes, meta)).is_err());
+    // Likewise the feature frame: only the push frame writes a key.
+    assert!(!st_metadata(&bytes).contains_key("frame"));
+    let mut config = net.config().clone();
+    config.graph.frame = GraphFrame::Push;
+    let push_bytes = checkpoint::to_safetensors(&PropNet::new(config, 9).expect("net")).expect("save");
+    assert_eq!(checkpoint::from_safetensors(&push_bytes).expect("load").config().graph.frame, GraphFrame::Push);
+    let mut meta = st_metadata(&push_bytes);
+    meta.insert("frame".into(), "camera".into());
+    assert!(checkpoint::from_safetensors(&with_metadata(&push_bytes, meta)).is_err());
+}
+
+/// Turns `p`'s planar part by `psi` about the origin.
+fn turned(p: [f32; 3], psi: f32) -> [f32; 3] {
+    let (s, c) = psi.sin_cos();
+    [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
+}
+
+/// With push-frame features the network is equivariant to rigid planar
+/// motions of the whole scene, whatever its weights: turning keypoints and
+/// push by ψ about `z` and shifting them turns the prediction by ψ (both
+/// heads, several headings). World-frame features are not, so the check can
+/// fail. The push frame's pusher input is `(|Δp_xy|, 0, Δp_z) / s`.
+#[test]
+fn push_frame_makes_predictions_turn_with_the_scene() {
+    let mut r = rng(31);
+    let n = 40;
+    let objects = random_points(&mut r, n, 0.04);
+    let ids: Vec<u32> = (0..n).map(|i| (i % 2) as u32).collect();
+    let (pusher, push) = ([-0.05, 0.01, 0.0], [0.016, 0.012, 0.0]);
+    for head in [OutputHead::Displacement, OutputHead::PlanarRigid] {
+        let mut worst = [0.0f32; 2];
+        for (fi, frame) in [GraphFrame::World, GraphFrame::Push].into_iter().enumerate() {
+            let mut config = NetworkConfig { head, hidden: 16, ..Default::default() };
+            config.graph.frame = frame;
+            config.graph.radius = 0.06;
+            let mut net = PropNet::new(config, 32).expect("net");
+            for v in net.params_mut() {
+                *v *= 2.0;
+            }
+            let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
+            let mut predict = |psi: f32, shift: [f32; 2]| -> (Vec<f32>, GraphBatch) {
+                let objs: Vec<f32> = objects
+                    .chunks_exact(3)
+                    .flat_map(|p| {
+                        let t = turned([p[0], p[1], p[2]], psi);
+                        [t[0] + shift[0], t[1] + shift[1], t[2]]
+                    })
+                    .collect();
+                let start = turned(pusher, psi);
+                let scene =
+                    Scene { objects: &objs, instance_ids: &ids, pusher: [start[0] + shift[0], start[1] + shift[1], start[2]], pusher_displacement: turned(push, psi) };
+                let mut batch = GraphBatch::default();
+                builder.build(&[scene], &mut batch).expect("build");
+                (net.forward(&batch, &mut Activations::new(Record::Training)).expect("forward")[..n * 3].to_vec(), batch)
+            };
+            let (base, batch) = predict(0.0, [0.0; 2]);
+            let scale = base.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(scale > 1e-3, "{head:?} {frame:?}: predictions {scale} should not vanish");
+            if frame == GraphFrame::Push {
+                let p = batch.scene_objects[0] * 5;
+                let inv_s = 1.0 / net.config().graph.displacement_scale;
+                let want = [0.0, 1.0, 0.02 * inv_s, 0.0, 0.0];
+                for (a, b) in batch.node_features[p..p + 5].iter().zip(want) {
+                    assert!((a - b).abs() < 1e-5, "pusher input {:?}", &batch.node_features[p..p + 5]);
+                }
+            }
+            for (psi, shift) in [(0.7f32, [0.0, 0.0]), (-2.3, [0.03, -0.02]), (std::f32::consts::PI, [0.1, 0.05])] {
+                let (out, _) = predict(psi, shift);
+                for i in 0..n {
+                    let want = turned([base[i * 3], base[i * 3 + 1], base[i * 3 + 2]], psi);
+                    for d in 0..3 {
+                        worst[fi] = worst[fi].max((out[i * 3 + d] - want[d]).abs() / scale);
+                    }
+                }
+            }
+        }
+        eprintln!("{head:?}: largest relative deviation from a turned prediction, world frame {:.2e}, push frame {:.2e}", worst[0], worst[1]);
+        assert!(worst[1] < 1e-4, "{head:?}: the push frame's predictions should turn with the scene ({})", worst[1]);
+        assert!(worst[0] > 1e-2, "{head:?}: the world frame's should not ({})", worst[0]);
+    }
+}
+
+/// A batch whose headings do not match its scenes is an error, not a panic.
+#[test]
+fn malformed_headings_are_errors() {
+    let mut r = rng(33);
+    let objects = random_points(&mut r, 8, 0.03);
+    let ids = [0u32, 0, 0, 0, 1, 1, 1, 1];
+    let mut config = NetworkConfig { head: OutputHead::PlanarRigid, ..small_config() };
+    config.graph.frame = GraphFrame::Push;
+    let net = PropNet::new(config, 1).expect("net");
+    let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
+    let mut good = GraphBatch::default();
+    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.01, 0.0] };
+    builder.build(&[scene, scene], &mut good).expect("build");
+    assert_eq!(good.scene_heading.len(), 2);
+    let mut acts = Activations::new(Record::Training);
+    net.forward(&good, &mut acts).expect("a built batch is fine");
+    let corruptions: [&dyn Fn(&mut GraphBatch); 3] = [
+        &|b| {
+            b.scene_heading.pop();
+        },
+        &|b| b.scene_heading[1] = [f32::NAN, 0.0],
+        &|b| b.scene_start[1] = b.num_nodes() + 3,
+    ];
+    for (i, corrupt) in corruptions.iter().enumerate() {
+        let mut bad = good.clone();
+        corrupt(&mut bad);
+        assert!(net.forward(&bad, &mut Activations::new(Record::Training)).is_err(), "corruption {i} in forward");
+        let (mut grads, mut d_pos) = (vec![0.0; net.num_params()], vec![0.0; good.num_nodes() * 3]);
+        let d_out = vec![0.0; good.num_nodes() * 3];
+        assert!(net.backward(&bad, &mut acts, &d_out, &mut grads, &mut d_pos).is_err(), "corruption {i} in backward");
+    }
 }
 
 /// With the planar rigid head every instance's keypoints move by one planar
