@@ -113,6 +113,11 @@ pub struct TrainParams {
     pub lr_decay: f32,
     /// Rollout length `L` of the loss, default 5 sub-steps.
     pub rollout_steps: usize,
+    /// Rollout length of the validation loss, which picks the kept epoch
+    /// and stops early; 0 (the default) = `rollout_steps`. A longer one
+    /// than the training loss's selects on the error after several
+    /// sub-steps, which a one-step loss tracks only loosely.
+    pub validation_steps: usize,
     /// Fraction of sequences held out for validation, default 0.2.
     pub validation_fraction: f32,
     /// Stop after this many epochs without a better validation loss, default 10.
@@ -150,6 +155,7 @@ impl Default for TrainParams {
             learning_rate: 1e-3,
             lr_decay: 0.98,
             rollout_steps: 5,
+            validation_steps: 0,
             validation_fraction: 0.2,
             patience: 10,
             max_grad_norm: 10.0,
@@ -408,13 +414,17 @@ fn augment(data: &Dataset, yaw: bool, mirror: bool, rng: &mut rand_pcg::Pcg64Mcg
 pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<TrainReport> {
     let steps = params.rollout_steps;
     let (train_seq, val_seq) = data.split(params.validation_fraction, params.seed);
+    let val_steps = if params.validation_steps == 0 { steps } else { params.validation_steps };
     let mut train_w = data.windows(&train_seq, steps);
-    let mut val_w = data.windows(&val_seq, steps);
+    let mut val_w = data.windows(&val_seq, val_steps);
     if train_w.is_empty() {
         return Err(Error::Dataset(format!("no training window of {steps} steps")));
     }
     if val_w.is_empty() {
-        val_w = train_w.clone();
+        val_w = data.windows(&train_seq, val_steps);
+    }
+    if val_w.is_empty() {
+        return Err(Error::Dataset(format!("no validation window of {val_steps} steps")));
     }
     if params.batch_size == 0 || params.epochs == 0 {
         return Err(Error::InvalidParameter { name: "batch_size", reason: "batch_size and epochs must be at least 1".into() });
@@ -423,7 +433,7 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         return Err(Error::InvalidParameter { name: "learning_rate", reason: "must be positive".into() });
     }
     let scale = net.config().graph.displacement_scale;
-    let baseline = no_motion_loss(data, &val_w, steps, scale, params.loss)?;
+    let baseline = no_motion_loss(data, &val_w, val_steps, scale, params.loss)?;
     let mut ws = RolloutWorkspace::new(net)?;
     let mut adam = Adam::new(net.num_params(), params.adam.clone());
     let mut grads = vec![0.0f32; net.num_params()];
@@ -468,7 +478,7 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
             adam.step(net.params_mut(), &grads, lr)?;
         }
         let train_loss = (sum / train_w.len() as f64) as f32;
-        let val = evaluate(net, data, &val_w, steps, params.loss, params.batch_size, &mut ws)?;
+        let val = evaluate(net, data, &val_w, val_steps, params.loss, params.batch_size, &mut ws)?;
         report.train_loss.push(train_loss);
         report.validation_loss.push(val);
         bar.set_message(format!("train {train_loss:.4} val {val:.4} (no motion {baseline:.4})"));

@@ -2,7 +2,7 @@
 
 use d3fields_mppi::{
     Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams,
-    PointLoss, PusherShape, RigidProjection, RolloutWorkspace, Sequence, TrainParams, Covariance, Bounds, no_motion_loss,
+    PointLoss, PusherShape, RigidProjection, RolloutWorkspace, Sequence, TrainParams, Covariance, Bounds, evaluate, no_motion_loss,
     rollout_loss, train,
 };
 use rand::{Rng, SeedableRng};
@@ -91,6 +91,41 @@ fn training_beats_no_motion_baseline() {
     );
     assert!(report.best_validation_loss < 0.5 * report.baseline_validation_loss);
     assert!(report.train_loss.last().copied().unwrap_or(f32::INFINITY) < report.train_loss[0]);
+}
+
+/// With `validation_steps` longer than the training rollout, the reported
+/// baseline and best validation loss are those of that many sub-steps on the
+/// validation sequences (recomputed here with `no_motion_loss` and
+/// `evaluate` on the kept weights), not of the training loss's length.
+#[test]
+fn validation_steps_set_the_validation_rollout() {
+    let data = Dataset::new((0..24).map(|s| toy_sequence(s, 8)).collect()).expect("data");
+    let mut net = PropNet::new(toy_config(), 1).expect("net");
+    let params = TrainParams {
+        epochs: 4,
+        batch_size: 16,
+        learning_rate: 3e-3,
+        rollout_steps: 1,
+        validation_steps: 4,
+        validation_fraction: 0.25,
+        seed: 5,
+        progress: Progress::Hidden,
+        ..Default::default()
+    };
+    let report = train(&mut net, &data, &params).expect("train");
+    let (_, val_seq) = data.split(0.25, 5);
+    let scale = net.config().graph.displacement_scale;
+    let (w4, w1) = (data.windows(&val_seq, 4), data.windows(&val_seq, 1));
+    let base4 = no_motion_loss(&data, &w4, 4, scale, PointLoss::Squared).expect("loss");
+    let base1 = no_motion_loss(&data, &w1, 1, scale, PointLoss::Squared).expect("loss");
+    assert!((report.baseline_validation_loss - base4).abs() <= 1e-6 * base4, "{} vs {base4}", report.baseline_validation_loss);
+    assert!((base4 - base1).abs() > 0.1 * base1, "the two lengths should differ: {base4} vs {base1}");
+    let mut ws = RolloutWorkspace::new(&net).expect("ws");
+    let kept = evaluate(&net, &data, &w4, 4, PointLoss::Squared, 16, &mut ws).expect("evaluate");
+    assert!((report.best_validation_loss - kept).abs() <= 1e-5 * kept, "{} vs {kept}", report.best_validation_loss);
+    // No window of the validation length is an error, not an empty mean.
+    let long = TrainParams { validation_steps: 8, ..params };
+    assert!(train(&mut net, &data, &long).is_err());
 }
 
 /// The no-motion loss with either penalty equals its formula on keypoints
