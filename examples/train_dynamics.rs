@@ -52,10 +52,13 @@
 //! "planar pushes" column), `--frame NAME` the graph's feature frame,
 //! `world` or `push` (each sub-step's features turned so the pusher moves
 //! along `+x`, which makes the network exactly equivariant to turns of the
-//! scene; `GraphFrame`) [world],
+//! scene; `GraphFrame`) [push; the debris model keeps world],
 //! `--augment BOOL` a random yaw per training sequence and epoch [true],
 //! `--mirror BOOL` also mirror half the training sequences each epoch
-//! (`TrainParams::augment_mirror`) [false].
+//! (`TrainParams::augment_mirror`) [false], `--seed N` the network's
+//! initialisation and the training split and shuffles [0],
+//! `--validation-steps N` the rollout length of the validation loss that
+//! picks the kept epoch, 0 = `--rollout`'s (`TrainParams::validation_steps`) [0].
 //! `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
@@ -183,6 +186,8 @@ struct Settings {
     max_step_m: f32,
     frame: GraphFrame,
     mirror: bool,
+    seed: u64,
+    validation_steps: usize,
 }
 
 impl Default for Settings {
@@ -216,8 +221,10 @@ impl Default for Settings {
             huber_mm: 0.0,
             head: OutputHead::PlanarRigid,
             max_step_m: MAX_STEP_MOTION_M,
-            frame: GraphFrame::World,
+            frame: GraphFrame::Push,
             mirror: false,
+            seed: 0,
+            validation_steps: 0,
         }
     }
 }
@@ -279,6 +286,8 @@ impl Settings {
                 "--huber-mm" => s.huber_mm = value.parse()?,
                 "--max-step-mm" => s.max_step_m = value.parse::<f32>()? / 1000.0,
                 "--mirror" => s.mirror = value.parse()?,
+                "--seed" => s.seed = value.parse()?,
+                "--validation-steps" => s.validation_steps = value.parse()?,
                 "--frame" => s.frame = GraphFrame::from_name(&value).ok_or_else(|| format!("--frame takes world or push, got {value}"))?,
                 "--head" => s.head = OutputHead::from_name(&value).ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?,
                 other => return Err(format!("unknown flag {other}").into()),
@@ -580,7 +589,7 @@ fn main() -> Result<(), AnyError> {
         };
         let mut net = match &s.init {
             Some(path) => checkpoint::load(path)?,
-            None => PropNet::new(config, 0)?,
+            None => PropNet::new(config, s.seed)?,
         };
         let params = TrainParams {
             epochs: s.epochs,
@@ -592,6 +601,8 @@ fn main() -> Result<(), AnyError> {
             progress: Progress::Bar,
             augment_yaw: s.augment,
             augment_mirror: s.mirror,
+            seed: s.seed,
+            validation_steps: s.validation_steps,
             loss: if s.huber_mm > 0.0 { PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) } } else { PointLoss::Squared },
             ..TrainParams::default()
         };
