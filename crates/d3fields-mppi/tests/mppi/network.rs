@@ -530,13 +530,19 @@ fn malformed_headings_are_errors() {
         &|b| b.scene_heading[1] = [f32::NAN, 0.0],
         &|b| b.scene_start[1] = b.num_nodes() + 3,
     ];
+    assert_corruptions_are_errors(&net, &good, &mut acts, &corruptions);
+}
+
+/// Each corruption of the `good` batch makes the forward and the backward
+/// pass (with `acts` from a training forward of `good`) an error.
+fn assert_corruptions_are_errors(net: &PropNet, good: &GraphBatch, acts: &mut Activations, corruptions: &[&dyn Fn(&mut GraphBatch)]) {
     for (i, corrupt) in corruptions.iter().enumerate() {
         let mut bad = good.clone();
         corrupt(&mut bad);
         assert!(net.forward(&bad, &mut Activations::new(Record::Training)).is_err(), "corruption {i} in forward");
         let (mut grads, mut d_pos) = (vec![0.0; net.num_params()], vec![0.0; good.num_nodes() * 3]);
         let d_out = vec![0.0; good.num_nodes() * 3];
-        assert!(net.backward(&bad, &mut acts, &d_out, &mut grads, &mut d_pos).is_err(), "corruption {i} in backward");
+        assert!(net.backward(&bad, acts, &d_out, &mut grads, &mut d_pos).is_err(), "corruption {i} in backward");
     }
 }
 
@@ -611,14 +617,7 @@ fn malformed_roots_are_errors() {
         &|b| b.roots[1] = n + 5,
         &|b| b.root_start.swap(1, 2),
     ];
-    for (i, corrupt) in corruptions.iter().enumerate() {
-        let mut bad = good.clone();
-        corrupt(&mut bad);
-        assert!(net.forward(&bad, &mut Activations::new(Record::Training)).is_err(), "corruption {i} in forward");
-        let (mut grads, mut d_pos) = (vec![0.0; net.num_params()], vec![0.0; good.num_nodes() * 3]);
-        let d_out = vec![0.0; good.num_nodes() * 3];
-        assert!(net.backward(&bad, &mut acts, &d_out, &mut grads, &mut d_pos).is_err(), "corruption {i} in backward");
-    }
+    assert_corruptions_are_errors(&net, &good, &mut acts, &corruptions);
 }
 
 /// A paddle's nodes lie on its stadium outline (distance `r` from the
