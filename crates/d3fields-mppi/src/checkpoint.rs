@@ -81,6 +81,12 @@ fn meta_value<T: std::str::FromStr>(meta: &HashMap<String, String>, key: &str) -
     meta.get(key).and_then(|v| v.parse().ok()).ok_or_else(|| Error::Safetensors(format!("missing or bad metadata `{key}`")))
 }
 
+/// The optional metadata `key` naming a choice (`parse` reads the name):
+/// `None` when absent, an error when the name is unknown.
+fn named_meta<T>(meta: &HashMap<String, String>, key: &str, parse: fn(&str) -> Option<T>) -> Result<Option<T>> {
+    meta.get(key).map(|name| parse(name).ok_or_else(|| Error::Safetensors(format!("unknown `{key}` value `{name}`")))).transpose()
+}
+
 /// Rebuilds a network from [`to_safetensors`] bytes.
 pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
     let (_, meta) = SafeTensors::read_metadata(bytes)?;
@@ -105,19 +111,14 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
         graph.max_pusher_neighbors = meta_value(&meta, "max_pusher_neighbors")?;
         graph.instance_roots = meta_value(&meta, "instance_roots")?;
     }
-    if let Some(name) = meta.get("frame") {
-        graph.frame = GraphFrame::from_name(name).ok_or_else(|| Error::Safetensors(format!("unknown feature frame `{name}`")))?;
-    }
+    graph.frame = named_meta(&meta, "frame", GraphFrame::from_name)?.unwrap_or_default();
     let config = NetworkConfig {
         hidden: meta_value(&meta, "hidden")?,
         mlp_layers: meta_value(&meta, "mlp_layers")?,
         propagation_steps: meta_value(&meta, "propagation_steps")?,
         graph,
         threads: 0,
-        head: match meta.get("head") {
-            None => OutputHead::Displacement,
-            Some(name) => OutputHead::from_name(name).ok_or_else(|| Error::Safetensors(format!("unknown output head `{name}`")))?,
-        },
+        head: named_meta(&meta, "head", OutputHead::from_name)?.unwrap_or_default(),
     };
     let mut net = PropNet::zeros(config)?;
     let st = SafeTensors::deserialize(bytes)?;

@@ -378,8 +378,7 @@ impl PropNet {
         acts.edges = e;
         if !training && plan_chunks(batch, h, &mut acts.chunks) {
             self.forward_chunked(batch, acts);
-            turn_rows(batch, &mut acts.output, Direction::ToWorld);
-            self.config.head.apply(batch, &mut acts.output);
+            self.to_displacements(batch, &mut acts.output);
             return Ok(&acts.output);
         }
 
@@ -442,9 +441,16 @@ impl PropNet {
         if let Some(d) = acts.dec.last() {
             acts.output.extend(d.iter().map(|v| v * s));
         }
-        turn_rows(batch, &mut acts.output, Direction::ToWorld);
-        self.config.head.apply(batch, &mut acts.output);
+        self.to_displacements(batch, &mut acts.output);
         Ok(&acts.output)
+    }
+
+    /// The decoded rows (`N × 3`, metres, in each scene's feature frame)
+    /// become displacements in place: turned to the world, then through the
+    /// output head. `backward` reverses both, in the opposite order.
+    fn to_displacements(&self, batch: &GraphBatch, output: &mut [f32]) {
+        turn_rows(batch, output, Direction::ToWorld);
+        self.config.head.apply(batch, output);
     }
 
     /// Inference only: the edge encoder and `a W_raᵀ` fused over tiles of

@@ -21,6 +21,7 @@
 use crate::adam::{Adam, AdamParams};
 use crate::dataset::{Dataset, Window};
 use crate::error::{Error, Result};
+use crate::frame::turn;
 use crate::graph::{GraphBatch, GraphBuilder, Scene};
 use crate::network::{Activations, PropNet, Record};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -388,9 +389,7 @@ fn augment(data: &Dataset, yaw: bool, mirror: bool, rng: &mut rand_pcg::Pcg64Mcg
     use rand::Rng;
     let rot = |v: &mut [f32], c: f32, s: f32| {
         for p in v.chunks_exact_mut(3) {
-            let (x, y) = (p[0], p[1]);
-            p[0] = c * x - s * y;
-            p[1] = s * x + c * y;
+            [p[0], p[1]] = turn([p[0], p[1]], [c, s]);
         }
     };
     let flip = |v: &mut [f32]| v.iter_mut().step_by(3).for_each(|x| *x = -*x);
