@@ -58,7 +58,9 @@
 //! (`TrainParams::augment_mirror`) [false], `--seed N` the network's
 //! initialisation and the training split and shuffles [0],
 //! `--validation-steps N` the rollout length of the validation loss that
-//! picks the kept epoch, 0 = `--rollout`'s (`TrainParams::validation_steps`) [0].
+//! picks the kept epoch, 0 = `--rollout`'s (`TrainParams::validation_steps`) [0],
+//! `--weight-average X` validate and keep an exponential moving average of
+//! the weights with decay X, 0 = the live weights (`TrainParams::weight_average`) [0].
 //! `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
@@ -188,6 +190,7 @@ struct Settings {
     mirror: bool,
     seed: u64,
     validation_steps: usize,
+    weight_average: f32,
 }
 
 impl Default for Settings {
@@ -225,6 +228,7 @@ impl Default for Settings {
             mirror: false,
             seed: 0,
             validation_steps: 0,
+            weight_average: 0.0,
         }
     }
 }
@@ -288,6 +292,7 @@ impl Settings {
                 "--mirror" => s.mirror = value.parse()?,
                 "--seed" => s.seed = value.parse()?,
                 "--validation-steps" => s.validation_steps = value.parse()?,
+                "--weight-average" => s.weight_average = value.parse()?,
                 "--frame" => s.frame = GraphFrame::from_name(&value).ok_or_else(|| format!("--frame takes world or push, got {value}"))?,
                 "--head" => s.head = OutputHead::from_name(&value).ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?,
                 other => return Err(format!("unknown flag {other}").into()),
@@ -603,6 +608,7 @@ fn main() -> Result<(), AnyError> {
             augment_mirror: s.mirror,
             seed: s.seed,
             validation_steps: s.validation_steps,
+            weight_average: s.weight_average,
             loss: if s.huber_mm > 0.0 { PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) } } else { PointLoss::Squared },
             ..TrainParams::default()
         };

@@ -9,8 +9,9 @@
 //!   many graphs; [`rigid`] projects
 //!   predictions onto rigid motions; [`push`] rolls pushes out with it as
 //!   [`PushDynamics`] for the planner.
-//! - [`dataset`], [`mod@train`], [`adam`], [`checkpoint`]: push data sets,
-//!   training with backpropagation through time, and safetensors weights.
+//! - [`dataset`], [`mod@train`], [`adam`], [`weight_average`], [`checkpoint`]:
+//!   push data sets, training with backpropagation through time, and
+//!   safetensors weights.
 #![warn(missing_docs)]
 // Negated comparisons (`!(x > 0.0)`) are deliberate: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -33,6 +34,7 @@ pub mod noise;
 pub mod push;
 pub mod rigid;
 pub mod train;
+pub mod weight_average;
 
 pub use adam::{Adam, AdamParams};
 pub use dataset::{Dataset, Sequence, Window};
@@ -49,3 +51,4 @@ pub use noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape, standard_nor
 pub use push::{Push, PushDynamics, PushParams, PushWorkspace, RigidProjection};
 pub use rigid::{project_rigid, rigid_fit};
 pub use train::{PointLoss, Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train};
+pub use weight_average::WeightAverage;

@@ -24,6 +24,7 @@ use crate::error::{Error, Result};
 use crate::frame::turn;
 use crate::graph::{GraphBatch, GraphBuilder, Scene};
 use crate::network::{Activations, PropNet, Record};
+use crate::weight_average::WeightAverage;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -146,6 +147,11 @@ pub struct TrainParams {
     /// The per-keypoint penalty, default [`PointLoss::Squared`]; early
     /// stopping and the no-motion baseline use the same one.
     pub loss: PointLoss,
+    /// Decay `β` of an exponential moving average of the weights
+    /// ([`WeightAverage`]), updated after every step; validation evaluates
+    /// and keeps the average instead of the live weights. 0 (the default)
+    /// = no average.
+    pub weight_average: f32,
 }
 
 impl Default for TrainParams {
@@ -166,6 +172,7 @@ impl Default for TrainParams {
             augment_yaw: false,
             augment_mirror: false,
             loss: PointLoss::Squared,
+            weight_average: 0.0,
         }
     }
 }
@@ -452,6 +459,13 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         baseline_validation_loss: baseline,
     };
     let mut best = net.params().to_vec();
+    let mut average = if params.weight_average != 0.0 {
+        Some(WeightAverage::new(net.params(), params.weight_average)?)
+    } else {
+        None
+    };
+    // The live weights while validation runs on the average.
+    let mut live = if average.is_some() { net.params().to_vec() } else { Vec::new() };
     let mut since_best = 0;
     for epoch in 0..params.epochs {
         train_w.shuffle(&mut rng);
@@ -475,8 +489,15 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
                 }
             }
             adam.step(net.params_mut(), &grads, lr)?;
+            if let Some(avg) = average.as_mut() {
+                avg.update(net.params())?;
+            }
         }
         let train_loss = (sum / train_w.len() as f64) as f32;
+        if let Some(avg) = &average {
+            live.copy_from_slice(net.params());
+            net.params_mut().copy_from_slice(avg.average());
+        }
         let val = evaluate(net, data, &val_w, val_steps, params.loss, params.batch_size, &mut ws)?;
         report.train_loss.push(train_loss);
         report.validation_loss.push(val);
@@ -489,9 +510,12 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
             since_best = 0;
         } else {
             since_best += 1;
-            if since_best >= params.patience.max(1) {
-                break;
-            }
+        }
+        if average.is_some() {
+            net.params_mut().copy_from_slice(&live);
+        }
+        if since_best >= params.patience.max(1) {
+            break;
         }
         if !val.is_finite() {
             break;

@@ -128,6 +128,44 @@ fn validation_steps_set_the_validation_rollout() {
     assert!(train(&mut net, &data, &long).is_err());
 }
 
+/// A weight average changes what validation sees and keeps, never the
+/// training itself: with the same seed the live weights follow the same path
+/// (identical training losses), the validation losses differ, and the kept
+/// weights are the averaged ones of the best epoch (their loss recomputed
+/// with `evaluate`). A decay outside `[0, 1)` is an error.
+#[test]
+fn weight_average_is_validated_and_kept_without_changing_training() {
+    let data = Dataset::new((0..24).map(|s| toy_sequence(s, 6)).collect()).expect("data");
+    let params = TrainParams {
+        epochs: 4,
+        batch_size: 4,
+        learning_rate: 3e-3,
+        rollout_steps: 1,
+        validation_fraction: 0.25,
+        patience: 100,
+        seed: 7,
+        progress: Progress::Hidden,
+        ..Default::default()
+    };
+    let mut live = PropNet::new(toy_config(), 3).expect("net");
+    let plain = train(&mut live, &data, &params).expect("train");
+    let mut averaged = PropNet::new(toy_config(), 3).expect("net");
+    let with_average = TrainParams { weight_average: 0.9, ..params.clone() };
+    let report = train(&mut averaged, &data, &with_average).expect("train");
+    assert_eq!(report.train_loss, plain.train_loss);
+    assert!(report.validation_loss.iter().zip(&plain.validation_loss).all(|(a, b)| a != b), "{:?} vs {:?}", report.validation_loss, plain.validation_loss);
+    let (_, val_seq) = data.split(0.25, 7);
+    let windows = data.windows(&val_seq, 1);
+    let mut ws = RolloutWorkspace::new(&averaged).expect("ws");
+    let kept = evaluate(&averaged, &data, &windows, 1, PointLoss::Squared, 4, &mut ws).expect("evaluate");
+    assert!((report.best_validation_loss - kept).abs() <= 1e-5 * kept, "{} vs {kept}", report.best_validation_loss);
+    assert_eq!(report.best_validation_loss, report.validation_loss[report.best_epoch]);
+    for decay in [1.0, -0.1, f32::NAN] {
+        let bad = TrainParams { weight_average: decay, ..params.clone() };
+        assert!(train(&mut PropNet::new(toy_config(), 3).expect("net"), &data, &bad).is_err(), "decay {decay}");
+    }
+}
+
 /// The no-motion loss with either penalty equals its formula on keypoints
 /// that move a known distance per frame, and a non-positive pseudo-Huber δ
 /// is refused by both losses.
