@@ -93,6 +93,12 @@ pub struct RearrangeParams {
     /// Re-plans (with `σ` widened by one more multiple each time) allowed
     /// after a plan predicted too little improvement, before stopping.
     pub patience: usize,
+    /// Stop when this many executed pushes in a row have not lowered the
+    /// measured goal cost (from the tracked keypoints) below `1 −
+    /// min_improvement` times the lowest one so far: the model keeps
+    /// promising what the scene does not do. 0 = never; objects only (the
+    /// debris loop stops on predictions). Default 3.
+    pub no_progress_pushes: usize,
     /// During a push, the keypoints are tracked every this much pusher
     /// travel, metres.
     pub track_every_m: f64,
@@ -164,6 +170,7 @@ impl Default for RearrangeParams {
             stop_rms_px: 8.0,
             min_improvement: 0.01,
             patience: 2,
+            no_progress_pushes: 3,
             track_every_m: 0.01,
             redetect_below: 0.5,
             rigid_projection: RigidProjection::PerInstance,
@@ -227,6 +234,9 @@ pub enum StopReason {
     NoImprovement,
     /// The push budget was spent.
     BudgetSpent,
+    /// [`RearrangeParams::no_progress_pushes`] executed pushes in a row did
+    /// not lower the measured cost.
+    NoProgress,
 }
 
 impl StopReason {
@@ -236,6 +246,7 @@ impl StopReason {
             StopReason::GoalReached => "goal_reached",
             StopReason::NoImprovement => "no_improvement",
             StopReason::BudgetSpent => "budget_spent",
+            StopReason::NoProgress => "no_progress",
         }
     }
 }
@@ -474,6 +485,35 @@ pub(super) fn judge_plan(predicted: f32, cost_now: f32, stalls: &mut usize, para
     PlanVerdict::Execute
 }
 
+/// The measured goal cost of the executed pushes: the lowest so far, and
+/// how many pushes in a row have not lowered it by
+/// [`RearrangeParams::min_improvement`].
+pub(super) struct MeasuredProgress {
+    best: f32,
+    since_best: usize,
+}
+
+impl MeasuredProgress {
+    /// Starting from the cost before the first push.
+    pub(super) fn new(initial_cost: f32) -> Self {
+        Self { best: initial_cost, since_best: 0 }
+    }
+
+    /// Records the cost after an executed push and says whether
+    /// [`RearrangeParams::no_progress_pushes`] pushes in a row have now
+    /// failed to lower it. After a re-detection the cost is that of new
+    /// keypoints and goal matches, so the count starts again from it.
+    pub(super) fn stalled(&mut self, cost_after: f32, redetected: bool, params: &RearrangeParams) -> bool {
+        if redetected || cost_after < self.best * (1.0 - params.min_improvement) {
+            self.best = cost_after;
+            self.since_best = 0;
+        } else {
+            self.since_best += 1;
+        }
+        params.no_progress_pushes > 0 && self.since_best >= params.no_progress_pushes
+    }
+}
+
 /// The planner of attempt `k` after `stalls` stalls in a row: its own seed,
 /// and after a plan that promised too little, a wider search (`σ · (1 +
 /// stalls)`) before giving up.
@@ -556,6 +596,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
     let mut stop = StopReason::BudgetSpent;
     let mut cost_now = initial_cost;
     let mut stalls = 0;
+    let mut progress = MeasuredProgress::new(initial_cost);
     let mut avoid = Avoidance::new();
     let mut unreachable = 0;
     for k in 0..3 * params.push_budget + params.patience {
@@ -676,6 +717,10 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             planning_s: plan.planning_s,
         });
         cost_now = cost_after;
+        if executed && progress.stalled(cost_after, redetected, params) && cost_now.max(0.0).sqrt() > params.stop_rms_px {
+            stop = StopReason::NoProgress;
+            break;
+        }
     }
     let per_object = truth.errors_m(&scene)?;
     let final_planar_error = task
@@ -747,5 +792,29 @@ mod tests {
         // Any other simulator error is an error.
         let diverged = Err(sim_rapier::SimError::Diverged("test".into()));
         assert!(executed(diverged, &mut unreachable, 2, &mut avoid).is_err());
+    }
+
+    /// Three executed pushes in a row that do not lower the lowest measured
+    /// cost by 1 % stop the loop; a push that does, or a re-detection,
+    /// starts the count again; 0 never stops.
+    #[test]
+    fn measured_progress_stalls_after_pushes_that_do_not_lower_the_cost() {
+        let params = RearrangeParams::default();
+        assert_eq!((params.no_progress_pushes, params.min_improvement), (3, 0.01));
+        let mut p = MeasuredProgress::new(1000.0);
+        // 1000 → 500 improves; 496 is within 1 % of 500, 600 worse, 497 within 1 %.
+        let stalled: Vec<bool> = [500.0, 496.0, 600.0, 497.0].iter().map(|&c| p.stalled(c, false, &params)).collect();
+        assert_eq!(stalled, [false, false, false, true]);
+        let mut p = MeasuredProgress::new(1000.0);
+        // 400 is a new best and resets the count; so does a re-detection at a higher cost.
+        let stalled: Vec<bool> = [1000.0, 995.0, 400.0, 400.0, 401.0, 900.0, 899.0, 898.0, 897.0]
+            .iter()
+            .zip([false, false, false, false, false, true, false, false, false])
+            .map(|(&c, redetected)| p.stalled(c, redetected, &params))
+            .collect();
+        assert_eq!(stalled, [false, false, false, false, false, false, false, false, true]);
+        let off = RearrangeParams { no_progress_pushes: 0, ..RearrangeParams::default() };
+        let mut p = MeasuredProgress::new(1.0);
+        assert!((0..20).all(|_| !p.stalled(2.0, false, &off)));
     }
 }
