@@ -416,7 +416,8 @@ fn augment(data: &Dataset, yaw: bool, mirror: bool, rng: &mut rand_pcg::Pcg64Mcg
     Dataset::new(seqs)
 }
 
-/// Trains `net` on `data`; keeps the weights of the best validation epoch.
+/// Trains `net` on `data`; keeps the weights of the best validation epoch
+/// (their moving average with [`TrainParams::weight_average`]).
 pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<TrainReport> {
     let steps = params.rollout_steps;
     let (train_seq, val_seq) = data.split(params.validation_fraction, params.seed);
