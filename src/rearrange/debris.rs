@@ -147,7 +147,7 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         if pushes.len() >= params.push_budget {
             break;
         }
-        if cost_now.max(0.0).sqrt() <= params.stop_rms_px {
+        if params.goal_reached(cost_now) {
             stop = StopReason::GoalReached;
             break;
         }

@@ -8,7 +8,9 @@
 //! 4. Execute it with the Gen3 arm in rapier, re-observe, and repeat until the
 //!    goal cost's RMS pixel error falls below `stop_rms_px`, no push is
 //!    predicted to improve the cost by `min_improvement` in `patience + 1`
-//!    successive plans (each with wider noise), or `push_budget` pushes are spent.
+//!    successive plans (each with wider noise), `no_progress_pushes` executed
+//!    pushes in a row have not lowered the measured cost by it, or
+//!    `push_budget` pushes are spent.
 //!
 //! Success is measured with the simulator's ground truth: the mean distance
 //! between each object's canonical surface points (100 per object) at its
@@ -147,6 +149,12 @@ pub struct RearrangeParams {
 }
 
 impl RearrangeParams {
+    /// Whether a goal cost (pixels², mean over keypoints) has reached the
+    /// goal: its RMS error is at most [`Self::stop_rms_px`].
+    pub(super) fn goal_reached(&self, cost: f32) -> bool {
+        cost.max(0.0).sqrt() <= self.stop_rms_px
+    }
+
     /// These settings planning with `dynamics`; the oracle, whose every
     /// rollout is a full simulated push, also gets
     /// [`PlannerParams::for_simulator`].
@@ -603,7 +611,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         if pushes.len() >= params.push_budget {
             break;
         }
-        if cost_now.max(0.0).sqrt() <= params.stop_rms_px {
+        if params.goal_reached(cost_now) {
             stop = StopReason::GoalReached;
             break;
         }
@@ -717,7 +725,7 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
             planning_s: plan.planning_s,
         });
         cost_now = cost_after;
-        if executed && progress.stalled(cost_after, redetected, params) && cost_now.max(0.0).sqrt() > params.stop_rms_px {
+        if executed && progress.stalled(cost_after, redetected, params) && !params.goal_reached(cost_now) {
             stop = StopReason::NoProgress;
             break;
         }

@@ -460,13 +460,12 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         baseline_validation_loss: baseline,
     };
     let mut best = net.params().to_vec();
+    // The average, and the live weights kept aside while validation runs on it.
     let mut average = if params.weight_average != 0.0 {
-        Some(WeightAverage::new(net.params(), params.weight_average)?)
+        Some((WeightAverage::new(net.params(), params.weight_average)?, net.params().to_vec()))
     } else {
         None
     };
-    // The live weights while validation runs on the average.
-    let mut live = if average.is_some() { net.params().to_vec() } else { Vec::new() };
     let mut since_best = 0;
     for epoch in 0..params.epochs {
         train_w.shuffle(&mut rng);
@@ -490,12 +489,12 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
                 }
             }
             adam.step(net.params_mut(), &grads, lr)?;
-            if let Some(avg) = average.as_mut() {
+            if let Some((avg, _)) = average.as_mut() {
                 avg.update(net.params())?;
             }
         }
         let train_loss = (sum / train_w.len() as f64) as f32;
-        if let Some(avg) = &average {
+        if let Some((avg, live)) = average.as_mut() {
             live.copy_from_slice(net.params());
             net.params_mut().copy_from_slice(avg.average());
         }
@@ -512,8 +511,8 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         } else {
             since_best += 1;
         }
-        if average.is_some() {
-            net.params_mut().copy_from_slice(&live);
+        if let Some((_, live)) = &average {
+            net.params_mut().copy_from_slice(live);
         }
         if since_best >= params.patience.max(1) {
             break;
