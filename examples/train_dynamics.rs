@@ -60,7 +60,8 @@
 //! `--validation-steps N` the rollout length of the validation loss that
 //! picks the kept epoch, 0 = `--rollout`'s (`TrainParams::validation_steps`) [0],
 //! `--weight-average X` validate and keep an exponential moving average of
-//! the weights with decay X, 0 = the live weights (`TrainParams::weight_average`) [0].
+//! the weights with decay X, 0 = the live weights (`TrainParams::weight_average`) [0],
+//! `--weight-decay X` AdamW's decoupled weight decay λ (`AdamParams::weight_decay`) [0].
 //! `TRAIN_DYNAMICS_DEBUG=1` prints the loss curves.
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
@@ -78,7 +79,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use d3fields_mppi::{
-    BatchDynamics, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
+    AdamParams, BatchDynamics, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
     RigidProjection, Sequence, TrainParams, checkpoint,
 };
 use nalgebra::Point3;
@@ -191,6 +192,7 @@ struct Settings {
     seed: u64,
     validation_steps: usize,
     weight_average: f32,
+    weight_decay: f32,
 }
 
 impl Default for Settings {
@@ -229,6 +231,7 @@ impl Default for Settings {
             seed: 0,
             validation_steps: 0,
             weight_average: 0.0,
+            weight_decay: 0.0,
         }
     }
 }
@@ -293,6 +296,7 @@ impl Settings {
                 "--seed" => s.seed = value.parse()?,
                 "--validation-steps" => s.validation_steps = value.parse()?,
                 "--weight-average" => s.weight_average = value.parse()?,
+                "--weight-decay" => s.weight_decay = value.parse()?,
                 "--frame" => s.frame = GraphFrame::from_name(&value).ok_or_else(|| format!("--frame takes world or push, got {value}"))?,
                 "--head" => s.head = OutputHead::from_name(&value).ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?,
                 other => return Err(format!("unknown flag {other}").into()),
@@ -609,6 +613,7 @@ fn main() -> Result<(), AnyError> {
             seed: s.seed,
             validation_steps: s.validation_steps,
             weight_average: s.weight_average,
+            adam: AdamParams { weight_decay: s.weight_decay, ..AdamParams::default() },
             loss: if s.huber_mm > 0.0 { PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) } } else { PointLoss::Squared },
             ..TrainParams::default()
         };

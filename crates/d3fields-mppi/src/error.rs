@@ -44,6 +44,9 @@ pub enum Error {
     /// A data set is empty or inconsistent.
     #[error("dataset: {0}")]
     Dataset(String),
+    /// An error of the core crate's types (e.g. [`crate::Adam`]'s).
+    #[error(transparent)]
+    Core(#[from] d3fields_core::Error),
 }
 
 /// `Result` with this crate's [`Error`].

@@ -9,15 +9,15 @@
 //!   many graphs; [`rigid`] projects
 //!   predictions onto rigid motions; [`push`] rolls pushes out with it as
 //!   [`PushDynamics`] for the planner.
-//! - [`dataset`], [`mod@train`], [`adam`], [`weight_average`], [`checkpoint`]:
+//! - [`dataset`], [`mod@train`], [`weight_average`], [`checkpoint`]:
 //!   push data sets, training with backpropagation through time, and
-//!   safetensors weights.
+//!   safetensors weights; [`adam`] is the core crate's optimiser, which the
+//!   tracker uses too.
 #![warn(missing_docs)]
 // Negated comparisons (`!(x > 0.0)`) are deliberate: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![allow(clippy::needless_range_loop)]
 
-pub mod adam;
 pub mod checkpoint;
 pub mod dataset;
 pub mod dynamics;
@@ -36,6 +36,7 @@ pub mod rigid;
 pub mod train;
 pub mod weight_average;
 
+pub use d3fields_core::adam;
 pub use adam::{Adam, AdamParams};
 pub use dataset::{Dataset, Sequence, Window};
 pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};

@@ -439,10 +439,17 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
     if !(params.learning_rate > 0.0) || !params.learning_rate.is_finite() {
         return Err(Error::InvalidParameter { name: "learning_rate", reason: "must be positive".into() });
     }
+    let decay = params.adam.weight_decay;
+    if !(decay >= 0.0 && decay * params.learning_rate < 1.0) {
+        return Err(Error::InvalidParameter {
+            name: "adam.weight_decay",
+            reason: format!("must be at least 0 with weight_decay · learning_rate below 1, got {decay}"),
+        });
+    }
     let scale = net.config().graph.displacement_scale;
     let baseline = no_motion_loss(data, &val_w, val_steps, scale, params.loss)?;
     let mut ws = RolloutWorkspace::new(net)?;
-    let mut adam = Adam::new(net.num_params(), params.adam.clone());
+    let mut adam = Adam::new(net.num_params(), params.adam);
     let mut grads = vec![0.0f32; net.num_params()];
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(params.seed ^ 0x5eed);
     let bar = match params.progress {

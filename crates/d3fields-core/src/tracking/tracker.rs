@@ -342,7 +342,7 @@ fn track_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &Tracker
         if n_valid > 0 && loss < best.0 {
             best = (loss, theta, n_valid);
         }
-        adam.step(&mut theta, &grad, learning_rate(params, i));
+        adam.step(&mut theta, &grad, learning_rate(params, i))?;
     }
     // Keep the best increment seen (the last Adam step is not evaluated).
     let (loss, theta, n_valid) = best;
@@ -402,7 +402,7 @@ fn track_non_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &Tra
         if n_valid > 0 && loss < best.0 {
             best = (loss, delta.clone(), n_valid);
         }
-        adam.step(&mut delta, &grad, learning_rate(params, i));
+        adam.step(&mut delta, &grad, learning_rate(params, i))?;
     }
     let (loss, delta, n_valid) = best;
     if !loss.is_finite() {

@@ -1,7 +1,7 @@
 //! Training on a toy rigid-push data set, and planning with the learned model.
 
 use d3fields_mppi::{
-    Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams,
+    AdamParams, Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams,
     PointLoss, PusherShape, RigidProjection, RolloutWorkspace, Sequence, TrainParams, Covariance, Bounds, evaluate, no_motion_loss,
     rollout_loss, train,
 };
@@ -162,6 +162,37 @@ fn weight_average_is_validated_and_kept_without_changing_training() {
     assert_eq!(report.best_validation_loss, report.validation_loss[report.best_epoch]);
     for decay in [1.0, -0.1, f32::NAN] {
         let bad = TrainParams { weight_average: decay, ..params.clone() };
+        assert!(train(&mut PropNet::new(toy_config(), 3).expect("net"), &data, &bad).is_err(), "decay {decay}");
+    }
+}
+
+/// AdamW's decoupled weight decay reaches training through
+/// `TrainParams::adam`: with the same seed, a decay shrinks the trained
+/// weights' norm against plain Adam, and a negative, NaN or too large
+/// decay (`λ · learning_rate ≥ 1`) is an error.
+#[test]
+fn weight_decay_shrinks_the_trained_weights() {
+    let data = Dataset::new((0..24).map(|s| toy_sequence(s, 6)).collect()).expect("data");
+    let params = TrainParams {
+        epochs: 3,
+        batch_size: 4,
+        learning_rate: 3e-3,
+        rollout_steps: 1,
+        validation_fraction: 0.25,
+        patience: 100,
+        seed: 7,
+        progress: Progress::Hidden,
+        ..Default::default()
+    };
+    let norm = |net: &PropNet| net.params().iter().map(|x| x * x).sum::<f32>().sqrt();
+    let mut plain = PropNet::new(toy_config(), 3).expect("net");
+    train(&mut plain, &data, &params).expect("train");
+    let mut decayed = PropNet::new(toy_config(), 3).expect("net");
+    let with_decay = TrainParams { adam: AdamParams { weight_decay: 20.0, ..AdamParams::default() }, ..params.clone() };
+    train(&mut decayed, &data, &with_decay).expect("train");
+    assert!(norm(&decayed) < 0.9 * norm(&plain), "{} vs {}", norm(&decayed), norm(&plain));
+    for decay in [-0.1, f32::NAN, 1.0 / 3e-3] {
+        let bad = TrainParams { adam: AdamParams { weight_decay: decay, ..AdamParams::default() }, ..params.clone() };
         assert!(train(&mut PropNet::new(toy_config(), 3).expect("net"), &data, &bad).is_err(), "decay {decay}");
     }
 }
