@@ -219,8 +219,9 @@ pub(crate) fn fused_available() -> bool {
 /// and a small stack buffer, written to `out` (`rows × 64`). Each output is
 /// `Σ_k x_k w_k` as one in-order FMA chain from zero, then `+ b` and the ReLU:
 /// the same operations as faer's gemm followed by `bias_relu`, so the results
-/// are bit-identical (checked in the tests). AVX-512 runs 6 rows at a time
-/// with explicit intrinsics, anything else [`edge_pipeline_rows`].
+/// are bit-identical (checked in the tests). AVX-512 and AVX2+FMA run 6
+/// rows at a time with explicit intrinsics, anything else
+/// [`edge_pipeline_rows`].
 pub(crate) fn edge_pipeline_fused(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -229,8 +230,74 @@ pub(crate) fn edge_pipeline_fused(x: &[f32], layers: &[DenseT<'_>], out: &mut [f
             unsafe { edge_pipeline_avx512(x, layers, out) };
             return;
         }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            unsafe { edge_pipeline_avx2(x, layers, out) };
+            return;
+        }
     }
     edge_pipeline_rows(x, layers, out);
+}
+
+/// [`edge_pipeline_fused`] with `AVX2_ROWS` rows at a time, the products by
+/// [`dense_rows_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn edge_pipeline_avx2(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
+    const R: usize = AVX2_ROWS;
+    const H: usize = FUSED_WIDTH;
+    let Some(in0) = layers.first().map(|l| l.in_dim) else { return };
+    let rows = out.len() / H;
+    let mut bufs = Rows([[[0.0f32; H]; R]; 3]);
+    let mut one = Rows([[[0.0f32; H]; 1]; 3]);
+    let mut r0 = 0;
+    while r0 < rows {
+        if r0 + R <= rows {
+            fused_rows(&x[r0 * in0..(r0 + R) * in0], layers, &mut bufs.0, &mut out[r0 * H..(r0 + R) * H], |x, l, acc| dense_rows_avx2::<R>(x, l, acc));
+            r0 += R;
+        } else {
+            fused_rows(&x[r0 * in0..(r0 + 1) * in0], layers, &mut one.0, &mut out[r0 * H..(r0 + 1) * H], |x, l, acc| dense_rows_avx2::<1>(x, l, acc));
+            r0 += 1;
+        }
+    }
+}
+
+/// Rows the AVX2 pipeline carries together: for each 16-column block of the
+/// output, 6 × 2 accumulator registers, 2 of weights and 1 broadcast, 15 of
+/// the 16 `ymm` registers, so each weight load serves 6 FMAs (the 6 × 16
+/// micro-kernel shape of BLIS's Haswell kernels).
+const AVX2_ROWS: usize = 6;
+
+/// `acc[r] = Σ_k x[r][k] · Wᵀ[k]` with AVX2+FMA intrinsics, one 16-column
+/// block at a time: the same in-order FMA chain per entry as [`dense_rows`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn dense_rows_avx2<const R: usize>(x: &[f32], l: &DenseT<'_>, out: &mut [[f32; FUSED_WIDTH]; R]) {
+    use std::arch::x86_64::{__m256, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps};
+    const BLOCK: usize = 16;
+    let n = l.in_dim;
+    let x = &x[..R * n];
+    let wt = l.wt.as_chunks::<FUSED_WIDTH>().0;
+    for c0 in (0..FUSED_WIDTH).step_by(BLOCK) {
+        let mut acc: [[__m256; 2]; R] = [[_mm256_setzero_ps(); 2]; R];
+        for (k, w) in wt.iter().enumerate().take(n) {
+            // SAFETY: `w` holds 64 floats and `c0 + 16 ≤ 64`: two 8-float vectors.
+            let wv: [__m256; 2] = std::array::from_fn(|q| unsafe { _mm256_loadu_ps(w.as_ptr().add(c0 + 8 * q)) });
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let xv = _mm256_set1_ps(x[r * n + k]);
+                for (a, wq) in acc_r.iter_mut().zip(&wv) {
+                    *a = _mm256_fmadd_ps(xv, *wq, *a);
+                }
+            }
+        }
+        for (o, a) in out.iter_mut().zip(&acc) {
+            for (q, v) in a.iter().enumerate() {
+                // SAFETY: `o` holds 64 floats and `c0 + 16 ≤ 64`: two 8-float vectors.
+                unsafe { _mm256_storeu_ps(o.as_mut_ptr().add(c0 + 8 * q), *v) };
+            }
+        }
+    }
 }
 
 /// [`edge_pipeline_fused`] with `AVX512_ROWS` rows at a time, the products by
@@ -459,6 +526,23 @@ mod tests {
         edge_pipeline_rows(&x, &layers, &mut portable);
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&portable), bits(&out));
+        // Each explicit-SIMD kernel this CPU can run, not only the one the
+        // dispatch picks (an AVX-512 machine would otherwise never test AVX2's).
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                let mut avx2 = vec![f32::NAN; rows * H];
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                unsafe { edge_pipeline_avx2(&x, &layers, &mut avx2) };
+                assert_eq!(bits(&portable), bits(&avx2), "avx2");
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                let mut avx512 = vec![f32::NAN; rows * H];
+                // SAFETY: the CPU supports AVX-512F, checked just above.
+                unsafe { edge_pipeline_avx512(&x, &layers, &mut avx512) };
+                assert_eq!(bits(&portable), bits(&avx512), "avx512");
+            }
+        }
         for r in 0..rows {
             let mut v: Vec<f32> = x[r * in0..(r + 1) * in0].to_vec();
             for l in &layers {
