@@ -244,22 +244,7 @@ pub(crate) fn edge_pipeline_fused(x: &[f32], layers: &[DenseT<'_>], out: &mut [f
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn edge_pipeline_avx2(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
-    const R: usize = AVX2_ROWS;
-    const H: usize = FUSED_WIDTH;
-    let Some(in0) = layers.first().map(|l| l.in_dim) else { return };
-    let rows = out.len() / H;
-    let mut bufs = Rows([[[0.0f32; H]; R]; 3]);
-    let mut one = Rows([[[0.0f32; H]; 1]; 3]);
-    let mut r0 = 0;
-    while r0 < rows {
-        if r0 + R <= rows {
-            fused_rows(&x[r0 * in0..(r0 + R) * in0], layers, &mut bufs.0, &mut out[r0 * H..(r0 + R) * H], |x, l, acc| dense_rows_avx2::<R>(x, l, acc));
-            r0 += R;
-        } else {
-            fused_rows(&x[r0 * in0..(r0 + 1) * in0], layers, &mut one.0, &mut out[r0 * H..(r0 + 1) * H], |x, l, acc| dense_rows_avx2::<1>(x, l, acc));
-            r0 += 1;
-        }
-    }
+    in_row_blocks::<AVX2_ROWS>(x, layers, out, |x, l, acc| dense_rows_avx2(x, l, acc), |x, l, acc| dense_rows_avx2(x, l, acc));
 }
 
 /// Rows the AVX2 pipeline carries together: for each 16-column block of the
@@ -305,22 +290,7 @@ fn dense_rows_avx2<const R: usize>(x: &[f32], l: &DenseT<'_>, out: &mut [[f32; F
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn edge_pipeline_avx512(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
-    const R: usize = AVX512_ROWS;
-    const H: usize = FUSED_WIDTH;
-    let Some(in0) = layers.first().map(|l| l.in_dim) else { return };
-    let rows = out.len() / H;
-    let mut bufs = Rows([[[0.0f32; H]; R]; 3]);
-    let mut one = Rows([[[0.0f32; H]; 1]; 3]);
-    let mut r0 = 0;
-    while r0 < rows {
-        if r0 + R <= rows {
-            fused_rows(&x[r0 * in0..(r0 + R) * in0], layers, &mut bufs.0, &mut out[r0 * H..(r0 + R) * H], |x, l, acc| dense_rows_avx512::<R>(x, l, acc));
-            r0 += R;
-        } else {
-            fused_rows(&x[r0 * in0..(r0 + 1) * in0], layers, &mut one.0, &mut out[r0 * H..(r0 + 1) * H], |x, l, acc| dense_rows_avx512::<1>(x, l, acc));
-            r0 += 1;
-        }
-    }
+    in_row_blocks::<AVX512_ROWS>(x, layers, out, |x, l, acc| dense_rows_avx512(x, l, acc), |x, l, acc| dense_rows_avx512(x, l, acc));
 }
 
 /// Rows the AVX-512 pipeline carries together: 6 × 4 accumulator registers
@@ -359,20 +329,35 @@ dispatch! {
     /// [`edge_pipeline_fused`] in portable code (compiled for AVX2+FMA where
     /// present), 4 rows at a time.
     fn edge_pipeline_rows(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
-        const H: usize = FUSED_WIDTH;
-        let Some(in0) = layers.first().map(|l| l.in_dim) else { return };
-        let rows = out.len() / H;
-        let mut bufs = Rows([[[0.0f32; H]; FUSED_ROWS]; 3]);
-        let mut one = Rows([[[0.0f32; H]; 1]; 3]);
-        let mut r0 = 0;
-        while r0 < rows {
-            if r0 + FUSED_ROWS <= rows {
-                fused_rows(&x[r0 * in0..(r0 + FUSED_ROWS) * in0], layers, &mut bufs.0, &mut out[r0 * H..(r0 + FUSED_ROWS) * H], dense_rows::<FUSED_ROWS>);
-                r0 += FUSED_ROWS;
-            } else {
-                fused_rows(&x[r0 * in0..(r0 + 1) * in0], layers, &mut one.0, &mut out[r0 * H..(r0 + 1) * H], dense_rows::<1>);
-                r0 += 1;
-            }
+        in_row_blocks::<FUSED_ROWS>(x, layers, out, dense_rows::<FUSED_ROWS>, dense_rows::<1>);
+    }
+}
+
+/// The driver of every build of [`edge_pipeline_fused`]: the rows of `x`
+/// through [`fused_rows`] `R` at a time with the products by `block`, the
+/// last `rows mod R` one at a time by `row`. Inlined into its caller, so it
+/// and the two closures compile with the caller's instruction set.
+#[inline(always)]
+fn in_row_blocks<const R: usize>(
+    x: &[f32],
+    layers: &[DenseT<'_>],
+    out: &mut [f32],
+    block: impl Fn(&[f32], &DenseT<'_>, &mut [[f32; FUSED_WIDTH]; R]),
+    row: impl Fn(&[f32], &DenseT<'_>, &mut [[f32; FUSED_WIDTH]; 1]),
+) {
+    const H: usize = FUSED_WIDTH;
+    let Some(in0) = layers.first().map(|l| l.in_dim) else { return };
+    let rows = out.len() / H;
+    let mut bufs = Rows([[[0.0f32; H]; R]; 3]);
+    let mut one = Rows([[[0.0f32; H]; 1]; 3]);
+    let mut r0 = 0;
+    while r0 < rows {
+        if r0 + R <= rows {
+            fused_rows(&x[r0 * in0..(r0 + R) * in0], layers, &mut bufs.0, &mut out[r0 * H..(r0 + R) * H], &block);
+            r0 += R;
+        } else {
+            fused_rows(&x[r0 * in0..(r0 + 1) * in0], layers, &mut one.0, &mut out[r0 * H..(r0 + 1) * H], &row);
+            r0 += 1;
         }
     }
 }

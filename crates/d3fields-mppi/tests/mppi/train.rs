@@ -128,16 +128,12 @@ fn validation_steps_set_the_validation_rollout() {
     assert!(train(&mut net, &data, &long).is_err());
 }
 
-/// A weight average changes what validation sees and keeps, never the
-/// training itself: with the same seed the live weights follow the same path
-/// (identical training losses), the validation losses differ, and the kept
-/// weights are the averaged ones of the best epoch (their loss recomputed
-/// with `evaluate`). A decay outside `[0, 1)` is an error.
-#[test]
-fn weight_average_is_validated_and_kept_without_changing_training() {
+/// A few epochs on 24 toy sequences, validating on a quarter of them
+/// (split seed 7), with early stopping off.
+fn short_training(epochs: usize) -> (Dataset, TrainParams) {
     let data = Dataset::new((0..24).map(|s| toy_sequence(s, 6)).collect()).expect("data");
     let params = TrainParams {
-        epochs: 4,
+        epochs,
         batch_size: 4,
         learning_rate: 3e-3,
         rollout_steps: 1,
@@ -147,6 +143,17 @@ fn weight_average_is_validated_and_kept_without_changing_training() {
         progress: Progress::Hidden,
         ..Default::default()
     };
+    (data, params)
+}
+
+/// A weight average changes what validation sees and keeps, never the
+/// training itself: with the same seed the live weights follow the same path
+/// (identical training losses), the validation losses differ, and the kept
+/// weights are the averaged ones of the best epoch (their loss recomputed
+/// with `evaluate`). A decay outside `[0, 1)` is an error.
+#[test]
+fn weight_average_is_validated_and_kept_without_changing_training() {
+    let (data, params) = short_training(4);
     let mut live = PropNet::new(toy_config(), 3).expect("net");
     let plain = train(&mut live, &data, &params).expect("train");
     let mut averaged = PropNet::new(toy_config(), 3).expect("net");
@@ -172,18 +179,7 @@ fn weight_average_is_validated_and_kept_without_changing_training() {
 /// decay (`λ · learning_rate ≥ 1`) is an error.
 #[test]
 fn weight_decay_shrinks_the_trained_weights() {
-    let data = Dataset::new((0..24).map(|s| toy_sequence(s, 6)).collect()).expect("data");
-    let params = TrainParams {
-        epochs: 3,
-        batch_size: 4,
-        learning_rate: 3e-3,
-        rollout_steps: 1,
-        validation_fraction: 0.25,
-        patience: 100,
-        seed: 7,
-        progress: Progress::Hidden,
-        ..Default::default()
-    };
+    let (data, params) = short_training(3);
     let norm = |net: &PropNet| net.params().iter().map(|x| x * x).sum::<f32>().sqrt();
     let mut plain = PropNet::new(toy_config(), 3).expect("net");
     train(&mut plain, &data, &params).expect("train");
