@@ -11,7 +11,7 @@
 //!
 //! `λ = 0` (the default) is plain Adam.
 
-use crate::error::{Error, Result};
+use crate::error::{check_len, Result};
 
 /// Adam's hyper-parameters (PyTorch's defaults; the learning rate is an
 /// argument of [`Adam::step`] so that schedules can change it).
@@ -71,12 +71,8 @@ impl Adam {
     /// One step of learning rate `lr` on `theta` with gradient `grad`; both
     /// must have the `n` entries the state was made for.
     pub fn step(&mut self, theta: &mut [f32], grad: &[f32], lr: f32) -> Result<()> {
-        let n = self.m.len();
-        for (argument, len) in [("theta", theta.len()), ("grad", grad.len())] {
-            if len != n {
-                return Err(Error::Shape { location: String::new(), argument, expected: format!("[{n}]"), actual: format!("[{len}]") });
-            }
-        }
+        check_len("theta", theta.len(), self.m.len())?;
+        check_len("grad", grad.len(), self.m.len())?;
         let AdamParams { beta1, beta2, epsilon, weight_decay } = self.params;
         self.t = self.t.saturating_add(1);
         let c1 = 1.0 - beta1.powi(self.t);
@@ -94,6 +90,7 @@ impl Adam {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::Error;
 
     #[test]
     fn weight_decay_is_decoupled_from_the_gradient() {

@@ -10,7 +10,7 @@ use super::describe::{Outputs, Sources};
 use super::geometry::geometry_chunk;
 use super::projection::{relative_depth, Consts, ViewKernel};
 use super::reference::{self, ReferenceSample};
-use crate::error::{Error, Result};
+use crate::error::{check_len, Error, Result};
 use crate::params::FieldParams;
 use crate::simd::SimdLevel;
 use crate::view::{DescriptorStorage, View};
@@ -426,9 +426,3 @@ fn check_points(points: &[[f32; 3]]) -> Result<()> {
     Ok(())
 }
 
-fn check_len(argument: &'static str, actual: usize, expected: usize) -> Result<()> {
-    if actual != expected {
-        return Err(Error::Shape { location: String::new(), argument, expected: format!("{expected} elements"), actual: format!("{actual} elements") });
-    }
-    Ok(())
-}
