@@ -8,7 +8,7 @@
 //!
 //! Run: `cargo bench --bench field`.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use d3fields_core::synthetic::{w1_grid, w1_views};
 use d3fields_core::{Cotangents, Field, FieldParams, SimdLevel};
 
@@ -22,7 +22,12 @@ fn setup() -> (Field, Vec<[f32; 3]>) {
 fn near_surface(field: &Field, grid: &[[f32; 3]], n: usize) -> Vec<[f32; 3]> {
     let g = field.geometry(grid).expect("geometry");
     let mu = field.params().mu as f32;
-    let near: Vec<[f32; 3]> = grid.iter().zip(g.d.iter().zip(&g.valid)).filter(|(_, (d, v))| **v && d.abs() < 0.5 * mu).map(|(p, _)| *p).collect();
+    let near: Vec<[f32; 3]> = grid
+        .iter()
+        .zip(g.d.iter().zip(&g.valid))
+        .filter(|(_, (d, v))| **v && d.abs() < 0.5 * mu)
+        .map(|(p, _)| *p)
+        .collect();
     eprintln!("W1: {} of {} grid points are valid with |d| < mu/2", near.len(), grid.len());
     let stride = (near.len() / n).max(1);
     near.into_iter().step_by(stride).take(n).collect()
@@ -51,21 +56,27 @@ fn bench(c: &mut Criterion) {
     let (mut d, mut valid) = (vec![0.0; grid.len()], vec![false; grid.len()]);
     for level in [SimdLevel::detect(), SimdLevel::Scalar] {
         let f = field.clone().with_simd(level);
-        g.bench_function(BenchmarkId::from_parameter(format!("{level:?}")), |b| b.iter(|| f.geometry_into(&grid, &mut d, &mut valid).expect("geometry")));
+        g.bench_function(BenchmarkId::from_parameter(format!("{level:?}")), |b| {
+            b.iter(|| f.geometry_into(&grid, &mut d, &mut valid).expect("geometry"))
+        });
     }
     g.finish();
 
     let points = near_surface(&field, &grid, 100_000);
     let flops = descriptor_flops(&field, &points);
     eprintln!("descriptor pass: {} points, {:.3} GFLOP per call (2 × multiply-adds)", points.len(), flops * 1e-9);
-    let half = Field::new(field.views().iter().cloned().map(|v| v.with_f16_descriptors()).collect(), FieldParams::default()).expect("f16 field");
+    let half =
+        Field::new(field.views().iter().cloned().map(|v| v.with_f16_descriptors()).collect(), FieldParams::default())
+            .expect("f16 field");
     let mut g = c.benchmark_group("W1 descriptors + masks (100 k near-surface points, C = 1024)");
     g.throughput(Throughput::Elements(points.len() as u64));
     g.sample_size(10);
     let mut feats = vec![0.0; points.len() * field.channels()];
     let mut masks = vec![0.0; points.len() * field.instances()];
     for (name, f) in [("f32", &field), ("f16", &half)] {
-        g.bench_function(name, |b| b.iter(|| f.describe_into(&points, &mut feats, &mut masks, &mut []).expect("describe")));
+        g.bench_function(name, |b| {
+            b.iter(|| f.describe_into(&points, &mut feats, &mut masks, &mut []).expect("describe"))
+        });
     }
     g.finish();
 
@@ -81,7 +92,9 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             field.geometry_into(&keypoints, &mut d, &mut valid).expect("geometry");
             field.describe_into(&keypoints, &mut feats, &mut [], &mut []).expect("describe");
-            field.backward_into(&keypoints, Cotangents { grad_d: &d, grad_f: &grad_f, grad_p: &[] }, &mut grad_x).expect("backward");
+            field
+                .backward_into(&keypoints, Cotangents { grad_d: &d, grad_f: &grad_f, grad_p: &[] }, &mut grad_x)
+                .expect("backward");
         })
     });
     g.finish();

@@ -4,7 +4,7 @@
 //!
 //! Run: `cargo bench --bench mesh`.
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use d3fields_core::mesh::{MarchingCubes, Mesh, MeshParams, VertexAttributes, VertexOutputs};
 use d3fields_core::synthetic::{w1_grid, w1_views};
 use d3fields_core::{Field, FieldParams};
@@ -20,20 +20,31 @@ fn bench(c: &mut Criterion) {
     let mut mc = MarchingCubes::new();
     let mut mesh = Mesh::default();
     mc.extract_into(&grid, &g.d, &g.valid, &params, &mut mesh).expect("extract");
-    eprintln!("W1 mesh: {} vertices, {} triangles; rayon threads: {}", mesh.num_vertices(), mesh.num_triangles(), rayon::current_num_threads());
+    eprintln!(
+        "W1 mesh: {} vertices, {} triangles; rayon threads: {}",
+        mesh.num_vertices(),
+        mesh.num_triangles(),
+        rayon::current_num_threads()
+    );
 
     let mut group = c.benchmark_group("W1 marching cubes (1.925 M nodes, 4 mm)");
     group.throughput(Throughput::Elements(grid.len() as u64));
     group.sample_size(30);
-    group.bench_function("extract (reused workspace)", |b| b.iter(|| mc.extract_into(&grid, &g.d, &g.valid, &params, &mut mesh).expect("extract")));
-    group.bench_function("extract (fresh workspace)", |b| b.iter(|| MarchingCubes::new().extract(&grid, &g.d, &g.valid, &params).expect("extract")));
+    group.bench_function("extract (reused workspace)", |b| {
+        b.iter(|| mc.extract_into(&grid, &g.d, &g.valid, &params, &mut mesh).expect("extract"))
+    });
+    group.bench_function("extract (fresh workspace)", |b| {
+        b.iter(|| MarchingCubes::new().extract(&grid, &g.d, &g.valid, &params).expect("extract"))
+    });
     group.finish();
 
     let mut group = c.benchmark_group("W1 vertex attributes (C = 64)");
     group.throughput(Throughput::Elements(mesh.num_vertices() as u64));
     group.sample_size(10);
     let mut attrs = VertexAttributes::default();
-    group.bench_function("normals + descriptors + masks + colour", |b| b.iter(|| attrs.evaluate_into(&field, &mesh, &VertexOutputs::default()).expect("attributes")));
+    group.bench_function("normals + descriptors + masks + colour", |b| {
+        b.iter(|| attrs.evaluate_into(&field, &mesh, &VertexOutputs::default()).expect("attributes"))
+    });
     group.finish();
 }
 

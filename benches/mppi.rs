@@ -14,8 +14,8 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use d3fields_mppi::{
-    Activations, BatchDynamics, Bounds, Covariance, FnCost, FnDynamics, GraphBatch, GraphBuilder, Mppi, MppiParams, NetworkConfig,
-    PropNet, PushDynamics, PushParams, Record, Scene,
+    Activations, BatchDynamics, Bounds, Covariance, FnCost, FnDynamics, GraphBatch, GraphBuilder, Mppi, MppiParams,
+    NetworkConfig, PropNet, PushDynamics, PushParams, Record, Scene,
 };
 use std::hint::black_box;
 
@@ -68,7 +68,12 @@ fn gnn(c: &mut Criterion) {
     };
     let (pts, ids) = two_instances();
     let scenes: Vec<Scene> = (0..128)
-        .map(|k| Scene { objects: &pts, instance_ids: &ids, pusher: [-0.015, -0.04 + 0.0006 * k as f32, 0.0], pusher_displacement: [0.02, 0.0, 0.0] })
+        .map(|k| Scene {
+            objects: &pts,
+            instance_ids: &ids,
+            pusher: [-0.015, -0.04 + 0.0006 * k as f32, 0.0],
+            pusher_displacement: [0.02, 0.0, 0.0],
+        })
         .collect();
     let mut builder = match GraphBuilder::new(net.config().graph.clone()) {
         Ok(b) => b,

@@ -2,7 +2,7 @@
 //! (4 × 480 × 640 rays) of a tabletop with a shoe, a mug, a box, a T-block
 //! and 150 debris pieces.
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sim_rapier::{Category, ObjectSpec, RenderParams, Scene, SceneSpec};
 
 fn bench_render(c: &mut Criterion) {

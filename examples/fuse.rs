@@ -16,7 +16,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     let views = w1_views(1024, 0)?;
     let field = Field::new(views, FieldParams::default())?;
-    println!("scene: 4 views 480x640, descriptors 48x64x1024, rendered in {:.2} s (SIMD: {:?})", t.elapsed().as_secs_f64(), field.simd());
+    println!(
+        "scene: 4 views 480x640, descriptors 48x64x1024, rendered in {:.2} s (SIMD: {:?})",
+        t.elapsed().as_secs_f64(),
+        field.simd()
+    );
 
     let grid = w1_grid();
     let points = grid.points();
@@ -60,7 +64,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("near-surface points per instance (0 = table): {counts:?}");
     let near_points: Vec<[f32; 3]> = near.iter().map(|&i| points[i]).collect();
     let path = std::path::Path::new(&out_dir).join("fuse_instances.ply");
-    d3fields_core::ply::write_point_cloud(std::io::BufWriter::new(std::fs::File::create(&path)?), &near_points, &colors)?;
+    d3fields_core::ply::write_point_cloud(
+        std::io::BufWriter::new(std::fs::File::create(&path)?),
+        &near_points,
+        &colors,
+    )?;
     println!("wrote {}", path.display());
     Ok(())
 }

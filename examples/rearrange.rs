@@ -20,7 +20,7 @@ use std::error::Error;
 use std::path::PathBuf;
 
 use d3fields::core::record::Recorder;
-use d3fields::rearrange::{run_episode, DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec};
+use d3fields::rearrange::{DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec, run_episode};
 use d3fields::sim::Rendering;
 
 struct Args {
@@ -36,7 +36,17 @@ struct Args {
 }
 
 fn parse() -> Result<Args, Box<dyn Error>> {
-    let mut a = Args { task: Task::PushSingle, seed: 0, dynamics: DynamicsChoice::Learned, budget: None, samples: None, iterations: None, track_every_m: None, out: PathBuf::from("out"), record: None };
+    let mut a = Args {
+        task: Task::PushSingle,
+        seed: 0,
+        dynamics: DynamicsChoice::Learned,
+        budget: None,
+        samples: None,
+        iterations: None,
+        track_every_m: None,
+        out: PathBuf::from("out"),
+        record: None,
+    };
     let mut record = Some(None);
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -75,7 +85,17 @@ fn side_by_side(images: &[&Rendering]) -> Rendering {
         }
         x0 += r.width;
     }
-    Rendering { width, height, depth_m: Vec::new(), labels: Vec::new(), rgb, descriptors: Vec::new(), grid_rows: 0, grid_cols: 0, channels: 0 }
+    Rendering {
+        width,
+        height,
+        depth_m: Vec::new(),
+        labels: Vec::new(),
+        rgb,
+        descriptors: Vec::new(),
+        grid_rows: 0,
+        grid_cols: 0,
+        channels: 0,
+    }
 }
 
 fn metrics(report: &EpisodeReport) -> serde_json::Value {
@@ -148,7 +168,12 @@ fn main() -> Result<(), Box<dyn Error>> {
     if let Some(r) = recorder {
         r.finish()?;
     }
-    println!("start: goal cost {:.0} px² (rms {:.1} px), ground-truth error {:.1} mm", report.initial_cost, report.initial_cost.sqrt(), report.initial_error_m * 1e3);
+    println!(
+        "start: goal cost {:.0} px² (rms {:.1} px), ground-truth error {:.1} mm",
+        report.initial_cost,
+        report.initial_cost.sqrt(),
+        report.initial_error_m * 1e3
+    );
     for (k, p) in report.pushes.iter().enumerate() {
         println!(
             "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}), error {:.1} → {:.1} mm (tracking {:.1} mm{}), planned in {:.2} s",
@@ -202,6 +227,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     images.extend(report.goal_renderings.iter());
     side_by_side(&images).save_rgb_png(&args.out.join("rearrange.png"))?;
     std::fs::write(args.out.join("metrics.json"), serde_json::to_string_pretty(&metrics(&report))?)?;
-    println!("wrote {}/rearrange.png, metrics.json{}", args.out.display(), args.record.map_or(String::new(), |p| format!(", {}", p.display())));
+    println!(
+        "wrote {}/rearrange.png, metrics.json{}",
+        args.out.display(),
+        args.record.map_or(String::new(), |p| format!(", {}", p.display()))
+    );
     Ok(())
 }

@@ -16,7 +16,7 @@ use std::error::Error;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use d3fields::rearrange::{run_episode, EpisodeReport, RearrangeParams, Task, TaskSpec};
+use d3fields::rearrange::{EpisodeReport, RearrangeParams, Task, TaskSpec, run_episode};
 
 fn percentile(v: &[f64], q: f64) -> f64 {
     let mut v = v.to_vec();
@@ -53,7 +53,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     for &task in &tasks {
         for dyn_name in &dynamics {
             if task == Task::Debris && dyn_name == "sim" {
-                println!("debris sim: skipped (the oracle does not copy debris scenes: one rollout of a 300-piece push takes 1–8 s)");
+                println!(
+                    "debris sim: skipped (the oracle does not copy debris scenes: one rollout of a 300-piece push takes 1–8 s)"
+                );
                 continue;
             }
             let params = params_for(dyn_name, budget)?;
@@ -89,7 +91,8 @@ fn main() -> Result<(), Box<dyn Error>> {
             let n = reports.len().max(1) as f64;
             let errors: Vec<f64> = reports.iter().map(|r| r.final_error_m * 1e3).collect();
             let inside: Vec<f64> = reports.iter().filter_map(|r| r.final_fraction_inside).collect();
-            let inside = if inside.is_empty() { "—".to_string() } else { format!("{:.0}%", 100.0 * percentile(&inside, 0.5)) };
+            let inside =
+                if inside.is_empty() { "—".to_string() } else { format!("{:.0}%", 100.0 * percentile(&inside, 0.5)) };
             let line = format!(
                 "| {task} | {dyn_name} | {} | {:.0}% | {:.1} | {:.1} | {inside} | {:.1} | {:.2} |",
                 reports.len(),

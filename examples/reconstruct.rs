@@ -16,13 +16,13 @@
 
 use std::time::Instant;
 
-use d3fields_core::association::{associate, AssociationParams, ViewSegmentation};
-use d3fields_core::dataset::{color_descriptor, ReferenceLayout};
+use d3fields_core::association::{AssociationParams, ViewSegmentation, associate};
+use d3fields_core::dataset::{ReferenceLayout, color_descriptor};
 use d3fields_core::export::png::{save_rgb, save_view_pngs};
-use d3fields_core::export::{render_mesh, RenderParams};
+use d3fields_core::export::{RenderParams, render_mesh};
 use d3fields_core::mesh::{MarchingCubes, MeshParams, VertexAttributes, VertexOutputs};
-use d3fields_core::pca::{to_u8, Pca, PcaParams};
-use d3fields_core::ply::{save_mesh, MeshAttributes};
+use d3fields_core::pca::{Pca, PcaParams, to_u8};
+use d3fields_core::ply::{MeshAttributes, save_mesh};
 use d3fields_core::record::Recorder;
 use d3fields_core::synthetic::{label_color, w1_grid, w1_views};
 use d3fields_core::{Camera, Field, FieldParams, InstanceMasks, Intrinsics, View};
@@ -60,20 +60,39 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let t = Instant::now();
     let attrs = VertexAttributes::evaluate(&field, &mesh, &VertexOutputs::default())?;
-    println!("attributes  {:8.1} ms  normals, {} descriptor and {} instance channels", ms(t), attrs.channels, attrs.num_instances);
+    println!(
+        "attributes  {:8.1} ms  normals, {} descriptor and {} instance channels",
+        ms(t),
+        attrs.channels,
+        attrs.num_instances
+    );
 
     let t = Instant::now();
     // Foreground = instance ≠ 0; real data without segmentation has none, so fit on all vertices.
     let has_fg = attrs.instances.iter().any(|&i| i != 0);
-    let pca = if has_fg { Pca::fit_foreground(&attrs.features, attrs.channels, &attrs.instances, &PcaParams::default())? } else { Pca::fit(&attrs.features, attrs.channels, &PcaParams::default())? };
+    let pca = if has_fg {
+        Pca::fit_foreground(&attrs.features, attrs.channels, &attrs.instances, &PcaParams::default())?
+    } else {
+        Pca::fit(&attrs.features, attrs.channels, &PcaParams::default())?
+    };
     let pca_colors = pca.colors(&attrs.features, has_fg.then_some(&attrs.instances[..]))?;
     pca.save(out.join("pca.bin"))?;
     println!("pca         {:8.1} ms", ms(t));
 
     let t = Instant::now();
     let instance_colors: Vec<[u8; 3]> = attrs.instances.iter().map(|&l| to_u8(label_color(l))).collect();
-    save_mesh(out.join("mesh_pca.ply"), &mesh.positions_in_world, &mesh.triangles, MeshAttributes { normals: Some(&attrs.normals_in_world), colors: Some(&pca_colors) })?;
-    save_mesh(out.join("mesh_instances.ply"), &mesh.positions_in_world, &mesh.triangles, MeshAttributes { normals: Some(&attrs.normals_in_world), colors: Some(&instance_colors) })?;
+    save_mesh(
+        out.join("mesh_pca.ply"),
+        &mesh.positions_in_world,
+        &mesh.triangles,
+        MeshAttributes { normals: Some(&attrs.normals_in_world), colors: Some(&pca_colors) },
+    )?;
+    save_mesh(
+        out.join("mesh_instances.ply"),
+        &mesh.positions_in_world,
+        &mesh.triangles,
+        MeshAttributes { normals: Some(&attrs.normals_in_world), colors: Some(&instance_colors) },
+    )?;
     println!("ply         {:8.1} ms", ms(t));
 
     let t = Instant::now();
@@ -83,18 +102,48 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // A half-resolution render of the PCA mesh from camera 0.
     let cam0 = field.views()[0].camera();
     let k = cam0.intrinsics();
-    let small = Intrinsics::new(k.fx / 2.0, k.fy / 2.0, (k.cx + 0.5) / 2.0 - 0.5, (k.cy + 0.5) / 2.0 - 0.5, k.width / 2, k.height / 2)?;
-    let img = render_mesh(&Camera::new(small, *cam0.world_to_camera())?, &mesh.positions_in_world, &mesh.triangles, &pca_colors, &RenderParams::default())?;
+    let small = Intrinsics::new(
+        k.fx / 2.0,
+        k.fy / 2.0,
+        (k.cx + 0.5) / 2.0 - 0.5,
+        (k.cy + 0.5) / 2.0 - 0.5,
+        k.width / 2,
+        k.height / 2,
+    )?;
+    let img = render_mesh(
+        &Camera::new(small, *cam0.world_to_camera())?,
+        &mesh.positions_in_world,
+        &mesh.triangles,
+        &pca_colors,
+        &RenderParams::default(),
+    )?;
     save_rgb(out.join("mesh_pca_render.png"), &img)?;
     println!("png         {:8.1} ms", ms(t));
 
     // Association of the views' labels (a no-op relabelling on the synthetic scene, whose ids already agree).
     let t = Instant::now();
-    let labels: Vec<Vec<u16>> = field.views().iter().map(|v| match v.masks() { InstanceMasks::Labels { labels, .. } => labels.clone(), InstanceMasks::Probabilities { .. } => Vec::new() }).collect();
+    let labels: Vec<Vec<u16>> = field
+        .views()
+        .iter()
+        .map(|v| match v.masks() {
+            InstanceMasks::Labels { labels, .. } => labels.clone(),
+            InstanceMasks::Probabilities { .. } => Vec::new(),
+        })
+        .collect();
     if labels.iter().all(|l| !l.is_empty()) {
-        let segs: Vec<ViewSegmentation<'_>> = field.views().iter().zip(&labels).map(|(v, l)| ViewSegmentation { camera: v.camera(), depth_m: v.depth_m(), labels: l, classes: &[] }).collect();
+        let segs: Vec<ViewSegmentation<'_>> = field
+            .views()
+            .iter()
+            .zip(&labels)
+            .map(|(v, l)| ViewSegmentation { camera: v.camera(), depth_m: v.depth_m(), labels: l, classes: &[] })
+            .collect();
         let a = associate(&segs, &AssociationParams::default())?;
-        println!("association {:8.1} ms  {} consensus instances (views per instance {:?})", ms(t), a.num_instances - 1, &a.views_per_instance[1..]);
+        println!(
+            "association {:8.1} ms  {} consensus instances (views per instance {:?})",
+            ms(t),
+            a.num_instances - 1,
+            &a.views_per_instance[1..]
+        );
     }
 
     let t = Instant::now();

@@ -55,7 +55,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let d = after.translation.vector - before.translation.vector;
     let yaw = (before.rotation.inverse() * after.rotation).euler_angles().2;
     println!("push {:?} → {:?} at {} m/s", push.start, push.end, PushParams::default().speed_m_s);
-    println!("shoe displacement: ({:+.4}, {:+.4}, {:+.4}) m, |d| = {:.4} m, yaw change {:+.3} rad", d.x, d.y, d.z, d.norm(), yaw);
+    println!(
+        "shoe displacement: ({:+.4}, {:+.4}, {:+.4}) m, |d| = {:.4} m, yaw change {:+.3} rad",
+        d.x,
+        d.y,
+        d.z,
+        d.norm(),
+        yaw
+    );
     println!(
         "push: {} steps = {:.2} s simulated; max tracking error during the push {:.2} mm",
         report.steps,

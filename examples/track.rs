@@ -12,7 +12,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
+use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
 use d3fields_core::tracking::{Tracker, TrackerParams};
 use d3fields_core::{Field, FieldParams};
 use nalgebra::Point3;
@@ -20,7 +20,13 @@ use sim_rapier::{Category, ObjectSpec, Push, PushParams, RenderParams, Rendering
 
 fn field_of(scene: &Scene, params: &RenderParams) -> Result<(Field, Vec<Rendering>), Box<dyn std::error::Error>> {
     let renderings = scene.render_rig(params)?;
-    let views = scene.camera_rig().cameras().iter().zip(&renderings).map(|(c, r)| r.to_view(&c.camera, scene.num_labels())).collect::<Result<Vec<_>, _>>()?;
+    let views = scene
+        .camera_rig()
+        .cameras()
+        .iter()
+        .zip(&renderings)
+        .map(|(c, r)| r.to_view(&c.camera, scene.num_labels()))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok((Field::new(views, FieldParams::default())?, renderings))
 }
 
@@ -47,21 +53,34 @@ fn percentiles(mut v: Vec<f64>) -> (f64, f64) {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args().nth(1).map_or_else(|| PathBuf::from("out/track"), PathBuf::from);
     std::fs::create_dir_all(&dir)?;
-    let mut scene = Scene::new(&SceneSpec::with_objects(3, vec![ObjectSpec::at(Category::Shoe, -0.08, -0.06, 0.0), ObjectSpec::at(Category::Mug, 0.0, 0.16, 0.0)]))?;
+    let mut scene = Scene::new(&SceneSpec::with_objects(
+        3,
+        vec![ObjectSpec::at(Category::Shoe, -0.08, -0.06, 0.0), ObjectSpec::at(Category::Mug, 0.0, 0.16, 0.0)],
+    ))?;
     let params = RenderParams::default();
     let (field, _) = field_of(&scene, &params)?;
 
-    let start_poses: Vec<_> = scene.objects().iter().map(|o| scene.pose_in_world(o.instance_id)).collect::<Result<_, _>>()?;
+    let start_poses: Vec<_> =
+        scene.objects().iter().map(|o| scene.pose_in_world(o.instance_id)).collect::<Result<_, _>>()?;
     let mut tracker = Tracker::new(TrackerParams::default());
     let mut truth_in_object = Vec::new();
     for object in scene.objects() {
         let id = object.instance_id;
         let kp = sample_keypoints(&field, id as usize, bounds(&scene, id)?, &KeypointParams::default())?;
         let pose = scene.pose_in_world(id)?;
-        truth_in_object.push((id, kp.points_in_world.iter().map(|p| pose.inverse() * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect::<Vec<_>>()));
+        truth_in_object.push((
+            id,
+            kp.points_in_world
+                .iter()
+                .map(|p| pose.inverse() * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+                .collect::<Vec<_>>(),
+        ));
         tracker.add(kp)?;
     }
-    println!("tracking {} instances x 100 keypoints; 4 views 480x640, descriptors 48x64x64 (synthetic)", tracker.tracks().len());
+    println!(
+        "tracking {} instances x 100 keypoints; 4 views 480x640, descriptors 48x64x64 (synthetic)",
+        tracker.tracks().len()
+    );
 
     // The script: push the shoe along +y, then along +x, each in 2 cm segments.
     let script = [([-0.08, -0.16], [-0.08, -0.02]), ([-0.20, 0.0], [-0.08, 0.0])];
@@ -88,25 +107,49 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mut line = format!("frame {frame:2}:");
             for ((id, object_points), track) in truth_in_object.iter().zip(tracker.tracks()) {
                 let truth = scene.keypoints_in_world(*id, object_points)?;
-                let errors = track.points_in_world.iter().zip(&truth).map(|(p, q)| ((p[0] as f64 - q.x).powi(2) + (p[1] as f64 - q.y).powi(2) + (p[2] as f64 - q.z).powi(2)).sqrt()).collect();
+                let errors = track
+                    .points_in_world
+                    .iter()
+                    .zip(&truth)
+                    .map(|(p, q)| {
+                        ((p[0] as f64 - q.x).powi(2) + (p[1] as f64 - q.y).powi(2) + (p[2] as f64 - q.z).powi(2)).sqrt()
+                    })
+                    .collect();
                 let (median, p95) = percentiles(errors);
                 let start = start_poses[*id as usize - 1];
                 let now = scene.pose_in_world(*id)?;
                 let moved = (now.translation.vector - start.translation.vector).norm();
                 let turned = (start.rotation.inverse() * now.rotation).angle().to_degrees();
-                line += &format!("  {} moved {:4.1} cm {:4.1}°: median {:.1} mm p95 {:.1} mm", scene.object(*id)?.category.name(), moved * 100.0, turned, median * 1e3, p95 * 1e3);
+                line += &format!(
+                    "  {} moved {:4.1} cm {:4.1}°: median {:.1} mm p95 {:.1} mm",
+                    scene.object(*id)?.category.name(),
+                    moved * 100.0,
+                    turned,
+                    median * 1e3,
+                    p95 * 1e3
+                );
             }
             println!("{line}");
             draw_keypoints(&renderings[0], &scene, &tracker, &dir.join(format!("frame_{frame:02}.png")))?;
         }
     }
-    println!("tracking: {n_track} frames, {:.1} ms per frame ({:.1} frames/s) for {} instances", t_track / n_track.max(1) as f64 * 1e3, n_track as f64 / t_track.max(1e-9), tracker.tracks().len());
+    println!(
+        "tracking: {n_track} frames, {:.1} ms per frame ({:.1} frames/s) for {} instances",
+        t_track / n_track.max(1) as f64 * 1e3,
+        n_track as f64 / t_track.max(1e-9),
+        tracker.tracks().len()
+    );
     println!("wrote {}", dir.display());
     Ok(())
 }
 
 /// Corner camera 0's RGB with every tracked keypoint as a 3×3 white square.
-fn draw_keypoints(rendering: &Rendering, scene: &Scene, tracker: &Tracker, path: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
+fn draw_keypoints(
+    rendering: &Rendering,
+    scene: &Scene,
+    tracker: &Tracker,
+    path: &std::path::Path,
+) -> Result<(), Box<dyn std::error::Error>> {
     let camera = &scene.camera_rig().cameras()[0].camera;
     let mut image = rendering.clone();
     for track in tracker.tracks() {

@@ -78,14 +78,15 @@ use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use d3fields::rearrange::{DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, RearrangeParams};
 use d3fields_mppi::{
-    AdamParams, BatchDynamics, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, PushDynamics, PushParams as NetPushParams, PusherShape,
-    RigidProjection, Sequence, TrainParams, checkpoint,
+    AdamParams, BatchDynamics, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress,
+    PropNet, PushDynamics, PushParams as NetPushParams, PusherShape, RigidProjection, Sequence, TrainParams,
+    checkpoint,
 };
 use nalgebra::Point3;
 use rayon::prelude::*;
-use d3fields::rearrange::{RearrangeParams, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M};
-use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError, GEN3_PUSHER_RADIUS_M};
+use sim_rapier::{Category, GEN3_PUSHER_RADIUS_M, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
 
 type AnyError = Box<dyn Error + Send + Sync>;
 
@@ -297,8 +298,14 @@ impl Settings {
                 "--validation-steps" => s.validation_steps = value.parse()?,
                 "--weight-average" => s.weight_average = value.parse()?,
                 "--weight-decay" => s.weight_decay = value.parse()?,
-                "--frame" => s.frame = GraphFrame::from_name(&value).ok_or_else(|| format!("--frame takes world or push, got {value}"))?,
-                "--head" => s.head = OutputHead::from_name(&value).ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?,
+                "--frame" => {
+                    s.frame = GraphFrame::from_name(&value)
+                        .ok_or_else(|| format!("--frame takes world or push, got {value}"))?
+                }
+                "--head" => {
+                    s.head = OutputHead::from_name(&value)
+                        .ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?
+                }
                 other => return Err(format!("unknown flag {other}").into()),
             }
         }
@@ -338,7 +345,9 @@ fn choose_push(dense_xy: &[[f64; 2]], length: f64, radius_m: f64, half_width_m: 
     let (dir, perp) = ([theta.cos(), theta.sin()], [-theta.sin(), theta.cos()]);
     let lateral = |p: &[f64; 2]| p[0] * perp[0] + p[1] * perp[1];
     let along = |p: &[f64; 2]| p[0] * dir[0] + p[1] * dir[1];
-    let (lo, hi) = dense_xy.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(lateral(p)), hi.max(lateral(p))));
+    let (lo, hi) = dense_xy
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(lateral(p)), hi.max(lateral(p))));
     let mid = (lo + hi) / 2.0;
     let b = mid + rng.uniform(-0.5, 0.5) * (hi - lo) * 0.9;
     let contact = dense_xy
@@ -369,7 +378,8 @@ fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> 
     // Debris: the keypoints are the centres of 100 seeded pieces (every
     // `count / 100`-th), the push aims at all pieces.
     let pieces = base.body_poses_in_world(1)?;
-    let chosen: Vec<usize> = (0..KEYPOINTS.min(pieces.len())).map(|k| k * pieces.len() / KEYPOINTS.min(pieces.len())).collect();
+    let chosen: Vec<usize> =
+        (0..KEYPOINTS.min(pieces.len())).map(|k| k * pieces.len() / KEYPOINTS.min(pieces.len())).collect();
     let dense_xy: Vec<[f64; 2]> = if debris {
         pieces.iter().map(|p| [p.translation.x, p.translation.y]).collect()
     } else {
@@ -383,7 +393,8 @@ fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> 
             scene.keypoints_in_world(1, &keypoints_in_object)
         }
     };
-    let tip_height_m = if debris { RearrangeParams::default().debris_tip_height_m } else { PushParams::default().tip_height_m };
+    let tip_height_m =
+        if debris { RearrangeParams::default().debris_tip_height_m } else { PushParams::default().tip_height_m };
     let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, tip_height_m, ..PushParams::default() };
     let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
     for _attempt in 0..if fixed.is_some() { 1 } else { 6 } {
@@ -437,7 +448,8 @@ fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> 
         for (k, frame) in frames.iter().enumerate() {
             keypoints.extend(frame.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]));
             let s = k as f64 / substeps as f64;
-            let at = [push.start[0] + (push.end[0] - push.start[0]) * s, push.start[1] + (push.end[1] - push.start[1]) * s];
+            let at =
+                [push.start[0] + (push.end[0] - push.start[0]) * s, push.start[1] + (push.end[1] - push.start[1]) * s];
             pusher.extend([at[0] as f32, at[1] as f32, PUSHER_Z]);
         }
         let sequence = Sequence { instance_ids: vec![0; frames[0].len()], keypoints, pusher, seed };
@@ -448,8 +460,10 @@ fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> 
 
 /// Generates scenes `base + i` for `i < count` in parallel.
 fn generate_many(base: u64, count: usize, length: f64, categories: &[Category]) -> Result<Vec<Sample>, AnyError> {
-    let results: Vec<Result<Option<Sample>, AnyError>> =
-        (0..count).into_par_iter().map(|i| generate(base + i as u64, categories[i % categories.len()], length, None)).collect();
+    let results: Vec<Result<Option<Sample>, AnyError>> = (0..count)
+        .into_par_iter()
+        .map(|i| generate(base + i as u64, categories[i % categories.len()], length, None))
+        .collect();
     let mut samples = Vec::with_capacity(count);
     for r in results {
         if let Some(s) = r? {
@@ -464,17 +478,20 @@ fn generate_many(base: u64, count: usize, length: f64, categories: &[Category]) 
 /// moved `shift_m` sideways (both signs), pooled — a floor for any predictor
 /// whose push or object pose is known only to within `shift_m`.
 fn sensitivity(tests: &[Sample], category: Category, shift_m: f64) -> Result<f64, AnyError> {
-    let jobs: Vec<(&Sample, f64)> = tests.iter().filter(|t| t.category == category).flat_map(|t| [(t, shift_m), (t, -shift_m)]).collect();
+    let jobs: Vec<(&Sample, f64)> =
+        tests.iter().filter(|t| t.category == category).flat_map(|t| [(t, shift_m), (t, -shift_m)]).collect();
     let finals: Vec<Option<(Vec<f32>, Vec<f32>)>> = jobs
         .par_iter()
         .map(|&(t, d)| -> Result<_, AnyError> {
             let (dx, dy) = (t.push.end[0] - t.push.start[0], t.push.end[1] - t.push.start[1]);
             let len = dx.hypot(dy).max(1e-9);
             let (px, py) = (-dy / len * d, dx / len * d);
-            let shifted = Push::new([t.push.start[0] + px, t.push.start[1] + py], [t.push.end[0] + px, t.push.end[1] + py]);
+            let shifted =
+                Push::new([t.push.start[0] + px, t.push.start[1] + py], [t.push.end[0] + px, t.push.end[1] + py]);
             let seq = &t.sequence;
             let last = seq.frame(seq.num_frames() - 1).to_vec();
-            Ok(generate(seq.seed, t.category, HELD_OUT_PUSH_M, Some(shifted))?.map(|o| (o.sequence.frame(o.sequence.num_frames() - 1).to_vec(), last)))
+            Ok(generate(seq.seed, t.category, HELD_OUT_PUSH_M, Some(shifted))?
+                .map(|o| (o.sequence.frame(o.sequence.num_frames() - 1).to_vec(), last)))
         })
         .collect::<Result<_, _>>()?;
     let mut e = Vec::new();
@@ -513,9 +530,11 @@ fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2], radius_m: f64,
 }
 
 fn errors(pred: &[f32], truth: &[f32], out: &mut Vec<f64>) {
-    out.extend(pred.chunks_exact(3).zip(truth.chunks_exact(3)).map(|(a, b)| {
-        f64::from((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-    }));
+    out.extend(
+        pred.chunks_exact(3)
+            .zip(truth.chunks_exact(3))
+            .map(|(a, b)| f64::from((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()),
+    );
 }
 
 /// [`errors`] of the keypoints whose true motion from `start` to `truth` exceeds 5 mm.
@@ -542,7 +561,11 @@ fn main() -> Result<(), AnyError> {
     std::fs::create_dir_all(&s.data_dir)?;
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown".into());
     println!("CPU: {cpu}, {} rayon threads; settings {s:?}", rayon::current_num_threads());
 
@@ -557,7 +580,16 @@ fn main() -> Result<(), AnyError> {
             let samples = generate_many(s.seed_base, s.train, s.push_m, s.categories())?;
             let mut manifest = String::from("# seed category start_x start_y end_x end_y (m)\n");
             for x in &samples {
-                let _ = writeln!(manifest, "{} {} {:.4} {:.4} {:.4} {:.4}", x.sequence.seed, x.category.name(), x.push.start[0], x.push.start[1], x.push.end[0], x.push.end[1]);
+                let _ = writeln!(
+                    manifest,
+                    "{} {} {:.4} {:.4} {:.4} {:.4}",
+                    x.sequence.seed,
+                    x.category.name(),
+                    x.push.start[0],
+                    x.push.start[1],
+                    x.push.end[0],
+                    x.push.end[1]
+                );
             }
             let data = Dataset::new(samples.into_iter().map(|x| x.sequence).collect())?;
             data.save(&data_path)?;
@@ -570,8 +602,14 @@ fn main() -> Result<(), AnyError> {
         // loss (measured: with them the training loss stayed 3× the
         // validation loss and the model plateaued at 2–3 cm).
         let total = data.sequences().len();
-        let data = Dataset::new(data.sequences().iter().filter(|q| is_planar_push(q, s.max_step_m)).take(s.limit).cloned().collect())?;
-        println!("kept {} of {total} sequences (the rest tipped, flipped, fell or spun fast: a keypoint moved > {} m or > {MAX_STEP_DZ_M} m in z in one sub-step)", data.sequences().len(), s.max_step_m);
+        let data = Dataset::new(
+            data.sequences().iter().filter(|q| is_planar_push(q, s.max_step_m)).take(s.limit).cloned().collect(),
+        )?;
+        println!(
+            "kept {} of {total} sequences (the rest tipped, flipped, fell or spun fast: a keypoint moved > {} m or > {MAX_STEP_DZ_M} m in z in one sub-step)",
+            data.sequences().len(),
+            s.max_step_m
+        );
         let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
         println!(
             "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
@@ -614,14 +652,21 @@ fn main() -> Result<(), AnyError> {
             validation_steps: s.validation_steps,
             weight_average: s.weight_average,
             adam: AdamParams { weight_decay: s.weight_decay, ..AdamParams::default() },
-            loss: if s.huber_mm > 0.0 { PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) } } else { PointLoss::Squared },
+            loss: if s.huber_mm > 0.0 {
+                PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) }
+            } else {
+                PointLoss::Squared
+            },
             ..TrainParams::default()
         };
         let t_train = Instant::now();
         let report = d3fields_mppi::train(&mut net, &data, &params)?;
         let train_s = t_train.elapsed().as_secs_f64();
         if std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
-            eprintln!("train loss per epoch {:?}\nvalidation loss per epoch {:?}", report.train_loss, report.validation_loss);
+            eprintln!(
+                "train loss per epoch {:?}\nvalidation loss per epoch {:?}",
+                report.train_loss, report.validation_loss
+            );
         }
         println!(
             "training: {} epochs in {train_s:.1} s ({:.2} s/epoch); best epoch {} validation loss {:.4} (no motion {:.4}); last train loss {:.4}",
@@ -636,18 +681,34 @@ fn main() -> Result<(), AnyError> {
             std::fs::create_dir_all(dir)?;
         }
         checkpoint::save(&net, &s.model)?;
-        println!("model: {} ({} parameters, {} bytes)", s.model.display(), net.num_params(), std::fs::metadata(&s.model)?.len());
+        println!(
+            "model: {} ({} parameters, {} bytes)",
+            s.model.display(),
+            net.num_params(),
+            std::fs::metadata(&s.model)?.len()
+        );
         net
     };
 
     // Held-out pushes on unseen instances.
     let t_eval = Instant::now();
     let tests = generate_many(s.test_seed_base, s.test * s.categories().len(), HELD_OUT_PUSH_M, s.categories())?;
-    println!("held-out: {} pushes of 10 cm (seeds from {}), generated in {:.1} s", tests.len(), s.test_seed_base, t_eval.elapsed().as_secs_f64());
+    println!(
+        "held-out: {} pushes of 10 cm (seeds from {}), generated in {:.1} s",
+        tests.len(),
+        s.test_seed_base,
+        t_eval.elapsed().as_secs_f64()
+    );
     println!();
     println!("median keypoint error after the full 10 cm push (mm), pooled over the held-out pushes' keypoints:");
-    let floor_head = if s.sensitivity_mm > 0.0 { format!(" simulator, push {} mm sideways |", s.sensitivity_mm) } else { String::new() };
-    println!("| category | pushes | learned | learned + rigid projection | no motion | rigid touch | learned, planar pushes (count) |{floor_head}");
+    let floor_head = if s.sensitivity_mm > 0.0 {
+        format!(" simulator, push {} mm sideways |", s.sensitivity_mm)
+    } else {
+        String::new()
+    };
+    println!(
+        "| category | pushes | learned | learned + rigid projection | no motion | rigid touch | learned, planar pushes (count) |{floor_head}"
+    );
     println!("|---|---|---|---|---|---|---|{}", if s.sensitivity_mm > 0.0 { "---|" } else { "" });
     for &category in s.categories() {
         let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
@@ -663,9 +724,17 @@ fn main() -> Result<(), AnyError> {
             count += 1;
             let seq = &t.sequence;
             let (x0, xf) = (seq.frame(0), seq.frame(seq.num_frames() - 1));
-            let push = d3fields_mppi::Push { start: [t.push.start[0] as f32, t.push.start[1] as f32], end: [t.push.end[0] as f32, t.push.end[1] as f32] };
+            let push = d3fields_mppi::Push {
+                start: [t.push.start[0] as f32, t.push.start[1] as f32],
+                end: [t.push.end[0] as f32, t.push.end[1] as f32],
+            };
             for (slot, rigid) in [(0, RigidProjection::None), (1, RigidProjection::PerInstance)] {
-                let params = NetPushParams { step_length: SUBSTEP_M as f32, pusher_height: PUSHER_Z, rigid, ..NetPushParams::default() };
+                let params = NetPushParams {
+                    step_length: SUBSTEP_M as f32,
+                    pusher_height: PUSHER_Z,
+                    rigid,
+                    ..NetPushParams::default()
+                };
                 let dynamics = PushDynamics::new(net.clone(), seq.instance_ids.clone(), params)?;
                 let mut ws = dynamics.workspace(1);
                 let mut x = x0.to_vec();
@@ -685,7 +754,18 @@ fn main() -> Result<(), AnyError> {
                         let n = (v.len() / 3) as f32;
                         [0, 1].map(|d| v.chunks_exact(3).map(|p| p[d]).sum::<f32>() / n)
                     };
-                    let (c0, cp, cf, cr) = (c(x0), c(&x), c(xf), c(&rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))));
+                    let (c0, cp, cf, cr) = (
+                        c(x0),
+                        c(&x),
+                        c(xf),
+                        c(&rigid_touch(
+                            x0,
+                            push.start,
+                            push.end,
+                            pusher_radius_m(s.debris),
+                            pusher_half_width_m(s.debris),
+                        )),
+                    );
                     let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
                     // The turn about the table normal that best maps x0 onto v
                     // (2D Procrustes about the centroids), degrees.
@@ -715,7 +795,11 @@ fn main() -> Result<(), AnyError> {
             errors(x0, xf, &mut e[2]);
             // Debris pieces move independently: each keypoint is its own "object".
             let touched: Vec<f32> = if s.debris {
-                x0.chunks_exact(3).flat_map(|p| rigid_touch(p, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))).collect()
+                x0.chunks_exact(3)
+                    .flat_map(|p| {
+                        rigid_touch(p, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))
+                    })
+                    .collect()
             } else {
                 rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))
             };
@@ -727,7 +811,10 @@ fn main() -> Result<(), AnyError> {
         }
         if s.debris {
             let mean: Vec<f64> = e.iter().map(|v| 1000.0 * v.iter().sum::<f64>() / v.len().max(1) as f64).collect();
-            println!("(debris, mean instead of median: learned {:.1}, no motion {:.1}, each touched piece moves {:.1} mm)", mean[0], mean[2], mean[3]);
+            println!(
+                "(debris, mean instead of median: learned {:.1}, no motion {:.1}, each touched piece moves {:.1} mm)",
+                mean[0], mean[2], mean[3]
+            );
             let m: Vec<f64> = moved.iter_mut().map(|v| 1000.0 * median(v)).collect();
             println!(
                 "(debris, the {} keypoints that moved > 5 mm, median: learned {:.1}, no motion {:.1}, each touched piece moves {:.1} mm)",
@@ -738,8 +825,20 @@ fn main() -> Result<(), AnyError> {
             );
         }
         let m: Vec<f64> = e.iter_mut().map(|v| 1000.0 * median(v)).collect();
-        let floor = if s.sensitivity_mm > 0.0 { format!(" {:.1} |", 1000.0 * sensitivity(&tests, category, s.sensitivity_mm / 1000.0)?) } else { String::new() };
-        println!("| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} ({planar_count}) |{floor}", category.name(), m[0], m[1], m[2], m[3], 1000.0 * median(&mut planar));
+        let floor = if s.sensitivity_mm > 0.0 {
+            format!(" {:.1} |", 1000.0 * sensitivity(&tests, category, s.sensitivity_mm / 1000.0)?)
+        } else {
+            String::new()
+        };
+        println!(
+            "| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} ({planar_count}) |{floor}",
+            category.name(),
+            m[0],
+            m[1],
+            m[2],
+            m[3],
+            1000.0 * median(&mut planar)
+        );
     }
     println!();
     println!("evaluation {:.1} s; total {:.1} s", t_eval.elapsed().as_secs_f64(), t_all.elapsed().as_secs_f64());

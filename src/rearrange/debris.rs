@@ -26,19 +26,19 @@
 use std::time::Instant;
 
 use d3fields_core::goal_region::GoalRegion;
-use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
+use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
 use d3fields_core::record::Recorder;
-use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, PusherShape, RigidProjection};
+use d3fields_mppi::{PropNet, PushDynamics, PushParams as ModelPushParams, PusherShape, RigidProjection, checkpoint};
 use sim_rapier::{Push, PushParams, Scene};
 
 use super::avoidance::Avoidance;
 use super::episode::{
-    attempt_planner, executed, goal_views_or_rendered, is_tabu, judge_plan, log_frame, log_plan, observe, time_ns, DynamicsChoice, EpisodeReport, PlanVerdict, PushRecord,
-    RearrangeParams, StopReason,
+    DynamicsChoice, EpisodeReport, PlanVerdict, PushRecord, RearrangeParams, StopReason, attempt_planner, executed,
+    goal_views_or_rendered, is_tabu, judge_plan, log_frame, log_plan, observe, time_ns,
 };
 use super::error::{RearrangeError, Result};
-use super::goal::{goal_region, reference_camera, region_on_table, GoalView};
-use super::planner::{debris_proposals, plan_push, PlannerParams};
+use super::goal::{GoalView, goal_region, reference_camera, region_on_table};
+use super::planner::{PlannerParams, debris_proposals, plan_push};
 use super::task::TaskSpec;
 
 /// The trained debris dynamics shipped with the crate
@@ -62,7 +62,10 @@ impl DebrisTruth {
         Ok(scene
             .body_poses_in_world(1)?
             .iter()
-            .map(|p| ((p.translation.x - self.centre_xy[0]).hypot(p.translation.y - self.centre_xy[1]) - self.radius_m).max(0.0))
+            .map(|p| {
+                ((p.translation.x - self.centre_xy[0]).hypot(p.translation.y - self.centre_xy[1]) - self.radius_m)
+                    .max(0.0)
+            })
             .collect())
     }
     /// The pieces' mean distance outside the disc, metres.
@@ -78,16 +81,31 @@ impl DebrisTruth {
 }
 
 /// Keypoints on the debris seen now (flattened `N × 3`).
-fn debris_keypoints(scene: &Scene, params: &RearrangeParams, frame: u64, recorder: &mut Option<&mut Recorder>) -> Result<Vec<f32>> {
+fn debris_keypoints(
+    scene: &Scene,
+    params: &RearrangeParams,
+    frame: u64,
+    recorder: &mut Option<&mut Recorder>,
+) -> Result<Vec<f32>> {
     let (field, views) = observe(scene, params)?;
-    let kp = sample_keypoints(&field, 1, params.keypoint_bounds_m, &KeypointParams { seed: params.keypoints.seed + 1000 * frame, ..params.keypoints })?;
+    let kp = sample_keypoints(
+        &field,
+        1,
+        params.keypoint_bounds_m,
+        &KeypointParams { seed: params.keypoints.seed + 1000 * frame, ..params.keypoints },
+    )?;
     log_frame(recorder, scene, &views, &kp.points_in_world)?;
     Ok(kp.points_in_world.iter().flatten().copied().collect())
 }
 
 /// Runs the debris task (see the module documentation); called by
 /// [`super::run_episode`].
-pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option<Vec<GoalView>>, mut recorder: Option<&mut Recorder>) -> Result<EpisodeReport> {
+pub(super) fn run_debris_episode(
+    task: &TaskSpec,
+    params: &RearrangeParams,
+    goal_views: Option<Vec<GoalView>>,
+    mut recorder: Option<&mut Recorder>,
+) -> Result<EpisodeReport> {
     let started = Instant::now();
     let net = match &params.dynamics {
         DynamicsChoice::Learned => shipped_debris_model()?,
@@ -107,14 +125,21 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     let reference = reference_camera()?;
     let caller_views = goal_views.is_some();
     let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, params)?;
-    let view = views.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
+    let view = views
+        .first()
+        .ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
     let region: GoalRegion = goal_region(view)?.with_margin_px(params.debris_margin_px)?;
-    let (centre_xy, radius_m) =
-        region_on_table(&region, 0.0).ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "the goal region's rays miss the table".into() })?;
+    let (centre_xy, radius_m) = region_on_table(&region, 0.0).ok_or_else(|| RearrangeError::InvalidArgument {
+        argument: "views",
+        reason: "the goal region's rays miss the table".into(),
+    })?;
     // Sweeps start at keypoints outside the eroded region the cost aims at.
     let radius_px = (region.area_px() as f64 / std::f64::consts::PI).sqrt();
     let aim_radius_m = radius_m * (1.0 - params.debris_margin_px as f64 / radius_px).max(0.2);
-    let o = task.objects.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "task", reason: "no debris object".into() })?;
+    let o = task
+        .objects
+        .first()
+        .ok_or_else(|| RearrangeError::InvalidArgument { argument: "task", reason: "no debris object".into() })?;
     // A region the caller drew is judged as the disc of its area at its centroid.
     let truth = if caller_views {
         DebrisTruth { centre_xy, radius_m }
@@ -132,7 +157,12 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
     }
 
     let push_params = PushParams { tip_height_m: params.debris_tip_height_m, ..params.push.clone() };
-    let model_params = ModelPushParams { step_length: 0.02, pusher_height: 0.0, rigid: RigidProjection::None, ..ModelPushParams::default() };
+    let model_params = ModelPushParams {
+        step_length: 0.02,
+        pusher_height: 0.0,
+        rigid: RigidProjection::None,
+        ..ModelPushParams::default()
+    };
     let reference_before = scene.render(&reference, &params.render)?;
     let mut state = debris_keypoints(&scene, params, 0, &mut recorder)?;
     let initial_cost = region.cost(state.as_chunks::<3>().0)?;
@@ -161,7 +191,14 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
             pusher_half_width_m,
             ..attempt
         };
-        let proposals = debris_proposals(&state, [centre_xy[0] as f32, centre_xy[1] as f32], aim_radius_m as f32, pusher_radius_m, params.debris_anchors, &planner);
+        let proposals = debris_proposals(
+            &state,
+            [centre_xy[0] as f32, centre_xy[1] as f32],
+            aim_radius_m as f32,
+            pusher_radius_m,
+            params.debris_anchors,
+            &planner,
+        );
         if proposals.is_empty() {
             // Every keypoint is already inside the region.
             stop = StopReason::GoalReached;
@@ -181,7 +218,8 @@ pub(super) fn run_debris_episode(task: &TaskSpec, params: &RearrangeParams, goal
         log_plan(&mut recorder, &scene, &plan)?;
         let u = plan.push;
         let error_before_m = truth.error_m(&scene)?;
-        let pushed = scene.execute_push(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &push_params);
+        let pushed =
+            scene.execute_push(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &push_params);
         let Some(executed) = executed(pushed, &mut unreachable, params.push_budget, &mut avoid)? else {
             avoid.tabu.push(u);
             continue;

@@ -20,21 +20,21 @@ use std::ops::ControlFlow;
 use std::time::Instant;
 
 use d3fields_core::correspondence::CorrespondenceParams;
-use d3fields_core::keypoints::{sample_keypoints, KeypointParams, Keypoints};
+use d3fields_core::keypoints::{KeypointParams, Keypoints, sample_keypoints};
 use d3fields_core::record::{Push as RecordedPush, Recorder};
 use d3fields_core::tracking::{Tracker, TrackerParams};
 use d3fields_core::{Field, FieldParams, QueryOutputs, View};
-use d3fields_mppi::{checkpoint, PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection};
+use d3fields_mppi::{PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection, checkpoint};
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::{Push, PushParams, RenderParams, Rendering, Scene};
 
 use super::avoidance::Avoidance;
 use super::debris::run_debris_episode;
 use super::error::{RearrangeError, Result};
-use super::goal::{goal_cost, reference_camera, render_goals, GoalView};
+use super::goal::{GoalView, goal_cost, reference_camera, render_goals};
 use super::oracle::SimDynamics;
-use super::planner::{plan_push, proposals, PlannedPush, PlannerParams};
-use super::task::{wrap, PlanarPose, Task, TaskSpec};
+use super::planner::{PlannedPush, PlannerParams, plan_push, proposals};
+use super::task::{PlanarPose, Task, TaskSpec, wrap};
 
 /// The trained push dynamics shipped with the crate
 /// (`crates/d3fields-mppi/assets/push_dynamics.safetensors`, made by
@@ -75,7 +75,10 @@ impl std::str::FromStr for DynamicsChoice {
         match s {
             "gnn" => Ok(DynamicsChoice::Learned),
             "sim" => Ok(DynamicsChoice::Simulator),
-            other => Err(RearrangeError::InvalidArgument { argument: "dynamics", reason: format!("expected \"gnn\" or \"sim\", got {other:?}") }),
+            other => Err(RearrangeError::InvalidArgument {
+                argument: "dynamics",
+                reason: format!("expected \"gnn\" or \"sim\", got {other:?}"),
+            }),
         }
     }
 }
@@ -165,7 +168,8 @@ impl RearrangeParams {
     /// assert_eq!((p.dynamics.name(), p.planner.samples), ("sim", 8));
     /// ```
     pub fn with_dynamics(self, dynamics: DynamicsChoice) -> Self {
-        let planner = if matches!(dynamics, DynamicsChoice::Simulator) { self.planner.for_simulator() } else { self.planner };
+        let planner =
+            if matches!(dynamics, DynamicsChoice::Simulator) { self.planner.for_simulator() } else { self.planner };
         Self { dynamics, planner, ..self }
     }
 }
@@ -318,7 +322,11 @@ impl EpisodeReport {
     }
     /// Mean planning time per push, seconds.
     pub fn mean_planning_s(&self) -> f64 {
-        if self.pushes.is_empty() { 0.0 } else { self.pushes.iter().map(|p| p.planning_s).sum::<f64>() / self.pushes.len() as f64 }
+        if self.pushes.is_empty() {
+            0.0
+        } else {
+            self.pushes.iter().map(|p| p.planning_s).sum::<f64>() / self.pushes.len() as f64
+        }
     }
 }
 
@@ -333,7 +341,13 @@ fn in_object_frames(scene: &Scene, state: &[f32], instance_of: &[usize]) -> Resu
     state
         .chunks_exact(3)
         .zip(instance_of)
-        .map(|(p, &i)| Ok(scene.pose_in_world((i + 1) as u16)?.inverse_transform_point(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))))
+        .map(|(p, &i)| {
+            Ok(scene.pose_in_world((i + 1) as u16)?.inverse_transform_point(&Point3::new(
+                p[0] as f64,
+                p[1] as f64,
+                p[2] as f64,
+            )))
+        })
         .collect()
 }
 
@@ -389,7 +403,10 @@ impl Truth {
         let mut goal_in_world = Vec::new();
         for (i, object) in task.objects.iter().enumerate() {
             let id = (i + 1) as u16;
-            let body = scene.object(id)?.bodies.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "task", reason: format!("object {id} has no body") })?;
+            let body = scene.object(id)?.bodies.first().ok_or_else(|| RearrangeError::InvalidArgument {
+                argument: "task",
+                reason: format!("object {id} has no body"),
+            })?;
             points_in_object.push(body.geometry.surface_points(100, 0));
             let now = scene.pose_in_world(id)?;
             goal_in_world.push(object.goal.at_height(now.translation.z));
@@ -419,7 +436,12 @@ pub(super) fn time_ns(scene: &Scene) -> u64 {
     (scene.steps() as f64 * scene.dt_s() * 1e9) as u64
 }
 
-pub(super) fn log_frame(recorder: &mut Option<&mut Recorder>, scene: &Scene, views: &[View], keypoints: &[[f32; 3]]) -> Result<()> {
+pub(super) fn log_frame(
+    recorder: &mut Option<&mut Recorder>,
+    scene: &Scene,
+    views: &[View],
+    keypoints: &[[f32; 3]],
+) -> Result<()> {
     if let Some(rec) = recorder.as_deref_mut() {
         let t = time_ns(scene);
         rec.log_views(t, views)?;
@@ -434,7 +456,12 @@ pub(super) fn log_frame(recorder: &mut Option<&mut Recorder>, scene: &Scene, vie
 
 /// The caller's goal views, or the task's rendered goal images (with their
 /// renderings, for pictures).
-pub(super) fn goal_views_or_rendered(task: &TaskSpec, goal_views: Option<Vec<GoalView>>, reference: &d3fields_core::Camera, params: &RearrangeParams) -> Result<(Vec<GoalView>, Vec<Rendering>)> {
+pub(super) fn goal_views_or_rendered(
+    task: &TaskSpec,
+    goal_views: Option<Vec<GoalView>>,
+    reference: &d3fields_core::Camera,
+    params: &RearrangeParams,
+) -> Result<(Vec<GoalView>, Vec<Rendering>)> {
     Ok(match goal_views {
         Some(v) => (v, Vec::new()),
         None => {
@@ -526,7 +553,11 @@ impl MeasuredProgress {
 /// and after a plan that promised too little, a wider search (`σ · (1 +
 /// stalls)`) before giving up.
 pub(super) fn attempt_planner(params: &RearrangeParams, k: usize, stalls: usize) -> PlannerParams {
-    PlannerParams { seed: params.planner.seed.wrapping_add(k as u64), sigma_m: params.planner.sigma_m * (1.0 + stalls as f32), ..params.planner.clone() }
+    PlannerParams {
+        seed: params.planner.seed.wrapping_add(k as u64),
+        sigma_m: params.planner.sigma_m * (1.0 + stalls as f32),
+        ..params.planner.clone()
+    }
 }
 
 /// Whether a push showed the model wrong where it was planned — it was not
@@ -538,7 +569,10 @@ pub(super) fn is_tabu(executed: bool, cost_before: f32, cost_after: f32) -> bool
 /// Logs the pushes a plan considered (the first 64) and the chosen one.
 pub(super) fn log_plan(recorder: &mut Option<&mut Recorder>, scene: &Scene, plan: &PlannedPush) -> Result<()> {
     if let Some(rec) = recorder.as_deref_mut() {
-        let as_push = |u: &[f32; 4]| RecordedPush { start_in_world: [u[0] as f64, u[1] as f64, 0.01], end_in_world: [u[2] as f64, u[3] as f64, 0.01] };
+        let as_push = |u: &[f32; 4]| RecordedPush {
+            start_in_world: [u[0] as f64, u[1] as f64, 0.01],
+            end_in_world: [u[2] as f64, u[3] as f64, 0.01],
+        };
         let mut logged: Vec<RecordedPush> = plan.considered.iter().take(64).map(as_push).collect();
         logged.push(as_push(&plan.push));
         rec.log_pushes(time_ns(scene), &logged)?;
@@ -550,7 +584,12 @@ pub(super) fn log_plan(recorder: &mut Option<&mut Recorder>, scene: &Scene, plan
 /// images (e.g. descriptor maps from a foundation model); `recorder` receives
 /// views, keypoints, goal points, the considered and chosen pushes, and the
 /// arm's joint states.
-pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option<Vec<GoalView>>, mut recorder: Option<&mut Recorder>) -> Result<EpisodeReport> {
+pub fn run_episode(
+    task: &TaskSpec,
+    params: &RearrangeParams,
+    goal_views: Option<Vec<GoalView>>,
+    mut recorder: Option<&mut Recorder>,
+) -> Result<EpisodeReport> {
     let started = Instant::now();
     if params.push_budget == 0 {
         return Err(RearrangeError::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
@@ -568,20 +607,37 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
     let mut tracker = Tracker::new(params.tracker);
     let mut keypoints: Vec<Keypoints> = Vec::new();
     for i in 0..task.objects.len() {
-        let kp = sample_keypoints(&field, i + 1, params.keypoint_bounds_m, &KeypointParams { seed: params.keypoints.seed + i as u64, ..params.keypoints })?;
+        let kp = sample_keypoints(
+            &field,
+            i + 1,
+            params.keypoint_bounds_m,
+            &KeypointParams { seed: params.keypoints.seed + i as u64, ..params.keypoints },
+        )?;
         tracker.add(kp.clone())?;
         keypoints.push(kp);
     }
     let mut goal = goal_cost(&views, &keypoints, &params.correspondence)?;
     let mut instance_of = instance_of_keypoints(&keypoints);
-    let current = |tracker: &Tracker| -> Vec<f32> { tracker.tracks().iter().flat_map(|t| t.points_in_world.iter().flatten().copied()).collect() };
+    let current = |tracker: &Tracker| -> Vec<f32> {
+        tracker.tracks().iter().flat_map(|t| t.points_in_world.iter().flatten().copied()).collect()
+    };
     let mut state = current(&tracker);
     let mut keypoints_in_object = in_object_frames(&scene, &state, &instance_of)?;
     if let Some(rec) = recorder.as_deref_mut() {
-        let goal_points: Vec<[f32; 3]> = goal.targets_xy.iter().zip(state.chunks_exact(3)).filter_map(|(g, p)| g.map(|g| [g[0], g[1], p[2]])).collect();
+        let goal_points: Vec<[f32; 3]> = goal
+            .targets_xy
+            .iter()
+            .zip(state.chunks_exact(3))
+            .filter_map(|(g, p)| g.map(|g| [g[0], g[1], p[2]]))
+            .collect();
         rec.log_point_cloud(time_ns(&scene), &goal_points, &vec![[255, 60, 200]; goal_points.len()])?;
     }
-    log_frame(&mut recorder, &scene, &field_views, &tracker.tracks().iter().flat_map(|t| t.points_in_world.clone()).collect::<Vec<_>>())?;
+    log_frame(
+        &mut recorder,
+        &scene,
+        &field_views,
+        &tracker.tracks().iter().flat_map(|t| t.points_in_world.clone()).collect::<Vec<_>>(),
+    )?;
 
     let net = match &params.dynamics {
         DynamicsChoice::Learned => Some(shipped_model()?),
@@ -591,7 +647,18 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
     let model_for = |instance_of: &[usize]| -> Result<Option<PushDynamics>> {
         Ok(net
             .clone()
-            .map(|net| PushDynamics::new(net, instance_of.iter().map(|&i| i as u32).collect(), ModelPushParams { step_length: 0.02, pusher_height: 0.0, rigid: params.rigid_projection, ..ModelPushParams::default() }))
+            .map(|net| {
+                PushDynamics::new(
+                    net,
+                    instance_of.iter().map(|&i| i as u32).collect(),
+                    ModelPushParams {
+                        step_length: 0.02,
+                        pusher_height: 0.0,
+                        rigid: params.rigid_projection,
+                        ..ModelPushParams::default()
+                    },
+                )
+            })
             .transpose()?)
     };
     let mut learned = model_for(&instance_of)?;
@@ -627,7 +694,9 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         let plan = match &learned {
             Some(model) => plan_push(model, &goal.cost, &state, &instance_of, candidates, &avoid, &planner)?,
             None => {
-                let poses = (0..task.objects.len()).map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?))).collect::<Result<Vec<_>>>()?;
+                let poses = (0..task.objects.len())
+                    .map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?)))
+                    .collect::<Result<Vec<_>>>()?;
                 let oracle = SimDynamics::new(task.scene_spec(), poses, instance_of.clone(), params.push.clone());
                 plan_push(&oracle, &goal.cost, &state, &instance_of, candidates, &avoid, &planner)?
             }
@@ -646,8 +715,10 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         // inter-frame motions, not a whole push at once.
         let mut next_mark = params.track_every_m;
         let mut failure: Option<RearrangeError> = None;
-        let pushed = scene
-            .execute_push_observed(&Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]), &params.push, |scene, step| {
+        let pushed = scene.execute_push_observed(
+            &Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]),
+            &params.push,
+            |scene, step| {
                 if step.push_progress_m.is_some_and(|s| s >= next_mark) {
                     next_mark += params.track_every_m;
                     let tracked = observe(scene, params).and_then(|(field, _)| Ok(tracker.step(&field)?));
@@ -657,7 +728,8 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
                     }
                 }
                 ControlFlow::Continue(())
-            });
+            },
+        );
         if let Some(e) = failure {
             return Err(e);
         }
@@ -670,7 +742,8 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
         if executed {
             let (field, field_views) = observe(&scene, params)?;
             tracker.step(&field)?;
-            tracking_error_after_m = Some(tracking_error_m(&scene, &current(&tracker), &instance_of, &keypoints_in_object)?);
+            tracking_error_after_m =
+                Some(tracking_error_m(&scene, &current(&tracker), &instance_of, &keypoints_in_object)?);
             // A track whose keypoints no longer sit on their object's
             // observed surface is lost (a fast turn can leave the tracker's
             // local optimum): sample that object's keypoints afresh and
@@ -680,7 +753,12 @@ pub fn run_episode(task: &TaskSpec, params: &RearrangeParams, goal_views: Option
                 let frac = on_instance_fraction(&field, &track.points_in_world, track.instance)?;
                 if frac < params.redetect_below {
                     let seed = params.keypoints.seed + i as u64 + 1000 * (pushes.len() as u64 + 1);
-                    keypoints[i] = sample_keypoints(&field, track.instance, params.keypoint_bounds_m, &KeypointParams { seed, ..params.keypoints })?;
+                    keypoints[i] = sample_keypoints(
+                        &field,
+                        track.instance,
+                        params.keypoint_bounds_m,
+                        &KeypointParams { seed, ..params.keypoints },
+                    )?;
                     lost = true;
                 } else {
                     keypoints[i] = Keypoints { points_in_world: track.points_in_world.clone(), ..keypoints[i].clone() };

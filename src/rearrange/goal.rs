@@ -12,13 +12,13 @@
 //! diffusely and count little. The cost is a weighted mean squared pixel
 //! error, in pixels².
 
-use d3fields_core::correspondence::{goal_correspondence, CorrespondenceParams, GoalImage};
+use d3fields_core::correspondence::{CorrespondenceParams, GoalImage, goal_correspondence};
 use d3fields_core::goal_cost::{GoalCost, GoalTerm};
 use d3fields_core::goal_region::GoalRegion;
 use d3fields_core::keypoints::Keypoints;
 use d3fields_core::{Camera, DescriptorMap};
 use nalgebra::Point3;
-use sim_rapier::{centred_intrinsics, CameraRig, RenderParams, Rendering, Scene};
+use sim_rapier::{CameraRig, RenderParams, Rendering, Scene, centred_intrinsics};
 
 use super::error::{RearrangeError, Result};
 use super::task::{Task, TaskSpec};
@@ -81,7 +81,12 @@ pub fn render_goals(task: &TaskSpec, camera: &Camera, params: &RenderParams) -> 
                     }
                 }
             }
-            let map = DescriptorMap::new(rendering.grid_rows, rendering.grid_cols, rendering.channels, rendering.descriptors.clone())?;
+            let map = DescriptorMap::new(
+                rendering.grid_rows,
+                rendering.grid_cols,
+                rendering.channels,
+                rendering.descriptors.clone(),
+            )?;
             let image = GoalImage::new(map, rendering.width, rendering.height, Some(rendering.labels.clone()))?;
             let objects = task.goal_images[g].objects.iter().enumerate().map(|(k, &i)| ((k + 1) as u16, i)).collect();
             Ok(RenderedGoal { rendering, view: GoalView { camera: camera.clone(), image, objects } })
@@ -92,7 +97,10 @@ pub fn render_goals(task: &TaskSpec, camera: &Camera, params: &RenderParams) -> 
 /// The goal region of a debris goal view: the pixels its labels give its
 /// first `(label, object)` pair. The image's size must be the camera's.
 pub fn goal_region(view: &GoalView) -> Result<GoalRegion> {
-    let &(label, _) = view.objects.first().ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "the goal view names no object".into() })?;
+    let &(label, _) = view.objects.first().ok_or_else(|| RearrangeError::InvalidArgument {
+        argument: "views",
+        reason: "the goal view names no object".into(),
+    })?;
     let labels = view.image.labels().ok_or_else(|| RearrangeError::InvalidArgument {
         argument: "views",
         reason: "a debris goal image needs labels: the goal region's pixels carry its label".into(),
@@ -133,15 +141,21 @@ pub struct Goal {
 /// Builds the goal from `views` for the objects' keypoints (`keypoints[i]`
 /// belongs to task object `i`; the cost indexes their concatenation).
 pub fn goal_cost(views: &[GoalView], keypoints: &[Keypoints], params: &CorrespondenceParams) -> Result<Goal> {
-    let offsets: Vec<usize> = keypoints.iter().scan(0, |acc, k| {
-        let o = *acc;
-        *acc += k.points_in_world.len();
-        Some(o)
-    }).collect();
+    let offsets: Vec<usize> = keypoints
+        .iter()
+        .scan(0, |acc, k| {
+            let o = *acc;
+            *acc += k.points_in_world.len();
+            Some(o)
+        })
+        .collect();
     let total: usize = keypoints.iter().map(|k| k.points_in_world.len()).sum();
     let constrained: usize = views.iter().map(|v| v.objects.len()).sum();
     if constrained == 0 {
-        return Err(RearrangeError::InvalidArgument { argument: "views", reason: "no goal view constrains any object".into() });
+        return Err(RearrangeError::InvalidArgument {
+            argument: "views",
+            reason: "no goal view constrains any object".into(),
+        });
     }
     let mut terms = Vec::new();
     let mut targets_xy = vec![None; total];
@@ -151,7 +165,11 @@ pub fn goal_cost(views: &[GoalView], keypoints: &[Keypoints], params: &Correspon
                 argument: "views",
                 reason: format!("goal view names object {object}, but there are {} keypoint sets", keypoints.len()),
             })?;
-            let corr = goal_correspondence(&view.image, &kp.descriptors, &CorrespondenceParams { instance: Some(label), ..*params })?;
+            let corr = goal_correspondence(
+                &view.image,
+                &kp.descriptors,
+                &CorrespondenceParams { instance: Some(label), ..*params },
+            )?;
             let n = kp.points_in_world.len();
             // Inverse-variance weights: a keypoint whose match is spread over
             // the image (a face the goal image does not show) counts little.
@@ -159,7 +177,8 @@ pub fn goal_cost(views: &[GoalView], keypoints: &[Keypoints], params: &Correspon
             let inv: Vec<f32> = corr.spread_px.iter().map(|s| 1.0 / (s * s + floor_px * floor_px)).collect();
             let total_inv: f32 = inv.iter().sum();
             for (j, (px, p)) in corr.points_px.iter().zip(&kp.points_in_world).enumerate() {
-                targets_xy[offsets[object] + j] = ray_at_height(&view.camera, *px, p[2] as f64).map(|q| [q[0] as f32, q[1] as f32]);
+                targets_xy[offsets[object] + j] =
+                    ray_at_height(&view.camera, *px, p[2] as f64).map(|q| [q[0] as f32, q[1] as f32]);
             }
             terms.push(GoalTerm {
                 camera: view.camera.clone(),

@@ -13,11 +13,21 @@ mod planner;
 mod task;
 
 pub use avoidance::{Avoidance, UNREACHABLE_RADIUS_M};
-pub use debris::{shipped_debris_model, SHIPPED_DEBRIS_MODEL};
-pub use episode::{run_episode, shipped_model, DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, StopReason, SHIPPED_MODEL};
+pub use debris::{SHIPPED_DEBRIS_MODEL, shipped_debris_model};
+pub use episode::{
+    DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, SHIPPED_MODEL, StopReason, run_episode, shipped_model,
+};
 pub use error::{RearrangeError, Result};
-pub use goal::{goal_cost, goal_region, ray_at_height, reference_camera, region_on_table, render_goals, Goal, GoalView, RenderedGoal};
+pub use goal::{
+    Goal, GoalView, RenderedGoal, goal_cost, goal_region, ray_at_height, reference_camera, region_on_table,
+    render_goals,
+};
 pub use hull::{convex_hull, signed_distance};
 pub use oracle::SimDynamics;
-pub use planner::{debris_proposals, evaluate, plan_push, proposals, Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost};
-pub use task::{debris_region_radius_m, wrap, GoalImageSpec, DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, PlanarPose, Task, TaskObject, TaskSpec, WORKSPACE_M};
+pub use planner::{
+    Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost, debris_proposals, evaluate, plan_push, proposals,
+};
+pub use task::{
+    DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, GoalImageSpec, PlanarPose, Task, TaskObject,
+    TaskSpec, WORKSPACE_M, debris_region_radius_m, wrap,
+};

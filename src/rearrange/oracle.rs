@@ -25,7 +25,12 @@ impl SimDynamics {
     /// Copies of the scene built from `spec` with the objects at
     /// `poses_in_world` (`(instance id, pose)`); keypoint `j` belongs to
     /// entry `instance_of[j]` of `poses_in_world`.
-    pub fn new(spec: SceneSpec, poses_in_world: Vec<(u16, Isometry3<f64>)>, instance_of: Vec<usize>, push: PushParams) -> Self {
+    pub fn new(
+        spec: SceneSpec,
+        poses_in_world: Vec<(u16, Isometry3<f64>)>,
+        instance_of: Vec<usize>,
+        push: PushParams,
+    ) -> Self {
         Self { spec, poses_in_world, instance_of, push }
     }
 

@@ -164,18 +164,35 @@ impl<'a> PushCost<'a> {
     /// convex hull of each object's keypoints on the table plane; pushes
     /// that are tabu in `avoid`, or start or end where the arm is presumed
     /// not to reach ([`Avoidance`]), are penalised too.
-    pub fn new(goal: &'a dyn KeypointCost, keypoints: &[f32], instance_of: &[usize], avoid: &'a Avoidance, params: &PlannerParams) -> Result<Self> {
+    pub fn new(
+        goal: &'a dyn KeypointCost,
+        keypoints: &[f32],
+        instance_of: &[usize],
+        avoid: &'a Avoidance,
+        params: &PlannerParams,
+    ) -> Result<Self> {
         let (rows, rest) = keypoints.as_chunks::<3>();
-        if !rest.is_empty() || rows.is_empty() || goal.n_keypoints().is_some_and(|n| n != rows.len()) || instance_of.len() != rows.len() {
+        if !rest.is_empty()
+            || rows.is_empty()
+            || goal.n_keypoints().is_some_and(|n| n != rows.len())
+            || instance_of.len() != rows.len()
+        {
             return Err(RearrangeError::InvalidArgument {
                 argument: "keypoints",
-                reason: format!("{} values and {} instance ids for a goal over {:?} keypoints × 3", keypoints.len(), instance_of.len(), goal.n_keypoints()),
+                reason: format!(
+                    "{} values and {} instance ids for a goal over {:?} keypoints × 3",
+                    keypoints.len(),
+                    instance_of.len(),
+                    goal.n_keypoints()
+                ),
             });
         }
         let current = goal.cost(rows)?;
         let objects = instance_of.iter().copied().max().map_or(0, |m| m + 1);
         let hulls = (0..objects)
-            .map(|o| convex_hull(rows.iter().zip(instance_of).filter(|(_, i)| **i == o).map(|(p, _)| [p[0], p[1]]).collect()))
+            .map(|o| {
+                convex_hull(rows.iter().zip(instance_of).filter(|(_, i)| **i == o).map(|(p, _)| [p[0], p[1]]).collect())
+            })
             .collect();
         Ok(Self {
             goal,
@@ -255,7 +272,15 @@ impl<D: BatchDynamics> BatchDynamics for Borrowed<'_, D> {
     fn workspace(&self, max_batch: usize) -> D::Workspace {
         self.0.workspace(max_batch)
     }
-    fn step(&self, ws: &mut D::Workspace, states: &[f32], actions: &[f32], t: usize, rng: &mut PlannerRng, next: &mut [f32]) {
+    fn step(
+        &self,
+        ws: &mut D::Workspace,
+        states: &[f32],
+        actions: &[f32],
+        t: usize,
+        rng: &mut PlannerRng,
+        next: &mut [f32],
+    ) {
         self.0.step(ws, states, actions, t, rng, next)
     }
 }
@@ -277,7 +302,12 @@ pub struct PlannedPush {
 
 /// Proposal pushes for the objects whose keypoints (`keypoints`, `N × 3`;
 /// `instance_of[j]` = object of keypoint `j`) have goal points `targets_xy`.
-pub fn proposals(keypoints: &[f32], instance_of: &[usize], targets_xy: &[Option<[f32; 2]>], params: &PlannerParams) -> Vec<[f32; 4]> {
+pub fn proposals(
+    keypoints: &[f32],
+    instance_of: &[usize],
+    targets_xy: &[Option<[f32; 2]>],
+    params: &PlannerParams,
+) -> Vec<[f32; 4]> {
     let objects = instance_of.iter().copied().max().map_or(0, |m| m + 1);
     let mut out = Vec::new();
     for object in 0..objects {
@@ -361,7 +391,10 @@ pub fn proposals(keypoints: &[f32], instance_of: &[usize], targets_xy: &[Option<
                     for &travel in &params.proposal_travel {
                         let arc = (rotation.abs() * lever.abs() * travel).max(0.01);
                         let len = (-back + arc).min(params.max_push_m);
-                        out.push(clamp_push([start[0], start[1], start[0] + dir[0] * len, start[1] + dir[1] * len], params));
+                        out.push(clamp_push(
+                            [start[0], start[1], start[0] + dir[0] * len, start[1] + dir[1] * len],
+                            params,
+                        ));
                     }
                 }
             }
@@ -392,7 +425,14 @@ fn principal_angle(pairs: &[([f32; 2], [f32; 2])], c: [f32; 2]) -> f32 {
 /// keypoint and ending with the pusher's centre at the region's centre,
 /// `r_p` short of it (so the pieces in front of it stop at the centre) or
 /// `½ · radius` short.
-pub fn debris_proposals(keypoints: &[f32], centre_xy: [f32; 2], radius_m: f32, pusher_radius_m: f32, anchors: usize, params: &PlannerParams) -> Vec<[f32; 4]> {
+pub fn debris_proposals(
+    keypoints: &[f32],
+    centre_xy: [f32; 2],
+    radius_m: f32,
+    pusher_radius_m: f32,
+    anchors: usize,
+    params: &PlannerParams,
+) -> Vec<[f32; 4]> {
     let (rows, _) = keypoints.as_chunks::<3>();
     let far = |q: &[f32; 2]| (q[0] - centre_xy[0]).hypot(q[1] - centre_xy[1]);
     let outside: Vec<[f32; 2]> = rows.iter().map(|p| [p[0], p[1]]).filter(|q| far(q) > radius_m).collect();
@@ -435,7 +475,13 @@ fn clamp_push(u: [f32; 4], params: &PlannerParams) -> [f32; 4] {
 }
 
 /// Rolls `pushes` out from `keypoints` with `dynamics` and returns `J` of each.
-pub fn evaluate<D: BatchDynamics>(dynamics: &D, cost: &PushCost<'_>, keypoints: &[f32], pushes: &[[f32; 4]], chunk_size: usize) -> Vec<f32> {
+pub fn evaluate<D: BatchDynamics>(
+    dynamics: &D,
+    cost: &PushCost<'_>,
+    keypoints: &[f32],
+    pushes: &[[f32; 4]],
+    chunk_size: usize,
+) -> Vec<f32> {
     use rayon::prelude::*;
     let nx = keypoints.len();
     pushes
@@ -474,18 +520,29 @@ pub fn plan_push<D: BatchDynamics>(
     if dynamics.state_dim() != keypoints.len() || dynamics.action_dim() != 4 {
         return Err(RearrangeError::InvalidArgument {
             argument: "dynamics",
-            reason: format!("state/action dims {}/{} for {} keypoint values and 4-value pushes", dynamics.state_dim(), dynamics.action_dim(), keypoints.len()),
+            reason: format!(
+                "state/action dims {}/{} for {} keypoint values and 4-value pushes",
+                dynamics.state_dim(),
+                dynamics.action_dim(),
+                keypoints.len()
+            ),
         });
     }
     if instance_of.len() * 3 != keypoints.len() {
-        return Err(RearrangeError::InvalidArgument { argument: "instance_of", reason: "need one entry per keypoint".into() });
+        return Err(RearrangeError::InvalidArgument {
+            argument: "instance_of",
+            reason: "need one entry per keypoint".into(),
+        });
     }
     let cost = PushCost::new(goal, keypoints, instance_of, avoid, params)?;
     let (rows, _) = keypoints.as_chunks::<3>();
     let current_cost = goal.cost(rows)?;
     let mut considered = proposals;
     if considered.is_empty() {
-        return Err(RearrangeError::InvalidArgument { argument: "proposals", reason: "no push to start from (no object has goal points to push toward?)".into() });
+        return Err(RearrangeError::InvalidArgument {
+            argument: "proposals",
+            reason: "no push to start from (no object has goal points to push toward?)".into(),
+        });
     }
     let costs = evaluate(dynamics, &cost, keypoints, &considered, params.chunk_size);
     let (best, best_cost) = argmin(&costs);
@@ -506,14 +563,23 @@ pub fn plan_push<D: BatchDynamics>(
         };
         let mut mppi = Mppi::new(Borrowed(dynamics), cost.clone(), mppi_params)?;
         mppi.set_nominal(&considered[best])?;
-        let u: [f32; 4] = mppi.command(keypoints)?.try_into().map_err(|_| RearrangeError::InvalidArgument { argument: "dynamics", reason: "action is not 4 values".into() })?;
+        let u: [f32; 4] = mppi.command(keypoints)?.try_into().map_err(|_| RearrangeError::InvalidArgument {
+            argument: "dynamics",
+            reason: "action is not 4 values".into(),
+        })?;
         considered.extend(mppi.sampled_actions().as_chunks::<4>().0.iter().copied());
         let c = evaluate(dynamics, &cost, keypoints, &[u], 1)[0];
         if c < chosen.1 {
             chosen = (u, c);
         }
     }
-    Ok(PlannedPush { push: chosen.0, predicted_cost: chosen.1, current_cost, considered, planning_s: started.elapsed().as_secs_f64() })
+    Ok(PlannedPush {
+        push: chosen.0,
+        predicted_cost: chosen.1,
+        current_cost,
+        considered,
+        planning_s: started.elapsed().as_secs_f64(),
+    })
 }
 
 fn argmin(v: &[f32]) -> (usize, f32) {

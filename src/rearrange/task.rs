@@ -152,7 +152,8 @@ fn footprint_radius_m(category: Category) -> f64 {
 }
 
 fn inside(x: f64, y: f64, margin: f64) -> bool {
-    (WORKSPACE_M[0][0] + margin..=WORKSPACE_M[0][1] - margin).contains(&x) && (WORKSPACE_M[1][0] + margin..=WORKSPACE_M[1][1] - margin).contains(&y)
+    (WORKSPACE_M[0][0] + margin..=WORKSPACE_M[0][1] - margin).contains(&x)
+        && (WORKSPACE_M[1][0] + margin..=WORKSPACE_M[1][1] - margin).contains(&y)
 }
 
 fn apart(placed: &[(f64, f64, f64)], x: f64, y: f64, r: f64) -> bool {
@@ -161,7 +162,12 @@ fn apart(placed: &[(f64, f64, f64)], x: f64, y: f64, r: f64) -> bool {
 
 /// Draws non-overlapping start poses and goal poses `distance_m` away (a
 /// random direction) turned by up to `max_turn_rad`.
-fn draw_objects(rng: &mut ChaCha8Rng, categories: &[Category], distance_m: (f64, f64), max_turn_rad: f64) -> Result<Vec<TaskObject>> {
+fn draw_objects(
+    rng: &mut ChaCha8Rng,
+    categories: &[Category],
+    distance_m: (f64, f64),
+    max_turn_rad: f64,
+) -> Result<Vec<TaskObject>> {
     for _attempt in 0..2000 {
         let (mut starts, mut goals, mut objects) = (Vec::new(), Vec::new(), Vec::new());
         let mut ok = true;
@@ -169,7 +175,10 @@ fn draw_objects(rng: &mut ChaCha8Rng, categories: &[Category], distance_m: (f64,
             let r = footprint_radius_m(category);
             let mut placed = false;
             for _ in 0..200 {
-                let (x, y) = (rng.random_range(WORKSPACE_M[0][0]..WORKSPACE_M[0][1]), rng.random_range(WORKSPACE_M[1][0]..WORKSPACE_M[1][1]));
+                let (x, y) = (
+                    rng.random_range(WORKSPACE_M[0][0]..WORKSPACE_M[0][1]),
+                    rng.random_range(WORKSPACE_M[1][0]..WORKSPACE_M[1][1]),
+                );
                 let yaw = rng.random_range(-PI..PI);
                 let d = rng.random_range(distance_m.0..=distance_m.1);
                 let heading = rng.random_range(-PI..PI);
@@ -178,7 +187,11 @@ fn draw_objects(rng: &mut ChaCha8Rng, categories: &[Category], distance_m: (f64,
                 if inside(x, y, 0.02) && inside(gx, gy, 0.02) && apart(&starts, x, y, r) && apart(&goals, gx, gy, r) {
                     starts.push((x, y, r));
                     goals.push((gx, gy, r));
-                    objects.push(TaskObject { category, start: PlanarPose::new(x, y, yaw), goal: PlanarPose::new(gx, gy, wrap(yaw + turn)) });
+                    objects.push(TaskObject {
+                        category,
+                        start: PlanarPose::new(x, y, yaw),
+                        goal: PlanarPose::new(gx, gy, wrap(yaw + turn)),
+                    });
                     placed = true;
                     break;
                 }
@@ -221,12 +234,19 @@ pub fn debris_region_radius_m(count: usize) -> f64 {
 fn draw_debris(rng: &mut ChaCha8Rng, radius_m: f64) -> Result<Vec<TaskObject>> {
     let margin = 0.5 * radius_m;
     for _ in 0..2000 {
-        let (x, y) = (rng.random_range(WORKSPACE_M[0][0]..WORKSPACE_M[0][1]), rng.random_range(WORKSPACE_M[1][0]..WORKSPACE_M[1][1]));
+        let (x, y) = (
+            rng.random_range(WORKSPACE_M[0][0]..WORKSPACE_M[0][1]),
+            rng.random_range(WORKSPACE_M[1][0]..WORKSPACE_M[1][1]),
+        );
         let d = rng.random_range(0.10..=0.16);
         let heading: f64 = rng.random_range(-PI..PI);
         let (gx, gy) = (x + d * heading.cos(), y + d * heading.sin());
         if inside(x, y, margin) && inside(gx, gy, margin) {
-            return Ok(vec![TaskObject { category: Category::Debris, start: PlanarPose::new(x, y, 0.0), goal: PlanarPose::new(gx, gy, 0.0) }]);
+            return Ok(vec![TaskObject {
+                category: Category::Debris,
+                start: PlanarPose::new(x, y, 0.0),
+                goal: PlanarPose::new(gx, gy, 0.0),
+            }]);
         }
     }
     Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no debris placement found".into() })
@@ -264,8 +284,11 @@ impl TaskSpec {
                 (objects, vec![GoalImageSpec { scene_seed: goal_seed, objects: vec![0] }], 0.0, 0)
             }
             Task::PushMulti | Task::Compositional => {
-                let categories: &[Category] =
-                    if seed.is_multiple_of(2) { &[Category::Shoe, Category::Mug, Category::Box] } else { &[Category::Shoe, Category::Box] };
+                let categories: &[Category] = if seed.is_multiple_of(2) {
+                    &[Category::Shoe, Category::Mug, Category::Box]
+                } else {
+                    &[Category::Shoe, Category::Box]
+                };
                 let objects = draw_objects(&mut rng, categories, (0.10, 0.20), FRAC_PI_2 / 2.0)?;
                 let images = if task == Task::PushMulti {
                     vec![GoalImageSpec { scene_seed: goal_seed, objects: (0..objects.len()).collect() }]
@@ -289,7 +312,11 @@ impl TaskSpec {
 
     /// The task scene: the objects at their start poses.
     pub fn scene_spec(&self) -> SceneSpec {
-        let objects = self.objects.iter().map(|o| ObjectSpec::at(o.category, o.start.x_m, o.start.y_m, o.start.yaw_rad)).collect();
+        let objects = self
+            .objects
+            .iter()
+            .map(|o| ObjectSpec::at(o.category, o.start.x_m, o.start.y_m, o.start.yaw_rad))
+            .collect();
         let mut spec = SceneSpec::with_objects(self.seed, objects);
         if self.task == Task::Debris {
             spec.debris_count = Some(self.debris_count);

@@ -17,7 +17,12 @@ fn push_through_centre(seed: u64, category: Category) -> Option<([f32; 2], [f32;
     let geometry = scene.objects()[0].bodies[0].geometry.clone();
     let points = geometry.surface_points(100, seed);
     let flat = |scene: &Scene| -> Vec<f32> {
-        scene.keypoints_in_world(1, &points).unwrap().iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect()
+        scene
+            .keypoints_in_world(1, &points)
+            .unwrap()
+            .iter()
+            .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect()
     };
     let before = flat(&scene);
     let centre = scene.pose_in_world(1).unwrap().translation.vector;
@@ -44,7 +49,11 @@ fn push_through_centre(seed: u64, category: Category) -> Option<([f32; 2], [f32;
 }
 
 fn mean_error(a: &[f32], b: &[f32]) -> f64 {
-    let e: f64 = a.chunks_exact(3).zip(b.chunks_exact(3)).map(|(p, q)| f64::from((0..3).map(|i| (p[i] - q[i]).powi(2)).sum::<f32>().sqrt())).sum();
+    let e: f64 = a
+        .chunks_exact(3)
+        .zip(b.chunks_exact(3))
+        .map(|(p, q)| f64::from((0..3).map(|i| (p[i] - q[i]).powi(2)).sum::<f32>().sqrt()))
+        .sum();
     e / (a.len() / 3) as f64
 }
 
@@ -54,8 +63,11 @@ fn shipped_model_beats_no_motion_on_held_out_pushes() {
     let net = checkpoint::load(&path).unwrap();
     // Seeds far from the training (1000..) and evaluation (900000..) ranges;
     // the first reachable push per category.
-    for (first_seed, category) in [(7_000_000, Category::Box), (7_100_000, Category::TBlock), (7_200_000, Category::Shoe)] {
-        let (start, end, before, after) = (first_seed..first_seed + 10).find_map(|seed| push_through_centre(seed, category)).unwrap();
+    for (first_seed, category) in
+        [(7_000_000, Category::Box), (7_100_000, Category::TBlock), (7_200_000, Category::Shoe)]
+    {
+        let (start, end, before, after) =
+            (first_seed..first_seed + 10).find_map(|seed| push_through_centre(seed, category)).unwrap();
         let dynamics = PushDynamics::new(net.clone(), vec![0; before.len() / 3], NetPushParams::default()).unwrap();
         let mut ws = dynamics.workspace(1);
         let mut predicted = before.clone();

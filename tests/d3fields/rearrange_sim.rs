@@ -2,10 +2,11 @@
 //! ground truth and independent computations.
 
 use d3fields::rearrange::{
-    convex_hull, debris_proposals, debris_region_radius_m, goal_cost, goal_region, proposals, ray_at_height, reference_camera, region_on_table, render_goals,
-    run_episode, signed_distance, wrap, PlannerParams, RearrangeParams, Task, TaskSpec,
+    PlannerParams, RearrangeParams, Task, TaskSpec, convex_hull, debris_proposals, debris_region_radius_m, goal_cost,
+    goal_region, proposals, ray_at_height, reference_camera, region_on_table, render_goals, run_episode,
+    signed_distance, wrap,
 };
-use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
+use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
 use nalgebra::Point3;
 use sim_rapier::{RenderParams, Scene};
 
@@ -120,7 +121,10 @@ fn the_goal_image_cost_is_lowest_at_the_true_goal_pose() {
         let hull = convex_hull(kp.points_in_world.iter().map(|p| [p[0], p[1]]).collect());
         let toward = [task.objects[0].goal.x_m - pose.translation.x, task.objects[0].goal.y_m - pose.translation.y];
         let first = props[0];
-        assert!(signed_distance(&hull, [first[0], first[1]]) > params.planner.clearance_m * 0.9, "proposal starts on the object");
+        assert!(
+            signed_distance(&hull, [first[0], first[1]]) > params.planner.clearance_m * 0.9,
+            "proposal starts on the object"
+        );
         let along = (first[2] - first[0]) as f64 * toward[0] + (first[3] - first[1]) as f64 * toward[1];
         assert!(along > 0.0, "the first proposal pushes toward the goal");
     }
@@ -152,7 +156,12 @@ fn a_short_push_single_halves_the_ground_truth_error() {
         assert!(p.tracking_error_m < 0.01, "tracking error {:.1} mm", p.tracking_error_m * 1e3);
     }
     assert!(report.pushes_executed() >= 1);
-    assert!(report.final_error_m <= 0.5 * report.initial_error_m, "error {:.1} → {:.1} mm", report.initial_error_m * 1e3, report.final_error_m * 1e3);
+    assert!(
+        report.final_error_m <= 0.5 * report.initial_error_m,
+        "error {:.1} → {:.1} mm",
+        report.initial_error_m * 1e3,
+        report.final_error_m * 1e3
+    );
     // The tracked keypoints agree with the cost the loop reports.
     assert!(report.final_cost < report.initial_cost);
 }
@@ -184,7 +193,9 @@ fn two_debris_pushes_gather_pieces_into_the_region() {
     assert!(report.final_cost < report.initial_cost);
     assert_eq!(report.success, after >= params.debris_success_fraction);
     // The oracle is refused with a reason.
-    let e = run_episode(&task, &params.clone().with_dynamics(d3fields::rearrange::DynamicsChoice::Simulator), None, None).unwrap_err();
+    let e =
+        run_episode(&task, &params.clone().with_dynamics(d3fields::rearrange::DynamicsChoice::Simulator), None, None)
+            .unwrap_err();
     assert!(e.to_string().contains("dynamics"), "{e}");
 }
 
@@ -203,7 +214,10 @@ fn the_debris_goal_image_draws_the_task_disc() {
         // What the planner reads back from the image is the task's disc.
         let region = goal_region(&goals[0].view).unwrap();
         let (centre, radius) = region_on_table(&region, 0.0).unwrap();
-        assert!((centre[0] - goal.x_m).hypot(centre[1] - goal.y_m) < 0.002, "seed {seed}: centre {centre:?} vs {goal:?}");
+        assert!(
+            (centre[0] - goal.x_m).hypot(centre[1] - goal.y_m) < 0.002,
+            "seed {seed}: centre {centre:?} vs {goal:?}"
+        );
         assert!((radius - task.goal_radius_m).abs() < 0.002, "seed {seed}: radius {radius} vs {}", task.goal_radius_m);
         // The empty goal table has no debris; the scene has the pieces.
         let scene = Scene::new(&task.scene_spec()).unwrap();
@@ -216,10 +230,12 @@ fn debris_proposals_sweep_outlying_keypoints_toward_the_region() {
     let params = PlannerParams::default();
     let centre = [0.0f32, 0.0];
     // A ring of keypoints at 0.15 m around a region of 0.05 m; one inside.
-    let mut keypoints: Vec<f32> = (0..24).flat_map(|k| {
-        let a = k as f32 * std::f32::consts::TAU / 24.0;
-        [0.15 * a.cos(), 0.15 * a.sin(), 0.003]
-    }).collect();
+    let mut keypoints: Vec<f32> = (0..24)
+        .flat_map(|k| {
+            let a = k as f32 * std::f32::consts::TAU / 24.0;
+            [0.15 * a.cos(), 0.15 * a.sin(), 0.003]
+        })
+        .collect();
     keypoints.extend([0.01, 0.0, 0.003]);
     let props = debris_proposals(&keypoints, centre, 0.05, 0.01, 6, &params);
     assert_eq!(props.len(), 6 * 3 * 3);
@@ -245,7 +261,8 @@ fn debris_proposals_sweep_outlying_keypoints_toward_the_region() {
         (u[0] * dy - u[1] * dx) / len
     };
     // Pushes clamped to the push area (x ≤ 0.16) are left out: clamping moves their lines.
-    let widest = |v: &[[f32; 4]]| v.iter().filter(|u| u[0] < 0.15 && u[2] < 0.15).map(|u| lateral(u).abs()).fold(0.0, f32::max);
+    let widest =
+        |v: &[[f32; 4]]| v.iter().filter(|u| u[0] < 0.15 && u[2] < 0.15).map(|u| lateral(u).abs()).fold(0.0, f32::max);
     let (narrow_max, wide_max) = (widest(&props), widest(&wide));
     assert!((narrow_max - 0.02).abs() < 1e-3 && (wide_max - 0.045).abs() < 1e-3, "{narrow_max} {wide_max}");
 }
@@ -268,7 +285,9 @@ fn pushes_near_a_waypoint_the_arm_failed_to_reach_are_penalised() {
     // 1.2 m from the base: the first waypoint, over the start, fails.
     let mut scene = Scene::new(&sim_rapier::SceneSpec::default()).unwrap();
     let far = sim_rapier::Push::new([0.6, 0.3], [0.5, 0.3]);
-    let Err(sim_rapier::SimError::Unreachable { target_m, .. }) = scene.execute_push(&far, &sim_rapier::PushParams::default()) else {
+    let Err(sim_rapier::SimError::Unreachable { target_m, .. }) =
+        scene.execute_push(&far, &sim_rapier::PushParams::default())
+    else {
         panic!("a push 1.2 m from the base was executed");
     };
     assert!((target_m[0] - 0.6).abs() < 1e-9 && (target_m[1] - 0.3).abs() < 1e-9, "failed at {target_m:?}");
@@ -282,7 +301,10 @@ fn pushes_near_a_waypoint_the_arm_failed_to_reach_are_penalised() {
     avoid.unreachable_xy.push([target_m[0] as f32, target_m[1] as f32]);
     let after = PushCost::new(&Zero, &keypoints, &[0], &avoid, &params).unwrap();
     // Weight: `penalty` × max(current cost, 1) per end near the failure.
-    assert_eq!([after.penalty(&near), after.penalty(&elsewhere), after.penalty(&both)], [params.penalty, 0.0, 2.0 * params.penalty]);
+    assert_eq!(
+        [after.penalty(&near), after.penalty(&elsewhere), after.penalty(&both)],
+        [params.penalty, 0.0, 2.0 * params.penalty]
+    );
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Tracking a shoe through a scripted 10 cm, 30° motion over 20 rendered
 //! frames, against the simulator's ground truth.
 
-use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
+use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
 use d3fields_core::tracking::{Tracker, TrackerParams};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use sim_rapier::{Category, ObjectSpec, Scene, SceneSpec};
@@ -29,13 +29,19 @@ pub fn object_bounds(scene: &Scene, id: u16, margin_m: f64) -> ([f32; 3], [f32; 
 
 /// Per-frame (median, p95) keypoint errors, metres.
 fn track_shoe(noise_sigma_m: f64) -> Vec<(f64, f64)> {
-    let mut scene = Scene::new(&SceneSpec::with_objects(11, vec![ObjectSpec::at(Category::Shoe, -0.05, -0.03, 0.4)])).unwrap();
+    let mut scene =
+        Scene::new(&SceneSpec::with_objects(11, vec![ObjectSpec::at(Category::Shoe, -0.05, -0.03, 0.4)])).unwrap();
     let rig = rig();
     let id = 1;
     let field = field_of(&scene, &rig, &render_params(noise_sigma_m, 0));
-    let kp = sample_keypoints(&field, id as usize, object_bounds(&scene, id, 0.03), &KeypointParams::default()).unwrap();
+    let kp =
+        sample_keypoints(&field, id as usize, object_bounds(&scene, id, 0.03), &KeypointParams::default()).unwrap();
     let start = scene.pose_in_world(id).unwrap();
-    let in_object: Vec<Point3<f64>> = kp.points_in_world.iter().map(|p| start.inverse() * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
+    let in_object: Vec<Point3<f64>> = kp
+        .points_in_world
+        .iter()
+        .map(|p| start.inverse() * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
     let mut tracker = Tracker::new(TrackerParams::default());
     tracker.add(kp).unwrap();
     let frames = 20;
@@ -43,7 +49,10 @@ fn track_shoe(noise_sigma_m: f64) -> Vec<(f64, f64)> {
     for t in 1..=frames {
         let s = t as f64 / frames as f64;
         // 10 cm along +x and 30° about the vertical through the shoe's centre.
-        let motion = Translation3::new(0.10 * s, 0.0, 0.0) * Translation3::from(start.translation.vector) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 30f64.to_radians() * s) * Translation3::from(-start.translation.vector);
+        let motion = Translation3::new(0.10 * s, 0.0, 0.0)
+            * Translation3::from(start.translation.vector)
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 30f64.to_radians() * s)
+            * Translation3::from(-start.translation.vector);
         let target: Isometry3<f64> = Isometry3::from_parts(motion.translation, motion.rotation) * start;
         scene.set_pose_in_world(id, &target).unwrap();
         tracker.step(&field_of(&scene, &rig, &render_params(noise_sigma_m, t as u64))).unwrap();
@@ -52,7 +61,9 @@ fn track_shoe(noise_sigma_m: f64) -> Vec<(f64, f64)> {
             .points_in_world
             .iter()
             .zip(&truth)
-            .map(|(p, q)| ((p[0] as f64 - q.x).powi(2) + (p[1] as f64 - q.y).powi(2) + (p[2] as f64 - q.z).powi(2)).sqrt())
+            .map(|(p, q)| {
+                ((p[0] as f64 - q.x).powi(2) + (p[1] as f64 - q.y).powi(2) + (p[2] as f64 - q.z).powi(2)).sqrt()
+            })
             .collect();
         per_frame.push(median_p95(errors));
     }

@@ -11,7 +11,7 @@
 //!
 //! `λ = 0` (the default) is plain Adam.
 
-use crate::error::{check_len, Result};
+use crate::error::{Result, check_len};
 
 /// Adam's hyper-parameters (PyTorch's defaults; the learning rate is an
 /// argument of [`Adam::step`] so that schedules can change it).
@@ -110,7 +110,10 @@ mod tests {
             let mut adam = Adam::new(2, AdamParams { weight_decay: decay, ..AdamParams::default() });
             let mut theta = [2.0f32, -3.0];
             adam.step(&mut theta, &[40.0, -0.01], lr).unwrap();
-            assert!((theta[0] - expected[0]).abs() < 1e-5 && (theta[1] - expected[1]).abs() < 1e-5, "decay {decay}: {theta:?} vs {expected:?}");
+            assert!(
+                (theta[0] - expected[0]).abs() < 1e-5 && (theta[1] - expected[1]).abs() < 1e-5,
+                "decay {decay}: {theta:?} vs {expected:?}"
+            );
         }
     }
 

@@ -139,21 +139,38 @@ fn intersection(a: &[u64], b: &[u64]) -> usize {
 /// ```
 pub fn associate(views: &[ViewSegmentation<'_>], params: &AssociationParams) -> Result<Association> {
     if !(params.voxel_m.is_finite() && params.voxel_m > 0.0) {
-        return Err(Error::InvalidValue { location: String::new(), argument: "voxel_m", reason: format!("must be positive and finite, got {}", params.voxel_m) });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "voxel_m",
+            reason: format!("must be positive and finite, got {}", params.voxel_m),
+        });
     }
     if !params.iou_threshold.is_finite() {
-        return Err(Error::InvalidValue { location: String::new(), argument: "iou_threshold", reason: "must be finite".into() });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "iou_threshold",
+            reason: "must be finite".into(),
+        });
     }
     for (i, v) in views.iter().enumerate() {
         let k = v.camera.intrinsics();
         let n = k.width * k.height;
         for (argument, len) in [("depth_m", v.depth_m.len()), ("labels", v.labels.len())] {
             if len != n {
-                return Err(Error::Shape { location: format!("view {i}: "), argument, expected: format!("[{}, {}]", k.height, k.width), actual: format!("{len} elements") });
+                return Err(Error::Shape {
+                    location: format!("view {i}: "),
+                    argument,
+                    expected: format!("[{}, {}]", k.height, k.width),
+                    actual: format!("{len} elements"),
+                });
             }
         }
         if let Some(&l) = v.labels.iter().find(|&&l| !v.classes.is_empty() && l as usize >= v.classes.len()) {
-            return Err(Error::InvalidValue { location: format!("view {i}: "), argument: "classes", reason: format!("no class for local id {l} ({} classes)", v.classes.len()) });
+            return Err(Error::InvalidValue {
+                location: format!("view {i}: "),
+                argument: "classes",
+                reason: format!("no class for local id {l} ({} classes)", v.classes.len()),
+            });
         }
     }
     // 1. Voxel sets per (view, local id).
@@ -187,7 +204,11 @@ pub fn associate(views: &[ViewSegmentation<'_>], params: &AssociationParams) -> 
     let mut parent: Vec<usize> = (0..nodes.len()).collect();
     for a in 0..nodes.len() {
         for b in a + 1..nodes.len() {
-            if nodes[a].0 == nodes[b].0 || class(nodes[a]) != class(nodes[b]) || sets[a].is_empty() || sets[b].is_empty() {
+            if nodes[a].0 == nodes[b].0
+                || class(nodes[a]) != class(nodes[b])
+                || sets[a].is_empty()
+                || sets[b].is_empty()
+            {
                 continue;
             }
             let inter = intersection(&sets[a], &sets[b]);
@@ -208,7 +229,11 @@ pub fn associate(views: &[ViewSegmentation<'_>], params: &AssociationParams) -> 
         let r = find(&mut parent, n);
         let next = id_of_root.len() + 1;
         if next > u16::MAX as usize {
-            return Err(Error::InvalidValue { location: String::new(), argument: "labels", reason: "more than 65535 consensus instances".into() });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "labels",
+                reason: "more than 65535 consensus instances".into(),
+            });
         }
         let id = *id_of_root.entry(r).or_insert_with(|| {
             classes.push(class(nodes[n]));
@@ -253,7 +278,11 @@ pub fn associate(views: &[ViewSegmentation<'_>], params: &AssociationParams) -> 
             .labels
             .iter()
             .zip(&voxels[i])
-            .map(|(&l, key)| if l == 0 { 0 } else { key.and_then(|k| owner.get(&k).copied()).unwrap_or(map[l as usize]) })
+            .map(
+                |(&l, key)| {
+                    if l == 0 { 0 } else { key.and_then(|k| owner.get(&k).copied()).unwrap_or(map[l as usize]) }
+                },
+            )
             .collect();
         local_to_consensus.push(map);
         labels.push(out);

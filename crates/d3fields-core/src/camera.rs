@@ -56,7 +56,11 @@ impl Intrinsics {
         }
         for (name, value) in [("width", width), ("height", height)] {
             if value == 0 || value > (1 << 24) {
-                return Err(Error::InvalidIntrinsics { name, value: value as f64, expected: "an image size in 1..=2^24" });
+                return Err(Error::InvalidIntrinsics {
+                    name,
+                    value: value as f64,
+                    expected: "an image size in 1..=2^24",
+                });
             }
         }
         Ok(Self { fx, fy, cx, cy, width, height })
@@ -108,10 +112,10 @@ impl Camera {
         let z = forward
             .try_normalize(1e-12)
             .ok_or_else(|| Error::InvalidPose { argument: "target", reason: "target coincides with eye".into() })?;
-        let x = z
-            .cross(&up)
-            .try_normalize(1e-9)
-            .ok_or_else(|| Error::InvalidPose { argument: "up", reason: "up is parallel to the viewing direction".into() })?;
+        let x = z.cross(&up).try_normalize(1e-9).ok_or_else(|| Error::InvalidPose {
+            argument: "up",
+            reason: "up is parallel to the viewing direction".into(),
+        })?;
         let y = z.cross(&x);
         // Rows of R are the camera axes expressed in the world frame.
         let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
@@ -223,7 +227,10 @@ pub fn validate_rigid(m: &Matrix4<f64>, argument: &'static str) -> Result<()> {
     let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
     let err = (r.transpose() * r - Matrix3::identity()).abs().max();
     if err > 1e-4 {
-        return Err(Error::InvalidPose { argument, reason: format!("rotation block is not orthonormal (max |RᵀR − I| = {err:.2e})") });
+        return Err(Error::InvalidPose {
+            argument,
+            reason: format!("rotation block is not orthonormal (max |RᵀR − I| = {err:.2e})"),
+        });
     }
     if r.determinant() < 0.0 {
         return Err(Error::InvalidPose { argument, reason: "rotation block is a reflection (det < 0)".into() });

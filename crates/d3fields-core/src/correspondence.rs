@@ -50,17 +50,22 @@ impl GoalImage {
             });
         }
         if matches!(descriptors.storage(), DescriptorStorage::F16(_)) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "descriptors", reason: "goal descriptors must be stored as f32".into() });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "descriptors",
+                reason: "goal descriptors must be stored as f32".into(),
+            });
         }
         if let Some(l) = &labels
-            && l.len() != width * height {
-                return Err(Error::Shape {
-                    location: String::new(),
-                    argument: "labels",
-                    expected: format!("[{height}, {width}]"),
-                    actual: format!("{} elements", l.len()),
-                });
-            }
+            && l.len() != width * height
+        {
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "labels",
+                expected: format!("[{height}, {width}]"),
+                actual: format!("{} elements", l.len()),
+            });
+        }
         Ok(Self { descriptors, width, height, labels })
     }
 
@@ -95,7 +100,8 @@ impl GoalImage {
     /// The label at cell `(i, j)`'s centre pixel (nearest), if there are labels.
     fn cell_label(&self, i: usize, j: usize) -> Option<u16> {
         let [u, v] = self.cell_center_px(i, j);
-        let (pu, pv) = (((u + 0.5).floor() as usize).min(self.width - 1), ((v + 0.5).floor() as usize).min(self.height - 1));
+        let (pu, pv) =
+            (((u + 0.5).floor() as usize).min(self.width - 1), ((v + 0.5).floor() as usize).min(self.height - 1));
         self.labels.as_ref().map(|l| l[pv * self.width + pu])
     }
 }
@@ -127,7 +133,11 @@ pub struct Correspondence {
 }
 
 /// Eq. 7 for `n` keypoints with `n × C` descriptors.
-pub fn goal_correspondence(goal: &GoalImage, keypoint_descriptors: &[f32], params: &CorrespondenceParams) -> Result<Correspondence> {
+pub fn goal_correspondence(
+    goal: &GoalImage,
+    keypoint_descriptors: &[f32],
+    params: &CorrespondenceParams,
+) -> Result<Correspondence> {
     let map = &goal.descriptors;
     let c = map.channels();
     if keypoint_descriptors.is_empty() || !keypoint_descriptors.len().is_multiple_of(c) {
@@ -139,10 +149,18 @@ pub fn goal_correspondence(goal: &GoalImage, keypoint_descriptors: &[f32], param
         });
     }
     if !(params.scale.is_finite() && params.scale > 0.0) {
-        return Err(Error::InvalidValue { location: String::new(), argument: "scale", reason: format!("must be positive and finite, got {}", params.scale) });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "scale",
+            reason: format!("must be positive and finite, got {}", params.scale),
+        });
     }
     let DescriptorStorage::F32(data) = map.storage() else {
-        return Err(Error::InvalidValue { location: String::new(), argument: "descriptors", reason: "goal descriptors must be stored as f32".into() });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "descriptors",
+            reason: "goal descriptors must be stored as f32".into(),
+        });
     };
     let cells: Vec<(usize, [f32; 2])> = (0..map.rows())
         .flat_map(|i| (0..map.cols()).map(move |j| (i, j)))
@@ -150,7 +168,11 @@ pub fn goal_correspondence(goal: &GoalImage, keypoint_descriptors: &[f32], param
         .map(|(i, j)| (i * map.cols() + j, goal.cell_center_px(i, j)))
         .collect();
     if cells.is_empty() {
-        return Err(Error::InvalidValue { location: String::new(), argument: "instance", reason: format!("no goal cell carries instance {:?}", params.instance) });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "instance",
+            reason: format!("no goal cell carries instance {:?}", params.instance),
+        });
     }
     let simd = SimdLevel::detect();
     let sq = |v: &[f32]| v.iter().map(|x| x * x).sum::<f32>();
@@ -179,7 +201,11 @@ pub fn goal_correspondence(goal: &GoalImage, keypoint_descriptors: &[f32], param
 }
 
 /// `(Σ β u, max β, spread)` for `β = softmax(−s α)`, stabilised by `min α`.
-fn softmax_point(cells: &[(usize, [f32; 2])], alpha: impl Iterator<Item = f32> + Clone, scale: f32) -> ([f32; 2], f32, f32) {
+fn softmax_point(
+    cells: &[(usize, [f32; 2])],
+    alpha: impl Iterator<Item = f32> + Clone,
+    scale: f32,
+) -> ([f32; 2], f32, f32) {
     let a_min = alpha.clone().fold(f32::INFINITY, f32::min);
     let (mut z, mut su, mut sv, mut wmax) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let weights: Vec<f64> = alpha.map(|a| (-(scale as f64) * (a - a_min) as f64).exp()).collect();
@@ -190,6 +216,11 @@ fn softmax_point(cells: &[(usize, [f32; 2])], alpha: impl Iterator<Item = f32> +
         wmax = wmax.max(*w);
     }
     let (u, v) = (su / z, sv / z);
-    let spread = weights.iter().zip(cells).map(|(w, (_, uv))| w * ((uv[0] as f64 - u).powi(2) + (uv[1] as f64 - v).powi(2))).sum::<f64>() / z;
+    let spread = weights
+        .iter()
+        .zip(cells)
+        .map(|(w, (_, uv))| w * ((uv[0] as f64 - u).powi(2) + (uv[1] as f64 - v).powi(2)))
+        .sum::<f64>()
+        / z;
     ([u as f32, v as f32], (wmax / z) as f32, spread.sqrt() as f32)
 }

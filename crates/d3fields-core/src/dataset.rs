@@ -23,7 +23,7 @@ use nalgebra::Matrix4;
 use npyz::WriterBuilder;
 
 use crate::camera::{Camera, Intrinsics};
-pub use crate::descriptor_provider::{color_descriptor, ColorImage, DescriptorProvider};
+pub use crate::descriptor_provider::{ColorImage, DescriptorProvider, color_descriptor};
 use crate::error::{Error, Result};
 use crate::view::{InstanceMasks, View};
 
@@ -85,7 +85,9 @@ impl ReferenceLayout {
             .filter_map(|e| e.ok())
             .filter_map(|e| {
                 let p = e.path();
-                (p.extension().and_then(|x| x.to_str()) == Some("png")).then(|| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned)).flatten()
+                (p.extension().and_then(|x| x.to_str()) == Some("png"))
+                    .then(|| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
+                    .flatten()
             })
             .collect();
         names.sort_by(|a, b| match (a.parse::<f64>(), b.parse::<f64>()) {
@@ -103,7 +105,8 @@ impl ReferenceLayout {
         let ext = read_f64_npy(&ext_path, &[4, 4])?;
         let par_path = dir.join("camera_params.npy");
         let par = read_f64_npy(&par_path, &[4])?;
-        let k = Intrinsics::new(par[0], par[1], par[2], par[3], width, height).map_err(|e| Error::format(par_path.display(), e))?;
+        let k = Intrinsics::new(par[0], par[1], par[2], par[3], width, height)
+            .map_err(|e| Error::format(par_path.display(), e))?;
         Camera::new(k, Matrix4::from_row_slice(&ext)).map_err(|e| Error::format(ext_path.display(), e))
     }
 
@@ -111,7 +114,12 @@ impl ReferenceLayout {
     /// from `descriptors`, and labels from `labels` (per camera index and
     /// colour image → `(H × W labels, number of instances)`), or all
     /// background when `None`.
-    pub fn load_frame(&self, t: &str, descriptors: &DescriptorProvider<'_>, labels: Option<&LabelProvider<'_>>) -> Result<Vec<View>> {
+    pub fn load_frame(
+        &self,
+        t: &str,
+        descriptors: &DescriptorProvider<'_>,
+        labels: Option<&LabelProvider<'_>>,
+    ) -> Result<Vec<View>> {
         (0..self.cameras)
             .map(|i| {
                 let dir = self.root.join(format!("camera_{i}"));
@@ -152,11 +160,17 @@ pub fn write_frame(root: impl AsRef<Path>, t: &str, views: &[View]) -> Result<()
         let rgb = view.color().ok_or(Error::Missing("colour"))?;
         let bytes: Vec<u8> = rgb.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
         let color_path = dir.join("color").join(format!("{t}.png"));
-        let img = image::RgbImage::from_raw(w, h, bytes).ok_or_else(|| Error::format(color_path.display(), "colour size"))?;
+        let img =
+            image::RgbImage::from_raw(w, h, bytes).ok_or_else(|| Error::format(color_path.display(), "colour size"))?;
         img.save(&color_path).map_err(|e| Error::io(color_path.display(), e))?;
-        let mm: Vec<u16> = view.depth_m().iter().map(|&d| if d.is_finite() && d > 0.0 && d * 1000.0 < 65535.5 { (d * 1000.0).round() as u16 } else { 0 }).collect();
+        let mm: Vec<u16> = view
+            .depth_m()
+            .iter()
+            .map(|&d| if d.is_finite() && d > 0.0 && d * 1000.0 < 65535.5 { (d * 1000.0).round() as u16 } else { 0 })
+            .collect();
         let depth_path = dir.join("depth").join(format!("{t}.png"));
-        let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, mm).ok_or_else(|| Error::format(depth_path.display(), "depth size"))?;
+        let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, mm)
+            .ok_or_else(|| Error::format(depth_path.display(), "depth size"))?;
         img.save(&depth_path).map_err(|e| Error::io(depth_path.display(), e))?;
         let ext: Vec<f64> = view.camera().world_to_camera().transpose().iter().copied().collect();
         write_f64_npy(&dir.join("camera_extrinsics.npy"), &[4, 4], &ext)?;
@@ -167,7 +181,8 @@ pub fn write_frame(root: impl AsRef<Path>, t: &str, views: &[View]) -> Result<()
 
 fn read_f64_npy(path: &Path, shape: &[u64]) -> Result<Vec<f64>> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path.display(), e))?;
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::format(path.display(), format!("not an .npy file: {e}")))?;
+    let npy =
+        npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::format(path.display(), format!("not an .npy file: {e}")))?;
     let descr = npy.dtype().descr();
     if !matches!(descr.as_str(), "'<f8'" | "'>f8'") {
         return Err(Error::format(path.display(), format!("dtype {descr}, expected float64 ('<f8')")));
@@ -212,11 +227,17 @@ fn read_color_png(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
 fn read_depth_png(path: &Path, w: usize, h: usize) -> Result<Vec<f32>> {
     let img = open_png(path)?;
     if img.color() != image::ColorType::L16 {
-        return Err(Error::format(path.display(), format!("colour type {:?}, expected 16-bit grey (millimetres)", img.color())));
+        return Err(Error::format(
+            path.display(),
+            format!("colour type {:?}, expected 16-bit grey (millimetres)", img.color()),
+        ));
     }
     let d = img.into_luma16();
     if (d.width() as usize, d.height() as usize) != (w, h) {
-        return Err(Error::format(path.display(), format!("size {}×{}, but the colour image is {w}×{h}", d.width(), d.height())));
+        return Err(Error::format(
+            path.display(),
+            format!("size {}×{}, but the colour image is {w}×{h}", d.width(), d.height()),
+        ));
     }
     Ok(d.into_raw().iter().map(|&mm| mm as f32 * 1e-3).collect())
 }

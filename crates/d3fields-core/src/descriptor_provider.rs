@@ -39,7 +39,12 @@ pub const COLOR_DESCRIPTOR_CELL_PX: usize = 10;
 pub fn color_descriptor(image: ColorImage<'_>) -> Result<DescriptorMap> {
     let (w, h) = (image.width, image.height);
     if image.rgb.len() != w * h * 3 || w == 0 || h == 0 {
-        return Err(Error::Shape { location: String::new(), argument: "rgb", expected: format!("[{h}, {w}, 3]"), actual: format!("{} elements", image.rgb.len()) });
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "rgb",
+            expected: format!("[{h}, {w}, 3]"),
+            actual: format!("{} elements", image.rgb.len()),
+        });
     }
     let c = COLOR_DESCRIPTOR_CELL_PX;
     let (rows, cols) = (h.div_ceil(c), w.div_ceil(c));
@@ -61,4 +66,3 @@ pub fn color_descriptor(image: ColorImage<'_>) -> Result<DescriptorMap> {
     }
     DescriptorMap::new(rows, cols, 3, data)
 }
-

@@ -102,8 +102,12 @@ pub type Result<T> = std::result::Result<T, Error>;
 /// An [`Error::Shape`] unless the flat slice `argument` has `expected` elements.
 pub(crate) fn check_len(argument: &'static str, actual: usize, expected: usize) -> Result<()> {
     if actual != expected {
-        return Err(Error::Shape { location: String::new(), argument, expected: format!("{expected} elements"), actual: format!("{actual} elements") });
+        return Err(Error::Shape {
+            location: String::new(),
+            argument,
+            expected: format!("{expected} elements"),
+            actual: format!("{actual} elements"),
+        });
     }
     Ok(())
 }
-

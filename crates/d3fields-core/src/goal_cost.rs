@@ -90,10 +90,18 @@ impl GoalCost {
                 });
             }
             if let Some(&bad) = term.keypoint_indices.iter().find(|&&i| i >= n_keypoints) {
-                return Err(Error::InvalidValue { location: format!("term {t}: "), argument: "keypoint_indices", reason: format!("index {bad} ≥ {n_keypoints} keypoints") });
+                return Err(Error::InvalidValue {
+                    location: format!("term {t}: "),
+                    argument: "keypoint_indices",
+                    reason: format!("index {bad} ≥ {n_keypoints} keypoints"),
+                });
             }
             if !term.goal_px.iter().flatten().chain(&term.weights).all(|v| v.is_finite()) {
-                return Err(Error::InvalidValue { location: format!("term {t}: "), argument: "goal_px/weights", reason: "non-finite value".into() });
+                return Err(Error::InvalidValue {
+                    location: format!("term {t}: "),
+                    argument: "goal_px/weights",
+                    reason: "non-finite value".into(),
+                });
             }
         }
         Ok(Self { n_keypoints, terms })
@@ -131,7 +139,12 @@ impl GoalCost {
     pub fn cost_and_gradient(&self, keypoints_in_world: &[[f32; 3]], grad: &mut [[f32; 3]]) -> Result<f32> {
         self.check(keypoints_in_world)?;
         if grad.len() != self.n_keypoints {
-            return Err(Error::Shape { location: String::new(), argument: "grad", expected: format!("[{}, 3]", self.n_keypoints), actual: format!("[{}, 3]", grad.len()) });
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "grad",
+                expected: format!("[{}, 3]", self.n_keypoints),
+                actual: format!("[{}, 3]", grad.len()),
+            });
         }
         grad.fill([0.0; 3]);
         Ok(self.cost_unchecked(keypoints_in_world, Some(grad)))
@@ -164,7 +177,11 @@ impl GoalCost {
                 if let Some(grad) = grad.as_deref_mut() {
                     let [x, y, z] = xc;
                     let [fx, fy, _, _] = p.k;
-                    let gc = [2.0 * w * e[0] * fx / z, 2.0 * w * e[1] * fy / z, -2.0 * w * (e[0] * fx * x + e[1] * fy * y) / (z * z)];
+                    let gc = [
+                        2.0 * w * e[0] * fx / z,
+                        2.0 * w * e[1] * fy / z,
+                        -2.0 * w * (e[0] * fx * x + e[1] * fy * y) / (z * z),
+                    ];
                     let r = &p.rot;
                     for a in 0..3 {
                         grad[idx][a] += r[a] * gc[0] + r[3 + a] * gc[1] + r[6 + a] * gc[2];
@@ -175,4 +192,3 @@ impl GoalCost {
         total
     }
 }
-

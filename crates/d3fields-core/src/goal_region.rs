@@ -146,11 +146,20 @@ impl GoalRegion {
     pub fn new(camera: Camera, inside: Vec<bool>) -> Result<Self> {
         let (w, h) = (camera.intrinsics().width, camera.intrinsics().height);
         if inside.len() != w * h {
-            return Err(Error::Shape { location: String::new(), argument: "inside", expected: format!("[{h}, {w}]"), actual: format!("[{}]", inside.len()) });
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "inside",
+                expected: format!("[{h}, {w}]"),
+                actual: format!("[{}]", inside.len()),
+            });
         }
         let area_px = inside.iter().filter(|&&b| b).count();
         if area_px == 0 {
-            return Err(Error::InvalidValue { location: String::new(), argument: "inside", reason: "the region has no pixel".into() });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "inside",
+                reason: "the region has no pixel".into(),
+            });
         }
         let outside: Vec<bool> = inside.iter().map(|b| !b).collect();
         // The whole image is the region: the depth inside is "far".
@@ -175,7 +184,11 @@ impl GoalRegion {
     /// ```
     pub fn with_margin_px(self, margin_px: f32) -> Result<Self> {
         if !(margin_px >= 0.0 && margin_px.is_finite()) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "margin_px", reason: format!("must be finite and ≥ 0, got {margin_px}") });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "margin_px",
+                reason: format!("must be finite and ≥ 0, got {margin_px}"),
+            });
         }
         Ok(Self { margin_px, ..self })
     }
@@ -200,8 +213,14 @@ impl GoalRegion {
     /// # Ok::<(), d3fields_core::Error>(())
     /// ```
     pub fn disc(camera: Camera, centre_in_world: [f64; 2], radius_m: f64, height_m: f64) -> Result<Self> {
-        if !(radius_m > 0.0 && radius_m.is_finite()) || centre_in_world.iter().chain([&height_m]).any(|v| !v.is_finite()) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "radius_m", reason: format!("need a finite radius > 0 and a finite centre and height, got {radius_m}") });
+        if !(radius_m > 0.0 && radius_m.is_finite())
+            || centre_in_world.iter().chain([&height_m]).any(|v| !v.is_finite())
+        {
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "radius_m",
+                reason: format!("need a finite radius > 0 and a finite centre and height, got {radius_m}"),
+            });
         }
         let (w, h) = (camera.intrinsics().width, camera.intrinsics().height);
         let inside = (0..w * h)
@@ -264,7 +283,11 @@ impl GoalRegion {
 
     /// `π(s)` for a world point, with `z` clamped to ≥ 1e-4 m.
     pub fn project(&self, point_in_world: [f32; 3]) -> [f32; 2] {
-        let p = self.camera.to_camera(Point3::new(point_in_world[0] as f64, point_in_world[1] as f64, point_in_world[2] as f64));
+        let p = self.camera.to_camera(Point3::new(
+            point_in_world[0] as f64,
+            point_in_world[1] as f64,
+            point_in_world[2] as f64,
+        ));
         let k = self.camera.intrinsics();
         let z = p.z.max(1e-4);
         [(k.fx * p.x / z + k.cx) as f32, (k.fy * p.y / z + k.cy) as f32]
@@ -275,7 +298,10 @@ impl GoalRegion {
     /// be at least one point.
     pub fn cost(&self, keypoints_in_world: &[[f32; 3]]) -> Result<f32> {
         check_points(keypoints_in_world)?;
-        let sum: f64 = keypoints_in_world.iter().map(|&s| ((self.signed_distance_at(self.project(s)) + self.margin_px).max(0.0) as f64).powi(2)).sum();
+        let sum: f64 = keypoints_in_world
+            .iter()
+            .map(|&s| ((self.signed_distance_at(self.project(s)) + self.margin_px).max(0.0) as f64).powi(2))
+            .sum();
         Ok((sum / keypoints_in_world.len() as f64) as f32)
     }
 
@@ -297,10 +323,19 @@ impl GoalRegion {
 
 fn check_points(points: &[[f32; 3]]) -> Result<()> {
     if points.is_empty() {
-        return Err(Error::Shape { location: String::new(), argument: "keypoints_in_world", expected: "[N ≥ 1, 3]".into(), actual: "[0, 3]".into() });
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "keypoints_in_world",
+            expected: "[N ≥ 1, 3]".into(),
+            actual: "[0, 3]".into(),
+        });
     }
     if let Some(j) = points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
-        return Err(Error::InvalidValue { location: format!("point {j}: "), argument: "keypoints_in_world", reason: "not finite".into() });
+        return Err(Error::InvalidValue {
+            location: format!("point {j}: "),
+            argument: "keypoints_in_world",
+            reason: "not finite".into(),
+        });
     }
     Ok(())
 }

@@ -27,7 +27,11 @@ impl Grid {
     /// ```
     pub fn new(min: [f32; 3], max: [f32; 3], step: f32) -> Result<Self> {
         if !(step.is_finite() && step > 0.0) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "step", reason: format!("must be positive and finite, got {step}") });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "step",
+                reason: format!("must be positive and finite, got {step}"),
+            });
         }
         let mut dims = [0usize; 3];
         for a in 0..3 {
@@ -41,7 +45,11 @@ impl Grid {
             // Nodes strictly below max, with a little slack for rounding.
             let n = (((max[a] - min[a]) as f64 / step as f64) - 1e-4).ceil();
             if n > 1e5 {
-                return Err(Error::InvalidValue { location: String::new(), argument: "step", reason: format!("axis {a} would have {n} nodes") });
+                return Err(Error::InvalidValue {
+                    location: String::new(),
+                    argument: "step",
+                    reason: format!("axis {a} would have {n} nodes"),
+                });
             }
             dims[a] = (n as usize).max(1);
         }
@@ -60,11 +68,7 @@ impl Grid {
 
     /// Node `(ix, iy, iz)` in the world frame.
     pub fn node(&self, ix: usize, iy: usize, iz: usize) -> [f32; 3] {
-        [
-            self.min[0] + ix as f32 * self.step,
-            self.min[1] + iy as f32 * self.step,
-            self.min[2] + iz as f32 * self.step,
-        ]
+        [self.min[0] + ix as f32 * self.step, self.min[1] + iy as f32 * self.step, self.min[2] + iz as f32 * self.step]
     }
 
     /// All nodes, x fastest.

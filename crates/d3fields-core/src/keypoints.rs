@@ -36,7 +36,14 @@ pub struct KeypointParams {
 
 impl Default for KeypointParams {
     fn default() -> Self {
-        Self { count: 100, max_abs_d_m: 0.005, min_instance_probability: 0.6, coarse_step_m: 0.01, fine_step_m: 0.0025, seed: 0 }
+        Self {
+            count: 100,
+            max_abs_d_m: 0.005,
+            min_instance_probability: 0.6,
+            coarse_step_m: 0.01,
+            fine_step_m: 0.0025,
+            seed: 0,
+        }
     }
 }
 
@@ -63,7 +70,12 @@ fn normalised(p: &[f32], m: usize) -> f32 {
 /// the axis-aligned `bounds` (min, max corners, world frame, metres).
 /// Returns fewer than `count` keypoints when fewer candidates exist, and an
 /// error when there are none.
-pub fn sample_keypoints(field: &Field, instance: usize, bounds: ([f32; 3], [f32; 3]), params: &KeypointParams) -> Result<Keypoints> {
+pub fn sample_keypoints(
+    field: &Field,
+    instance: usize,
+    bounds: ([f32; 3], [f32; 3]),
+    params: &KeypointParams,
+) -> Result<Keypoints> {
     if instance >= field.instances() {
         return Err(Error::InvalidValue {
             location: String::new(),
@@ -146,7 +158,10 @@ pub fn farthest_point_sampling(points: &[[f32; 3]], count: usize, seed: u64) -> 
     let dist2 = |a: &[f32; 3], b: &[f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
     let mut nearest: Vec<f32> = points.iter().map(|p| dist2(p, &points[chosen[0]])).collect();
     while chosen.len() < count.min(points.len()) {
-        let (next, _) = nearest.iter().enumerate().fold((0, f32::NEG_INFINITY), |best, (i, &d)| if d > best.1 { (i, d) } else { best });
+        let (next, _) = nearest
+            .iter()
+            .enumerate()
+            .fold((0, f32::NEG_INFINITY), |best, (i, &d)| if d > best.1 { (i, d) } else { best });
         chosen.push(next);
         for (n, p) in nearest.iter_mut().zip(points) {
             *n = n.min(dist2(p, &points[next]));

@@ -15,26 +15,26 @@
 //! implementation written for reading and testing; [`Field`] evaluates the
 //! same equations in f32 with SIMD and threads.
 
+pub mod adam;
 pub mod association;
 pub mod camera;
+pub mod correspondence;
 #[cfg(all(feature = "png", feature = "npy"))]
 pub mod dataset;
 pub mod descriptor_provider;
-pub mod adam;
-pub mod correspondence;
 pub mod error;
 pub mod export;
 pub mod field;
 pub mod goal_cost;
 pub mod goal_region;
 pub mod grid;
-pub mod mesh;
 pub mod keypoints;
+pub mod mesh;
 pub mod params;
 pub mod pca;
+pub mod ply;
 #[cfg(feature = "mcap")]
 pub mod record;
-pub mod ply;
 pub mod simd;
 pub mod so3;
 pub mod synthetic;

@@ -21,8 +21,8 @@ use std::io::{Read, Write};
 use std::path::Path;
 
 use faer::{Mat, Side};
-use rand::seq::index::sample;
 use rand::SeedableRng;
+use rand::seq::index::sample;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
@@ -95,13 +95,18 @@ impl Pca {
 
     fn fit_rows(features: &[f32], channels: usize, rows: &[usize], params: &PcaParams) -> Result<Self> {
         if rows.len() < 2 {
-            return Err(Error::InvalidValue { location: String::new(), argument: "features", reason: format!("a PCA needs at least 2 rows, got {}", rows.len()) });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "features",
+                reason: format!("a PCA needs at least 2 rows, got {}", rows.len()),
+            });
         }
         let c = channels;
         let row = |k: usize| &features[k * c..(k + 1) * c];
         let picked: Vec<usize> = if rows.len() > params.max_samples.max(2) {
             let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-            let mut idx: Vec<usize> = sample(&mut rng, rows.len(), params.max_samples.max(2)).into_iter().map(|i| rows[i]).collect();
+            let mut idx: Vec<usize> =
+                sample(&mut rng, rows.len(), params.max_samples.max(2)).into_iter().map(|i| rows[i]).collect();
             idx.sort_unstable();
             idx
         } else {
@@ -117,9 +122,11 @@ impl Pca {
         mean.iter_mut().for_each(|m| *m /= n as f64);
         let x = Mat::<f64>::from_fn(n, c, |i, j| row(picked[i])[j] as f64 - mean[j]);
         let cov = faer::Scale(1.0 / (n as f64 - 1.0)) * (x.transpose() * &x);
-        let eig = cov
-            .self_adjoint_eigen(Side::Lower)
-            .map_err(|e| Error::InvalidValue { location: String::new(), argument: "features", reason: format!("eigendecomposition failed: {e:?}") })?;
+        let eig = cov.self_adjoint_eigen(Side::Lower).map_err(|e| Error::InvalidValue {
+            location: String::new(),
+            argument: "features",
+            reason: format!("eigendecomposition failed: {e:?}"),
+        })?;
         let u = eig.U();
         // Eigenvalues ascend: the last columns are the principal directions.
         let mut components = vec![0.0f32; 3 * c];
@@ -134,7 +141,12 @@ impl Pca {
                 *o = x as f32;
             }
         }
-        let mut pca = Self { channels: c, mean: mean.iter().map(|&m| m as f32).collect(), components, ranges: [[f32::INFINITY, f32::NEG_INFINITY]; 3] };
+        let mut pca = Self {
+            channels: c,
+            mean: mean.iter().map(|&m| m as f32).collect(),
+            components,
+            ranges: [[f32::INFINITY, f32::NEG_INFINITY]; 3],
+        };
         for &k in rows {
             let y = pca.project(row(k));
             for (range, y) in pca.ranges.iter_mut().zip(y) {
@@ -156,10 +168,19 @@ impl Pca {
     pub fn from_parts(mean: Vec<f32>, components: Vec<f32>, ranges: [[f32; 2]; 3]) -> Result<Self> {
         let c = mean.len();
         if c == 0 || components.len() != 3 * c {
-            return Err(Error::Shape { location: String::new(), argument: "components", expected: format!("[3, {c}] with C ≥ 1"), actual: format!("{} elements", components.len()) });
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "components",
+                expected: format!("[3, {c}] with C ≥ 1"),
+                actual: format!("{} elements", components.len()),
+            });
         }
         if !mean.iter().chain(&components).chain(ranges.iter().flatten()).all(|v| v.is_finite()) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "pca", reason: "mean, components and ranges must be finite".into() });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "pca",
+                reason: "mean, components and ranges must be finite".into(),
+            });
         }
         Ok(Self { channels: c, mean, components, ranges })
     }
@@ -265,7 +286,8 @@ impl Pca {
             return Err(Error::format(name, format!("{} bytes for C = {c}", buf.len())));
         }
         let vals: Vec<f32> = buf[16..].chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
-        let ranges = [[vals[4 * c], vals[4 * c + 1]], [vals[4 * c + 2], vals[4 * c + 3]], [vals[4 * c + 4], vals[4 * c + 5]]];
+        let ranges =
+            [[vals[4 * c], vals[4 * c + 1]], [vals[4 * c + 2], vals[4 * c + 3]], [vals[4 * c + 4], vals[4 * c + 5]]];
         Self::from_parts(vals[..c].to_vec(), vals[c..4 * c].to_vec(), ranges).map_err(|e| Error::format(name, e))
     }
 }
@@ -277,17 +299,31 @@ pub fn to_u8(rgb: [f32; 3]) -> [u8; 3] {
 
 fn check_features(features: &[f32], channels: usize) -> Result<usize> {
     if channels == 0 || !features.len().is_multiple_of(channels) {
-        return Err(Error::Shape { location: String::new(), argument: "features", expected: format!("[N, {channels}] with C ≥ 1"), actual: format!("{} elements", features.len()) });
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "features",
+            expected: format!("[N, {channels}] with C ≥ 1"),
+            actual: format!("{} elements", features.len()),
+        });
     }
     if let Some(k) = features.iter().position(|v| !v.is_finite()) {
-        return Err(Error::InvalidValue { location: String::new(), argument: "features", reason: format!("element {k} is not finite") });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "features",
+            reason: format!("element {k} is not finite"),
+        });
     }
     Ok(features.len() / channels)
 }
 
 fn check_instances(instances: &[u16], rows: usize) -> Result<()> {
     if instances.len() != rows {
-        return Err(Error::Shape { location: String::new(), argument: "instances", expected: format!("{rows} elements"), actual: format!("{} elements", instances.len()) });
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "instances",
+            expected: format!("{rows} elements"),
+            actual: format!("{} elements", instances.len()),
+        });
     }
     Ok(())
 }

@@ -21,7 +21,11 @@ pub fn write_point_cloud(mut out: impl Write, points_in_world: &[[f32; 3]], colo
             actual: format!("[{}, 3]", colors.len()),
         });
     }
-    let io = |e: std::io::Error| Error::InvalidValue { location: String::new(), argument: "out", reason: format!("write failed: {e}") };
+    let io = |e: std::io::Error| Error::InvalidValue {
+        location: String::new(),
+        argument: "out",
+        reason: format!("write failed: {e}"),
+    };
     let header = format!(
         "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n",
         points_in_world.len()
@@ -58,18 +62,36 @@ pub struct MeshAttributes<'a> {
 ///     MeshAttributes { colors: Some(&colors), ..Default::default() }).unwrap();
 /// assert!(String::from_utf8_lossy(&buf).contains("element face 1"));
 /// ```
-pub fn write_mesh(mut out: impl Write, positions_in_world: &[[f32; 3]], triangles: &[[u32; 3]], attributes: MeshAttributes<'_>) -> Result<()> {
+pub fn write_mesh(
+    mut out: impl Write,
+    positions_in_world: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    attributes: MeshAttributes<'_>,
+) -> Result<()> {
     let n = positions_in_world.len();
-    for (argument, len) in [("normals", attributes.normals.map(<[_]>::len)), ("colors", attributes.colors.map(<[_]>::len))] {
+    for (argument, len) in
+        [("normals", attributes.normals.map(<[_]>::len)), ("colors", attributes.colors.map(<[_]>::len))]
+    {
         if let Some(len) = len.filter(|&l| l != n) {
-            return Err(Error::Shape { location: String::new(), argument, expected: format!("[{n}, 3]"), actual: format!("[{len}, 3]") });
+            return Err(Error::Shape {
+                location: String::new(),
+                argument,
+                expected: format!("[{n}, 3]"),
+                actual: format!("[{len}, 3]"),
+            });
         }
     }
     if let Some(k) = triangles.iter().position(|t| t.iter().any(|&i| i as usize >= n || i > i32::MAX as u32)) {
-        return Err(Error::InvalidValue { location: String::new(), argument: "triangles", reason: format!("triangle {k} = {:?} indexes past {n} vertices", triangles[k]) });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "triangles",
+            reason: format!("triangle {k} = {:?} indexes past {n} vertices", triangles[k]),
+        });
     }
     let io = |e: std::io::Error| Error::io("ply output", e);
-    let mut header = format!("ply\nformat binary_little_endian 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\n");
+    let mut header = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+    );
     if attributes.normals.is_some() {
         header.push_str("property float nx\nproperty float ny\nproperty float nz\n");
     }
@@ -102,7 +124,12 @@ pub fn write_mesh(mut out: impl Write, positions_in_world: &[[f32; 3]], triangle
 }
 
 /// [`write_mesh`] to a file.
-pub fn save_mesh(path: impl AsRef<std::path::Path>, positions_in_world: &[[f32; 3]], triangles: &[[u32; 3]], attributes: MeshAttributes<'_>) -> Result<()> {
+pub fn save_mesh(
+    path: impl AsRef<std::path::Path>,
+    positions_in_world: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    attributes: MeshAttributes<'_>,
+) -> Result<()> {
     let path = path.as_ref();
     let file = std::fs::File::create(path).map_err(|e| Error::io(path.display(), e))?;
     let mut w = std::io::BufWriter::new(file);
@@ -111,7 +138,11 @@ pub fn save_mesh(path: impl AsRef<std::path::Path>, positions_in_world: &[[f32; 
 }
 
 /// [`write_point_cloud`] to a file.
-pub fn save_point_cloud(path: impl AsRef<std::path::Path>, points_in_world: &[[f32; 3]], colors: &[[u8; 3]]) -> Result<()> {
+pub fn save_point_cloud(
+    path: impl AsRef<std::path::Path>,
+    points_in_world: &[[f32; 3]],
+    colors: &[[u8; 3]],
+) -> Result<()> {
     let path = path.as_ref();
     let file = std::fs::File::create(path).map_err(|e| Error::io(path.display(), e))?;
     let mut w = std::io::BufWriter::new(file);

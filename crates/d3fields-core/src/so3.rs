@@ -87,7 +87,11 @@ mod tests {
                 let (p, m) = (apply(&exp(wp), y), apply(&exp(wm), y));
                 for i in 0..3 {
                     let fd = (p[i] - m[i]) / (2.0 * h);
-                    assert!((fd + analytic[i][k]).abs() < 1e-3, "omega {omega:?} d{i}/dw{k}: fd {fd} vs {}", -analytic[i][k]);
+                    assert!(
+                        (fd + analytic[i][k]).abs() < 1e-3,
+                        "omega {omega:?} d{i}/dw{k}: fd {fd} vs {}",
+                        -analytic[i][k]
+                    );
                 }
             }
         }

@@ -225,7 +225,9 @@ impl Tabletop {
                 let (dir, _) = camera.pixel_ray_in_world(u, v);
                 // Descriptors live in the hit object's frame (the table's is the world).
                 let hit = match self.cast(center, dir) {
-                    Some((s, label)) if label >= 1 && (label as usize) <= self.boxes.len() => self.world_to_object(label as usize - 1, center + dir * s),
+                    Some((s, label)) if label >= 1 && (label as usize) <= self.boxes.len() => {
+                        self.world_to_object(label as usize - 1, center + dir * s)
+                    }
                     // The table and the (static) spheres use the world frame.
                     Some((s, _)) => center + dir * s,
                     None => center + dir,

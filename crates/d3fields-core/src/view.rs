@@ -137,7 +137,11 @@ impl InstanceMasks {
     /// ```
     pub fn labels(labels: Vec<u16>, num_instances: usize) -> Result<Self> {
         if num_instances == 0 {
-            return Err(Error::InvalidValue { location: String::new(), argument: "num_instances", reason: "must be ≥ 1".into() });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "num_instances",
+                reason: "must be ≥ 1".into(),
+            });
         }
         if let Some(k) = labels.iter().position(|&l| l as usize >= num_instances) {
             return Err(Error::InvalidValue {
@@ -165,7 +169,11 @@ impl InstanceMasks {
     pub fn probabilities(rows: usize, cols: usize, num_instances: usize, data: Vec<f32>) -> Result<Self> {
         check_grid("masks", rows, cols, num_instances, data.len())?;
         if let Some(k) = data.iter().position(|v| !v.is_finite()) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "masks", reason: format!("element {k} is not finite") });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "masks",
+                reason: format!("element {k} is not finite"),
+            });
         }
         Ok(Self::Probabilities { rows, cols, num_instances, data })
     }
@@ -267,7 +275,11 @@ impl View {
             });
         }
         if let Some(k) = rgb.iter().position(|v| !v.is_finite()) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "color", reason: format!("element {k} is not finite") });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "color",
+                reason: format!("element {k} is not finite"),
+            });
         }
         self.color = Some(rgb);
         Ok(self)
@@ -302,11 +314,18 @@ impl View {
 }
 
 fn check_grid(argument: &'static str, rows: usize, cols: usize, channels: usize, len: usize) -> Result<()> {
-    if rows == 0 || cols == 0 || channels == 0 || rows.checked_mul(cols).and_then(|n| n.checked_mul(channels)) != Some(len) {
+    if rows == 0
+        || cols == 0
+        || channels == 0
+        || rows.checked_mul(cols).and_then(|n| n.checked_mul(channels)) != Some(len)
+    {
         return Err(Error::Shape {
             location: String::new(),
             argument,
-            expected: format!("[{rows}, {cols}, {channels}] with every size ≥ 1 ({} elements)", rows.saturating_mul(cols).saturating_mul(channels)),
+            expected: format!(
+                "[{rows}, {cols}, {channels}] with every size ≥ 1 ({} elements)",
+                rows.saturating_mul(cols).saturating_mul(channels)
+            ),
             actual: format!("{len} elements"),
         });
     }

@@ -3,19 +3,19 @@
 
 mod core {
     pub mod analytic;
-    pub mod backward;
-    pub mod errors;
-    pub mod fast_vs_reference;
-    pub mod goals;
-    pub mod goal_region;
-    pub mod invariants;
-    pub mod scenes;
-    pub mod tracking;
-    pub mod mesh;
-    pub mod pca;
     pub mod association;
+    pub mod backward;
     #[cfg(all(feature = "png", feature = "npy"))]
     pub mod dataset;
+    pub mod errors;
+    pub mod fast_vs_reference;
+    pub mod goal_region;
+    pub mod goals;
+    pub mod invariants;
+    pub mod mesh;
+    pub mod pca;
     #[cfg(feature = "mcap")]
     pub mod record;
+    pub mod scenes;
+    pub mod tracking;
 }

@@ -78,13 +78,17 @@ pub fn to_safetensors(net: &PropNet) -> Result<Vec<u8>> {
 }
 
 fn meta_value<T: std::str::FromStr>(meta: &HashMap<String, String>, key: &str) -> Result<T> {
-    meta.get(key).and_then(|v| v.parse().ok()).ok_or_else(|| Error::Safetensors(format!("missing or bad metadata `{key}`")))
+    meta.get(key)
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| Error::Safetensors(format!("missing or bad metadata `{key}`")))
 }
 
 /// The optional metadata `key` naming a choice (`parse` reads the name):
 /// `None` when absent, an error when the name is unknown.
 fn named_meta<T>(meta: &HashMap<String, String>, key: &str, parse: fn(&str) -> Option<T>) -> Result<Option<T>> {
-    meta.get(key).map(|name| parse(name).ok_or_else(|| Error::Safetensors(format!("unknown `{key}` value `{name}`")))).transpose()
+    meta.get(key)
+        .map(|name| parse(name).ok_or_else(|| Error::Safetensors(format!("unknown `{key}` value `{name}`"))))
+        .transpose()
 }
 
 /// Rebuilds a network from [`to_safetensors`] bytes.
@@ -104,7 +108,11 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
             radius: meta_value(&meta, "pusher_radius")?,
             points: meta_value(&meta, "pusher_points")?,
             // Files from before paddles have a round rod.
-            half_width: if meta.contains_key("pusher_half_width") { meta_value(&meta, "pusher_half_width")? } else { 0.0 },
+            half_width: if meta.contains_key("pusher_half_width") {
+                meta_value(&meta, "pusher_half_width")?
+            } else {
+                0.0
+            },
         },
     );
     if !v1 {
@@ -124,13 +132,18 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
     let st = SafeTensors::deserialize(bytes)?;
     let layers: Vec<_> = net.linears().into_iter().cloned().collect();
     for l in layers {
-        for (suffix, shape, start, len) in
-            [("weight", vec![l.out_dim, l.in_dim], l.weight, l.out_dim * l.in_dim), ("bias", vec![l.out_dim], l.bias, l.out_dim)]
-        {
+        for (suffix, shape, start, len) in [
+            ("weight", vec![l.out_dim, l.in_dim], l.weight, l.out_dim * l.in_dim),
+            ("bias", vec![l.out_dim], l.bias, l.out_dim),
+        ] {
             let name = format!("{}.{suffix}", l.name);
             let t = st.tensor(&name)?;
             if t.dtype() != Dtype::F32 || t.shape() != shape.as_slice() {
-                return Err(Error::Safetensors(format!("`{name}` has {:?} {:?}, expected F32 {shape:?}", t.dtype(), t.shape())));
+                return Err(Error::Safetensors(format!(
+                    "`{name}` has {:?} {:?}, expected F32 {shape:?}",
+                    t.dtype(),
+                    t.shape()
+                )));
             }
             net.params_mut()[start..start + len].copy_from_slice(&bytes_f32(t.data()));
         }

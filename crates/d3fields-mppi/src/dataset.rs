@@ -167,10 +167,16 @@ impl Dataset {
         if meta.get("format").map(String::as_str) != Some(FORMAT) {
             return Err(Error::Safetensors(format!("not a {FORMAT} file")));
         }
-        let count: usize = meta.get("num_sequences").and_then(|s| s.parse().ok()).ok_or_else(|| Error::Safetensors("bad num_sequences".into()))?;
+        let count: usize = meta
+            .get("num_sequences")
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| Error::Safetensors("bad num_sequences".into()))?;
         let seeds: Vec<u64> = match meta.get("seeds").map(String::as_str) {
             None | Some("") => Vec::new(),
-            Some(s) => s.split(',').map(|v| v.parse().map_err(|_| Error::Safetensors("bad seeds".into()))).collect::<Result<_>>()?,
+            Some(s) => s
+                .split(',')
+                .map(|v| v.parse().map_err(|_| Error::Safetensors("bad seeds".into())))
+                .collect::<Result<_>>()?,
         };
         if seeds.len() != count {
             return Err(Error::Safetensors("the seed manifest does not match num_sequences".into()));
@@ -184,8 +190,14 @@ impl Dataset {
             if kp.dtype() != Dtype::F32 || pu.dtype() != Dtype::F32 || ids.dtype() != Dtype::I32 {
                 return Err(Error::Safetensors(format!("sequence {i}: wrong dtypes")));
             }
-            let instance_ids = ids.data().chunks_exact(4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u32).collect();
-            sequences.push(Sequence { instance_ids, keypoints: bytes_f32(kp.data()), pusher: bytes_f32(pu.data()), seed });
+            let instance_ids =
+                ids.data().chunks_exact(4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u32).collect();
+            sequences.push(Sequence {
+                instance_ids,
+                keypoints: bytes_f32(kp.data()),
+                pusher: bytes_f32(pu.data()),
+                seed,
+            });
         }
         Self::new(sequences)
     }
@@ -205,13 +217,18 @@ impl Dataset {
 /// rewritten in sorted order, so that the same content gives the same bytes:
 /// the crate takes the metadata as a `HashMap`, whose order changes from run
 /// to run. The rewritten header has the same entries and so the same length.
-pub(crate) fn serialize_sorted<'a>(views: Vec<(String, TensorView<'a>)>, meta: HashMap<String, String>) -> Result<Vec<u8>> {
+pub(crate) fn serialize_sorted<'a>(
+    views: Vec<(String, TensorView<'a>)>,
+    meta: HashMap<String, String>,
+) -> Result<Vec<u8>> {
     use serde_json::{Map, Value};
     let mut bytes = safetensors::serialize(views, Some(meta))?;
     let bad = || Error::Safetensors("unexpected header from safetensors::serialize".into());
     let n = bytes.get(..8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes).ok_or_else(bad)? as usize;
     let header = bytes.get(8..8 + n).ok_or_else(bad)?;
-    let Value::Object(entries) = serde_json::from_slice::<Value>(header).map_err(|e| Error::Safetensors(e.to_string()))? else {
+    let Value::Object(entries) =
+        serde_json::from_slice::<Value>(header).map_err(|e| Error::Safetensors(e.to_string()))?
+    else {
         return Err(bad());
     };
     let sorted = |m: Map<String, Value>| -> Map<String, Value> {
@@ -219,8 +236,11 @@ pub(crate) fn serialize_sorted<'a>(views: Vec<(String, TensorView<'a>)>, meta: H
         m.sort_by(|a, b| a.0.cmp(&b.0));
         m.into_iter().collect()
     };
-    let entries = sorted(entries).into_iter().map(|(k, v)| (k, if let Value::Object(m) = v { Value::Object(sorted(m)) } else { v }));
-    let text = serde_json::to_string(&Value::Object(entries.collect())).map_err(|e| Error::Safetensors(e.to_string()))?;
+    let entries = sorted(entries)
+        .into_iter()
+        .map(|(k, v)| (k, if let Value::Object(m) = v { Value::Object(sorted(m)) } else { v }));
+    let text =
+        serde_json::to_string(&Value::Object(entries.collect())).map_err(|e| Error::Safetensors(e.to_string()))?;
     if text.len() > n {
         return Err(bad());
     }

@@ -66,9 +66,5 @@ impl From<std::io::Error> for Error {
 
 /// Checks that `slice` has length `expected`.
 pub(crate) fn check_len(argument: &'static str, actual: usize, expected: usize) -> Result<()> {
-    if actual == expected {
-        Ok(())
-    } else {
-        Err(Error::Shape { argument, actual, expected })
-    }
+    if actual == expected { Ok(()) } else { Err(Error::Shape { argument, actual, expected }) }
 }

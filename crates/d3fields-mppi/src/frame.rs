@@ -139,7 +139,11 @@ pub(crate) fn check_frames(batch: &GraphBatch, n: usize) -> Result<()> {
     }
     let bad = |reason: &str| Err(Error::InvalidParameter { name: "scene_heading", reason: reason.into() });
     let starts = &batch.scene_start;
-    if starts.len() != headings.len() + 1 || starts.first() != Some(&0) || starts.last() != Some(&n) || starts.windows(2).any(|w| w[0] > w[1]) {
+    if starts.len() != headings.len() + 1
+        || starts.first() != Some(&0)
+        || starts.last() != Some(&n)
+        || starts.windows(2).any(|w| w[0] > w[1])
+    {
         return bad("needs one heading per scene and scene_start rising from 0 to the number of nodes");
     }
     if headings.iter().flatten().any(|v| !v.is_finite()) {

@@ -47,7 +47,10 @@ impl GoalBatchCost {
     pub fn new(cost: GoalCost, running_weight: f32, terminal_weight: f32) -> Result<Self> {
         for (name, w) in [("running_weight", running_weight), ("terminal_weight", terminal_weight)] {
             if !(w >= 0.0) || !w.is_finite() {
-                return Err(Error::InvalidParameter { name, reason: format!("must be finite and non-negative, got {w}") });
+                return Err(Error::InvalidParameter {
+                    name,
+                    reason: format!("must be finite and non-negative, got {w}"),
+                });
             }
         }
         Ok(Self { cost, running_weight, terminal_weight })
@@ -104,7 +107,11 @@ mod tests {
     use nalgebra::Matrix4;
 
     fn goal(n: usize) -> GoalCost {
-        let cam = Camera::new(Intrinsics::new(200.0, 150.0, 64.0, 48.0, 128, 96).unwrap(), Matrix4::new_translation(&nalgebra::Vector3::new(0.0, 0.0, 1.0))).unwrap();
+        let cam = Camera::new(
+            Intrinsics::new(200.0, 150.0, 64.0, 48.0, 128, 96).unwrap(),
+            Matrix4::new_translation(&nalgebra::Vector3::new(0.0, 0.0, 1.0)),
+        )
+        .unwrap();
         let term = GoalTerm {
             camera: cam,
             keypoint_indices: (0..n).collect(),
@@ -155,16 +162,26 @@ mod tests {
 
     #[test]
     fn mppi_with_the_goal_cost_moves_keypoints_to_the_goal() {
-        use crate::{Bounds, FnDynamics, Mppi, MppiParams, Covariance};
+        use crate::{Bounds, Covariance, FnDynamics, Mppi, MppiParams};
         // A push translates every keypoint by (end − start); the goal is the
         // keypoints' projection after a shift of (+3 cm, −2 cm).
         let n = 3;
         let start: Vec<f32> = (0..n).flat_map(|i| [0.01 * i as f32, 0.02, 0.0]).collect();
-        let cam = Camera::new(Intrinsics::new(200.0, 200.0, 64.0, 48.0, 128, 96).unwrap(), Matrix4::new_translation(&nalgebra::Vector3::new(0.0, 0.0, 1.0))).unwrap();
-        let goal_px = start.as_chunks::<3>().0.iter().map(|p| {
-            let (u, v, _) = cam.project(nalgebra::Point3::new((p[0] + 0.03) as f64, (p[1] - 0.02) as f64, p[2] as f64));
-            [u as f32, v as f32]
-        }).collect();
+        let cam = Camera::new(
+            Intrinsics::new(200.0, 200.0, 64.0, 48.0, 128, 96).unwrap(),
+            Matrix4::new_translation(&nalgebra::Vector3::new(0.0, 0.0, 1.0)),
+        )
+        .unwrap();
+        let goal_px = start
+            .as_chunks::<3>()
+            .0
+            .iter()
+            .map(|p| {
+                let (u, v, _) =
+                    cam.project(nalgebra::Point3::new((p[0] + 0.03) as f64, (p[1] - 0.02) as f64, p[2] as f64));
+                [u as f32, v as f32]
+            })
+            .collect();
         let term = GoalTerm { camera: cam, keypoint_indices: (0..n).collect(), goal_px, weights: vec![1.0; n] };
         let cost = GoalBatchCost::new(GoalCost::new(n, vec![term]).unwrap(), 0.0, 1.0).unwrap();
         let f = FnDynamics::new(3 * n, 4, |x: &[f32], u: &[f32], next: &mut [f32]| {
@@ -182,11 +199,20 @@ mod tests {
             seed: 3,
             ..Default::default()
         };
-        let before = { let mut c = [0.0]; cost.terminal(&start, &mut c); c[0] };
+        let before = {
+            let mut c = [0.0];
+            cost.terminal(&start, &mut c);
+            c[0]
+        };
         let mut mppi = Mppi::new(f, cost.clone(), params).unwrap();
         let u = mppi.command(&start).unwrap().to_vec();
-        let moved: Vec<f32> = start.chunks_exact(3).flat_map(|p| [p[0] + u[2] - u[0], p[1] + u[3] - u[1], p[2]]).collect();
-        let after = { let mut c = [0.0]; cost.terminal(&moved, &mut c); c[0] };
+        let moved: Vec<f32> =
+            start.chunks_exact(3).flat_map(|p| [p[0] + u[2] - u[0], p[1] + u[3] - u[1], p[2]]).collect();
+        let after = {
+            let mut c = [0.0];
+            cost.terminal(&moved, &mut c);
+            c[0]
+        };
         assert!(after < 0.05 * before, "goal cost {before} -> {after}");
         assert!(u.iter().all(|v| (-0.1..=0.1).contains(v)));
     }

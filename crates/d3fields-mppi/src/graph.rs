@@ -199,7 +199,15 @@ impl GraphParams {
     /// The first model's graph rules (no roots, pusher senders competing for
     /// `max_neighbors`), which files without these settings were trained with.
     pub fn legacy(radius: f32, max_neighbors: usize, displacement_scale: f32, pusher: PusherShape) -> Self {
-        Self { radius, max_neighbors, displacement_scale, pusher, max_pusher_neighbors: 0, instance_roots: false, frame: GraphFrame::World }
+        Self {
+            radius,
+            max_neighbors,
+            displacement_scale,
+            pusher,
+            max_pusher_neighbors: 0,
+            instance_roots: false,
+            frame: GraphFrame::World,
+        }
     }
 }
 
@@ -313,7 +321,9 @@ pub struct GraphBuilder {
 }
 
 fn hash_cell(c: [i32; 3], mask: u32) -> u32 {
-    let h = (c[0] as u32).wrapping_mul(73_856_093) ^ (c[1] as u32).wrapping_mul(19_349_663) ^ (c[2] as u32).wrapping_mul(83_492_791);
+    let h = (c[0] as u32).wrapping_mul(73_856_093)
+        ^ (c[1] as u32).wrapping_mul(19_349_663)
+        ^ (c[2] as u32).wrapping_mul(83_492_791);
     h & mask
 }
 
@@ -499,7 +509,8 @@ impl GraphBuilder {
                         }
                         seen[n_seen] = b;
                         n_seen += 1;
-                        let (s0, s1) = (self.bucket_start[b as usize] as usize, self.bucket_start[b as usize + 1] as usize);
+                        let (s0, s1) =
+                            (self.bucket_start[b as usize] as usize, self.bucket_start[b as usize + 1] as usize);
                         for &j in &self.order[s0..s1] {
                             let j = j as usize;
                             if j == i {
@@ -570,7 +581,8 @@ fn push_edge(batch: &mut GraphBatch, gi: usize, gj: usize, inv_r: f32, cs: [f32;
         }
     };
     let (kr, ks) = (kind(gi), kind(gj));
-    let rel = if cs == IDENTITY { [pi[0] - pj[0], pi[1] - pj[1]] } else { turn_back([pi[0] - pj[0], pi[1] - pj[1]], cs) };
+    let rel =
+        if cs == IDENTITY { [pi[0] - pj[0], pi[1] - pj[1]] } else { turn_back([pi[0] - pj[0], pi[1] - pj[1]], cs) };
     batch.edge_features.extend_from_slice(&[
         rel[0] * inv_r,
         rel[1] * inv_r,

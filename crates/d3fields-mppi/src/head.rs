@@ -82,7 +82,14 @@ impl OutputHead {
     /// outputs)` into `d_decoded` and adds the gradient with respect to the
     /// members' positions (through `r_i`, with `c` their mean) to
     /// `d_positions`.
-    pub(crate) fn backward(self, batch: &GraphBatch, output: &[f32], d_output: &[f32], d_decoded: &mut Vec<f32>, d_positions: &mut [f32]) {
+    pub(crate) fn backward(
+        self,
+        batch: &GraphBatch,
+        output: &[f32],
+        d_output: &[f32],
+        d_decoded: &mut Vec<f32>,
+        d_positions: &mut [f32],
+    ) {
         d_decoded.clear();
         d_decoded.extend_from_slice(d_output);
         if self == OutputHead::Displacement {

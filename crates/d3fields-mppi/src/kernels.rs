@@ -163,7 +163,9 @@ fn edge_messages_blocked(
     for (j, out_row) in out.chunks_exact_mut(h).enumerate() {
         let (e0, e1) = (recv_start[j] as usize - edge_base, recv_start[j + 1] as usize - edge_base);
         let ri = &proj_r[j * h..(j + 1) * h];
-        for (k0, (out_block, r_block)) in out_row.as_chunks_mut::<B>().0.iter_mut().zip(ri.as_chunks::<B>().0).enumerate() {
+        for (k0, (out_block, r_block)) in
+            out_row.as_chunks_mut::<B>().0.iter_mut().zip(ri.as_chunks::<B>().0).enumerate()
+        {
             let k0 = k0 * B;
             let mut acc = [0.0f32; B];
             for e in e0..e1 {
@@ -244,7 +246,13 @@ pub(crate) fn edge_pipeline_fused(x: &[f32], layers: &[DenseT<'_>], out: &mut [f
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn edge_pipeline_avx2(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
-    in_row_blocks::<AVX2_ROWS>(x, layers, out, |x, l, acc| dense_rows_avx2(x, l, acc), |x, l, acc| dense_rows_avx2(x, l, acc));
+    in_row_blocks::<AVX2_ROWS>(
+        x,
+        layers,
+        out,
+        |x, l, acc| dense_rows_avx2(x, l, acc),
+        |x, l, acc| dense_rows_avx2(x, l, acc),
+    );
 }
 
 /// Rows the AVX2 pipeline carries together: for each 16-column block of the
@@ -259,7 +267,9 @@ const AVX2_ROWS: usize = 6;
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 fn dense_rows_avx2<const R: usize>(x: &[f32], l: &DenseT<'_>, out: &mut [[f32; FUSED_WIDTH]; R]) {
-    use std::arch::x86_64::{__m256, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps};
+    use std::arch::x86_64::{
+        __m256, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
+    };
     const BLOCK: usize = 16;
     let n = l.in_dim;
     let x = &x[..R * n];
@@ -290,7 +300,13 @@ fn dense_rows_avx2<const R: usize>(x: &[f32], l: &DenseT<'_>, out: &mut [[f32; F
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn edge_pipeline_avx512(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
-    in_row_blocks::<AVX512_ROWS>(x, layers, out, |x, l, acc| dense_rows_avx512(x, l, acc), |x, l, acc| dense_rows_avx512(x, l, acc));
+    in_row_blocks::<AVX512_ROWS>(
+        x,
+        layers,
+        out,
+        |x, l, acc| dense_rows_avx512(x, l, acc),
+        |x, l, acc| dense_rows_avx512(x, l, acc),
+    );
 }
 
 /// Rows the AVX-512 pipeline carries together: 6 × 4 accumulator registers
@@ -303,7 +319,9 @@ const AVX512_ROWS: usize = 6;
 #[target_feature(enable = "avx512f")]
 #[inline]
 fn dense_rows_avx512<const R: usize>(x: &[f32], l: &DenseT<'_>, out: &mut [[f32; FUSED_WIDTH]; R]) {
-    use std::arch::x86_64::{__m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps};
+    use std::arch::x86_64::{
+        __m512, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+    };
     let n = l.in_dim;
     let mut acc: [[__m512; 4]; R] = [[_mm512_setzero_ps(); 4]; R];
     let x = &x[..R * n];
@@ -461,9 +479,31 @@ mod tests {
             let e5 = recv_start[5] as usize;
             let mut local = vec![f32::NAN; (n - 5) * h];
             let mut r_local = vec![0.0; (e - e5) * h];
-            edge_messages(&recv_start[5..], e5, &shifted[e5..], 3, &a_rel[e5 * h..], &proj_r[5 * h..], &proj_s, h, &mut local, &mut []);
+            edge_messages(
+                &recv_start[5..],
+                e5,
+                &shifted[e5..],
+                3,
+                &a_rel[e5 * h..],
+                &proj_r[5 * h..],
+                &proj_s,
+                h,
+                &mut local,
+                &mut [],
+            );
             assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h}");
-            edge_messages(&recv_start[5..], e5, &shifted[e5..], 3, &a_rel[e5 * h..], &proj_r[5 * h..], &proj_s, h, &mut local, &mut r_local);
+            edge_messages(
+                &recv_start[5..],
+                e5,
+                &shifted[e5..],
+                3,
+                &a_rel[e5 * h..],
+                &proj_r[5 * h..],
+                &proj_s,
+                h,
+                &mut local,
+                &mut r_local,
+            );
             assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h}");
             assert_eq!(bits(&r_local), bits(&r[e5 * h..]), "h {h}");
             // The portable build of the same kernel (no SIMD dispatch).

@@ -42,7 +42,12 @@ impl Linear {
     }
     /// A block of columns `col0..col0 + cols` of `W`.
     pub(crate) fn block<'a>(&self, params: &'a [f32], col0: usize, cols: usize) -> Block<'a> {
-        Block { w: &params[self.weight + col0..self.weight + self.in_dim * self.out_dim], stride: self.in_dim, rows: self.out_dim, cols }
+        Block {
+            w: &params[self.weight + col0..self.weight + self.in_dim * self.out_dim],
+            stride: self.in_dim,
+            rows: self.out_dim,
+            cols,
+        }
     }
     /// `Y = X Wᵀ + b` for `n` rows, followed by a ReLU when `relu`.
     pub(crate) fn forward(&self, params: &[f32], x: &[f32], n: usize, y: &mut [f32], relu: bool, par: Par) {
@@ -53,7 +58,16 @@ impl Linear {
     }
     /// Accumulates `dW += dYᵀ X`, `db += Σ dY`, and writes `dX = dY W` when
     /// `dx` is given.
-    pub(crate) fn backward(&self, params: &[f32], grads: &mut [f32], x: &[f32], dy: &[f32], n: usize, dx: Option<&mut [f32]>, par: Par) {
+    pub(crate) fn backward(
+        &self,
+        params: &[f32],
+        grads: &mut [f32],
+        x: &[f32],
+        dy: &[f32],
+        n: usize,
+        dx: Option<&mut [f32]>,
+        par: Par,
+    ) {
         add_colsum(&mut grads[self.bias..self.bias + self.out_dim], dy, n);
         dw(grads, self, 0, self.in_dim, dy, x, n, par);
         if let Some(dx) = dx {
@@ -109,7 +123,16 @@ pub(crate) fn dyw(dx: &mut [f32], n: usize, dy: &[f32], b: Block<'_>, accum: Acc
 /// `dW[:, col0..col0+cols] += dYᵀ (rows × n) · X (n × cols)`, computed as
 /// `dWᵀ += Xᵀ dY` on the column-major view of the row-major weight block.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn dw(grads: &mut [f32], layer: &Linear, col0: usize, cols: usize, dy: &[f32], x: &[f32], n: usize, par: Par) {
+pub(crate) fn dw(
+    grads: &mut [f32],
+    layer: &Linear,
+    col0: usize,
+    cols: usize,
+    dy: &[f32],
+    x: &[f32],
+    n: usize,
+    par: Par,
+) {
     if n == 0 {
         return;
     }
@@ -118,7 +141,12 @@ pub(crate) fn dw(grads: &mut [f32], layer: &Linear, col0: usize, cols: usize, dy
     // `cols × out` matrix with column stride `in_dim`. (faer 0.24.4's
     // `MatMut::from_row_major_slice_with_stride_mut` lays its view out
     // column-major, so it is not used here.)
-    let dst = MatMut::from_column_major_slice_with_stride_mut(&mut grads[layer.weight + col0..end], cols, layer.out_dim, layer.in_dim);
+    let dst = MatMut::from_column_major_slice_with_stride_mut(
+        &mut grads[layer.weight + col0..end],
+        cols,
+        layer.out_dim,
+        layer.in_dim,
+    );
     let lhs = MatRef::from_column_major_slice(&x[..n * cols], cols, n);
     let rhs = MatRef::from_row_major_slice(&dy[..n * layer.out_dim], n, layer.out_dim);
     faer::linalg::matmul::matmul(dst, Accum::Add, lhs, rhs, 1.0f32, par);
@@ -157,7 +185,11 @@ pub struct Mlp {
 impl Mlp {
     /// Places an MLP of widths `dims[0] → dims[1] → …` at `*offset`.
     pub(crate) fn place(prefix: &str, dims: &[usize], relu_last: bool, offset: &mut usize) -> Self {
-        let layers = dims.windows(2).enumerate().map(|(i, w)| Linear::place(format!("{prefix}.{}", 2 * i), w[0], w[1], offset)).collect();
+        let layers = dims
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| Linear::place(format!("{prefix}.{}", 2 * i), w[0], w[1], offset))
+            .collect();
         Self { layers, relu_last }
     }
     /// The output width.
@@ -228,10 +260,12 @@ mod tests {
             let x: Vec<f32> = (0..n * inp).map(|i| ((i * 5 % 11) as f32) - 5.0).collect();
             let mut g = vec![0.0; layer.len()];
             dw(&mut g, &layer, 0, inp, &dy, &x, n, Par::Seq);
-            for r in 0..out { for c in 0..inp {
-                let want: f32 = (0..n).map(|k| dy[k * out + r] * x[k * inp + c]).sum();
-                assert_eq!(g[r * inp + c], want, "n {n} out {out} in {inp} r {r} c {c}");
-            }}
+            for r in 0..out {
+                for c in 0..inp {
+                    let want: f32 = (0..n).map(|k| dy[k * out + r] * x[k * inp + c]).sum();
+                    assert_eq!(g[r * inp + c], want, "n {n} out {out} in {inp} r {r} c {c}");
+                }
+            }
         }
     }
 
@@ -250,7 +284,9 @@ mod tests {
         };
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let big = 2100;
-        for &(m, k) in &[(64usize, 5usize), (64, 8), (64, 64), (3, 64), (16, 16), (3, 16), (40, 40), (40, 8), (3, 40), (64, 128)] {
+        for &(m, k) in
+            &[(64usize, 5usize), (64, 8), (64, 64), (3, 64), (16, 16), (3, 16), (40, 40), (40, 8), (3, 40), (64, 128)]
+        {
             let w: Vec<f32> = (0..m * k).map(|_| rnd()).collect();
             let x: Vec<f32> = (0..big * k).map(|_| rnd()).collect();
             let b = Block { w: &w, stride: k, rows: m, cols: k };

@@ -36,8 +36,8 @@ pub mod rigid;
 pub mod train;
 pub mod weight_average;
 
-pub use d3fields_core::adam;
 pub use adam::{Adam, AdamParams};
+pub use d3fields_core::adam;
 pub use dataset::{Dataset, Sequence, Window};
 pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};
 pub use error::{Error, Result};
@@ -51,5 +51,7 @@ pub use network::{Activations, NetworkConfig, PropNet, Record};
 pub use noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape, standard_normals};
 pub use push::{Push, PushDynamics, PushParams, PushWorkspace, RigidProjection};
 pub use rigid::{project_rigid, rigid_fit};
-pub use train::{PointLoss, Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train};
+pub use train::{
+    PointLoss, Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train,
+};
 pub use weight_average::WeightAverage;

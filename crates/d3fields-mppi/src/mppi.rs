@@ -325,9 +325,14 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
         let threads = rayon::current_num_threads().clamp(1, n_chunks.max(1));
         let per_group = n_chunks.div_ceil(threads);
         let round = &round;
-        let run = move |first: usize, eps: &mut [f32], pert: &mut [f32], costs: &mut [f32], chunks: &mut [Chunk<D::Workspace>]| {
+        let run = move |first: usize,
+                        eps: &mut [f32],
+                        pert: &mut [f32],
+                        costs: &mut [f32],
+                        chunks: &mut [Chunk<D::Workspace>]| {
             let len = chunk * t * nu;
-            let parts = eps.chunks_mut(len).zip(pert.chunks_mut(len)).zip(costs.chunks_mut(chunk)).zip(chunks.iter_mut());
+            let parts =
+                eps.chunks_mut(len).zip(pert.chunks_mut(len)).zip(costs.chunks_mut(chunk)).zip(chunks.iter_mut());
             for (i, (((e, p), c), scratch)) in parts.enumerate() {
                 round.rollout_chunk(first + i, e, p, c, scratch);
             }
@@ -476,8 +481,7 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
         let seed = splitmix(p.seed ^ splitmix(self.iteration.wrapping_add(splitmix(index as u64))));
         let mut block_rng = BlockRng::seed_from_u64(seed);
         let null_index = if p.sample_null_action { Some(k_total - 1) } else { None };
-        let nominal_index =
-            if p.sample_nominal { Some(k_total - 1 - usize::from(p.sample_null_action)) } else { None };
+        let nominal_index = if p.sample_nominal { Some(k_total - 1 - usize::from(p.sample_null_action)) } else { None };
 
         // 1. Sample, clamp, and keep the clamped noise.
         // The same draws as `sample_batch(&mut PlannerRng::seed_from_u64(seed), ..)`.
@@ -537,7 +541,14 @@ impl<D: BatchDynamics, C: BatchCost> Round<'_, D, C> {
                 }
                 &scratch.actions[..rows * nu]
             };
-            self.dynamics.step(&mut scratch.workspace, &scratch.states[..rows * nx], actions, t, &mut rng, &mut scratch.next[..rows * nx]);
+            self.dynamics.step(
+                &mut scratch.workspace,
+                &scratch.states[..rows * nx],
+                actions,
+                t,
+                &mut rng,
+                &mut scratch.next[..rows * nx],
+            );
             self.cost.running(&scratch.next[..rows * nx], actions, t, &mut scratch.step_cost[..rows]);
             for (acc, c) in scratch.rollout_cost[..rows].iter_mut().zip(&scratch.step_cost[..rows]) {
                 *acc += c;

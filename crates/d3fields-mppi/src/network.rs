@@ -50,7 +50,9 @@ use crate::error::{Error, Result, check_len};
 use crate::frame::{Direction, check_frames, heading_of_node, turn, turn_rows};
 use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS};
 use crate::head::OutputHead;
-use crate::kernels::{DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu};
+use crate::kernels::{
+    DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu,
+};
 use crate::layers::{Linear, Mlp, add_colsum, dw, dyw, relu_backward, xwt};
 use faer::{Accum, Par};
 use rand::{Rng, SeedableRng};
@@ -77,7 +79,14 @@ pub struct NetworkConfig {
 
 impl Default for NetworkConfig {
     fn default() -> Self {
-        Self { hidden: 64, mlp_layers: 2, propagation_steps: 3, graph: GraphParams::default(), threads: 0, head: OutputHead::Displacement }
+        Self {
+            hidden: 64,
+            mlp_layers: 2,
+            propagation_steps: 3,
+            graph: GraphParams::default(),
+            threads: 0,
+            head: OutputHead::Displacement,
+        }
     }
 }
 
@@ -560,7 +569,15 @@ impl PropNet {
     /// [`PropNet::forward_chunked`]'s parallel part: `chunks` (whose output
     /// rows are `out`, from node `base`) split in halves by `rayon::join`
     /// down to single chunks, each run in its worker's slot of `pool`.
-    fn run_chunks(&self, batch: &GraphBatch, chunks: &[(usize, usize)], out: &mut [f32], base: usize, pool: &[Mutex<ChunkScratch>], fused: Option<&[DenseT<'_>]>) {
+    fn run_chunks(
+        &self,
+        batch: &GraphBatch,
+        chunks: &[(usize, usize)],
+        out: &mut [f32],
+        base: usize,
+        pool: &[Mutex<ChunkScratch>],
+        fused: Option<&[DenseT<'_>]>,
+    ) {
         match chunks {
             [] => {}
             &[(n0, n1)] => {
@@ -590,7 +607,14 @@ impl PropNet {
     /// their edges are `recv_start[n0]..recv_start[n1]` and have senders in
     /// the range), sequentially in `s`; `out` receives the `(n1 − n0) × 3`
     /// displacements. The same operations per row as the whole-batch forward.
-    fn chunk_forward(&self, batch: &GraphBatch, (n0, n1): (usize, usize), fused: Option<&[DenseT<'_>]>, s: &mut ChunkScratch, out: &mut [f32]) {
+    fn chunk_forward(
+        &self,
+        batch: &GraphBatch,
+        (n0, n1): (usize, usize),
+        fused: Option<&[DenseT<'_>]>,
+        s: &mut ChunkScratch,
+        out: &mut [f32],
+    ) {
         let h = self.config.hidden;
         let prm = &self.params;
         let rs = &batch.recv_start;
@@ -639,7 +663,14 @@ impl PropNet {
     /// [`PropNet::edge_pipeline_tiled`] for `H = 64` on a CPU with FMA: every
     /// edge through the edge encoder and `W_ra` in one kernel that keeps the
     /// intermediate rows in registers (bit-identical to the faer path).
-    fn edge_pipeline_fused(&self, batch: &GraphBatch, a_rel: &mut [f32], fused_wt: &mut Vec<f32>, threads: usize, per_thread: usize) {
+    fn edge_pipeline_fused(
+        &self,
+        batch: &GraphBatch,
+        a_rel: &mut [f32],
+        fused_wt: &mut Vec<f32>,
+        threads: usize,
+        per_thread: usize,
+    ) {
         let pad = self.fused_weights(fused_wt);
         let (layers, n_layers) = self.fused_layers(&fused_wt[pad..]);
         let layers = &layers[..n_layers];
@@ -716,8 +747,15 @@ impl PropNet {
         d_positions: &mut [f32],
     ) -> Result<()> {
         let (n, e, h) = (acts.nodes, acts.edges, self.config.hidden);
-        if acts.record != Record::Training || n != batch.num_nodes() || e != batch.num_edges() || acts.h.len() != self.config.propagation_steps + 1 {
-            return Err(Error::InvalidParameter { name: "acts", reason: "need a training forward pass on this batch".into() });
+        if acts.record != Record::Training
+            || n != batch.num_nodes()
+            || e != batch.num_edges()
+            || acts.h.len() != self.config.propagation_steps + 1
+        {
+            return Err(Error::InvalidParameter {
+                name: "acts",
+                reason: "need a training forward pass on this batch".into(),
+            });
         }
         check_len("d_output", d_output.len(), n * 3)?;
         check_len("grads", grads.len(), self.params.len())?;
@@ -784,14 +822,26 @@ impl PropNet {
         zero(dy, e * h);
         dyw(dy, e, da_rel, self.relation.block(prm, 0, h), Accum::Replace, par);
         let mut d_edge = std::mem::take(dq);
-        self.edge_encoder.backward(prm, grads, &batch.edge_features, &acts.edge, dy, e, Some(&mut d_edge), scratch, par);
+        self.edge_encoder.backward(
+            prm,
+            grads,
+            &batch.edge_features,
+            &acts.edge,
+            dy,
+            e,
+            Some(&mut d_edge),
+            scratch,
+            par,
+        );
         let inv_r = 1.0 / self.config.graph.radius;
         // Root positions are their members' centroid: their gradient is spread
         // evenly over the members (and the roots' own entries are left as given).
-        let saved: Vec<[f32; 3]> = batch.roots.iter().map(|&r| [0, 1, 2].map(|d| d_positions[r as usize * 3 + d])).collect();
+        let saved: Vec<[f32; 3]> =
+            batch.roots.iter().map(|&r| [0, 1, 2].map(|d| d_positions[r as usize * 3 + d])).collect();
         for (ei, (&ri, &si)) in batch.receivers.iter().zip(&batch.senders).enumerate() {
             // The relative position entered in the receiver's scene frame.
-            let planar = turn([d_edge[ei * EDGE_INPUTS], d_edge[ei * EDGE_INPUTS + 1]], heading_of_node(batch, ri as usize));
+            let planar =
+                turn([d_edge[ei * EDGE_INPUTS], d_edge[ei * EDGE_INPUTS + 1]], heading_of_node(batch, ri as usize));
             let g = [planar[0], planar[1], d_edge[ei * EDGE_INPUTS + 2]].map(|v| v * inv_r);
             for d in 0..3 {
                 d_positions[ri as usize * 3 + d] += g[d];
@@ -826,7 +876,10 @@ fn check_roots(batch: &GraphBatch, n: usize) -> Result<()> {
     if batch.roots.is_empty() && batch.root_members.is_empty() && starts.len() <= 1 {
         return Ok(());
     }
-    if starts.len() != batch.roots.len() + 1 || starts.first() != Some(&0) || starts.last().map(|&v| v as usize) != Some(batch.root_members.len()) {
+    if starts.len() != batch.roots.len() + 1
+        || starts.first() != Some(&0)
+        || starts.last().map(|&v| v as usize) != Some(batch.root_members.len())
+    {
         return bad("root_start must have roots.len() + 1 entries from 0 to root_members.len()");
     }
     if starts.windows(2).any(|w| w[0] > w[1]) {
@@ -843,11 +896,19 @@ fn zero(v: &mut Vec<f32>, len: usize) {
     v.resize(len, 0.0);
 }
 
-
 /// `agg_i = Σ_{e: recv e = i} ReLU(a_rel_e + R_i + S_{send e})`, storing the
 /// edge messages in `r` when given.
 #[allow(clippy::too_many_arguments)]
-fn edge_kernel(batch: &GraphBatch, a_rel: &[f32], proj_r: &[f32], proj_s: &[f32], h: usize, agg: &mut [f32], r: Option<&mut [f32]>, par: Par) {
+fn edge_kernel(
+    batch: &GraphBatch,
+    a_rel: &[f32],
+    proj_r: &[f32],
+    proj_s: &[f32],
+    h: usize,
+    agg: &mut [f32],
+    r: Option<&mut [f32]>,
+    par: Par,
+) {
     let (rs, snd) = (&batch.recv_start, &batch.senders);
     match (r, par) {
         (Some(r), _) => edge_messages(rs, 0, snd, 0, a_rel, proj_r, proj_s, h, agg, r),
@@ -916,10 +977,18 @@ mod tests {
     use crate::graph::{GraphBuilder, Scene};
 
     fn batch(sizes: &[usize], params: GraphParams) -> GraphBatch {
-        let objs: Vec<Vec<f32>> = sizes.iter().map(|&n| (0..n * 3).map(|i| 0.004 * (i % 7) as f32 + 0.001 * (i / 3) as f32).collect()).collect();
+        let objs: Vec<Vec<f32>> = sizes
+            .iter()
+            .map(|&n| (0..n * 3).map(|i| 0.004 * (i % 7) as f32 + 0.001 * (i / 3) as f32).collect())
+            .collect();
         let ids: Vec<Vec<u32>> = sizes.iter().map(|&n| vec![0; n]).collect();
         let scenes: Vec<Scene> = (0..sizes.len())
-            .map(|k| Scene { objects: &objs[k], instance_ids: &ids[k], pusher: [0.0; 3], pusher_displacement: [0.01, 0.0, 0.0] })
+            .map(|k| Scene {
+                objects: &objs[k],
+                instance_ids: &ids[k],
+                pusher: [0.0; 3],
+                pusher_displacement: [0.01, 0.0, 0.0],
+            })
             .collect();
         let mut b = GraphBatch::default();
         GraphBuilder::new(params).expect("builder").build(&scenes, &mut b).expect("build");
@@ -942,19 +1011,27 @@ mod tests {
             assert_eq!(w[0].1, w[1].0);
             assert!(b.scene_start.contains(&n0) && b.scene_start.contains(&n1));
             let bytes = 4 * 64 * ((rs[n1] - rs[n0]) as usize + CHUNK_NODE_ARRAYS * (n1 - n0));
-            assert!(bytes <= CHUNK_BYTES || b.scene_start.iter().filter(|&&s| n0 < s && s < n1).count() == 0, "{bytes}");
+            assert!(
+                bytes <= CHUNK_BYTES || b.scene_start.iter().filter(|&&s| n0 < s && s < n1).count() == 0,
+                "{bytes}"
+            );
         }
         // One-node scenes (no pusher nodes, no roots): chunks of at least two.
-        let tiny = GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 0), instance_roots: false, ..Default::default() };
+        let tiny =
+            GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 0), instance_roots: false, ..Default::default() };
         let b = batch(&[1; 5], tiny);
         assert!(plan_chunks(&b, 1 << 16, &mut chunks));
         assert!(chunks.iter().all(|&(n0, n1)| n1 - n0 >= 2), "{chunks:?}");
         // One-edge scenes (an object and one pusher node in reach): no one-edge chunk.
-        let one = GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 1), instance_roots: false, ..Default::default() };
+        let one =
+            GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 1), instance_roots: false, ..Default::default() };
         let b = batch(&[1; 5], one);
         assert_eq!(b.num_edges(), 5);
         assert!(plan_chunks(&b, 1 << 16, &mut chunks));
-        assert!(chunks.len() > 1 && chunks.iter().all(|&(n0, n1)| b.recv_start[n1] - b.recv_start[n0] != 1), "{chunks:?}");
+        assert!(
+            chunks.len() > 1 && chunks.iter().all(|&(n0, n1)| b.recv_start[n1] - b.recv_start[n0] != 1),
+            "{chunks:?}"
+        );
         // Edges across scenes, or no scenes: the whole-batch path.
         let mut b = batch(&[20, 20], GraphParams::default());
         b.senders[0] = (b.num_nodes() - 1) as u32;
@@ -968,10 +1045,12 @@ mod tests {
     /// bit, on a batch of one-edge scenes.
     #[test]
     fn whole_batch_inference_path_still_matches() {
-        let one = GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 1), instance_roots: false, ..Default::default() };
+        let one =
+            GraphParams { pusher: crate::graph::PusherShape::rod(0.0, 1), instance_roots: false, ..Default::default() };
         let mut b = batch(&[1, 1, 3, 1, 1], one.clone());
         for hidden in [64, 24] {
-            let net = PropNet::new(NetworkConfig { hidden, graph: one.clone(), threads: 1, ..Default::default() }, 3).expect("net");
+            let net = PropNet::new(NetworkConfig { hidden, graph: one.clone(), threads: 1, ..Default::default() }, 3)
+                .expect("net");
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             let want = bits(net.forward(&b, &mut Activations::new(Record::Training)).expect("forward"));
             let chunked = bits(net.forward(&b, &mut Activations::new(Record::Inference)).expect("forward"));

@@ -288,7 +288,13 @@ impl NoiseSampler {
     /// `sequences × T × nu`). `out.len()` must be `sequences·T·nu` and
     /// `sequences` at most the scratch's `max_sequences` (the planner sizes
     /// them once); otherwise nothing is drawn.
-    pub fn sample_batch<R: RngCore + ?Sized>(&self, rng: &mut R, sequences: usize, scratch: &mut NoiseScratch, out: &mut [f32]) {
+    pub fn sample_batch<R: RngCore + ?Sized>(
+        &self,
+        rng: &mut R,
+        sequences: usize,
+        scratch: &mut NoiseScratch,
+        out: &mut [f32],
+    ) {
         self.sample_batch_with(
             |bits| {
                 for b in bits.iter_mut() {
@@ -303,7 +309,13 @@ impl NoiseSampler {
 
     /// [`NoiseSampler::sample_batch`] with the 64-bit draws written by `fill`
     /// (which must give what `next_u64` would, in order).
-    pub(crate) fn sample_batch_with(&self, fill: impl FnOnce(&mut [u64]), sequences: usize, scratch: &mut NoiseScratch, out: &mut [f32]) {
+    pub(crate) fn sample_batch_with(
+        &self,
+        fill: impl FnOnce(&mut [u64]),
+        sequences: usize,
+        scratch: &mut NoiseScratch,
+        out: &mut [f32],
+    ) {
         let (nu, s, t) = (self.nu, self.support, self.horizon);
         if sequences > scratch.max_sequences || out.len() != sequences * t * nu {
             return;
@@ -415,9 +427,14 @@ fn box_muller(bits: &[u64], lo: &mut [f32], hi: &mut [f32]) {
         let r = (-2.0 * ln_u).max(0.0).sqrt();
         let x = f * std::f32::consts::FRAC_PI_2;
         let x2 = x * x;
-        let sin = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
+        let sin = x
+            * (1.0
+                - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
         let cos = 1.0
-            - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0) * (1.0 - x2 * (1.0 / 90.0)))));
+            - x2 * 0.5
+                * (1.0
+                    - x2 * (1.0 / 12.0)
+                        * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0) * (1.0 - x2 * (1.0 / 90.0)))));
         // Random signs from bits 24 and 25 of the low word.
         let s1 = f32::from_bits(r.to_bits() | ((w0 >> 24) & 1) << 31);
         let s2 = f32::from_bits(r.to_bits() | ((w0 >> 25) & 1) << 31);

@@ -115,7 +115,8 @@ impl PushDynamics {
         let mut ids: Vec<u32> = instance_ids.clone();
         ids.sort_unstable();
         ids.dedup();
-        let instances = ids.iter().map(|&id| (0..instance_ids.len()).filter(|&i| instance_ids[i] == id).collect()).collect();
+        let instances =
+            ids.iter().map(|&id| (0..instance_ids.len()).filter(|&i| instance_ids[i] == id).collect()).collect();
         Ok(Self { net, instance_ids, instances, params })
     }
     /// The network.
@@ -158,7 +159,9 @@ impl PushDynamics {
                 let n = ws.substeps[b] as f32;
                 let p = [a[0] + s as f32 * (a[2] - a[0]) / n, a[1] + s as f32 * (a[3] - a[1]) / n, z];
                 let x = &next[b * nx..(b + 1) * nx];
-                let near = x.chunks_exact(3).any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2) < reach2);
+                let near = x
+                    .chunks_exact(3)
+                    .any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2) < reach2);
                 // No keypoint within reach of a pusher node: the graph would have
                 // no pusher edge, nothing is pushed, the keypoints stay.
                 if near {
@@ -236,7 +239,15 @@ impl BatchDynamics for PushDynamics {
             projected: Vec::new(),
         }
     }
-    fn step(&self, ws: &mut PushWorkspace, states: &[f32], actions: &[f32], _t: usize, _rng: &mut PlannerRng, next: &mut [f32]) {
+    fn step(
+        &self,
+        ws: &mut PushWorkspace,
+        states: &[f32],
+        actions: &[f32],
+        _t: usize,
+        _rng: &mut PlannerRng,
+        next: &mut [f32],
+    ) {
         // A failure here (non-finite keypoints) leaves the state unchanged; the
         // planner's cost then decides.
         if self.step_batch(ws, states, actions, next).is_err() {

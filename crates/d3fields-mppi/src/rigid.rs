@@ -14,8 +14,15 @@ use nalgebra::{Matrix3, Vector3};
 /// With fewer than 3 points the rotation is the identity.
 pub fn rigid_fit(points: &[f32], displacements: &[f32], indices: &[usize]) -> ([[f32; 3]; 3], [f32; 3]) {
     let n = indices.len().max(1) as f64;
-    let p = |i: usize| Vector3::new(f64::from(points[3 * i]), f64::from(points[3 * i + 1]), f64::from(points[3 * i + 2]));
-    let q = |i: usize| p(i) + Vector3::new(f64::from(displacements[3 * i]), f64::from(displacements[3 * i + 1]), f64::from(displacements[3 * i + 2]));
+    let p =
+        |i: usize| Vector3::new(f64::from(points[3 * i]), f64::from(points[3 * i + 1]), f64::from(points[3 * i + 2]));
+    let q = |i: usize| {
+        p(i) + Vector3::new(
+            f64::from(displacements[3 * i]),
+            f64::from(displacements[3 * i + 1]),
+            f64::from(displacements[3 * i + 2]),
+        )
+    };
     let pc = indices.iter().map(|&i| p(i)).sum::<Vector3<f64>>() / n;
     let qc = indices.iter().map(|&i| q(i)).sum::<Vector3<f64>>() / n;
     let mut rot = Matrix3::identity();

@@ -94,9 +94,10 @@ impl PointLoss {
 
     fn check(self) -> Result<()> {
         match self {
-            PointLoss::PseudoHuber { delta } if !(delta > 0.0 && delta.is_finite()) => {
-                Err(Error::InvalidParameter { name: "loss", reason: format!("PseudoHuber delta must be positive and finite, got {delta}") })
-            }
+            PointLoss::PseudoHuber { delta } if !(delta > 0.0 && delta.is_finite()) => Err(Error::InvalidParameter {
+                name: "loss",
+                reason: format!("PseudoHuber delta must be positive and finite, got {delta}"),
+            }),
             _ => Ok(()),
         }
     }
@@ -350,7 +351,13 @@ pub fn rollout_loss(
 
 /// The no-motion baseline: the loss (with penalty `loss`) of predicting
 /// that nothing moves.
-pub fn no_motion_loss(data: &Dataset, windows: &[Window], steps: usize, displacement_scale: f32, loss: PointLoss) -> Result<f32> {
+pub fn no_motion_loss(
+    data: &Dataset,
+    windows: &[Window],
+    steps: usize,
+    displacement_scale: f32,
+    loss: PointLoss,
+) -> Result<f32> {
     check_windows(data, windows, steps)?;
     loss.check()?;
     let s = f64::from(displacement_scale);
@@ -434,7 +441,10 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         return Err(Error::Dataset(format!("no validation window of {val_steps} steps")));
     }
     if params.batch_size == 0 || params.epochs == 0 {
-        return Err(Error::InvalidParameter { name: "batch_size", reason: "batch_size and epochs must be at least 1".into() });
+        return Err(Error::InvalidParameter {
+            name: "batch_size",
+            reason: "batch_size and epochs must be at least 1".into(),
+        });
     }
     if !(params.learning_rate > 0.0) || !params.learning_rate.is_finite() {
         return Err(Error::InvalidParameter { name: "learning_rate", reason: "must be positive".into() });
@@ -487,7 +497,8 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
         let mut sum = 0.0f64;
         for chunk in train_w.chunks(params.batch_size) {
             grads.fill(0.0);
-            sum += f64::from(rollout_loss(net, train_data, chunk, steps, params.loss, &mut ws, Some(&mut grads))?) * chunk.len() as f64;
+            sum += f64::from(rollout_loss(net, train_data, chunk, steps, params.loss, &mut ws, Some(&mut grads))?)
+                * chunk.len() as f64;
             if params.max_grad_norm > 0.0 {
                 let norm = grads.iter().map(|g| f64::from(*g).powi(2)).sum::<f64>().sqrt() as f32;
                 if norm > params.max_grad_norm {
@@ -543,7 +554,12 @@ mod tests {
         let seqs = (0..64)
             .map(|k| {
                 let x = k as f32 * 0.01;
-                Sequence { instance_ids: vec![0, 0], keypoints: vec![x, 0.1, 0.2, x + 0.3, 0.4, 0.5, x, 0.1, 0.2, x + 0.3, 0.4, 0.5], pusher: vec![0.6, 0.7, 0.0, 0.65, 0.7, 0.0], seed: k }
+                Sequence {
+                    instance_ids: vec![0, 0],
+                    keypoints: vec![x, 0.1, 0.2, x + 0.3, 0.4, 0.5, x, 0.1, 0.2, x + 0.3, 0.4, 0.5],
+                    pusher: vec![0.6, 0.7, 0.0, 0.65, 0.7, 0.0],
+                    seed: k,
+                }
             })
             .collect();
         Dataset::new(seqs).expect("data")

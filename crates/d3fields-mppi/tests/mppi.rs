@@ -2,8 +2,8 @@
 
 mod mppi {
     pub mod common;
-    pub mod noise;
     pub mod network;
+    pub mod noise;
     pub mod planner;
     pub mod train;
 }

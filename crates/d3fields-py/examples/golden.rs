@@ -20,7 +20,7 @@ use std::path::PathBuf;
 use npy::{bools, f32s, u16s, u32s};
 
 use d3fields_core::mesh::{MarchingCubes, MeshParams, VertexAttributes, VertexOutputs};
-use d3fields_core::synthetic::{corner_cameras, RenderSpec, Tabletop};
+use d3fields_core::synthetic::{RenderSpec, Tabletop, corner_cameras};
 use d3fields_core::{Cotangents, Field, FieldParams, Grid, QueryOutputs, SimdLevel};
 
 /// The scene, shared with the Python test (keep them in step).
@@ -38,7 +38,8 @@ const BOUNDS_MAX: [f32; 3] = [0.3, 0.3, 0.15];
 const STEP: f32 = 0.025;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out: PathBuf = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| "crates/d3fields-py/tests/data/golden".into());
+    let out: PathBuf =
+        std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| "crates/d3fields-py/tests/data/golden".into());
     std::fs::create_dir_all(&out)?;
     let scene = Tabletop::new(CHANNELS, SEED);
     let spec = RenderSpec { grid_rows: GRID_ROWS, grid_cols: GRID_COLS, color: true };

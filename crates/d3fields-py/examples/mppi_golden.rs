@@ -20,7 +20,10 @@ use std::path::PathBuf;
 
 use d3fields_core::goal_cost::{GoalCost, GoalTerm};
 use d3fields_core::{Camera, Intrinsics};
-use d3fields_mppi::{checkpoint, BatchDynamics, Bounds, Covariance, GoalBatchCost, Mppi, MppiParams, NetworkConfig, PropNet, Push, PushDynamics, PushParams};
+use d3fields_mppi::{
+    BatchDynamics, Bounds, Covariance, GoalBatchCost, Mppi, MppiParams, NetworkConfig, PropNet, Push, PushDynamics,
+    PushParams, checkpoint,
+};
 use nalgebra::{Matrix4, Point3};
 
 /// The network: hidden width and seed.
@@ -62,7 +65,10 @@ fn keypoints() -> (Vec<f32>, Vec<u32>) {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out: PathBuf = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| "crates/d3fields-py/tests/data/mppi_golden".into());
+    let out: PathBuf = std::env::args()
+        .nth(1)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| "crates/d3fields-py/tests/data/mppi_golden".into());
     std::fs::create_dir_all(&out)?;
 
     let mut net = PropNet::new(NetworkConfig { hidden: HIDDEN, ..Default::default() }, NET_SEED)?;
@@ -85,13 +91,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     world_to_camera[(1, 1)] = -1.0;
     world_to_camera[(2, 2)] = -1.0;
     world_to_camera[(2, 3)] = 1.0;
-    let camera = Camera::new(Intrinsics::new(FOCAL, FOCAL, (WIDTH as f64 - 1.0) / 2.0, (HEIGHT as f64 - 1.0) / 2.0, WIDTH, HEIGHT)?, world_to_camera)?;
+    let camera = Camera::new(
+        Intrinsics::new(FOCAL, FOCAL, (WIDTH as f64 - 1.0) / 2.0, (HEIGHT as f64 - 1.0) / 2.0, WIDTH, HEIGHT)?,
+        world_to_camera,
+    )?;
     npy::f64s(&out.join("world_to_camera.npy"), &[4, 4], world_to_camera.transpose().as_slice())?;
     let indices: Vec<usize> = (0..n).filter(|&i| ids[i] == 1).collect();
     let goal_px: Vec<[f32; 2]> = indices
         .iter()
         .map(|&i| {
-            let p = Point3::new((pts[3 * i] + GOAL_SHIFT[0]) as f64, (pts[3 * i + 1] + GOAL_SHIFT[1]) as f64, pts[3 * i + 2] as f64);
+            let p = Point3::new(
+                (pts[3 * i] + GOAL_SHIFT[0]) as f64,
+                (pts[3 * i + 1] + GOAL_SHIFT[1]) as f64,
+                pts[3 * i + 2] as f64,
+            );
             let (u, v, _) = camera.project(p);
             [u as f32, v as f32]
         })

@@ -19,7 +19,9 @@ use npy::{f32s, u16s};
 
 use d3fields_core::Camera;
 use nalgebra::{Point3, Vector3};
-use sim_rapier::{centred_intrinsics, Category, DepthNoise, DescriptorParams, ObjectSpec, RenderParams, Scene, SceneSpec};
+use sim_rapier::{
+    Category, DepthNoise, DescriptorParams, ObjectSpec, RenderParams, Scene, SceneSpec, centred_intrinsics,
+};
 
 /// The scene and camera, shared with the Python test (keep them in step):
 /// `Sim(seed=11, objects=[("box", 0.1, 0.15, 0.4), "shoe", "mug"])` and
@@ -36,11 +38,17 @@ const GRID_COLS: usize = 8;
 const NOISE: (f64, f64, u64) = (0.002, 0.05, 5);
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out: PathBuf = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| "crates/d3fields-py/tests/data/sim_golden".into());
+    let out: PathBuf =
+        std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| "crates/d3fields-py/tests/data/sim_golden".into());
     std::fs::create_dir_all(&out)?;
-    let objects = vec![ObjectSpec::at(Category::Box, 0.1, 0.15, 0.4), ObjectSpec::new(Category::Shoe), ObjectSpec::new(Category::Mug)];
+    let objects = vec![
+        ObjectSpec::at(Category::Box, 0.1, 0.15, 0.4),
+        ObjectSpec::new(Category::Shoe),
+        ObjectSpec::new(Category::Mug),
+    ];
     let scene = Scene::new(&SceneSpec::with_objects(SEED, objects))?;
-    let camera = Camera::look_at(centred_intrinsics(FOCAL, WIDTH, HEIGHT)?, Point3::from(EYE), Point3::origin(), Vector3::z())?;
+    let camera =
+        Camera::look_at(centred_intrinsics(FOCAL, WIDTH, HEIGHT)?, Point3::from(EYE), Point3::origin(), Vector3::z())?;
     let params = RenderParams {
         descriptor: DescriptorParams { channels: CHANNELS, ..DescriptorParams::default() },
         grid_rows: GRID_ROWS,
@@ -54,12 +62,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     f32s(&out.join("features.npy"), &[GRID_ROWS, GRID_COLS, CHANNELS], &r.descriptors)?;
 
     let (sigma_m, dropout_probability, seed) = NOISE;
-    let noisy = scene.render(&camera, &RenderParams { depth_noise: DepthNoise { sigma_m, dropout_probability, seed }, ..params })?;
+    let noisy = scene
+        .render(&camera, &RenderParams { depth_noise: DepthNoise { sigma_m, dropout_probability, seed }, ..params })?;
     f32s(&out.join("depth_noisy.npy"), &[HEIGHT, WIDTH], &noisy.depth_m)?;
 
     let mut seen: Vec<u16> = r.labels.clone();
     seen.sort_unstable();
     seen.dedup();
-    println!("{} of {} pixels hit, labels {seen:?}, written to {}", r.depth_m.iter().filter(|&&d| d > 0.0).count(), r.depth_m.len(), out.display());
+    println!(
+        "{} of {} pixels hit, labels {seen:?}, written to {}",
+        r.depth_m.iter().filter(|&&d| d > 0.0).count(),
+        r.depth_m.len(),
+        out.display()
+    );
     Ok(())
 }

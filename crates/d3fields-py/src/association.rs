@@ -1,13 +1,13 @@
 //! `associate`: consensus instance ids across views (binds
 //! [`d3fields_core::association::associate`]).
 
-use d3fields_core::association::{associate as core_associate, AssociationParams, ViewSegmentation};
 use d3fields_core::Camera;
+use d3fields_core::association::{AssociationParams, ViewSegmentation, associate as core_associate};
 use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error};
 
 /// One view's owned inputs.
 struct Segmentation {
@@ -19,16 +19,21 @@ struct Segmentation {
 
 fn segmentation(i: usize, item: &Bound<'_, PyAny>) -> PyResult<Segmentation> {
     let name = format!("segmentations[{i}]");
-    let parts: Vec<Bound<'_, PyAny>> = item
-        .try_iter()
-        .and_then(|it| it.collect::<PyResult<Vec<_>>>())
-        .map_err(|_| type_error(&name, &format!("expected a tuple (camera, depth, labels[, classes]), got {}", item.get_type())))?;
+    let parts: Vec<Bound<'_, PyAny>> =
+        item.try_iter().and_then(|it| it.collect::<PyResult<Vec<_>>>()).map_err(|_| {
+            type_error(&name, &format!("expected a tuple (camera, depth, labels[, classes]), got {}", item.get_type()))
+        })?;
     if !(3..=4).contains(&parts.len()) {
-        return Err(type_error(&name, &format!("expected a tuple (camera, depth, labels[, classes]), got {} items", parts.len())));
+        return Err(type_error(
+            &name,
+            &format!("expected a tuple (camera, depth, labels[, classes]), got {} items", parts.len()),
+        ));
     }
     let camera = parts[0]
         .cast::<PyCamera>()
-        .map_err(|_| type_error(&format!("{name}[0]"), &format!("expected a d3fields.Camera, got {}", parts[0].get_type())))?
+        .map_err(|_| {
+            type_error(&format!("{name}[0]"), &format!("expected a d3fields.Camera, got {}", parts[0].get_type()))
+        })?
         .get()
         .inner
         .clone();
@@ -65,18 +70,28 @@ fn segmentation(i: usize, item: &Bound<'_, PyAny>) -> PyResult<Segmentation> {
 /// released; `ValueError`/`TypeError` name the bad argument.
 #[pyfunction]
 #[pyo3(signature = (segmentations, voxel_m = 0.03, iou = 0.2))]
-pub fn associate<'py>(py: Python<'py>, segmentations: &Bound<'py, PyAny>, voxel_m: f64, iou: f64) -> PyResult<Vec<Bound<'py, PyAny>>> {
-    let iter = segmentations
-        .try_iter()
-        .map_err(|_| type_error("segmentations", &format!("expected a sequence of (camera, depth, labels) tuples, got {}", segmentations.get_type())))?;
+pub fn associate<'py>(
+    py: Python<'py>,
+    segmentations: &Bound<'py, PyAny>,
+    voxel_m: f64,
+    iou: f64,
+) -> PyResult<Vec<Bound<'py, PyAny>>> {
+    let iter = segmentations.try_iter().map_err(|_| {
+        type_error(
+            "segmentations",
+            &format!("expected a sequence of (camera, depth, labels) tuples, got {}", segmentations.get_type()),
+        )
+    })?;
     let mut segs = Vec::new();
     for (i, item) in iter.enumerate() {
         segs.push(segmentation(i, &item?)?);
     }
     let params = AssociationParams { voxel_m, iou_threshold: iou };
     let result = compute(py, || {
-        let views: Vec<ViewSegmentation<'_>> =
-            segs.iter().map(|s| ViewSegmentation { camera: &s.camera, depth_m: &s.depth, labels: &s.labels, classes: &s.classes }).collect();
+        let views: Vec<ViewSegmentation<'_>> = segs
+            .iter()
+            .map(|s| ViewSegmentation { camera: &s.camera, depth_m: &s.depth, labels: &s.labels, classes: &s.classes })
+            .collect();
         core_associate(&views, &params)
     })?
     .to_py()?;

@@ -6,7 +6,7 @@ use nalgebra::{Matrix4, Point3, Vector3};
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{value_error, ToPyResult};
+use crate::error::{ToPyResult, value_error};
 
 /// Camera(fx, fy, cx, cy, width, height, world_to_camera)
 ///
@@ -46,7 +46,15 @@ impl PyCamera {
     /// A camera from intrinsics and a (4, 4) world→camera pose.
     #[new]
     #[pyo3(signature = (fx, fy, cx, cy, width, height, world_to_camera))]
-    fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: i64, height: i64, world_to_camera: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn new(
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        width: i64,
+        height: i64,
+        world_to_camera: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
         let k = Intrinsics::new(fx, fy, cx, cy, image_size("width", width)?, image_size("height", height)?).to_py()?;
         let pose = convert::floats64(world_to_camera, "world_to_camera", &[Dim::Is(4), Dim::Is(4)])?;
         let m = Matrix4::from_row_slice(pose.as_slice()?);
@@ -141,7 +149,11 @@ impl PyCamera {
     /// project(points: (N, 3)) -> (uv: (N, 2) float64 pixels, z: (N,) float64 metres)
     ///
     /// Projects world points; `uv` is meaningful only where `z > 0`.
-    fn project<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    fn project<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
         let pts = convert::rows3(input.as_slice()?);
         let mut uv = Vec::with_capacity(pts.len() * 2);

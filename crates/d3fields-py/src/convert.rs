@@ -11,7 +11,7 @@
 
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::prelude::*;
-use numpy::{dtype, Element, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray};
+use numpy::{Element, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray, dtype};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::PyDict;
@@ -121,7 +121,12 @@ pub(crate) fn check_shape(array: &Bound<'_, PyUntypedArray>, argument: &str, exp
 
 /// Checks that `array`'s dtype is one of `kinds` (`TypeError` otherwise);
 /// `target` names the dtype it is converted to.
-pub(crate) fn check_kind(array: &Bound<'_, PyUntypedArray>, argument: &str, kinds: Kinds, target: &str) -> PyResult<()> {
+pub(crate) fn check_kind(
+    array: &Bound<'_, PyUntypedArray>,
+    argument: &str,
+    kinds: Kinds,
+    target: &str,
+) -> PyResult<()> {
     if kinds.accepts(array.dtype().kind()) {
         return Ok(());
     }
@@ -149,7 +154,8 @@ pub(crate) fn contiguous<'py, T: Element>(
         _ => {
             let kwargs = PyDict::new(py);
             kwargs.set_item("dtype", dtype::<T>(py))?;
-            let converted = ASCONTIGUOUSARRAY.import(py, "numpy", "ascontiguousarray")?.call((array,), Some(&kwargs))?;
+            let converted =
+                ASCONTIGUOUSARRAY.import(py, "numpy", "ascontiguousarray")?.call((array,), Some(&kwargs))?;
             converted.cast_into::<PyArrayDyn<T>>()?
         }
     };
@@ -210,14 +216,17 @@ pub(crate) fn indices(obj: &Bound<'_, PyAny>, argument: &str) -> PyResult<Vec<us
     let wide = input.as_slice()?;
     wide.iter()
         .enumerate()
-        .map(|(k, &i)| usize::try_from(i).map_err(|_| value_error(argument, &format!("index {i} at position {k} is negative"))))
+        .map(|(k, &i)| {
+            usize::try_from(i).map_err(|_| value_error(argument, &format!("index {i} at position {k} is negative")))
+        })
         .collect()
 }
 
 /// A Rust buffer as a numpy array of `shape`, owning the buffer (no copy).
 pub(crate) fn owned<'py, T: Element>(py: Python<'py>, data: Vec<T>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
-    let array = ArrayD::from_shape_vec(IxDyn(shape), data)
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("d3fields internal error: output shape {shape:?}: {e}")))?;
+    let array = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| {
+        pyo3::exceptions::PyRuntimeError::new_err(format!("d3fields internal error: output shape {shape:?}: {e}"))
+    })?;
     Ok(array.into_pyarray(py).into_any())
 }
 

@@ -1,13 +1,13 @@
 //! `GoalImage` and `goal_correspondence` (paper Eq. 7; binds
 //! [`d3fields_core::correspondence`]).
 
-use d3fields_core::correspondence::{goal_correspondence as core_correspondence, CorrespondenceParams, GoalImage};
 use d3fields_core::DescriptorMap;
+use d3fields_core::correspondence::{CorrespondenceParams, GoalImage, goal_correspondence as core_correspondence};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error};
 
 /// GoalImage(features, width, height, labels=None)
 ///
@@ -25,7 +25,12 @@ impl PyGoalImage {
     /// A goal image from its descriptor grid and image size.
     #[new]
     #[pyo3(signature = (features, width, height, labels = None))]
-    fn new(features: &Bound<'_, PyAny>, width: usize, height: usize, labels: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    fn new(
+        features: &Bound<'_, PyAny>,
+        width: usize,
+        height: usize,
+        labels: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let f = convert::floats(features, "features", &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
         let [h, w, c] = [f.shape()[0], f.shape()[1], f.shape()[2]];
         let map = DescriptorMap::new(h, w, c, f.as_slice()?.to_vec()).to_py()?;
@@ -70,7 +75,9 @@ pub fn goal_correspondence<'py>(
     scale: f32,
     instance: Option<u16>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let goal = goal.cast::<PyGoalImage>().map_err(|_| type_error("goal", &format!("expected a d3fields.GoalImage, got {}", goal.get_type())))?;
+    let goal = goal
+        .cast::<PyGoalImage>()
+        .map_err(|_| type_error("goal", &format!("expected a d3fields.GoalImage, got {}", goal.get_type())))?;
     let goal = &goal.get().inner;
     let c = goal.descriptors().channels();
     let d = convert::floats(keypoint_descriptors, "keypoint_descriptors", &[Dim::Any("n"), Dim::Is(c)])?;

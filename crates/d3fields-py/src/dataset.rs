@@ -3,13 +3,13 @@
 
 use std::path::PathBuf;
 
-use d3fields_core::dataset::{write_frame, ColorImage, LabelProvider, ReferenceLayout};
+use d3fields_core::dataset::{ColorImage, LabelProvider, ReferenceLayout, write_frame};
 use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::descriptor_provider::{self, Pending};
-use crate::error::{compute, type_error, value_error, ToPyResult};
-use crate::view::{views_arg, PyView};
+use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::view::{PyView, views_arg};
 
 /// ReferenceLayout(root)
 ///
@@ -44,7 +44,12 @@ fn load(
     let num_instances = match (&labels, num_instances) {
         (Some(_), Some(0)) => return Err(value_error("num_instances", "must be at least 1")),
         (Some(_), Some(m)) => Some(m),
-        (Some(_), None) => return Err(type_error("num_instances", "is required with `labels` (so that every view has the same instance channels)")),
+        (Some(_), None) => {
+            return Err(type_error(
+                "num_instances",
+                "is required with `labels` (so that every view has the same instance channels)",
+            ));
+        }
         (None, Some(_)) => return Err(type_error("num_instances", "is only used with `labels`")),
         (None, None) => None,
     };
@@ -124,7 +129,11 @@ impl PyReferenceLayout {
     }
 
     fn __repr__(&self) -> String {
-        format!("ReferenceLayout({:?}, num_cameras={})", self.inner.root().display().to_string(), self.inner.num_cameras())
+        format!(
+            "ReferenceLayout({:?}, num_cameras={})",
+            self.inner.root().display().to_string(),
+            self.inner.num_cameras()
+        )
     }
 }
 

@@ -10,7 +10,7 @@
 
 use std::sync::Mutex;
 
-use d3fields_core::descriptor_provider::{color_descriptor, ColorImage};
+use d3fields_core::descriptor_provider::{ColorImage, color_descriptor};
 use d3fields_core::{DescriptorMap, Error};
 use pyo3::prelude::*;
 
@@ -58,7 +58,11 @@ fn rgb_u8<'py>(py: Python<'py>, image: &ColorImage<'_>) -> PyResult<Bound<'py, P
 
 /// The descriptor map of `image`: `features(rgb)` → (h, w, C) when a
 /// callable is given, the core's colour stand-in otherwise.
-pub(crate) fn descriptors(features: Option<&Py<PyAny>>, pending: &Pending, image: ColorImage<'_>) -> d3fields_core::Result<DescriptorMap> {
+pub(crate) fn descriptors(
+    features: Option<&Py<PyAny>>,
+    pending: &Pending,
+    image: ColorImage<'_>,
+) -> d3fields_core::Result<DescriptorMap> {
     let Some(f) = features else { return color_descriptor(image) };
     Python::attach(|py| -> PyResult<DescriptorMap> {
         let out = f.bind(py).call1((rgb_u8(py, &image)?,))?;
@@ -76,7 +80,13 @@ pub(crate) fn descriptors(features: Option<&Py<PyAny>>, pending: &Pending, image
 
 /// The labels of camera `camera`: `labels(camera, rgb)` → (H, W) integers,
 /// with `num_instances` channels.
-pub(crate) fn labels(labels: &Py<PyAny>, num_instances: usize, pending: &Pending, camera: usize, image: ColorImage<'_>) -> d3fields_core::Result<(Vec<u16>, usize)> {
+pub(crate) fn labels(
+    labels: &Py<PyAny>,
+    num_instances: usize,
+    pending: &Pending,
+    camera: usize,
+    image: ColorImage<'_>,
+) -> d3fields_core::Result<(Vec<u16>, usize)> {
     Python::attach(|py| -> PyResult<(Vec<u16>, usize)> {
         let out = labels.bind(py).call1((camera, rgb_u8(py, &image)?))?;
         let name = "labels(camera, rgb)";

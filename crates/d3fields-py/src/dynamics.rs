@@ -4,12 +4,12 @@
 
 use std::path::PathBuf;
 
-use d3fields_mppi::{checkpoint, PropNet, Push, PushDynamics, PushParams, RigidProjection};
+use d3fields_mppi::{PropNet, Push, PushDynamics, PushParams, RigidProjection, checkpoint};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
 use crate::convert::{self, Dim, Kinds};
-use crate::error::{compute, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, value_error};
 
 /// The shipped model, `crates/d3fields-mppi/assets/push_dynamics.safetensors`,
 /// embedded so that an installed wheel has it without the source tree.
@@ -52,7 +52,10 @@ pub(crate) fn instance_ids(obj: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<u32
     wide.as_slice()?
         .iter()
         .enumerate()
-        .map(|(k, &i)| u32::try_from(i).map_err(|_| value_error("instance_ids", &format!("id {i} at position {k} is outside 0..=4294967295"))))
+        .map(|(k, &i)| {
+            u32::try_from(i)
+                .map_err(|_| value_error("instance_ids", &format!("id {i} at position {k} is outside 0..=4294967295")))
+        })
         .collect()
 }
 
@@ -100,7 +103,10 @@ impl PyPushDynamics {
         .to_py()?;
         net.set_threads(1);
         let rigid = if rigid { RigidProjection::PerInstance } else { RigidProjection::None };
-        Ok(Self { net, params: PushParams { step_length: step_length_m, max_substeps, pusher_height: pusher_height_m, rigid } })
+        Ok(Self {
+            net,
+            params: PushParams { step_length: step_length_m, max_substeps, pusher_height: pusher_height_m, rigid },
+        })
     }
 
     /// apply(keypoints, instance_ids, start, end) -> (N, 3) float32

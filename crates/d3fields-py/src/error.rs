@@ -21,7 +21,7 @@
 //!   Rust panic (a bug: the core promises not to panic) into `RuntimeError`
 //!   instead of letting it reach Python as a `PanicException`.
 
-use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;

@@ -7,8 +7,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, value_error, ToPyResult};
-use crate::grid::{check_materialise, grid_from, PyGrid};
+use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::grid::{PyGrid, check_materialise, grid_from};
 use crate::mesh::PyMesh;
 use crate::view::PyView;
 
@@ -71,7 +71,12 @@ fn or_empty<'a>(g: &'a Option<convert::Input<'_, f32>>) -> PyResult<&'a [f32]> {
 }
 
 /// An optional `(N, width)` (or `(N,)` when `width` is None) upstream gradient.
-fn gradient<'py>(obj: Option<&Bound<'py, PyAny>>, argument: &str, n: usize, width: Option<usize>) -> PyResult<Option<convert::Input<'py, f32>>> {
+fn gradient<'py>(
+    obj: Option<&Bound<'py, PyAny>>,
+    argument: &str,
+    n: usize,
+    width: Option<usize>,
+) -> PyResult<Option<convert::Input<'py, f32>>> {
     let Some(obj) = obj.filter(|o| !o.is_none()) else { return Ok(None) };
     let dims = match width {
         None => vec![Dim::Is(n)],
@@ -92,23 +97,40 @@ impl PyField {
     /// A field over `views`.
     #[new]
     #[pyo3(signature = (views, mu = 0.02, delta = 1e-6, depth_interp = "nearest", simd = None))]
-    fn new(py: Python<'_>, views: &Bound<'_, PyAny>, mu: f64, delta: f64, depth_interp: &str, simd: Option<&str>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        views: &Bound<'_, PyAny>,
+        mu: f64,
+        delta: f64,
+        depth_interp: &str,
+        simd: Option<&str>,
+    ) -> PyResult<Self> {
         let params = FieldParams { mu, delta, depth_interp: parse_interp(depth_interp)? };
         let simd = simd.map(parse_simd).transpose()?;
         let mut items: Vec<Bound<'_, PyView>> = Vec::new();
-        let iter = views.try_iter().map_err(|_| type_error("views", &format!("expected a sequence of d3fields.View, got {}", views.get_type())))?;
+        let iter = views.try_iter().map_err(|_| {
+            type_error("views", &format!("expected a sequence of d3fields.View, got {}", views.get_type()))
+        })?;
         for (i, item) in iter.enumerate() {
             let item = item?;
-            let view = item
-                .cast_into::<PyView>()
-                .map_err(|e| type_error(&format!("views[{i}]"), &format!("expected a d3fields.View, got {}", e.into_inner().get_type())))?;
+            let view = item.cast_into::<PyView>().map_err(|e| {
+                type_error(
+                    &format!("views[{i}]"),
+                    &format!("expected a d3fields.View, got {}", e.into_inner().get_type()),
+                )
+            })?;
             items.push(view);
         }
         // Views are immutable, so their data can be read (and copied into
         // the field) with the GIL released.
         let refs: Vec<&View> = items.iter().map(|v| &v.get().inner).collect();
         let field = compute(py, move || Field::new(refs.into_iter().cloned().collect(), params))?.to_py()?;
-        Ok(Self { inner: match simd { Some(level) => field.with_simd(level), None => field } })
+        Ok(Self {
+            inner: match simd {
+                Some(level) => field.with_simd(level),
+                None => field,
+            },
+        })
     }
 
     /// Descriptor channels C.
@@ -164,7 +186,11 @@ impl PyField {
     ///
     /// The truncated signed distance and whether any view observes each
     /// point (the geometry pass only; fastest).
-    fn geometry<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    fn geometry<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let input = convert::points(points, "points")?;
         let pts = convert::rows3(input.as_slice()?);
         let n = pts.len();
@@ -280,12 +306,21 @@ impl PyField {
     /// The geometry pass on the regular grid `Grid(bounds, step)`: the
     /// signed-distance volume (index `[iz, iy, ix]`) for e.g. marching cubes.
     /// `ValueError` beyond 2^28 nodes.
-    fn grid<'py>(&self, py: Python<'py>, bounds: &Bound<'py, PyAny>, step: f32) -> PyResult<(PyGrid, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    fn grid<'py>(
+        &self,
+        py: Python<'py>,
+        bounds: &Bound<'py, PyAny>,
+        step: f32,
+    ) -> PyResult<(PyGrid, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let grid = grid_from(bounds, step)?;
         check_materialise(&grid)?;
         let g = compute(py, || self.inner.geometry(&grid.points()))?.to_py()?;
         let [nx, ny, nz] = grid.dims;
-        Ok((PyGrid { inner: grid }, convert::owned(py, g.d, &[nz, ny, nx])?, convert::owned(py, g.valid, &[nz, ny, nx])?))
+        Ok((
+            PyGrid { inner: grid },
+            convert::owned(py, g.d, &[nz, ny, nx])?,
+            convert::owned(py, g.valid, &[nz, ny, nx])?,
+        ))
     }
 
     /// mesh(bounds: (2, 3), step: float, iso=0.0, normals="central", features=True, masks=True, color=False) -> Mesh
@@ -299,7 +334,17 @@ impl PyField {
     /// Runs with the GIL released; `ValueError` beyond 2^28 grid nodes.
     #[pyo3(signature = (bounds, step, iso = 0.0, normals = "central", features = true, masks = true, color = false))]
     #[allow(clippy::too_many_arguments)]
-    fn mesh(&self, py: Python<'_>, bounds: &Bound<'_, PyAny>, step: f32, iso: f32, normals: &str, features: bool, masks: bool, color: bool) -> PyResult<PyMesh> {
+    fn mesh(
+        &self,
+        py: Python<'_>,
+        bounds: &Bound<'_, PyAny>,
+        step: f32,
+        iso: f32,
+        normals: &str,
+        features: bool,
+        masks: bool,
+        color: bool,
+    ) -> PyResult<PyMesh> {
         let outputs = VertexOutputs { normals: crate::mesh::parse_normals(normals)?, features, masks, color };
         crate::mesh::field_mesh(py, &self.inner, bounds, step, iso, outputs)
     }

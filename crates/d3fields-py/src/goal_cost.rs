@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error};
 
 /// GoalCost(n_keypoints, terms)
 ///
@@ -27,14 +27,26 @@ impl PyGoalCost {
     #[new]
     fn new(n_keypoints: usize, terms: &Bound<'_, PyAny>) -> PyResult<Self> {
         let mut list = Vec::new();
-        for (t, item) in terms.try_iter().map_err(|_| type_error("terms", "expected a sequence of (camera, keypoint_indices, goal_px, weights)"))?.enumerate() {
+        for (t, item) in terms
+            .try_iter()
+            .map_err(|_| type_error("terms", "expected a sequence of (camera, keypoint_indices, goal_px, weights)"))?
+            .enumerate()
+        {
             let item = item?;
             let name = format!("terms[{t}]");
-            let (camera, indices, goal_px, weights): (Bound<'_, PyAny>, Bound<'_, PyAny>, Bound<'_, PyAny>, Bound<'_, PyAny>) =
-                item.extract().map_err(|_| type_error(&name, "expected a tuple (camera, keypoint_indices, goal_px, weights)"))?;
+            let (camera, indices, goal_px, weights): (
+                Bound<'_, PyAny>,
+                Bound<'_, PyAny>,
+                Bound<'_, PyAny>,
+                Bound<'_, PyAny>,
+            ) = item
+                .extract()
+                .map_err(|_| type_error(&name, "expected a tuple (camera, keypoint_indices, goal_px, weights)"))?;
             let camera = camera
                 .cast::<PyCamera>()
-                .map_err(|_| type_error(&format!("{name}[0]"), &format!("expected a d3fields.Camera, got {}", camera.get_type())))?
+                .map_err(|_| {
+                    type_error(&format!("{name}[0]"), &format!("expected a d3fields.Camera, got {}", camera.get_type()))
+                })?
                 .get()
                 .inner
                 .clone();
@@ -67,7 +79,11 @@ impl PyGoalCost {
     }
 
     /// cost_and_gradient(keypoints: (n, 3)) -> (float, (n, 3) float32 dc/ds)
-    fn cost_and_gradient<'py>(&self, py: Python<'py>, keypoints: &Bound<'py, PyAny>) -> PyResult<(f32, Bound<'py, PyAny>)> {
+    fn cost_and_gradient<'py>(
+        &self,
+        py: Python<'py>,
+        keypoints: &Bound<'py, PyAny>,
+    ) -> PyResult<(f32, Bound<'py, PyAny>)> {
         let n = self.inner.n_keypoints();
         let p = convert::floats(keypoints, "keypoints", &[Dim::Is(n), Dim::Is(3)])?;
         let pts = convert::rows3(p.as_slice()?);

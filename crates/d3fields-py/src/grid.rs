@@ -4,7 +4,7 @@ use d3fields_core::Grid;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{compute, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, value_error};
 
 /// Grid(bounds, step)
 ///
@@ -32,7 +32,10 @@ pub(crate) fn check_materialise(grid: &Grid) -> PyResult<()> {
         let [nx, ny, nz] = grid.dims;
         return Err(value_error(
             "step",
-            &format!("the grid has {nx} × {ny} × {nz} = {} nodes, more than the {MAX_MATERIALISED_NODES} this call materialises", grid.len()),
+            &format!(
+                "the grid has {nx} × {ny} × {nz} = {} nodes, more than the {MAX_MATERIALISED_NODES} this call materialises",
+                grid.len()
+            ),
         ));
     }
     Ok(())

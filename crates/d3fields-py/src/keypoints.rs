@@ -1,11 +1,13 @@
 //! `Keypoints`, `sample_keypoints`, `farthest_point_sampling` (binds
 //! [`d3fields_core::keypoints`]).
 
-use d3fields_core::keypoints::{farthest_point_sampling as core_fps, sample_keypoints as core_sample, KeypointParams, Keypoints};
+use d3fields_core::keypoints::{
+    KeypointParams, Keypoints, farthest_point_sampling as core_fps, sample_keypoints as core_sample,
+};
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{compute, ToPyResult};
+use crate::error::{ToPyResult, compute};
 use crate::field::PyField;
 
 /// Keypoints(instance, points, descriptors)
@@ -59,7 +61,12 @@ impl PyKeypoints {
         self.inner.points_in_world.len()
     }
     fn __repr__(&self) -> String {
-        format!("Keypoints(instance={}, n={}, channels={})", self.inner.instance, self.inner.points_in_world.len(), self.inner.channels)
+        format!(
+            "Keypoints(instance={}, n={}, channels={})",
+            self.inner.instance,
+            self.inner.points_in_world.len(),
+            self.inner.channels
+        )
     }
 }
 
@@ -90,7 +97,14 @@ pub fn sample_keypoints(
     let b = convert::floats(bounds, "bounds", &[Dim::Is(2), Dim::Is(3)])?;
     let b = b.as_slice()?;
     let bounds = ([b[0], b[1], b[2]], [b[3], b[4], b[5]]);
-    let params = KeypointParams { count, max_abs_d_m: max_abs_d, min_instance_probability, coarse_step_m: coarse_step, fine_step_m: fine_step, seed };
+    let params = KeypointParams {
+        count,
+        max_abs_d_m: max_abs_d,
+        min_instance_probability,
+        coarse_step_m: coarse_step,
+        fine_step_m: fine_step,
+        seed,
+    };
     let field = field.inner();
     let kp = compute(py, || core_sample(field, instance, bounds, &params))?.to_py()?;
     Ok(PyKeypoints { inner: kp })
@@ -102,7 +116,12 @@ pub fn sample_keypoints(
 /// point: each next point maximises the distance to those already chosen.
 #[pyfunction]
 #[pyo3(signature = (points, count, seed = 0))]
-pub fn farthest_point_sampling<'py>(py: Python<'py>, points: &Bound<'py, PyAny>, count: usize, seed: u64) -> PyResult<Bound<'py, PyAny>> {
+pub fn farthest_point_sampling<'py>(
+    py: Python<'py>,
+    points: &Bound<'py, PyAny>,
+    count: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyAny>> {
     let p = convert::points(points, "points")?;
     let pts = convert::rows3(p.as_slice()?);
     let chosen = compute(py, || core_fps(pts, count, seed))?;

@@ -5,15 +5,15 @@
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
-use d3fields_core::mesh::{MarchingCubes, Mesh, MeshParams, NormalMethod, VertexAttributes, VertexOutputs};
-use d3fields_core::pca::{to_u8, Pca, PcaParams};
-use d3fields_core::ply::{write_mesh, MeshAttributes};
-use d3fields_core::synthetic::label_color;
 use d3fields_core::Field;
+use d3fields_core::mesh::{MarchingCubes, Mesh, MeshParams, NormalMethod, VertexAttributes, VertexOutputs};
+use d3fields_core::pca::{Pca, PcaParams, to_u8};
+use d3fields_core::ply::{MeshAttributes, write_mesh};
+use d3fields_core::synthetic::label_color;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::grid::{check_materialise, grid_from};
 use crate::pca::PyPca;
 
@@ -28,7 +28,14 @@ pub(crate) fn parse_normals(name: &str) -> PyResult<NormalMethod> {
 
 /// The mesh of `field`'s level set `d = iso` on the grid `(bounds, step)`
 /// and its vertex attributes (the work of `Field.mesh`).
-pub(crate) fn field_mesh(py: Python<'_>, field: &Field, bounds: &Bound<'_, PyAny>, step: f32, iso: f32, outputs: VertexOutputs) -> PyResult<PyMesh> {
+pub(crate) fn field_mesh(
+    py: Python<'_>,
+    field: &Field,
+    bounds: &Bound<'_, PyAny>,
+    step: f32,
+    iso: f32,
+    outputs: VertexOutputs,
+) -> PyResult<PyMesh> {
     let grid = grid_from(bounds, step)?;
     check_materialise(&grid)?;
     let (mesh, attributes) = compute(py, || -> d3fields_core::Result<(Mesh, VertexAttributes)> {
@@ -38,7 +45,13 @@ pub(crate) fn field_mesh(py: Python<'_>, field: &Field, bounds: &Bound<'_, PyAny
         Ok((mesh, attributes))
     })?
     .to_py()?;
-    Ok(PyMesh { mesh, attributes, has_features: outputs.features, has_masks: outputs.masks, has_color: outputs.color && field.has_color() })
+    Ok(PyMesh {
+        mesh,
+        attributes,
+        has_features: outputs.features,
+        has_masks: outputs.masks,
+        has_color: outputs.color && field.has_color(),
+    })
 }
 
 /// Mesh
@@ -67,7 +80,11 @@ pub struct PyMesh {
 
 impl PyMesh {
     fn need(&self, present: bool, what: &str, flag: &str) -> PyResult<()> {
-        if present { Ok(()) } else { Err(value_error(what, &format!("not computed; call Field.mesh(..., {flag}=True)"))) }
+        if present {
+            Ok(())
+        } else {
+            Err(value_error(what, &format!("not computed; call Field.mesh(..., {flag}=True)")))
+        }
     }
 }
 
@@ -149,7 +166,13 @@ impl PyMesh {
     /// for a wrong colour shape or a missing attribute, `TypeError` for a
     /// float colour array or `pca` without `colors="pca"`.
     #[pyo3(signature = (path, colors = None, pca = None))]
-    fn save_ply(&self, py: Python<'_>, path: PathBuf, colors: Option<&Bound<'_, PyAny>>, pca: Option<PyRef<'_, PyPca>>) -> PyResult<()> {
+    fn save_ply(
+        &self,
+        py: Python<'_>,
+        path: PathBuf,
+        colors: Option<&Bound<'_, PyAny>>,
+        pca: Option<PyRef<'_, PyPca>>,
+    ) -> PyResult<()> {
         let v = self.mesh.num_vertices();
         let wants_pca = colors.is_some_and(|c| c.extract::<String>().is_ok_and(|n| n == "pca"));
         if pca.is_some() && !wants_pca {
@@ -170,24 +193,34 @@ impl PyMesh {
                     "pca" => {
                         self.need(self.has_features, "colors", "features")?;
                         self.need(self.has_masks, "colors", "masks")?;
-                        let (f, c, inst) = (&self.attributes.features, self.attributes.channels, &self.attributes.instances);
+                        let (f, c, inst) =
+                            (&self.attributes.features, self.attributes.channels, &self.attributes.instances);
                         let fitted;
                         let basis = match &pca {
                             Some(p) => &p.inner,
                             None => {
-                                fitted = compute(py, || Pca::fit_foreground(f, c, inst, &PcaParams::default()))?.to_py()?;
+                                fitted =
+                                    compute(py, || Pca::fit_foreground(f, c, inst, &PcaParams::default()))?.to_py()?;
                                 &fitted
                             }
                         };
                         compute(py, || basis.colors(f, Some(inst)))?.to_py()?
                     }
-                    other => return Err(value_error("colors", &format!("expected None, \"instances\", \"pca\", \"color\" or a (V, 3) uint8 array, got {other:?}"))),
+                    other => {
+                        return Err(value_error(
+                            "colors",
+                            &format!(
+                                "expected None, \"instances\", \"pca\", \"color\" or a (V, 3) uint8 array, got {other:?}"
+                            ),
+                        ));
+                    }
                 }),
                 Err(_) => Some(convert::bytes(c, "colors", &[Dim::Is(v), Dim::Is(3)])?.as_chunks::<3>().0.to_vec()),
             },
         };
         compute(py, || -> PyResult<()> {
-            let attributes = MeshAttributes { normals: Some(&self.attributes.normals_in_world), colors: colors.as_deref() };
+            let attributes =
+                MeshAttributes { normals: Some(&self.attributes.normals_in_world), colors: colors.as_deref() };
             let mut out = BufWriter::new(std::fs::File::create(&path)?);
             write_mesh(&mut out, &self.mesh.positions_in_world, &self.mesh.triangles, attributes).to_py()?;
             out.flush()?;

@@ -7,8 +7,8 @@ use numpy::prelude::*;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::dynamics::{instance_ids, PyPushDynamics};
-use crate::error::{compute, shape_error, ToPyResult};
+use crate::dynamics::{PyPushDynamics, instance_ids};
+use crate::error::{ToPyResult, compute, shape_error};
 use crate::goal_cost::PyGoalCost;
 
 /// Action components: a push `[start_x, start_y, end_x, end_y]` (metres).
@@ -62,7 +62,9 @@ fn covariance(std: &Bound<'_, PyAny>, full: Option<&Bound<'_, PyAny>>) -> PyResu
 }
 
 fn vec4(obj: Option<&Bound<'_, PyAny>>, argument: &str) -> PyResult<Option<Vec<f32>>> {
-    obj.filter(|o| !o.is_none()).map(|o| Ok(convert::floats(o, argument, &[Dim::Is(NU)])?.as_slice()?.to_vec())).transpose()
+    obj.filter(|o| !o.is_none())
+        .map(|o| Ok(convert::floats(o, argument, &[Dim::Is(NU)])?.as_slice()?.to_vec()))
+        .transpose()
 }
 
 #[pymethods]
@@ -102,7 +104,11 @@ impl PyPushPlanner {
         let n = cost.inner.n_keypoints();
         let ids_obj = convert::as_ndarray(instance_ids, "instance_ids")?;
         if ids_obj.shape() != [n] {
-            return Err(shape_error("instance_ids", &format!("({n},) (cost.n_keypoints)"), &convert::fmt_shape(ids_obj.shape())));
+            return Err(shape_error(
+                "instance_ids",
+                &format!("({n},) (cost.n_keypoints)"),
+                &convert::fmt_shape(ids_obj.shape()),
+            ));
         }
         let ids = self::instance_ids(instance_ids, n)?;
         let default_std;
@@ -220,6 +226,9 @@ impl PyPushPlanner {
 
     fn __repr__(&self) -> String {
         let p = self.inner.params();
-        format!("PushPlanner(samples={}, horizon={}, lambda_={}, seed={}, n_keypoints={})", p.samples, p.horizon, p.lambda, p.seed, self.n)
+        format!(
+            "PushPlanner(samples={}, horizon={}, lambda_={}, seed={}, n_keypoints={})",
+            p.samples, p.horizon, p.lambda, p.seed, self.n
+        )
     }
 }

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyType;
 
 use crate::convert::{self, Dim};
-use crate::error::{compute, shape_error, ToPyResult};
+use crate::error::{ToPyResult, compute, shape_error};
 
 /// Pca.fit(features, instances=None, max_samples=20000, seed=0) -> Pca
 ///
@@ -45,7 +45,14 @@ impl PyPca {
     /// (`ValueError`). Runs with the GIL released.
     #[classmethod]
     #[pyo3(signature = (features, instances = None, max_samples = 20_000, seed = 0))]
-    fn fit(_cls: &Bound<'_, PyType>, py: Python<'_>, features: &Bound<'_, PyAny>, instances: Option<&Bound<'_, PyAny>>, max_samples: usize, seed: u64) -> PyResult<Self> {
+    fn fit(
+        _cls: &Bound<'_, PyType>,
+        py: Python<'_>,
+        features: &Bound<'_, PyAny>,
+        instances: Option<&Bound<'_, PyAny>>,
+        max_samples: usize,
+        seed: u64,
+    ) -> PyResult<Self> {
         let input = convert::floats(features, "features", &[Dim::Any("N"), Dim::Any("C")])?;
         let (n, c) = (input.shape()[0], input.shape()[1]);
         if c == 0 {
@@ -118,7 +125,12 @@ impl PyPca {
     /// with `instances == 0` are background grey (0.8) when `instances` is
     /// given.
     #[pyo3(signature = (features, instances = None))]
-    fn colors<'py>(&self, py: Python<'py>, features: &Bound<'py, PyAny>, instances: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyAny>> {
+    fn colors<'py>(
+        &self,
+        py: Python<'py>,
+        features: &Bound<'py, PyAny>,
+        instances: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let c = self.inner.channels();
         let input = convert::floats(features, "features", &[Dim::Any("N"), Dim::Is(c)])?;
         let n = input.shape()[0];

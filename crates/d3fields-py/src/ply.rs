@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{compute, ToPyResult};
+use crate::error::{ToPyResult, compute};
 
 /// write_point_cloud_ply(path, points, colors=None) -> None
 ///
@@ -19,7 +19,12 @@ use crate::error::{compute, ToPyResult};
 /// for float colours, `OSError` if the file cannot be created.
 #[pyfunction]
 #[pyo3(signature = (path, points, colors = None))]
-pub fn write_point_cloud_ply(py: Python<'_>, path: PathBuf, points: &Bound<'_, PyAny>, colors: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+pub fn write_point_cloud_ply(
+    py: Python<'_>,
+    path: PathBuf,
+    points: &Bound<'_, PyAny>,
+    colors: Option<&Bound<'_, PyAny>>,
+) -> PyResult<()> {
     let input = convert::points(points, "points")?;
     let pts = convert::rows3(input.as_slice()?);
     let colors: Vec<[u8; 3]> = match colors.filter(|c| !c.is_none()) {

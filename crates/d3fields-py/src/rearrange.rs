@@ -2,7 +2,8 @@
 //! [`d3fields::rearrange`]: the end-to-end loop in the simulator).
 
 use d3fields::rearrange::{
-    reference_camera as core_reference_camera, render_goals as core_render_goals, run_episode, DynamicsChoice, GoalView, RearrangeParams, Task, TaskSpec,
+    DynamicsChoice, GoalView, RearrangeParams, Task, TaskSpec, reference_camera as core_reference_camera,
+    render_goals as core_render_goals, run_episode,
 };
 use d3fields_core::record::Recorder;
 use pyo3::prelude::*;
@@ -11,7 +12,7 @@ use pyo3::types::{PyDict, PyList};
 use crate::camera::PyCamera;
 use crate::convert;
 use crate::correspondence::PyGoalImage;
-use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error, value_error};
 
 fn task_spec(task: &str, seed: u64) -> PyResult<TaskSpec> {
     let task = task.parse::<Task>().to_py()?;
@@ -69,7 +70,8 @@ pub fn rearrange_task<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<B
 pub fn render_goals<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<Bound<'py, PyList>> {
     let spec = task_spec(task, seed)?;
     let params = RearrangeParams::default();
-    let goals = compute(py, || core_reference_camera().and_then(|cam| core_render_goals(&spec, &cam, &params.render)))?.to_py()?;
+    let goals = compute(py, || core_reference_camera().and_then(|cam| core_render_goals(&spec, &cam, &params.render)))?
+        .to_py()?;
     let out = PyList::empty(py);
     for (g, image) in goals.into_iter().zip(&spec.goal_images) {
         let r = g.rendering;
@@ -90,18 +92,36 @@ pub fn render_goals<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<Bou
 fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
     let default_camera = core_reference_camera().to_py()?;
     let mut views = Vec::new();
-    for (k, item) in goal_images.try_iter().map_err(|_| type_error("goal_images", "expected a list of (GoalImage, objects[, Camera]) tuples"))?.enumerate() {
+    for (k, item) in goal_images
+        .try_iter()
+        .map_err(|_| type_error("goal_images", "expected a list of (GoalImage, objects[, Camera]) tuples"))?
+        .enumerate()
+    {
         let item = item?;
         let len = item.len().map_err(|_| type_error("goal_images", &format!("item {k} is not a tuple")))?;
         if !(2..=3).contains(&len) {
-            return Err(value_error("goal_images", &format!("item {k} has {len} entries, expected (GoalImage, objects) or (GoalImage, objects, Camera)")));
+            return Err(value_error(
+                "goal_images",
+                &format!("item {k} has {len} entries, expected (GoalImage, objects) or (GoalImage, objects, Camera)"),
+            ));
         }
         let image = item.get_item(0)?;
-        let image = image.cast::<PyGoalImage>().map_err(|_| type_error("goal_images", &format!("item {k}: expected a d3fields.GoalImage first")))?.get().inner.clone();
-        let objects: Vec<(u16, usize)> = item.get_item(1)?.extract().map_err(|_| type_error("goal_images", &format!("item {k}: objects must be a list of (label, object_index) pairs")))?;
+        let image = image
+            .cast::<PyGoalImage>()
+            .map_err(|_| type_error("goal_images", &format!("item {k}: expected a d3fields.GoalImage first")))?
+            .get()
+            .inner
+            .clone();
+        let objects: Vec<(u16, usize)> = item.get_item(1)?.extract().map_err(|_| {
+            type_error("goal_images", &format!("item {k}: objects must be a list of (label, object_index) pairs"))
+        })?;
         let camera = if len == 3 {
             let c = item.get_item(2)?;
-            c.cast::<PyCamera>().map_err(|_| type_error("goal_images", &format!("item {k}: expected a d3fields.Camera third")))?.get().inner.clone()
+            c.cast::<PyCamera>()
+                .map_err(|_| type_error("goal_images", &format!("item {k}: expected a d3fields.Camera third")))?
+                .get()
+                .inner
+                .clone()
         } else {
             default_camera.clone()
         };
@@ -151,7 +171,10 @@ pub fn rearrange<'py>(
     record: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = task_spec(task, seed)?;
-    let mut params = RearrangeParams { push_budget, ..RearrangeParams::default().with_dynamics(dynamics.parse::<DynamicsChoice>().to_py()?) };
+    let mut params = RearrangeParams {
+        push_budget,
+        ..RearrangeParams::default().with_dynamics(dynamics.parse::<DynamicsChoice>().to_py()?)
+    };
     if let Some(k) = samples {
         params.planner.samples = k;
     }

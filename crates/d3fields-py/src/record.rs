@@ -4,15 +4,15 @@
 
 use std::path::PathBuf;
 
-use d3fields_core::record::{LinkFrame, Push, Recorder, Replay};
 use d3fields_core::descriptor_provider::ColorImage;
+use d3fields_core::record::{LinkFrame, Push, Recorder, Replay};
 use nalgebra::Matrix4;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
 use crate::descriptor_provider::{self, Pending};
-use crate::error::{compute, type_error, value_error, ToPyResult};
-use crate::view::{views_arg, PyView};
+use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::view::{PyView, views_arg};
 
 /// Recorder(path)
 ///
@@ -77,7 +77,13 @@ impl PyRecorder {
     ///
     /// Logs (N, 3) points (world frame, metres) with (N, 3) uint8 RGB colours
     /// (e.g. `Pca.colors`) on `/field/points`.
-    fn log_point_cloud(&mut self, py: Python<'_>, t_ns: u64, points: &Bound<'_, PyAny>, colors: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn log_point_cloud(
+        &mut self,
+        py: Python<'_>,
+        t_ns: u64,
+        points: &Bound<'_, PyAny>,
+        colors: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
         let p = convert::points(points, "points")?;
         let pts = convert::rows3(p.as_slice()?);
         let colors = colors_arg(colors, "colors", pts.len())?;
@@ -91,7 +97,15 @@ impl PyRecorder {
     /// indices, (V, 3) uint8 colours — as entity `id` on `/field/mesh`; a
     /// later mesh with the same id replaces it (e.g. `mesh.vertices`,
     /// `mesh.faces`, `pca.colors(mesh.features)`).
-    fn log_mesh(&mut self, py: Python<'_>, t_ns: u64, id: &str, vertices: &Bound<'_, PyAny>, faces: &Bound<'_, PyAny>, colors: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn log_mesh(
+        &mut self,
+        py: Python<'_>,
+        t_ns: u64,
+        id: &str,
+        vertices: &Bound<'_, PyAny>,
+        faces: &Bound<'_, PyAny>,
+        colors: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
         let v = convert::points(vertices, "vertices")?;
         let verts = convert::rows3(v.as_slice()?);
         let f = convert::as_ndarray(faces, "faces")?;
@@ -109,12 +123,14 @@ impl PyRecorder {
     /// `(parent, child, parent_from_child (4, 4) rigid)`.
     fn log_link_frames(&mut self, py: Python<'_>, t_ns: u64, links: &Bound<'_, PyAny>) -> PyResult<()> {
         let mut frames = Vec::new();
-        let iter = links.try_iter().map_err(|_| type_error("links", "expected a sequence of (parent, child, (4, 4) pose)"))?;
+        let iter =
+            links.try_iter().map_err(|_| type_error("links", "expected a sequence of (parent, child, (4, 4) pose)"))?;
         for (i, item) in iter.enumerate() {
             let item = item?;
             let name = format!("links[{i}]");
-            let (parent, child, pose): (String, String, Bound<'_, PyAny>) =
-                item.extract().map_err(|_| type_error(&name, "expected a tuple (parent: str, child: str, parent_from_child: (4, 4))"))?;
+            let (parent, child, pose): (String, String, Bound<'_, PyAny>) = item.extract().map_err(|_| {
+                type_error(&name, "expected a tuple (parent: str, child: str, parent_from_child: (4, 4))")
+            })?;
             let m = convert::floats64(&pose, &format!("{name}.parent_from_child"), &[Dim::Is(4), Dim::Is(4)])?;
             frames.push(LinkFrame { parent, child, parent_from_child: Matrix4::from_row_slice(m.as_slice()?) });
         }
@@ -126,7 +142,13 @@ impl PyRecorder {
     ///
     /// Logs joint positions (radians or metres) by name on
     /// `/robot/joint_states` (e.g. `sim.joint_positions`).
-    fn log_joint_states(&mut self, py: Python<'_>, t_ns: u64, names: Vec<String>, positions: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn log_joint_states(
+        &mut self,
+        py: Python<'_>,
+        t_ns: u64,
+        names: Vec<String>,
+        positions: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
         let p = convert::floats64(positions, "positions", &[Dim::Is(names.len())])?;
         let positions = p.as_slice()?;
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
@@ -139,7 +161,14 @@ impl PyRecorder {
     /// Logs (N, 3) keypoints (world, metres) as spheres of `radius_m` on
     /// `/keypoints`, coloured `color` (RGB bytes, default red (255, 0, 0)).
     #[pyo3(signature = (t_ns, points, radius_m = 0.005, color = None))]
-    fn log_keypoints(&mut self, py: Python<'_>, t_ns: u64, points: &Bound<'_, PyAny>, radius_m: f64, color: Option<(u8, u8, u8)>) -> PyResult<()> {
+    fn log_keypoints(
+        &mut self,
+        py: Python<'_>,
+        t_ns: u64,
+        points: &Bound<'_, PyAny>,
+        radius_m: f64,
+        color: Option<(u8, u8, u8)>,
+    ) -> PyResult<()> {
         let color = color.unwrap_or((255, 0, 0));
         let p = convert::points(points, "points")?;
         let pts = convert::rows3(p.as_slice()?);
@@ -179,13 +208,23 @@ impl PyRecorder {
         slf
     }
 
-    fn __exit__(&mut self, py: Python<'_>, _exc_type: &Bound<'_, PyAny>, _exc: &Bound<'_, PyAny>, _tb: &Bound<'_, PyAny>) -> PyResult<bool> {
+    fn __exit__(
+        &mut self,
+        py: Python<'_>,
+        _exc_type: &Bound<'_, PyAny>,
+        _exc: &Bound<'_, PyAny>,
+        _tb: &Bound<'_, PyAny>,
+    ) -> PyResult<bool> {
         self.finish(py)?;
         Ok(false)
     }
 
     fn __repr__(&self) -> String {
-        format!("Recorder({:?}{})", self.path.display().to_string(), if self.inner.is_none() { ", finished" } else { "" })
+        format!(
+            "Recorder({:?}{})",
+            self.path.display().to_string(),
+            if self.inner.is_none() { ", finished" } else { "" }
+        )
     }
 }
 

@@ -9,13 +9,13 @@ use nalgebra::{Isometry3, Matrix4, Point3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use sim_rapier::{
-    centred_intrinsics, CameraRig, Category, DepthNoise, DescriptorParams, ObjectSpec, Push, PushParams, RenderParams, Scene,
-    SceneSpec, GEN3_PUSHER_RADIUS_M,
+    CameraRig, Category, DepthNoise, DescriptorParams, GEN3_PUSHER_RADIUS_M, ObjectSpec, Push, PushParams,
+    RenderParams, Scene, SceneSpec, centred_intrinsics,
 };
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::view::PyView;
 
 /// Sim(seed=0, objects=None, debris_count=None)
@@ -65,7 +65,8 @@ fn object_specs(objects: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<ObjectSpec>>
     if objects.is_instance_of::<PyString>() {
         return Err(type_error("objects", &format!("{expected}, got a str")));
     }
-    let iter = objects.try_iter().map_err(|_| type_error("objects", &format!("{expected}, got {}", objects.get_type())))?;
+    let iter =
+        objects.try_iter().map_err(|_| type_error("objects", &format!("{expected}, got {}", objects.get_type())))?;
     let mut specs = Vec::new();
     for (i, item) in iter.enumerate() {
         let item = item?;
@@ -77,7 +78,10 @@ fn object_specs(objects: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<ObjectSpec>>
         } else {
             return Err(type_error(
                 &argument,
-                &format!("expected a category name or a (name, x, y, yaw) tuple of str and 3 floats, got {}", item.get_type()),
+                &format!(
+                    "expected a category name or a (name, x, y, yaw) tuple of str and 3 floats, got {}",
+                    item.get_type()
+                ),
             ));
         }
     }
@@ -106,7 +110,14 @@ fn matrix4(iso: &Isometry3<f64>) -> Vec<f64> {
 }
 
 /// Rendering settings from the Python keywords (the rest: crate defaults).
-fn render_params(channels: usize, grid_rows: usize, grid_cols: usize, depth_noise_m: f64, dropout: f64, seed: u64) -> RenderParams {
+fn render_params(
+    channels: usize,
+    grid_rows: usize,
+    grid_cols: usize,
+    depth_noise_m: f64,
+    dropout: f64,
+    seed: u64,
+) -> RenderParams {
     RenderParams {
         descriptor: DescriptorParams { channels, ..DescriptorParams::default() },
         grid_rows,
@@ -126,8 +137,20 @@ impl PySim {
     /// A seeded, settled scene.
     #[new]
     #[pyo3(signature = (seed = 0, objects = None, debris_count = None, pusher_radius_m = GEN3_PUSHER_RADIUS_M, pusher_width_m = 0.0))]
-    fn new(py: Python<'_>, seed: u64, objects: Option<&Bound<'_, PyAny>>, debris_count: Option<usize>, pusher_radius_m: f64, pusher_width_m: f64) -> PyResult<Self> {
-        let spec = SceneSpec { debris_count, pusher_radius_m, pusher_width_m, ..SceneSpec::with_objects(seed, object_specs(objects)?) };
+    fn new(
+        py: Python<'_>,
+        seed: u64,
+        objects: Option<&Bound<'_, PyAny>>,
+        debris_count: Option<usize>,
+        pusher_radius_m: f64,
+        pusher_width_m: f64,
+    ) -> PyResult<Self> {
+        let spec = SceneSpec {
+            debris_count,
+            pusher_radius_m,
+            pusher_width_m,
+            ..SceneSpec::with_objects(seed, object_specs(objects)?)
+        };
         let scene = compute(py, || Scene::new(&spec))?.to_py()?;
         Ok(Self { inner: scene })
     }
@@ -201,7 +224,12 @@ impl PySim {
     /// The rig's cameras as (name, Camera), corner cameras first (copies).
     #[getter]
     fn cameras(&self) -> Vec<(String, PyCamera)> {
-        self.inner.camera_rig().cameras().iter().map(|c| (c.name.clone(), PyCamera { inner: c.camera.clone() })).collect()
+        self.inner
+            .camera_rig()
+            .cameras()
+            .iter()
+            .map(|c| (c.name.clone(), PyCamera { inner: c.camera.clone() }))
+            .collect()
     }
 
     /// add_camera(name, camera)
@@ -220,7 +248,13 @@ impl PySim {
     /// focal_px` and the principal point at the image centre.
     #[staticmethod]
     #[pyo3(signature = (width = 640, height = 480, focal_px = 600.0, target = None, height_m = 1.2))]
-    fn top_down_camera(width: usize, height: usize, focal_px: f64, target: Option<&Bound<'_, PyAny>>, height_m: f64) -> PyResult<PyCamera> {
+    fn top_down_camera(
+        width: usize,
+        height: usize,
+        focal_px: f64,
+        target: Option<&Bound<'_, PyAny>>,
+        height_m: f64,
+    ) -> PyResult<PyCamera> {
         let target = match target {
             Some(t) => {
                 let t = convert::floats64(t, "target", &[Dim::Is(3)])?;
@@ -324,10 +358,16 @@ impl PySim {
     ///
     /// Ground-truth keypoints: object-frame points (metres) mapped to the
     /// world by the object's current pose.
-    fn keypoints<'py>(&self, py: Python<'py>, instance_id: i64, points_in_object: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn keypoints<'py>(
+        &self,
+        py: Python<'py>,
+        instance_id: i64,
+        points_in_object: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let id = self::instance_id(instance_id)?;
         let input = convert::floats64(points_in_object, "points_in_object", &[Dim::Any("N"), Dim::Is(3)])?;
-        let pts: Vec<Point3<f64>> = convert::rows3(input.as_slice()?).iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+        let pts: Vec<Point3<f64>> =
+            convert::rows3(input.as_slice()?).iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
         let world = self.inner.keypoints_in_world(id, &pts).to_py()?;
         convert::owned(py, flat3(world.iter()), &[world.len(), 3])
     }

@@ -1,13 +1,15 @@
 //! `d3fields.synthetic`: the core's analytic tabletop scene (binds
 //! [`d3fields_core::synthetic`]), for tests and examples without data files.
 
-use d3fields_core::synthetic::{corner_cameras as core_corner_cameras, w1_cameras as core_w1_cameras, w1_scene, Motion, RenderSpec, Tabletop};
+use d3fields_core::synthetic::{
+    Motion, RenderSpec, Tabletop, corner_cameras as core_corner_cameras, w1_cameras as core_w1_cameras, w1_scene,
+};
 use nalgebra::{Point3, Vector3};
 use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
-use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::view::PyView;
 
 /// Tabletop(channels=16, seed=0)
@@ -59,7 +61,10 @@ impl PyTabletop {
         let t = t.as_slice()?;
         let mut inner = self.inner.clone();
         let n = inner.boxes.len();
-        let slot = inner.motions.get_mut(r#box).ok_or_else(|| value_error("box", &format!("index {} is out of range for {n} boxes", r#box)))?;
+        let slot = inner
+            .motions
+            .get_mut(r#box)
+            .ok_or_else(|| value_error("box", &format!("index {} is out of range for {n} boxes", r#box)))?;
         *slot = Motion { yaw, translation: [t[0], t[1], t[2]] };
         Ok(Self { inner })
     }
@@ -72,31 +77,53 @@ impl PyTabletop {
 
     /// object_to_world(box, points: (N, 3)) -> (N, 3) float64: points of box
     /// `box`'s original frame in the world after its motion.
-    fn object_to_world<'py>(&self, py: Python<'py>, r#box: usize, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn object_to_world<'py>(
+        &self,
+        py: Python<'py>,
+        r#box: usize,
+        points: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         if r#box >= self.inner.boxes.len() {
-            return Err(value_error("box", &format!("index {} is out of range for {} boxes", r#box, self.inner.boxes.len())));
+            return Err(value_error(
+                "box",
+                &format!("index {} is out of range for {} boxes", r#box, self.inner.boxes.len()),
+            ));
         }
         let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
         let pts = convert::rows3(input.as_slice()?);
-        let out: Vec<f64> = pts.iter().flat_map(|p| {
-            let q = self.inner.object_to_world(r#box, Point3::new(p[0], p[1], p[2]));
-            [q.x, q.y, q.z]
-        }).collect();
+        let out: Vec<f64> = pts
+            .iter()
+            .flat_map(|p| {
+                let q = self.inner.object_to_world(r#box, Point3::new(p[0], p[1], p[2]));
+                [q.x, q.y, q.z]
+            })
+            .collect();
         convert::owned(py, out, &[pts.len(), 3])
     }
 
     /// world_to_object(box, points: (N, 3)) -> (N, 3) float64: world points in
     /// box `box`'s original frame (the inverse of `object_to_world`).
-    fn world_to_object<'py>(&self, py: Python<'py>, r#box: usize, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn world_to_object<'py>(
+        &self,
+        py: Python<'py>,
+        r#box: usize,
+        points: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         if r#box >= self.inner.boxes.len() {
-            return Err(value_error("box", &format!("index {} is out of range for {} boxes", r#box, self.inner.boxes.len())));
+            return Err(value_error(
+                "box",
+                &format!("index {} is out of range for {} boxes", r#box, self.inner.boxes.len()),
+            ));
         }
         let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
         let pts = convert::rows3(input.as_slice()?);
-        let out: Vec<f64> = pts.iter().flat_map(|p| {
-            let q = self.inner.world_to_object(r#box, Point3::new(p[0], p[1], p[2]));
-            [q.x, q.y, q.z]
-        }).collect();
+        let out: Vec<f64> = pts
+            .iter()
+            .flat_map(|p| {
+                let q = self.inner.world_to_object(r#box, Point3::new(p[0], p[1], p[2]));
+                [q.x, q.y, q.z]
+            })
+            .collect();
         convert::owned(py, out, &[pts.len(), 3])
     }
 
@@ -122,7 +149,14 @@ impl PyTabletop {
     /// M = boxes + 1 instances, (grid_rows, grid_cols, C) descriptors sampled
     /// at each cell centre's ray, and an (H, W, 3) colour by label if `color`.
     #[pyo3(signature = (camera, grid_rows = 48, grid_cols = 64, color = true))]
-    fn render(&self, py: Python<'_>, camera: &Bound<'_, PyAny>, grid_rows: usize, grid_cols: usize, color: bool) -> PyResult<PyView> {
+    fn render(
+        &self,
+        py: Python<'_>,
+        camera: &Bound<'_, PyAny>,
+        grid_rows: usize,
+        grid_cols: usize,
+        color: bool,
+    ) -> PyResult<PyView> {
         let camera = camera
             .cast::<PyCamera>()
             .map_err(|_| type_error("camera", &format!("expected a d3fields.Camera, got {}", camera.get_type())))?;

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert;
-use crate::error::{compute, type_error, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::field::PyField;
 use crate::keypoints::PyKeypoints;
 
@@ -52,7 +52,8 @@ impl PyTracker {
             "non_rigid" => TrackingMode::NonRigid { rigidity_weight, neighbours, offset_lr },
             other => return Err(value_error("mode", &format!("expected \"rigid\" or \"non_rigid\", got {other:?}"))),
         };
-        let params = TrackerParams { lr, lr_final, iterations, descriptor_weight, distance_weight, regularizer_weight, mode };
+        let params =
+            TrackerParams { lr, lr_final, iterations, descriptor_weight, distance_weight, regularizer_weight, mode };
         Ok(Self { inner: Tracker::new(params) })
     }
 
@@ -61,9 +62,9 @@ impl PyTracker {
     /// Starts tracking `keypoints` (their descriptors become the sources);
     /// returns the track's index.
     fn add(&mut self, keypoints: &Bound<'_, PyAny>) -> PyResult<usize> {
-        let kp = keypoints
-            .cast::<PyKeypoints>()
-            .map_err(|_| type_error("keypoints", &format!("expected a d3fields.Keypoints, got {}", keypoints.get_type())))?;
+        let kp = keypoints.cast::<PyKeypoints>().map_err(|_| {
+            type_error("keypoints", &format!("expected a d3fields.Keypoints, got {}", keypoints.get_type()))
+        })?;
         self.inner.add(kp.get().inner.clone()).to_py()
     }
 
@@ -75,22 +76,18 @@ impl PyTracker {
 
     /// points(track: int) -> (n, 3) float32: the track's current keypoints, metres (a copy).
     fn points<'py>(&self, py: Python<'py>, track: usize) -> PyResult<Bound<'py, PyAny>> {
-        let t = self
-            .inner
-            .tracks()
-            .get(track)
-            .ok_or_else(|| value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len())))?;
+        let t = self.inner.tracks().get(track).ok_or_else(|| {
+            value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len()))
+        })?;
         let n = t.points_in_world.len();
         convert::owned(py, t.points_in_world.as_flattened().to_vec(), &[n, 3])
     }
 
     /// instance(track: int) -> int: the track's instance channel.
     fn instance(&self, track: usize) -> PyResult<usize> {
-        self.inner
-            .tracks()
-            .get(track)
-            .map(|t| t.instance)
-            .ok_or_else(|| value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len())))
+        self.inner.tracks().get(track).map(|t| t.instance).ok_or_else(|| {
+            value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len()))
+        })
     }
 
     /// step(field: Field) -> list[dict]
@@ -124,6 +121,11 @@ impl PyTracker {
             TrackingMode::Rigid => "rigid",
             TrackingMode::NonRigid { .. } => "non_rigid",
         };
-        format!("Tracker(tracks={}, mode={mode:?}, iterations={}, lr={})", self.inner.tracks().len(), p.iterations, p.lr)
+        format!(
+            "Tracker(tracks={}, mode={mode:?}, iterations={}, lr={})",
+            self.inner.tracks().len(),
+            p.iterations,
+            p.lr
+        )
     }
 }

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim, Kinds};
-use crate::error::{compute, dtype_error, shape_error, type_error, value_error, ToPyResult};
+use crate::error::{ToPyResult, compute, dtype_error, shape_error, type_error, value_error};
 
 /// View(camera, depth, features, masks, color=None, num_instances=None)
 ///
@@ -155,7 +155,9 @@ impl PyView {
     fn masks<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         match self.inner.masks() {
             InstanceMasks::Labels { labels, .. } => convert::owned(py, labels.clone(), &[self.height(), self.width()]),
-            InstanceMasks::Probabilities { rows, cols, num_instances, data } => convert::owned(py, data.clone(), &[*rows, *cols, *num_instances]),
+            InstanceMasks::Probabilities { rows, cols, num_instances, data } => {
+                convert::owned(py, data.clone(), &[*rows, *cols, *num_instances])
+            }
         }
     }
 
@@ -181,7 +183,12 @@ impl PyView {
 
 /// `masks` as core instance masks: a 2-D integer label image of the image
 /// size, or a 3-D float probability grid.
-fn instance_masks(masks: &Bound<'_, PyAny>, h: usize, w: usize, num_instances: Option<usize>) -> PyResult<InstanceMasks> {
+fn instance_masks(
+    masks: &Bound<'_, PyAny>,
+    h: usize,
+    w: usize,
+    num_instances: Option<usize>,
+) -> PyResult<InstanceMasks> {
     let array = convert::as_ndarray(masks, "masks")?;
     match array.ndim() {
         2 => {
@@ -207,11 +214,19 @@ fn instance_masks(masks: &Bound<'_, PyAny>, h: usize, w: usize, num_instances: O
                 return Err(value_error("num_instances", &format!("is {expected} but `masks` has {m} channels")));
             }
             if mh == 0 || mw == 0 || m == 0 || mh > h || mw > w {
-                return Err(shape_error("masks", &format!("(h, w, M) with 1 ≤ h ≤ {h}, 1 ≤ w ≤ {w}, M ≥ 1"), &convert::fmt_shape(probs.shape())));
+                return Err(shape_error(
+                    "masks",
+                    &format!("(h, w, M) with 1 ≤ h ≤ {h}, 1 ≤ w ≤ {w}, M ≥ 1"),
+                    &convert::fmt_shape(probs.shape()),
+                ));
             }
             InstanceMasks::probabilities(mh, mw, m, probs.as_slice()?.to_vec()).to_py()
         }
-        _ => Err(shape_error("masks", &format!("({h}, {w}) labels or (h, w, M) probabilities"), &convert::fmt_shape(array.shape()))),
+        _ => Err(shape_error(
+            "masks",
+            &format!("({h}, {w}) labels or (h, w, M) probabilities"),
+            &convert::fmt_shape(array.shape()),
+        )),
     }
 }
 
@@ -221,7 +236,9 @@ pub(crate) fn views_arg(views: &Bound<'_, PyAny>) -> PyResult<Vec<View>> {
     iter.enumerate()
         .map(|(i, v)| {
             let v = v?;
-            let view = v.cast::<PyView>().map_err(|_| type_error(&format!("views[{i}]"), &format!("expected a d3fields.View, got {}", v.get_type())))?;
+            let view = v.cast::<PyView>().map_err(|_| {
+                type_error(&format!("views[{i}]"), &format!("expected a d3fields.View, got {}", v.get_type()))
+            })?;
             Ok(view.get().inner.clone())
         })
         .collect()

@@ -75,7 +75,10 @@ impl DescriptorCodebook {
     /// ```
     pub fn new(params: &DescriptorParams) -> Result<Self> {
         if params.channels < 2 {
-            return Err(SimError::InvalidArgument { argument: "DescriptorParams::channels", reason: "need at least 2".into() });
+            return Err(SimError::InvalidArgument {
+                argument: "DescriptorParams::channels",
+                reason: "need at least 2".into(),
+            });
         }
         if !(params.frequency_scale.is_finite() && params.frequency_scale > 0.0) {
             return Err(SimError::InvalidArgument {
@@ -109,9 +112,7 @@ impl DescriptorCodebook {
         }
         let codes = codes_f64.iter().map(|v| v.iter().map(|x| *x as f32).collect()).collect();
         let frequencies = (0..num_frequencies)
-            .map(|_| {
-                Vector3::new(gaussian(), gaussian(), gaussian()).map(|x| (x * params.frequency_scale) as f32)
-            })
+            .map(|_| Vector3::new(gaussian(), gaussian(), gaussian()).map(|x| (x * params.frequency_scale) as f32))
             .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(params.codebook_seed ^ 0x5EED);
         let phases = (0..num_frequencies).map(|_| rng.random_range(0.0..std::f32::consts::TAU)).collect();

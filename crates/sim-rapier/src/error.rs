@@ -40,7 +40,9 @@ pub enum SimError {
         reason: String,
     },
     /// Inverse kinematics found no joint configuration within tolerance.
-    #[error("target {target_m:?} is unreachable: best position error {error_m:.4} m, pointing error {pointing_error_rad:.4} rad")]
+    #[error(
+        "target {target_m:?} is unreachable: best position error {error_m:.4} m, pointing error {pointing_error_rad:.4} rad"
+    )]
     Unreachable {
         /// The requested tip position, metres (world frame).
         target_m: [f64; 3],

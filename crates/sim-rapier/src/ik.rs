@@ -164,9 +164,11 @@ pub fn solve_tool_ik(model: &RobotModel, target: &IkTarget, q_start: &[f64], par
     })?;
     let x_target = match target.tool_x_in_base {
         None => None,
-        Some(x) => Some((x - axis_target * x.dot(&axis_target)).try_normalize(1e-6).ok_or_else(|| SimError::InvalidArgument {
-            argument: "tool_x_in_base",
-            reason: "zero, non-finite or parallel to tool_axis_in_base".into(),
+        Some(x) => Some((x - axis_target * x.dot(&axis_target)).try_normalize(1e-6).ok_or_else(|| {
+            SimError::InvalidArgument {
+                argument: "tool_x_in_base",
+                reason: "zero, non-finite or parallel to tool_axis_in_base".into(),
+            }
         })?),
     };
     if !target.tool_point_in_base.coords.iter().all(|v| v.is_finite()) {
@@ -194,8 +196,10 @@ pub fn solve_tool_ik(model: &RobotModel, target: &IkTarget, q_start: &[f64], par
         total_iterations += attempt.iterations;
         let converged = attempt.position_error_m <= params.position_tolerance_m
             && attempt.pointing_error_rad <= params.pointing_tolerance_rad;
-        let better = best.as_ref().is_none_or(|b| attempt.position_error_m + attempt.pointing_error_rad * params.pointing_weight_m
-            < b.position_error_m + b.pointing_error_rad * params.pointing_weight_m);
+        let better = best.as_ref().is_none_or(|b| {
+            attempt.position_error_m + attempt.pointing_error_rad * params.pointing_weight_m
+                < b.position_error_m + b.pointing_error_rad * params.pointing_weight_m
+        });
         if better {
             best = Some(attempt);
         }
@@ -203,9 +207,11 @@ pub fn solve_tool_ik(model: &RobotModel, target: &IkTarget, q_start: &[f64], par
             break;
         }
     }
-    let mut best = best.ok_or_else(|| SimError::InvalidArgument { argument: "IkParams", reason: "no attempts".into() })?;
+    let mut best =
+        best.ok_or_else(|| SimError::InvalidArgument { argument: "IkParams", reason: "no attempts".into() })?;
     best.iterations = total_iterations;
-    if best.position_error_m <= params.position_tolerance_m && best.pointing_error_rad <= params.pointing_tolerance_rad {
+    if best.position_error_m <= params.position_tolerance_m && best.pointing_error_rad <= params.pointing_tolerance_rad
+    {
         Ok(best)
     } else {
         Err(SimError::Unreachable {
@@ -238,12 +244,15 @@ fn descend(
         let e_p = point - poses.tool_point_in_base;
         let e_a = match x_target {
             None => z_axis.cross(&axis_target),
-            Some(x_t) => 0.5 * (x_axis.cross(&x_t) + y_axis.cross(&axis_target.cross(&x_t)) + z_axis.cross(&axis_target)),
+            Some(x_t) => {
+                0.5 * (x_axis.cross(&x_t) + y_axis.cross(&axis_target.cross(&x_t)) + z_axis.cross(&axis_target))
+            }
         };
         let angle = |a: &Vector3<f64>, b: &Vector3<f64>| a.dot(b).clamp(-1.0, 1.0).acos();
         let pointing_error_rad = x_target.map_or(0.0, |x_t| angle(&x_axis, &x_t)).max(angle(&z_axis, &axis_target));
         let position_error_m = e_p.norm();
-        let done = position_error_m <= params.position_tolerance_m * 0.2 && pointing_error_rad <= params.pointing_tolerance_rad * 0.2;
+        let done = position_error_m <= params.position_tolerance_m * 0.2
+            && pointing_error_rad <= params.pointing_tolerance_rad * 0.2;
         if done || iterations >= params.max_iterations {
             return Ok(IkSolution { q, position_error_m, pointing_error_rad, iterations });
         }
@@ -279,7 +288,8 @@ fn descend(
         };
         let pinv = &jt * gram_inv;
         let task = &pinv * &e;
-        let pull = DVector::from_iterator(n, q.iter().zip(&params.home_q).map(|(a, h)| params.nullspace_gain * (h - a)));
+        let pull =
+            DVector::from_iterator(n, q.iter().zip(&params.home_q).map(|(a, h)| params.nullspace_gain * (h - a)));
         let null = (DMatrix::identity(n, n) - &pinv * &j) * pull;
         let mut step = task + null;
         let largest = step.amax();

@@ -18,8 +18,14 @@ fn to_u8(v: f32) -> u8 {
 /// A perceptual-ish colour map (a piecewise-linear "turbo"-like ramp) for
 /// `s ∈ [0, 1]`.
 pub fn colormap(s: f32) -> [u8; 3] {
-    const STOPS: [[f32; 3]; 6] =
-        [[0.19, 0.07, 0.23], [0.27, 0.47, 0.93], [0.11, 0.85, 0.72], [0.64, 0.99, 0.24], [0.98, 0.62, 0.16], [0.48, 0.02, 0.01]];
+    const STOPS: [[f32; 3]; 6] = [
+        [0.19, 0.07, 0.23],
+        [0.27, 0.47, 0.93],
+        [0.11, 0.85, 0.72],
+        [0.64, 0.99, 0.24],
+        [0.98, 0.62, 0.16],
+        [0.48, 0.02, 0.01],
+    ];
     let x = s.clamp(0.0, 1.0) * (STOPS.len() - 1) as f32;
     let i = (x.floor() as usize).min(STOPS.len() - 2);
     let f = x - i as f32;

@@ -19,14 +19,20 @@ pub mod robot;
 pub mod scene;
 pub mod urdf;
 
-pub use camera_rig::{centred_intrinsics, CameraRig, CornerRigParams, NamedCamera};
+pub use camera_rig::{CameraRig, CornerRigParams, NamedCamera, centred_intrinsics};
 pub use descriptors::{DescriptorCodebook, DescriptorParams};
 pub use error::{Result, SimError};
-pub use ik::{solve_tool_ik, IkParams, IkSolution, IkTarget, GEN3_HOME_Q, GEN3_PARK_Q};
+pub use ik::{GEN3_HOME_Q, GEN3_PARK_Q, IkParams, IkSolution, IkTarget, solve_tool_ik};
 pub use kinematics::{ChainPoses, ToolJacobian};
-pub use objects::{category_geometry, CanonicalGeometry, Category, DebrisPiece, InstanceVariation, ObjectBody, Part, PartShape, SceneObject};
+pub use objects::{
+    CanonicalGeometry, Category, DebrisPiece, InstanceVariation, ObjectBody, Part, PartShape, SceneObject,
+    category_geometry,
+};
 pub use push::{Push, PushParams, PushReport, PushStep};
 pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
 pub use robot::{MotorParams, RobotArm};
 pub use scene::{ObjectSpec, PhysicsParams, Scene, SceneSpec};
-pub use urdf::{ChainJoint, JointKind, RobotModel, GEN3_BASE_LINK, GEN3_END_EFFECTOR_LINK, GEN3_PUSHER_LINK, GEN3_PUSHER_RADIUS_M, GEN3_URDF};
+pub use urdf::{
+    ChainJoint, GEN3_BASE_LINK, GEN3_END_EFFECTOR_LINK, GEN3_PUSHER_LINK, GEN3_PUSHER_RADIUS_M, GEN3_URDF, JointKind,
+    RobotModel,
+};

@@ -109,7 +109,9 @@ impl PartShape {
     pub fn volume_m3(&self) -> f64 {
         match *self {
             PartShape::Cuboid { half_extents_m: h } => 8.0 * h.x * h.y * h.z,
-            PartShape::Cylinder { half_height_m, radius_m } => std::f64::consts::PI * radius_m * radius_m * 2.0 * half_height_m,
+            PartShape::Cylinder { half_height_m, radius_m } => {
+                std::f64::consts::PI * radius_m * radius_m * 2.0 * half_height_m
+            }
             PartShape::Ball { radius_m } => 4.0 / 3.0 * std::f64::consts::PI * radius_m.powi(3),
         }
     }
@@ -379,10 +381,9 @@ pub fn category_geometry(category: Category, variation: &InstanceVariation, piec
     let k = variation.stretch();
     let parts = match category {
         Category::Box => vec![cuboid(0.04, 0.03, 0.025, 0.0, 0.0, 0.0, &k)],
-        Category::TBlock => vec![
-            cuboid(0.06, 0.015, 0.015, 0.0, 0.045, 0.0, &k),
-            cuboid(0.015, 0.045, 0.015, 0.0, -0.015, 0.0, &k),
-        ],
+        Category::TBlock => {
+            vec![cuboid(0.06, 0.015, 0.015, 0.0, 0.045, 0.0, &k), cuboid(0.015, 0.045, 0.015, 0.0, -0.015, 0.0, &k)]
+        }
         Category::Mug => {
             // Cylinders stay round: the radius takes the mean of the x and y stretch.
             let radius = 0.04 * (k.x + k.y) / 2.0;
@@ -417,7 +418,10 @@ pub fn category_geometry(category: Category, variation: &InstanceVariation, piec
             if piece == DebrisPiece::Ball {
                 vec![Part { shape: PartShape::Ball { radius_m: size }, pose_in_object: Isometry3::identity() }]
             } else {
-                vec![Part { shape: PartShape::Cuboid { half_extents_m: Vector3::repeat(size) }, pose_in_object: Isometry3::identity() }]
+                vec![Part {
+                    shape: PartShape::Cuboid { half_extents_m: Vector3::repeat(size) },
+                    pose_in_object: Isometry3::identity(),
+                }]
             }
         }
     };

@@ -28,7 +28,7 @@ use std::time::Instant;
 use nalgebra::{Point3, Vector3};
 
 use crate::error::{Result, SimError};
-use crate::ik::{solve_tool_ik, IkParams, IkTarget, GEN3_PARK_Q};
+use crate::ik::{GEN3_PARK_Q, IkParams, IkTarget, solve_tool_ik};
 use crate::scene::Scene;
 
 /// A push on the table plane, world frame, metres.
@@ -218,7 +218,8 @@ impl Scene {
             if b.pushing && moving {
                 let planned_tip = base * model.forward_kinematics(&q_target)?.tool_point_in_base;
                 max_err = max_err.max((tip - planned_tip).norm());
-                let along = (planned_tip.x - push.start[0]) * direction[0] + (planned_tip.y - push.start[1]) * direction[1];
+                let along =
+                    (planned_tip.x - push.start[0]) * direction[0] + (planned_tip.y - push.start[1]) * direction[1];
                 push_progress_m = Some(along);
             }
             tip_path.push((t, tip));
@@ -255,7 +256,8 @@ impl Scene {
             a.iter().zip(b).zip(&vel_limits).map(|((x, y), v)| (y - x).abs() / (eta * v.max(1e-6))).fold(0.0, f64::max)
         };
         let solve = |p_world: Point3<f64>, seed: &[f64]| -> Result<Vec<f64>> {
-            let target = IkTarget { tool_point_in_base: base_inv * p_world, tool_axis_in_base: down_in_base, tool_x_in_base };
+            let target =
+                IkTarget { tool_point_in_base: base_inv * p_world, tool_axis_in_base: down_in_base, tool_x_in_base };
             match solve_tool_ik(model, &target, seed, &params.ik) {
                 Ok(sol) => Ok(sol.q),
                 Err(SimError::Unreachable { error_m, pointing_error_rad, .. }) => {
@@ -343,10 +345,16 @@ fn check(push: &Push, params: &PushParams) -> Result<()> {
         });
     }
     if !(params.waypoint_spacing_m.is_finite() && params.waypoint_spacing_m >= 1e-4) {
-        return Err(SimError::InvalidArgument { argument: "PushParams::waypoint_spacing_m", reason: "must be ≥ 0.1 mm".into() });
+        return Err(SimError::InvalidArgument {
+            argument: "PushParams::waypoint_spacing_m",
+            reason: "must be ≥ 0.1 mm".into(),
+        });
     }
     if !(params.joint_speed_fraction > 0.0 && params.joint_speed_fraction <= 1.0) {
-        return Err(SimError::InvalidArgument { argument: "PushParams::joint_speed_fraction", reason: "must be in (0, 1]".into() });
+        return Err(SimError::InvalidArgument {
+            argument: "PushParams::joint_speed_fraction",
+            reason: "must be in (0, 1]".into(),
+        });
     }
     Ok(())
 }

@@ -145,7 +145,8 @@ struct Pixel {
     canonical: Vector3<f32>,
 }
 
-const MISS: Pixel = Pixel { depth_m: 0.0, label: 0, rgb: [0.0; 3], material: 0, canonical: Vector3::new(0.0, 0.0, 0.0) };
+const MISS: Pixel =
+    Pixel { depth_m: 0.0, label: 0, rgb: [0.0; 3], material: 0, canonical: Vector3::new(0.0, 0.0, 0.0) };
 
 /// Renders `camera`'s view of `world`. Colliders whose user data is not a
 /// valid index into `materials` render as label 0 in grey without
@@ -170,7 +171,10 @@ pub fn render_world(
 
     let mut pixels = vec![MISS; w * h];
     pixels.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
-        let bvh = world.broad_phase.as_query_pipeline(dispatcher, &world.bodies, &world.colliders, QueryFilter::default()).bvh;
+        let bvh = world
+            .broad_phase
+            .as_query_pipeline(dispatcher, &world.bodies, &world.colliders, QueryFilter::default())
+            .bvh;
         let mut rng = ChaCha8Rng::seed_from_u64(noise.seed ^ (row as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         for (col, px) in out.iter_mut().enumerate() {
             let (dir, scale) = camera.pixel_ray_in_world(col as f64, row as f64);
@@ -215,11 +219,17 @@ fn check_params(params: &RenderParams, w: usize, h: usize) -> Result<()> {
     if params.grid_rows == 0 || params.grid_cols == 0 || params.grid_rows > h || params.grid_cols > w {
         return Err(SimError::InvalidArgument {
             argument: "RenderParams::grid_rows/grid_cols",
-            reason: format!("grid {}×{} must be non-empty and at most the image {h}×{w}", params.grid_rows, params.grid_cols),
+            reason: format!(
+                "grid {}×{} must be non-empty and at most the image {h}×{w}",
+                params.grid_rows, params.grid_cols
+            ),
         });
     }
     if params.descriptor_samples_per_axis == 0 {
-        return Err(SimError::InvalidArgument { argument: "RenderParams::descriptor_samples_per_axis", reason: "must be ≥ 1".into() });
+        return Err(SimError::InvalidArgument {
+            argument: "RenderParams::descriptor_samples_per_axis",
+            reason: "must be ≥ 1".into(),
+        });
     }
     let noise = &params.depth_noise;
     if !(noise.sigma_m.is_finite() && noise.sigma_m >= 0.0 && (0.0..=1.0).contains(&noise.dropout_probability)) {
@@ -229,10 +239,16 @@ fn check_params(params: &RenderParams, w: usize, h: usize) -> Result<()> {
         });
     }
     if !(params.max_distance_m.is_finite() && params.max_distance_m > 0.0) {
-        return Err(SimError::InvalidArgument { argument: "RenderParams::max_distance_m", reason: "must be positive".into() });
+        return Err(SimError::InvalidArgument {
+            argument: "RenderParams::max_distance_m",
+            reason: "must be positive".into(),
+        });
     }
     if !(0.0..=1.0).contains(&params.ambient) {
-        return Err(SimError::InvalidArgument { argument: "RenderParams::ambient", reason: "must be in [0, 1]".into() });
+        return Err(SimError::InvalidArgument {
+            argument: "RenderParams::ambient",
+            reason: "must be in [0, 1]".into(),
+        });
     }
     Ok(())
 }
@@ -253,10 +269,9 @@ fn cast(world: &PhysicsWorld, bvh: &Bvh, ray: &Ray, max_toi: f32) -> Option<(Col
     let (collider, handle) = world.colliders.get_unknown_gen(id)?;
     let normal = match collider.shape().as_cylinder() {
         Some(cylinder) => cylinder_hit(collider.position(), cylinder, ray).map(|(_, n)| n),
-        None => collider
-            .shape()
-            .cast_ray_and_get_normal(collider.position(), ray, toi + 1e-4, true)
-            .map(|hit| hit.normal),
+        None => {
+            collider.shape().cast_ray_and_get_normal(collider.position(), ray, toi + 1e-4, true).map(|hit| hit.normal)
+        }
     };
     Some((handle, toi, normal.unwrap_or(-ray.dir)))
 }
@@ -336,7 +351,8 @@ fn shade(
     let point = ray.point_at(toi);
     let body_pose = collider.parent().and_then(|b| world.bodies.get(b)).map_or(*collider.position(), |b| *b.position());
     let local = body_pose.inverse_transform_point(point);
-    let canonical = Vector3::new(local.x, local.y, local.z).component_div(&material.half_extents_m.map(|v| v.max(1e-6)));
+    let canonical =
+        Vector3::new(local.x, local.y, local.z).component_div(&material.half_extents_m.map(|v| v.max(1e-6)));
     Pixel {
         depth_m,
         label: material.label,

@@ -74,8 +74,11 @@ impl RobotArm {
             ..UrdfLoaderOptions::default()
         };
         let robot = UrdfRobot::from_robot(model.urdf(), options, Path::new("."));
-        let link_names: Vec<String> =
-            robot.links.iter().map(|l| model.urdf().links.get(l.urdf_link_index).map_or_else(String::new, |u| u.name.clone())).collect();
+        let link_names: Vec<String> = robot
+            .links
+            .iter()
+            .map(|l| model.urdf().links.get(l.urdf_link_index).map_or_else(String::new, |u| u.name.clone()))
+            .collect();
         let handles = robot.insert_using_multibody_joints(
             &mut world.bodies,
             &mut world.colliders,
@@ -193,7 +196,10 @@ impl RobotArm {
     pub fn set_motor_targets(&self, world: &mut PhysicsWorld, q_target: &[f64], qd_target: &[f64]) -> Result<()> {
         self.model.check_q(q_target)?;
         if qd_target.len() != q_target.len() {
-            return Err(SimError::InvalidArgument { argument: "qd_target", reason: "length differs from q_target".into() });
+            return Err(SimError::InvalidArgument {
+                argument: "qd_target",
+                reason: "length differs from q_target".into(),
+            });
         }
         let (k, c) = (self.motor.stiffness as f32, self.motor.damping as f32);
         self.for_each_joint(world, |i, joint| {

@@ -24,10 +24,10 @@ use crate::convert::{isometry_from_pose, pose_from_isometry};
 use crate::descriptors::{DescriptorCodebook, DescriptorParams, ROBOT_DESCRIPTOR_CATEGORY, TABLE_DESCRIPTOR_CATEGORY};
 use crate::error::{Result, SimError};
 use crate::ik::GEN3_PARK_Q;
-use crate::objects::{category_geometry, Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject};
-use crate::render::{render_world, RenderParams, Rendering, SurfaceMaterial};
+use crate::objects::{Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject, category_geometry};
+use crate::render::{RenderParams, Rendering, SurfaceMaterial, render_world};
 use crate::robot::{MotorParams, RobotArm};
-use crate::urdf::{check_pusher_radius, check_pusher_width, RobotModel, GEN3_PUSHER_RADIUS_M};
+use crate::urdf::{GEN3_PUSHER_RADIUS_M, RobotModel, check_pusher_radius, check_pusher_width};
 
 /// One object of a scene spec.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -306,10 +306,7 @@ impl Scene {
 
     /// The object with `instance_id`.
     pub fn object(&self, instance_id: u16) -> Result<&SceneObject> {
-        self.objects
-            .iter()
-            .find(|o| o.instance_id == instance_id)
-            .ok_or(SimError::UnknownInstance(instance_id))
+        self.objects.iter().find(|o| o.instance_id == instance_id).ok_or(SimError::UnknownInstance(instance_id))
     }
 
     /// The label the robot has in label images (number of objects + 1).
@@ -379,7 +376,10 @@ impl Scene {
     pub fn set_pose_in_world(&mut self, instance_id: u16, pose_in_world: &Isometry3<f64>) -> Result<()> {
         let object = self.object(instance_id)?;
         if object.category == Category::Debris {
-            return Err(SimError::InvalidArgument { argument: "instance_id", reason: format!("{instance_id} is a debris pile, which has no single pose") });
+            return Err(SimError::InvalidArgument {
+                argument: "instance_id",
+                reason: format!("{instance_id} is a debris pile, which has no single pose"),
+            });
         }
         let handle = object.bodies.first().map(|b| b.handle).ok_or(SimError::UnknownInstance(instance_id))?;
         let body = self.world.bodies.get_mut(handle).ok_or(SimError::UnknownInstance(instance_id))?;
@@ -441,31 +441,52 @@ impl Scene {
 
 fn check_spec(spec: &SceneSpec) -> Result<()> {
     let p = &spec.physics;
-    let positive = [
-        ("table_length_m", spec.table_length_m),
-        ("table_width_m", spec.table_width_m),
-        ("physics.dt_s", p.dt_s),
-    ];
+    let positive =
+        [("table_length_m", spec.table_length_m), ("table_width_m", spec.table_width_m), ("physics.dt_s", p.dt_s)];
     for (argument, value) in positive {
         if !(value.is_finite() && value > 0.0) {
-            return Err(SimError::InvalidArgument { argument: "SceneSpec", reason: format!("{argument} = {value} must be positive") });
+            return Err(SimError::InvalidArgument {
+                argument: "SceneSpec",
+                reason: format!("{argument} = {value} must be positive"),
+            });
         }
     }
-    if p.dt_s > 0.05 || p.solver_iterations == 0 || !p.gravity_m_s2.is_finite() || !(p.debris_angular_damping >= 0.0 && p.debris_angular_damping.is_finite()) {
+    if p.dt_s > 0.05
+        || p.solver_iterations == 0
+        || !p.gravity_m_s2.is_finite()
+        || !(p.debris_angular_damping >= 0.0 && p.debris_angular_damping.is_finite())
+    {
         return Err(SimError::InvalidArgument {
             argument: "SceneSpec::physics",
-            reason: "dt_s must be ≤ 0.05, solver_iterations ≥ 1, gravity finite, debris_angular_damping finite and ≥ 0".into(),
+            reason: "dt_s must be ≤ 0.05, solver_iterations ≥ 1, gravity finite, debris_angular_damping finite and ≥ 0"
+                .into(),
         });
     }
-    let flat = [spec.robot_base_xy_m[0], spec.robot_base_xy_m[1], spec.spawn_region_m[0][0], spec.spawn_region_m[0][1], spec.spawn_region_m[1][0], spec.spawn_region_m[1][1]];
-    if flat.iter().any(|v| !v.is_finite()) || spec.spawn_region_m[0][0] > spec.spawn_region_m[0][1] || spec.spawn_region_m[1][0] > spec.spawn_region_m[1][1] {
-        return Err(SimError::InvalidArgument { argument: "SceneSpec", reason: "robot base and spawn region must be finite, lo ≤ hi".into() });
+    let flat = [
+        spec.robot_base_xy_m[0],
+        spec.robot_base_xy_m[1],
+        spec.spawn_region_m[0][0],
+        spec.spawn_region_m[0][1],
+        spec.spawn_region_m[1][0],
+        spec.spawn_region_m[1][1],
+    ];
+    if flat.iter().any(|v| !v.is_finite())
+        || spec.spawn_region_m[0][0] > spec.spawn_region_m[0][1]
+        || spec.spawn_region_m[1][0] > spec.spawn_region_m[1][1]
+    {
+        return Err(SimError::InvalidArgument {
+            argument: "SceneSpec",
+            reason: "robot base and spawn region must be finite, lo ≤ hi".into(),
+        });
     }
     for (i, o) in spec.objects.iter().enumerate() {
         let bad_xy = o.position_xy_m.is_some_and(|xy| xy.iter().any(|v| !v.is_finite()));
         let bad_yaw = o.yaw_rad.is_some_and(|y| !y.is_finite());
         if bad_xy || bad_yaw {
-            return Err(SimError::InvalidArgument { argument: "SceneSpec::objects", reason: format!("object {i} has a non-finite placement") });
+            return Err(SimError::InvalidArgument {
+                argument: "SceneSpec::objects",
+                reason: format!("object {i} has a non-finite placement"),
+            });
         }
     }
     check_pusher_radius(spec.pusher_radius_m, "SceneSpec::pusher_radius_m")?;
@@ -473,7 +494,10 @@ fn check_spec(spec: &SceneSpec) -> Result<()> {
     if let Some(n) = spec.debris_count
         && !(1..=2000).contains(&n)
     {
-        return Err(SimError::InvalidArgument { argument: "SceneSpec::debris_count", reason: format!("{n} is not in 1..=2000") });
+        return Err(SimError::InvalidArgument {
+            argument: "SceneSpec::debris_count",
+            reason: format!("{n} is not in 1..=2000"),
+        });
     }
     Ok(())
 }
@@ -481,7 +505,9 @@ fn check_spec(spec: &SceneSpec) -> Result<()> {
 fn collider_for(shape: &PartShape) -> ColliderBuilder {
     match *shape {
         PartShape::Cuboid { half_extents_m: h } => ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32),
-        PartShape::Cylinder { half_height_m, radius_m } => ColliderBuilder::cylinder(half_height_m as f32, radius_m as f32),
+        PartShape::Cylinder { half_height_m, radius_m } => {
+            ColliderBuilder::cylinder(half_height_m as f32, radius_m as f32)
+        }
         PartShape::Ball { radius_m } => ColliderBuilder::ball(radius_m as f32),
     }
 }
@@ -543,7 +569,9 @@ fn spawn_object(
             let body_yaw: f64 = rng.random_range(0.0..std::f64::consts::TAU);
             let pose = Isometry3::new(Vector3::new(x, y, z), Vector3::z() * body_yaw);
             let handle = world.insert_body(
-                RigidBodyBuilder::dynamic().pose(pose_from_isometry(&pose)).angular_damping(spec.physics.debris_angular_damping as f32),
+                RigidBodyBuilder::dynamic()
+                    .pose(pose_from_isometry(&pose))
+                    .angular_damping(spec.physics.debris_angular_damping as f32),
             );
             for part in &geometry.parts {
                 let local = part.pose_in_object * shape_frame(&part.shape);
@@ -608,7 +636,8 @@ fn place(
     let [[x0, x1], [y0, y1]] = spec.spawn_region_m;
     for _ in 0..500 {
         let xy = [rng.random_range(x0..=x1), rng.random_range(y0..=y1)];
-        let free = occupied.iter().all(|(c, r)| ((c[0] - xy[0]).powi(2) + (c[1] - xy[1]).powi(2)).sqrt() > r + radius + 0.01);
+        let free =
+            occupied.iter().all(|(c, r)| ((c[0] - xy[0]).powi(2) + (c[1] - xy[1]).powi(2)).sqrt() > r + radius + 0.01);
         if free {
             occupied.push((xy, radius));
             return Ok((yaw, xy));

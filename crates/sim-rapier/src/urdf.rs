@@ -141,7 +141,10 @@ impl RobotModel {
     /// ```
     pub fn with_pusher_radius(mut self, radius_m: f64) -> Result<Self> {
         check_pusher_radius(radius_m, "radius_m")?;
-        self.replace_tip_cylinders("with_pusher_radius", "radius_m", |_, length| urdf_rs::Geometry::Cylinder { radius: radius_m, length })?;
+        self.replace_tip_cylinders("with_pusher_radius", "radius_m", |_, length| urdf_rs::Geometry::Cylinder {
+            radius: radius_m,
+            length,
+        })?;
         Ok(self)
     }
 
@@ -159,7 +162,10 @@ impl RobotModel {
     pub fn with_pusher_paddle(mut self, width_m: f64) -> Result<Self> {
         check_pusher_width(width_m, "width_m")?;
         if width_m == 0.0 {
-            return Err(SimError::InvalidArgument { argument: "width_m", reason: "a paddle needs a positive width".into() });
+            return Err(SimError::InvalidArgument {
+                argument: "width_m",
+                reason: "a paddle needs a positive width".into(),
+            });
         }
         self.replace_tip_cylinders("with_pusher_paddle", "width_m", |radius, length| urdf_rs::Geometry::Box {
             size: urdf_rs::Vec3([2.0 * radius, width_m, length]),
@@ -170,7 +176,12 @@ impl RobotModel {
     /// Replaces every cylinder `(radius, length)` among the tip link's
     /// visual and collision geometries by `shape(radius, length)`; an error
     /// naming `argument` if there is none.
-    fn replace_tip_cylinders(&mut self, caller: &str, argument: &'static str, shape: impl Fn(f64, f64) -> urdf_rs::Geometry) -> Result<()> {
+    fn replace_tip_cylinders(
+        &mut self,
+        caller: &str,
+        argument: &'static str,
+        shape: impl Fn(f64, f64) -> urdf_rs::Geometry,
+    ) -> Result<()> {
         let tip = self.tip_link.clone();
         let link = self
             .robot
@@ -178,7 +189,8 @@ impl RobotModel {
             .iter_mut()
             .find(|l| l.name == tip)
             .ok_or_else(|| SimError::MissingLink { link: tip.clone(), referenced_by: caller.to_owned() })?;
-        let geometries = link.visual.iter_mut().map(|v| &mut v.geometry).chain(link.collision.iter_mut().map(|c| &mut c.geometry));
+        let geometries =
+            link.visual.iter_mut().map(|v| &mut v.geometry).chain(link.collision.iter_mut().map(|c| &mut c.geometry));
         let mut found = false;
         for geometry in geometries {
             if let urdf_rs::Geometry::Cylinder { radius, length } = *geometry {
@@ -301,7 +313,10 @@ fn validate_tree(robot: &urdf_rs::Robot) -> Result<()> {
     for joint in &robot.joints {
         for link in [&joint.parent.link, &joint.child.link] {
             if !names.contains(link.as_str()) {
-                return Err(SimError::MissingLink { link: link.clone(), referenced_by: format!("joint `{}`", joint.name) });
+                return Err(SimError::MissingLink {
+                    link: link.clone(),
+                    referenced_by: format!("joint `{}`", joint.name),
+                });
             }
         }
         if parent_of.insert(joint.child.link.as_str(), joint.parent.link.as_str()).is_some() {
@@ -332,13 +347,14 @@ fn validate_tree(robot: &urdf_rs::Robot) -> Result<()> {
 }
 
 fn extract_chain(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) -> Result<Vec<ChainJoint>> {
-    let joint_of_child: HashMap<&str, &urdf_rs::Joint> = robot.joints.iter().map(|j| (j.child.link.as_str(), j)).collect();
+    let joint_of_child: HashMap<&str, &urdf_rs::Joint> =
+        robot.joints.iter().map(|j| (j.child.link.as_str(), j)).collect();
     let mut reversed = Vec::new();
     let mut current = tip_link;
     while current != base_link {
-        let joint = joint_of_child.get(current).ok_or_else(|| {
-            SimError::InvalidTree(format!("no path from `{base_link}` down to `{tip_link}`"))
-        })?;
+        let joint = joint_of_child
+            .get(current)
+            .ok_or_else(|| SimError::InvalidTree(format!("no path from `{base_link}` down to `{tip_link}`")))?;
         reversed.push(*joint);
         current = joint.parent.link.as_str();
     }
@@ -360,7 +376,10 @@ fn extract_chain(robot: &urdf_rs::Robot, base_link: &str, tip_link: &str) -> Res
                 urdf_rs::JointType::Continuous => JointKind::Continuous,
                 urdf_rs::JointType::Fixed => JointKind::Fixed,
                 ref other => {
-                    return Err(SimError::UnsupportedJoint { joint: joint.name.clone(), joint_type: format!("{other:?}") });
+                    return Err(SimError::UnsupportedJoint {
+                        joint: joint.name.clone(),
+                        joint_type: format!("{other:?}"),
+                    });
                 }
             };
             let axis = Unit::try_new(Vector3::from(joint.axis.xyz.0), 1e-9)

@@ -2,7 +2,8 @@
 
 /// Stops of the map at 0, 0.25, 0.5, 0.75, 1 (a viridis-like ramp:
 /// dark blue → teal → green → yellow).
-const STOPS: [[f32; 3]; 5] = [[0.267, 0.005, 0.329], [0.229, 0.322, 0.546], [0.128, 0.567, 0.551], [0.369, 0.789, 0.383], [0.993, 0.906, 0.144]];
+const STOPS: [[f32; 3]; 5] =
+    [[0.267, 0.005, 0.329], [0.229, 0.322, 0.546], [0.128, 0.567, 0.551], [0.369, 0.789, 0.383], [0.993, 0.906, 0.144]];
 
 /// The colour of `t ∈ [0, 1]` (clamped), linear between the stops; NaN maps
 /// to black.

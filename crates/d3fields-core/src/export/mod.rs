@@ -7,5 +7,5 @@ pub mod png;
 pub mod render;
 pub mod view_images;
 
-pub use render::{render_mesh, RenderParams};
-pub use view_images::{depth_image, descriptor_pca_image, label_image, rgb_image, RgbImage8};
+pub use render::{RenderParams, render_mesh};
+pub use view_images::{RgbImage8, depth_image, descriptor_pca_image, label_image, rgb_image};

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::export::view_images::{depth_image, descriptor_pca_image, label_image, rgb_image, RgbImage8};
+use crate::export::view_images::{RgbImage8, depth_image, descriptor_pca_image, label_image, rgb_image};
 use crate::pca::Pca;
 use crate::view::View;
 
@@ -17,8 +17,13 @@ use crate::view::View;
 /// ```
 pub fn save_rgb(path: impl AsRef<Path>, img: &RgbImage8) -> Result<()> {
     let path = path.as_ref();
-    let buf = image::RgbImage::from_raw(img.width as u32, img.height as u32, img.as_bytes())
-        .ok_or_else(|| Error::Shape { location: String::new(), argument: "pixels", expected: format!("[{}, {}, 3]", img.height, img.width), actual: format!("{} pixels", img.pixels.len()) })?;
+    let buf =
+        image::RgbImage::from_raw(img.width as u32, img.height as u32, img.as_bytes()).ok_or_else(|| Error::Shape {
+            location: String::new(),
+            argument: "pixels",
+            expected: format!("[{}, {}, 3]", img.height, img.width),
+            actual: format!("{} pixels", img.pixels.len()),
+        })?;
     buf.save(path).map_err(|e| Error::io(path.display(), e))
 }
 
@@ -27,14 +32,23 @@ pub fn save_rgb(path: impl AsRef<Path>, img: &RgbImage8) -> Result<()> {
 pub fn upsample(img: &RgbImage8, factor: usize) -> RgbImage8 {
     let f = factor.max(1);
     let (w, h) = (img.width * f, img.height * f);
-    RgbImage8 { width: w, height: h, pixels: (0..w * h).map(|k| img.pixels[(k / w / f) * img.width + (k % w) / f]).collect() }
+    RgbImage8 {
+        width: w,
+        height: h,
+        pixels: (0..w * h).map(|k| img.pixels[(k / w / f) * img.width + (k % w) / f]).collect(),
+    }
 }
 
 /// Writes `<prefix>_rgb.png` (if the view has colour), `<prefix>_depth.png`,
 /// `<prefix>_labels.png` and, given a PCA, `<prefix>_pca.png` (the
 /// descriptor map upsampled to about the image size) into `dir`; returns the
 /// paths written.
-pub fn save_view_pngs(dir: impl AsRef<Path>, prefix: &str, view: &View, pca: Option<&Pca>) -> Result<Vec<std::path::PathBuf>> {
+pub fn save_view_pngs(
+    dir: impl AsRef<Path>,
+    prefix: &str,
+    view: &View,
+    pca: Option<&Pca>,
+) -> Result<Vec<std::path::PathBuf>> {
     let dir = dir.as_ref();
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir.display(), e))?;
     let mut written = Vec::new();

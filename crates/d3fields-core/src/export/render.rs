@@ -38,13 +38,28 @@ impl Default for RenderParams {
 /// let img = render_mesh(&cam, &p, &[[0, 1, 2]], &[[255, 0, 0]; 3], &RenderParams::default()).unwrap();
 /// assert_eq!(img.pixels[5 * 10 + 4][1], 0); // the centre is covered by the red triangle
 /// ```
-pub fn render_mesh(camera: &Camera, positions_in_world: &[[f32; 3]], triangles: &[[u32; 3]], colors: &[[u8; 3]], params: &RenderParams) -> Result<RgbImage8> {
+pub fn render_mesh(
+    camera: &Camera,
+    positions_in_world: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    colors: &[[u8; 3]],
+    params: &RenderParams,
+) -> Result<RgbImage8> {
     let n = positions_in_world.len();
     if colors.len() != n {
-        return Err(Error::Shape { location: String::new(), argument: "colors", expected: format!("[{n}, 3]"), actual: format!("[{}, 3]", colors.len()) });
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "colors",
+            expected: format!("[{n}, 3]"),
+            actual: format!("[{}, 3]", colors.len()),
+        });
     }
     if let Some(k) = triangles.iter().position(|t| t.iter().any(|&i| i as usize >= n)) {
-        return Err(Error::InvalidValue { location: String::new(), argument: "triangles", reason: format!("triangle {k} indexes past {n} vertices") });
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "triangles",
+            reason: format!("triangle {k} indexes past {n} vertices"),
+        });
     }
     let k = *camera.intrinsics();
     let (w, h) = (k.width, k.height);
@@ -76,10 +91,13 @@ pub fn render_mesh(camera: &Camera, positions_in_world: &[[f32; 3]], triangles: 
         let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
         let nrm = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
         let cen = [(a[0] + b[0] + c[0]) / 3.0, (a[1] + b[1] + c[1]) / 3.0, (a[2] + b[2] + c[2]) / 3.0];
-        let dot = (nrm[0] * cen[0] + nrm[1] * cen[1] + nrm[2] * cen[2]).abs() / ((nrm.iter().map(|v| v * v).sum::<f64>() * cen.iter().map(|v| v * v).sum::<f64>()).sqrt() + 1e-30);
+        let dot = (nrm[0] * cen[0] + nrm[1] * cen[1] + nrm[2] * cen[2]).abs()
+            / ((nrm.iter().map(|v| v * v).sum::<f64>() * cen.iter().map(|v| v * v).sum::<f64>()).sqrt() + 1e-30);
         let shade = params.ambient as f64 + (1.0 - params.ambient as f64) * dot;
-        let (umin, umax) = (pa[0].min(pb[0]).min(pc[0]).ceil().max(0.0), pa[0].max(pb[0]).max(pc[0]).floor().min(w as f64 - 1.0));
-        let (vmin, vmax) = (pa[1].min(pb[1]).min(pc[1]).ceil().max(0.0), pa[1].max(pb[1]).max(pc[1]).floor().min(h as f64 - 1.0));
+        let (umin, umax) =
+            (pa[0].min(pb[0]).min(pc[0]).ceil().max(0.0), pa[0].max(pb[0]).max(pc[0]).floor().min(w as f64 - 1.0));
+        let (vmin, vmax) =
+            (pa[1].min(pb[1]).min(pc[1]).ceil().max(0.0), pa[1].max(pb[1]).max(pc[1]).floor().min(h as f64 - 1.0));
         if umin > umax || vmin > vmax {
             continue;
         }
@@ -98,7 +116,11 @@ pub fn render_mesh(camera: &Camera, positions_in_world: &[[f32; 3]], triangles: 
                 let idx = v * w + u;
                 if z < zbuf[idx] {
                     zbuf[idx] = z;
-                    img.pixels[idx] = std::array::from_fn(|ch| ((wa * ca[ch] as f64 + wb * cb[ch] as f64 + wc * cc[ch] as f64) * shade).round().clamp(0.0, 255.0) as u8);
+                    img.pixels[idx] = std::array::from_fn(|ch| {
+                        ((wa * ca[ch] as f64 + wb * cb[ch] as f64 + wc * cc[ch] as f64) * shade)
+                            .round()
+                            .clamp(0.0, 255.0) as u8
+                    });
                 }
             }
         }

@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::export::colormap::viridis;
-use crate::pca::{to_u8, Pca};
+use crate::pca::{Pca, to_u8};
 use crate::synthetic::label_color;
 use crate::view::{InstanceMasks, View};
 
@@ -54,9 +54,14 @@ pub fn rgb_image(view: &View) -> Result<RgbImage8> {
 pub fn depth_image(view: &View) -> RgbImage8 {
     let (w, h) = size(view);
     let ok = |d: f32| d.is_finite() && d > 0.0;
-    let (lo, hi) = view.depth_m().iter().filter(|d| ok(**d)).fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &d| (a.min(d), b.max(d)));
+    let (lo, hi) = view
+        .depth_m()
+        .iter()
+        .filter(|d| ok(**d))
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &d| (a.min(d), b.max(d)));
     let span = if hi > lo { hi - lo } else { 1.0 };
-    let pixels = view.depth_m().iter().map(|&d| if ok(d) { to_u8(viridis((d - lo) / span)) } else { [0, 0, 0] }).collect();
+    let pixels =
+        view.depth_m().iter().map(|&d| if ok(d) { to_u8(viridis((d - lo) / span)) } else { [0, 0, 0] }).collect();
     RgbImage8 { width: w, height: h, pixels }
 }
 
@@ -83,7 +88,12 @@ pub fn label_image(view: &View) -> RgbImage8 {
 pub fn descriptor_pca_image(view: &View, pca: &Pca) -> Result<RgbImage8> {
     let d = view.descriptors();
     if d.channels() != pca.channels() {
-        return Err(Error::InconsistentViews { view: 0, what: "descriptor channels (view vs PCA)", expected: pca.channels().to_string(), actual: d.channels().to_string() });
+        return Err(Error::InconsistentViews {
+            view: 0,
+            what: "descriptor channels (view vs PCA)",
+            expected: pca.channels().to_string(),
+            actual: d.channels().to_string(),
+        });
     }
     let mut f = vec![0.0f32; d.channels()];
     let mut pixels = Vec::with_capacity(d.rows() * d.cols());

@@ -122,7 +122,8 @@ unsafe fn weighted_sum_avx2<T: Element>(out: &mut [f32], rows: &[&[T]], weights:
     let n = out.len();
     let mut c = 0;
     while c + 32 <= n {
-        let (mut a0, mut a1, mut a2, mut a3) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+        let (mut a0, mut a1, mut a2, mut a3) =
+            (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
         for (row, &w) in rows.iter().zip(weights) {
             let wv = _mm256_set1_ps(w);
             let p = row.as_ptr();
@@ -178,7 +179,8 @@ unsafe fn weighted_sum_avx512<T: Element>(out: &mut [f32], rows: &[&[T]], weight
         }
     }
     while c + 64 <= n {
-        let (mut a0, mut a1, mut a2, mut a3) = (_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
+        let (mut a0, mut a1, mut a2, mut a3) =
+            (_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
         for (row, &w) in rows.iter().zip(weights) {
             let wv = _mm512_set1_ps(w);
             let p = row.as_ptr();

@@ -17,9 +17,9 @@
 //! bilinear fractions' derivatives vanish where a coordinate is clamped to the
 //! edge cells.
 
-use super::accumulate::{dot4, Element};
-use super::describe::{terms_at, Sources};
-use super::projection::{corners, Corners, Term, ViewKernel};
+use super::accumulate::{Element, dot4};
+use super::describe::{Sources, terms_at};
+use super::projection::{Corners, Term, ViewKernel, corners};
 use crate::view::{InstanceMasks, View};
 
 /// Upstream gradients for one chunk of points.
@@ -80,7 +80,14 @@ impl<T: Element> Sources<'_, T> {
 /// (`gd`) and, for each bilinearly sampled quantity (descriptors, masks), its
 /// corners and the upstream gradient's dot product with each corner value
 /// (`s_k = g·F(corner k)`). `inv_norm = 1/(δ + Σ v)`.
-pub(crate) fn view_gradient<'s>(k: &ViewKernel, t: &Term, inv_norm: f32, mu: f32, gd: f32, samples: impl Iterator<Item = &'s (Corners, [f32; 4])>) -> [f32; 3] {
+pub(crate) fn view_gradient<'s>(
+    k: &ViewKernel,
+    t: &Term,
+    inv_norm: f32,
+    mu: f32,
+    gd: f32,
+    samples: impl Iterator<Item = &'s (Corners, [f32; 4])>,
+) -> [f32; 3] {
     let [xc, yc, zc] = t.xc;
     let inv = 1.0 / zc;
     let du_dxc = [k.fx * inv, 0.0, -k.fx * xc * inv * inv];
@@ -99,7 +106,8 @@ pub(crate) fn view_gradient<'s>(k: &ViewKernel, t: &Term, inv_norm: f32, mu: f32
         coef_u += t.w * duv_u;
         coef_v += t.w * duv_v;
     }
-    let g_cam: [f32; 3] = std::array::from_fn(|a| inv_norm * (coef_d * dd_dxc[a] + coef_u * du_dxc[a] + coef_v * dv_dxc[a]));
+    let g_cam: [f32; 3] =
+        std::array::from_fn(|a| inv_norm * (coef_d * dd_dxc[a] + coef_u * du_dxc[a] + coef_v * dv_dxc[a]));
     // Rotate back to the world: ∂L/∂x = Rᵀ ∂L/∂x_c.
     let r = &k.rot;
     std::array::from_fn(|a| r[a] * g_cam[0] + r[3 + a] * g_cam[1] + r[6 + a] * g_cam[2])
@@ -116,7 +124,9 @@ fn mask_corner_dots(view: &View, t: &Term, gp: &[f32]) -> (Corners, [f32; 4]) {
         }
         InstanceMasks::Probabilities { rows, cols, num_instances, data } => {
             let cs = corners(*rows, *cols, k.height, k.width, t.uv);
-            let s = cs.index.map(|idx| data[idx * num_instances..(idx + 1) * num_instances].iter().zip(gp).map(|(a, b)| a * b).sum());
+            let s = cs.index.map(|idx| {
+                data[idx * num_instances..(idx + 1) * num_instances].iter().zip(gp).map(|(a, b)| a * b).sum()
+            });
             (cs, s)
         }
     }

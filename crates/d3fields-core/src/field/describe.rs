@@ -6,8 +6,8 @@
 //! the descriptor maps, summed with one register-blocked FMA kernel
 //! ([`super::accumulate::weighted_sum`]).
 
-use super::accumulate::{weighted_sum, Element, Store, MAX_ROWS};
-use super::projection::{corners, term, Consts, Term, ViewKernel};
+use super::accumulate::{Element, MAX_ROWS, Store, weighted_sum};
+use super::projection::{Consts, Term, ViewKernel, corners, term};
 use crate::simd::SimdLevel;
 use crate::view::{InstanceMasks, View};
 
@@ -33,7 +33,13 @@ pub(crate) struct Outputs<'o> {
 }
 
 /// The per-view terms at `x`, and `1 / (δ + Σ v)`, or `None` if no view sees `x`.
-pub(crate) fn terms_at(kernels: &[ViewKernel], depths_rel: &[Vec<f32>], consts: &Consts, x: [f32; 3], out: &mut [Term]) -> Option<f32> {
+pub(crate) fn terms_at(
+    kernels: &[ViewKernel],
+    depths_rel: &[Vec<f32>],
+    consts: &Consts,
+    x: [f32; 3],
+    out: &mut [Term],
+) -> Option<f32> {
     let mut v_sum = 0.0f32;
     for ((t, k), depth) in out.iter_mut().zip(kernels).zip(depths_rel) {
         *t = term(k, depth, consts, x);

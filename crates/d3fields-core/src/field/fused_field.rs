@@ -4,13 +4,13 @@
 use half::f16;
 use rayon::prelude::*;
 
-use super::accumulate::{Element, Store, MAX_ROWS};
+use super::accumulate::{Element, MAX_ROWS, Store};
 use super::backward::Upstream;
 use super::describe::{Outputs, Sources};
 use super::geometry::geometry_chunk;
-use super::projection::{relative_depth, Consts, ViewKernel};
+use super::projection::{Consts, ViewKernel, relative_depth};
 use super::reference::{self, ReferenceSample};
-use crate::error::{check_len, Error, Result};
+use crate::error::{Error, Result, check_len};
 use crate::params::FieldParams;
 use crate::simd::SimdLevel;
 use crate::view::{DescriptorStorage, View};
@@ -119,23 +119,40 @@ impl Field {
     /// ```
     pub fn new(views: Vec<View>, params: FieldParams) -> Result<Self> {
         if !(params.mu.is_finite() && params.mu > 0.0) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "mu", reason: format!("must be positive and finite, got {}", params.mu) });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "mu",
+                reason: format!("must be positive and finite, got {}", params.mu),
+            });
         }
         if !(params.delta.is_finite() && params.delta >= 0.0) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "delta", reason: format!("must be finite and ≥ 0, got {}", params.delta) });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "delta",
+                reason: format!("must be finite and ≥ 0, got {}", params.delta),
+            });
         }
         let first = views.first().ok_or(Error::NoViews)?;
         if views.len() > MAX_VIEWS {
-            return Err(Error::InvalidValue { location: String::new(), argument: "views", reason: format!("at most {MAX_VIEWS} views, got {}", views.len()) });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "views",
+                reason: format!("at most {MAX_VIEWS} views, got {}", views.len()),
+            });
         }
         let channels = first.descriptors().channels();
         let instances = first.masks().num_instances();
         let f16_storage = matches!(first.descriptors().storage(), DescriptorStorage::F16(_));
         let has_color = first.color().is_some();
         for (i, v) in views.iter().enumerate().skip(1) {
-            let mismatch = |what, expected: String, actual: String| Error::InconsistentViews { view: i, what, expected, actual };
+            let mismatch =
+                |what, expected: String, actual: String| Error::InconsistentViews { view: i, what, expected, actual };
             if v.descriptors().channels() != channels {
-                return Err(mismatch("descriptor channels", channels.to_string(), v.descriptors().channels().to_string()));
+                return Err(mismatch(
+                    "descriptor channels",
+                    channels.to_string(),
+                    v.descriptors().channels().to_string(),
+                ));
             }
             if v.masks().num_instances() != instances {
                 return Err(mismatch("instance count", instances.to_string(), v.masks().num_instances().to_string()));
@@ -217,7 +234,9 @@ impl Field {
         check_len("valid", valid.len(), points_in_world.len())?;
         let depths = self.depths();
         let consts = self.consts();
-        let run = |p: &[[f32; 3]], d: &mut [f32], v: &mut [bool]| geometry_chunk(self.simd, &self.kernels, &depths, &consts, p, d, v);
+        let run = |p: &[[f32; 3]], d: &mut [f32], v: &mut [bool]| {
+            geometry_chunk(self.simd, &self.kernels, &depths, &consts, p, d, v)
+        };
         if points_in_world.len() <= CHUNK_GEOMETRY {
             run(points_in_world, d, valid);
         } else {
@@ -231,7 +250,12 @@ impl Field {
 
     /// The field at the points (all of them, or `indices` into them, in that
     /// order): `d`, `valid` and the outputs asked for.
-    pub fn query(&self, points_in_world: &[[f32; 3]], indices: Option<&[usize]>, outputs: QueryOutputs) -> Result<Samples> {
+    pub fn query(
+        &self,
+        points_in_world: &[[f32; 3]],
+        indices: Option<&[usize]>,
+        outputs: QueryOutputs,
+    ) -> Result<Samples> {
         let gathered;
         let points = match indices {
             Some(idx) => {
@@ -239,7 +263,11 @@ impl Field {
                     return Err(Error::InvalidValue {
                         location: String::new(),
                         argument: "indices",
-                        reason: format!("index {} at position {bad} is out of range for {} points", idx[bad], points_in_world.len()),
+                        reason: format!(
+                            "index {} at position {bad} is out of range for {} points",
+                            idx[bad],
+                            points_in_world.len()
+                        ),
                     });
                 }
                 gathered = idx.iter().map(|&i| points_in_world[i]).collect::<Vec<_>>();
@@ -269,10 +297,20 @@ impl Field {
 
     /// The descriptor pass into preallocated outputs: `features` N × C,
     /// `masks` N × M, `color` N × 3; pass an empty slice to skip one.
-    pub fn describe_into(&self, points_in_world: &[[f32; 3]], features: &mut [f32], masks: &mut [f32], color: &mut [f32]) -> Result<()> {
+    pub fn describe_into(
+        &self,
+        points_in_world: &[[f32; 3]],
+        features: &mut [f32],
+        masks: &mut [f32],
+        color: &mut [f32],
+    ) -> Result<()> {
         check_points(points_in_world)?;
         let n = points_in_world.len();
-        for (name, buf, width) in [("features", features.len(), self.channels), ("masks", masks.len(), self.instances), ("color", color.len(), 3)] {
+        for (name, buf, width) in [
+            ("features", features.len(), self.channels),
+            ("masks", masks.len(), self.instances),
+            ("color", color.len(), 3),
+        ] {
             if buf != 0 {
                 check_len(name, buf, n * width)?;
             }
@@ -299,7 +337,12 @@ impl Field {
     }
 
     /// [`Field::backward`] into a preallocated output.
-    pub fn backward_into(&self, points_in_world: &[[f32; 3]], cotangents: Cotangents<'_>, grad_x: &mut [[f32; 3]]) -> Result<()> {
+    pub fn backward_into(
+        &self,
+        points_in_world: &[[f32; 3]],
+        cotangents: Cotangents<'_>,
+        grad_x: &mut [[f32; 3]],
+    ) -> Result<()> {
         check_points(points_in_world)?;
         let n = points_in_world.len();
         check_len("grad_x", grad_x.len(), n)?;
@@ -319,7 +362,11 @@ impl Field {
         }
         for (name, g) in [("grad_d", grad_d), ("grad_f", cotangents.grad_f), ("grad_p", cotangents.grad_p)] {
             if let Some(k) = g.iter().position(|v| !v.is_finite()) {
-                return Err(Error::InvalidValue { location: String::new(), argument: name, reason: format!("element {k} is not finite") });
+                return Err(Error::InvalidValue {
+                    location: String::new(),
+                    argument: name,
+                    reason: format!("element {k} is not finite"),
+                });
             }
         }
         let cot = Cotangents { grad_d, ..cotangents };
@@ -361,7 +408,6 @@ impl Field {
             store,
         }
     }
-
 }
 
 /// The views' descriptor data, borrowed, in its storage type.
@@ -379,7 +425,8 @@ impl<T: Element> Sources<'_, T> {
             return;
         }
         // Split every output into per-chunk pieces (empty outputs give empty pieces).
-        let (fs, ms, cs) = (split_rows(features, c, chunks), split_rows(masks, m, chunks), split_rows(color, 3, chunks));
+        let (fs, ms, cs) =
+            (split_rows(features, c, chunks), split_rows(masks, m, chunks), split_rows(color, 3, chunks));
         points
             .par_chunks(CHUNK_DESCRIBE)
             .zip(fs.into_par_iter().zip(ms.into_par_iter().zip(cs.into_par_iter())))
@@ -390,10 +437,16 @@ impl<T: Element> Sources<'_, T> {
 impl<T: Element> Sources<'_, T> {
     fn backward_all(&self, points: &[[f32; 3]], cot: Cotangents<'_>, out: &mut [[f32; 3]]) {
         let (c, m) = (self.channels, self.instances);
-        out.par_chunks_mut(CHUNK_BACKWARD).zip(points.par_chunks(CHUNK_BACKWARD)).enumerate().for_each(|(k, (o, p))| {
-            let up = Upstream { grad_d: piece(cot.grad_d, 1, k), grad_f: piece(cot.grad_f, c, k), grad_p: piece(cot.grad_p, m, k) };
-            self.backward_chunk(p, up, o);
-        });
+        out.par_chunks_mut(CHUNK_BACKWARD).zip(points.par_chunks(CHUNK_BACKWARD)).enumerate().for_each(
+            |(k, (o, p))| {
+                let up = Upstream {
+                    grad_d: piece(cot.grad_d, 1, k),
+                    grad_f: piece(cot.grad_f, c, k),
+                    grad_p: piece(cot.grad_p, m, k),
+                };
+                self.backward_chunk(p, up, o);
+            },
+        );
     }
 }
 
@@ -408,11 +461,7 @@ fn split_rows(buf: &mut [f32], width: usize, chunks: usize) -> Vec<&mut [f32]> {
 
 /// Rows `k·CHUNK_BACKWARD..` of an upstream gradient of `width` values per point (empty stays empty).
 fn piece(g: &[f32], width: usize, k: usize) -> &[f32] {
-    if g.is_empty() {
-        &[]
-    } else {
-        &g[k * CHUNK_BACKWARD * width..((k + 1) * CHUNK_BACKWARD * width).min(g.len())]
-    }
+    if g.is_empty() { &[] } else { &g[k * CHUNK_BACKWARD * width..((k + 1) * CHUNK_BACKWARD * width).min(g.len())] }
 }
 
 fn check_points(points: &[[f32; 3]]) -> Result<()> {
@@ -425,4 +474,3 @@ fn check_points(points: &[[f32; 3]]) -> Result<()> {
     }
     Ok(())
 }
-

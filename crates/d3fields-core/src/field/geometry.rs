@@ -7,7 +7,7 @@
 //! gathers for the depth reads), the AVX2 kernel 8 (gathers for both), the
 //! scalar fallback one. One explicit `match` on [`SimdLevel`] chooses.
 
-use super::projection::{term, Consts, ViewKernel};
+use super::projection::{Consts, ViewKernel, term};
 use crate::params::DepthInterp;
 use crate::simd::SimdLevel;
 
@@ -103,9 +103,33 @@ unsafe fn geometry_avx2(
         let mut v_sum = zero;
         for (k, depth) in kernels.iter().zip(depths_rel) {
             let r = &k.rot;
-            let xc = _mm256_fmadd_ps(_mm256_set1_ps(r[0]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[1]), y, _mm256_fmadd_ps(_mm256_set1_ps(r[2]), z, _mm256_set1_ps(k.trans[0]))));
-            let yc = _mm256_fmadd_ps(_mm256_set1_ps(r[3]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[4]), y, _mm256_fmadd_ps(_mm256_set1_ps(r[5]), z, _mm256_set1_ps(k.trans[1]))));
-            let zc = _mm256_fmadd_ps(_mm256_set1_ps(r[6]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[7]), y, _mm256_fmadd_ps(_mm256_set1_ps(r[8]), z, _mm256_set1_ps(k.trans[2]))));
+            let xc = _mm256_fmadd_ps(
+                _mm256_set1_ps(r[0]),
+                x,
+                _mm256_fmadd_ps(
+                    _mm256_set1_ps(r[1]),
+                    y,
+                    _mm256_fmadd_ps(_mm256_set1_ps(r[2]), z, _mm256_set1_ps(k.trans[0])),
+                ),
+            );
+            let yc = _mm256_fmadd_ps(
+                _mm256_set1_ps(r[3]),
+                x,
+                _mm256_fmadd_ps(
+                    _mm256_set1_ps(r[4]),
+                    y,
+                    _mm256_fmadd_ps(_mm256_set1_ps(r[5]), z, _mm256_set1_ps(k.trans[1])),
+                ),
+            );
+            let zc = _mm256_fmadd_ps(
+                _mm256_set1_ps(r[6]),
+                x,
+                _mm256_fmadd_ps(
+                    _mm256_set1_ps(r[7]),
+                    y,
+                    _mm256_fmadd_ps(_mm256_set1_ps(r[8]), z, _mm256_set1_ps(k.trans[2])),
+                ),
+            );
             let in_front = _mm256_cmp_ps::<_CMP_GT_OQ>(zc, min_z);
             let inv = _mm256_div_ps(one, zc);
             let u = _mm256_fmadd_ps(_mm256_set1_ps(k.fx), _mm256_mul_ps(xc, inv), _mm256_set1_ps(k.cx));
@@ -118,7 +142,10 @@ unsafe fn geometry_avx2(
                 let pu = _mm256_floor_ps(_mm256_add_ps(u, half));
                 let pv = _mm256_floor_ps(_mm256_add_ps(v, half));
                 let inside = _mm256_and_ps(
-                    _mm256_and_ps(in_front, _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(pu, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(pu, wm1))),
+                    _mm256_and_ps(
+                        in_front,
+                        _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(pu, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(pu, wm1)),
+                    ),
                     _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(pv, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(pv, hm1)),
                 );
                 let iu = _mm256_cvttps_epi32(_mm256_and_ps(pu, inside));
@@ -129,7 +156,10 @@ unsafe fn geometry_avx2(
                 (reading_ok(inside, dep), dep)
             } else {
                 let inside = _mm256_and_ps(
-                    _mm256_and_ps(in_front, _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(u, wm1))),
+                    _mm256_and_ps(
+                        in_front,
+                        _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(u, wm1)),
+                    ),
                     _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(v, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(v, hm1)),
                 );
                 let u_in = _mm256_and_ps(u, inside);
@@ -167,7 +197,11 @@ unsafe fn geometry_avx2(
                 (ok, dep)
             };
             // d = (r' − t_z) − R₃·x (see projection.rs: depth relative to the world origin).
-            let r_rel = _mm256_fmadd_ps(_mm256_set1_ps(r[6]), x, _mm256_fmadd_ps(_mm256_set1_ps(r[7]), y, _mm256_mul_ps(_mm256_set1_ps(r[8]), z)));
+            let r_rel = _mm256_fmadd_ps(
+                _mm256_set1_ps(r[6]),
+                x,
+                _mm256_fmadd_ps(_mm256_set1_ps(r[7]), y, _mm256_mul_ps(_mm256_set1_ps(r[8]), z)),
+            );
             let di = _mm256_sub_ps(dep, r_rel);
             let vis = _mm256_and_ps(reading, _mm256_cmp_ps::<_CMP_GT_OQ>(di, neg_mu));
             let dcl = _mm256_min_ps(_mm256_max_ps(di, neg_mu), mu);
@@ -253,8 +287,10 @@ unsafe fn geometry_avx512(
         for (k, depth) in kernels.iter().zip(depths_rel) {
             let r = &k.rot;
             let s = _mm512_set1_ps;
-            let xc = _mm512_fmadd_ps(s(r[0]), x, _mm512_fmadd_ps(s(r[1]), y, _mm512_fmadd_ps(s(r[2]), z, s(k.trans[0]))));
-            let yc = _mm512_fmadd_ps(s(r[3]), x, _mm512_fmadd_ps(s(r[4]), y, _mm512_fmadd_ps(s(r[5]), z, s(k.trans[1]))));
+            let xc =
+                _mm512_fmadd_ps(s(r[0]), x, _mm512_fmadd_ps(s(r[1]), y, _mm512_fmadd_ps(s(r[2]), z, s(k.trans[0]))));
+            let yc =
+                _mm512_fmadd_ps(s(r[3]), x, _mm512_fmadd_ps(s(r[4]), y, _mm512_fmadd_ps(s(r[5]), z, s(k.trans[1]))));
             let r_rel = _mm512_fmadd_ps(s(r[6]), x, _mm512_fmadd_ps(s(r[7]), y, _mm512_mul_ps(s(r[8]), z)));
             let zc = _mm512_add_ps(r_rel, s(k.trans[2]));
             let in_front = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(zc, min_z);

@@ -12,6 +12,6 @@ pub mod geometry;
 pub(crate) mod projection;
 pub mod reference;
 
-pub use fused_field::{Cotangents, Field, Geometry, QueryOutputs, Samples, MAX_VIEWS};
 pub(crate) use fused_field::Storage;
+pub use fused_field::{Cotangents, Field, Geometry, MAX_VIEWS, QueryOutputs, Samples};
 pub use reference::ReferenceSample;

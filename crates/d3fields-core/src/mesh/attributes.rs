@@ -117,10 +117,18 @@ impl VertexAttributes {
         self.grad_d.resize(n, 1.0);
         self.normals_in_world.resize(n, [0.0; 3]);
         match outputs.normals {
-            NormalMethod::Analytic => field.backward_into(points, Cotangents { grad_d: &self.grad_d, ..Cotangents::default() }, &mut self.normals_in_world)?,
+            NormalMethod::Analytic => field.backward_into(
+                points,
+                Cotangents { grad_d: &self.grad_d, ..Cotangents::default() },
+                &mut self.normals_in_world,
+            )?,
             NormalMethod::CentralDifference { h_m } => {
                 if !(h_m.is_finite() && h_m > 0.0) {
-                    return Err(Error::InvalidValue { location: String::new(), argument: "h_m", reason: format!("must be positive and finite, got {h_m}") });
+                    return Err(Error::InvalidValue {
+                        location: String::new(),
+                        argument: "h_m",
+                        reason: format!("must be positive and finite, got {h_m}"),
+                    });
                 }
                 // Probes x ± h e_a, six per vertex.
                 self.probes.clear();
@@ -140,7 +148,11 @@ impl VertexAttributes {
                     let (d, v) = (&self.probe_d[6 * k..6 * k + 6], &self.probe_valid[6 * k..6 * k + 6]);
                     // An invalid probe has no distance: the whole gradient is then
                     // unknown (zero), and the face normal takes over below.
-                    *g = if v.iter().all(|&b| b) { std::array::from_fn(|a| (d[2 * a] - d[2 * a + 1]) / (2.0 * h_m)) } else { [0.0; 3] };
+                    *g = if v.iter().all(|&b| b) {
+                        std::array::from_fn(|a| (d[2 * a] - d[2 * a + 1]) / (2.0 * h_m))
+                    } else {
+                        [0.0; 3]
+                    };
                 }
             }
         }

@@ -94,7 +94,12 @@ impl Mesh {
     /// directions (boundary or non-manifold edges), as vertex pairs
     /// `(low, high)`. Empty for a closed, consistently oriented mesh.
     pub fn open_edges(&self) -> Vec<(u32, u32)> {
-        let mut directed: Vec<(u32, u32)> = self.triangles.iter().flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]).filter(|(a, b)| a != b).collect();
+        let mut directed: Vec<(u32, u32)> = self
+            .triangles
+            .iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .filter(|(a, b)| a != b)
+            .collect();
         directed.sort_unstable();
         let mut open = Vec::new();
         for &(a, b) in &directed {
@@ -179,15 +184,31 @@ impl MarchingCubes {
     }
 
     /// [`MarchingCubes::extract`] into an existing mesh (its buffers are reused).
-    pub fn extract_into(&mut self, grid: &Grid, d: &[f32], valid: &[bool], params: &MeshParams, mesh: &mut Mesh) -> Result<()> {
+    pub fn extract_into(
+        &mut self,
+        grid: &Grid,
+        d: &[f32],
+        valid: &[bool],
+        params: &MeshParams,
+        mesh: &mut Mesh,
+    ) -> Result<()> {
         let n = grid.len();
         for (argument, len) in [("d", d.len()), ("valid", valid.len())] {
             if len != n {
-                return Err(Error::Shape { location: String::new(), argument, expected: format!("{n} elements (grid {:?})", grid.dims), actual: format!("{len} elements") });
+                return Err(Error::Shape {
+                    location: String::new(),
+                    argument,
+                    expected: format!("{n} elements (grid {:?})", grid.dims),
+                    actual: format!("{len} elements"),
+                });
             }
         }
         if !(grid.step.is_finite() && grid.step > 0.0) || !grid.min.iter().all(|v| v.is_finite()) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "grid", reason: format!("needs a positive finite step and a finite min, got {grid:?}") });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "grid",
+                reason: format!("needs a positive finite step and a finite min, got {grid:?}"),
+            });
         }
         if n == 0 {
             mesh.positions_in_world.clear();
@@ -195,10 +216,18 @@ impl MarchingCubes {
             return Ok(());
         }
         if !params.iso_m.is_finite() {
-            return Err(Error::InvalidValue { location: String::new(), argument: "iso_m", reason: format!("must be finite, got {}", params.iso_m) });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "iso_m",
+                reason: format!("must be finite, got {}", params.iso_m),
+            });
         }
         if n > (u32::MAX / 4) as usize {
-            return Err(Error::InvalidValue { location: String::new(), argument: "grid", reason: format!("{n} nodes exceed the u32 vertex index range") });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "grid",
+                reason: format!("{n} nodes exceed the u32 vertex index range"),
+            });
         }
         let table = case_table();
         let [nx, ny, nz] = grid.dims;
@@ -224,7 +253,11 @@ impl MarchingCubes {
             })
             .min();
         if let Some(k) = bad {
-            return Err(Error::InvalidValue { location: format!("node {k}: "), argument: "d", reason: format!("{} at a valid node", d[k]) });
+            return Err(Error::InvalidValue {
+                location: format!("node {k}: "),
+                argument: "d",
+                reason: format!("{} at a valid node", d[k]),
+            });
         }
 
         // Pass 1: vertices on the crossing edges owned by each node layer.
@@ -235,45 +268,47 @@ impl MarchingCubes {
         }
         self.layers.resize_with(nz, Layer::default);
         let flags = &self.flags;
-        self.layers.par_iter_mut().zip(self.edge_vertex.par_chunks_mut(3 * layer_len)).enumerate().for_each(|(iz, (layer, ev))| {
-            layer.positions.clear();
-            layer.triangles.clear();
-            let base = iz * layer_len;
-            let this = &flags[base..base + layer_len];
-            let above = (iz + 1 < nz).then(|| &flags[base + layer_len..base + 2 * layer_len]);
-            // A crossing edge: both ends valid, inside bits different.
-            let crossing = |fa: u8, fb: u8| fa != fb && (fa & fb & VALID) != 0;
-            let emit = |layer: &mut Layer, ev: &mut [u32], ix: usize, iy: usize, axis: usize, kb: usize| {
-                let k = base + iy * nx + ix;
-                let (da, db) = (d[k] - iso, d[kb] - iso);
-                let t = (da / (da - db)).clamp(0.0, 1.0);
-                let mut p = grid.node(ix, iy, iz);
-                p[axis] += t * grid.step;
-                ev[3 * (iy * nx + ix) + axis] = layer.positions.len() as u32;
-                layer.positions.push(p);
-            };
-            for iy in 0..ny {
-                let row = &this[iy * nx..(iy + 1) * nx];
-                let next_row = (iy + 1 < ny).then(|| &this[(iy + 1) * nx..(iy + 2) * nx]);
-                let row_above = above.map(|a| &a[iy * nx..(iy + 1) * nx]);
-                for ix in 0..nx {
-                    let fa = row[ix];
-                    if fa & VALID == 0 {
-                        continue;
-                    }
+        self.layers.par_iter_mut().zip(self.edge_vertex.par_chunks_mut(3 * layer_len)).enumerate().for_each(
+            |(iz, (layer, ev))| {
+                layer.positions.clear();
+                layer.triangles.clear();
+                let base = iz * layer_len;
+                let this = &flags[base..base + layer_len];
+                let above = (iz + 1 < nz).then(|| &flags[base + layer_len..base + 2 * layer_len]);
+                // A crossing edge: both ends valid, inside bits different.
+                let crossing = |fa: u8, fb: u8| fa != fb && (fa & fb & VALID) != 0;
+                let emit = |layer: &mut Layer, ev: &mut [u32], ix: usize, iy: usize, axis: usize, kb: usize| {
                     let k = base + iy * nx + ix;
-                    if ix + 1 < nx && crossing(fa, row[ix + 1]) {
-                        emit(layer, ev, ix, iy, 0, k + 1);
-                    }
-                    if next_row.is_some_and(|r| crossing(fa, r[ix])) {
-                        emit(layer, ev, ix, iy, 1, k + nx);
-                    }
-                    if row_above.is_some_and(|r| crossing(fa, r[ix])) {
-                        emit(layer, ev, ix, iy, 2, k + layer_len);
+                    let (da, db) = (d[k] - iso, d[kb] - iso);
+                    let t = (da / (da - db)).clamp(0.0, 1.0);
+                    let mut p = grid.node(ix, iy, iz);
+                    p[axis] += t * grid.step;
+                    ev[3 * (iy * nx + ix) + axis] = layer.positions.len() as u32;
+                    layer.positions.push(p);
+                };
+                for iy in 0..ny {
+                    let row = &this[iy * nx..(iy + 1) * nx];
+                    let next_row = (iy + 1 < ny).then(|| &this[(iy + 1) * nx..(iy + 2) * nx]);
+                    let row_above = above.map(|a| &a[iy * nx..(iy + 1) * nx]);
+                    for ix in 0..nx {
+                        let fa = row[ix];
+                        if fa & VALID == 0 {
+                            continue;
+                        }
+                        let k = base + iy * nx + ix;
+                        if ix + 1 < nx && crossing(fa, row[ix + 1]) {
+                            emit(layer, ev, ix, iy, 0, k + 1);
+                        }
+                        if next_row.is_some_and(|r| crossing(fa, r[ix])) {
+                            emit(layer, ev, ix, iy, 1, k + nx);
+                        }
+                        if row_above.is_some_and(|r| crossing(fa, r[ix])) {
+                            emit(layer, ev, ix, iy, 2, k + layer_len);
+                        }
                     }
                 }
-            }
-        });
+            },
+        );
         self.offsets.clear();
         let mut total = 0u32;
         for layer in &self.layers {
@@ -283,7 +318,8 @@ impl MarchingCubes {
 
         // Pass 2: triangles of each cell layer (between node layers iz and iz + 1).
         let (edge_vertex, offsets) = (&self.edge_vertex, &self.offsets);
-        let corner_offset: [usize; 8] = std::array::from_fn(|c| (c & 1) + ((c >> 1) & 1) * nx + ((c >> 2) & 1) * layer_len);
+        let corner_offset: [usize; 8] =
+            std::array::from_fn(|c| (c & 1) + ((c >> 1) & 1) * nx + ((c >> 2) & 1) * layer_len);
         self.layers.par_iter_mut().enumerate().take(nz.saturating_sub(1)).for_each(|(iz, layer)| {
             for iy in 0..ny.saturating_sub(1) {
                 // The four node rows of this cell row, j = dy + 2·dz.

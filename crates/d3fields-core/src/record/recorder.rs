@@ -8,13 +8,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use foxglove::schemas::{
-    ArrowPrimitive, CameraCalibration, Color, FrameTransform, FrameTransforms, JointState, JointStates, PackedElementField, Point3, PointCloud, Pose, Quaternion, RawImage,
-    SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, TriangleListPrimitive, Vector3,
+    ArrowPrimitive, CameraCalibration, Color, FrameTransform, FrameTransforms, JointState, JointStates,
+    PackedElementField, Point3, PointCloud, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, SpherePrimitive,
+    Timestamp, TriangleListPrimitive, Vector3,
 };
 use foxglove::{Channel, Context, McapWriterHandle};
 use nalgebra::{Matrix3, Matrix4, Rotation3, UnitQuaternion};
 
-use super::{camera_frame, WORLD_FRAME};
+use super::{WORLD_FRAME, camera_frame};
 use crate::error::{Error, Result};
 use crate::view::View;
 
@@ -73,7 +74,11 @@ fn timestamp(t_ns: u64) -> Option<Timestamp> {
 fn check_time(t_ns: u64) -> Result<Option<Timestamp>> {
     match timestamp(t_ns) {
         Some(t) => Ok(Some(t)),
-        None => Err(Error::InvalidValue { location: String::new(), argument: "t_ns", reason: format!("{t_ns} ns is beyond the u32 seconds of a Foxglove timestamp") }),
+        None => Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "t_ns",
+            reason: format!("{t_ns} ns is beyond the u32 seconds of a Foxglove timestamp"),
+        }),
     }
 }
 
@@ -89,7 +94,13 @@ fn pose(m: &Matrix4<f64>) -> Pose {
 
 fn transform(parent: &str, child: &str, parent_from_child: &Matrix4<f64>, t: Option<Timestamp>) -> FrameTransform {
     let p = pose(parent_from_child);
-    FrameTransform { timestamp: t, parent_frame_id: parent.into(), child_frame_id: child.into(), translation: p.position, rotation: p.orientation }
+    FrameTransform {
+        timestamp: t,
+        parent_frame_id: parent.into(),
+        child_frame_id: child.into(),
+        translation: p.position,
+        rotation: p.orientation,
+    }
 }
 
 fn rgba(c: [u8; 3]) -> Color {
@@ -118,7 +129,18 @@ impl Recorder {
         let joints = context.channel_builder("/robot/joint_states").build();
         let keypoints = context.channel_builder("/keypoints").build();
         let pushes = context.channel_builder("/plan/pushes").build();
-        Ok(Self { context, writer: Some(writer), path, cameras: Vec::new(), tf, points, mesh, joints, keypoints, pushes })
+        Ok(Self {
+            context,
+            writer: Some(writer),
+            path,
+            cameras: Vec::new(),
+            tf,
+            points,
+            mesh,
+            joints,
+            keypoints,
+            pushes,
+        })
     }
 
     fn camera(&mut self, i: usize) -> &CameraChannels {
@@ -146,10 +168,36 @@ impl Recorder {
             let ch = self.camera(i);
             if let Some(rgb) = view.color() {
                 let data: Vec<u8> = rgb.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
-                ch.color.log_with_time(&RawImage { timestamp: t, frame_id: frame.clone(), width: w, height: h, encoding: "rgb8".into(), step: 3 * w, data: data.into() }, t_ns);
+                ch.color.log_with_time(
+                    &RawImage {
+                        timestamp: t,
+                        frame_id: frame.clone(),
+                        width: w,
+                        height: h,
+                        encoding: "rgb8".into(),
+                        step: 3 * w,
+                        data: data.into(),
+                    },
+                    t_ns,
+                );
             }
-            let depth: Vec<u8> = view.depth_m().iter().flat_map(|&d| (if d.is_finite() && d > 0.0 { d } else { 0.0 }).to_le_bytes()).collect();
-            ch.depth.log_with_time(&RawImage { timestamp: t, frame_id: frame.clone(), width: w, height: h, encoding: "32FC1".into(), step: 4 * w, data: depth.into() }, t_ns);
+            let depth: Vec<u8> = view
+                .depth_m()
+                .iter()
+                .flat_map(|&d| (if d.is_finite() && d > 0.0 { d } else { 0.0 }).to_le_bytes())
+                .collect();
+            ch.depth.log_with_time(
+                &RawImage {
+                    timestamp: t,
+                    frame_id: frame.clone(),
+                    width: w,
+                    height: h,
+                    encoding: "32FC1".into(),
+                    step: 4 * w,
+                    data: depth.into(),
+                },
+                t_ns,
+            );
             let kmat = vec![k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0];
             let pmat = vec![k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0];
             let calib = CameraCalibration {
@@ -175,11 +223,26 @@ impl Recorder {
     pub fn log_point_cloud(&mut self, t_ns: u64, points_in_world: &[[f32; 3]], colors: &[[u8; 3]]) -> Result<()> {
         let t = check_time(t_ns)?;
         if colors.len() != points_in_world.len() {
-            return Err(Error::Shape { location: String::new(), argument: "colors", expected: format!("[{}, 3]", points_in_world.len()), actual: format!("[{}, 3]", colors.len()) });
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "colors",
+                expected: format!("[{}, 3]", points_in_world.len()),
+                actual: format!("[{}, 3]", colors.len()),
+            });
         }
-        let field = |name: &str, offset: u32, ty: foxglove::schemas::packed_element_field::NumericType| PackedElementField { name: name.into(), offset, r#type: ty as i32 };
+        let field = |name: &str, offset: u32, ty: foxglove::schemas::packed_element_field::NumericType| {
+            PackedElementField { name: name.into(), offset, r#type: ty as i32 }
+        };
         use foxglove::schemas::packed_element_field::NumericType as N;
-        let fields = vec![field("x", 0, N::Float32), field("y", 4, N::Float32), field("z", 8, N::Float32), field("red", 12, N::Uint8), field("green", 13, N::Uint8), field("blue", 14, N::Uint8), field("alpha", 15, N::Uint8)];
+        let fields = vec![
+            field("x", 0, N::Float32),
+            field("y", 4, N::Float32),
+            field("z", 8, N::Float32),
+            field("red", 12, N::Uint8),
+            field("green", 13, N::Uint8),
+            field("blue", 14, N::Uint8),
+            field("alpha", 15, N::Uint8),
+        ];
         let mut data = Vec::with_capacity(points_in_world.len() * 16);
         for (p, c) in points_in_world.iter().zip(colors) {
             for v in p {
@@ -187,30 +250,62 @@ impl Recorder {
             }
             data.extend_from_slice(&[c[0], c[1], c[2], 255]);
         }
-        let msg = PointCloud { timestamp: t, frame_id: WORLD_FRAME.into(), pose: Some(pose(&Matrix4::identity())), point_stride: 16, fields, data: data.into() };
+        let msg = PointCloud {
+            timestamp: t,
+            frame_id: WORLD_FRAME.into(),
+            pose: Some(pose(&Matrix4::identity())),
+            point_stride: 16,
+            fields,
+            data: data.into(),
+        };
         self.points.log_with_time(&msg, t_ns);
         Ok(())
     }
 
     /// Logs a mesh (vertex-coloured triangle list) as entity `id` of a scene
     /// update in `world`; a later mesh with the same id replaces it.
-    pub fn log_mesh(&mut self, t_ns: u64, id: &str, positions_in_world: &[[f32; 3]], triangles: &[[u32; 3]], colors: &[[u8; 3]]) -> Result<()> {
+    pub fn log_mesh(
+        &mut self,
+        t_ns: u64,
+        id: &str,
+        positions_in_world: &[[f32; 3]],
+        triangles: &[[u32; 3]],
+        colors: &[[u8; 3]],
+    ) -> Result<()> {
         let t = check_time(t_ns)?;
         let n = positions_in_world.len();
         if colors.len() != n {
-            return Err(Error::Shape { location: String::new(), argument: "colors", expected: format!("[{n}, 3]"), actual: format!("[{}, 3]", colors.len()) });
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "colors",
+                expected: format!("[{n}, 3]"),
+                actual: format!("[{}, 3]", colors.len()),
+            });
         }
         if triangles.iter().any(|tri| tri.iter().any(|&i| i as usize >= n)) {
-            return Err(Error::InvalidValue { location: String::new(), argument: "triangles", reason: format!("an index is past {n} vertices") });
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "triangles",
+                reason: format!("an index is past {n} vertices"),
+            });
         }
         let list = TriangleListPrimitive {
             pose: Some(pose(&Matrix4::identity())),
-            points: positions_in_world.iter().map(|p| Point3 { x: p[0] as f64, y: p[1] as f64, z: p[2] as f64 }).collect(),
+            points: positions_in_world
+                .iter()
+                .map(|p| Point3 { x: p[0] as f64, y: p[1] as f64, z: p[2] as f64 })
+                .collect(),
             color: None,
             colors: colors.iter().map(|&c| rgba(c)).collect(),
             indices: triangles.iter().flatten().copied().collect(),
         };
-        let entity = SceneEntity { timestamp: t, frame_id: WORLD_FRAME.into(), id: id.into(), triangles: vec![list], ..Default::default() };
+        let entity = SceneEntity {
+            timestamp: t,
+            frame_id: WORLD_FRAME.into(),
+            id: id.into(),
+            triangles: vec![list],
+            ..Default::default()
+        };
         self.mesh.log_with_time(&SceneUpdate { deletions: vec![], entities: vec![entity] }, t_ns);
         Ok(())
     }
@@ -230,15 +325,30 @@ impl Recorder {
     pub fn log_joint_states(&mut self, t_ns: u64, names: &[&str], positions: &[f64]) -> Result<()> {
         let t = check_time(t_ns)?;
         if names.len() != positions.len() {
-            return Err(Error::Shape { location: String::new(), argument: "positions", expected: format!("{} values", names.len()), actual: format!("{} values", positions.len()) });
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "positions",
+                expected: format!("{} values", names.len()),
+                actual: format!("{} values", positions.len()),
+            });
         }
-        let joints = names.iter().zip(positions).map(|(n, &p)| JointState { name: (*n).into(), position: Some(p), ..Default::default() }).collect();
+        let joints = names
+            .iter()
+            .zip(positions)
+            .map(|(n, &p)| JointState { name: (*n).into(), position: Some(p), ..Default::default() })
+            .collect();
         self.joints.log_with_time(&JointStates { timestamp: t, joints }, t_ns);
         Ok(())
     }
 
     /// Logs keypoints as spheres of `radius_m` in `world` (entity `keypoints`).
-    pub fn log_keypoints(&mut self, t_ns: u64, points_in_world: &[[f32; 3]], radius_m: f64, color: [u8; 3]) -> Result<()> {
+    pub fn log_keypoints(
+        &mut self,
+        t_ns: u64,
+        points_in_world: &[[f32; 3]],
+        radius_m: f64,
+        color: [u8; 3],
+    ) -> Result<()> {
         let t = check_time(t_ns)?;
         let d = 2.0 * radius_m;
         let spheres = points_in_world
@@ -248,10 +358,20 @@ impl Recorder {
                 m[(0, 3)] = p[0] as f64;
                 m[(1, 3)] = p[1] as f64;
                 m[(2, 3)] = p[2] as f64;
-                SpherePrimitive { pose: Some(pose(&m)), size: Some(Vector3 { x: d, y: d, z: d }), color: Some(rgba(color)) }
+                SpherePrimitive {
+                    pose: Some(pose(&m)),
+                    size: Some(Vector3 { x: d, y: d, z: d }),
+                    color: Some(rgba(color)),
+                }
             })
             .collect();
-        let entity = SceneEntity { timestamp: t, frame_id: WORLD_FRAME.into(), id: "keypoints".into(), spheres, ..Default::default() };
+        let entity = SceneEntity {
+            timestamp: t,
+            frame_id: WORLD_FRAME.into(),
+            id: "keypoints".into(),
+            spheres,
+            ..Default::default()
+        };
         self.keypoints.log_with_time(&SceneUpdate { deletions: vec![], entities: vec![entity] }, t_ns);
         Ok(())
     }
@@ -266,9 +386,14 @@ impl Recorder {
                 let dir = e - s;
                 let len = dir.norm();
                 // Arrows point along their pose's +x axis.
-                let q = UnitQuaternion::rotation_between(&nalgebra::Vector3::x(), &dir).unwrap_or_else(|| UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), std::f64::consts::PI));
+                let q = UnitQuaternion::rotation_between(&nalgebra::Vector3::x(), &dir).unwrap_or_else(|| {
+                    UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), std::f64::consts::PI)
+                });
                 (len > 0.0).then(|| ArrowPrimitive {
-                    pose: Some(Pose { position: Some(Vector3 { x: s.x, y: s.y, z: s.z }), orientation: Some(Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }) }),
+                    pose: Some(Pose {
+                        position: Some(Vector3 { x: s.x, y: s.y, z: s.z }),
+                        orientation: Some(Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }),
+                    }),
                     shaft_length: 0.8 * len,
                     shaft_diameter: 0.01,
                     head_length: 0.2 * len,
@@ -277,7 +402,13 @@ impl Recorder {
                 })
             })
             .collect();
-        let entity = SceneEntity { timestamp: t, frame_id: WORLD_FRAME.into(), id: "pushes".into(), arrows, ..Default::default() };
+        let entity = SceneEntity {
+            timestamp: t,
+            frame_id: WORLD_FRAME.into(),
+            id: "pushes".into(),
+            arrows,
+            ..Default::default()
+        };
         self.pushes.log_with_time(&SceneUpdate { deletions: vec![], entities: vec![entity] }, t_ns);
         Ok(())
     }

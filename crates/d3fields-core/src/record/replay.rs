@@ -13,8 +13,8 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-use foxglove::schemas::{CameraCalibration, FrameTransform, FrameTransforms, RawImage};
 use foxglove::Decode;
+use foxglove::schemas::{CameraCalibration, FrameTransform, FrameTransforms, RawImage};
 use nalgebra::{Matrix4, Quaternion, Translation3, UnitQuaternion};
 
 use crate::camera::{Camera, Intrinsics};
@@ -110,14 +110,20 @@ impl Replay {
 
     fn add_transform(&mut self, t: &FrameTransform) {
         let tr = t.translation.unwrap_or_default();
-        let q = t.rotation.map_or(UnitQuaternion::identity(), |q| UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)));
+        let q = t.rotation.map_or(UnitQuaternion::identity(), |q| {
+            UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z))
+        });
         let m = Translation3::new(tr.x, tr.y, tr.z).to_homogeneous() * q.to_homogeneous();
         self.transforms.insert(t.child_frame_id.clone(), (t.parent_frame_id.clone(), m));
     }
 
     /// Log times (ns) at which at least one camera has both colour and depth.
     pub fn times_ns(&self) -> Vec<u64> {
-        self.images.iter().filter(|(_, cams)| cams.values().any(|(c, d)| c.is_some() && d.is_some())).map(|(&t, _)| t).collect()
+        self.images
+            .iter()
+            .filter(|(_, cams)| cams.values().any(|(c, d)| c.is_some() && d.is_some()))
+            .map(|(&t, _)| t)
+            .collect()
     }
 
     /// `root_T_frame` by chaining transforms up from `frame`.
@@ -130,7 +136,9 @@ impl Replay {
                     m = t * m;
                     cur = parent.clone();
                 }
-                None if cur == frame => return Err(Error::format(&self.source, format!("no transform to frame `{frame}`"))),
+                None if cur == frame => {
+                    return Err(Error::format(&self.source, format!("no transform to frame `{frame}`")));
+                }
                 None => return Ok(m),
             }
         }
@@ -141,22 +149,32 @@ impl Replay {
     /// frame id), with descriptors from `descriptors` and all-background
     /// masks.
     pub fn load(&self, t_ns: u64, descriptors: &DescriptorProvider<'_>) -> Result<Vec<View>> {
-        let cams = self.images.get(&t_ns).ok_or_else(|| Error::format(&self.source, format!("no images at t = {t_ns} ns")))?;
+        let cams =
+            self.images.get(&t_ns).ok_or_else(|| Error::format(&self.source, format!("no images at t = {t_ns} ns")))?;
         let mut views = Vec::new();
         for (frame, (color, depth)) in cams {
             let (Some(color), Some(depth)) = (color, depth) else { continue };
             let ctx = |what: &str| format!("{} (frame `{frame}`, t = {t_ns} ns): {what}", self.source);
-            let calib = self.calibrations.get(frame).ok_or_else(|| Error::format(ctx("no CameraCalibration"), "missing"))?;
+            let calib =
+                self.calibrations.get(frame).ok_or_else(|| Error::format(ctx("no CameraCalibration"), "missing"))?;
             if calib.k.len() != 9 {
-                return Err(Error::format(ctx("CameraCalibration"), format!("K has {} values, expected 9", calib.k.len())));
+                return Err(Error::format(
+                    ctx("CameraCalibration"),
+                    format!("K has {} values, expected 9", calib.k.len()),
+                ));
             }
             let (w, h) = (color.width as usize, color.height as usize);
             if (depth.width as usize, depth.height as usize) != (w, h) {
-                return Err(Error::format(ctx("depth"), format!("{}×{} but colour is {w}×{h}", depth.width, depth.height)));
+                return Err(Error::format(
+                    ctx("depth"),
+                    format!("{}×{} but colour is {w}×{h}", depth.width, depth.height),
+                ));
             }
-            let k = Intrinsics::new(calib.k[0], calib.k[4], calib.k[2], calib.k[5], w, h).map_err(|e| Error::format(ctx("CameraCalibration"), e))?;
+            let k = Intrinsics::new(calib.k[0], calib.k[4], calib.k[2], calib.k[5], w, h)
+                .map_err(|e| Error::format(ctx("CameraCalibration"), e))?;
             let world_from_cam = self.root_from(frame)?;
-            let world_to_cam = world_from_cam.try_inverse().ok_or_else(|| Error::format(ctx("transform"), "not invertible"))?;
+            let world_to_cam =
+                world_from_cam.try_inverse().ok_or_else(|| Error::format(ctx("transform"), "not invertible"))?;
             let camera = Camera::new(k, world_to_cam).map_err(|e| Error::format(ctx("transform"), e))?;
             let rgb = color_to_f32(color, w, h).map_err(|r| Error::format(ctx("colour image"), r))?;
             let depth_m = depth_to_m(depth, w, h).map_err(|r| Error::format(ctx("depth image"), r))?;

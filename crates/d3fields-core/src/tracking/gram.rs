@@ -17,10 +17,10 @@
 //! field's own ([`crate::field::backward`]). The result equals evaluating the
 //! field and its backward pass (tested against them).
 
-use crate::field::accumulate::{dot4, Element};
+use crate::field::accumulate::{Element, dot4};
 use crate::field::backward::view_gradient;
 use crate::field::describe::terms_at;
-use crate::field::projection::{corners, Consts, Corners, Term, ViewKernel};
+use crate::field::projection::{Consts, Corners, Term, ViewKernel, corners};
 use crate::field::{Field, MAX_VIEWS};
 use crate::simd::SimdLevel;
 
@@ -158,7 +158,9 @@ impl<'f, T: Element> GramLoss<'f, T> {
         for (p, out) in gw[..s].iter_mut().enumerate() {
             *out = g[p * s..(p + 1) * s].iter().zip(w).map(|(a, b)| a * b).sum::<f32>();
         }
-        let q2 = w.iter().zip(&gw).map(|(a, b)| a * b).sum::<f32>() - 2.0 * w.iter().zip(r).map(|(a, b)| a * b).sum::<f32>() + self.source_norm2[j];
+        let q2 = w.iter().zip(&gw).map(|(a, b)| a * b).sum::<f32>()
+            - 2.0 * w.iter().zip(r).map(|(a, b)| a * b).sum::<f32>()
+            + self.source_norm2[j];
         let e = q2.max(0.0).sqrt();
         let mut grad_descriptor = [0.0f32; 3];
         let mut grad_abs_d = [0.0f32; 3];
@@ -180,9 +182,9 @@ impl<'f, T: Element> GramLoss<'f, T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::field::{Cotangents, QueryOutputs, Storage};
-    use crate::synthetic::{w1_cameras, w1_scene, RenderSpec};
     use crate::FieldParams;
+    use crate::field::{Cotangents, QueryOutputs, Storage};
+    use crate::synthetic::{RenderSpec, w1_cameras, w1_scene};
 
     #[test]
     fn gram_terms_equal_the_field_and_its_backward_pass() {
@@ -191,8 +193,17 @@ mod tests {
         let views = w1_cameras(160, 120, 150.0).unwrap().iter().map(|c| scene.render(c, &spec).unwrap()).collect();
         let field = Field::new(views, FieldParams::default()).unwrap();
         // Points on and around box 2's top face, and their "source" descriptors from elsewhere.
-        let points: Vec<[f32; 3]> = (0..30).map(|i| [0.06 + 0.005 * i as f32, 0.03 + 0.003 * i as f32, -0.09 + 0.0004 * i as f32]).collect();
-        let source = field.query(&points.iter().map(|p| [p[0] + 0.01, p[1] - 0.01, p[2]]).collect::<Vec<_>>(), None, QueryOutputs::default()).unwrap().features.unwrap();
+        let points: Vec<[f32; 3]> =
+            (0..30).map(|i| [0.06 + 0.005 * i as f32, 0.03 + 0.003 * i as f32, -0.09 + 0.0004 * i as f32]).collect();
+        let source = field
+            .query(
+                &points.iter().map(|p| [p[0] + 0.01, p[1] - 0.01, p[2]]).collect::<Vec<_>>(),
+                None,
+                QueryOutputs::default(),
+            )
+            .unwrap()
+            .features
+            .unwrap();
         let Storage::F32(data) = field.storage() else { unreachable!() };
         let mut loss = GramLoss::new(&field, data, &source);
         let c = field.channels();
@@ -223,9 +234,19 @@ mod tests {
                 }
                 n_valid += 1;
                 assert!((t.d - s.d[j]).abs() < 1e-6, "d {} vs {}", t.d, s.d[j]);
-                assert!((t.descriptor_error - errors[j]).abs() < 1e-3 * (1.0 + errors[j]), "point {j}: error {} vs {}", t.descriptor_error, errors[j]);
+                assert!(
+                    (t.descriptor_error - errors[j]).abs() < 1e-3 * (1.0 + errors[j]),
+                    "point {j}: error {} vs {}",
+                    t.descriptor_error,
+                    errors[j]
+                );
                 for a in 0..3 {
-                    assert!((t.grad_descriptor[a] - gf[j][a]).abs() < 1e-2 * (1.0 + gf[j][a].abs()), "point {j} axis {a}: {} vs {}", t.grad_descriptor[a], gf[j][a]);
+                    assert!(
+                        (t.grad_descriptor[a] - gf[j][a]).abs() < 1e-2 * (1.0 + gf[j][a].abs()),
+                        "point {j} axis {a}: {} vs {}",
+                        t.grad_descriptor[a],
+                        gf[j][a]
+                    );
                     assert!((t.grad_abs_d[a] - gd[j][a]).abs() < 1e-4 * (1.0 + gd[j][a].abs()));
                 }
             }

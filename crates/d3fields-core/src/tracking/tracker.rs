@@ -30,14 +30,13 @@
 
 use rayon::prelude::*;
 
+use super::gram::{GramLoss, PointTerms};
 use crate::adam::{Adam, AdamParams};
 use crate::error::{Error, Result};
-use super::gram::{GramLoss, PointTerms};
 use crate::field::accumulate::Element;
 use crate::field::{Field, Storage};
 use crate::keypoints::Keypoints;
 use crate::so3;
-
 
 /// How keypoints may move between frames.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -169,7 +168,12 @@ impl Tracker {
             TrackingMode::Rigid => Vec::new(),
             TrackingMode::NonRigid { neighbours, .. } => neighbour_edges(&keypoints.points_in_world, neighbours),
         };
-        self.tracks.push(Track { instance: keypoints.instance, points_in_world: keypoints.points_in_world, source_descriptors: keypoints.descriptors, edges });
+        self.tracks.push(Track {
+            instance: keypoints.instance,
+            points_in_world: keypoints.points_in_world,
+            source_descriptors: keypoints.descriptors,
+            edges,
+        });
         Ok(self.tracks.len() - 1)
     }
 
@@ -186,7 +190,9 @@ impl Tracker {
     /// Tracks every instance into the frame observed by `field`, updating
     /// the keypoints. Instances are optimised in parallel.
     pub fn step(&mut self, field: &Field) -> Result<Vec<TrackStep>> {
-        if let Some(t) = self.tracks.iter().find(|t| t.source_descriptors.len() != t.points_in_world.len() * field.channels()) {
+        if let Some(t) =
+            self.tracks.iter().find(|t| t.source_descriptors.len() != t.points_in_world.len() * field.channels())
+        {
             return Err(Error::InconsistentViews {
                 view: 0,
                 what: "descriptor channels of a track",
@@ -204,7 +210,8 @@ fn neighbour_edges(points: &[[f32; 3]], k: usize) -> Vec<(usize, usize, f32)> {
     let dist = |a: &[f32; 3], b: &[f32; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f32>().sqrt();
     let mut edges = Vec::new();
     for (a, pa) in points.iter().enumerate() {
-        let mut others: Vec<(f32, usize)> = points.iter().enumerate().filter(|(b, _)| *b != a).map(|(b, pb)| (dist(pa, pb), b)).collect();
+        let mut others: Vec<(f32, usize)> =
+            points.iter().enumerate().filter(|(b, _)| *b != a).map(|(b, pb)| (dist(pa, pb), b)).collect();
         others.sort_by(|x, y| x.0.total_cmp(&y.0));
         for &(l, b) in others.iter().take(k) {
             edges.push((a.min(b), a.max(b), l));
@@ -230,7 +237,14 @@ enum Average {
 /// Data terms `w_f · mean ‖f − f_src‖ + w_d · mean |d|` at `ws.moved`
 /// (through the Gram form of [`super::gram`]), filling `ws.grad_x`.
 /// Returns (loss, number of valid points).
-fn data_terms<T: Element>(loss: &mut GramLoss<'_, T>, params: &TrackerParams, mu: f32, source: &[f32], average: Average, ws: &mut Workspace) -> (f32, usize) {
+fn data_terms<T: Element>(
+    loss: &mut GramLoss<'_, T>,
+    params: &TrackerParams,
+    mu: f32,
+    source: &[f32],
+    average: Average,
+    ws: &mut Workspace,
+) -> (f32, usize) {
     let n = ws.moved.len();
     let c = source.len() / n.max(1);
     let mut total_desc = 0.0f32;
@@ -283,12 +297,21 @@ fn track_one(field: &Field, params: &TrackerParams, track: &mut Track) -> Result
     // The Gram cache reads the descriptor rows in their storage type.
     let source = track.source_descriptors.clone();
     match field.storage() {
-        Storage::F32(data) => track_with(&mut GramLoss::new(field, data, &source), field.params().mu as f32, params, track),
-        Storage::F16(data) => track_with(&mut GramLoss::new(field, data, &source), field.params().mu as f32, params, track),
+        Storage::F32(data) => {
+            track_with(&mut GramLoss::new(field, data, &source), field.params().mu as f32, params, track)
+        }
+        Storage::F16(data) => {
+            track_with(&mut GramLoss::new(field, data, &source), field.params().mu as f32, params, track)
+        }
     }
 }
 
-fn track_with<T: Element>(loss: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, track: &mut Track) -> Result<TrackStep> {
+fn track_with<T: Element>(
+    loss: &mut GramLoss<'_, T>,
+    mu: f32,
+    params: &TrackerParams,
+    track: &mut Track,
+) -> Result<TrackStep> {
     let mut ws = Workspace::new(track.points_in_world.len());
     match params.mode {
         TrackingMode::Rigid => track_rigid(loss, mu, params, track, &mut ws),
@@ -296,13 +319,26 @@ fn track_with<T: Element>(loss: &mut GramLoss<'_, T>, mu: f32, params: &TrackerP
             let rigid = track_rigid(loss, mu, params, track, &mut ws)?;
             let offsets = TrackerParams { lr: offset_lr, lr_final: params.lr_final * offset_lr / params.lr, ..*params };
             let refined = track_non_rigid(loss, mu, &offsets, rigidity_weight, track, &mut ws)?;
-            Ok(TrackStep { loss_before: rigid.loss_before, translation_m: rigid.translation_m, rotation_rad: rigid.rotation_rad, ..refined })
+            Ok(TrackStep {
+                loss_before: rigid.loss_before,
+                translation_m: rigid.translation_m,
+                rotation_rad: rigid.rotation_rad,
+                ..refined
+            })
         }
     }
 }
 
 /// The rigid loss and its gradient in `(t, ω)` at `theta`; leaves the moved points in `ws.moved`.
-fn rigid_loss<T: Element>(loss: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, track: &Track, centroid: [f32; 3], theta: &[f32; 6], ws: &mut Workspace) -> (f32, usize, [f32; 6]) {
+fn rigid_loss<T: Element>(
+    loss: &mut GramLoss<'_, T>,
+    mu: f32,
+    params: &TrackerParams,
+    track: &Track,
+    centroid: [f32; 3],
+    theta: &[f32; 6],
+    ws: &mut Workspace,
+) -> (f32, usize, [f32; 6]) {
     let t = [theta[0], theta[1], theta[2]];
     let omega = [theta[3], theta[4], theta[5]];
     let r = so3::exp(omega);
@@ -329,7 +365,13 @@ fn rigid_loss<T: Element>(loss: &mut GramLoss<'_, T>, mu: f32, params: &TrackerP
     (total, n_valid, [g_t[0], g_t[1], g_t[2], g_w[0] + g_reg[0], g_w[1] + g_reg[1], g_w[2] + g_reg[2]])
 }
 
-fn track_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, track: &mut Track, ws: &mut Workspace) -> Result<TrackStep> {
+fn track_rigid<T: Element>(
+    gram: &mut GramLoss<'_, T>,
+    mu: f32,
+    params: &TrackerParams,
+    track: &mut Track,
+    ws: &mut Workspace,
+) -> Result<TrackStep> {
     let n = track.points_in_world.len() as f32;
     let centroid: [f32; 3] = std::array::from_fn(|k| track.points_in_world.iter().map(|p| p[k]).sum::<f32>() / n);
     let mut theta = [0.0f32; 6];
@@ -364,7 +406,14 @@ fn track_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &Tracker
     })
 }
 
-fn track_non_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &TrackerParams, rigidity: f32, track: &mut Track, ws: &mut Workspace) -> Result<TrackStep> {
+fn track_non_rigid<T: Element>(
+    gram: &mut GramLoss<'_, T>,
+    mu: f32,
+    params: &TrackerParams,
+    rigidity: f32,
+    track: &mut Track,
+    ws: &mut Workspace,
+) -> Result<TrackStep> {
     let n = track.points_in_world.len();
     let mut delta = vec![0.0f32; 3 * n];
     let mut grad = vec![0.0f32; 3 * n];
@@ -413,5 +462,10 @@ fn track_non_rigid<T: Element>(gram: &mut GramLoss<'_, T>, mu: f32, params: &Tra
             x[k] += delta[3 * j + k];
         }
     }
-    Ok(TrackStep { loss_before: first.unwrap_or(loss), loss_after: loss, valid_fraction: n_valid as f32 / n as f32, ..TrackStep::default() })
+    Ok(TrackStep {
+        loss_before: first.unwrap_or(loss),
+        loss_after: loss,
+        valid_fraction: n_valid as f32 / n as f32,
+        ..TrackStep::default()
+    })
 }

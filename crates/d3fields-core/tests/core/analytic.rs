@@ -10,7 +10,13 @@ fn plane_field(depth: f32) -> Field {
     // Descriptors constant per cell: channel 0 = 1, channel 1 = cell column.
     let (h, w) = (4, 8);
     let desc = (0..h * w).flat_map(|k| [1.0, (k % w) as f32]).collect();
-    let view = View::new(cam, vec![depth; 64 * 48], DescriptorMap::new(h, w, 2, desc).unwrap(), InstanceMasks::labels(vec![1; 64 * 48], 2).unwrap()).unwrap();
+    let view = View::new(
+        cam,
+        vec![depth; 64 * 48],
+        DescriptorMap::new(h, w, 2, desc).unwrap(),
+        InstanceMasks::labels(vec![1; 64 * 48], 2).unwrap(),
+    )
+    .unwrap();
     Field::new(vec![view], FieldParams::default()).unwrap()
 }
 
@@ -21,12 +27,12 @@ fn plane_distance_in_front_behind_and_beyond_mu() {
     let delta = 1e-6f32;
     // (z of the point, expected validity, expected d)
     let cases = [
-        (0.5, true, mu),            // far in front: truncated to +μ
-        (0.99, true, 0.01),         // in front within μ
-        (1.0, true, 0.0),           // on the surface
-        (1.015, true, -0.015),      // behind within μ
+        (0.5, true, mu),       // far in front: truncated to +μ
+        (0.99, true, 0.01),    // in front within μ
+        (1.0, true, 0.0),      // on the surface
+        (1.015, true, -0.015), // behind within μ
         (1.019, true, -0.019),
-        (1.021, false, mu),         // deeper than μ behind: not visible → invalid
+        (1.021, false, mu), // deeper than μ behind: not visible → invalid
         (3.0, false, mu),
     ];
     for &(z, valid, d_true) in &cases {

@@ -3,11 +3,11 @@
 
 use std::collections::HashMap;
 
-use d3fields_core::association::{associate, AssociationParams, ViewSegmentation};
+use d3fields_core::association::{AssociationParams, ViewSegmentation, associate};
 use d3fields_core::synthetic::{RenderSpec, Tabletop};
 use d3fields_core::{Camera, InstanceMasks, View};
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
+use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use super::scenes::random_camera;

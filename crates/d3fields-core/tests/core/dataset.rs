@@ -1,9 +1,9 @@
 //! The reference data layout: write synthetic views, load them back, and
 //! check that missing or malformed files give errors naming the file.
 
-use d3fields_core::dataset::{color_descriptor, write_frame, ReferenceLayout};
-use d3fields_core::synthetic::{RenderSpec, Tabletop};
 use d3fields_core::View;
+use d3fields_core::dataset::{ReferenceLayout, color_descriptor, write_frame};
+use d3fields_core::synthetic::{RenderSpec, Tabletop};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -18,7 +18,11 @@ fn temp_dir(name: &str) -> std::path::PathBuf {
 fn views() -> Vec<View> {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let scene = Tabletop::new(4, 5);
-    (0..3).map(|_| scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 6, grid_cols: 8, color: true }).unwrap()).collect()
+    (0..3)
+        .map(|_| {
+            scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 6, grid_cols: 8, color: true }).unwrap()
+        })
+        .collect()
 }
 
 #[test]
@@ -47,7 +51,12 @@ fn write_then_load_round_trips() {
     // Writing the loaded views again gives identical files.
     let dir2 = temp_dir("layout2");
     write_frame(&dir2, "12", &loaded).unwrap();
-    for f in ["camera_1/color/12.png", "camera_1/depth/12.png", "camera_1/camera_extrinsics.npy", "camera_1/camera_params.npy"] {
+    for f in [
+        "camera_1/color/12.png",
+        "camera_1/depth/12.png",
+        "camera_1/camera_extrinsics.npy",
+        "camera_1/camera_params.npy",
+    ] {
         assert_eq!(std::fs::read(dir.join(f)).unwrap(), std::fs::read(dir2.join(f)).unwrap(), "{f}");
     }
     std::fs::remove_dir_all(&dir).ok();

@@ -1,6 +1,8 @@
 //! Every bad input gives a typed error, never a panic.
 
-use d3fields_core::{Camera, Cotangents, DescriptorMap, Error, Field, FieldParams, Grid, InstanceMasks, Intrinsics, QueryOutputs, View};
+use d3fields_core::{
+    Camera, Cotangents, DescriptorMap, Error, Field, FieldParams, Grid, InstanceMasks, Intrinsics, QueryOutputs, View,
+};
 use nalgebra::Matrix4;
 
 fn k() -> Intrinsics {
@@ -57,7 +59,8 @@ fn bad_view_shapes_name_the_argument() {
     let masks = InstanceMasks::labels(vec![0; 48], 2).unwrap();
     let e = View::new(cam.clone(), vec![1.0; 47], desc.clone(), masks.clone()).unwrap_err();
     assert!(e.to_string().contains("depth") && e.to_string().contains("[6, 8]"), "{e}");
-    let e = View::new(cam.clone(), vec![1.0; 48], desc.clone(), InstanceMasks::labels(vec![0; 40], 2).unwrap()).unwrap_err();
+    let e = View::new(cam.clone(), vec![1.0; 48], desc.clone(), InstanceMasks::labels(vec![0; 40], 2).unwrap())
+        .unwrap_err();
     assert!(e.to_string().contains("masks"), "{e}");
     let big = DescriptorMap::new(7, 4, 2, vec![0.0; 56]).unwrap();
     assert!(View::new(cam.clone(), vec![1.0; 48], big, masks.clone()).is_err());
@@ -77,13 +80,32 @@ fn bad_view_shapes_name_the_argument() {
 #[test]
 fn bad_fields() {
     assert_eq!(Field::new(vec![], FieldParams::default()).unwrap_err(), Error::NoViews);
-    for params in [FieldParams { mu: 0.0, ..Default::default() }, FieldParams { mu: f64::NAN, ..Default::default() }, FieldParams { delta: -1.0, ..Default::default() }] {
+    for params in [
+        FieldParams { mu: 0.0, ..Default::default() },
+        FieldParams { mu: f64::NAN, ..Default::default() },
+        FieldParams { delta: -1.0, ..Default::default() },
+    ] {
         assert!(Field::new(vec![view()], params).is_err());
     }
     let cam = Camera::new(k(), Matrix4::identity()).unwrap();
-    let other_c = View::new(cam.clone(), vec![1.0; 48], DescriptorMap::new(3, 4, 3, vec![0.0; 36]).unwrap(), InstanceMasks::labels(vec![0; 48], 2).unwrap()).unwrap();
-    assert!(matches!(Field::new(vec![view(), other_c], FieldParams::default()), Err(Error::InconsistentViews { view: 1, .. })));
-    let other_m = View::new(cam, vec![1.0; 48], DescriptorMap::new(3, 4, 2, vec![0.0; 24]).unwrap(), InstanceMasks::labels(vec![0; 48], 3).unwrap()).unwrap();
+    let other_c = View::new(
+        cam.clone(),
+        vec![1.0; 48],
+        DescriptorMap::new(3, 4, 3, vec![0.0; 36]).unwrap(),
+        InstanceMasks::labels(vec![0; 48], 2).unwrap(),
+    )
+    .unwrap();
+    assert!(matches!(
+        Field::new(vec![view(), other_c], FieldParams::default()),
+        Err(Error::InconsistentViews { view: 1, .. })
+    ));
+    let other_m = View::new(
+        cam,
+        vec![1.0; 48],
+        DescriptorMap::new(3, 4, 2, vec![0.0; 24]).unwrap(),
+        InstanceMasks::labels(vec![0; 48], 3).unwrap(),
+    )
+    .unwrap();
     assert!(Field::new(vec![view(), other_m], FieldParams::default()).is_err());
     assert!(Field::new(vec![view(), view().with_f16_descriptors()], FieldParams::default()).is_err());
     assert!(Field::new(vec![view(), view().with_color(vec![0.0; 144]).unwrap()], FieldParams::default()).is_err());
@@ -97,7 +119,10 @@ fn bad_queries() {
     assert!(e.to_string().contains("point 1"), "{e}");
     assert!(field.geometry(&[[f32::INFINITY, 0.0, 0.0]]).is_err());
     assert!(field.query(&[[0.0; 3]], Some(&[1]), QueryOutputs::default()).is_err());
-    assert_eq!(field.query(&[[0.0; 3]], None, QueryOutputs { color: true, ..Default::default() }).unwrap_err(), Error::Missing("colour"));
+    assert_eq!(
+        field.query(&[[0.0; 3]], None, QueryOutputs { color: true, ..Default::default() }).unwrap_err(),
+        Error::Missing("colour")
+    );
     let mut d = vec![0.0; 1];
     let mut v = vec![false; 2];
     assert!(field.geometry_into(&[[0.0; 3]], &mut d, &mut v).is_err());

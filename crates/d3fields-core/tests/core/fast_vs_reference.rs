@@ -33,7 +33,9 @@ fn check(seed: u64, channels: usize, interp: DepthInterp, level: SimdLevel, f16:
     // f16 storage rounds the stored values by up to 2^-11 relative.
     let tol_f = if f16 { 1e-3 } else { 1e-5 };
     for (n, r) in reference.iter().enumerate() {
-        if near_discontinuity(&field, pts64[n], 1e-3, 1e-5) || (interp == DepthInterp::Bilinear && near_depth_edge(&field, pts64[n], 0.03)) {
+        if near_discontinuity(&field, pts64[n], 1e-3, 1e-5)
+            || (interp == DepthInterp::Bilinear && near_depth_edge(&field, pts64[n], 0.03))
+        {
             continue;
         }
         let scale = pts64[n].iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
@@ -46,7 +48,12 @@ fn check(seed: u64, channels: usize, interp: DepthInterp, level: SimdLevel, f16:
         for k in 0..c {
             let e = (features[n * c + k] as f64 - r.features[k]).abs() / scale;
             max_f = max_f.max(e);
-            assert!(e <= tol_f, "seed {seed} {level:?} point {n} channel {k}: {} vs {}", features[n * c + k], r.features[k]);
+            assert!(
+                e <= tol_f,
+                "seed {seed} {level:?} point {n} channel {k}: {} vs {}",
+                features[n * c + k],
+                r.features[k]
+            );
         }
         for k in 0..m {
             assert!((masks[n * m + k] as f64 - r.masks[k]).abs() <= 1e-5 * scale, "seed {seed} point {n} mask {k}");
@@ -58,7 +65,9 @@ fn check(seed: u64, channels: usize, interp: DepthInterp, level: SimdLevel, f16:
     }
     assert!(checked > if interp == DepthInterp::Bilinear { 2000 } else { 3800 }, "only {checked} points checked");
     assert!(n_valid > 500, "only {n_valid} valid points: the scene does not exercise the field");
-    eprintln!("seed {seed} C={channels} {interp:?} {level:?} f16={f16}: max rel err d {max_d:.2e}, f {max_f:.2e} over {checked} points");
+    eprintln!(
+        "seed {seed} C={channels} {interp:?} {level:?} f16={f16}: max rel err d {max_d:.2e}, f {max_f:.2e} over {checked} points"
+    );
     n_valid
 }
 

@@ -1,19 +1,21 @@
 //! The goal region's distance transform and cost.
 
-use d3fields_core::goal_region::{squared_distance_transform, GoalRegion};
+use d3fields_core::goal_region::{GoalRegion, squared_distance_transform};
 use d3fields_core::{Camera, Intrinsics};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn top_down(width: usize, height: usize) -> Camera {
-    let k = Intrinsics::new(200.0, 200.0, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height).unwrap();
+    let k =
+        Intrinsics::new(200.0, 200.0, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height).unwrap();
     Camera::look_at(k, Point3::new(0.0, 0.0, 1.0), Point3::new(0.0, 0.0, 0.0), Vector3::y()).unwrap()
 }
 
 /// The slow definition: the minimum over every region pixel.
 fn brute_force(inside: &[bool], width: usize) -> Vec<f32> {
-    let region: Vec<(i64, i64)> = inside.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| ((i % width) as i64, (i / width) as i64)).collect();
+    let region: Vec<(i64, i64)> =
+        inside.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| ((i % width) as i64, (i / width) as i64)).collect();
     (0..inside.len())
         .map(|i| {
             let (u, v) = ((i % width) as i64, (i / width) as i64);
@@ -45,10 +47,12 @@ fn cost_of_points_on_a_ring_around_a_disc_is_the_squared_gap() {
     let c = region.centroid_px();
     assert!((c[0] - 100.0).abs() < 0.1 && (c[1] - 100.0).abs() < 0.1, "centroid {c:?}");
     // Points at 0.2 m from the centre (40 px): 20 px outside the disc, in every direction.
-    let ring: Vec<[f32; 3]> = (0..16).map(|k| {
-        let a = k as f32 * std::f32::consts::TAU / 16.0;
-        [0.2 * a.cos(), 0.2 * a.sin(), 0.0]
-    }).collect();
+    let ring: Vec<[f32; 3]> = (0..16)
+        .map(|k| {
+            let a = k as f32 * std::f32::consts::TAU / 16.0;
+            [0.2 * a.cos(), 0.2 * a.sin(), 0.0]
+        })
+        .collect();
     let cost = region.cost(&ring).unwrap();
     assert!((cost.sqrt() - 20.0).abs() < 1.0, "rms distance {} px, expected 20", cost.sqrt());
     assert_eq!(region.fraction_inside(&ring), 0.0);

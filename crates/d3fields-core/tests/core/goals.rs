@@ -1,9 +1,9 @@
 //! Goal-image correspondence (Eq. 7) and the reference-camera cost (Eq. 8).
 
-use d3fields_core::correspondence::{goal_correspondence, CorrespondenceParams, GoalImage};
+use d3fields_core::correspondence::{CorrespondenceParams, GoalImage, goal_correspondence};
 use d3fields_core::goal_cost::{GoalCost, GoalTerm};
-use d3fields_core::keypoints::{sample_keypoints, KeypointParams};
-use d3fields_core::synthetic::{w1_cameras, w1_scene, Motion, RenderSpec};
+use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
+use d3fields_core::synthetic::{Motion, RenderSpec, w1_cameras, w1_scene};
 use d3fields_core::{Camera, DescriptorMap, Field, FieldParams, InstanceMasks, Intrinsics};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -19,12 +19,20 @@ fn correspondence_finds_the_moved_instance_in_the_goal_image() {
     let mut scene = w1_scene(32, 9);
     let spec = RenderSpec { grid_rows: 24, grid_cols: 32, color: false };
     let cams = w1_cameras(320, 240, 300.0).unwrap();
-    let field = Field::new(cams.iter().map(|c| scene.render(c, &spec).unwrap()).collect(), FieldParams::default()).unwrap();
+    let field =
+        Field::new(cams.iter().map(|c| scene.render(c, &spec).unwrap()).collect(), FieldParams::default()).unwrap();
     let k = 1;
     let b = scene.boxes[k];
-    let bounds = ([b.min[0] as f32 - 0.03, b.min[1] as f32 - 0.03, b.min[2] as f32 - 0.02], [b.max[0] as f32 + 0.03, b.max[1] as f32 + 0.03, b.max[2] as f32 + 0.03]);
+    let bounds = (
+        [b.min[0] as f32 - 0.03, b.min[1] as f32 - 0.03, b.min[2] as f32 - 0.02],
+        [b.max[0] as f32 + 0.03, b.max[1] as f32 + 0.03, b.max[2] as f32 + 0.03],
+    );
     let kp = sample_keypoints(&field, k + 1, bounds, &KeypointParams::default()).unwrap();
-    let object: Vec<Point3<f64>> = kp.points_in_world.iter().map(|p| scene.world_to_object(k, Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))).collect();
+    let object: Vec<Point3<f64>> = kp
+        .points_in_world
+        .iter()
+        .map(|p| scene.world_to_object(k, Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)))
+        .collect();
 
     // The goal: the same box moved and turned, seen from above.
     scene.motions[k] = Motion { yaw: 30f64.to_radians(), translation: [-0.08, 0.05, 0.0] };
@@ -32,7 +40,9 @@ fn correspondence_finds_the_moved_instance_in_the_goal_image() {
     let goal_view = scene.render(&reference, &spec).unwrap();
     let InstanceMasks::Labels { labels, .. } = goal_view.masks() else { unreachable!() };
     let goal = GoalImage::new(goal_view.descriptors().clone(), 320, 240, Some(labels.clone())).unwrap();
-    let corr = goal_correspondence(&goal, &kp.descriptors, &CorrespondenceParams { instance: Some(2), ..Default::default() }).unwrap();
+    let corr =
+        goal_correspondence(&goal, &kp.descriptors, &CorrespondenceParams { instance: Some(2), ..Default::default() })
+            .unwrap();
     let mut errors: Vec<f32> = object
         .iter()
         .zip(&corr.points_px)
@@ -48,7 +58,10 @@ fn correspondence_finds_the_moved_instance_in_the_goal_image() {
     assert!(median <= 1.5 * patch, "median {median} px > 1.5 patches ({patch} px)");
     assert!(corr.confidence.iter().all(|c| (0.0..=1.0).contains(c)));
     // Without the instance mask the search covers the whole image; a label nobody carries is an error.
-    assert!(goal_correspondence(&goal, &kp.descriptors, &CorrespondenceParams { instance: Some(9), ..Default::default() }).is_err());
+    assert!(
+        goal_correspondence(&goal, &kp.descriptors, &CorrespondenceParams { instance: Some(9), ..Default::default() })
+            .is_err()
+    );
     assert!(goal_correspondence(&goal, &kp.descriptors[..5], &CorrespondenceParams::default()).is_err());
 }
 
@@ -70,7 +83,9 @@ fn softmax_of_an_exact_match_is_the_cell_centre() {
 fn random_cost(seed: u64) -> (GoalCost, Vec<[f32; 3]>) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = 12;
-    let points: Vec<[f32; 3]> = (0..n).map(|_| [rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(-0.15..0.0)]).collect();
+    let points: Vec<[f32; 3]> = (0..n)
+        .map(|_| [rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(-0.15..0.0)])
+        .collect();
     let terms = (0..2)
         .map(|t| {
             let idx: Vec<usize> = (0..n).filter(|i| i % 2 == t || i % 3 == 0).collect();
@@ -103,7 +118,8 @@ fn cost_gradient_matches_finite_differences_and_batches_agree() {
         }
     }
     // A batch of shifted copies equals the costs one by one.
-    let sets: Vec<[f32; 3]> = (0..5).flat_map(|b| points.iter().map(move |p| [p[0] + 0.01 * b as f32, p[1], p[2]])).collect();
+    let sets: Vec<[f32; 3]> =
+        (0..5).flat_map(|b| points.iter().map(move |p| [p[0] + 0.01 * b as f32, p[1], p[2]])).collect();
     let mut batch = vec![0.0; 5];
     cost.cost_batch(&sets, &mut batch).unwrap();
     for b in 0..5 {
@@ -117,13 +133,53 @@ fn cost_gradient_matches_finite_differences_and_batches_agree() {
 fn cost_is_zero_at_the_goal_and_terms_are_validated() {
     let cam = top_down_camera();
     let points = [[0.05f32, -0.02, -0.1], [-0.1, 0.1, -0.15]];
-    let goal_px: Vec<[f32; 2]> = points.iter().map(|p| {
-        let (u, v, _) = cam.project(Point3::new(p[0] as f64, p[1] as f64, p[2] as f64));
-        [u as f32, v as f32]
-    }).collect();
-    let cost = GoalCost::new(2, vec![GoalTerm { camera: cam.clone(), keypoint_indices: vec![0, 1], goal_px: goal_px.clone(), weights: vec![1.0, 1.0] }]).unwrap();
+    let goal_px: Vec<[f32; 2]> = points
+        .iter()
+        .map(|p| {
+            let (u, v, _) = cam.project(Point3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            [u as f32, v as f32]
+        })
+        .collect();
+    let cost = GoalCost::new(
+        2,
+        vec![GoalTerm {
+            camera: cam.clone(),
+            keypoint_indices: vec![0, 1],
+            goal_px: goal_px.clone(),
+            weights: vec![1.0, 1.0],
+        }],
+    )
+    .unwrap();
     assert!(cost.cost(&points).unwrap() < 1e-6);
-    assert!(GoalCost::new(1, vec![GoalTerm { camera: cam.clone(), keypoint_indices: vec![0, 1], goal_px: goal_px.clone(), weights: vec![1.0, 1.0] }]).is_err());
-    assert!(GoalCost::new(2, vec![GoalTerm { camera: cam.clone(), keypoint_indices: vec![0, 1], goal_px: goal_px.clone(), weights: vec![1.0] }]).is_err());
-    assert!(GoalCost::new(2, vec![GoalTerm { camera: cam, keypoint_indices: vec![0, 1], goal_px, weights: vec![f32::NAN, 1.0] }]).is_err());
+    assert!(
+        GoalCost::new(
+            1,
+            vec![GoalTerm {
+                camera: cam.clone(),
+                keypoint_indices: vec![0, 1],
+                goal_px: goal_px.clone(),
+                weights: vec![1.0, 1.0]
+            }]
+        )
+        .is_err()
+    );
+    assert!(
+        GoalCost::new(
+            2,
+            vec![GoalTerm {
+                camera: cam.clone(),
+                keypoint_indices: vec![0, 1],
+                goal_px: goal_px.clone(),
+                weights: vec![1.0]
+            }]
+        )
+        .is_err()
+    );
+    assert!(
+        GoalCost::new(
+            2,
+            vec![GoalTerm { camera: cam, keypoint_indices: vec![0, 1], goal_px, weights: vec![f32::NAN, 1.0] }]
+        )
+        .is_err()
+    );
 }

@@ -4,12 +4,16 @@ use d3fields_core::field::reference::{grid_corners, view_term};
 use d3fields_core::{DepthInterp, QueryOutputs, SimdLevel};
 use proptest::prelude::*;
 
-use super::scenes::{random_scene, to_f64, Scene};
+use super::scenes::{Scene, random_scene, to_f64};
 
 fn scene(seed: u64) -> &'static Scene {
     use std::sync::OnceLock;
     static SCENES: OnceLock<Vec<Scene>> = OnceLock::new();
-    &SCENES.get_or_init(|| (0..4).map(|s| random_scene(s, 12, if s % 2 == 0 { DepthInterp::Nearest } else { DepthInterp::Bilinear }, 10)).collect())[seed as usize % 4]
+    &SCENES.get_or_init(|| {
+        (0..4)
+            .map(|s| random_scene(s, 12, if s % 2 == 0 { DepthInterp::Nearest } else { DepthInterp::Bilinear }, 10))
+            .collect()
+    })[seed as usize % 4]
 }
 
 proptest! {

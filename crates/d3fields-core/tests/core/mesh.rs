@@ -106,11 +106,14 @@ fn cells_with_an_invalid_corner_are_skipped() {
 #[test]
 fn sphere_seen_by_four_views() {
     let r = 0.07;
-    let scene = Tabletop::with_boxes(f64::NAN, vec![], 8, 1).with_spheres(vec![Sphere { center: [0.003, -0.002, 0.001], radius: r }, room()]);
+    let scene = Tabletop::with_boxes(f64::NAN, vec![], 8, 1)
+        .with_spheres(vec![Sphere { center: [0.003, -0.002, 0.001], radius: r }, room()]);
     // Cameras 1.5 m away, μ = 1.6 cm.
     let rec = reconstruct(&scene, 1.5, 0.016);
     let c = [0.003f32, -0.002, 0.001];
-    let dist = |p: &[f32; 3]| (((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt() - r as f32).abs();
+    let dist = |p: &[f32; 3]| {
+        (((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt() - r as f32).abs()
+    };
     assert!(rec.mesh.num_vertices() > 1000, "{} vertices", rec.mesh.num_vertices());
     let within = fraction(rec.mesh.positions_in_world.iter().map(|p| dist(p) <= 0.5 * rec.step));
     assert!(within >= 0.99, "{:.4} of vertices within step/2", within);
@@ -148,7 +151,6 @@ fn box_seen_by_four_views() {
     assert!(rec.mesh.open_edges().is_empty(), "{} open edges", rec.mesh.open_edges().len());
 }
 
-
 #[test]
 fn degenerate_grids_are_errors_or_empty() {
     let grid = Grid { min: [0.0; 3], step: 0.1, dims: [0, 3, 3] };
@@ -159,5 +161,8 @@ fn degenerate_grids_are_errors_or_empty() {
     // A single-layer grid has no cells.
     let grid = Grid { min: [0.0; 3], step: 0.1, dims: [4, 4, 1] };
     let d: Vec<f32> = (0..16).map(|k| k as f32 - 7.5).collect();
-    assert_eq!(MarchingCubes::new().extract(&grid, &d, &[true; 16], &MeshParams::default()).unwrap().num_triangles(), 0);
+    assert_eq!(
+        MarchingCubes::new().extract(&grid, &d, &[true; 16], &MeshParams::default()).unwrap().num_triangles(),
+        0
+    );
 }

@@ -1,6 +1,6 @@
 //! PCA colours: recovery of known principal directions, colours, save/load.
 
-use d3fields_core::pca::{Pca, PcaParams, BACKGROUND_GREY};
+use d3fields_core::pca::{BACKGROUND_GREY, Pca, PcaParams};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -18,7 +18,11 @@ use super::scenes::random_camera;
 fn episode_round_trip() {
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let scene = Tabletop::new(4, 21);
-    let views: Vec<View> = (0..2).map(|_| scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 6, grid_cols: 8, color: true }).unwrap()).collect();
+    let views: Vec<View> = (0..2)
+        .map(|_| {
+            scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 6, grid_cols: 8, color: true }).unwrap()
+        })
+        .collect();
     let field = Field::new(views.clone(), FieldParams::default()).unwrap();
     let grid = Grid::new([-0.3, -0.35, -0.05], [0.3, 0.25, 0.2], 0.01).unwrap();
     let g = field.geometry(&grid.points()).unwrap();
@@ -38,7 +42,11 @@ fn episode_round_trip() {
         rec.log_mesh(t, "scene", &mesh.positions_in_world, &mesh.triangles, &colors).unwrap();
         let mut link = Matrix4::identity();
         link[(2, 3)] = 0.3 + 0.01 * s as f64;
-        rec.log_link_frames(t, &[LinkFrame { parent: "world".into(), child: "panda_hand".into(), parent_from_child: link }]).unwrap();
+        rec.log_link_frames(
+            t,
+            &[LinkFrame { parent: "world".into(), child: "panda_hand".into(), parent_from_child: link }],
+        )
+        .unwrap();
         rec.log_joint_states(t, &["j1", "j2"], &[0.1 * s as f64, -0.2]).unwrap();
         rec.log_keypoints(t, &mesh.positions_in_world[..5], 0.005, [0, 255, 0]).unwrap();
         rec.log_pushes(t, &[Push { start_in_world: [0.0, 0.0, 0.05], end_in_world: [0.1, 0.0, 0.05] }]).unwrap();

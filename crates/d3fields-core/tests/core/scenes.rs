@@ -16,7 +16,15 @@ pub struct Scene {
 pub fn random_camera(rng: &mut ChaCha8Rng) -> Camera {
     let (w, h) = (80, 60);
     let f = rng.random_range(60.0..90.0);
-    let k = Intrinsics::new(f, f * rng.random_range(0.95..1.05), (w as f64 - 1.0) / 2.0 + rng.random_range(-3.0..3.0), (h as f64 - 1.0) / 2.0, w, h).unwrap();
+    let k = Intrinsics::new(
+        f,
+        f * rng.random_range(0.95..1.05),
+        (w as f64 - 1.0) / 2.0 + rng.random_range(-3.0..3.0),
+        (h as f64 - 1.0) / 2.0,
+        w,
+        h,
+    )
+    .unwrap();
     let az: f64 = rng.random_range(0.0..std::f64::consts::TAU);
     let el: f64 = rng.random_range(0.5..1.2);
     let dist = rng.random_range(0.6..1.2);
@@ -52,7 +60,8 @@ pub fn random_scene(seed: u64, channels: usize, interp: DepthInterp, n_points: u
     let table = Tabletop::new(channels, seed);
     let n_views = rng.random_range(3..=5);
     let spec = RenderSpec { grid_rows: 6, grid_cols: 8, color: true };
-    let views: Vec<View> = (0..n_views).map(|_| with_holes(table.render(&random_camera(&mut rng), &spec).unwrap(), &mut rng)).collect();
+    let views: Vec<View> =
+        (0..n_views).map(|_| with_holes(table.render(&random_camera(&mut rng), &spec).unwrap(), &mut rng)).collect();
     let cams: Vec<Camera> = views.iter().map(|v| v.camera().clone()).collect();
     let field = Field::new(views, FieldParams { depth_interp: interp, ..FieldParams::default() }).unwrap();
     let mut points = Vec::with_capacity(n_points);

@@ -1,8 +1,8 @@
 //! Keypoint sampling and tracking on the synthetic tabletop, against the
 //! ground truth the scene knows (box motions).
 
-use d3fields_core::keypoints::{farthest_point_sampling, sample_keypoints, KeypointParams};
-use d3fields_core::synthetic::{w1_cameras, w1_scene, Motion, RenderSpec, Tabletop};
+use d3fields_core::keypoints::{KeypointParams, farthest_point_sampling, sample_keypoints};
+use d3fields_core::synthetic::{Motion, RenderSpec, Tabletop, w1_cameras, w1_scene};
 use d3fields_core::tracking::{Tracker, TrackerParams, TrackingMode};
 use d3fields_core::{Camera, Field, FieldParams};
 use nalgebra::Point3;
@@ -24,7 +24,10 @@ fn keypoints_lie_on_the_instance_and_are_spread() {
     let cams = w1_cameras(320, 240, 300.0).unwrap();
     let field = field_of(&scene, &cams);
     let b = scene.boxes[1];
-    let bounds = ([b.min[0] as f32 - 0.03, b.min[1] as f32 - 0.03, b.min[2] as f32 - 0.02], [b.max[0] as f32 + 0.03, b.max[1] as f32 + 0.03, b.max[2] as f32 + 0.03]);
+    let bounds = (
+        [b.min[0] as f32 - 0.03, b.min[1] as f32 - 0.03, b.min[2] as f32 - 0.02],
+        [b.max[0] as f32 + 0.03, b.max[1] as f32 + 0.03, b.max[2] as f32 + 0.03],
+    );
     let kp = sample_keypoints(&field, 2, bounds, &KeypointParams::default()).unwrap();
     assert_eq!(kp.points_in_world.len(), 100);
     assert_eq!(kp.descriptors.len(), 100 * 32);
@@ -33,19 +36,26 @@ fn keypoints_lie_on_the_instance_and_are_spread() {
         // |d| < 5 mm is a projective distance (along the optical axes), so the
         // Euclidean distance to box 2 may be somewhat larger; none is out on the table.
         assert!(d.abs() < 0.005, "keypoint {p:?} has d = {d}");
-        let out: f32 = (0..3).map(|k| (b.min[k] as f32 - p[k]).max(p[k] - b.max[k] as f32).max(0.0).powi(2)).sum::<f32>().sqrt();
+        let out: f32 =
+            (0..3).map(|k| (b.min[k] as f32 - p[k]).max(p[k] - b.max[k] as f32).max(0.0).powi(2)).sum::<f32>().sqrt();
         assert!(out < 0.012, "keypoint {p:?} is {out} m outside box 2");
     }
     // Farthest-point sampling spreads them: the minimum pairwise distance is large.
-    let min_pair = (0..100).flat_map(|i| (0..i).map(move |j| (i, j))).map(|(i, j)| {
-        let (a, c) = (kp.points_in_world[i], kp.points_in_world[j]);
-        (0..3).map(|k| (a[k] - c[k]).powi(2)).sum::<f32>().sqrt()
-    }).fold(f32::INFINITY, f32::min);
+    let min_pair = (0..100)
+        .flat_map(|i| (0..i).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            let (a, c) = (kp.points_in_world[i], kp.points_in_world[j]);
+            (0..3).map(|k| (a[k] - c[k]).powi(2)).sum::<f32>().sqrt()
+        })
+        .fold(f32::INFINITY, f32::min);
     assert!(min_pair > 0.008, "closest pair {min_pair}");
     // Seeded: same seed, same keypoints; another seed, another first pick.
     let again = sample_keypoints(&field, 2, bounds, &KeypointParams::default()).unwrap();
     assert_eq!(again, kp);
-    assert_ne!(farthest_point_sampling(&kp.points_in_world, 5, 1)[0], farthest_point_sampling(&kp.points_in_world, 5, 2)[0]);
+    assert_ne!(
+        farthest_point_sampling(&kp.points_in_world, 5, 1)[0],
+        farthest_point_sampling(&kp.points_in_world, 5, 2)[0]
+    );
 }
 
 fn track_box(params: TrackerParams, frames: usize) -> (f64, f64) {
@@ -53,9 +63,16 @@ fn track_box(params: TrackerParams, frames: usize) -> (f64, f64) {
     let cams = w1_cameras(320, 240, 300.0).unwrap();
     let k = 1; // box index; instance label 2
     let b = scene.boxes[k];
-    let bounds = ([b.min[0] as f32 - 0.03, b.min[1] as f32 - 0.03, b.min[2] as f32 - 0.02], [b.max[0] as f32 + 0.03, b.max[1] as f32 + 0.03, b.max[2] as f32 + 0.03]);
+    let bounds = (
+        [b.min[0] as f32 - 0.03, b.min[1] as f32 - 0.03, b.min[2] as f32 - 0.02],
+        [b.max[0] as f32 + 0.03, b.max[1] as f32 + 0.03, b.max[2] as f32 + 0.03],
+    );
     let kp = sample_keypoints(&field_of(&scene, &cams), k + 1, bounds, &KeypointParams::default()).unwrap();
-    let object_points: Vec<Point3<f64>> = kp.points_in_world.iter().map(|p| scene.world_to_object(k, Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))).collect();
+    let object_points: Vec<Point3<f64>> = kp
+        .points_in_world
+        .iter()
+        .map(|p| scene.world_to_object(k, Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)))
+        .collect();
     let mut tracker = Tracker::new(params);
     tracker.add(kp).unwrap();
     let mut errors = Vec::new();
@@ -69,7 +86,8 @@ fn track_box(params: TrackerParams, frames: usize) -> (f64, f64) {
             .zip(&object_points)
             .map(|(p, o)| {
                 let truth = scene.object_to_world(k, *o);
-                ((p[0] as f64 - truth.x).powi(2) + (p[1] as f64 - truth.y).powi(2) + (p[2] as f64 - truth.z).powi(2)).sqrt()
+                ((p[0] as f64 - truth.x).powi(2) + (p[1] as f64 - truth.y).powi(2) + (p[2] as f64 - truth.z).powi(2))
+                    .sqrt()
             })
             .collect();
     }

@@ -110,9 +110,7 @@ pub fn lqr() -> ([[f64; 4]; 4], [[f64; 4]; 2]) {
         let mut np = [[0.0; 4]; 4];
         for i in 0..4 {
             for j in 0..4 {
-                np[i][j] = (0..4)
-                    .map(|l| a[l][i] * (0..4).map(|m| p[l][m] * abk[m][j]).sum::<f64>())
-                    .sum::<f64>()
+                np[i][j] = (0..4).map(|l| a[l][i] * (0..4).map(|m| p[l][m] * abk[m][j]).sum::<f64>()).sum::<f64>()
                     + if i == j { Q[i] } else { 0.0 };
             }
         }
@@ -123,7 +121,10 @@ pub fn lqr() -> ([[f64; 4]; 4], [[f64; 4]; 2]) {
 
 /// The quadratic cost with the terminal cost `xᵀ(P − Q)x`, so the horizon
 /// problem equals the infinite-horizon one.
-pub fn lq_cost(p: [[f64; 4]; 4], control_weight: f32) -> FnCost<impl Fn(&[f32], &[f32], usize) -> f32 + Sync + Clone, impl Fn(&[f32]) -> f32 + Sync + Clone> {
+pub fn lq_cost(
+    p: [[f64; 4]; 4],
+    control_weight: f32,
+) -> FnCost<impl Fn(&[f32], &[f32], usize) -> f32 + Sync + Clone, impl Fn(&[f32]) -> f32 + Sync + Clone> {
     let q = Q.map(|v| v as f32);
     let r = R.map(|v| v as f32 * control_weight);
     let mut pq = [[0.0f32; 4]; 4];
@@ -133,7 +134,10 @@ pub fn lq_cost(p: [[f64; 4]; 4], control_weight: f32) -> FnCost<impl Fn(&[f32], 
         }
     }
     FnCost::new(4, 2, move |x: &[f32], u: &[f32], _t: usize| {
-        q[0] * x[0] * x[0] + q[1] * x[1] * x[1] + q[2] * x[2] * x[2] + q[3] * x[3] * x[3]
+        q[0] * x[0] * x[0]
+            + q[1] * x[1] * x[1]
+            + q[2] * x[2] * x[2]
+            + q[3] * x[3] * x[3]
             + r[0] * u[0] * u[0]
             + r[1] * u[1] * u[1]
     })

@@ -2,8 +2,9 @@
 //! checkpoints and data sets.
 
 use d3fields_mppi::{
-    Activations, Dataset, GraphBatch, GraphBuilder, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, PropNet, PusherShape,
-    Record, RolloutWorkspace, Scene, Sequence, TURN_ARM_M, checkpoint, project_rigid, rigid_fit, rollout_loss,
+    Activations, Dataset, GraphBatch, GraphBuilder, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss,
+    PropNet, PusherShape, Record, RolloutWorkspace, Scene, Sequence, TURN_ARM_M, checkpoint, project_rigid, rigid_fit,
+    rollout_loss,
 };
 use rand::{Rng, SeedableRng};
 
@@ -26,7 +27,12 @@ fn edges_match_brute_force() {
     let n = 120;
     let objects = random_points(&mut r, n, 0.08);
     let ids: Vec<u32> = (0..n).map(|i| (i % 3) as u32).collect();
-    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0, 0.0, 0.005], pusher_displacement: [0.01, 0.0, 0.0] };
+    let scene = Scene {
+        objects: &objects,
+        instance_ids: &ids,
+        pusher: [0.0, 0.0, 0.005],
+        pusher_displacement: [0.01, 0.0, 0.0],
+    };
     let mut batch = GraphBatch::default();
     // Two copies: the second scene's edges are the first's shifted by its node offset.
     builder.build(&[scene, scene], &mut batch).expect("build");
@@ -72,14 +78,25 @@ fn edges_match_brute_force() {
 /// instance's centroid and receive from all its keypoints.
 #[test]
 fn edges_with_roots_match_brute_force() {
-    let params = GraphParams { radius: 0.03, max_neighbors: 6, max_pusher_neighbors: 3, pusher: PusherShape::rod(0.01, 4), ..Default::default() };
+    let params = GraphParams {
+        radius: 0.03,
+        max_neighbors: 6,
+        max_pusher_neighbors: 3,
+        pusher: PusherShape::rod(0.01, 4),
+        ..Default::default()
+    };
     assert!(params.instance_roots);
     let mut builder = GraphBuilder::new(params).expect("builder");
     let mut r = rng(11);
     let n = 90;
     let objects = random_points(&mut r, n, 0.05);
     let ids: Vec<u32> = (0..n).map(|i| [7u32, 2, 5][i % 3]).collect();
-    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0, 0.0, 0.005], pusher_displacement: [0.01, 0.0, 0.0] };
+    let scene = Scene {
+        objects: &objects,
+        instance_ids: &ids,
+        pusher: [0.0, 0.0, 0.005],
+        pusher_displacement: [0.01, 0.0, 0.0],
+    };
     let mut batch = GraphBatch::default();
     builder.build(&[scene, scene], &mut batch).expect("build");
     let per_scene = n + 4 + 3;
@@ -88,7 +105,8 @@ fn edges_with_roots_match_brute_force() {
     let pos = &batch.positions;
     let d2 = |i: usize, j: usize| (0..3).map(|d| (pos[3 * i + d] - pos[3 * j + d]).powi(2)).sum::<f32>();
     let nearest = |i: usize, range: std::ops::Range<usize>, k: usize| {
-        let mut c: Vec<(f32, usize)> = range.filter(|&j| j != i && d2(i, j) < 0.03 * 0.03).map(|j| (d2(i, j), j)).collect();
+        let mut c: Vec<(f32, usize)> =
+            range.filter(|&j| j != i && d2(i, j) < 0.03 * 0.03).map(|j| (d2(i, j), j)).collect();
         c.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         c.truncate(k);
         c.into_iter().map(|e| e.1).collect::<Vec<_>>()
@@ -108,7 +126,8 @@ fn edges_with_roots_match_brute_force() {
             let got: Vec<usize> = batch.senders[e0..e1].iter().map(|&s| s as usize - off).collect();
             assert_eq!(got, members, "root {k}");
             assert_eq!(&batch.edge_features[e0 * 8 + 3..e0 * 8 + 8], &[1.0, 0.0, 0.0, 1.0, 0.0]);
-            let m = &batch.root_members[batch.root_start[copy * 3 + k] as usize..batch.root_start[copy * 3 + k + 1] as usize];
+            let m = &batch.root_members
+                [batch.root_start[copy * 3 + k] as usize..batch.root_start[copy * 3 + k + 1] as usize];
             assert_eq!(m.iter().map(|&s| s as usize - off).collect::<Vec<_>>(), members);
         }
         for i in 0..n + 4 {
@@ -123,7 +142,11 @@ fn edges_with_roots_match_brute_force() {
                 expected.push(off + n + 4 + (i % 3));
             }
             let (e0, e1) = (batch.recv_start[gi] as usize, batch.recv_start[gi + 1] as usize);
-            assert_eq!(batch.senders[e0..e1].iter().map(|&s| s as usize).collect::<Vec<_>>(), expected, "receiver {i} copy {copy}");
+            assert_eq!(
+                batch.senders[e0..e1].iter().map(|&s| s as usize).collect::<Vec<_>>(),
+                expected,
+                "receiver {i} copy {copy}"
+            );
             if i < n {
                 // The root edge: same instance, receiver object, sender neither type.
                 let f = &batch.edge_features[(e1 - 1) * 8..e1 * 8];
@@ -142,7 +165,13 @@ fn small_config() -> NetworkConfig {
         hidden: 6,
         mlp_layers: 3,
         propagation_steps: 2,
-        graph: GraphParams { radius: 0.2, max_neighbors: 64, displacement_scale: 0.02, pusher: PusherShape::rod(0.01, 3), ..Default::default() },
+        graph: GraphParams {
+            radius: 0.2,
+            max_neighbors: 64,
+            displacement_scale: 0.02,
+            pusher: PusherShape::rod(0.01, 3),
+            ..Default::default()
+        },
         threads: 1,
         head: OutputHead::Displacement,
     }
@@ -162,7 +191,8 @@ fn tiny_dataset_pushed(r: &mut rand_pcg::Pcg64Mcg, frames: usize, step: [f32; 2]
     for f in 0..frames {
         keypoints.extend(base.iter().map(|&x| x + 0.004 * f as f32 + r.random_range(-0.003..0.003)));
     }
-    let pusher: Vec<f32> = (0..frames).flat_map(|f| [-0.04 + step[0] * f as f32, 0.002 + step[1] * f as f32, 0.005]).collect();
+    let pusher: Vec<f32> =
+        (0..frames).flat_map(|f| [-0.04 + step[0] * f as f32, 0.002 + step[1] * f as f32, 0.005]).collect();
     Dataset::new(vec![Sequence { instance_ids: vec![0, 0, 0, 1, 1, 1, 1], keypoints, pusher, seed: 0 }]).expect("data")
 }
 
@@ -226,13 +256,20 @@ fn backward_matches_finite_differences_for(penalty: PointLoss, head: OutputHead,
         if (numeric - analytic).abs() > 2e-2 * numeric.abs().max(analytic.abs()) + 2e-3 {
             bad += 1;
             if std::env::var("GRAD_DEBUG").is_ok() {
-                let l = net.linears().into_iter().find(|l| i >= l.weight && i < l.bias + l.out_dim).map(|l| (l.name.clone(), i >= l.bias));
+                let l = net
+                    .linears()
+                    .into_iter()
+                    .find(|l| i >= l.weight && i < l.bias + l.out_dim)
+                    .map(|l| (l.name.clone(), i >= l.bias));
                 eprintln!("{i} {l:?}: numeric {numeric:.5} analytic {analytic:.5}");
             }
         }
     }
     let rel = (diff2 / num2).sqrt();
-    eprintln!("{penalty:?} {head:?} {frame:?}: {} parameters, relative gradient error {rel:.2e}, {bad} outliers", net.num_params());
+    eprintln!(
+        "{penalty:?} {head:?} {frame:?}: {} parameters, relative gradient error {rel:.2e}, {bad} outliers",
+        net.num_params()
+    );
     assert!(rel < 1e-2, "relative error {rel}");
     assert!(bad * 50 <= net.num_params(), "{bad} of {} parameters disagree", net.num_params());
 }
@@ -295,7 +332,10 @@ fn position_gradient_matches_finite_differences_for(head: OutputHead, frame: Gra
         let analytic = f64::from(d_pos[i]);
         num2 += numeric * numeric;
         diff2 += (numeric - analytic).powi(2);
-        assert!((numeric - analytic).abs() < 2e-2 * numeric.abs().max(1.0), "{head:?} {frame:?} position {i}: {numeric} vs {analytic}");
+        assert!(
+            (numeric - analytic).abs() < 2e-2 * numeric.abs().max(1.0),
+            "{head:?} {frame:?} position {i}: {numeric} vs {analytic}"
+        );
     }
     let rel = (diff2 / num2).sqrt();
     eprintln!("{head:?} {frame:?}: position gradient norm {:.3e}, relative error {rel:.2e}", num2.sqrt());
@@ -313,7 +353,12 @@ fn batched_forward_equals_separate_forwards() {
     let scenes: Vec<Scene> = objs
         .iter()
         .enumerate()
-        .map(|(k, o)| Scene { objects: o, instance_ids: &ids, pusher: [0.01 * k as f32, 0.0, 0.0], pusher_displacement: [0.02, 0.0, 0.0] })
+        .map(|(k, o)| Scene {
+            objects: o,
+            instance_ids: &ids,
+            pusher: [0.01 * k as f32, 0.0, 0.0],
+            pusher_displacement: [0.02, 0.0, 0.0],
+        })
         .collect();
     let mut batch = GraphBatch::default();
     builder.build(&scenes, &mut batch).expect("build");
@@ -399,7 +444,10 @@ fn checkpoint_round_trip() {
     meta.remove("max_pusher_neighbors");
     let v1 = checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect("v1");
     let g = &net.config().graph;
-    assert_eq!(v1.config().graph, GraphParams::legacy(g.radius, g.max_neighbors, g.displacement_scale, g.pusher.clone()));
+    assert_eq!(
+        v1.config().graph,
+        GraphParams::legacy(g.radius, g.max_neighbors, g.displacement_scale, g.pusher.clone())
+    );
     assert_eq!(v1.params(), net.params());
     // A version-2 file must carry them.
     let mut meta = st_metadata(&bytes);
@@ -474,11 +522,18 @@ fn push_frame_makes_predictions_turn_with_the_scene() {
                     })
                     .collect();
                 let start = turned(pusher, psi);
-                let scene =
-                    Scene { objects: &objs, instance_ids: &ids, pusher: [start[0] + shift[0], start[1] + shift[1], start[2]], pusher_displacement: turned(push, psi) };
+                let scene = Scene {
+                    objects: &objs,
+                    instance_ids: &ids,
+                    pusher: [start[0] + shift[0], start[1] + shift[1], start[2]],
+                    pusher_displacement: turned(push, psi),
+                };
                 let mut batch = GraphBatch::default();
                 builder.build(&[scene], &mut batch).expect("build");
-                (net.forward(&batch, &mut Activations::new(Record::Training)).expect("forward")[..n * 3].to_vec(), batch)
+                (
+                    net.forward(&batch, &mut Activations::new(Record::Training)).expect("forward")[..n * 3].to_vec(),
+                    batch,
+                )
             };
             let (base, batch) = predict(0.0, [0.0; 2]);
             let scale = base.iter().fold(0.0f32, |m, v| m.max(v.abs()));
@@ -501,7 +556,10 @@ fn push_frame_makes_predictions_turn_with_the_scene() {
                 }
             }
         }
-        eprintln!("{head:?}: largest relative deviation from a turned prediction, world frame {:.2e}, push frame {:.2e}", worst[0], worst[1]);
+        eprintln!(
+            "{head:?}: largest relative deviation from a turned prediction, world frame {:.2e}, push frame {:.2e}",
+            worst[0], worst[1]
+        );
         assert!(worst[1] < 1e-4, "{head:?}: the push frame's predictions should turn with the scene ({})", worst[1]);
         assert!(worst[0] > 1e-2, "{head:?}: the world frame's should not ({})", worst[0]);
     }
@@ -518,7 +576,8 @@ fn malformed_headings_are_errors() {
     let net = PropNet::new(config, 1).expect("net");
     let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
     let mut good = GraphBatch::default();
-    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.01, 0.0] };
+    let scene =
+        Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.01, 0.0] };
     builder.build(&[scene, scene], &mut good).expect("build");
     assert_eq!(good.scene_heading.len(), 2);
     let mut acts = Activations::new(Record::Training);
@@ -535,7 +594,12 @@ fn malformed_headings_are_errors() {
 
 /// Each corruption of the `good` batch makes the forward and the backward
 /// pass (with `acts` from a training forward of `good`) an error.
-fn assert_corruptions_are_errors(net: &PropNet, good: &GraphBatch, acts: &mut Activations, corruptions: &[&dyn Fn(&mut GraphBatch)]) {
+fn assert_corruptions_are_errors(
+    net: &PropNet,
+    good: &GraphBatch,
+    acts: &mut Activations,
+    corruptions: &[&dyn Fn(&mut GraphBatch)],
+) {
     for (i, corrupt) in corruptions.iter().enumerate() {
         let mut bad = good.clone();
         corrupt(&mut bad);
@@ -562,11 +626,17 @@ fn planar_rigid_head_moves_each_instance_rigidly() {
         *v *= 3.0;
     }
     // The same weights with the displacement head: its rows are the decoded ones.
-    let mut raw_net = PropNet::new(NetworkConfig { head: OutputHead::Displacement, ..net.config().clone() }, 0).expect("net");
+    let mut raw_net =
+        PropNet::new(NetworkConfig { head: OutputHead::Displacement, ..net.config().clone() }, 0).expect("net");
     raw_net.params_mut().copy_from_slice(net.params());
     let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
     let mut batch = GraphBatch::default();
-    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [-0.06, 0.0, 0.0], pusher_displacement: [0.02, 0.005, 0.0] };
+    let scene = Scene {
+        objects: &objects,
+        instance_ids: &ids,
+        pusher: [-0.06, 0.0, 0.0],
+        pusher_displacement: [0.02, 0.005, 0.0],
+    };
     builder.build(&[scene], &mut batch).expect("build");
     let out = net.forward(&batch, &mut Activations::new(Record::Inference)).expect("forward").to_vec();
     let raw = raw_net.forward(&batch, &mut Activations::new(Record::Training)).expect("forward").to_vec();
@@ -582,7 +652,11 @@ fn planar_rigid_head_moves_each_instance_rigidly() {
             let x = [0, 1].map(|d| f64::from(objects[i * 3 + d]) - c[d]);
             for d in 0..2 {
                 let want = rot[d][0] * x[0] + rot[d][1] * x[1] - x[d] + f64::from(raw[root * 3 + d]);
-                assert!((f64::from(out[i * 3 + d]) - want).abs() < 1e-6, "keypoint {i} axis {d}: {} vs {want}", out[i * 3 + d]);
+                assert!(
+                    (f64::from(out[i * 3 + d]) - want).abs() < 1e-6,
+                    "keypoint {i} axis {d}: {} vs {want}",
+                    out[i * 3 + d]
+                );
             }
             assert_eq!(out[i * 3 + 2], raw[i * 3 + 2], "the vertical row is the node's own");
         }
@@ -590,7 +664,11 @@ fn planar_rigid_head_moves_each_instance_rigidly() {
         assert_eq!(&out[root * 3..root * 3 + 3], &raw[root * 3..root * 3 + 3]);
     }
     assert!(turns.iter().all(|t| t.abs() > 1e-3), "turns {turns:?} should be non-trivial");
-    let no_roots = NetworkConfig { head: OutputHead::PlanarRigid, graph: GraphParams { instance_roots: false, ..Default::default() }, ..Default::default() };
+    let no_roots = NetworkConfig {
+        head: OutputHead::PlanarRigid,
+        graph: GraphParams { instance_roots: false, ..Default::default() },
+        ..Default::default()
+    };
     assert!(PropNet::new(no_roots, 0).is_err());
 }
 
@@ -604,7 +682,8 @@ fn malformed_roots_are_errors() {
     let net = PropNet::new(NetworkConfig { head: OutputHead::PlanarRigid, ..small_config() }, 1).expect("net");
     let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
     let mut good = GraphBatch::default();
-    let scene = Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.0, 0.0] };
+    let scene =
+        Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.0, 0.0] };
     builder.build(&[scene], &mut good).expect("build");
     let mut acts = Activations::new(Record::Training);
     net.forward(&good, &mut acts).expect("a built batch is fine");
@@ -641,7 +720,11 @@ fn paddle_nodes_lie_on_the_outline_across_the_motion() {
             assert!((dist - r).abs() < 1e-5, "angle {angle}: node {o:?} at {dist} from the segment");
             extent_across = extent_across.max(v.abs());
         }
-        assert!((extent_across - (h + r)).abs() < 0.004, "angle {angle}: reaches {extent_across} across, width/2 = {}", width / 2.0);
+        assert!(
+            (extent_across - (h + r)).abs() < 0.004,
+            "angle {angle}: reaches {extent_across} across, width/2 = {}",
+            width / 2.0
+        );
         // Evenly spaced: consecutive chords equal to within the arcs' sag.
         let chord = |a: &[f32; 2], b: &[f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
         let spacing = (4.0 * h + 2.0 * std::f32::consts::PI * r) / n as f32;
@@ -708,7 +791,12 @@ fn inference_forward_equals_training_forward_bitwise() {
     let scenes: Vec<Scene> = objs
         .iter()
         .enumerate()
-        .map(|(k, o)| Scene { objects: o, instance_ids: &ids, pusher: [0.01 * k as f32 - 0.05, 0.0, 0.0], pusher_displacement: [0.03, 0.01, 0.0] })
+        .map(|(k, o)| Scene {
+            objects: o,
+            instance_ids: &ids,
+            pusher: [0.01 * k as f32 - 0.05, 0.0, 0.0],
+            pusher_displacement: [0.03, 0.01, 0.0],
+        })
         .collect();
     for (hidden, mlp_layers, threads) in [(64, 2, 1), (64, 2, 0), (64, 3, 1), (16, 2, 1), (32, 3, 0)] {
         let mut net = PropNet::new(NetworkConfig { hidden, mlp_layers, ..Default::default() }, 11).expect("net");
@@ -734,7 +822,13 @@ fn inference_forward_equals_training_forward_bitwise() {
 #[test]
 fn chunked_inference_equals_whole_batch_forward_bitwise() {
     let mut r = rng(12);
-    let sizes: Vec<usize> = (0..128).map(|k| match k % 9 { 0 => 1, 4 => 0, _ => r.random_range(2..70) }).collect();
+    let sizes: Vec<usize> = (0..128)
+        .map(|k| match k % 9 {
+            0 => 1,
+            4 => 0,
+            _ => r.random_range(2..70),
+        })
+        .collect();
     let objs: Vec<Vec<f32>> = sizes.iter().map(|&n| random_points(&mut r, n, 0.04)).collect();
     let ids: Vec<Vec<u32>> = sizes.iter().map(|&n| (0..n).map(|i| (i % 3) as u32).collect()).collect();
     let scenes: Vec<Scene> = (0..128)
@@ -756,11 +850,16 @@ fn chunked_inference_equals_whole_batch_forward_bitwise() {
                 let config = NetworkConfig { hidden, graph: graph.clone(), threads, ..Default::default() };
                 let net = PropNet::new(config, 13).expect("net");
                 let mut tr = Activations::new(Record::Training);
-                let want: Vec<u32> = net.forward(&batch, &mut tr).expect("forward").iter().map(|x| x.to_bits()).collect();
+                let want: Vec<u32> =
+                    net.forward(&batch, &mut tr).expect("forward").iter().map(|x| x.to_bits()).collect();
                 let mut inf = Activations::new(Record::Inference);
                 for call in 0..2 {
-                    let got: Vec<u32> = net.forward(&batch, &mut inf).expect("forward").iter().map(|x| x.to_bits()).collect();
-                    assert_eq!(got, want, "roots {roots}, {count} scenes, hidden {hidden}, threads {threads}, call {call}");
+                    let got: Vec<u32> =
+                        net.forward(&batch, &mut inf).expect("forward").iter().map(|x| x.to_bits()).collect();
+                    assert_eq!(
+                        got, want,
+                        "roots {roots}, {count} scenes, hidden {hidden}, threads {threads}, call {call}"
+                    );
                 }
             }
         }

@@ -31,7 +31,8 @@ fn standard_normals_have_normal_moments() {
 fn full_covariance_samples_match() {
     let cov = [2.0, 0.8, 0.8, 1.0];
     let mean = [0.5, -1.0];
-    let s = NoiseSampler::new(2, 4, &Covariance::Full(cov.to_vec()), Some(&mean), &NoiseShape::Independent).expect("sampler");
+    let s = NoiseSampler::new(2, 4, &Covariance::Full(cov.to_vec()), Some(&mean), &NoiseShape::Independent)
+        .expect("sampler");
     let seqs = 20_000;
     let mut scratch = s.scratch(seqs);
     let mut out = vec![0.0; seqs * 4 * 2];

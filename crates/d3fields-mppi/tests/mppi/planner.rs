@@ -73,7 +73,8 @@ fn bounds_are_never_violated() {
         ..Default::default()
     };
     let mut mppi = Mppi::new(dynamics(), lq_cost(p, 1.0), params).expect("planner");
-    let inside = |u: &[f32]| u.chunks_exact(2).all(|r| (0..2).all(|i| r[i] >= bounds.lower[i] && r[i] <= bounds.upper[i]));
+    let inside =
+        |u: &[f32]| u.chunks_exact(2).all(|r| (0..2).all(|i| r[i] >= bounds.lower[i] && r[i] <= bounds.upper[i]));
     let mut x = [3.0, -2.0, 1.0, 0.5];
     let mut saturated = 0;
     for _ in 0..30 {
@@ -82,7 +83,11 @@ fn bounds_are_never_violated() {
         assert!(inside(&u), "returned {u:?}");
         assert!(inside(mppi.nominal()));
         assert!(inside(mppi.sampled_actions()));
-        saturated += mppi.sampled_actions().chunks_exact(2).filter(|r| r[0] == 0.5 || r[0] == -0.5 || r[1] == -1.0 || r[1] == 0.2).count();
+        saturated += mppi
+            .sampled_actions()
+            .chunks_exact(2)
+            .filter(|r| r[0] == 0.5 || r[0] == -0.5 || r[1] == -1.0 || r[1] == 0.2)
+            .count();
         x = step(&x, &[f64::from(u[0]), f64::from(u[1])]);
     }
     // The problem is far enough from the origin that the bounds matter.
@@ -150,7 +155,8 @@ fn rejects_bad_input() {
     for params in bad {
         assert!(Mppi::new(dynamics(), lq_cost(p, 1.0), params).is_err());
     }
-    let mut mppi = Mppi::new(dynamics(), lq_cost(p, 1.0), MppiParams { samples: 8, ..Default::default() }).expect("planner");
+    let mut mppi =
+        Mppi::new(dynamics(), lq_cost(p, 1.0), MppiParams { samples: 8, ..Default::default() }).expect("planner");
     assert!(mppi.command(&[1.0, 2.0]).is_err());
     assert!(mppi.command(&[f32::NAN, 0.0, 0.0, 0.0]).is_err());
     let inf = FnCost::new(4, 2, |_: &[f32], _: &[f32], _: usize| f32::NAN);
@@ -241,4 +247,3 @@ fn kernel_noise_is_smoother_at_comparable_cost() {
     assert!(r_ker < 0.5 * r_ind, "kernel noise is not smoother");
     assert!(c_ker < 1.05 * c_ind, "kernel noise costs more");
 }
-

@@ -1,9 +1,9 @@
 //! Training on a toy rigid-push data set, and planning with the learned model.
 
 use d3fields_mppi::{
-    AdamParams, Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, Progress, PropNet, PushDynamics, PushParams,
-    PointLoss, PusherShape, RigidProjection, RolloutWorkspace, Sequence, TrainParams, Covariance, Bounds, evaluate, no_motion_loss,
-    rollout_loss, train,
+    AdamParams, Bounds, Covariance, Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, PointLoss, Progress,
+    PropNet, PushDynamics, PushParams, PusherShape, RigidProjection, RolloutWorkspace, Sequence, TrainParams, evaluate,
+    no_motion_loss, rollout_loss, train,
 };
 use rand::{Rng, SeedableRng};
 
@@ -118,7 +118,11 @@ fn validation_steps_set_the_validation_rollout() {
     let (w4, w1) = (data.windows(&val_seq, 4), data.windows(&val_seq, 1));
     let base4 = no_motion_loss(&data, &w4, 4, scale, PointLoss::Squared).expect("loss");
     let base1 = no_motion_loss(&data, &w1, 1, scale, PointLoss::Squared).expect("loss");
-    assert!((report.baseline_validation_loss - base4).abs() <= 1e-6 * base4, "{} vs {base4}", report.baseline_validation_loss);
+    assert!(
+        (report.baseline_validation_loss - base4).abs() <= 1e-6 * base4,
+        "{} vs {base4}",
+        report.baseline_validation_loss
+    );
     assert!((base4 - base1).abs() > 0.1 * base1, "the two lengths should differ: {base4} vs {base1}");
     let mut ws = RolloutWorkspace::new(&net).expect("ws");
     let kept = evaluate(&net, &data, &w4, 4, PointLoss::Squared, 16, &mut ws).expect("evaluate");
@@ -160,7 +164,12 @@ fn weight_average_is_validated_and_kept_without_changing_training() {
     let with_average = TrainParams { weight_average: 0.9, ..params.clone() };
     let report = train(&mut averaged, &data, &with_average).expect("train");
     assert_eq!(report.train_loss, plain.train_loss);
-    assert!(report.validation_loss.iter().zip(&plain.validation_loss).all(|(a, b)| a != b), "{:?} vs {:?}", report.validation_loss, plain.validation_loss);
+    assert!(
+        report.validation_loss.iter().zip(&plain.validation_loss).all(|(a, b)| a != b),
+        "{:?} vs {:?}",
+        report.validation_loss,
+        plain.validation_loss
+    );
     let (_, val_seq) = data.split(0.25, 7);
     let windows = data.windows(&val_seq, 1);
     let mut ws = RolloutWorkspace::new(&averaged).expect("ws");
@@ -200,9 +209,8 @@ fn weight_decay_shrinks_the_trained_weights() {
 fn no_motion_loss_follows_the_penalty_formula() {
     // Two keypoints; keypoint i moves (i + 1) · 1 cm along x per frame.
     let frames = 3;
-    let keypoints: Vec<f32> = (0..frames)
-        .flat_map(|f| [0.01 * f as f32, 0.0, 0.0, 0.05 + 0.02 * f as f32, 0.0, 0.0])
-        .collect();
+    let keypoints: Vec<f32> =
+        (0..frames).flat_map(|f| [0.01 * f as f32, 0.0, 0.0, 0.05 + 0.02 * f as f32, 0.0, 0.0]).collect();
     let pusher: Vec<f32> = (0..frames).flat_map(|f| [-0.05 + 0.01 * f as f32, 0.0, 0.0]).collect();
     let data = Dataset::new(vec![Sequence { instance_ids: vec![0, 0], keypoints, pusher, seed: 0 }]).expect("data");
     let windows = data.windows(&[0], 2);
@@ -211,9 +219,11 @@ fn no_motion_loss_follows_the_penalty_formula() {
     // Window from frame 0, steps l = 1, 2: errors l·(i + 1)·1 cm.
     let errors: Vec<f64> = [1.0, 2.0].iter().flat_map(|&l| [0.01 * l, 0.02 * l]).collect();
     let squared = errors.iter().map(|e| (e / s).powi(2)).sum::<f64>() / (2.0 * 6.0);
-    let huber = errors.iter().map(|e| 3.0 * (((e / s).powi(2) + delta * delta).sqrt() - delta)).sum::<f64>() / (2.0 * 6.0);
+    let huber =
+        errors.iter().map(|e| 3.0 * (((e / s).powi(2) + delta * delta).sqrt() - delta)).sum::<f64>() / (2.0 * 6.0);
     let got_squared = no_motion_loss(&data, &windows, 2, s as f32, PointLoss::Squared).expect("loss");
-    let got_huber = no_motion_loss(&data, &windows, 2, s as f32, PointLoss::PseudoHuber { delta: delta as f32 }).expect("loss");
+    let got_huber =
+        no_motion_loss(&data, &windows, 2, s as f32, PointLoss::PseudoHuber { delta: delta as f32 }).expect("loss");
     assert!((f64::from(got_squared) - squared).abs() < 1e-5 * squared, "{got_squared} vs {squared}");
     assert!((f64::from(got_huber) - huber).abs() < 1e-5 * huber, "{got_huber} vs {huber}");
     // Beyond δ the penalty grows linearly, so the large errors weigh less.
@@ -238,8 +248,12 @@ fn mppi_plans_with_push_dynamics() {
     let seq = toy_sequence(5, 2);
     let x0 = seq.frame(0).to_vec();
     let make = || {
-        let dynamics = PushDynamics::new(net.clone(), vec![0; 25], PushParams { step_length: 0.02, rigid: RigidProjection::PerInstance, ..Default::default() })
-            .expect("dynamics");
+        let dynamics = PushDynamics::new(
+            net.clone(),
+            vec![0; 25],
+            PushParams { step_length: 0.02, rigid: RigidProjection::PerInstance, ..Default::default() },
+        )
+        .expect("dynamics");
         // Move the square's centroid to x = 0.05.
         let cost = FnCost::new(75, 4, |x: &[f32], _u: &[f32], _t: usize| {
             let cx = x.chunks_exact(3).map(|p| p[0]).sum::<f32>() / 25.0;

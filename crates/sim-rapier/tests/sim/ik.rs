@@ -1,7 +1,7 @@
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim_rapier::{solve_tool_ik, IkParams, IkTarget, RobotModel, SceneSpec, SimError, GEN3_HOME_Q};
+use sim_rapier::{GEN3_HOME_Q, IkParams, IkTarget, RobotModel, SceneSpec, SimError, solve_tool_ik};
 
 #[test]
 fn ik_reaches_fifty_random_table_targets_within_2mm() {
@@ -55,16 +55,25 @@ fn ik_holds_a_given_tool_x_axis_over_the_table() {
         let a: f64 = rng.random_range(-0.8..0.8);
         let yaw: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
         let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
-        let target = IkTarget::pointing_down(Point3::new(r * a.cos(), r * a.sin(), rng.random_range(0.005..0.12))).with_tool_x(along);
-        let sol = solve_tool_ik(&model, &target, &q_seed, &IkParams::default()).unwrap_or_else(|e| panic!("target {k} (yaw {yaw:.2}): {e}"));
+        let target = IkTarget::pointing_down(Point3::new(r * a.cos(), r * a.sin(), rng.random_range(0.005..0.12)))
+            .with_tool_x(along);
+        let sol = solve_tool_ik(&model, &target, &q_seed, &IkParams::default())
+            .unwrap_or_else(|e| panic!("target {k} (yaw {yaw:.2}): {e}"));
         let poses = model.forward_kinematics(&sol.q).unwrap();
         let tip = poses.tip_in_base();
         assert!((poses.tool_point_in_base - target.tool_point_in_base).norm() <= 2e-3, "target {k}");
         assert!((tip * Vector3::z()).dot(&-Vector3::z()) > 0.9999, "target {k}: axis not down");
-        assert!((tip * Vector3::x()).dot(&along) > 0.9999, "target {k}: x axis {:?} not along {along:?}", tip * Vector3::x());
+        assert!(
+            (tip * Vector3::x()).dot(&along) > 0.9999,
+            "target {k}: x axis {:?} not along {along:?}",
+            tip * Vector3::x()
+        );
         q_seed = sol.q;
     }
     // An x axis parallel to the tool axis cannot be held.
     let bad = IkTarget::pointing_down(Point3::new(0.4, 0.0, 0.05)).with_tool_x(Vector3::z());
-    assert!(matches!(solve_tool_ik(&model, &bad, &GEN3_HOME_Q, &IkParams::default()), Err(SimError::InvalidArgument { .. })));
+    assert!(matches!(
+        solve_tool_ik(&model, &bad, &GEN3_HOME_Q, &IkParams::default()),
+        Err(SimError::InvalidArgument { .. })
+    ));
 }

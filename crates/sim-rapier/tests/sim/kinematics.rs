@@ -1,5 +1,5 @@
 use nalgebra::{Isometry3, Vector3};
-use sim_rapier::{Category, ObjectSpec, RobotModel, Scene, SceneSpec, GEN3_END_EFFECTOR_LINK, GEN3_HOME_Q};
+use sim_rapier::{Category, GEN3_END_EFFECTOR_LINK, GEN3_HOME_Q, ObjectSpec, RobotModel, Scene, SceneSpec};
 
 #[test]
 fn end_effector_at_zero_matches_published_composition() {

@@ -2,7 +2,8 @@ use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimEr
 
 #[test]
 fn push_moves_the_box_along_the_push_direction() {
-    let mut scene = Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])).unwrap();
+    let mut scene =
+        Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])).unwrap();
     let before = scene.pose_in_world(1).unwrap();
     let push = Push::new([-0.2, 0.0], [-0.02, 0.0]);
     let report = scene.execute_push(&push, &PushParams::default()).unwrap();
@@ -34,7 +35,10 @@ fn unreachable_push_is_an_error_and_nothing_moves() {
     assert_eq!(scene.steps(), steps);
     assert_eq!(scene.robot_joint_positions().unwrap(), q0);
     let too_fast = PushParams { speed_m_s: 0.8, ..PushParams::default() };
-    assert!(matches!(scene.execute_push(&Push::new([-0.2, 0.0], [-0.1, 0.0]), &too_fast), Err(SimError::InvalidArgument { .. })));
+    assert!(matches!(
+        scene.execute_push(&Push::new([-0.2, 0.0], [-0.1, 0.0]), &too_fast),
+        Err(SimError::InvalidArgument { .. })
+    ));
 }
 
 #[test]
@@ -43,7 +47,8 @@ fn off_centre_push_turns_the_box_the_way_the_torque_says() {
     // constraint kept a box pushed at its corner from turning (0.3°).
     // Pushing +x at y = +2.5 cm (box half-width 3 cm) gives a torque
     // τ_z = −y·F_x < 0, so the yaw must decrease noticeably.
-    let mut scene = Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])).unwrap();
+    let mut scene =
+        Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])).unwrap();
     let yaw_of = |scene: &Scene| {
         let r = scene.pose_in_world(1).unwrap().rotation.to_rotation_matrix();
         r[(1, 0)].atan2(r[(0, 0)])
@@ -60,7 +65,10 @@ fn a_wider_rod_sweeps_what_the_default_rod_passes_by() {
     // A push along +x whose line passes 2 cm beside the box: the default
     // 1 cm rod clears it by 1 cm, a 3 cm rod overlaps it by 1 cm.
     let moved_with = |radius_m: f64| {
-        let spec = SceneSpec { pusher_radius_m: radius_m, ..SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)]) };
+        let spec = SceneSpec {
+            pusher_radius_m: radius_m,
+            ..SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])
+        };
         let mut scene = Scene::new(&spec).unwrap();
         let half_y = scene.objects()[0].bodies[0].geometry.half_extents_m.y;
         let before = scene.pose_in_world(1).unwrap().translation.vector;
@@ -84,7 +92,10 @@ fn a_paddle_held_across_the_push_sweeps_what_the_rod_passes_by_in_any_direction(
     // Held at a fixed yaw instead, it would pass edge-on (1 cm) one of the
     // two times and miss.
     let moved_with = |width_m: f64, along_y: bool| {
-        let spec = SceneSpec { pusher_width_m: width_m, ..SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)]) };
+        let spec = SceneSpec {
+            pusher_width_m: width_m,
+            ..SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])
+        };
         let mut scene = Scene::new(&spec).unwrap();
         let half = scene.objects()[0].bodies[0].geometry.half_extents_m;
         let before = scene.pose_in_world(1).unwrap().translation.vector;
@@ -100,7 +111,12 @@ fn a_paddle_held_across_the_push_sweeps_what_the_rod_passes_by_in_any_direction(
     };
     for along_y in [false, true] {
         let (rod, paddle) = (moved_with(0.0, along_y), moved_with(0.12, along_y));
-        eprintln!("push along {}: box moved {:.1} mm by the rod, {:.1} mm by the paddle", if along_y { "y" } else { "x" }, 1e3 * rod, 1e3 * paddle);
+        eprintln!(
+            "push along {}: box moved {:.1} mm by the rod, {:.1} mm by the paddle",
+            if along_y { "y" } else { "x" },
+            1e3 * rod,
+            1e3 * paddle
+        );
         assert!(rod < 5e-3, "the rod moved the box {rod} m");
         assert!(paddle > 0.02, "the paddle moved the box only {paddle} m");
     }

@@ -1,5 +1,5 @@
 use nalgebra::{Point3, Vector3};
-use sim_rapier::{centred_intrinsics, CameraRig, Category, DepthNoise, ObjectSpec, RenderParams, Scene, SceneSpec};
+use sim_rapier::{CameraRig, Category, DepthNoise, ObjectSpec, RenderParams, Scene, SceneSpec, centred_intrinsics};
 
 #[test]
 fn fronto_parallel_box_depth_matches_analytic_distance() {
@@ -43,7 +43,12 @@ fn fronto_parallel_box_depth_matches_analytic_distance() {
 fn labels_match_the_object_each_ray_hit() {
     let spec = SceneSpec::with_objects(
         8,
-        vec![ObjectSpec::new(Category::Box), ObjectSpec::new(Category::Mug), ObjectSpec::new(Category::Shoe), ObjectSpec::new(Category::TBlock)],
+        vec![
+            ObjectSpec::new(Category::Box),
+            ObjectSpec::new(Category::Mug),
+            ObjectSpec::new(Category::Shoe),
+            ObjectSpec::new(Category::TBlock),
+        ],
     );
     let scene = Scene::new(&spec).unwrap();
     let camera = scene.camera_rig().cameras()[0].camera.clone();
@@ -66,7 +71,9 @@ fn labels_match_the_object_each_ray_hit() {
             if label == 0 {
                 // The table slab: its top face z = 0 or a side face.
                 let on_top = hit.z.abs() < 1e-3 && hit.x.abs() < 0.501 && hit.y.abs() < 0.401;
-                let on_side = hit.z <= 1e-3 && hit.z >= -0.041 && ((hit.x.abs() - 0.5).abs() < 1e-3 || (hit.y.abs() - 0.4).abs() < 1e-3);
+                let on_side = hit.z <= 1e-3
+                    && hit.z >= -0.041
+                    && ((hit.x.abs() - 0.5).abs() < 1e-3 || (hit.y.abs() - 0.4).abs() < 1e-3);
                 assert!(on_top || on_side, "background pixel ({u}, {v}) is not on the table: {hit}");
             } else if label <= 4 {
                 let object = scene.object(label).unwrap();
@@ -75,7 +82,10 @@ fn labels_match_the_object_each_ray_hit() {
                 // Distance of the hit point outside the object's bounding box.
                 let outside = (local.coords.abs() - h).map(|e| e.max(0.0)).norm();
                 labelled += 1;
-                assert!(outside < 1e-3, "pixel ({u}, {v}) labelled {label} hit {local:?}, {outside:.4} m outside half extents {h:?}");
+                assert!(
+                    outside < 1e-3,
+                    "pixel ({u}, {v}) labelled {label} hit {local:?}, {outside:.4} m outside half extents {h:?}"
+                );
             }
         }
     }
@@ -107,7 +117,11 @@ fn descriptors_agree_part_by_part_across_instance_sizes() {
             )
         })
         .find(|spec| {
-            let scene = Scene::new(&SceneSpec { physics: sim_rapier::PhysicsParams { settle_steps: 1, ..Default::default() }, ..spec.clone() }).unwrap();
+            let scene = Scene::new(&SceneSpec {
+                physics: sim_rapier::PhysicsParams { settle_steps: 1, ..Default::default() },
+                ..spec.clone()
+            })
+            .unwrap();
             let (a, b) = (scene.objects()[0].variation.scale, scene.objects()[1].variation.scale);
             (a / b - 1.0).abs() > 0.15
         })
@@ -168,14 +182,18 @@ fn rendering_shapes_view_conversion_and_noise() {
     assert_eq!(view.descriptors().channels(), 64);
     assert!(view.color().is_some());
 
-    let noisy_params = RenderParams { depth_noise: DepthNoise { sigma_m: 0.002, dropout_probability: 0.1, seed: 9 }, ..RenderParams::default() };
+    let noisy_params = RenderParams {
+        depth_noise: DepthNoise { sigma_m: 0.002, dropout_probability: 0.1, seed: 9 },
+        ..RenderParams::default()
+    };
     let n1 = scene.render(&camera, &noisy_params).unwrap();
     let n2 = scene.render(&camera, &noisy_params).unwrap();
     assert_eq!(n1.depth_m, n2.depth_m, "noise is seeded");
     let valid: Vec<usize> = (0..r.depth_m.len()).filter(|&i| r.depth_m[i] > 0.0).collect();
     let dropped = valid.iter().filter(|&&i| n1.depth_m[i] == 0.0).count() as f64 / valid.len() as f64;
     assert!((dropped - 0.1).abs() < 0.01, "dropout fraction {dropped}");
-    let diffs: Vec<f64> = valid.iter().filter(|&&i| n1.depth_m[i] > 0.0).map(|&i| (n1.depth_m[i] - r.depth_m[i]) as f64).collect();
+    let diffs: Vec<f64> =
+        valid.iter().filter(|&&i| n1.depth_m[i] > 0.0).map(|&i| (n1.depth_m[i] - r.depth_m[i]) as f64).collect();
     let sd = (diffs.iter().map(|d| d * d).sum::<f64>() / diffs.len() as f64).sqrt();
     assert!((sd - 0.002).abs() < 2e-4, "noise sd {sd}");
 

@@ -75,7 +75,10 @@ fn objects_stay_put_for_ten_thousand_steps_at_rest() {
 
 #[test]
 fn instances_vary_with_the_seed_within_documented_ranges() {
-    let spec = SceneSpec::with_objects(5, vec![ObjectSpec::new(Category::Shoe), ObjectSpec::new(Category::Shoe), ObjectSpec::new(Category::Debris)]);
+    let spec = SceneSpec::with_objects(
+        5,
+        vec![ObjectSpec::new(Category::Shoe), ObjectSpec::new(Category::Shoe), ObjectSpec::new(Category::Debris)],
+    );
     let scene = Scene::new(&spec).unwrap();
     let objects = scene.objects();
     assert_eq!(objects.iter().map(|o| o.instance_id).collect::<Vec<_>>(), vec![1, 2, 3]);

@@ -1,4 +1,4 @@
-use sim_rapier::{RobotModel, SimError, GEN3_URDF};
+use sim_rapier::{GEN3_URDF, RobotModel, SimError};
 
 #[test]
 fn gen3_urdf_has_seven_z_axis_joints_and_published_limits() {
