@@ -1,17 +1,22 @@
 # The two front-door commands (see README.md):
 #   make run    the main job on a default scene, no downloads
-#   make test   every test, Rust and Python (what .ci/run calls)
+#   make test   fmt + clippy, then every test, Rust and Python (what .ci/run calls)
 # One target/ directory serves cargo, the benches and maturin.
 
 CARGO ?= cargo
 PYTHON ?= python3
 
-.PHONY: run test test-rust test-python bench
+.PHONY: run test lint test-rust test-python bench
 
 run:
 	$(CARGO) run --release --example rearrange
 
-test: test-rust test-python
+test: lint test-rust test-python
+
+# Formatting and lints as CI sees them: any clippy warning fails the run.
+lint:
+	$(CARGO) fmt --all --check
+	$(CARGO) clippy --workspace --all-targets -- -D warnings
 
 test-rust:
 	$(CARGO) test --workspace --exclude d3fields-py
