@@ -13,10 +13,12 @@ run:
 
 test: lint test-rust test-python
 
-# Formatting and lints as CI sees them: any clippy warning fails the run.
+# Formatting and lints as CI sees them: any clippy warning fails the run,
+# and so does a file-level import circle in any crate.
 lint:
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
+	$(PYTHON) tools/import_cycles.py
 
 test-rust:
 	$(CARGO) test --workspace --exclude d3fields-py
