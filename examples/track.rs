@@ -83,12 +83,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
 
     // The script: push the shoe along +y, then along +x, each in 2 cm segments.
-    let script = [([-0.08, -0.16], [-0.08, -0.02]), ([-0.20, 0.0], [-0.08, 0.0])];
+    let script: [([f64; 2], [f64; 2]); 2] = [([-0.08, -0.16], [-0.08, -0.02]), ([-0.20, 0.0], [-0.08, 0.0])];
     let segment_m = 0.02;
     let mut frame = 0;
     let (mut t_track, mut n_track) = (0.0, 0);
     for (start, end) in script {
-        let length = ((end[0] - start[0]) as f64).hypot((end[1] - start[1]) as f64);
+        let length = (end[0] - start[0]).hypot(end[1] - start[1]);
         let segments = (length / segment_m).ceil() as usize;
         for k in 0..segments {
             let at = |s: f64| [start[0] + (end[0] - start[0]) * s, start[1] + (end[1] - start[1]) * s];

@@ -8,10 +8,13 @@ use std::path::Path;
 use d3fields_mppi::{BatchDynamics, PushDynamics, PushParams as NetPushParams, checkpoint};
 use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
 
+/// Start, end, keypoints before and after a push.
+type CentrePush = ([f32; 2], [f32; 2], Vec<f32>, Vec<f32>);
+
 /// A 10 cm push along +x through the object's centre, starting 1.5 cm before
 /// the rear of its surface; returns (start, end, keypoints before, after), or
 /// `None` when the arm cannot reach it.
-fn push_through_centre(seed: u64, category: Category) -> Option<([f32; 2], [f32; 2], Vec<f32>, Vec<f32>)> {
+fn push_through_centre(seed: u64, category: Category) -> Option<CentrePush> {
     let spec = SceneSpec::with_objects(seed, vec![ObjectSpec::new(category)]);
     let mut scene = Scene::new(&spec).unwrap();
     let geometry = scene.objects()[0].bodies[0].geometry.clone();

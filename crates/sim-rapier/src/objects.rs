@@ -198,7 +198,8 @@ impl CanonicalGeometry {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let areas: Vec<f64> = self.parts.iter().map(|p| surface_area(&p.shape)).collect();
         let total: f64 = areas.iter().sum();
-        if n == 0 || !(total > 0.0) {
+        // `total` is a sum of non-negative areas: zero, positive or NaN.
+        if n == 0 || total.is_nan() || total <= 0.0 {
             return Vec::new();
         }
         let want = (40 * n).max(2000);

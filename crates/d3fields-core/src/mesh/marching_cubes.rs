@@ -203,7 +203,8 @@ impl MarchingCubes {
                 });
             }
         }
-        if !(grid.step.is_finite() && grid.step > 0.0) || !grid.min.iter().all(|v| v.is_finite()) {
+        let finite_min = grid.min.iter().all(|v| v.is_finite());
+        if !(grid.step.is_finite() && grid.step > 0.0 && finite_min) {
             return Err(Error::InvalidValue {
                 location: String::new(),
                 argument: "grid",
