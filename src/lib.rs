@@ -7,4 +7,5 @@ pub use d3fields_core as core;
 pub use d3fields_mppi as mppi;
 pub use sim_rapier as sim;
 
+pub mod push_data;
 pub mod rearrange;

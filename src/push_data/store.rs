@@ -1,0 +1,53 @@
+//! Writing a generated data set: the sequences as safetensors, and a text
+//! manifest of the pushes.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use d3fields_mppi::Dataset;
+
+use super::error::{PushDataError, Result};
+use super::generate::PushSample;
+
+/// The data set's file name inside a data folder.
+pub const DATA_SET_FILE: &str = "dataset.safetensors";
+/// The manifest's file name inside a data folder.
+pub const MANIFEST_FILE: &str = "manifest.txt";
+
+/// The path of the data set file in `data_dir`.
+pub fn data_set_path(data_dir: &Path) -> PathBuf {
+    data_dir.join(DATA_SET_FILE)
+}
+
+/// The text manifest of `samples`: a header line, then one line per push,
+/// `seed category start_x start_y end_x end_y` (m, 4 decimals).
+pub fn manifest(samples: &[PushSample]) -> String {
+    let mut manifest = String::from("# seed category start_x start_y end_x end_y (m)\n");
+    for x in samples {
+        // Writing to a `String` cannot fail.
+        let _ = writeln!(
+            manifest,
+            "{} {} {:.4} {:.4} {:.4} {:.4}",
+            x.sequence.seed,
+            x.category.name(),
+            x.push.start[0],
+            x.push.start[1],
+            x.push.end[0],
+            x.push.end[1]
+        );
+    }
+    manifest
+}
+
+/// Makes a data set of `samples`' sequences, writes it to
+/// `data_dir/`[`DATA_SET_FILE`] (with the seed manifest in its metadata, see
+/// `d3fields_mppi::Dataset::save`) and the text [`manifest`] to
+/// `data_dir/`[`MANIFEST_FILE`], and returns it. `data_dir` must exist.
+pub fn write_data_set(samples: Vec<PushSample>, data_dir: &Path) -> Result<Dataset> {
+    let manifest = manifest(&samples);
+    let data = Dataset::new(samples.into_iter().map(|x| x.sequence).collect())?;
+    data.save(&data_set_path(data_dir))?;
+    let path = data_dir.join(MANIFEST_FILE);
+    std::fs::write(&path, manifest).map_err(|source| PushDataError::Io { path: path.display().to_string(), source })?;
+    Ok(data)
+}
