@@ -1,6 +1,7 @@
 //! Generates a push data set from the simulator, trains the propagation-network
 //! dynamics on it and reports the error on held-out pushes next to two
-//! baselines.
+//! baselines: a command line over `d3fields::push_data`, which holds the data
+//! generation, the training filter, the baselines and the evaluation.
 //!
 //! 1. **Data.** Scene `i` has one object of category `[box, t_block, shoe,
 //!    mug][i % 4]` built with simulator seed `seed_base + i` (instance size,
@@ -11,10 +12,11 @@
 //!    starting 0.5–3 cm before first contact, seeded) of `--push-cm` is
 //!    executed once, continuously, and the keypoints are recorded each time
 //!    the planned tip has travelled another 2 cm sub-step
-//!    (`Scene::execute_push_observed`). Unreachable pushes are redrawn.
+//!    (`push_data::generate_pushes`). Unreachable pushes are redrawn.
 //! 2. **Training.** Sequences in which the object tipped, flipped, fell or
 //!    spun fast (a keypoint moved more than 3 cm, or more than 1 cm in
-//!    height, in one sub-step) are dropped; `d3fields_mppi::train` (rollout loss over
+//!    height, in one sub-step) are dropped (`push_data::PlanarFilter`);
+//!    `d3fields_mppi::train` (rollout loss over
 //!    `--rollout` sub-steps, through time when more than one) on the rest.
 //!    The data set as simulated (safetensors, with the seed manifest) and a
 //!    text manifest go to `--data-dir`.
@@ -22,7 +24,7 @@
 //!    `test_seed_base + j` (instances never seen in training): median keypoint
 //!    error after the full push, for the learned model rolled out sub-step by
 //!    sub-step, the no-motion baseline, and the rigid "move what the pusher
-//!    touches" baseline.
+//!    touches" baseline (`push_data::evaluate_category`).
 //!
 //! `cargo run --release --example train_dynamics [-- --flag value ...]`; flags
 //! (defaults in brackets): `--train N` training scenes [560], `--test N`
@@ -70,92 +72,30 @@
 //! features, at most 40 epochs, written to
 //! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`.
 //! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
-//! out with `PushParams { pusher_height: PUSHER_Z, .. }` (0 m, the default).
+//! out with `PushParams { pusher_height: push_data::PUSHER_Z_M, .. }` (0 m, the default).
+//! Errors print as one sentence on stderr, with exit status 1.
 
 use std::error::Error;
-use std::fmt::Write as _;
-use std::ops::ControlFlow;
-use std::path::PathBuf;
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::str::FromStr;
 use std::time::Instant;
 
-use d3fields::rearrange::{DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, RearrangeParams};
-use d3fields_mppi::{
-    AdamParams, BatchDynamics, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress,
-    PropNet, PushDynamics, PushParams as NetPushParams, PusherShape, RigidProjection, Sequence, TrainParams,
-    checkpoint,
+use d3fields::push_data::{
+    self, CategoryErrors, GenerateParams, HELD_OUT_PUSH_M, PlanarFilter, PushSample, PusherKind, centroid_xy,
+    evaluate_category, planar_turn_deg, rigid_touch, rollout_push, sensitivity_m,
 };
-use nalgebra::Point3;
-use rayon::prelude::*;
-use sim_rapier::{Category, GEN3_PUSHER_RADIUS_M, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
+use d3fields_mppi::{
+    AdamParams, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, Sequence,
+    TrainParams, checkpoint,
+};
+use sim_rapier::Category;
 
 type AnyError = Box<dyn Error + Send + Sync>;
 
-/// The categories of the data set, cycled by scene index.
-const CATEGORIES: [Category; 4] = [Category::Box, Category::TBlock, Category::Shoe, Category::Mug];
-/// Keypoints per instance.
-const KEYPOINTS: usize = 100;
 /// Where `--debris` writes its model.
 const DEBRIS_MODEL: &str = "crates/d3fields-mppi/assets/debris_dynamics.safetensors";
-/// Length of the held-out evaluation pushes (m).
-const HELD_OUT_PUSH_M: f64 = 0.10;
-/// Pusher travel per recorded sub-step (m).
-const SUBSTEP_M: f64 = 0.02;
-/// The height the pusher nodes are given in the graph (m); `PushParams::default().pusher_height`.
-const PUSHER_Z: f32 = 0.0;
-/// The pusher rod's radius (m): the simulator URDF's for objects, the
-/// debris task's paddle's half thickness for debris.
-fn pusher_radius_m(debris: bool) -> f64 {
-    if debris { DEBRIS_PUSHER_RADIUS_M } else { GEN3_PUSHER_RADIUS_M }
-}
-
-/// The paddle's width (m), 0 for the objects' round rod.
-fn pusher_width_m(debris: bool) -> f64 {
-    if debris { DEBRIS_PUSHER_WIDTH_M } else { 0.0 }
-}
-
-/// Half the length of the paddle's centre line (m), 0 for the rod
-/// (`PusherShape::paddle_half_width` in f64: the pushes of both shipped
-/// models were drawn with these f64 dimensions).
-fn pusher_half_width_m(debris: bool) -> f64 {
-    (0.5 * pusher_width_m(debris) - pusher_radius_m(debris)).max(0.0)
-}
-
-/// The pusher's shape in the graph: the rod's circle (8 nodes, 0.8 cm
-/// apart), or the paddle's outline (20 nodes, about 1.3 cm apart).
-fn pusher_shape(debris: bool) -> PusherShape {
-    if debris {
-        PusherShape::paddle(DEBRIS_PUSHER_RADIUS_M as f32, DEBRIS_PUSHER_WIDTH_M as f32, 20)
-    } else {
-        PusherShape::rod(GEN3_PUSHER_RADIUS_M as f32, 8)
-    }
-}
-
-/// How far ahead of the pusher's centre its front reaches at lateral offset
-/// `lat` from the push line (m), for a rod of radius `r` round a segment of
-/// half-length `h` across the push (`h = 0`: a round rod); `None` when
-/// `lat` passes beside it.
-fn front_reach_m(lat: f64, r: f64, h: f64) -> Option<f64> {
-    let e = (lat.abs() - h).max(0.0);
-    (e < r).then(|| (r * r - e * e).sqrt())
-}
-
-/// A training sequence is kept only if no keypoint moves more than this in a
-/// sub-step (m), by default (`--max-step-mm`).
-const MAX_STEP_MOTION_M: f32 = 0.03;
-/// ... nor changes height by more than this in a sub-step (m).
-const MAX_STEP_DZ_M: f32 = 0.01;
-
-/// Whether `q` is a planar push: no keypoint moves more than
-/// `max_step_m` ([`MAX_STEP_MOTION_M`] by default), or more than
-/// [`MAX_STEP_DZ_M`] in height, in any sub-step.
-fn is_planar_push(q: &Sequence, max_step_m: f32) -> bool {
-    (1..q.num_frames()).all(|f| {
-        q.frame(f).chunks_exact(3).zip(q.frame(f - 1).chunks_exact(3)).all(|(a, b)| {
-            let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2);
-            d2 <= max_step_m * max_step_m && (a[2] - b[2]).abs() <= MAX_STEP_DZ_M
-        })
-    })
-}
 
 /// Settings of one run.
 #[derive(Clone, Debug)]
@@ -226,7 +166,7 @@ impl Default for Settings {
             sensitivity_mm: 0.0,
             huber_mm: 0.0,
             head: OutputHead::PlanarRigid,
-            max_step_m: MAX_STEP_MOTION_M,
+            max_step_m: PlanarFilter::default().max_step_m,
             frame: GraphFrame::Push,
             mirror: false,
             seed: 0,
@@ -237,13 +177,16 @@ impl Default for Settings {
     }
 }
 
-impl Settings {
-    /// The categories of the data set, cycled by scene index.
-    fn categories(&self) -> &'static [Category] {
-        if self.debris { &[Category::Debris] } else { &CATEGORIES }
-    }
+/// `value` of `flag` parsed as a `T`, or a sentence saying why not.
+fn parse<T: FromStr>(flag: &str, value: &str) -> Result<T, String>
+where
+    T::Err: Display,
+{
+    value.parse().map_err(|e| format!("{flag} cannot take {value:?}: {e}"))
+}
 
-    fn from_args() -> Result<Self, AnyError> {
+impl Settings {
+    fn from_args() -> Result<Self, String> {
         let mut s = Self::default();
         let mut args = std::env::args().skip(1);
         while let Some(flag) = args.next() {
@@ -268,431 +211,219 @@ impl Settings {
                 continue;
             }
             let value = args.next().ok_or_else(|| format!("{flag} needs a value"))?;
+            let v = value.as_str();
             match flag.as_str() {
-                "--train" => s.train = value.parse()?,
-                "--test" => s.test = value.parse()?,
-                "--epochs" => s.epochs = value.parse()?,
-                "--hidden" => s.hidden = value.parse()?,
-                "--propagation" => s.propagation = value.parse()?,
-                "--radius" => s.radius = value.parse()?,
-                "--lr" => s.lr = value.parse()?,
-                "--batch" => s.batch = value.parse()?,
-                "--rollout" => s.rollout = value.parse()?,
-                "--patience" => s.patience = value.parse()?,
-                "--roots" => s.roots = value.parse()?,
-                "--limit" => s.limit = value.parse()?,
-                "--lr-decay" => s.lr_decay = value.parse()?,
-                "--augment" => s.augment = value.parse()?,
-                "--pusher-neighbors" => s.pusher_neighbors = value.parse()?,
-                "--push-cm" => s.push_m = value.parse::<f64>()? / 100.0,
-                "--seed-base" => s.seed_base = value.parse()?,
-                "--test-seed-base" => s.test_seed_base = value.parse()?,
+                "--train" => s.train = parse(&flag, v)?,
+                "--test" => s.test = parse(&flag, v)?,
+                "--epochs" => s.epochs = parse(&flag, v)?,
+                "--hidden" => s.hidden = parse(&flag, v)?,
+                "--propagation" => s.propagation = parse(&flag, v)?,
+                "--radius" => s.radius = parse(&flag, v)?,
+                "--lr" => s.lr = parse(&flag, v)?,
+                "--batch" => s.batch = parse(&flag, v)?,
+                "--rollout" => s.rollout = parse(&flag, v)?,
+                "--patience" => s.patience = parse(&flag, v)?,
+                "--roots" => s.roots = parse(&flag, v)?,
+                "--limit" => s.limit = parse(&flag, v)?,
+                "--lr-decay" => s.lr_decay = parse(&flag, v)?,
+                "--augment" => s.augment = parse(&flag, v)?,
+                "--pusher-neighbors" => s.pusher_neighbors = parse(&flag, v)?,
+                "--push-cm" => s.push_m = parse::<f64>(&flag, v)? / 100.0,
+                "--seed-base" => s.seed_base = parse(&flag, v)?,
+                "--test-seed-base" => s.test_seed_base = parse(&flag, v)?,
                 "--model" => s.model = PathBuf::from(value),
                 "--data-dir" => s.data_dir = PathBuf::from(value),
                 "--init" => s.init = Some(PathBuf::from(value)),
-                "--sensitivity-mm" => s.sensitivity_mm = value.parse()?,
-                "--huber-mm" => s.huber_mm = value.parse()?,
-                "--max-step-mm" => s.max_step_m = value.parse::<f32>()? / 1000.0,
-                "--mirror" => s.mirror = value.parse()?,
-                "--seed" => s.seed = value.parse()?,
-                "--validation-steps" => s.validation_steps = value.parse()?,
-                "--weight-average" => s.weight_average = value.parse()?,
-                "--weight-decay" => s.weight_decay = value.parse()?,
+                "--sensitivity-mm" => s.sensitivity_mm = parse(&flag, v)?,
+                "--huber-mm" => s.huber_mm = parse(&flag, v)?,
+                "--max-step-mm" => s.max_step_m = parse::<f32>(&flag, v)? / 1000.0,
+                "--mirror" => s.mirror = parse(&flag, v)?,
+                "--seed" => s.seed = parse(&flag, v)?,
+                "--validation-steps" => s.validation_steps = parse(&flag, v)?,
+                "--weight-average" => s.weight_average = parse(&flag, v)?,
+                "--weight-decay" => s.weight_decay = parse(&flag, v)?,
                 "--frame" => {
-                    s.frame = GraphFrame::from_name(&value)
-                        .ok_or_else(|| format!("--frame takes world or push, got {value}"))?
+                    s.frame = GraphFrame::from_name(v).ok_or_else(|| format!("--frame takes world or push, got {v}"))?
                 }
                 "--head" => {
-                    s.head = OutputHead::from_name(&value)
-                        .ok_or_else(|| format!("--head takes displacement or planar_rigid, got {value}"))?
+                    s.head = OutputHead::from_name(v)
+                        .ok_or_else(|| format!("--head takes displacement or planar_rigid, got {v}"))?
                 }
-                other => return Err(format!("unknown flag {other}").into()),
+                other => return Err(format!("unknown flag {other}")),
             }
         }
         Ok(s)
     }
-}
 
-/// SplitMix64: a small seeded generator for the push choices.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[lo, hi)`.
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
-/// One recorded push.
-struct Sample {
-    category: Category,
-    push: Push,
-    sequence: Sequence,
-}
-
-/// Chooses a push that meets the object: a random direction, a lateral offset
-/// across the object's extent perpendicular to it, and a start 0.5–3 cm before
-/// the first point of the (densely sampled) surface the pusher disk would touch.
-fn choose_push(dense_xy: &[[f64; 2]], length: f64, radius_m: f64, half_width_m: f64, rng: &mut SplitMix) -> Push {
-    let theta = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
-    let (dir, perp) = ([theta.cos(), theta.sin()], [-theta.sin(), theta.cos()]);
-    let lateral = |p: &[f64; 2]| p[0] * perp[0] + p[1] * perp[1];
-    let along = |p: &[f64; 2]| p[0] * dir[0] + p[1] * dir[1];
-    let (lo, hi) = dense_xy
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(lateral(p)), hi.max(lateral(p))));
-    let mid = (lo + hi) / 2.0;
-    let b = mid + rng.uniform(-0.5, 0.5) * (hi - lo) * 0.9;
-    let contact = dense_xy
-        .iter()
-        .filter_map(|p| front_reach_m(lateral(p) - b, radius_m, half_width_m).map(|f| along(p) - f))
-        .fold(f64::INFINITY, f64::min);
-    let contact = if contact.is_finite() { contact } else { dense_xy.iter().map(along).fold(f64::INFINITY, f64::min) };
-    let s0 = contact - rng.uniform(0.005, 0.03);
-    let start = [dir[0] * s0 + perp[0] * b, dir[1] * s0 + perp[1] * b];
-    Push::new(start, [start[0] + dir[0] * length, start[1] + dir[1] * length])
-}
-
-/// Builds scene `seed` with one `category` object and records one push
-/// (`fixed`, or drawn from the seed). `Ok(None)` when no reachable push was
-/// found in a few tries (or `fixed` is unreachable).
-fn generate(seed: u64, category: Category, length: f64, fixed: Option<Push>) -> Result<Option<Sample>, AnyError> {
-    let mut spec = SceneSpec::with_objects(seed, vec![ObjectSpec::new(category)]);
-    let mut rng = SplitMix(seed ^ 0xD3F1_E1D5);
-    let debris = category == Category::Debris;
-    if debris {
-        spec.debris_count = Some(100 + (rng.next_u64() % 201) as usize);
-    }
-    spec.pusher_radius_m = pusher_radius_m(debris);
-    spec.pusher_width_m = pusher_width_m(debris);
-    let base = Scene::new(&spec)?;
-    let geometry = base.objects()[0].bodies[0].geometry.clone();
-    let keypoints_in_object = geometry.surface_points(KEYPOINTS, seed);
-    // Debris: the keypoints are the centres of 100 seeded pieces (every
-    // `count / 100`-th), the push aims at all pieces.
-    let pieces = base.body_poses_in_world(1)?;
-    let chosen: Vec<usize> =
-        (0..KEYPOINTS.min(pieces.len())).map(|k| k * pieces.len() / KEYPOINTS.min(pieces.len())).collect();
-    let dense_xy: Vec<[f64; 2]> = if debris {
-        pieces.iter().map(|p| [p.translation.x, p.translation.y]).collect()
-    } else {
-        base.keypoints_in_world(1, &geometry.surface_points(400, seed ^ 1))?.iter().map(|p| [p.x, p.y]).collect()
-    };
-    let observe_keypoints = |scene: &Scene| -> sim_rapier::Result<Vec<Point3<f64>>> {
-        if debris {
-            let poses = scene.body_poses_in_world(1)?;
-            Ok(chosen.iter().map(|&i| Point3::from(poses[i].translation.vector)).collect())
+    /// The scenes of `count` pushes of `push_length_m` from `seed_base`.
+    fn scenes(&self, seed_base: u64, count: usize, push_length_m: f64) -> GenerateParams {
+        if self.debris {
+            GenerateParams::debris(seed_base, count, push_length_m)
         } else {
-            scene.keypoints_in_world(1, &keypoints_in_object)
+            GenerateParams::objects(seed_base, count, push_length_m)
         }
+    }
+
+    fn pusher(&self) -> PusherKind {
+        if self.debris { PusherKind::Paddle } else { PusherKind::Rod }
+    }
+
+    fn filter(&self) -> PlanarFilter {
+        PlanarFilter::with_max_step_m(self.max_step_m)
+    }
+}
+
+fn debug() -> bool {
+    std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some()
+}
+
+/// The size of file `path` in bytes.
+fn file_len(path: &Path) -> Result<u64, String> {
+    std::fs::metadata(path).map(|m| m.len()).map_err(|e| format!("reading {}: {e}", path.display()))
+}
+
+/// Simulates the pushes of `params`, printing the redrawn ones in debug mode.
+fn generate(params: &GenerateParams) -> Result<Vec<PushSample>, AnyError> {
+    let generated = push_data::generate_pushes(params)?;
+    if debug() {
+        for r in &generated.redraws {
+            eprintln!("{r}");
+        }
+    }
+    Ok(generated.samples)
+}
+
+/// The training data set: loaded (`--reuse-data`) or simulated and written,
+/// then filtered to the planar pushes.
+fn training_data(s: &Settings) -> Result<Dataset, AnyError> {
+    let t_gen = Instant::now();
+    let data_path = push_data::data_set_path(&s.data_dir);
+    let data = if s.reuse_data && data_path.exists() {
+        Dataset::load(&data_path)?
+    } else {
+        let samples = generate(&s.scenes(s.seed_base, s.train, s.push_m))?;
+        push_data::write_data_set(samples, &s.data_dir)?
     };
-    let tip_height_m =
-        if debris { RearrangeParams::default().debris_tip_height_m } else { PushParams::default().tip_height_m };
-    let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, tip_height_m, ..PushParams::default() };
-    let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
-    for _attempt in 0..if fixed.is_some() { 1 } else { 6 } {
-        let push = match &fixed {
-            Some(p) => *p,
-            None => choose_push(&dense_xy, length, spec.pusher_radius_m, pusher_half_width_m(debris), &mut rng),
-        };
-        let mut scene = Scene::new(&spec)?;
-        let mut frames: Vec<Vec<Point3<f64>>> = Vec::with_capacity(substeps + 1);
-        let mut failure = None;
-        let result = scene.execute_push_observed(&push, &params, |scene, step| {
-            let Some(progress) = step.push_progress_m else { return ControlFlow::Continue(()) };
-            let next = frames.len();
-            // Half a physics step of travel (0.4 mm at 0.1 m/s) of tolerance: the
-            // last planned waypoint falls between steps.
-            if progress + 5e-4 >= next as f64 * length / substeps as f64 {
-                match observe_keypoints(scene) {
-                    Ok(k) => frames.push(k),
-                    Err(e) => {
-                        failure = Some(e);
-                        return ControlFlow::Break(());
-                    }
-                }
-                if frames.len() > substeps {
-                    return ControlFlow::Break(());
-                }
-            }
-            ControlFlow::Continue(())
-        });
-        match result {
-            Err(e @ SimError::Unreachable { .. }) => {
-                if std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
-                    eprintln!("seed {seed}: {e}");
-                }
-                continue;
-            }
-            Err(e) => return Err(e.into()),
-            Ok(_) => {}
-        }
-        if let Some(e) = failure {
-            return Err(e.into());
-        }
-        if frames.len() != substeps + 1 {
-            if std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
-                eprintln!("seed {seed}: {} frames", frames.len());
-            }
-            continue;
-        }
-        let mut keypoints = Vec::with_capacity(frames.len() * KEYPOINTS * 3);
-        let mut pusher = Vec::with_capacity(frames.len() * 3);
-        for (k, frame) in frames.iter().enumerate() {
-            keypoints.extend(frame.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]));
-            let s = k as f64 / substeps as f64;
-            let at =
-                [push.start[0] + (push.end[0] - push.start[0]) * s, push.start[1] + (push.end[1] - push.start[1]) * s];
-            pusher.extend([at[0] as f32, at[1] as f32, PUSHER_Z]);
-        }
-        let sequence = Sequence { instance_ids: vec![0; frames[0].len()], keypoints, pusher, seed };
-        return Ok(Some(Sample { category, push, sequence }));
-    }
-    Ok(None)
-}
-
-/// Generates scenes `base + i` for `i < count` in parallel.
-fn generate_many(base: u64, count: usize, length: f64, categories: &[Category]) -> Result<Vec<Sample>, AnyError> {
-    let results: Vec<Result<Option<Sample>, AnyError>> = (0..count)
-        .into_par_iter()
-        .map(|i| generate(base + i as u64, categories[i % categories.len()], length, None))
-        .collect();
-    let mut samples = Vec::with_capacity(count);
-    for r in results {
-        if let Some(s) = r? {
-            samples.push(s);
-        }
-    }
-    Ok(samples)
-}
-
-/// The simulator's own sensitivity: the median distance between each
-/// keypoint after a held-out push of `category` and after the same push
-/// moved `shift_m` sideways (both signs), pooled — a floor for any predictor
-/// whose push or object pose is known only to within `shift_m`.
-fn sensitivity(tests: &[Sample], category: Category, shift_m: f64) -> Result<f64, AnyError> {
-    let jobs: Vec<(&Sample, f64)> =
-        tests.iter().filter(|t| t.category == category).flat_map(|t| [(t, shift_m), (t, -shift_m)]).collect();
-    let finals: Vec<Option<(Vec<f32>, Vec<f32>)>> = jobs
-        .par_iter()
-        .map(|&(t, d)| -> Result<_, AnyError> {
-            let (dx, dy) = (t.push.end[0] - t.push.start[0], t.push.end[1] - t.push.start[1]);
-            let len = dx.hypot(dy).max(1e-9);
-            let (px, py) = (-dy / len * d, dx / len * d);
-            let shifted =
-                Push::new([t.push.start[0] + px, t.push.start[1] + py], [t.push.end[0] + px, t.push.end[1] + py]);
-            let seq = &t.sequence;
-            let last = seq.frame(seq.num_frames() - 1).to_vec();
-            Ok(generate(seq.seed, t.category, HELD_OUT_PUSH_M, Some(shifted))?
-                .map(|o| (o.sequence.frame(o.sequence.num_frames() - 1).to_vec(), last)))
-        })
-        .collect::<Result<_, _>>()?;
-    let mut e = Vec::new();
-    for (a, b) in finals.iter().flatten() {
-        errors(a, b, &mut e);
-    }
-    Ok(median(&mut e))
-}
-
-/// The rigid "move what the pusher touches" baseline: the first sub-step
-/// fraction at which the pusher (its radius + 5 mm for the keypoints'
-/// spacing) reaches a keypoint decides contact; from then on every keypoint
-/// of the instance moves with the pusher along the push.
-fn rigid_touch(keypoints: &[f32], start: [f32; 2], end: [f32; 2], radius_m: f64, half_width_m: f64) -> Vec<f32> {
-    let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
-    let length = dx.hypot(dy).max(1e-9);
-    let (dir, perp) = ([dx / length, dy / length], [-dy / length, dx / length]);
-    let r = radius_m + 0.005;
-    let contact = keypoints
-        .chunks_exact(3)
-        .filter_map(|p| {
-            let q = [p[0] - start[0], p[1] - start[1]];
-            let lat = q[0] * perp[0] + q[1] * perp[1];
-            let along = q[0] * dir[0] + q[1] * dir[1];
-            front_reach_m(f64::from(lat), r, half_width_m).map(|f| along - f as f32)
-        })
-        .filter(|&s| s >= -r as f32)
-        .fold(f32::INFINITY, f32::min);
-    let travel = if contact < length { length - contact.max(0.0) } else { 0.0 };
-    let mut out = keypoints.to_vec();
-    for p in out.chunks_exact_mut(3) {
-        p[0] += dir[0] * travel;
-        p[1] += dir[1] * travel;
-    }
-    out
-}
-
-fn errors(pred: &[f32], truth: &[f32], out: &mut Vec<f64>) {
-    out.extend(
-        pred.chunks_exact(3)
-            .zip(truth.chunks_exact(3))
-            .map(|(a, b)| f64::from((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()),
+    let gen_s = t_gen.elapsed().as_secs_f64();
+    let total = data.sequences().len();
+    let filter = s.filter();
+    let data = filter.keep_planar(&data, s.limit)?;
+    println!(
+        "kept {} of {total} sequences (the rest tipped, flipped, fell or spun fast: a keypoint moved > {} m or > {} m in z in one sub-step)",
+        data.sequences().len(),
+        s.max_step_m,
+        filter.max_step_dz_m
     );
+    let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
+    println!(
+        "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
+        data.sequences().len(),
+        s.train,
+        file_len(&data_path)?,
+        data_path.display()
+    );
+    Ok(data)
 }
 
-/// [`errors`] of the keypoints whose true motion from `start` to `truth` exceeds 5 mm.
-fn errors_where_moved(pred: &[f32], start: &[f32], truth: &[f32], out: &mut Vec<f64>) {
-    for ((a, b), c) in pred.chunks_exact(3).zip(truth.chunks_exact(3)).zip(start.chunks_exact(3)) {
-        let travel = ((b[0] - c[0]).powi(2) + (b[1] - c[1]).powi(2) + (b[2] - c[2]).powi(2)).sqrt();
-        if travel > 0.005 {
-            errors(a, b, out);
-        }
-    }
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-fn main() -> Result<(), AnyError> {
-    let s = Settings::from_args()?;
-    let t_all = Instant::now();
-    std::fs::create_dir_all(&s.data_dir)?;
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into());
-    println!("CPU: {cpu}, {} rayon threads; settings {s:?}", rayon::current_num_threads());
-
-    let net = if s.no_train {
-        checkpoint::load(&s.model)?
-    } else {
-        let t_gen = Instant::now();
-        let data_path = s.data_dir.join("dataset.safetensors");
-        let data = if s.reuse_data && data_path.exists() {
-            Dataset::load(&data_path)?
-        } else {
-            let samples = generate_many(s.seed_base, s.train, s.push_m, s.categories())?;
-            let mut manifest = String::from("# seed category start_x start_y end_x end_y (m)\n");
-            for x in &samples {
-                let _ = writeln!(
-                    manifest,
-                    "{} {} {:.4} {:.4} {:.4} {:.4}",
-                    x.sequence.seed,
-                    x.category.name(),
-                    x.push.start[0],
-                    x.push.start[1],
-                    x.push.end[0],
-                    x.push.end[1]
-                );
-            }
-            let data = Dataset::new(samples.into_iter().map(|x| x.sequence).collect())?;
-            data.save(&data_path)?;
-            std::fs::write(s.data_dir.join("manifest.txt"), manifest)?;
-            data
-        };
-        let gen_s = t_gen.elapsed().as_secs_f64();
-        // Sequences where the object tips, flips, falls off the table or
-        // spins fast (most of the t_block's) are dropped: a few keypoints moving 5–25× a sub-step dominate a squared
-        // loss (measured: with them the training loss stayed 3× the
-        // validation loss and the model plateaued at 2–3 cm).
-        let total = data.sequences().len();
-        let data = Dataset::new(
-            data.sequences().iter().filter(|q| is_planar_push(q, s.max_step_m)).take(s.limit).cloned().collect(),
-        )?;
-        println!(
-            "kept {} of {total} sequences (the rest tipped, flipped, fell or spun fast: a keypoint moved > {} m or > {MAX_STEP_DZ_M} m in z in one sub-step)",
-            data.sequences().len(),
-            s.max_step_m
-        );
-        let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
-        println!(
-            "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
-            data.sequences().len(),
-            s.train,
-            std::fs::metadata(&data_path)?.len(),
-            data_path.display()
-        );
-        let config = NetworkConfig {
-            hidden: s.hidden,
-            mlp_layers: 2,
-            propagation_steps: s.propagation,
-            graph: GraphParams {
-                radius: s.radius,
-                max_neighbors: 10,
-                displacement_scale: 0.02,
-                pusher: pusher_shape(s.debris),
-                max_pusher_neighbors: s.pusher_neighbors,
-                instance_roots: s.roots,
-                frame: s.frame,
-            },
-            threads: 0,
-            head: s.head,
-        };
-        let mut net = match &s.init {
-            Some(path) => checkpoint::load(path)?,
-            None => PropNet::new(config, s.seed)?,
-        };
-        let params = TrainParams {
-            epochs: s.epochs,
-            batch_size: s.batch,
-            learning_rate: s.lr,
-            lr_decay: s.lr_decay,
-            patience: s.patience,
-            rollout_steps: s.rollout,
-            progress: Progress::Bar,
-            augment_yaw: s.augment,
-            augment_mirror: s.mirror,
-            seed: s.seed,
-            validation_steps: s.validation_steps,
-            weight_average: s.weight_average,
-            adam: AdamParams { weight_decay: s.weight_decay, ..AdamParams::default() },
-            loss: if s.huber_mm > 0.0 {
-                PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) }
-            } else {
-                PointLoss::Squared
-            },
-            ..TrainParams::default()
-        };
-        let t_train = Instant::now();
-        let report = d3fields_mppi::train(&mut net, &data, &params)?;
-        let train_s = t_train.elapsed().as_secs_f64();
-        if std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
-            eprintln!(
-                "train loss per epoch {:?}\nvalidation loss per epoch {:?}",
-                report.train_loss, report.validation_loss
-            );
-        }
-        println!(
-            "training: {} epochs in {train_s:.1} s ({:.2} s/epoch); best epoch {} validation loss {:.4} (no motion {:.4}); last train loss {:.4}",
-            report.train_loss.len(),
-            train_s / report.train_loss.len().max(1) as f64,
-            report.best_epoch + 1,
-            report.best_validation_loss,
-            report.baseline_validation_loss,
-            report.train_loss.last().copied().unwrap_or(f32::NAN)
-        );
-        if let Some(dir) = s.model.parent() {
-            std::fs::create_dir_all(dir)?;
-        }
-        checkpoint::save(&net, &s.model)?;
-        println!(
-            "model: {} ({} parameters, {} bytes)",
-            s.model.display(),
-            net.num_params(),
-            std::fs::metadata(&s.model)?.len()
-        );
-        net
+/// Trains a network on `data` (from `--init`'s weights or a fresh one) and saves it to `--model`.
+fn train(s: &Settings, data: &Dataset) -> Result<PropNet, AnyError> {
+    let config = NetworkConfig {
+        hidden: s.hidden,
+        mlp_layers: 2,
+        propagation_steps: s.propagation,
+        graph: GraphParams {
+            radius: s.radius,
+            max_neighbors: 10,
+            displacement_scale: 0.02,
+            pusher: s.pusher().graph_shape(),
+            max_pusher_neighbors: s.pusher_neighbors,
+            instance_roots: s.roots,
+            frame: s.frame,
+        },
+        threads: 0,
+        head: s.head,
     };
+    let mut net = match &s.init {
+        Some(path) => checkpoint::load(path)?,
+        None => PropNet::new(config, s.seed)?,
+    };
+    let params = TrainParams {
+        epochs: s.epochs,
+        batch_size: s.batch,
+        learning_rate: s.lr,
+        lr_decay: s.lr_decay,
+        patience: s.patience,
+        rollout_steps: s.rollout,
+        progress: Progress::Bar,
+        augment_yaw: s.augment,
+        augment_mirror: s.mirror,
+        seed: s.seed,
+        validation_steps: s.validation_steps,
+        weight_average: s.weight_average,
+        adam: AdamParams { weight_decay: s.weight_decay, ..AdamParams::default() },
+        loss: if s.huber_mm > 0.0 {
+            PointLoss::PseudoHuber { delta: s.huber_mm / (1000.0 * net.config().graph.displacement_scale) }
+        } else {
+            PointLoss::Squared
+        },
+        ..TrainParams::default()
+    };
+    let t_train = Instant::now();
+    let report = d3fields_mppi::train(&mut net, data, &params)?;
+    let train_s = t_train.elapsed().as_secs_f64();
+    if debug() {
+        eprintln!(
+            "train loss per epoch {:?}\nvalidation loss per epoch {:?}",
+            report.train_loss, report.validation_loss
+        );
+    }
+    println!(
+        "training: {} epochs in {train_s:.1} s ({:.2} s/epoch); best epoch {} validation loss {:.4} (no motion {:.4}); last train loss {:.4}",
+        report.train_loss.len(),
+        train_s / report.train_loss.len().max(1) as f64,
+        report.best_epoch + 1,
+        report.best_validation_loss,
+        report.baseline_validation_loss,
+        report.train_loss.last().copied().unwrap_or(f32::NAN)
+    );
+    if let Some(dir) = s.model.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| format!("creating {}: {e}", dir.display()))?;
+    }
+    checkpoint::save(&net, &s.model)?;
+    println!("model: {} ({} parameters, {} bytes)", s.model.display(), net.num_params(), file_len(&s.model)?);
+    Ok(net)
+}
 
-    // Held-out pushes on unseen instances.
-    let t_eval = Instant::now();
-    let tests = generate_many(s.test_seed_base, s.test * s.categories().len(), HELD_OUT_PUSH_M, s.categories())?;
+/// Prints each held-out push's centroid travel and turn (debug mode).
+fn print_push_diagnostics(s: &Settings, category: Category, tests: &[PushSample], errors: &CategoryErrors) {
+    for (t, x) in tests.iter().filter(|t| t.category == category).zip(&errors.predictions) {
+        let seq = &t.sequence;
+        let (x0, xf) = (seq.frame(0), seq.frame(seq.num_frames() - 1));
+        // Centroid travel: predicted, true, rigid touch (mm), and the
+        // frame-by-frame centroid error of the learned rollout.
+        let c0 = centroid_xy(x0);
+        let (cp, cf, cr) =
+            (centroid_xy(x), centroid_xy(xf), centroid_xy(&rigid_touch(x0, &rollout_push(t), s.pusher())));
+        let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
+        eprintln!(
+            "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm; turn learned {:.1} true {:.1} deg",
+            category.name(),
+            seq.seed,
+            len(cp),
+            len(cf),
+            len(cr),
+            1000.0 * (cp[0] - cf[0]).hypot(cp[1] - cf[1]),
+            planar_turn_deg(x0, x),
+            planar_turn_deg(x0, xf)
+        );
+    }
+}
+
+/// Evaluates `net` on the held-out pushes and prints the table.
+fn evaluate(s: &Settings, net: &PropNet, t_eval: Instant) -> Result<(), AnyError> {
+    let mut scenes = s.scenes(s.test_seed_base, 0, HELD_OUT_PUSH_M);
+    scenes.count = s.test * scenes.categories.len();
+    let tests = generate(&scenes)?;
     println!(
         "held-out: {} pushes of 10 cm (seeds from {}), generated in {:.1} s",
         tests.len(),
@@ -710,137 +441,71 @@ fn main() -> Result<(), AnyError> {
         "| category | pushes | learned | learned + rigid projection | no motion | rigid touch | learned, planar pushes (count) |{floor_head}"
     );
     println!("|---|---|---|---|---|---|---|{}", if s.sensitivity_mm > 0.0 { "---|" } else { "" });
-    for &category in s.categories() {
-        let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
-        // The learned errors of the pushes that pass the training filter
-        // (`is_planar_push`): a tip, flip or fast spin is a push of a kind
-        // the model never trained on.
-        let (mut planar, mut planar_count) = (Vec::new(), 0);
-        // Debris: the errors of the keypoints that truly moved more than 5 mm
-        // (learned, no motion, each touched piece moves).
-        let mut moved = [Vec::new(), Vec::new(), Vec::new()];
-        let mut count = 0;
-        for t in tests.iter().filter(|t| t.category == category) {
-            count += 1;
-            let seq = &t.sequence;
-            let (x0, xf) = (seq.frame(0), seq.frame(seq.num_frames() - 1));
-            let push = d3fields_mppi::Push {
-                start: [t.push.start[0] as f32, t.push.start[1] as f32],
-                end: [t.push.end[0] as f32, t.push.end[1] as f32],
-            };
-            for (slot, rigid) in [(0, RigidProjection::None), (1, RigidProjection::PerInstance)] {
-                let params = NetPushParams {
-                    step_length: SUBSTEP_M as f32,
-                    pusher_height: PUSHER_Z,
-                    rigid,
-                    ..NetPushParams::default()
-                };
-                let dynamics = PushDynamics::new(net.clone(), seq.instance_ids.clone(), params)?;
-                let mut ws = dynamics.workspace(1);
-                let mut x = x0.to_vec();
-                dynamics.apply(&mut ws, &mut x, &push)?;
-                errors(&x, xf, &mut e[slot]);
-                if slot == 0 && is_planar_push(seq, s.max_step_m) {
-                    planar_count += 1;
-                    errors(&x, xf, &mut planar);
-                }
-                if slot == 0 && s.debris {
-                    errors_where_moved(&x, x0, xf, &mut moved[0]);
-                }
-                if slot == 0 && std::env::var_os("TRAIN_DYNAMICS_DEBUG").is_some() {
-                    // Centroid travel: predicted, true, rigid touch (mm), and the
-                    // frame-by-frame centroid error of the learned rollout.
-                    let c = |v: &[f32]| {
-                        let n = (v.len() / 3) as f32;
-                        [0, 1].map(|d| v.chunks_exact(3).map(|p| p[d]).sum::<f32>() / n)
-                    };
-                    let (c0, cp, cf, cr) = (
-                        c(x0),
-                        c(&x),
-                        c(xf),
-                        c(&rigid_touch(
-                            x0,
-                            push.start,
-                            push.end,
-                            pusher_radius_m(s.debris),
-                            pusher_half_width_m(s.debris),
-                        )),
-                    );
-                    let len = |a: [f32; 2]| 1000.0 * (a[0] - c0[0]).hypot(a[1] - c0[1]);
-                    // The turn about the table normal that best maps x0 onto v
-                    // (2D Procrustes about the centroids), degrees.
-                    let turn = |v: &[f32]| {
-                        let (ca, cb) = (c(x0), c(v));
-                        let (mut cross, mut dot) = (0.0f64, 0.0f64);
-                        for (a, b) in x0.chunks_exact(3).zip(v.chunks_exact(3)) {
-                            let (ax, ay, bx, by) = (a[0] - ca[0], a[1] - ca[1], b[0] - cb[0], b[1] - cb[1]);
-                            cross += f64::from(ax * by - ay * bx);
-                            dot += f64::from(ax * bx + ay * by);
-                        }
-                        cross.atan2(dot).to_degrees()
-                    };
-                    eprintln!(
-                        "{} seed {}: centroid travel learned {:.1} true {:.1} rigid touch {:.1}; learned centroid error {:.1} mm; turn learned {:.1} true {:.1} deg",
-                        category.name(),
-                        seq.seed,
-                        len(cp),
-                        len(cf),
-                        len(cr),
-                        1000.0 * (cp[0] - cf[0]).hypot(cp[1] - cf[1]),
-                        turn(&x),
-                        turn(xf)
-                    );
-                }
-            }
-            errors(x0, xf, &mut e[2]);
-            // Debris pieces move independently: each keypoint is its own "object".
-            let touched: Vec<f32> = if s.debris {
-                x0.chunks_exact(3)
-                    .flat_map(|p| {
-                        rigid_touch(p, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))
-                    })
-                    .collect()
-            } else {
-                rigid_touch(x0, push.start, push.end, pusher_radius_m(s.debris), pusher_half_width_m(s.debris))
-            };
-            errors(&touched, xf, &mut e[3]);
-            if s.debris {
-                errors_where_moved(x0, x0, xf, &mut moved[1]);
-                errors_where_moved(&touched, x0, xf, &mut moved[2]);
-            }
+    for &category in &scenes.categories {
+        let errors = evaluate_category(net, &tests, category, &s.filter())?;
+        if debug() {
+            print_push_diagnostics(s, category, &tests, &errors);
         }
         if s.debris {
-            let mean: Vec<f64> = e.iter().map(|v| 1000.0 * v.iter().sum::<f64>() / v.len().max(1) as f64).collect();
+            let d = errors.debris_summary();
             println!(
                 "(debris, mean instead of median: learned {:.1}, no motion {:.1}, each touched piece moves {:.1} mm)",
-                mean[0], mean[2], mean[3]
+                d.mean_learned_mm, d.mean_no_motion_mm, d.mean_rigid_touch_mm
             );
-            let m: Vec<f64> = moved.iter_mut().map(|v| 1000.0 * median(v)).collect();
             println!(
                 "(debris, the {} keypoints that moved > 5 mm, median: learned {:.1}, no motion {:.1}, each touched piece moves {:.1} mm)",
-                moved[0].len(),
-                m[0],
-                m[1],
-                m[2]
+                d.moved_keypoints, d.moved_learned_mm, d.moved_no_motion_mm, d.moved_rigid_touch_mm
             );
         }
-        let m: Vec<f64> = e.iter_mut().map(|v| 1000.0 * median(v)).collect();
+        let m = errors.summary();
         let floor = if s.sensitivity_mm > 0.0 {
-            format!(" {:.1} |", 1000.0 * sensitivity(&tests, category, s.sensitivity_mm / 1000.0)?)
+            format!(" {:.1} |", 1000.0 * sensitivity_m(&tests, category, s.sensitivity_mm / 1000.0)?)
         } else {
             String::new()
         };
         println!(
-            "| {} | {count} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} ({planar_count}) |{floor}",
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} ({}) |{floor}",
             category.name(),
-            m[0],
-            m[1],
-            m[2],
-            m[3],
-            1000.0 * median(&mut planar)
+            m.pushes,
+            m.learned_mm,
+            m.learned_rigid_mm,
+            m.no_motion_mm,
+            m.rigid_touch_mm,
+            m.planar_learned_mm,
+            m.planar_pushes
         );
     }
+    Ok(())
+}
+
+fn run() -> Result<(), AnyError> {
+    let s = Settings::from_args()?;
+    let t_all = Instant::now();
+    std::fs::create_dir_all(&s.data_dir).map_err(|e| format!("creating {}: {e}", s.data_dir.display()))?;
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into());
+    println!("CPU: {cpu}, {} rayon threads; settings {s:?}", rayon::current_num_threads());
+    let net = if s.no_train { checkpoint::load(&s.model)? } else { train(&s, &training_data(&s)?)? };
+    // Held-out pushes on unseen instances.
+    let t_eval = Instant::now();
+    evaluate(&s, &net, t_eval)?;
     println!();
     println!("evaluation {:.1} s; total {:.1} s", t_eval.elapsed().as_secs_f64(), t_all.elapsed().as_secs_f64());
     Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("train_dynamics: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }
