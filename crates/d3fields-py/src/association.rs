@@ -56,7 +56,7 @@ fn segmentation(i: usize, item: &Bound<'_, PyAny>) -> PyResult<Segmentation> {
     Ok(Segmentation { camera, depth, labels, classes })
 }
 
-/// associate(segmentations, voxel_m=0.03, iou=0.2) -> list[(H, W) uint16]
+/// associate(segmentations, voxel_m=..., iou=...) -> list[(H, W) uint16]
 ///
 /// Consensus instance ids for per-view segmentations numbered
 /// independently. `segmentations` is a sequence of `(camera, depth,
@@ -69,12 +69,12 @@ fn segmentation(i: usize, item: &Bound<'_, PyAny>) -> PyResult<Segmentation> {
 /// then local id). Returns each view's relabelled mask. Runs with the GIL
 /// released; `ValueError`/`TypeError` name the bad argument.
 #[pyfunction]
-#[pyo3(signature = (segmentations, voxel_m = 0.03, iou = 0.2))]
+#[pyo3(signature = (segmentations, voxel_m = None, iou = None))]
 pub fn associate<'py>(
     py: Python<'py>,
     segmentations: &Bound<'py, PyAny>,
-    voxel_m: f64,
-    iou: f64,
+    voxel_m: Option<f64>,
+    iou: Option<f64>,
 ) -> PyResult<Vec<Bound<'py, PyAny>>> {
     let iter = segmentations.try_iter().map_err(|_| {
         type_error(
@@ -86,7 +86,9 @@ pub fn associate<'py>(
     for (i, item) in iter.enumerate() {
         segs.push(segmentation(i, &item?)?);
     }
-    let params = AssociationParams { voxel_m, iou_threshold: iou };
+    let d = AssociationParams::default();
+    let params =
+        AssociationParams { voxel_m: voxel_m.unwrap_or(d.voxel_m), iou_threshold: iou.unwrap_or(d.iou_threshold) };
     let result = compute(py, || {
         let views: Vec<ViewSegmentation<'_>> = segs
             .iter()

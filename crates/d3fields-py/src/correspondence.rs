@@ -59,7 +59,7 @@ impl PyGoalImage {
     }
 }
 
-/// goal_correspondence(goal, keypoint_descriptors: (n, C), scale=10.0, instance=None) -> dict
+/// goal_correspondence(goal, keypoint_descriptors: (n, C), scale=..., instance=None) -> dict
 ///
 /// Where each keypoint's descriptor appears in the goal image (Eq. 7): a
 /// softmax over goal cells of −scale·‖W_goal − f_j‖, optionally restricted
@@ -67,12 +67,12 @@ impl PyGoalImage {
 /// "confidence" (n,) max softmax weight, "spread" (n,) pixels. Releases the
 /// GIL.
 #[pyfunction]
-#[pyo3(signature = (goal, keypoint_descriptors, scale = 10.0, instance = None))]
+#[pyo3(signature = (goal, keypoint_descriptors, scale = None, instance = None))]
 pub fn goal_correspondence<'py>(
     py: Python<'py>,
     goal: &Bound<'py, PyAny>,
     keypoint_descriptors: &Bound<'py, PyAny>,
-    scale: f32,
+    scale: Option<f32>,
     instance: Option<u16>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let goal = goal
@@ -82,7 +82,7 @@ pub fn goal_correspondence<'py>(
     let c = goal.descriptors().channels();
     let d = convert::floats(keypoint_descriptors, "keypoint_descriptors", &[Dim::Any("n"), Dim::Is(c)])?;
     let desc = d.as_slice()?;
-    let params = CorrespondenceParams { scale, instance };
+    let params = CorrespondenceParams { scale: scale.unwrap_or(CorrespondenceParams::default().scale), instance };
     let r = compute(py, || core_correspondence(goal, desc, &params))?.to_py()?;
     let n = r.confidence.len();
     let out = PyDict::new(py);

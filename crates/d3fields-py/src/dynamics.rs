@@ -15,7 +15,7 @@ use crate::error::{ToPyResult, compute, value_error};
 /// embedded so that an installed wheel has it without the source tree.
 static SHIPPED: &[u8] = include_bytes!("../../d3fields-mppi/assets/push_dynamics.safetensors");
 
-/// PushDynamics.load(path=None, step_length_m=0.02, max_substeps=20, pusher_height_m=0.0, rigid=False)
+/// PushDynamics.load(path=None, step_length_m=..., max_substeps=..., pusher_height_m=..., rigid=...)
 ///
 /// The trained propagation network that predicts how keypoints move when a
 /// pusher travels in a straight line across the table. A push
@@ -77,17 +77,21 @@ impl PyPushDynamics {
     /// be read, `ValueError` if it is not such a checkpoint or a parameter is
     /// out of range.
     #[classmethod]
-    #[pyo3(signature = (path = None, step_length_m = 0.02, max_substeps = 20, pusher_height_m = 0.0, rigid = false))]
+    #[pyo3(signature = (path = None, step_length_m = None, max_substeps = None, pusher_height_m = None, rigid = None))]
     fn load(
         _cls: &Bound<'_, PyType>,
         py: Python<'_>,
         path: Option<PathBuf>,
-        step_length_m: f32,
-        max_substeps: usize,
-        pusher_height_m: f32,
-        rigid: bool,
+        step_length_m: Option<f32>,
+        max_substeps: Option<usize>,
+        pusher_height_m: Option<f32>,
+        rigid: Option<bool>,
     ) -> PyResult<Self> {
-        if !(step_length_m > 0.0) || !step_length_m.is_finite() {
+        let d = PushParams::default();
+        let step_length_m = step_length_m.unwrap_or(d.step_length);
+        let max_substeps = max_substeps.unwrap_or(d.max_substeps);
+        let pusher_height_m = pusher_height_m.unwrap_or(d.pusher_height);
+        if !step_length_m.is_finite() || step_length_m <= 0.0 {
             return Err(value_error("step_length_m", &format!("must be positive and finite, got {step_length_m}")));
         }
         if max_substeps == 0 {
@@ -102,7 +106,11 @@ impl PyPushDynamics {
         })?
         .to_py()?;
         net.set_threads(1);
-        let rigid = if rigid { RigidProjection::PerInstance } else { RigidProjection::None };
+        let rigid = match rigid {
+            Some(true) => RigidProjection::PerInstance,
+            Some(false) => RigidProjection::None,
+            None => d.rigid,
+        };
         Ok(Self {
             net,
             params: PushParams { step_length: step_length_m, max_substeps, pusher_height: pusher_height_m, rigid },

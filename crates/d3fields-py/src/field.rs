@@ -1,7 +1,7 @@
 //! `Field`: the fused descriptor field over several views (binds
 //! [`d3fields_core::Field`]).
 
-use d3fields_core::mesh::VertexOutputs;
+use d3fields_core::mesh::{MeshParams, VertexOutputs};
 use d3fields_core::{Cotangents, DepthInterp, Field, FieldParams, QueryOutputs, SimdLevel, View};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -42,6 +42,25 @@ fn parse_interp(name: &str) -> PyResult<DepthInterp> {
         "nearest" => Ok(DepthInterp::Nearest),
         "bilinear" => Ok(DepthInterp::Bilinear),
         other => Err(value_error("depth_interp", &format!("expected \"nearest\" or \"bilinear\", got {other:?}"))),
+    }
+}
+
+/// The outputs asked for, each left out one from [`QueryOutputs::default`]
+/// (`Field.query` and `Field.mesh`).
+fn query_outputs(features: Option<bool>, masks: Option<bool>, color: Option<bool>) -> QueryOutputs {
+    let d = QueryOutputs::default();
+    QueryOutputs {
+        features: features.unwrap_or(d.features),
+        masks: masks.unwrap_or(d.masks),
+        color: color.unwrap_or(d.color),
+    }
+}
+
+/// The Python name of a depth interpolation (the inverse of [`parse_interp`]).
+pub(crate) fn interp_name(interp: DepthInterp) -> &'static str {
+    match interp {
+        DepthInterp::Nearest => "nearest",
+        DepthInterp::Bilinear => "bilinear",
     }
 }
 
@@ -96,16 +115,21 @@ impl PyField {
 impl PyField {
     /// A field over `views`.
     #[new]
-    #[pyo3(signature = (views, mu = 0.02, delta = 1e-6, depth_interp = "nearest", simd = None))]
+    #[pyo3(signature = (views, mu = None, delta = None, depth_interp = None, simd = None))]
     fn new(
         py: Python<'_>,
         views: &Bound<'_, PyAny>,
-        mu: f64,
-        delta: f64,
-        depth_interp: &str,
+        mu: Option<f64>,
+        delta: Option<f64>,
+        depth_interp: Option<&str>,
         simd: Option<&str>,
     ) -> PyResult<Self> {
-        let params = FieldParams { mu, delta, depth_interp: parse_interp(depth_interp)? };
+        let d = FieldParams::default();
+        let params = FieldParams {
+            mu: mu.unwrap_or(d.mu),
+            delta: delta.unwrap_or(d.delta),
+            depth_interp: depth_interp.map(parse_interp).transpose()?.unwrap_or(d.depth_interp),
+        };
         let simd = simd.map(parse_simd).transpose()?;
         let mut items: Vec<Bound<'_, PyView>> = Vec::new();
         let iter = views.try_iter().map_err(|_| {
@@ -166,10 +190,7 @@ impl PyField {
     /// "nearest" or "bilinear".
     #[getter]
     fn depth_interp(&self) -> &'static str {
-        match self.inner.params().depth_interp {
-            DepthInterp::Nearest => "nearest",
-            DepthInterp::Bilinear => "bilinear",
-        }
+        interp_name(self.inner.params().depth_interp)
     }
     /// The instruction set in use: "scalar", "avx2" or "avx512".
     #[getter]
@@ -198,27 +219,27 @@ impl PyField {
         Ok((convert::owned(py, g.d, &[n])?, convert::owned(py, g.valid, &[n])?))
     }
 
-    /// query(points: (N, 3), features=True, masks=True, color=False, indices=None) -> dict
+    /// query(points: (N, 3), features=..., masks=..., color=..., indices=None) -> dict
     ///
     /// The field at the points (or at `points[indices]`, in that order, for
     /// (K,) integer `indices`). Keys: "d" (N,) float32 metres, "valid" (N,)
     /// bool, and as asked "features" (N, C) float32, "masks" (N, M) float32,
     /// "color" (N, 3) float32 (a `ValueError` if the views carry no colour).
     /// Invalid points get d = mu and zeros elsewhere.
-    #[pyo3(signature = (points, features = true, masks = true, color = false, indices = None))]
+    #[pyo3(signature = (points, features = None, masks = None, color = None, indices = None))]
     fn query<'py>(
         &self,
         py: Python<'py>,
         points: &Bound<'py, PyAny>,
-        features: bool,
-        masks: bool,
-        color: bool,
+        features: Option<bool>,
+        masks: Option<bool>,
+        color: Option<bool>,
         indices: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let input = convert::points(points, "points")?;
         let pts = convert::rows3(input.as_slice()?);
         let indices = indices.filter(|i| !i.is_none()).map(|i| convert::indices(i, "indices")).transpose()?;
-        let outputs = QueryOutputs { features, masks, color };
+        let outputs = query_outputs(features, masks, color);
         let s = compute(py, || self.inner.query(pts, indices.as_deref(), outputs))?.to_py()?;
         let n = s.d.len();
         let out = PyDict::new(py);
@@ -323,7 +344,7 @@ impl PyField {
         ))
     }
 
-    /// mesh(bounds: (2, 3), step: float, iso=0.0, normals="central", features=True, masks=True, color=False) -> Mesh
+    /// mesh(bounds: (2, 3), step: float, iso=..., normals=..., features=..., masks=..., color=...) -> Mesh
     ///
     /// The level set d = `iso` (metres; 0 = the observed surface) by
     /// marching cubes on `Grid(bounds, step)`, cells with an unobserved
@@ -332,20 +353,24 @@ impl PyField {
     /// dL/dd = 1), and as asked descriptors, instance probabilities (with
     /// the argmax instance) and colour (only if the views carry colour).
     /// Runs with the GIL released; `ValueError` beyond 2^28 grid nodes.
-    #[pyo3(signature = (bounds, step, iso = 0.0, normals = "central", features = true, masks = true, color = false))]
+    #[pyo3(signature = (bounds, step, iso = None, normals = None, features = None, masks = None, color = None))]
     #[allow(clippy::too_many_arguments)]
     fn mesh(
         &self,
         py: Python<'_>,
         bounds: &Bound<'_, PyAny>,
         step: f32,
-        iso: f32,
-        normals: &str,
-        features: bool,
-        masks: bool,
-        color: bool,
+        iso: Option<f32>,
+        normals: Option<&str>,
+        features: Option<bool>,
+        masks: Option<bool>,
+        color: Option<bool>,
     ) -> PyResult<PyMesh> {
-        let outputs = VertexOutputs { normals: crate::mesh::parse_normals(normals)?, features, masks, color };
+        // Colour is opt-in as in `query` (`VertexOutputs::default()` asks for it).
+        let q = query_outputs(features, masks, color);
+        let normals = normals.map(crate::mesh::parse_normals).transpose()?.unwrap_or_default();
+        let outputs = VertexOutputs { normals, features: q.features, masks: q.masks, color: q.color };
+        let iso = iso.unwrap_or(MeshParams::default().iso_m);
         crate::mesh::field_mesh(py, &self.inner, bounds, step, iso, outputs)
     }
 

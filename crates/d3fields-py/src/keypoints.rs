@@ -70,8 +70,8 @@ impl PyKeypoints {
     }
 }
 
-/// sample_keypoints(field, instance, bounds, count=100, max_abs_d=0.005,
-/// min_instance_probability=0.6, coarse_step=0.01, fine_step=0.0025, seed=0) -> Keypoints
+/// sample_keypoints(field, instance, bounds, count=..., max_abs_d=...,
+/// min_instance_probability=..., coarse_step=..., fine_step=..., seed=...) -> Keypoints
 ///
 /// Samples up to `count` keypoints on the observed surface of instance
 /// channel `instance` (1.. for objects) inside `bounds` (2, 3) metres:
@@ -80,48 +80,54 @@ impl PyKeypoints {
 /// refined at `fine_step`; farthest-point sampling from a seeded first point
 /// picks among them. `ValueError` if there is no candidate. Releases the GIL.
 #[pyfunction]
-#[pyo3(signature = (field, instance, bounds, count = 100, max_abs_d = 0.005, min_instance_probability = 0.6, coarse_step = 0.01, fine_step = 0.0025, seed = 0))]
+#[pyo3(signature = (
+    field, instance, bounds, count = None, max_abs_d = None, min_instance_probability = None, coarse_step = None,
+    fine_step = None, seed = None
+))]
 #[allow(clippy::too_many_arguments)]
 pub fn sample_keypoints(
     py: Python<'_>,
     field: PyRef<'_, PyField>,
     instance: usize,
     bounds: &Bound<'_, PyAny>,
-    count: usize,
-    max_abs_d: f32,
-    min_instance_probability: f32,
-    coarse_step: f32,
-    fine_step: f32,
-    seed: u64,
+    count: Option<usize>,
+    max_abs_d: Option<f32>,
+    min_instance_probability: Option<f32>,
+    coarse_step: Option<f32>,
+    fine_step: Option<f32>,
+    seed: Option<u64>,
 ) -> PyResult<PyKeypoints> {
     let b = convert::floats(bounds, "bounds", &[Dim::Is(2), Dim::Is(3)])?;
     let b = b.as_slice()?;
     let bounds = ([b[0], b[1], b[2]], [b[3], b[4], b[5]]);
+    let d = KeypointParams::default();
     let params = KeypointParams {
-        count,
-        max_abs_d_m: max_abs_d,
-        min_instance_probability,
-        coarse_step_m: coarse_step,
-        fine_step_m: fine_step,
-        seed,
+        count: count.unwrap_or(d.count),
+        max_abs_d_m: max_abs_d.unwrap_or(d.max_abs_d_m),
+        min_instance_probability: min_instance_probability.unwrap_or(d.min_instance_probability),
+        coarse_step_m: coarse_step.unwrap_or(d.coarse_step_m),
+        fine_step_m: fine_step.unwrap_or(d.fine_step_m),
+        seed: seed.unwrap_or(d.seed),
     };
     let field = field.inner();
     let kp = compute(py, || core_sample(field, instance, bounds, &params))?.to_py()?;
     Ok(PyKeypoints { inner: kp })
 }
 
-/// farthest_point_sampling(points: (N, 3), count, seed=0) -> (min(count, N),) int64
+/// farthest_point_sampling(points: (N, 3), count, seed=...) -> (min(count, N),) int64
 ///
 /// Indices chosen by farthest-point sampling from a seeded random first
 /// point: each next point maximises the distance to those already chosen.
 #[pyfunction]
-#[pyo3(signature = (points, count, seed = 0))]
+#[pyo3(signature = (points, count, seed = None))]
 pub fn farthest_point_sampling<'py>(
     py: Python<'py>,
     points: &Bound<'py, PyAny>,
     count: usize,
-    seed: u64,
+    seed: Option<u64>,
 ) -> PyResult<Bound<'py, PyAny>> {
+    // The keypoint sampler's seed: `sample_keypoints` runs the same sampling.
+    let seed = seed.unwrap_or(KeypointParams::default().seed);
     let p = convert::points(points, "points")?;
     let pts = convert::rows3(p.as_slice()?);
     let chosen = compute(py, || core_fps(pts, count, seed))?;

@@ -1,12 +1,14 @@
 //! Python bindings of d3fields (module `d3fields._core`): numpy in, numpy
 //! out. Module registration only; each bound core module has its own file,
-//! conversions live in [`convert`] and the one error adapter in [`error`].
+//! conversions live in [`convert`], the one error adapter in [`error`] and
+//! the defaults of every optional argument in [`defaults`].
 
 mod association;
 mod camera;
 mod convert;
 mod correspondence;
 mod dataset;
+mod defaults;
 mod descriptor_provider;
 mod dynamics;
 mod error;
@@ -66,6 +68,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyReferenceLayout>()?;
     m.add_class::<PyPushDynamics>()?;
     m.add_class::<PyPushPlanner>()?;
+    m.add_function(wrap_pyfunction!(defaults::defaults, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;

@@ -26,6 +26,14 @@ pub(crate) fn parse_normals(name: &str) -> PyResult<NormalMethod> {
     }
 }
 
+/// The Python name of a normal method (the inverse of [`parse_normals`]).
+pub(crate) fn normals_name(method: NormalMethod) -> &'static str {
+    match method {
+        NormalMethod::CentralDifference { .. } => "central",
+        NormalMethod::Analytic => "analytic",
+    }
+}
+
 /// The mesh of `field`'s level set `d = iso` on the grid `(bounds, step)`
 /// and its vertex attributes (the work of `Field.mesh`).
 pub(crate) fn field_mesh(

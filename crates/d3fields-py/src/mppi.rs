@@ -7,6 +7,7 @@ use numpy::prelude::*;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
+use crate::defaults;
 use crate::dynamics::{PyPushDynamics, instance_ids};
 use crate::error::{ToPyResult, compute, shape_error};
 use crate::goal_cost::PyGoalCost;
@@ -14,7 +15,7 @@ use crate::goal_cost::PyGoalCost;
 /// Action components: a push `[start_x, start_y, end_x, end_y]` (metres).
 const NU: usize = 4;
 
-/// PushPlanner(dynamics, cost, instance_ids, samples=128, horizon=1, lambda_=1.0, noise_std_m=0.05, ...)
+/// PushPlanner(dynamics, cost, instance_ids, samples=..., horizon=..., lambda_=..., noise_std_m=..., ...)
 ///
 /// Model predictive path integral planning of pushes. An action is a push
 /// `[start_x, start_y, end_x, end_y]` (world table plane, metres); the state
@@ -49,11 +50,17 @@ pub struct PyPushPlanner {
     n: usize,
 }
 
-fn covariance(std: &Bound<'_, PyAny>, full: Option<&Bound<'_, PyAny>>) -> PyResult<Covariance> {
+/// The noise covariance: `full`, else from `std`, else `default`.
+fn covariance(
+    std: Option<&Bound<'_, PyAny>>,
+    full: Option<&Bound<'_, PyAny>>,
+    default: Covariance,
+) -> PyResult<Covariance> {
     if let Some(full) = full.filter(|f| !f.is_none()) {
         let c = convert::floats(full, "noise_covariance", &[Dim::Is(NU), Dim::Is(NU)])?;
         return Ok(Covariance::Full(c.as_slice()?.to_vec()));
     }
+    let Some(std) = std.filter(|s| !s.is_none()) else { return Ok(default) };
     if let Ok(s) = std.extract::<f32>() {
         return Ok(Covariance::Isotropic(s * s));
     }
@@ -72,35 +79,37 @@ impl PyPushPlanner {
     /// A planner; the nominal sequence starts at `u_init` everywhere.
     #[new]
     #[pyo3(signature = (
-        dynamics, cost, instance_ids, samples = 128, horizon = 1, lambda_ = 1.0, noise_std_m = None,
-        noise_covariance = None, noise_mean = None, noise_support_points = None, noise_bandwidth = 1.0,
-        bounds = None, u_init = None, iterations = 1, chunk_size = 32, seed = 0, running_weight = 0.0,
-        terminal_weight = 1.0, sample_null_action = false, sample_nominal = false
+        dynamics, cost, instance_ids, samples = None, horizon = None, lambda_ = None, noise_std_m = None,
+        noise_covariance = None, noise_mean = None, noise_support_points = None, noise_bandwidth = None,
+        bounds = None, u_init = None, iterations = None, chunk_size = None, seed = None, running_weight = None,
+        terminal_weight = None, sample_null_action = None, sample_nominal = None
     ))]
+    // One keyword per planner setting: the Python constructor mirrors `MppiParams`.
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         dynamics: PyRef<'_, PyPushDynamics>,
         cost: PyRef<'_, PyGoalCost>,
         instance_ids: &Bound<'_, PyAny>,
-        samples: usize,
-        horizon: usize,
-        lambda_: f32,
+        samples: Option<usize>,
+        horizon: Option<usize>,
+        lambda_: Option<f32>,
         noise_std_m: Option<&Bound<'_, PyAny>>,
         noise_covariance: Option<&Bound<'_, PyAny>>,
         noise_mean: Option<&Bound<'_, PyAny>>,
         noise_support_points: Option<usize>,
-        noise_bandwidth: f32,
+        noise_bandwidth: Option<f32>,
         bounds: Option<&Bound<'_, PyAny>>,
         u_init: Option<&Bound<'_, PyAny>>,
-        iterations: usize,
-        chunk_size: usize,
-        seed: u64,
-        running_weight: f32,
-        terminal_weight: f32,
-        sample_null_action: bool,
-        sample_nominal: bool,
+        iterations: Option<usize>,
+        chunk_size: Option<usize>,
+        seed: Option<u64>,
+        running_weight: Option<f32>,
+        terminal_weight: Option<f32>,
+        sample_null_action: Option<bool>,
+        sample_nominal: Option<bool>,
     ) -> PyResult<Self> {
+        let d = defaults::planner_params();
         let n = cost.inner.n_keypoints();
         let ids_obj = convert::as_ndarray(instance_ids, "instance_ids")?;
         if ids_obj.shape() != [n] {
@@ -111,14 +120,6 @@ impl PyPushPlanner {
             ));
         }
         let ids = self::instance_ids(instance_ids, n)?;
-        let default_std;
-        let std = match noise_std_m {
-            Some(s) if !s.is_none() => s,
-            _ => {
-                default_std = 0.05f32.into_pyobject(py)?.into_any();
-                &default_std
-            }
-        };
         let bounds = bounds
             .filter(|b| !b.is_none())
             .map(|b| -> PyResult<Bounds> {
@@ -128,27 +129,34 @@ impl PyPushPlanner {
             })
             .transpose()?;
         let noise_shape = match noise_support_points {
-            Some(support_points) => NoiseShape::Kernel { support_points, bandwidth: noise_bandwidth },
-            None => NoiseShape::Independent,
+            Some(support_points) => NoiseShape::Kernel {
+                support_points,
+                bandwidth: noise_bandwidth.unwrap_or(defaults::PLANNER_NOISE_BANDWIDTH),
+            },
+            None => d.noise_shape,
         };
         let params = MppiParams {
-            samples,
-            horizon,
-            lambda: lambda_,
-            covariance: covariance(std, noise_covariance)?,
-            noise_mean: vec4(noise_mean, "noise_mean")?,
+            samples: samples.unwrap_or(d.samples),
+            horizon: horizon.unwrap_or(d.horizon),
+            lambda: lambda_.unwrap_or(d.lambda),
+            covariance: covariance(noise_std_m, noise_covariance, d.covariance)?,
+            noise_mean: vec4(noise_mean, "noise_mean")?.or(d.noise_mean),
             noise_shape,
-            bounds,
-            u_init: vec4(u_init, "u_init")?,
-            rollouts_per_sample: 1,
-            rollout_var_cost: 0.0,
-            sample_null_action,
-            sample_nominal,
-            iterations,
-            chunk_size,
-            seed,
+            bounds: bounds.or(d.bounds),
+            u_init: vec4(u_init, "u_init")?.or(d.u_init),
+            sample_null_action: sample_null_action.unwrap_or(d.sample_null_action),
+            sample_nominal: sample_nominal.unwrap_or(d.sample_nominal),
+            iterations: iterations.unwrap_or(d.iterations),
+            chunk_size: chunk_size.unwrap_or(d.chunk_size),
+            seed: seed.unwrap_or(d.seed),
+            ..d
         };
-        let goal = GoalBatchCost::new(cost.inner.clone(), running_weight, terminal_weight).to_py()?;
+        let goal = GoalBatchCost::new(
+            cost.inner.clone(),
+            running_weight.unwrap_or(defaults::PLANNER_RUNNING_WEIGHT),
+            terminal_weight.unwrap_or(defaults::PLANNER_TERMINAL_WEIGHT),
+        )
+        .to_py()?;
         let dynamics = dynamics.for_instances(ids)?;
         let inner = compute(py, || Mppi::new(dynamics, goal, params))?.to_py()?;
         Ok(Self { inner, n })

@@ -37,21 +37,21 @@ fn instances_of(obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<Option<Vec
 
 #[pymethods]
 impl PyPca {
-    /// fit(features: (N, C), instances: (N,) | None = None, max_samples=20000, seed=0) -> Pca
+    /// fit(features: (N, C), instances: (N,) | None = None, max_samples=..., seed=...) -> Pca
     ///
     /// Fits on all rows of `features`, or on the foreground rows
     /// (`instances != 0`) when `instances` is given; at most `max_samples`
     /// rows (a seeded random subset beyond). Needs at least 2 rows
     /// (`ValueError`). Runs with the GIL released.
     #[classmethod]
-    #[pyo3(signature = (features, instances = None, max_samples = 20_000, seed = 0))]
+    #[pyo3(signature = (features, instances = None, max_samples = None, seed = None))]
     fn fit(
         _cls: &Bound<'_, PyType>,
         py: Python<'_>,
         features: &Bound<'_, PyAny>,
         instances: Option<&Bound<'_, PyAny>>,
-        max_samples: usize,
-        seed: u64,
+        max_samples: Option<usize>,
+        seed: Option<u64>,
     ) -> PyResult<Self> {
         let input = convert::floats(features, "features", &[Dim::Any("N"), Dim::Any("C")])?;
         let (n, c) = (input.shape()[0], input.shape()[1]);
@@ -60,7 +60,8 @@ impl PyPca {
         }
         let inst = instances_of(instances, n)?;
         let f = input.as_slice()?;
-        let params = PcaParams { max_samples, seed };
+        let d = PcaParams::default();
+        let params = PcaParams { max_samples: max_samples.unwrap_or(d.max_samples), seed: seed.unwrap_or(d.seed) };
         let inner = compute(py, || match &inst {
             Some(i) => Pca::fit_foreground(f, c, i, &params),
             None => Pca::fit(f, c, &params),

@@ -12,11 +12,13 @@ use pyo3::types::{PyDict, PyList};
 use crate::camera::PyCamera;
 use crate::convert;
 use crate::correspondence::PyGoalImage;
+use crate::defaults;
 use crate::error::{ToPyResult, compute, type_error, value_error};
 
-fn task_spec(task: &str, seed: u64) -> PyResult<TaskSpec> {
-    let task = task.parse::<Task>().to_py()?;
-    TaskSpec::new(task, seed).to_py()
+/// The seeded task spec, each argument left out from [`defaults`].
+fn task_spec(task: Option<&str>, seed: Option<u64>) -> PyResult<TaskSpec> {
+    let task = task.map(str::parse::<Task>).transpose().to_py()?.unwrap_or(defaults::TASK);
+    TaskSpec::new(task, seed.unwrap_or(defaults::TASK_SEED)).to_py()
 }
 
 /// reference_camera() -> Camera
@@ -28,7 +30,7 @@ pub fn reference_camera() -> PyResult<PyCamera> {
     Ok(PyCamera { inner: core_reference_camera().to_py()? })
 }
 
-/// rearrange_task(task="push_single", seed=0) -> dict
+/// rearrange_task(task=..., seed=...) -> dict
 ///
 /// The seeded task: "objects" (list of dicts with "category", "start" and
 /// "goal" as (x_m, y_m, yaw_rad)), "goal_images" (list of lists of the
@@ -36,8 +38,8 @@ pub fn reference_camera() -> PyResult<PyCamera> {
 /// "debris_count" and the goal region's "goal_radius_m" around the goal
 /// position (both 0 for the other tasks).
 #[pyfunction]
-#[pyo3(signature = (task = "push_single", seed = 0))]
-pub fn rearrange_task<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (task = None, seed = None))]
+pub fn rearrange_task<'py>(py: Python<'py>, task: Option<&str>, seed: Option<u64>) -> PyResult<Bound<'py, PyDict>> {
     let spec = task_spec(task, seed)?;
     let out = PyDict::new(py);
     let objects = PyList::empty(py);
@@ -55,7 +57,7 @@ pub fn rearrange_task<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<B
     Ok(out)
 }
 
-/// render_goals(task="push_single", seed=0) -> list[dict]
+/// render_goals(task=..., seed=...) -> list[dict]
 ///
 /// The task's goal images as the reference camera sees them (other
 /// instances at the goal poses): per image "rgb" (480, 640, 3) float32 in
@@ -66,8 +68,8 @@ pub fn rearrange_task<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<B
 /// "debris" the image is the empty table with the goal region drawn in
 /// (label 1 on its pixels). Releases the GIL.
 #[pyfunction]
-#[pyo3(signature = (task = "push_single", seed = 0))]
-pub fn render_goals<'py>(py: Python<'py>, task: &str, seed: u64) -> PyResult<Bound<'py, PyList>> {
+#[pyo3(signature = (task = None, seed = None))]
+pub fn render_goals<'py>(py: Python<'py>, task: Option<&str>, seed: Option<u64>) -> PyResult<Bound<'py, PyList>> {
     let spec = task_spec(task, seed)?;
     let params = RearrangeParams::default();
     let goals = compute(py, || core_reference_camera().and_then(|cam| core_render_goals(&spec, &cam, &params.render)))?
@@ -130,7 +132,7 @@ fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
     Ok(views)
 }
 
-/// rearrange(task="push_single", seed=0, dynamics="gnn", push_budget=15, samples=None, iterations=None, goal_images=None, record=None) -> dict
+/// rearrange(task=..., seed=..., dynamics=..., push_budget=..., samples=None, iterations=None, goal_images=None, record=None) -> dict
 ///
 /// Runs the rearrangement loop in the simulator: field → keypoints →
 /// correspondence to the goal image(s) → MPPI over pushes through the
@@ -157,24 +159,29 @@ fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
 /// "planning_s"), "before" and "after" (480, 640, 3) reference-camera RGB.
 /// Releases the GIL.
 #[pyfunction]
-#[pyo3(signature = (task = "push_single", seed = 0, dynamics = "gnn", push_budget = 15, samples = None, iterations = None, goal_images = None, record = None))]
+#[pyo3(signature = (
+    task = None, seed = None, dynamics = None, push_budget = None, samples = None, iterations = None, goal_images = None,
+    record = None
+))]
+// One keyword per episode setting a Python caller changes.
 #[allow(clippy::too_many_arguments)]
 pub fn rearrange<'py>(
     py: Python<'py>,
-    task: &str,
-    seed: u64,
-    dynamics: &str,
-    push_budget: usize,
+    task: Option<&str>,
+    seed: Option<u64>,
+    dynamics: Option<&str>,
+    push_budget: Option<usize>,
     samples: Option<usize>,
     iterations: Option<usize>,
     goal_images: Option<&Bound<'py, PyAny>>,
     record: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = task_spec(task, seed)?;
-    let mut params = RearrangeParams {
-        push_budget,
-        ..RearrangeParams::default().with_dynamics(dynamics.parse::<DynamicsChoice>().to_py()?)
+    let d = match dynamics {
+        Some(name) => RearrangeParams::default().with_dynamics(name.parse::<DynamicsChoice>().to_py()?),
+        None => RearrangeParams::default(),
     };
+    let mut params = RearrangeParams { push_budget: push_budget.unwrap_or(d.push_budget), ..d };
     if let Some(k) = samples {
         params.planner.samples = k;
     }

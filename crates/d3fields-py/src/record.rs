@@ -10,6 +10,7 @@ use nalgebra::Matrix4;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
+use crate::defaults;
 use crate::descriptor_provider::{self, Pending};
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::view::{PyView, views_arg};
@@ -156,20 +157,21 @@ impl PyRecorder {
         compute(py, || rec.log_joint_states(t_ns, &names, positions))?.to_py()
     }
 
-    /// log_keypoints(t_ns, points, radius_m=0.005, color=None) -> None
+    /// log_keypoints(t_ns, points, radius_m=..., color=...) -> None
     ///
     /// Logs (N, 3) keypoints (world, metres) as spheres of `radius_m` on
-    /// `/keypoints`, coloured `color` (RGB bytes, default red (255, 0, 0)).
-    #[pyo3(signature = (t_ns, points, radius_m = 0.005, color = None))]
+    /// `/keypoints`, coloured `color` (RGB bytes, default red).
+    #[pyo3(signature = (t_ns, points, radius_m = None, color = None))]
     fn log_keypoints(
         &mut self,
         py: Python<'_>,
         t_ns: u64,
         points: &Bound<'_, PyAny>,
-        radius_m: f64,
+        radius_m: Option<f64>,
         color: Option<(u8, u8, u8)>,
     ) -> PyResult<()> {
-        let color = color.unwrap_or((255, 0, 0));
+        let radius_m = radius_m.unwrap_or(defaults::KEYPOINT_RADIUS_M);
+        let color = color.unwrap_or(defaults::KEYPOINT_COLOR);
         let p = convert::points(points, "points")?;
         let pts = convert::rows3(p.as_slice()?);
         let rec = self.recorder()?;

@@ -9,16 +9,17 @@ use nalgebra::{Isometry3, Matrix4, Point3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use sim_rapier::{
-    CameraRig, Category, DepthNoise, DescriptorParams, GEN3_PUSHER_RADIUS_M, ObjectSpec, Push, PushParams,
-    RenderParams, Scene, SceneSpec, centred_intrinsics,
+    CameraRig, Category, CornerRigParams, DepthNoise, DescriptorParams, ObjectSpec, Push, PushParams, RenderParams,
+    Scene, SceneSpec, centred_intrinsics,
 };
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
+use crate::defaults;
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::view::PyView;
 
-/// Sim(seed=0, objects=None, debris_count=None)
+/// Sim(seed=..., objects=None, debris_count=None, pusher_radius_m=..., pusher_width_m=...)
 ///
 /// The simulated tabletop: a fixed 1.0 × 0.8 m table whose top is the plane
 /// z = 0 (world frame, z up, metres), a Kinova Gen3 arm parked off its −x
@@ -109,21 +110,27 @@ fn matrix4(iso: &Isometry3<f64>) -> Vec<f64> {
     m.transpose().as_slice().to_vec()
 }
 
-/// Rendering settings from the Python keywords (the rest: crate defaults).
+/// Rendering settings from the Python keywords (each one left out, and the
+/// rest: [`RenderParams::default`]).
 fn render_params(
-    channels: usize,
-    grid_rows: usize,
-    grid_cols: usize,
-    depth_noise_m: f64,
-    dropout: f64,
-    seed: u64,
+    channels: Option<usize>,
+    grid_rows: Option<usize>,
+    grid_cols: Option<usize>,
+    depth_noise_m: Option<f64>,
+    dropout: Option<f64>,
+    seed: Option<u64>,
 ) -> RenderParams {
+    let d = RenderParams::default();
     RenderParams {
-        descriptor: DescriptorParams { channels, ..DescriptorParams::default() },
-        grid_rows,
-        grid_cols,
-        depth_noise: DepthNoise { sigma_m: depth_noise_m, dropout_probability: dropout, seed },
-        ..RenderParams::default()
+        descriptor: DescriptorParams { channels: channels.unwrap_or(d.descriptor.channels), ..d.descriptor },
+        grid_rows: grid_rows.unwrap_or(d.grid_rows),
+        grid_cols: grid_cols.unwrap_or(d.grid_cols),
+        depth_noise: DepthNoise {
+            sigma_m: depth_noise_m.unwrap_or(d.depth_noise.sigma_m),
+            dropout_probability: dropout.unwrap_or(d.depth_noise.dropout_probability),
+            seed: seed.unwrap_or(d.depth_noise.seed),
+        },
+        ..d
     }
 }
 
@@ -136,20 +143,21 @@ fn flat3<'a>(points: impl Iterator<Item = &'a Point3<f64>>) -> Vec<f64> {
 impl PySim {
     /// A seeded, settled scene.
     #[new]
-    #[pyo3(signature = (seed = 0, objects = None, debris_count = None, pusher_radius_m = GEN3_PUSHER_RADIUS_M, pusher_width_m = 0.0))]
+    #[pyo3(signature = (seed = None, objects = None, debris_count = None, pusher_radius_m = None, pusher_width_m = None))]
     fn new(
         py: Python<'_>,
-        seed: u64,
+        seed: Option<u64>,
         objects: Option<&Bound<'_, PyAny>>,
         debris_count: Option<usize>,
-        pusher_radius_m: f64,
-        pusher_width_m: f64,
+        pusher_radius_m: Option<f64>,
+        pusher_width_m: Option<f64>,
     ) -> PyResult<Self> {
+        let d = SceneSpec::default();
         let spec = SceneSpec {
             debris_count,
-            pusher_radius_m,
-            pusher_width_m,
-            ..SceneSpec::with_objects(seed, object_specs(objects)?)
+            pusher_radius_m: pusher_radius_m.unwrap_or(d.pusher_radius_m),
+            pusher_width_m: pusher_width_m.unwrap_or(d.pusher_width_m),
+            ..SceneSpec::with_objects(seed.unwrap_or(d.seed), object_specs(objects)?)
         };
         let scene = compute(py, || Scene::new(&spec))?.to_py()?;
         Ok(Self { inner: scene })
@@ -241,20 +249,25 @@ impl PySim {
         Ok(())
     }
 
-    /// Sim.top_down_camera(width=640, height=480, focal_px=600.0, target=(0, 0, 0), height_m=1.2) -> Camera
+    /// Sim.top_down_camera(width=..., height=..., focal_px=..., target=(0, 0, 0), height_m=...) -> Camera
     ///
     /// A camera `height_m` metres straight above `target` (3,) looking down,
     /// image right = world +x and image up = world +y, with `fx = fy =
     /// focal_px` and the principal point at the image centre.
     #[staticmethod]
-    #[pyo3(signature = (width = 640, height = 480, focal_px = 600.0, target = None, height_m = 1.2))]
+    #[pyo3(signature = (width = None, height = None, focal_px = None, target = None, height_m = None))]
     fn top_down_camera(
-        width: usize,
-        height: usize,
-        focal_px: f64,
+        width: Option<usize>,
+        height: Option<usize>,
+        focal_px: Option<f64>,
         target: Option<&Bound<'_, PyAny>>,
-        height_m: f64,
+        height_m: Option<f64>,
     ) -> PyResult<PyCamera> {
+        // The image of the corner cameras.
+        let rig = CornerRigParams::default();
+        let (width, height) = (width.unwrap_or(rig.width_px), height.unwrap_or(rig.height_px));
+        let focal_px = focal_px.unwrap_or(rig.focal_px);
+        let height_m = height_m.unwrap_or(defaults::TOP_DOWN_HEIGHT_M);
         let target = match target {
             Some(t) => {
                 let t = convert::floats64(t, "target", &[Dim::Is(3)])?;
@@ -266,7 +279,7 @@ impl PySim {
         Ok(PyCamera { inner: CameraRig::top_down(k, target, height_m).to_py()? })
     }
 
-    /// render(camera, channels=64, grid_rows=48, grid_cols=64, depth_noise_m=0.0, dropout=0.0, seed=0) -> dict
+    /// render(camera, channels=..., grid_rows=..., grid_cols=..., depth_noise_m=..., dropout=..., seed=...) -> dict
     ///
     /// What `camera` (image W × H) sees now, ray cast with the GIL released:
     /// `depth` (H, W) float32 z-depth in metres (0 = no reading), `labels`
@@ -275,18 +288,20 @@ impl PySim {
     /// descriptors. `depth_noise_m` is the standard deviation of Gaussian
     /// depth noise (metres), `dropout` the probability that a pixel reads 0,
     /// `seed` their seed. The arrays own the rendered buffers (no copy).
-    #[pyo3(signature = (camera, channels = 64, grid_rows = 48, grid_cols = 64, depth_noise_m = 0.0, dropout = 0.0, seed = 0))]
+    #[pyo3(signature = (
+        camera, channels = None, grid_rows = None, grid_cols = None, depth_noise_m = None, dropout = None, seed = None
+    ))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
         py: Python<'py>,
         camera: &Bound<'py, PyAny>,
-        channels: usize,
-        grid_rows: usize,
-        grid_cols: usize,
-        depth_noise_m: f64,
-        dropout: f64,
-        seed: u64,
+        channels: Option<usize>,
+        grid_rows: Option<usize>,
+        grid_cols: Option<usize>,
+        depth_noise_m: Option<f64>,
+        dropout: Option<f64>,
+        seed: Option<u64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let camera = camera_arg(camera)?;
         let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
@@ -301,24 +316,26 @@ impl PySim {
         Ok(out)
     }
 
-    /// views(channels=64, grid_rows=48, grid_cols=64, depth_noise_m=0.0, dropout=0.0, seed=0) -> list[View]
+    /// views(channels=..., grid_rows=..., grid_cols=..., depth_noise_m=..., dropout=..., seed=...) -> list[View]
     ///
     /// Renders every rig camera (in `cameras` order) as a `View` with depth,
     /// the (grid_rows, grid_cols, channels) descriptors, the label image with
     /// `num_labels` instance channels and the colour, so that
     /// `Field(sim.views())` works. Arguments as for `render` (the same noise
     /// seed for every camera).
-    #[pyo3(signature = (channels = 64, grid_rows = 48, grid_cols = 64, depth_noise_m = 0.0, dropout = 0.0, seed = 0))]
+    #[pyo3(signature = (
+        channels = None, grid_rows = None, grid_cols = None, depth_noise_m = None, dropout = None, seed = None
+    ))]
     #[allow(clippy::too_many_arguments)]
     fn views(
         &self,
         py: Python<'_>,
-        channels: usize,
-        grid_rows: usize,
-        grid_cols: usize,
-        depth_noise_m: f64,
-        dropout: f64,
-        seed: u64,
+        channels: Option<usize>,
+        grid_rows: Option<usize>,
+        grid_cols: Option<usize>,
+        depth_noise_m: Option<f64>,
+        dropout: Option<f64>,
+        seed: Option<u64>,
     ) -> PyResult<Vec<PyView>> {
         let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
         let scene = &self.inner;
@@ -335,12 +352,13 @@ impl PySim {
         Ok(views.into_iter().map(|inner| PyView { inner }).collect())
     }
 
-    /// step(n=1)
+    /// step(n=...)
     ///
     /// Advances the physics by `n` steps of `dt_s` (GIL released). Raises
     /// `RuntimeError` if the physics diverged.
-    #[pyo3(signature = (n = 1))]
-    fn step(&mut self, py: Python<'_>, n: usize) -> PyResult<()> {
+    #[pyo3(signature = (n = None))]
+    fn step(&mut self, py: Python<'_>, n: Option<usize>) -> PyResult<()> {
+        let n = n.unwrap_or(defaults::SIM_STEPS);
         let scene = &mut self.inner;
         compute(py, || scene.step_n(n))?.to_py()
     }
@@ -372,7 +390,7 @@ impl PySim {
         convert::owned(py, flat3(world.iter()), &[world.len(), 3])
     }
 
-    /// push(start: (2,), end: (2,), speed_m_s=0.1, height_m=0.01) -> dict
+    /// push(start: (2,), end: (2,), speed_m_s=..., height_m=...) -> dict
     ///
     /// Plans (IK) and executes a push of the pusher tip from `start` to `end`
     /// (x, y on the table, metres) at tip height `height_m` and speed
@@ -383,20 +401,25 @@ impl PySim {
     /// `max_tracking_error_m`, `sim_duration_s`, `planning_wall_s`,
     /// `physics_wall_s` and the int `steps`. Raises `ValueError` (and moves
     /// nothing) if a waypoint is unreachable or a setting is invalid.
-    #[pyo3(signature = (start, end, speed_m_s = 0.1, height_m = 0.01))]
+    #[pyo3(signature = (start, end, speed_m_s = None, height_m = None))]
     fn push<'py>(
         &mut self,
         py: Python<'py>,
         start: &Bound<'py, PyAny>,
         end: &Bound<'py, PyAny>,
-        speed_m_s: f64,
-        height_m: f64,
+        speed_m_s: Option<f64>,
+        height_m: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let s = convert::floats64(start, "start", &[Dim::Is(2)])?;
         let e = convert::floats64(end, "end", &[Dim::Is(2)])?;
         let (s, e) = (s.as_slice()?, e.as_slice()?);
         let push = Push::new([s[0], s[1]], [e[0], e[1]]);
-        let params = PushParams { speed_m_s, tip_height_m: height_m, ..PushParams::default() };
+        let d = PushParams::default();
+        let params = PushParams {
+            speed_m_s: speed_m_s.unwrap_or(d.speed_m_s),
+            tip_height_m: height_m.unwrap_or(d.tip_height_m),
+            ..d
+        };
         let scene = &mut self.inner;
         let report = compute(py, || scene.execute_push(&push, &params))?.to_py()?;
         let k = report.tip_path_in_world.len();

@@ -9,10 +9,11 @@ use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
+use crate::defaults;
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::view::PyView;
 
-/// Tabletop(channels=16, seed=0)
+/// Tabletop(channels=..., seed=...)
 ///
 /// An analytic scene — the table plane z = 0 and three axis-aligned boxes —
 /// rendered into `View`s by exact ray casting. Labels are box index + 1
@@ -32,21 +33,28 @@ fn triple(v: [f64; 3]) -> Triple {
     (v[0], v[1], v[2])
 }
 
+/// `(channels, seed)` of a tabletop, each left out from [`defaults`].
+fn tabletop_args(channels: Option<usize>, seed: Option<u64>) -> (usize, u64) {
+    (channels.unwrap_or(defaults::TABLETOP_CHANNELS), seed.unwrap_or(defaults::TABLETOP_SEED))
+}
+
 #[pymethods]
 impl PyTabletop {
     /// The default tabletop with `channels` descriptor channels.
     #[new]
-    #[pyo3(signature = (channels = 16, seed = 0))]
-    fn new(channels: usize, seed: u64) -> Self {
+    #[pyo3(signature = (channels = None, seed = None))]
+    fn new(channels: Option<usize>, seed: Option<u64>) -> Self {
+        let (channels, seed) = tabletop_args(channels, seed);
         Self { inner: Tabletop::new(channels, seed) }
     }
 
-    /// Tabletop.w1(channels=16, seed=0) -> Tabletop
+    /// Tabletop.w1(channels=..., seed=...) -> Tabletop
     ///
     /// The W1 workload's scene: table top at z = −0.15 m with four boxes.
     #[staticmethod]
-    #[pyo3(signature = (channels = 16, seed = 0))]
-    fn w1(channels: usize, seed: u64) -> Self {
+    #[pyo3(signature = (channels = None, seed = None))]
+    fn w1(channels: Option<usize>, seed: Option<u64>) -> Self {
+        let (channels, seed) = tabletop_args(channels, seed);
         Self { inner: w1_scene(channels, seed) }
     }
 
@@ -143,25 +151,30 @@ impl PyTabletop {
         self.inner.boxes.iter().map(|b| (triple(b.min), triple(b.max))).collect()
     }
 
-    /// render(camera, grid_rows=48, grid_cols=64, color=True) -> View
+    /// render(camera, grid_rows=..., grid_cols=..., color=...) -> View
     ///
     /// Exact z-depth (0 where nothing is hit), the (H, W) label image with
     /// M = boxes + 1 instances, (grid_rows, grid_cols, C) descriptors sampled
     /// at each cell centre's ray, and an (H, W, 3) colour by label if `color`.
-    #[pyo3(signature = (camera, grid_rows = 48, grid_cols = 64, color = true))]
+    #[pyo3(signature = (camera, grid_rows = None, grid_cols = None, color = None))]
     fn render(
         &self,
         py: Python<'_>,
         camera: &Bound<'_, PyAny>,
-        grid_rows: usize,
-        grid_cols: usize,
-        color: bool,
+        grid_rows: Option<usize>,
+        grid_cols: Option<usize>,
+        color: Option<bool>,
     ) -> PyResult<PyView> {
         let camera = camera
             .cast::<PyCamera>()
             .map_err(|_| type_error("camera", &format!("expected a d3fields.Camera, got {}", camera.get_type())))?;
         let camera = &camera.get().inner;
-        let spec = RenderSpec { grid_rows, grid_cols, color };
+        let d = RenderSpec::default();
+        let spec = RenderSpec {
+            grid_rows: grid_rows.unwrap_or(d.grid_rows),
+            grid_cols: grid_cols.unwrap_or(d.grid_cols),
+            color: color.unwrap_or(d.color),
+        };
         let view = compute(py, || self.inner.render(camera, &spec))?.to_py()?;
         Ok(PyView { inner: view })
     }
@@ -202,26 +215,42 @@ impl PyTabletop {
     }
 }
 
-/// corner_cameras(width=640, height=480, f=600.0, distance=0.8, height_m=0.6) -> list[Camera]
+/// corner_cameras(width=..., height=..., f=..., distance=..., height_m=...) -> list[Camera]
 ///
 /// The four corner cameras of the reference workload: W × H images, focal
 /// length `f` pixels, principal point at the image centre, at `distance`
 /// metres from the table centre horizontally and `height_m` metres above it,
 /// looking at the origin with +z up.
 #[pyfunction]
-#[pyo3(signature = (width = 640, height = 480, f = 600.0, distance = 0.8, height_m = 0.6))]
-pub fn corner_cameras(width: usize, height: usize, f: f64, distance: f64, height_m: f64) -> PyResult<Vec<PyCamera>> {
-    let cams = core_corner_cameras(width, height, f, distance, height_m).to_py()?;
+#[pyo3(signature = (width = None, height = None, f = None, distance = None, height_m = None))]
+pub fn corner_cameras(
+    width: Option<usize>,
+    height: Option<usize>,
+    f: Option<f64>,
+    distance: Option<f64>,
+    height_m: Option<f64>,
+) -> PyResult<Vec<PyCamera>> {
+    let d = defaults::CORNER_CAMERAS;
+    let cams = core_corner_cameras(
+        width.unwrap_or(d.width_px),
+        height.unwrap_or(d.height_px),
+        f.unwrap_or(d.focal_px),
+        distance.unwrap_or(d.distance_m),
+        height_m.unwrap_or(d.height_m),
+    )
+    .to_py()?;
     Ok(cams.into_iter().map(|inner| PyCamera { inner }).collect())
 }
 
-/// w1_cameras(width=640, height=480, f=600.0) -> list[Camera]
+/// w1_cameras(width=..., height=..., f=...) -> list[Camera]
 ///
 /// The W1 workload's four corner cameras: 0.8 m from the table centre
 /// horizontally, 0.6 m above the table (z = −0.15 m), looking at its centre.
 #[pyfunction]
-#[pyo3(signature = (width = 640, height = 480, f = 600.0))]
-pub fn w1_cameras(width: usize, height: usize, f: f64) -> PyResult<Vec<PyCamera>> {
-    let cams = core_w1_cameras(width, height, f).to_py()?;
+#[pyo3(signature = (width = None, height = None, f = None))]
+pub fn w1_cameras(width: Option<usize>, height: Option<usize>, f: Option<f64>) -> PyResult<Vec<PyCamera>> {
+    let d = defaults::CORNER_CAMERAS;
+    let cams =
+        core_w1_cameras(width.unwrap_or(d.width_px), height.unwrap_or(d.height_px), f.unwrap_or(d.focal_px)).to_py()?;
     Ok(cams.into_iter().map(|inner| PyCamera { inner }).collect())
 }

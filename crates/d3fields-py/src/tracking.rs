@@ -6,13 +6,14 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert;
+use crate::defaults;
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::field::PyField;
 use crate::keypoints::PyKeypoints;
 
-/// Tracker(lr=0.01, lr_final=0.001, iterations=100, descriptor_weight=1.0,
-/// distance_weight=100.0, regularizer_weight=1.0, mode="rigid",
-/// rigidity_weight=1e4, neighbours=6, offset_lr=0.001)
+/// Tracker(lr=..., lr_final=..., iterations=..., descriptor_weight=...,
+/// distance_weight=..., regularizer_weight=..., mode=...,
+/// rigidity_weight=..., neighbours=..., offset_lr=...)
 ///
 /// Tracks the keypoints of several instances through frames by minimising,
 /// with Adam (learning rate decaying from `lr` to `lr_final` over
@@ -29,31 +30,58 @@ pub struct PyTracker {
     inner: Tracker,
 }
 
+/// The Python name of a tracking mode.
+pub(crate) fn mode_name(mode: TrackingMode) -> &'static str {
+    match mode {
+        TrackingMode::Rigid => "rigid",
+        TrackingMode::NonRigid { .. } => "non_rigid",
+    }
+}
+
 #[pymethods]
 impl PyTracker {
     /// A tracker with no tracks.
     #[new]
-    #[pyo3(signature = (lr = 0.01, lr_final = 0.001, iterations = 100, descriptor_weight = 1.0, distance_weight = 100.0, regularizer_weight = 1.0, mode = "rigid", rigidity_weight = 1e4, neighbours = 6, offset_lr = 0.001))]
+    #[pyo3(signature = (
+        lr = None, lr_final = None, iterations = None, descriptor_weight = None, distance_weight = None,
+        regularizer_weight = None, mode = None, rigidity_weight = None, neighbours = None, offset_lr = None
+    ))]
+    // One keyword per tracker setting: the Python constructor mirrors `TrackerParams`.
     #[allow(clippy::too_many_arguments)]
     fn new(
-        lr: f32,
-        lr_final: f32,
-        iterations: usize,
-        descriptor_weight: f32,
-        distance_weight: f32,
-        regularizer_weight: f32,
-        mode: &str,
-        rigidity_weight: f32,
-        neighbours: usize,
-        offset_lr: f32,
+        lr: Option<f32>,
+        lr_final: Option<f32>,
+        iterations: Option<usize>,
+        descriptor_weight: Option<f32>,
+        distance_weight: Option<f32>,
+        regularizer_weight: Option<f32>,
+        mode: Option<&str>,
+        rigidity_weight: Option<f32>,
+        neighbours: Option<usize>,
+        offset_lr: Option<f32>,
     ) -> PyResult<Self> {
+        let d = TrackerParams::default();
         let mode = match mode {
-            "rigid" => TrackingMode::Rigid,
-            "non_rigid" => TrackingMode::NonRigid { rigidity_weight, neighbours, offset_lr },
-            other => return Err(value_error("mode", &format!("expected \"rigid\" or \"non_rigid\", got {other:?}"))),
+            None => d.mode,
+            Some("rigid") => TrackingMode::Rigid,
+            Some("non_rigid") => TrackingMode::NonRigid {
+                rigidity_weight: rigidity_weight.unwrap_or(defaults::NON_RIGID_RIGIDITY_WEIGHT),
+                neighbours: neighbours.unwrap_or(defaults::NON_RIGID_NEIGHBOURS),
+                offset_lr: offset_lr.unwrap_or(defaults::NON_RIGID_OFFSET_LR),
+            },
+            Some(other) => {
+                return Err(value_error("mode", &format!("expected \"rigid\" or \"non_rigid\", got {other:?}")));
+            }
         };
-        let params =
-            TrackerParams { lr, lr_final, iterations, descriptor_weight, distance_weight, regularizer_weight, mode };
+        let params = TrackerParams {
+            lr: lr.unwrap_or(d.lr),
+            lr_final: lr_final.unwrap_or(d.lr_final),
+            iterations: iterations.unwrap_or(d.iterations),
+            descriptor_weight: descriptor_weight.unwrap_or(d.descriptor_weight),
+            distance_weight: distance_weight.unwrap_or(d.distance_weight),
+            regularizer_weight: regularizer_weight.unwrap_or(d.regularizer_weight),
+            mode,
+        };
         Ok(Self { inner: Tracker::new(params) })
     }
 

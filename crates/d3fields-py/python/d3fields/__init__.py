@@ -35,6 +35,8 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
+* :func:`defaults` — the default of every optional argument (shown as
+  ``...`` in the signatures), as the Rust library defines it.
 
 Units: metres, pixels; images are row-major (H, W[, C]).
 """
@@ -59,6 +61,7 @@ from ._core import (
     View,
     __version__,
     associate,
+    defaults,
     farthest_point_sampling,
     goal_correspondence,
     load_reference_frame,
@@ -101,6 +104,7 @@ __all__ = [
     "rearrange_task",
     "render_goals",
     "rearrange",
+    "defaults",
     "features",
     "synthetic",
     "__version__",

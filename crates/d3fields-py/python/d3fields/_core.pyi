@@ -48,6 +48,7 @@ __all__ = [
     "rearrange_task",
     "render_goals",
     "rearrange",
+    "defaults",
 ]
 __version__: str
 #: The most views a Field takes.
@@ -195,9 +196,9 @@ class Field:
     def __new__(
         cls,
         views: Sequence[View],
-        mu: float = 0.02,
-        delta: float = 1e-6,
-        depth_interp: str = "nearest",
+        mu: Optional[float] = ...,
+        delta: Optional[float] = ...,
+        depth_interp: Optional[str] = ...,
         simd: Optional[str] = None,
     ) -> Self:
         """views: 1 to MAX_VIEWS Views; mu metres; depth_interp "nearest" | "bilinear";
@@ -234,9 +235,9 @@ class Field:
     def query(
         self,
         points: ArrayLike,
-        features: bool = True,
-        masks: bool = True,
-        color: bool = False,
+        features: Optional[bool] = ...,
+        masks: Optional[bool] = ...,
+        color: Optional[bool] = ...,
         indices: Optional[ArrayLike] = None,
     ) -> Dict[str, NDArray[np.generic]]:
         """points (N, 3) -> {"d": (N,), "valid": (N,), "features": (N, C),
@@ -259,11 +260,11 @@ class Field:
         self,
         bounds: ArrayLike,
         step: float,
-        iso: float = 0.0,
-        normals: str = "central",
-        features: bool = True,
-        masks: bool = True,
-        color: bool = False,
+        iso: Optional[float] = ...,
+        normals: Optional[str] = ...,
+        features: Optional[bool] = ...,
+        masks: Optional[bool] = ...,
+        color: Optional[bool] = ...,
     ) -> Mesh:
         """Marching cubes of d = iso (metres) on Grid(bounds, step) with vertex
         attributes; normals "central" | "analytic"."""
@@ -320,8 +321,8 @@ class Pca:
         cls,
         features: ArrayLike,
         instances: Optional[ArrayLike] = None,
-        max_samples: int = 20000,
-        seed: int = 0,
+        max_samples: Optional[int] = ...,
+        seed: Optional[int] = ...,
     ) -> Pca:
         """Fits on features (N, C), or on rows with instances (N,) != 0."""
     @classmethod
@@ -347,7 +348,7 @@ class Pca:
         """(N, C) -> (N, 3) RGB bytes; background grey where instances == 0."""
 
 def associate(
-    segmentations: Sequence[Tuple[Any, ...]], voxel_m: float = 0.03, iou: float = 0.2
+    segmentations: Sequence[Tuple[Any, ...]], voxel_m: Optional[float] = ..., iou: Optional[float] = ...
 ) -> List[NDArray[np.uint16]]:
     """Consensus instance ids: (camera, depth (H, W), labels (H, W)[, classes (L,)])
     per view -> relabelled (H, W) masks."""
@@ -356,10 +357,10 @@ def associate(
 class Tabletop:
     """The core's analytic tabletop scene (a plane and three boxes)."""
 
-    def __new__(cls, channels: int = 16, seed: int = 0) -> Self:
+    def __new__(cls, channels: Optional[int] = ..., seed: Optional[int] = ...) -> Self:
         """A scene with `channels` synthetic descriptor channels from `seed`."""
     @staticmethod
-    def w1(channels: int = 16, seed: int = 0) -> Tabletop:
+    def w1(channels: Optional[int] = ..., seed: Optional[int] = ...) -> Tabletop:
         """The W1 workload's scene (table at z = -0.15 m, four boxes)."""
     def with_motion(self, box: int, yaw: float, translation: ArrayLike) -> Tabletop:
         """A copy with box `box` rotated by yaw (rad) about its vertical axis, then moved by translation (3,)."""
@@ -379,7 +380,7 @@ class Tabletop:
     @property
     def boxes(self) -> List[Tuple[Tuple[float, float, float], Tuple[float, float, float]]]:
         """((min), (max)) per box, metres; box k has label k + 1."""
-    def render(self, camera: Camera, grid_rows: int = 48, grid_cols: int = 64, color: bool = True) -> View:
+    def render(self, camera: Camera, grid_rows: Optional[int] = ..., grid_cols: Optional[int] = ..., color: Optional[bool] = ...) -> View:
         """A View with exact depth, labels, descriptors and colour."""
     def descriptor(self, points: ArrayLike) -> NDArray[np.float32]:
         """(N, 3) -> (N, C) synthetic descriptors."""
@@ -410,16 +411,16 @@ def sample_keypoints(
     field: Field,
     instance: int,
     bounds: ArrayLike,
-    count: int = 100,
-    max_abs_d: float = 0.005,
-    min_instance_probability: float = 0.6,
-    coarse_step: float = 0.01,
-    fine_step: float = 0.0025,
-    seed: int = 0,
+    count: Optional[int] = ...,
+    max_abs_d: Optional[float] = ...,
+    min_instance_probability: Optional[float] = ...,
+    coarse_step: Optional[float] = ...,
+    fine_step: Optional[float] = ...,
+    seed: Optional[int] = ...,
 ) -> Keypoints:
     """Up to `count` keypoints on instance `instance`'s surface inside bounds (2, 3)."""
 
-def farthest_point_sampling(points: ArrayLike, count: int, seed: int = 0) -> NDArray[np.int64]:
+def farthest_point_sampling(points: ArrayLike, count: int, seed: Optional[int] = ...) -> NDArray[np.int64]:
     """Indices of min(count, N) points chosen by farthest-point sampling."""
 
 @final
@@ -428,16 +429,16 @@ class Tracker:
 
     def __new__(
         cls,
-        lr: float = 0.01,
-        lr_final: float = 0.001,
-        iterations: int = 100,
-        descriptor_weight: float = 1.0,
-        distance_weight: float = 100.0,
-        regularizer_weight: float = 1.0,
-        mode: str = "rigid",
-        rigidity_weight: float = 1e4,
-        neighbours: int = 6,
-        offset_lr: float = 0.001,
+        lr: Optional[float] = ...,
+        lr_final: Optional[float] = ...,
+        iterations: Optional[int] = ...,
+        descriptor_weight: Optional[float] = ...,
+        distance_weight: Optional[float] = ...,
+        regularizer_weight: Optional[float] = ...,
+        mode: Optional[str] = ...,
+        rigidity_weight: Optional[float] = ...,
+        neighbours: Optional[int] = ...,
+        offset_lr: Optional[float] = ...,
     ) -> Self:
         """mode "rigid" | "non_rigid"; the last three are for non-rigid mode."""
     def add(self, keypoints: Keypoints) -> int:
@@ -466,7 +467,7 @@ class GoalImage:
         """Cell width, pixels."""
 
 def goal_correspondence(
-    goal: GoalImage, keypoint_descriptors: ArrayLike, scale: float = 10.0, instance: Optional[int] = None
+    goal: GoalImage, keypoint_descriptors: ArrayLike, scale: Optional[float] = ..., instance: Optional[int] = None
 ) -> Dict[str, NDArray[np.float32]]:
     """Eq. 7: {"points": (n, 2) pixels, "confidence": (n,), "spread": (n,) pixels}."""
 
@@ -491,11 +492,11 @@ class GoalCost:
     def cost_batch(self, sets: ArrayLike) -> NDArray[np.float32]:
         """(B, n, 3) -> (B,) costs."""
 
-def w1_cameras(width: int = 640, height: int = 480, f: float = 600.0) -> List[Camera]:
+def w1_cameras(width: Optional[int] = ..., height: Optional[int] = ..., f: Optional[float] = ...) -> List[Camera]:
     """The W1 workload's four corner cameras."""
 
 def corner_cameras(
-    width: int = 640, height: int = 480, f: float = 600.0, distance: float = 0.8, height_m: float = 0.6
+    width: Optional[int] = ..., height: Optional[int] = ..., f: Optional[float] = ..., distance: Optional[float] = ..., height_m: Optional[float] = ...
 ) -> List[Camera]:
     """The four corner cameras of the reference workload."""
 
@@ -509,11 +510,11 @@ class Sim:
 
     def __new__(
         cls,
-        seed: int = 0,
+        seed: Optional[int] = ...,
         objects: Optional[Sequence[_ObjectArg]] = None,
         debris_count: Optional[int] = None,
-        pusher_radius_m: float = 0.01,
-        pusher_width_m: float = 0.0,
+        pusher_radius_m: Optional[float] = ...,
+        pusher_width_m: Optional[float] = ...,
     ) -> Self:
         """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...).
 
@@ -552,43 +553,43 @@ class Sim:
         """Adds a camera to the rig."""
     @staticmethod
     def top_down_camera(
-        width: int = 640,
-        height: int = 480,
-        focal_px: float = 600.0,
+        width: Optional[int] = ...,
+        height: Optional[int] = ...,
+        focal_px: Optional[float] = ...,
         target: Optional[ArrayLike] = None,
-        height_m: float = 1.2,
+        height_m: Optional[float] = ...,
     ) -> Camera:
         """A camera height_m above target (3,) (default origin) looking down, image up = +y."""
     def render(
         self,
         camera: Camera,
-        channels: int = 64,
-        grid_rows: int = 48,
-        grid_cols: int = 64,
-        depth_noise_m: float = 0.0,
-        dropout: float = 0.0,
-        seed: int = 0,
+        channels: Optional[int] = ...,
+        grid_rows: Optional[int] = ...,
+        grid_cols: Optional[int] = ...,
+        depth_noise_m: Optional[float] = ...,
+        dropout: Optional[float] = ...,
+        seed: Optional[int] = ...,
     ) -> Dict[str, NDArray[np.generic]]:
         """{"depth": (H, W) f32 m, "labels": (H, W) u16, "rgb": (H, W, 3) f32,
         "features": (grid_rows, grid_cols, channels) f32}."""
     def views(
         self,
-        channels: int = 64,
-        grid_rows: int = 48,
-        grid_cols: int = 64,
-        depth_noise_m: float = 0.0,
-        dropout: float = 0.0,
-        seed: int = 0,
+        channels: Optional[int] = ...,
+        grid_rows: Optional[int] = ...,
+        grid_cols: Optional[int] = ...,
+        depth_noise_m: Optional[float] = ...,
+        dropout: Optional[float] = ...,
+        seed: Optional[int] = ...,
     ) -> List[View]:
         """One View per rig camera (labels with num_labels instances, colour)."""
-    def step(self, n: int = 1) -> None:
+    def step(self, n: Optional[int] = ...) -> None:
         """Advances the physics by n steps."""
     def pose(self, instance_id: int) -> NDArray[np.float64]:
         """(4, 4) object→world transform."""
     def keypoints(self, instance_id: int, points_in_object: ArrayLike) -> NDArray[np.float64]:
         """(N, 3) object-frame points -> (N, 3) world points."""
     def push(
-        self, start: ArrayLike, end: ArrayLike, speed_m_s: float = 0.1, height_m: float = 0.01
+        self, start: ArrayLike, end: ArrayLike, speed_m_s: Optional[float] = ..., height_m: Optional[float] = ...
     ) -> Dict[str, Any]:
         """Executes a push start (2,) -> end (2,); tip_path (K, 3), times_s (K,),
         planned_tip_path (P, 3), max_tracking_error_m, steps, sim_duration_s,
@@ -631,7 +632,7 @@ class Recorder:
     def log_joint_states(self, t_ns: int, names: Sequence[str], positions: ArrayLike) -> None:
         """Joint positions (rad or m) by name."""
     def log_keypoints(
-        self, t_ns: int, points: ArrayLike, radius_m: float = 0.005, color: Optional[Tuple[int, int, int]] = None
+        self, t_ns: int, points: ArrayLike, radius_m: Optional[float] = ..., color: Optional[Tuple[int, int, int]] = ...
     ) -> None:
         """(N, 3) keypoints as spheres of radius_m; color RGB bytes (default red)."""
     def log_pushes(self, t_ns: int, pushes: ArrayLike) -> None:
@@ -703,10 +704,10 @@ class PushDynamics:
     def load(
         cls,
         path: Optional[_Path] = None,
-        step_length_m: float = 0.02,
-        max_substeps: int = 20,
-        pusher_height_m: float = 0.0,
-        rigid: bool = False,
+        step_length_m: Optional[float] = ...,
+        max_substeps: Optional[int] = ...,
+        pusher_height_m: Optional[float] = ...,
+        rigid: Optional[bool] = ...,
     ) -> "PushDynamics":
         """A safetensors checkpoint, or the shipped model when path is None."""
     def apply(self, keypoints: ArrayLike, instance_ids: ArrayLike, start: ArrayLike, end: ArrayLike) -> NDArray[np.float32]:
@@ -741,25 +742,25 @@ class PushPlanner:
         dynamics: PushDynamics,
         cost: GoalCost,
         instance_ids: ArrayLike,
-        samples: int = 128,
-        horizon: int = 1,
-        lambda_: float = 1.0,
-        noise_std_m: Optional[Union[float, ArrayLike]] = None,
+        samples: Optional[int] = ...,
+        horizon: Optional[int] = ...,
+        lambda_: Optional[float] = ...,
+        noise_std_m: Optional[Union[float, ArrayLike]] = ...,
         noise_covariance: Optional[ArrayLike] = None,
         noise_mean: Optional[ArrayLike] = None,
         noise_support_points: Optional[int] = None,
-        noise_bandwidth: float = 1.0,
+        noise_bandwidth: Optional[float] = ...,
         bounds: Optional[ArrayLike] = None,
         u_init: Optional[ArrayLike] = None,
-        iterations: int = 1,
-        chunk_size: int = 32,
-        seed: int = 0,
-        running_weight: float = 0.0,
-        terminal_weight: float = 1.0,
-        sample_null_action: bool = False,
-        sample_nominal: bool = False,
+        iterations: Optional[int] = ...,
+        chunk_size: Optional[int] = ...,
+        seed: Optional[int] = ...,
+        running_weight: Optional[float] = ...,
+        terminal_weight: Optional[float] = ...,
+        sample_null_action: Optional[bool] = ...,
+        sample_nominal: Optional[bool] = ...,
     ) -> Self:
-        """noise_std_m default 0.05 m; bounds (2, 4) lower/upper."""
+        """noise_std_m: a float or (4,), metres; bounds (2, 4) lower/upper."""
     def command(self, keypoints: ArrayLike) -> NDArray[np.float32]:
         """(N, 3) keypoints -> the first push (4,), then warm-start shift."""
     @property
@@ -791,20 +792,23 @@ class PushPlanner:
 def reference_camera() -> Camera:
     """The virtual reference camera of goals: top-down, 0.75 m above (-0.04, 0, 0), 640 × 480, f = 600."""
 
-def rearrange_task(task: str = "push_single", seed: int = 0) -> Dict[str, Any]:
+def rearrange_task(task: Optional[str] = ..., seed: Optional[int] = ...) -> Dict[str, Any]:
     """The seeded task: {"objects": [{"category", "start", "goal"}], "goal_images": [[object indices]]}; poses (x_m, y_m, yaw_rad)."""
 
-def render_goals(task: str = "push_single", seed: int = 0) -> List[Dict[str, Any]]:
+def render_goals(task: Optional[str] = ..., seed: Optional[int] = ...) -> List[Dict[str, Any]]:
     """Goal images from the reference camera: "rgb" (480, 640, 3), "depth" (480, 640), "labels" (480, 640) uint16, "features" (48, 64, 64), "objects"."""
 
 def rearrange(
-    task: str = "push_single",
-    seed: int = 0,
-    dynamics: str = "gnn",
-    push_budget: int = 15,
+    task: Optional[str] = ...,
+    seed: Optional[int] = ...,
+    dynamics: Optional[str] = ...,
+    push_budget: Optional[int] = ...,
     samples: Optional[int] = None,
     iterations: Optional[int] = None,
     goal_images: Optional[Sequence[Union[Tuple[GoalImage, Sequence[Tuple[int, int]]], Tuple[GoalImage, Sequence[Tuple[int, int]], Camera]]]] = None,
     record: Optional[_Path] = None,
 ) -> Dict[str, Any]:
     """The rearrangement loop in the simulator (dynamics "gnn" or "sim"; "debris" with "gnn" only); returns errors (m), debris fractions inside the goal region, costs (px²), re-detections, unreachable attempts, pushes, before/after RGB."""
+
+def defaults() -> Dict[str, Dict[str, Any]]:
+    """The default of every optional argument shown as ``...``, by callable ("Field", "Field.query", ...) and argument name, from the Rust library."""

@@ -10,7 +10,7 @@ protocol.
 DINOv2, with its colour-order bug fixed:
 
 1. the patch grid is ``(H // pixels_per_patch, W // pixels_per_patch)`` (at
-   least 1 × 1; ``pixels_per_patch = 10`` as in the reference code);
+   least 1 × 1; :data:`PIXELS_PER_PATCH` = 10 as in the reference code);
 2. the image is resized (bilinear, pixel centres aligned) to that grid times
    the 14-px patch size;
 3. it is scaled to [0, 1] and normalised with the ImageNet mean and standard
@@ -39,6 +39,7 @@ __all__ = [
     "FeatureExtractor",
     "DINOv2Extractor",
     "PATCH_SIZE",
+    "PIXELS_PER_PATCH",
     "IMAGENET_MEAN",
     "IMAGENET_STD",
     "check_image",
@@ -50,6 +51,9 @@ __all__ = [
 
 #: DINOv2's patch size, pixels.
 PATCH_SIZE = 14
+#: Image pixels per patch-grid cell (the reference code's; a 480 × 640 image
+#: gives a 48 × 64 grid).
+PIXELS_PER_PATCH = 10
 #: ImageNet channel means, **RGB** order, for images scaled to [0, 1].
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 #: ImageNet channel standard deviations, **RGB** order.
@@ -80,7 +84,7 @@ def check_image(image: Any, argument: str = "image") -> NDArray[np.uint8]:
     return array
 
 
-def patch_grid(height: int, width: int, pixels_per_patch: int = 10) -> Tuple[int, int]:
+def patch_grid(height: int, width: int, pixels_per_patch: int = PIXELS_PER_PATCH) -> Tuple[int, int]:
     """The patch grid (h, w) = (H // pixels_per_patch, W // pixels_per_patch),
     each at least 1, for an H × W image."""
     if pixels_per_patch < 1:
@@ -136,14 +140,14 @@ def tokens_to_grid(tokens: Any, rows: int, cols: int) -> NDArray[np.float32]:
 class DINOv2Extractor:
     """DINOv2 patch features of an RGB image (a :class:`FeatureExtractor`).
 
-    ``DINOv2Extractor(forward, pixels_per_patch=10, patch_size=14)`` wraps a
+    ``DINOv2Extractor(forward, pixels_per_patch=PIXELS_PER_PATCH, patch_size=PATCH_SIZE)`` wraps a
     forward pass ``(1, 3, h·14, w·14) float32 -> (1, h·w, C) patch tokens``;
     use :meth:`from_hub` for a real DINOv2 model (needs torch). Calling it on
     an (H, W, 3) uint8 RGB image returns (h, w, C) float32 with
     ``(h, w) = patch_grid(H, W, pixels_per_patch)``.
     """
 
-    def __init__(self, forward: Forward, pixels_per_patch: int = 10, patch_size: int = PATCH_SIZE) -> None:
+    def __init__(self, forward: Forward, pixels_per_patch: int = PIXELS_PER_PATCH, patch_size: int = PATCH_SIZE) -> None:
         if patch_size < 1:
             raise ValueError(f"`patch_size` must be ≥ 1, got {patch_size}")
         patch_grid(1, 1, pixels_per_patch)  # validates pixels_per_patch
@@ -177,7 +181,7 @@ class DINOv2Extractor:
         weights: Union[str, "os.PathLike[str]"],
         name: str = "dinov2_vits14",
         device: str = "cpu",
-        pixels_per_patch: int = 10,
+        pixels_per_patch: int = PIXELS_PER_PATCH,
     ) -> "DINOv2Extractor":
         """A DINOv2 model from a local clone of the DINOv2 repository
         (``repo_dir``, with its ``hubconf.py``) and a local weights file
