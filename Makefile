@@ -23,11 +23,13 @@ lint:
 test-rust:
 	$(CARGO) test --workspace --exclude d3fields-py
 
-# The Python extension: build + install the wheel, then its pytest suite.
+# The Python extension: what its tests need (mypy included, for the stub
+# checks), build + install the wheel, then its pytest suite; -rs lists every
+# skip with its reason (in CI only torch's are allowed, see tests/conftest.py).
 test-python:
-	$(PYTHON) -m pip install -q pytest numpy
+	$(PYTHON) -m pip install -q -r crates/d3fields-py/requirements-test.txt
 	$(PYTHON) -m pip install ./crates/d3fields-py
-	$(PYTHON) -m pytest crates/d3fields-py/tests -q
+	$(PYTHON) -m pytest crates/d3fields-py/tests -q -rs
 
 bench:
 	$(CARGO) bench

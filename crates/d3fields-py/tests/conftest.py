@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
-from typing import List, Tuple
+import os
+from typing import Any, Generator, List, Tuple
 
 import numpy as np
 import pytest
 
 import d3fields
 from d3fields.synthetic import Tabletop, corner_cameras
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[Any]) -> Generator[None, Any, None]:
+    """In CI (`CI` set), a skip is a failure unless its reason says it needs
+    torch: everything else the suite needs, `make test` installs."""
+    outcome = yield
+    report = outcome.get_result()
+    if os.environ.get("CI") and report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        if "torch" not in reason:
+            report.outcome = "failed"
+            report.longrepr = f"skipped in CI, and not for torch: {reason}"
+
 
 # The golden scene: keep in step with examples/golden.rs.
 GOLDEN = dict(channels=8, seed=7, width=80, height=60, f=75.0, distance=0.8, height_m=0.6, grid_rows=6, grid_cols=8)

@@ -107,7 +107,7 @@ def test_features_feed_a_view() -> None:
 
 
 def test_from_hub_needs_local_paths(tmp_path) -> None:
-    pytest.importorskip("torch")
+    pytest.importorskip("torch", reason="needs torch (the optional extra d3fields[torch])")
     with pytest.raises(FileNotFoundError, match="repo_dir"):
         F.DINOv2Extractor.from_hub(tmp_path / "missing", tmp_path / "w.pth")
     with pytest.raises(FileNotFoundError, match="weights"):
@@ -118,7 +118,7 @@ def test_from_hub_without_torch_raises_import_error(tmp_path) -> None:
     try:
         import torch  # noqa: F401
 
-        pytest.skip("torch is installed")
+        pytest.skip("needs torch to be absent: torch is installed")
     except ImportError:
         pass
     with pytest.raises(ImportError, match="needs torch"):
