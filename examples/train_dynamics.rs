@@ -70,7 +70,8 @@
 //! `2 · DEBRIS_PUSHER_RADIUS_M` thick, held across the push) 3 mm above the
 //! table (`RearrangeParams::debris_tip_height_m`), no instance roots, world-frame
 //! features, at most 40 epochs, written to
-//! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`.
+//! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`, wherever the flag
+//! stands: the other flags change that recipe (`--model X --debris` writes X).
 //! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
 //! out with `PushParams { pusher_height: push_data::PUSHER_Z_M, .. }` (0 m, the default).
 //! Errors print as one sentence on stderr, with exit status 1.
@@ -186,9 +187,28 @@ where
 }
 
 impl Settings {
+    /// The `--debris` recipe: the debris model's paths, counts and graph.
+    fn debris() -> Self {
+        Self {
+            debris: true,
+            model: PathBuf::from(DEBRIS_MODEL),
+            data_dir: PathBuf::from("target/train_debris"),
+            train: 400,
+            test: 12,
+            epochs: 40,
+            roots: false,
+            head: OutputHead::Displacement,
+            frame: GraphFrame::World,
+            ..Self::default()
+        }
+    }
+
     fn from_args() -> Result<Self, String> {
-        let mut s = Self::default();
-        let mut args = std::env::args().skip(1);
+        let argv: Vec<String> = std::env::args().skip(1).collect();
+        // `--debris` picks the recipe the other flags then change, wherever it
+        // stands: `--model X --debris` must not write over the shipped model.
+        let mut s = if argv.iter().any(|a| a == "--debris") { Self::debris() } else { Self::default() };
+        let mut args = argv.into_iter();
         while let Some(flag) = args.next() {
             if flag == "--no-train" {
                 s.no_train = true;
@@ -199,15 +219,6 @@ impl Settings {
                 continue;
             }
             if flag == "--debris" {
-                s.debris = true;
-                s.model = PathBuf::from(DEBRIS_MODEL);
-                s.data_dir = PathBuf::from("target/train_debris");
-                s.train = 400;
-                s.test = 12;
-                s.epochs = 40;
-                s.roots = false;
-                s.head = OutputHead::Displacement;
-                s.frame = GraphFrame::World;
                 continue;
             }
             let value = args.next().ok_or_else(|| format!("{flag} needs a value"))?;
