@@ -4,6 +4,8 @@ Shapes are given as (N, 3) etc.; units are metres and pixels. Every argument
 typed ``ArrayLike`` accepts any array-like: C-contiguous float32 (uint16 for
 labels) is read in place, anything else is converted once. Wrong shapes raise
 ``ValueError``, wrong dtypes ``TypeError``, both naming the argument.
+A default written ``...`` is the Rust library's: ``defaults()`` lists them all,
+and passing None is the same as leaving the argument out.
 """
 
 from os import PathLike
