@@ -23,11 +23,13 @@
 //! not to their headings. A step without planar pusher motion
 //! (`|Δp_xy| ≤ 1e-9` m) keeps `φ = 0`.
 //!
-//! [`GraphBatch::scene_heading`] holds `(cos φ, sin φ)` per scene; an empty
-//! vector means every scene is in the world frame.
+//! A graph batch holds `(cos φ, sin φ)` per scene
+//! ([`crate::graph::GraphBatch::scene_heading`]); an empty vector means every
+//! scene is in the world frame. The functions below take a batch's
+//! `scene_heading` and `scene_start` (the first node of each scene) as
+//! slices, so this module does not depend on the graph's.
 
 use crate::error::{Error, Result};
-use crate::graph::GraphBatch;
 
 /// The frame of the graph's planar features (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -102,13 +104,14 @@ pub(crate) enum Direction {
 }
 
 /// Turns the `x, y` columns of each node's row (`N × 3`) by its scene's
-/// heading; the batch has passed [`check_frames`].
-pub(crate) fn turn_rows(batch: &GraphBatch, rows: &mut [f32], direction: Direction) {
-    for (s, &cs) in batch.scene_heading.iter().enumerate() {
+/// heading; `headings` and `scene_start` (a batch's) have passed
+/// [`check_frames`].
+pub(crate) fn turn_rows(headings: &[[f32; 2]], scene_start: &[usize], rows: &mut [f32], direction: Direction) {
+    for (s, &cs) in headings.iter().enumerate() {
         if cs == IDENTITY {
             continue;
         }
-        for row in rows[batch.scene_start[s] * 3..batch.scene_start[s + 1] * 3].chunks_exact_mut(3) {
+        for row in rows[scene_start[s] * 3..scene_start[s + 1] * 3].chunks_exact_mut(3) {
             let v = [row[0], row[1]];
             let t = match direction {
                 Direction::ToWorld => turn(v, cs),
@@ -120,25 +123,23 @@ pub(crate) fn turn_rows(batch: &GraphBatch, rows: &mut [f32], direction: Directi
     }
 }
 
-/// The heading of node `i`'s scene; the batch has passed [`check_frames`]
-/// and `i` is a node.
-pub(crate) fn heading_of_node(batch: &GraphBatch, i: usize) -> [f32; 2] {
-    if batch.scene_heading.is_empty() {
+/// The heading of node `i`'s scene; `headings` and `scene_start` have passed
+/// [`check_frames`] and `i` is a node.
+pub(crate) fn heading_of_node(headings: &[[f32; 2]], scene_start: &[usize], i: usize) -> [f32; 2] {
+    if headings.is_empty() {
         return IDENTITY;
     }
-    let s = batch.scene_start.partition_point(|&start| start <= i).saturating_sub(1);
-    batch.scene_heading.get(s).copied().unwrap_or(IDENTITY)
+    let s = scene_start.partition_point(|&start| start <= i).saturating_sub(1);
+    headings.get(s).copied().unwrap_or(IDENTITY)
 }
 
 /// The headings are empty (all world) or one finite pair per scene, with
 /// `scene_start` rising from 0 to the `n` nodes.
-pub(crate) fn check_frames(batch: &GraphBatch, n: usize) -> Result<()> {
-    let headings = &batch.scene_heading;
+pub(crate) fn check_frames(headings: &[[f32; 2]], starts: &[usize], n: usize) -> Result<()> {
     if headings.is_empty() {
         return Ok(());
     }
     let bad = |reason: &str| Err(Error::InvalidParameter { name: "scene_heading", reason: reason.into() });
-    let starts = &batch.scene_start;
     if starts.len() != headings.len() + 1
         || starts.first() != Some(&0)
         || starts.last() != Some(&n)

@@ -162,7 +162,9 @@ mod tests {
 
     #[test]
     fn mppi_with_the_goal_cost_moves_keypoints_to_the_goal() {
-        use crate::{Bounds, Covariance, FnDynamics, Mppi, MppiParams};
+        use crate::dynamics::FnDynamics;
+        use crate::mppi::{Bounds, Mppi, MppiParams};
+        use crate::noise::Covariance;
         // A push translates every keypoint by (end − start); the goal is the
         // keypoints' projection after a shift of (+3 cm, −2 cm).
         let n = 3;

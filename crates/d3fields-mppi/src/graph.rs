@@ -304,6 +304,30 @@ impl GraphBatch {
     }
 }
 
+/// The roots' arrays index within the batch: `root_start` has one entry
+/// more than `roots` (or none, for a batch without roots), rises to
+/// `root_members.len()`, and every root and member is a node.
+pub(crate) fn check_roots(batch: &GraphBatch, n: usize) -> Result<()> {
+    let bad = |reason: &str| Err(Error::InvalidParameter { name: "roots", reason: reason.into() });
+    let starts = &batch.root_start;
+    if batch.roots.is_empty() && batch.root_members.is_empty() && starts.len() <= 1 {
+        return Ok(());
+    }
+    if starts.len() != batch.roots.len() + 1
+        || starts.first() != Some(&0)
+        || starts.last().map(|&v| v as usize) != Some(batch.root_members.len())
+    {
+        return bad("root_start must have roots.len() + 1 entries from 0 to root_members.len()");
+    }
+    if starts.windows(2).any(|w| w[0] > w[1]) {
+        return bad("root_start must not decrease");
+    }
+    if batch.roots.iter().chain(&batch.root_members).any(|&i| i as usize >= n) {
+        return bad("node index out of range");
+    }
+    Ok(())
+}
+
 /// Builds [`GraphBatch`]es, keeping its spatial-hash buffers between calls.
 #[derive(Clone, Debug, Default)]
 pub struct GraphBuilder {

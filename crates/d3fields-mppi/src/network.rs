@@ -48,7 +48,7 @@
 
 use crate::error::{Error, Result, check_len};
 use crate::frame::{Direction, check_frames, heading_of_node, turn, turn_rows};
-use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS};
+use crate::graph::{EDGE_INPUTS, GraphBatch, GraphParams, NODE_INPUTS, check_roots};
 use crate::head::OutputHead;
 use crate::kernels::{
     DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu,
@@ -378,7 +378,7 @@ impl PropNet {
             return Err(Error::InvalidParameter { name: "senders", reason: "node index out of range".into() });
         }
         check_roots(batch, n)?;
-        check_frames(batch, n)?;
+        check_frames(&batch.scene_heading, &batch.scene_start, n)?;
         let par = self.config.par();
         let p_steps = self.config.propagation_steps;
         let training = acts.record == Record::Training;
@@ -458,7 +458,7 @@ impl PropNet {
     /// become displacements in place: turned to the world, then through the
     /// output head. `backward` reverses both, in the opposite order.
     fn to_displacements(&self, batch: &GraphBatch, output: &mut [f32]) {
-        turn_rows(batch, output, Direction::ToWorld);
+        turn_rows(&batch.scene_heading, &batch.scene_start, output, Direction::ToWorld);
         self.config.head.apply(batch, output);
     }
 
@@ -761,7 +761,7 @@ impl PropNet {
         check_len("grads", grads.len(), self.params.len())?;
         check_len("d_positions", d_positions.len(), n * 3)?;
         check_roots(batch, n)?;
-        check_frames(batch, n)?;
+        check_frames(&batch.scene_heading, &batch.scene_start, n)?;
         let par = self.config.par();
         let prm = &self.params;
         let p_steps = self.config.propagation_steps;
@@ -771,7 +771,7 @@ impl PropNet {
             return Err(Error::InvalidParameter { name: "acts", reason: "scratch".into() });
         };
         self.config.head.backward(batch, &acts.output, d_output, d_decoded, d_positions);
-        turn_rows(batch, d_decoded, Direction::ToFrame);
+        turn_rows(&batch.scene_heading, &batch.scene_start, d_decoded, Direction::ToFrame);
         let s = self.config.graph.displacement_scale;
         dy.clear();
         dy.extend(d_decoded.iter().map(|v| v * s));
@@ -840,8 +840,10 @@ impl PropNet {
             batch.roots.iter().map(|&r| [0, 1, 2].map(|d| d_positions[r as usize * 3 + d])).collect();
         for (ei, (&ri, &si)) in batch.receivers.iter().zip(&batch.senders).enumerate() {
             // The relative position entered in the receiver's scene frame.
-            let planar =
-                turn([d_edge[ei * EDGE_INPUTS], d_edge[ei * EDGE_INPUTS + 1]], heading_of_node(batch, ri as usize));
+            let planar = turn(
+                [d_edge[ei * EDGE_INPUTS], d_edge[ei * EDGE_INPUTS + 1]],
+                heading_of_node(&batch.scene_heading, &batch.scene_start, ri as usize),
+            );
             let g = [planar[0], planar[1], d_edge[ei * EDGE_INPUTS + 2]].map(|v| v * inv_r);
             for d in 0..3 {
                 d_positions[ri as usize * 3 + d] += g[d];
@@ -865,30 +867,6 @@ impl PropNet {
         acts.back = b;
         Ok(())
     }
-}
-
-/// The roots' arrays index within the batch: `root_start` has one entry
-/// more than `roots` (or none, for a batch without roots), rises to
-/// `root_members.len()`, and every root and member is a node.
-fn check_roots(batch: &GraphBatch, n: usize) -> Result<()> {
-    let bad = |reason: &str| Err(Error::InvalidParameter { name: "roots", reason: reason.into() });
-    let starts = &batch.root_start;
-    if batch.roots.is_empty() && batch.root_members.is_empty() && starts.len() <= 1 {
-        return Ok(());
-    }
-    if starts.len() != batch.roots.len() + 1
-        || starts.first() != Some(&0)
-        || starts.last().map(|&v| v as usize) != Some(batch.root_members.len())
-    {
-        return bad("root_start must have roots.len() + 1 entries from 0 to root_members.len()");
-    }
-    if starts.windows(2).any(|w| w[0] > w[1]) {
-        return bad("root_start must not decrease");
-    }
-    if batch.roots.iter().chain(&batch.root_members).any(|&i| i as usize >= n) {
-        return bad("node index out of range");
-    }
-    Ok(())
 }
 
 fn zero(v: &mut Vec<f32>, len: usize) {

@@ -18,13 +18,13 @@
 //! through the predicted positions into later steps' edge inputs. The
 //! *no-motion baseline* is the same loss for `x^l = X_f` (nothing moves).
 
-use crate::adam::{Adam, AdamParams};
 use crate::dataset::{Dataset, Window};
 use crate::error::{Error, Result};
 use crate::frame::turn;
 use crate::graph::{GraphBatch, GraphBuilder, Scene};
 use crate::network::{Activations, PropNet, Record};
 use crate::weight_average::WeightAverage;
+use d3fields_core::adam::{Adam, AdamParams};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
