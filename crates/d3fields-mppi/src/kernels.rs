@@ -1,121 +1,202 @@
 //! Element-wise and gather/scatter kernels of the network, compiled for
-//! AVX-512 and AVX2+FMA and chosen at run time (the crate itself is built for
-//! baseline x86-64; other targets use the portable version).
+//! AVX-512 and AVX2+FMA beside their scalar fallback (the crate itself is
+//! built for baseline x86-64). Every kernel is chosen by one `match` on the
+//! [`SimdLevel`] its caller holds ([`crate::PropNet::with_simd`]), detected
+//! once and clamped to what the CPU supports ([`SimdLevel::at_most`]); other
+//! targets always run the scalar fallback.
+//!
+//! The levels give the same results bit for bit: the element-wise kernels are
+//! the same scalar code compiled with more instructions (Rust never contracts
+//! `a·b + c` into a fused multiply-add), and the fused edge pipeline's
+//! intrinsics compute the same in-order FMA chains as its scalar fallback's
+//! `mul_add`.
 
-/// Defines `pub(crate) fn $name` that runs its body compiled with the best
-/// instruction set the CPU has.
-macro_rules! dispatch {
-    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
-        $(#[$doc])*
-        #[allow(clippy::too_many_arguments)]
-        pub(crate) fn $name($($arg: $ty),*) {
-            #[inline(always)]
-            #[allow(clippy::too_many_arguments)]
-            fn portable($($arg: $ty),*) $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f")]
-                #[allow(clippy::too_many_arguments)]
-                fn avx512($($arg: $ty),*) { portable($($arg),*) }
-                #[target_feature(enable = "avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                fn avx2($($arg: $ty),*) { portable($($arg),*) }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU supports AVX-512F, checked just above.
-                    return unsafe { avx512($($arg),*) };
-                }
-                if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                    // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                    return unsafe { avx2($($arg),*) };
-                }
-            }
-            portable($($arg),*)
+use d3fields_core::SimdLevel;
+
+/// Defines, beside the scalar kernel `$scalar` (an `#[inline(always)]`
+/// function), `$avx2` and `$avx512`: the same body compiled with AVX2+FMA and
+/// with AVX-512F enabled (only the compiler's vectorisation changes, not the
+/// arithmetic). The kernel itself, `pub(crate) fn` with one `match` on a
+/// [`SimdLevel`], is written out beside them.
+macro_rules! compiled_for_simd {
+    ($scalar:ident => $avx2:ident, $avx512:ident ($($arg:ident: $ty:ty),* $(,)?)) => {
+        /// The scalar kernel compiled with AVX2 and FMA enabled.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        #[allow(clippy::too_many_arguments)] // The kernel's own arguments.
+        fn $avx2($($arg: $ty),*) {
+            $scalar($($arg),*)
+        }
+        /// The scalar kernel compiled with AVX-512F enabled.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f")]
+        #[allow(clippy::too_many_arguments)] // The kernel's own arguments.
+        fn $avx512($($arg: $ty),*) {
+            $scalar($($arg),*)
         }
     };
 }
 
-dispatch! {
-    /// `y_row ← max(y_row + b, 0)` for every row of `y` (row width `b.len()`).
-    fn bias_relu(y: &mut [f32], b: &[f32]) {
-        for row in y.chunks_exact_mut(b.len()) {
-            for (v, bi) in row.iter_mut().zip(b) {
-                *v = (*v + bi).max(0.0);
-            }
+/// `y_row ← max(y_row + b, 0)` for every row of `y` (row width `b.len()`).
+pub(crate) fn bias_relu(simd: SimdLevel, y: &mut [f32], b: &[f32]) {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a level above `Scalar` was detected on this CPU (every level
+        // that reaches a kernel went through `SimdLevel::at_most`).
+        SimdLevel::Avx512 => unsafe { bias_relu_avx512(y, b) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { bias_relu_avx2(y, b) },
+        _ => bias_relu_scalar(y, b),
+    }
+}
+
+/// [`bias_relu`] in portable code, the body of every level's build.
+#[inline(always)]
+fn bias_relu_scalar(y: &mut [f32], b: &[f32]) {
+    for row in y.chunks_exact_mut(b.len()) {
+        for (v, bi) in row.iter_mut().zip(b) {
+            *v = (*v + bi).max(0.0);
         }
     }
 }
 
-dispatch! {
-    /// `y_row ← y_row + b` for every row of `y`.
-    fn bias_add(y: &mut [f32], b: &[f32]) {
-        for row in y.chunks_exact_mut(b.len()) {
-            for (v, bi) in row.iter_mut().zip(b) {
-                *v += bi;
-            }
+compiled_for_simd!(bias_relu_scalar => bias_relu_avx2, bias_relu_avx512(y: &mut [f32], b: &[f32]));
+
+/// `y_row ← y_row + b` for every row of `y`.
+pub(crate) fn bias_add(simd: SimdLevel, y: &mut [f32], b: &[f32]) {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a level above `Scalar` was detected on this CPU (every level
+        // that reaches a kernel went through `SimdLevel::at_most`).
+        SimdLevel::Avx512 => unsafe { bias_add_avx512(y, b) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { bias_add_avx2(y, b) },
+        _ => bias_add_scalar(y, b),
+    }
+}
+
+/// [`bias_add`] in portable code, the body of every level's build.
+#[inline(always)]
+fn bias_add_scalar(y: &mut [f32], b: &[f32]) {
+    for row in y.chunks_exact_mut(b.len()) {
+        for (v, bi) in row.iter_mut().zip(b) {
+            *v += bi;
         }
     }
 }
 
-dispatch! {
-    /// The particle update: `q ← max(q + c, 0)`, `h_out ← q + h_prev`.
-    fn residual_relu(q: &mut [f32], c: &[f32], h_prev: &[f32], h_out: &mut [f32]) {
-        for (((qv, cv), hp), ho) in q.iter_mut().zip(c).zip(h_prev).zip(h_out.iter_mut()) {
-            let v = (*qv + cv).max(0.0);
-            *qv = v;
-            *ho = v + hp;
-        }
+compiled_for_simd!(bias_add_scalar => bias_add_avx2, bias_add_avx512(y: &mut [f32], b: &[f32]));
+
+/// The particle update: `q ← max(q + c, 0)`, `h_out ← q + h_prev`.
+pub(crate) fn residual_relu(simd: SimdLevel, q: &mut [f32], c: &[f32], h_prev: &[f32], h_out: &mut [f32]) {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a level above `Scalar` was detected on this CPU (every level
+        // that reaches a kernel went through `SimdLevel::at_most`).
+        SimdLevel::Avx512 => unsafe { residual_relu_avx512(q, c, h_prev, h_out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { residual_relu_avx2(q, c, h_prev, h_out) },
+        _ => residual_relu_scalar(q, c, h_prev, h_out),
     }
 }
 
-dispatch! {
-    /// For the receivers `j = 0..out.len()/h` of a range of nodes:
-    /// `out_j = Σ_{e ∈ recv_start[j]..recv_start[j+1]} max(a_e + R_j + S_{send e}, 0)`,
-    /// storing each message in `r` when `r` is non-empty. Edge `e` (a value of
-    /// `recv_start`) is entry `e − edge_base` of `senders`, `a_rel` and `r`;
-    /// sender `s` is row `s − node_base` of `proj_s`; `proj_r` has one row per
-    /// receiver. (A whole batch: `edge_base = node_base = 0`; one chunk of
-    /// whole scenes: its own slices, based at its first edge and node.)
-    fn edge_messages(
-        recv_start: &[u32],
-        edge_base: usize,
-        senders: &[u32],
-        node_base: usize,
-        a_rel: &[f32],
-        proj_r: &[f32],
-        proj_s: &[f32],
-        h: usize,
-        out: &mut [f32],
-        r: &mut [f32],
-    ) {
-        let store = !r.is_empty();
-        if !store && h.is_multiple_of(MESSAGE_BLOCK) {
-            edge_messages_blocked(recv_start, edge_base, senders, node_base, a_rel, proj_r, proj_s, h, out);
-            return;
-        }
-        for (j, acc) in out.chunks_exact_mut(h).enumerate() {
-            acc.fill(0.0);
-            let (e0, e1) = (recv_start[j] as usize - edge_base, recv_start[j + 1] as usize - edge_base);
-            let ri = &proj_r[j * h..(j + 1) * h];
-            for e in e0..e1 {
-                let s = senders[e] as usize - node_base;
-                let sj = &proj_s[s * h..(s + 1) * h];
-                let ae = &a_rel[e * h..(e + 1) * h];
-                if store {
-                    let re = &mut r[e * h..(e + 1) * h];
-                    for k in 0..h {
-                        let v = (ae[k] + ri[k] + sj[k]).max(0.0);
-                        re[k] = v;
-                        acc[k] += v;
-                    }
-                } else {
-                    for k in 0..h {
-                        acc[k] += (ae[k] + ri[k] + sj[k]).max(0.0);
-                    }
+/// [`residual_relu`] in portable code, the body of every level's build.
+#[inline(always)]
+fn residual_relu_scalar(q: &mut [f32], c: &[f32], h_prev: &[f32], h_out: &mut [f32]) {
+    for (((qv, cv), hp), ho) in q.iter_mut().zip(c).zip(h_prev).zip(h_out.iter_mut()) {
+        let v = (*qv + cv).max(0.0);
+        *qv = v;
+        *ho = v + hp;
+    }
+}
+
+compiled_for_simd!(residual_relu_scalar => residual_relu_avx2, residual_relu_avx512(q: &mut [f32], c: &[f32], h_prev: &[f32], h_out: &mut [f32]));
+
+/// For the receivers `j = 0..out.len()/h` of a range of nodes:
+/// `out_j = Σ_{e ∈ recv_start[j]..recv_start[j+1]} max(a_e + R_j + S_{send e}, 0)`,
+/// storing each message in `r` when `r` is non-empty. Edge `e` (a value of
+/// `recv_start`) is entry `e − edge_base` of `senders`, `a_rel` and `r`;
+/// sender `s` is row `s − node_base` of `proj_s`; `proj_r` has one row per
+/// receiver. (A whole batch: `edge_base = node_base = 0`; one chunk of
+/// whole scenes: its own slices, based at its first edge and node.)
+#[allow(clippy::too_many_arguments)] // One kernel, its inputs and outputs as slices.
+pub(crate) fn edge_messages(
+    simd: SimdLevel,
+    recv_start: &[u32],
+    edge_base: usize,
+    senders: &[u32],
+    node_base: usize,
+    a_rel: &[f32],
+    proj_r: &[f32],
+    proj_s: &[f32],
+    h: usize,
+    out: &mut [f32],
+    r: &mut [f32],
+) {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a level above `Scalar` was detected on this CPU (every level
+        // that reaches a kernel went through `SimdLevel::at_most`).
+        SimdLevel::Avx512 => unsafe {
+            edge_messages_avx512(recv_start, edge_base, senders, node_base, a_rel, proj_r, proj_s, h, out, r)
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe {
+            edge_messages_avx2(recv_start, edge_base, senders, node_base, a_rel, proj_r, proj_s, h, out, r)
+        },
+        _ => edge_messages_scalar(recv_start, edge_base, senders, node_base, a_rel, proj_r, proj_s, h, out, r),
+    }
+}
+
+/// [`edge_messages`] in portable code, the body of every level's build.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // One kernel, its inputs and outputs as slices.
+fn edge_messages_scalar(
+    recv_start: &[u32],
+    edge_base: usize,
+    senders: &[u32],
+    node_base: usize,
+    a_rel: &[f32],
+    proj_r: &[f32],
+    proj_s: &[f32],
+    h: usize,
+    out: &mut [f32],
+    r: &mut [f32],
+) {
+    let store = !r.is_empty();
+    if !store && h.is_multiple_of(MESSAGE_BLOCK) {
+        edge_messages_blocked(recv_start, edge_base, senders, node_base, a_rel, proj_r, proj_s, h, out);
+        return;
+    }
+    for (j, acc) in out.chunks_exact_mut(h).enumerate() {
+        acc.fill(0.0);
+        let (e0, e1) = (recv_start[j] as usize - edge_base, recv_start[j + 1] as usize - edge_base);
+        let ri = &proj_r[j * h..(j + 1) * h];
+        for e in e0..e1 {
+            let s = senders[e] as usize - node_base;
+            let sj = &proj_s[s * h..(s + 1) * h];
+            let ae = &a_rel[e * h..(e + 1) * h];
+            if store {
+                let re = &mut r[e * h..(e + 1) * h];
+                for k in 0..h {
+                    let v = (ae[k] + ri[k] + sj[k]).max(0.0);
+                    re[k] = v;
+                    acc[k] += v;
+                }
+            } else {
+                for k in 0..h {
+                    acc[k] += (ae[k] + ri[k] + sj[k]).max(0.0);
                 }
             }
         }
     }
 }
+
+compiled_for_simd!(edge_messages_scalar => edge_messages_avx2, edge_messages_avx512(recv_start: &[u32], edge_base: usize, senders: &[u32], node_base: usize, a_rel: &[f32], proj_r: &[f32], proj_s: &[f32], h: usize, out: &mut [f32], r: &mut [f32]));
 
 /// How many edges ahead [`edge_messages_blocked`] prefetches `a_rel` (read
 /// once per round, it streams from the last-level cache or memory).
@@ -202,18 +283,12 @@ pub(crate) struct DenseT<'a> {
     pub in_dim: usize,
 }
 
-/// Whether [`edge_pipeline_fused`] runs on this CPU (it needs FMA to give
-/// faer's results: faer's f32 products are in-order fused multiply-add chains).
-pub(crate) fn fused_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-            || (std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma"))
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+/// Whether [`edge_pipeline_fused`] is worth running at `simd` in place of
+/// faer's products: it needs hardware FMA to give faer's results fast
+/// (faer's f32 products are in-order fused multiply-add chains), which every
+/// level above [`SimdLevel::Scalar`] has.
+pub(crate) fn fused_available(simd: SimdLevel) -> bool {
+    simd >= SimdLevel::Avx2
 }
 
 /// The inference edge pipeline for hidden width 64: every row of `x` (row
@@ -222,23 +297,19 @@ pub(crate) fn fused_available() -> bool {
 /// `Σ_k x_k w_k` as one in-order FMA chain from zero, then `+ b` and the ReLU:
 /// the same operations as faer's gemm followed by `bias_relu`, so the results
 /// are bit-identical (checked in the tests). AVX-512 and AVX2+FMA run 6
-/// rows at a time with explicit intrinsics, anything else
+/// rows at a time with explicit intrinsics, [`SimdLevel::Scalar`]
 /// [`edge_pipeline_rows`].
-pub(crate) fn edge_pipeline_fused(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F, checked just above.
-            unsafe { edge_pipeline_avx512(x, layers, out) };
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            unsafe { edge_pipeline_avx2(x, layers, out) };
-            return;
-        }
+pub(crate) fn edge_pipeline_fused(simd: SimdLevel, x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a level above `Scalar` was detected on this CPU (every level
+        // that reaches a kernel went through `SimdLevel::at_most`).
+        SimdLevel::Avx512 => unsafe { edge_pipeline_avx512(x, layers, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { edge_pipeline_avx2(x, layers, out) },
+        _ => edge_pipeline_rows(x, layers, out),
     }
-    edge_pipeline_rows(x, layers, out);
 }
 
 /// [`edge_pipeline_fused`] with `AVX2_ROWS` rows at a time, the products by
@@ -343,12 +414,9 @@ fn dense_rows_avx512<const R: usize>(x: &[f32], l: &DenseT<'_>, out: &mut [[f32;
     }
 }
 
-dispatch! {
-    /// [`edge_pipeline_fused`] in portable code (compiled for AVX2+FMA where
-    /// present), 4 rows at a time.
-    fn edge_pipeline_rows(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
-        in_row_blocks::<FUSED_ROWS>(x, layers, out, dense_rows::<FUSED_ROWS>, dense_rows::<1>);
-    }
+/// [`edge_pipeline_fused`] in portable code, 4 rows at a time.
+fn edge_pipeline_rows(x: &[f32], layers: &[DenseT<'_>], out: &mut [f32]) {
+    in_row_blocks::<FUSED_ROWS>(x, layers, out, dense_rows::<FUSED_ROWS>, dense_rows::<1>);
 }
 
 /// The driver of every build of [`edge_pipeline_fused`]: the rows of `x`
@@ -438,10 +506,62 @@ fn dense_rows<const R: usize>(x: &[f32], l: &DenseT<'_>, acc: &mut [[f32; FUSED_
 mod tests {
     use super::*;
 
+    /// Every level, clamped to what this CPU runs (so the test runs anywhere;
+    /// the levels above the CPU's repeat its best one).
+    const LEVELS: [SimdLevel; 3] = [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512];
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// The element-wise kernels at every level against their scalar
+    /// fallback, bit for bit (the same operations compiled for more
+    /// instructions; Rust never contracts them into FMAs), on lengths with
+    /// partial vectors and on negative inputs that the ReLUs clip.
+    #[test]
+    fn elementwise_kernels_match_scalar_at_every_level() {
+        let mut seed = 11u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        for width in [1usize, 7, 16, 64, 67] {
+            let rows = 13;
+            let y: Vec<f32> = (0..rows * width).map(|_| rnd()).collect();
+            let b: Vec<f32> = (0..width).map(|_| rnd()).collect();
+            let c: Vec<f32> = (0..rows * width).map(|_| rnd()).collect();
+            let hp: Vec<f32> = (0..rows * width).map(|_| rnd()).collect();
+            let (mut relu_want, mut add_want, mut q_want, mut h_want) =
+                (y.clone(), y.clone(), y.clone(), vec![f32::NAN; rows * width]);
+            bias_relu_scalar(&mut relu_want, &b);
+            bias_add_scalar(&mut add_want, &b);
+            residual_relu_scalar(&mut q_want, &c, &hp, &mut h_want);
+            assert!(relu_want.contains(&0.0) && relu_want.iter().any(|&v| v > 0.0));
+            for level in LEVELS.map(SimdLevel::at_most) {
+                let (mut relu, mut add, mut q, mut h_out) =
+                    (y.clone(), y.clone(), y.clone(), vec![f32::NAN; rows * width]);
+                bias_relu(level, &mut relu, &b);
+                bias_add(level, &mut add, &b);
+                residual_relu(level, &mut q, &c, &hp, &mut h_out);
+                assert_eq!(bits(&relu), bits(&relu_want), "bias_relu {level:?} width {width}");
+                assert_eq!(bits(&add), bits(&add_want), "bias_add {level:?} width {width}");
+                assert_eq!(bits(&q), bits(&q_want), "residual_relu q {level:?} width {width}");
+                assert_eq!(bits(&h_out), bits(&h_want), "residual_relu h {level:?} width {width}");
+            }
+        }
+    }
+
     /// The blocked no-store path against the plain per-edge loop (the store
-    /// path), bit for bit, for widths with and without whole blocks.
+    /// path), bit for bit, for widths with and without whole blocks, at every
+    /// level.
     #[test]
     fn blocked_edge_messages_match_plain_loop() {
+        for level in LEVELS.map(SimdLevel::at_most) {
+            blocked_edge_messages_match_plain_loop_at(level);
+        }
+    }
+
+    fn blocked_edge_messages_match_plain_loop_at(level: SimdLevel) {
         let mut seed = 7u64;
         let mut rnd = move || {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -464,15 +584,26 @@ mod tests {
             let proj_s: Vec<f32> = (0..n * h).map(|_| rnd()).collect();
             let mut plain = vec![f32::NAN; n * h];
             let mut r = vec![0.0; e * h];
-            edge_messages(&recv_start, 0, &senders, 0, &a_rel, &proj_r, &proj_s, h, &mut plain, &mut r);
+            edge_messages(level, &recv_start, 0, &senders, 0, &a_rel, &proj_r, &proj_s, h, &mut plain, &mut r);
             // The whole range at once and a sub-range starting at receiver 5.
             let mut fast = vec![f32::NAN; n * h];
-            edge_messages(&recv_start, 0, &senders, 0, &a_rel, &proj_r, &proj_s, h, &mut fast, &mut []);
+            edge_messages(level, &recv_start, 0, &senders, 0, &a_rel, &proj_r, &proj_s, h, &mut fast, &mut []);
             let mut part = vec![f32::NAN; (n - 5) * h];
-            edge_messages(&recv_start[5..], 0, &senders, 0, &a_rel, &proj_r[5 * h..], &proj_s, h, &mut part, &mut []);
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&fast), bits(&plain), "h {h}");
-            assert_eq!(bits(&part), bits(&plain[5 * h..]), "h {h}");
+            edge_messages(
+                level,
+                &recv_start[5..],
+                0,
+                &senders,
+                0,
+                &a_rel,
+                &proj_r[5 * h..],
+                &proj_s,
+                h,
+                &mut part,
+                &mut [],
+            );
+            assert_eq!(bits(&fast), bits(&plain), "h {h} {level:?}");
+            assert_eq!(bits(&part), bits(&plain[5 * h..]), "h {h} {level:?}");
             // Local slices based at edge `e5` and node 3 (every sender ≥ 3
             // after shifting them up: the shifted graph's messages are the same).
             let shifted: Vec<u32> = senders.iter().map(|&s| s + 3).collect();
@@ -480,6 +611,7 @@ mod tests {
             let mut local = vec![f32::NAN; (n - 5) * h];
             let mut r_local = vec![0.0; (e - e5) * h];
             edge_messages(
+                level,
                 &recv_start[5..],
                 e5,
                 &shifted[e5..],
@@ -491,8 +623,9 @@ mod tests {
                 &mut local,
                 &mut [],
             );
-            assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h}");
+            assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h} {level:?}");
             edge_messages(
+                level,
                 &recv_start[5..],
                 e5,
                 &shifted[e5..],
@@ -504,9 +637,9 @@ mod tests {
                 &mut local,
                 &mut r_local,
             );
-            assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h}");
-            assert_eq!(bits(&r_local), bits(&r[e5 * h..]), "h {h}");
-            // The portable build of the same kernel (no SIMD dispatch).
+            assert_eq!(bits(&local), bits(&plain[5 * h..]), "h {h} {level:?}");
+            assert_eq!(bits(&r_local), bits(&r[e5 * h..]), "h {h} {level:?}");
+            // An independent slow loop.
             let mut slow = vec![0.0; n * h];
             for i in 0..n {
                 for e in recv_start[i] as usize..recv_start[i + 1] as usize {
@@ -516,7 +649,7 @@ mod tests {
                     }
                 }
             }
-            assert_eq!(bits(&slow), bits(&plain), "h {h}");
+            assert_eq!(bits(&slow), bits(&plain), "h {h} {level:?}");
         }
     }
 
@@ -525,9 +658,6 @@ mod tests {
     /// that leaves a partial block.
     #[test]
     fn fused_edge_pipeline_matches_fma_chains() {
-        if !fused_available() {
-            return;
-        }
         const H: usize = FUSED_WIDTH;
         let mut seed = 3u64;
         let mut rnd = move || {
@@ -545,29 +675,16 @@ mod tests {
             DenseT { wt: &wts[1], bias: &biases[1], in_dim: H },
             DenseT { wt: &wts[2], bias: &[], in_dim: H },
         ];
-        let mut out = vec![f32::NAN; rows * H];
-        edge_pipeline_fused(&x, &layers, &mut out);
         let mut portable = vec![f32::NAN; rows * H];
-        edge_pipeline_rows(&x, &layers, &mut portable);
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&portable), bits(&out));
-        // Each explicit-SIMD kernel this CPU can run, not only the one the
-        // dispatch picks (an AVX-512 machine would otherwise never test AVX2's).
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                let mut avx2 = vec![f32::NAN; rows * H];
-                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                unsafe { edge_pipeline_avx2(&x, &layers, &mut avx2) };
-                assert_eq!(bits(&portable), bits(&avx2), "avx2");
-            }
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                let mut avx512 = vec![f32::NAN; rows * H];
-                // SAFETY: the CPU supports AVX-512F, checked just above.
-                unsafe { edge_pipeline_avx512(&x, &layers, &mut avx512) };
-                assert_eq!(bits(&portable), bits(&avx512), "avx512");
-            }
+        edge_pipeline_fused(SimdLevel::Scalar, &x, &layers, &mut portable);
+        // Each explicit-SIMD kernel this CPU can run, not only the detected
+        // one (an AVX-512 machine would otherwise never test AVX2's).
+        for level in LEVELS.map(SimdLevel::at_most) {
+            let mut got = vec![f32::NAN; rows * H];
+            edge_pipeline_fused(level, &x, &layers, &mut got);
+            assert_eq!(bits(&got), bits(&portable), "{level:?}");
         }
+        let out = portable;
         for r in 0..rows {
             let mut v: Vec<f32> = x[r * in0..(r + 1) * in0].to_vec();
             for l in &layers {

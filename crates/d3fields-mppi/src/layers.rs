@@ -7,6 +7,7 @@
 //! that optimisers and checkpoints see a single slice. Its backward pass, given
 //! `dY`, accumulates `dW += dYᵀ X`, `db += Σ_rows dY` and returns `dX = dY W`.
 
+use d3fields_core::SimdLevel;
 use faer::{Accum, MatMut, MatRef, Par};
 
 /// A linear layer's place in the flat parameter vector.
@@ -49,12 +50,23 @@ impl Linear {
             cols,
         }
     }
-    /// `Y = X Wᵀ + b` for `n` rows, followed by a ReLU when `relu`.
-    pub(crate) fn forward(&self, params: &[f32], x: &[f32], n: usize, y: &mut [f32], relu: bool, par: Par) {
+    /// `Y = X Wᵀ + b` for `n` rows, followed by a ReLU when `relu`, the
+    /// bias and ReLU at SIMD level `simd`.
+    #[allow(clippy::too_many_arguments)] // The layer's inputs, output and how to run.
+    pub(crate) fn forward(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        y: &mut [f32],
+        relu: bool,
+        par: Par,
+        simd: SimdLevel,
+    ) {
         let b = &params[self.bias..self.bias + self.out_dim];
         xwt(y, n, x, self.block(params, 0, self.in_dim), Accum::Replace, par);
         let y = &mut y[..n * self.out_dim];
-        if relu { crate::kernels::bias_relu(y, b) } else { crate::kernels::bias_add(y, b) }
+        if relu { crate::kernels::bias_relu(simd, y, b) } else { crate::kernels::bias_add(simd, y, b) }
     }
     /// Accumulates `dW += dYᵀ X`, `db += Σ dY`, and writes `dX = dY W` when
     /// `dx` is given.
@@ -200,15 +212,24 @@ impl Mlp {
     pub fn multiply_adds(&self) -> u64 {
         self.layers.iter().map(Linear::multiply_adds).sum()
     }
-    /// Runs `n` rows of `x`, keeping every layer's output in `acts` (resized).
-    pub(crate) fn forward(&self, params: &[f32], x: &[f32], n: usize, acts: &mut Vec<Vec<f32>>, par: Par) {
+    /// Runs `n` rows of `x`, keeping every layer's output in `acts` (resized),
+    /// the biases and ReLUs at SIMD level `simd`.
+    pub(crate) fn forward(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        acts: &mut Vec<Vec<f32>>,
+        par: Par,
+        simd: SimdLevel,
+    ) {
         acts.resize_with(self.layers.len(), Vec::new);
         for (i, layer) in self.layers.iter().enumerate() {
             let (before, rest) = acts.split_at_mut(i);
             let y = &mut rest[0];
             y.resize(n * layer.out_dim, 0.0);
             let input: &[f32] = if i == 0 { x } else { &before[i - 1] };
-            layer.forward(params, input, n, y, i + 1 < self.layers.len() || self.relu_last, par);
+            layer.forward(params, input, n, y, i + 1 < self.layers.len() || self.relu_last, par, simd);
         }
     }
     /// Backward from `dy` (the gradient of the last output, consumed), writing

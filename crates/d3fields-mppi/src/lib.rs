@@ -37,6 +37,7 @@ pub mod train;
 pub mod weight_average;
 
 pub use adam::{Adam, AdamParams};
+pub use d3fields_core::SimdLevel;
 pub use d3fields_core::adam;
 pub use dataset::{Dataset, Sequence, Window};
 pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};

@@ -30,6 +30,7 @@
 use crate::dynamics::{BatchCost, BatchDynamics, BlockRng};
 use crate::error::{Error, Result, check_len};
 use crate::noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape};
+use d3fields_core::SimdLevel;
 
 /// Box bounds `lower ≤ u ≤ upper` on every action component.
 #[derive(Clone, Debug, PartialEq)]
@@ -274,6 +275,28 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
             iteration: 0,
             params,
         })
+    }
+
+    /// The planner with its exploration noise drawn at SIMD `level`, or the
+    /// best level this CPU supports below it ([`NoiseSampler::with_simd`]);
+    /// every level draws the same noise bit for bit. The dynamics' own
+    /// kernels are set on the dynamics (e.g. [`crate::PropNet::with_simd`]).
+    ///
+    /// ```
+    /// use d3fields_mppi::{FnCost, FnDynamics, Mppi, MppiParams, SimdLevel};
+    /// let f = FnDynamics::new(1, 1, |x: &[f32], u: &[f32], n: &mut [f32]| n[0] = x[0] + u[0]);
+    /// let c = FnCost::new(1, 1, |x: &[f32], _u: &[f32], _t: usize| x[0] * x[0]);
+    /// let mppi = Mppi::new(f, c, MppiParams::default())?.with_simd(SimdLevel::Scalar);
+    /// assert_eq!(mppi.simd(), SimdLevel::Scalar);
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn with_simd(mut self, level: SimdLevel) -> Self {
+        self.noise = self.noise.with_simd(level);
+        self
+    }
+    /// The SIMD level of the exploration noise.
+    pub fn simd(&self) -> SimdLevel {
+        self.noise.simd()
     }
 
     /// Plans from `state` and returns the first action of the improved nominal

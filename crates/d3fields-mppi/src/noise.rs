@@ -14,6 +14,7 @@
 //! so `ε` passes through every `θ_j` and varies smoothly in between.
 
 use crate::error::{Error, Result};
+use d3fields_core::SimdLevel;
 use rand::RngCore;
 
 /// The covariance `Σ` of the exploration noise (one action step).
@@ -67,6 +68,8 @@ pub struct NoiseSampler {
     /// diagonal) repeated `S` times (one sequence of draws).
     mean_seq: Vec<f32>,
     std_dev_seq: Vec<f32>,
+    /// The instruction set of the standard-normal transform.
+    simd: SimdLevel,
 }
 
 /// Lower Cholesky factor of a row-major SPD matrix, in f64; `None` if not SPD.
@@ -217,7 +220,30 @@ impl NoiseSampler {
             precision: precision.iter().map(|&x| x as f32).collect(),
             mean,
             interp,
+            simd: SimdLevel::detect(),
         })
+    }
+
+    /// The sampler with its standard-normal transform at `level`, or the best
+    /// level this CPU supports below it ([`SimdLevel::at_most`]). Every level
+    /// draws the same values bit for bit; forcing one is for tests and
+    /// benchmarks.
+    ///
+    /// ```
+    /// use d3fields_mppi::{Covariance, NoiseSampler, NoiseShape, SimdLevel};
+    /// let s = NoiseSampler::new(2, 10, &Covariance::Isotropic(1.0), None, &NoiseShape::Independent)?
+    ///     .with_simd(SimdLevel::Scalar);
+    /// assert_eq!(s.simd(), SimdLevel::Scalar);
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn with_simd(mut self, level: SimdLevel) -> Self {
+        self.simd = SimdLevel::at_most(level);
+        self
+    }
+    /// The instruction set the sampler runs at (detected by
+    /// [`NoiseSampler::new`]).
+    pub fn simd(&self) -> SimdLevel {
+        self.simd
     }
 
     /// The action dimension `nu`.
@@ -327,11 +353,11 @@ impl NoiseSampler {
         let bits = &mut scratch.bits[..count / 2];
         fill(bits);
         if direct {
-            normals_from_bits(bits, out);
+            normals_from_bits(self.simd, bits, out);
             self.transform(out);
             return;
         }
-        normals_from_bits(bits, &mut scratch.z[..count]);
+        normals_from_bits(self.simd, bits, &mut scratch.z[..count]);
         let z = &mut scratch.z[..sequences * s * nu];
         self.transform(z);
         if self.interp.is_empty() {
@@ -366,48 +392,51 @@ pub struct NoiseScratch {
 /// `(z₁, z₂) = (±r cos φ, ±r sin φ)`, `r = √(−2 ln u)`, `φ = f·π/2` — the
 /// random signs reflect `φ` into all four quadrants. `ln`, `sin` and `cos` are
 /// polynomials accurate to about 4·10⁻⁶; `|z| ≤ 5.77` (the tail beyond has
-/// probability 8·10⁻⁹).
+/// probability 8·10⁻⁹). Runs at [`SimdLevel::detect`] (every level gives
+/// the same values).
 pub fn standard_normals<R: RngCore + ?Sized>(rng: &mut R, bits: &mut [u64], out: &mut [f32]) {
     for b in bits.iter_mut() {
         *b = rng.next_u64();
     }
-    normals_from_bits(bits, out);
+    normals_from_bits(SimdLevel::detect(), bits, out);
 }
 
-/// The transform of [`standard_normals`] from given 64-bit draws.
-fn normals_from_bits(bits: &[u64], out: &mut [f32]) {
+/// The transform of [`standard_normals`] from given 64-bit draws, at `simd`
+/// (a level this CPU supports).
+fn normals_from_bits(simd: SimdLevel, bits: &[u64], out: &mut [f32]) {
     let half = bits.len().min(out.len() / 2);
     let (lo, hi) = out.split_at_mut(half);
     let bits = &bits[..half];
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F, checked just above.
-            unsafe { box_muller_avx512(bits, lo, hi) };
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            unsafe { box_muller_avx2(bits, lo, hi) };
-            return;
-        }
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a level above `Scalar` was detected on this CPU (every level
+        // that reaches here went through `SimdLevel::at_most` or `detect`).
+        SimdLevel::Avx512 => unsafe { box_muller_avx512(bits, lo, hi) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { box_muller_avx2(bits, lo, hi) },
+        _ => box_muller(bits, lo, hi),
     }
-    box_muller(bits, lo, hi);
 }
 
+/// [`box_muller`] compiled with AVX-512F enabled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn box_muller_avx512(bits: &[u64], lo: &mut [f32], hi: &mut [f32]) {
     box_muller(bits, lo, hi);
 }
 
+/// [`box_muller`] compiled with AVX2 and FMA enabled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn box_muller_avx2(bits: &[u64], lo: &mut [f32], hi: &mut [f32]) {
     box_muller(bits, lo, hi);
 }
 
-/// The transform of [`standard_normals`], written so that it vectorises.
+/// The transform of [`standard_normals`], written so that it vectorises:
+/// the scalar fallback, and the body of every level's build (the same
+/// operations; Rust never contracts them into fused multiply-adds, so every
+/// level gives the same bits).
 #[inline(always)]
 fn box_muller(bits: &[u64], lo: &mut [f32], hi: &mut [f32]) {
     const LN2: f32 = std::f32::consts::LN_2;

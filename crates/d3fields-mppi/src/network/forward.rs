@@ -13,6 +13,7 @@ use crate::kernels::{
     DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu,
 };
 use crate::layers::xwt;
+use d3fields_core::SimdLevel;
 use faer::{Accum, Par};
 use rayon::prelude::*;
 use std::sync::{Mutex, PoisonError, TryLockError};
@@ -43,11 +44,11 @@ impl PropNet {
             return Ok(&acts.output);
         }
 
-        self.node_encoder.forward(prm, &batch.node_features, n, &mut acts.node, par);
+        self.node_encoder.forward(prm, &batch.node_features, n, &mut acts.node, par, self.simd);
         // a W_raᵀ (the relation bias is added on the receiver side, R_i below).
         acts.a_rel.resize(e * h, 0.0);
         if training {
-            self.edge_encoder.forward(prm, &batch.edge_features, e, &mut acts.edge, par);
+            self.edge_encoder.forward(prm, &batch.edge_features, e, &mut acts.edge, par, self.simd);
             let a = acts.edge.last().map(Vec::as_slice).unwrap_or(&[]);
             xwt(&mut acts.a_rel, e, a, self.relation.block(prm, 0, h), Accum::Replace, par);
         } else {
@@ -56,7 +57,7 @@ impl PropNet {
         let c = acts.node.last().map(Vec::as_slice).unwrap_or(&[]);
         acts.c_part.resize(n * h, 0.0);
         xwt(&mut acts.c_part, n, c, self.particle.block(prm, 0, h), Accum::Replace, par);
-        bias_add(&mut acts.c_part, &prm[self.particle.bias..self.particle.bias + h]);
+        bias_add(self.simd, &mut acts.c_part, &prm[self.particle.bias..self.particle.bias + h]);
 
         let slots = if training { p_steps + 1 } else { 2 };
         acts.h.resize_with(slots, Vec::new);
@@ -72,31 +73,41 @@ impl PropNet {
             let (hi, ho, k) = if training { (p, p + 1, p) } else { (p % 2, (p + 1) % 2, 0) };
             let hp = std::mem::take(&mut acts.h[hi]);
             xwt(&mut acts.proj_r, n, &hp, self.relation.block(prm, h, h), Accum::Replace, par);
-            bias_add(&mut acts.proj_r, &prm[self.relation.bias..self.relation.bias + h]);
+            bias_add(self.simd, &mut acts.proj_r, &prm[self.relation.bias..self.relation.bias + h]);
             xwt(&mut acts.proj_s, n, &hp, self.relation.block(prm, 2 * h, h), Accum::Replace, par);
             let mut agg = std::mem::take(&mut acts.agg[k]);
             agg.resize(n * h, 0.0);
             if training {
                 let mut r = std::mem::take(&mut acts.r[k]);
                 r.resize(e * h, 0.0);
-                edge_kernel(batch, &acts.a_rel, &acts.proj_r, &acts.proj_s, h, &mut agg, Some(&mut r), Par::Seq);
+                edge_kernel(
+                    self.simd,
+                    batch,
+                    &acts.a_rel,
+                    &acts.proj_r,
+                    &acts.proj_s,
+                    h,
+                    &mut agg,
+                    Some(&mut r),
+                    Par::Seq,
+                );
                 acts.r[k] = r;
             } else {
-                edge_kernel(batch, &acts.a_rel, &acts.proj_r, &acts.proj_s, h, &mut agg, None, par);
+                edge_kernel(self.simd, batch, &acts.a_rel, &acts.proj_r, &acts.proj_s, h, &mut agg, None, par);
             }
             let mut q = std::mem::take(&mut acts.q[k]);
             q.resize(n * h, 0.0);
             xwt(&mut q, n, &agg, self.particle.block(prm, h, h), Accum::Replace, par);
             let mut out = std::mem::take(&mut acts.h[ho]);
             out.resize(n * h, 0.0);
-            residual_relu(&mut q, &acts.c_part, &hp, &mut out);
+            residual_relu(self.simd, &mut q, &acts.c_part, &hp, &mut out);
             acts.h[hi] = hp;
             acts.h[ho] = out;
             acts.agg[k] = agg;
             acts.q[k] = q;
         }
         let last = if training { p_steps } else { p_steps % 2 };
-        self.decoder.forward(prm, &acts.h[last], n, &mut acts.dec, par);
+        self.decoder.forward(prm, &acts.h[last], n, &mut acts.dec, par, self.simd);
         let s = self.config.graph.displacement_scale;
         acts.output.clear();
         if let Some(d) = acts.dec.last() {
@@ -154,7 +165,7 @@ impl PropNet {
     /// Whether the inference edge pipeline runs in the fused kernel
     /// (`H = 64`, at most 3 encoder layers, a CPU with FMA).
     fn fused_edges(&self) -> bool {
-        self.config.hidden == FUSED_WIDTH && self.edge_encoder.layers.len() < 4 && fused_available()
+        self.config.hidden == FUSED_WIDTH && self.edge_encoder.layers.len() < 4 && fused_available(self.simd)
     }
 
     /// The portable inference edge pipeline over the edges whose inputs are
@@ -177,7 +188,7 @@ impl PropNet {
             for (i, layer) in self.edge_encoder.layers.iter().enumerate() {
                 s1.resize(n * layer.out_dim, 0.0);
                 let input: &[f32] = if i == 0 { xt } else { s0 };
-                layer.forward(prm, input, n, s1, true, Par::Seq);
+                layer.forward(prm, input, n, s1, true, Par::Seq, self.simd);
                 std::mem::swap(s0, s1);
             }
             xwt(&mut out[start * h..end * h], n, s0, self.relation.block(prm, 0, h), Accum::Replace, Par::Seq);
@@ -273,18 +284,25 @@ impl PropNet {
         let (e0, e1) = (rs[n0] as usize, rs[n1] as usize);
         let nc = n1 - n0;
         let ChunkScratch { node, a_rel, c_part, h: hs, proj_r, proj_s, agg, q, dec, tile } = s;
-        self.node_encoder.forward(prm, &batch.node_features[n0 * NODE_INPUTS..n1 * NODE_INPUTS], nc, node, Par::Seq);
+        self.node_encoder.forward(
+            prm,
+            &batch.node_features[n0 * NODE_INPUTS..n1 * NODE_INPUTS],
+            nc,
+            node,
+            Par::Seq,
+            self.simd,
+        );
         // a W_raᵀ (the relation bias is added on the receiver side, R_i below).
         a_rel.resize((e1 - e0) * h, 0.0);
         let x = &batch.edge_features[e0 * EDGE_INPUTS..e1 * EDGE_INPUTS];
         match fused {
-            Some(layers) => edge_pipeline_fused(x, layers, a_rel),
+            Some(layers) => edge_pipeline_fused(self.simd, x, layers, a_rel),
             None => self.edge_tiles(x, a_rel, tile),
         }
         let c = node.last().map(Vec::as_slice).unwrap_or(&[]);
         c_part.resize(nc * h, 0.0);
         xwt(c_part, nc, c, self.particle.block(prm, 0, h), Accum::Replace, Par::Seq);
-        bias_add(c_part, &prm[self.particle.bias..self.particle.bias + h]);
+        bias_add(self.simd, c_part, &prm[self.particle.bias..self.particle.bias + h]);
         let [h0, h1] = hs;
         h0.clear();
         h0.extend_from_slice(c);
@@ -296,14 +314,14 @@ impl PropNet {
         for p in 0..self.config.propagation_steps {
             let (hp, ho) = if p % 2 == 0 { (&*h0, &mut *h1) } else { (&*h1, &mut *h0) };
             xwt(proj_r, nc, hp, self.relation.block(prm, h, h), Accum::Replace, Par::Seq);
-            bias_add(proj_r, &prm[self.relation.bias..self.relation.bias + h]);
+            bias_add(self.simd, proj_r, &prm[self.relation.bias..self.relation.bias + h]);
             xwt(proj_s, nc, hp, self.relation.block(prm, 2 * h, h), Accum::Replace, Par::Seq);
-            edge_messages(recv, e0, senders, n0, a_rel, proj_r, proj_s, h, agg, &mut []);
+            edge_messages(self.simd, recv, e0, senders, n0, a_rel, proj_r, proj_s, h, agg, &mut []);
             xwt(q, nc, agg, self.particle.block(prm, h, h), Accum::Replace, Par::Seq);
-            residual_relu(q, c_part, hp, ho);
+            residual_relu(self.simd, q, c_part, hp, ho);
         }
         let last = if self.config.propagation_steps.is_multiple_of(2) { &*h0 } else { &*h1 };
-        self.decoder.forward(prm, last, nc, dec, Par::Seq);
+        self.decoder.forward(prm, last, nc, dec, Par::Seq, self.simd);
         let scale = self.config.graph.displacement_scale;
         if let Some(d) = dec.last() {
             for (o, v) in out.iter_mut().zip(d) {
@@ -330,7 +348,12 @@ impl PropNet {
         let run = |(ti, out): (usize, &mut [f32])| {
             let first = ti * per_thread;
             let rows = out.len() / h;
-            edge_pipeline_fused(&batch.edge_features[first * EDGE_INPUTS..(first + rows) * EDGE_INPUTS], layers, out);
+            edge_pipeline_fused(
+                self.simd,
+                &batch.edge_features[first * EDGE_INPUTS..(first + rows) * EDGE_INPUTS],
+                layers,
+                out,
+            );
         };
         if threads == 1 {
             run((0, a_rel));
@@ -385,9 +408,10 @@ impl PropNet {
 }
 
 /// `agg_i = Σ_{e: recv e = i} ReLU(a_rel_e + R_i + S_{send e})`, storing the
-/// edge messages in `r` when given.
-#[allow(clippy::too_many_arguments)]
+/// edge messages in `r` when given, at SIMD level `simd`.
+#[allow(clippy::too_many_arguments)] // One kernel, its inputs and outputs as slices.
 fn edge_kernel(
+    simd: SimdLevel,
     batch: &GraphBatch,
     a_rel: &[f32],
     proj_r: &[f32],
@@ -399,13 +423,13 @@ fn edge_kernel(
 ) {
     let (rs, snd) = (&batch.recv_start, &batch.senders);
     match (r, par) {
-        (Some(r), _) => edge_messages(rs, 0, snd, 0, a_rel, proj_r, proj_s, h, agg, r),
-        (None, Par::Seq) => edge_messages(rs, 0, snd, 0, a_rel, proj_r, proj_s, h, agg, &mut []),
+        (Some(r), _) => edge_messages(simd, rs, 0, snd, 0, a_rel, proj_r, proj_s, h, agg, r),
+        (None, Par::Seq) => edge_messages(simd, rs, 0, snd, 0, a_rel, proj_r, proj_s, h, agg, &mut []),
         (None, _) => {
             const BLOCK: usize = 256;
             agg.par_chunks_mut(BLOCK * h).enumerate().for_each(|(b, rows)| {
                 let first = b * BLOCK;
-                edge_messages(&rs[first..], 0, snd, 0, a_rel, &proj_r[first * h..], proj_s, h, rows, &mut []);
+                edge_messages(simd, &rs[first..], 0, snd, 0, a_rel, &proj_r[first * h..], proj_s, h, rows, &mut []);
             });
         }
     }

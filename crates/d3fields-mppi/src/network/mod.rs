@@ -47,6 +47,12 @@
 //! the relative-position edge inputs), so multi-step rollouts can be trained
 //! through time.
 //!
+//! **SIMD.** The network's own kernels (biases, ReLUs, the edge messages, the
+//! fused edge pipeline) run at the [`PropNet::simd`] level, detected when the
+//! network is made and forceable with [`PropNet::with_simd`]; every level
+//! gives the same bits (see `kernels.rs`). faer chooses the instruction set
+//! of its products itself.
+//!
 //! The files, by stage: `config.rs` ([`NetworkConfig`]), `prop_net.rs`
 //! ([`PropNet`]: parameters and layout), `record.rs` ([`Record`]),
 //! `scratch.rs` ([`Activations`] and the inference scratch), `chunks.rs`

@@ -5,6 +5,7 @@ use super::config::NetworkConfig;
 use crate::error::Result;
 use crate::graph::{EDGE_INPUTS, NODE_INPUTS};
 use crate::layers::{Linear, Mlp};
+use d3fields_core::SimdLevel;
 use rand::{Rng, SeedableRng};
 
 /// The propagation network with its parameters (see the module docs).
@@ -17,6 +18,8 @@ pub struct PropNet {
     pub(super) relation: Linear,
     pub(super) particle: Linear,
     pub(super) decoder: Mlp,
+    /// The instruction set of the kernels (see [`PropNet::with_simd`]).
+    pub(super) simd: SimdLevel,
 }
 
 impl PropNet {
@@ -65,9 +68,38 @@ impl PropNet {
         dims[0] = h;
         dims[config.mlp_layers] = 3;
         let decoder = Mlp::place("decoder", &dims, false, &mut offset);
-        Ok(Self { config, params: vec![0.0; offset], node_encoder, edge_encoder, relation, particle, decoder })
+        Ok(Self {
+            config,
+            params: vec![0.0; offset],
+            node_encoder,
+            edge_encoder,
+            relation,
+            particle,
+            decoder,
+            simd: SimdLevel::detect(),
+        })
     }
 
+    /// The network with its kernels at SIMD `level`, or the best level this
+    /// CPU supports below it ([`SimdLevel::at_most`]); [`PropNet::new`] and
+    /// [`PropNet::zeros`] detect it ([`SimdLevel::detect`]). Every level
+    /// gives the same results bit for bit (see [`crate::network`]); forcing
+    /// one is for tests and benchmarks.
+    ///
+    /// ```
+    /// use d3fields_mppi::{NetworkConfig, PropNet, SimdLevel};
+    /// let net = PropNet::new(NetworkConfig { hidden: 8, ..Default::default() }, 0)?.with_simd(SimdLevel::Scalar);
+    /// assert_eq!(net.simd(), SimdLevel::Scalar);
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn with_simd(mut self, level: SimdLevel) -> Self {
+        self.simd = SimdLevel::at_most(level);
+        self
+    }
+    /// The instruction set the kernels run at.
+    pub fn simd(&self) -> SimdLevel {
+        self.simd
+    }
     /// Sets [`NetworkConfig::threads`] (e.g. 1 when the planner already runs
     /// chunks of samples in parallel).
     pub fn set_threads(&mut self, threads: usize) {

@@ -3,8 +3,8 @@
 
 use d3fields_mppi::{
     Activations, Dataset, GraphBatch, GraphBuilder, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss,
-    PropNet, PusherShape, Record, RolloutWorkspace, Scene, Sequence, TURN_ARM_M, checkpoint, project_rigid, rigid_fit,
-    rollout_loss,
+    PropNet, PusherShape, Record, RolloutWorkspace, Scene, Sequence, SimdLevel, TURN_ARM_M, checkpoint, project_rigid,
+    rigid_fit, rollout_loss,
 };
 use rand::{Rng, SeedableRng};
 
@@ -863,5 +863,62 @@ fn chunked_inference_equals_whole_batch_forward_bitwise() {
                 }
             }
         }
+    }
+}
+
+/// Every SIMD level (clamped to what this CPU runs, so the test runs
+/// anywhere) gives the scalar level's forward outputs, inference and
+/// training, and backward gradients, bit for bit: the element-wise kernels are
+/// the same code compiled for more instructions (Rust never contracts
+/// `a·b + c` into an FMA), and the fused edge pipeline (levels above scalar,
+/// `H = 64`) computes faer's in-order FMA chains, which the scalar level runs
+/// through faer instead. (faer chooses its own instruction set for its
+/// products at every level.)
+#[test]
+fn every_simd_level_matches_scalar_bitwise() {
+    let mut r = rng(41);
+    let objs: Vec<Vec<f32>> = (0..5).map(|_| random_points(&mut r, 40, 0.04)).collect();
+    let ids: Vec<u32> = (0..40).map(|i| (i / 20) as u32).collect();
+    let scenes: Vec<Scene> = objs
+        .iter()
+        .enumerate()
+        .map(|(k, o)| Scene {
+            objects: o,
+            instance_ids: &ids,
+            pusher: [0.01 * k as f32 - 0.03, 0.005 * k as f32, 0.0],
+            pusher_displacement: [0.02, 0.01 - 0.005 * k as f32, 0.0],
+        })
+        .collect();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let run = |net: &PropNet, batch: &GraphBatch| {
+        let inference = bits(net.forward(batch, &mut Activations::new(Record::Inference)).expect("forward"));
+        let mut acts = Activations::new(Record::Training);
+        let training = bits(net.forward(batch, &mut acts).expect("forward"));
+        let d_out: Vec<f32> = (0..training.len()).map(|i| ((i * 37 % 11) as f32 - 5.0) * 0.1).collect();
+        let mut grads = vec![0.0; net.num_params()];
+        let mut d_pos = vec![0.0; training.len()];
+        net.backward(batch, &mut acts, &d_out, &mut grads, &mut d_pos).expect("backward");
+        (inference, training, bits(&grads), bits(&d_pos))
+    };
+    for (hidden, mlp_layers, threads, head, frame) in [
+        (64, 2, 1, OutputHead::Displacement, GraphFrame::World),
+        (64, 3, 0, OutputHead::PlanarRigid, GraphFrame::Push),
+        (24, 2, 0, OutputHead::Displacement, GraphFrame::Push),
+    ] {
+        let graph = GraphParams { frame, ..Default::default() };
+        let config = NetworkConfig { hidden, mlp_layers, graph: graph.clone(), threads, head, ..Default::default() };
+        let scalar = PropNet::new(config, 17).expect("net").with_simd(SimdLevel::Scalar);
+        assert_eq!(scalar.simd(), SimdLevel::Scalar);
+        let mut batch = GraphBatch::default();
+        GraphBuilder::new(graph).expect("builder").build(&scenes, &mut batch).expect("build");
+        let want = run(&scalar, &batch);
+        assert!(want.0.iter().any(|&b| b != 0), "the outputs are not all zero");
+        for level in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512] {
+            let net = scalar.clone().with_simd(level);
+            assert_eq!(net.simd(), SimdLevel::at_most(level));
+            assert_eq!(run(&net, &batch), want, "{level:?}, hidden {hidden}, threads {threads}");
+        }
+        // The default is the detected level.
+        assert_eq!(PropNet::new(NetworkConfig::default(), 0).expect("net").simd(), SimdLevel::detect());
     }
 }

@@ -1,6 +1,6 @@
 //! Tests of the noise samplers.
 
-use d3fields_mppi::{Covariance, NoiseSampler, NoiseShape, PlannerRng, standard_normals};
+use d3fields_mppi::{Covariance, NoiseSampler, NoiseShape, PlannerRng, SimdLevel, standard_normals};
 use rand::SeedableRng;
 
 /// The fast Box–Muller draws have the moments of N(0, 1) and its CDF.
@@ -71,4 +71,36 @@ fn kernel_noise_is_smooth() {
     let independent = rough(NoiseShape::Independent);
     let kernel = rough(NoiseShape::Kernel { support_points: 4, bandwidth: 3.0 });
     assert!(kernel < 0.2 * independent, "{kernel} vs {independent}");
+}
+
+/// Every SIMD level (clamped to what this CPU runs) draws the scalar level's
+/// noise bit for bit (the transform is the same code compiled for more
+/// instructions; Rust never contracts it into FMAs): independent noise with
+/// an odd number of normals (through the scratch), diagonal and full
+/// covariance, and kernel noise.
+#[test]
+fn every_simd_level_draws_the_scalar_noise() {
+    let full = Covariance::Full(vec![2.0, 0.5, 0.1, 0.5, 1.0, 0.0, 0.1, 0.0, 1.5]);
+    let kernel = NoiseShape::Kernel { support_points: 3, bandwidth: 1.5 };
+    for (cov, shape, sequences) in [
+        (Covariance::Diagonal(vec![1e-3, 2e-3, 3e-3]), NoiseShape::Independent, 33),
+        (Covariance::Isotropic(0.5), NoiseShape::Independent, 32),
+        (full, kernel, 17),
+    ] {
+        let sampler = NoiseSampler::new(3, 7, &cov, Some(&[0.1, 0.0, -0.1]), &shape).expect("sampler");
+        let draw = |s: &NoiseSampler| {
+            let mut scratch = s.scratch(sequences);
+            let mut out = vec![0.0; sequences * 7 * 3];
+            s.sample_batch(&mut PlannerRng::seed_from_u64(5), sequences, &mut scratch, &mut out);
+            out.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        };
+        let want = draw(&sampler.clone().with_simd(SimdLevel::Scalar));
+        assert!(want.iter().all(|&b| f32::from_bits(b).is_finite()));
+        for level in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512] {
+            let s = sampler.clone().with_simd(level);
+            assert_eq!(s.simd(), SimdLevel::at_most(level));
+            assert_eq!(draw(&s), want, "{level:?}, {shape:?}");
+        }
+        assert_eq!(sampler.simd(), SimdLevel::detect());
+    }
 }

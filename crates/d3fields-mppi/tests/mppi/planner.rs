@@ -1,7 +1,7 @@
 //! Tests of the MPPI planner on the 2D double integrator.
 
 use super::common::*;
-use d3fields_mppi::{BatchDynamics, Bounds, Covariance, FnCost, Mppi, MppiParams, NoiseShape, PlannerRng};
+use d3fields_mppi::{BatchDynamics, Bounds, Covariance, FnCost, Mppi, MppiParams, NoiseShape, PlannerRng, SimdLevel};
 use rand_distr::{Distribution, StandardNormal};
 
 /// Runs the planner in closed loop on the true (f64) dynamics; returns the cost
@@ -246,4 +246,36 @@ fn kernel_noise_is_smoother_at_comparable_cost() {
     eprintln!("independent: cost {c_ind:.4}, Σ|Δu|² {r_ind:.4}; kernel: cost {c_ker:.4}, Σ|Δu|² {r_ker:.4}");
     assert!(r_ker < 0.5 * r_ind, "kernel noise is not smoother");
     assert!(c_ker < 1.05 * c_ind, "kernel noise costs more");
+}
+
+/// The planner forced to each SIMD level (clamped to what this CPU runs)
+/// plans the scalar level's commands bit for bit, kernel noise included (its
+/// noise is drawn the same at every level).
+#[test]
+fn every_simd_level_plans_the_same_commands() {
+    let (p, _) = lqr();
+    let run = |level: SimdLevel| -> Vec<u32> {
+        let params = MppiParams {
+            samples: 64,
+            horizon: 10,
+            seed: 4,
+            chunk_size: 16,
+            noise_shape: NoiseShape::Kernel { support_points: 4, bandwidth: 2.0 },
+            ..Default::default()
+        };
+        let mut mppi = Mppi::new(dynamics(), lq_cost(p, 1.0), params).expect("planner").with_simd(level);
+        assert_eq!(mppi.simd(), SimdLevel::at_most(level));
+        let mut x = [1.0, -0.5, 0.0, 0.0];
+        let mut out = Vec::new();
+        for _ in 0..5 {
+            let u = mppi.command(&x.map(|v| v as f32)).expect("command").to_vec();
+            x = step(&x, &[f64::from(u[0]), f64::from(u[1])]);
+            out.extend(u.iter().map(|v| v.to_bits()));
+        }
+        out
+    };
+    let want = run(SimdLevel::Scalar);
+    for level in [SimdLevel::Avx2, SimdLevel::Avx512] {
+        assert_eq!(run(level), want, "{level:?}");
+    }
 }
