@@ -228,7 +228,7 @@ const MESSAGE_BLOCK: usize = 64;
 /// `out` per edge. Every entry gets the same additions in the same edge order,
 /// so the result is bit-identical to the plain loop.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // One kernel, its inputs and outputs as slices.
 fn edge_messages_blocked(
     recv_start: &[u32],
     edge_base: usize,

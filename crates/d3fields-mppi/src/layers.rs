@@ -70,6 +70,7 @@ impl Linear {
     }
     /// Accumulates `dW += dYᵀ X`, `db += Σ dY`, and writes `dX = dY W` when
     /// `dx` is given.
+    #[allow(clippy::too_many_arguments)] // The layer's parameters, gradients, inputs and outputs.
     pub(crate) fn backward(
         &self,
         params: &[f32],
@@ -134,7 +135,7 @@ pub(crate) fn dyw(dx: &mut [f32], n: usize, dy: &[f32], b: Block<'_>, accum: Acc
 
 /// `dW[:, col0..col0+cols] += dYᵀ (rows × n) · X (n × cols)`, computed as
 /// `dWᵀ += Xᵀ dY` on the column-major view of the row-major weight block.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // The product's operands and outputs as slices.
 pub(crate) fn dw(
     grads: &mut [f32],
     layer: &Linear,
@@ -234,7 +235,7 @@ impl Mlp {
     }
     /// Backward from `dy` (the gradient of the last output, consumed), writing
     /// `dX` into `dx` when given. `scratch` holds intermediate gradients.
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // The parameters, gradients, activations and scratch.
     pub(crate) fn backward(
         &self,
         params: &[f32],

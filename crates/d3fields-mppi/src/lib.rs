@@ -16,6 +16,8 @@
 #![warn(missing_docs)]
 // Negated comparisons (`!(x > 0.0)`) are deliberate: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Index loops over several arrays at once (`a[i]`, `b[i * n + k]`) follow
+// the equations in the docs more plainly than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
 pub mod checkpoint;

@@ -12,8 +12,8 @@ pub const R: [f64; 2] = [0.05, 0.05];
 /// `A` and `B` of `x' = A x + B u` for `x = (p, v) ∈ R⁴`, `u ∈ R²`.
 pub fn ab() -> ([[f64; 4]; 4], [[f64; 2]; 4]) {
     let mut a = [[0.0; 4]; 4];
-    for i in 0..4 {
-        a[i][i] = 1.0;
+    for (i, row) in a.iter_mut().enumerate() {
+        row[i] = 1.0;
     }
     a[0][2] = DT;
     a[1][3] = DT;
@@ -25,8 +25,20 @@ pub fn ab() -> ([[f64; 4]; 4], [[f64; 2]; 4]) {
     (a, b)
 }
 
+/// A closure step `(x, u, x_next)` as [`FnDynamics`] takes it.
+pub trait StepFn: Fn(&[f32], &[f32], &mut [f32]) + Sync + Clone {}
+impl<F: Fn(&[f32], &[f32], &mut [f32]) + Sync + Clone> StepFn for F {}
+
+/// A closure stage cost `(x, u, t)` as [`FnCost`] takes it.
+pub trait StageFn: Fn(&[f32], &[f32], usize) -> f32 + Sync + Clone {}
+impl<F: Fn(&[f32], &[f32], usize) -> f32 + Sync + Clone> StageFn for F {}
+
+/// A closure terminal cost `(x)` as [`FnCost`] takes it.
+pub trait TerminalFn: Fn(&[f32]) -> f32 + Sync + Clone {}
+impl<F: Fn(&[f32]) -> f32 + Sync + Clone> TerminalFn for F {}
+
 /// The double integrator as closure dynamics.
-pub fn dynamics() -> FnDynamics<impl Fn(&[f32], &[f32], &mut [f32]) + Sync + Clone> {
+pub fn dynamics() -> FnDynamics<impl StepFn> {
     let dt = DT as f32;
     FnDynamics::new(4, 2, move |x: &[f32], u: &[f32], n: &mut [f32]| {
         n[0] = x[0] + dt * x[2] + 0.5 * dt * dt * u[0];
@@ -121,10 +133,7 @@ pub fn lqr() -> ([[f64; 4]; 4], [[f64; 4]; 2]) {
 
 /// The quadratic cost with the terminal cost `xᵀ(P − Q)x`, so the horizon
 /// problem equals the infinite-horizon one.
-pub fn lq_cost(
-    p: [[f64; 4]; 4],
-    control_weight: f32,
-) -> FnCost<impl Fn(&[f32], &[f32], usize) -> f32 + Sync + Clone, impl Fn(&[f32]) -> f32 + Sync + Clone> {
+pub fn lq_cost(p: [[f64; 4]; 4], control_weight: f32) -> FnCost<impl StageFn, impl TerminalFn> {
     let q = Q.map(|v| v as f32);
     let r = R.map(|v| v as f32 * control_weight);
     let mut pq = [[0.0f32; 4]; 4];

@@ -242,7 +242,7 @@ fn backward_matches_finite_differences_for(penalty: PointLoss, head: OutputHead,
     let eps: f32 = std::env::var("FD_EPS").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-3);
     let (mut num2, mut diff2) = (0.0f64, 0.0f64);
     let mut bad = 0;
-    for i in 0..net.num_params() {
+    for (i, &g) in grads.iter().enumerate() {
         let orig = net.params()[i];
         net.params_mut()[i] = orig + eps;
         let lp = rollout_loss(&net, &data, &windows, 3, penalty, &mut ws, None).expect("loss");
@@ -250,7 +250,7 @@ fn backward_matches_finite_differences_for(penalty: PointLoss, head: OutputHead,
         let lm = rollout_loss(&net, &data, &windows, 3, penalty, &mut ws, None).expect("loss");
         net.params_mut()[i] = orig;
         let numeric = f64::from(lp - lm) / (2.0 * f64::from(eps));
-        let analytic = f64::from(grads[i]);
+        let analytic = f64::from(g);
         num2 += numeric * numeric;
         diff2 += (numeric - analytic).powi(2);
         if (numeric - analytic).abs() > 2e-2 * numeric.abs().max(analytic.abs()) + 2e-3 {
