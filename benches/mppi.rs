@@ -6,6 +6,9 @@
 //!   P = 3) over 128 scenes of 2 instances × 50 keypoints + 8 pusher nodes;
 //!   the throughput is in FLOP/s (2 × the dense multiply-adds,
 //!   `PropNet::multiply_adds`).
+//! - `gnn/forward_k128_scalar`: the same forward with the network's kernels
+//!   forced to `SimdLevel::Scalar` (`PropNet::with_simd`; the detected level
+//!   is printed), as the project's benchmarks offer a forced lower level.
 //! - `gnn/graph_build_k128`: building those 128 graphs (spatial hash, features).
 //! - `mppi/gnn_k128_push5`: one MPPI planning iteration with the GNN: K = 128
 //!   samples, horizon 1 push of exactly 5 sub-steps, 2 instances × 50 keypoints
@@ -15,7 +18,7 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use d3fields_mppi::{
     Activations, BatchDynamics, Bounds, Covariance, FnCost, FnDynamics, GraphBatch, GraphBuilder, Mppi, MppiParams,
-    NetworkConfig, PropNet, PushDynamics, PushParams, Record, Scene,
+    NetworkConfig, PropNet, PushDynamics, PushParams, Record, Scene, SimdLevel,
 };
 use std::hint::black_box;
 
@@ -85,11 +88,12 @@ fn gnn(c: &mut Criterion) {
     }
     let macs = net.multiply_adds(batch.num_nodes(), batch.num_edges());
     eprintln!(
-        "gnn batch: {} nodes, {} edges, {:.3} G multiply-adds per forward ({} parameters)",
+        "gnn batch: {} nodes, {} edges, {:.3} G multiply-adds per forward ({} parameters); SIMD level {:?}",
         batch.num_nodes(),
         batch.num_edges(),
         macs as f64 * 1e-9,
-        net.num_params()
+        net.num_params(),
+        net.simd()
     );
     let mut acts = Activations::new(Record::Inference);
     let mut group = c.benchmark_group("gnn");
@@ -97,6 +101,13 @@ fn gnn(c: &mut Criterion) {
     group.throughput(Throughput::Elements(2 * macs));
     group.bench_function("forward_k128", |b| {
         b.iter(|| match net.forward(black_box(&batch), &mut acts) {
+            Ok(out) => black_box(out[0]),
+            Err(e) => panic!("forward: {e}"),
+        })
+    });
+    let scalar_net = net.clone().with_simd(SimdLevel::Scalar);
+    group.bench_function("forward_k128_scalar", |b| {
+        b.iter(|| match scalar_net.forward(black_box(&batch), &mut acts) {
             Ok(out) => black_box(out[0]),
             Err(e) => panic!("forward: {e}"),
         })
