@@ -123,13 +123,13 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     });
     let f = FieldParams::default();
     entry!(out, "Field", {
-        "mu" => f.mu, "delta" => f.delta, "depth_interp" => crate::field::interp_name(f.depth_interp),
+        "mu" => f.mu, "delta" => f.delta, "depth_interp" => crate::names::interp_name(f.depth_interp),
     });
     let q = QueryOutputs::default();
     entry!(out, "Field.query", { "features" => q.features, "masks" => q.masks, "color" => q.color });
     entry!(out, "Field.mesh", {
         "iso" => MeshParams::default().iso_m,
-        "normals" => crate::mesh::normals_name(NormalMethod::default()),
+        "normals" => crate::names::normals_name(NormalMethod::default()),
         "features" => q.features,
         "masks" => q.masks,
         "color" => q.color,
@@ -185,7 +185,7 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         "descriptor_weight" => t.descriptor_weight,
         "distance_weight" => t.distance_weight,
         "regularizer_weight" => t.regularizer_weight,
-        "mode" => crate::tracking::mode_name(t.mode),
+        "mode" => crate::names::mode_name(t.mode),
         "rigidity_weight" => NON_RIGID_RIGIDITY_WEIGHT,
         "neighbours" => NON_RIGID_NEIGHBOURS,
         "offset_lr" => NON_RIGID_OFFSET_LR,

@@ -2,7 +2,7 @@
 //! [`d3fields_core::Field`]).
 
 use d3fields_core::mesh::{MeshParams, VertexOutputs};
-use d3fields_core::{Cotangents, DepthInterp, Field, FieldParams, QueryOutputs, SimdLevel, View};
+use d3fields_core::{Cotangents, Field, FieldParams, QueryOutputs, SimdLevel, View};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -10,9 +10,10 @@ use crate::convert::{self, Dim};
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::grid::{PyGrid, check_materialise, grid_from};
 use crate::mesh::PyMesh;
+use crate::names;
 use crate::view::PyView;
 
-/// Field(views, mu=0.02, delta=1e-6, depth_interp="nearest", simd=None)
+/// Field(views, mu=..., delta=..., depth_interp=..., simd=None)
 ///
 /// The fused D³Fields field `F(x) -> (d, f, p)` over 1 to `MAX_VIEWS` (64) views: at a
 /// world point x (metres) the truncated signed distance d (metres, positive
@@ -37,14 +38,6 @@ pub struct PyField {
     inner: Field,
 }
 
-fn parse_interp(name: &str) -> PyResult<DepthInterp> {
-    match name {
-        "nearest" => Ok(DepthInterp::Nearest),
-        "bilinear" => Ok(DepthInterp::Bilinear),
-        other => Err(value_error("depth_interp", &format!("expected \"nearest\" or \"bilinear\", got {other:?}"))),
-    }
-}
-
 /// The outputs asked for, each left out one from [`QueryOutputs::default`]
 /// (`Field.query` and `Field.mesh`).
 fn query_outputs(features: Option<bool>, masks: Option<bool>, color: Option<bool>) -> QueryOutputs {
@@ -53,14 +46,6 @@ fn query_outputs(features: Option<bool>, masks: Option<bool>, color: Option<bool
         features: features.unwrap_or(d.features),
         masks: masks.unwrap_or(d.masks),
         color: color.unwrap_or(d.color),
-    }
-}
-
-/// The Python name of a depth interpolation (the inverse of [`parse_interp`]).
-pub(crate) fn interp_name(interp: DepthInterp) -> &'static str {
-    match interp {
-        DepthInterp::Nearest => "nearest",
-        DepthInterp::Bilinear => "bilinear",
     }
 }
 
@@ -128,7 +113,7 @@ impl PyField {
         let params = FieldParams {
             mu: mu.unwrap_or(d.mu),
             delta: delta.unwrap_or(d.delta),
-            depth_interp: depth_interp.map(parse_interp).transpose()?.unwrap_or(d.depth_interp),
+            depth_interp: depth_interp.map(names::parse_interp).transpose()?.unwrap_or(d.depth_interp),
         };
         let simd = simd.map(parse_simd).transpose()?;
         let mut items: Vec<Bound<'_, PyView>> = Vec::new();
@@ -190,7 +175,7 @@ impl PyField {
     /// "nearest" or "bilinear".
     #[getter]
     fn depth_interp(&self) -> &'static str {
-        interp_name(self.inner.params().depth_interp)
+        names::interp_name(self.inner.params().depth_interp)
     }
     /// The instruction set in use: "scalar", "avx2" or "avx512".
     #[getter]
@@ -368,7 +353,7 @@ impl PyField {
     ) -> PyResult<PyMesh> {
         // Colour is opt-in as in `query` (`VertexOutputs::default()` asks for it).
         let q = query_outputs(features, masks, color);
-        let normals = normals.map(crate::mesh::parse_normals).transpose()?.unwrap_or_default();
+        let normals = normals.map(names::parse_normals).transpose()?.unwrap_or_default();
         let outputs = VertexOutputs { normals, features: q.features, masks: q.masks, color: q.color };
         let iso = iso.unwrap_or(MeshParams::default().iso_m);
         crate::mesh::field_mesh(py, &self.inner, bounds, step, iso, outputs)

@@ -18,6 +18,7 @@ mod grid;
 mod keypoints;
 mod mesh;
 mod mppi;
+mod names;
 mod pca;
 mod ply;
 mod rearrange;

@@ -6,7 +6,7 @@ use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
 use d3fields_core::Field;
-use d3fields_core::mesh::{MarchingCubes, Mesh, MeshParams, NormalMethod, VertexAttributes, VertexOutputs};
+use d3fields_core::mesh::{MarchingCubes, Mesh, MeshParams, VertexAttributes, VertexOutputs};
 use d3fields_core::pca::{Pca, PcaParams, to_u8};
 use d3fields_core::ply::{MeshAttributes, write_mesh};
 use d3fields_core::synthetic::label_color;
@@ -16,23 +16,6 @@ use crate::convert::{self, Dim};
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::grid::{check_materialise, grid_from};
 use crate::pca::PyPca;
-
-/// The normal method named `name`.
-pub(crate) fn parse_normals(name: &str) -> PyResult<NormalMethod> {
-    match name {
-        "central" => Ok(NormalMethod::default()),
-        "analytic" => Ok(NormalMethod::Analytic),
-        other => Err(value_error("normals", &format!("expected \"central\" or \"analytic\", got {other:?}"))),
-    }
-}
-
-/// The Python name of a normal method (the inverse of [`parse_normals`]).
-pub(crate) fn normals_name(method: NormalMethod) -> &'static str {
-    match method {
-        NormalMethod::CentralDifference { .. } => "central",
-        NormalMethod::Analytic => "analytic",
-    }
-}
 
 /// The mesh of `field`'s level set `d = iso` on the grid `(bounds, step)`
 /// and its vertex attributes (the work of `Field.mesh`).

@@ -10,7 +10,7 @@ use pyo3::types::PyType;
 use crate::convert::{self, Dim};
 use crate::error::{ToPyResult, compute, shape_error};
 
-/// Pca.fit(features, instances=None, max_samples=20000, seed=0) -> Pca
+/// Pca.fit(features, instances=None, max_samples=..., seed=...) -> Pca
 ///
 /// Three principal components of descriptors, with per-component ranges
 /// for mapping projections to RGB. Built by `Pca.fit` or `Pca.load`; one

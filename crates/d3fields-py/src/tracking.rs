@@ -10,6 +10,7 @@ use crate::defaults;
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::field::PyField;
 use crate::keypoints::PyKeypoints;
+use crate::names;
 
 /// Tracker(lr=..., lr_final=..., iterations=..., descriptor_weight=...,
 /// distance_weight=..., regularizer_weight=..., mode=...,
@@ -28,14 +29,6 @@ use crate::keypoints::PyKeypoints;
 #[derive(Debug, Clone)]
 pub struct PyTracker {
     inner: Tracker,
-}
-
-/// The Python name of a tracking mode.
-pub(crate) fn mode_name(mode: TrackingMode) -> &'static str {
-    match mode {
-        TrackingMode::Rigid => "rigid",
-        TrackingMode::NonRigid { .. } => "non_rigid",
-    }
 }
 
 #[pymethods]
@@ -145,10 +138,7 @@ impl PyTracker {
 
     fn __repr__(&self) -> String {
         let p = self.inner.params();
-        let mode = match p.mode {
-            TrackingMode::Rigid => "rigid",
-            TrackingMode::NonRigid { .. } => "non_rigid",
-        };
+        let mode = names::mode_name(p.mode);
         format!(
             "Tracker(tracks={}, mode={mode:?}, iterations={}, lr={})",
             self.inner.tracks().len(),
