@@ -17,8 +17,8 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use d3fields_mppi::{
-    Activations, BatchDynamics, Bounds, Covariance, FnCost, FnDynamics, GraphBatch, GraphBuilder, Mppi, MppiParams,
-    NetworkConfig, PropNet, PushDynamics, PushParams, Record, Scene, SimdLevel,
+    Activations, BatchDynamics, Bounds, Covariance, FnCost, FnDynamics, GraphBatch, GraphBuilder, GraphInput, Mppi,
+    MppiParams, NetworkConfig, PropNet, PushDynamics, Record, RolloutParams, SimdLevel,
 };
 use std::hint::black_box;
 
@@ -70,8 +70,8 @@ fn gnn(c: &mut Criterion) {
         Err(e) => panic!("net: {e}"),
     };
     let (pts, ids) = two_instances();
-    let scenes: Vec<Scene> = (0..128)
-        .map(|k| Scene {
+    let scenes: Vec<GraphInput> = (0..128)
+        .map(|k| GraphInput {
             objects: &pts,
             instance_ids: &ids,
             pusher: [-0.015, -0.04 + 0.0006 * k as f32, 0.0],
@@ -123,7 +123,7 @@ fn gnn(c: &mut Criterion) {
 
     // One MPPI iteration with the GNN; max_substeps = 5 and a tiny step length
     // make every sampled push exactly 5 sub-steps.
-    let push = PushParams { step_length: 1e-3, max_substeps: 5, ..Default::default() };
+    let push = RolloutParams { step_length: 1e-3, max_substeps: 5, ..Default::default() };
     // Each rayon task (chunk of 64 samples) runs its own batched network calls
     // single-threaded: two chunks keep both cores busy without barriers.
     let mut planning_net = net.clone();

@@ -73,7 +73,7 @@
 //! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`, wherever the flag
 //! stands: the other flags change that recipe (`--model X --debris` writes X).
 //! The model file is what `PushDynamics` loads with `checkpoint::load`; roll it
-//! out with `PushParams { pusher_height: push_data::PUSHER_Z_M, .. }` (0 m, the default).
+//! out with `RolloutParams { pusher_height: push_data::PUSHER_Z_M, .. }` (0 m, the default).
 //! Errors print as one sentence on stderr, with exit status 1.
 
 use std::error::Error;
@@ -88,8 +88,8 @@ use d3fields::push_data::{
     evaluate_category, planar_turn_deg, rigid_touch, rollout_push, sensitivity_m,
 };
 use d3fields_mppi::{
-    AdamParams, Dataset, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, Sequence,
-    TrainParams, checkpoint,
+    AdamParams, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss, Progress, PropNet, PushSequences,
+    Sequence, TrainParams, checkpoint,
 };
 use sim_rapier::Category;
 
@@ -306,11 +306,11 @@ fn generate(params: &GenerateParams) -> Result<Vec<PushSample>, AnyError> {
 
 /// The training data set: loaded (`--reuse-data`) or simulated and written,
 /// then filtered to the planar pushes.
-fn training_data(s: &Settings) -> Result<Dataset, AnyError> {
+fn training_data(s: &Settings) -> Result<PushSequences, AnyError> {
     let t_gen = Instant::now();
     let data_path = push_data::data_set_path(&s.data_dir);
     let data = if s.reuse_data && data_path.exists() {
-        Dataset::load(&data_path)?
+        PushSequences::load(&data_path)?
     } else {
         let samples = generate(&s.scenes(s.seed_base, s.train, s.push_m))?;
         push_data::write_data_set(samples, &s.data_dir)?
@@ -337,7 +337,7 @@ fn training_data(s: &Settings) -> Result<Dataset, AnyError> {
 }
 
 /// Trains a network on `data` (from `--init`'s weights or a fresh one) and saves it to `--model`.
-fn train(s: &Settings, data: &Dataset) -> Result<PropNet, AnyError> {
+fn train(s: &Settings, data: &PushSequences) -> Result<PropNet, AnyError> {
     let config = NetworkConfig {
         hidden: s.hidden,
         mlp_layers: 2,

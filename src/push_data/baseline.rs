@@ -1,6 +1,6 @@
 //! The rigid "move what the pusher touches" baseline.
 
-use d3fields_mppi::Push;
+use d3fields_mppi::PushAction;
 
 use super::pusher::{PusherKind, front_reach_m};
 
@@ -17,7 +17,7 @@ const CONTACT_MARGIN_M: f64 = 0.005;
 /// keypoints not behind the start (`c(p) ≥ −r`) decides; from then on every
 /// keypoint moves with the pusher, `p + max(L − max(c, 0), 0) d` in `(x, y)`
 /// (no contact: no motion).
-pub fn rigid_touch(keypoints: &[f32], push: &Push, pusher: PusherKind) -> Vec<f32> {
+pub fn rigid_touch(keypoints: &[f32], push: &PushAction, pusher: PusherKind) -> Vec<f32> {
     let (start, end) = (push.start, push.end);
     let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
     let length = dx.hypot(dy).max(1e-9);
@@ -45,6 +45,6 @@ pub fn rigid_touch(keypoints: &[f32], push: &Push, pusher: PusherKind) -> Vec<f3
 
 /// [`rigid_touch`] with every keypoint its own instance, as for debris, whose
 /// pieces move independently: each touched keypoint moves, the others stay.
-pub fn rigid_touch_each(keypoints: &[f32], push: &Push, pusher: PusherKind) -> Vec<f32> {
+pub fn rigid_touch_each(keypoints: &[f32], push: &PushAction, pusher: PusherKind) -> Vec<f32> {
     keypoints.chunks_exact(3).flat_map(|p| rigid_touch(p, push, pusher)).collect()
 }

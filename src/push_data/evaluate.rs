@@ -1,7 +1,7 @@
 //! Held-out evaluation: the learned dynamics rolled out sub-step by sub-step
 //! against the simulator, next to the no-motion and rigid-touch baselines.
 
-use d3fields_mppi::{BatchDynamics, PropNet, Push, PushDynamics, PushParams, RigidProjection};
+use d3fields_mppi::{BatchDynamics, PropNet, PushAction, PushDynamics, RigidProjection, RolloutParams};
 use rayon::prelude::*;
 use sim_rapier::Category;
 
@@ -81,9 +81,9 @@ fn check_sample(sample: &PushSample) -> Result<()> {
 }
 
 /// The push of `sample` in the dynamics model's `f32` form.
-pub fn rollout_push(sample: &PushSample) -> Push {
+pub fn rollout_push(sample: &PushSample) -> PushAction {
     let p = &sample.push;
-    Push { start: [p.start[0] as f32, p.start[1] as f32], end: [p.end[0] as f32, p.end[1] as f32] }
+    PushAction { start: [p.start[0] as f32, p.start[1] as f32], end: [p.end[0] as f32, p.end[1] as f32] }
 }
 
 /// The keypoints after `sample`'s push as `net` predicts them, rolled out from
@@ -94,7 +94,7 @@ pub fn predict_final(net: &PropNet, sample: &PushSample, rigid: RigidProjection)
     check_sample(sample)?;
     let seq = &sample.sequence;
     let params =
-        PushParams { step_length: SUBSTEP_M as f32, pusher_height: PUSHER_Z_M, rigid, ..PushParams::default() };
+        RolloutParams { step_length: SUBSTEP_M as f32, pusher_height: PUSHER_Z_M, rigid, ..RolloutParams::default() };
     let dynamics = PushDynamics::new(net.clone(), seq.instance_ids.clone(), params)?;
     let mut ws = dynamics.workspace(1);
     let mut x = seq.frame(0).to_vec();

@@ -1,6 +1,6 @@
 //! The training-data filter: only planar pushes are kept.
 
-use d3fields_mppi::{Dataset, Sequence};
+use d3fields_mppi::{PushSequences, Sequence};
 
 use super::error::{PushDataError, Result};
 
@@ -62,12 +62,12 @@ impl PlanarFilter {
 
     /// The first `limit` planar sequences of `data`, in order, as a data set
     /// (empty when none is planar). Fails when a limit is negative or NaN.
-    pub fn keep_planar(&self, data: &Dataset, limit: usize) -> Result<Dataset> {
+    pub fn keep_planar(&self, data: &PushSequences, limit: usize) -> Result<PushSequences> {
         for (argument, value) in [("max_step_m", self.max_step_m), ("max_step_dz_m", self.max_step_dz_m)] {
             if value.is_nan() || value < 0.0 {
                 return Err(PushDataError::InvalidArgument { argument, reason: format!("{value} is not >= 0") });
             }
         }
-        Ok(Dataset::new(data.sequences().iter().filter(|q| self.is_planar(q)).take(limit).cloned().collect())?)
+        Ok(PushSequences::new(data.sequences().iter().filter(|q| self.is_planar(q)).take(limit).cloned().collect())?)
     }
 }

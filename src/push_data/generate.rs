@@ -21,7 +21,7 @@ pub const KEYPOINTS: usize = 100;
 /// Pusher travel per recorded sub-step (m).
 pub const SUBSTEP_M: f64 = 0.02;
 /// The height the pusher nodes are given in the graph (m);
-/// `d3fields_mppi::PushParams::default().pusher_height`.
+/// `d3fields_mppi::RolloutParams::default().pusher_height`.
 pub const PUSHER_Z_M: f32 = 0.0;
 /// Tries at drawing a reachable push before a scene is given up.
 const ATTEMPTS: usize = 6;

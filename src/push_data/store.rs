@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use d3fields_mppi::Dataset;
+use d3fields_mppi::PushSequences;
 
 use super::error::{PushDataError, Result};
 use super::generate::PushSample;
@@ -41,11 +41,11 @@ pub fn manifest(samples: &[PushSample]) -> String {
 
 /// Makes a data set of `samples`' sequences, writes it to
 /// `data_dir/`[`DATA_SET_FILE`] (with the seed manifest in its metadata, see
-/// `d3fields_mppi::Dataset::save`) and the text [`manifest`] to
+/// `d3fields_mppi::PushSequences::save`) and the text [`manifest`] to
 /// `data_dir/`[`MANIFEST_FILE`], and returns it. `data_dir` must exist.
-pub fn write_data_set(samples: Vec<PushSample>, data_dir: &Path) -> Result<Dataset> {
+pub fn write_data_set(samples: Vec<PushSample>, data_dir: &Path) -> Result<PushSequences> {
     let manifest = manifest(&samples);
-    let data = Dataset::new(samples.into_iter().map(|x| x.sequence).collect())?;
+    let data = PushSequences::new(samples.into_iter().map(|x| x.sequence).collect())?;
     data.save(&data_set_path(data_dir))?;
     let path = data_dir.join(MANIFEST_FILE);
     std::fs::write(&path, manifest).map_err(|source| PushDataError::Io { path: path.display().to_string(), source })?;

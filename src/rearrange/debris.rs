@@ -28,7 +28,7 @@ use std::time::Instant;
 use d3fields_core::goal_region::GoalRegion;
 use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
 use d3fields_core::record::Recorder;
-use d3fields_mppi::{PropNet, PushDynamics, PushParams as ModelPushParams, PusherShape, RigidProjection, checkpoint};
+use d3fields_mppi::{PropNet, PushDynamics, PusherShape, RigidProjection, RolloutParams, checkpoint};
 use sim_rapier::{Push, PushParams, Scene};
 
 use super::avoidance::Avoidance;
@@ -157,11 +157,11 @@ pub(super) fn run_debris_episode(
     }
 
     let push_params = PushParams { tip_height_m: params.debris_tip_height_m, ..params.push.clone() };
-    let model_params = ModelPushParams {
+    let model_params = RolloutParams {
         step_length: 0.02,
         pusher_height: 0.0,
         rigid: RigidProjection::None,
-        ..ModelPushParams::default()
+        ..RolloutParams::default()
     };
     let reference_before = scene.render(&reference, &params.render)?;
     let mut state = debris_keypoints(&scene, params, 0, &mut recorder)?;

@@ -21,10 +21,10 @@ use std::time::Instant;
 
 use d3fields_core::correspondence::CorrespondenceParams;
 use d3fields_core::keypoints::{KeypointParams, Keypoints, sample_keypoints};
-use d3fields_core::record::{Push as RecordedPush, Recorder};
+use d3fields_core::record::{PushMark, Recorder};
 use d3fields_core::tracking::{Tracker, TrackerParams};
 use d3fields_core::{Field, FieldParams, QueryOutputs, View};
-use d3fields_mppi::{PropNet, PushDynamics, PushParams as ModelPushParams, RigidProjection, checkpoint};
+use d3fields_mppi::{PropNet, PushDynamics, RigidProjection, RolloutParams, checkpoint};
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::{Push, PushParams, RenderParams, Rendering, Scene};
 
@@ -569,11 +569,11 @@ pub(super) fn is_tabu(executed: bool, cost_before: f32, cost_after: f32) -> bool
 /// Logs the pushes a plan considered (the first 64) and the chosen one.
 pub(super) fn log_plan(recorder: &mut Option<&mut Recorder>, scene: &Scene, plan: &PlannedPush) -> Result<()> {
     if let Some(rec) = recorder.as_deref_mut() {
-        let as_push = |u: &[f32; 4]| RecordedPush {
+        let as_push = |u: &[f32; 4]| PushMark {
             start_in_world: [u[0] as f64, u[1] as f64, 0.01],
             end_in_world: [u[2] as f64, u[3] as f64, 0.01],
         };
-        let mut logged: Vec<RecordedPush> = plan.considered.iter().take(64).map(as_push).collect();
+        let mut logged: Vec<PushMark> = plan.considered.iter().take(64).map(as_push).collect();
         logged.push(as_push(&plan.push));
         rec.log_pushes(time_ns(scene), &logged)?;
     }
@@ -651,11 +651,11 @@ pub fn run_episode(
                 PushDynamics::new(
                     net,
                     instance_of.iter().map(|&i| i as u32).collect(),
-                    ModelPushParams {
+                    RolloutParams {
                         step_length: 0.02,
                         pusher_height: 0.0,
                         rigid: params.rigid_projection,
-                        ..ModelPushParams::default()
+                        ..RolloutParams::default()
                     },
                 )
             })

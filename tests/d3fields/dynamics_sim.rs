@@ -5,7 +5,7 @@
 use std::ops::ControlFlow;
 use std::path::Path;
 
-use d3fields_mppi::{BatchDynamics, PushDynamics, PushParams as NetPushParams, checkpoint};
+use d3fields_mppi::{BatchDynamics, PushDynamics, RolloutParams, checkpoint};
 use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
 
 /// Start, end, keypoints before and after a push.
@@ -71,10 +71,10 @@ fn shipped_model_beats_no_motion_on_held_out_pushes() {
     {
         let (start, end, before, after) =
             (first_seed..first_seed + 10).find_map(|seed| push_through_centre(seed, category)).unwrap();
-        let dynamics = PushDynamics::new(net.clone(), vec![0; before.len() / 3], NetPushParams::default()).unwrap();
+        let dynamics = PushDynamics::new(net.clone(), vec![0; before.len() / 3], RolloutParams::default()).unwrap();
         let mut ws = dynamics.workspace(1);
         let mut predicted = before.clone();
-        dynamics.apply(&mut ws, &mut predicted, &d3fields_mppi::Push { start, end }).unwrap();
+        dynamics.apply(&mut ws, &mut predicted, &d3fields_mppi::PushAction { start, end }).unwrap();
         let (learned, still) = (mean_error(&predicted, &after), mean_error(&before, &after));
         println!("{}: learned {:.1} mm, no motion {:.1} mm", category.name(), learned * 1e3, still * 1e3);
         assert!(still > 0.03, "the push should move the {} (moved {still} m)", category.name());

@@ -6,7 +6,7 @@ use d3fields::push_data::{
     self, GenerateParams, KEYPOINTS, OBJECT_CATEGORIES, PlanarFilter, PushDataError, PushSample, PusherKind, Redraw,
     SUBSTEP_M, evaluate_category, generate_push, generate_pushes, planar_turn_deg, rigid_touch, rigid_touch_each,
 };
-use d3fields_mppi::{Dataset, NetworkConfig, PropNet, Push, Sequence};
+use d3fields_mppi::{NetworkConfig, PropNet, PushAction, PushSequences, Sequence};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sim_rapier::{Category, ObjectSpec, Scene, SceneSpec};
@@ -38,7 +38,7 @@ fn generated_data_is_the_same_bytes_for_the_same_seeds() {
         assert_eq!(x, y, "{file} differs between two runs");
     }
     // The stored data set reads back as the generated sequences.
-    let loaded = Dataset::load(&push_data::data_set_path(&dir_a)).unwrap();
+    let loaded = PushSequences::load(&push_data::data_set_path(&dir_a)).unwrap();
     let sequences: Vec<Sequence> = a.samples.iter().map(|s| s.sequence.clone()).collect();
     assert_eq!(loaded.sequences(), &sequences[..]);
     // Another seed base gives other data.
@@ -161,7 +161,7 @@ fn the_filter_drops_exactly_the_sequences_that_move_too_far_in_a_sub_step() {
         .map(|q| q.seed)
         .collect();
     assert!(expected.len() > 5 && expected.len() < 35, "{} kept", expected.len());
-    let data = Dataset::new(sequences).unwrap();
+    let data = PushSequences::new(sequences).unwrap();
     assert_eq!(filter.keep_planar(&data, usize::MAX).unwrap().seeds(), expected);
     assert_eq!(filter.keep_planar(&data, 3).unwrap().seeds(), expected[..3].to_vec());
 
@@ -174,7 +174,7 @@ fn the_filter_drops_exactly_the_sequences_that_move_too_far_in_a_sub_step() {
     assert!(!PlanarFilter { max_step_dz_m: 0.02, ..PlanarFilter::with_max_step_m(0.019) }.is_planar(&tip));
 
     // Nothing kept: an empty data set; a NaN limit: an error, not a panic.
-    let still = Dataset::new(vec![tip]).unwrap();
+    let still = PushSequences::new(vec![tip]).unwrap();
     assert!(PlanarFilter::with_max_step_m(0.001).keep_planar(&still, 10).unwrap().sequences().is_empty());
     assert!(matches!(
         PlanarFilter::with_max_step_m(f32::NAN).keep_planar(&still, 10),
@@ -184,7 +184,7 @@ fn the_filter_drops_exactly_the_sequences_that_move_too_far_in_a_sub_step() {
 
 #[test]
 fn rigid_touch_moves_what_the_pusher_meets_by_the_remaining_travel() {
-    let push = Push { start: [0.0, 0.0], end: [0.1, 0.0] };
+    let push = PushAction { start: [0.0, 0.0], end: [0.1, 0.0] };
     let rod = PusherKind::Rod;
     let reach = (rod.radius_m() + 0.005) as f32;
     // On the push line 5 cm ahead: met after 5 cm − reach, then carried for the rest.

@@ -26,12 +26,12 @@
 //! with ([`GraphParams::legacy`]). In Python:
 //! `safetensors.torch.load_file(path)` gives the state dict.
 
-use crate::dataset::{bytes_f32, f32_bytes, serialize_sorted};
 use crate::error::{Error, Result};
 use crate::frame::GraphFrame;
 use crate::graph::{GraphParams, PusherShape};
 use crate::head::OutputHead;
 use crate::network::{NetworkConfig, PropNet};
+use crate::push_sequences::{bytes_f32, f32_bytes, serialize_sorted};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use std::collections::HashMap;
 use std::path::Path;

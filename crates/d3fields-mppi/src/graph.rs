@@ -236,7 +236,7 @@ impl GraphParams {
 
 /// One scene to put in a batch: object keypoints and the pusher this step.
 #[derive(Clone, Copy, Debug)]
-pub struct Scene<'a> {
+pub struct GraphInput<'a> {
     /// Object keypoint positions, row-major `N × 3`.
     pub objects: &'a [f32],
     /// The instance id of each keypoint (`N`).
@@ -355,11 +355,11 @@ impl GraphBuilder {
     /// Makes a builder.
     ///
     /// ```
-    /// use d3fields_mppi::{GraphBatch, GraphBuilder, GraphParams, Scene};
+    /// use d3fields_mppi::{GraphBatch, GraphBuilder, GraphInput, GraphParams};
     /// let mut builder = GraphBuilder::new(GraphParams::default())?;
     /// let mut batch = GraphBatch::default();
     /// let objects = [0.0, 0.0, 0.0, 0.01, 0.0, 0.0];
-    /// let scene = Scene { objects: &objects, instance_ids: &[0, 0], pusher: [0.5, 0.0, 0.0], pusher_displacement: [0.0; 3] };
+    /// let scene = GraphInput { objects: &objects, instance_ids: &[0, 0], pusher: [0.5, 0.0, 0.0], pusher_displacement: [0.0; 3] };
     /// builder.build(&[scene], &mut batch)?;
     /// assert_eq!(batch.num_nodes(), 2 + 8 + 1); // keypoints, pusher ring, the instance's root
     /// // The two keypoints see each other and their root, the root sees both; the pusher is far.
@@ -377,7 +377,7 @@ impl GraphBuilder {
     }
 
     /// Clears `batch` and fills it with `scenes` (reusing its memory).
-    pub fn build(&mut self, scenes: &[Scene<'_>], batch: &mut GraphBatch) -> Result<()> {
+    pub fn build(&mut self, scenes: &[GraphInput<'_>], batch: &mut GraphBatch) -> Result<()> {
         Self::clear(batch);
         for s in scenes {
             self.push_scene(s, batch)?;
@@ -413,7 +413,7 @@ impl GraphBuilder {
     }
 
     /// Appends one scene (its nodes, edges and features) to `batch`.
-    pub fn push_scene(&mut self, s: &Scene<'_>, batch: &mut GraphBatch) -> Result<()> {
+    pub fn push_scene(&mut self, s: &GraphInput<'_>, batch: &mut GraphBatch) -> Result<()> {
         check_len("objects", s.objects.len(), s.instance_ids.len() * 3)?;
         if s.objects.iter().chain(&s.pusher).chain(&s.pusher_displacement).any(|x| !x.is_finite()) {
             return Err(Error::InvalidParameter { name: "scene", reason: "positions must be finite".into() });

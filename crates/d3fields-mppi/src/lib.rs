@@ -9,7 +9,7 @@
 //!   many graphs; [`rigid`] projects
 //!   predictions onto rigid motions; [`push`] rolls pushes out with it as
 //!   [`PushDynamics`] for the planner.
-//! - [`dataset`], [`mod@train`], [`weight_average`], [`checkpoint`]:
+//! - [`push_sequences`], [`mod@train`], [`weight_average`], [`checkpoint`]:
 //!   push data sets, training with backpropagation through time, and
 //!   safetensors weights; [`adam`] is the core crate's optimiser, which the
 //!   tracker uses too.
@@ -21,7 +21,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod checkpoint;
-pub mod dataset;
 pub mod dynamics;
 pub mod error;
 pub mod frame;
@@ -34,6 +33,7 @@ pub mod mppi;
 pub mod network;
 pub mod noise;
 pub mod push;
+pub mod push_sequences;
 pub mod rigid;
 pub mod train;
 pub mod weight_average;
@@ -41,18 +41,20 @@ pub mod weight_average;
 pub use adam::{Adam, AdamParams};
 pub use d3fields_core::SimdLevel;
 pub use d3fields_core::adam;
-pub use dataset::{Dataset, Sequence, Window};
 pub use dynamics::{BatchCost, BatchDynamics, FnCost, FnDynamics, NoTerminal, PlannerRng};
 pub use error::{Error, Result};
 pub use frame::GraphFrame;
 pub use goal_cost::GoalBatchCost;
-pub use graph::{EDGE_INPUTS, GraphBatch, GraphBuilder, GraphParams, NODE_INPUTS, PUSHER_INSTANCE, PusherShape, Scene};
+pub use graph::{
+    EDGE_INPUTS, GraphBatch, GraphBuilder, GraphInput, GraphParams, NODE_INPUTS, PUSHER_INSTANCE, PusherShape,
+};
 pub use head::{OutputHead, TURN_ARM_M};
 pub use layers::{Linear, Mlp};
 pub use mppi::{Bounds, Mppi, MppiParams};
 pub use network::{Activations, NetworkConfig, PropNet, Record};
 pub use noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape, standard_normals};
-pub use push::{Push, PushDynamics, PushParams, PushWorkspace, RigidProjection};
+pub use push::{PushAction, PushDynamics, PushWorkspace, RigidProjection, RolloutParams};
+pub use push_sequences::{PushSequences, Sequence, Window};
 pub use rigid::{project_rigid, rigid_fit};
 pub use train::{
     PointLoss, Progress, RolloutWorkspace, TrainParams, TrainReport, evaluate, no_motion_loss, rollout_loss, train,

@@ -1,6 +1,6 @@
 //! Pushes and the learned push dynamics the planner rolls out.
 //!
-//! A [`Push`] moves the pusher in a straight line from `start` to `end` (in the
+//! A [`PushAction`] moves the pusher in a straight line from `start` to `end` (in the
 //! table plane, at height `pusher_height`). It is split into
 //! `n = max(1, ⌈|end − start| / step_length⌉)` sub-steps (at most
 //! `max_substeps`) of pusher travel `δ = (end − start)/n`; each sub-step builds
@@ -17,26 +17,26 @@
 
 use crate::dynamics::{BatchDynamics, PlannerRng};
 use crate::error::{Error, Result, check_len};
-use crate::graph::{GraphBatch, GraphBuilder, Scene};
+use crate::graph::{GraphBatch, GraphBuilder, GraphInput};
 use crate::network::{Activations, PropNet, Record};
 use crate::rigid::project_rigid;
 
 /// A straight push of the pusher from `start` to `end` (table-plane `x, y`, m).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Push {
+pub struct PushAction {
     /// Where the pusher starts.
     pub start: [f32; 2],
     /// Where it ends.
     pub end: [f32; 2],
 }
 
-impl Push {
+impl PushAction {
     /// The number of sub-steps `max(1, ⌈|end − start| / step_length⌉)`, at
     /// most `max_substeps`. A length within 0.1 % above a multiple of
     /// `step_length` (f32 rounding of the end points) does not add a step.
     ///
     /// ```
-    /// let push = d3fields_mppi::Push { start: [0.1234, -0.0517], end: [0.1234 + 0.06, -0.0517 + 0.08] };
+    /// let push = d3fields_mppi::PushAction { start: [0.1234, -0.0517], end: [0.1234 + 0.06, -0.0517 + 0.08] };
     /// assert_eq!(push.substeps(0.02, 20), 5);
     /// ```
     pub fn substeps(&self, step_length: f32, max_substeps: usize) -> usize {
@@ -58,7 +58,7 @@ pub enum RigidProjection {
 
 /// How pushes are rolled out.
 #[derive(Clone, Debug, PartialEq)]
-pub struct PushParams {
+pub struct RolloutParams {
     /// Pusher travel per sub-step (m), default 2 cm.
     pub step_length: f32,
     /// At most this many sub-steps per push, default 20.
@@ -69,7 +69,7 @@ pub struct PushParams {
     pub rigid: RigidProjection,
 }
 
-impl Default for PushParams {
+impl Default for RolloutParams {
     fn default() -> Self {
         Self { step_length: 0.02, max_substeps: 20, pusher_height: 0.0, rigid: RigidProjection::None }
     }
@@ -81,7 +81,7 @@ pub struct PushDynamics {
     net: PropNet,
     instance_ids: Vec<u32>,
     instances: Vec<Vec<usize>>,
-    params: PushParams,
+    params: RolloutParams,
 }
 
 /// [`PushDynamics`]' scratch memory.
@@ -99,13 +99,13 @@ impl PushDynamics {
     /// Rolls pushes out with `net` for keypoints labelled `instance_ids`.
     ///
     /// ```
-    /// use d3fields_mppi::{BatchDynamics, NetworkConfig, PropNet, PushDynamics, PushParams};
+    /// use d3fields_mppi::{BatchDynamics, NetworkConfig, PropNet, PushDynamics, RolloutParams};
     /// let net = PropNet::new(NetworkConfig { hidden: 8, ..Default::default() }, 0)?;
-    /// let dynamics = PushDynamics::new(net, vec![0; 4], PushParams::default())?;
+    /// let dynamics = PushDynamics::new(net, vec![0; 4], RolloutParams::default())?;
     /// assert_eq!((dynamics.state_dim(), dynamics.action_dim()), (12, 4));
     /// # Ok::<(), d3fields_mppi::Error>(())
     /// ```
-    pub fn new(net: PropNet, instance_ids: Vec<u32>, params: PushParams) -> Result<Self> {
+    pub fn new(net: PropNet, instance_ids: Vec<u32>, params: RolloutParams) -> Result<Self> {
         if instance_ids.is_empty() {
             return Err(Error::InvalidParameter { name: "instance_ids", reason: "need at least one keypoint".into() });
         }
@@ -124,12 +124,12 @@ impl PushDynamics {
         &self.net
     }
     /// The rollout parameters.
-    pub fn params(&self) -> &PushParams {
+    pub fn params(&self) -> &RolloutParams {
         &self.params
     }
 
     /// Applies one push to a single keypoint set (`N × 3`), in place.
-    pub fn apply(&self, workspace: &mut PushWorkspace, keypoints: &mut [f32], push: &Push) -> Result<()> {
+    pub fn apply(&self, workspace: &mut PushWorkspace, keypoints: &mut [f32], push: &PushAction) -> Result<()> {
         check_len("keypoints", keypoints.len(), self.instance_ids.len() * 3)?;
         let action = [push.start[0], push.start[1], push.end[0], push.end[1]];
         let states = keypoints.to_vec();
@@ -142,7 +142,7 @@ impl PushDynamics {
         next.copy_from_slice(states);
         ws.substeps.clear();
         for a in actions.chunks_exact(4) {
-            let push = Push { start: [a[0], a[1]], end: [a[2], a[3]] };
+            let push = PushAction { start: [a[0], a[1]], end: [a[2], a[3]] };
             ws.substeps.push(push.substeps(self.params.step_length, self.params.max_substeps));
         }
         let max_n = ws.substeps.iter().copied().max().unwrap_or(0);
@@ -176,7 +176,7 @@ impl PushDynamics {
                 let a = &actions[b * 4..b * 4 + 4];
                 let n = ws.substeps[b] as f32;
                 let d = [(a[2] - a[0]) / n, (a[3] - a[1]) / n];
-                let scene = Scene {
+                let scene = GraphInput {
                     objects: &next[b * nx..(b + 1) * nx],
                     instance_ids: &self.instance_ids,
                     pusher: [a[0] + s as f32 * d[0], a[1] + s as f32 * d[1], z],

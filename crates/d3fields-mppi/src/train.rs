@@ -18,11 +18,11 @@
 //! through the predicted positions into later steps' edge inputs. The
 //! *no-motion baseline* is the same loss for `x^l = X_f` (nothing moves).
 
-use crate::dataset::{Dataset, Window};
 use crate::error::{Error, Result};
 use crate::frame::turn;
-use crate::graph::{GraphBatch, GraphBuilder, Scene};
+use crate::graph::{GraphBatch, GraphBuilder, GraphInput};
 use crate::network::{Activations, PropNet, Record};
+use crate::push_sequences::{PushSequences, Window};
 use crate::weight_average::WeightAverage;
 use d3fields_core::adam::{Adam, AdamParams};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -229,7 +229,7 @@ impl RolloutWorkspace {
     }
 }
 
-fn check_windows(data: &Dataset, windows: &[Window], steps: usize) -> Result<()> {
+fn check_windows(data: &PushSequences, windows: &[Window], steps: usize) -> Result<()> {
     if steps == 0 {
         return Err(Error::InvalidParameter { name: "rollout_steps", reason: "must be at least 1".into() });
     }
@@ -247,7 +247,7 @@ fn check_windows(data: &Dataset, windows: &[Window], steps: usize) -> Result<()>
 /// (backpropagation through time).
 pub fn rollout_loss(
     net: &PropNet,
-    data: &Dataset,
+    data: &PushSequences,
     windows: &[Window],
     steps: usize,
     loss: PointLoss,
@@ -285,7 +285,7 @@ pub fn rollout_loss(
             let seq = &seqs[w.sequence];
             let (p0, p1) = (seq.pusher_at(w.frame + l), seq.pusher_at(w.frame + l + 1));
             let n3 = seq.num_points() * 3;
-            let scene = Scene {
+            let scene = GraphInput {
                 objects: &x[ws.offsets[wi]..ws.offsets[wi] + n3],
                 instance_ids: &seq.instance_ids,
                 pusher: p0,
@@ -352,7 +352,7 @@ pub fn rollout_loss(
 /// The no-motion baseline: the loss (with penalty `loss`) of predicting
 /// that nothing moves.
 pub fn no_motion_loss(
-    data: &Dataset,
+    data: &PushSequences,
     windows: &[Window],
     steps: usize,
     displacement_scale: f32,
@@ -381,7 +381,7 @@ pub fn no_motion_loss(
 /// The mean loss over `windows` in minibatches of `batch_size` (no gradients).
 pub fn evaluate(
     net: &PropNet,
-    data: &Dataset,
+    data: &PushSequences,
     windows: &[Window],
     steps: usize,
     loss: PointLoss,
@@ -399,7 +399,7 @@ pub fn evaluate(
 /// (with `yaw`), then mirrored `x ↦ −x` with probability ½ (with
 /// `mirror`); the draws are made only for the augmentations asked for, so
 /// yaw alone draws what it always did.
-fn augment(data: &Dataset, yaw: bool, mirror: bool, rng: &mut rand_pcg::Pcg64Mcg) -> Result<Dataset> {
+fn augment(data: &PushSequences, yaw: bool, mirror: bool, rng: &mut rand_pcg::Pcg64Mcg) -> Result<PushSequences> {
     use rand::Rng;
     let rot = |v: &mut [f32], c: f32, s: f32| {
         for p in v.chunks_exact_mut(3) {
@@ -420,12 +420,12 @@ fn augment(data: &Dataset, yaw: bool, mirror: bool, rng: &mut rand_pcg::Pcg64Mcg
             flip(&mut q.pusher);
         }
     }
-    Dataset::new(seqs)
+    PushSequences::new(seqs)
 }
 
 /// Trains `net` on `data`; keeps the weights of the best validation epoch
 /// (their moving average with [`TrainParams::weight_average`]).
-pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<TrainReport> {
+pub fn train(net: &mut PropNet, data: &PushSequences, params: &TrainParams) -> Result<TrainReport> {
     let steps = params.rollout_steps;
     let (train_seq, val_seq) = data.split(params.validation_fraction, params.seed);
     let val_steps = if params.validation_steps == 0 { steps } else { params.validation_steps };
@@ -547,10 +547,10 @@ pub fn train(net: &mut PropNet, data: &Dataset, params: &TrainParams) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dataset::Sequence;
+    use crate::push_sequences::Sequence;
     use rand::SeedableRng;
 
-    fn data() -> Dataset {
+    fn data() -> PushSequences {
         let seqs = (0..64)
             .map(|k| {
                 let x = k as f32 * 0.01;
@@ -562,7 +562,7 @@ mod tests {
                 }
             })
             .collect();
-        Dataset::new(seqs).expect("data")
+        PushSequences::new(seqs).expect("data")
     }
 
     /// Mirroring negates `x` (keypoints and pusher) of about half the

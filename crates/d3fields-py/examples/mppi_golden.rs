@@ -21,8 +21,8 @@ use std::path::PathBuf;
 use d3fields_core::goal_cost::{GoalCost, GoalTerm};
 use d3fields_core::{Camera, Intrinsics};
 use d3fields_mppi::{
-    BatchDynamics, Bounds, Covariance, GoalBatchCost, Mppi, MppiParams, NetworkConfig, PropNet, Push, PushDynamics,
-    PushParams, checkpoint,
+    BatchDynamics, Bounds, Covariance, GoalBatchCost, Mppi, MppiParams, NetworkConfig, PropNet, PushAction,
+    PushDynamics, RolloutParams, checkpoint,
 };
 use nalgebra::{Matrix4, Point3};
 
@@ -80,10 +80,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     npy::f32s(&out.join("keypoints.npy"), &[n, 3], &pts)?;
     npy::u32s(&out.join("instance_ids.npy"), &[n], &ids)?;
 
-    let dynamics = PushDynamics::new(net, ids.clone(), PushParams::default())?;
+    let dynamics = PushDynamics::new(net, ids.clone(), RolloutParams::default())?;
     let mut ws = dynamics.workspace(1);
     let mut pushed = pts.clone();
-    dynamics.apply(&mut ws, &mut pushed, &Push { start: PUSH.0, end: PUSH.1 })?;
+    dynamics.apply(&mut ws, &mut pushed, &PushAction { start: PUSH.0, end: PUSH.1 })?;
     npy::f32s(&out.join("apply.npy"), &[n, 3], &pushed)?;
 
     // Top-down camera: x right, y down (world −y), z forward (world −z).
@@ -130,7 +130,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut state, mut actions) = (pts.clone(), Vec::new());
     for _ in 0..COMMANDS {
         let u = mppi.command(&state)?.to_vec();
-        dynamics.apply(&mut ws, &mut state, &Push { start: [u[0], u[1]], end: [u[2], u[3]] })?;
+        dynamics.apply(&mut ws, &mut state, &PushAction { start: [u[0], u[1]], end: [u[2], u[3]] })?;
         actions.extend_from_slice(&u);
     }
     npy::f32s(&out.join("actions.npy"), &[COMMANDS, 4], &actions)?;

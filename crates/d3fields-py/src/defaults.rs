@@ -114,7 +114,7 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let a = AssociationParams::default();
     entry!(out, "associate", { "voxel_m" => a.voxel_m, "iou" => a.iou_threshold });
     entry!(out, "goal_correspondence", { "scale" => CorrespondenceParams::default().scale });
-    let p = d3fields_mppi::PushParams::default();
+    let p = d3fields_mppi::RolloutParams::default();
     entry!(out, "PushDynamics.load", {
         "step_length_m" => p.step_length,
         "max_substeps" => p.max_substeps,

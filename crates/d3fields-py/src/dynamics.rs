@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use d3fields_mppi::{PropNet, Push, PushDynamics, PushParams, RigidProjection, checkpoint};
+use d3fields_mppi::{PropNet, PushAction, PushDynamics, RigidProjection, RolloutParams, checkpoint};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
@@ -32,7 +32,7 @@ static SHIPPED: &[u8] = include_bytes!("../../d3fields-mppi/assets/push_dynamics
 #[derive(Debug, Clone)]
 pub struct PyPushDynamics {
     pub(crate) net: PropNet,
-    pub(crate) params: PushParams,
+    pub(crate) params: RolloutParams,
 }
 
 impl PyPushDynamics {
@@ -87,7 +87,7 @@ impl PyPushDynamics {
         pusher_height_m: Option<f32>,
         rigid: Option<bool>,
     ) -> PyResult<Self> {
-        let d = PushParams::default();
+        let d = RolloutParams::default();
         let step_length_m = step_length_m.unwrap_or(d.step_length);
         let max_substeps = max_substeps.unwrap_or(d.max_substeps);
         let pusher_height_m = pusher_height_m.unwrap_or(d.pusher_height);
@@ -113,7 +113,7 @@ impl PyPushDynamics {
         };
         Ok(Self {
             net,
-            params: PushParams { step_length: step_length_m, max_substeps, pusher_height: pusher_height_m, rigid },
+            params: RolloutParams { step_length: step_length_m, max_substeps, pusher_height: pusher_height_m, rigid },
         })
     }
 
@@ -135,7 +135,7 @@ impl PyPushDynamics {
         let k = convert::points(keypoints, "keypoints")?;
         let n = k.shape()[0];
         let ids = self::instance_ids(instance_ids, n)?;
-        let push = Push { start: xy(start, "start")?, end: xy(end, "end")? };
+        let push = PushAction { start: xy(start, "start")?, end: xy(end, "end")? };
         let mut out = k.as_slice()?.to_vec();
         if !out.iter().all(|v| v.is_finite()) {
             return Err(value_error("keypoints", "must be finite"));
@@ -183,7 +183,7 @@ impl PyPushDynamics {
 
     /// substeps(start, end) -> int: the number of sub-steps of a push.
     fn substeps(&self, start: &Bound<'_, PyAny>, end: &Bound<'_, PyAny>) -> PyResult<usize> {
-        let push = Push { start: xy(start, "start")?, end: xy(end, "end")? };
+        let push = PushAction { start: xy(start, "start")?, end: xy(end, "end")? };
         Ok(push.substeps(self.params.step_length, self.params.max_substeps))
     }
 

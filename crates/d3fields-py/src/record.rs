@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use d3fields_core::descriptor_provider::ColorImage;
-use d3fields_core::record::{LinkFrame, Push, Recorder, Replay};
+use d3fields_core::record::{LinkFrame, PushMark, Recorder, Replay};
 use nalgebra::Matrix4;
 use pyo3::prelude::*;
 
@@ -184,12 +184,12 @@ impl PyRecorder {
     /// — start and end points, world frame, metres.
     fn log_pushes(&mut self, py: Python<'_>, t_ns: u64, pushes: &Bound<'_, PyAny>) -> PyResult<()> {
         let p = convert::floats64(pushes, "pushes", &[Dim::Any("P"), Dim::Is(2), Dim::Is(3)])?;
-        let list: Vec<Push> = p
+        let list: Vec<PushMark> = p
             .as_slice()?
             .as_chunks::<6>()
             .0
             .iter()
-            .map(|r| Push { start_in_world: [r[0], r[1], r[2]], end_in_world: [r[3], r[4], r[5]] })
+            .map(|r| PushMark { start_in_world: [r[0], r[1], r[2]], end_in_world: [r[3], r[4], r[5]] })
             .collect();
         let rec = self.recorder()?;
         compute(py, || rec.log_pushes(t_ns, &list))?.to_py()

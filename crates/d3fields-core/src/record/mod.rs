@@ -23,7 +23,7 @@
 pub mod recorder;
 pub mod replay;
 
-pub use recorder::{LinkFrame, Push, Recorder};
+pub use recorder::{LinkFrame, PushMark, Recorder};
 pub use replay::Replay;
 
 /// The world frame id.

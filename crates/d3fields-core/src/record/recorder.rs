@@ -33,7 +33,7 @@ pub struct LinkFrame {
 /// A planned push: the end effector moves from `start` to `end` (world
 /// frame, metres).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Push {
+pub struct PushMark {
     /// Start point, world frame, metres.
     pub start_in_world: [f64; 3],
     /// End point, world frame, metres.
@@ -377,7 +377,7 @@ impl Recorder {
     }
 
     /// Logs planned pushes as arrows in `world` (entity `pushes`).
-    pub fn log_pushes(&mut self, t_ns: u64, pushes: &[Push]) -> Result<()> {
+    pub fn log_pushes(&mut self, t_ns: u64, pushes: &[PushMark]) -> Result<()> {
         let t = check_time(t_ns)?;
         let arrows = pushes
             .iter()

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use d3fields_core::descriptor_provider::color_descriptor;
 use d3fields_core::mesh::{MarchingCubes, MeshParams};
-use d3fields_core::record::{LinkFrame, Push, Recorder, Replay};
+use d3fields_core::record::{LinkFrame, PushMark, Recorder, Replay};
 use d3fields_core::synthetic::{RenderSpec, Tabletop};
 use d3fields_core::{Field, FieldParams, Grid, View};
 use nalgebra::Matrix4;
@@ -49,7 +49,7 @@ fn episode_round_trip() {
         .unwrap();
         rec.log_joint_states(t, &["j1", "j2"], &[0.1 * s as f64, -0.2]).unwrap();
         rec.log_keypoints(t, &mesh.positions_in_world[..5], 0.005, [0, 255, 0]).unwrap();
-        rec.log_pushes(t, &[Push { start_in_world: [0.0, 0.0, 0.05], end_in_world: [0.1, 0.0, 0.05] }]).unwrap();
+        rec.log_pushes(t, &[PushMark { start_in_world: [0.0, 0.0, 0.05], end_in_world: [0.1, 0.0, 0.05] }]).unwrap();
     }
     // Bad input is an error, not a panic.
     assert!(rec.log_point_cloud(t0, &mesh.positions_in_world, &[]).is_err());

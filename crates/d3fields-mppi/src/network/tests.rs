@@ -6,14 +6,14 @@ use super::config::NetworkConfig;
 use super::prop_net::PropNet;
 use super::record::Record;
 use super::scratch::Activations;
-use crate::graph::{GraphBatch, GraphBuilder, GraphParams, PusherShape, Scene};
+use crate::graph::{GraphBatch, GraphBuilder, GraphInput, GraphParams, PusherShape};
 
 fn batch(sizes: &[usize], params: GraphParams) -> GraphBatch {
     let objs: Vec<Vec<f32>> =
         sizes.iter().map(|&n| (0..n * 3).map(|i| 0.004 * (i % 7) as f32 + 0.001 * (i / 3) as f32).collect()).collect();
     let ids: Vec<Vec<u32>> = sizes.iter().map(|&n| vec![0; n]).collect();
-    let scenes: Vec<Scene> = (0..sizes.len())
-        .map(|k| Scene {
+    let scenes: Vec<GraphInput> = (0..sizes.len())
+        .map(|k| GraphInput {
             objects: &objs[k],
             instance_ids: &ids[k],
             pusher: [0.0; 3],

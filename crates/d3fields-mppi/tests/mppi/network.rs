@@ -2,9 +2,9 @@
 //! checkpoints and data sets.
 
 use d3fields_mppi::{
-    Activations, Dataset, GraphBatch, GraphBuilder, GraphFrame, GraphParams, NetworkConfig, OutputHead, PointLoss,
-    PropNet, PusherShape, Record, RolloutWorkspace, Scene, Sequence, SimdLevel, TURN_ARM_M, checkpoint, project_rigid,
-    rigid_fit, rollout_loss,
+    Activations, GraphBatch, GraphBuilder, GraphFrame, GraphInput, GraphParams, NetworkConfig, OutputHead, PointLoss,
+    PropNet, PushSequences, PusherShape, Record, RolloutWorkspace, Sequence, SimdLevel, TURN_ARM_M, checkpoint,
+    project_rigid, rigid_fit, rollout_loss,
 };
 use rand::{Rng, SeedableRng};
 
@@ -27,7 +27,7 @@ fn edges_match_brute_force() {
     let n = 120;
     let objects = random_points(&mut r, n, 0.08);
     let ids: Vec<u32> = (0..n).map(|i| (i % 3) as u32).collect();
-    let scene = Scene {
+    let scene = GraphInput {
         objects: &objects,
         instance_ids: &ids,
         pusher: [0.0, 0.0, 0.005],
@@ -91,7 +91,7 @@ fn edges_with_roots_match_brute_force() {
     let n = 90;
     let objects = random_points(&mut r, n, 0.05);
     let ids: Vec<u32> = (0..n).map(|i| [7u32, 2, 5][i % 3]).collect();
-    let scene = Scene {
+    let scene = GraphInput {
         objects: &objects,
         instance_ids: &ids,
         pusher: [0.0, 0.0, 0.005],
@@ -179,12 +179,12 @@ fn small_config() -> NetworkConfig {
 
 /// A tiny data set: one sequence of random keypoint targets, the pusher
 /// moving 1 cm along `+x` per frame.
-fn tiny_dataset(r: &mut rand_pcg::Pcg64Mcg, frames: usize) -> Dataset {
+fn tiny_dataset(r: &mut rand_pcg::Pcg64Mcg, frames: usize) -> PushSequences {
     tiny_dataset_pushed(r, frames, [0.01, 0.0])
 }
 
 /// [`tiny_dataset`] with the pusher moving by `step` per frame.
-fn tiny_dataset_pushed(r: &mut rand_pcg::Pcg64Mcg, frames: usize, step: [f32; 2]) -> Dataset {
+fn tiny_dataset_pushed(r: &mut rand_pcg::Pcg64Mcg, frames: usize, step: [f32; 2]) -> PushSequences {
     let n = 7;
     let mut keypoints = Vec::new();
     let base = random_points(r, n, 0.03);
@@ -193,7 +193,8 @@ fn tiny_dataset_pushed(r: &mut rand_pcg::Pcg64Mcg, frames: usize, step: [f32; 2]
     }
     let pusher: Vec<f32> =
         (0..frames).flat_map(|f| [-0.04 + step[0] * f as f32, 0.002 + step[1] * f as f32, 0.005]).collect();
-    Dataset::new(vec![Sequence { instance_ids: vec![0, 0, 0, 1, 1, 1, 1], keypoints, pusher, seed: 0 }]).expect("data")
+    PushSequences::new(vec![Sequence { instance_ids: vec![0, 0, 0, 1, 1, 1, 1], keypoints, pusher, seed: 0 }])
+        .expect("data")
 }
 
 /// The hand-written backward pass matches central finite differences of the
@@ -306,7 +307,8 @@ fn position_gradient_matches_finite_differences_for(head: OutputHead, frame: Gra
     let mut batch = GraphBatch::default();
     let mut acts = Activations::new(Record::Training);
     let mut eval = |objs: &[f32], acts: &mut Activations, batch: &mut GraphBatch| -> f64 {
-        let scene = Scene { objects: objs, instance_ids: &ids, pusher: [-0.02, 0.0, 0.005], pusher_displacement: push };
+        let scene =
+            GraphInput { objects: objs, instance_ids: &ids, pusher: [-0.02, 0.0, 0.005], pusher_displacement: push };
         builder.build(&[scene], batch).expect("build");
         let out = net.forward(batch, acts).expect("forward");
         out[..n * 3].iter().zip(&weights).map(|(o, w)| f64::from(o * w)).sum::<f64>() / 0.02
@@ -350,10 +352,10 @@ fn batched_forward_equals_separate_forwards() {
     let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
     let objs: Vec<Vec<f32>> = (0..5).map(|_| random_points(&mut r, 40, 0.05)).collect();
     let ids: Vec<u32> = (0..40).map(|i| (i / 20) as u32).collect();
-    let scenes: Vec<Scene> = objs
+    let scenes: Vec<GraphInput> = objs
         .iter()
         .enumerate()
-        .map(|(k, o)| Scene {
+        .map(|(k, o)| GraphInput {
             objects: o,
             instance_ids: &ids,
             pusher: [0.01 * k as f32, 0.0, 0.0],
@@ -522,7 +524,7 @@ fn push_frame_makes_predictions_turn_with_the_scene() {
                     })
                     .collect();
                 let start = turned(pusher, psi);
-                let scene = Scene {
+                let scene = GraphInput {
                     objects: &objs,
                     instance_ids: &ids,
                     pusher: [start[0] + shift[0], start[1] + shift[1], start[2]],
@@ -577,7 +579,7 @@ fn malformed_headings_are_errors() {
     let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
     let mut good = GraphBatch::default();
     let scene =
-        Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.01, 0.0] };
+        GraphInput { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.01, 0.0] };
     builder.build(&[scene, scene], &mut good).expect("build");
     assert_eq!(good.scene_heading.len(), 2);
     let mut acts = Activations::new(Record::Training);
@@ -631,7 +633,7 @@ fn planar_rigid_head_moves_each_instance_rigidly() {
     raw_net.params_mut().copy_from_slice(net.params());
     let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
     let mut batch = GraphBatch::default();
-    let scene = Scene {
+    let scene = GraphInput {
         objects: &objects,
         instance_ids: &ids,
         pusher: [-0.06, 0.0, 0.0],
@@ -683,7 +685,7 @@ fn malformed_roots_are_errors() {
     let mut builder = GraphBuilder::new(net.config().graph.clone()).expect("builder");
     let mut good = GraphBatch::default();
     let scene =
-        Scene { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.0, 0.0] };
+        GraphInput { objects: &objects, instance_ids: &ids, pusher: [0.0; 3], pusher_displacement: [0.01, 0.0, 0.0] };
     builder.build(&[scene], &mut good).expect("build");
     let mut acts = Activations::new(Record::Training);
     net.forward(&good, &mut acts).expect("a built batch is fine");
@@ -765,9 +767,9 @@ fn dataset_round_trip() {
         s.seed = 100 + k;
         seqs.push(s);
     }
-    let data = Dataset::new(seqs).expect("data");
+    let data = PushSequences::new(seqs).expect("data");
     let bytes = data.to_bytes().expect("bytes");
-    let back = Dataset::from_bytes(&bytes).expect("parse");
+    let back = PushSequences::from_bytes(&bytes).expect("parse");
     assert_eq!(back, data);
     for _ in 0..4 {
         assert_eq!(data.to_bytes().expect("bytes"), bytes, "the same data set gives the same bytes");
@@ -777,7 +779,7 @@ fn dataset_round_trip() {
     assert_eq!(train.len() + val.len(), 3);
     assert_eq!(val.len(), 1);
     let bad = Sequence { instance_ids: vec![0], keypoints: vec![0.0; 5], pusher: vec![0.0; 6], seed: 0 };
-    assert!(Dataset::new(vec![bad]).is_err());
+    assert!(PushSequences::new(vec![bad]).is_err());
 }
 
 /// The inference forward (fused edge pipeline on CPUs with FMA, blocked edge
@@ -788,10 +790,10 @@ fn inference_forward_equals_training_forward_bitwise() {
     let mut r = rng(9);
     let objs: Vec<Vec<f32>> = (0..3).map(|_| random_points(&mut r, 45, 0.04)).collect();
     let ids: Vec<u32> = (0..45).map(|i| (i / 15) as u32).collect();
-    let scenes: Vec<Scene> = objs
+    let scenes: Vec<GraphInput> = objs
         .iter()
         .enumerate()
-        .map(|(k, o)| Scene {
+        .map(|(k, o)| GraphInput {
             objects: o,
             instance_ids: &ids,
             pusher: [0.01 * k as f32 - 0.05, 0.0, 0.0],
@@ -831,8 +833,8 @@ fn chunked_inference_equals_whole_batch_forward_bitwise() {
         .collect();
     let objs: Vec<Vec<f32>> = sizes.iter().map(|&n| random_points(&mut r, n, 0.04)).collect();
     let ids: Vec<Vec<u32>> = sizes.iter().map(|&n| (0..n).map(|i| (i % 3) as u32).collect()).collect();
-    let scenes: Vec<Scene> = (0..128)
-        .map(|k| Scene {
+    let scenes: Vec<GraphInput> = (0..128)
+        .map(|k| GraphInput {
             objects: &objs[k],
             instance_ids: &ids[k],
             pusher: [0.02 * (k % 5) as f32 - 0.04, 0.01 * (k % 3) as f32, 0.0],
@@ -879,10 +881,10 @@ fn every_simd_level_matches_scalar_bitwise() {
     let mut r = rng(41);
     let objs: Vec<Vec<f32>> = (0..5).map(|_| random_points(&mut r, 40, 0.04)).collect();
     let ids: Vec<u32> = (0..40).map(|i| (i / 20) as u32).collect();
-    let scenes: Vec<Scene> = objs
+    let scenes: Vec<GraphInput> = objs
         .iter()
         .enumerate()
-        .map(|(k, o)| Scene {
+        .map(|(k, o)| GraphInput {
             objects: o,
             instance_ids: &ids,
             pusher: [0.01 * k as f32 - 0.03, 0.005 * k as f32, 0.0],

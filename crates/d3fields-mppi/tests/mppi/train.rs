@@ -1,9 +1,9 @@
 //! Training on a toy rigid-push data set, and planning with the learned model.
 
 use d3fields_mppi::{
-    AdamParams, Bounds, Covariance, Dataset, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, PointLoss, Progress,
-    PropNet, PushDynamics, PushParams, PusherShape, RigidProjection, RolloutWorkspace, Sequence, TrainParams, evaluate,
-    no_motion_loss, rollout_loss, train,
+    AdamParams, Bounds, Covariance, FnCost, GraphParams, Mppi, MppiParams, NetworkConfig, PointLoss, Progress, PropNet,
+    PushDynamics, PushSequences, PusherShape, RigidProjection, RolloutParams, RolloutWorkspace, Sequence, TrainParams,
+    evaluate, no_motion_loss, rollout_loss, train,
 };
 use rand::{Rng, SeedableRng};
 
@@ -65,7 +65,7 @@ fn toy_config() -> NetworkConfig {
 /// no-motion baseline.
 #[test]
 fn training_beats_no_motion_baseline() {
-    let data = Dataset::new((0..48).map(|s| toy_sequence(s, 8)).collect()).expect("data");
+    let data = PushSequences::new((0..48).map(|s| toy_sequence(s, 8)).collect()).expect("data");
     let mut net = PropNet::new(toy_config(), 1).expect("net");
     let params = TrainParams {
         epochs: 40,
@@ -99,7 +99,7 @@ fn training_beats_no_motion_baseline() {
 /// `evaluate` on the kept weights), not of the training loss's length.
 #[test]
 fn validation_steps_set_the_validation_rollout() {
-    let data = Dataset::new((0..24).map(|s| toy_sequence(s, 8)).collect()).expect("data");
+    let data = PushSequences::new((0..24).map(|s| toy_sequence(s, 8)).collect()).expect("data");
     let mut net = PropNet::new(toy_config(), 1).expect("net");
     let params = TrainParams {
         epochs: 4,
@@ -134,8 +134,8 @@ fn validation_steps_set_the_validation_rollout() {
 
 /// A few epochs on 24 toy sequences, validating on a quarter of them
 /// (split seed 7), with early stopping off.
-fn short_training(epochs: usize) -> (Dataset, TrainParams) {
-    let data = Dataset::new((0..24).map(|s| toy_sequence(s, 6)).collect()).expect("data");
+fn short_training(epochs: usize) -> (PushSequences, TrainParams) {
+    let data = PushSequences::new((0..24).map(|s| toy_sequence(s, 6)).collect()).expect("data");
     let params = TrainParams {
         epochs,
         batch_size: 4,
@@ -212,7 +212,8 @@ fn no_motion_loss_follows_the_penalty_formula() {
     let keypoints: Vec<f32> =
         (0..frames).flat_map(|f| [0.01 * f as f32, 0.0, 0.0, 0.05 + 0.02 * f as f32, 0.0, 0.0]).collect();
     let pusher: Vec<f32> = (0..frames).flat_map(|f| [-0.05 + 0.01 * f as f32, 0.0, 0.0]).collect();
-    let data = Dataset::new(vec![Sequence { instance_ids: vec![0, 0], keypoints, pusher, seed: 0 }]).expect("data");
+    let data =
+        PushSequences::new(vec![Sequence { instance_ids: vec![0, 0], keypoints, pusher, seed: 0 }]).expect("data");
     let windows = data.windows(&[0], 2);
     assert_eq!(windows.len(), 1);
     let (s, delta) = (0.02f64, 0.1f64);
@@ -251,7 +252,7 @@ fn mppi_plans_with_push_dynamics() {
         let dynamics = PushDynamics::new(
             net.clone(),
             vec![0; 25],
-            PushParams { step_length: 0.02, rigid: RigidProjection::PerInstance, ..Default::default() },
+            RolloutParams { step_length: 0.02, rigid: RigidProjection::PerInstance, ..Default::default() },
         )
         .expect("dynamics");
         // Move the square's centroid to x = 0.05.
@@ -281,7 +282,9 @@ fn mppi_plans_with_push_dynamics() {
     // Rigid projection keeps the square's shape: pairwise distances unchanged.
     let mut ws = <PushDynamics as d3fields_mppi::BatchDynamics>::workspace(a.dynamics(), 1);
     let mut x = x0.clone();
-    a.dynamics().apply(&mut ws, &mut x, &d3fields_mppi::Push { start: [-0.04, 0.0], end: [0.04, 0.0] }).expect("apply");
+    a.dynamics()
+        .apply(&mut ws, &mut x, &d3fields_mppi::PushAction { start: [-0.04, 0.0], end: [0.04, 0.0] })
+        .expect("apply");
     let d = |p: &[f32], i: usize, j: usize| (0..3).map(|k| (p[3 * i + k] - p[3 * j + k]).powi(2)).sum::<f32>().sqrt();
     for (i, j) in [(0, 24), (3, 17), (5, 9)] {
         assert!((d(&x, i, j) - d(&x0, i, j)).abs() < 1e-4);
@@ -295,11 +298,13 @@ fn mppi_plans_with_push_dynamics() {
 fn far_pushes_move_nothing() {
     let net = PropNet::new(NetworkConfig { hidden: 16, ..toy_config() }, 4).expect("net");
     let x0 = toy_sequence(6, 2).frame(0).to_vec();
-    let dynamics = PushDynamics::new(net, vec![0; 25], PushParams::default()).expect("dynamics");
+    let dynamics = PushDynamics::new(net, vec![0; 25], RolloutParams::default()).expect("dynamics");
     let mut ws = <PushDynamics as d3fields_mppi::BatchDynamics>::workspace(&dynamics, 1);
     let mut x = x0.clone();
-    dynamics.apply(&mut ws, &mut x, &d3fields_mppi::Push { start: [0.3, 0.3], end: [0.3, 0.4] }).expect("apply");
+    dynamics.apply(&mut ws, &mut x, &d3fields_mppi::PushAction { start: [0.3, 0.3], end: [0.3, 0.4] }).expect("apply");
     assert_eq!(x, x0);
-    dynamics.apply(&mut ws, &mut x, &d3fields_mppi::Push { start: [-0.04, 0.0], end: [0.04, 0.0] }).expect("apply");
+    dynamics
+        .apply(&mut ws, &mut x, &d3fields_mppi::PushAction { start: [-0.04, 0.0], end: [0.04, 0.0] })
+        .expect("apply");
     assert_ne!(x, x0);
 }

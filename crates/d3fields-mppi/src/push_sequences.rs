@@ -67,18 +67,18 @@ pub struct Window {
 
 /// A validated set of sequences.
 #[derive(Clone, Debug, PartialEq, Default)]
-pub struct Dataset {
+pub struct PushSequences {
     sequences: Vec<Sequence>,
 }
 
-impl Dataset {
+impl PushSequences {
     /// Checks and wraps `sequences` (consistent shapes, finite values, at least
     /// two frames each).
     ///
     /// ```
-    /// use d3fields_mppi::{Dataset, Sequence};
+    /// use d3fields_mppi::{PushSequences, Sequence};
     /// let s = Sequence { instance_ids: vec![0], keypoints: vec![0.0; 6], pusher: vec![0.0; 6], seed: 7 };
-    /// let data = Dataset::new(vec![s])?;
+    /// let data = PushSequences::new(vec![s])?;
     /// assert_eq!(data.seeds(), vec![7]);
     /// # Ok::<(), d3fields_mppi::Error>(())
     /// ```
@@ -160,7 +160,7 @@ impl Dataset {
         serialize_sorted(views, meta)
     }
 
-    /// Parses safetensors bytes written by [`Dataset::to_bytes`].
+    /// Parses safetensors bytes written by [`PushSequences::to_bytes`].
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let (_, meta) = SafeTensors::read_metadata(bytes)?;
         let meta = meta.metadata().clone().unwrap_or_default();
