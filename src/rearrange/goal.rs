@@ -94,6 +94,24 @@ pub fn render_goals(task: &TaskSpec, camera: &Camera, params: &RenderParams) -> 
         .collect()
 }
 
+/// The caller's goal views, or the task's rendered goal images from
+/// `camera` (with their renderings, for pictures).
+pub(super) fn goal_views_or_rendered(
+    task: &TaskSpec,
+    goal_views: Option<Vec<GoalView>>,
+    camera: &Camera,
+    params: &RenderParams,
+) -> Result<(Vec<GoalView>, Vec<Rendering>)> {
+    Ok(match goal_views {
+        Some(v) => (v, Vec::new()),
+        None => {
+            let rendered = render_goals(task, camera, params)?;
+            let renderings = rendered.iter().map(|g| g.rendering.clone()).collect();
+            (rendered.into_iter().map(|g| g.view).collect(), renderings)
+        }
+    })
+}
+
 /// The goal region of a debris goal view: the pixels its labels give its
 /// first `(label, object)` pair. The image's size must be the camera's.
 pub fn goal_region(view: &GoalView) -> Result<GoalRegion> {

@@ -1,6 +1,15 @@
 //! Zero-shot rearrangement end to end: a goal image → D³Fields keypoints and
 //! correspondence → MPPI over pushes through learned (or simulated) dynamics
 //! → Gen3 pushes in rapier, until the keypoints match the goal.
+//!
+//! The rooms: [`run_episode`] (`run.rs`) hands a task to its loop, the
+//! object tasks' (`episode.rs`) or debris' (`debris.rs`); both run the
+//! shared steps of `step.rs` (observe, plan, judge, execute, the progress
+//! stop) with their settings from `params.rs`, the networks of `model.rs`,
+//! the ground truth of `truth.rs` and the recording of `log.rs`, and report
+//! in the types of `report.rs`. Planning is `planner.rs` (with `hull.rs` and
+//! `avoidance.rs`, and the oracle of `oracle.rs`), goals `goal.rs`, tasks
+//! `task.rs`.
 
 mod avoidance;
 mod debris;
@@ -8,25 +17,32 @@ mod episode;
 mod error;
 mod goal;
 mod hull;
+mod log;
+mod model;
 mod oracle;
+mod params;
 mod planner;
+mod report;
+mod run;
+mod step;
 mod task;
+mod truth;
 
 pub use avoidance::{Avoidance, UNREACHABLE_RADIUS_M};
-pub use debris::{SHIPPED_DEBRIS_MODEL, shipped_debris_model};
-pub use episode::{
-    DynamicsChoice, EpisodeReport, PushRecord, RearrangeParams, SHIPPED_MODEL, StopReason, run_episode, shipped_model,
-};
 pub use error::{RearrangeError, Result};
 pub use goal::{
     Goal, GoalView, RenderedGoal, goal_cost, goal_region, ray_at_height, reference_camera, region_on_table,
     render_goals,
 };
 pub use hull::{convex_hull, signed_distance};
+pub use model::{SHIPPED_DEBRIS_MODEL, SHIPPED_MODEL, shipped_debris_model, shipped_model};
 pub use oracle::SimDynamics;
+pub use params::{DynamicsChoice, RearrangeParams};
 pub use planner::{
     Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost, debris_proposals, evaluate, plan_push, proposals,
 };
+pub use report::{EpisodeReport, PushRecord, StopReason};
+pub use run::run_episode;
 pub use task::{
     DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, GoalImageSpec, PlanarPose, Task, TaskObject,
     TaskSpec, WORKSPACE_M, debris_region_radius_m, wrap,

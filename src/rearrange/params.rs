@@ -1,0 +1,170 @@
+//! The settings of one rearrangement ([`RearrangeParams`]) and the dynamics
+//! the planner rolls pushes out with ([`DynamicsChoice`]).
+
+use d3fields_core::FieldParams;
+use d3fields_core::correspondence::CorrespondenceParams;
+use d3fields_core::keypoints::KeypointParams;
+use d3fields_core::tracking::TrackerParams;
+use d3fields_mppi::{PropNet, RigidProjection};
+use sim_rapier::{PushParams, RenderParams};
+
+use super::error::{RearrangeError, Result};
+use super::planner::PlannerParams;
+
+/// Which dynamics the planner rolls pushes out with.
+#[derive(Debug, Clone, Default)]
+pub enum DynamicsChoice {
+    /// The learned propagation network (the shipped model when `None`).
+    #[default]
+    Learned,
+    /// A given network.
+    Network(Box<PropNet>),
+    /// The oracle: copies of the simulator ([`super::SimDynamics`]).
+    Simulator,
+}
+
+impl DynamicsChoice {
+    /// `gnn` or `sim`, as the command line spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            DynamicsChoice::Learned | DynamicsChoice::Network(_) => "gnn",
+            DynamicsChoice::Simulator => "sim",
+        }
+    }
+}
+
+impl std::str::FromStr for DynamicsChoice {
+    type Err = RearrangeError;
+    /// `gnn` (the shipped model) or `sim` (the oracle).
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "gnn" => Ok(DynamicsChoice::Learned),
+            "sim" => Ok(DynamicsChoice::Simulator),
+            other => Err(RearrangeError::InvalidArgument {
+                argument: "dynamics",
+                reason: format!("expected \"gnn\" or \"sim\", got {other:?}"),
+            }),
+        }
+    }
+}
+
+/// Settings of one rearrangement.
+#[derive(Debug, Clone)]
+pub struct RearrangeParams {
+    /// The dynamics the planner uses.
+    pub dynamics: DynamicsChoice,
+    /// At most this many pushes.
+    pub push_budget: usize,
+    /// Stop when the goal cost's RMS error is below this, pixels.
+    pub stop_rms_px: f32,
+    /// Stop when the best push is predicted to lower the cost by less than
+    /// this fraction.
+    pub min_improvement: f32,
+    /// Re-plans (with `σ` widened by one more multiple each time) allowed
+    /// after a plan predicted too little improvement, before stopping.
+    pub patience: usize,
+    /// Stop when this many executed pushes in a row have not lowered the
+    /// measured goal cost (from the tracked keypoints) below `1 −
+    /// min_improvement` times the lowest one so far: the model keeps
+    /// promising what the scene does not do. 0 = never; objects only (the
+    /// debris loop stops on predictions). Default 3.
+    pub no_progress_pushes: usize,
+    /// During a push, the keypoints are tracked every this much pusher
+    /// travel, metres.
+    pub track_every_m: f64,
+    /// After a push, an object whose tracked keypoints lie on its observed
+    /// surface (valid, `|d| < 1 cm`, its label) less often than this
+    /// fraction is re-detected: fresh keypoints, matched to the goal again.
+    /// 0 turns re-detection off.
+    pub redetect_below: f32,
+    /// Whether the learned model's predictions are projected onto rigid
+    /// motions per object (default: yes; every task object is rigid).
+    pub rigid_projection: RigidProjection,
+    /// Success threshold of the ground-truth mean keypoint error, metres.
+    pub success_m: f64,
+    /// The planner.
+    pub planner: PlannerParams,
+    /// Rendering of the corner views and the goal images.
+    pub render: RenderParams,
+    /// The field.
+    pub field: FieldParams,
+    /// Keypoint sampling (the seed is offset by the object index).
+    pub keypoints: KeypointParams,
+    /// Tracking.
+    pub tracker: TrackerParams,
+    /// Goal correspondence (the instance is set per object).
+    pub correspondence: CorrespondenceParams,
+    /// The arm's push skill.
+    pub push: PushParams,
+    /// The region keypoints are sampled in, `(min, max)` corners, world, metres.
+    pub keypoint_bounds_m: ([f32; 3], [f32; 3]),
+    /// Debris task: the pusher tip's height above the table, metres (below
+    /// the 6 mm pieces' tops; `push.tip_height_m` is for objects).
+    pub debris_tip_height_m: f64,
+    /// Debris task: success when at least this fraction of the pieces lies
+    /// in the goal region (ground truth).
+    pub debris_success_fraction: f64,
+    /// Debris task: proposal sweeps start at up to this many outlying keypoints.
+    pub debris_anchors: usize,
+    /// Debris task: the region cost's margin, pixels of the reference camera
+    /// ([`d3fields_core::goal_region::GoalRegion::with_margin_px`]): the plan
+    /// aims at the region eroded by this much, so pieces end inside, not on
+    /// the border (12 px = 1.5 cm on the table).
+    pub debris_margin_px: f32,
+    /// Debris task: the longest push, metres (replaces
+    /// `planner.max_push_m`: a sweep crosses the patch and the region).
+    pub debris_max_push_m: f32,
+}
+
+impl RearrangeParams {
+    /// Whether a goal cost (pixels², mean over keypoints) has reached the
+    /// goal: its RMS error is at most [`Self::stop_rms_px`].
+    pub(super) fn goal_reached(&self, cost: f32) -> bool {
+        cost.max(0.0).sqrt() <= self.stop_rms_px
+    }
+
+    /// These settings planning with `dynamics`; the oracle, whose every
+    /// rollout is a full simulated push, also gets
+    /// [`PlannerParams::for_simulator`].
+    ///
+    /// ```
+    /// use d3fields::rearrange::{DynamicsChoice, RearrangeParams};
+    /// let p = RearrangeParams::default().with_dynamics("sim".parse().unwrap());
+    /// assert_eq!((p.dynamics.name(), p.planner.samples), ("sim", 8));
+    /// ```
+    pub fn with_dynamics(self, dynamics: DynamicsChoice) -> Self {
+        let planner =
+            if matches!(dynamics, DynamicsChoice::Simulator) { self.planner.for_simulator() } else { self.planner };
+        Self { dynamics, planner, ..self }
+    }
+}
+
+impl Default for RearrangeParams {
+    fn default() -> Self {
+        Self {
+            dynamics: DynamicsChoice::Learned,
+            push_budget: 15,
+            stop_rms_px: 8.0,
+            min_improvement: 0.01,
+            patience: 2,
+            no_progress_pushes: 3,
+            track_every_m: 0.01,
+            redetect_below: 0.5,
+            rigid_projection: RigidProjection::PerInstance,
+            success_m: 0.02,
+            planner: PlannerParams::default(),
+            render: RenderParams::default(),
+            field: FieldParams::default(),
+            keypoints: KeypointParams::default(),
+            tracker: TrackerParams::default(),
+            correspondence: CorrespondenceParams { scale: 20.0, ..CorrespondenceParams::default() },
+            push: PushParams::default(),
+            keypoint_bounds_m: ([-0.45, -0.38, 0.0], [0.42, 0.38, 0.2]),
+            debris_tip_height_m: 0.003,
+            debris_success_fraction: 0.8,
+            debris_anchors: 12,
+            debris_max_push_m: 0.3,
+            debris_margin_px: 12.0,
+        }
+    }
+}

@@ -1,0 +1,33 @@
+//! One rearrangement, whatever the task: checks the settings and hands the
+//! task to its loop (the object tasks' in [`super::episode`], debris' in
+//! [`super::debris`]).
+
+use d3fields_core::record::Recorder;
+
+use super::debris::run_debris_episode;
+use super::episode::run_object_episode;
+use super::error::{RearrangeError, Result};
+use super::goal::GoalView;
+use super::params::RearrangeParams;
+use super::report::EpisodeReport;
+use super::task::{Task, TaskSpec};
+
+/// Runs one rearrangement of `task`. `goal_views` replaces the rendered goal
+/// images (e.g. descriptor maps from a foundation model); `recorder` receives
+/// views, keypoints, goal points, the considered and chosen pushes, and the
+/// arm's joint states.
+pub fn run_episode(
+    task: &TaskSpec,
+    params: &RearrangeParams,
+    goal_views: Option<Vec<GoalView>>,
+    recorder: Option<&mut Recorder>,
+) -> Result<EpisodeReport> {
+    if params.push_budget == 0 {
+        return Err(RearrangeError::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
+    }
+    if task.task == Task::Debris {
+        run_debris_episode(task, params, goal_views, recorder)
+    } else {
+        run_object_episode(task, params, goal_views, recorder)
+    }
+}
