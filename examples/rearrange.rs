@@ -215,7 +215,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             100.0 * a,
             100.0 * b,
             task.goal_radius_m * 1e3,
-            100.0 * params.debris_success_fraction,
+            100.0 * params.debris.success_fraction,
             report.final_planar_error.first().map_or(f64::NAN, |e| e.0 * 1e3)
         );
     } else {

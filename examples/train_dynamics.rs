@@ -68,7 +68,7 @@
 //! `--debris` trains the debris task's model instead: 400 scenes of 100–300
 //! pieces pushed by the debris task's paddle (`DEBRIS_PUSHER_WIDTH_M` wide,
 //! `2 · DEBRIS_PUSHER_RADIUS_M` thick, held across the push) 3 mm above the
-//! table (`RearrangeParams::debris_tip_height_m`), no instance roots, world-frame
+//! table (`DebrisParams::tip_height_m`), no instance roots, world-frame
 //! features, at most 40 epochs, written to
 //! `crates/d3fields-mppi/assets/debris_dynamics.safetensors`, wherever the flag
 //! stands: the other flags change that recipe (`--model X --debris` writes X).

@@ -12,7 +12,7 @@ use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimEr
 use super::error::{PushDataError, Result};
 use super::pusher::{PusherKind, front_reach_m};
 use super::seeded::SplitMix;
-use crate::rearrange::RearrangeParams;
+use crate::rearrange::DebrisParams;
 
 /// The object categories of the objects' data set, cycled by scene index.
 pub const OBJECT_CATEGORIES: [Category; 4] = [Category::Box, Category::TBlock, Category::Shoe, Category::Mug];
@@ -211,8 +211,7 @@ pub fn generate_push(seed: u64, category: Category, push_length_m: f64, fixed: O
             scene.keypoints_in_world(1, &keypoints_in_object)
         }
     };
-    let tip_height_m =
-        if debris { RearrangeParams::default().debris_tip_height_m } else { PushParams::default().tip_height_m };
+    let tip_height_m = if debris { DebrisParams::default().tip_height_m } else { PushParams::default().tip_height_m };
     let params = PushParams { vertical_speed_m_s: 0.3, return_to: None, tip_height_m, ..PushParams::default() };
     let substeps = (length / SUBSTEP_M).ceil().max(1.0) as usize;
     let mut redraws = Vec::new();

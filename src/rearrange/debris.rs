@@ -5,7 +5,7 @@
 //! keypoints are sampled afresh on the debris instance's observed surface.
 //! The cost is the region cost of [`GoalRegion`] in the reference camera —
 //! the mean squared pixel distance of the keypoints' projections to the
-//! region eroded by [`RearrangeParams::debris_margin_px`],
+//! region eroded by [`DebrisParams::margin_px`](super::DebrisParams::margin_px),
 //! zero inside it — so no correspondence is needed. Pushes are planned
 //! as for objects ([`plan_push`], the steps shared in [`super::step`]) from
 //! [`debris_proposals`] (sweeps of the outlying keypoints toward the region's
@@ -15,12 +15,12 @@
 //! and `2 ·` [`DEBRIS_PUSHER_RADIUS_M`](super::DEBRIS_PUSHER_RADIUS_M) (2 cm)
 //! thick instead of the object tasks' round rod, its face held across every
 //! push; its bottom runs
-//! [`RearrangeParams::debris_tip_height_m`] above the
+//! [`DebrisParams::tip_height_m`](super::DebrisParams::tip_height_m) above the
 //! table, below the pieces' tops; pushes start with the whole face clear of
 //! every piece.
 //!
 //! Success, from the simulator's ground truth: at least
-//! [`RearrangeParams::debris_success_fraction`]
+//! [`DebrisParams::success_fraction`](super::DebrisParams::success_fraction)
 //! of the pieces' centres lie within the task's disc (for goal views the
 //! caller gives, the disc of the region's area at its centroid on the table).
 //! The reported error is the pieces' mean distance outside the disc, metres
@@ -67,14 +67,14 @@ pub(super) fn run_debris_episode(
     let view = views
         .first()
         .ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
-    let region: GoalRegion = goal_region(view)?.with_margin_px(params.debris_margin_px)?;
+    let region: GoalRegion = goal_region(view)?.with_margin_px(params.debris.margin_px)?;
     let (centre_xy, radius_m) = region_on_table(&region, 0.0).ok_or_else(|| RearrangeError::InvalidArgument {
         argument: "views",
         reason: "the goal region's rays miss the table".into(),
     })?;
     // Sweeps start at keypoints outside the eroded region the cost aims at.
     let radius_px = (region.area_px() as f64 / std::f64::consts::PI).sqrt();
-    let aim_radius_m = radius_m * (1.0 - params.debris_margin_px as f64 / radius_px).max(0.2);
+    let aim_radius_m = radius_m * (1.0 - params.debris.margin_px as f64 / radius_px).max(0.2);
     let o = task
         .objects
         .first()
@@ -107,7 +107,7 @@ pub(super) fn run_debris_episode(
             rigid: RigidProjection::None,
             ..RolloutParams::default()
         },
-        push_params: PushParams { tip_height_m: params.debris_tip_height_m, ..params.push.clone() },
+        push_params: PushParams { tip_height_m: params.debris.tip_height_m, ..params.push.clone() },
         pusher_radius_m,
         pusher_half_width_m,
         region,
@@ -133,7 +133,7 @@ pub(super) fn run_debris_episode(
         final_planar_error: vec![((centroid.x - truth.centre_xy[0]).hypot(centroid.y - truth.centre_xy[1]), 0.0)],
         redetections: 0,
         unreachable_attempts: avoid.unreachable_xy.len(),
-        success: final_fraction >= params.debris_success_fraction,
+        success: final_fraction >= params.debris.success_fraction,
         initial_fraction_inside: Some(initial_fraction),
         final_fraction_inside: Some(final_fraction),
         initial_cost,
@@ -187,7 +187,7 @@ impl TaskLoop for DebrisLoop<'_> {
         let n = self.state.len() / 3;
         let dynamics = PushDynamics::new(self.net.clone(), vec![0; n], self.model_params.clone())?;
         let planner = PlannerParams {
-            max_push_m: self.params.debris_max_push_m,
+            max_push_m: self.params.debris.max_push_m,
             // The pusher comes down clear of every piece.
             clearance_m: attempt.clearance_m.max(self.pusher_radius_m + 0.01),
             pusher_half_width_m: self.pusher_half_width_m,
@@ -198,7 +198,7 @@ impl TaskLoop for DebrisLoop<'_> {
             self.centre_xy,
             self.aim_radius_m,
             self.pusher_radius_m,
-            self.params.debris_anchors,
+            self.params.debris.anchors,
             &planner,
         );
         if proposals.is_empty() {

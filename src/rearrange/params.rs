@@ -1,5 +1,6 @@
-//! The settings of one rearrangement ([`RearrangeParams`]) and the dynamics
-//! the planner rolls pushes out with ([`DynamicsChoice`]).
+//! The settings of one rearrangement: [`RearrangeParams`] (with the debris
+//! task's own settings in [`DebrisParams`]) and the dynamics the planner
+//! rolls pushes out with ([`DynamicsChoice`]).
 
 use d3fields_core::FieldParams;
 use d3fields_core::correspondence::CorrespondenceParams;
@@ -98,22 +99,8 @@ pub struct RearrangeParams {
     pub push: PushParams,
     /// The region keypoints are sampled in, `(min, max)` corners, world, metres.
     pub keypoint_bounds_m: ([f32; 3], [f32; 3]),
-    /// Debris task: the pusher tip's height above the table, metres (below
-    /// the 6 mm pieces' tops; `push.tip_height_m` is for objects).
-    pub debris_tip_height_m: f64,
-    /// Debris task: success when at least this fraction of the pieces lies
-    /// in the goal region (ground truth).
-    pub debris_success_fraction: f64,
-    /// Debris task: proposal sweeps start at up to this many outlying keypoints.
-    pub debris_anchors: usize,
-    /// Debris task: the region cost's margin, pixels of the reference camera
-    /// ([`d3fields_core::goal_region::GoalRegion::with_margin_px`]): the plan
-    /// aims at the region eroded by this much, so pieces end inside, not on
-    /// the border (12 px = 1.5 cm on the table).
-    pub debris_margin_px: f32,
-    /// Debris task: the longest push, metres (replaces
-    /// `planner.max_push_m`: a sweep crosses the patch and the region).
-    pub debris_max_push_m: f32,
+    /// The debris task's own settings.
+    pub debris: DebrisParams,
 }
 
 impl RearrangeParams {
@@ -160,11 +147,41 @@ impl Default for RearrangeParams {
             correspondence: CorrespondenceParams { scale: 20.0, ..CorrespondenceParams::default() },
             push: PushParams::default(),
             keypoint_bounds_m: ([-0.45, -0.38, 0.0], [0.42, 0.38, 0.2]),
-            debris_tip_height_m: 0.003,
-            debris_success_fraction: 0.8,
-            debris_anchors: 12,
-            debris_max_push_m: 0.3,
-            debris_margin_px: 12.0,
+            debris: DebrisParams::default(),
         }
+    }
+}
+
+/// Settings of the debris task only ([`RearrangeParams::debris`]).
+///
+/// ```
+/// use d3fields::rearrange::{DebrisParams, RearrangeParams};
+/// let p = RearrangeParams { debris: DebrisParams { anchors: 6, ..DebrisParams::default() }, ..RearrangeParams::default() };
+/// assert_eq!((p.debris.anchors, p.debris.success_fraction), (6, 0.8));
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct DebrisParams {
+    /// The pusher's bottom height above the table, metres (below the 6 mm
+    /// pieces' tops; [`RearrangeParams::push`]'s `tip_height_m` is for
+    /// objects).
+    pub tip_height_m: f64,
+    /// Success when at least this fraction of the pieces lies in the goal
+    /// region (ground truth).
+    pub success_fraction: f64,
+    /// Proposal sweeps start at up to this many outlying keypoints.
+    pub anchors: usize,
+    /// The region cost's margin, pixels of the reference camera
+    /// ([`d3fields_core::goal_region::GoalRegion::with_margin_px`]): the plan
+    /// aims at the region eroded by this much, so pieces end inside, not on
+    /// the border (12 px = 1.5 cm on the table).
+    pub margin_px: f32,
+    /// The longest push, metres (replaces `planner.max_push_m`: a sweep
+    /// crosses the patch and the region).
+    pub max_push_m: f32,
+}
+
+impl Default for DebrisParams {
+    fn default() -> Self {
+        Self { tip_height_m: 0.003, success_fraction: 0.8, anchors: 12, margin_px: 12.0, max_push_m: 0.3 }
     }
 }

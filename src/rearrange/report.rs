@@ -91,7 +91,7 @@ pub struct EpisodeReport {
     /// avoided afterwards, see [`super::Avoidance`]).
     pub unreachable_attempts: usize,
     /// Whether `final_error_m ≤ success_m` (debris: whether
-    /// `final_fraction_inside ≥ debris_success_fraction`).
+    /// `final_fraction_inside ≥ debris.success_fraction`).
     pub success: bool,
     /// Debris: the fraction of pieces in the goal region at the start
     /// (ground truth); `None` for objects.

@@ -191,7 +191,7 @@ fn two_debris_pushes_gather_pieces_into_the_region() {
     assert!(after >= before + 0.05, "inside {before:.2} → {after:.2}");
     assert!(report.final_error_m <= 0.85 * report.initial_error_m);
     assert!(report.final_cost < report.initial_cost);
-    assert_eq!(report.success, after >= params.debris_success_fraction);
+    assert_eq!(report.success, after >= params.debris.success_fraction);
     // The oracle is refused with a reason.
     let e =
         run_episode(&task, &params.clone().with_dynamics(d3fields::rearrange::DynamicsChoice::Simulator), None, None)
