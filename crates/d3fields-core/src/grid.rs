@@ -2,6 +2,11 @@
 
 use crate::error::{Error, Result};
 
+/// The most nodes [`Grid::new`] accepts (2²⁸ ≈ 268 M: about 8 GB once the
+/// points, the field and the marching-cubes workspace are allocated).
+/// Larger volumes go through the sparse [`crate::BlockGrid`].
+pub const MAX_DENSE_NODES: usize = 1 << 28;
+
 /// An axis-aligned regular grid: `dims[a]` nodes along axis `a` at
 /// `min[a] + i·step`, covering `[min, max)` like `numpy.arange` (the reference
 /// implementation's convention). Flattened with x fastest:
@@ -17,7 +22,8 @@ pub struct Grid {
 }
 
 impl Grid {
-    /// The grid covering `[min, max)` at `step`.
+    /// The grid covering `[min, max)` at `step`; an error if it would have
+    /// more than [`MAX_DENSE_NODES`] nodes.
     ///
     /// ```
     /// use d3fields_core::Grid;
@@ -26,6 +32,32 @@ impl Grid {
     /// assert_eq!(g.dims, [200, 175, 55]);
     /// ```
     pub fn new(min: [f32; 3], max: [f32; 3], step: f32) -> Result<Self> {
+        let grid = Self::lattice(min, max, step)?;
+        if grid.dims.iter().map(|&n| n as u128).product::<u128>() > MAX_DENSE_NODES as u128 {
+            let [nx, ny, nz] = grid.dims;
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "step",
+                reason: format!(
+                    "a dense grid of [{}, {}, {}]–[{}, {}, {}] m at {step} m would need {nx} × {ny} × {nz} = {} nodes, \
+                     more than {MAX_DENSE_NODES}; use a coarser step, smaller bounds, or the sparse BlockGrid",
+                    min[0],
+                    min[1],
+                    min[2],
+                    max[0],
+                    max[1],
+                    max[2],
+                    nx as u128 * ny as u128 * nz as u128
+                ),
+            });
+        }
+        Ok(grid)
+    }
+
+    /// The grid covering `[min, max)` at `step` without the total node cap of
+    /// [`Grid::new`] (each axis is still capped at 10⁵ nodes): the lattice a
+    /// [`crate::BlockGrid`] allocates blocks in, never materialised whole.
+    pub fn lattice(min: [f32; 3], max: [f32; 3], step: f32) -> Result<Self> {
         if !(step.is_finite() && step > 0.0) {
             return Err(Error::InvalidValue {
                 location: String::new(),
@@ -48,7 +80,7 @@ impl Grid {
                 return Err(Error::InvalidValue {
                     location: String::new(),
                     argument: "step",
-                    reason: format!("axis {a} would have {n} nodes"),
+                    reason: format!("axis {a} would have {n} nodes (at most 100000)"),
                 });
             }
             dims[a] = (n as usize).max(1);

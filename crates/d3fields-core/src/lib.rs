@@ -17,6 +17,8 @@
 
 pub mod adam;
 pub mod association;
+pub mod block_grid;
+pub mod bounds;
 pub mod camera;
 pub mod correspondence;
 #[cfg(all(feature = "png", feature = "npy"))]
@@ -41,6 +43,8 @@ pub mod synthetic;
 pub mod tracking;
 pub mod view;
 
+pub use block_grid::{BlockGrid, BlockParams};
+pub use bounds::{Bounds, BoundsParams};
 pub use camera::{Camera, Intrinsics};
 pub use error::{Error, Result};
 pub use field::{Cotangents, Field, Geometry, QueryOutputs, Samples};

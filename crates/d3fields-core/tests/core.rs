@@ -17,5 +17,6 @@ mod core {
     #[cfg(feature = "mcap")]
     pub mod record;
     pub mod scenes;
+    pub mod sparse;
     pub mod tracking;
 }

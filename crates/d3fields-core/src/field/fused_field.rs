@@ -132,6 +132,20 @@ impl Field {
                 reason: format!("must be finite and ≥ 0, got {}", params.delta),
             });
         }
+        let depth_range_ok = params.min_depth_m.is_finite()
+            && params.min_depth_m >= 0.0
+            && !params.max_depth_m.is_nan()
+            && params.max_depth_m > params.min_depth_m;
+        if !depth_range_ok {
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "max_depth_m",
+                reason: format!(
+                    "the depth range needs 0 ≤ min_depth_m < max_depth_m, got [{}, {}]",
+                    params.min_depth_m, params.max_depth_m
+                ),
+            });
+        }
         let first = views.first().ok_or(Error::NoViews)?;
         if views.len() > MAX_VIEWS {
             return Err(Error::InvalidValue {
@@ -167,7 +181,7 @@ impl Field {
             }
         }
         let kernels = views.iter().map(ViewKernel::new).collect();
-        let depths_rel = views.iter().map(relative_depth).collect();
+        let depths_rel = views.iter().map(|v| relative_depth(v, &params)).collect();
         Ok(Self { views, params, kernels, depths_rel, channels, instances, has_color, simd: SimdLevel::detect() })
     }
 

@@ -6,6 +6,7 @@
 
 pub(crate) mod accumulate;
 pub mod backward;
+mod block_geometry;
 pub(crate) mod describe;
 mod fused_field;
 pub mod geometry;

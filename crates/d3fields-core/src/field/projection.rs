@@ -96,9 +96,9 @@ pub(crate) struct Term {
 }
 
 /// The image of `r' − t_z` read by the kernels (NaN = no reading).
-pub(crate) fn relative_depth(view: &View) -> Vec<f32> {
+pub(crate) fn relative_depth(view: &View, params: &FieldParams) -> Vec<f32> {
     let t_z = view.camera().translation().z;
-    view.depth_m().iter().map(|&d| if d.is_finite() && d > 0.0 { (d as f64 - t_z) as f32 } else { f32::NAN }).collect()
+    view.depth_m().iter().map(|&d| if params.is_reading(d) { (d as f64 - t_z) as f32 } else { f32::NAN }).collect()
 }
 
 #[inline]

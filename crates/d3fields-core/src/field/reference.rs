@@ -6,7 +6,8 @@
 //!
 //! ```text
 //! x_c  = T_i x,          r_i = z of x_c,         u_i = π(K_i x_c)
-//! r'_i = depth_i(u_i)                            (no reading outside the image)
+//! r'_i = depth_i(u_i)                            (no reading outside the image, or
+//!                                                 outside [min_depth_m, max_depth_m])
 //! d_i  = r'_i − r_i                              (> 0 in front of the surface)
 //! v_i  = 1  iff  r'_i exists, r_i > 1e-4 and d_i > −μ,   else 0
 //! w_i  = exp( min(μ − |d_i|, 0) / μ )
@@ -73,20 +74,21 @@ pub fn view_term(view: &View, params: &FieldParams, x: [f64; 3]) -> ViewTerm {
     let k = cam.intrinsics();
     let r = xc.z;
     let uv = [k.fx * xc.x / r + k.cx, k.fy * xc.y / r + k.cy];
-    let depth = if r > 1e-4 { read_depth(view, params.depth_interp, uv) } else { None };
+    let depth = if r > 1e-4 { read_depth(view, params, uv) } else { None };
     let d = depth.map_or(0.0, |dep| dep - r);
     let visible = depth.is_some() && d > -params.mu;
     let w = (f64::min(params.mu - d.abs(), 0.0) / params.mu).exp();
     ViewTerm { r, uv, depth, d, visible, w }
 }
 
-/// A depth reading: finite and positive.
-fn reading(depth_m: f32) -> Option<f64> {
-    (depth_m.is_finite() && depth_m > 0.0).then_some(depth_m as f64)
+/// A depth reading: finite, positive and within the depth range.
+fn reading(params: &FieldParams, depth_m: f32) -> Option<f64> {
+    params.is_reading(depth_m).then_some(depth_m as f64)
 }
 
-/// The depth of `view` at pixel coordinates `uv`, if there is a reading.
-pub fn read_depth(view: &View, interp: DepthInterp, uv: [f64; 2]) -> Option<f64> {
+/// The depth of `view` at pixel coordinates `uv`, if there is a reading
+/// (with `params.depth_interp`, within `params`' depth range).
+pub fn read_depth(view: &View, params: &FieldParams, uv: [f64; 2]) -> Option<f64> {
     let k = view.camera().intrinsics();
     let (w, h) = (k.width as f64, k.height as f64);
     let depth = view.depth_m();
@@ -94,13 +96,13 @@ pub fn read_depth(view: &View, interp: DepthInterp, uv: [f64; 2]) -> Option<f64>
     if !(u.is_finite() && v.is_finite()) {
         return None;
     }
-    match interp {
+    match params.depth_interp {
         DepthInterp::Nearest => {
             let (pu, pv) = ((u + 0.5).floor(), (v + 0.5).floor());
             if pu < 0.0 || pv < 0.0 || pu > w - 1.0 || pv > h - 1.0 {
                 return None;
             }
-            reading(depth[pv as usize * k.width + pu as usize])
+            reading(params, depth[pv as usize * k.width + pu as usize])
         }
         DepthInterp::Bilinear => {
             if u < 0.0 || v < 0.0 || u > w - 1.0 || v > h - 1.0 {
@@ -109,10 +111,10 @@ pub fn read_depth(view: &View, interp: DepthInterp, uv: [f64; 2]) -> Option<f64>
             let (u0, a) = cell_floor(u, k.width);
             let (v0, b) = cell_floor(v, k.height);
             let (u1, v1) = ((u0 + 1).min(k.width - 1), (v0 + 1).min(k.height - 1));
-            let d00 = reading(depth[v0 * k.width + u0])?;
-            let d01 = reading(depth[v0 * k.width + u1])?;
-            let d10 = reading(depth[v1 * k.width + u0])?;
-            let d11 = reading(depth[v1 * k.width + u1])?;
+            let d00 = reading(params, depth[v0 * k.width + u0])?;
+            let d01 = reading(params, depth[v0 * k.width + u1])?;
+            let d10 = reading(params, depth[v1 * k.width + u0])?;
+            let d11 = reading(params, depth[v1 * k.width + u1])?;
             Some((1.0 - b) * ((1.0 - a) * d00 + a * d01) + b * ((1.0 - a) * d10 + a * d11))
         }
     }

@@ -153,8 +153,8 @@ pub struct MarchingCubes {
     used: Vec<u32>,
 }
 
-const INSIDE: u8 = 1;
-const VALID: u8 = 2;
+pub(crate) const INSIDE: u8 = 1;
+pub(crate) const VALID: u8 = 2;
 
 impl MarchingCubes {
     /// An extractor with an empty workspace (it grows on first use).
@@ -398,7 +398,7 @@ impl MarchingCubes {
 
 /// The 12 cube edges as (lower corner, axis); corner `c` sits at offset
 /// `(c & 1, (c >> 1) & 1, (c >> 2) & 1)`.
-const EDGES: [(u8, u8); 12] = {
+pub(crate) const EDGES: [(u8, u8); 12] = {
     let mut e = [(0u8, 0u8); 12];
     let mut n = 0;
     let mut axis = 0;
@@ -435,9 +435,9 @@ const SPREAD: [u8; 16] = {
 
 /// One case of the table: up to 10 triangles of cube-edge indices.
 #[derive(Debug, Clone, Copy)]
-struct Case {
-    triangles: [[u8; 3]; 10],
-    len: u8,
+pub(crate) struct Case {
+    pub(crate) triangles: [[u8; 3]; 10],
+    pub(crate) len: u8,
 }
 
 fn edge_index(a: usize, b: usize) -> usize {
@@ -447,7 +447,7 @@ fn edge_index(a: usize, b: usize) -> usize {
 }
 
 /// The case table, generated once (see the module documentation).
-fn case_table() -> &'static [Case; 256] {
+pub(crate) fn case_table() -> &'static [Case; 256] {
     static TABLE: OnceLock<[Case; 256]> = OnceLock::new();
     TABLE.get_or_init(|| std::array::from_fn(build_case))
 }
