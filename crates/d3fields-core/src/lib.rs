@@ -37,6 +37,7 @@ pub mod pca;
 pub mod ply;
 #[cfg(feature = "mcap")]
 pub mod record;
+pub mod room;
 pub mod simd;
 pub mod so3;
 pub mod synthetic;

@@ -16,6 +16,7 @@ mod core {
     pub mod pca;
     #[cfg(feature = "mcap")]
     pub mod record;
+    pub mod room;
     pub mod scenes;
     pub mod sparse;
     pub mod tracking;
