@@ -25,10 +25,15 @@ Descriptors:
 * otherwise (``--data`` without DINOv2): the core's colour stand-in
   (10 × 10-pixel mean colours; not semantic).
 
-The field's zero level set is extracted by marching cubes on a grid of
-``--step`` metres over ``--bounds``; its vertices are coloured by a PCA of
-their descriptors (fitted on the foreground vertices when there are labels,
-on all vertices otherwise) and written as a binary PLY.
+The field's zero level set is extracted by marching cubes on a lattice of
+``--step`` metres over ``--bounds`` (evaluated only in blocks around the
+readings). With ``--data`` and no ``--bounds``, the bounds are the data's:
+the box of the depth readings (up to ``--max-depth`` metres, if given) grown
+by μ + one step, so a recording needs no hand-measured workspace; without
+``--data`` they default to the simulator's table top. The vertices are
+coloured by a PCA of their descriptors (fitted on the foreground vertices
+when there are labels, on all vertices otherwise) and written as a binary
+PLY.
 """
 
 from __future__ import annotations
@@ -57,7 +62,10 @@ def parse_args(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     p.add_argument("--device", default="cpu")
     p.add_argument("--workdir", type=Path, default=Path("out/fuse_dinov2"), help="where the simulator's frame is written")
     p.add_argument("--out", type=Path, default=Path("out/fuse_dinov2.ply"))
-    p.add_argument("--bounds", type=float, nargs=6, default=DEFAULT_BOUNDS, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"), help="metres")
+    p.add_argument("--bounds", type=float, nargs=6, default=None, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
+                   help="metres (default: the data's bounds with --data, else the simulator's table top)")
+    p.add_argument("--max-depth", type=float, default=None,
+                   help="ignore depth readings farther than this, metres (default: none ignored)")
     p.add_argument("--step", type=float, default=0.008, help="grid step, metres")
     p.add_argument("--mu", type=float, default=0.02, help="truncation distance, metres")
     p.add_argument("--seed", type=int, default=0, help="simulator scene seed")
@@ -116,12 +124,23 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("descriptors: the simulator's synthetic descriptors (torch/DINOv2 not used)")
     t1 = time.perf_counter()
 
-    field = d3fields.Field(views, mu=args.mu)
-    bounds = np.array(args.bounds, dtype=np.float32).reshape(2, 3)
+    field = d3fields.Field(views, mu=args.mu, max_depth_m=args.max_depth)
+    if args.bounds is not None:
+        bounds: Optional[np.ndarray] = np.array(args.bounds, dtype=np.float32).reshape(2, 3)
+    elif args.data is not None:
+        bounds = None  # the data's bounds
+    else:
+        bounds = np.array(DEFAULT_BOUNDS, dtype=np.float32).reshape(2, 3)
     mesh = field.mesh(bounds, args.step)
     t2 = time.perf_counter()
+    lo, hi = mesh.bounds
+    print(
+        f"bounds ({'given' if bounds is not None else 'the data'}): "
+        f"[{lo[0]:.3f}, {lo[1]:.3f}, {lo[2]:.3f}] - [{hi[0]:.3f}, {hi[1]:.3f}, {hi[2]:.3f}] m, "
+        f"{mesh.blocks} blocks, {mesh.nodes_evaluated} nodes evaluated"
+    )
     if mesh.num_vertices == 0:
-        raise SystemExit("the mesh is empty: check --bounds and the cameras")
+        raise SystemExit(f"the mesh is empty: {mesh.empty_reason}")
     foreground = mesh.instances > 0
     if foreground.sum() >= 3:
         pca = d3fields.Pca.fit(mesh.features, mesh.instances)

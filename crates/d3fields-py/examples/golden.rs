@@ -69,7 +69,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     f32s(&out.join("grad_p.npy"), &[n, m], &grad_p)?;
     f32s(&out.join("grad_x.npy"), &[n, 3], grad_x.as_flattened())?;
     // The mesh of the same field on the same grid (`Field.mesh(GOLDEN_BOUNDS,
-    // GOLDEN_STEP)` in Python, default normals, features and masks).
+    // GOLDEN_STEP, dense=True)` in Python, default normals, features and masks).
     let grid = Grid::new(BOUNDS_MIN, BOUNDS_MAX, STEP)?;
     let mesh = MarchingCubes::new().extract(&grid, &s.d, &s.valid, &MeshParams::default())?;
     let a = VertexAttributes::evaluate(&field, &mesh, &VertexOutputs { color: false, ..VertexOutputs::default() })?;

@@ -9,11 +9,11 @@ use d3fields::rearrange::{RearrangeParams, Task};
 use d3fields_core::association::AssociationParams;
 use d3fields_core::correspondence::CorrespondenceParams;
 use d3fields_core::keypoints::KeypointParams;
-use d3fields_core::mesh::{MeshParams, NormalMethod};
+use d3fields_core::mesh::{Evaluation, NormalMethod, SurfaceParams};
 use d3fields_core::pca::PcaParams;
 use d3fields_core::synthetic::RenderSpec;
 use d3fields_core::tracking::TrackerParams;
-use d3fields_core::{FieldParams, QueryOutputs};
+use d3fields_core::{BoundsParams, FieldParams, QueryOutputs};
 use d3fields_mppi::{Covariance, MppiParams, RigidProjection};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -123,16 +123,26 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     });
     let f = FieldParams::default();
     entry!(out, "Field", {
-        "mu" => f.mu, "delta" => f.delta, "depth_interp" => crate::names::interp_name(f.depth_interp),
+        "mu" => f.mu,
+        "delta" => f.delta,
+        "depth_interp" => crate::names::interp_name(f.depth_interp),
+        "min_depth_m" => f.min_depth_m,
+        "max_depth_m" => f.max_depth_m,
     });
+    entry!(out, "Field.bounds", { "margin_m" => BoundsParams::default().margin_m });
     let q = QueryOutputs::default();
     entry!(out, "Field.query", { "features" => q.features, "masks" => q.masks, "color" => q.color });
+    let sp = SurfaceParams::default();
     entry!(out, "Field.mesh", {
-        "iso" => MeshParams::default().iso_m,
+        "step" => sp.step_m,
+        "iso" => sp.iso_m,
         "normals" => crate::names::normals_name(NormalMethod::default()),
         "features" => q.features,
         "masks" => q.masks,
         "color" => q.color,
+        "dense" => sp.evaluation == Evaluation::Dense,
+        "margin_steps" => sp.margin_steps,
+        "max_blocks" => sp.max_blocks,
     });
     let k = KeypointParams::default();
     entry!(out, "sample_keypoints", {

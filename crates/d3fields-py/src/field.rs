@@ -1,19 +1,19 @@
 //! `Field`: the fused descriptor field over several views (binds
 //! [`d3fields_core::Field`]).
 
-use d3fields_core::mesh::{MeshParams, VertexOutputs};
-use d3fields_core::{Cotangents, Field, FieldParams, QueryOutputs, SimdLevel, View};
+use d3fields_core::mesh::{Evaluation, SurfaceParams, VertexOutputs};
+use d3fields_core::{Bounds, BoundsParams, Cotangents, Field, FieldParams, QueryOutputs, SimdLevel, View};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, Dim};
 use crate::error::{ToPyResult, compute, type_error, value_error};
-use crate::grid::{PyGrid, check_materialise, grid_from};
+use crate::grid::{PyGrid, grid_from};
 use crate::mesh::PyMesh;
 use crate::names;
 use crate::view::PyView;
 
-/// Field(views, mu=..., delta=..., depth_interp=..., simd=None)
+/// Field(views, mu=..., delta=..., depth_interp=..., min_depth_m=..., max_depth_m=..., simd=None)
 ///
 /// The fused D³Fields field `F(x) -> (d, f, p)` over 1 to `MAX_VIEWS` (64) views: at a
 /// world point x (metres) the truncated signed distance d (metres, positive
@@ -26,6 +26,9 @@ use crate::view::PyView;
 /// * `mu`: truncation distance μ, metres (> 0).
 /// * `delta`: denominator regulariser δ (≥ 0).
 /// * `depth_interp`: "nearest" (default) or "bilinear" depth lookup.
+/// * `min_depth_m`, `max_depth_m`: readings outside `[min_depth_m,
+///   max_depth_m]` (metres) count as no reading (default 0 and +inf: none
+///   dropped; Open3D's `depth_max`). `ValueError` unless 0 ≤ min < max.
 /// * `simd`: None (best available) or "scalar", "avx2", "avx512" to cap the
 ///   instruction set (for tests and benchmarks; capped to what the CPU has).
 ///
@@ -100,13 +103,18 @@ impl PyField {
 impl PyField {
     /// A field over `views`.
     #[new]
-    #[pyo3(signature = (views, mu = None, delta = None, depth_interp = None, simd = None))]
+    #[pyo3(signature = (
+        views, mu = None, delta = None, depth_interp = None, min_depth_m = None, max_depth_m = None, simd = None
+    ))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         views: &Bound<'_, PyAny>,
         mu: Option<f64>,
         delta: Option<f64>,
         depth_interp: Option<&str>,
+        min_depth_m: Option<f64>,
+        max_depth_m: Option<f64>,
         simd: Option<&str>,
     ) -> PyResult<Self> {
         let d = FieldParams::default();
@@ -114,6 +122,8 @@ impl PyField {
             mu: mu.unwrap_or(d.mu),
             delta: delta.unwrap_or(d.delta),
             depth_interp: depth_interp.map(names::parse_interp).transpose()?.unwrap_or(d.depth_interp),
+            min_depth_m: min_depth_m.unwrap_or(d.min_depth_m),
+            max_depth_m: max_depth_m.unwrap_or(d.max_depth_m),
         };
         let simd = simd.map(parse_simd).transpose()?;
         let mut items: Vec<Bound<'_, PyView>> = Vec::new();
@@ -176,6 +186,16 @@ impl PyField {
     #[getter]
     fn depth_interp(&self) -> &'static str {
         names::interp_name(self.inner.params().depth_interp)
+    }
+    /// Readings nearer than this count as no reading, metres.
+    #[getter]
+    fn min_depth_m(&self) -> f64 {
+        self.inner.params().min_depth_m
+    }
+    /// Readings farther than this count as no reading, metres (+inf: none).
+    #[getter]
+    fn max_depth_m(&self) -> f64 {
+        self.inner.params().max_depth_m
     }
     /// The instruction set in use: "scalar", "avx2" or "avx512".
     #[getter]
@@ -319,7 +339,6 @@ impl PyField {
         step: f32,
     ) -> PyResult<(PyGrid, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let grid = grid_from(bounds, step)?;
-        check_materialise(&grid)?;
         let g = compute(py, || self.inner.geometry(&grid.points()))?.to_py()?;
         let [nx, ny, nz] = grid.dims;
         Ok((
@@ -329,39 +348,95 @@ impl PyField {
         ))
     }
 
-    /// mesh(bounds: (2, 3), step: float, iso=..., normals=..., features=..., masks=..., color=...) -> Mesh
+    /// bounds(min_depth_m=None, max_depth_m=None, margin_m=...) -> (2, 3) float32
+    ///
+    /// The box `[[xmin, ymin, zmin], [xmax, ymax, zmax]]` (metres, world
+    /// frame) of every view's back-projected depth readings within
+    /// `[min_depth_m, max_depth_m]` (None: the field's own depth range),
+    /// grown by `margin_m` on every side (at least 1 mm). `ValueError` for a
+    /// bad depth range or margin, or when no view has a reading in range.
+    /// Runs with the GIL released.
+    #[pyo3(signature = (min_depth_m = None, max_depth_m = None, margin_m = None))]
+    fn bounds<'py>(
+        &self,
+        py: Python<'py>,
+        min_depth_m: Option<f64>,
+        max_depth_m: Option<f64>,
+        margin_m: Option<f64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let p = self.inner.params();
+        let params = BoundsParams {
+            min_depth_m: min_depth_m.unwrap_or(p.min_depth_m),
+            max_depth_m: max_depth_m.unwrap_or(p.max_depth_m),
+            margin_m: margin_m.unwrap_or(BoundsParams::default().margin_m),
+        };
+        let b = compute(py, || Bounds::from_views(self.inner.views(), &params))?.to_py()?;
+        crate::mesh::bounds_array(py, &b)
+    }
+
+    /// mesh(bounds=None, step=..., iso=..., normals=..., features=..., masks=..., color=..., dense=...,
+    /// margin_steps=..., max_blocks=...) -> Mesh
     ///
     /// The level set d = `iso` (metres; 0 = the observed surface) by
-    /// marching cubes on `Grid(bounds, step)`, cells with an unobserved
-    /// corner skipped, and the field at its vertices: `normals` "central"
-    /// (central differences of d, h = 6 mm) or "analytic" (`backward` with
-    /// dL/dd = 1), and as asked descriptors, instance probabilities (with
-    /// the argmax instance) and colour (only if the views carry colour).
-    /// Runs with the GIL released; `ValueError` beyond 2^28 grid nodes.
-    #[pyo3(signature = (bounds, step, iso = None, normals = None, features = None, masks = None, color = None))]
+    /// marching cubes on the lattice of `step` metres over `bounds` ((2, 3)
+    /// `[[xmin, ymin, zmin], [xmax, ymax, zmax]]`; None: the data's bounds,
+    /// `bounds(margin_m=mu + step)`), cells with an unobserved corner
+    /// skipped, and the field at its vertices: `normals` "central" (central
+    /// differences of d, h = 6 mm) or "analytic" (`backward` with dL/dd = 1),
+    /// and as asked descriptors, instance probabilities (with the argmax
+    /// instance) and colour (only if the views carry colour).
+    ///
+    /// By default only blocks of 8³ nodes around the readings are evaluated
+    /// (`margin_steps` steps of margin, at most `max_blocks` blocks); the mesh
+    /// is the dense one's (same vertices and triangles, vertices in block
+    /// order). `dense=True` evaluates every node of `Grid(bounds, step)` (at
+    /// most 2^28). Runs with the GIL released; `ValueError` naming the
+    /// argument for bad bounds, step, iso, margin, too many nodes or blocks.
+    /// An empty mesh is no error: `Mesh.empty_reason` says why.
+    #[pyo3(signature = (
+        bounds = None, step = None, iso = None, normals = None, features = None, masks = None, color = None,
+        dense = None, margin_steps = None, max_blocks = None
+    ))]
     #[allow(clippy::too_many_arguments)]
     fn mesh(
         &self,
         py: Python<'_>,
-        bounds: &Bound<'_, PyAny>,
-        step: f32,
+        bounds: Option<&Bound<'_, PyAny>>,
+        step: Option<f32>,
         iso: Option<f32>,
         normals: Option<&str>,
         features: Option<bool>,
         masks: Option<bool>,
         color: Option<bool>,
+        dense: Option<bool>,
+        margin_steps: Option<f32>,
+        max_blocks: Option<usize>,
     ) -> PyResult<PyMesh> {
         // Colour is opt-in as in `query` (`VertexOutputs::default()` asks for it).
         let q = query_outputs(features, masks, color);
         let normals = normals.map(names::parse_normals).transpose()?.unwrap_or_default();
         let outputs = VertexOutputs { normals, features: q.features, masks: q.masks, color: q.color };
-        let iso = iso.unwrap_or(MeshParams::default().iso_m);
-        crate::mesh::field_mesh(py, &self.inner, bounds, step, iso, outputs)
+        let d = SurfaceParams::default();
+        let evaluation = match dense {
+            Some(true) => Evaluation::Dense,
+            Some(false) => Evaluation::Sparse,
+            None => d.evaluation,
+        };
+        let params = SurfaceParams {
+            step_m: step.unwrap_or(d.step_m),
+            iso_m: iso.unwrap_or(d.iso_m),
+            bounds: bounds.filter(|b| !b.is_none()).map(crate::mesh::bounds_from).transpose()?,
+            evaluation,
+            margin_steps: margin_steps.unwrap_or(d.margin_steps),
+            max_blocks: max_blocks.unwrap_or(d.max_blocks),
+        };
+        crate::mesh::field_mesh(py, &self.inner, &params, outputs)
     }
 
     fn __repr__(&self) -> String {
         format!(
-            "Field(num_views={}, channels={}, num_instances={}, color={}, mu={}, delta={}, depth_interp={:?}, simd={:?})",
+            "Field(num_views={}, channels={}, num_instances={}, color={}, mu={}, delta={}, depth_interp={:?}, \
+             min_depth_m={}, max_depth_m={}, simd={:?})",
             self.num_views(),
             self.channels(),
             self.num_instances(),
@@ -369,6 +444,8 @@ impl PyField {
             self.mu(),
             self.delta(),
             self.depth_interp(),
+            self.min_depth_m(),
+            self.max_depth_m(),
             self.simd()
         )
     }

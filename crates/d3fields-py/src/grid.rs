@@ -4,7 +4,7 @@ use d3fields_core::Grid;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{ToPyResult, compute, value_error};
+use crate::error::{ToPyResult, compute};
 
 /// Grid(bounds, step)
 ///
@@ -13,32 +13,13 @@ use crate::error::{ToPyResult, compute, value_error};
 /// `step` the node spacing in metres. Nodes are `min + i * step`; flattened
 /// with x fastest, so a per-node array of N = nx·ny·nz values reshapes to
 /// `(nz, ny, nx)`. Raises `ValueError` for a non-positive step, empty or
-/// non-finite bounds, or more than 1e5 nodes along an axis; `points()`
-/// raises `ValueError` beyond 2^28 nodes.
+/// non-finite bounds, more than 1e5 nodes along an axis or more than 2^28
+/// nodes in all (3 GiB of points; the core's `Grid::new` cap, so `points()`
+/// never aborts on allocation).
 #[pyclass(frozen, name = "Grid", module = "d3fields")]
 #[derive(Debug, Clone)]
 pub struct PyGrid {
     pub(crate) inner: Grid,
-}
-
-/// The most nodes `Grid.points()` and `Field.grid()` materialise (2^28: 3 GiB
-/// of points). Beyond it an allocation would abort the interpreter instead
-/// of raising, so the binding refuses first.
-pub(crate) const MAX_MATERIALISED_NODES: usize = 1 << 28;
-
-/// `ValueError` if `grid` has too many nodes to materialise.
-pub(crate) fn check_materialise(grid: &Grid) -> PyResult<()> {
-    if grid.len() > MAX_MATERIALISED_NODES {
-        let [nx, ny, nz] = grid.dims;
-        return Err(value_error(
-            "step",
-            &format!(
-                "the grid has {nx} × {ny} × {nz} = {} nodes, more than the {MAX_MATERIALISED_NODES} this call materialises",
-                grid.len()
-            ),
-        ));
-    }
-    Ok(())
 }
 
 /// A grid from a (2, 3) bounds array-like and a step.
@@ -85,7 +66,6 @@ impl PyGrid {
     /// points() -> (N, 3) float32: all nodes, x fastest (a new array owning
     /// the Rust buffer, no extra copy).
     fn points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        check_materialise(&self.inner)?;
         let grid = self.inner;
         let points = compute(py, move || grid.points().into_flattened())?;
         let n = points.len() / 3;

@@ -1,47 +1,63 @@
 //! `Field.mesh` and `Mesh`: the field's zero level set by marching cubes with
-//! per-vertex attributes (binds [`d3fields_core::mesh`] and
-//! [`d3fields_core::ply::save_mesh`]).
+//! per-vertex attributes (binds [`d3fields_core::mesh::Surface`],
+//! [`d3fields_core::mesh::VertexAttributes`] and
+//! [`d3fields_core::ply::write_mesh`]).
 
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
-use d3fields_core::Field;
-use d3fields_core::mesh::{MarchingCubes, Mesh, MeshParams, VertexAttributes, VertexOutputs};
+use d3fields_core::mesh::{Mesh, Surface, SurfaceParams, VertexAttributes, VertexOutputs};
 use d3fields_core::pca::{Pca, PcaParams, to_u8};
 use d3fields_core::ply::{MeshAttributes, write_mesh};
 use d3fields_core::synthetic::label_color;
+use d3fields_core::{Bounds, Field};
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
 use crate::error::{ToPyResult, compute, type_error, value_error};
-use crate::grid::{check_materialise, grid_from};
 use crate::pca::PyPca;
 
-/// The mesh of `field`'s level set `d = iso` on the grid `(bounds, step)`
-/// and its vertex attributes (the work of `Field.mesh`).
+/// (2, 3) bounds `[[xmin, ymin, zmin], [xmax, ymax, zmax]]` from an
+/// array-like (`ValueError` naming `bounds` for a wrong shape, a non-finite
+/// value or min ≥ max).
+pub(crate) fn bounds_from(bounds: &Bound<'_, PyAny>) -> PyResult<Bounds> {
+    let b = convert::floats(bounds, "bounds", &[Dim::Is(2), Dim::Is(3)])?;
+    let b = b.as_slice()?;
+    Bounds::new([b[0], b[1], b[2]], [b[3], b[4], b[5]]).to_py()
+}
+
+/// `bounds` as a (2, 3) float32 array.
+pub(crate) fn bounds_array<'py>(py: Python<'py>, bounds: &Bounds) -> PyResult<Bound<'py, PyAny>> {
+    convert::owned(py, [bounds.min_m, bounds.max_m].as_flattened().to_vec(), &[2, 3])
+}
+
+/// The surface of `field` by [`Surface::extract`] and its vertex attributes
+/// (the work of `Field.mesh`), with the GIL released.
 pub(crate) fn field_mesh(
     py: Python<'_>,
     field: &Field,
-    bounds: &Bound<'_, PyAny>,
-    step: f32,
-    iso: f32,
+    params: &SurfaceParams,
     outputs: VertexOutputs,
 ) -> PyResult<PyMesh> {
-    let grid = grid_from(bounds, step)?;
-    check_materialise(&grid)?;
-    let (mesh, attributes) = compute(py, || -> d3fields_core::Result<(Mesh, VertexAttributes)> {
-        let g = field.geometry(&grid.points())?;
-        let mesh = MarchingCubes::new().extract(&grid, &g.d, &g.valid, &MeshParams { iso_m: iso })?;
-        let attributes = VertexAttributes::evaluate(field, &mesh, &outputs)?;
-        Ok((mesh, attributes))
-    })?
-    .to_py()?;
+    let (surface, attributes, empty_reason) =
+        compute(py, || -> d3fields_core::Result<(Surface, VertexAttributes, Option<String>)> {
+            let surface = Surface::extract(field, params)?;
+            let attributes = VertexAttributes::evaluate(field, &surface.mesh, &outputs)?;
+            let empty_reason = surface.empty_reason(field);
+            Ok((surface, attributes, empty_reason))
+        })?
+        .to_py()?;
+    let Surface { mesh, bounds, nodes_evaluated, blocks } = surface;
     Ok(PyMesh {
         mesh,
         attributes,
         has_features: outputs.features,
         has_masks: outputs.masks,
         has_color: outputs.color && field.has_color(),
+        bounds,
+        nodes_evaluated,
+        blocks,
+        empty_reason,
     })
 }
 
@@ -59,6 +75,10 @@ pub(crate) fn field_mesh(
 /// * `features` (V, C) float32, `masks` (V, M) float32, `instances` (V,)
 ///   uint16 (argmax of `masks`, 0 = background), `colors` (V, 3) float32 in
 ///   [0, 1] — each only if it was asked for (`ValueError` otherwise).
+/// * `bounds` (2, 3) float32, the region meshed; `nodes_evaluated`, the
+///   nodes at which the field was evaluated; `blocks`, the 8³-node blocks
+///   allocated (0 for `dense=True`); `empty_reason`, why the mesh has no
+///   triangles (None when it has some).
 #[pyclass(frozen, name = "Mesh", module = "d3fields")]
 #[derive(Debug)]
 pub struct PyMesh {
@@ -67,6 +87,10 @@ pub struct PyMesh {
     has_features: bool,
     has_masks: bool,
     has_color: bool,
+    bounds: Bounds,
+    nodes_evaluated: usize,
+    blocks: usize,
+    empty_reason: Option<String>,
 }
 
 impl PyMesh {
@@ -90,6 +114,27 @@ impl PyMesh {
     #[getter]
     fn num_faces(&self) -> usize {
         self.mesh.num_triangles()
+    }
+    /// (2, 3) float32 `[[xmin, ymin, zmin], [xmax, ymax, zmax]]`: the region
+    /// meshed (given, or the data's), metres.
+    #[getter]
+    fn bounds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        bounds_array(py, &self.bounds)
+    }
+    /// Nodes at which the field's geometry was evaluated.
+    #[getter]
+    fn nodes_evaluated(&self) -> usize {
+        self.nodes_evaluated
+    }
+    /// Blocks of 8³ nodes allocated (0 for `dense=True`).
+    #[getter]
+    fn blocks(&self) -> usize {
+        self.blocks
+    }
+    /// Why the mesh has no triangles, as a sentence; None when it has some.
+    #[getter]
+    fn empty_reason(&self) -> Option<&str> {
+        self.empty_reason.as_deref()
     }
     /// (V, 3) float32 vertex positions, metres, world frame.
     #[getter]
@@ -225,12 +270,15 @@ impl PyMesh {
 
     fn __repr__(&self) -> String {
         format!(
-            "Mesh(num_vertices={}, num_faces={}, channels={}, num_instances={}, color={})",
+            "Mesh(num_vertices={}, num_faces={}, channels={}, num_instances={}, color={}, nodes_evaluated={}, \
+             blocks={})",
             self.mesh.num_vertices(),
             self.mesh.num_triangles(),
             self.attributes.channels,
             self.attributes.num_instances,
-            self.has_color
+            self.has_color,
+            self.nodes_evaluated,
+            self.blocks
         )
     }
 }

@@ -276,12 +276,14 @@ def test_synthetic_errors_are_value_errors_not_panics() -> None:
 
 
 def test_huge_grids_raise_instead_of_aborting() -> None:
-    grid = d3fields.Grid([[0, 0, 0], [1, 1, 1]], 1.1e-5)  # ~9e4 nodes per axis
-    assert len(grid) > 2**28
-    with pytest.raises(ValueError, match=r"`step`: the grid has .* nodes, more than the 268435456"):
-        grid.points()
-    with pytest.raises(ValueError, match=r"`step`: the grid has"):
-        field().grid([[0, 0, 0], [1, 1, 1]], 1.1e-5)
+    # ~9e4 nodes per axis: more than the 2^28 nodes a dense grid may have.
+    huge = ([[0, 0, 0], [1, 1, 1]], 1.1e-5)
+    with pytest.raises(ValueError, match=r"`step`: a dense grid .* nodes, more than 268435456"):
+        d3fields.Grid(*huge)
+    with pytest.raises(ValueError, match=r"`step`: a dense grid"):
+        field().grid(*huge)
+    with pytest.raises(ValueError, match=r"`step`: a dense grid"):
+        field().mesh(*huge, dense=True)
 
 
 # --- no panic reaches Python -------------------------------------------------

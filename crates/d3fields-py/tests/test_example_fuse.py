@@ -67,3 +67,29 @@ def test_synthetic_path_writes_a_pca_coloured_mesh(tmp_path: Path) -> None:
     assert len(colours) > 50
     grey = (rgb[:, 0] == rgb[:, 1]) & (rgb[:, 1] == rgb[:, 2])
     assert 0 < grey.sum() < n  # background grey, objects coloured
+
+
+def test_data_path_defaults_to_the_data_bounds(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    sim = d3fields.Sim(seed=1, objects=["box"])
+    d3fields.write_reference_frame(data, "0", sim.views(channels=4, grid_rows=12, grid_cols=16))
+
+    def run(*extra: str) -> Tuple[str, np.ndarray]:
+        out = tmp_path / f"mesh{len(extra)}.ply"
+        r = subprocess.run(
+            [sys.executable, str(SCRIPT), "--data", str(data), "--out", str(out), "--step", "0.01", *extra],
+            capture_output=True, text=True, timeout=300, cwd=tmp_path,
+        )
+        assert r.returncode == 0, r.stdout + r.stderr
+        v, _ = read_ply_vertices(out)
+        return r.stdout, np.stack([v["x"], v["y"], v["z"]], axis=1)
+
+    stdout, xyz = run()
+    assert "bounds (the data)" in stdout and "colour stand-in" in stdout
+    # The table reaches beyond the simulator's default box of the synthetic path.
+    assert xyz[:, 0].min() < -0.35 or xyz[:, 0].max() > 0.35
+    stdout, xyz = run("--bounds", "-0.2", "-0.2", "-0.02", "0.2", "0.2", "0.2")
+    assert "bounds (given)" in stdout
+    assert (np.abs(xyz[:, :2]) <= 0.2 + 1e-6).all()
+    stdout, capped = run("--max-depth", "0.9")
+    assert "bounds (the data)" in stdout and len(capped) > 100

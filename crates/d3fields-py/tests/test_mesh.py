@@ -129,7 +129,9 @@ def test_save_ply_errors(sim_mesh: d3fields.Mesh, tmp_path: Path) -> None:
 
 def test_golden_mesh_bit_exact(tabletop_scalar) -> None:
     field, _ = tabletop_scalar
-    mesh = field.mesh(GOLDEN_BOUNDS, GOLDEN_STEP)
+    # examples/golden.rs runs the dense extractor (vertices in layer order);
+    # the sparse default has the same vertices in block order (test_sparse_mesh.py).
+    mesh = field.mesh(GOLDEN_BOUNDS, GOLDEN_STEP, dense=True)
     for name, got in (
         ("vertices", mesh.vertices),
         ("faces", mesh.faces),

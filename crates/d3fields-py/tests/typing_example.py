@@ -3,7 +3,7 @@ also run by test_typing_example.py)."""
 
 import tempfile
 from pathlib import Path
-from typing import Dict, List, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -87,12 +87,17 @@ def main() -> float:
     d3fields.write_point_cloud_ply("/dev/null", points, np.zeros((len(points), 3), dtype=np.uint8))
     mesh: d3fields.Mesh = field.mesh([[-0.3, -0.3, -0.05], [0.3, 0.3, 0.15]], 0.05, normals="central")
     verts: NDArray[np.float32] = mesh.vertices
+    data_bounds: NDArray[np.float32] = field.bounds(max_depth_m=field.max_depth_m, margin_m=0.01)
+    sparse: d3fields.Mesh = field.mesh(step=0.05, dense=False, margin_steps=2.0, max_blocks=10_000)
+    reason: Optional[str] = sparse.empty_reason
+    extent: NDArray[np.float32] = sparse.bounds
+    work: int = sparse.nodes_evaluated + sparse.blocks + len(reason or "") + int(extent.size + data_bounds.size)
     faces: NDArray[np.uint32] = mesh.faces
     mesh.save_ply("/dev/null", colors="instances")
     pca = d3fields.Pca.fit(np.random.default_rng(0).standard_normal((10, 4)))
     rgb: NDArray[np.uint8] = pca.colors(np.zeros((2, 4)))
     relabelled: List[NDArray[np.uint16]] = d3fields.associate([(cam, np.ones((60, 80)), np.ones((60, 80), dtype=np.uint16))])
-    extra = float(verts.sum()) + len(faces) + int(rgb.sum()) + len(relabelled) + float(rendered["depth"].sum()) + len(names) + float(pose[0, 0] + world.sum() + q.sum()) + len(sim.objects)
+    extra = work + float(verts.sum()) + len(faces) + int(rgb.sum()) + len(relabelled) + float(rendered["depth"].sum()) + len(names) + float(pose[0, 0] + world.sum() + q.sum()) + len(sim.objects)
     total = extra + loss + c + float(dc.sum()) + float(d[valid].sum()) + float(grad.sum()) + float(volume.sum()) + float(uv[front].sum())
     return total + len(out) + len(grid) + view.channels + record_load_plan(views_of(cams))
 

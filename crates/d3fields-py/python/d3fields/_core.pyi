@@ -201,9 +201,12 @@ class Field:
         mu: Optional[float] = ...,
         delta: Optional[float] = ...,
         depth_interp: Optional[str] = ...,
+        min_depth_m: Optional[float] = ...,
+        max_depth_m: Optional[float] = ...,
         simd: Optional[str] = None,
     ) -> Self:
         """views: 1 to MAX_VIEWS Views; mu metres; depth_interp "nearest" | "bilinear";
+        readings outside [min_depth_m, max_depth_m] metres are no reading;
         simd None | "scalar" | "avx2" | "avx512"."""
     @property
     def channels(self) -> int:
@@ -226,6 +229,12 @@ class Field:
     @property
     def depth_interp(self) -> str:
         """"nearest" or "bilinear"."""
+    @property
+    def min_depth_m(self) -> float:
+        """Readings nearer than this are no reading, metres."""
+    @property
+    def max_depth_m(self) -> float:
+        """Readings farther than this are no reading, metres (inf: none)."""
     @property
     def simd(self) -> str:
         """Instruction set in use."""
@@ -258,18 +267,30 @@ class Field:
         self, bounds: ArrayLike, step: float
     ) -> Tuple[Grid, NDArray[np.float32], NDArray[np.bool_]]:
         """(Grid(bounds, step), d (nz, ny, nx), valid (nz, ny, nx))."""
+    def bounds(
+        self,
+        min_depth_m: Optional[float] = None,
+        max_depth_m: Optional[float] = None,
+        margin_m: Optional[float] = ...,
+    ) -> NDArray[np.float32]:
+        """(2, 3) [[xmin, ymin, zmin], [xmax, ymax, zmax]]: the box of the readings
+        within the depth range (None: the field's) grown by margin_m."""
     def mesh(
         self,
-        bounds: ArrayLike,
-        step: float,
+        bounds: Optional[ArrayLike] = None,
+        step: Optional[float] = ...,
         iso: Optional[float] = ...,
         normals: Optional[str] = ...,
         features: Optional[bool] = ...,
         masks: Optional[bool] = ...,
         color: Optional[bool] = ...,
+        dense: Optional[bool] = ...,
+        margin_steps: Optional[float] = ...,
+        max_blocks: Optional[int] = ...,
     ) -> Mesh:
-        """Marching cubes of d = iso (metres) on Grid(bounds, step) with vertex
-        attributes; normals "central" | "analytic"."""
+        """Marching cubes of d = iso (metres) on a step-metre lattice over bounds
+        (None: the data's bounds) with vertex attributes; normals "central" |
+        "analytic"; sparse 8^3 blocks around the readings unless dense=True."""
 
 @final
 class Mesh:
@@ -281,6 +302,18 @@ class Mesh:
     @property
     def num_faces(self) -> int:
         """F."""
+    @property
+    def bounds(self) -> NDArray[np.float32]:
+        """(2, 3) the region meshed, metres."""
+    @property
+    def nodes_evaluated(self) -> int:
+        """Nodes at which the field was evaluated."""
+    @property
+    def blocks(self) -> int:
+        """8^3-node blocks allocated (0 when dense)."""
+    @property
+    def empty_reason(self) -> Optional[str]:
+        """Why the mesh has no triangles; None when it has some."""
     @property
     def vertices(self) -> NDArray[np.float32]:
         """(V, 3) metres, world frame."""
