@@ -70,7 +70,7 @@ pub struct BlockParams {
 impl Default for BlockParams {
     /// 4 mm, iso 0, a margin of 2 steps, at most 2²⁰ blocks (512 M nodes).
     fn default() -> Self {
-        Self { step_m: 0.004, iso_m: 0.0, margin_steps: 2.0, max_blocks: 1 << 20 }
+        Self { step_m: 0.004, iso_m: 0.0, margin_steps: 2.0, max_blocks: (1 << 29) / BLOCK_NODES }
     }
 }
 
@@ -313,7 +313,7 @@ struct Band {
 /// Pixels per side of the tiles the readings are marked by.
 const TILE: usize = 8;
 /// Tiles whose readings span at most this many blocks in depth are marked as one frustum.
-const TILE_DEPTH_BLOCKS: f64 = 2.0;
+const TILE_DEPTH_BLOCKS: f64 = 0.5;
 
 /// Marks the blocks around every reading of `view`.
 ///

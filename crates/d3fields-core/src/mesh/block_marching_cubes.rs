@@ -11,9 +11,11 @@
 //! triangles equal the dense extractor's on the same lattice (the vertices
 //! are in block order instead of layer order).
 
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use rayon::prelude::*;
 
-use super::marching_cubes::{EDGES, INSIDE, Mesh, MeshParams, VALID, case_table};
+use super::marching_cubes::{EDGES, INSIDE, Mesh, MeshParams, SPREAD, VALID, case_table};
 use crate::block_grid::{BLOCK_EDGE, BLOCK_NODES, BlockGrid};
 use crate::error::{Error, Result};
 
@@ -21,27 +23,98 @@ const NONE: u32 = u32::MAX;
 /// Local index stride per axis inside a block.
 const STRIDE: [usize; 3] = [1, BLOCK_EDGE, BLOCK_EDGE * BLOCK_EDGE];
 
-/// Per-block output buffers, reused across calls.
-#[derive(Debug, Clone, Default)]
-struct BlockOut {
-    positions: Vec<[f32; 3]>,
-    triangles: Vec<[u32; 3]>,
+/// Nodes per side of a block with its +x, +y, +z neighbours' first layers.
+const P: usize = BLOCK_EDGE + 1;
+/// Nodes of that padded block.
+const PADDED: usize = P * P * P;
+/// Padded index stride per axis.
+const PAD_STRIDE: [usize; 3] = [1, P, P * P];
+
+/// Bit 0 of each byte.
+const LOW_BITS: u64 = 0x0101_0101_0101_0101;
+
+/// Eight consecutive padded flags as the bytes of a word (byte k = node x + k).
+#[inline]
+fn row8(pad: &[u8; PADDED], start: usize) -> u64 {
+    let mut bytes = [0u8; 8];
+    bytes.copy_from_slice(&pad[start..start + 8]);
+    u64::from_le_bytes(bytes)
+}
+
+/// The flags of a block and of its neighbours' first node layers along
+/// +x, +y, +z, as a `P³` array (0 = invalid where a neighbour is missing).
+/// Returns whether every entry is the same (no crossing edge, no surface cell).
+fn fill_padded(flags: &[u8], nb: &[u32; 8], pad: &mut [u8; PADDED]) -> bool {
+    const E: usize = BLOCK_EDGE;
+    let block = |m: usize| (nb[m] != NONE).then(|| &flags[nb[m] as usize * BLOCK_NODES..][..BLOCK_NODES]);
+    let empty = [0u8; BLOCK_NODES];
+    let own = block(0).unwrap_or(&empty);
+    let [bx, by, bxy, bz, bxz, byz, bxyz] = [1, 2, 3, 4, 5, 6, 7].map(|m| block(m).unwrap_or(&empty));
+    for z in 0..E {
+        for y in 0..E {
+            let row = (z * P + y) * P;
+            pad[row..row + E].copy_from_slice(&own[(z * E + y) * E..][..E]);
+            pad[row + E] = bx[(z * E + y) * E];
+        }
+        let row = (z * P + E) * P;
+        pad[row..row + E].copy_from_slice(&by[z * E * E..][..E]);
+        pad[row + E] = bxy[z * E * E];
+    }
+    for y in 0..E {
+        let row = (E * P + y) * P;
+        pad[row..row + E].copy_from_slice(&bz[y * E..][..E]);
+        pad[row + E] = bxz[y * E];
+    }
+    let row = (E * P + E) * P;
+    pad[row..row + E].copy_from_slice(&byz[..E]);
+    pad[row + E] = bxyz[0];
+    let first = pad[0];
+    pad.iter().all(|&f| f == first)
+}
+
+/// The crossing edges a block owns: bit `3·l + axis` for the edge from its
+/// node `l` along +axis, with the count of set bits before each word.
+#[derive(Debug, Clone, Copy)]
+struct CrossingEdges {
+    bits: [u64; EDGE_WORDS],
+    rank: [u16; EDGE_WORDS],
+    count: u16,
+}
+
+/// Words of 64 edge bits per block.
+const EDGE_WORDS: usize = 3 * BLOCK_NODES / 64;
+
+impl Default for CrossingEdges {
+    fn default() -> Self {
+        Self { bits: [0; EDGE_WORDS], rank: [0; EDGE_WORDS], count: 0 }
+    }
+}
+
+impl CrossingEdges {
+    /// The block-local index of the vertex on edge `bit` (which must cross).
+    #[inline]
+    fn rank_of(&self, bit: usize) -> u32 {
+        let (w, b) = (bit / 64, bit % 64);
+        u32::from(self.rank[w]) + (self.bits[w] & ((1u64 << b) - 1)).count_ones()
+    }
 }
 
 /// The block-sparse marching-cubes extractor and its workspace, reused
-/// across calls.
-#[derive(Debug, Clone, Default)]
+/// across calls. Its memory grows with the blocks: a node flag each, 240
+/// bytes of crossing-edge bits per block, and the vertices and triangles.
+#[derive(Debug, Default)]
 pub struct BlockMarchingCubes {
     /// Per node: bit 0 inside (`d < iso`), bit 1 valid.
     flags: Vec<u8>,
-    /// Per node and axis: the block-local index of the vertex on the edge from
-    /// that node along +axis (meaningful only on crossing edges).
-    edge_vertex: Vec<u16>,
     /// Per block: the allocated block at offset `(m & 1, m >> 1 & 1, m >> 2 & 1)`.
     neighbours: Vec<[u32; 8]>,
-    out: Vec<BlockOut>,
+    edges: Vec<CrossingEdges>,
+    /// First vertex of each block.
     offsets: Vec<u32>,
-    used: Vec<u32>,
+    positions: Vec<[f32; 3]>,
+    /// Per block: its cells' triangles.
+    triangles: Vec<Vec<[u32; 3]>>,
+    used: Vec<AtomicU32>,
 }
 
 impl BlockMarchingCubes {
@@ -139,119 +212,173 @@ impl BlockMarchingCubes {
             }
         });
 
-        // Pass 1: vertices on the crossing edges owned by each block's nodes.
-        if self.edge_vertex.len() != 3 * n {
-            self.edge_vertex = vec![0; 3 * n];
-        }
-        self.out.resize_with(num_blocks, BlockOut::default);
+        // Pass 1: which edges owned by each block's nodes cross the level set
+        // (bit 3·l + axis), and their count; a block's vertices are numbered in bit order.
+        self.edges.resize(num_blocks, CrossingEdges::default());
         let (flags, neighbours) = (&self.flags, &self.neighbours);
-        let step = blocks.step();
-        self.out.par_iter_mut().zip(self.edge_vertex.par_chunks_mut(3 * BLOCK_NODES)).enumerate().for_each(
-            |(b, (out, ev))| {
-                out.positions.clear();
-                out.triangles.clear();
-                let own = &flags[b * BLOCK_NODES..(b + 1) * BLOCK_NODES];
-                for l in 0..BLOCK_NODES {
-                    let fa = own[l];
-                    if fa & VALID == 0 {
-                        continue;
-                    }
-                    let local = [l % BLOCK_EDGE, l / BLOCK_EDGE % BLOCK_EDGE, l / (BLOCK_EDGE * BLOCK_EDGE)];
-                    for axis in 0..3 {
-                        let kb = if local[axis] + 1 < BLOCK_EDGE {
-                            b * BLOCK_NODES + l + STRIDE[axis]
-                        } else {
-                            match neighbours[b][1 << axis] {
-                                NONE => continue,
-                                nb => nb as usize * BLOCK_NODES + l - (BLOCK_EDGE - 1) * STRIDE[axis],
+        self.edges.par_iter_mut().enumerate().for_each_init(
+            || [0u8; PADDED],
+            |pad, (b, edges)| {
+                *edges = CrossingEdges::default();
+                if fill_padded(flags, &neighbours[b], pad) {
+                    return;
+                }
+                // Eight nodes of a row at once: flags are 0 (invalid), 2 (valid, outside) or
+                // 3 (valid, inside), so an edge crosses iff both ends have bit 1 and the ends
+                // differ in bit 0.
+                for lz in 0..BLOCK_EDGE {
+                    for ly in 0..BLOCK_EDGE {
+                        let pi = (lz * P + ly) * P;
+                        let a = row8(pad, pi);
+                        for (axis, stride) in PAD_STRIDE.iter().enumerate() {
+                            let b = row8(pad, pi + stride);
+                            let mut cross = ((a & b) >> 1) & (a ^ b) & LOW_BITS;
+                            while cross != 0 {
+                                let lx = cross.trailing_zeros() as usize / 8;
+                                cross &= cross - 1;
+                                let bit = 3 * ((lz * BLOCK_EDGE + ly) * BLOCK_EDGE + lx) + axis;
+                                edges.bits[bit / 64] |= 1 << (bit % 64);
                             }
-                        };
-                        let fb = flags[kb];
-                        if fa == fb || (fa & fb & VALID) == 0 {
-                            continue;
                         }
-                        let (da, db) = (d[b * BLOCK_NODES + l] - iso, d[kb] - iso);
-                        let t = (da / (da - db)).clamp(0.0, 1.0);
-                        let mut p = blocks.node(b, l);
-                        p[axis] += t * step;
-                        ev[3 * l + axis] = out.positions.len() as u16;
-                        out.positions.push(p);
                     }
                 }
+                let mut acc = 0u16;
+                for (rank, word) in edges.rank.iter_mut().zip(&edges.bits) {
+                    *rank = acc;
+                    acc += word.count_ones() as u16;
+                }
+                edges.count = acc;
             },
         );
         self.offsets.clear();
         let mut total = 0u32;
-        for out in &self.out {
+        for e in &self.edges {
             self.offsets.push(total);
-            total += out.positions.len() as u32;
+            total += u32::from(e.count);
         }
 
-        // Pass 2: triangles of the cells whose lowest corner is in each block.
-        let (edge_vertex, offsets) = (&self.edge_vertex, &self.offsets);
-        let table = case_table();
-        self.out.par_iter_mut().enumerate().for_each(|(b, out)| {
-            let nb = &neighbours[b];
-            for l in 0..BLOCK_NODES {
-                if flags[b * BLOCK_NODES + l] & VALID == 0 {
-                    continue;
-                }
-                let local = [l % BLOCK_EDGE, l / BLOCK_EDGE % BLOCK_EDGE, l / (BLOCK_EDGE * BLOCK_EDGE)];
-                // Corner c at offset (c & 1, c >> 1 & 1, c >> 2 & 1): its (block, local node).
-                let mut corner = [(0usize, 0usize); 8];
-                let mut case = 0usize;
-                let mut all_valid = true;
-                for (c, slot) in corner.iter_mut().enumerate() {
-                    let mut m = 0;
-                    let mut lc = 0;
-                    for a in 0..3 {
-                        let mut i = local[a] + (c >> a & 1);
-                        if i == BLOCK_EDGE {
-                            m |= 1 << a;
-                            i = 0;
-                        }
-                        lc += i * STRIDE[a];
-                    }
-                    let blk = nb[m];
-                    if blk == NONE {
-                        all_valid = false;
-                        break;
-                    }
-                    let f = flags[blk as usize * BLOCK_NODES + lc];
-                    if f & VALID == 0 {
-                        all_valid = false;
-                        break;
-                    }
-                    case |= usize::from(f & INSIDE) << c;
-                    *slot = (blk as usize, lc);
-                }
-                if !all_valid || case == 0 || case == 255 {
-                    continue;
-                }
-                let entry = &table[case];
-                let vertex = |e: u8| -> u32 {
-                    let (c0, axis) = EDGES[e as usize];
-                    let (blk, lc) = corner[c0 as usize];
-                    u32::from(edge_vertex[3 * (blk * BLOCK_NODES + lc) + axis as usize]) + offsets[blk]
-                };
-                for tri in &entry.triangles[..entry.len as usize] {
-                    out.triangles.push([vertex(tri[0]), vertex(tri[1]), vertex(tri[2])]);
+        // Pass 1b: the vertices, each block writing its own slice.
+        self.positions.resize(total as usize, [0.0; 3]);
+        let mut slices: Vec<&mut [[f32; 3]]> = Vec::with_capacity(num_blocks);
+        let mut rest = &mut self.positions[..];
+        for e in &self.edges {
+            let (head, tail) = rest.split_at_mut(e.count as usize);
+            slices.push(head);
+            rest = tail;
+        }
+        let step = blocks.step();
+        let edges = &self.edges;
+        slices.into_par_iter().enumerate().for_each(|(b, out)| {
+            let mut k = 0;
+            for (w, &word) in edges[b].bits.iter().enumerate() {
+                let mut bits = word;
+                while bits != 0 {
+                    let bit = w * 64 + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let (l, axis) = (bit / 3, bit % 3);
+                    let local = [l % BLOCK_EDGE, l / BLOCK_EDGE % BLOCK_EDGE, l / (BLOCK_EDGE * BLOCK_EDGE)];
+                    // The edge's far end is in this block or the neighbour along +axis.
+                    let kb = if local[axis] + 1 < BLOCK_EDGE {
+                        b * BLOCK_NODES + l + STRIDE[axis]
+                    } else {
+                        neighbours[b][1 << axis] as usize * BLOCK_NODES + l - (BLOCK_EDGE - 1) * STRIDE[axis]
+                    };
+                    let (da, db) = (d[b * BLOCK_NODES + l] - iso, d[kb] - iso);
+                    let t = (da / (da - db)).clamp(0.0, 1.0);
+                    let mut p = blocks.node(b, l);
+                    p[axis] += t * step;
+                    out[k] = p;
+                    k += 1;
                 }
             }
         });
 
+        // Pass 2: triangles of the cells whose lowest corner is in each block.
+        self.triangles.resize_with(num_blocks, Vec::new);
+        let offsets = &self.offsets;
+        let table = case_table();
+        self.triangles.par_iter_mut().enumerate().for_each_init(
+            || [0u8; PADDED],
+            |pad, (b, out)| {
+                out.clear();
+                let nb = &neighbours[b];
+                if fill_padded(flags, nb, pad) {
+                    return;
+                }
+                for lz in 0..BLOCK_EDGE {
+                    for ly in 0..BLOCK_EDGE {
+                        // Column code of padded column x: bits 0–3 inside, 4–7 valid, of the
+                        // four nodes (y, z), (y + 1, z), (y, z + 1), (y + 1, z + 1).
+                        let base = (lz * P + ly) * P;
+                        // A row of cells is all on one side when the 4 node rows, and their
+                        // shifts by one node, are all inside or all outside.
+                        let rows =
+                            [0, P, P * P, P * P + P].map(|off| [row8(pad, base + off), row8(pad, base + off + 1)]);
+                        let any = rows.iter().flatten().fold(0, |acc, r| acc | r) & LOW_BITS;
+                        let all = rows.iter().flatten().fold(u64::MAX, |acc, r| acc & r) & LOW_BITS;
+                        if any == 0 || all == LOW_BITS {
+                            continue;
+                        }
+                        let column = |x: usize| -> u8 {
+                            let mut c = 0u8;
+                            for (j, off) in [0, P, P * P, P * P + P].into_iter().enumerate() {
+                                let f = pad[base + off + x];
+                                c |= (f & INSIDE) << j | ((f & VALID) >> 1) << (4 + j);
+                            }
+                            c
+                        };
+                        let mut left = column(0);
+                        for lx in 0..BLOCK_EDGE {
+                            let right = column(lx + 1);
+                            let (a, c) = (left, right);
+                            left = right;
+                            if (a & c) >> 4 != 0xF || (a & 0xF == c & 0xF && (a & 0xF == 0 || a & 0xF == 0xF)) {
+                                continue;
+                            }
+                            // Corner c = dx + 2j: the left column gives the even corners, the right the odd.
+                            let case = SPREAD[(a & 0xF) as usize] as usize | (SPREAD[(c & 0xF) as usize] as usize) << 1;
+                            let entry = &table[case];
+                            let vertex = |e: u8| -> u32 {
+                                let (c0, axis) = EDGES[e as usize];
+                                let c0 = c0 as usize;
+                                let local = [lx + (c0 & 1), ly + (c0 >> 1 & 1), lz + (c0 >> 2 & 1)];
+                                let (mut m, mut lc) = (0, 0);
+                                for a in 0..3 {
+                                    if local[a] == BLOCK_EDGE {
+                                        m |= 1 << a;
+                                    } else {
+                                        lc += local[a] * STRIDE[a];
+                                    }
+                                }
+                                // The corner is valid, so its block exists.
+                                let blk = nb[m] as usize;
+                                edges[blk].rank_of(3 * lc + axis as usize) + offsets[blk]
+                            };
+                            for tri in &entry.triangles[..entry.len as usize] {
+                                out.push([vertex(tri[0]), vertex(tri[1]), vertex(tri[2])]);
+                            }
+                        }
+                    }
+                }
+            },
+        );
+
         // Assemble, dropping vertices no valid cell uses.
         self.used.clear();
-        self.used.resize(total as usize, 0);
-        for out in &self.out {
-            for t in &out.triangles {
-                for &v in t {
-                    self.used[v as usize] = 1;
+        self.used.resize_with(total as usize, || AtomicU32::new(0));
+        {
+            let used = &self.used;
+            self.triangles.par_iter().for_each(|block| {
+                for t in block {
+                    for &v in t {
+                        used[v as usize].store(1, Ordering::Relaxed);
+                    }
                 }
-            }
+            });
         }
         let mut next = 0u32;
         for u in self.used.iter_mut() {
+            let u = u.get_mut();
             if *u != 0 {
                 *u = next;
                 next += 1;
@@ -260,15 +387,19 @@ impl BlockMarchingCubes {
             }
         }
         mesh.positions_in_world.reserve(next as usize);
-        for (out, &off) in self.out.iter().zip(&self.offsets) {
-            for (j, p) in out.positions.iter().enumerate() {
-                if self.used[off as usize + j] != NONE {
-                    mesh.positions_in_world.push(*p);
-                }
-            }
-        }
+        mesh.positions_in_world.extend(
+            self.positions.iter().zip(&self.used).filter(|(_, u)| u.load(Ordering::Relaxed) != NONE).map(|(p, _)| *p),
+        );
         let used = &self.used;
-        mesh.triangles.extend(self.out.iter().flat_map(|o| o.triangles.iter().map(|t| t.map(|v| used[v as usize]))));
+        self.triangles.par_iter_mut().for_each(|block| {
+            for t in block.iter_mut() {
+                *t = t.map(|v| used[v as usize].load(Ordering::Relaxed));
+            }
+        });
+        mesh.triangles.reserve(self.triangles.iter().map(Vec::len).sum());
+        for t in &self.triangles {
+            mesh.triangles.extend_from_slice(t);
+        }
         Ok(())
     }
 }

@@ -417,7 +417,7 @@ pub(crate) const EDGES: [(u8, u8); 12] = {
 };
 
 /// Bit j of a 4-bit column code moved to bit 2j.
-const SPREAD: [u8; 16] = {
+pub(crate) const SPREAD: [u8; 16] = {
     let mut t = [0u8; 16];
     let mut v = 0;
     while v < 16 {
