@@ -1,65 +1,199 @@
 //! Reconstruction end to end: views → field → mesh → vertex attributes →
 //! PCA colours → PLY, PNG and MCAP files.
 //!
-//! `cargo run --release --example reconstruct [-- DATA_DIR]`
+//! ```text
+//! cargo run --release --example reconstruct [-- DATA_DIR] [--bounds X0,Y0,Z0,X1,Y1,Z1 | --auto-bounds]
+//!     [--step M] [--mu M] [--min-depth M] [--max-depth M] [--depth-scale S] [--frame T] [--dense] [--out DIR]
+//! ```
 //!
-//! Without an argument: the seeded synthetic W1 tabletop (4 views 480×640,
-//! 48×64×384 synthetic descriptors). With a folder in the reference layout
+//! Without a folder: the seeded synthetic W1 tabletop (4 views 480×640,
+//! 48×64×384 synthetic descriptors) in the W1 box (x ∈ [−0.4, 0.4), y ∈
+//! [−0.4, 0.3), z ∈ [−0.2, 0.02) m). With a folder in the reference layout
 //! (`camera_<i>/{color,depth}/<t>.png`, `camera_extrinsics.npy`,
-//! `camera_params.npy`): its first frame, with the colour stand-in descriptor
-//! and no segmentation. Both use the W1 grid (x ∈ [−0.4, 0.4), y ∈ [−0.4,
-//! 0.3), z ∈ [−0.2, 0.02) m at 4 mm).
+//! `camera_params.npy`; depth in millimetres unless `--depth-scale` says
+//! otherwise, as Open3D's `depth_scale`): its first frame (or `--frame`), with
+//! the colour stand-in descriptor and no segmentation, in the box of its
+//! readings (`--auto-bounds`, the default there). The surface is evaluated on
+//! blocks around the readings (`--dense`: every node of the box); step 4 mm
+//! and μ = 0.02 m by default.
 //!
-//! Writes into `out/`: `mesh_pca.ply`, `mesh_instances.ply`, `pca.bin`,
-//! `view_<i>_{rgb,depth,labels,pca}.png`, `mesh_pca_render.png` (an offscreen
-//! render from camera 0) and `scene.mcap`.
+//! Writes into `out/` (or `--out`): `mesh_pca.ply`, `mesh_instances.ply`,
+//! `pca.bin`, `view_<i>_{rgb,depth,labels,pca}.png`, `mesh_pca_render.png`
+//! (an offscreen render from camera 0) and `scene.mcap`. Errors are printed as
+//! one sentence, with exit code 1.
 
+use std::path::PathBuf;
+use std::process::ExitCode;
 use std::time::Instant;
 
 use d3fields_core::association::{AssociationParams, ViewSegmentation, associate};
-use d3fields_core::dataset::{ReferenceLayout, color_descriptor};
+use d3fields_core::dataset::{DEFAULT_DEPTH_SCALE, ReferenceLayout, color_descriptor};
 use d3fields_core::export::png::{save_rgb, save_view_pngs};
 use d3fields_core::export::{RenderParams, render_mesh};
-use d3fields_core::mesh::{MarchingCubes, MeshParams, VertexAttributes, VertexOutputs};
+use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams, VertexAttributes, VertexOutputs};
 use d3fields_core::pca::{Pca, PcaParams, to_u8};
 use d3fields_core::ply::{MeshAttributes, save_mesh};
 use d3fields_core::record::Recorder;
 use d3fields_core::synthetic::{label_color, w1_grid, w1_views};
-use d3fields_core::{Camera, Field, FieldParams, InstanceMasks, Intrinsics, View};
+use d3fields_core::{Bounds, Camera, Field, FieldParams, InstanceMasks, Intrinsics, View};
+
+type AnyError = Box<dyn std::error::Error>;
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let out = std::path::Path::new("out");
-    std::fs::create_dir_all(out)?;
+/// Where the surface is meshed.
+enum BoundsChoice {
+    /// The synthetic scene's W1 box, or the data's box for a folder.
+    Default,
+    /// The box of the readings.
+    Auto,
+    /// Given on the command line.
+    Given(Bounds),
+}
+
+struct Args {
+    data: Option<PathBuf>,
+    bounds: BoundsChoice,
+    step_m: f32,
+    field: FieldParams,
+    depth_scale: f64,
+    frame: Option<String>,
+    dense: bool,
+    out: PathBuf,
+}
+
+fn number<T: std::str::FromStr>(flag: &str, value: Option<String>) -> Result<T, AnyError> {
+    let v = value.ok_or_else(|| format!("{flag} needs a value"))?;
+    v.parse().map_err(|_| format!("{flag} {v} is not a number").into())
+}
+
+fn parse_args() -> Result<Args, AnyError> {
+    let mut args = Args {
+        data: None,
+        bounds: BoundsChoice::Default,
+        step_m: SurfaceParams::default().step_m,
+        field: FieldParams::default(),
+        depth_scale: DEFAULT_DEPTH_SCALE,
+        frame: None,
+        dense: false,
+        out: PathBuf::from("out"),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--bounds" => {
+                let v = it.next().ok_or("--bounds needs X0,Y0,Z0,X1,Y1,Z1")?;
+                let b: Vec<f32> = v
+                    .split(',')
+                    .map(|x| x.trim().parse::<f32>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| format!("--bounds {v} is not six comma-separated numbers"))?;
+                if b.len() != 6 {
+                    return Err(format!("--bounds needs six numbers X0,Y0,Z0,X1,Y1,Z1, got {}", b.len()).into());
+                }
+                args.bounds = BoundsChoice::Given(Bounds::new([b[0], b[1], b[2]], [b[3], b[4], b[5]])?);
+            }
+            "--auto-bounds" => args.bounds = BoundsChoice::Auto,
+            "--step" => args.step_m = number("--step", it.next())?,
+            "--mu" => args.field.mu = number("--mu", it.next())?,
+            "--min-depth" => args.field.min_depth_m = number("--min-depth", it.next())?,
+            "--max-depth" => args.field.max_depth_m = number("--max-depth", it.next())?,
+            "--depth-scale" => args.depth_scale = number("--depth-scale", it.next())?,
+            "--frame" => args.frame = Some(it.next().ok_or("--frame needs a frame name")?),
+            "--dense" => args.dense = true,
+            "--out" => args.out = PathBuf::from(it.next().ok_or("--out needs a folder")?),
+            "-h" | "--help" => {
+                println!(
+                    "usage: reconstruct [DATA_DIR] [--bounds X0,Y0,Z0,X1,Y1,Z1 | --auto-bounds] [--step M] [--mu M] \
+                     [--min-depth M] [--max-depth M] [--depth-scale S] [--frame T] [--dense] [--out DIR]"
+                );
+                std::process::exit(0);
+            }
+            flag if flag.starts_with("--") => return Err(format!("unknown option {flag} (see --help)").into()),
+            dir if args.data.is_none() => args.data = Some(PathBuf::from(dir)),
+            extra => return Err(format!("one data folder only; {extra} is a second one").into()),
+        }
+    }
+    Ok(args)
+}
+
+/// The peak resident memory of this process, MiB (Linux; `None` elsewhere).
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+fn main() -> ExitCode {
+    match parse_args().and_then(|args| run(&args)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<(), AnyError> {
+    let out = args.out.as_path();
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let total = Instant::now();
 
     let t = Instant::now();
-    let (views, source): (Vec<View>, String) = match std::env::args().nth(1) {
+    let (views, source): (Vec<View>, String) = match &args.data {
         Some(dir) => {
-            let data = ReferenceLayout::open(&dir)?;
-            let frame = data.frames()?.into_iter().next().ok_or("no frames in camera_0/color")?;
-            (data.load_frame(&frame, &color_descriptor, None)?, format!("{dir} frame {frame}"))
+            let data = ReferenceLayout::open(dir)?.with_depth_scale(args.depth_scale)?;
+            let frame = match &args.frame {
+                Some(f) => f.clone(),
+                None => data.frames()?.into_iter().next().ok_or_else(|| {
+                    format!("{}: no frames (no .png files in camera_0/color)", dir.join("camera_0").display())
+                })?,
+            };
+            (data.load_frame(&frame, &color_descriptor, None)?, format!("{} frame {frame}", dir.display()))
         }
         None => (w1_views(384, 0)?, "synthetic W1 tabletop (seed 0, 384 channels)".into()),
     };
     println!("load        {:8.1} ms  {} views of {source}", ms(t), views.len());
 
     let t = Instant::now();
-    let field = Field::new(views, FieldParams::default())?;
-    let grid = w1_grid();
-    let points = grid.points();
-    let g = field.geometry(&points)?;
-    println!("geometry    {:8.1} ms  {} grid nodes", ms(t), points.len());
+    let field = Field::new(views, args.field)?;
+    let bounds = match (&args.bounds, &args.data) {
+        (BoundsChoice::Given(b), _) => Some(*b),
+        (BoundsChoice::Default, None) => {
+            let g = w1_grid();
+            Some(Bounds::new(g.min, std::array::from_fn(|a| g.min[a] + g.dims[a] as f32 * g.step))?)
+        }
+        (BoundsChoice::Auto, _) | (BoundsChoice::Default, Some(_)) => None,
+    };
+    let evaluation = if args.dense { Evaluation::Dense } else { Evaluation::Sparse };
+    let params = SurfaceParams { step_m: args.step_m, bounds, evaluation, ..SurfaceParams::default() };
+    let surface = Surface::extract(&field, &params)?;
+    let (b, mesh) = (surface.bounds, &surface.mesh);
+    println!(
+        "surface     {:8.1} ms  {} nodes ({} blocks) in [{:.3}, {:.3}, {:.3}]–[{:.3}, {:.3}, {:.3}] m at {} m: \
+         {} vertices, {} triangles",
+        ms(t),
+        surface.nodes_evaluated,
+        surface.blocks,
+        b.min_m[0],
+        b.min_m[1],
+        b.min_m[2],
+        b.max_m[0],
+        b.max_m[1],
+        b.max_m[2],
+        args.step_m,
+        mesh.num_vertices(),
+        mesh.num_triangles()
+    );
+    if let Some(reason) = surface.empty_reason(&field) {
+        return Err(format!("the mesh is empty: {reason}").into());
+    }
 
     let t = Instant::now();
-    let mesh = MarchingCubes::new().extract(&grid, &g.d, &g.valid, &MeshParams::default())?;
-    println!("mesh        {:8.1} ms  {} vertices, {} triangles", ms(t), mesh.num_vertices(), mesh.num_triangles());
-
-    let t = Instant::now();
-    let attrs = VertexAttributes::evaluate(&field, &mesh, &VertexOutputs::default())?;
+    let attrs = VertexAttributes::evaluate(&field, mesh, &VertexOutputs::default())?;
     println!(
         "attributes  {:8.1} ms  normals, {} descriptor and {} instance channels",
         ms(t),
@@ -154,6 +288,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     rec.log_mesh(t_ns, "scene_pca", &mesh.positions_in_world, &mesh.triangles, &pca_colors)?;
     rec.finish()?;
     println!("mcap        {:8.1} ms", ms(t));
-    println!("total       {:8.1} ms; outputs in {}", ms(total), out.display());
+    match peak_rss_mib() {
+        Some(mib) => {
+            println!("total       {:8.1} ms; peak memory {mib:.0} MiB; outputs in {}", ms(total), out.display())
+        }
+        None => println!("total       {:8.1} ms; outputs in {}", ms(total), out.display()),
+    }
     Ok(())
 }

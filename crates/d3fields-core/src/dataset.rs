@@ -3,7 +3,8 @@
 //! ```text
 //! <root>/camera_<i>/color/<t>.png          8-bit colour (written by OpenCV from BGR arrays,
 //!                                           so the file itself is ordinary RGB)
-//! <root>/camera_<i>/depth/<t>.png          16-bit depth, millimetres (0 = no reading)
+//! <root>/camera_<i>/depth/<t>.png          16-bit depth, millimetres (0 = no reading; other
+//!                                           units with ReferenceLayout::with_depth_scale)
 //! <root>/camera_<i>/camera_extrinsics.npy  float64 4×4 world→camera
 //! <root>/camera_<i>/camera_params.npy      float64 (fx, fy, cx, cy)
 //! ```
@@ -27,6 +28,9 @@ pub use crate::descriptor_provider::{ColorImage, DescriptorProvider, color_descr
 use crate::error::{Error, Result};
 use crate::view::{InstanceMasks, View};
 
+/// Depth units per metre of the reference layout's depth PNGs (millimetres).
+pub const DEFAULT_DEPTH_SCALE: f64 = 1000.0;
+
 /// Computes camera `i`'s segmentation from its colour image: an `H × W`
 /// label image (0 = background) and its number of instance channels.
 pub type LabelProvider<'a> = dyn Fn(usize, ColorImage<'_>) -> Result<(Vec<u16>, usize)> + 'a;
@@ -36,6 +40,7 @@ pub type LabelProvider<'a> = dyn Fn(usize, ColorImage<'_>) -> Result<(Vec<u16>, 
 pub struct ReferenceLayout {
     root: PathBuf,
     cameras: usize,
+    depth_scale: f64,
 }
 
 impl ReferenceLayout {
@@ -63,7 +68,36 @@ impl ReferenceLayout {
         if cameras == 0 {
             return Err(Error::format(root.join("camera_0").display(), "no camera_0 folder"));
         }
-        Ok(Self { root, cameras })
+        Ok(Self { root, cameras, depth_scale: DEFAULT_DEPTH_SCALE })
+    }
+
+    /// The same folder with depth PNGs read as `value / depth_scale` metres
+    /// (Open3D's `depth_scale`: 1000 for millimetres, the default; 5000 for
+    /// the TUM RGB-D benchmark's 0.2 mm units; 1 for metres).
+    ///
+    /// ```
+    /// use d3fields_core::dataset::ReferenceLayout;
+    /// # let dir = std::env::temp_dir().join("d3fields_doctest_scale");
+    /// # std::fs::create_dir_all(dir.join("camera_0")).unwrap();
+    /// let data = ReferenceLayout::open(&dir).unwrap().with_depth_scale(5000.0).unwrap();
+    /// assert_eq!(data.depth_scale(), 5000.0);
+    /// assert!(ReferenceLayout::open(&dir).unwrap().with_depth_scale(0.0).is_err());
+    /// ```
+    pub fn with_depth_scale(mut self, depth_scale: f64) -> Result<Self> {
+        if !(depth_scale.is_finite() && depth_scale > 0.0) {
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "depth_scale",
+                reason: format!("must be positive and finite (depth units per metre), got {depth_scale}"),
+            });
+        }
+        self.depth_scale = depth_scale;
+        Ok(self)
+    }
+
+    /// Depth units per metre of the depth PNGs.
+    pub fn depth_scale(&self) -> f64 {
+        self.depth_scale
     }
 
     /// Number of cameras.
@@ -126,7 +160,7 @@ impl ReferenceLayout {
                 let color_path = dir.join("color").join(format!("{t}.png"));
                 let (w, h, rgb) = read_color_png(&color_path)?;
                 let depth_path = dir.join("depth").join(format!("{t}.png"));
-                let depth = read_depth_png(&depth_path, w, h)?;
+                let depth = read_depth_png(&depth_path, w, h, self.depth_scale)?;
                 let camera = self.camera(i, w, h)?;
                 let image = ColorImage { width: w, height: h, rgb: &rgb };
                 let map = descriptors(image)?;
@@ -223,13 +257,13 @@ fn read_color_png(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
     Ok((w, h, rgb.into_raw().iter().map(|&b| b as f32 / 255.0).collect()))
 }
 
-/// A 16-bit millimetre depth PNG of `W × H` as metres.
-fn read_depth_png(path: &Path, w: usize, h: usize) -> Result<Vec<f32>> {
+/// A 16-bit depth PNG of `W × H` in units of `1 / depth_scale` metres, as metres.
+fn read_depth_png(path: &Path, w: usize, h: usize, depth_scale: f64) -> Result<Vec<f32>> {
     let img = open_png(path)?;
     if img.color() != image::ColorType::L16 {
         return Err(Error::format(
             path.display(),
-            format!("colour type {:?}, expected 16-bit grey (millimetres)", img.color()),
+            format!("colour type {:?}, expected 16-bit grey (depth units)", img.color()),
         ));
     }
     let d = img.into_luma16();
@@ -239,5 +273,7 @@ fn read_depth_png(path: &Path, w: usize, h: usize) -> Result<Vec<f32>> {
             format!("size {}×{}, but the colour image is {w}×{h}", d.width(), d.height()),
         ));
     }
-    Ok(d.into_raw().iter().map(|&mm| mm as f32 * 1e-3).collect())
+    // In f32, as `value · (1 / scale)`: for millimetres exactly `mm · 1e-3f32`, as before.
+    let per_unit = (1.0 / depth_scale) as f32;
+    Ok(d.into_raw().iter().map(|&v| f32::from(v) * per_unit).collect())
 }
