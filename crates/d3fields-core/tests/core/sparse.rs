@@ -289,3 +289,81 @@ fn allocated_blocks_cover_every_node_inside_the_surface() {
     }
     assert!(inside > 1000, "{inside}");
 }
+
+mod room {
+    use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams};
+    use d3fields_core::room::{DepthNoise, Room, RoomParams};
+    use d3fields_core::{Bounds, Field, FieldParams};
+
+    use super::assert_same_mesh;
+
+    fn room_field(noise: &DepthNoise, mu: f64) -> (Room, Vec<d3fields_core::Camera>, Field) {
+        let room = Room::new(&RoomParams { channels: 2, ..RoomParams::default() }).unwrap();
+        let cameras = room.cameras(640, 480).unwrap();
+        let views = room.views(&cameras, noise, 3).unwrap();
+        (room, cameras, Field::new(views, FieldParams { mu, ..FieldParams::default() }).unwrap())
+    }
+
+    /// On a 1 × 1 × 1 m crop of the noisy room around the table's corner,
+    /// the sparse mesh is the dense mesh.
+    #[test]
+    fn sparse_equals_dense_on_a_crop_of_the_noisy_room() {
+        let (_, _, field) = room_field(&DepthNoise::default(), 0.018);
+        let bounds = Bounds::new([-0.9, -0.6, 0.0], [0.1, 0.4, 1.0]).unwrap();
+        let params = SurfaceParams { step_m: 0.006, bounds: Some(bounds), ..SurfaceParams::default() };
+        let sparse = Surface::extract(&field, &params).unwrap();
+        let dense = Surface::extract(&field, &SurfaceParams { evaluation: Evaluation::Dense, ..params }).unwrap();
+        assert!(dense.mesh.num_triangles() > 20_000, "{} triangles", dense.mesh.num_triangles());
+        assert!(sparse.nodes_evaluated < dense.nodes_evaluated / 2, "{} nodes", sparse.nodes_evaluated);
+        assert_same_mesh(&sparse.mesh, &dense.mesh, "room crop");
+    }
+
+    /// The whole room at 8 mm from its own bounds: vertices on the true
+    /// surfaces (median within half a step, 95 % within a step) and the
+    /// observed surface covered (99 % of samples within 1 cm of a vertex).
+    #[test]
+    fn room_mesh_lies_on_and_covers_the_true_surfaces() {
+        let step = 0.008f32;
+        let (room, cameras, field) = room_field(&DepthNoise::none(), 3.0 * f64::from(step));
+        let s = Surface::extract(&field, &SurfaceParams { step_m: step, ..SurfaceParams::default() }).unwrap();
+        let (lo, hi) = room.bounds_m();
+        for a in 0..3 {
+            // The data's bounds: the room's outer box seen from inside, within μ + step + 1 mm.
+            assert!(f64::from(s.bounds.min_m[a]) >= lo[a] - 0.04 && f64::from(s.bounds.max_m[a]) <= hi[a] + 0.04);
+        }
+        let mut dist: Vec<f64> =
+            s.mesh.positions_in_world.iter().map(|p| room.distance_to_surface(p.map(f64::from))).collect();
+        dist.sort_by(f64::total_cmp);
+        let (median, p95) = (dist[dist.len() / 2], dist[dist.len() * 95 / 100]);
+        eprintln!("{} vertices: median {:.2} mm, p95 {:.2} mm", dist.len(), median * 1e3, p95 * 1e3);
+        assert!(median <= f64::from(step) / 2.0 && p95 <= f64::from(step), "median {median}, p95 {p95}");
+
+        // Coverage: nearest vertex of each true sample, by hashing vertices into 1 cm cells.
+        let cell = 0.01;
+        let key = |p: [f64; 3]| p.map(|v| (v / cell).floor() as i64);
+        let mut cells: std::collections::HashMap<[i64; 3], Vec<[f64; 3]>> = std::collections::HashMap::new();
+        for p in &s.mesh.positions_in_world {
+            let p = p.map(f64::from);
+            cells.entry(key(p)).or_default().push(p);
+        }
+        let samples = room.sample_observed_surface(&cameras, 20_000, 9).unwrap();
+        let covered = samples
+            .iter()
+            .filter(|q| {
+                let k = key(**q);
+                (-1..=1).any(|dx| {
+                    (-1..=1).any(|dy| {
+                        (-1..=1).any(|dz| {
+                            cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]).is_some_and(|ps| {
+                                ps.iter().any(|p| (0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f64>() <= cell * cell)
+                            })
+                        })
+                    })
+                })
+            })
+            .count();
+        let fraction = covered as f64 / samples.len() as f64;
+        eprintln!("coverage within 1 cm: {:.2} %", fraction * 100.0);
+        assert!(fraction >= 0.99, "{fraction}");
+    }
+}
