@@ -20,7 +20,10 @@ lint:
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
 	$(PYTHON) tools/import_cycles.py
 
+# The reconstruct CLI's test (tests/d3fields/reconstruct_cli.rs) runs the
+# example's executable, which `cargo test` alone does not link by name.
 test-rust:
+	$(CARGO) build --example reconstruct
 	$(CARGO) test --workspace --exclude d3fields-py
 
 # The Python extension: what its tests need (mypy included, for the stub

@@ -8,5 +8,6 @@ mod d3fields {
     pub mod dynamics_sim;
     pub mod push_data;
     pub mod rearrange_sim;
+    pub mod reconstruct_cli;
     pub mod tracking_sim;
 }
