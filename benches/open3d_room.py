@@ -1,47 +1,67 @@
 #!/usr/bin/env python3
-"""Open3D peer benchmark: TSDF-integrate a reference-layout folder with
-Open3D's ``VoxelBlockGrid`` on the CPU, extract the mesh, time it, and compare
-it (and optionally our mesh) with the true surface.
+"""Open3D peer benchmark: our sparse ``reconstruct`` and Open3D's tensor
+``VoxelBlockGrid`` (CPU) on the same frames, same voxel size and truncation,
+in one run; both times, peak memory, vertex counts, the Chamfer distance
+between the two meshes and both meshes' exact distances to the true surfaces.
 
 Usage::
 
-    python3 benches/open3d_room.py DATA_DIR --step 0.004 --mu 0.012 \
-        [--ours out/mesh_pca.ply] [--samples DATA_DIR/surface_samples.npy] [--json OUT.json]
+    cargo build --release --example room_scene --example reconstruct
+    target/release/examples/room_scene /tmp/bench_room            # 5-view room
+    target/release/examples/room_scene /tmp/bench_far --far       # one far frame
+    python3 benches/open3d_room.py /tmp/bench_room --step 0.004 --mu 0.012 \\
+        [--long] [--reconstruct target/release/examples/reconstruct] \\
+        [--room-scene target/release/examples/room_scene] [--runs 3] [--json OUT.json]
 
 DATA_DIR is in the reference layout (``camera_<i>/color/<t>.png``,
 ``camera_<i>/depth/<t>.png`` 16-bit millimetres, ``camera_extrinsics.npy``
-4x4 float64 world->camera, ``camera_params.npy`` (fx, fy, cx, cy)), e.g. as
-written by ``cargo run --release --example room_scene -- DATA_DIR``; frame
-``--frame`` (default ``0``) of every camera is integrated.
+4x4 float64 world->camera, ``camera_params.npy`` (fx, fy, cx, cy)) with
+``surface_samples.npy``, the true observed surface sampled uniformly by area,
+as ``room_scene`` writes it; frame ``--frame`` (default ``0``) of every camera
+is used. ``--long``: the data is the long room (``room_scene --far``), whose
+true surfaces the distances are taken to.
 
-The integration follows Open3D's own
-``examples/python/t_reconstruction_system/integrate.py``: per view,
-``compute_unique_block_coordinates`` then ``integrate`` (depth only), with
-attributes ``('tsdf', 'weight')``, ``voxel_size = step``, ``block_resolution
-= 8``, ``trunc_voxel_multiplier = mu / step``, ``depth_scale = 1000`` and
-``depth_max`` just beyond the deepest reading; then ``extract_triangle_mesh``.
+Each repetition (``--runs``, default 3) runs, each in a fresh child process:
+
+(a) ours: ``reconstruct DATA_DIR --step S --mu M --frame T --out TMP``; the
+    wall time, the peak resident set size (``os.wait4``'s rusage), and the
+    times it prints: ``surface`` is the field construction + sparse bounds +
+    block allocation + geometry + marching cubes, ``total`` the whole run
+    including loading the PNGs and writing the PLY/PNG/MCAP files;
+(b) Open3D, following its ``examples/python/t_reconstruction_system/
+    integrate.py``: per view ``compute_unique_block_coordinates`` then
+    ``integrate`` (depth only), attributes ``('tsdf', 'weight')``,
+    ``voxel_size = S``, ``block_resolution = 8``, ``trunc_voxel_multiplier =
+    M / S``, ``depth_scale = 1000``, ``depth_max`` just beyond the deepest
+    reading; then ``extract_triangle_mesh``. Its time is integrate + extract
+    with the images already in memory; its peak RSS includes the Python
+    interpreter and Open3D (reported as "baseline": the child's peak RSS after
+    loading the images, before integrating).
+
+Times are best of the runs, peak RSS the largest of the runs. "speedup" is
+Open3D's integrate + extract over our ``surface`` time. Both use every core
+(rayon / OpenMP).
+
 Open3D's default ``weight_threshold`` is 3 (three observations), which would
-drop every surface seen by fewer than three of the views; the default here is
-0.5, i.e. one observation suffices, as in our field.
+drop every surface seen by fewer than three views (most of the 5-view room,
+all of a single frame); the default here is 0.5, i.e. one observation
+suffices, as in our field.
 
-Each run is a fresh child process (``--child``); the parent reads the child's
-peak resident set size from ``os.wait4``'s rusage, so every run's peak RSS is
-its own (the child's RSS includes the Python interpreter and Open3D, reported
-separately as "baseline": the child's peak RSS after loading the images,
-before integrating). The reported time is integration + extraction (images
-already in memory), best of ``--runs`` (default 3).
+Accuracy, per mesh: the exact unsigned distance of every vertex to the true
+surfaces (``room_scene --distances``, i.e. ``Room::distance_to_surface``),
+median and 90th percentile; completeness = the fraction of the true observed
+surface samples with a mesh vertex within 1 cm. Completeness uses the nearest
+*vertex*, not the nearest point on a triangle, so it underestimates for big
+triangles; at 4-8 mm steps the vertices are a few mm apart, far denser than
+1 cm, so the difference is negligible. Chamfer distance between the meshes: the
+symmetric mean of nearest-vertex distances, ``(mean_{a in A} d(a, B) +
+mean_{b in B} d(b, A)) / 2``, each vertex set subsampled to at most
+``--chamfer-max`` (2 000 000) points with a fixed seed (0) when larger (the
+report says when). Nearest neighbours use ``open3d.core.nns``.
 
-Accuracy, given ``--samples`` (N x 3 float64 points on the true observed
-surface): for each mesh, the median distance of its vertices to the nearest
-sample ("accuracy"; with 200 000 samples over ~60 m² this is dominated by
-the ~17 mm sample spacing), the same to the plane fitted to the 8 nearest
-samples ("plane accuracy", the distance to the true surface on the planar
-faces), and the fraction of samples with a mesh vertex within
-1 cm ("completeness"). Given ``--ours`` too: the Chamfer distance between the
-two meshes' vertex sets, reported as both mean nearest-neighbour distances
-and their average ``(mean_{a in A} d(a, B) + mean_{b in B} d(b, A)) / 2``.
-Nearest neighbours use ``scipy.spatial.cKDTree`` when scipy is installed,
-otherwise ``open3d.core.nns.NearestNeighborSearch``.
+The JSON (``--json``) holds every figure, every run, the CPU model and SIMD
+flags (``lscpu``), the load average (``uptime``) at the start and end of the
+benchmark and of each repetition, and the git revision.
 
 This is a benchmark, not a test: it needs ``open3d`` (``pip install
 open3d-cpu==0.20.0``, plus ``libusb-1.0-0`` on Debian/Ubuntu) and numpy.
@@ -52,6 +72,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -59,6 +80,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
 
 
 def _camera_dirs(root: Path) -> list[Path]:
@@ -91,7 +114,7 @@ def _load(root: Path, frame: str):
 
 
 def child(args: argparse.Namespace) -> None:
-    """One integration + extraction; prints a JSON line; saves the vertices to --vertices-out."""
+    """One Open3D integration + extraction; prints a JSON line; saves the vertices to --vertices-out."""
     import resource
 
     import open3d as o3d
@@ -122,9 +145,8 @@ def child(args: argparse.Namespace) -> None:
 
     vertices = mesh.vertex.positions.numpy().astype(np.float64)
     triangles = mesh.triangle.indices.numpy() if "indices" in mesh.triangle else np.zeros((0, 3))
-    np.save(args.vertices_out, vertices)
-    if args.mesh_out:
-        o3d.t.io.write_triangle_mesh(args.mesh_out, mesh)
+    if args.vertices_out:
+        np.save(args.vertices_out, vertices)
     out = {
         "integrate_s": t1 - t0,
         "extract_s": t2 - t1,
@@ -139,170 +161,282 @@ def child(args: argparse.Namespace) -> None:
     print("RESULT " + json.dumps(out), flush=True)
 
 
-def _knn(points: np.ndarray, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Indices (n x k) of and distances (n x k) to each query's k nearest points."""
-    try:
-        from scipy.spatial import cKDTree
+def _run_child(cmd: list[str], what: str) -> tuple[str, float, float]:
+    """Runs cmd; returns (stdout, wall seconds, peak RSS MiB of the child) or exits with its stderr."""
+    with tempfile.TemporaryFile(mode="w+") as err:
+        t = time.perf_counter()
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
+        assert p.stdout is not None
+        stdout = p.stdout.read()
+        # Reap it ourselves (not Popen.wait / communicate) so that wait4 returns its rusage.
+        _, status, rusage = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - t
+        code = os.waitstatus_to_exitcode(status)
+        p.returncode = code
+        err.seek(0)
+        stderr = err.read()
+    if code != 0:
+        tail = (stderr or stdout).strip().splitlines()[-1:] or ["no output"]
+        raise SystemExit(f"error: {what} failed with exit code {code}: {tail[0]}")
+    return stdout, wall, rusage.ru_maxrss / 1024.0  # Linux: KiB
 
-        d, i = cKDTree(points).query(queries, k=k, workers=-1)
-        return i.reshape(len(queries), k), d.reshape(len(queries), k)
-    except ImportError:
-        import open3d.core as o3c
 
-        nns = o3c.nns.NearestNeighborSearch(o3c.Tensor(np.ascontiguousarray(points, dtype=np.float64)))
-        nns.knn_index()
-        i, d2 = nns.knn_search(o3c.Tensor(np.ascontiguousarray(queries, dtype=np.float64)), k)
-        return i.numpy().astype(np.int64).reshape(len(queries), k), np.sqrt(d2.numpy()).reshape(len(queries), k)
+def _parse_ours(stdout: str) -> dict:
+    """The `surface` and `total` lines of reconstruct's output."""
+    surf = re.search(r"^surface\s+([\d.]+) ms\s+(\d+) nodes \((\d+) blocks\).*: (\d+) vertices, (\d+) triangles",
+                     stdout, re.M)
+    total = re.search(r"^total\s+([\d.]+) ms(?:; peak memory (\d+) MiB)?", stdout, re.M)
+    if not surf or not total:
+        raise SystemExit("error: reconstruct printed no `surface` or `total` line; is it the sparse reconstruct CLI?")
+    return {
+        "surface_s": float(surf.group(1)) / 1e3,
+        "nodes": int(surf.group(2)),
+        "blocks": int(surf.group(3)),
+        "vertices": int(surf.group(4)),
+        "triangles": int(surf.group(5)),
+        "total_s": float(total.group(1)) / 1e3,
+        "self_reported_peak_mib": float(total.group(2)) if total.group(2) else None,
+    }
 
 
 def _nn_distances(points: np.ndarray, queries: np.ndarray) -> np.ndarray:
-    """Distance from each query to its nearest point."""
+    """Distance from each query to its nearest point (open3d.core.nns, KD-tree)."""
+    import open3d.core as o3c
+
     if len(points) == 0:
         return np.full(len(queries), np.inf)
-    return _knn(points, queries, 1)[1][:, 0]
-
-
-def _plane_distances(samples: np.ndarray, queries: np.ndarray, k: int = 8, chunk: int = 250_000) -> np.ndarray:
-    """Distance from each query to the plane fitted (least squares, PCA) to its k
-    nearest samples: |n . (q - c)| with c their centroid and n the eigenvector of
-    their covariance with the smallest eigenvalue. On the room's planar faces
-    this is the distance to the true surface, independent of the sample spacing
-    (about 17 mm for 200 000 samples over the 5-view room's ~60 m²); it
-    underestimates near edges and on the sphere."""
+    nns = o3c.nns.NearestNeighborSearch(o3c.Tensor(np.ascontiguousarray(points, dtype=np.float64)))
+    nns.knn_index()
     out = np.empty(len(queries))
+    chunk = 1_000_000
     for a in range(0, len(queries), chunk):
-        q = queries[a : a + chunk]
-        idx, _ = _knn(samples, q, k)
-        nb = samples[idx]  # n x k x 3
-        c = nb.mean(axis=1)
-        x = nb - c[:, None, :]
-        cov = np.einsum("nki,nkj->nij", x, x)
-        _, vecs = np.linalg.eigh(cov)
-        n = vecs[:, :, 0]
-        out[a : a + chunk] = np.abs(np.einsum("ni,ni->n", q - c, n))
+        q = o3c.Tensor(np.ascontiguousarray(queries[a : a + chunk], dtype=np.float64))
+        _, d2 = nns.knn_search(q, 1)
+        out[a : a + chunk] = np.sqrt(d2.numpy()[:, 0])
     return out
 
 
-def _read_vertices(path: str) -> np.ndarray:
-    import open3d as o3d
+def _true_distances(room_scene: str, vertices: np.ndarray, long: bool, tmp: str) -> np.ndarray:
+    """Exact distances of the vertices to the room's true surfaces, by `room_scene --distances`."""
+    src, dst = os.path.join(tmp, "points.npy"), os.path.join(tmp, "distances.npy")
+    np.save(src, np.ascontiguousarray(vertices, dtype=np.float64))
+    cmd = [room_scene, "--distances", src, dst] + (["--long"] if long else [])
+    _run_child(cmd, "room_scene --distances")
+    d = np.load(dst)
+    if d.shape != (len(vertices),):
+        raise SystemExit(f"error: room_scene --distances wrote shape {d.shape}, expected ({len(vertices)},)")
+    return d
 
-    mesh = o3d.io.read_triangle_mesh(path)
-    v = np.asarray(mesh.vertices)
-    if len(v) == 0:
-        v = np.asarray(o3d.io.read_point_cloud(path).points)
-    if len(v) == 0:
-        raise SystemExit(f"error: {path} has no vertices (or is not a PLY file)")
-    return v.astype(np.float64)
+
+def _subsample(v: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    if len(v) <= n:
+        return v
+    return v[np.random.default_rng(seed).choice(len(v), n, replace=False)]
 
 
-def _surface_metrics(vertices: np.ndarray, samples: np.ndarray) -> dict:
-    acc = _nn_distances(samples, vertices)
-    plane = _plane_distances(samples, vertices)
+def _surface_metrics(d_true: np.ndarray, vertices: np.ndarray, samples: np.ndarray) -> dict:
     comp = _nn_distances(vertices, samples)
     return {
-        "accuracy_median_m": float(np.median(acc)),
-        "accuracy_p90_m": float(np.percentile(acc, 90)),
-        "plane_accuracy_median_m": float(np.median(plane)),
-        "plane_accuracy_p90_m": float(np.percentile(plane, 90)),
+        "vertex_distance_median_m": float(np.median(d_true)),
+        "vertex_distance_p90_m": float(np.percentile(d_true, 90)),
+        "vertex_distance_max_m": float(d_true.max()),
         "completeness_1cm": float(np.mean(comp <= 0.01)),
     }
 
 
-def parent(args: argparse.Namespace) -> None:
-    runs = []
-    with tempfile.TemporaryDirectory(prefix="open3d_room_") as tmp:
-        vertices_path = os.path.join(tmp, "vertices.npy")
-        for r in range(args.runs):
-            cmd = [sys.executable, os.path.abspath(__file__), "--child", "--vertices-out", vertices_path]
-            cmd += [args.data_dir, "--step", str(args.step), "--mu", str(args.mu), "--frame", args.frame]
-            cmd += ["--depth-max", str(args.depth_max), "--block-count", str(args.block_count)]
-            cmd += ["--weight-threshold", str(args.weight_threshold)]
-            if args.mesh_out and r == args.runs - 1:
-                cmd += ["--mesh-out", args.mesh_out]
-            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
-            assert p.stdout is not None
-            stdout = p.stdout.read()
-            _, status, rusage = os.wait4(p.pid, 0)
-            p.returncode = os.waitstatus_to_exitcode(status)
-            if p.returncode != 0:
-                raise SystemExit(f"error: run {r} failed with exit code {p.returncode}")
-            line = [x for x in stdout.splitlines() if x.startswith("RESULT ")]
-            if not line:
-                raise SystemExit(f"error: run {r} printed no result")
-            res = json.loads(line[-1][len("RESULT ") :])
-            res["peak_rss_mib"] = rusage.ru_maxrss / 1024.0  # Linux: KiB
-            runs.append(res)
-        o3d_vertices = np.load(vertices_path)
+def _machine() -> dict:
+    out = {"cpus": os.cpu_count()}
+    try:
+        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+        fields = dict(line.split(":", 1) for line in lscpu.splitlines() if ":" in line)
+        flags = fields.get("Flags", "").split()
+        out["model_name"] = fields.get("Model name", "").strip()
+        out["simd"] = {f: f in flags for f in ("avx512f", "avx2", "fma")}
+    except (OSError, subprocess.CalledProcessError):
+        out["model_name"] = "unknown (no lscpu)"
+    return out
 
-    best = min(runs, key=lambda x: x["total_s"])
-    report = {
-        "data_dir": args.data_dir,
+
+def _uptime() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        return "load average: %.2f, %.2f, %.2f" % os.getloadavg()
+
+
+def _git() -> dict:
+    def git(*a: str) -> str:
+        return subprocess.run(["git", "-C", str(REPO), *a], capture_output=True, text=True).stdout.strip()
+
+    return {"revision": git("rev-parse", "HEAD"), "dirty_files": git("status", "--porcelain").splitlines()}
+
+
+def parent(args: argparse.Namespace) -> None:
+    for exe in (args.reconstruct, args.room_scene):
+        if not os.access(exe, os.X_OK):
+            raise SystemExit(f"error: {exe} is not an executable; build it with "
+                             "`cargo build --release --example room_scene --example reconstruct`")
+    samples_path = args.samples or os.path.join(args.data_dir, "surface_samples.npy")
+    _camera_dirs(Path(args.data_dir))
+    if not os.path.isfile(samples_path):
+        raise SystemExit(f"error: {samples_path} not found; write the scene with `room_scene DATA_DIR` "
+                         "(or pass --samples)")
+    samples = np.load(samples_path)
+    if samples.ndim != 2 or samples.shape[1] != 3:
+        raise SystemExit(f"error: {samples_path} has shape {samples.shape}, expected N x 3")
+
+    report: dict = {
+        "data_dir": os.path.abspath(args.data_dir),
+        "frame": args.frame,
+        "room": "long" if args.long else "default",
         "step_m": args.step,
         "mu_m": args.mu,
-        "weight_threshold": args.weight_threshold,
-        "open3d": {
-            "best_total_s": best["total_s"],
-            "best_integrate_s": best["integrate_s"],
-            "best_extract_s": best["extract_s"],
-            "peak_rss_mib": max(x["peak_rss_mib"] for x in runs),
-            "baseline_rss_mib": best["baseline_rss_mib"],
-            "vertices": best["vertices"],
-            "triangles": best["triangles"],
-            "blocks": best["blocks"],
-            "depth_max_m": best["depth_max_m"],
-            "runs": runs,
-        },
+        "machine": _machine(),
+        "git": _git(),
+        "binaries": {exe: time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(os.path.getmtime(exe)))
+                     for exe in (args.reconstruct, args.room_scene)},
+        "uptime_start": _uptime(),
     }
-    ours = _read_vertices(args.ours) if args.ours else None
-    if ours is not None:
-        a = _nn_distances(ours, o3d_vertices)
-        b = _nn_distances(o3d_vertices, ours)
-        report["ours"] = {"path": args.ours, "vertices": int(len(ours))}
-        report["chamfer"] = {
-            "open3d_to_ours_mean_m": float(a.mean()),
-            "ours_to_open3d_mean_m": float(b.mean()),
-            "symmetric_m": float((a.mean() + b.mean()) / 2.0),
-        }
-    if args.samples:
-        samples = np.load(args.samples)
-        if samples.ndim != 2 or samples.shape[1] != 3:
-            raise SystemExit(f"error: {args.samples} has shape {samples.shape}, expected N x 3")
-        report["open3d"]["surface"] = _surface_metrics(o3d_vertices, samples)
-        if ours is not None:
-            report["ours"]["surface"] = _surface_metrics(ours, samples)
+    ours_runs, o3d_runs = [], []
+    with tempfile.TemporaryDirectory(prefix="open3d_room_") as tmp:
+        ours_out = os.path.join(tmp, "ours")
+        vertices_path = os.path.join(tmp, "open3d_vertices.npy")
+        for r in range(args.runs):
+            up0 = _uptime()
+            cmd = [args.reconstruct, args.data_dir, "--step", str(args.step), "--mu", str(args.mu),
+                   "--frame", args.frame, "--out", ours_out]
+            stdout, wall, rss = _run_child(cmd, f"reconstruct (run {r})")
+            res = _parse_ours(stdout)
+            res.update(wall_s=wall, peak_rss_mib=rss)
+            ours_runs.append(res)
 
-    o = report["open3d"]
-    print(f"Open3D {_o3d_version()} VoxelBlockGrid (CPU, {best['threads']} threads), {args.data_dir}")
-    print(f"step {args.step * 1e3:g} mm, mu {args.mu * 1e3:g} mm, depth_max {o['depth_max_m']:.3f} m, "
-          f"weight_threshold {args.weight_threshold:g}, best of {args.runs}")
-    print(f"  integrate + extract  {o['best_total_s'] * 1e3:9.1f} ms "
-          f"({o['best_integrate_s'] * 1e3:.1f} + {o['best_extract_s'] * 1e3:.1f})")
-    print(f"  peak RSS             {o['peak_rss_mib']:9.1f} MiB (baseline after loading {o['baseline_rss_mib']:.1f} MiB)")
-    print(f"  blocks               {o['blocks']:9d}")
-    print(f"  vertices / triangles {o['vertices']:9d} / {o['triangles']}")
-    if "chamfer" in report:
-        c = report["chamfer"]
-        print(f"  Chamfer vs ours      {c['symmetric_m'] * 1e3:9.3f} mm "
-              f"(open3d->ours {c['open3d_to_ours_mean_m'] * 1e3:.3f}, ours->open3d {c['ours_to_open3d_mean_m'] * 1e3:.3f})")
-    if args.samples:
-        print("  vertex -> nearest sample (median / p90) | vertex -> plane of 8 nearest samples | samples within 1 cm")
-        rows = [("open3d", len(o3d_vertices), o["surface"])]
-        if ours is not None:
-            rows.append(("ours", len(ours), report["ours"]["surface"]))
-        for name, n, s in rows:
-            print(f"  {name:<7} {n:9d} v  {s['accuracy_median_m'] * 1e3:7.3f} / {s['accuracy_p90_m'] * 1e3:7.3f} mm"
-                  f"  | {s['plane_accuracy_median_m'] * 1e3:7.3f} / {s['plane_accuracy_p90_m'] * 1e3:7.3f} mm"
-                  f"  | {s['completeness_1cm'] * 100:6.2f} %")
+            cmd = [sys.executable, os.path.abspath(__file__), "--child", args.data_dir, "--step", str(args.step),
+                   "--mu", str(args.mu), "--frame", args.frame, "--depth-max", str(args.depth_max),
+                   "--block-count", str(args.block_count), "--weight-threshold", str(args.weight_threshold)]
+            if r == args.runs - 1:
+                cmd += ["--vertices-out", vertices_path]
+            stdout, wall, rss = _run_child(cmd, f"Open3D (run {r})")
+            line = [x for x in stdout.splitlines() if x.startswith("RESULT ")]
+            if not line:
+                raise SystemExit(f"error: Open3D run {r} printed no result")
+            res = json.loads(line[-1][len("RESULT ") :])
+            res.update(wall_s=wall, peak_rss_mib=rss, uptime_before=up0, uptime_after=_uptime())
+            o3d_runs.append(res)
+            print(f"run {r}: ours surface {ours_runs[-1]['surface_s'] * 1e3:.1f} ms, total "
+                  f"{ours_runs[-1]['total_s'] * 1e3:.1f} ms; Open3D {res['total_s'] * 1e3:.1f} ms", flush=True)
+
+        import open3d as o3d
+
+        mesh = o3d.io.read_triangle_mesh(os.path.join(ours_out, "mesh_pca.ply"))
+        ours_v = np.asarray(mesh.vertices).astype(np.float64)
+        ours_tri = len(np.asarray(mesh.triangles))
+        if len(ours_v) == 0:
+            raise SystemExit(f"error: {ours_out}/mesh_pca.ply has no vertices")
+        o3d_v = np.load(vertices_path)
+        t = time.perf_counter()
+        d_ours = _true_distances(args.room_scene, ours_v, args.long, tmp)
+        d_o3d = _true_distances(args.room_scene, o3d_v, args.long, tmp)
+        ours_surface = _surface_metrics(d_ours, ours_v, samples)
+        o3d_surface = _surface_metrics(d_o3d, o3d_v, samples)
+        a, b = _subsample(ours_v, args.chamfer_max), _subsample(o3d_v, args.chamfer_max)
+        a_to_b, b_to_a = _nn_distances(b, a), _nn_distances(a, b)
+        t_metrics = time.perf_counter() - t
+
+    def best(runs: list[dict], key: str) -> float:
+        return min(x[key] for x in runs)
+
+    last_o3d = o3d_runs[-1]
+    report["ours"] = {
+        "command": f"{args.reconstruct} {args.data_dir} --step {args.step} --mu {args.mu} --frame {args.frame} "
+                   "--out TMPDIR",
+        "best_surface_s": best(ours_runs, "surface_s"),
+        "best_total_s": best(ours_runs, "total_s"),
+        "best_wall_s": best(ours_runs, "wall_s"),
+        "peak_rss_mib": max(x["peak_rss_mib"] for x in ours_runs),
+        "vertices": int(len(ours_v)),
+        "triangles": int(ours_tri),
+        "blocks": ours_runs[-1]["blocks"],
+        "nodes": ours_runs[-1]["nodes"],
+        "surface": ours_surface,
+        "runs": ours_runs,
+    }
+    report["open3d"] = {
+        "version": o3d.__version__,
+        "device": "CPU:0",
+        "voxel_size_m": args.step,
+        "block_resolution": 8,
+        "trunc_voxel_multiplier": args.mu / args.step,
+        "depth_max_m": last_o3d["depth_max_m"],
+        "weight_threshold": args.weight_threshold,
+        "weight_threshold_reason": "Open3D's default 3 needs three observations and would drop every surface seen "
+                                   "by fewer than three views; 0.5 keeps one observation, as in our field",
+        "best_total_s": best(o3d_runs, "total_s"),
+        "best_integrate_s": best(o3d_runs, "integrate_s"),
+        "best_extract_s": best(o3d_runs, "extract_s"),
+        "best_wall_s": best(o3d_runs, "wall_s"),
+        "peak_rss_mib": max(x["peak_rss_mib"] for x in o3d_runs),
+        "baseline_rss_mib": min(x["baseline_rss_mib"] for x in o3d_runs),
+        "vertices": last_o3d["vertices"],
+        "triangles": last_o3d["triangles"],
+        "blocks": last_o3d["blocks"],
+        "surface": o3d_surface,
+        "runs": o3d_runs,
+    }
+    report["speedup_open3d_over_our_surface"] = report["open3d"]["best_total_s"] / report["ours"]["best_surface_s"]
+    report["chamfer"] = {
+        "ours_to_open3d_mean_m": float(a_to_b.mean()),
+        "open3d_to_ours_mean_m": float(b_to_a.mean()),
+        "symmetric_m": float((a_to_b.mean() + b_to_a.mean()) / 2.0),
+        "points_used": [int(len(a)), int(len(b))],
+        "subsampled": bool(len(a) < len(ours_v) or len(b) < len(o3d_v)),
+        "subsample_seed": 0,
+    }
+    report["metric_seconds"] = t_metrics
+    report["samples"] = {"path": os.path.abspath(samples_path), "count": int(len(samples))}
+    report["accuracy_targets"] = {
+        "ours_median_le_half_step": ours_surface["vertex_distance_median_m"] <= args.step / 2,
+        "ours_completeness_ge_99pct": ours_surface["completeness_1cm"] >= 0.99,
+    }
+    report["uptime_end"] = _uptime()
+
+    o, q, c = report["open3d"], report["ours"], report["chamfer"]
+    m = report["machine"]
+    simd = ", ".join(k for k, v in m.get("simd", {}).items() if v) or "none of avx2/avx512f/fma"
+    print(f"{args.data_dir} frame {args.frame}: step {args.step * 1e3:g} mm, mu {args.mu * 1e3:g} mm, "
+          f"best of {args.runs}; {m['model_name']}, {m['cpus']} CPUs ({simd})")
+    print(f"Open3D {o['version']} VoxelBlockGrid CPU: block_resolution 8, trunc_voxel_multiplier "
+          f"{o['trunc_voxel_multiplier']:g}, depth_max {o['depth_max_m']:.3f} m, weight_threshold "
+          f"{args.weight_threshold:g} ({o['weight_threshold_reason']})")
+    rows = [
+        ("time (ms)", f"{q['best_surface_s'] * 1e3:.1f} surface / {q['best_total_s'] * 1e3:.1f} total",
+         f"{o['best_total_s'] * 1e3:.1f} ({o['best_integrate_s'] * 1e3:.1f} + {o['best_extract_s'] * 1e3:.1f})"),
+        ("child wall (ms)", f"{q['best_wall_s'] * 1e3:.1f}", f"{o['best_wall_s'] * 1e3:.1f} (incl. Python, import)"),
+        ("peak RSS (MiB)", f"{q['peak_rss_mib']:.0f}",
+         f"{o['peak_rss_mib']:.0f} (baseline {o['baseline_rss_mib']:.0f})"),
+        ("blocks", f"{q['blocks']}", f"{o['blocks']}"),
+        ("vertices", f"{q['vertices']}", f"{o['vertices']}"),
+        ("triangles", f"{q['triangles']}", f"{o['triangles']}"),
+        ("vertex dist median (mm)", f"{q['surface']['vertex_distance_median_m'] * 1e3:.3f}",
+         f"{o['surface']['vertex_distance_median_m'] * 1e3:.3f}"),
+        ("vertex dist p90 (mm)", f"{q['surface']['vertex_distance_p90_m'] * 1e3:.3f}",
+         f"{o['surface']['vertex_distance_p90_m'] * 1e3:.3f}"),
+        ("completeness 1 cm (%)", f"{q['surface']['completeness_1cm'] * 100:.2f}",
+         f"{o['surface']['completeness_1cm'] * 100:.2f}"),
+    ]
+    print(f"  {'':<24} {'ours':<36} Open3D")
+    for name, x, y in rows:
+        print(f"  {name:<24} {x:<36} {y}")
+    print(f"  speedup (Open3D / our surface) {report['speedup_open3d_over_our_surface']:.1f}x")
+    print(f"  Chamfer ours<->Open3D {c['symmetric_m'] * 1e3:.3f} mm "
+          f"(ours->Open3D {c['ours_to_open3d_mean_m'] * 1e3:.3f}, "
+          f"Open3D->ours {c['open3d_to_ours_mean_m'] * 1e3:.3f}; "
+          + (f"subsampled to {c['points_used']} points, seed 0)" if c["subsampled"] else "all vertices)"))
+    print("  (completeness by nearest vertex: a lower bound, tight at these vertex spacings)")
+    print(f"  load: start [{report['uptime_start']}] end [{report['uptime_end']}]")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
         print(f"-> {args.json}")
-
-
-def _o3d_version() -> str:
-    import open3d as o3d
-
-    return o3d.__version__
 
 
 def main() -> None:
@@ -311,14 +445,16 @@ def main() -> None:
     ap.add_argument("--step", type=float, default=0.004, help="voxel size, metres")
     ap.add_argument("--mu", type=float, default=0.012, help="truncation distance, metres")
     ap.add_argument("--frame", default="0")
-    ap.add_argument("--ours", help="our mesh (PLY) to compare with")
-    ap.add_argument("--samples", help="N x 3 float64 .npy of true surface samples")
+    ap.add_argument("--long", action="store_true", help="the data is the long room (room_scene --far)")
+    ap.add_argument("--reconstruct", default=str(REPO / "target/release/examples/reconstruct"))
+    ap.add_argument("--room-scene", default=str(REPO / "target/release/examples/room_scene"))
+    ap.add_argument("--samples", help="N x 3 .npy of true surface samples (default DATA_DIR/surface_samples.npy)")
     ap.add_argument("--json", help="write the report here")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--depth-max", type=float, default=0.0, help="metres; 0 = deepest reading + 5 cm")
-    ap.add_argument("--block-count", type=int, default=40000, help="initial hash map capacity (it grows)")
+    ap.add_argument("--block-count", type=int, default=40000, help="Open3D's initial hash map capacity (it grows)")
     ap.add_argument("--weight-threshold", type=float, default=0.5)
-    ap.add_argument("--mesh-out", help="also write Open3D's mesh (last run) to this PLY")
+    ap.add_argument("--chamfer-max", type=int, default=2_000_000, help="subsample each vertex set to this many")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--vertices-out", help=argparse.SUPPRESS)
     args = ap.parse_args()
