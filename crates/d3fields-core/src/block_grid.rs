@@ -313,12 +313,12 @@ struct Band {
 /// Pixels per side of the tiles the readings are marked by.
 const TILE: usize = 8;
 /// Tiles whose readings span at most this many blocks in depth are marked as one frustum.
-const TILE_DEPTH_BLOCKS: f64 = 0.5;
+const TILE_DEPTH_BLOCKS: f64 = 1.0;
 
 /// Marks the blocks around every reading of `view`.
 ///
 /// The image is taken in tiles of 8 × 8 pixels. Where a tile's readings (and,
-/// for bilinear depth, its one-pixel border's) span at most two blocks in
+/// for bilinear depth, its one-pixel border's) span at most one block in
 /// depth, the union of their bands lies in the frustum of the tile's corner
 /// rays between the nearest band start and the farthest band end, a convex
 /// solid whose box is that of its 8 corners: one box for 64 readings. Other
@@ -468,8 +468,8 @@ impl Marker<'_> {
             let mut hi = [0usize; 3];
             let mut outside = false;
             for a in 0..3 {
-                let l = ((lo_m[a] - grow - self.min[a]) / self.block_m).floor();
-                let u = ((hi_m[a] + grow - self.min[a]) / self.block_m).floor();
+                let l = floor((lo_m[a] - grow - self.min[a]) / self.block_m);
+                let u = floor((hi_m[a] + grow - self.min[a]) / self.block_m);
                 if u < 0.0 || l >= self.n[a] as f64 {
                     outside = true;
                     break;
@@ -484,6 +484,14 @@ impl Marker<'_> {
             mark_box(lo, hi, self.n, self.bits);
         }
     }
+}
+
+/// `x.floor()` without the libm call baseline x86-64 makes of it (no SSE4.1
+/// `roundsd`); exact for |x| < 2⁶³.
+#[inline]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x { t - 1.0 } else { t }
 }
 
 /// Sets the bits of the blocks `lo..=hi`.
