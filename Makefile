@@ -29,9 +29,13 @@ test-rust:
 # The Python extension: what its tests need (mypy included, for the stub
 # checks), build + install the wheel, then its pytest suite; -rs lists every
 # skip with its reason (in CI only torch's are allowed, see tests/conftest.py).
+# The wheel is built in the dev profile (optimised, no LTO) for the tests:
+# it reuses the test build's dependencies and takes about a minute instead of
+# the release profile's fourteen; `pip install ./crates/d3fields-py` without
+# the variable still builds the release wheel users get.
 test-python:
 	$(PYTHON) -m pip install -q -r crates/d3fields-py/requirements-test.txt
-	$(PYTHON) -m pip install ./crates/d3fields-py
+	MATURIN_PEP517_ARGS="--profile dev --strip" $(PYTHON) -m pip install ./crates/d3fields-py
 	$(PYTHON) -m pytest crates/d3fields-py/tests -q -rs
 
 bench:
