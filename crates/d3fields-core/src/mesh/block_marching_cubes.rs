@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
 
-use super::marching_cubes::{EDGES, INSIDE, Mesh, MeshParams, SPREAD, VALID, case_table};
+use super::marching_cubes::{EDGES, INSIDE, Mesh, MeshParams, SPREAD, VALID, case_table, classify_nodes};
 use crate::block_grid::{BLOCK_EDGE, BLOCK_NODES, BlockGrid};
 use crate::error::{Error, Result};
 
@@ -178,29 +178,7 @@ impl BlockMarchingCubes {
             return Ok(());
         }
         let iso = params.iso_m;
-        self.flags.resize(n, 0);
-        let bad = self
-            .flags
-            .par_chunks_mut(BLOCK_NODES)
-            .zip(d.par_chunks(BLOCK_NODES).zip(valid.par_chunks(BLOCK_NODES)))
-            .enumerate()
-            .filter_map(|(b, (f, (d, v)))| {
-                let mut any_bad = false;
-                for ((f, &d), &v) in f.iter_mut().zip(d).zip(v) {
-                    let v8 = u8::from(v);
-                    *f = (v8 * VALID) | (v8 & u8::from(d < iso));
-                    any_bad |= v & !d.is_finite();
-                }
-                any_bad.then(|| (0..d.len()).find(|&k| v[k] && !d[k].is_finite()).map_or(0, |k| b * BLOCK_NODES + k))
-            })
-            .min();
-        if let Some(k) = bad {
-            return Err(Error::InvalidValue {
-                location: format!("node {k}: "),
-                argument: "d",
-                reason: format!("{} at a valid node", d[k]),
-            });
-        }
+        classify_nodes(&mut self.flags, d, valid, iso, BLOCK_NODES)?;
 
         let num_blocks = blocks.num_blocks();
         self.neighbours.resize(num_blocks, [NONE; 8]);

@@ -156,6 +156,36 @@ pub struct MarchingCubes {
 pub(crate) const INSIDE: u8 = 1;
 pub(crate) const VALID: u8 = 2;
 
+/// Each node's flags (bit 0 inside, `d < iso`; bit 1 valid) into `flags`,
+/// in parallel chunks of `chunk` nodes; an error naming the first valid node
+/// whose `d` is not finite. Shared by the dense and the block extractor.
+pub(crate) fn classify_nodes(flags: &mut Vec<u8>, d: &[f32], valid: &[bool], iso: f32, chunk: usize) -> Result<()> {
+    flags.resize(d.len(), 0);
+    let bad = flags
+        .par_chunks_mut(chunk)
+        .zip(d.par_chunks(chunk).zip(valid.par_chunks(chunk)))
+        .enumerate()
+        .filter_map(|(c, (f, (d, v)))| {
+            let mut any_bad = false;
+            for ((f, &d), &v) in f.iter_mut().zip(d).zip(v) {
+                let v8 = u8::from(v);
+                *f = (v8 * VALID) | (v8 & u8::from(d < iso));
+                any_bad |= v & !d.is_finite();
+            }
+            // Rare path: locate the offending node.
+            any_bad.then(|| (0..d.len()).find(|&k| v[k] && !d[k].is_finite()).map_or(0, |k| c * chunk + k))
+        })
+        .min();
+    match bad {
+        Some(k) => Err(Error::InvalidValue {
+            location: format!("node {k}: "),
+            argument: "d",
+            reason: format!("{} at a valid node", d[k]),
+        }),
+        None => Ok(()),
+    }
+}
+
 impl MarchingCubes {
     /// An extractor with an empty workspace (it grows on first use).
     ///
@@ -235,31 +265,7 @@ impl MarchingCubes {
         let layer_len = nx * ny;
         let iso = params.iso_m;
 
-        // Node flags, and the first valid node with a non-finite d, if any.
-        self.flags.resize(n, 0);
-        let bad = self
-            .flags
-            .par_chunks_mut(layer_len)
-            .zip(d.par_chunks(layer_len).zip(valid.par_chunks(layer_len)))
-            .enumerate()
-            .filter_map(|(iz, (f, (d, v)))| {
-                let mut any_bad = false;
-                for ((f, &d), &v) in f.iter_mut().zip(d).zip(v) {
-                    let v8 = u8::from(v);
-                    *f = (v8 * VALID) | (v8 & u8::from(d < iso));
-                    any_bad |= v & !d.is_finite();
-                }
-                // Rare path: locate the offending node.
-                any_bad.then(|| (0..d.len()).find(|&k| v[k] && !d[k].is_finite()).map_or(0, |k| iz * layer_len + k))
-            })
-            .min();
-        if let Some(k) = bad {
-            return Err(Error::InvalidValue {
-                location: format!("node {k}: "),
-                argument: "d",
-                reason: format!("{} at a valid node", d[k]),
-            });
-        }
+        classify_nodes(&mut self.flags, d, valid, iso, layer_len)?;
 
         // Pass 1: vertices on the crossing edges owned by each node layer.
         if self.edge_vertex.len() != 3 * n {

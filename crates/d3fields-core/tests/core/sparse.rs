@@ -367,3 +367,19 @@ mod room {
         assert!(fraction >= 0.99, "{fraction}");
     }
 }
+
+#[test]
+fn block_marching_cubes_rejects_bad_inputs_naming_them() {
+    let lattice = Grid::new([0.0; 3], [0.2; 3], 0.01).unwrap();
+    let blocks = BlockGrid::from_blocks(lattice, &[0, 1]).unwrap();
+    let mut d = vec![0.5f32; blocks.len()];
+    let valid = vec![true; blocks.len()];
+    d[700] = f32::NAN;
+    let e = BlockMarchingCubes::new().extract(&blocks, &d, &valid, &MeshParams::default()).unwrap_err().to_string();
+    assert!(e.contains("node 700") && e.contains("`d`"), "{e}");
+    let e = BlockMarchingCubes::new().extract(&blocks, &d[..10], &valid, &MeshParams::default()).unwrap_err();
+    assert!(e.to_string().contains("`d`"), "{e}");
+    let e = BlockMarchingCubes::new().extract(&blocks, &d, &valid, &MeshParams { iso_m: f32::NAN }).unwrap_err();
+    assert!(e.to_string().contains("iso_m"), "{e}");
+    assert!(BlockGrid::from_blocks(lattice, &[27]).unwrap_err().to_string().contains("outside the lattice"));
+}
