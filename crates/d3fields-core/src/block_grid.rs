@@ -359,21 +359,30 @@ fn mark_view(
     let bilinear = params.depth_interp == DepthInterp::Bilinear;
     let ray =
         |col: usize, row: usize| nalgebra::Vector3::new((col as f64 - k.cx) / k.fx, (row as f64 - k.cy) / k.fy, 1.0);
-    // The nearest and farthest reading among pixels `cols × rows` (clipped to the image).
-    // Readings whose band cannot reach the box are left out.
+    // Readings whose own band cannot reach the box (an inside node is between
+    // `front` in front of and μ behind its reading, and lies in the box) are left
+    // out. Bilinear depth mixes a kept reading with its neighbours, so there a
+    // neighbour outside [near, far] counts as at the bound: the mixed depths
+    // reach that far into the box.
     let far_m = z_box_hi + band.front_m + band.margin_m + band.footprint_px * 2.0 * z_box_hi / f_min + 1e-3;
     let near_m = z_box_lo - band.back_m - 2.0 * band.margin_m - 1e-3;
-    let range = |cols: std::ops::Range<usize>, rows: std::ops::Range<usize>| {
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let kept = |z: f32| params.is_reading(z) && (near_m..=far_m).contains(&f64::from(z));
+    // The nearest and farthest depth among pixels `cols × rows` (clipped to the
+    // image), if one of them is a kept reading.
+    let range = |cols: std::ops::Range<usize>, rows: std::ops::Range<usize>| -> Option<(f64, f64)> {
+        let (mut lo, mut hi, mut any) = (f64::INFINITY, f64::NEG_INFINITY, false);
         for r in rows {
             for &z in &depth[r * w + cols.start..r * w + cols.end] {
-                if params.is_reading(z) && f64::from(z) <= far_m && f64::from(z) >= near_m {
-                    lo = lo.min(f64::from(z));
-                    hi = hi.max(f64::from(z));
+                let keep = kept(z);
+                if keep || (bilinear && params.is_reading(z)) {
+                    let z = f64::from(z).clamp(near_m, far_m);
+                    lo = lo.min(z);
+                    hi = hi.max(z);
                 }
+                any |= keep;
             }
         }
-        (lo, hi)
+        any.then_some((lo, hi))
     };
     let border = usize::from(bilinear);
     // The band of depths [z_lo, z_hi] along the rays `corners`.
@@ -393,13 +402,12 @@ fn mark_view(
         let rows = ty * TILE..((ty + 1) * TILE).min(h);
         for tx in 0..tiles_x {
             let cols = tx * TILE..((tx + 1) * TILE).min(w);
-            let (lo, hi) = range(
+            let Some((lo, hi)) = range(
                 cols.start.saturating_sub(border)..(cols.end + border).min(w),
                 rows.start.saturating_sub(border)..(rows.end + border).min(h),
-            );
-            if lo > hi {
+            ) else {
                 continue; // no reading in the tile
-            }
+            };
             if hi - lo <= TILE_DEPTH_BLOCKS * marker.block_m {
                 let (c0, c1, r0, r1) = (cols.start, cols.end - 1, rows.start, rows.end - 1);
                 let corners = [ray(c0, r0), ray(c1, r0), ray(c0, r1), ray(c1, r1)];
@@ -408,16 +416,17 @@ fn mark_view(
             }
             for row in rows.clone() {
                 for col in cols.clone() {
-                    let z = depth[row * w + col];
-                    if !(params.is_reading(z) && f64::from(z) <= far_m && f64::from(z) >= near_m) {
+                    if !params.is_reading(depth[row * w + col]) {
                         continue;
                     }
                     // Bilinear depth mixes the 2×2 readings around a point: a pixel's band
                     // spans its 3×3 neighbours' readings (the mixed depths of a depth edge).
-                    let (lo, hi) = range(
+                    let Some((lo, hi)) = range(
                         col.saturating_sub(border)..(col + 1 + border).min(w),
                         row.saturating_sub(border)..(row + 1 + border).min(h),
-                    );
+                    ) else {
+                        continue;
+                    };
                     mark_band(&[ray(col, row)], lo, hi, &mut last);
                 }
             }

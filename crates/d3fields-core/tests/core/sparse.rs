@@ -383,3 +383,44 @@ fn block_marching_cubes_rejects_bad_inputs_naming_them() {
     assert!(e.to_string().contains("iso_m"), "{e}");
     assert!(BlockGrid::from_blocks(lattice, &[27]).unwrap_err().to_string().contains("outside the lattice"));
 }
+
+/// Bilinear depth mixes a near plate's edge readings with a background beyond
+/// the bounds: the mixed depths behind the edge lie inside the bounds, so the
+/// blocks there are needed although some of the four readings are outside.
+#[test]
+fn bilinear_edges_against_a_far_background_are_allocated() {
+    use d3fields_core::synthetic::{AxisBox, RenderSpec, Tabletop};
+    // A 0.3 m plate 1 m from a camera looking down −z, and a background wall 1.6 m away.
+    let plate = AxisBox { min: [-0.15, -0.15, -0.02], max: [0.15, 0.15, 0.0] };
+    let wall = AxisBox { min: [-5.0, -5.0, -0.7], max: [5.0, 5.0, -0.6] };
+    let scene = Tabletop::with_boxes(f64::NAN, vec![plate, wall], 1, 0);
+    let k = Intrinsics::new(200.0, 200.0, 79.5, 59.5, 160, 120).unwrap();
+    let cam = Camera::look_at(k, Point3::new(0.0, 0.0, 1.0), Point3::origin(), Vector3::y()).unwrap();
+    let view = scene.render(&cam, &RenderSpec { grid_rows: 3, grid_cols: 4, color: false }).unwrap();
+    let params = FieldParams { depth_interp: DepthInterp::Bilinear, mu: 0.05, ..FieldParams::default() };
+    let field = Field::new(vec![view], params).unwrap();
+    // The bounds end 0.4 m behind the plate, 0.2 m in front of the wall.
+    let bounds = Bounds::new([-0.3, -0.3, -0.4], [0.3, 0.3, 0.05]).unwrap();
+    let surface = SurfaceParams { step_m: 0.01, bounds: Some(bounds), ..SurfaceParams::default() };
+    let sparse = Surface::extract(&field, &surface).unwrap();
+    let dense = Surface::extract(&field, &SurfaceParams { evaluation: Evaluation::Dense, ..surface }).unwrap();
+    assert!(dense.mesh.num_triangles() > 500, "{} triangles", dense.mesh.num_triangles());
+    assert_same_mesh(&sparse.mesh, &dense.mesh, "plate against a far wall, bilinear");
+    // Every node the field puts inside the surface is in an allocated block.
+    let blocks =
+        BlockGrid::around_readings(&field, &bounds, &BlockParams { step_m: 0.01, ..Default::default() }).unwrap();
+    let grid = bounds.grid(0.01).unwrap();
+    let g = field.geometry(&grid.points()).unwrap();
+    let [nx, ny, _] = grid.dims;
+    let mut behind_the_edge = 0;
+    for (k, (&d, &v)) in g.d.iter().zip(&g.valid).enumerate() {
+        let (ix, iy, iz) = (k % nx, k / nx % ny, k / (nx * ny));
+        if v && d < 0.0 {
+            let p = grid.node(ix, iy, iz);
+            behind_the_edge += usize::from(p[2] < -0.1);
+            let c = [ix / 8, iy / 8, iz / 8].map(|c| c as u32);
+            assert!(blocks.find(c).is_some(), "node {p:?} (d = {d}) is in no allocated block");
+        }
+    }
+    assert!(behind_the_edge > 0, "no mixed depths behind the plate's edge: the scene does not test them");
+}
