@@ -138,13 +138,7 @@ impl BlockGrid {
                 reason: format!("must be finite and ≥ 0, got {}", params.margin_steps),
             });
         }
-        if !params.iso_m.is_finite() {
-            return Err(Error::InvalidValue {
-                location: String::new(),
-                argument: "iso_m",
-                reason: format!("must be finite, got {}", params.iso_m),
-            });
-        }
+        crate::mesh::marching_cubes::check_iso(params.iso_m)?;
         let (block_dims, total) = block_dims(&lattice)?;
         let bits: Vec<AtomicU64> = (0..total.div_ceil(64)).map(|_| AtomicU64::new(0)).collect();
         let fp = field.params();

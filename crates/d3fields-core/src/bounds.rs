@@ -83,15 +83,7 @@ impl Bounds {
     /// ```
     pub fn from_views(views: &[View], params: &BoundsParams) -> Result<Self> {
         let BoundsParams { min_depth_m, max_depth_m, margin_m } = *params;
-        if !(min_depth_m.is_finite() && min_depth_m >= 0.0 && !max_depth_m.is_nan() && max_depth_m > min_depth_m) {
-            return Err(Error::InvalidValue {
-                location: String::new(),
-                argument: "max_depth_m",
-                reason: format!(
-                    "the depth range needs 0 ≤ min_depth_m < max_depth_m, got [{min_depth_m}, {max_depth_m}]"
-                ),
-            });
-        }
+        crate::params::check_depth_range(min_depth_m, max_depth_m)?;
         if !(margin_m.is_finite() && margin_m >= 0.0) {
             return Err(Error::InvalidValue {
                 location: String::new(),
@@ -157,10 +149,10 @@ fn readings_box(view: &View, min_depth_m: f64, max_depth_m: f64) -> Option<([f64
     for (row, depths) in view.depth_m().chunks(k.width).enumerate() {
         let y = (row as f64 - k.cy) / k.fy;
         for (col, &z) in depths.iter().enumerate() {
-            let z = z as f64;
-            if !(z.is_finite() && z > 0.0 && z >= min_depth_m && z <= max_depth_m) {
+            if !crate::params::is_reading_in(z, min_depth_m, max_depth_m) {
                 continue;
             }
+            let z = f64::from(z);
             let x = (col as f64 - k.cx) / k.fx;
             let p = r_t * nalgebra::Vector3::new(x * z, y * z, z) + c.coords;
             for a in 0..3 {

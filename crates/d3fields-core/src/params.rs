@@ -1,5 +1,7 @@
 //! Parameters of the field.
 
+use crate::error::{Error, Result};
+
 /// How the depth image is read at a projected pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DepthInterp {
@@ -41,7 +43,26 @@ impl FieldParams {
     /// `[min_depth_m, max_depth_m]`.
     #[inline]
     pub fn is_reading(&self, depth_m: f32) -> bool {
-        let d = depth_m as f64;
-        depth_m.is_finite() && depth_m > 0.0 && d >= self.min_depth_m && d <= self.max_depth_m
+        is_reading_in(depth_m, self.min_depth_m, self.max_depth_m)
     }
+}
+
+/// Whether `depth_m` is a reading within `[min_depth_m, max_depth_m]`.
+#[inline]
+pub(crate) fn is_reading_in(depth_m: f32, min_depth_m: f64, max_depth_m: f64) -> bool {
+    let d = f64::from(depth_m);
+    depth_m.is_finite() && depth_m > 0.0 && d >= min_depth_m && d <= max_depth_m
+}
+
+/// An error naming `max_depth_m` unless `0 ≤ min_depth_m < max_depth_m`
+/// (`max_depth_m` may be +∞).
+pub(crate) fn check_depth_range(min_depth_m: f64, max_depth_m: f64) -> Result<()> {
+    if min_depth_m.is_finite() && min_depth_m >= 0.0 && !max_depth_m.is_nan() && max_depth_m > min_depth_m {
+        return Ok(());
+    }
+    Err(Error::InvalidValue {
+        location: String::new(),
+        argument: "max_depth_m",
+        reason: format!("the depth range needs 0 ≤ min_depth_m < max_depth_m, got [{min_depth_m}, {max_depth_m}]"),
+    })
 }

@@ -132,20 +132,7 @@ impl Field {
                 reason: format!("must be finite and ≥ 0, got {}", params.delta),
             });
         }
-        let depth_range_ok = params.min_depth_m.is_finite()
-            && params.min_depth_m >= 0.0
-            && !params.max_depth_m.is_nan()
-            && params.max_depth_m > params.min_depth_m;
-        if !depth_range_ok {
-            return Err(Error::InvalidValue {
-                location: String::new(),
-                argument: "max_depth_m",
-                reason: format!(
-                    "the depth range needs 0 ≤ min_depth_m < max_depth_m, got [{}, {}]",
-                    params.min_depth_m, params.max_depth_m
-                ),
-            });
-        }
+        crate::params::check_depth_range(params.min_depth_m, params.max_depth_m)?;
         let first = views.first().ok_or(Error::NoViews)?;
         if views.len() > MAX_VIEWS {
             return Err(Error::InvalidValue {

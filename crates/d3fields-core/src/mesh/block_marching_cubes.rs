@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
 
-use super::marching_cubes::{EDGES, INSIDE, Mesh, MeshParams, SPREAD, VALID, case_table, classify_nodes};
+use super::marching_cubes::{EDGES, INSIDE, Mesh, MeshParams, SPREAD, VALID, case_table, check_iso, classify_nodes};
 use crate::block_grid::{BLOCK_EDGE, BLOCK_NODES, BlockGrid};
 use crate::error::{Error, Result};
 
@@ -165,13 +165,7 @@ impl BlockMarchingCubes {
                 });
             }
         }
-        if !params.iso_m.is_finite() {
-            return Err(Error::InvalidValue {
-                location: String::new(),
-                argument: "iso_m",
-                reason: format!("must be finite, got {}", params.iso_m),
-            });
-        }
+        check_iso(params.iso_m)?;
         mesh.positions_in_world.clear();
         mesh.triangles.clear();
         if n == 0 {

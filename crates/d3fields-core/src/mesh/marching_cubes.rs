@@ -156,6 +156,18 @@ pub struct MarchingCubes {
 pub(crate) const INSIDE: u8 = 1;
 pub(crate) const VALID: u8 = 2;
 
+/// An error naming `iso_m` unless the level set is finite.
+pub(crate) fn check_iso(iso_m: f32) -> Result<()> {
+    if iso_m.is_finite() {
+        return Ok(());
+    }
+    Err(Error::InvalidValue {
+        location: String::new(),
+        argument: "iso_m",
+        reason: format!("must be finite, got {iso_m}"),
+    })
+}
+
 /// Each node's flags (bit 0 inside, `d < iso`; bit 1 valid) into `flags`,
 /// in parallel chunks of `chunk` nodes; an error naming the first valid node
 /// whose `d` is not finite. Shared by the dense and the block extractor.
@@ -246,13 +258,7 @@ impl MarchingCubes {
             mesh.triangles.clear();
             return Ok(());
         }
-        if !params.iso_m.is_finite() {
-            return Err(Error::InvalidValue {
-                location: String::new(),
-                argument: "iso_m",
-                reason: format!("must be finite, got {}", params.iso_m),
-            });
-        }
+        check_iso(params.iso_m)?;
         if n > (u32::MAX / 4) as usize {
             return Err(Error::InvalidValue {
                 location: String::new(),
