@@ -21,7 +21,7 @@
 //! area on the solids' faces that some camera sees.
 //!
 //! `--distances POINTS.npy OUT.npy` writes nothing else: it reads an `N × 3`
-//! float64 or float32 `.npy` (C order, little-endian) of points and writes
+//! float64 or float32 `.npy` (C order) of points and writes
 //! `OUT.npy`, `N` float64: each point's exact unsigned distance to the true
 //! surfaces of the room (`--long` or `--far`: the long room), from
 //! [`Room::distance_to_surface`]. `benches/open3d_room.py` uses it to score
@@ -32,7 +32,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use d3fields_core::dataset::write_frame;
-use d3fields_core::room::{DepthNoise, Room, RoomParams, write_points_npy};
+use d3fields_core::npy;
+use d3fields_core::room::{DepthNoise, Room, RoomParams};
 
 struct Args {
     out: std::path::PathBuf,
@@ -105,7 +106,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     let samples = room.sample_observed_surface(&cameras, args.samples, args.seed.wrapping_add(1))?;
     let samples_path = args.out.join("surface_samples.npy");
-    write_points_npy(&samples_path, &samples)?;
+    npy::write_f64(&samples_path, &[samples.len() as u64, 3], samples.as_flattened())?;
     let t_samples = t.elapsed().as_secs_f64();
 
     let [lx, ly, lz] = room.params().size_m;
@@ -127,9 +128,12 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
 fn write_distances(room: &Room, points: &Path, dest: &Path) -> Result<(), Box<dyn std::error::Error>> {
     use rayon::prelude::*;
     let t = Instant::now();
-    let xyz = read_points_npy(points)?;
+    let (shape, xyz) = npy::read_floats(points)?;
+    if !matches!(shape[..], [_, 3]) {
+        return Err(format!("{}: shape {shape:?}, expected N x 3 points", points.display()).into());
+    }
     let d: Vec<f64> = xyz.par_chunks(3).map(|p| room.distance_to_surface([p[0], p[1], p[2]])).collect();
-    write_f64_vector_npy(dest, &d)?;
+    npy::write_f64(dest, &[d.len() as u64], &d)?;
     let [lx, ly, lz] = room.params().size_m;
     println!(
         "{} distances to the {lx} x {ly} x {lz} m room's surfaces in {:.2} s -> {}",
@@ -138,74 +142,6 @@ fn write_distances(room: &Room, points: &Path, dest: &Path) -> Result<(), Box<dy
         dest.display()
     );
     Ok(())
-}
-
-/// An `N × 3` little-endian float64 (`<f8`) or float32 (`<f4`) C-order `.npy` file, as `3N` f64 values.
-fn read_points_npy(path: &Path) -> Result<Vec<f64>, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let bad = |why: &str| format!("{} is not an N x 3 float .npy file: {why}", path.display());
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err(bad("no .npy magic"));
-    }
-    let (len, start) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
-        v => return Err(bad(&format!("unsupported format version {v}"))),
-    };
-    let header = bytes.get(start..start + len).ok_or_else(|| bad("truncated header"))?;
-    let header = std::str::from_utf8(header).map_err(|_| bad("header is not text"))?;
-    let field = |key: &str| -> Result<&str, String> {
-        let at = header.find(&format!("'{key}'")).ok_or_else(|| bad(&format!("no '{key}' in the header")))?;
-        let rest = header[at + key.len() + 2..].trim_start();
-        Ok(rest.strip_prefix(':').ok_or_else(|| bad("malformed header"))?.trim_start())
-    };
-    let descr = field("descr")?;
-    let width = if descr.starts_with("'<f8'") {
-        8
-    } else if descr.starts_with("'<f4'") {
-        4
-    } else {
-        return Err(bad(&format!("dtype {}, expected '<f8' or '<f4'", descr.split(',').next().unwrap_or(""))));
-    };
-    if !field("fortran_order")?.starts_with("False") {
-        return Err(bad("Fortran order, expected C order"));
-    }
-    let shape = field("shape")?;
-    let shape = shape.strip_prefix('(').and_then(|s| s.split(')').next()).ok_or_else(|| bad("malformed shape"))?;
-    let dims: Vec<usize> = shape
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.trim_end_matches('L').parse())
-        .collect::<Result<_, _>>()
-        .map_err(|_| bad("malformed shape"))?;
-    let n = match dims[..] {
-        [n, 3] => n,
-        _ => return Err(bad(&format!("shape {dims:?}"))),
-    };
-    let data = &bytes[start + len..];
-    if data.len() != n * 3 * width {
-        return Err(bad(&format!("{} data bytes for {n} x 3 values of {width} bytes", data.len())));
-    }
-    Ok(if width == 8 {
-        data.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect()
-    } else {
-        data.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")) as f64).collect()
-    })
-}
-
-/// Writes `values` as a 1-D little-endian float64 `.npy` file (format 1.0).
-fn write_f64_vector_npy(path: &Path, values: &[f64]) -> Result<(), String> {
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({},), }}", values.len());
-    // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64.
-    header.push_str(&" ".repeat(63 - (10 + header.len()) % 64));
-    header.push('\n');
-    let mut buf = Vec::with_capacity(10 + header.len() + 8 * values.len());
-    buf.extend_from_slice(b"\x93NUMPY\x01\x00");
-    buf.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    buf.extend_from_slice(header.as_bytes());
-    values.iter().for_each(|v| buf.extend_from_slice(&v.to_le_bytes()));
-    std::fs::write(path, buf).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
 fn main() -> ExitCode {

@@ -21,7 +21,6 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::Matrix4;
-use npyz::WriterBuilder;
 
 use crate::camera::{Camera, Intrinsics};
 pub use crate::descriptor_provider::{ColorImage, DescriptorProvider, color_descriptor};
@@ -136,9 +135,9 @@ impl ReferenceLayout {
     pub fn camera(&self, i: usize, width: usize, height: usize) -> Result<Camera> {
         let dir = self.root.join(format!("camera_{i}"));
         let ext_path = dir.join("camera_extrinsics.npy");
-        let ext = read_f64_npy(&ext_path, &[4, 4])?;
+        let ext = crate::npy::read_f64(&ext_path, &[4, 4])?;
         let par_path = dir.join("camera_params.npy");
-        let par = read_f64_npy(&par_path, &[4])?;
+        let par = crate::npy::read_f64(&par_path, &[4])?;
         let k = Intrinsics::new(par[0], par[1], par[2], par[3], width, height)
             .map_err(|e| Error::format(par_path.display(), e))?;
         Camera::new(k, Matrix4::from_row_slice(&ext)).map_err(|e| Error::format(ext_path.display(), e))
@@ -207,36 +206,10 @@ pub fn write_frame(root: impl AsRef<Path>, t: &str, views: &[View]) -> Result<()
             .ok_or_else(|| Error::format(depth_path.display(), "depth size"))?;
         img.save(&depth_path).map_err(|e| Error::io(depth_path.display(), e))?;
         let ext: Vec<f64> = view.camera().world_to_camera().transpose().iter().copied().collect();
-        write_f64_npy(&dir.join("camera_extrinsics.npy"), &[4, 4], &ext)?;
-        write_f64_npy(&dir.join("camera_params.npy"), &[4], &[k.fx, k.fy, k.cx, k.cy])?;
+        crate::npy::write_f64(dir.join("camera_extrinsics.npy"), &[4, 4], &ext)?;
+        crate::npy::write_f64(dir.join("camera_params.npy"), &[4], &[k.fx, k.fy, k.cx, k.cy])?;
     }
     Ok(())
-}
-
-fn read_f64_npy(path: &Path, shape: &[u64]) -> Result<Vec<f64>> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path.display(), e))?;
-    let npy =
-        npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::format(path.display(), format!("not an .npy file: {e}")))?;
-    let descr = npy.dtype().descr();
-    if !matches!(descr.as_str(), "'<f8'" | "'>f8'") {
-        return Err(Error::format(path.display(), format!("dtype {descr}, expected float64 ('<f8')")));
-    }
-    if npy.shape() != shape {
-        return Err(Error::format(path.display(), format!("shape {:?}, expected {shape:?}", npy.shape())));
-    }
-    if npy.order() != npyz::Order::C {
-        return Err(Error::format(path.display(), "Fortran order, expected C order"));
-    }
-    npy.into_vec::<f64>().map_err(|e| Error::format(path.display(), e))
-}
-
-fn write_f64_npy(path: &Path, shape: &[u64], data: &[f64]) -> Result<()> {
-    let mut buf = Vec::new();
-    let io = |e: std::io::Error| Error::io(path.display(), e);
-    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut buf).begin_nd().map_err(io)?;
-    w.extend(data.iter().copied()).map_err(io)?;
-    w.finish().map_err(io)?;
-    std::fs::write(path, buf).map_err(io)
 }
 
 fn open_png(path: &Path) -> Result<image::DynamicImage> {

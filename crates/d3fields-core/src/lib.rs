@@ -32,6 +32,8 @@ pub mod goal_region;
 pub mod grid;
 pub mod keypoints;
 pub mod mesh;
+#[cfg(feature = "npy")]
+pub mod npy;
 pub mod params;
 pub mod pca;
 pub mod ply;

@@ -491,27 +491,3 @@ fn box_sdf(b: &AxisBox, p: [f64; 3]) -> f64 {
     let outside = q.iter().map(|v| v.max(0.0).powi(2)).sum::<f64>().sqrt();
     outside + q[0].max(q[1]).max(q[2]).min(0.0)
 }
-
-/// Writes `points` as an `N × 3` float64 `.npy` file (C order).
-///
-/// ```
-/// let path = std::env::temp_dir().join("d3fields_doctest_points.npy");
-/// d3fields_core::room::write_points_npy(&path, &[[0.0, 1.0, 2.0]]).unwrap();
-/// assert_eq!(std::fs::read(&path).unwrap().len(), 128 + 24);
-/// ```
-#[cfg(feature = "npy")]
-pub fn write_points_npy(path: impl AsRef<std::path::Path>, points: &[[f64; 3]]) -> Result<()> {
-    use npyz::WriterBuilder;
-    let path = path.as_ref();
-    let io = |e: std::io::Error| Error::io(path.display(), e);
-    let mut buf = Vec::new();
-    let mut w = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(&[points.len() as u64, 3])
-        .writer(&mut buf)
-        .begin_nd()
-        .map_err(io)?;
-    w.extend(points.iter().flatten().copied()).map_err(io)?;
-    w.finish().map_err(io)?;
-    std::fs::write(path, buf).map_err(io)
-}
