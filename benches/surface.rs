@@ -14,15 +14,10 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams};
 use d3fields_core::room::{DepthNoise, Room, RoomParams};
 use d3fields_core::synthetic::{w1_grid, w1_views};
-use d3fields_core::{Bounds, Field, FieldParams, SimdLevel};
+use d3fields_core::{Bounds, Field, FieldParams};
 
-fn simd_cap() -> SimdLevel {
-    match std::env::var("D3FIELDS_SIMD").as_deref() {
-        Ok("scalar") => SimdLevel::Scalar,
-        Ok("avx2") => SimdLevel::Avx2,
-        _ => SimdLevel::detect(),
-    }
-}
+#[path = "common/simd_cap.rs"]
+mod simd_cap;
 
 fn report(name: &str, s: &Surface) {
     eprintln!(
@@ -35,8 +30,9 @@ fn report(name: &str, s: &Surface) {
 }
 
 fn bench(c: &mut Criterion) {
-    let field =
-        Field::new(w1_views(4, 0).expect("W1 views"), FieldParams::default()).expect("W1 field").with_simd(simd_cap());
+    let field = Field::new(w1_views(4, 0).expect("W1 views"), FieldParams::default())
+        .expect("W1 field")
+        .with_simd(simd_cap::level());
     let g = w1_grid();
     let max = std::array::from_fn(|a| g.min[a] + g.dims[a] as f32 * g.step);
     let bounds = Bounds::new(g.min, max).expect("W1 bounds");
@@ -61,7 +57,7 @@ fn bench(c: &mut Criterion) {
         let mu = 3.0 * f64::from(step_m);
         let field = Field::new(views.clone(), FieldParams { mu, ..FieldParams::default() })
             .expect("room field")
-            .with_simd(simd_cap());
+            .with_simd(simd_cap::level());
         let params = SurfaceParams { step_m, ..Default::default() };
         report(&format!("room {} mm", step_m * 1e3), &Surface::extract(&field, &params).expect("room surface"));
         group.bench_function(format!("{} mm", step_m * 1e3), |b| {

@@ -1,5 +1,6 @@
-//! Reconstruction end to end: views → field → mesh → vertex attributes →
-//! PCA colours → PLY, PNG and MCAP files.
+//! Reconstruction end to end: views → field → mesh → vertex attributes and
+//! PCA colours (the basis fitted on a seeded subset of vertices, every vertex
+//! coloured through the projected field) → PLY, PNG and MCAP files.
 //!
 //! ```text
 //! cargo run --release --example reconstruct [-- DATA_DIR] [--bounds X0,Y0,Z0,X1,Y1,Z1 | --auto-bounds]
@@ -30,8 +31,8 @@ use d3fields_core::association::{AssociationParams, ViewSegmentation, associate}
 use d3fields_core::dataset::{DEFAULT_DEPTH_SCALE, ReferenceLayout, color_descriptor};
 use d3fields_core::export::png::{save_rgb, save_view_pngs};
 use d3fields_core::export::{RenderParams, render_mesh};
-use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams, VertexAttributes, VertexOutputs};
-use d3fields_core::pca::{Pca, PcaParams, to_u8};
+use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams, VertexOutputs, VertexPca, VertexPcaParams};
+use d3fields_core::pca::to_u8;
 use d3fields_core::ply::{MeshAttributes, save_mesh};
 use d3fields_core::record::Recorder;
 use d3fields_core::synthetic::{label_color, w1_grid, w1_views};
@@ -192,26 +193,20 @@ fn run(args: &Args) -> Result<(), AnyError> {
         return Err(format!("the mesh is empty: {reason}").into());
     }
 
+    // PCA colours without the wide pass: the basis from 4 096 vertices' full
+    // descriptors, then normals, masks and the 3 projected channels at every vertex.
     let t = Instant::now();
-    let attrs = VertexAttributes::evaluate(&field, mesh, &VertexOutputs::default())?;
-    println!(
-        "attributes  {:8.1} ms  normals, {} descriptor and {} instance channels",
-        ms(t),
-        attrs.channels,
-        attrs.num_instances
-    );
-
-    let t = Instant::now();
-    // Foreground = instance ≠ 0; real data without segmentation has none, so fit on all vertices.
-    let has_fg = attrs.instances.iter().any(|&i| i != 0);
-    let pca = if has_fg {
-        Pca::fit_foreground(&attrs.features, attrs.channels, &attrs.instances, &PcaParams::default())?
-    } else {
-        Pca::fit(&attrs.features, attrs.channels, &PcaParams::default())?
-    };
-    let pca_colors = pca.colors(&attrs.features, has_fg.then_some(&attrs.instances[..]))?;
+    let colored = VertexPca::evaluate(&field, mesh, &VertexOutputs::default(), &VertexPcaParams::default())?;
+    let (attrs, pca, pca_colors) = (&colored.attributes, &colored.pca, &colored.colors);
     pca.save(out.join("pca.bin"))?;
-    println!("pca         {:8.1} ms", ms(t));
+    println!(
+        "attributes  {:8.1} ms  normals, {} instance channels; PCA of {} channels fitted on {} vertices, \
+         3 projected channels at every vertex",
+        ms(t),
+        attrs.num_instances,
+        field.channels(),
+        colored.fit_vertices.len()
+    );
 
     let t = Instant::now();
     let instance_colors: Vec<[u8; 3]> = attrs.instances.iter().map(|&l| to_u8(label_color(l))).collect();
@@ -219,7 +214,7 @@ fn run(args: &Args) -> Result<(), AnyError> {
         out.join("mesh_pca.ply"),
         &mesh.positions_in_world,
         &mesh.triangles,
-        MeshAttributes { normals: Some(&attrs.normals_in_world), colors: Some(&pca_colors) },
+        MeshAttributes { normals: Some(&attrs.normals_in_world), colors: Some(pca_colors) },
     )?;
     save_mesh(
         out.join("mesh_instances.ply"),
@@ -231,7 +226,7 @@ fn run(args: &Args) -> Result<(), AnyError> {
 
     let t = Instant::now();
     for (i, v) in field.views().iter().enumerate() {
-        save_view_pngs(out, &format!("view_{i}"), v, Some(&pca))?;
+        save_view_pngs(out, &format!("view_{i}"), v, Some(pca))?;
     }
     // A half-resolution render of the PCA mesh from camera 0.
     let cam0 = field.views()[0].camera();
@@ -248,7 +243,7 @@ fn run(args: &Args) -> Result<(), AnyError> {
         &Camera::new(small, *cam0.world_to_camera())?,
         &mesh.positions_in_world,
         &mesh.triangles,
-        &pca_colors,
+        pca_colors,
         &RenderParams::default(),
     )?;
     save_rgb(out.join("mesh_pca_render.png"), &img)?;
@@ -284,8 +279,8 @@ fn run(args: &Args) -> Result<(), AnyError> {
     let mut rec = Recorder::create(out.join("scene.mcap"))?;
     let t_ns = 1_700_000_000_000_000_000;
     rec.log_views(t_ns, field.views())?;
-    rec.log_point_cloud(t_ns, &mesh.positions_in_world, &pca_colors)?;
-    rec.log_mesh(t_ns, "scene_pca", &mesh.positions_in_world, &mesh.triangles, &pca_colors)?;
+    rec.log_point_cloud(t_ns, &mesh.positions_in_world, pca_colors)?;
+    rec.log_mesh(t_ns, "scene_pca", &mesh.positions_in_world, &mesh.triangles, pca_colors)?;
     rec.finish()?;
     println!("mcap        {:8.1} ms", ms(t));
     match peak_rss_mib() {

@@ -37,11 +37,13 @@ pub mod npy;
 pub mod params;
 pub mod pca;
 pub mod ply;
+pub mod projection;
 #[cfg(feature = "mcap")]
 pub mod record;
 pub mod room;
 pub mod simd;
 pub mod so3;
+pub mod subspace;
 pub mod synthetic;
 pub mod tracking;
 pub mod view;

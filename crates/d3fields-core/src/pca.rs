@@ -5,16 +5,28 @@
 //! Given descriptors `f_k ∈ R^C` (rows), the mean `m = (1/N) Σ f_k` and the
 //! covariance `Σ = (1/(N−1)) Σ (f_k − m)(f_k − m)ᵀ` are formed in f64 (at most
 //! [`PcaParams::max_samples`] rows, a seeded random subset beyond that), and
-//! its eigenvectors of the three largest eigenvalues `u_1, u_2, u_3` (faer's
-//! self-adjoint eigensolver) are the components, each with its sign fixed so
-//! that its largest-magnitude entry is positive.
+//! its eigenvectors of the three largest eigenvalues `u_1, u_2, u_3` are the
+//! components, each with its sign fixed so that its largest-magnitude entry
+//! is positive. Two [`PcaSolver`]s find them:
+//!
+//! * [`PcaSolver::Exact`]: `Σ` in full and faer's self-adjoint
+//!   eigensolver, `O(N C²)` (2 G multiply-adds for 2 000 rows of 1 024).
+//! * [`PcaSolver::Subspace`]: subspace iteration on the centred rows `X`
+//!   (`N × C`) with `l = 8` columns ([`crate::subspace`]): from a seeded
+//!   random `Q_0` (`C × l`), `Q_{t+1} = orth(Xᵀ X Q_t)` for `q` iterations,
+//!   then the Rayleigh–Ritz step: the eigenvectors `v` of the `l × l` matrix
+//!   `(X Q)ᵀ (X Q)` give the components `Q v`. It costs `O(N C l q)`; the
+//!   error of `u_j` shrinks as `(λ_9 / λ_j)^q` (Halko, Martinsson and
+//!   Tropp 2011, §4.5).
 //!
 //! # Colour
 //! `y_j = u_jᵀ (f − m)`, and channel `j` of the colour is
 //! `(y_j − lo_j) / (hi_j − lo_j)` clamped to \[0, 1\], with `lo_j`, `hi_j` the
 //! minimum and maximum of `y_j` over all the rows the PCA was fitted on.
-//! Background rows (instance 0) are grey 0.8. Mean, components and ranges are
-//! saved together ([`Pca::write`], [`Pca::save`]) so that one basis colours
+//! Background rows (instance 0) are grey 0.8. From a
+//! [projected](crate::projection::Projection::pca) field, which gives `U f`
+//! rather than `U (f − m)`, [`Pca::color_of_projected`] subtracts `U m`
+//! after fusing. Mean, components and ranges are saved together ([`Pca::write`], [`Pca::save`]) so that one basis colours
 //! many scenes consistently.
 
 use std::io::{Read, Write};
@@ -26,11 +38,29 @@ use rand::seq::index::sample;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
+use crate::simd::SimdLevel;
 
 /// The grey of background rows, per channel in \[0, 1\].
 pub const BACKGROUND_GREY: f32 = 0.8;
 
 const MAGIC: &[u8; 8] = b"D3PCA\0\0\x01";
+
+/// How [`Pca::fit`] finds the principal directions (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PcaSolver {
+    /// The full covariance and its eigendecomposition, `O(N C²)`.
+    Exact,
+    /// Subspace iteration on `l = 8` columns, `O(N C l q)`.
+    Subspace {
+        /// Iterations `q`.
+        iterations: usize,
+    },
+}
+
+impl PcaSolver {
+    /// The subspace solver with the setting the representation uses: `q = 6`.
+    pub const FAST: Self = Self::Subspace { iterations: 6 };
+}
 
 /// Parameters of [`Pca::fit`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,13 +68,15 @@ pub struct PcaParams {
     /// At most this many rows enter the covariance (a seeded random subset
     /// beyond it). Default 20 000.
     pub max_samples: usize,
-    /// Seed of the subset.
+    /// Seed of the subset (and of the subspace solver's start).
     pub seed: u64,
+    /// The solver. Default [`PcaSolver::Exact`].
+    pub solver: PcaSolver,
 }
 
 impl Default for PcaParams {
     fn default() -> Self {
-        Self { max_samples: 20_000, seed: 0 }
+        Self { max_samples: 20_000, seed: 0, solver: PcaSolver::Exact }
     }
 }
 
@@ -93,7 +125,26 @@ impl Pca {
         Self::fit_rows(features, channels, &fg, params)
     }
 
+    /// [`Pca::fit`] without the colour ranges (left empty, `[∞, −∞]`), for a
+    /// caller that takes them from projected rows
+    /// ([`Pca::with_ranges_of_projected`]).
+    pub(crate) fn fit_basis(features: &[f32], channels: usize, params: &PcaParams) -> Result<Self> {
+        let rows = check_features(features, channels)?;
+        let all: Vec<usize> = (0..rows).collect();
+        Self::fit_picked(features, channels, &all, params, false)
+    }
+
     fn fit_rows(features: &[f32], channels: usize, rows: &[usize], params: &PcaParams) -> Result<Self> {
+        Self::fit_picked(features, channels, rows, params, true)
+    }
+
+    fn fit_picked(
+        features: &[f32],
+        channels: usize,
+        rows: &[usize],
+        params: &PcaParams,
+        with_ranges: bool,
+    ) -> Result<Self> {
         if rows.len() < 2 {
             return Err(Error::InvalidValue {
                 location: String::new(),
@@ -120,34 +171,19 @@ impl Pca {
             }
         }
         mean.iter_mut().for_each(|m| *m /= n as f64);
-        let x = Mat::<f64>::from_fn(n, c, |i, j| row(picked[i])[j] as f64 - mean[j]);
-        let cov = faer::Scale(1.0 / (n as f64 - 1.0)) * (x.transpose() * &x);
-        let eig = cov.self_adjoint_eigen(Side::Lower).map_err(|e| Error::InvalidValue {
-            location: String::new(),
-            argument: "features",
-            reason: format!("eigendecomposition failed: {e:?}"),
-        })?;
-        let u = eig.U();
-        // Eigenvalues ascend: the last columns are the principal directions.
-        let mut components = vec![0.0f32; 3 * c];
-        for j in 0..3.min(c) {
-            let col = c - 1 - j;
-            let mut v: Vec<f64> = (0..c).map(|i| u[(i, col)]).collect();
-            let big = v.iter().copied().fold(0.0f64, |a, b| if b.abs() > a.abs() { b } else { a });
-            if big < 0.0 {
-                v.iter_mut().for_each(|x| *x = -*x);
+        let components = match params.solver {
+            PcaSolver::Exact => exact_components(features, c, &picked, &mean)?,
+            PcaSolver::Subspace { iterations } => {
+                subspace_components(features, c, &picked, &mean, iterations, params.seed)?
             }
-            for (o, x) in components[j * c..(j + 1) * c].iter_mut().zip(v) {
-                *o = x as f32;
-            }
-        }
+        };
         let mut pca = Self {
             channels: c,
             mean: mean.iter().map(|&m| m as f32).collect(),
             components,
             ranges: [[f32::INFINITY, f32::NEG_INFINITY]; 3],
         };
-        for &k in rows {
+        for &k in rows.iter().filter(|_| with_ranges) {
             let y = pca.project(row(k));
             for (range, y) in pca.ranges.iter_mut().zip(y) {
                 range[0] = range[0].min(y);
@@ -202,6 +238,76 @@ impl Pca {
         self.ranges
     }
 
+    /// `U m`, what [`Pca::color_of_projected`] subtracts from `U f`.
+    pub fn projected_mean(&self) -> [f32; 3] {
+        let c = self.channels;
+        std::array::from_fn(|j| self.components[j * c..(j + 1) * c].iter().zip(&self.mean).map(|(u, m)| u * m).sum())
+    }
+
+    /// This PCA with its colour ranges taken over projected rows: `uf`
+    /// (`N × 3`) holds `U f` per row (from a field
+    /// [projected](crate::projection::Projection::pca) by this PCA), and
+    /// only the rows with `instances[k] != 0` count when `instances` is
+    /// given (all rows when none of them is foreground).
+    pub fn with_ranges_of_projected(mut self, uf: &[f32], instances: Option<&[u16]>) -> Result<Self> {
+        let rows = check_features(uf, 3)?;
+        if let Some(inst) = instances {
+            check_instances(inst, rows)?;
+        }
+        let any_fg = instances.is_some_and(|i| i.iter().any(|&l| l != 0));
+        let um = self.projected_mean();
+        let mut ranges = [[f32::INFINITY, f32::NEG_INFINITY]; 3];
+        for (k, y) in uf.chunks_exact(3).enumerate() {
+            if any_fg && instances.is_some_and(|i| i[k] == 0) {
+                continue;
+            }
+            for ((range, &y), m) in ranges.iter_mut().zip(y).zip(um) {
+                range[0] = range[0].min(y - m);
+                range[1] = range[1].max(y - m);
+            }
+        }
+        if rows > 0 {
+            self.ranges = ranges;
+        }
+        Ok(self)
+    }
+
+    /// The colour of one projected descriptor `U f` (3 values), RGB in \[0, 1\]:
+    /// [`Pca::color`] of `f` without the C-wide product.
+    pub fn color_of_projected(&self, uf: &[f32]) -> [f32; 3] {
+        let um = self.projected_mean();
+        self.color_of_centred(std::array::from_fn(|j| uf.get(j).copied().unwrap_or(0.0) - um[j]))
+    }
+
+    /// 8-bit colours of projected rows `uf` (`N × 3` values of `U f`); rows
+    /// with `instances[k] == 0` are [`BACKGROUND_GREY`] when `instances` is given.
+    pub fn colors_of_projected(&self, uf: &[f32], instances: Option<&[u16]>) -> Result<Vec<[u8; 3]>> {
+        let rows = check_features(uf, 3)?;
+        if let Some(inst) = instances {
+            check_instances(inst, rows)?;
+        }
+        let um = self.projected_mean();
+        let grey = to_u8([BACKGROUND_GREY; 3]);
+        Ok(uf
+            .chunks_exact(3)
+            .enumerate()
+            .map(|(k, y)| {
+                if instances.is_some_and(|i| i[k] == 0) {
+                    grey
+                } else {
+                    to_u8(self.color_of_centred(std::array::from_fn(|j| y[j] - um[j])))
+                }
+            })
+            .collect())
+    }
+
+    fn color_of_centred(&self, y: [f32; 3]) -> [f32; 3] {
+        std::array::from_fn(|j| {
+            let [lo, hi] = self.ranges[j];
+            if hi > lo { ((y[j] - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.5 }
+        })
+    }
+
     /// The projection `y_j = u_jᵀ (f − m)`. `feature` must have C values
     /// (extra values are ignored, missing ones count as the mean).
     pub fn project(&self, feature: &[f32]) -> [f32; 3] {
@@ -214,11 +320,7 @@ impl Pca {
 
     /// The colour of one descriptor, RGB in \[0, 1\].
     pub fn color(&self, feature: &[f32]) -> [f32; 3] {
-        let y = self.project(feature);
-        std::array::from_fn(|j| {
-            let [lo, hi] = self.ranges[j];
-            if hi > lo { ((y[j] - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.5 }
-        })
+        self.color_of_centred(self.project(feature))
     }
 
     /// 8-bit colours of `features` (`N × C`); rows with `instances[k] == 0`
@@ -290,6 +392,69 @@ impl Pca {
             [[vals[4 * c], vals[4 * c + 1]], [vals[4 * c + 2], vals[4 * c + 3]], [vals[4 * c + 4], vals[4 * c + 5]]];
         Self::from_parts(vals[..c].to_vec(), vals[c..4 * c].to_vec(), ranges).map_err(|e| Error::format(name, e))
     }
+}
+
+/// Sign convention: the largest-magnitude entry of each component is positive.
+fn fix_sign(v: &mut [f64]) {
+    let big = v.iter().copied().fold(0.0f64, |a, b| if b.abs() > a.abs() { b } else { a });
+    if big < 0.0 {
+        v.iter_mut().for_each(|x| *x = -*x);
+    }
+}
+
+fn eigen_error(e: impl std::fmt::Debug) -> Error {
+    Error::InvalidValue {
+        location: String::new(),
+        argument: "features",
+        reason: format!("eigendecomposition failed: {e:?}"),
+    }
+}
+
+/// The components (row-major 3 × C) from the full covariance of the picked rows.
+fn exact_components(features: &[f32], c: usize, picked: &[usize], mean: &[f64]) -> Result<Vec<f32>> {
+    let n = picked.len();
+    let x = Mat::<f64>::from_fn(n, c, |i, j| features[picked[i] * c + j] as f64 - mean[j]);
+    let cov = faer::Scale(1.0 / (n as f64 - 1.0)) * (x.transpose() * &x);
+    let eig = cov.self_adjoint_eigen(Side::Lower).map_err(eigen_error)?;
+    let u = eig.U();
+    // Eigenvalues ascend: the last columns are the principal directions.
+    let mut components = vec![0.0f32; 3 * c];
+    for j in 0..3.min(c) {
+        let col = c - 1 - j;
+        let mut v: Vec<f64> = (0..c).map(|i| u[(i, col)]).collect();
+        fix_sign(&mut v);
+        for (o, x) in components[j * c..(j + 1) * c].iter_mut().zip(v) {
+            *o = x as f32;
+        }
+    }
+    Ok(components)
+}
+
+/// The components (row-major 3 × C) by subspace iteration on the centred
+/// picked rows ([`crate::subspace`]).
+fn subspace_components(
+    features: &[f32],
+    c: usize,
+    picked: &[usize],
+    mean: &[f64],
+    iterations: usize,
+    seed: u64,
+) -> Result<Vec<f32>> {
+    // Row-major centred rows, read in order.
+    let mean32: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
+    let mut centred = Vec::with_capacity(picked.len() * c);
+    for &k in picked {
+        centred.extend(features[k * c..(k + 1) * c].iter().zip(&mean32).map(|(f, m)| f - m));
+    }
+    let vectors = crate::subspace::top_eigenvectors(&centred, c, 3, iterations, seed, SimdLevel::detect())?;
+    let mut components = vec![0.0f32; 3 * c];
+    for (j, mut u) in vectors.into_iter().enumerate() {
+        fix_sign(&mut u);
+        for (o, x) in components[j * c..(j + 1) * c].iter_mut().zip(u) {
+            *o = x as f32;
+        }
+    }
+    Ok(components)
 }
 
 /// An RGB colour in \[0, 1\] as 8 bits per channel (rounded, clamped).

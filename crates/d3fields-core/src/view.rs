@@ -18,6 +18,8 @@
 //! `w = W`) puts cell centres on pixel centres, which is how label images and
 //! colour are sampled.
 
+use std::sync::Arc;
+
 use half::f16;
 
 use crate::camera::Camera;
@@ -186,14 +188,15 @@ impl InstanceMasks {
     }
 }
 
-/// One camera's observation.
+/// One camera's observation. Depth and colour are shared between clones
+/// (and between a view and its [projected](crate::Field::project) copies).
 #[derive(Debug, Clone, PartialEq)]
 pub struct View {
     camera: Camera,
-    depth_m: Vec<f32>,
+    depth_m: Arc<Vec<f32>>,
     descriptors: DescriptorMap,
     masks: InstanceMasks,
-    color: Option<Vec<f32>>,
+    color: Option<Arc<Vec<f32>>>,
 }
 
 impl View {
@@ -224,22 +227,7 @@ impl View {
                 actual: format!("{} elements", depth_m.len()),
             });
         }
-        if descriptors.channels == 0 {
-            return Err(Error::Shape {
-                location: String::new(),
-                argument: "descriptors",
-                expected: "[h, w, C] with C ≥ 1".into(),
-                actual: format!("[{}, {}, 0]", descriptors.rows, descriptors.cols),
-            });
-        }
-        if descriptors.rows > h || descriptors.cols > w {
-            return Err(Error::Shape {
-                location: String::new(),
-                argument: "descriptors",
-                expected: format!("a grid of at most [{h}, {w}] cells"),
-                actual: format!("[{}, {}, {}]", descriptors.rows, descriptors.cols, descriptors.channels),
-            });
-        }
+        check_descriptor_grid(&descriptors, h, w)?;
         match &masks {
             InstanceMasks::Labels { labels, .. } if labels.len() != h * w => {
                 return Err(Error::Shape {
@@ -259,7 +247,33 @@ impl View {
             }
             _ => {}
         }
-        Ok(Self { camera, depth_m, descriptors, masks, color: None })
+        Ok(Self { camera, depth_m: Arc::new(depth_m), descriptors, masks, color: None })
+    }
+
+    /// This view with another descriptor map (e.g. a
+    /// [projected](crate::projection::Projection::project_map) one), sharing
+    /// the camera, depth, masks and colour.
+    ///
+    /// ```
+    /// use d3fields_core::{Camera, DescriptorMap, InstanceMasks, Intrinsics, View};
+    /// use nalgebra::Matrix4;
+    /// let k = Intrinsics::new(4.0, 4.0, 1.5, 1.5, 4, 4).unwrap();
+    /// let view = View::new(Camera::new(k, Matrix4::identity()).unwrap(), vec![1.0; 16],
+    ///     DescriptorMap::new(2, 2, 3, vec![0.0; 12]).unwrap(), InstanceMasks::labels(vec![0; 16], 1).unwrap()).unwrap();
+    /// let narrow = view.with_descriptor_map(DescriptorMap::new(1, 1, 1, vec![2.0]).unwrap()).unwrap();
+    /// assert_eq!(narrow.descriptors().channels(), 1);
+    /// assert_eq!(narrow.depth_m(), view.depth_m());
+    /// ```
+    pub fn with_descriptor_map(&self, descriptors: DescriptorMap) -> Result<Self> {
+        let k = self.camera.intrinsics();
+        check_descriptor_grid(&descriptors, k.height, k.width)?;
+        Ok(Self {
+            camera: self.camera.clone(),
+            depth_m: Arc::clone(&self.depth_m),
+            descriptors,
+            masks: self.masks.clone(),
+            color: self.color.clone(),
+        })
     }
 
     /// Attaches an `H × W × 3` colour image, f32 RGB (any finite range; \[0, 1\]
@@ -281,7 +295,7 @@ impl View {
                 reason: format!("element {k} is not finite"),
             });
         }
-        self.color = Some(rgb);
+        self.color = Some(Arc::new(rgb));
         Ok(self)
     }
 
@@ -309,8 +323,29 @@ impl View {
     }
     /// The colour image, if any.
     pub fn color(&self) -> Option<&[f32]> {
-        self.color.as_deref()
+        self.color.as_deref().map(Vec::as_slice)
     }
+}
+
+/// A descriptor grid must have channels and tile (at most) the `h × w` image.
+fn check_descriptor_grid(descriptors: &DescriptorMap, h: usize, w: usize) -> Result<()> {
+    if descriptors.channels == 0 {
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "descriptors",
+            expected: "[h, w, C] with C ≥ 1".into(),
+            actual: format!("[{}, {}, 0]", descriptors.rows, descriptors.cols),
+        });
+    }
+    if descriptors.rows > h || descriptors.cols > w {
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "descriptors",
+            expected: format!("a grid of at most [{h}, {w}] cells"),
+            actual: format!("[{}, {}, {}]", descriptors.rows, descriptors.cols, descriptors.channels),
+        });
+    }
+    Ok(())
 }
 
 fn check_grid(argument: &'static str, rows: usize, cols: usize, channels: usize, len: usize) -> Result<()> {

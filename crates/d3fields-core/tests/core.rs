@@ -14,6 +14,7 @@ mod core {
     pub mod invariants;
     pub mod mesh;
     pub mod pca;
+    pub mod projection;
     #[cfg(feature = "mcap")]
     pub mod record;
     pub mod room;

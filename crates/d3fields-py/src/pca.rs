@@ -61,7 +61,7 @@ impl PyPca {
         let inst = instances_of(instances, n)?;
         let f = input.as_slice()?;
         let d = PcaParams::default();
-        let params = PcaParams { max_samples: max_samples.unwrap_or(d.max_samples), seed: seed.unwrap_or(d.seed) };
+        let params = PcaParams { max_samples: max_samples.unwrap_or(d.max_samples), seed: seed.unwrap_or(d.seed), ..d };
         let inner = compute(py, || match &inst {
             Some(i) => Pca::fit_foreground(f, c, i, &params),
             None => Pca::fit(f, c, &params),

@@ -1,6 +1,8 @@
 //! [`Field`]: the fused descriptor field over a set of views, evaluated in f32
 //! with SIMD and threads.
 
+use std::sync::Arc;
+
 use half::f16;
 use rayon::prelude::*;
 
@@ -12,6 +14,7 @@ use super::projection::{Consts, ViewKernel, relative_depth};
 use super::reference::{self, ReferenceSample};
 use crate::error::{Error, Result, check_len};
 use crate::params::FieldParams;
+use crate::projection::Projection;
 use crate::simd::SimdLevel;
 use crate::view::{DescriptorStorage, View};
 
@@ -88,8 +91,9 @@ pub struct Field {
     views: Vec<View>,
     params: FieldParams,
     kernels: Vec<ViewKernel>,
-    /// Per view, `r' − t_z` (NaN = no reading); see `projection.rs`.
-    depths_rel: Vec<Vec<f32>>,
+    /// Per view, `r' − t_z` (NaN = no reading); see `projection.rs`. Shared
+    /// with projected fields.
+    depths_rel: Arc<Vec<Vec<f32>>>,
     channels: usize,
     instances: usize,
     has_color: bool,
@@ -168,8 +172,45 @@ impl Field {
             }
         }
         let kernels = views.iter().map(ViewKernel::new).collect();
-        let depths_rel = views.iter().map(|v| relative_depth(v, &params)).collect();
+        let depths_rel = Arc::new(views.iter().map(|v| relative_depth(v, &params)).collect());
         Ok(Self { views, params, kernels, depths_rel, channels, instances, has_color, simd: SimdLevel::detect() })
+    }
+
+    /// The field over the same views with every descriptor map replaced by
+    /// its projection `P f_i` (`k` channels, f32): its descriptor at any point
+    /// is `P f(x)` of this field, exactly (see [`crate::projection`]), while
+    /// depth, masks and colour are shared, not copied.
+    ///
+    /// ```
+    /// use d3fields_core::projection::Projection;
+    /// use d3fields_core::{Camera, DescriptorMap, Field, FieldParams, InstanceMasks, Intrinsics, View};
+    /// use nalgebra::Matrix4;
+    /// let k = Intrinsics::new(4.0, 4.0, 1.5, 1.5, 4, 4).unwrap();
+    /// let view = View::new(Camera::new(k, Matrix4::identity()).unwrap(), vec![1.0; 16],
+    ///     DescriptorMap::new(1, 1, 2, vec![0.5, -0.5]).unwrap(), InstanceMasks::labels(vec![1; 16], 2).unwrap()).unwrap();
+    /// let field = Field::new(vec![view], FieldParams::default()).unwrap();
+    /// let diff = Projection::from_matrix(2, 1, vec![1.0, -1.0]).unwrap();
+    /// let narrow = field.project(&diff).unwrap();
+    /// let x = [[0.0, 0.0, 0.99]];
+    /// let wide = field.query(&x, None, Default::default()).unwrap().features.unwrap();
+    /// let one = narrow.query(&x, None, Default::default()).unwrap().features.unwrap();
+    /// assert!((one[0] - (wide[0] - wide[1])).abs() < 1e-6);
+    /// ```
+    pub fn project(&self, projection: &Projection) -> Result<Self> {
+        let maps =
+            self.views.par_iter().map(|v| projection.project_map(v.descriptors())).collect::<Result<Vec<_>>>()?;
+        let views =
+            self.views.iter().zip(maps).map(|(v, map)| v.with_descriptor_map(map)).collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            views,
+            params: self.params,
+            kernels: self.kernels.clone(),
+            depths_rel: Arc::clone(&self.depths_rel),
+            channels: projection.channels_out(),
+            instances: self.instances,
+            has_color: self.has_color,
+            simd: self.simd,
+        })
     }
 
     /// The same field using at most `level` (to test or benchmark fallbacks).

@@ -177,16 +177,19 @@ impl VertexAttributes {
         self.instances.clear();
         if self.num_instances > 0 {
             let m = self.num_instances;
-            self.instances.extend(self.masks.chunks_exact(m).map(|p| {
-                let mut best = 0;
-                for (j, &v) in p.iter().enumerate() {
-                    if v > p[best] {
-                        best = j;
-                    }
-                }
-                best as u16
-            }));
+            self.instances.extend(self.masks.chunks_exact(m).map(|p| argmax(p) as u16));
         }
         Ok(())
     }
+}
+
+/// The index of the largest value (the first of equals; 0 for an empty slice).
+pub(crate) fn argmax(p: &[f32]) -> usize {
+    let mut best = 0;
+    for (j, &v) in p.iter().enumerate() {
+        if v > p[best] {
+            best = j;
+        }
+    }
+    best
 }

@@ -88,7 +88,7 @@ fn colours_span_the_range_and_background_is_grey() {
 fn save_and_load_round_trip() {
     let c = 5;
     let features: Vec<f32> = (0..50 * c).map(|k| ((k * 37 % 101) as f32 * 0.1).sin()).collect();
-    let pca = Pca::fit(&features, c, &PcaParams { max_samples: 30, seed: 9 }).unwrap();
+    let pca = Pca::fit(&features, c, &PcaParams { max_samples: 30, seed: 9, ..PcaParams::default() }).unwrap();
     let path = std::env::temp_dir().join(format!("d3fields_pca_{}.bin", std::process::id()));
     pca.save(&path).unwrap();
     let back = Pca::load(&path).unwrap();

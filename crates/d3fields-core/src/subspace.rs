@@ -1,0 +1,210 @@
+//! The top eigenvectors of `XᵀX` by subspace iteration, for
+//! [`crate::pca::PcaSolver::Subspace`].
+//!
+//! For rows `X` (`N × C`, centred) and a block of [`BLOCK`] = 8 orthonormal
+//! columns `Q` (`C × 8`), one iteration is
+//!
+//! ```text
+//! Z = Xᵀ (X Q) = Σ_k x_k (x_kᵀ Q),      Q ← orth(Z)
+//! ```
+//!
+//! computed row by row in a single pass over `X`: `y_k = x_kᵀ Q` (8 values),
+//! then `Z += x_k y_kᵀ`; `Z` (C × 8) stays in the L1/L2 cache and each row is
+//! read once. After `q` iterations the Rayleigh–Ritz step takes the
+//! eigenvectors `v` of `G = Qᵀ Z = (XQ)ᵀ(XQ)` (8 × 8, f64), and `Q v` are the
+//! approximate eigenvectors of `XᵀX` by decreasing eigenvalue. The error of
+//! the `j`-th shrinks as `(λ_9 / λ_j)^q` (Halko, Martinsson and Tropp 2011,
+//! §4.5).
+//!
+//! The row kernel runs with AVX2 (8 lanes: one register per row of `Q` and
+//! of `Z`) or as the portable fallback beside it, chosen by one
+//! [`SimdLevel`] branch; both do the same multiplications and additions in
+//! the same order, so they agree bit for bit.
+
+use faer::{Mat, Side};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::simd::SimdLevel;
+
+/// Columns of the iterated block.
+pub const BLOCK: usize = 8;
+
+/// Rows per parallel task.
+const ROWS_PER_TASK: usize = 256;
+
+/// The `k ≤ 8` leading eigenvectors of `XᵀX` (as rows, unit length, by
+/// decreasing eigenvalue) for row-major `x` (`n × c`), after `iterations`
+/// subspace iterations from a start seeded by `seed`.
+pub fn top_eigenvectors(
+    x: &[f32],
+    c: usize,
+    k: usize,
+    iterations: usize,
+    seed: u64,
+    simd: SimdLevel,
+) -> Result<Vec<Vec<f64>>> {
+    if c == 0 || !x.len().is_multiple_of(c) || k > BLOCK {
+        return Err(Error::InvalidValue {
+            location: String::new(),
+            argument: "features",
+            reason: format!("{} values do not form rows of {c}, or k = {k} > {BLOCK}", x.len()),
+        });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut q: Vec<[f32; BLOCK]> = (0..c).map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..1.0))).collect();
+    orthonormalise(&mut q)?;
+    let mut z = gram_times(x, &q, simd);
+    for _ in 0..iterations {
+        q.copy_from_slice(&z);
+        orthonormalise(&mut q)?;
+        z = gram_times(x, &q, simd);
+    }
+    // Rayleigh–Ritz on span(Q): G = Qᵀ Z.
+    let g =
+        Mat::<f64>::from_fn(BLOCK, BLOCK, |a, b| q.iter().zip(&z).map(|(qi, zi)| qi[a] as f64 * zi[b] as f64).sum());
+    let eig = g.self_adjoint_eigen(Side::Lower).map_err(|e| Error::InvalidValue {
+        location: String::new(),
+        argument: "features",
+        reason: format!("eigendecomposition failed: {e:?}"),
+    })?;
+    let v = eig.U();
+    Ok((0..k.min(c))
+        .map(|j| {
+            let col = BLOCK - 1 - j;
+            let mut u: Vec<f64> = q.iter().map(|qi| (0..BLOCK).map(|a| qi[a] as f64 * v[(a, col)]).sum()).collect();
+            let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm > 0.0 {
+                u.iter_mut().for_each(|x| *x /= norm);
+            }
+            u
+        })
+        .collect())
+}
+
+/// `Z = Xᵀ X Q`, summed over row blocks on rayon's pool.
+fn gram_times(x: &[f32], q: &[[f32; BLOCK]], simd: SimdLevel) -> Vec<[f32; BLOCK]> {
+    let c = q.len();
+    x.par_chunks(ROWS_PER_TASK * c)
+        .map(|rows| {
+            let mut z = vec![[0.0f32; BLOCK]; c];
+            gram_times_rows(simd, rows, q, &mut z);
+            z
+        })
+        .reduce_with(|mut a, b| {
+            for (ai, bi) in a.iter_mut().zip(&b) {
+                for (x, y) in ai.iter_mut().zip(bi) {
+                    *x += y;
+                }
+            }
+            a
+        })
+        .unwrap_or_else(|| vec![[0.0; BLOCK]; c])
+}
+
+/// `z += Σ_rows x (xᵀ q)` at the given level.
+fn gram_times_rows(simd: SimdLevel, rows: &[f32], q: &[[f32; BLOCK]], z: &mut [[f32; BLOCK]]) {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2 | SimdLevel::Avx512 => {
+            // SAFETY: the level is only ever a detected (or lower) one, so AVX2 is present.
+            unsafe { gram_times_rows_avx2(rows, q, z) }
+        }
+        _ => gram_times_rows_scalar(rows, q, z),
+    }
+}
+
+/// The portable row kernel.
+fn gram_times_rows_scalar(rows: &[f32], q: &[[f32; BLOCK]], z: &mut [[f32; BLOCK]]) {
+    let c = q.len();
+    for row in rows.chunks_exact(c) {
+        // y = xᵀ Q with four independent partial sums (the additions' latency).
+        let mut acc = [[0.0f32; BLOCK]; 4];
+        let mut quads = row.chunks_exact(4).zip(q.chunks_exact(4));
+        for (x4, q4) in &mut quads {
+            for t in 0..4 {
+                for a in 0..BLOCK {
+                    acc[t][a] += x4[t] * q4[t][a];
+                }
+            }
+        }
+        let tail = c - c % 4;
+        for (xi, qi) in row[tail..].iter().zip(&q[tail..]) {
+            for a in 0..BLOCK {
+                acc[0][a] += xi * qi[a];
+            }
+        }
+        let y: [f32; BLOCK] = std::array::from_fn(|a| (acc[0][a] + acc[1][a]) + (acc[2][a] + acc[3][a]));
+        for (zi, &xi) in z.iter_mut().zip(row) {
+            for a in 0..BLOCK {
+                zi[a] += xi * y[a];
+            }
+        }
+    }
+}
+
+/// The row kernel with AVX2: one 8-lane register per row of `Q` and of `Z`,
+/// the same multiplications and additions in the same order as the
+/// fallback (no fused multiply-add, so the two agree bit for bit).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gram_times_rows_avx2(rows: &[f32], q: &[[f32; BLOCK]], z: &mut [[f32; BLOCK]]) {
+    use std::arch::x86_64::*;
+    let c = q.len();
+    let tail = c - c % 4;
+    for row in rows.chunks_exact(c) {
+        let mut acc = [_mm256_setzero_ps(); 4];
+        for (x4, q4) in row[..tail].chunks_exact(4).zip(q[..tail].chunks_exact(4)) {
+            for t in 0..4 {
+                // SAFETY: q4[t] is 8 contiguous f32 (an array), read unaligned.
+                let qv = unsafe { _mm256_loadu_ps(q4[t].as_ptr()) };
+                acc[t] = _mm256_add_ps(acc[t], _mm256_mul_ps(_mm256_set1_ps(x4[t]), qv));
+            }
+        }
+        for (xi, qi) in row[tail..].iter().zip(&q[tail..]) {
+            // SAFETY: as above.
+            let qv = unsafe { _mm256_loadu_ps(qi.as_ptr()) };
+            acc[0] = _mm256_add_ps(acc[0], _mm256_mul_ps(_mm256_set1_ps(*xi), qv));
+        }
+        let y = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
+        for (zi, &xi) in z.iter_mut().zip(row) {
+            // SAFETY: zi is 8 contiguous f32, read and written unaligned.
+            unsafe {
+                let zv = _mm256_loadu_ps(zi.as_ptr());
+                _mm256_storeu_ps(zi.as_mut_ptr(), _mm256_add_ps(zv, _mm256_mul_ps(_mm256_set1_ps(xi), y)));
+            }
+        }
+    }
+}
+
+/// Modified Gram–Schmidt on the columns of `q` (C × 8), in f64; a column
+/// that vanishes (rank below 8) is replaced by zero.
+fn orthonormalise(q: &mut [[f32; BLOCK]]) -> Result<()> {
+    let c = q.len();
+    let mut cols: Vec<Vec<f64>> = (0..BLOCK).map(|a| q.iter().map(|r| r[a] as f64).collect()).collect();
+    for a in 0..BLOCK {
+        for b in 0..a {
+            let d: f64 = cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum();
+            let (head, tail) = cols.split_at_mut(a);
+            tail[0].iter_mut().zip(&head[b]).for_each(|(x, y)| *x -= d * y);
+        }
+        let norm = cols[a].iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !norm.is_finite() {
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "features",
+                reason: "the subspace iteration overflowed".into(),
+            });
+        }
+        let inv = if norm > 1e-30 { 1.0 / norm } else { 0.0 };
+        cols[a].iter_mut().for_each(|x| *x *= inv);
+    }
+    for (i, r) in q.iter_mut().enumerate().take(c) {
+        for a in 0..BLOCK {
+            r[a] = cols[a][i] as f32;
+        }
+    }
+    Ok(())
+}
