@@ -131,7 +131,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         bounds = None  # the data's bounds
     else:
         bounds = np.array(DEFAULT_BOUNDS, dtype=np.float32).reshape(2, 3)
-    mesh = field.mesh(bounds, args.step)
+    # PCA colours without the wide pass: the basis from a seeded subset of
+    # vertices, every vertex coloured through the projected field.
+    mesh = field.mesh(bounds, args.step, features="pca")
     t2 = time.perf_counter()
     lo, hi = mesh.bounds
     print(
@@ -142,17 +144,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if mesh.num_vertices == 0:
         raise SystemExit(f"the mesh is empty: {mesh.empty_reason}")
     foreground = mesh.instances > 0
-    if foreground.sum() >= 3:
-        pca = d3fields.Pca.fit(mesh.features, mesh.instances)
-    else:
-        pca = d3fields.Pca.fit(mesh.features)
-    colors = pca.colors(mesh.features, mesh.instances if foreground.sum() >= 3 else None)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    mesh.save_ply(args.out, colors=colors)
+    mesh.save_ply(args.out, colors=mesh.pca_colors)
     t3 = time.perf_counter()
     print(
         f"mesh: {mesh.num_vertices} vertices, {mesh.num_faces} faces, {int(foreground.sum())} foreground; "
-        f"written to {args.out} (load {t1 - t0:.2f} s, field + mesh {t2 - t1:.2f} s, PCA + PLY {t3 - t2:.2f} s)"
+        f"written to {args.out} (load {t1 - t0:.2f} s, field + mesh + PCA {t2 - t1:.2f} s, PLY {t3 - t2:.2f} s)"
     )
     return 0
 

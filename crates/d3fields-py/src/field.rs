@@ -9,8 +9,9 @@ use pyo3::types::PyDict;
 use crate::convert::{self, Dim};
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::grid::{PyGrid, grid_from};
-use crate::mesh::PyMesh;
+use crate::mesh::{MeshFeatures, PyMesh};
 use crate::names;
+use crate::projection::projection_from;
 use crate::view::PyView;
 
 /// Field(views, mu=..., delta=..., depth_interp=..., min_depth_m=..., max_depth_m=..., simd=None)
@@ -374,6 +375,21 @@ impl PyField {
         crate::mesh::bounds_array(py, &b)
     }
 
+    /// project(projection) -> Field
+    ///
+    /// The field over the same views with every descriptor map replaced by
+    /// `P f_i` (k channels, float32): its descriptor at any point is exactly
+    /// `P f(x)` of this field (the fusion is linear in the descriptors), with
+    /// depth, masks and colour shared. `projection`: a `Pca` (P = its 3
+    /// components; subtract `U m` yourself, or use `Pca.colors` on the wide
+    /// field) or a (k, C) float32 array. `ValueError` naming `projection`
+    /// for a wrong shape, `TypeError` for another type.
+    fn project(&self, py: Python<'_>, projection: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let p = projection_from(projection, "projection", self.inner.channels())?.projection();
+        let inner = compute(py, || self.inner.project(&p))?.to_py()?;
+        Ok(Self { inner })
+    }
+
     /// mesh(bounds=None, step=..., iso=..., normals=..., features=..., masks=..., color=..., dense=...,
     /// margin_steps=..., max_blocks=...) -> Mesh
     ///
@@ -385,6 +401,13 @@ impl PyField {
     /// differences of d, h = 6 mm) or "analytic" (`backward` with dL/dd = 1),
     /// and as asked descriptors, instance probabilities (with the argmax
     /// instance) and colour (only if the views carry colour).
+    ///
+    /// `features`: True (default: the C channels at every vertex), False,
+    /// `"pca"` (the PCA fitted on 4 096 seeded foreground vertices' full
+    /// descriptors, then `U f` — 3 channels — at every vertex through the
+    /// projected field, and `Mesh.pca` / `Mesh.pca_colors`; no V × C array is
+    /// ever made), a `Pca` (its projection and colours) or a (k, C) float32
+    /// matrix P (`P f`, k channels). Projections are exact: see `project`.
     ///
     /// By default only blocks of 8³ nodes around the readings are evaluated
     /// (`margin_steps` steps of margin, at most `max_blocks` blocks); the mesh
@@ -405,15 +428,29 @@ impl PyField {
         step: Option<f32>,
         iso: Option<f32>,
         normals: Option<&str>,
-        features: Option<bool>,
+        features: Option<&Bound<'_, PyAny>>,
         masks: Option<bool>,
         color: Option<bool>,
         dense: Option<bool>,
         margin_steps: Option<f32>,
         max_blocks: Option<usize>,
     ) -> PyResult<PyMesh> {
+        let features = match features.filter(|f| !f.is_none()) {
+            None => MeshFeatures::Wide(true),
+            Some(f) if f.is_instance_of::<pyo3::types::PyBool>() => MeshFeatures::Wide(f.extract::<bool>()?),
+            Some(f) if f.is_instance_of::<pyo3::types::PyString>() => match f.extract::<String>()?.as_str() {
+                "pca" => MeshFeatures::Pca,
+                other => {
+                    return Err(value_error(
+                        "features",
+                        &format!("expected True, False, \"pca\", a Pca or a (k, C) array, got {other:?}"),
+                    ));
+                }
+            },
+            Some(f) => MeshFeatures::Projected(projection_from(f, "features", self.inner.channels())?),
+        };
         // Colour is opt-in as in `query` (`VertexOutputs::default()` asks for it).
-        let q = query_outputs(features, masks, color);
+        let q = query_outputs(None, masks, color);
         let normals = normals.map(names::parse_normals).transpose()?.unwrap_or_default();
         let outputs = VertexOutputs { normals, features: q.features, masks: q.masks, color: q.color };
         let d = SurfaceParams::default();
@@ -430,7 +467,7 @@ impl PyField {
             margin_steps: margin_steps.unwrap_or(d.margin_steps),
             max_blocks: max_blocks.unwrap_or(d.max_blocks),
         };
-        crate::mesh::field_mesh(py, &self.inner, &params, outputs)
+        crate::mesh::field_mesh(py, &self.inner, &params, outputs, features)
     }
 
     fn __repr__(&self) -> String {

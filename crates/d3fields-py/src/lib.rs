@@ -21,6 +21,7 @@ mod mppi;
 mod names;
 mod pca;
 mod ply;
+mod projection;
 mod rearrange;
 mod record;
 mod sim;

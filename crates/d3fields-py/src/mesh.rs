@@ -6,7 +6,7 @@
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
-use d3fields_core::mesh::{Mesh, Surface, SurfaceParams, VertexAttributes, VertexOutputs};
+use d3fields_core::mesh::{Mesh, Surface, SurfaceParams, VertexAttributes, VertexOutputs, VertexPca, VertexPcaParams};
 use d3fields_core::pca::{Pca, PcaParams, to_u8};
 use d3fields_core::ply::{MeshAttributes, write_mesh};
 use d3fields_core::synthetic::label_color;
@@ -16,6 +16,7 @@ use pyo3::prelude::*;
 use crate::convert::{self, Dim};
 use crate::error::{ToPyResult, compute, type_error, value_error};
 use crate::pca::PyPca;
+use crate::projection::ProjectionArg;
 
 /// (2, 3) bounds `[[xmin, ymin, zmin], [xmax, ymax, zmax]]` from an
 /// array-like (`ValueError` naming `bounds` for a wrong shape, a non-finite
@@ -31,6 +32,16 @@ pub(crate) fn bounds_array<'py>(py: Python<'py>, bounds: &Bounds) -> PyResult<Bo
     convert::owned(py, [bounds.min_m, bounds.max_m].as_flattened().to_vec(), &[2, 3])
 }
 
+/// What `Field.mesh(features=...)` asked for.
+pub(crate) enum MeshFeatures {
+    /// Every vertex's C channels, or none.
+    Wide(bool),
+    /// PCA colours, the basis fitted on a vertex subset ([`VertexPca::evaluate`]).
+    Pca,
+    /// A given projection: a PCA's (with its colours) or a matrix's.
+    Projected(ProjectionArg),
+}
+
 /// The surface of `field` by [`Surface::extract`] and its vertex attributes
 /// (the work of `Field.mesh`), with the GIL released.
 pub(crate) fn field_mesh(
@@ -38,20 +49,42 @@ pub(crate) fn field_mesh(
     field: &Field,
     params: &SurfaceParams,
     outputs: VertexOutputs,
+    features: MeshFeatures,
 ) -> PyResult<PyMesh> {
-    let (surface, attributes, empty_reason) =
-        compute(py, || -> d3fields_core::Result<(Surface, VertexAttributes, Option<String>)> {
-            let surface = Surface::extract(field, params)?;
-            let attributes = VertexAttributes::evaluate(field, &surface.mesh, &outputs)?;
-            let empty_reason = surface.empty_reason(field);
-            Ok((surface, attributes, empty_reason))
-        })?
-        .to_py()?;
+    type Out = (Surface, VertexAttributes, Option<(Pca, Vec<[u8; 3]>)>, Option<String>);
+    let has_features = !matches!(features, MeshFeatures::Wide(false));
+    let (surface, attributes, pca, empty_reason) = compute(py, || -> d3fields_core::Result<Out> {
+        let surface = Surface::extract(field, params)?;
+        let mesh = &surface.mesh;
+        let (attributes, pca) = match &features {
+            MeshFeatures::Wide(wide) => {
+                (VertexAttributes::evaluate(field, mesh, &VertexOutputs { features: *wide, ..outputs })?, None)
+            }
+            MeshFeatures::Pca => {
+                let v = VertexPca::evaluate(field, mesh, &outputs, &VertexPcaParams::default())?;
+                (v.attributes, Some((v.pca, v.colors)))
+            }
+            MeshFeatures::Projected(ProjectionArg::Pca(basis)) => {
+                let v = VertexPca::with_basis(field, mesh, &outputs, basis)?;
+                (v.attributes, Some((v.pca, v.colors)))
+            }
+            MeshFeatures::Projected(ProjectionArg::Matrix(p)) => {
+                let narrow = field.project(p)?;
+                (VertexAttributes::evaluate(&narrow, mesh, &VertexOutputs { features: true, ..outputs })?, None)
+            }
+        };
+        let empty_reason = surface.empty_reason(field);
+        Ok((surface, attributes, pca, empty_reason))
+    })?
+    .to_py()?;
     let Surface { mesh, bounds, nodes_evaluated, blocks } = surface;
+    let projected = !matches!(features, MeshFeatures::Wide(_));
     Ok(PyMesh {
         mesh,
         attributes,
-        has_features: outputs.features,
+        has_features,
+        projected,
+        pca,
         has_masks: outputs.masks,
         has_color: outputs.color && field.has_color(),
         bounds,
@@ -85,6 +118,10 @@ pub struct PyMesh {
     mesh: Mesh,
     attributes: VertexAttributes,
     has_features: bool,
+    /// Whether `features` are projected (k channels, not the field's C).
+    projected: bool,
+    /// The PCA and its vertex colours, for `features="pca"` or a `Pca`.
+    pca: Option<(Pca, Vec<[u8; 3]>)>,
     has_masks: bool,
     has_color: bool,
     bounds: Bounds,
@@ -160,6 +197,21 @@ impl PyMesh {
         self.need(self.has_features, "features", "features")?;
         convert::owned(py, self.attributes.features.clone(), &[self.mesh.num_vertices(), self.attributes.channels])
     }
+    /// The `Pca` of `features="pca"` (fitted on a vertex subset, ranges over
+    /// every foreground vertex) or the one given as `features`; None otherwise.
+    #[getter]
+    fn pca(&self) -> Option<PyPca> {
+        self.pca.as_ref().map(|(p, _)| PyPca { inner: p.clone() })
+    }
+    /// (V, 3) uint8 PCA colours (background grey) for `features="pca"` or a
+    /// `Pca`; `ValueError` otherwise.
+    #[getter]
+    fn pca_colors<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let (_, colors) = self.pca.as_ref().ok_or_else(|| {
+            value_error("pca_colors", "not computed; call Field.mesh(..., features=\"pca\") or features=a Pca")
+        })?;
+        convert::owned(py, colors.as_flattened().to_vec(), &[colors.len(), 3])
+    }
     /// (V, M) float32 instance probabilities at the vertices.
     #[getter]
     fn masks<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -231,16 +283,37 @@ impl PyMesh {
                         self.need(self.has_masks, "colors", "masks")?;
                         let (f, c, inst) =
                             (&self.attributes.features, self.attributes.channels, &self.attributes.instances);
-                        let fitted;
-                        let basis = match &pca {
-                            Some(p) => &p.inner,
-                            None => {
-                                fitted =
-                                    compute(py, || Pca::fit_foreground(f, c, inst, &PcaParams::default()))?.to_py()?;
-                                &fitted
+                        let given: Option<&Pca> = pca.as_ref().map(|p| &p.inner);
+                        match (given, &self.pca) {
+                            (None, Some((_, colors))) => colors.clone(),
+                            (Some(p), basis) if self.projected => {
+                                // Projected features are U f for their own basis U only.
+                                let same = basis
+                                    .as_ref()
+                                    .is_some_and(|(b, _)| b.components() == p.components() && b.mean() == p.mean());
+                                if !same {
+                                    return Err(value_error(
+                                        "pca",
+                                        "the features are projected by another basis; pass that Pca to \
+                                         Field.mesh(features=pca)",
+                                    ));
+                                }
+                                compute(py, || p.colors_of_projected(f, Some(inst)))?.to_py()?
                             }
-                        };
-                        compute(py, || basis.colors(f, Some(inst)))?.to_py()?
+                            (Some(p), _) => compute(py, || p.colors(f, Some(inst)))?.to_py()?,
+                            (None, None) if self.projected => {
+                                return Err(value_error(
+                                    "colors",
+                                    "\"pca\" needs the field's descriptors or a PCA; the features are projected by a \
+                                     matrix (use Field.mesh(features=\"pca\"))",
+                                ));
+                            }
+                            (None, None) => {
+                                let fitted =
+                                    compute(py, || Pca::fit_foreground(f, c, inst, &PcaParams::default()))?.to_py()?;
+                                compute(py, || fitted.colors(f, Some(inst)))?.to_py()?
+                            }
+                        }
                     }
                     other => {
                         return Err(value_error(

@@ -281,7 +281,7 @@ class Field:
         step: Optional[float] = ...,
         iso: Optional[float] = ...,
         normals: Optional[str] = ...,
-        features: Optional[bool] = ...,
+        features: Union[None, bool, str, Pca, ArrayLike] = ...,
         masks: Optional[bool] = ...,
         color: Optional[bool] = ...,
         dense: Optional[bool] = ...,
@@ -290,7 +290,10 @@ class Field:
     ) -> Mesh:
         """Marching cubes of d = iso (metres) on a step-metre lattice over bounds
         (None: the data's bounds) with vertex attributes; normals "central" |
-        "analytic"; sparse 8^3 blocks around the readings unless dense=True."""
+        "analytic"; sparse 8^3 blocks around the readings unless dense=True;
+        features True | False | "pca" | a Pca | a (k, C) projection matrix."""
+    def project(self, projection: Union[Pca, ArrayLike]) -> Field:
+        """The field fused from the projected maps P f_i (k channels): exactly P f(x)."""
 
 @final
 class Mesh:
@@ -325,7 +328,13 @@ class Mesh:
         """(V, 3) unit normals along grad d."""
     @property
     def features(self) -> NDArray[np.float32]:
-        """(V, C) descriptors."""
+        """(V, C) descriptors, or (V, k) projected ones."""
+    @property
+    def pca(self) -> Optional[Pca]:
+        """The PCA of features="pca" or the Pca given as features; None otherwise."""
+    @property
+    def pca_colors(self) -> NDArray[np.uint8]:
+        """(V, 3) PCA colours (background grey) for features="pca" or a Pca."""
     @property
     def masks(self) -> NDArray[np.float32]:
         """(V, M) instance probabilities."""
