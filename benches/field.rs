@@ -73,9 +73,15 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     let mut feats = vec![0.0; points.len() * field.channels()];
     let mut masks = vec![0.0; points.len() * field.instances()];
-    for (name, f) in [("f32", &field), ("f16", &half)] {
+    for (name, f) in [("f32 maps, f32 out", &field), ("f16 maps, f32 out", &half)] {
         g.bench_function(name, |b| {
             b.iter(|| f.describe_into(&points, &mut feats, &mut masks, &mut []).expect("describe"))
+        });
+    }
+    let mut feats16 = vec![half::f16::ZERO; points.len() * field.channels()];
+    for (name, f) in [("f32 maps, f16 out", &field), ("f16 maps, f16 out", &half)] {
+        g.bench_function(name, |b| {
+            b.iter(|| f.describe_into_f16(&points, &mut feats16, &mut masks, &mut []).expect("describe"))
         });
     }
     g.finish();

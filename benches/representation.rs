@@ -27,12 +27,17 @@ use d3fields_core::{Bounds, Field, FieldParams, View};
 #[path = "common/simd_cap.rs"]
 mod simd_cap;
 
+/// What the representation computes at the vertices besides the PCA
+/// colours: normals and instance probabilities (no RGB colour).
+fn outputs() -> VertexOutputs {
+    VertexOutputs { color: false, ..VertexOutputs::default() }
+}
+
 /// Views → field → surface → PCA-coloured vertices.
 fn representation(views: Vec<View>, surface: &SurfaceParams) -> (Surface, VertexPca) {
     let field = Field::new(views, FieldParams::default()).expect("field").with_simd(simd_cap::level());
     let s = Surface::extract(&field, surface).expect("surface");
-    let colored =
-        VertexPca::evaluate(&field, &s.mesh, &VertexOutputs::default(), &VertexPcaParams::default()).expect("pca");
+    let colored = VertexPca::evaluate(&field, &s.mesh, &outputs(), &VertexPcaParams::default()).expect("pca");
     (s, colored)
 }
 
@@ -71,9 +76,7 @@ fn bench(c: &mut Criterion) {
     });
     group.bench_function("2 surface (sparse)", |b| b.iter(|| Surface::extract(&field, &sparse).expect("surface")));
     group.bench_function("3 vertex PCA (fit + attributes + colours)", |b| {
-        b.iter(|| {
-            VertexPca::evaluate(&field, &s.mesh, &VertexOutputs::default(), &VertexPcaParams::default()).expect("pca")
-        })
+        b.iter(|| VertexPca::evaluate(&field, &s.mesh, &outputs(), &VertexPcaParams::default()).expect("pca"))
     });
     for (name, params) in [("total (sparse)", &sparse), ("total (dense grid)", &dense)] {
         group.bench_function(name, |b| {
@@ -86,7 +89,7 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("attributes + exact PCA on 20 000 rows + colours", |b| {
         b.iter(|| {
-            let a = VertexAttributes::evaluate(&field, &s.mesh, &VertexOutputs::default()).expect("attributes");
+            let a = VertexAttributes::evaluate(&field, &s.mesh, &outputs()).expect("attributes");
             let pca = Pca::fit_foreground(&a.features, a.channels, &a.instances, &PcaParams::default()).expect("pca");
             pca.colors(&a.features, Some(&a.instances)).expect("colours")
         })

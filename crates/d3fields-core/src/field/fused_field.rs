@@ -369,6 +369,54 @@ impl Field {
         Ok(())
     }
 
+    /// The descriptor pass with f16 descriptors out: as
+    /// [`Field::describe_into`], each chunk of points fused in f32 into a
+    /// cache-sized scratch buffer and rounded to the nearest f16 on the way
+    /// out, so a wide output (`N × C`) takes half the bytes to write and keep.
+    /// `masks` and `color` stay f32.
+    ///
+    /// ```
+    /// use d3fields_core::{Camera, DescriptorMap, Field, FieldParams, InstanceMasks, Intrinsics, View};
+    /// use half::f16;
+    /// use nalgebra::Matrix4;
+    /// let k = Intrinsics::new(4.0, 4.0, 1.5, 1.5, 4, 4).unwrap();
+    /// let view = View::new(Camera::new(k, Matrix4::identity()).unwrap(), vec![1.0; 16],
+    ///     DescriptorMap::new(1, 1, 2, vec![0.5, -0.25]).unwrap(), InstanceMasks::labels(vec![1; 16], 2).unwrap()).unwrap();
+    /// let field = Field::new(vec![view], FieldParams::default()).unwrap();
+    /// let mut f = [f16::ZERO; 2];
+    /// field.describe_into_f16(&[[0.0, 0.0, 0.99]], &mut f, &mut [], &mut []).unwrap();
+    /// assert!((f[0].to_f32() - 0.5).abs() < 1e-3 && (f[1].to_f32() + 0.25).abs() < 1e-3);
+    /// ```
+    pub fn describe_into_f16(
+        &self,
+        points_in_world: &[[f32; 3]],
+        features: &mut [f16],
+        masks: &mut [f32],
+        color: &mut [f32],
+    ) -> Result<()> {
+        check_points(points_in_world)?;
+        let (n, c, m) = (points_in_world.len(), self.channels, self.instances);
+        check_len("features", features.len(), n * c)?;
+        if !masks.is_empty() {
+            check_len("masks", masks.len(), n * m)?;
+        }
+        if !color.is_empty() {
+            if !self.has_color {
+                return Err(Error::Missing("colour"));
+            }
+            check_len("color", color.len(), n * 3)?;
+        }
+        match self.storage() {
+            Storage::F32(data) => {
+                self.sources(data, Store::Cached).describe_all_f16(points_in_world, features, masks, color)
+            }
+            Storage::F16(data) => {
+                self.sources(data, Store::Cached).describe_all_f16(points_in_world, features, masks, color)
+            }
+        }
+        Ok(())
+    }
+
     /// `∂L/∂x` for every point, given the upstream gradients (the
     /// vector–Jacobian product; see [`super::backward`] for the maths).
     /// Invalid points get zero.
@@ -477,6 +525,23 @@ impl<T: Element> Sources<'_, T> {
 }
 
 impl<T: Element> Sources<'_, T> {
+    /// [`Sources::describe_all`] with f16 descriptors out, through an f32
+    /// scratch buffer per task.
+    fn describe_all_f16(&self, points: &[[f32; 3]], features: &mut [f16], masks: &mut [f32], color: &mut [f32]) {
+        use half::slice::HalfFloatSliceExt;
+        let (c, m) = (self.channels, self.instances);
+        let chunks = points.len().div_ceil(CHUNK_DESCRIBE);
+        let (ms, cs) = (split_rows(masks, m, chunks), split_rows(color, 3, chunks));
+        points
+            .par_chunks(CHUNK_DESCRIBE)
+            .zip(features.par_chunks_mut(CHUNK_DESCRIBE * c).zip(ms.into_par_iter().zip(cs.into_par_iter())))
+            .for_each_init(Vec::new, |scratch: &mut Vec<f32>, (p, (out, (masks, color)))| {
+                scratch.resize(p.len() * c, 0.0);
+                self.describe_chunk(p, Outputs { features: scratch, masks, color });
+                out.convert_from_f32_slice(scratch);
+            });
+    }
+
     fn backward_all(&self, points: &[[f32; 3]], cot: Cotangents<'_>, out: &mut [[f32; 3]]) {
         let (c, m) = (self.channels, self.instances);
         out.par_chunks_mut(CHUNK_BACKWARD).zip(points.par_chunks(CHUNK_BACKWARD)).enumerate().for_each(

@@ -108,3 +108,25 @@ fn query_indices_select_in_order() {
         assert_eq!(&fs[j * 8..(j + 1) * 8], &fa[i * 8..(i + 1) * 8]);
     }
 }
+
+#[test]
+fn f16_output_is_the_f32_output_rounded() {
+    use half::f16;
+    // Chunked output (more points than one task), masks and colour alongside.
+    let scene = random_scene(8, 19, DepthInterp::Nearest, 1000);
+    for level in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512] {
+        let field = scene.field.clone().with_simd(level);
+        let (n, c, m) = (scene.points.len(), field.channels(), field.instances());
+        let (mut f32s, mut masks, mut color) = (vec![0.0; n * c], vec![0.0; n * m], vec![0.0; n * 3]);
+        field.describe_into(&scene.points, &mut f32s, &mut masks, &mut color).unwrap();
+        let (mut f16s, mut masks16, mut color16) = (vec![f16::ZERO; n * c], vec![0.0; n * m], vec![0.0; n * 3]);
+        field.describe_into_f16(&scene.points, &mut f16s, &mut masks16, &mut color16).unwrap();
+        let rounded: Vec<f16> = f32s.iter().map(|&x| f16::from_f32(x)).collect();
+        assert_eq!(f16s, rounded, "{level:?}");
+        assert_eq!((masks16, color16), (masks, color), "{level:?}");
+        assert!(f32s.iter().filter(|&&x| x != 0.0).count() > n, "{level:?}: the scene does not exercise the field");
+    }
+    let mut short = vec![f16::ZERO; 5];
+    let e = scene.field.describe_into_f16(&scene.points, &mut short, &mut [], &mut []).unwrap_err().to_string();
+    assert!(e.contains("features"), "{e}");
+}
