@@ -13,9 +13,16 @@
 //! so once `G` and `r` are known, each Adam iteration costs O(S²) per point
 //! instead of O(S·C) (C = 1024 for DINOv2 ViT-L). The rows depend only on
 //! which cells a point falls in; a view's block of `G` is recomputed when the
-//! point moves into another cell of that view. The per-view chain rule is the
+//! point moves into another cell of that view. The keypoints of one track
+//! sit on one object and share most of their cells, so every row product
+//! `F_s·F_t` is computed once per frame and kept by its pair of cells
+//! (products are symmetric bit for bit: the kernels multiply elementwise in
+//! channel order). The per-view chain rule is the
 //! field's own ([`crate::field::backward`]). The result equals evaluating the
 //! field and its backward pass (tested against them).
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::field::accumulate::{Element, dot4};
 use crate::field::backward::view_gradient;
@@ -57,6 +64,38 @@ pub(crate) struct GramLoss<'f, T> {
     source_norm2: Vec<f32>,
     terms: Vec<Term>,
     row_f32: Vec<f32>,
+    /// `F_s·F_t` by the pair of (view, cell) ids, the smaller first.
+    products: HashMap<(u64, u64), f32, BuildHasherDefault<CellPairHasher>>,
+}
+
+/// A multiplicative hash of (view, cell) pairs: the keys are small
+/// integers, so SipHash's protection against chosen keys buys nothing here
+/// and costs most of a lookup.
+#[derive(Default)]
+struct CellPairHasher(u64);
+
+impl Hasher for CellPairHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+/// One id per (view, cell).
+fn cell_id(view: usize, cell: usize) -> u64 {
+    ((view as u64) << 32) | cell as u64
+}
+
+/// The key of a pair of rows, in canonical order.
+fn pair_key(a: u64, b: u64) -> (u64, u64) {
+    if a <= b { (a, b) } else { (b, a) }
 }
 
 impl<'f, T: Element> GramLoss<'f, T> {
@@ -81,6 +120,7 @@ impl<'f, T: Element> GramLoss<'f, T> {
             source_norm2: source.chunks(c.max(1)).map(|s| s.iter().map(|v| v * v).sum()).collect(),
             terms: vec![Term::default(); k],
             row_f32: vec![0.0; c],
+            products: HashMap::default(),
         }
     }
 
@@ -100,13 +140,27 @@ impl<'f, T: Element> GramLoss<'f, T> {
         let r = dot4(self.simd, src, rows_i);
         self.rhs[j * s + 4 * view..j * s + 4 * view + 4].copy_from_slice(&r);
         for (a, row) in rows_i.iter().enumerate() {
-            for (dst, v) in self.row_f32.iter_mut().zip(row.iter()) {
-                *dst = v.to_f32();
-            }
+            let id_a = cell_id(view, cells[a]);
+            let mut converted = false;
             for t in 0..k {
                 let Some(cells_t) = self.cells[j * k + t] else { continue };
-                let rows_t = cells_t.map(|cell| self.row(t, cell));
-                let dots = dot4(self.simd, &self.row_f32, rows_t);
+                let keys = cells_t.map(|cell| pair_key(id_a, cell_id(t, cell)));
+                let cached = keys.map(|key| self.products.get(&key).copied());
+                let dots = if let [Some(g0), Some(g1), Some(g2), Some(g3)] = cached {
+                    [g0, g1, g2, g3]
+                } else {
+                    if !converted {
+                        for (dst, v) in self.row_f32.iter_mut().zip(row.iter()) {
+                            *dst = v.to_f32();
+                        }
+                        converted = true;
+                    }
+                    let dots = dot4(self.simd, &self.row_f32, cells_t.map(|cell| self.row(t, cell)));
+                    for (key, &g) in keys.iter().zip(&dots) {
+                        self.products.insert(*key, g);
+                    }
+                    dots
+                };
                 for (b, &g) in dots.iter().enumerate() {
                     let (p, q) = (4 * view + a, 4 * t + b);
                     self.gram[j * s * s + p * s + q] = g;
@@ -114,6 +168,11 @@ impl<'f, T: Element> GramLoss<'f, T> {
                 }
             }
         }
+    }
+
+    /// `‖f_src‖` of keypoint `j` (precomputed: the error of a point no view sees).
+    pub(crate) fn source_norm(&self, j: usize) -> f32 {
+        self.source_norm2[j].sqrt()
     }
 
     /// The data terms of keypoint `j` (whose source descriptor is row `j` of

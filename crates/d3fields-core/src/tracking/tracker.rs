@@ -241,12 +241,10 @@ fn data_terms<T: Element>(
     loss: &mut GramLoss<'_, T>,
     params: &TrackerParams,
     mu: f32,
-    source: &[f32],
     average: Average,
     ws: &mut Workspace,
 ) -> (f32, usize) {
     let n = ws.moved.len();
-    let c = source.len() / n.max(1);
     let mut total_desc = 0.0f32;
     let mut total_d = 0.0f32;
     let mut n_valid = 0;
@@ -257,7 +255,7 @@ fn data_terms<T: Element>(
             total_desc += p.descriptor_error;
             total_d += p.d.abs();
         } else if average == Average::All {
-            total_desc += source[j * c..(j + 1) * c].iter().map(|v| v * v).sum::<f32>().sqrt();
+            total_desc += loss.source_norm(j);
             total_d += mu;
         }
     }
@@ -347,7 +345,7 @@ fn rigid_loss<T: Element>(
         let ry = so3::apply(&r, y);
         *m = [ry[0] + centroid[0] + t[0], ry[1] + centroid[1] + t[1], ry[2] + centroid[2] + t[2]];
     }
-    let (data, n_valid) = data_terms(loss, params, mu, &track.source_descriptors, Average::Valid, ws);
+    let (data, n_valid) = data_terms(loss, params, mu, Average::Valid, ws);
     let total = data + params.regularizer_weight * (norm3(t) + norm3(omega));
     let mut g_t = norm_grad(t, params.regularizer_weight);
     let mut sum_rot = [0.0f32; 3];
@@ -426,7 +424,7 @@ fn track_non_rigid<T: Element>(
         for (j, (m, x)) in ws.moved.iter_mut().zip(&track.points_in_world).enumerate() {
             *m = std::array::from_fn(|k| x[k] + delta[3 * j + k]);
         }
-        let (data, n_valid) = data_terms(gram, params, mu, &track.source_descriptors, Average::All, ws);
+        let (data, n_valid) = data_terms(gram, params, mu, Average::All, ws);
         let mut loss = data;
         for (j, g) in ws.grad_x.iter().enumerate() {
             let dj = [delta[3 * j], delta[3 * j + 1], delta[3 * j + 2]];
