@@ -78,6 +78,11 @@ fn bench(c: &mut Criterion) {
     group.bench_function("3 vertex PCA (fit + attributes + colours)", |b| {
         b.iter(|| VertexPca::evaluate(&field, &s.mesh, &outputs(), &VertexPcaParams::default()).expect("pca"))
     });
+    // The subset's size against its cost: half the rows (see tests/core/projection.rs for the angles).
+    let half_rows = VertexPcaParams { fit_rows: 2048, ..VertexPcaParams::default() };
+    group.bench_function("3 vertex PCA, 2 048 fit rows", |b| {
+        b.iter(|| VertexPca::evaluate(&field, &s.mesh, &outputs(), &half_rows).expect("pca"))
+    });
     for (name, params) in [("total (sparse)", &sparse), ("total (dense grid)", &dense)] {
         group.bench_function(name, |b| {
             b.iter_batched(|| views.clone(), |v| representation(v, params), BatchSize::LargeInput)

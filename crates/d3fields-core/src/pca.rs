@@ -50,7 +50,8 @@ const MAGIC: &[u8; 8] = b"D3PCA\0\0\x01";
 pub enum PcaSolver {
     /// The full covariance and its eigendecomposition, `O(N C²)`.
     Exact,
-    /// Subspace iteration on `l = 8` columns, `O(N C l q)`.
+    /// Subspace iteration on `l = 8` columns, `O(N C l q)` (the exact
+    /// solver where `C ≤ 8` or `N ≤ 8`).
     Subspace {
         /// Iterations `q`.
         iterations: usize,
@@ -173,9 +174,11 @@ impl Pca {
         mean.iter_mut().for_each(|m| *m /= n as f64);
         let components = match params.solver {
             PcaSolver::Exact => exact_components(features, c, &picked, &mean)?,
-            PcaSolver::Subspace { iterations } => {
+            // With at most 8 channels or rows the block spans everything: solve exactly.
+            PcaSolver::Subspace { iterations } if c > crate::subspace::BLOCK && n > crate::subspace::BLOCK => {
                 subspace_components(features, c, &picked, &mean, iterations, params.seed)?
             }
+            PcaSolver::Subspace { .. } => exact_components(features, c, &picked, &mean)?,
         };
         let mut pca = Self {
             channels: c,

@@ -180,11 +180,12 @@ unsafe fn gram_times_rows_avx2(rows: &[f32], q: &[[f32; BLOCK]], z: &mut [[f32; 
 }
 
 /// Modified Gram–Schmidt on the columns of `q` (C × 8), in f64; a column
-/// that vanishes (rank below 8) is replaced by zero.
+/// that (nearly) vanishes against the others (rank below 8) is replaced by zero.
 fn orthonormalise(q: &mut [[f32; BLOCK]]) -> Result<()> {
     let c = q.len();
     let mut cols: Vec<Vec<f64>> = (0..BLOCK).map(|a| q.iter().map(|r| r[a] as f64).collect()).collect();
     for a in 0..BLOCK {
+        let before = cols[a].iter().map(|x| x * x).sum::<f64>().sqrt();
         for b in 0..a {
             let d: f64 = cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum();
             let (head, tail) = cols.split_at_mut(a);
@@ -198,7 +199,8 @@ fn orthonormalise(q: &mut [[f32; BLOCK]]) -> Result<()> {
                 reason: "the subspace iteration overflowed".into(),
             });
         }
-        let inv = if norm > 1e-30 { 1.0 / norm } else { 0.0 };
+        // What is left of a column in the span of the others is rounding: drop it.
+        let inv = if norm > 1e-6 * before { 1.0 / norm } else { 0.0 };
         cols[a].iter_mut().for_each(|x| *x *= inv);
     }
     for (i, r) in q.iter_mut().enumerate().take(c) {

@@ -249,3 +249,15 @@ fn subspace_kernels_agree_bit_for_bit() {
     assert!(top_eigenvectors(&x, c, 9, 5, 1, SimdLevel::Scalar).is_err());
     assert!(top_eigenvectors(&x[..50], c, 3, 5, 1, SimdLevel::Scalar).is_err());
 }
+
+#[test]
+fn subspace_solver_on_few_channels_or_rows() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for (n, c) in [(200, 4), (6, 40), (30, 9)] {
+        let rows: Vec<f32> = (0..n * c).map(|k| rng.random_range(-1.0f32..1.0) * (1.0 + (k % c) as f32)).collect();
+        let exact = Pca::fit(&rows, c, &PcaParams::default()).unwrap();
+        let fast = Pca::fit(&rows, c, &PcaParams { solver: PcaSolver::FAST, ..PcaParams::default() }).unwrap();
+        let s = principal_angle_sines(exact.components(), fast.components(), c);
+        assert!(s.iter().all(|x| x.is_finite()) && s[2] < 0.05, "N = {n}, C = {c}: sines {s:?}");
+    }
+}
