@@ -55,6 +55,41 @@ pub(crate) fn geometry_scalar(
     }
 }
 
+/// Eight points `x₀ y₀ z₀ x₁ … z₇` (24 f32 from `p`) as three registers of
+/// x, y and z: three loads and in-register permutes and blends, in place of
+/// three strided gathers (which cost several times as much on AVX2 parts).
+///
+/// # Safety
+/// AVX2 must be available and `p` valid for 24 f32 reads.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,f16c")]
+unsafe fn deinterleave_xyz(
+    p: *const f32,
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+    use std::arch::x86_64::*;
+    // SAFETY: the caller guarantees 24 readable f32.
+    let (m0, m1, m2) = unsafe { (_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8)), _mm256_loadu_ps(p.add(16))) };
+    // Element 3i + c of the 24 sits in register (3i + c) / 8, lane (3i + c) % 8.
+    macro_rules! pick {
+        ($m:expr, [$($l:expr),*]) => {
+            _mm256_permutevar8x32_ps($m, _mm256_setr_epi32($($l),*))
+        };
+    }
+    let x = _mm256_blend_ps::<0b1100_0000>(
+        _mm256_blend_ps::<0b0011_1000>(pick!(m0, [0, 3, 6, 0, 0, 0, 0, 0]), pick!(m1, [0, 0, 0, 1, 4, 7, 0, 0])),
+        pick!(m2, [0, 0, 0, 0, 0, 0, 2, 5]),
+    );
+    let y = _mm256_blend_ps::<0b1110_0000>(
+        _mm256_blend_ps::<0b0001_1000>(pick!(m0, [1, 4, 7, 0, 0, 0, 0, 0]), pick!(m1, [0, 0, 0, 2, 5, 0, 0, 0])),
+        pick!(m2, [0, 0, 0, 0, 0, 0, 3, 6]),
+    );
+    let z = _mm256_blend_ps::<0b1110_0000>(
+        _mm256_blend_ps::<0b0001_1100>(pick!(m0, [2, 5, 0, 0, 0, 0, 0, 0]), pick!(m1, [0, 0, 0, 3, 6, 0, 0, 0])),
+        pick!(m2, [0, 0, 0, 0, 0, 1, 4, 7]),
+    );
+    (x, y, z)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn geometry_avx2(
@@ -79,7 +114,6 @@ unsafe fn geometry_avx2(
         out_d[full..n].copy_from_slice(&d[..n - full]);
         out_valid[full..n].copy_from_slice(&v[..n - full]);
     }
-    let stride3 = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
     let zero = _mm256_setzero_ps();
     let one = _mm256_set1_ps(1.0);
     let half = _mm256_set1_ps(0.5);
@@ -90,15 +124,8 @@ unsafe fn geometry_avx2(
     let bilinear = consts.interp == DepthInterp::Bilinear;
     let mut base = 0;
     while base < full {
-        // SAFETY: points[base..base + 8] is in bounds; 24 f32 from its start.
-        let (x, y, z) = unsafe {
-            let p = points.as_ptr().add(base) as *const f32;
-            (
-                _mm256_i32gather_ps::<4>(p, stride3),
-                _mm256_i32gather_ps::<4>(p.add(1), stride3),
-                _mm256_i32gather_ps::<4>(p.add(2), stride3),
-            )
-        };
+        // SAFETY: points[base..base + 8] is in bounds: 24 contiguous f32 from its start.
+        let (x, y, z) = unsafe { deinterleave_xyz(points.as_ptr().add(base) as *const f32) };
         let mut d_sum = zero;
         let mut v_sum = zero;
         for (k, depth) in kernels.iter().zip(depths_rel) {
