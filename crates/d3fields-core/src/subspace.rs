@@ -18,8 +18,10 @@
 //!
 //! The row kernel runs with AVX2 (8 lanes: one register per row of `Q` and
 //! of `Z`) or as the portable fallback beside it, chosen by one
-//! [`SimdLevel`] branch; both do the same multiplications and additions in
-//! the same order, so they agree bit for bit.
+//! [`SimdLevel`] branch; both do the same fused multiply-adds in the same
+//! order, so they agree bit for bit (the fallback's `mul_add` is a single
+//! instruction where the CPU has one, a correctly rounded library call
+//! elsewhere).
 
 use faer::{Mat, Side};
 use rand::{Rng, SeedableRng};
@@ -116,64 +118,83 @@ fn gram_times_rows(simd: SimdLevel, rows: &[f32], q: &[[f32; BLOCK]], z: &mut [[
     }
 }
 
-/// The portable row kernel.
+/// Rows handled together: each row of `Q` and of `Z` is loaded once for
+/// four data rows (the kernel is bound by those loads, not by arithmetic).
+const ROW_BLOCK: usize = 4;
+
+/// The portable row kernel: per block of up to four rows `r`,
+/// `y_r = Σ_j x_rj Q_j` (one fused multiply-add chain per row, in channel
+/// order), then `Z_j ← Z_j + x_rj y_r` for the rows in order.
 fn gram_times_rows_scalar(rows: &[f32], q: &[[f32; BLOCK]], z: &mut [[f32; BLOCK]]) {
     let c = q.len();
-    for row in rows.chunks_exact(c) {
-        // y = xᵀ Q with four independent partial sums (the additions' latency).
-        let mut acc = [[0.0f32; BLOCK]; 4];
-        let mut quads = row.chunks_exact(4).zip(q.chunks_exact(4));
-        for (x4, q4) in &mut quads {
-            for t in 0..4 {
+    for block in rows.chunks(ROW_BLOCK * c) {
+        let xs: Vec<&[f32]> = block.chunks_exact(c).collect();
+        let mut y = [[0.0f32; BLOCK]; ROW_BLOCK];
+        for (j, qj) in q.iter().enumerate() {
+            for (yr, xr) in y.iter_mut().zip(&xs) {
                 for a in 0..BLOCK {
-                    acc[t][a] += x4[t] * q4[t][a];
+                    yr[a] = xr[j].mul_add(qj[a], yr[a]);
                 }
             }
         }
-        let tail = c - c % 4;
-        for (xi, qi) in row[tail..].iter().zip(&q[tail..]) {
-            for a in 0..BLOCK {
-                acc[0][a] += xi * qi[a];
-            }
-        }
-        let y: [f32; BLOCK] = std::array::from_fn(|a| (acc[0][a] + acc[1][a]) + (acc[2][a] + acc[3][a]));
-        for (zi, &xi) in z.iter_mut().zip(row) {
-            for a in 0..BLOCK {
-                zi[a] += xi * y[a];
+        for (j, zj) in z.iter_mut().enumerate() {
+            for (yr, xr) in y.iter().zip(&xs) {
+                for a in 0..BLOCK {
+                    zj[a] = xr[j].mul_add(yr[a], zj[a]);
+                }
             }
         }
     }
 }
 
-/// The row kernel with AVX2: one 8-lane register per row of `Q` and of `Z`,
-/// the same multiplications and additions in the same order as the
-/// fallback (no fused multiply-add, so the two agree bit for bit).
+/// The row kernel with AVX2 + FMA: one 8-lane register per row of `Q`, `Z`
+/// and `y`; the same fused multiply-adds in the same order as the fallback
+/// (each exactly rounded, so the two agree bit for bit).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn gram_times_rows_avx2(rows: &[f32], q: &[[f32; BLOCK]], z: &mut [[f32; BLOCK]]) {
     use std::arch::x86_64::*;
     let c = q.len();
-    let tail = c - c % 4;
-    for row in rows.chunks_exact(c) {
-        let mut acc = [_mm256_setzero_ps(); 4];
-        for (x4, q4) in row[..tail].chunks_exact(4).zip(q[..tail].chunks_exact(4)) {
-            for t in 0..4 {
-                // SAFETY: q4[t] is 8 contiguous f32 (an array), read unaligned.
-                let qv = unsafe { _mm256_loadu_ps(q4[t].as_ptr()) };
-                acc[t] = _mm256_add_ps(acc[t], _mm256_mul_ps(_mm256_set1_ps(x4[t]), qv));
+    for block in rows.chunks(ROW_BLOCK * c) {
+        let n = block.len() / c;
+        if n == ROW_BLOCK {
+            let (x0, x1, x2, x3) = (&block[..c], &block[c..2 * c], &block[2 * c..3 * c], &block[3 * c..]);
+            let mut y = [_mm256_setzero_ps(); ROW_BLOCK];
+            for (j, qj) in q.iter().enumerate() {
+                // SAFETY: qj is 8 contiguous f32, read unaligned.
+                let qv = unsafe { _mm256_loadu_ps(qj.as_ptr()) };
+                y[0] = _mm256_fmadd_ps(_mm256_set1_ps(x0[j]), qv, y[0]);
+                y[1] = _mm256_fmadd_ps(_mm256_set1_ps(x1[j]), qv, y[1]);
+                y[2] = _mm256_fmadd_ps(_mm256_set1_ps(x2[j]), qv, y[2]);
+                y[3] = _mm256_fmadd_ps(_mm256_set1_ps(x3[j]), qv, y[3]);
             }
-        }
-        for (xi, qi) in row[tail..].iter().zip(&q[tail..]) {
-            // SAFETY: as above.
-            let qv = unsafe { _mm256_loadu_ps(qi.as_ptr()) };
-            acc[0] = _mm256_add_ps(acc[0], _mm256_mul_ps(_mm256_set1_ps(*xi), qv));
-        }
-        let y = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
-        for (zi, &xi) in z.iter_mut().zip(row) {
-            // SAFETY: zi is 8 contiguous f32, read and written unaligned.
-            unsafe {
-                let zv = _mm256_loadu_ps(zi.as_ptr());
-                _mm256_storeu_ps(zi.as_mut_ptr(), _mm256_add_ps(zv, _mm256_mul_ps(_mm256_set1_ps(xi), y)));
+            for (j, zj) in z.iter_mut().enumerate() {
+                // SAFETY: zj is 8 contiguous f32, read and written unaligned.
+                unsafe {
+                    let mut zv = _mm256_loadu_ps(zj.as_ptr());
+                    zv = _mm256_fmadd_ps(_mm256_set1_ps(x0[j]), y[0], zv);
+                    zv = _mm256_fmadd_ps(_mm256_set1_ps(x1[j]), y[1], zv);
+                    zv = _mm256_fmadd_ps(_mm256_set1_ps(x2[j]), y[2], zv);
+                    zv = _mm256_fmadd_ps(_mm256_set1_ps(x3[j]), y[3], zv);
+                    _mm256_storeu_ps(zj.as_mut_ptr(), zv);
+                }
+            }
+        } else {
+            // The last, partial block: the same operations, row by row.
+            for xr in block.chunks_exact(c) {
+                let mut y = _mm256_setzero_ps();
+                for (j, qj) in q.iter().enumerate() {
+                    // SAFETY: as above.
+                    let qv = unsafe { _mm256_loadu_ps(qj.as_ptr()) };
+                    y = _mm256_fmadd_ps(_mm256_set1_ps(xr[j]), qv, y);
+                }
+                for (j, zj) in z.iter_mut().enumerate() {
+                    // SAFETY: as above.
+                    unsafe {
+                        let zv = _mm256_loadu_ps(zj.as_ptr());
+                        _mm256_storeu_ps(zj.as_mut_ptr(), _mm256_fmadd_ps(_mm256_set1_ps(xr[j]), y, zv));
+                    }
+                }
             }
         }
     }

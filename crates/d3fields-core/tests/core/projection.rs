@@ -239,8 +239,8 @@ fn projected_colour_equals_the_direct_colour() {
 fn subspace_kernels_agree_bit_for_bit() {
     use d3fields_core::subspace::top_eigenvectors;
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    // C = 101: not a multiple of 4, so the tail loop runs too.
-    let (n, c) = (700, 101);
+    // 701 rows: the last block of four is partial.
+    let (n, c) = (701, 101);
     let x: Vec<f32> = (0..n * c).map(|_| rng.random_range(-1.0f32..1.0)).collect();
     let scalar = top_eigenvectors(&x, c, 3, 5, 1, SimdLevel::Scalar).unwrap();
     for level in [SimdLevel::Avx2, SimdLevel::Avx512] {
