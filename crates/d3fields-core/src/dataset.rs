@@ -23,16 +23,12 @@ use std::path::{Path, PathBuf};
 use nalgebra::Matrix4;
 
 use crate::camera::{Camera, Intrinsics};
-pub use crate::descriptor_provider::{ColorImage, DescriptorProvider, color_descriptor};
+pub use crate::descriptor_provider::{ColorImage, DescriptorProvider, LabelProvider, color_descriptor};
 use crate::error::{Error, Result};
 use crate::view::{InstanceMasks, View};
 
 /// Depth units per metre of the reference layout's depth PNGs (millimetres).
 pub const DEFAULT_DEPTH_SCALE: f64 = 1000.0;
-
-/// Computes camera `i`'s segmentation from its colour image: an `H × W`
-/// label image (0 = background) and its number of instance channels.
-pub type LabelProvider<'a> = dyn Fn(usize, ColorImage<'_>) -> Result<(Vec<u16>, usize)> + 'a;
 
 /// A folder in the reference layout.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,5 +1,6 @@
 //! Descriptors for views that come without them (recorded or real data):
-//! the [`DescriptorProvider`] callback type and a colour-based stand-in.
+//! the [`DescriptorProvider`] and [`LabelProvider`] callback types and a
+//! colour-based stand-in.
 
 use crate::error::{Error, Result};
 use crate::view::DescriptorMap;
@@ -19,6 +20,10 @@ pub struct ColorImage<'a> {
 /// Computes a view's descriptor map from its colour image (e.g. a DINOv2
 /// wrapper; [`color_descriptor`] is the stand-in).
 pub type DescriptorProvider<'a> = dyn Fn(ColorImage<'_>) -> Result<DescriptorMap> + 'a;
+
+/// Computes camera `i`'s segmentation from its colour image: an `H × W`
+/// label image (0 = background) and its number of instance channels.
+pub type LabelProvider<'a> = dyn Fn(usize, ColorImage<'_>) -> Result<(Vec<u16>, usize)> + 'a;
 
 /// Cell size, pixels, of [`color_descriptor`]'s grid (DINOv2's ViT-/14 patch
 /// grid on 480 × 640 is 48 × 64 cells of 10 pixels at the resolution used).

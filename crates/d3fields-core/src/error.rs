@@ -82,6 +82,21 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// One message of a recording cannot be used (a ROS 2 bag: undecodable
+    /// CDR, an unknown encoding, a schema that does not fit, an image whose
+    /// `step × height` exceeds its data, no tf path or a stamp outside the tf
+    /// buffer, …).
+    #[error("{path}: topic `{topic}`, message {index}: {reason}")]
+    Message {
+        /// The recording.
+        path: String,
+        /// The topic, e.g. `/cam_1/color/image_raw`.
+        topic: String,
+        /// The message's index within its topic (0 = first in the file).
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 impl Error {

@@ -40,6 +40,8 @@ pub mod ply;
 #[cfg(feature = "mcap")]
 pub mod record;
 pub mod room;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod simd;
 pub mod so3;
 pub mod synthetic;

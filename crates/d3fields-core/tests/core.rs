@@ -17,6 +17,8 @@ mod core {
     #[cfg(feature = "mcap")]
     pub mod record;
     pub mod room;
+    #[cfg(feature = "ros2")]
+    pub mod ros2;
     pub mod scenes;
     pub mod sparse;
     pub mod tracking;
