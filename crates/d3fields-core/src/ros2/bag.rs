@@ -445,23 +445,7 @@ impl Bag {
         descriptors: &'a DescriptorProvider<'a>,
         labels: Option<&'a LabelProvider<'a>>,
     ) -> Frames<'a> {
-        let mut skipped = Vec::new();
-        let mut pending = std::collections::VecDeque::new();
-        if params.skip_bad {
-            skipped.extend(self.bad.iter().cloned());
-        } else {
-            pending.extend(self.bad.first().cloned());
-        }
-        Frames {
-            bag: self,
-            params: params.clone(),
-            frames: self.synced_frames(params.tolerance_ns).into_iter(),
-            descriptors,
-            labels,
-            skipped,
-            pending,
-            done: false,
-        }
+        Frames { bag: self, cursor: FrameCursor::new(self, params), descriptors, labels }
     }
 }
 
@@ -481,46 +465,66 @@ fn resample_nearest(depth: &Pixels, width: usize, height: usize) -> Pixels {
     Pixels { width, height, values }
 }
 
-/// The frames of a [`Bag`] as `(stamp_ns, views)`. Without `skip_bad` the
-/// first bad message ends it with its error; with it, frames holding a bad
+/// Where a walk through a [`Bag`]'s frames stands, without borrowing the
+/// bag (for callers that hold the bag elsewhere, e.g. the Python binding;
+/// [`Frames`] is the iterator over it). Without `skip_bad` the first bad
+/// message ends the walk with its error; with it, frames holding a bad
 /// message (and messages unreadable at open) are left out and listed in
-/// [`Frames::skipped`]. Errors of the providers always end it.
-pub struct Frames<'a> {
-    bag: &'a Bag,
+/// [`FrameCursor::skipped`]. Errors of the providers always end it.
+#[derive(Debug, Clone)]
+pub struct FrameCursor {
     params: SyncParams,
     frames: std::vec::IntoIter<SyncedFrame>,
-    descriptors: &'a DescriptorProvider<'a>,
-    labels: Option<&'a LabelProvider<'a>>,
     skipped: Vec<Error>,
-    pending: std::collections::VecDeque<Error>,
+    pending: Option<Error>,
     done: bool,
 }
 
-impl Frames<'_> {
-    /// The bad messages skipped so far.
-    pub fn skipped(&self) -> &[Error] {
-        &self.skipped
+impl FrameCursor {
+    /// A walk through `bag`'s frames synchronised with `params`.
+    ///
+    /// ```
+    /// # use d3fields_core::ros2::{Bag, BagWriter, FrameCursor, SyncParams};
+    /// # use d3fields_core::descriptor_provider::color_descriptor;
+    /// # let path = std::env::temp_dir().join("d3fields_doctest_ros2_cursor.mcap");
+    /// # BagWriter::write_example(&path).unwrap();
+    /// let bag = Bag::open(&path).unwrap();
+    /// let params = SyncParams { world_frame: "base_link".into(), ..SyncParams::default() };
+    /// let mut cursor = FrameCursor::new(&bag, &params);
+    /// assert_eq!(cursor.remaining(), 1);
+    /// let (_, views) = cursor.next_frame(&bag, &color_descriptor, None).unwrap().unwrap();
+    /// assert_eq!(views[0].depth_m()[0], 1.0);
+    /// assert!(cursor.next_frame(&bag, &color_descriptor, None).is_none());
+    /// ```
+    pub fn new(bag: &Bag, params: &SyncParams) -> Self {
+        let (skipped, pending) =
+            if params.skip_bad { (bag.bad.clone(), None) } else { (Vec::new(), bag.bad.first().cloned()) };
+        Self {
+            params: params.clone(),
+            frames: bag.synced_frames(params.tolerance_ns).into_iter(),
+            skipped,
+            pending,
+            done: false,
+        }
     }
 
-    /// Frames left to decode.
-    pub fn remaining(&self) -> usize {
-        self.frames.len()
-    }
-}
-
-impl Iterator for Frames<'_> {
-    type Item = Result<(i64, Vec<View>)>;
-
-    fn next(&mut self) -> Option<Self::Item> {
+    /// The next frame of `bag` (the bag this cursor was made for) as
+    /// `(stamp_ns, views)`, or `None` at the end.
+    pub fn next_frame(
+        &mut self,
+        bag: &Bag,
+        descriptors: &DescriptorProvider<'_>,
+        labels: Option<&LabelProvider<'_>>,
+    ) -> Option<Result<(i64, Vec<View>)>> {
         if self.done {
             return None;
         }
-        if let Some(e) = self.pending.pop_front() {
+        if let Some(e) = self.pending.take() {
             self.done = true;
             return Some(Err(e));
         }
         for frame in self.frames.by_ref() {
-            match self.bag.frame_views(&frame, &self.params, self.descriptors, self.labels) {
+            match bag.frame_views(&frame, &self.params, descriptors, labels) {
                 Ok(views) => return Some(Ok((frame.stamp_ns, views))),
                 Err(e @ Error::Message { .. }) if self.params.skip_bad => self.skipped.push(e),
                 Err(e) => {
@@ -531,9 +535,47 @@ impl Iterator for Frames<'_> {
         }
         None
     }
+
+    /// The bad messages skipped so far.
+    pub fn skipped(&self) -> &[Error] {
+        &self.skipped
+    }
+
+    /// Frames not yet decoded.
+    pub fn remaining(&self) -> usize {
+        self.frames.len()
+    }
 }
 
-/// Topic → number of kept messages (for tests and summaries).
+/// The frames of a [`Bag`] as `(stamp_ns, views)` (see [`FrameCursor`] for
+/// bad messages).
+pub struct Frames<'a> {
+    bag: &'a Bag,
+    cursor: FrameCursor,
+    descriptors: &'a DescriptorProvider<'a>,
+    labels: Option<&'a LabelProvider<'a>>,
+}
+
+impl Frames<'_> {
+    /// The bad messages skipped so far.
+    pub fn skipped(&self) -> &[Error] {
+        self.cursor.skipped()
+    }
+
+    /// Frames not yet decoded.
+    pub fn remaining(&self) -> usize {
+        self.cursor.remaining()
+    }
+}
+
+impl Iterator for Frames<'_> {
+    type Item = Result<(i64, Vec<View>)>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.cursor.next_frame(self.bag, self.descriptors, self.labels)
+    }
+}
+
 impl Bag {
     /// Messages kept per topic (the cameras' and tf topics).
     pub fn topic_counts(&self) -> BTreeMap<String, usize> {

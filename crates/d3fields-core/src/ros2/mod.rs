@@ -28,7 +28,7 @@ pub mod tf;
 pub mod topics;
 pub mod writer;
 
-pub use bag::{Bag, CameraSummary, DecodedView, Frames};
+pub use bag::{Bag, CameraSummary, DecodedView, FrameCursor, Frames};
 pub use calibration::{Calibration, Distortion};
 pub use sync::{SyncParams, SyncedFrame};
 pub use tf::TfBuffer;

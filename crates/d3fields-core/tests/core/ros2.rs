@@ -526,3 +526,65 @@ fn no_camera_is_an_error() {
     BagWriter::create(&path).unwrap().finish().unwrap();
     assert!(matches!(Bag::open(&path), Err(Error::Format { reason, .. }) if reason.contains("no camera")));
 }
+
+/// A one-camera bag whose colour is a `CompressedImage` of `format` and `data`.
+fn write_compressed(path: &std::path::Path, format: &str, data: &[u8], k: &d3fields_core::Intrinsics) {
+    use d3fields_core::ros2::messages::CompressedImage;
+    let mut bag = BagWriter::create(path).unwrap();
+    let pose = Isometry3::translation(0.0, 0.0, -1.0);
+    bag.write_tf("/tf_static", T0, &TfMessage { transforms: vec![to_msg("world", &optical(0), T0, &pose)] }).unwrap();
+    bag.write_camera_info(&topic(0, "info"), &camera_info(0, T0, k, vec![])).unwrap();
+    let header = Header { stamp: Time::from_ns(T0), frame_id: optical(0) };
+    let img = CompressedImage { header: header.clone(), format: format.into(), data: Bytes(data) };
+    bag.write_compressed_image("/cam_0/color/image_raw/compressed", &img).unwrap();
+    let mm: Vec<u8> = (0..k.width * k.height).flat_map(|_| 1000u16.to_le_bytes()).collect();
+    let depth = Image {
+        header,
+        height: k.height as u32,
+        width: k.width as u32,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: k.width as u32 * 2,
+        data: Bytes(&mm),
+    };
+    bag.write_image(&topic(0, "depth"), &depth).unwrap();
+    bag.finish().unwrap();
+}
+
+#[test]
+fn compressed_colour_png_and_jpeg() {
+    use image::ImageEncoder;
+    let k = d3fields_core::Intrinsics::new(F, F, 15.5, 11.5, 32, 24).unwrap();
+    let pixels: Vec<u8> = (0..32 * 24 * 3).map(|i| ((i * 37) % 256) as u8).collect();
+    let smooth: Vec<u8> = (0..32 * 24 * 3).map(|i| ((i / 3) % 32 * 8) as u8).collect();
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png).write_image(&pixels, 32, 24, image::ExtendedColorType::Rgb8).unwrap();
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95)
+        .write_image(&smooth, 32, 24, image::ExtendedColorType::Rgb8)
+        .unwrap();
+    let path = temp("compressed");
+    for (format, data, source, tolerance) in
+        [("png", &png, &pixels, 0.0f32), ("rgb8; jpeg compressed bgr8", &jpeg, &smooth, 0.05)]
+    {
+        write_compressed(&path, format, data, &k);
+        let bag = Bag::open(&path).unwrap();
+        assert_eq!(bag.cameras()[0].topics.color, "/cam_0/color/image_raw/compressed");
+        let (_, views) = bag.frames(&SyncParams::default(), &color_descriptor, None).next().unwrap().unwrap();
+        let got = views[0].color().unwrap();
+        let mean_error: f32 =
+            got.iter().zip(source.iter()).map(|(&a, &b)| (a - b as f32 / 255.0).abs()).sum::<f32>() / got.len() as f32;
+        assert!(mean_error <= tolerance, "{format}: mean error {mean_error}");
+        assert_eq!(views[0].depth_m()[0], 1.0);
+    }
+    write_compressed(&path, "16UC1; compressedDepth png", &png, &k);
+    let err = first_error(&path, &SyncParams::default());
+    assert_message(&err, "/cam_0/color/image_raw/compressed", 0, "compressedDepth");
+    write_compressed(&path, "png", &png[..png.len() / 2], &k);
+    assert_message(
+        &first_error(&path, &SyncParams::default()),
+        "/cam_0/color/image_raw/compressed",
+        0,
+        "cannot decode",
+    );
+}
