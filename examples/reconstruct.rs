@@ -4,6 +4,7 @@
 //! ```text
 //! cargo run --release --example reconstruct [-- DATA_DIR] [--bounds X0,Y0,Z0,X1,Y1,Z1 | --auto-bounds]
 //!     [--step M] [--mu M] [--min-depth M] [--max-depth M] [--depth-scale S] [--frame T] [--dense] [--out DIR]
+//! cargo run --release --example reconstruct -- --ros2 BAG.mcap [--world-frame F] [--frame-index N] [...]
 //! ```
 //!
 //! Without a folder: the seeded synthetic W1 tabletop (4 views 480×640,
@@ -15,7 +16,10 @@
 //! the colour stand-in descriptor and no segmentation, in the box of its
 //! readings (`--auto-bounds`, the default there). The surface is evaluated on
 //! blocks around the readings (`--dense`: every node of the box); step 4 mm
-//! and μ = 0.02 m by default.
+//! and μ = 0.02 m by default. With `--ros2`: synchronised frame N (default
+//! 0) of a rosbag2 MCAP recording (see `d3fields_core::ros2`), extrinsics in
+//! frame F of its tf tree (default `world`), the colour stand-in descriptor,
+//! no segmentation, the box of its readings unless `--bounds` is given.
 //!
 //! Writes into `out/` (or `--out`): `mesh_pca.ply`, `mesh_instances.ply`,
 //! `pca.bin`, `view_<i>_{rgb,depth,labels,pca}.png`, `mesh_pca_render.png`
@@ -62,6 +66,37 @@ struct Args {
     frame: Option<String>,
     dense: bool,
     out: PathBuf,
+    ros2: Option<Ros2Source>,
+}
+
+/// `--ros2 BAG [--world-frame F] [--frame-index N]`.
+struct Ros2Source {
+    bag: PathBuf,
+    world_frame: String,
+    frame_index: usize,
+}
+
+/// Synchronised frame `frame_index` of a rosbag2 recording as views, and a
+/// description of it.
+fn ros2_views(src: &Ros2Source) -> Result<(Vec<View>, String), AnyError> {
+    use d3fields_core::ros2::{Bag, SyncParams};
+    let bag = Bag::open(&src.bag)?;
+    let params = SyncParams { world_frame: src.world_frame.clone(), ..SyncParams::default() };
+    let frames = bag.synced_frames(params.tolerance_ns);
+    let frame = frames.get(src.frame_index).ok_or_else(|| {
+        format!("{}: no frame {} ({} synchronised frames)", src.bag.display(), src.frame_index, frames.len())
+    })?;
+    let views = bag.frame_views(frame, &params, &color_descriptor, None)?;
+    let names: Vec<String> = bag.cameras().into_iter().map(|c| c.topics.name).collect();
+    let what = format!(
+        "{} frame {} (t = {} ns, cameras {}, world frame `{}`)",
+        src.bag.display(),
+        src.frame_index,
+        frame.stamp_ns,
+        names.join(" "),
+        src.world_frame
+    );
+    Ok((views, what))
 }
 
 fn number<T: std::str::FromStr>(flag: &str, value: Option<String>) -> Result<T, AnyError> {
@@ -79,6 +114,7 @@ fn parse_args() -> Result<Args, AnyError> {
         frame: None,
         dense: false,
         out: PathBuf::from("out"),
+        ros2: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -103,11 +139,31 @@ fn parse_args() -> Result<Args, AnyError> {
             "--depth-scale" => args.depth_scale = number("--depth-scale", it.next())?,
             "--frame" => args.frame = Some(it.next().ok_or("--frame needs a frame name")?),
             "--dense" => args.dense = true,
+            "--ros2" => {
+                let bag = PathBuf::from(it.next().ok_or("--ros2 needs a bag (.mcap)")?);
+                args.ros2 = Some(Ros2Source { bag, world_frame: "world".into(), frame_index: 0 });
+            }
+            "--world-frame" | "--frame-index" if args.ros2.is_none() => {
+                return Err(format!("{a} needs --ros2 BAG before it").into());
+            }
+            "--world-frame" => {
+                let f = it.next().ok_or("--world-frame needs a frame id")?;
+                if let Some(r) = args.ros2.as_mut() {
+                    r.world_frame = f;
+                }
+            }
+            "--frame-index" => {
+                let n = number("--frame-index", it.next())?;
+                if let Some(r) = args.ros2.as_mut() {
+                    r.frame_index = n;
+                }
+            }
             "--out" => args.out = PathBuf::from(it.next().ok_or("--out needs a folder")?),
             "-h" | "--help" => {
                 println!(
                     "usage: reconstruct [DATA_DIR] [--bounds X0,Y0,Z0,X1,Y1,Z1 | --auto-bounds] [--step M] [--mu M] \
-                     [--min-depth M] [--max-depth M] [--depth-scale S] [--frame T] [--dense] [--out DIR]"
+                     [--min-depth M] [--max-depth M] [--depth-scale S] [--frame T] [--dense] [--out DIR] \
+                     [--ros2 BAG [--world-frame F] [--frame-index N]]"
                 );
                 std::process::exit(0);
             }
@@ -115,6 +171,9 @@ fn parse_args() -> Result<Args, AnyError> {
             dir if args.data.is_none() => args.data = Some(PathBuf::from(dir)),
             extra => return Err(format!("one data folder only; {extra} is a second one").into()),
         }
+    }
+    if args.ros2.is_some() && matches!(args.bounds, BoundsChoice::Default) {
+        args.bounds = BoundsChoice::Auto;
     }
     Ok(args)
 }
@@ -144,6 +203,7 @@ fn run(args: &Args) -> Result<(), AnyError> {
 
     let t = Instant::now();
     let (views, source): (Vec<View>, String) = match &args.data {
+        _ if args.ros2.is_some() => ros2_views(args.ros2.as_ref().ok_or("no --ros2 source")?)?,
         Some(dir) => {
             let data = ReferenceLayout::open(dir)?.with_depth_scale(args.depth_scale)?;
             let frame = match &args.frame {
