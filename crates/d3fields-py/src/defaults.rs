@@ -157,6 +157,14 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let pca = PcaParams::default();
     entry!(out, "Pca.fit", { "max_samples" => pca.max_samples, "seed" => pca.seed });
     entry!(out, "Recorder.log_keypoints", { "radius_m" => KEYPOINT_RADIUS_M, "color" => KEYPOINT_COLOR });
+    let sync = d3fields_core::ros2::SyncParams::default();
+    entry!(out, "Ros2Bag", {
+        "world_frame" => sync.world_frame,
+        "tolerance_s" => sync.tolerance_ns as f64 * 1e-9,
+        "undistort" => sync.undistort,
+        "resample_depth" => sync.resample_depth,
+        "skip_bad" => sync.skip_bad,
+    });
     let s = SceneSpec::default();
     entry!(out, "Sim", { "seed" => s.seed, "pusher_radius_m" => s.pusher_radius_m, "pusher_width_m" => s.pusher_width_m });
     let rig = CornerRigParams::default();

@@ -272,6 +272,15 @@ def cases(scene: Tabletop, cams: list, field: d3fields.Field, sim: d3fields.Sim,
         s = d3fields.Sim(seed=4, objects=["box"])
         return s.push([0.0, -0.1], [0.0, -0.07], **kw), s.pose(1)
 
+    def ros2_bag(**kw: Any) -> Any:
+        from test_ros2 import Rig  # the rig written with mcap-ros2-support
+
+        path = tmp / "ros2_rig.mcap"
+        if not path.exists():
+            Rig().write(path)
+        bag = d3fields.Ros2Bag(path, **kw)
+        return bag.stamps_ns, list(bag.frames())
+
     _, plan = planner_case(field, cams[0])
     return {
         "associate": lambda **kw: d3fields.associate(segs, **kw),
@@ -301,6 +310,7 @@ def cases(scene: Tabletop, cams: list, field: d3fields.Field, sim: d3fields.Sim,
         "rearrange_task": lambda **kw: d3fields.rearrange_task(**kw),
         "render_goals": lambda **kw: d3fields.render_goals(**kw),
         "PushPlanner": plan,
+        "Ros2Bag": ros2_bag,
     }
 
 

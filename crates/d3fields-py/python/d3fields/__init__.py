@@ -26,6 +26,8 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 * :class:`ReferenceLayout`, :func:`load_reference_frame`,
   :func:`write_reference_frame` — the reference implementation's data
   layout (colour/depth PNGs, extrinsics/intrinsics ``.npy``).
+* :class:`Ros2Bag` — ROS 2 recordings (rosbag2 MCAP: CDR images,
+  CameraInfo, tf) as synchronised frames of views.
 * :class:`PushDynamics`, :class:`PushPlanner` — the learned push dynamics
   over keypoints and MPPI planning of pushes towards a :class:`GoalCost`.
 * :func:`rearrange`, :func:`rearrange_task`, :func:`render_goals`,
@@ -56,6 +58,8 @@ from ._core import (
     Recorder,
     ReferenceLayout,
     Replay,
+    Ros2Bag,
+    Ros2Frames,
     Sim,
     Tracker,
     View,
@@ -96,6 +100,8 @@ __all__ = [
     "Recorder",
     "Replay",
     "ReferenceLayout",
+    "Ros2Bag",
+    "Ros2Frames",
     "load_reference_frame",
     "write_reference_frame",
     "PushDynamics",

@@ -42,6 +42,8 @@ __all__ = [
     "Recorder",
     "Replay",
     "ReferenceLayout",
+    "Ros2Bag",
+    "Ros2Frames",
     "load_reference_frame",
     "write_reference_frame",
     "PushDynamics",
@@ -693,6 +695,61 @@ class Replay:
         """Log times (ns) with a colour and a depth image."""
     def load(self, t_ns: int, features: Optional[_Features] = None) -> List[View]:
         """Views at t_ns; descriptors from features(rgb) or the colour stand-in."""
+
+@final
+class Ros2Bag:
+    """A ROS 2 recording (rosbag2 MCAP, CDR sensor_msgs / tf2_msgs) read into views."""
+
+    def __new__(
+        cls,
+        path: _Path,
+        world_frame: Optional[str] = ...,
+        tolerance_s: Optional[float] = ...,
+        undistort: Optional[bool] = ...,
+        resample_depth: Optional[bool] = ...,
+        skip_bad: Optional[bool] = ...,
+    ) -> Self:
+        """Reads the file; OSError if unreadable, ValueError if not MCAP, corrupt, or without a camera."""
+    @property
+    def path(self) -> str:
+        """The file."""
+    @property
+    def cameras(self) -> List[Dict[str, Any]]:
+        """Per camera: name, color/depth/info topics, message counts, distorted, intrinsics."""
+    @property
+    def num_frames(self) -> int:
+        """Number of synchronised frames."""
+    @property
+    def stamps_ns(self) -> List[int]:
+        """Stamps (ns) of the synchronised frames."""
+    @property
+    def time_span_ns(self) -> Optional[Tuple[int, int]]:
+        """(first, last) image stamp, ns."""
+    @property
+    def bad_messages(self) -> List[str]:
+        """Messages unreadable at open (topic, index, reason)."""
+    def frames(
+        self,
+        features: Optional[_Features] = None,
+        labels: Optional[_Labels] = None,
+        num_instances: Optional[int] = None,
+    ) -> Ros2Frames:
+        """An iterator of (stamp_ns, [View]) over the synchronised frames."""
+
+@final
+class Ros2Frames:
+    """The frames of a Ros2Bag as (stamp_ns, [View])."""
+
+    def __iter__(self) -> Self:
+        """The iterator itself."""
+    def __next__(self) -> Tuple[int, List[View]]:
+        """The next frame; ValueError for a bad message unless skip_bad."""
+    @property
+    def skipped(self) -> List[str]:
+        """Bad messages skipped so far."""
+    @property
+    def remaining(self) -> int:
+        """Frames not yet decoded."""
 
 @final
 class ReferenceLayout:

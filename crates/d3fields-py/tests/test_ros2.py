@@ -1,0 +1,260 @@
+"""Ros2Bag: a rosbag2 MCAP written by the PyPI package `mcap-ros2-support`
+(an implementation independent of ours) read back through d3fields gives
+the views it was made from: pixels bit for bit, poses through the tf tree,
+the same fused geometry; bad messages are errors naming topic and index."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict, List, Tuple
+
+import numpy as np
+import pytest
+
+import d3fields
+from d3fields.synthetic import Tabletop, corner_cameras
+
+mcap_ros2_writer = pytest.importorskip("mcap_ros2.writer")
+
+W, H = 64, 48
+T0 = 1_700_000_000_000_000_000
+DT = 100_000_000
+FRAMES = 4
+SEP = "=" * 80 + "\n"
+HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+IMAGE = (
+    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\n"
+    "uint8[] data\n" + SEP + HEADER + SEP + TIME
+)
+CAMERA_INFO = (
+    "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\n"
+    "float64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n"
+    + SEP + HEADER + SEP + TIME + SEP
+    + "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"
+)
+TF = (
+    "geometry_msgs/TransformStamped[] transforms\n" + SEP
+    + "MSG: geometry_msgs/TransformStamped\nstd_msgs/Header header\nstring child_frame_id\n"
+    "geometry_msgs/Transform transform\n" + SEP + HEADER + SEP + TIME + SEP
+    + "MSG: geometry_msgs/Transform\ngeometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n" + SEP
+    + "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n" + SEP
+    + "MSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"
+)
+
+
+def stamp(ns: int) -> Dict[str, int]:
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def quaternion(r: np.ndarray) -> Tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method)."""
+    t = np.trace(r)
+    if t > 0:
+        s = 2.0 * np.sqrt(1.0 + t)
+        return ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s)
+    i = int(np.argmax(np.diag(r)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[i] = 0.25 * s
+    q[j] = (r[j, i] + r[i, j]) / s
+    q[k] = (r[k, i] + r[i, k]) / s
+    q[3] = (r[k, j] - r[j, k]) / s
+    return (q[0], q[1], q[2], q[3])
+
+
+def transform(parent: str, child: str, t_ns: int, m: np.ndarray) -> Dict[str, Any]:
+    x, y, z, w = quaternion(m[:3, :3])
+    return {
+        "header": {"stamp": stamp(t_ns), "frame_id": parent},
+        "child_frame_id": child,
+        "transform": {
+            "translation": {"x": float(m[0, 3]), "y": float(m[1, 3]), "z": float(m[2, 3])},
+            "rotation": {"x": float(x), "y": float(y), "z": float(z), "w": float(w)},
+        },
+    }
+
+
+class Rig:
+    """Three cameras: 16UC1 + rgb8, 32FC1 + bgr8 (row padding), 16UC1 + rgba8;
+    tf world → base_link (static) → rig (dynamic) → cam_i optical (static)."""
+
+    def __init__(self) -> None:
+        scene = Tabletop(4, 3)
+        self.cameras = corner_cameras(W, H, 60.0, 0.8, 0.6)[:3]
+        self.depth: List[np.ndarray] = []
+        self.rgb: List[np.ndarray] = []
+        for i, cam in enumerate(self.cameras):
+            view = scene.render(cam, 6, 8, True)
+            color = view.color
+            assert color is not None
+            color8 = np.round(color * 255.0).astype(np.uint8)
+            self.rgb.append(color8.astype(np.float32) / np.float32(255.0))
+            if i == 1:
+                self.depth.append(view.depth)
+            else:
+                mm = np.round(view.depth * 1000.0).astype(np.uint16)
+                self.depth.append(mm.astype(np.float32) * np.float32(1e-3))
+        self.color8 = [np.round(r * 255.0).astype(np.uint8) for r in self.rgb]
+        self.base = np.eye(4)
+        self.base[:3, 3] = [0.1, -0.2, 0.0]
+        c, s = np.cos(0.3), np.sin(0.3)
+        self.base[:2, :2] = [[c, -s], [s, c]]
+        self.rig = np.eye(4)
+        self.rig[:3, 3] = [0.0, 0.05, 0.25]
+
+    def write(self, path: Path, bad: str = "") -> None:
+        with open(path, "wb") as f:
+            w = mcap_ros2_writer.Writer(f)
+            image = w.register_msgdef("sensor_msgs/msg/Image", IMAGE)
+            info = w.register_msgdef("sensor_msgs/msg/CameraInfo", CAMERA_INFO)
+            tf = w.register_msgdef("tf2_msgs/msg/TFMessage", TF)
+            world_rig = self.base @ self.rig
+            statics = [transform("world", "base_link", T0, self.base)]
+            for i, cam in enumerate(self.cameras):
+                rig_cam = np.linalg.inv(world_rig) @ np.asarray(cam.camera_to_world)
+                statics.append(transform("rig", f"cam_{i}_optical", T0, rig_cam))
+            w.write_message("/tf_static", tf, {"transforms": statics}, log_time=T0 - DT, publish_time=T0 - DT)
+            for k in range(-1, FRAMES + 1):
+                t = T0 + k * DT
+                w.write_message("/tf", tf, {"transforms": [transform("base_link", "rig", t, self.rig)]},
+                                log_time=t, publish_time=t)
+            for i, cam in enumerate(self.cameras):
+                k = [cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0]
+                msg = {
+                    "header": {"stamp": stamp(T0), "frame_id": f"cam_{i}_optical"},
+                    "height": H, "width": W, "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k,
+                    "r": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], "p": k[:3] + [0.0] + k[3:6] + [0.0] + k[6:] + [0.0],
+                    "binning_x": 0, "binning_y": 0,
+                    "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+                }
+                w.write_message(f"/cam_{i}/color/camera_info", info, msg, log_time=T0, publish_time=T0)
+                for frame in range(FRAMES):
+                    jitter = ((i * 3 + frame * 5) % 7 - 3) * 1_000_000
+                    t = T0 + frame * DT + jitter
+                    header = {"stamp": stamp(t), "frame_id": f"cam_{i}_optical"}
+                    c8 = self.color8[i]
+                    if i == 0:
+                        enc, data, step = "rgb8", c8.tobytes(), W * 3
+                    elif i == 1:
+                        padded = np.zeros((H, W * 3 + 4), np.uint8)
+                        padded[:, : W * 3] = c8[:, :, ::-1].reshape(H, W * 3)
+                        enc, data, step = "bgr8", padded.tobytes(), W * 3 + 4
+                    else:
+                        rgba = np.concatenate([c8, np.full((H, W, 1), 255, np.uint8)], axis=2)
+                        enc, data, step = "rgba8", rgba.tobytes(), W * 4
+                    if bad == "encoding" and (i, frame) == (1, 2):
+                        enc = "yuv422"
+                    msg = {"header": header, "height": H, "width": W, "encoding": enc, "is_bigendian": 0,
+                           "step": step, "data": data}
+                    w.write_message(f"/cam_{i}/color/image_raw", image, msg, log_time=t, publish_time=t)
+                    if i == 1:
+                        enc, data, step = "32FC1", self.depth[1].astype("<f4").tobytes(), W * 4
+                    else:
+                        mm = np.round(self.depth[i] * 1000.0).astype("<u2")
+                        enc, data, step = "16UC1", mm.tobytes(), W * 2
+                    if bad == "short" and (i, frame) == (2, 1):
+                        data = data[: len(data) // 2]
+                    msg = {"header": header, "height": H, "width": W, "encoding": enc, "is_bigendian": 0,
+                           "step": step, "data": data}
+                    w.write_message(f"/cam_{i}/aligned_depth_to_color/image_raw", image, msg, log_time=t,
+                                    publish_time=t)
+            w.finish()
+
+
+@pytest.fixture(scope="module")
+def rig() -> Rig:
+    return Rig()
+
+
+@pytest.fixture(scope="module")
+def bag_path(rig: Rig, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("ros2") / "rig.mcap"
+    rig.write(path)
+    return path
+
+
+def test_cameras_and_frames(bag_path: Path) -> None:
+    bag = d3fields.Ros2Bag(bag_path)
+    cams = bag.cameras
+    assert [c["name"] for c in cams] == ["/cam_0", "/cam_1", "/cam_2"]
+    assert cams[0]["depth"] == "/cam_0/aligned_depth_to_color/image_raw"
+    assert all(c["color_messages"] == FRAMES and not c["distorted"] for c in cams)
+    assert bag.num_frames == FRAMES
+    span = bag.time_span_ns
+    assert span is not None and T0 - 3_000_000 <= span[0] < span[1] <= T0 + 3 * DT + 3_000_000
+    assert bag.bad_messages == []
+    assert d3fields.Ros2Bag(bag_path, tolerance_s=0.0005).num_frames < FRAMES
+
+
+def test_views_match_the_views_they_were_made_from(rig: Rig, bag_path: Path) -> None:
+    bag = d3fields.Ros2Bag(bag_path)
+    frames = list(bag.frames())
+    assert [t for t, _ in frames] == bag.stamps_ns
+    grid = d3fields.Grid(np.array([[-0.3, -0.3, -0.05], [0.3, 0.3, 0.15]], np.float32), 0.02)
+    points = grid.points()
+    for _, views in frames:
+        assert len(views) == 3
+        for i, view in enumerate(views):
+            np.testing.assert_array_equal(view.depth, rig.depth[i])
+            color = view.color
+            assert color is not None
+            np.testing.assert_array_equal(color, rig.rgb[i])
+            np.testing.assert_allclose(view.camera.world_to_camera, rig.cameras[i].world_to_camera, atol=1e-9)
+        masks = np.zeros((H, W), np.uint16)
+        same = [d3fields.View(v.camera, rig.depth[i], v.features, masks, rig.rgb[i]) for i, v in enumerate(views)]
+        true = [d3fields.View(rig.cameras[i], rig.depth[i], v.features, masks, rig.rgb[i]) for i, v in enumerate(views)]
+        d_bag, valid_bag = d3fields.Field(views).geometry(points)
+        d_same, valid_same = d3fields.Field(same).geometry(points)
+        d_true, valid_true = d3fields.Field(true).geometry(points)
+        np.testing.assert_array_equal(d_bag, d_same)
+        np.testing.assert_array_equal(valid_bag, valid_same)
+        assert valid_bag.mean() > 0.25
+        np.testing.assert_array_equal(valid_bag, valid_true)
+        assert np.abs(d_bag - d_true).max() < 1e-5
+
+
+def test_world_frame_and_providers(rig: Rig, bag_path: Path) -> None:
+    bag = d3fields.Ros2Bag(bag_path, world_frame="base_link")
+    calls: List[int] = []
+
+    def features(rgb: np.ndarray) -> np.ndarray:
+        assert rgb.shape == (H, W, 3) and rgb.dtype == np.uint8
+        return np.ones((6, 8, 5), np.float32)
+
+    def labels(camera: int, rgb: np.ndarray) -> np.ndarray:
+        calls.append(camera)
+        return np.ones((H, W), np.uint16)
+
+    stamp_ns, views = next(iter(bag.frames(features=features, labels=labels, num_instances=2)))
+    assert stamp_ns == bag.stamps_ns[0]
+    assert calls == [0, 1, 2] and views[0].channels == 5 and views[0].num_instances == 2
+    want = np.asarray(rig.cameras[0].world_to_camera) @ rig.base
+    np.testing.assert_allclose(views[0].camera.world_to_camera, want, atol=1e-9)
+    with pytest.raises(TypeError, match="num_instances"):
+        bag.frames(labels=labels)
+    with pytest.raises(ValueError, match="tolerance_s"):
+        d3fields.Ros2Bag(bag_path, tolerance_s=-1.0)
+
+
+def test_bad_messages(rig: Rig, tmp_path: Path) -> None:
+    path = tmp_path / "bad.mcap"
+    rig.write(path, bad="encoding")
+    with pytest.raises(ValueError, match=r"topic `/cam_1/color/image_raw`, message 2: unsupported colour encoding"):
+        list(d3fields.Ros2Bag(path).frames())
+    frames = d3fields.Ros2Bag(path, skip_bad=True).frames()
+    assert len(list(frames)) == FRAMES - 1
+    assert len(frames.skipped) == 1 and "message 2" in frames.skipped[0]
+
+    rig.write(path, bad="short")
+    with pytest.raises(ValueError, match=r"/cam_2/aligned_depth_to_color/image_raw`, message 1: .*exceeds"):
+        list(d3fields.Ros2Bag(path).frames())
+    with pytest.raises(ValueError, match="no tf path"):
+        list(d3fields.Ros2Bag(path, world_frame="map").frames())
+    truncated = tmp_path / "cut.mcap"
+    truncated.write_bytes(path.read_bytes()[:5000])
+    with pytest.raises(ValueError, match="MCAP"):
+        d3fields.Ros2Bag(truncated)
+    with pytest.raises(OSError):
+        d3fields.Ros2Bag(tmp_path / "missing.mcap")
