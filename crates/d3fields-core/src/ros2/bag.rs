@@ -11,7 +11,8 @@
 //! the tf tree at the colour image's `header.stamp`, in its
 //! `header.frame_id` (the optical frame: z forward, x right, y down).
 //!
-//! The whole recording is held in memory while the bag is open.
+//! The file is streamed once; the messages of the cameras' topics are held
+//! in memory while the bag is open (about the size of those topics).
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -125,8 +126,10 @@ impl Bag {
     /// holds no camera.
     pub fn open_with(path: impl AsRef<Path>, layout: &TopicLayout) -> Result<Self> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path.display(), e))?;
-        Self::from_bytes(&bytes, &path.display().to_string(), layout)
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path.display(), e))?;
+        let len = file.metadata().map_err(|e| Error::io(path.display(), e))?.len();
+        let reader = std::io::BufReader::with_capacity(1 << 20, file);
+        Self::read(reader, usize::try_from(len).unwrap_or(usize::MAX), &path.display().to_string(), layout)
     }
 
     /// [`Bag::open_with`] on an MCAP held in memory; `source` names it in
@@ -138,14 +141,19 @@ impl Bag {
     /// assert!(err.to_string().starts_with("x.mcap: "));
     /// ```
     pub fn from_bytes(bytes: &[u8], source: &str, layout: &TopicLayout) -> Result<Self> {
+        Self::read(std::io::Cursor::new(bytes), bytes.len(), source, layout)
+    }
+
+    /// Reads an MCAP stream of `len` bytes (streamed, not loaded whole).
+    fn read(input: impl std::io::Read, len: usize, source: &str, layout: &TopicLayout) -> Result<Self> {
         let mut topics: HashMap<String, Topic> = HashMap::new();
         let mut counts: HashMap<String, usize> = HashMap::new();
         // A record length is checked against this before anything is
         // allocated for it (the reader's default has no limit, and a length
         // near 2^64 overflows inside it).
-        let limit = bytes.len().max(MAX_RECORD_BYTES);
+        let limit = len.max(MAX_RECORD_BYTES);
         let options = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit);
-        let stream = mcap::io::MessageReader::new_with_options(std::io::Cursor::new(bytes), options);
+        let stream = mcap::io::MessageReader::new_with_options(input, options);
         for msg in stream {
             let msg = msg.map_err(|e| Error::format(source, format!("corrupt or truncated MCAP: {e}")))?;
             let topic = msg.channel.topic.as_str();
