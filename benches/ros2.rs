@@ -100,6 +100,13 @@ fn bench(c: &mut Criterion) {
     write_bag(&path);
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     let t = std::time::Instant::now();
+    let raw = std::fs::read(&path).expect("read");
+    eprintln!("fs::read: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
+    let t = std::time::Instant::now();
+    let scanned = d3fields_core::ros2::scan::scan(&raw).map(|s| s.messages.len());
+    eprintln!("scan: {:.1} ms, {scanned:?} messages", t.elapsed().as_secs_f64() * 1e3);
+    drop(raw);
+    let t = std::time::Instant::now();
     let opened = Bag::open(&path).expect("open");
     eprintln!("open alone: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
     drop(opened);

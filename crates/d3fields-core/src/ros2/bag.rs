@@ -11,8 +11,11 @@
 //! the tf tree at the colour image's `header.stamp`, in its
 //! `header.frame_id` (the optical frame: z forward, x right, y down).
 //!
-//! The file is streamed once; the messages of the cameras' topics are held
-//! in memory while the bag is open (about the size of those topics).
+//! The file is read into memory once. When no chunk is compressed
+//! (rosbag2's default) messages stay where they are in it ([`super::scan`]);
+//! otherwise the `mcap` crate's reader decompresses them and the messages of
+//! the cameras' and tf topics are kept. Either way about the recording's
+//! size is held while the bag is open.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -36,11 +39,20 @@ use super::topics::{CameraTopics, TopicLayout};
 /// smaller than this (128 MiB); larger files allow their own size.
 pub const MAX_RECORD_BYTES: usize = 1 << 27;
 
-/// One kept message: its index in its topic, log time and CDR bytes.
+/// Where a kept message's CDR bytes are.
+#[derive(Debug, Clone)]
+enum Payload {
+    /// Decompressed out of a chunk.
+    Owned(Vec<u8>),
+    /// A range of the bag's file bytes.
+    InFile(std::ops::Range<usize>),
+}
+
+/// One kept message: its index in its topic and its bytes.
 #[derive(Debug, Clone)]
 struct Raw {
     index: usize,
-    data: Vec<u8>,
+    data: Payload,
 }
 
 /// A topic's kept messages with its schema.
@@ -90,6 +102,8 @@ pub struct CameraSummary {
 #[derive(Debug, Clone)]
 pub struct Bag {
     path: String,
+    /// The file, when messages point into it.
+    file: Vec<u8>,
     topics: HashMap<String, Topic>,
     cameras: Vec<CameraStreams>,
     tf: TfBuffer,
@@ -126,10 +140,8 @@ impl Bag {
     /// holds no camera.
     pub fn open_with(path: impl AsRef<Path>, layout: &TopicLayout) -> Result<Self> {
         let path = path.as_ref();
-        let file = std::fs::File::open(path).map_err(|e| Error::io(path.display(), e))?;
-        let len = file.metadata().map_err(|e| Error::io(path.display(), e))?.len();
-        let reader = std::io::BufReader::with_capacity(1 << 20, file);
-        Self::read(reader, usize::try_from(len).unwrap_or(usize::MAX), &path.display().to_string(), layout)
+        let file = std::fs::read(path).map_err(|e| Error::io(path.display(), e))?;
+        Self::from_vec(file, &path.display().to_string(), layout)
     }
 
     /// [`Bag::open_with`] on an MCAP held in memory; `source` names it in
@@ -141,10 +153,36 @@ impl Bag {
     /// assert!(err.to_string().starts_with("x.mcap: "));
     /// ```
     pub fn from_bytes(bytes: &[u8], source: &str, layout: &TopicLayout) -> Result<Self> {
-        Self::read(std::io::Cursor::new(bytes), bytes.len(), source, layout)
+        Self::from_vec(bytes.to_vec(), source, layout)
     }
 
-    /// Reads an MCAP stream of `len` bytes (streamed, not loaded whole).
+    /// [`Bag::from_bytes`] owning the bytes: messages in place when no chunk
+    /// is compressed, else through the `mcap` crate's reader.
+    fn from_vec(file: Vec<u8>, source: &str, layout: &TopicLayout) -> Result<Self> {
+        let Some(scan) = super::scan::scan(&file) else {
+            return Self::read(std::io::Cursor::new(&file), file.len(), source, layout);
+        };
+        let mut topics: HashMap<String, Topic> = HashMap::new();
+        let mut counts: HashMap<u16, usize> = HashMap::new();
+        for (channel, range) in scan.messages {
+            let Some(info) = scan.channels.get(&channel) else { continue };
+            let n = counts.entry(channel).or_default();
+            let index = *n;
+            *n += 1;
+            if !layout.is_relevant(&info.topic) {
+                continue;
+            }
+            let entry = topics.entry(info.topic.clone()).or_insert_with(|| Topic {
+                schema: info.schema.clone(),
+                encoding: info.encoding.clone(),
+                messages: Vec::new(),
+            });
+            entry.messages.push(Raw { index, data: Payload::InFile(range) });
+        }
+        Self::index(file, topics, source, layout)
+    }
+
+    /// Reads an MCAP stream of `len` bytes with the `mcap` crate.
     fn read(input: impl std::io::Read, len: usize, source: &str, layout: &TopicLayout) -> Result<Self> {
         let mut topics: HashMap<String, Topic> = HashMap::new();
         let mut counts: HashMap<String, usize> = HashMap::new();
@@ -168,9 +206,15 @@ impl Bag {
                 encoding: msg.channel.message_encoding.clone(),
                 messages: Vec::new(),
             });
-            entry.messages.push(Raw { index, data: msg.data.into_owned() });
+            entry.messages.push(Raw { index, data: Payload::Owned(msg.data.into_owned()) });
         }
-        let mut bag = Self { path: source.into(), topics, cameras: Vec::new(), tf: TfBuffer::new(), bad: Vec::new() };
+        Self::index(Vec::new(), topics, source, layout)
+    }
+
+    /// Decodes tf, stamps and calibrations of the kept messages.
+    fn index(file: Vec<u8>, topics: HashMap<String, Topic>, source: &str, layout: &TopicLayout) -> Result<Self> {
+        let mut bag =
+            Self { path: source.into(), file, topics, cameras: Vec::new(), tf: TfBuffer::new(), bad: Vec::new() };
         bag.read_tf(&layout.tf, false);
         bag.read_tf(&layout.tf_static, true);
         let found = layout.discover(bag.topics.keys().map(String::as_str));
@@ -192,6 +236,14 @@ impl Bag {
             bag.cameras.push(CameraStreams { topics, color, depth, calibration });
         }
         Ok(bag)
+    }
+
+    /// A kept message's bytes.
+    fn bytes<'a>(&'a self, raw: &'a Raw) -> &'a [u8] {
+        match &raw.data {
+            Payload::Owned(v) => v,
+            Payload::InFile(r) => self.file.get(r.clone()).unwrap_or(&[]),
+        }
     }
 
     fn message_error(&self, topic: &str, index: usize, reason: impl Into<String>) -> Error {
@@ -217,7 +269,7 @@ impl Bag {
         let mut tf = std::mem::take(&mut self.tf);
         for raw in &topic.messages {
             let result = self.check_schema(topic, &[messages::TF_MESSAGE]).and_then(|()| {
-                let msg: TfMessage = decode(&raw.data)?;
+                let msg: TfMessage = decode(self.bytes(raw))?;
                 msg.transforms.iter().try_for_each(|t| tf.insert(t, is_static))
             });
             if let Err(reason) = result {
@@ -237,9 +289,9 @@ impl Bag {
         for (at, raw) in topic.messages.iter().enumerate() {
             let header = self.check_schema(topic, expected).and_then(|()| {
                 if topic.schema == messages::IMAGE {
-                    decode::<Image<'_>>(&raw.data).map(|m| m.header)
+                    decode::<Image<'_>>(self.bytes(raw)).map(|m| m.header)
                 } else {
-                    decode::<CompressedImage<'_>>(&raw.data).map(|m| m.header)
+                    decode::<CompressedImage<'_>>(self.bytes(raw)).map(|m| m.header)
                 }
             });
             match header {
@@ -260,7 +312,7 @@ impl Bag {
         let mut first_error = None;
         for raw in &topic.messages {
             let result = self.check_schema(topic, &[messages::CAMERA_INFO]).and_then(|()| {
-                let info: CameraInfo = decode(&raw.data)?;
+                let info: CameraInfo = decode(self.bytes(raw))?;
                 Calibration::from_camera_info(&info)
             });
             match result {
@@ -359,15 +411,15 @@ impl Bag {
         let color_topic = self.topics.get(&t.color).ok_or_else(|| color_err("topic missing".into()))?;
         let color_raw = color_topic.messages.get(c.at).ok_or_else(|| color_err("message missing".into()))?;
         let (frame_id, color) = if color_topic.schema == messages::IMAGE {
-            let img: Image<'_> = decode(&color_raw.data).map_err(color_err)?;
+            let img: Image<'_> = decode(self.bytes(color_raw)).map_err(color_err)?;
             (img.header.frame_id.clone(), color_rgb(&img).map_err(color_err)?)
         } else {
-            let img: CompressedImage<'_> = decode(&color_raw.data).map_err(color_err)?;
+            let img: CompressedImage<'_> = decode(self.bytes(color_raw)).map_err(color_err)?;
             (img.header.frame_id.clone(), compressed_rgb(&img).map_err(color_err)?)
         };
         let depth_topic = self.topics.get(&t.depth).ok_or_else(|| depth_err("topic missing".into()))?;
         let depth_raw = depth_topic.messages.get(d.at).ok_or_else(|| depth_err("message missing".into()))?;
-        let depth_img: Image<'_> = decode(&depth_raw.data).map_err(depth_err)?;
+        let depth_img: Image<'_> = decode(self.bytes(depth_raw)).map_err(depth_err)?;
         let depth = depth_m(&depth_img).map_err(depth_err)?;
         let k = calib.intrinsics;
         if (color.width, color.height) != (k.width, k.height) {

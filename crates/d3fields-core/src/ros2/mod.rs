@@ -9,6 +9,7 @@
 //! | `/tf` + `/tf_static` → world→camera at a stamp | [`tf`] |
 //! | which topics make a camera | [`topics`] |
 //! | grouping images into frames by stamp | [`sync`] |
+//! | finding messages in an uncompressed MCAP without copying | [`scan`] |
 //! | the recording → frames of views | [`bag`] |
 //! | writing such recordings | [`writer`] |
 //!
@@ -23,6 +24,7 @@ pub mod calibration;
 pub mod cdr;
 pub mod image;
 pub mod messages;
+pub mod scan;
 pub mod sync;
 pub mod tf;
 pub mod topics;
