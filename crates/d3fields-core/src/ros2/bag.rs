@@ -99,7 +99,7 @@ pub struct CameraSummary {
 }
 
 /// A recording opened for reading frames.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct Bag {
     path: String,
     /// The file, when messages point into it.
@@ -109,6 +109,18 @@ pub struct Bag {
     tf: TfBuffer,
     /// Messages that could not be read while opening.
     bad: Vec<Error>,
+}
+
+impl std::fmt::Debug for Bag {
+    // Not derived: the file bytes and messages would be printed in full.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bag")
+            .field("path", &self.path)
+            .field("cameras", &self.cameras.iter().map(|c| &c.topics.name).collect::<Vec<_>>())
+            .field("file_bytes", &self.file.len())
+            .field("bad_messages", &self.bad.len())
+            .finish_non_exhaustive()
+    }
 }
 
 /// The views of one frame before descriptors and masks: per camera its
