@@ -588,3 +588,44 @@ fn compressed_colour_png_and_jpeg() {
         "cannot decode",
     );
 }
+
+#[test]
+fn depth_of_another_size_is_an_error_or_resampled() {
+    // Colour 8 × 6, depth 4 × 3 (each depth pixel covers 2 × 2 colour pixels).
+    let k = d3fields_core::Intrinsics::new(8.0, 8.0, 3.5, 2.5, 8, 6).unwrap();
+    let path = temp("resample");
+    let mut bag = BagWriter::create(&path).unwrap();
+    let pose = Isometry3::translation(0.0, 0.0, -1.0);
+    bag.write_tf("/tf_static", T0, &TfMessage { transforms: vec![to_msg("world", &optical(0), T0, &pose)] }).unwrap();
+    bag.write_camera_info(&topic(0, "info"), &camera_info(0, T0, &k, vec![])).unwrap();
+    let header = Header { stamp: Time::from_ns(T0), frame_id: optical(0) };
+    let rgb = vec![100u8; 8 * 6 * 3];
+    let color = Image {
+        header: header.clone(),
+        height: 6,
+        width: 8,
+        encoding: "rgb8".into(),
+        is_bigendian: 0,
+        step: 24,
+        data: Bytes(&rgb),
+    };
+    bag.write_image(&topic(0, "color"), &color).unwrap();
+    let mm: Vec<u16> = (0..12).map(|p| 1000 + p as u16).collect();
+    let bytes: Vec<u8> = mm.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let depth =
+        Image { header, height: 3, width: 4, encoding: "16UC1".into(), is_bigendian: 0, step: 8, data: Bytes(&bytes) };
+    bag.write_image(&topic(0, "depth"), &depth).unwrap();
+    bag.finish().unwrap();
+
+    let err = first_error(&path, &SyncParams::default());
+    assert_message(&err, &topic(0, "depth"), 0, "depth image is 4×3 but colour image");
+    let bag = Bag::open(&path).unwrap();
+    let params = SyncParams { resample_depth: true, ..SyncParams::default() };
+    let (_, views) = bag.frames(&params, &color_descriptor, None).next().unwrap().unwrap();
+    let got = views[0].depth_m();
+    for v in 0..6 {
+        for u in 0..8 {
+            assert_eq!(got[v * 8 + u], f32::from(mm[(v / 2) * 4 + u / 2]) * 1e-3, "pixel ({u}, {v})");
+        }
+    }
+}
