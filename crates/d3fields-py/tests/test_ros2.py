@@ -104,9 +104,12 @@ class Rig:
         self.rig = np.eye(4)
         self.rig[:3, 3] = [0.0, 0.05, 0.25]
 
-    def write(self, path: Path, bad: str = "") -> None:
+    def write(self, path: Path, bad: str = "", compressed: bool = True) -> None:
         with open(path, "wb") as f:
-            w = mcap_ros2_writer.Writer(f)
+            if compressed:
+                w = mcap_ros2_writer.Writer(f)
+            else:
+                w = mcap_ros2_writer.Writer(f, compression=mcap_ros2_writer.CompressionType.NONE)
             image = w.register_msgdef("sensor_msgs/msg/Image", IMAGE)
             info = w.register_msgdef("sensor_msgs/msg/CameraInfo", CAMERA_INFO)
             tf = w.register_msgdef("tf2_msgs/msg/TFMessage", TF)
@@ -213,6 +216,22 @@ def test_views_match_the_views_they_were_made_from(rig: Rig, bag_path: Path) -> 
         assert valid_bag.mean() > 0.25
         np.testing.assert_array_equal(valid_bag, valid_true)
         assert np.abs(d_bag - d_true).max() < 1e-5
+
+
+def test_uncompressed_chunks_read_the_same(rig: Rig, bag_path: Path, tmp_path: Path) -> None:
+    """Uncompressed chunks (rosbag2's default) are read in place, zstd ones
+    through the mcap crate: the same frames."""
+    plain = tmp_path / "plain.mcap"
+    rig.write(plain, compressed=False)
+    assert plain.stat().st_size > 2 * bag_path.stat().st_size
+    a = list(d3fields.Ros2Bag(plain).frames())
+    b = list(d3fields.Ros2Bag(bag_path).frames())
+    assert [t for t, _ in a] == [t for t, _ in b]
+    for (_, va), (_, vb) in zip(a, b):
+        for x, y in zip(va, vb):
+            np.testing.assert_array_equal(x.depth, y.depth)
+            np.testing.assert_array_equal(x.color, y.color)
+            np.testing.assert_array_equal(x.camera.world_to_camera, y.camera.world_to_camera)
 
 
 def test_world_frame_and_providers(rig: Rig, bag_path: Path) -> None:
