@@ -41,6 +41,8 @@ pub mod projection;
 #[cfg(feature = "mcap")]
 pub mod record;
 pub mod room;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod simd;
 pub mod so3;
 pub mod subspace;
