@@ -36,6 +36,7 @@ pub mod mesh;
 pub mod npy;
 pub mod params;
 pub mod pca;
+pub mod pixel_format;
 pub mod ply;
 pub mod projection;
 #[cfg(feature = "mcap")]

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::descriptor_provider::{self, Pending};
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyResult, compute, value_error};
 use crate::view::{PyView, views_arg};
 
 /// ReferenceLayout(root)
@@ -41,23 +41,12 @@ fn load(
 ) -> PyResult<Vec<PyView>> {
     let features = descriptor_provider::callable(features, "features")?;
     let labels = descriptor_provider::callable(labels, "labels")?;
-    let num_instances = match (&labels, num_instances) {
-        (Some(_), Some(0)) => return Err(value_error("num_instances", "must be at least 1")),
-        (Some(_), Some(m)) => Some(m),
-        (Some(_), None) => {
-            return Err(type_error(
-                "num_instances",
-                "is required with `labels` (so that every view has the same instance channels)",
-            ));
-        }
-        (None, Some(_)) => return Err(type_error("num_instances", "is only used with `labels`")),
-        (None, None) => None,
-    };
+    let labels = descriptor_provider::labels_with_count(labels, num_instances)?;
     let pending = Pending::default();
     let descriptors = |image: ColorImage<'_>| descriptor_provider::descriptors(features.as_ref(), &pending, image);
-    let label_fn = |camera: usize, image: ColorImage<'_>| match (&labels, num_instances) {
-        (Some(f), Some(m)) => descriptor_provider::labels(f, m, &pending, camera, image),
-        _ => Ok((vec![0; image.width * image.height], 1)),
+    let label_fn = |camera: usize, image: ColorImage<'_>| match &labels {
+        Some((f, m)) => descriptor_provider::labels(f, *m, &pending, camera, image),
+        None => Ok((vec![0; image.width * image.height], 1)),
     };
     let has_labels = labels.is_some();
     let result = compute(py, || {

@@ -15,7 +15,7 @@ use d3fields_core::{DescriptorMap, Error};
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{shape_error, type_error};
+use crate::error::{shape_error, type_error, value_error};
 
 /// The first Python error raised by a provider during one load.
 #[derive(Default)]
@@ -54,6 +54,24 @@ pub(crate) fn callable(obj: Option<&Bound<'_, PyAny>>, argument: &str) -> PyResu
 fn rgb_u8<'py>(py: Python<'py>, image: &ColorImage<'_>) -> PyResult<Bound<'py, PyAny>> {
     let bytes: Vec<u8> = image.rgb.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
     convert::owned(py, bytes, &[image.height, image.width, 3])
+}
+
+/// A `labels` callable with its `num_instances` (required with it, at least
+/// 1, and only with it), as `load_reference_frame` and `Ros2Bag.frames` take them.
+pub(crate) fn labels_with_count(
+    labels: Option<Py<PyAny>>,
+    num_instances: Option<usize>,
+) -> PyResult<Option<(Py<PyAny>, usize)>> {
+    match (labels, num_instances) {
+        (Some(_), Some(0)) => Err(value_error("num_instances", "must be at least 1")),
+        (Some(f), Some(m)) => Ok(Some((f, m))),
+        (Some(_), None) => Err(type_error(
+            "num_instances",
+            "is required with `labels` (so that every view has the same instance channels)",
+        )),
+        (None, Some(_)) => Err(type_error("num_instances", "is only used with `labels`")),
+        (None, None) => Ok(None),
+    }
 }
 
 /// The descriptor map of `image`: `features(rgb)` → (h, w, C) when a

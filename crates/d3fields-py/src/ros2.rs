@@ -10,7 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::descriptor_provider::{self, Pending};
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyResult, compute, value_error};
 use crate::view::PyView;
 
 /// Ros2Bag(path, world_frame=..., tolerance_s=..., undistort=..., resample_depth=..., skip_bad=...)
@@ -152,18 +152,7 @@ impl PyRos2Bag {
     ) -> PyResult<PyRos2Frames> {
         let features = descriptor_provider::callable(features, "features")?;
         let labels = descriptor_provider::callable(labels, "labels")?;
-        let labels = match (labels, num_instances) {
-            (Some(_), Some(0)) => return Err(value_error("num_instances", "must be at least 1")),
-            (Some(f), Some(m)) => Some((f, m)),
-            (Some(_), None) => {
-                return Err(type_error(
-                    "num_instances",
-                    "is required with `labels` (so that every view has the same instance channels)",
-                ));
-            }
-            (None, Some(_)) => return Err(type_error("num_instances", "is only used with `labels`")),
-            (None, None) => None,
-        };
+        let labels = descriptor_provider::labels_with_count(labels, num_instances)?;
         let cursor = FrameCursor::new(&self.bag, &self.params);
         Ok(PyRos2Frames { bag: Arc::clone(&self.bag), cursor, features, labels })
     }

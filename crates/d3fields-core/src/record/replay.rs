@@ -194,14 +194,8 @@ fn rows(img: &RawImage, bpp: usize, w: usize, h: usize) -> std::result::Result<i
 }
 
 fn color_to_f32(img: &RawImage, w: usize, h: usize) -> std::result::Result<Vec<f32>, String> {
-    let (bpp, order): (usize, [usize; 3]) = match img.encoding.as_str() {
-        "rgb8" => (3, [0, 1, 2]),
-        "bgr8" => (3, [2, 1, 0]),
-        "rgba8" => (4, [0, 1, 2]),
-        "bgra8" => (4, [2, 1, 0]),
-        "mono8" => (1, [0, 0, 0]),
-        e => return Err(format!("unsupported colour encoding {e}")),
-    };
+    let (bpp, order) = crate::pixel_format::color_layout(&img.encoding)
+        .ok_or_else(|| format!("unsupported colour encoding {}", img.encoding))?;
     let mut out = Vec::with_capacity(w * h * 3);
     for row in rows(img, bpp, w, h)? {
         for px in row.chunks_exact(bpp) {

@@ -120,14 +120,9 @@ pub fn depth_m(img: &Image<'_>) -> Result<Pixels, String> {
 /// assert_eq!(color_rgb(&img).unwrap().values, vec![0.2, 0.0, 1.0]);
 /// ```
 pub fn color_rgb(img: &Image<'_>) -> Result<Pixels, String> {
-    let (bpp, order): (usize, [usize; 3]) = match img.encoding.as_str() {
-        "rgb8" => (3, [0, 1, 2]),
-        "bgr8" => (3, [2, 1, 0]),
-        "rgba8" => (4, [0, 1, 2]),
-        "bgra8" => (4, [2, 1, 0]),
-        "mono8" => (1, [0, 0, 0]),
-        e => return Err(format!("unsupported colour encoding `{e}` (rgb8, bgr8, rgba8, bgra8 or mono8)")),
-    };
+    let (bpp, order) = crate::pixel_format::color_layout(&img.encoding).ok_or_else(|| {
+        format!("unsupported colour encoding `{}` ({})", img.encoding, crate::pixel_format::COLOR_ENCODINGS)
+    })?;
     let lut = byte_lut();
     let (w, h, rows) = rows(img, bpp)?;
     let mut out = Vec::with_capacity(w * h * 3);
