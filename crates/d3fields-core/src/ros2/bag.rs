@@ -432,6 +432,17 @@ impl Bag {
         let depth_topic = self.topics.get(&t.depth).ok_or_else(|| depth_err("topic missing".into()))?;
         let depth_raw = depth_topic.messages.get(d.at).ok_or_else(|| depth_err("message missing".into()))?;
         let depth_img: Image<'_> = decode(self.bytes(depth_raw)).map_err(depth_err)?;
+        // Depth in another optical frame (e.g. the RealSense driver's unaligned
+        // `depth/image_rect_raw`) would be fused as if seen from the colour
+        // camera: wrong geometry. Registration is not done here, so refuse it.
+        let depth_frame = depth_img.header.frame_id.trim_start_matches('/');
+        if !depth_frame.is_empty() && !frame_id.is_empty() && depth_frame != frame_id.trim_start_matches('/') {
+            return Err(depth_err(format!(
+                "depth is in frame `{depth_frame}` but colour `{}` is in `{frame_id}`: depth must be registered to \
+                 the colour camera (record the driver's aligned depth, e.g. `aligned_depth_to_color/image_raw`)",
+                t.color
+            )));
+        }
         let depth = depth_m(&depth_img).map_err(depth_err)?;
         let k = calib.intrinsics;
         if (color.width, color.height) != (k.width, k.height) {

@@ -629,3 +629,40 @@ fn depth_of_another_size_is_an_error_or_resampled() {
         }
     }
 }
+
+#[test]
+fn depth_in_another_frame_than_colour_is_an_error() {
+    // The RealSense driver's unaligned depth carries the depth optical frame:
+    // fusing it as if seen from the colour camera would be wrong geometry.
+    let k = d3fields_core::Intrinsics::new(8.0, 8.0, 3.5, 2.5, 8, 6).unwrap();
+    let path = temp("unregistered");
+    let mut bag = BagWriter::create(&path).unwrap();
+    let pose = Isometry3::translation(0.0, 0.0, -1.0);
+    bag.write_tf("/tf_static", T0, &TfMessage { transforms: vec![to_msg("world", &optical(0), T0, &pose)] }).unwrap();
+    bag.write_camera_info(&topic(0, "info"), &camera_info(0, T0, &k, vec![])).unwrap();
+    let rgb = vec![100u8; 8 * 6 * 3];
+    let color = Image {
+        header: Header { stamp: Time::from_ns(T0), frame_id: optical(0) },
+        height: 6,
+        width: 8,
+        encoding: "rgb8".into(),
+        is_bigendian: 0,
+        step: 24,
+        data: Bytes(&rgb),
+    };
+    bag.write_image(&topic(0, "color"), &color).unwrap();
+    let bytes: Vec<u8> = (0..48u16).flat_map(|p| (1000 + p).to_le_bytes()).collect();
+    let depth = Image {
+        header: Header { stamp: Time::from_ns(T0), frame_id: "cam_0_depth_optical_frame".into() },
+        height: 6,
+        width: 8,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: 16,
+        data: Bytes(&bytes),
+    };
+    bag.write_image(&topic(0, "depth"), &depth).unwrap();
+    bag.finish().unwrap();
+    let err = first_error(&path, &SyncParams::default());
+    assert_message(&err, &topic(0, "depth"), 0, "depth is in frame `cam_0_depth_optical_frame`");
+}
