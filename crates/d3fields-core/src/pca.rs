@@ -26,8 +26,9 @@
 //! Background rows (instance 0) are grey 0.8. From a
 //! [projected](crate::projection::Projection::pca) field, which gives `U f`
 //! rather than `U (f − m)`, [`Pca::color_of_projected`] subtracts `U m`
-//! after fusing. Mean, components and ranges are saved together ([`Pca::write`], [`Pca::save`]) so that one basis colours
-//! many scenes consistently.
+//! after fusing. Mean, components and ranges are saved together
+//! ([`Pca::write`], [`Pca::save`]) so that one basis colours many scenes
+//! consistently.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -186,11 +187,10 @@ impl Pca {
             components,
             ranges: [[f32::INFINITY, f32::NEG_INFINITY]; 3],
         };
-        for &k in rows.iter().filter(|_| with_ranges) {
-            let y = pca.project(row(k));
-            for (range, y) in pca.ranges.iter_mut().zip(y) {
-                range[0] = range[0].min(y);
-                range[1] = range[1].max(y);
+        if with_ranges {
+            for &k in rows {
+                let y = pca.project(row(k));
+                widen(&mut pca.ranges, y);
             }
         }
         Ok(pca)
@@ -264,10 +264,7 @@ impl Pca {
             if any_fg && instances.is_some_and(|i| i[k] == 0) {
                 continue;
             }
-            for ((range, &y), m) in ranges.iter_mut().zip(y).zip(um) {
-                range[0] = range[0].min(y - m);
-                range[1] = range[1].max(y - m);
-            }
+            widen(&mut ranges, std::array::from_fn(|j| y[j] - um[j]));
         }
         if rows > 0 {
             self.ranges = ranges;
@@ -290,18 +287,7 @@ impl Pca {
             check_instances(inst, rows)?;
         }
         let um = self.projected_mean();
-        let grey = to_u8([BACKGROUND_GREY; 3]);
-        Ok(uf
-            .chunks_exact(3)
-            .enumerate()
-            .map(|(k, y)| {
-                if instances.is_some_and(|i| i[k] == 0) {
-                    grey
-                } else {
-                    to_u8(self.color_of_centred(std::array::from_fn(|j| y[j] - um[j])))
-                }
-            })
-            .collect())
+        Ok(colors_of_rows(rows, instances, |k| self.color_of_centred(std::array::from_fn(|j| uf[3 * k + j] - um[j]))))
     }
 
     fn color_of_centred(&self, y: [f32; 3]) -> [f32; 3] {
@@ -333,16 +319,8 @@ impl Pca {
         if let Some(inst) = instances {
             check_instances(inst, rows)?;
         }
-        let grey = to_u8([BACKGROUND_GREY; 3]);
-        Ok((0..rows)
-            .map(|k| {
-                if instances.is_some_and(|i| i[k] == 0) {
-                    grey
-                } else {
-                    to_u8(self.color(&features[k * self.channels..(k + 1) * self.channels]))
-                }
-            })
-            .collect())
+        let c = self.channels;
+        Ok(colors_of_rows(rows, instances, |k| self.color(&features[k * c..(k + 1) * c])))
     }
 
     /// Writes the PCA as little-endian binary: 8-byte magic `D3PCA\0\0\x01`,
@@ -421,16 +399,7 @@ fn exact_components(features: &[f32], c: usize, picked: &[usize], mean: &[f64]) 
     let eig = cov.self_adjoint_eigen(Side::Lower).map_err(eigen_error)?;
     let u = eig.U();
     // Eigenvalues ascend: the last columns are the principal directions.
-    let mut components = vec![0.0f32; 3 * c];
-    for j in 0..3.min(c) {
-        let col = c - 1 - j;
-        let mut v: Vec<f64> = (0..c).map(|i| u[(i, col)]).collect();
-        fix_sign(&mut v);
-        for (o, x) in components[j * c..(j + 1) * c].iter_mut().zip(v) {
-            *o = x as f32;
-        }
-    }
-    Ok(components)
+    Ok(components_from((0..3.min(c)).map(|j| (0..c).map(|i| u[(i, c - 1 - j)]).collect()), c))
 }
 
 /// The components (row-major 3 × C) by subspace iteration on the centred
@@ -450,14 +419,35 @@ fn subspace_components(
         centred.extend(features[k * c..(k + 1) * c].iter().zip(&mean32).map(|(f, m)| f - m));
     }
     let vectors = crate::subspace::top_eigenvectors(&centred, c, 3, iterations, seed, SimdLevel::detect())?;
+    Ok(components_from(vectors, c))
+}
+
+/// Up to three principal directions (C values each, by decreasing variance)
+/// as the row-major 3 × C components, signs fixed; missing rows stay zero.
+fn components_from(directions: impl IntoIterator<Item = Vec<f64>>, c: usize) -> Vec<f32> {
     let mut components = vec![0.0f32; 3 * c];
-    for (j, mut u) in vectors.into_iter().enumerate() {
-        fix_sign(&mut u);
-        for (o, x) in components[j * c..(j + 1) * c].iter_mut().zip(u) {
+    for (row, mut v) in components.chunks_exact_mut(c).zip(directions) {
+        fix_sign(&mut v);
+        for (o, x) in row.iter_mut().zip(v) {
             *o = x as f32;
         }
     }
-    Ok(components)
+    components
+}
+
+/// Grows per-component `[min, max]` ranges to include `y`.
+fn widen(ranges: &mut [[f32; 2]; 3], y: [f32; 3]) {
+    for (range, y) in ranges.iter_mut().zip(y) {
+        range[0] = range[0].min(y);
+        range[1] = range[1].max(y);
+    }
+}
+
+/// 8-bit colours of `rows` rows, `color(k)` for row `k`, and
+/// [`BACKGROUND_GREY`] for rows with `instances[k] == 0` when given.
+fn colors_of_rows(rows: usize, instances: Option<&[u16]>, color: impl Fn(usize) -> [f32; 3]) -> Vec<[u8; 3]> {
+    let grey = to_u8([BACKGROUND_GREY; 3]);
+    (0..rows).map(|k| if instances.is_some_and(|i| i[k] == 0) { grey } else { to_u8(color(k)) }).collect()
 }
 
 /// An RGB colour in \[0, 1\] as 8 bits per channel (rounded, clamped).

@@ -347,19 +347,7 @@ impl Field {
         color: &mut [f32],
     ) -> Result<()> {
         check_points(points_in_world)?;
-        let n = points_in_world.len();
-        for (name, buf, width) in [
-            ("features", features.len(), self.channels),
-            ("masks", masks.len(), self.instances),
-            ("color", color.len(), 3),
-        ] {
-            if buf != 0 {
-                check_len(name, buf, n * width)?;
-            }
-        }
-        if !color.is_empty() && !self.has_color {
-            return Err(Error::Missing("colour"));
-        }
+        self.check_describe_outputs(points_in_world.len(), features.len(), masks.len(), color.len())?;
         // Outputs far beyond the caches are written with non-temporal stores.
         let store = if features.len() * 4 > STREAMING_BYTES { Store::Streaming } else { Store::Cached };
         match self.storage() {
@@ -395,17 +383,9 @@ impl Field {
         color: &mut [f32],
     ) -> Result<()> {
         check_points(points_in_world)?;
-        let (n, c, m) = (points_in_world.len(), self.channels, self.instances);
-        check_len("features", features.len(), n * c)?;
-        if !masks.is_empty() {
-            check_len("masks", masks.len(), n * m)?;
-        }
-        if !color.is_empty() {
-            if !self.has_color {
-                return Err(Error::Missing("colour"));
-            }
-            check_len("color", color.len(), n * 3)?;
-        }
+        let n = points_in_world.len();
+        check_len("features", features.len(), n * self.channels)?;
+        self.check_describe_outputs(n, features.len(), masks.len(), color.len())?;
         match self.storage() {
             Storage::F32(data) => {
                 self.sources(data, Store::Cached).describe_all_f16(points_in_world, features, masks, color)
@@ -413,6 +393,23 @@ impl Field {
             Storage::F16(data) => {
                 self.sources(data, Store::Cached).describe_all_f16(points_in_world, features, masks, color)
             }
+        }
+        Ok(())
+    }
+
+    /// The descriptor passes' output lengths for `n` points (`N × C`,
+    /// `N × M`, `N × 3`; 0 = not asked for), and colour only from views
+    /// that carry it.
+    fn check_describe_outputs(&self, n: usize, features: usize, masks: usize, color: usize) -> Result<()> {
+        for (name, len, width) in
+            [("features", features, self.channels), ("masks", masks, self.instances), ("color", color, 3)]
+        {
+            if len != 0 {
+                check_len(name, len, n * width)?;
+            }
+        }
+        if color != 0 && !self.has_color {
+            return Err(Error::Missing("colour"));
         }
         Ok(())
     }
