@@ -9,10 +9,12 @@ pub mod camera_rig;
 pub mod convert;
 pub mod descriptors;
 pub mod error;
+pub mod gripper;
 pub mod ik;
 pub mod image_io;
 pub mod kinematics;
 pub mod objects;
+pub mod pick_place;
 pub mod push;
 pub mod render;
 pub mod robot;
@@ -22,16 +24,18 @@ pub mod urdf;
 pub use camera_rig::{CameraRig, CornerRigParams, NamedCamera, centred_intrinsics};
 pub use descriptors::{DescriptorCodebook, DescriptorParams};
 pub use error::{Result, SimError};
+pub use gripper::{GRIPPER_LEFT_FINGER_LINK, GRIPPER_RIGHT_FINGER_LINK, GripperGeometry};
 pub use ik::{GEN3_HOME_Q, GEN3_PARK_Q, IkParams, IkSolution, IkTarget, solve_tool_ik};
 pub use kinematics::{ChainPoses, ToolJacobian};
 pub use objects::{
     CanonicalGeometry, Category, DebrisPiece, InstanceVariation, ObjectBody, Part, PartShape, SceneObject,
     category_geometry,
 };
+pub use pick_place::{GraspOutcome, PickPlace, PickPlaceParams, PickPlaceReport};
 pub use push::{Push, PushParams, PushReport, PushStep};
 pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
 pub use robot::{MotorParams, RobotArm};
-pub use scene::{ObjectSpec, PhysicsParams, Scene, SceneSpec};
+pub use scene::{ObjectSpec, PadSpec, PhysicsParams, Scene, SceneSpec};
 pub use urdf::{
     ChainJoint, GEN3_BASE_LINK, GEN3_END_EFFECTOR_LINK, GEN3_PUSHER_LINK, GEN3_PUSHER_RADIUS_M, GEN3_URDF, JointKind,
     RobotModel,

@@ -23,6 +23,7 @@ use crate::camera_rig::{CameraRig, CornerRigParams};
 use crate::convert::{isometry_from_pose, pose_from_isometry};
 use crate::descriptors::{DescriptorCodebook, DescriptorParams, ROBOT_DESCRIPTOR_CATEGORY, TABLE_DESCRIPTOR_CATEGORY};
 use crate::error::{Result, SimError};
+use crate::gripper::{Fingers, GripperGeometry};
 use crate::ik::GEN3_PARK_Q;
 use crate::objects::{Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject, category_geometry};
 use crate::render::{RenderParams, Rendering, SurfaceMaterial, render_world};
@@ -39,6 +40,10 @@ pub struct ObjectSpec {
     pub position_xy_m: Option<[f64; 2]>,
     /// Its yaw about world z, radians (`None`: seeded).
     pub yaw_rad: Option<f64>,
+    /// The instance id of an earlier object this one rests on (`None`: the
+    /// table). It spawns centred on that object's top (or at
+    /// `position_xy_m`), just above its bounding box.
+    pub on_top_of: Option<u16>,
 }
 
 impl ObjectSpec {
@@ -49,7 +54,7 @@ impl ObjectSpec {
     /// assert!(spec.position_xy_m.is_none());
     /// ```
     pub fn new(category: Category) -> Self {
-        Self { category, position_xy_m: None, yaw_rad: None }
+        Self { category, position_xy_m: None, yaw_rad: None, on_top_of: None }
     }
 
     /// An object at `(x, y)` with yaw `yaw_rad`.
@@ -59,9 +64,47 @@ impl ObjectSpec {
     /// assert_eq!(spec.position_xy_m, Some([0.1, 0.0]));
     /// ```
     pub fn at(category: Category, x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
-        Self { category, position_xy_m: Some([x_m, y_m]), yaw_rad: Some(yaw_rad) }
+        Self { category, position_xy_m: Some([x_m, y_m]), yaw_rad: Some(yaw_rad), on_top_of: None }
+    }
+
+    /// This object resting on the earlier object `instance_id` instead of the table.
+    ///
+    /// ```
+    /// use sim_rapier::{Category, ObjectSpec};
+    /// let mug = ObjectSpec::new(Category::Mug).on(1);
+    /// assert_eq!(mug.on_top_of, Some(1));
+    /// ```
+    pub fn on(self, instance_id: u16) -> Self {
+        Self { on_top_of: Some(instance_id), ..self }
     }
 }
+
+/// A pad: a thin fixed disc on the table (a mug pad, a coaster). It renders
+/// as background (label 0) in its own colour and supports what is set on it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PadSpec {
+    /// Its centre on the table, world frame, metres.
+    pub position_xy_m: [f64; 2],
+    /// Its radius, metres.
+    pub radius_m: f64,
+    /// Its thickness, metres.
+    pub height_m: f64,
+}
+
+impl PadSpec {
+    /// A pad of radius `radius_m` and 6 mm thickness at `(x, y)`.
+    ///
+    /// ```
+    /// let pad = sim_rapier::PadSpec::at(0.1, 0.0, 0.06);
+    /// assert_eq!(pad.height_m, 0.006);
+    /// ```
+    pub fn at(x_m: f64, y_m: f64, radius_m: f64) -> Self {
+        Self { position_xy_m: [x_m, y_m], radius_m, height_m: 0.006 }
+    }
+}
+
+/// The pads' colour: dark green felt.
+const PAD_RGB: [f32; 3] = [0.18, 0.36, 0.3];
 
 /// Physics settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -129,6 +172,11 @@ pub struct SceneSpec {
     /// pushes hold its face across the push direction
     /// ([`RobotModel::with_pusher_paddle`]).
     pub pusher_width_m: f64,
+    /// A parallel-jaw gripper in place of the pusher rod (`None`: the rod);
+    /// pushes then use the closed fingers ([`crate::gripper`]).
+    pub gripper: Option<GripperGeometry>,
+    /// Pads fixed on the table.
+    pub pads: Vec<PadSpec>,
 }
 
 impl Default for SceneSpec {
@@ -146,6 +194,8 @@ impl Default for SceneSpec {
             cameras: CornerRigParams::default(),
             pusher_radius_m: GEN3_PUSHER_RADIUS_M,
             pusher_width_m: 0.0,
+            gripper: None,
+            pads: Vec::new(),
         }
     }
 }
@@ -173,6 +223,9 @@ pub struct Scene {
     spec: SceneSpec,
     steps: u64,
     codebook: DescriptorCodebook,
+    pub(crate) fingers: Option<Fingers>,
+    /// The object the gripper holds: its instance id and the fixed joint.
+    pub(crate) held: Option<(u16, ImpulseJointHandle)>,
 }
 
 impl Scene {
@@ -229,7 +282,33 @@ impl Scene {
         if spec.pusher_width_m > 0.0 {
             model = model.with_pusher_paddle(spec.pusher_width_m)?;
         }
+        if let Some(g) = &spec.gripper {
+            model = model.with_gripper(g)?;
+        }
         let robot = RobotArm::insert(model, base_in_world, &GEN3_PARK_Q, 1, spec.motor, &mut world)?;
+        let fingers = spec.gripper.map(|g| Fingers::attach(&robot, g, &mut world)).transpose()?;
+        if let Some(f) = &fingers {
+            f.command_opening(&mut world, f.geometry.max_opening_m, spec.motor.stiffness, spec.motor.damping)?;
+        }
+        for pad in &spec.pads {
+            let material_index = materials.len();
+            materials.push(SurfaceMaterial {
+                label: 0,
+                descriptor_category: TABLE_DESCRIPTOR_CATEGORY,
+                rgb: PAD_RGB,
+                half_extents_m: Vector3::new(pad.radius_m as f32, pad.radius_m as f32, pad.height_m as f32 / 2.0),
+            });
+            let centre =
+                Vector::new(pad.position_xy_m[0] as f32, pad.position_xy_m[1] as f32, pad.height_m as f32 / 2.0);
+            let body = world.insert_body(RigidBodyBuilder::fixed().translation(centre));
+            world.insert_collider(
+                ColliderBuilder::cylinder(pad.height_m as f32 / 2.0, pad.radius_m as f32)
+                    .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+                    .friction(spec.physics.table_friction as f32)
+                    .user_data(material_index as u128),
+                Some(body),
+            );
+        }
 
         let mut objects = Vec::with_capacity(spec.objects.len());
         let mut occupied: Vec<([f64; 2], f64)> = Vec::new();
@@ -238,6 +317,7 @@ impl Scene {
             let variation = InstanceVariation::sample(object_spec.category, &mut rng);
             let object = spawn_object(
                 &mut world,
+                &objects,
                 &mut materials,
                 &mut rng,
                 spec,
@@ -250,7 +330,8 @@ impl Scene {
         }
         let codebook = DescriptorCodebook::new(&DescriptorParams::default())?;
         let rig = CameraRig::corners(&spec.cameras)?;
-        let mut scene = Self { world, robot, objects, materials, rig, spec: spec.clone(), steps: 0, codebook };
+        let mut scene =
+            Self { world, robot, objects, materials, rig, spec: spec.clone(), steps: 0, codebook, fingers, held: None };
         scene.step_n(spec.physics.settle_steps.max(1))?;
         Ok(scene)
     }
@@ -523,6 +604,7 @@ fn shape_frame(shape: &PartShape) -> Isometry3<f64> {
 #[allow(clippy::too_many_arguments)]
 fn spawn_object(
     world: &mut PhysicsWorld,
+    supports: &[SceneObject],
     materials: &mut Vec<SurfaceMaterial>,
     rng: &mut ChaCha8Rng,
     spec: &SceneSpec,
@@ -593,7 +675,17 @@ fn spawn_object(
     let geometry = category_geometry(category, &variation, DebrisPiece::Cube);
     let h = geometry.half_extents_m;
     let radius = (h.x * h.x + h.y * h.y).sqrt();
-    let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
+    let (yaw, centre, base_z) = match object_spec.on_top_of.map(|id| support_top(world, supports, id)).transpose()? {
+        Some((support_xy, top_z)) => {
+            let yaw =
+                object_spec.yaw_rad.unwrap_or_else(|| rng.random_range(-std::f64::consts::PI..std::f64::consts::PI));
+            (yaw, object_spec.position_xy_m.unwrap_or(support_xy), top_z)
+        }
+        None => {
+            let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
+            (yaw, centre, 0.0)
+        }
+    };
     let material_index = materials.len();
     materials.push(SurfaceMaterial {
         label: instance_id,
@@ -603,7 +695,7 @@ fn spawn_object(
     });
     let mass_kg = category.nominal_mass_kg() * variation.scale.powi(3);
     let density = mass_kg / geometry.volume_m3();
-    let pose = Isometry3::new(Vector3::new(centre[0], centre[1], h.z + 0.0005), Vector3::z() * yaw);
+    let pose = Isometry3::new(Vector3::new(centre[0], centre[1], base_z + h.z + 0.0005), Vector3::z() * yaw);
     let handle = world.insert_body(RigidBodyBuilder::dynamic().pose(pose_from_isometry(&pose)));
     for part in &geometry.parts {
         let local = part.pose_in_object * shape_frame(&part.shape);
@@ -618,6 +710,22 @@ fn spawn_object(
         );
     }
     Ok(SceneObject { instance_id, category, variation, bodies: vec![ObjectBody { handle, geometry }], mass_kg })
+}
+
+/// The centre `(x, y)` and the top height of the earlier object
+/// `instance_id`, as spawned (upright, before settling), metres.
+fn support_top(world: &PhysicsWorld, supports: &[SceneObject], instance_id: u16) -> Result<([f64; 2], f64)> {
+    let object = supports.iter().find(|o| o.instance_id == instance_id && o.category != Category::Debris).ok_or(
+        SimError::InvalidArgument {
+            argument: "SceneSpec::objects",
+            reason: format!("on_top_of = {instance_id} names no earlier object (debris cannot support)"),
+        },
+    )?;
+    let body = object.bodies.first().and_then(|b| world.bodies.get(b.handle).map(|rb| (rb, &b.geometry)));
+    let (rb, geometry) = body.ok_or(SimError::UnknownInstance(instance_id))?;
+    let pose = isometry_from_pose(rb.position());
+    let t = pose.translation.vector;
+    Ok(([t.x, t.y], t.z + geometry.half_extents_m.z))
 }
 
 /// Picks a yaw and a free centre for an object of bounding radius `radius`.

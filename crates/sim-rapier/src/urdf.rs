@@ -108,6 +108,11 @@ impl RobotModel {
     /// ```
     pub fn from_urdf_str(urdf_xml: &str, base_link: &str, tip_link: &str) -> Result<Self> {
         let robot = urdf_rs::read_from_string(urdf_xml).map_err(|e| SimError::UrdfParse(e.to_string()))?;
+        Self::from_robot(robot, base_link, tip_link)
+    }
+
+    /// [`Self::from_urdf_str`] on an already parsed URDF.
+    pub(crate) fn from_robot(robot: urdf_rs::Robot, base_link: &str, tip_link: &str) -> Result<Self> {
         validate_tree(&robot)?;
         for (link, arg) in [(base_link, "base_link argument"), (tip_link, "tip_link argument")] {
             if !robot.links.iter().any(|l| l.name == link) {
@@ -203,6 +208,12 @@ impl RobotModel {
         } else {
             Err(SimError::InvalidArgument { argument, reason: format!("tip link `{tip}` has no cylinder to replace") })
         }
+    }
+
+    /// This model with the tool point at `point_in_tip` (tip link frame).
+    pub(crate) fn with_tool_point_in_tip(mut self, point_in_tip: Point3<f64>) -> Self {
+        self.tool_point_in_tip = point_in_tip;
+        self
     }
 
     /// The parsed URDF.

@@ -6,6 +6,8 @@
 mod ik;
 #[path = "sim/kinematics.rs"]
 mod kinematics;
+#[path = "sim/pick_place.rs"]
+mod pick_place;
 #[path = "sim/push.rs"]
 mod push;
 #[path = "sim/render.rs"]
