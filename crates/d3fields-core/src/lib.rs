@@ -16,6 +16,7 @@
 //! same equations in f32 with SIMD and threads.
 
 pub mod adam;
+pub mod assignment;
 pub mod association;
 pub mod block_grid;
 pub mod bounds;

@@ -3,6 +3,7 @@
 
 mod core {
     pub mod analytic;
+    pub mod assignment;
     pub mod association;
     pub mod backward;
     #[cfg(all(feature = "png", feature = "npy"))]
