@@ -19,6 +19,7 @@ pub mod push;
 pub mod render;
 pub mod robot;
 pub mod scene;
+pub mod segmenter;
 pub mod urdf;
 
 pub use camera_rig::{CameraRig, CornerRigParams, NamedCamera, centred_intrinsics};
@@ -36,6 +37,7 @@ pub use push::{Push, PushParams, PushReport, PushStep};
 pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
 pub use robot::{MotorParams, RobotArm};
 pub use scene::{ObjectSpec, PadSpec, PhysicsParams, Scene, SceneSpec};
+pub use segmenter::{LocalLabels, SegmenterIds};
 pub use urdf::{
     ChainJoint, GEN3_BASE_LINK, GEN3_END_EFFECTOR_LINK, GEN3_PUSHER_LINK, GEN3_PUSHER_RADIUS_M, GEN3_URDF, JointKind,
     RobotModel,

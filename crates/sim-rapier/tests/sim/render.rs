@@ -200,3 +200,41 @@ fn rendering_shapes_view_conversion_and_noise() {
     let bad = RenderParams { grid_rows: 0, ..RenderParams::default() };
     assert!(scene.render(&camera, &bad).is_err());
 }
+
+#[test]
+fn segmenter_ids_change_per_view_and_frame_and_map_back_to_the_truth() {
+    use sim_rapier::SegmenterIds;
+    let objects = vec![
+        ObjectSpec::at(Category::Shoe, -0.1, -0.1, 0.0),
+        ObjectSpec::at(Category::Shoe, 0.1, 0.1, 0.5),
+        ObjectSpec::at(Category::Mug, 0.05, -0.12, 0.0),
+    ];
+    let mut scene = Scene::new(&SceneSpec::with_objects(9, objects)).unwrap();
+    let params = RenderParams::default();
+    let ids = SegmenterIds { seed: 3, min_area_px: 50 };
+    let mut numberings = std::collections::HashSet::new();
+    for _frame in 0..3 {
+        for (v, r) in scene.render_rig(&params).unwrap().iter().enumerate() {
+            let local = scene.segment(r, v, &ids);
+            // Every local pixel maps back to the object the renderer saw there.
+            for (l, t) in local.labels.iter().zip(&r.labels) {
+                if *l > 0 {
+                    assert_eq!(local.truth[*l as usize], *t);
+                } else {
+                    assert!(*t == 0 || *t == scene.robot_label() || local.truth.iter().all(|x| x != t));
+                }
+            }
+            for (l, &t) in local.truth.iter().enumerate().skip(1) {
+                let category = scene.object(t).unwrap().category;
+                assert_eq!(local.classes[l], category.code() as u32);
+            }
+            numberings.insert(local.truth.clone());
+        }
+        scene.step_n(1).unwrap();
+    }
+    assert!(numberings.len() > 3, "the numbering barely changes: {numberings:?}");
+    // A mask smaller than the threshold is dropped.
+    let r = &scene.render_rig(&params).unwrap()[0];
+    let huge = scene.segment(r, 0, &SegmenterIds { seed: 3, min_area_px: usize::MAX });
+    assert!(huge.labels.iter().all(|&l| l == 0) && huge.truth == vec![0]);
+}
