@@ -40,7 +40,7 @@ use super::params::RearrangeParams;
 use super::planner::{PlannedPush, PlannerParams, plan_push, proposals};
 use super::report::{EpisodeReport, StopReason};
 use super::step::{AfterPush, LoopOutcome, TaskLoop, observe, run_pushes};
-use super::task::{PlanarPose, TaskSpec, wrap};
+use super::task::TaskSpec;
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
 
 /// Runs one rearrangement of the object task `task` (see the module
@@ -109,15 +109,7 @@ pub(super) fn run_object_episode(
         run_pushes(&mut objects, &mut scene, initial_cost, params, &mut recorder)?;
 
     let per_object = objects.truth.errors_m(&scene)?;
-    let final_planar_error = task
-        .objects
-        .iter()
-        .enumerate()
-        .map(|(i, o)| {
-            let now = PlanarPose::of(&scene.pose_in_world((i + 1) as u16)?);
-            Ok(((now.x_m - o.goal.x_m).hypot(now.y_m - o.goal.y_m), wrap(now.yaw_rad - o.goal.yaw_rad).abs()))
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let final_planar_error = objects.truth.planar_errors(&scene)?;
     let final_error_m = mean(&per_object);
     Ok(EpisodeReport {
         task: task.task,
@@ -316,7 +308,7 @@ fn instance_of_keypoints(keypoints: &[Keypoints]) -> Vec<usize> {
 
 /// Fraction of `points` the field sees on `instance`'s surface: valid,
 /// `|d| < 1 cm` and normalised instance probability above ½.
-fn on_instance_fraction(field: &Field, points: &[[f32; 3]], instance: usize) -> Result<f32> {
+pub(super) fn on_instance_fraction(field: &Field, points: &[[f32; 3]], instance: usize) -> Result<f32> {
     let s = field.query(points, None, QueryOutputs { features: false, masks: true, color: false })?;
     let m = field.instances();
     let p = s.masks.unwrap_or_default();

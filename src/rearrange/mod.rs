@@ -21,6 +21,9 @@ mod log;
 mod model;
 mod oracle;
 mod params;
+mod perception;
+mod pick_place;
+mod placement;
 mod planner;
 mod report;
 mod run;
@@ -37,13 +40,13 @@ pub use goal::{
 pub use hull::{convex_hull, signed_distance};
 pub use model::{SHIPPED_DEBRIS_MODEL, SHIPPED_MODEL, shipped_debris_model, shipped_model};
 pub use oracle::SimDynamics;
-pub use params::{DebrisParams, DynamicsChoice, RearrangeParams};
+pub use params::{DebrisParams, DynamicsChoice, PickPlaceTaskParams, RearrangeParams};
 pub use planner::{
     Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost, debris_proposals, evaluate, plan_push, proposals,
 };
 pub use report::{EpisodeReport, PushRecord, StopReason};
 pub use run::run_episode;
 pub use task::{
-    DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, GoalImageSpec, PlanarPose, Task, TaskObject,
-    TaskSpec, WORKSPACE_M, debris_region_radius_m, wrap,
+    DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, GoalImageSpec, MUG_PAD_RADIUS_M,
+    PICK_PLACE_WORKSPACE_M, PlanarPose, Skill, Task, TaskObject, TaskSpec, WORKSPACE_M, debris_region_radius_m, wrap,
 };

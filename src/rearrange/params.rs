@@ -3,11 +3,12 @@
 //! rolls pushes out with ([`DynamicsChoice`]).
 
 use d3fields_core::FieldParams;
+use d3fields_core::association::AssociationParams;
 use d3fields_core::correspondence::CorrespondenceParams;
 use d3fields_core::keypoints::KeypointParams;
 use d3fields_core::tracking::TrackerParams;
 use d3fields_mppi::{PropNet, RigidProjection};
-use sim_rapier::{PushParams, RenderParams};
+use sim_rapier::{PickPlaceParams, PushParams, RenderParams, SegmenterIds};
 
 use super::error::{RearrangeError, Result};
 use super::planner::PlannerParams;
@@ -101,6 +102,15 @@ pub struct RearrangeParams {
     pub keypoint_bounds_m: ([f32; 3], [f32; 3]),
     /// The debris task's own settings.
     pub debris: DebrisParams,
+    /// Instance ids as a per-view segmenter gives them (`None`: the
+    /// simulator's, the same in every view and frame); the loop then
+    /// associates them across views and keeps them across frames
+    /// ([`super::perception`]).
+    pub segmenter: Option<SegmenterIds>,
+    /// The instance association across views (with `segmenter`).
+    pub association: AssociationParams,
+    /// The pick-and-place tasks' own settings.
+    pub pick_place: PickPlaceTaskParams,
 }
 
 impl RearrangeParams {
@@ -148,6 +158,9 @@ impl Default for RearrangeParams {
             push: PushParams::default(),
             keypoint_bounds_m: ([-0.45, -0.38, 0.0], [0.42, 0.38, 0.2]),
             debris: DebrisParams::default(),
+            segmenter: None,
+            association: AssociationParams::default(),
+            pick_place: PickPlaceTaskParams::default(),
         }
     }
 }
@@ -183,5 +196,57 @@ pub struct DebrisParams {
 impl Default for DebrisParams {
     fn default() -> Self {
         Self { tip_height_m: 0.003, success_fraction: 0.8, anchors: 12, margin_px: 12.0, max_push_m: 0.3 }
+    }
+}
+
+/// Settings of the pick-and-place tasks only ([`RearrangeParams::pick_place`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PickPlaceTaskParams {
+    /// The arm's pick-and-place skill.
+    pub skill: PickPlaceParams,
+    /// At most this many pick-and-places (replaces `push_budget`).
+    pub budget: usize,
+    /// An object is left alone once its own goal cost's RMS error is below
+    /// this, pixels.
+    pub done_rms_px: f32,
+    /// The TCP closes this far below the object's top keypoint, metres.
+    pub grasp_depth_m: f64,
+    /// The object is let go this far above where its support would hold it, metres.
+    pub release_clearance_m: f64,
+    /// A planned place that moves the object less than this and turns it
+    /// less than `min_turn_rad` is not executed: the object is where the
+    /// plan wants it, metres.
+    pub min_move_m: f64,
+    /// See `min_move_m`, radians.
+    pub min_turn_rad: f64,
+    /// Samples per MPPI iteration over the place pose.
+    pub samples: usize,
+    /// MPPI iterations over the place pose.
+    pub iterations: usize,
+    /// Noise of the place pose `(x, y, yaw)`: metres, metres, radians.
+    pub sigma: [f32; 3],
+    /// A place whose support under the footprint varies by more than this
+    /// (the object would rest on another, tilted) is penalised, metres.
+    pub max_support_step_m: f32,
+    /// Success for mugs: upright within this angle, radians.
+    pub upright_within_rad: f64,
+}
+
+impl Default for PickPlaceTaskParams {
+    fn default() -> Self {
+        Self {
+            skill: PickPlaceParams::default(),
+            budget: 6,
+            done_rms_px: 6.0,
+            grasp_depth_m: 0.025,
+            release_clearance_m: 0.004,
+            min_move_m: 0.01,
+            min_turn_rad: 0.05,
+            samples: 256,
+            iterations: 6,
+            sigma: [0.03, 0.03, 0.4],
+            max_support_step_m: 0.012,
+            upright_within_rad: 15f64.to_radians(),
+        }
     }
 }

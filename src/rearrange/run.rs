@@ -9,8 +9,9 @@ use super::episode::run_object_episode;
 use super::error::{RearrangeError, Result};
 use super::goal::GoalView;
 use super::params::RearrangeParams;
+use super::pick_place::run_pick_place_episode;
 use super::report::EpisodeReport;
-use super::task::{Task, TaskSpec};
+use super::task::{Skill, Task, TaskSpec};
 
 /// Runs one rearrangement of `task`. `goal_views` replaces the rendered goal
 /// images (e.g. descriptor maps from a foundation model); `recorder` receives
@@ -27,6 +28,8 @@ pub fn run_episode(
     }
     if task.task == Task::Debris {
         run_debris_episode(task, params, goal_views, recorder)
+    } else if task.task.skill() == Skill::PickPlace {
+        run_pick_place_episode(task, params, goal_views, recorder)
     } else {
         run_object_episode(task, params, goal_views, recorder)
     }

@@ -14,7 +14,7 @@ use std::str::FromStr;
 use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim_rapier::{Category, ObjectSpec, SceneSpec};
+use sim_rapier::{Category, GripperGeometry, ObjectSpec, PadSpec, SceneSpec};
 
 use super::error::{RearrangeError, Result};
 
@@ -30,11 +30,16 @@ pub enum Task {
     /// Two or three objects whose goal is given as two images, each showing a
     /// subset of them.
     Compositional,
+    /// Three shoes picked and placed into the row a goal image of other shoes shows.
+    ShoeRow,
+    /// Two or three mugs placed upright onto pads, one of them starting on a box.
+    MugPads,
 }
 
 impl Task {
     /// Every task, in benchmark order.
-    pub const ALL: [Task; 4] = [Task::PushSingle, Task::PushMulti, Task::Debris, Task::Compositional];
+    pub const ALL: [Task; 6] =
+        [Task::PushSingle, Task::PushMulti, Task::Debris, Task::Compositional, Task::ShoeRow, Task::MugPads];
 
     /// The task's name as the command line spells it.
     pub fn name(self) -> &'static str {
@@ -43,8 +48,27 @@ impl Task {
             Task::PushMulti => "push_multi",
             Task::Debris => "debris",
             Task::Compositional => "compositional",
+            Task::ShoeRow => "shoe_row",
+            Task::MugPads => "mug_pads",
         }
     }
+
+    /// The skill the task's objects are moved with.
+    pub fn skill(self) -> Skill {
+        match self {
+            Task::ShoeRow | Task::MugPads => Skill::PickPlace,
+            _ => Skill::Push,
+        }
+    }
+}
+
+/// How a task moves its objects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Skill {
+    /// Pushes with the rod (or the paddle).
+    Push,
+    /// Pick-and-place with the gripper.
+    PickPlace,
 }
 
 impl fmt::Display for Task {
@@ -58,7 +82,10 @@ impl FromStr for Task {
     fn from_str(s: &str) -> Result<Self> {
         Task::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| RearrangeError::InvalidArgument {
             argument: "task",
-            reason: format!("unknown task `{s}`; expected one of push_single, push_multi, debris, compositional"),
+            reason: format!(
+                "unknown task `{s}`; expected one of {}",
+                Task::ALL.iter().map(|t| t.name()).collect::<Vec<_>>().join(", ")
+            ),
         })
     }
 }
@@ -107,6 +134,16 @@ pub struct TaskObject {
     /// Where it should end (for debris: the centre of the goal region; the
     /// debris "pose" is the pieces' centroid).
     pub goal: PlanarPose,
+    /// The height of what it rests on at the end (0: the table; a pad's
+    /// thickness), metres.
+    pub goal_support_m: f64,
+    /// The task object it starts on (`None`: the table); that object comes
+    /// earlier in [`TaskSpec::objects`].
+    pub start_on: Option<usize>,
+    /// Whether other objects of its category may take its goal instead (the
+    /// goal names a slot, not an instance): success is then judged on the
+    /// best assignment of objects to slots.
+    pub interchangeable: bool,
 }
 
 /// One goal image: a goal scene showing some of the task's objects.
@@ -134,6 +171,8 @@ pub struct TaskSpec {
     pub goal_radius_m: f64,
     /// For [`Task::Debris`]: the number of debris pieces.
     pub debris_count: usize,
+    /// Pads on the table, in the task scene and in every goal scene.
+    pub pads: Vec<PadSpec>,
 }
 
 /// Where object centres start and end, world frame, metres: inside what the
@@ -191,6 +230,9 @@ fn draw_objects(
                         category,
                         start: PlanarPose::new(x, y, yaw),
                         goal: PlanarPose::new(gx, gy, wrap(yaw + turn)),
+                        goal_support_m: 0.0,
+                        start_on: None,
+                        interchangeable: false,
                     });
                     placed = true;
                     break;
@@ -206,6 +248,171 @@ fn draw_objects(
         }
     }
     Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no non-overlapping placement found".into() })
+}
+
+/// Where the pick-and-place tasks put object centres: where the gripper
+/// reaches pointing down at carrying height, metres.
+pub const PICK_PLACE_WORKSPACE_M: [[f64; 2]; 2] = [[-0.30, 0.10], [-0.26, 0.26]];
+
+/// The part of the table the reference camera sees, which every footprint
+/// must stay inside, metres.
+const VISIBLE_TABLE_M: [[f64; 2]; 2] = [[-0.43, 0.34], [-0.29, 0.29]];
+
+/// Half the length and width of a category's top-view footprint at the
+/// largest instance (scale 1.2, aspect 1.15), with 1 cm to spare, metres.
+fn footprint_half_extents_m(category: Category) -> [f64; 2] {
+    match category {
+        Category::Shoe => [0.155, 0.06],
+        Category::Mug => [0.085, 0.06],
+        Category::Box => [0.065, 0.05],
+        Category::TBlock => [0.085, 0.085],
+        Category::Debris => [0.08, 0.08],
+    }
+}
+
+/// An oriented footprint: centre, yaw, half extents.
+type Footprint = ([f64; 2], f64, [f64; 2]);
+
+/// Whether two oriented rectangles overlap (separating axes).
+fn overlap(a: &Footprint, b: &Footprint) -> bool {
+    let axes = |yaw: f64| [[yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]];
+    let d = [b.0[0] - a.0[0], b.0[1] - a.0[1]];
+    let (aa, ba) = (axes(a.1), axes(b.1));
+    let radius = |axes: &[[f64; 2]; 2], h: [f64; 2], n: [f64; 2]| {
+        h[0] * (axes[0][0] * n[0] + axes[0][1] * n[1]).abs() + h[1] * (axes[1][0] * n[0] + axes[1][1] * n[1]).abs()
+    };
+    aa.iter().chain(ba.iter()).all(|n| {
+        let dist = (d[0] * n[0] + d[1] * n[1]).abs();
+        dist <= radius(&aa, a.2, *n) + radius(&ba, b.2, *n)
+    })
+}
+
+/// Whether a footprint's centre lies in the pick-and-place workspace and all
+/// of it on the visible table.
+fn inside_pick_place(f: &Footprint) -> bool {
+    let [[x0, x1], [y0, y1]] = VISIBLE_TABLE_M;
+    let [[cx0, cx1], [cy0, cy1]] = PICK_PLACE_WORKSPACE_M;
+    let (c, s) = (f.1.cos(), f.1.sin());
+    let centre_ok = (cx0..=cx1).contains(&f.0[0]) && (cy0..=cy1).contains(&f.0[1]);
+    centre_ok
+        && [[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]].iter().all(|[u, v]| {
+            let x = f.0[0] + c * u * f.2[0] - s * v * f.2[1];
+            let y = f.0[1] + s * u * f.2[0] + c * v * f.2[1];
+            (x0..=x1).contains(&x) && (y0..=y1).contains(&y)
+        })
+}
+
+/// Draws a start pose for `category` clear of every footprint in `taken`.
+fn draw_free(rng: &mut ChaCha8Rng, category: Category, taken: &[Footprint]) -> Option<Footprint> {
+    let [[x0, x1], [y0, y1]] = PICK_PLACE_WORKSPACE_M;
+    (0..400).find_map(|_| {
+        let f = (
+            [rng.random_range(x0..x1), rng.random_range(y0..y1)],
+            rng.random_range(-PI..PI),
+            footprint_half_extents_m(category),
+        );
+        (inside_pick_place(&f) && taken.iter().all(|t| !overlap(t, &f))).then_some(f)
+    })
+}
+
+/// Three shoes: a goal row of slots side by side (toes one way, 12.5 cm
+/// apart across the row) and start poses clear of the row and of each other.
+fn draw_shoe_row(rng: &mut ChaCha8Rng) -> Result<Vec<TaskObject>> {
+    let n = 3;
+    for _ in 0..500 {
+        let row_yaw: f64 = rng.random_range(-0.3..0.3);
+        let centre = [rng.random_range(-0.28..0.08), rng.random_range(-0.1..0.1)];
+        let across = [-row_yaw.sin(), row_yaw.cos()];
+        let half = footprint_half_extents_m(Category::Shoe);
+        let slots: Vec<Footprint> = (0..n)
+            .map(|k| {
+                let off = 0.125 * (k as f64 - (n - 1) as f64 / 2.0);
+                (
+                    [centre[0] + off * across[0], centre[1] + off * across[1]],
+                    wrap(row_yaw + rng.random_range(-0.1..0.1)),
+                    half,
+                )
+            })
+            .collect();
+        if !slots.iter().all(inside_pick_place) {
+            continue;
+        }
+        let mut taken = slots.clone();
+        let mut objects = Vec::new();
+        for slot in &slots {
+            let Some(start) = draw_free(rng, Category::Shoe, &taken) else { break };
+            taken.push(start);
+            objects.push(TaskObject {
+                category: Category::Shoe,
+                start: PlanarPose::new(start.0[0], start.0[1], start.1),
+                goal: PlanarPose::new(slot.0[0], slot.0[1], slot.1),
+                goal_support_m: 0.0,
+                start_on: None,
+                interchangeable: true,
+            });
+        }
+        if objects.len() == n {
+            return Ok(objects);
+        }
+    }
+    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no shoe row fits the workspace".into() })
+}
+
+/// The mug pads' radius, metres.
+pub const MUG_PAD_RADIUS_M: f64 = 0.06;
+
+/// A box (object 0, whose goal is where it stays) with a mug on it, and
+/// one or two more mugs on the table; a pad for every mug, clear of the
+/// starts.
+fn draw_mug_pads(rng: &mut ChaCha8Rng, mugs: usize) -> Result<(Vec<TaskObject>, Vec<PadSpec>)> {
+    for _ in 0..500 {
+        let Some(b) = draw_free(rng, Category::Box, &[]) else { continue };
+        let mut taken = vec![b];
+        let box_pose = PlanarPose::new(b.0[0], b.0[1], b.1);
+        let mut objects = vec![TaskObject {
+            category: Category::Box,
+            start: box_pose,
+            goal: box_pose,
+            goal_support_m: 0.0,
+            start_on: None,
+            interchangeable: false,
+        }];
+        // The first mug starts on the box, handle turned at random.
+        let mut starts = vec![(b.0, rng.random_range(-PI..PI), Some(0))];
+        for _ in 1..mugs {
+            if let Some(m) = draw_free(rng, Category::Mug, &taken) {
+                taken.push(m);
+                starts.push((m.0, m.1, None));
+            }
+        }
+        let pad_half = [MUG_PAD_RADIUS_M + 0.02; 2];
+        let mut pads = Vec::new();
+        for _ in 0..mugs {
+            if let Some(p) = draw_free(rng, Category::Mug, &taken) {
+                let p = (p.0, 0.0, pad_half);
+                if inside_pick_place(&p) && taken.iter().all(|t| !overlap(t, &p)) {
+                    taken.push(p);
+                    pads.push(p.0);
+                }
+            }
+        }
+        if starts.len() < mugs || pads.len() < mugs {
+            continue;
+        }
+        for ((xy, yaw, on), pad) in starts.into_iter().zip(&pads) {
+            objects.push(TaskObject {
+                category: Category::Mug,
+                start: PlanarPose::new(xy[0], xy[1], yaw),
+                goal: PlanarPose::new(pad[0], pad[1], rng.random_range(-PI..PI)),
+                goal_support_m: PadSpec::at(0.0, 0.0, MUG_PAD_RADIUS_M).height_m,
+                start_on: on,
+                interchangeable: true,
+            });
+        }
+        let pads = pads.iter().map(|p| PadSpec::at(p[0], p[1], MUG_PAD_RADIUS_M)).collect();
+        return Ok((objects, pads));
+    }
+    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no mug-pad layout fits the workspace".into() })
 }
 
 /// The nominal edge of a debris piece at scale 1, metres (the simulator's
@@ -246,6 +453,9 @@ fn draw_debris(rng: &mut ChaCha8Rng, radius_m: f64) -> Result<Vec<TaskObject>> {
                 category: Category::Debris,
                 start: PlanarPose::new(x, y, 0.0),
                 goal: PlanarPose::new(gx, gy, 0.0),
+                goal_support_m: 0.0,
+                start_on: None,
+                interchangeable: false,
             }]);
         }
     }
@@ -306,8 +516,27 @@ impl TaskSpec {
                 let objects = draw_debris(&mut rng, radius)?;
                 (objects, vec![GoalImageSpec { scene_seed: goal_seed, objects: vec![0] }], radius, count)
             }
+            Task::ShoeRow => {
+                let objects = draw_shoe_row(&mut rng)?;
+                let all = (0..objects.len()).collect();
+                (objects, vec![GoalImageSpec { scene_seed: goal_seed, objects: all }], 0.0, 0)
+            }
+            Task::MugPads => {
+                let (objects, pads) = draw_mug_pads(&mut rng, 2 + (seed % 2) as usize)?;
+                let all = (0..objects.len()).collect();
+                let images = vec![GoalImageSpec { scene_seed: goal_seed, objects: all }];
+                return Ok(Self {
+                    task,
+                    seed,
+                    objects,
+                    goal_images: images,
+                    goal_radius_m: 0.0,
+                    debris_count: 0,
+                    pads,
+                });
+            }
         };
-        Ok(Self { task, seed, objects, goal_images, goal_radius_m, debris_count })
+        Ok(Self { task, seed, objects, goal_images, goal_radius_m, debris_count, pads: Vec::new() })
     }
 
     /// The task scene: the objects at their start poses.
@@ -315,9 +544,16 @@ impl TaskSpec {
         let objects = self
             .objects
             .iter()
-            .map(|o| ObjectSpec::at(o.category, o.start.x_m, o.start.y_m, o.start.yaw_rad))
+            .map(|o| {
+                let spec = ObjectSpec::at(o.category, o.start.x_m, o.start.y_m, o.start.yaw_rad);
+                o.start_on.map_or(spec, |k| spec.on(k as u16 + 1))
+            })
             .collect();
         let mut spec = SceneSpec::with_objects(self.seed, objects);
+        spec.pads = self.pads.clone();
+        if self.task.skill() == Skill::PickPlace {
+            spec.gripper = Some(GripperGeometry::default());
+        }
         if self.task == Task::Debris {
             spec.debris_count = Some(self.debris_count);
             spec.pusher_radius_m = DEBRIS_PUSHER_RADIUS_M;
@@ -346,6 +582,6 @@ impl TaskSpec {
                 ObjectSpec::at(o.category, o.goal.x_m, o.goal.y_m, o.goal.yaw_rad)
             })
             .collect();
-        Ok(SceneSpec::with_objects(spec.scene_seed, objects))
+        Ok(SceneSpec { pads: self.pads.clone(), ..SceneSpec::with_objects(spec.scene_seed, objects) })
     }
 }

@@ -3,25 +3,33 @@
 //! how far the tracked keypoints are from where the true poses put them,
 //! and how far the debris pieces are from the goal disc ([`DebrisTruth`]).
 
+use d3fields_core::assignment::assign;
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::Scene;
 
 use super::error::{RearrangeError, Result};
-use super::task::TaskSpec;
+use super::task::{PlanarPose, TaskSpec, wrap};
 
 /// Ground truth of the object tasks: each object's canonical surface points,
 /// and its goal pose.
 pub(super) struct Truth {
     points_in_object: Vec<Vec<Point3<f64>>>,
-    goal_in_world: Vec<Isometry3<f64>>,
+    /// Per object, its goal pose's planar part and support height.
+    goals: Vec<(PlanarPose, f64)>,
+    /// Per object, how high its centre rests above its support, metres.
+    rest_height_m: Vec<f64>,
+    /// Per object, which objects' goals it may take (itself; and, when
+    /// interchangeable, every interchangeable object of its category).
+    may_take: Vec<Vec<usize>>,
 }
 
 impl Truth {
-    /// 100 surface points of each of `task`'s objects, and their goal poses
-    /// at the objects' current heights in `scene`.
+    /// 100 surface points of each of `task`'s objects, their goal poses,
+    /// and the heights they rest at in `scene` (above the table, or above
+    /// the object they start on).
     pub(super) fn new(task: &TaskSpec, scene: &Scene) -> Result<Self> {
         let mut points_in_object = Vec::new();
-        let mut goal_in_world = Vec::new();
+        let mut rest_height_m = Vec::new();
         for (i, object) in task.objects.iter().enumerate() {
             let id = (i + 1) as u16;
             let body = scene.object(id)?.bodies.first().ok_or_else(|| RearrangeError::InvalidArgument {
@@ -30,20 +38,90 @@ impl Truth {
             })?;
             points_in_object.push(body.geometry.surface_points(100, 0));
             let now = scene.pose_in_world(id)?;
-            goal_in_world.push(object.goal.at_height(now.translation.z));
+            let support = match object.start_on {
+                Some(k) => {
+                    let below = scene.object(k as u16 + 1)?.bodies.first().map_or(0.0, |b| b.geometry.half_extents_m.z);
+                    scene.pose_in_world(k as u16 + 1)?.translation.z + below
+                }
+                None => 0.0,
+            };
+            rest_height_m.push(now.translation.z - support);
         }
-        Ok(Self { points_in_object, goal_in_world })
+        let goals = task.objects.iter().map(|o| (o.goal, o.goal_support_m)).collect();
+        let may_take = task
+            .objects
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                (0..task.objects.len())
+                    .filter(|&g| {
+                        let other = &task.objects[g];
+                        g == i || (o.interchangeable && other.interchangeable && other.category == o.category)
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(Self { points_in_object, goals, rest_height_m, may_take })
     }
 
-    /// Per object, the mean distance of its points to their goal positions.
+    /// Object `i`'s goal pose if it takes goal `g`.
+    fn goal_pose(&self, i: usize, g: usize) -> Isometry3<f64> {
+        let (pose, support) = self.goals[g];
+        pose.at_height(support + self.rest_height_m[i])
+    }
+
+    /// The mean distance of object `i`'s points to where goal `g` puts them.
+    fn error_to(&self, scene: &Scene, i: usize, g: usize) -> Result<f64> {
+        let pose = scene.pose_in_world((i + 1) as u16)?;
+        let goal = self.goal_pose(i, g);
+        let points = &self.points_in_object[i];
+        Ok(points.iter().map(|p| (pose * p - goal * p).norm()).sum::<f64>() / points.len().max(1) as f64)
+    }
+
+    /// Per object, the goal it is judged against: itself, or for
+    /// interchangeable objects the best assignment of objects to goals
+    /// (minimum summed error).
+    pub(super) fn assigned_goals(&self, scene: &Scene) -> Result<Vec<usize>> {
+        let n = self.goals.len();
+        let mut costs = vec![f64::INFINITY; n * n];
+        for (i, goals) in self.may_take.iter().enumerate() {
+            for &g in goals {
+                costs[i * n + g] = self.error_to(scene, i, g)?;
+            }
+        }
+        let a = assign(&costs, n, n)?;
+        Ok(a.row_to_column.iter().enumerate().map(|(i, g)| g.unwrap_or(i)).collect())
+    }
+
+    /// Per object, the mean distance of its points to their goal positions
+    /// (for interchangeable objects, under [`Self::assigned_goals`]).
     pub(super) fn errors_m(&self, scene: &Scene) -> Result<Vec<f64>> {
-        self.points_in_object
+        let goals = self.assigned_goals(scene)?;
+        goals.iter().enumerate().map(|(i, &g)| self.error_to(scene, i, g)).collect()
+    }
+
+    /// Per object, its final planar error `(position m, |yaw| rad)` against
+    /// its assigned goal.
+    pub(super) fn planar_errors(&self, scene: &Scene) -> Result<Vec<(f64, f64)>> {
+        let goals = self.assigned_goals(scene)?;
+        goals
             .iter()
-            .zip(&self.goal_in_world)
             .enumerate()
-            .map(|(i, (points, goal))| {
-                let pose = scene.pose_in_world((i + 1) as u16)?;
-                Ok(points.iter().map(|p| (pose * p - goal * p).norm()).sum::<f64>() / points.len().max(1) as f64)
+            .map(|(i, &g)| {
+                let now = PlanarPose::of(&scene.pose_in_world((i + 1) as u16)?);
+                let goal = self.goals[g].0;
+                Ok(((now.x_m - goal.x_m).hypot(now.y_m - goal.y_m), wrap(now.yaw_rad - goal.yaw_rad).abs()))
+            })
+            .collect()
+    }
+
+    /// Per object, its tilt from upright (the angle between its `z` axis and
+    /// the world's), radians.
+    pub(super) fn tilts_rad(&self, scene: &Scene) -> Result<Vec<f64>> {
+        (0..self.goals.len())
+            .map(|i| {
+                let up = scene.pose_in_world((i + 1) as u16)?.rotation * nalgebra::Vector3::z();
+                Ok(up.z.clamp(-1.0, 1.0).acos())
             })
             .collect()
     }

@@ -90,7 +90,7 @@ impl Default for PickPlaceParams {
     fn default() -> Self {
         Self {
             approach_height_m: 0.1,
-            carry_height_m: 0.25,
+            carry_height_m: 0.18,
             speed_m_s: 0.15,
             vertical_speed_m_s: 0.08,
             close_speed_m_s: 0.1,

@@ -683,7 +683,12 @@ fn spawn_object(
         }
         None => {
             let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
-            (yaw, centre, 0.0)
+            // Set on a pad when its centre is over one.
+            let on_pad = spec
+                .pads
+                .iter()
+                .filter(|p| (p.position_xy_m[0] - centre[0]).hypot(p.position_xy_m[1] - centre[1]) <= p.radius_m);
+            (yaw, centre, on_pad.map(|p| p.height_m).fold(0.0, f64::max))
         }
     };
     let material_index = materials.len();

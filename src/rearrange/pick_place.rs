@@ -1,0 +1,354 @@
+//! The rearrangement loop of the pick-and-place tasks.
+//!
+//! 1. Observe ([`super::perception`]: the simulator's ids, or a segmenter's
+//!    associated across views), sample keypoints on every object.
+//! 2. Assign objects to goal instances: for every object and every goal
+//!    instance of its class, the Eq. 7/8 cost of the object's keypoints
+//!    against that instance alone; the minimum-cost assignment
+//!    ([`d3fields_core::assignment`]) decides (objects of a class with no
+//!    goal instance left stay where they are). The goal cost of every object
+//!    is then Eq. 8 against its assigned instance.
+//! 3. Take the object with the largest goal error above `done_rms_px`;
+//!    plan its grasp and its place pose ([`super::placement`]), execute the
+//!    pick-and-place. An unreachable plan is tried once with the gripper
+//!    turned half a turn (the same grasp), then the object is skipped this
+//!    round and counted.
+//! 4. Re-observe: the moved object's keypoints are predicted by the rigid
+//!    motion the plan made, then tracked into the new frame; a track that no
+//!    longer sits on its object is re-detected and the assignment re-solved.
+//! 5. Repeat until every object is done, none can be planned, or the budget
+//!    is spent.
+//!
+//! Success: every object's mean ground-truth keypoint error ≤ `success_m`
+//! against its assigned goal (the best assignment of interchangeable
+//! objects to their slots), and objects whose goal rests on a pad upright
+//! within `upright_within_rad` and centred on it.
+
+use std::time::Instant;
+
+use d3fields_core::assignment::assign;
+use d3fields_core::keypoints::{KeypointParams, Keypoints, sample_keypoints};
+use d3fields_core::record::Recorder;
+use d3fields_core::tracking::Tracker;
+use sim_rapier::{GraspOutcome, PickPlace, Scene, SimError};
+
+use super::error::Result;
+use super::goal::{Goal, GoalView, goal_cost, goal_views_or_rendered, reference_camera};
+use super::log::{log_frame, log_goal_points};
+use super::params::RearrangeParams;
+use super::perception::{Observation, Perception};
+use super::placement::{SupportMap, grasp_from_keypoints, plan_placement};
+use super::report::{EpisodeReport, PushRecord, StopReason};
+use super::task::{MUG_PAD_RADIUS_M, PICK_PLACE_WORKSPACE_M, TaskSpec};
+use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
+
+/// One goal instance a goal view shows: view, label, class.
+#[derive(Debug, Clone, Copy)]
+struct GoalInstance {
+    view: usize,
+    label: u16,
+    class: u32,
+}
+
+/// Runs one pick-and-place rearrangement of `task`; called by
+/// [`super::run_episode`].
+pub(super) fn run_pick_place_episode(
+    task: &TaskSpec,
+    params: &RearrangeParams,
+    goal_views: Option<Vec<GoalView>>,
+    mut recorder: Option<&mut Recorder>,
+) -> Result<EpisodeReport> {
+    let started = Instant::now();
+    let pp = &params.pick_place;
+    let mut scene = Scene::new(&task.scene_spec())?;
+    let reference = reference_camera()?;
+    let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, &params.render)?;
+    let instances = goal_instances(task, &views);
+    let truth = Truth::new(task, &scene)?;
+
+    let (perception, mut obs) = Perception::first(task, &scene, params)?;
+    let n = perception.len();
+    let mut keypoints = (0..n).map(|j| sample(&obs, j, params, 0)).collect::<Result<Vec<_>>>()?;
+    let mut state = concat(&keypoints);
+    let mut plan = GoalPlan::solve(&views, &instances, &keypoints, &perception, params)?;
+    let instance_of_sim = |keypoints: &[Keypoints]| -> Vec<usize> {
+        keypoints
+            .iter()
+            .enumerate()
+            .flat_map(|(j, k)| {
+                std::iter::repeat_n((perception.truth_instance[j] as usize).saturating_sub(1), k.points_in_world.len())
+            })
+            .collect()
+    };
+    let mut sim_of = instance_of_sim(&keypoints);
+    let mut keypoints_in_object = in_object_frames(&scene, &state, &sim_of)?;
+    log_goal_points(&mut recorder, &scene, &goal_points(&plan.all, &state))?;
+    log_frame(&mut recorder, &scene, &obs.views, state.as_chunks::<3>().0)?;
+
+    let reference_before = scene.render(&reference, &params.render)?;
+    let initial_cost = plan.all.cost.cost(state.as_chunks::<3>().0)?;
+    let initial_error_m = truth.error_m(&scene)?;
+    let mut records = Vec::new();
+    let (mut unreachable, mut redetections) = (0usize, 0usize);
+    let mut stop = StopReason::BudgetSpent;
+    let mut skipped = vec![false; n];
+    let mut cost_now = initial_cost;
+    while records.len() < pp.budget {
+        let plan_started = Instant::now();
+        let errors = plan.per_object_rms_px(&state)?;
+        let next = (0..n)
+            .filter(|&j| !skipped[j] && errors[j].is_some_and(|e| e > pp.done_rms_px))
+            .max_by(|&a, &b| errors[a].partial_cmp(&errors[b]).unwrap_or(std::cmp::Ordering::Equal));
+        let Some(j) = next else {
+            // Every object is within `done_rms_px`, or its best plan
+            // promised no improvement (or it could not be planned).
+            stop = if skipped.iter().any(|s| *s) { StopReason::NoImprovement } else { StopReason::GoalReached };
+            break;
+        };
+        let range = offset(&keypoints, j)..offset(&keypoints, j) + keypoints[j].points_in_world.len();
+        let Some(grasp) = grasp_from_keypoints(&keypoints[j].points_in_world, pp) else {
+            skipped[j] = true;
+            continue;
+        };
+        let bounds = [
+            [PICK_PLACE_WORKSPACE_M[0][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[0][1] as f32 + 0.15],
+            [PICK_PLACE_WORKSPACE_M[1][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[1][1] as f32 + 0.15],
+        ];
+        let support = SupportMap::from_observation(&obs, j as u16 + 1, n as u16 + 1, bounds);
+        let goal_j = plan.per_object[j].as_ref().unwrap_or(&plan.all);
+        let seed = params.keypoints.seed ^ ((records.len() as u64 + 1) | (j as u64) << 32);
+        let Some(placement) = plan_placement(&state, range.clone(), &grasp, goal_j, &support, pp, seed)? else {
+            skipped[j] = true;
+            continue;
+        };
+        // A plan that barely moves the object, or is predicted to do no
+        // better than leaving it (the goal cost's floor), is not executed:
+        // the object is done.
+        let cost_j = goal_j.cost.cost(state.as_chunks::<3>().0)?;
+        let u = placement.action;
+        let moves_m = (u[0] as f64 - grasp.tcp_m[0]).hypot(u[1] as f64 - grasp.tcp_m[1]);
+        let small = moves_m < pp.min_move_m && (u[2] as f64).abs() < pp.min_turn_rad;
+        if small || placement.predicted_cost >= (1.0 - params.min_improvement) * cost_j {
+            skipped[j] = true;
+            continue;
+        }
+        let error_before_m = truth.error_m(&scene)?;
+        let mut outcome = None;
+        for turn in [0.0, std::f64::consts::PI] {
+            let pick = PickPlace::new(
+                grasp.tcp_m,
+                grasp.yaw_rad + turn,
+                [u[0] as f64, u[1] as f64, placement.tcp_z_m],
+                grasp.yaw_rad + turn + u[2] as f64,
+            );
+            match scene.execute_pick_place(&pick, &pp.skill) {
+                Ok(report) => {
+                    outcome = Some(report.outcome);
+                    break;
+                }
+                Err(SimError::Unreachable { .. }) => unreachable += 1,
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let planning_s = plan_started.elapsed().as_secs_f64();
+        let Some(outcome) = outcome else {
+            skipped[j] = true;
+            continue;
+        };
+        // Where the plan put the keypoints (a miss leaves them).
+        let mut predicted = state.clone();
+        if matches!(outcome, GraspOutcome::Placed { .. } | GraspOutcome::Dropped { .. }) {
+            let (s, c) = u[2].sin_cos();
+            let dz = (placement.tcp_z_m - grasp.tcp_m[2] - pp.release_clearance_m) as f32;
+            for k in range.clone() {
+                let (dx, dy) = (state[3 * k] - grasp.tcp_m[0] as f32, state[3 * k + 1] - grasp.tcp_m[1] as f32);
+                predicted[3 * k] = c * dx - s * dy + u[0];
+                predicted[3 * k + 1] = s * dx + c * dy + u[1];
+                predicted[3 * k + 2] = state[3 * k + 2] + dz;
+            }
+        }
+        let mut at = 0;
+        for k in keypoints.iter_mut() {
+            let len = k.points_in_world.len();
+            k.points_in_world = predicted[3 * at..3 * (at + len)].chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            at += len;
+        }
+        obs = perception.observe(
+            &scene,
+            params,
+            &keypoints.iter().map(|k| k.points_in_world.clone()).collect::<Vec<_>>(),
+        )?;
+        let mut tracker = Tracker::new(params.tracker);
+        for k in &keypoints {
+            tracker.add(k.clone())?;
+        }
+        tracker.step(&obs.field)?;
+        let mut lost = false;
+        for (i, track) in tracker.tracks().iter().enumerate() {
+            keypoints[i].points_in_world = track.points_in_world.clone();
+            let frac = super::episode::on_instance_fraction(&obs.field, &track.points_in_world, i + 1)?;
+            if frac < params.redetect_below {
+                keypoints[i] = sample(&obs, i, params, 1000 * (records.len() as u64 + 1))?;
+                lost = true;
+            }
+        }
+        state = concat(&keypoints);
+        if lost {
+            redetections += 1;
+            plan = GoalPlan::solve(&views, &instances, &keypoints, &perception, params)?;
+            sim_of = instance_of_sim(&keypoints);
+            keypoints_in_object = in_object_frames(&scene, &state, &sim_of)?;
+        }
+        let tracking_error_m = tracking_error_m(&scene, &state, &sim_of, &keypoints_in_object)?;
+        let cost_after = plan.all.cost.cost(state.as_chunks::<3>().0)?;
+        log_frame(&mut recorder, &scene, &obs.views, state.as_chunks::<3>().0)?;
+        records.push(PushRecord {
+            push: [grasp.tcp_m[0] as f32, grasp.tcp_m[1] as f32, u[0], u[1]],
+            cost_before: cost_now,
+            predicted_cost: placement.predicted_cost,
+            cost_after,
+            error_before_m,
+            error_after_m: truth.error_m(&scene)?,
+            tracking_error_m,
+            redetected: lost,
+            executed: !matches!(outcome, GraspOutcome::Missed),
+            planning_s,
+        });
+        cost_now = cost_after;
+    }
+
+    let per_object = truth.errors_m(&scene)?;
+    let final_error_m = mean(&per_object);
+    let final_planar_error = truth.planar_errors(&scene)?;
+    let tilts = truth.tilts_rad(&scene)?;
+    let goals = truth.assigned_goals(&scene)?;
+    let on_pads = (0..task.objects.len()).all(|i| {
+        let on_pad = task.objects[goals[i]].goal_support_m > 0.0;
+        !on_pad || (tilts[i] <= pp.upright_within_rad && final_planar_error[i].0 <= MUG_PAD_RADIUS_M)
+    });
+    let success = per_object.iter().all(|e| *e <= params.success_m) && on_pads;
+    Ok(EpisodeReport {
+        task: task.task,
+        seed: task.seed,
+        dynamics: "rigid",
+        initial_error_m,
+        final_error_m,
+        final_error_per_object_m: per_object,
+        final_planar_error,
+        redetections,
+        unreachable_attempts: unreachable,
+        success,
+        initial_fraction_inside: None,
+        final_fraction_inside: None,
+        initial_cost,
+        final_cost: cost_now,
+        pushes: records,
+        stop,
+        wall_s: started.elapsed().as_secs_f64(),
+        reference_before,
+        reference_after: scene.render(&reference, &params.render)?,
+        goal_renderings,
+    })
+}
+
+/// Object `j`'s keypoints, sampled on its label in `obs`.
+fn sample(obs: &Observation, j: usize, params: &RearrangeParams, salt: u64) -> Result<Keypoints> {
+    Ok(sample_keypoints(
+        &obs.field,
+        j + 1,
+        params.keypoint_bounds_m,
+        &KeypointParams { seed: params.keypoints.seed + j as u64 + salt, ..params.keypoints },
+    )?)
+}
+
+/// The keypoints concatenated, flattened `N × 3`.
+fn concat(keypoints: &[Keypoints]) -> Vec<f32> {
+    keypoints.iter().flat_map(|k| k.points_in_world.iter().flatten().copied()).collect()
+}
+
+/// Where object `j`'s keypoints start in the concatenation.
+fn offset(keypoints: &[Keypoints], j: usize) -> usize {
+    keypoints[..j].iter().map(|k| k.points_in_world.len()).sum()
+}
+
+/// Every goal instance the views show, with its class (the category of the
+/// task object the view names it for: the goal image's segmenter class).
+fn goal_instances(task: &TaskSpec, views: &[GoalView]) -> Vec<GoalInstance> {
+    views
+        .iter()
+        .enumerate()
+        .flat_map(|(v, view)| {
+            view.objects.iter().filter_map(move |&(label, i)| {
+                task.objects.get(i).map(|o| GoalInstance { view: v, label, class: o.category.code() as u32 })
+            })
+        })
+        .collect()
+}
+
+/// The goal of every object under the assignment of objects to goal instances.
+struct GoalPlan {
+    /// Eq. 8 over every assigned object.
+    all: Goal,
+    /// Per object, its own term (`None`: no goal instance left for it).
+    per_object: Vec<Option<Goal>>,
+}
+
+impl GoalPlan {
+    /// Solves the assignment (see the module documentation) and builds the goals.
+    fn solve(
+        views: &[GoalView],
+        instances: &[GoalInstance],
+        keypoints: &[Keypoints],
+        perception: &Perception,
+        params: &RearrangeParams,
+    ) -> Result<Self> {
+        let state = concat(keypoints);
+        let single = |j: usize, g: &GoalInstance| -> Vec<GoalView> {
+            views
+                .iter()
+                .enumerate()
+                .map(|(v, view)| GoalView {
+                    objects: if v == g.view { vec![(g.label, j)] } else { Vec::new() },
+                    ..view.clone()
+                })
+                .collect()
+        };
+        let (n, m) = (keypoints.len(), instances.len());
+        let mut costs = vec![f64::INFINITY; n * m];
+        for j in 0..n {
+            for (c, g) in instances.iter().enumerate() {
+                if g.class == perception.classes[j] {
+                    let goal = goal_cost(&single(j, g), keypoints, &params.correspondence)?;
+                    costs[j * m + c] = goal.cost.cost(state.as_chunks::<3>().0)? as f64;
+                }
+            }
+        }
+        let assignment = assign(&costs, n, m)?;
+        let mut assigned: Vec<GoalView> = views.iter().map(|v| GoalView { objects: Vec::new(), ..v.clone() }).collect();
+        let mut per_object = Vec::with_capacity(n);
+        for (j, c) in assignment.row_to_column.iter().enumerate() {
+            match c {
+                Some(c) => {
+                    let g = &instances[*c];
+                    assigned[g.view].objects.push((g.label, j));
+                    per_object.push(Some(goal_cost(&single(j, g), keypoints, &params.correspondence)?));
+                }
+                None => per_object.push(None),
+            }
+        }
+        Ok(Self { all: goal_cost(&assigned, keypoints, &params.correspondence)?, per_object })
+    }
+
+    /// Per object, its own goal cost's RMS error, pixels (`None`: no goal).
+    fn per_object_rms_px(&self, state: &[f32]) -> Result<Vec<Option<f32>>> {
+        self.per_object
+            .iter()
+            .map(|g| g.as_ref().map(|g| Ok(g.cost.cost(state.as_chunks::<3>().0)?.max(0.0).sqrt())).transpose())
+            .collect()
+    }
+}
+
+/// The goal points of the constrained keypoints (for the recording).
+fn goal_points(goal: &Goal, state: &[f32]) -> Vec<[f32; 3]> {
+    goal.targets_xy.iter().zip(state.chunks_exact(3)).filter_map(|(g, p)| g.map(|g| [g[0], g[1], p[2]])).collect()
+}

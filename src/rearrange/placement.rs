@@ -1,0 +1,304 @@
+//! Planning a pick-and-place: the grasp from an object's keypoints, the
+//! support under a place pose, and MPPI over the place pose against the goal
+//! cost (Eq. 8).
+//!
+//! **Grasp.** With the object's keypoints `p_i` (world), top height
+//! `z_top = max z_i`: the TCP closes at the centroid (top view) of the
+//! keypoints within 3 cm of the top, `grasp_depth` below `z_top`, with the
+//! tool's `x` along the principal axis of all keypoints' top-view positions,
+//! so the fingers close across the object's narrow side.
+//!
+//! **Dynamics of a grasped object.** It moves rigidly with the gripper: a
+//! place action `u = (x, y, ψ)` (the TCP's place position and its turn about
+//! `z`) maps every keypoint of the object by
+//!
+//! ```text
+//! p'_xy = R(ψ) (p_xy − g_xy) + (x, y),     p'_z = p_z + s(p'_xy) − s₀,
+//! ```
+//!
+//! with `g` the grasp, `s₀` the support height under the object now and
+//! `s(·)` the highest observed surface under the moved footprint (the
+//! [`SupportMap`], built from the views' depth without the object's and the
+//! arm's pixels), so an object can be set onto a pad or another object. The
+//! other objects' keypoints stay.
+//!
+//! **Cost.** Eq. 8 over all keypoints, plus a penalty where the support
+//! under the footprint varies by more than `max_support_step_m` (the object
+//! would rest tilted on something, or inside another object). MPPI samples
+//! `u = u₀ + δ` around the rigid fit `u₀` of the keypoints onto their goal
+//! points (Eq. 7), so the control cost keeps the plan near it.
+
+use d3fields_core::goal_cost::GoalCost;
+use d3fields_mppi::{Bounds, Covariance, FnDynamics, Mppi, MppiParams};
+use nalgebra::{Matrix2, SymmetricEigen, Vector2};
+
+use super::error::Result;
+use super::goal::Goal;
+use super::params::PickPlaceTaskParams;
+use super::perception::Observation;
+
+/// Keypoints within this of the top height choose where the TCP closes, metres.
+const TOP_BAND_M: f32 = 0.03;
+
+/// The lowest TCP height a grasp closes at, metres.
+const MIN_GRASP_HEIGHT_M: f64 = 0.012;
+
+/// The penalty of an uneven support, pixels² per metre of step.
+const SUPPORT_STEP_PENALTY: f32 = 1e6;
+
+/// Where the TCP closes on an object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Grasp {
+    /// TCP position, world, metres.
+    pub(super) tcp_m: [f64; 3],
+    /// The tool `x` axis' yaw, radians.
+    pub(super) yaw_rad: f64,
+}
+
+/// The grasp of an object from its keypoints (see the module documentation).
+pub(super) fn grasp_from_keypoints(points: &[[f32; 3]], params: &PickPlaceTaskParams) -> Option<Grasp> {
+    let z_top = points.iter().map(|p| p[2]).fold(f32::NEG_INFINITY, f32::max);
+    let top: Vec<&[f32; 3]> = points.iter().filter(|p| p[2] >= z_top - TOP_BAND_M).collect();
+    if top.is_empty() || !z_top.is_finite() {
+        return None;
+    }
+    let centre = |set: &[&[f32; 3]]| {
+        let n = set.len() as f64;
+        set.iter().fold(Vector2::zeros(), |acc, p| acc + Vector2::new(p[0] as f64, p[1] as f64)) / n
+    };
+    let c_top = centre(&top);
+    let all: Vec<&[f32; 3]> = points.iter().collect();
+    let c_all = centre(&all);
+    let cov = all.iter().fold(Matrix2::zeros(), |acc, p| {
+        let d = Vector2::new(p[0] as f64, p[1] as f64) - c_all;
+        acc + d * d.transpose()
+    });
+    let eig = SymmetricEigen::new(cov);
+    let major = if eig.eigenvalues[0] >= eig.eigenvalues[1] { 0 } else { 1 };
+    let axis = eig.eigenvectors.column(major);
+    let z = (z_top as f64 - params.grasp_depth_m).max(MIN_GRASP_HEIGHT_M);
+    Some(Grasp { tcp_m: [c_top.x, c_top.y, z], yaw_rad: axis[1].atan2(axis[0]) })
+}
+
+/// The highest observed surface per top-view cell, world frame.
+#[derive(Debug, Clone)]
+pub(super) struct SupportMap {
+    origin_xy_m: [f32; 2],
+    cell_m: f32,
+    cols: usize,
+    rows: usize,
+    /// Per cell, the highest back-projected reading, metres (`0`: the table, or not seen).
+    heights_m: Vec<f32>,
+}
+
+impl SupportMap {
+    /// Cell edge, metres.
+    const CELL_M: f32 = 0.01;
+
+    /// The map over `bounds_xy_m` from every view's readings, leaving out
+    /// pixels labelled `exclude` (the object to move) or `robot`.
+    pub(super) fn from_observation(obs: &Observation, exclude: u16, robot: u16, bounds_xy_m: [[f32; 2]; 2]) -> Self {
+        let cell_m = Self::CELL_M;
+        let cols = (((bounds_xy_m[0][1] - bounds_xy_m[0][0]) / cell_m).ceil().max(1.0)) as usize;
+        let rows = (((bounds_xy_m[1][1] - bounds_xy_m[1][0]) / cell_m).ceil().max(1.0)) as usize;
+        let mut map = Self {
+            origin_xy_m: [bounds_xy_m[0][0], bounds_xy_m[1][0]],
+            cell_m,
+            cols,
+            rows,
+            heights_m: vec![0.0; cols * rows],
+        };
+        for ((view, labels), r) in obs.views.iter().zip(&obs.labels).zip(&obs.renderings) {
+            let camera = view.camera();
+            let k = camera.intrinsics();
+            let to_world = camera.camera_to_world();
+            for (idx, (&z, &l)) in r.depth_m.iter().zip(labels).enumerate() {
+                if !(z.is_finite() && z > 0.0) || l == exclude || l == robot {
+                    continue;
+                }
+                let (u, v, z) = ((idx % r.width) as f64, (idx / r.width) as f64, z as f64);
+                let p = to_world * nalgebra::Vector4::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, 1.0);
+                if let Some(cell) = map.cell(p.x as f32, p.y as f32) {
+                    map.heights_m[cell] = map.heights_m[cell].max(p.z as f32);
+                }
+            }
+        }
+        map
+    }
+
+    fn cell(&self, x: f32, y: f32) -> Option<usize> {
+        let c = ((x - self.origin_xy_m[0]) / self.cell_m).floor();
+        let r = ((y - self.origin_xy_m[1]) / self.cell_m).floor();
+        (c >= 0.0 && r >= 0.0 && (c as usize) < self.cols && (r as usize) < self.rows)
+            .then(|| r as usize * self.cols + c as usize)
+    }
+
+    /// The highest and lowest support under the top-view points `xy`, metres.
+    pub(super) fn under(&self, xy: impl Iterator<Item = [f32; 2]>) -> (f32, f32) {
+        let (mut hi, mut lo) = (f32::NEG_INFINITY, f32::INFINITY);
+        for p in xy {
+            let h = self.cell(p[0], p[1]).map_or(0.0, |c| self.heights_m[c]);
+            hi = hi.max(h);
+            lo = lo.min(h);
+        }
+        if hi.is_finite() { (hi, lo) } else { (0.0, 0.0) }
+    }
+}
+
+/// A planned placement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Placement {
+    /// The TCP's place position `(x, y)` and turn `ψ`.
+    pub(super) action: [f32; 3],
+    /// The TCP's place height, metres.
+    pub(super) tcp_z_m: f64,
+    /// The predicted goal cost after it.
+    pub(super) predicted_cost: f32,
+}
+
+/// Everything that decides where one keypoint set goes under a place action.
+struct Rigid<'a> {
+    range: std::ops::Range<usize>,
+    grasp_xy: [f32; 2],
+    support_now_m: f32,
+    support: &'a SupportMap,
+}
+
+impl Rigid<'_> {
+    /// `next` = `state` with the object's keypoints moved by `u`; returns the
+    /// support step under them.
+    fn apply(&self, state: &[f32], u: [f32; 3], next: &mut [f32]) -> (f32, f32) {
+        next.copy_from_slice(state);
+        let (s, c) = u[2].sin_cos();
+        for k in self.range.clone() {
+            let (dx, dy) = (state[3 * k] - self.grasp_xy[0], state[3 * k + 1] - self.grasp_xy[1]);
+            next[3 * k] = c * dx - s * dy + u[0];
+            next[3 * k + 1] = s * dx + c * dy + u[1];
+        }
+        let (hi, lo) = self.support.under(self.range.clone().map(|k| [next[3 * k], next[3 * k + 1]]));
+        for k in self.range.clone() {
+            next[3 * k + 2] = state[3 * k + 2] + hi - self.support_now_m;
+        }
+        (hi, hi - lo)
+    }
+}
+
+/// Plans where to put object `range` of `state` (concatenated keypoints,
+/// `N × 3`), grasped at `grasp`, under the goal `goal`.
+pub(super) fn plan_placement(
+    state: &[f32],
+    range: std::ops::Range<usize>,
+    grasp: &Grasp,
+    goal: &Goal,
+    support: &SupportMap,
+    params: &PickPlaceTaskParams,
+    seed: u64,
+) -> Result<Option<Placement>> {
+    let points: Vec<[f32; 3]> = range.clone().map(|k| [state[3 * k], state[3 * k + 1], state[3 * k + 2]]).collect();
+    let (support_now_m, _) = support.under(points.iter().map(|p| [p[0], p[1]]));
+    let rigid = Rigid {
+        range: range.clone(),
+        grasp_xy: [grasp.tcp_m[0] as f32, grasp.tcp_m[1] as f32],
+        support_now_m,
+        support,
+    };
+    let Some(u0) = rigid_guess(&points, &goal.targets_xy[range.clone()], rigid.grasp_xy) else {
+        return Ok(None);
+    };
+    let cost_of = |next: &[f32], step: f32| -> f32 {
+        let c = goal.cost.cost(next.as_chunks::<3>().0).unwrap_or(f32::INFINITY);
+        c + SUPPORT_STEP_PENALTY * (step - params.max_support_step_m).max(0.0)
+    };
+    let mut next = vec![0.0f32; state.len()];
+    let (_, step0) = rigid.apply(state, u0, &mut next);
+    let cost0 = cost_of(&next, step0);
+
+    let dynamics = FnDynamics::new(state.len(), 3, |x: &[f32], d: &[f32], out: &mut [f32]| {
+        let u = [u0[0] + d[0], u0[1] + d[1], u0[2] + d[2]];
+        rigid.apply(x, u, out);
+    });
+    let cost = PlaceCost { goal: &goal.cost, rigid: &rigid, u0, state, penalty_step_m: params.max_support_step_m };
+    let sigma = params.sigma;
+    let mppi_params = MppiParams {
+        samples: params.samples,
+        horizon: 1,
+        lambda: (0.05 * cost0).max(1.0),
+        covariance: Covariance::Diagonal(sigma.iter().map(|s| s * s).collect()),
+        bounds: Some(Bounds {
+            lower: vec![-0.15, -0.15, -std::f32::consts::PI],
+            upper: vec![0.15, 0.15, std::f32::consts::PI],
+        }),
+        sample_nominal: true,
+        iterations: params.iterations,
+        seed,
+        ..MppiParams::default()
+    };
+    let mut mppi = Mppi::new(dynamics, cost, mppi_params)?;
+    let delta = mppi.command(state)?.to_vec();
+    let u = [u0[0] + delta[0], u0[1] + delta[1], u0[2] + delta[2]];
+    let (hi, step) = rigid.apply(state, u, &mut next);
+    let cost_u = cost_of(&next, step);
+    let (action, predicted_cost, support_after) = if cost_u <= cost0 {
+        (u, cost_u, hi)
+    } else {
+        let (hi0, _) = rigid.apply(state, u0, &mut next);
+        (u0, cost0, hi0)
+    };
+    let tcp_z_m = grasp.tcp_m[2] + (support_after - support_now_m) as f64 + params.release_clearance_m;
+    Ok(Some(Placement { action, tcp_z_m, predicted_cost }))
+}
+
+/// The cost of one sampled place action: Eq. 8 and the support penalty.
+struct PlaceCost<'a> {
+    goal: &'a GoalCost,
+    rigid: &'a Rigid<'a>,
+    u0: [f32; 3],
+    state: &'a [f32],
+    penalty_step_m: f32,
+}
+
+impl d3fields_mppi::BatchCost for PlaceCost<'_> {
+    fn running(&self, states: &[f32], actions: &[f32], _t: usize, out: &mut [f32]) {
+        let n = self.state.len();
+        let mut scratch = vec![0.0f32; n];
+        for ((o, s), d) in out.iter_mut().zip(states.chunks_exact(n)).zip(actions.chunks_exact(3)) {
+            let u = [self.u0[0] + d[0], self.u0[1] + d[1], self.u0[2] + d[2]];
+            let (_, step) = self.rigid.apply(self.state, u, &mut scratch);
+            let c = self.goal.cost(s.as_chunks::<3>().0).unwrap_or(f32::INFINITY);
+            *o = c + SUPPORT_STEP_PENALTY * (step - self.penalty_step_m).max(0.0);
+        }
+    }
+}
+
+/// The place action that best maps the keypoints onto their goal points in
+/// the top view (a 2D rigid fit about the grasp), if at least 3 keypoints
+/// have one.
+fn rigid_guess(points: &[[f32; 3]], targets: &[Option<[f32; 2]>], grasp_xy: [f32; 2]) -> Option<[f32; 3]> {
+    let pairs: Vec<([f64; 2], [f64; 2])> = points
+        .iter()
+        .zip(targets)
+        .filter_map(|(p, t)| t.map(|t| ([p[0] as f64, p[1] as f64], [t[0] as f64, t[1] as f64])))
+        .collect();
+    if pairs.len() < 3 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (mut mp, mut mq) = ([0.0f64; 2], [0.0f64; 2]);
+    for (p, q) in &pairs {
+        for a in 0..2 {
+            mp[a] += p[a] / n;
+            mq[a] += q[a] / n;
+        }
+    }
+    let (mut sc, mut ss) = (0.0, 0.0);
+    for (p, q) in &pairs {
+        let (a, b) = ([p[0] - mp[0], p[1] - mp[1]], [q[0] - mq[0], q[1] - mq[1]]);
+        sc += a[0] * b[0] + a[1] * b[1];
+        ss += a[0] * b[1] - a[1] * b[0];
+    }
+    let psi = ss.atan2(sc);
+    // The grasp point moves with the object: g' = R(ψ)(g − p̄) + q̄.
+    let (s, c) = psi.sin_cos();
+    let (gx, gy) = (grasp_xy[0] as f64 - mp[0], grasp_xy[1] as f64 - mp[1]);
+    Some([(c * gx - s * gy + mq[0]) as f32, (s * gx + c * gy + mq[1]) as f32, psi as f32])
+}
