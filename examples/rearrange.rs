@@ -13,15 +13,21 @@
 //! - `rearrange.png`: the reference camera before | after | the goal image;
 //! - `metrics.json`: the numbers printed.
 //!
-//! `cargo run --release --example rearrange [-- --task push_single|push_multi|debris|compositional
-//! --seed N --dynamics gnn|sim --budget N --samples N --iterations N --track-every-m M --out DIR --record PATH --no-record]`
+//! `cargo run --release --example rearrange [-- --task push_single|push_multi|debris|compositional|shoe_row|mug_pads
+//! --seed N --dynamics gnn|sim --ids sim|segmenter --budget N --samples N --iterations N --track-every-m M --out DIR
+//! --record PATH --no-record]`
+//!
+//! `--ids segmenter` gives the loop instance ids as a per-view segmenter
+//! would (renumbered per view and frame, small masks dropped); it then
+//! associates them across views and keeps them across frames itself.
+//! `--budget` counts pushes, or pick-and-places for `shoe_row` and `mug_pads`.
 
 use std::error::Error;
 use std::path::PathBuf;
 
 use d3fields::core::record::Recorder;
 use d3fields::rearrange::{DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec, run_episode};
-use d3fields::sim::Rendering;
+use d3fields::sim::{Rendering, SegmenterIds};
 
 struct Args {
     task: Task,
@@ -33,6 +39,7 @@ struct Args {
     track_every_m: Option<f64>,
     out: PathBuf,
     record: Option<PathBuf>,
+    segmenter: bool,
 }
 
 fn parse() -> Result<Args, Box<dyn Error>> {
@@ -46,6 +53,7 @@ fn parse() -> Result<Args, Box<dyn Error>> {
         track_every_m: None,
         out: PathBuf::from("out"),
         record: None,
+        segmenter: false,
     };
     let mut record = Some(None);
     let mut it = std::env::args().skip(1);
@@ -64,6 +72,13 @@ fn parse() -> Result<Args, Box<dyn Error>> {
             "--iterations" => a.iterations = Some(value.parse()?),
             "--track-every-m" => a.track_every_m = Some(value.parse()?),
             "--out" => a.out = PathBuf::from(value),
+            "--ids" => {
+                a.segmenter = match value.as_str() {
+                    "sim" => false,
+                    "segmenter" => true,
+                    other => return Err(format!("--ids: expected sim or segmenter, got `{other}`").into()),
+                }
+            }
             "--record" => record = Some(Some(PathBuf::from(value))),
             other => return Err(format!("unknown flag {other}").into()),
         }
@@ -133,13 +148,27 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
     })
 }
 
-fn main() -> Result<(), Box<dyn Error>> {
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rearrange: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<(), Box<dyn Error>> {
     let args = parse()?;
     std::fs::create_dir_all(&args.out)?;
     let task = TaskSpec::new(args.task, args.seed)?;
     let mut params = RearrangeParams::default().with_dynamics(args.dynamics);
+    if args.segmenter {
+        params.segmenter = Some(SegmenterIds { seed: args.seed, ..SegmenterIds::default() });
+    }
     if let Some(b) = args.budget {
         params.push_budget = b;
+        params.pick_place.budget = b;
     }
     if let Some(k) = args.samples {
         params.planner.samples = k;

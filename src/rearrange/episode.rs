@@ -33,13 +33,15 @@ use sim_rapier::{Push, PushReport, Scene, SimError};
 use super::avoidance::Avoidance;
 use super::error::{RearrangeError, Result};
 use super::goal::{Goal, GoalView, goal_cost, goal_views_or_rendered, reference_camera};
+use super::goal_assignment::{GoalInstance, GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
 use super::model::object_network;
 use super::oracle::SimDynamics;
 use super::params::RearrangeParams;
+use super::perception::Perception;
 use super::planner::{PlannedPush, PlannerParams, plan_push, proposals};
 use super::report::{EpisodeReport, StopReason};
-use super::step::{AfterPush, LoopOutcome, TaskLoop, observe, run_pushes};
+use super::step::{AfterPush, LoopOutcome, TaskLoop, run_pushes};
 use super::task::TaskSpec;
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
 
@@ -56,12 +58,14 @@ pub(super) fn run_object_episode(
     let reference = reference_camera()?;
     let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, &params.render)?;
     let truth = Truth::new(task, &scene)?;
+    let instances = goal_instances(task, &views);
 
     // First frame: keypoints per object.
-    let (field, field_views) = observe(&scene, params)?;
+    let (perception, first) = Perception::first(task, &scene, params)?;
+    let (field, field_views) = (first.field, first.views);
     let mut tracker = Tracker::new(params.tracker);
     let mut keypoints: Vec<Keypoints> = Vec::new();
-    for i in 0..task.objects.len() {
+    for i in 0..perception.len() {
         let kp = sample_keypoints(
             &field,
             i + 1,
@@ -71,10 +75,11 @@ pub(super) fn run_object_episode(
         tracker.add(kp.clone())?;
         keypoints.push(kp);
     }
-    let goal = goal_cost(&views, &keypoints, &params.correspondence)?;
+    let goal = object_goal(&views, &instances, &keypoints, &perception, params)?;
     let instance_of = instance_of_keypoints(&keypoints);
+    let sim_of = perception.simulator_instances(&instance_of);
     let state = tracked_points(&tracker);
-    let keypoints_in_object = in_object_frames(&scene, &state, &instance_of)?;
+    let keypoints_in_object = in_object_frames(&scene, &state, &sim_of)?;
     let goal_points: Vec<[f32; 3]> =
         goal.targets_xy.iter().zip(state.chunks_exact(3)).filter_map(|(g, p)| g.map(|g| [g[0], g[1], p[2]])).collect();
     log_goal_points(&mut recorder, &scene, &goal_points)?;
@@ -94,6 +99,9 @@ pub(super) fn run_object_episode(
         task,
         params,
         views: &views,
+        instances: &instances,
+        perception,
+        sim_of,
         truth,
         net,
         tracker,
@@ -142,6 +150,12 @@ struct ObjectLoop<'a> {
     params: &'a RearrangeParams,
     /// The goal views the keypoints are matched to.
     views: &'a [GoalView],
+    /// The goal instances they show, for the assignment.
+    instances: &'a [GoalInstance],
+    perception: Perception,
+    /// For each keypoint of `state`, the simulator object it is on (for
+    /// judging and for the oracle only).
+    sim_of: Vec<usize>,
     truth: Truth,
     /// The learned network (`None`: the simulator oracle plans).
     net: Option<PropNet>,
@@ -188,7 +202,7 @@ impl TaskLoop for ObjectLoop<'_> {
                     .map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?)))
                     .collect::<Result<Vec<_>>>()?;
                 let oracle =
-                    SimDynamics::new(self.task.scene_spec(), poses, instance_of.clone(), self.params.push.clone());
+                    SimDynamics::new(self.task.scene_spec(), poses, self.sim_of.clone(), self.params.push.clone());
                 plan_push(&oracle, cost, state, instance_of, candidates, avoid, &planner)?
             }
         }))
@@ -199,12 +213,14 @@ impl TaskLoop for ObjectLoop<'_> {
         // inter-frame motions, not a whole push at once.
         let params = self.params;
         let tracker = &mut self.tracker;
+        let perception = &self.perception;
         let mut next_mark = params.track_every_m;
         let mut failure: Option<RearrangeError> = None;
         let pushed = scene.execute_push_observed(push, &params.push, |scene, step| {
             if step.push_progress_m.is_some_and(|s| s >= next_mark) {
                 next_mark += params.track_every_m;
-                let tracked = observe(scene, params).and_then(|(field, _)| Ok(tracker.step(&field)?));
+                let known = tracks_of(tracker);
+                let tracked = perception.observe(scene, params, &known).and_then(|obs| Ok(tracker.step(&obs.field)?));
                 if let Err(e) = tracked {
                     failure = Some(e);
                     return ControlFlow::Break(());
@@ -226,14 +242,15 @@ impl TaskLoop for ObjectLoop<'_> {
         recorder: &mut Option<&mut Recorder>,
     ) -> Result<AfterPush> {
         if !executed {
-            let tracking_error_m = tracking_error_m(scene, &self.state, &self.instance_of, &self.keypoints_in_object)?;
+            let tracking_error_m = tracking_error_m(scene, &self.state, &self.sim_of, &self.keypoints_in_object)?;
             return Ok(AfterPush { tracking_error_m, redetected: false });
         }
         let params = self.params;
-        let (field, field_views) = observe(scene, params)?;
+        let obs = self.perception.observe(scene, params, &tracks_of(&self.tracker))?;
+        let (field, field_views) = (obs.field, obs.views);
         self.tracker.step(&field)?;
         let tracking_error_m =
-            tracking_error_m(scene, &tracked_points(&self.tracker), &self.instance_of, &self.keypoints_in_object)?;
+            tracking_error_m(scene, &tracked_points(&self.tracker), &self.sim_of, &self.keypoints_in_object)?;
         // A track whose keypoints no longer sit on their object's observed
         // surface is lost (a fast turn can leave the tracker's local
         // optimum): sample that object's keypoints afresh and match them to
@@ -261,10 +278,11 @@ impl TaskLoop for ObjectLoop<'_> {
             for k in &self.keypoints {
                 self.tracker.add(k.clone())?;
             }
-            self.goal = goal_cost(self.views, &self.keypoints, &params.correspondence)?;
+            self.goal = object_goal(self.views, self.instances, &self.keypoints, &self.perception, params)?;
             self.instance_of = instance_of_keypoints(&self.keypoints);
+            self.sim_of = self.perception.simulator_instances(&self.instance_of);
             self.learned = learned_dynamics(&self.net, &self.instance_of, params)?;
-            self.keypoints_in_object = in_object_frames(scene, &tracked_points(&self.tracker), &self.instance_of)?;
+            self.keypoints_in_object = in_object_frames(scene, &tracked_points(&self.tracker), &self.sim_of)?;
         }
         self.state = tracked_points(&self.tracker);
         log_frame(recorder, scene, &field_views, self.state.as_chunks::<3>().0)?;
@@ -294,6 +312,28 @@ fn learned_dynamics(
             )
         })
         .transpose()?)
+}
+
+/// The goal of the object tasks: with the simulator's ids, the goal views'
+/// own `(label, object)` pairs; with a segmenter's, the assignment of the
+/// loop's objects to the goal instances ([`GoalPlan`]).
+fn object_goal(
+    views: &[GoalView],
+    instances: &[GoalInstance],
+    keypoints: &[Keypoints],
+    perception: &Perception,
+    params: &RearrangeParams,
+) -> Result<Goal> {
+    if params.segmenter.is_some() {
+        Ok(GoalPlan::solve(views, instances, keypoints, perception, params)?.all)
+    } else {
+        goal_cost(views, keypoints, &params.correspondence)
+    }
+}
+
+/// Each track's keypoints, for keeping ids across frames.
+fn tracks_of(tracker: &Tracker) -> Vec<Vec<[f32; 3]>> {
+    tracker.tracks().iter().map(|t| t.points_in_world.clone()).collect()
 }
 
 /// The tracked keypoints, concatenated over objects, flattened `N × 3`.

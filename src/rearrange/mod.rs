@@ -16,6 +16,7 @@ mod debris;
 mod episode;
 mod error;
 mod goal;
+mod goal_assignment;
 mod hull;
 mod log;
 mod model;

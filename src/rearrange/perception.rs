@@ -13,7 +13,7 @@
 //!    object's keypoints are projected into every view, and where a
 //!    keypoint is visible (its depth within 1.5 cm of the reading) it votes
 //!    for the consensus id under it; consensus instances are matched to
-//!    objects by the minimum-cost assignment on `1 − votes/keypoints`
+//!    objects by the minimum-cost assignment on `1 − votes/(keypoints · views)`
 //!    (only within a class, only with at least one vote); an unmatched
 //!    instance becomes background.
 //!
@@ -92,6 +92,12 @@ impl Perception {
         Ok((perception, observation))
     }
 
+    /// For each entry of `instance_of` (a loop object index), the index of
+    /// the simulator object it is (`instance id − 1`).
+    pub(super) fn simulator_instances(&self, instance_of: &[usize]) -> Vec<usize> {
+        instance_of.iter().map(|&j| self.truth_instance.get(j).map_or(j, |&t| (t as usize).saturating_sub(1))).collect()
+    }
+
     /// The number of objects.
     pub(super) fn len(&self) -> usize {
         self.classes.len()
@@ -134,11 +140,12 @@ impl Perception {
         let costs: Vec<f64> = (0..k_count * n)
             .map(|idx| {
                 let (k, j) = (idx / n, idx % n);
-                let total = tracked.get(j).map_or(0, |t| t.len()).max(1) as f64;
+                // A keypoint votes once per view it is seen in.
+                let total = (tracked.get(j).map_or(0, |t| t.len()) * cameras.len()).max(1) as f64;
                 if votes[idx] == 0 || classes[k] != self.classes[j] {
                     f64::INFINITY
                 } else {
-                    1.0 - votes[idx] as f64 / total
+                    (1.0 - votes[idx] as f64 / total).max(0.0)
                 }
             })
             .collect();

@@ -26,14 +26,14 @@
 
 use std::time::Instant;
 
-use d3fields_core::assignment::assign;
 use d3fields_core::keypoints::{KeypointParams, Keypoints, sample_keypoints};
 use d3fields_core::record::Recorder;
 use d3fields_core::tracking::Tracker;
 use sim_rapier::{GraspOutcome, PickPlace, Scene, SimError};
 
 use super::error::Result;
-use super::goal::{Goal, GoalView, goal_cost, goal_views_or_rendered, reference_camera};
+use super::goal::{Goal, GoalView, goal_views_or_rendered, reference_camera};
+use super::goal_assignment::{GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
 use super::params::RearrangeParams;
 use super::perception::{Observation, Perception};
@@ -41,14 +41,6 @@ use super::placement::{SupportMap, grasp_from_keypoints, plan_placement};
 use super::report::{EpisodeReport, PushRecord, StopReason};
 use super::task::{MUG_PAD_RADIUS_M, PICK_PLACE_WORKSPACE_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
-
-/// One goal instance a goal view shows: view, label, class.
-#[derive(Debug, Clone, Copy)]
-struct GoalInstance {
-    view: usize,
-    label: u16,
-    class: u32,
-}
 
 /// Runs one pick-and-place rearrangement of `task`; called by
 /// [`super::run_episode`].
@@ -269,83 +261,6 @@ fn concat(keypoints: &[Keypoints]) -> Vec<f32> {
 /// Where object `j`'s keypoints start in the concatenation.
 fn offset(keypoints: &[Keypoints], j: usize) -> usize {
     keypoints[..j].iter().map(|k| k.points_in_world.len()).sum()
-}
-
-/// Every goal instance the views show, with its class (the category of the
-/// task object the view names it for: the goal image's segmenter class).
-fn goal_instances(task: &TaskSpec, views: &[GoalView]) -> Vec<GoalInstance> {
-    views
-        .iter()
-        .enumerate()
-        .flat_map(|(v, view)| {
-            view.objects.iter().filter_map(move |&(label, i)| {
-                task.objects.get(i).map(|o| GoalInstance { view: v, label, class: o.category.code() as u32 })
-            })
-        })
-        .collect()
-}
-
-/// The goal of every object under the assignment of objects to goal instances.
-struct GoalPlan {
-    /// Eq. 8 over every assigned object.
-    all: Goal,
-    /// Per object, its own term (`None`: no goal instance left for it).
-    per_object: Vec<Option<Goal>>,
-}
-
-impl GoalPlan {
-    /// Solves the assignment (see the module documentation) and builds the goals.
-    fn solve(
-        views: &[GoalView],
-        instances: &[GoalInstance],
-        keypoints: &[Keypoints],
-        perception: &Perception,
-        params: &RearrangeParams,
-    ) -> Result<Self> {
-        let state = concat(keypoints);
-        let single = |j: usize, g: &GoalInstance| -> Vec<GoalView> {
-            views
-                .iter()
-                .enumerate()
-                .map(|(v, view)| GoalView {
-                    objects: if v == g.view { vec![(g.label, j)] } else { Vec::new() },
-                    ..view.clone()
-                })
-                .collect()
-        };
-        let (n, m) = (keypoints.len(), instances.len());
-        let mut costs = vec![f64::INFINITY; n * m];
-        for j in 0..n {
-            for (c, g) in instances.iter().enumerate() {
-                if g.class == perception.classes[j] {
-                    let goal = goal_cost(&single(j, g), keypoints, &params.correspondence)?;
-                    costs[j * m + c] = goal.cost.cost(state.as_chunks::<3>().0)? as f64;
-                }
-            }
-        }
-        let assignment = assign(&costs, n, m)?;
-        let mut assigned: Vec<GoalView> = views.iter().map(|v| GoalView { objects: Vec::new(), ..v.clone() }).collect();
-        let mut per_object = Vec::with_capacity(n);
-        for (j, c) in assignment.row_to_column.iter().enumerate() {
-            match c {
-                Some(c) => {
-                    let g = &instances[*c];
-                    assigned[g.view].objects.push((g.label, j));
-                    per_object.push(Some(goal_cost(&single(j, g), keypoints, &params.correspondence)?));
-                }
-                None => per_object.push(None),
-            }
-        }
-        Ok(Self { all: goal_cost(&assigned, keypoints, &params.correspondence)?, per_object })
-    }
-
-    /// Per object, its own goal cost's RMS error, pixels (`None`: no goal).
-    fn per_object_rms_px(&self, state: &[f32]) -> Result<Vec<Option<f32>>> {
-        self.per_object
-            .iter()
-            .map(|g| g.as_ref().map(|g| Ok(g.cost.cost(state.as_chunks::<3>().0)?.max(0.0).sqrt())).transpose())
-            .collect()
-    }
 }
 
 /// The goal points of the constrained keypoints (for the recording).
