@@ -5,6 +5,7 @@ use d3fields::rearrange::{
     DynamicsChoice, GoalView, RearrangeParams, Task, TaskSpec, reference_camera as core_reference_camera,
     render_goals as core_render_goals, run_episode,
 };
+use d3fields::sim::SegmenterIds;
 use d3fields_core::record::Recorder;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -161,7 +162,7 @@ fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
 #[pyfunction]
 #[pyo3(signature = (
     task = None, seed = None, dynamics = None, push_budget = None, samples = None, iterations = None, goal_images = None,
-    record = None
+    record = None, ids = None
 ))]
 // One keyword per episode setting a Python caller changes.
 #[allow(clippy::too_many_arguments)]
@@ -175,13 +176,25 @@ pub fn rearrange<'py>(
     iterations: Option<usize>,
     goal_images: Option<&Bound<'py, PyAny>>,
     record: Option<std::path::PathBuf>,
+    ids: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = task_spec(task, seed)?;
     let d = match dynamics {
         Some(name) => RearrangeParams::default().with_dynamics(name.parse::<DynamicsChoice>().to_py()?),
         None => RearrangeParams::default(),
     };
-    let mut params = RearrangeParams { push_budget: push_budget.unwrap_or(d.push_budget), ..d };
+    let segmenter = match ids {
+        None | Some("sim") => None,
+        Some("segmenter") => Some(SegmenterIds { seed: spec.seed, ..SegmenterIds::default() }),
+        Some(other) => {
+            return Err(value_error("ids", &format!("expected \"sim\" or \"segmenter\", got {other:?}")));
+        }
+    };
+    let mut params = RearrangeParams { segmenter, ..d };
+    if let Some(b) = push_budget {
+        params.push_budget = b;
+        params.pick_place.budget = b;
+    }
     if let Some(k) = samples {
         params.planner.samples = k;
     }

@@ -9,8 +9,8 @@ use nalgebra::{Isometry3, Matrix4, Point3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use sim_rapier::{
-    CameraRig, Category, CornerRigParams, DepthNoise, DescriptorParams, ObjectSpec, Push, PushParams, RenderParams,
-    Scene, SceneSpec, centred_intrinsics,
+    CameraRig, Category, CornerRigParams, DepthNoise, DescriptorParams, GraspOutcome, GripperGeometry, ObjectSpec,
+    PickPlace, PickPlaceParams, Push, PushParams, RenderParams, Scene, SceneSpec, centred_intrinsics,
 };
 
 use crate::camera::PyCamera;
@@ -143,7 +143,9 @@ fn flat3<'a>(points: impl Iterator<Item = &'a Point3<f64>>) -> Vec<f64> {
 impl PySim {
     /// A seeded, settled scene.
     #[new]
-    #[pyo3(signature = (seed = None, objects = None, debris_count = None, pusher_radius_m = None, pusher_width_m = None))]
+    #[pyo3(signature = (
+        seed = None, objects = None, debris_count = None, pusher_radius_m = None, pusher_width_m = None, gripper = false
+    ))]
     fn new(
         py: Python<'_>,
         seed: Option<u64>,
@@ -151,12 +153,14 @@ impl PySim {
         debris_count: Option<usize>,
         pusher_radius_m: Option<f64>,
         pusher_width_m: Option<f64>,
+        gripper: bool,
     ) -> PyResult<Self> {
         let d = SceneSpec::default();
         let spec = SceneSpec {
             debris_count,
             pusher_radius_m: pusher_radius_m.unwrap_or(d.pusher_radius_m),
             pusher_width_m: pusher_width_m.unwrap_or(d.pusher_width_m),
+            gripper: gripper.then(GripperGeometry::default),
             ..SceneSpec::with_objects(seed.unwrap_or(d.seed), object_specs(objects)?)
         };
         let scene = compute(py, || Scene::new(&spec))?.to_py()?;
@@ -430,6 +434,45 @@ impl PySim {
         let p = report.planned_tip_path_in_world.len();
         out.set_item("planned_tip_path", convert::owned(py, flat3(report.planned_tip_path_in_world.iter()), &[p, 3])?)?;
         out.set_item("max_tracking_error_m", report.max_push_tracking_error_m)?;
+        out.set_item("steps", report.steps)?;
+        out.set_item("sim_duration_s", report.sim_duration_s)?;
+        out.set_item("planning_wall_s", report.planning_wall_s)?;
+        out.set_item("physics_wall_s", report.physics_wall_s)?;
+        Ok(out)
+    }
+
+    /// Picks with the gripper (a `Sim(gripper=True)`): the TCP (fingertips'
+    /// centre) closes at `grasp` (3,) metres with the tool `x` axis at
+    /// `grasp_yaw_rad` (the fingers close across it), carries, and opens at
+    /// `place` (3,) with yaw `place_yaw_rad`. Returns a dict: `outcome`
+    /// ("placed", "missed" or "dropped"), `instance_id` (None when missed),
+    /// `grasp_opening_m` (None when missed), `steps`, `sim_duration_s`,
+    /// `planning_wall_s`, `physics_wall_s`. Raises `ValueError` (and moves
+    /// nothing) without a gripper, for an unreachable waypoint or bad values.
+    /// Releases the GIL.
+    fn pick_place<'py>(
+        &mut self,
+        py: Python<'py>,
+        grasp: &Bound<'py, PyAny>,
+        grasp_yaw_rad: f64,
+        place: &Bound<'py, PyAny>,
+        place_yaw_rad: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let g = convert::floats64(grasp, "grasp", &[Dim::Is(3)])?;
+        let p = convert::floats64(place, "place", &[Dim::Is(3)])?;
+        let (g, p) = (g.as_slice()?, p.as_slice()?);
+        let pick = PickPlace::new([g[0], g[1], g[2]], grasp_yaw_rad, [p[0], p[1], p[2]], place_yaw_rad);
+        let scene = &mut self.inner;
+        let report = compute(py, || scene.execute_pick_place(&pick, &PickPlaceParams::default()))?.to_py()?;
+        let (outcome, instance_id) = match report.outcome {
+            GraspOutcome::Placed { instance_id } => ("placed", Some(instance_id)),
+            GraspOutcome::Missed => ("missed", None),
+            GraspOutcome::Dropped { instance_id } => ("dropped", Some(instance_id)),
+        };
+        let out = PyDict::new(py);
+        out.set_item("outcome", outcome)?;
+        out.set_item("instance_id", instance_id)?;
+        out.set_item("grasp_opening_m", report.grasp_opening_m)?;
         out.set_item("steps", report.steps)?;
         out.set_item("sim_duration_s", report.sim_duration_s)?;
         out.set_item("planning_wall_s", report.planning_wall_s)?;

@@ -102,6 +102,15 @@ def test_user_goal_descriptors_drive_the_same_run(short_run: dict) -> None:
     assert [p["push"] for p in r["pushes"]] == [p["push"] for p in short_run["pushes"]]
 
 
+def test_a_short_shoe_row_with_segmenter_ids_places_a_shoe() -> None:
+    r = d3fields.rearrange("shoe_row", 0, push_budget=1, ids="segmenter")
+    assert r["task"] == "shoe_row" and r["dynamics"] == "rigid"
+    assert len(r["pushes"]) == 1 and r["pushes"][0]["executed"]
+    # One of three shoes placed: the ground-truth error drops by about a third.
+    assert r["final_error_m"] < 0.8 * r["initial_error_m"]
+    assert r["final_cost"] < r["initial_cost"]
+
+
 def test_errors_name_the_argument() -> None:
     with pytest.raises(ValueError, match="task"):
         d3fields.rearrange("push_everything")
@@ -113,3 +122,5 @@ def test_errors_name_the_argument() -> None:
         d3fields.rearrange("push_single", push_budget=0)
     with pytest.raises(ValueError, match="dynamics"):
         d3fields.rearrange("debris", dynamics="sim")
+    with pytest.raises(ValueError, match="ids"):
+        d3fields.rearrange("shoe_row", ids="oracle")

@@ -276,6 +276,37 @@ def test_unreachable_push_raises_and_moves_nothing() -> None:
     assert s.steps == steps
 
 
+def test_pick_place_carries_a_box_and_misses_on_empty_table() -> None:
+    s = d3fields.Sim(seed=3, objects=[("box", 0.0, 0.0, 0.0)], gripper=True)
+    before = s.pose(1)
+    top = 2.0 * before[2, 3]
+    r = s.pick_place([0.0, 0.0, top - 0.025], 0.0, [0.1, -0.12, top - 0.021], 0.6)
+    assert r["outcome"] == "placed" and r["instance_id"] == 1
+    after = s.pose(1)
+    # The simulator's own pose: at the place position, turned with the gripper, on the table.
+    assert np.hypot(after[0, 3] - 0.1, after[1, 3] + 0.12) < 0.01
+    assert abs(np.arctan2(after[1, 0], after[0, 0]) - 0.6) < 0.05
+    assert abs(after[2, 3] - before[2, 3]) < 0.003
+    assert r["sim_duration_s"] == pytest.approx(r["steps"] * s.dt_s)
+    miss = s.pick_place([-0.2, 0.15, 0.03], 0.0, [-0.2, -0.1, 0.03], 0.0)
+    assert miss["outcome"] == "missed" and miss["instance_id"] is None and miss["grasp_opening_m"] is None
+
+
+def test_pick_place_errors_name_the_problem() -> None:
+    rod = d3fields.Sim(seed=3, objects=["box"])
+    with pytest.raises(ValueError, match="gripper"):
+        rod.pick_place([0.0, 0.0, 0.03], 0.0, [0.1, 0.0, 0.03], 0.0)
+    s = d3fields.Sim(seed=3, objects=["box"], gripper=True)
+    steps = s.steps
+    with pytest.raises(ValueError, match="unreachable"):
+        s.pick_place([0.0, 0.0, 0.03], 0.0, [1.5, 0.0, 0.03], 0.0)
+    assert s.steps == steps
+    with pytest.raises(ValueError, match="grasp"):
+        s.pick_place([0.0, 0.0], 0.0, [0.1, 0.0, 0.03], 0.0)
+    with pytest.raises(ValueError, match="pick"):
+        s.pick_place([0.0, 0.0, float("nan")], 0.0, [0.1, 0.0, 0.03], 0.0)
+
+
 def test_step_advances_the_physics() -> None:
     s = d3fields.Sim(seed=4, objects=["mug"])
     n = s.steps

@@ -561,8 +561,12 @@ class Sim:
         debris_count: Optional[int] = None,
         pusher_radius_m: Optional[float] = ...,
         pusher_width_m: Optional[float] = ...,
+        gripper: bool = False,
     ) -> Self:
         """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...).
+
+        gripper: a parallel-jaw gripper (140 mm stroke) replaces the rod; pushes then use the
+        closed fingers, and pick_place works.
 
         pusher_radius_m: the arm's pusher rod radius in [0.002, 0.08] m.
         pusher_width_m: in (0, 0.3] m, a flat paddle this wide and 2 * pusher_radius_m thick
@@ -640,6 +644,11 @@ class Sim:
         """Executes a push start (2,) -> end (2,); tip_path (K, 3), times_s (K,),
         planned_tip_path (P, 3), max_tracking_error_m, steps, sim_duration_s,
         planning_wall_s, physics_wall_s."""
+    def pick_place(self, grasp: ArrayLike, grasp_yaw_rad: float, place: ArrayLike, place_yaw_rad: float) -> Dict[str, Any]:
+        """With Sim(gripper=True): closes the TCP at grasp (3,) (fingers across the tool x axis at
+        grasp_yaw_rad), carries, opens at place (3,) with place_yaw_rad; outcome ("placed",
+        "missed", "dropped"), instance_id, grasp_opening_m, steps, sim_duration_s,
+        planning_wall_s, physics_wall_s. ValueError (nothing moves) when out of reach."""
     @property
     def joint_positions(self) -> NDArray[np.float64]:
         """(7,) joint angles, radians."""
@@ -908,8 +917,12 @@ def rearrange(
     iterations: Optional[int] = None,
     goal_images: Optional[Sequence[Union[Tuple[GoalImage, Sequence[Tuple[int, int]]], Tuple[GoalImage, Sequence[Tuple[int, int]], Camera]]]] = None,
     record: Optional[_Path] = None,
+    ids: Optional[str] = None,
 ) -> Dict[str, Any]:
-    """The rearrangement loop in the simulator (dynamics "gnn" or "sim"; "debris" with "gnn" only); returns errors (m), debris fractions inside the goal region, costs (px²), re-detections, unreachable attempts, pushes, before/after RGB."""
+    """The rearrangement loop in the simulator (dynamics "gnn" or "sim"; "debris" with "gnn" only; the
+    pick-and-place tasks "shoe_row" and "mug_pads" plan with the grasped object's rigid motion, and
+    push_budget counts their pick-and-places); ids "segmenter" gives per-view, per-frame renumbered
+    instance masks that the loop associates itself (default "sim"); returns errors (m), debris fractions inside the goal region, costs (px²), re-detections, unreachable attempts, pushes, before/after RGB."""
 
 def defaults() -> Dict[str, Dict[str, Any]]:
     """The default of every optional argument shown as ``...``, by callable ("Field", "Field.query", ...) and argument name, from the Rust library."""
