@@ -84,6 +84,7 @@ fn main() -> Result<(), Box<dyn Error>> {
                 }
                 let base = params_for(if dyn_name == "rigid" { "gnn" } else { dyn_name }, budget)?;
                 let mut reports: Vec<EpisodeReport> = Vec::new();
+                let mut failed_to_run = 0usize;
                 for seed in first..first + seeds {
                     let spec = TaskSpec::new(task, seed)?;
                     let params = RearrangeParams { segmenter: segmenter_for(ids, seed)?, ..base.clone() };
@@ -110,10 +111,19 @@ fn main() -> Result<(), Box<dyn Error>> {
                         }));
                             reports.push(r);
                         }
-                        Err(e) => println!("{task} {dyn_name} ids {ids} seed {seed}: error: {e}"),
+                        Err(e) => {
+                            // An episode that stops on an error is a failure, not a missing row.
+                            failed_to_run += 1;
+                            println!("{task} {dyn_name} ids {ids} seed {seed}: error: {e}");
+                            episodes.push(serde_json::json!({
+                                "task": task.name(), "dynamics": dyn_name, "ids": ids, "seed": seed, "success": false,
+                                "error": e.to_string(),
+                            }));
+                        }
                     }
                 }
                 let n = reports.len().max(1) as f64;
+                let attempted = (reports.len() + failed_to_run).max(1) as f64;
                 let errors: Vec<f64> = reports.iter().map(|r| r.final_error_m * 1e3).collect();
                 let inside: Vec<f64> = reports.iter().filter_map(|r| r.final_fraction_inside).collect();
                 let inside = if inside.is_empty() {
@@ -123,8 +133,8 @@ fn main() -> Result<(), Box<dyn Error>> {
                 };
                 let line = format!(
                     "| {task} | {dyn_name} | {ids} | {} | {:.0}% | {:.1} | {:.1} | {inside} | {:.1} | {:.2} |",
-                    reports.len(),
-                    100.0 * reports.iter().filter(|r| r.success).count() as f64 / n,
+                    reports.len() + failed_to_run,
+                    100.0 * reports.iter().filter(|r| r.success).count() as f64 / attempted,
                     percentile(&errors, 0.5),
                     percentile(&errors, 0.9),
                     reports.iter().map(|r| r.pushes_executed() as f64).sum::<f64>() / n,

@@ -43,6 +43,9 @@ const TOP_BAND_M: f32 = 0.03;
 /// The lowest TCP height a grasp closes at, metres.
 const MIN_GRASP_HEIGHT_M: f64 = 0.012;
 
+/// The support is taken this far below an object's lowest keypoint, metres.
+const SUPPORT_BELOW_LOWEST_M: f32 = 0.004;
+
 /// The penalty of an uneven support, pixels² per metre of step.
 const SUPPORT_STEP_PENALTY: f32 = 1e6;
 
@@ -87,7 +90,7 @@ pub(super) struct SupportMap {
     cell_m: f32,
     cols: usize,
     rows: usize,
-    /// Per cell, the highest back-projected reading, metres (`0`: the table, or not seen).
+    /// Per cell, the highest back-projected reading, metres (NaN: not seen).
     heights_m: Vec<f32>,
 }
 
@@ -106,7 +109,7 @@ impl SupportMap {
             cell_m,
             cols,
             rows,
-            heights_m: vec![0.0; cols * rows],
+            heights_m: vec![f32::NAN; cols * rows],
         };
         for ((view, labels), r) in obs.views.iter().zip(&obs.labels).zip(&obs.renderings) {
             let camera = view.camera();
@@ -119,7 +122,8 @@ impl SupportMap {
                 let (u, v, z) = ((idx % r.width) as f64, (idx / r.width) as f64, z as f64);
                 let p = to_world * nalgebra::Vector4::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, 1.0);
                 if let Some(cell) = map.cell(p.x as f32, p.y as f32) {
-                    map.heights_m[cell] = map.heights_m[cell].max(p.z as f32);
+                    let h = &mut map.heights_m[cell];
+                    *h = if h.is_nan() { p.z as f32 } else { h.max(p.z as f32) };
                 }
             }
         }
@@ -133,15 +137,20 @@ impl SupportMap {
             .then(|| r as usize * self.cols + c as usize)
     }
 
-    /// The highest and lowest support under the top-view points `xy`, metres.
+    /// The support under the top-view points `xy` and how uneven it is,
+    /// metres: over the cells seen under them, the 75th percentile of the
+    /// heights (robust to a neighbour's edge pixels falling into a cell) and
+    /// the spread between the 90th and the 10th. Cells nobody saw (under an
+    /// object that hides them) do not count; with none seen, the table.
     pub(super) fn under(&self, xy: impl Iterator<Item = [f32; 2]>) -> (f32, f32) {
-        let (mut hi, mut lo) = (f32::NEG_INFINITY, f32::INFINITY);
-        for p in xy {
-            let h = self.cell(p[0], p[1]).map_or(0.0, |c| self.heights_m[c]);
-            hi = hi.max(h);
-            lo = lo.min(h);
+        let mut seen: Vec<f32> =
+            xy.filter_map(|p| self.cell(p[0], p[1])).map(|c| self.heights_m[c]).filter(|h| !h.is_nan()).collect();
+        if seen.is_empty() {
+            return (0.0, 0.0);
         }
-        if hi.is_finite() { (hi, lo) } else { (0.0, 0.0) }
+        seen.sort_unstable_by(f32::total_cmp);
+        let at = |q: f32| seen[((seen.len() - 1) as f32 * q).round() as usize];
+        (at(0.75).max(0.0), at(0.9) - at(0.1))
     }
 }
 
@@ -195,7 +204,10 @@ pub(super) fn plan_placement(
     seed: u64,
 ) -> Result<Option<Placement>> {
     let points: Vec<[f32; 3]> = range.clone().map(|k| [state[3 * k], state[3 * k + 1], state[3 * k + 2]]).collect();
-    let (support_now_m, _) = support.under(points.iter().map(|p| [p[0], p[1]]));
+    // What the object rests on now: just below its lowest keypoint (the
+    // cells under it are hidden by the object itself).
+    let lowest = points.iter().map(|p| p[2]).fold(f32::INFINITY, f32::min);
+    let support_now_m = (lowest - SUPPORT_BELOW_LOWEST_M).max(0.0);
     let rigid = Rigid {
         range: range.clone(),
         grasp_xy: [grasp.tcp_m[0] as f32, grasp.tcp_m[1] as f32],
@@ -244,7 +256,8 @@ pub(super) fn plan_placement(
         let (hi0, _) = rigid.apply(state, u0, &mut next);
         (u0, cost0, hi0)
     };
-    let tcp_z_m = grasp.tcp_m[2] + (support_after - support_now_m) as f64 + params.release_clearance_m;
+    let tcp_z_m =
+        (grasp.tcp_m[2] + (support_after - support_now_m) as f64 + params.release_clearance_m).max(MIN_GRASP_HEIGHT_M);
     Ok(Some(Placement { action, tcp_z_m, predicted_cost }))
 }
 
