@@ -99,3 +99,84 @@ impl GoalPlan {
             .collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // test code: a panic is a failed test
+
+    use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
+    use sim_rapier::Scene;
+
+    use super::super::goal::{reference_camera, render_goals};
+    use super::super::task::Task;
+    use super::*;
+
+    #[test]
+    fn the_assignment_does_not_depend_on_the_order_of_objects_or_goal_labels() {
+        let task = TaskSpec::new(Task::ShoeRow, 2).unwrap();
+        let params = RearrangeParams::default();
+        let scene = Scene::new(&task.scene_spec()).unwrap();
+        let views: Vec<GoalView> = render_goals(&task, &reference_camera().unwrap(), &params.render)
+            .unwrap()
+            .into_iter()
+            .map(|g| g.view)
+            .collect();
+        let instances = goal_instances(&task, &views);
+        let (perception, obs) = Perception::first(&task, &scene, &params).unwrap();
+        let keypoints: Vec<Keypoints> = (0..perception.len())
+            .map(|j| {
+                let p = KeypointParams { seed: j as u64, ..params.keypoints };
+                sample_keypoints(&obs.field, j + 1, params.keypoint_bounds_m, &p).unwrap()
+            })
+            .collect();
+        // Per object, the goal label its own term matches (read back by
+        // comparing with every single-pair cost), or None without a goal.
+        let chosen = |keypoints: &[Keypoints], instances: &[GoalInstance]| -> Vec<Option<u16>> {
+            let plan = GoalPlan::solve(&views, instances, keypoints, &perception, &params).unwrap();
+            let state: Vec<f32> = keypoints.iter().flat_map(|k| k.points_in_world.iter().flatten().copied()).collect();
+            (0..keypoints.len())
+                .map(|j| {
+                    plan.per_object[j].as_ref().map(|g| {
+                        let own = g.cost.cost(state.as_chunks::<3>().0).unwrap();
+                        instances
+                            .iter()
+                            .find(|inst| {
+                                let single: Vec<GoalView> = views
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(v, view)| GoalView {
+                                        objects: if v == inst.view { vec![(inst.label, j)] } else { Vec::new() },
+                                        ..view.clone()
+                                    })
+                                    .collect();
+                                let c = goal_cost(&single, keypoints, &params.correspondence).unwrap();
+                                c.cost.cost(state.as_chunks::<3>().0).unwrap() == own
+                            })
+                            .map(|inst| inst.label)
+                            .unwrap()
+                    })
+                })
+                .collect()
+        };
+        let forward = chosen(&keypoints, &instances);
+        assert!(forward.iter().all(Option::is_some), "{forward:?}");
+        let mut labels: Vec<u16> = forward.iter().flatten().copied().collect();
+        labels.sort_unstable();
+        assert_eq!(labels, vec![1, 2, 3], "every goal slot taken once");
+        // The objects in reverse order: each keeps its slot.
+        let reversed: Vec<Keypoints> = keypoints.iter().rev().cloned().collect();
+        let mut back = chosen(&reversed, &instances);
+        back.reverse();
+        assert_eq!(back, forward);
+        // The goal instances listed in reverse: the same slots.
+        let instances_reversed: Vec<GoalInstance> = instances.iter().rev().copied().collect();
+        assert_eq!(chosen(&keypoints, &instances_reversed), forward);
+        // One goal slot fewer than objects: a documented partial assignment,
+        // one object without a goal.
+        let fewer = chosen(&keypoints, &instances[..2]);
+        assert_eq!(fewer.iter().filter(|g| g.is_none()).count(), 1, "{fewer:?}");
+        // One object fewer than slots: both keep distinct slots.
+        let two = chosen(&keypoints[..2], &instances);
+        assert!(two.iter().all(Option::is_some) && two[0] != two[1], "{two:?}");
+    }
+}
