@@ -13,15 +13,15 @@ from d3fields.synthetic import Tabletop, corner_cameras
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[Any]) -> Generator[None, Any, None]:
-    """In CI (`CI` set), a skip is a failure unless its reason says it needs
-    torch: everything else the suite needs, `make test` installs."""
+    """In CI (`CI` set), a skip is a failure: everything the suite needs,
+    torch and transformers for the model tests included, `make test`
+    installs (requirements-test.txt)."""
     outcome = yield
     report = outcome.get_result()
     if os.environ.get("CI") and report.skipped and not hasattr(report, "wasxfail"):
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
-        if "torch" not in reason:
-            report.outcome = "failed"
-            report.longrepr = f"skipped in CI, and not for torch: {reason}"
+        report.outcome = "failed"
+        report.longrepr = f"skipped in CI (make test installs everything the suite needs): {reason}"
 
 
 # The golden scene: keep in step with examples/golden.rs.

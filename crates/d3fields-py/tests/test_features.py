@@ -107,20 +107,17 @@ def test_features_feed_a_view() -> None:
 
 
 def test_from_hub_needs_local_paths(tmp_path) -> None:
-    pytest.importorskip("torch", reason="needs torch (the optional extra d3fields[torch])")
+    pytest.importorskip("torch", reason="needs torch (pip install -r crates/d3fields-py/requirements-test.txt)")
     with pytest.raises(FileNotFoundError, match="repo_dir"):
         F.DINOv2Extractor.from_hub(tmp_path / "missing", tmp_path / "w.pth")
     with pytest.raises(FileNotFoundError, match="weights"):
         F.DINOv2Extractor.from_hub(tmp_path, tmp_path / "w.pth")
 
 
-def test_from_hub_without_torch_raises_import_error(tmp_path) -> None:
-    try:
-        import torch  # noqa: F401
+def test_from_hub_without_torch_raises_import_error(tmp_path, monkeypatch) -> None:
+    import sys
 
-        pytest.skip("needs torch to be absent: torch is installed")
-    except ImportError:
-        pass
+    monkeypatch.setitem(sys.modules, "torch", None)  # `import torch` now raises ImportError
     with pytest.raises(ImportError, match="needs torch"):
         F.DINOv2Extractor.from_hub(tmp_path, tmp_path / "w.pth")
 

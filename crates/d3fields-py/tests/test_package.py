@@ -5,7 +5,7 @@ import inspect
 from pathlib import Path
 
 import d3fields
-from d3fields import features, synthetic
+from d3fields import features, models, synthetic
 
 
 def public(module):
@@ -14,7 +14,7 @@ def public(module):
 
 def test_every_public_item_is_documented() -> None:
     missing = []
-    for module in (d3fields, features, synthetic):
+    for module in (d3fields, features, models, synthetic):
         assert module.__doc__, module.__name__
         for obj in public(module):
             if inspect.ismodule(obj) or not (inspect.isclass(obj) or callable(obj)):

@@ -36,6 +36,9 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
   descriptors from your own model if you like.
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
+* :mod:`d3fields.models` — the paper's perception through ``transformers``
+  (the extra ``d3fields[models]``): DINOv2 descriptors, Grounding DINO + SAM
+  instance labels, and the loaders' ``features``/``labels`` callbacks.
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
 * :func:`defaults` — the default of every optional argument (shown as
   ``...`` in the signatures), as the Rust library defines it.
@@ -77,7 +80,7 @@ from ._core import (
     write_point_cloud_ply,
     write_reference_frame,
 )
-from . import features, synthetic
+from . import features, models, synthetic
 
 __all__ = [
     "MAX_VIEWS",
@@ -112,6 +115,7 @@ __all__ = [
     "rearrange",
     "defaults",
     "features",
+    "models",
     "synthetic",
     "__version__",
 ]
