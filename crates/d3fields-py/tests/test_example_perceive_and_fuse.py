@@ -1,6 +1,8 @@
-"""examples/python/fuse_dinov2.py on its synthetic path (no torch, no data
-dir): it writes a reference-layout frame from the simulator, loads it, and
-writes a PCA-coloured mesh PLY that a plain parser reads back."""
+"""examples/python/perceive_and_fuse.py: on its synthetic path (no torch, no
+data dir) it writes a reference-layout frame from the simulator, loads it,
+and writes a PCA-coloured mesh PLY that a plain parser reads back; on a data
+folder it uses the data's bounds; with the three tiny random-weight model
+folders of tiny_models.py it runs DINOv2, Grounding DINO and SAM."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ import numpy as np
 
 import d3fields
 
-SCRIPT = Path(__file__).resolve().parents[3] / "examples" / "python" / "fuse_dinov2.py"
+SCRIPT = Path(__file__).resolve().parents[3] / "examples" / "python" / "perceive_and_fuse.py"
 
 PLY_TYPES = {"float": "<f4", "uchar": "u1", "int": "<i4", "uint": "<u4"}
 
@@ -93,3 +95,33 @@ def test_data_path_defaults_to_the_data_bounds(tmp_path: Path) -> None:
     assert (np.abs(xyz[:, :2]) <= 0.2 + 1e-6).all()
     stdout, capped = run("--max-depth", "0.9")
     assert "bounds (the data)" in stdout and len(capped) > 100
+
+
+def test_with_the_three_tiny_model_folders(tmp_path: Path) -> None:
+    """--dinov2 --detector --sam --prompt with the tests' tiny models: the
+    views get 32-channel DINOv2 descriptors and the detector's instances
+    (box threshold 0, so that the random weights give boxes)."""
+    import pytest
+
+    pytest.importorskip("torch", reason="needs torch and transformers (pip install -r crates/d3fields-py/requirements-test.txt)")
+    import tiny_models
+
+    folders = tiny_models.write_all(tmp_path / "models")
+    out = tmp_path / "mesh.ply"
+    r = subprocess.run(
+        [
+            sys.executable, str(SCRIPT), "--workdir", str(tmp_path / "frame"), "--out", str(out), "--step", "0.01",
+            "--dinov2", str(folders["dinov2"]), "--detector", str(folders["detector"]), "--sam", str(folders["sam"]),
+            "--prompt", "mug", "--prompt", "shoe", "--box-threshold", "0", "--text-threshold", "0",
+        ],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "perception: descriptors Dinov2Features (32 channels), instances GroundedSam ['mug', 'shoe']" in r.stdout
+    v, n_faces = read_ply_vertices(out)
+    assert len(v["x"]) > 1000 and n_faces > len(v["x"])
+    inst, _ = read_ply_vertices(tmp_path / "mesh_instances.ply")
+    assert len(inst["x"]) == len(v["x"])
+    np.testing.assert_array_equal(inst["x"], v["x"])
+    colours = {tuple(c) for c in np.stack([inst["red"], inst["green"], inst["blue"]], axis=1)}
+    assert len(colours) >= 2  # background and at least one instance
