@@ -63,3 +63,14 @@ def plane_view(depth_m: float = 1.0, size: Tuple[int, int] = (12, 16), channels:
 @pytest.fixture()
 def plane() -> d3fields.View:
     return plane_view()
+
+
+@pytest.fixture(scope="session")
+def tiny_model_folders(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The tiny random-weight Dinov2 / Grounding DINO / SAM folders of
+    tiny_models.py, written once per session ({"dinov2", "detector", "sam"})."""
+    pytest.importorskip("torch", reason="needs torch and transformers (pip install -r crates/d3fields-py/requirements-test.txt)")
+    pytest.importorskip("transformers", reason="needs torch and transformers (pip install -r crates/d3fields-py/requirements-test.txt)")
+    import tiny_models
+
+    return tiny_models.write_all(tmp_path_factory.mktemp("models"))

@@ -97,16 +97,11 @@ def test_data_path_defaults_to_the_data_bounds(tmp_path: Path) -> None:
     assert "bounds (the data)" in stdout and len(capped) > 100
 
 
-def test_with_the_three_tiny_model_folders(tmp_path: Path) -> None:
+def test_with_the_three_tiny_model_folders(tmp_path: Path, tiny_model_folders: Dict[str, Path]) -> None:
     """--dinov2 --detector --sam --prompt with the tests' tiny models: the
     views get 32-channel DINOv2 descriptors and the detector's instances
     (box threshold 0, so that the random weights give boxes)."""
-    import pytest
-
-    pytest.importorskip("torch", reason="needs torch and transformers (pip install -r crates/d3fields-py/requirements-test.txt)")
-    import tiny_models
-
-    folders = tiny_models.write_all(tmp_path / "models")
+    folders = tiny_model_folders
     out = tmp_path / "mesh.ply"
     r = subprocess.run(
         [

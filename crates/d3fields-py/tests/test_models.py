@@ -31,15 +31,13 @@ import d3fields  # noqa: E402
 from d3fields import models as M  # noqa: E402
 from d3fields.features import DINOv2Extractor  # noqa: E402
 
-import tiny_models  # noqa: E402
-
 MEAN = np.array([0.485, 0.456, 0.406])
 STD = np.array([0.229, 0.224, 0.225])
 
 
 @pytest.fixture(scope="session")
-def folders(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Path]:
-    return tiny_models.write_all(tmp_path_factory.mktemp("models"))
+def folders(tiny_model_folders: Dict[str, Path]) -> Dict[str, Path]:
+    return tiny_model_folders
 
 
 @pytest.fixture(scope="session")

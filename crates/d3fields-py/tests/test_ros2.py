@@ -277,3 +277,27 @@ def test_bad_messages(rig: Rig, tmp_path: Path) -> None:
         d3fields.Ros2Bag(truncated)
     with pytest.raises(OSError):
         d3fields.Ros2Bag(tmp_path / "missing.mcap")
+
+
+def test_perception_callbacks_on_a_bag(bag_path: Path, tiny_model_folders: Dict[str, Path]) -> None:
+    """d3fields.models.Perception's callbacks on a bag's frames (the tiny
+    random-weight models): DINOv2 grids, the segmenter's per-view labels as
+    the masks, then association into scene instances."""
+    from d3fields import models
+
+    p = models.Perception(
+        features=models.Dinov2Features.from_pretrained(tiny_model_folders["dinov2"]),
+        segmenter=models.GroundedSam.from_pretrained(tiny_model_folders["detector"], tiny_model_folders["sam"], min_area_px=4),
+        prompts=["mug"], box_threshold=0.0, text_threshold=0.0,
+    )
+    bag = d3fields.Ros2Bag(bag_path, world_frame="base_link")
+    _, views = next(iter(bag.frames(features=p.features, labels=p.labels, num_instances=p.num_instances)))
+    assert sorted(p.segmentations) == [0, 1, 2]
+    for i, v in enumerate(views):
+        assert v.grid_shape == (H // 10, W // 10) and v.channels == 32 and v.num_instances == models.MAX_INSTANCES + 1
+        np.testing.assert_array_equal(v.masks, p.segmentations[i].labels)
+    assert any(p.segmentations[i].num_labels > 0 for i in range(3))
+    scene = p.associate(views)
+    assert len({v.num_instances for v in scene}) == 1
+    for v, s in zip(scene, views):
+        np.testing.assert_array_equal(v.masks > 0, s.masks > 0)
