@@ -13,15 +13,15 @@ from d3fields.synthetic import Tabletop, corner_cameras
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[Any]) -> Generator[None, Any, None]:
-    """In CI (`CI` set), a skip is a failure unless its reason says it needs
-    torch: everything else the suite needs, `make test` installs."""
+    """In CI (`CI` set), a skip is a failure: everything the suite needs,
+    torch and transformers for the model tests included, `make test`
+    installs (requirements-test.txt)."""
     outcome = yield
     report = outcome.get_result()
     if os.environ.get("CI") and report.skipped and not hasattr(report, "wasxfail"):
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
-        if "torch" not in reason:
-            report.outcome = "failed"
-            report.longrepr = f"skipped in CI, and not for torch: {reason}"
+        report.outcome = "failed"
+        report.longrepr = f"skipped in CI (make test installs everything the suite needs): {reason}"
 
 
 # The golden scene: keep in step with examples/golden.rs.
@@ -63,3 +63,14 @@ def plane_view(depth_m: float = 1.0, size: Tuple[int, int] = (12, 16), channels:
 @pytest.fixture()
 def plane() -> d3fields.View:
     return plane_view()
+
+
+@pytest.fixture(scope="session")
+def tiny_model_folders(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The tiny random-weight Dinov2 / Grounding DINO / SAM folders of
+    tiny_models.py, written once per session ({"dinov2", "detector", "sam"})."""
+    pytest.importorskip("torch", reason="needs torch and transformers (pip install -r crates/d3fields-py/requirements-test.txt)")
+    pytest.importorskip("transformers", reason="needs torch and transformers (pip install -r crates/d3fields-py/requirements-test.txt)")
+    import tiny_models
+
+    return tiny_models.write_all(tmp_path_factory.mktemp("models"))
