@@ -43,6 +43,8 @@ pub(super) struct GoalPlan {
     pub(super) all: Goal,
     /// Per object, its own term (`None`: no goal instance left for it).
     pub(super) per_object: Vec<Option<Goal>>,
+    /// Per object, the goal view its instance is in (`None`: no goal).
+    pub(super) view_of: Vec<Option<usize>>,
 }
 
 impl GoalPlan {
@@ -78,6 +80,7 @@ impl GoalPlan {
         let assignment = assign(&costs, n, m)?;
         let mut assigned: Vec<GoalView> = views.iter().map(|v| GoalView { objects: Vec::new(), ..v.clone() }).collect();
         let mut per_object = Vec::with_capacity(n);
+        let view_of = assignment.row_to_column.iter().map(|c| c.map(|c| instances[c].view)).collect();
         for (j, c) in assignment.row_to_column.iter().enumerate() {
             match c {
                 Some(c) => {
@@ -88,7 +91,7 @@ impl GoalPlan {
                 None => per_object.push(None),
             }
         }
-        Ok(Self { all: goal_cost(&assigned, keypoints, &params.correspondence)?, per_object })
+        Ok(Self { all: goal_cost(&assigned, keypoints, &params.correspondence)?, per_object, view_of })
     }
 
     /// Per object, its own goal cost's RMS error, pixels (`None`: no goal).

@@ -8,7 +8,9 @@
 //!    ([`d3fields_core::assignment`]) decides (objects of a class with no
 //!    goal instance left stay where they are). The goal cost of every object
 //!    is then Eq. 8 against its assigned instance.
-//! 3. Take the object with the largest goal error above `done_rms_px`;
+//! 3. Take, among the objects of the first goal image that still has one
+//!    (a task given as several images is done image by image), the object
+//!    with the largest goal error above `done_rms_px`;
 //!    plan its grasp and its place pose ([`super::placement`]), execute the
 //!    pick-and-place. An unreachable plan is tried once with the gripper
 //!    turned half a turn (the same grasp), then the object is skipped this
@@ -88,8 +90,14 @@ pub(super) fn run_pick_place_episode(
     while records.len() < pp.budget {
         let plan_started = Instant::now();
         let errors = plan.per_object_rms_px(&state)?;
-        let next = (0..n)
-            .filter(|&j| !skipped[j] && errors[j].is_some_and(|e| e > pp.done_rms_px))
+        // Goal images in order (the desk's second image after its first),
+        // and within one, the object furthest from its goal.
+        let open: Vec<usize> =
+            (0..n).filter(|&j| !skipped[j] && errors[j].is_some_and(|e| e > pp.done_rms_px)).collect();
+        let first_view = open.iter().filter_map(|&j| plan.view_of[j]).min();
+        let next = open
+            .into_iter()
+            .filter(|&j| plan.view_of[j] == first_view)
             .max_by(|&a, &b| errors[a].partial_cmp(&errors[b]).unwrap_or(std::cmp::Ordering::Equal));
         let Some(j) = next else {
             // Every object is within `done_rms_px`, or its best plan

@@ -34,12 +34,22 @@ pub enum Task {
     ShoeRow,
     /// Two or three mugs placed upright onto pads, one of them starting on a box.
     MugPads,
+    /// The office desk: a shoe and a box placed to match one goal image,
+    /// then a mug placed onto its pad by a second image.
+    Desk,
 }
 
 impl Task {
     /// Every task, in benchmark order.
-    pub const ALL: [Task; 6] =
-        [Task::PushSingle, Task::PushMulti, Task::Debris, Task::Compositional, Task::ShoeRow, Task::MugPads];
+    pub const ALL: [Task; 7] = [
+        Task::PushSingle,
+        Task::PushMulti,
+        Task::Debris,
+        Task::Compositional,
+        Task::ShoeRow,
+        Task::MugPads,
+        Task::Desk,
+    ];
 
     /// The task's name as the command line spells it.
     pub fn name(self) -> &'static str {
@@ -50,13 +60,14 @@ impl Task {
             Task::Compositional => "compositional",
             Task::ShoeRow => "shoe_row",
             Task::MugPads => "mug_pads",
+            Task::Desk => "desk",
         }
     }
 
     /// The skill the task's objects are moved with.
     pub fn skill(self) -> Skill {
         match self {
-            Task::ShoeRow | Task::MugPads => Skill::PickPlace,
+            Task::ShoeRow | Task::MugPads | Task::Desk => Skill::PickPlace,
             _ => Skill::Push,
         }
     }
@@ -254,9 +265,9 @@ fn draw_objects(
 /// reaches pointing down at carrying height, metres.
 pub const PICK_PLACE_WORKSPACE_M: [[f64; 2]; 2] = [[-0.30, 0.10], [-0.26, 0.26]];
 
-/// The part of the table the reference camera sees, which every footprint
-/// must stay inside, metres.
-const VISIBLE_TABLE_M: [[f64; 2]; 2] = [[-0.43, 0.34], [-0.29, 0.29]];
+/// The part of the table every footprint must stay inside, metres: what the
+/// reference camera sees, and clear of the parked arm over `x < −0.36`.
+const VISIBLE_TABLE_M: [[f64; 2]; 2] = [[-0.36, 0.34], [-0.29, 0.29]];
 
 /// Half the length and width of a category's top-view footprint at the
 /// largest instance (scale 1.2, aspect 1.15), with 1 cm to spare, metres.
@@ -415,6 +426,50 @@ fn draw_mug_pads(rng: &mut ChaCha8Rng, mugs: usize) -> Result<(Vec<TaskObject>, 
     Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no mug-pad layout fits the workspace".into() })
 }
 
+/// The desk: a shoe, a box and a mug at clear starts; the shoe's and the
+/// box's goals clear of each other and of every start, the mug's on a pad.
+fn draw_desk(rng: &mut ChaCha8Rng) -> Result<(Vec<TaskObject>, Vec<PadSpec>)> {
+    let categories = [Category::Shoe, Category::Box, Category::Mug];
+    for _ in 0..500 {
+        let mut taken: Vec<Footprint> = Vec::new();
+        let mut starts = Vec::new();
+        for &c in &categories {
+            if let Some(f) = draw_free(rng, c, &taken) {
+                taken.push(f);
+                starts.push(f);
+            }
+        }
+        let mut goals = Vec::new();
+        for &c in &categories {
+            if let Some(f) = draw_free(rng, c, &taken) {
+                let f = if c == Category::Mug { (f.0, f.1, [MUG_PAD_RADIUS_M + 0.02; 2]) } else { f };
+                if inside_pick_place(&f) && taken.iter().all(|t| !overlap(t, &f)) {
+                    taken.push(f);
+                    goals.push(f);
+                }
+            }
+        }
+        if starts.len() < 3 || goals.len() < 3 {
+            continue;
+        }
+        let pad = PadSpec::at(goals[2].0[0], goals[2].0[1], MUG_PAD_RADIUS_M);
+        let objects = categories
+            .iter()
+            .zip(starts.iter().zip(&goals))
+            .map(|(&category, (s, g))| TaskObject {
+                category,
+                start: PlanarPose::new(s.0[0], s.0[1], s.1),
+                goal: PlanarPose::new(g.0[0], g.0[1], g.1),
+                goal_support_m: if category == Category::Mug { pad.height_m } else { 0.0 },
+                start_on: None,
+                interchangeable: false,
+            })
+            .collect();
+        return Ok((objects, vec![pad]));
+    }
+    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no desk layout fits the workspace".into() })
+}
+
 /// The nominal edge of a debris piece at scale 1, metres (the simulator's
 /// pieces are 6 mm cubes and balls, scaled by 0.8–1.2).
 pub const DEBRIS_PIECE_M: f64 = 0.006;
@@ -534,6 +589,14 @@ impl TaskSpec {
                     debris_count: 0,
                     pads,
                 });
+            }
+            Task::Desk => {
+                let (objects, pads) = draw_desk(&mut rng)?;
+                let goal_images = vec![
+                    GoalImageSpec { scene_seed: goal_seed, objects: vec![0, 1] },
+                    GoalImageSpec { scene_seed: goal_seed + 1, objects: vec![2] },
+                ];
+                return Ok(Self { task, seed, objects, goal_images, goal_radius_m: 0.0, debris_count: 0, pads });
             }
         };
         Ok(Self { task, seed, objects, goal_images, goal_radius_m, debris_count, pads: Vec::new() })
