@@ -11,34 +11,28 @@
 //!
 //! `cargo run --release --example rearrange_bench [-- --seeds N (20) --first-seed N (0)
 //! --tasks push_single,push_multi,debris,compositional --dynamics gnn,sim --budget N (15) --out DIR (out)]`
+//! (the defaults are `d3fields::rearrange`'s `BENCH_*` and `RearrangeParams`').
 
 use std::error::Error;
-use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use d3fields::rearrange::{EpisodeReport, RearrangeParams, Task, TaskSpec, run_episode};
-
-fn percentile(v: &[f64], q: f64) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(|a, b| a.total_cmp(b));
-    if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
-}
-
-fn params_for(dynamics: &str, budget: usize) -> Result<RearrangeParams, Box<dyn Error>> {
-    Ok(RearrangeParams { push_budget: budget, ..RearrangeParams::default().with_dynamics(dynamics.parse()?) })
-}
+use d3fields::rearrange::{
+    BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_SEEDS, BenchSettings, Task, bench_json, bench_table, bench_units,
+    run_bench_unit,
+};
 
 fn main() -> Result<(), Box<dyn Error>> {
-    let (mut seeds, mut first, mut budget, mut out) = (20u64, 0u64, 15usize, PathBuf::from("out"));
+    let (mut seeds, mut first, mut out) = (BENCH_SEEDS, BENCH_FIRST_SEED, PathBuf::from("out"));
+    let mut settings = BenchSettings::default();
     let mut tasks = Task::ALL.to_vec();
-    let mut dynamics = vec!["gnn".to_string(), "sim".to_string()];
+    let mut dynamics: Vec<String> = BENCH_DYNAMICS.iter().map(|d| d.to_string()).collect();
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
         match flag.as_str() {
             "--seeds" => seeds = value.parse()?,
             "--first-seed" => first = value.parse()?,
-            "--budget" => budget = value.parse()?,
+            "--budget" => settings.push_budget = value.parse()?,
             "--out" => out = PathBuf::from(value),
             "--tasks" => tasks = value.split(',').map(str::parse).collect::<Result<_, _>>()?,
             "--dynamics" => dynamics = value.split(',').map(String::from).collect(),
@@ -46,69 +40,27 @@ fn main() -> Result<(), Box<dyn Error>> {
         }
     }
     std::fs::create_dir_all(&out)?;
-    let mut table = String::from(
-        "| task | dynamics | episodes | success | final error median (mm) | p90 (mm) | debris inside (median) | pushes (mean) | planning per push (s) |\n|---|---|---|---|---|---|---|---|---|\n",
-    );
+    let dynamics: Vec<&str> = dynamics.iter().map(String::as_str).collect();
+    // The units and the formatting are the library's, as on Ray
+    // (`d3fields.distributed.run_benchmark`).
+    let (units, skipped) = bench_units(&tasks, &dynamics, first, seeds)?;
+    for line in &skipped {
+        println!("{line}");
+    }
     let mut episodes = Vec::new();
-    for &task in &tasks {
-        for dyn_name in &dynamics {
-            if task == Task::Debris && dyn_name == "sim" {
-                println!(
-                    "debris sim: skipped (the oracle does not copy debris scenes: one rollout of a 300-piece push takes 1–8 s)"
-                );
-                continue;
+    for unit in &units {
+        match run_bench_unit(unit, &settings) {
+            Ok(summary) => {
+                println!("{}", summary.line());
+                episodes.push(summary);
             }
-            let params = params_for(dyn_name, budget)?;
-            let mut reports: Vec<EpisodeReport> = Vec::new();
-            for seed in first..first + seeds {
-                let spec = TaskSpec::new(task, seed)?;
-                match run_episode(&spec, &params, None, None) {
-                    Ok(r) => {
-                        let inside = match (r.initial_fraction_inside, r.final_fraction_inside) {
-                            (Some(a), Some(b)) => format!(", inside {:.0} % → {:.0} %", 100.0 * a, 100.0 * b),
-                            _ => String::new(),
-                        };
-                        println!(
-                            "{task} {dyn_name} seed {seed}: {} error {:.1} → {:.1} mm{inside}, {} pushes ({} unreachable attempts), {:.1} s",
-                            if r.success { "success" } else { "failure" },
-                            r.initial_error_m * 1e3,
-                            r.final_error_m * 1e3,
-                            r.pushes_executed(),
-                            r.unreachable_attempts,
-                            r.wall_s
-                        );
-                        episodes.push(serde_json::json!({
-                            "task": task.name(), "dynamics": dyn_name, "seed": seed, "success": r.success,
-                            "initial_error_m": r.initial_error_m, "final_error_m": r.final_error_m,
-                            "initial_fraction_inside": r.initial_fraction_inside, "final_fraction_inside": r.final_fraction_inside,
-                            "pushes": r.pushes_executed(), "unreachable_attempts": r.unreachable_attempts, "stop": r.stop.name(), "mean_planning_s": r.mean_planning_s(), "wall_s": r.wall_s,
-                        }));
-                        reports.push(r);
-                    }
-                    Err(e) => println!("{task} {dyn_name} seed {seed}: error: {e}"),
-                }
-            }
-            let n = reports.len().max(1) as f64;
-            let errors: Vec<f64> = reports.iter().map(|r| r.final_error_m * 1e3).collect();
-            let inside: Vec<f64> = reports.iter().filter_map(|r| r.final_fraction_inside).collect();
-            let inside =
-                if inside.is_empty() { "—".to_string() } else { format!("{:.0}%", 100.0 * percentile(&inside, 0.5)) };
-            let line = format!(
-                "| {task} | {dyn_name} | {} | {:.0}% | {:.1} | {:.1} | {inside} | {:.1} | {:.2} |",
-                reports.len(),
-                100.0 * reports.iter().filter(|r| r.success).count() as f64 / n,
-                percentile(&errors, 0.5),
-                percentile(&errors, 0.9),
-                reports.iter().map(|r| r.pushes_executed() as f64).sum::<f64>() / n,
-                reports.iter().map(|r| r.mean_planning_s()).sum::<f64>() / n,
-            );
-            println!("{line}");
-            writeln!(table, "{line}")?;
+            Err(e) => println!("{} {} seed {}: error: {e}", unit.task, unit.dynamics, unit.seed),
         }
     }
+    let table = bench_table(&units, &episodes);
     println!("\n{table}");
     std::fs::write(out.join("rearrange_bench.md"), &table)?;
-    std::fs::write(out.join("rearrange_bench.json"), serde_json::to_string_pretty(&episodes)?)?;
+    std::fs::write(out.join("rearrange_bench.json"), bench_json(&episodes))?;
     println!("wrote {}/rearrange_bench.md, rearrange_bench.json", out.display());
     Ok(())
 }

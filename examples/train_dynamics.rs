@@ -38,7 +38,10 @@
 //! `--seed-base N` [1000], `--test-seed-base N` [900000], `--model PATH`
 //! [crates/d3fields-mppi/assets/push_dynamics.safetensors], `--data-dir PATH`
 //! [target/train_dynamics], `--reuse-data` (load `--data-dir`'s data set
-//! instead of simulating it again), `--no-train` (evaluate the existing
+//! instead of simulating it again), `--data DIR` (train from the shards
+//! `d3fields.distributed.generate_push_data` wrote to DIR,
+//! `push_data::load_shards`, instead of simulating; `--train` is then
+//! ignored), `--no-train` (evaluate the existing
 //! `--model`), `--init PATH` (start training from that model's weights and
 //! configuration, e.g. to fine-tune with `--rollout 5`), `--sensitivity-mm X`
 //! (add a column: the simulator's own spread when each held-out push is
@@ -118,6 +121,7 @@ struct Settings {
     data_dir: PathBuf,
     no_train: bool,
     reuse_data: bool,
+    data: Option<PathBuf>,
     roots: bool,
     pusher_neighbors: usize,
     limit: usize,
@@ -150,13 +154,14 @@ impl Default for Settings {
             batch: 8,
             rollout: 1,
             patience: 10,
-            push_m: 0.10,
-            seed_base: 1000,
+            push_m: push_data::PUSH_LENGTH_M,
+            seed_base: push_data::SEED_BASE,
             test_seed_base: 900_000,
             model: PathBuf::from("crates/d3fields-mppi/assets/push_dynamics.safetensors"),
             data_dir: PathBuf::from("target/train_dynamics"),
             no_train: false,
             reuse_data: false,
+            data: None,
             roots: true,
             pusher_neighbors: 8,
             limit: usize::MAX,
@@ -244,6 +249,7 @@ impl Settings {
                 "--test-seed-base" => s.test_seed_base = parse(&flag, v)?,
                 "--model" => s.model = PathBuf::from(value),
                 "--data-dir" => s.data_dir = PathBuf::from(value),
+                "--data" => s.data = Some(PathBuf::from(value)),
                 "--init" => s.init = Some(PathBuf::from(value)),
                 "--sensitivity-mm" => s.sensitivity_mm = parse(&flag, v)?,
                 "--huber-mm" => s.huber_mm = parse(&flag, v)?,
@@ -309,7 +315,12 @@ fn generate(params: &GenerateParams) -> Result<Vec<PushSample>, AnyError> {
 fn training_data(s: &Settings) -> Result<PushSequences, AnyError> {
     let t_gen = Instant::now();
     let data_path = push_data::data_set_path(&s.data_dir);
-    let data = if s.reuse_data && data_path.exists() {
+    let data = if let Some(dir) = &s.data {
+        let data = push_data::load_shards(dir)?;
+        println!("data: {} sequences from the shards in {}", data.sequences().len(), dir.display());
+        data.save(&data_path)?;
+        data
+    } else if s.reuse_data && data_path.exists() {
         PushSequences::load(&data_path)?
     } else {
         let samples = generate(&s.scenes(s.seed_base, s.train, s.push_m))?;

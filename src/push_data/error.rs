@@ -25,6 +25,14 @@ pub enum PushDataError {
         /// The cause.
         source: std::io::Error,
     },
+    /// Reading an input file or folder failed.
+    #[error("reading {path}: {source}")]
+    Read {
+        /// The file or folder.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
 }
 
 /// `Result` with [`PushDataError`].

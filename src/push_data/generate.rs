@@ -23,6 +23,12 @@ pub const SUBSTEP_M: f64 = 0.02;
 /// The height the pusher nodes are given in the graph (m);
 /// `d3fields_mppi::RolloutParams::default().pusher_height`.
 pub const PUSHER_Z_M: f32 = 0.0;
+/// The seed of scene 0 when none is given (`train_dynamics`' `--seed-base`).
+pub const SEED_BASE: u64 = 1000;
+/// The push length when none is given, metres (`train_dynamics`' `--push-cm`).
+pub const PUSH_LENGTH_M: f64 = 0.10;
+/// Scenes per shard when none is given ([`GenerateParams::shards`]).
+pub const SHARD_SCENES: usize = 16;
 /// Tries at drawing a reachable push before a scene is given up.
 const ATTEMPTS: usize = 6;
 
@@ -116,6 +122,39 @@ impl GenerateParams {
     /// ```
     pub fn debris(seed_base: u64, count: usize, push_length_m: f64) -> Self {
         Self { seed_base, count, push_length_m, categories: vec![Category::Debris] }
+    }
+
+    /// The same scenes cut into shards of `scenes_per_shard` consecutive
+    /// scenes (the last may be shorter): shard `k` starts at scene
+    /// `i0 = k · scenes_per_shard`, with seed `seed_base + i0` and the
+    /// categories turned so that its scene 0 has category
+    /// `categories[i0 % len]`. The shards' samples, concatenated in order,
+    /// are the samples of `self`.
+    ///
+    /// ```
+    /// use d3fields::push_data::GenerateParams;
+    /// use d3fields::sim::Category;
+    /// let shards = GenerateParams::objects(1000, 10, 0.1).shards(4)?;
+    /// assert_eq!(shards.iter().map(|s| (s.seed_base, s.count)).collect::<Vec<_>>(), [(1000, 4), (1004, 4), (1008, 2)]);
+    /// assert_eq!(shards[1].categories[0], Category::Box);
+    /// assert_eq!(shards[2].categories[0], Category::Box);
+    /// # Ok::<(), d3fields::push_data::PushDataError>(())
+    /// ```
+    pub fn shards(&self, scenes_per_shard: usize) -> Result<Vec<GenerateParams>> {
+        self.validate()?;
+        if scenes_per_shard == 0 {
+            return Err(PushDataError::InvalidArgument { argument: "shard_size", reason: "must be at least 1".into() });
+        }
+        let len = self.categories.len();
+        Ok((0..self.count)
+            .step_by(scenes_per_shard)
+            .map(|i0| GenerateParams {
+                seed_base: self.seed_base + i0 as u64,
+                count: scenes_per_shard.min(self.count - i0),
+                push_length_m: self.push_length_m,
+                categories: (0..len).map(|k| self.categories[(i0 + k) % len]).collect(),
+            })
+            .collect())
     }
 
     fn validate(&self) -> Result<()> {

@@ -11,7 +11,10 @@
 //!    seeded) is executed once, continuously, and the keypoints are recorded
 //!    each time the planned tip has travelled another [`SUBSTEP_M`] sub-step.
 //!    Unreachable pushes are redrawn ([`Redraw`]). [`write_data_set`] stores
-//!    the sequences as safetensors with a text [`manifest`].
+//!    the sequences as safetensors with a text [`manifest`]; for many
+//!    machines, [`GenerateParams::shards`] cuts the scenes into shards,
+//!    [`generate_shard`] simulates one to bytes and [`load_shards`] reads a
+//!    folder of them back as one data set.
 //! 2. **Training data** ([`PlanarFilter`]). Sequences in which the object
 //!    tipped, flipped, fell or spun fast are dropped.
 //! 3. **Evaluation** ([`evaluate_category`]). Held-out [`HELD_OUT_PUSH_M`]
@@ -39,8 +42,10 @@ pub use evaluate::{
 };
 pub use filter::PlanarFilter;
 pub use generate::{
-    GenerateParams, GeneratedPushes, KEYPOINTS, OBJECT_CATEGORIES, PUSHER_Z_M, PushSample, Redraw, SUBSTEP_M,
-    ScenePush, generate_push, generate_pushes,
+    GenerateParams, GeneratedPushes, KEYPOINTS, OBJECT_CATEGORIES, PUSH_LENGTH_M, PUSHER_Z_M, PushSample, Redraw,
+    SEED_BASE, SHARD_SCENES, SUBSTEP_M, ScenePush, generate_push, generate_pushes,
 };
 pub use pusher::PusherKind;
-pub use store::{DATA_SET_FILE, MANIFEST_FILE, data_set_path, manifest, write_data_set};
+pub use store::{
+    DATA_SET_FILE, MANIFEST_FILE, data_set_path, generate_shard, load_shards, manifest, shard_file_name, write_data_set,
+};

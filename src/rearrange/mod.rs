@@ -9,9 +9,11 @@
 //! the ground truth of `truth.rs` and the recording of `log.rs`, and report
 //! in the types of `report.rs`. Planning is `planner.rs` (with `hull.rs` and
 //! `avoidance.rs`, and the oracle of `oracle.rs`), goals `goal.rs`, tasks
-//! `task.rs`.
+//! `task.rs`. The success benchmark's work units and its one table and JSON
+//! formatter are `bench.rs`.
 
 mod avoidance;
+mod bench;
 mod debris;
 mod episode;
 mod error;
@@ -29,6 +31,10 @@ mod task;
 mod truth;
 
 pub use avoidance::{Avoidance, UNREACHABLE_RADIUS_M};
+pub use bench::{
+    BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_SEEDS, BENCH_TABLE_HEADER, BENCH_TIMING_KEYS, BenchSettings, BenchUnit,
+    EpisodeSummary, bench_json, bench_row, bench_skip_reason, bench_table, bench_units, run_bench_unit,
+};
 pub use error::{RearrangeError, Result};
 pub use goal::{
     Goal, GoalView, RenderedGoal, goal_cost, goal_region, ray_at_height, reference_camera, region_on_table,

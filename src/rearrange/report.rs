@@ -53,6 +53,15 @@ pub enum StopReason {
 }
 
 impl StopReason {
+    /// Every reason.
+    pub const ALL: [StopReason; 4] =
+        [StopReason::GoalReached, StopReason::NoImprovement, StopReason::BudgetSpent, StopReason::NoProgress];
+
+    /// The reason of [`StopReason::name`] `name`, if there is one.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| r.name() == name)
+    }
+
     /// A short name.
     pub fn name(self) -> &'static str {
         match self {

@@ -5,7 +5,8 @@
 //! same source, so the stub (`_core.pyi`) says `= ...` and a test compares
 //! each binding's behaviour without arguments with these values.
 
-use d3fields::rearrange::{RearrangeParams, Task};
+use d3fields::push_data;
+use d3fields::rearrange::{BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_SEEDS, BenchSettings, RearrangeParams, Task};
 use d3fields_core::association::AssociationParams;
 use d3fields_core::correspondence::CorrespondenceParams;
 use d3fields_core::keypoints::KeypointParams;
@@ -16,7 +17,7 @@ use d3fields_core::tracking::TrackerParams;
 use d3fields_core::{BoundsParams, FieldParams, QueryOutputs};
 use d3fields_mppi::{Covariance, MppiParams, RigidProjection};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 use sim_rapier::{CornerRigParams, SceneSpec};
 
 /// `PushPlanner`'s samples K: fewer than [`MppiParams::default`]'s 500, one
@@ -214,6 +215,22 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let rp = RearrangeParams::default();
     entry!(out, "rearrange", {
         "task" => TASK.name(), "seed" => TASK_SEED, "dynamics" => rp.dynamics.name(), "push_budget" => rp.push_budget,
+    });
+    let tasks = PyTuple::new(out.py(), Task::ALL.iter().map(|t| t.name()))?;
+    let dynamics = PyTuple::new(out.py(), BENCH_DYNAMICS)?;
+    entry!(out, "benchmark_units", {
+        "tasks" => &tasks, "dynamics" => &dynamics, "first_seed" => BENCH_FIRST_SEED, "seeds" => BENCH_SEEDS,
+    });
+    let bench = BenchSettings::default();
+    entry!(out, "rearrange_bench", {
+        "tasks" => &tasks, "dynamics" => &dynamics, "first_seed" => BENCH_FIRST_SEED, "seeds" => BENCH_SEEDS,
+        "push_budget" => bench.push_budget,
+    });
+    entry!(out, "benchmark_episode", { "push_budget" => bench.push_budget });
+    let categories = PyTuple::new(out.py(), push_data::OBJECT_CATEGORIES.iter().map(|c| c.name()))?;
+    entry!(out, "push_data_shards", {
+        "categories" => &categories, "shard_size" => push_data::SHARD_SCENES, "seed_base" => push_data::SEED_BASE,
+        "push_length_m" => push_data::PUSH_LENGTH_M,
     });
     let m = planner_params();
     entry!(out, "PushPlanner", {

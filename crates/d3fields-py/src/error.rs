@@ -16,7 +16,8 @@
 //!   an image write), always with the simulator's message.
 //! * A rearrangement [`d3fields::rearrange::RearrangeError`] is mapped by
 //!   its source (core, planner, simulator as above); an invalid argument
-//!   becomes `ValueError`, a failed output write `OSError`.
+//!   becomes `ValueError`, a failed output write `OSError`; a push-data
+//!   [`d3fields::push_data::PushDataError`] likewise.
 //! * Heavy calls run through [`compute`], which releases the GIL and turns a
 //!   Rust panic (a bug: the core promises not to panic) into `RuntimeError`
 //!   instead of letting it reach Python as a `PanicException`.
@@ -53,6 +54,24 @@ impl<T> ToPyResult<T> for sim_rapier::Result<T> {
 impl<T> ToPyResult<T> for d3fields::rearrange::Result<T> {
     fn to_py(self) -> PyResult<T> {
         self.map_err(rearrange_error)
+    }
+}
+
+impl<T> ToPyResult<T> for d3fields::push_data::Result<T> {
+    fn to_py(self) -> PyResult<T> {
+        self.map_err(push_data_error)
+    }
+}
+
+/// A push-data error, mapped by its source; an invalid argument becomes
+/// `ValueError`, a failed read or write `OSError`.
+pub(crate) fn push_data_error(err: d3fields::push_data::PushDataError) -> PyErr {
+    use d3fields::push_data::PushDataError;
+    match err {
+        PushDataError::Mppi(e) => mppi_error(e),
+        PushDataError::Sim(e) => sim_error(e),
+        e @ PushDataError::InvalidArgument { .. } => PyValueError::new_err(e.to_string()),
+        e @ (PushDataError::Io { .. } | PushDataError::Read { .. }) => PyOSError::new_err(e.to_string()),
     }
 }
 

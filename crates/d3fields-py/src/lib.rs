@@ -4,6 +4,7 @@
 //! the defaults of every optional argument in [`defaults`].
 
 mod association;
+mod bench;
 mod camera;
 mod convert;
 mod correspondence;
@@ -88,5 +89,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rearrange::rearrange_task, m)?)?;
     m.add_function(wrap_pyfunction!(rearrange::render_goals, m)?)?;
     m.add_function(wrap_pyfunction!(rearrange::rearrange, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::rearrange_tasks, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::benchmark_units, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::benchmark_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::benchmark_report, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::rearrange_bench, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::push_data_shards, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::generate_push_shard, m)?)?;
     Ok(())
 }

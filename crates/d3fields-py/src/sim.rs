@@ -50,7 +50,7 @@ pub struct PySim {
 }
 
 /// The category named `name`, or `ValueError` naming `argument`.
-fn category(name: &str, argument: &str) -> PyResult<Category> {
+pub(crate) fn category(name: &str, argument: &str) -> PyResult<Category> {
     Category::ALL.into_iter().find(|c| c.name() == name).ok_or_else(|| {
         let names: Vec<&str> = Category::ALL.iter().map(|c| c.name()).collect();
         value_error(argument, &format!("unknown category {name:?}, expected one of {}", names.join(", ")))

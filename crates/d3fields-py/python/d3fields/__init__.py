@@ -34,6 +34,13 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
   :func:`reference_camera` — the zero-shot rearrangement loop in the
   simulator (goal image → field keypoints → MPPI pushes → Gen3), with goal
   descriptors from your own model if you like.
+* :func:`rearrange_tasks`, :func:`benchmark_units`, :func:`benchmark_episode`,
+  :func:`benchmark_report`, :func:`rearrange_bench` — the success benchmark
+  as plain work units and its one table/JSON formatter;
+  :func:`push_data_shards`, :func:`generate_push_shard` — push data for the
+  dynamics model as shards of bytes.
+* :mod:`d3fields.distributed` — both on Ray (``pip install d3fields[ray]``;
+  ``ray`` is imported only there).
 * :mod:`d3fields.features` — foundation-model feature extractors (DINOv2 via
   torch, if installed).
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
@@ -65,19 +72,26 @@ from ._core import (
     View,
     __version__,
     associate,
+    benchmark_episode,
+    benchmark_report,
+    benchmark_units,
     defaults,
     farthest_point_sampling,
+    generate_push_shard,
     goal_correspondence,
     load_reference_frame,
+    push_data_shards,
     rearrange,
+    rearrange_bench,
     rearrange_task,
+    rearrange_tasks,
     reference_camera,
     render_goals,
     sample_keypoints,
     write_point_cloud_ply,
     write_reference_frame,
 )
-from . import features, synthetic
+from . import distributed, features, synthetic
 
 __all__ = [
     "MAX_VIEWS",
@@ -110,7 +124,15 @@ __all__ = [
     "rearrange_task",
     "render_goals",
     "rearrange",
+    "rearrange_tasks",
+    "benchmark_units",
+    "benchmark_episode",
+    "benchmark_report",
+    "rearrange_bench",
+    "push_data_shards",
+    "generate_push_shard",
     "defaults",
+    "distributed",
     "features",
     "synthetic",
     "__version__",

@@ -913,3 +913,56 @@ def rearrange(
 
 def defaults() -> Dict[str, Dict[str, Any]]:
     """The default of every optional argument shown as ``...``, by callable ("Field", "Field.query", ...) and argument name, from the Rust library."""
+
+def rearrange_tasks() -> List[str]:
+    """Every task of the benchmark, in benchmark order."""
+
+def benchmark_units(
+    tasks: Optional[Sequence[str]] = ...,
+    dynamics: Optional[Sequence[str]] = ...,
+    first_seed: Optional[int] = ...,
+    seeds: Optional[int] = ...,
+) -> Tuple[List[Dict[str, Any]], List[str]]:
+    """The benchmark's episodes ({"task", "seed", "dynamics"}) in rearrange_bench's order, and the pairs skipped."""
+
+def benchmark_episode(
+    task: str,
+    seed: int,
+    dynamics: str,
+    push_budget: Optional[int] = ...,
+    samples: Optional[int] = None,
+    iterations: Optional[int] = None,
+) -> Dict[str, Any]:
+    """One benchmark episode's record (the dict rearrange_bench writes to its JSON)."""
+
+def benchmark_report(units: Sequence[Dict[str, Any]], episodes: Sequence[Dict[str, Any]]) -> Tuple[str, str]:
+    """The benchmark's Markdown table and JSON, in rearrange_bench's format."""
+
+def rearrange_bench(
+    tasks: Optional[Sequence[str]] = ...,
+    dynamics: Optional[Sequence[str]] = ...,
+    first_seed: Optional[int] = ...,
+    seeds: Optional[int] = ...,
+    push_budget: Optional[int] = ...,
+    samples: Optional[int] = None,
+    iterations: Optional[int] = None,
+) -> Tuple[str, str]:
+    """The whole benchmark in this process, one episode after another: (table, JSON)."""
+
+def push_data_shards(
+    sequences: int,
+    categories: Optional[Sequence[str]] = ...,
+    shard_size: Optional[int] = ...,
+    seed_base: Optional[int] = ...,
+    push_length_m: Optional[float] = ...,
+) -> List[Dict[str, Any]]:
+    """Push-data scenes cut into shards ({"name", "categories", "seed_base", "count", "push_length_m"})."""
+
+def generate_push_shard(
+    categories: Sequence[str],
+    seed_base: int,
+    count: int,
+    push_length_m: float,
+    name: Optional[str] = None,
+) -> bytes:
+    """One shard simulated: its data set as safetensors bytes (what train_dynamics --data reads)."""

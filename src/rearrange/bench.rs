@@ -1,0 +1,315 @@
+//! The success benchmark as work units: which episodes to run
+//! ([`bench_units`]), one episode's summary ([`run_bench_unit`],
+//! [`EpisodeSummary`]) and the one formatter of its table and JSON
+//! ([`bench_table`], [`bench_json`]). `examples/rearrange_bench.rs` runs the
+//! units one after another; `d3fields.distributed.run_benchmark` runs the
+//! same units on Ray and formats them with the same functions, so both write
+//! the same bytes (timings aside).
+
+use std::fmt::Write as _;
+
+use super::error::{RearrangeError, Result};
+use super::params::{DynamicsChoice, RearrangeParams};
+use super::report::{EpisodeReport, StopReason};
+use super::run::run_episode;
+use super::task::{Task, TaskSpec};
+
+/// Seeds per task and dynamics when none are given.
+pub const BENCH_SEEDS: u64 = 20;
+/// The first seed when none is given.
+pub const BENCH_FIRST_SEED: u64 = 0;
+/// The dynamics compared when none are given, by name.
+pub const BENCH_DYNAMICS: [&str; 2] = ["gnn", "sim"];
+
+/// The table's header (two lines, each ending in a newline).
+pub const BENCH_TABLE_HEADER: &str = "| task | dynamics | episodes | success | final error median (mm) | p90 (mm) | debris inside (median) | pushes (mean) | planning per push (s) |\n|---|---|---|---|---|---|---|---|---|\n";
+
+/// One episode of the benchmark: a task, a seed and the dynamics' name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BenchUnit {
+    /// The task.
+    pub task: Task,
+    /// Its seed.
+    pub seed: u64,
+    /// `gnn` or `sim`.
+    pub dynamics: &'static str,
+}
+
+/// The settings every unit of a benchmark shares.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BenchSettings {
+    /// Pushes per episode.
+    pub push_budget: usize,
+    /// MPPI samples per iteration, `None`: the dynamics' default.
+    pub samples: Option<usize>,
+    /// MPPI iterations, `None`: the dynamics' default.
+    pub iterations: Option<usize>,
+}
+
+impl Default for BenchSettings {
+    fn default() -> Self {
+        Self { push_budget: RearrangeParams::default().push_budget, samples: None, iterations: None }
+    }
+}
+
+impl BenchSettings {
+    /// The episode settings of `dynamics` (`gnn` or `sim`).
+    pub fn params(&self, dynamics: &str) -> Result<RearrangeParams> {
+        let mut params = RearrangeParams {
+            push_budget: self.push_budget,
+            ..RearrangeParams::default().with_dynamics(dynamics.parse()?)
+        };
+        if let Some(k) = self.samples {
+            params.planner.samples = k;
+        }
+        if let Some(i) = self.iterations {
+            params.planner.iterations = i;
+        }
+        Ok(params)
+    }
+}
+
+/// Why a (task, dynamics) pair is not run, if it is not: the oracle does not
+/// copy debris scenes.
+pub fn bench_skip_reason(task: Task, dynamics: &str) -> Option<&'static str> {
+    (task == Task::Debris && dynamics == "sim")
+        .then_some("the oracle does not copy debris scenes: one rollout of a 300-piece push takes 1–8 s")
+}
+
+/// The benchmark's episodes in order: per task, per dynamics, seeds
+/// `first_seed ..first_seed + seeds`; pairs [`bench_skip_reason`] names are
+/// left out, and returned as `"task dynamics: skipped (reason)"` lines.
+pub fn bench_units(
+    tasks: &[Task],
+    dynamics: &[&str],
+    first_seed: u64,
+    seeds: u64,
+) -> Result<(Vec<BenchUnit>, Vec<String>)> {
+    let end = first_seed.checked_add(seeds).ok_or_else(|| RearrangeError::InvalidArgument {
+        argument: "seeds",
+        reason: format!("first seed {first_seed} + {seeds} overflows u64"),
+    })?;
+    let mut units = Vec::new();
+    let mut skipped = Vec::new();
+    for &task in tasks {
+        for &name in dynamics {
+            // One spelling per dynamics: the parsed choice's name.
+            let name = name.parse::<DynamicsChoice>()?.name();
+            if let Some(reason) = bench_skip_reason(task, name) {
+                skipped.push(format!("{task} {name}: skipped ({reason})"));
+                continue;
+            }
+            units.extend((first_seed..end).map(|seed| BenchUnit { task, seed, dynamics: name }));
+        }
+    }
+    Ok((units, skipped))
+}
+
+/// What the benchmark keeps of an episode (one JSON record).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSummary {
+    /// The task.
+    pub task: Task,
+    /// `gnn` or `sim`.
+    pub dynamics: &'static str,
+    /// Its seed.
+    pub seed: u64,
+    /// [`EpisodeReport::success`].
+    pub success: bool,
+    /// [`EpisodeReport::initial_error_m`].
+    pub initial_error_m: f64,
+    /// [`EpisodeReport::final_error_m`].
+    pub final_error_m: f64,
+    /// [`EpisodeReport::initial_fraction_inside`].
+    pub initial_fraction_inside: Option<f64>,
+    /// [`EpisodeReport::final_fraction_inside`].
+    pub final_fraction_inside: Option<f64>,
+    /// [`EpisodeReport::pushes_executed`].
+    pub pushes: usize,
+    /// [`EpisodeReport::unreachable_attempts`].
+    pub unreachable_attempts: usize,
+    /// [`EpisodeReport::stop`].
+    pub stop: StopReason,
+    /// [`EpisodeReport::mean_planning_s`] (a timing).
+    pub mean_planning_s: f64,
+    /// [`EpisodeReport::wall_s`] (a timing).
+    pub wall_s: f64,
+}
+
+/// The JSON keys of an [`EpisodeSummary`] that are timings.
+pub const BENCH_TIMING_KEYS: [&str; 2] = ["mean_planning_s", "wall_s"];
+
+impl EpisodeSummary {
+    /// The summary of `report`.
+    pub fn of(report: &EpisodeReport) -> Self {
+        Self {
+            task: report.task,
+            dynamics: report.dynamics,
+            seed: report.seed,
+            success: report.success,
+            initial_error_m: report.initial_error_m,
+            final_error_m: report.final_error_m,
+            initial_fraction_inside: report.initial_fraction_inside,
+            final_fraction_inside: report.final_fraction_inside,
+            pushes: report.pushes_executed(),
+            unreachable_attempts: report.unreachable_attempts,
+            stop: report.stop,
+            mean_planning_s: report.mean_planning_s(),
+            wall_s: report.wall_s,
+        }
+    }
+
+    /// The progress line the benchmark prints for the episode.
+    pub fn line(&self) -> String {
+        let inside = match (self.initial_fraction_inside, self.final_fraction_inside) {
+            (Some(a), Some(b)) => format!(", inside {:.0} % → {:.0} %", 100.0 * a, 100.0 * b),
+            _ => String::new(),
+        };
+        format!(
+            "{} {} seed {}: {} error {:.1} → {:.1} mm{inside}, {} pushes ({} unreachable attempts), {:.1} s",
+            self.task,
+            self.dynamics,
+            self.seed,
+            if self.success { "success" } else { "failure" },
+            self.initial_error_m * 1e3,
+            self.final_error_m * 1e3,
+            self.pushes,
+            self.unreachable_attempts,
+            self.wall_s
+        )
+    }
+
+    /// The episode's JSON record (keys sorted).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "task": self.task.name(), "dynamics": self.dynamics, "seed": self.seed, "success": self.success,
+            "initial_error_m": self.initial_error_m, "final_error_m": self.final_error_m,
+            "initial_fraction_inside": self.initial_fraction_inside, "final_fraction_inside": self.final_fraction_inside,
+            "pushes": self.pushes, "unreachable_attempts": self.unreachable_attempts, "stop": self.stop.name(),
+            "mean_planning_s": self.mean_planning_s, "wall_s": self.wall_s,
+        })
+    }
+}
+
+/// Runs one unit with `settings` and summarises it.
+pub fn run_bench_unit(unit: &BenchUnit, settings: &BenchSettings) -> Result<EpisodeSummary> {
+    let spec = TaskSpec::new(unit.task, unit.seed)?;
+    let report = run_episode(&spec, &settings.params(unit.dynamics)?, None, None)?;
+    Ok(EpisodeSummary::of(&report))
+}
+
+fn percentile(v: &[f64], q: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
+}
+
+/// The table row of `episodes` (those of one task and dynamics).
+pub fn bench_row(task: Task, dynamics: &str, episodes: &[&EpisodeSummary]) -> String {
+    let n = episodes.len().max(1) as f64;
+    let errors: Vec<f64> = episodes.iter().map(|r| r.final_error_m * 1e3).collect();
+    let inside: Vec<f64> = episodes.iter().filter_map(|r| r.final_fraction_inside).collect();
+    let inside =
+        if inside.is_empty() { "—".to_string() } else { format!("{:.0}%", 100.0 * percentile(&inside, 0.5)) };
+    format!(
+        "| {task} | {dynamics} | {} | {:.0}% | {:.1} | {:.1} | {inside} | {:.1} | {:.2} |",
+        episodes.len(),
+        100.0 * episodes.iter().filter(|r| r.success).count() as f64 / n,
+        percentile(&errors, 0.5),
+        percentile(&errors, 0.9),
+        episodes.iter().map(|r| r.pushes as f64).sum::<f64>() / n,
+        episodes.iter().map(|r| r.mean_planning_s).sum::<f64>() / n,
+    )
+}
+
+/// The benchmark's Markdown table: [`BENCH_TABLE_HEADER`], then one row per
+/// (task, dynamics) pair of `units`, in their order, over the `episodes` of
+/// that pair (a unit whose episode failed is not counted).
+pub fn bench_table(units: &[BenchUnit], episodes: &[EpisodeSummary]) -> String {
+    let mut table = String::from(BENCH_TABLE_HEADER);
+    let mut pairs: Vec<(Task, &str)> = Vec::new();
+    for u in units {
+        if !pairs.contains(&(u.task, u.dynamics)) {
+            pairs.push((u.task, u.dynamics));
+        }
+    }
+    for (task, dynamics) in pairs {
+        let of_pair: Vec<&EpisodeSummary> =
+            episodes.iter().filter(|e| e.task == task && e.dynamics == dynamics).collect();
+        // Writing to a `String` cannot fail.
+        let _ = writeln!(table, "{}", bench_row(task, dynamics, &of_pair));
+    }
+    table
+}
+
+/// The benchmark's JSON: the episodes' records in order, pretty-printed.
+pub fn bench_json(episodes: &[EpisodeSummary]) -> String {
+    let records: Vec<serde_json::Value> = episodes.iter().map(EpisodeSummary::to_json).collect();
+    // A `Vec` of JSON values always serialises.
+    serde_json::to_string_pretty(&records).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(task: Task, seed: u64, final_error_m: f64, success: bool) -> EpisodeSummary {
+        EpisodeSummary {
+            task,
+            dynamics: "gnn",
+            seed,
+            success,
+            initial_error_m: 0.2,
+            final_error_m,
+            initial_fraction_inside: None,
+            final_fraction_inside: None,
+            pushes: 3,
+            unreachable_attempts: 0,
+            stop: StopReason::GoalReached,
+            mean_planning_s: 0.5,
+            wall_s: 10.0,
+        }
+    }
+
+    #[test]
+    fn units_skip_the_oracle_on_debris_and_keep_the_order() {
+        let (units, skipped) = bench_units(&[Task::PushSingle, Task::Debris], &["gnn", "sim"], 3, 2).unwrap();
+        let got: Vec<(Task, u64, &str)> = units.iter().map(|u| (u.task, u.seed, u.dynamics)).collect();
+        assert_eq!(
+            got,
+            vec![
+                (Task::PushSingle, 3, "gnn"),
+                (Task::PushSingle, 4, "gnn"),
+                (Task::PushSingle, 3, "sim"),
+                (Task::PushSingle, 4, "sim"),
+                (Task::Debris, 3, "gnn"),
+                (Task::Debris, 4, "gnn"),
+            ]
+        );
+        assert_eq!(skipped.len(), 1);
+        assert!(skipped[0].starts_with("debris sim: skipped"));
+        assert!(bench_units(&[Task::PushSingle], &["physics"], 0, 1).is_err());
+        assert!(bench_units(&[Task::PushSingle], &["gnn"], u64::MAX, 2).is_err());
+    }
+
+    #[test]
+    fn the_table_counts_per_pair_and_takes_the_median() {
+        let (units, _) = bench_units(&[Task::PushSingle, Task::PushMulti], &["gnn"], 0, 3).unwrap();
+        // Errors 10, 30, 20 mm: median 20, p90 (index round(1.8) = 2) 30;
+        // push_multi's only episode failed to run: 0 episodes.
+        let episodes = vec![
+            summary(Task::PushSingle, 0, 0.010, true),
+            summary(Task::PushSingle, 1, 0.030, false),
+            summary(Task::PushSingle, 2, 0.020, true),
+        ];
+        let table = bench_table(&units, &episodes);
+        let rows: Vec<&str> = table.lines().collect();
+        assert_eq!(rows.len(), 4);
+        assert_eq!(rows[2], "| push_single | gnn | 3 | 67% | 20.0 | 30.0 | — | 3.0 | 0.50 |");
+        assert!(rows[3].starts_with("| push_multi | gnn | 0 | 0% | NaN | NaN |"), "{}", rows[3]);
+        let json: serde_json::Value = serde_json::from_str(&bench_json(&episodes)).unwrap();
+        assert_eq!(json[1]["final_error_m"], 0.030);
+        assert_eq!(json[1]["stop"], "goal_reached");
+        assert_eq!(json.as_array().map(Vec::len), Some(3));
+    }
+}
