@@ -43,6 +43,8 @@ __all__ = [
     "PushDataResult",
     "run_benchmark",
     "generate_push_data",
+    "overhead_per_unit_s",
+    "warm_up",
 ]
 
 # Runs a unit at most this many times.
@@ -155,8 +157,12 @@ def _ray(address: Optional[str], num_cpus: Optional[int], runtime_env: Optional[
 
 
 def _progress(done: int, total: int, label: str, enabled: bool) -> None:
-    if enabled:
+    if not enabled:
+        return
+    if sys.stderr.isatty():
         print(f"\r{label}: {done}/{total}", end="\n" if done == total else "", file=sys.stderr, flush=True)
+    else:
+        print(f"{label}: {done}/{total}", file=sys.stderr, flush=True)
 
 
 def _schedule(
@@ -280,3 +286,36 @@ def generate_push_data(
     manifest = {"shards": shards, "failures": [f.__dict__ for f in s.failures]}
     (out / "shards.json").write_text(json.dumps(manifest, indent=2))
     return PushDataResult(paths, shards, s.failures, s.retries, s.wall_s, s.unit_s)
+
+
+def overhead_per_unit_s(wall_s: float, unit_s: Sequence[float], workers: int = 1) -> float:
+    """Ray's cost per unit (scheduling, transfer, idle time) from a run's
+    timings: the driver's wall time times the workers that were busy, minus
+    the units' own run times, per unit. Exact with ``workers=1`` (a run with
+    ``max_in_flight=1``); with more it also counts the workers' idle time at
+    the end of the run."""
+    if not unit_s:
+        return 0.0
+    return (wall_s * workers - sum(unit_s)) / len(unit_s)
+
+
+def _import_d3fields() -> int:
+    import d3fields  # noqa: F401  (the import is the warm-up)
+
+    return os.getpid()
+
+
+def warm_up(
+    workers: int,
+    *,
+    address: Optional[str] = None,
+    num_cpus: Optional[int] = None,
+    runtime_env: Optional[Dict[str, Any]] = None,
+) -> int:
+    """Starts Ray (as :func:`run_benchmark` would) and ``workers`` worker
+    processes that have imported d3fields, so that a timed run does not count
+    their start; returns the number of distinct worker processes seen."""
+    ray = _ray(address, num_cpus, runtime_env, 1)
+    remote = ray.remote(num_cpus=1)(_import_d3fields)
+    # Hold each worker busy long enough that the next call lands on another.
+    return len(set(ray.get([remote.remote() for _ in range(workers)])))
