@@ -49,6 +49,34 @@ fn generated_data_is_the_same_bytes_for_the_same_seeds() {
 }
 
 #[test]
+fn shards_simulate_to_the_same_bytes_and_load_back_as_the_whole_data_set() {
+    // Five scenes of 4 cm pushes over three categories, in shards of two:
+    // the shards' samples in order are the whole run's, each shard is the
+    // same bytes twice, and a folder of them loads back as the whole set.
+    let whole = GenerateParams {
+        categories: vec![Category::Box, Category::TBlock, Category::Shoe],
+        ..GenerateParams::objects(40, 5, 0.04)
+    };
+    let shards = whole.shards(2).unwrap();
+    assert_eq!(shards.iter().map(|s| (s.seed_base, s.count)).collect::<Vec<_>>(), [(40, 2), (42, 2), (44, 1)]);
+    let expected = generate_pushes(&whole).unwrap().samples;
+    let dir = temp_dir("shards");
+    // Written in reverse: the files' names, not their order on disk, order them.
+    for (k, shard) in shards.iter().enumerate().rev() {
+        let bytes = push_data::generate_shard(shard).unwrap();
+        assert_eq!(bytes, push_data::generate_shard(shard).unwrap(), "shard {k} differs between two runs");
+        std::fs::write(dir.join(push_data::shard_file_name(k)), bytes).unwrap();
+    }
+    std::fs::write(dir.join("shards.json"), "{}").unwrap();
+    let loaded = push_data::load_shards(&dir).unwrap();
+    let want: Vec<Sequence> = expected.into_iter().map(|x| x.sequence).collect();
+    assert_eq!(loaded.sequences(), &want[..]);
+    assert_eq!(loaded.seeds().len(), 5);
+    assert!(whole.shards(0).is_err());
+    assert!(matches!(push_data::load_shards(&temp_dir("no-shards")), Err(PushDataError::InvalidArgument { .. })));
+}
+
+#[test]
 fn generated_sequences_have_the_documented_shape_and_metadata() {
     let params = small_params();
     let generated = generate_pushes(&params).unwrap();

@@ -309,14 +309,17 @@ def cases(scene: Tabletop, cams: list, field: d3fields.Field, sim: d3fields.Sim,
         "Tracker(non_rigid)": non_rigid,
         "rearrange_task": lambda **kw: d3fields.rearrange_task(**kw),
         "render_goals": lambda **kw: d3fields.render_goals(**kw),
+        "benchmark_units": lambda **kw: d3fields.benchmark_units(**kw),
+        "push_data_shards": lambda **kw: d3fields.push_data_shards(40, **kw),
         "PushPlanner": plan,
         "Ros2Bag": ros2_bag,
     }
 
 
 # A default episode (15 pushes of the learned planner in the simulator) is too
-# slow for the suite: `rearrange` is held to the stub and signature checks above.
-NOT_RUN = {"rearrange"}
+# slow for the suite: `rearrange`, `benchmark_episode` and `rearrange_bench`
+# (20 seeds of every task) are held to the stub and signature checks above.
+NOT_RUN = {"rearrange", "benchmark_episode", "rearrange_bench"}
 
 
 @pytest.fixture(scope="module")

@@ -52,6 +52,13 @@ __all__ = [
     "rearrange_task",
     "render_goals",
     "rearrange",
+    "rearrange_tasks",
+    "benchmark_units",
+    "benchmark_episode",
+    "benchmark_report",
+    "rearrange_bench",
+    "push_data_shards",
+    "generate_push_shard",
     "defaults",
 ]
 __version__: str
