@@ -302,6 +302,8 @@ def overhead_per_unit_s(wall_s: float, unit_s: Sequence[float], workers: int = 1
 def _import_d3fields() -> int:
     import d3fields  # noqa: F401  (the import is the warm-up)
 
+    # Busy for a moment, so that the next warm-up task lands on another worker.
+    time.sleep(0.5)
     return os.getpid()
 
 
@@ -317,5 +319,4 @@ def warm_up(
     their start; returns the number of distinct worker processes seen."""
     ray = _ray(address, num_cpus, runtime_env, 1)
     remote = ray.remote(num_cpus=1)(_import_d3fields)
-    # Hold each worker busy long enough that the next call lands on another.
     return len(set(ray.get([remote.remote() for _ in range(workers)])))
