@@ -338,9 +338,9 @@ fn training_data(s: &Settings) -> Result<PushSequences, AnyError> {
     );
     let frames: usize = data.sequences().iter().map(Sequence::num_frames).sum();
     println!(
-        "data: {} sequences ({} requested), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
+        "data: {} sequences ({}), {frames} frames, {} bytes -> {}; generated in {gen_s:.1} s",
         data.sequences().len(),
-        s.train,
+        if s.data.is_some() { "from shards".to_string() } else { format!("{} requested", s.train) },
         file_len(&data_path)?,
         data_path.display()
     );

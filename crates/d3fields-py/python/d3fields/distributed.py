@@ -178,7 +178,8 @@ def _schedule(
     label: str,
 ) -> _Schedule:
     """Runs `fn` on every unit on Ray, each unit at most MAX_ATTEMPTS times;
-    at most `max_in_flight` at once (None: all submitted, Ray queues them)."""
+    at most `max_in_flight` at once (None: twice the cluster's CPUs, so every
+    worker has its next unit queued and `ray.wait` stays short)."""
     remote = ray.remote(num_cpus=threads, max_retries=0)(fn)
     results: List[Any] = [None] * len(units)
     unit_s = [0.0] * len(units)
@@ -187,7 +188,7 @@ def _schedule(
     queue = [(i, 0) for i in range(len(units))]
     queue.reverse()
     pending: Dict[Any, Tuple[int, int]] = {}
-    limit = max_in_flight or len(units) or 1
+    limit = max_in_flight or max(2 * int(ray.cluster_resources().get("CPU", 1)), 1)
     done = 0
     started = time.perf_counter()
     while queue or pending:
@@ -234,7 +235,8 @@ def run_benchmark(
     table and JSON of :func:`d3fields.benchmark_report` (written to
     ``out_dir/rearrange_bench.md`` and ``.json`` when given, as
     ``rearrange_bench --out`` does). ``max_in_flight`` caps the units running
-    at once (e.g. 1 to measure one worker); ``runtime_env`` is passed to
+    at once (e.g. 1 to measure one worker; None: twice the cluster's CPUs,
+    the rest wait on the driver); ``runtime_env`` is passed to
     ``ray.init``. Progress goes to stderr."""
     units, skipped = _core.benchmark_units(tasks, dynamics, first_seed, seeds)
     settings = dict(push_budget=push_budget, samples=samples, iterations=iterations)
@@ -252,9 +254,9 @@ def run_benchmark(
 
 
 def generate_push_data(
-    categories: Optional[Sequence[str]] = None,
-    sequences: int = 0,
-    out_dir: str | os.PathLike[str] = "push_data",
+    categories: Optional[Sequence[str]],
+    sequences: int,
+    out_dir: str | os.PathLike[str],
     *,
     shard_size: Optional[int] = None,
     seed_base: Optional[int] = None,
