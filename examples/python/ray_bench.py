@@ -127,10 +127,11 @@ def main() -> int:
             core_s = 1000 * sum(means[p] for p in pairs)
             efficiency = speedup / cpus
             cores = 16 * cpus // nodes
-            wall = core_s / (cores * efficiency)
             print(f"planning: 1000 seeds x {len(pairs)} task/dynamics pairs = {1000 * len(pairs)} episodes, "
-                  f"{core_s / 3600:.1f} core-hours at these episode times; on 16 nodes of {cpus // nodes} cores "
-                  f"at the measured {100 * efficiency:.0f} % parallel efficiency: {wall / 3600:.2f} h")
+                  f"{core_s / 3600:.1f} core-hours at these episode times (1 worker, 1 thread each); "
+                  f"on 16 nodes of {cpus // nodes} cores: {core_s / cores / 3600:.2f} h with every core busy, "
+                  f"{core_s / (cores * efficiency) / 3600:.2f} h at the measured "
+                  f"{100 * efficiency:.0f} % parallel efficiency")
     if a.check_serial:
         t = time.perf_counter()
         _, serial_json = d3fields.rearrange_bench(**kw)
