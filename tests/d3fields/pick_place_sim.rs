@@ -81,3 +81,20 @@ fn a_short_shoe_row_episode_with_segmenter_ids_fills_the_row() {
         assert!(p.error_after_m < p.error_before_m - 0.05, "{p:?}");
     }
 }
+
+#[test]
+fn a_short_desk_episode_follows_its_two_goal_images_in_order() {
+    let spec = TaskSpec::new(Task::Desk, 1).unwrap();
+    assert_eq!(spec.goal_images.len(), 2);
+    let base = RearrangeParams::default();
+    let params = RearrangeParams {
+        pick_place: d3fields::rearrange::PickPlaceTaskParams { budget: 3, ..base.pick_place.clone() },
+        ..base
+    };
+    let r = run_episode(&spec, &params, None, None).unwrap();
+    assert!(r.success, "final error {} mm", 1e3 * r.final_error_m);
+    // The mug (the second image) is placed last: the last place starts where it stood.
+    let last = r.pushes.last().unwrap();
+    let mug = &spec.objects[2];
+    assert!((last.push[0] as f64 - mug.start.x_m).hypot(last.push[1] as f64 - mug.start.y_m) < 0.06, "{last:?}");
+}

@@ -144,7 +144,7 @@ impl PySim {
     /// A seeded, settled scene.
     #[new]
     #[pyo3(signature = (
-        seed = None, objects = None, debris_count = None, pusher_radius_m = None, pusher_width_m = None, gripper = false
+        seed = None, objects = None, debris_count = None, pusher_radius_m = None, pusher_width_m = None, gripper = None
     ))]
     fn new(
         py: Python<'_>,
@@ -153,14 +153,14 @@ impl PySim {
         debris_count: Option<usize>,
         pusher_radius_m: Option<f64>,
         pusher_width_m: Option<f64>,
-        gripper: bool,
+        gripper: Option<bool>,
     ) -> PyResult<Self> {
         let d = SceneSpec::default();
         let spec = SceneSpec {
             debris_count,
             pusher_radius_m: pusher_radius_m.unwrap_or(d.pusher_radius_m),
             pusher_width_m: pusher_width_m.unwrap_or(d.pusher_width_m),
-            gripper: gripper.then(GripperGeometry::default),
+            gripper: gripper.unwrap_or(false).then(GripperGeometry::default),
             ..SceneSpec::with_objects(seed.unwrap_or(d.seed), object_specs(objects)?)
         };
         let scene = compute(py, || Scene::new(&spec))?.to_py()?;

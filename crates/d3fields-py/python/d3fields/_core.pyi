@@ -568,11 +568,11 @@ class Sim:
         debris_count: Optional[int] = None,
         pusher_radius_m: Optional[float] = ...,
         pusher_width_m: Optional[float] = ...,
-        gripper: bool = False,
+        gripper: Optional[bool] = None,
     ) -> Self:
         """A seeded, settled scene; objects default to ["shoe", "mug"] (instance ids 1, 2, ...).
 
-        gripper: a parallel-jaw gripper (140 mm stroke) replaces the rod; pushes then use the
+        gripper: True puts a parallel-jaw gripper (140 mm stroke) in place of the rod; pushes use the
         closed fingers, and pick_place works.
 
         pusher_radius_m: the arm's pusher rod radius in [0.002, 0.08] m.
