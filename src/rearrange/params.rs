@@ -230,6 +230,9 @@ pub struct PickPlaceTaskParams {
     pub max_support_step_m: f32,
     /// Success for mugs: upright within this angle, radians.
     pub upright_within_rad: f64,
+    /// The box `[[x0, x1], [y0, y1]]` the place TCP must stay in (where the
+    /// gripper reaches pointing down at carrying height), world, metres.
+    pub reach_xy_m: [[f32; 2]; 2],
 }
 
 impl Default for PickPlaceTaskParams {
@@ -247,6 +250,7 @@ impl Default for PickPlaceTaskParams {
             sigma: [0.03, 0.03, 0.4],
             max_support_step_m: 0.012,
             upright_within_rad: 15f64.to_radians(),
+            reach_xy_m: [[-0.30, 0.10], [-0.28, 0.28]],
         }
     }
 }

@@ -110,6 +110,14 @@ pub(super) fn run_pick_place_episode(
             skipped[j] = true;
             continue;
         };
+        // A grasp beyond the box the gripper reaches (by more than 3 cm) is
+        // not tried: near the base the arm folds into the object.
+        let [[x0, x1], [y0, y1]] = pp.reach_xy_m.map(|[lo, hi]| [lo as f64 - 0.03, hi as f64 + 0.03]);
+        if !((x0..=x1).contains(&grasp.tcp_m[0]) && (y0..=y1).contains(&grasp.tcp_m[1])) {
+            unreachable += 1;
+            skipped[j] = true;
+            continue;
+        }
         let bounds = [
             [PICK_PLACE_WORKSPACE_M[0][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[0][1] as f32 + 0.15],
             [PICK_PLACE_WORKSPACE_M[1][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[1][1] as f32 + 0.15],
@@ -187,8 +195,12 @@ pub(super) fn run_pick_place_episode(
         for (i, track) in tracker.tracks().iter().enumerate() {
             keypoints[i].points_in_world = track.points_in_world.clone();
             let frac = super::episode::on_instance_fraction(&obs.field, &track.points_in_world, i + 1)?;
-            if frac < params.redetect_below {
-                keypoints[i] = sample(&obs, i, params, 1000 * (records.len() as u64 + 1))?;
+            // A lost track is sampled afresh; an object the views no longer
+            // show (hidden, e.g. under the parked arm) keeps its tracked keypoints.
+            if frac < params.redetect_below
+                && let Ok(fresh) = sample(&obs, i, params, 1000 * (records.len() as u64 + 1))
+            {
+                keypoints[i] = fresh;
                 lost = true;
             }
         }

@@ -24,7 +24,8 @@
 //!
 //! **Cost.** Eq. 8 over all keypoints, plus a penalty where the support
 //! under the footprint varies by more than `max_support_step_m` (the object
-//! would rest tilted on something, or inside another object). MPPI samples
+//! would rest tilted on something, or inside another object), and one for a
+//! place TCP outside the box the arm reaches (`reach_xy_m`). MPPI samples
 //! `u = u₀ + δ` around the rigid fit `u₀` of the keypoints onto their goal
 //! points (Eq. 7), so the control cost keeps the plan near it.
 
@@ -217,19 +218,21 @@ pub(super) fn plan_placement(
     let Some(u0) = rigid_guess(&points, &goal.targets_xy[range.clone()], rigid.grasp_xy) else {
         return Ok(None);
     };
-    let cost_of = |next: &[f32], step: f32| -> f32 {
+    let reach = params.reach_xy_m;
+    let cost_of = |next: &[f32], step: f32, u: [f32; 3]| -> f32 {
         let c = goal.cost.cost(next.as_chunks::<3>().0).unwrap_or(f32::INFINITY);
-        c + SUPPORT_STEP_PENALTY * (step - params.max_support_step_m).max(0.0)
+        c + SUPPORT_STEP_PENALTY * (step - params.max_support_step_m).max(0.0) + out_of_reach(u, &reach)
     };
     let mut next = vec![0.0f32; state.len()];
     let (_, step0) = rigid.apply(state, u0, &mut next);
-    let cost0 = cost_of(&next, step0);
+    let cost0 = cost_of(&next, step0, u0);
 
     let dynamics = FnDynamics::new(state.len(), 3, |x: &[f32], d: &[f32], out: &mut [f32]| {
         let u = [u0[0] + d[0], u0[1] + d[1], u0[2] + d[2]];
         rigid.apply(x, u, out);
     });
-    let cost = PlaceCost { goal: &goal.cost, rigid: &rigid, u0, state, penalty_step_m: params.max_support_step_m };
+    let cost =
+        PlaceCost { goal: &goal.cost, rigid: &rigid, u0, state, penalty_step_m: params.max_support_step_m, reach };
     let sigma = params.sigma;
     let mppi_params = MppiParams {
         samples: params.samples,
@@ -249,7 +252,7 @@ pub(super) fn plan_placement(
     let delta = mppi.command(state)?.to_vec();
     let u = [u0[0] + delta[0], u0[1] + delta[1], u0[2] + delta[2]];
     let (hi, step) = rigid.apply(state, u, &mut next);
-    let cost_u = cost_of(&next, step);
+    let cost_u = cost_of(&next, step, u);
     let (action, predicted_cost, support_after) = if cost_u <= cost0 {
         (u, cost_u, hi)
     } else {
@@ -268,6 +271,14 @@ struct PlaceCost<'a> {
     u0: [f32; 3],
     state: &'a [f32],
     penalty_step_m: f32,
+    reach: [[f32; 2]; 2],
+}
+
+/// The penalty of a place TCP outside the box the arm reaches, pixels² per
+/// metre outside.
+fn out_of_reach(u: [f32; 3], reach: &[[f32; 2]; 2]) -> f32 {
+    let outside = |v: f32, [lo, hi]: [f32; 2]| (lo - v).max(0.0) + (v - hi).max(0.0);
+    SUPPORT_STEP_PENALTY * (outside(u[0], reach[0]) + outside(u[1], reach[1]))
 }
 
 impl d3fields_mppi::BatchCost for PlaceCost<'_> {
@@ -278,7 +289,7 @@ impl d3fields_mppi::BatchCost for PlaceCost<'_> {
             let u = [self.u0[0] + d[0], self.u0[1] + d[1], self.u0[2] + d[2]];
             let (_, step) = self.rigid.apply(self.state, u, &mut scratch);
             let c = self.goal.cost(s.as_chunks::<3>().0).unwrap_or(f32::INFINITY);
-            *o = c + SUPPORT_STEP_PENALTY * (step - self.penalty_step_m).max(0.0);
+            *o = c + SUPPORT_STEP_PENALTY * (step - self.penalty_step_m).max(0.0) + out_of_reach(u, &self.reach);
         }
     }
 }

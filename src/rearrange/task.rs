@@ -266,8 +266,8 @@ fn draw_objects(
 pub const PICK_PLACE_WORKSPACE_M: [[f64; 2]; 2] = [[-0.30, 0.10], [-0.26, 0.26]];
 
 /// The part of the table every footprint must stay inside, metres: what the
-/// reference camera sees, and clear of the parked arm over `x < −0.36`.
-const VISIBLE_TABLE_M: [[f64; 2]; 2] = [[-0.36, 0.34], [-0.29, 0.29]];
+/// reference camera sees.
+const VISIBLE_TABLE_M: [[f64; 2]; 2] = [[-0.43, 0.34], [-0.29, 0.29]];
 
 /// Half the length and width of a category's top-view footprint at the
 /// largest instance (scale 1.2, aspect 1.15), with 1 cm to spare, metres.
