@@ -62,7 +62,7 @@ def test_the_benchmark_on_ray_equals_the_serial_one() -> None:
     assert [(e["task"], e["seed"]) for e in r.episodes] == [(t, s) for t in tasks for s in range(4)]
     assert masked(r.json) == masked(serial_json)
     assert rows_without_timing(r.table) == rows_without_timing(serial_table)
-    assert r.table.startswith("| task | dynamics | episodes | success |")
+    assert r.table.startswith("| task | dynamics | ids | episodes | success |")
     # The masking hides the timings only: the records' other values differ
     # between seeds, and every record has both timings.
     records = json.loads(r.json)
@@ -91,9 +91,9 @@ def test_a_unit_that_raises_is_retried_once_then_reported() -> None:
     assert sorted((x.unit["seed"], x.attempt) for x in r.retries) == [(2, 0), (3, 0)]
     assert sorted((f.unit["seed"], f.attempts) for f in r.failures) == [(2, 2), (3, 2)]
     assert all("injected failure, attempt 1" in f.error for f in r.failures)
-    assert r.failures[0].unit == {"task": "push_single", "seed": r.failures[0].unit["seed"], "dynamics": "gnn"}
-    # The table counts the episodes that ran.
-    assert "| push_single | gnn | 1 |" in r.table
+    assert r.failures[0].unit == {"task": "push_single", "seed": r.failures[0].unit["seed"], "dynamics": "gnn", "ids": "sim"}
+    # The table counts every unit; the two that failed count as failures.
+    assert "| push_single | gnn | sim | 3 |" in r.table
 
 
 def test_a_worker_killed_mid_unit_is_retried_and_the_run_completes(tmp_path: Path) -> None:
