@@ -42,6 +42,8 @@ impl Intrinsics {
     /// let k = Intrinsics::new(600.0, 600.0, 319.5, 239.5, 640, 480).unwrap();
     /// assert_eq!(k.width, 640);
     /// assert!(Intrinsics::new(0.0, 600.0, 319.5, 239.5, 640, 480).is_err());
+    /// // More than `limits::MAX_IMAGE_PIXELS` (8192 × 8192) pixels:
+    /// assert!(Intrinsics::new(600.0, 600.0, 8191.5, 8191.5, 16384, 16384).is_err());
     /// ```
     pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: usize, height: usize) -> Result<Self> {
         for (name, value) in [("fx", fx), ("fy", fy)] {
@@ -63,6 +65,12 @@ impl Intrinsics {
                 });
             }
         }
+        crate::limits::check_count(
+            "width × height",
+            width * height,
+            crate::limits::MAX_IMAGE_PIXELS,
+            "MAX_IMAGE_PIXELS = 8192 × 8192",
+        )?;
         Ok(Self { fx, fy, cx, cy, width, height })
     }
 

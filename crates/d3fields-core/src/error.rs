@@ -97,6 +97,19 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// A size that comes from input is over a documented cap of
+    /// [`crate::limits`] (or the allocator refused it): nothing was allocated.
+    #[error("`{argument}`: {reason}")]
+    TooLarge {
+        /// The argument the size comes from, e.g. `channels`.
+        argument: &'static str,
+        /// The size asked for, the bytes it would need and the cap.
+        reason: String,
+    },
+    /// The caller's interrupt hook (Ctrl-C in Python) stopped the call
+    /// between two steps; see [`crate::interrupt`].
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl Error {

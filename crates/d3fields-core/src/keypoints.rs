@@ -16,6 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{Error, Result};
 use crate::field::{Field, QueryOutputs};
 use crate::grid::Grid;
+use crate::grid::MAX_DENSE_NODES;
 
 /// Parameters of [`sample_keypoints`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,6 +110,18 @@ pub fn sample_keypoints(
 
     // 2. Fine sub-grid of every kept coarse cell (centred on its node).
     let sub = (params.coarse_step_m / params.fine_step_m).round().max(1.0) as usize;
+    let fine_nodes = (sub as u128).pow(3) * kept.len() as u128;
+    if fine_nodes > MAX_DENSE_NODES as u128 {
+        return Err(Error::TooLarge {
+            argument: "fine_step_m",
+            reason: format!(
+                "{} kept coarse cells × ({sub} sub-cells per axis)³ = {fine_nodes} fine nodes, more than the limit \
+                 {MAX_DENSE_NODES} (MAX_DENSE_NODES): use a fine step closer to coarse_step_m = {}",
+                kept.len(),
+                params.coarse_step_m
+            ),
+        });
+    }
     let h = params.coarse_step_m / sub as f32;
     let offset = |i: usize| (i as f32 + 0.5) * h - params.coarse_step_m / 2.0;
     let mut fine = Vec::with_capacity(kept.len() * sub * sub * sub);
@@ -154,9 +167,17 @@ pub fn farthest_point_sampling(points: &[[f32; 3]], count: usize, seed: u64) -> 
         return Vec::new();
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut chosen = vec![rng.random_range(0..points.len())];
-    let dist2 = |a: &[f32; 3], b: &[f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
-    let mut nearest: Vec<f32> = points.iter().map(|p| dist2(p, &points[chosen[0]])).collect();
+    let first = rng.random_range(0..points.len());
+    let mut chosen = vec![first];
+    // Squared distances; a non-finite point ranks below every finite one
+    // (−1), and a chosen one below everything (−∞), so that every index is
+    // chosen at most once even when points coincide.
+    let dist2 = |a: &[f32; 3], b: &[f32; 3]| {
+        let d = (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
+        if d.is_nan() { -1.0 } else { d }
+    };
+    let mut nearest: Vec<f32> = points.iter().map(|p| dist2(p, &points[first])).collect();
+    nearest[first] = f32::NEG_INFINITY;
     while chosen.len() < count.min(points.len()) {
         let (next, _) = nearest
             .iter()
@@ -166,6 +187,7 @@ pub fn farthest_point_sampling(points: &[[f32; 3]], count: usize, seed: u64) -> 
         for (n, p) in nearest.iter_mut().zip(points) {
             *n = n.min(dist2(p, &points[next]));
         }
+        nearest[next] = f32::NEG_INFINITY;
     }
     chosen
 }

@@ -31,7 +31,9 @@ pub mod field;
 pub mod goal_cost;
 pub mod goal_region;
 pub mod grid;
+pub mod interrupt;
 pub mod keypoints;
+pub mod limits;
 pub mod mesh;
 #[cfg(feature = "npy")]
 pub mod npy;

@@ -217,7 +217,9 @@ impl Tabletop {
             }
         }
         let (gh, gw) = (spec.grid_rows.min(h), spec.grid_cols.min(w));
-        let mut desc = vec![0.0f32; gh * gw * self.channels];
+        crate::limits::check_count("channels", self.channels, crate::limits::MAX_CHANNELS, "MAX_CHANNELS")?;
+        let len = crate::limits::buffer_len("grid_rows", "the descriptor map", &[gh, gw, self.channels], 4)?;
+        let mut desc = crate::limits::try_filled("grid_rows", len, 0.0f32)?;
         for i in 0..gh {
             for j in 0..gw {
                 let u = (j as f64 + 0.5) * w as f64 / gw as f64 - 0.5;

@@ -24,6 +24,7 @@ use half::f16;
 
 use crate::camera::Camera;
 use crate::error::{Error, Result};
+use crate::limits;
 
 /// Element storage of a [`DescriptorMap`]: f32, or f16 to halve memory traffic
 /// (converted to f32 on the fly; accumulation is always f32).
@@ -57,6 +58,7 @@ impl DescriptorMap {
     /// ```
     pub fn new(rows: usize, cols: usize, channels: usize, data: Vec<f32>) -> Result<Self> {
         check_grid("descriptors", rows, cols, channels, data.len())?;
+        limits::check_count("descriptors", channels, limits::MAX_CHANNELS, "MAX_CHANNELS descriptor channels")?;
         if let Some(k) = data.iter().position(|v| !v.is_finite()) {
             return Err(Error::InvalidValue {
                 location: String::new(),
@@ -136,6 +138,8 @@ impl InstanceMasks {
     /// let m = InstanceMasks::labels(vec![0, 1, 2, 1], 3).unwrap();
     /// assert_eq!(m.num_instances(), 3);
     /// assert!(InstanceMasks::labels(vec![0, 5], 3).is_err());
+    /// // More than `limits::MAX_INSTANCES` channels:
+    /// assert!(InstanceMasks::labels(vec![0, 5], 1_000_000_000).is_err());
     /// ```
     pub fn labels(labels: Vec<u16>, num_instances: usize) -> Result<Self> {
         if num_instances == 0 {
@@ -145,6 +149,7 @@ impl InstanceMasks {
                 reason: "must be ≥ 1".into(),
             });
         }
+        limits::check_count("num_instances", num_instances, limits::MAX_INSTANCES, "MAX_INSTANCES")?;
         if let Some(k) = labels.iter().position(|&l| l as usize >= num_instances) {
             return Err(Error::InvalidValue {
                 location: String::new(),
@@ -155,10 +160,29 @@ impl InstanceMasks {
         Ok(Self::Labels { labels, num_instances })
     }
 
-    /// A label image whose channel count is its largest label + 1.
-    pub fn labels_auto(labels: Vec<u16>) -> Self {
+    /// A label image whose channel count is its largest label + 1; an
+    /// error if that is more than [`limits::MAX_INSTANCES`] (a label such as
+    /// 65535 used as "ignore" would mean 65 536 instance channels).
+    ///
+    /// ```
+    /// use d3fields_core::InstanceMasks;
+    /// assert_eq!(InstanceMasks::labels_auto(vec![0, 3]).unwrap().num_instances(), 4);
+    /// assert!(InstanceMasks::labels_auto(vec![0, 65535]).is_err());
+    /// ```
+    pub fn labels_auto(labels: Vec<u16>) -> Result<Self> {
         let num_instances = labels.iter().copied().max().map_or(1, |m| m as usize + 1);
-        Self::Labels { labels, num_instances }
+        if num_instances > limits::MAX_INSTANCES {
+            return Err(Error::TooLarge {
+                argument: "masks",
+                reason: format!(
+                    "the largest label {} means {num_instances} instance channels, more than the limit {} \
+                     (MAX_INSTANCES): number the instances 1, 2, … (0 = background)",
+                    num_instances - 1,
+                    limits::MAX_INSTANCES
+                ),
+            });
+        }
+        Ok(Self::Labels { labels, num_instances })
     }
 
     /// An `h × w × M` probability map; values must be finite.
@@ -170,6 +194,7 @@ impl InstanceMasks {
     /// ```
     pub fn probabilities(rows: usize, cols: usize, num_instances: usize, data: Vec<f32>) -> Result<Self> {
         check_grid("masks", rows, cols, num_instances, data.len())?;
+        limits::check_count("num_instances", num_instances, limits::MAX_INSTANCES, "MAX_INSTANCES")?;
         if let Some(k) = data.iter().position(|v| !v.is_finite()) {
             return Err(Error::InvalidValue {
                 location: String::new(),

@@ -31,6 +31,15 @@ use crate::dynamics::{BatchCost, BatchDynamics, BlockRng};
 use crate::error::{Error, Result, check_len};
 use crate::noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape};
 use d3fields_core::SimdLevel;
+use d3fields_core::limits;
+
+/// The most samples `K` (and rollouts per sample `M`) a planner takes: 2¹⁶,
+/// far above the hundreds to thousands MPPI uses, below what the batched
+/// dynamics' workspaces would need to exhaust memory.
+pub const MAX_SAMPLES: usize = 1 << 16;
+
+/// The longest horizon `T` a planner takes.
+pub const MAX_HORIZON: usize = 1 << 10;
 
 /// Box bounds `lower ≤ u ≤ upper` on every action component.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,9 +53,9 @@ pub struct Bounds {
 /// The planner's parameters (pytorch_mppi names in brackets).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MppiParams {
-    /// Number of samples `K` (`num_samples`).
+    /// Number of samples `K` (`num_samples`), at most [`MAX_SAMPLES`].
     pub samples: usize,
-    /// Horizon `T` (`horizon`).
+    /// Horizon `T` (`horizon`), at most [`MAX_HORIZON`].
     pub horizon: usize,
     /// Temperature `λ > 0` (`lambda_`).
     pub lambda: f32,
@@ -192,6 +201,22 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
         if p.samples < 1 + usize::from(p.sample_null_action) + usize::from(p.sample_nominal) {
             return Err(invalid("samples", "too few for the null and nominal samples"));
         }
+        limits::check_count("samples", p.samples, MAX_SAMPLES, "MAX_SAMPLES")?;
+        limits::check_count("horizon", p.horizon, MAX_HORIZON, "MAX_HORIZON")?;
+        limits::check_count("rollouts_per_sample", p.rollouts_per_sample, MAX_SAMPLES, "MAX_SAMPLES")?;
+        // The sampled sequences (K × T × nu) and the rollout states (K × M × nx, twice).
+        limits::buffer_len(
+            "samples",
+            "the sampled action sequences (samples × horizon × actions)",
+            &[p.samples, p.horizon, nu],
+            4,
+        )?;
+        limits::buffer_len(
+            "samples",
+            "the rollout states (samples × rollouts × state)",
+            &[2 * p.samples, p.rollouts_per_sample, nx],
+            4,
+        )?;
         if !(p.lambda > 0.0) || !p.lambda.is_finite() {
             return Err(invalid("lambda", format!("must be positive and finite, got {}", p.lambda)));
         }
@@ -307,6 +332,7 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
             return Err(invalid("state", "must be finite"));
         }
         for _ in 0..self.params.iterations {
+            d3fields_core::interrupt::check()?;
             self.improve(state)?;
         }
         let nu = self.nu;

@@ -80,6 +80,12 @@ impl DescriptorCodebook {
                 reason: "need at least 2".into(),
             });
         }
+        d3fields_core::limits::check_count(
+            "channels",
+            params.channels,
+            d3fields_core::limits::MAX_CHANNELS,
+            "MAX_CHANNELS",
+        )?;
         if !(params.frequency_scale.is_finite() && params.frequency_scale > 0.0) {
             return Err(SimError::InvalidArgument {
                 argument: "DescriptorParams::frequency_scale",

@@ -33,7 +33,7 @@ pub use objects::{
     category_geometry,
 };
 pub use pick_place::{GraspOutcome, PickPlace, PickPlaceParams, PickPlaceReport};
-pub use push::{Push, PushParams, PushReport, PushStep};
+pub use push::{MAX_PUSH_DURATION_S, Push, PushParams, PushReport, PushStep};
 pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
 pub use robot::{MotorParams, RobotArm};
 pub use scene::{ObjectSpec, PadSpec, PhysicsParams, Scene, SceneSpec};

@@ -189,6 +189,16 @@ impl Scene {
         let base = *self.robot.base_in_world();
         let dt = self.dt_s();
         let end_t = knots.last().map_or(0.0, |k| k.t_s);
+        if end_t > MAX_PUSH_DURATION_S {
+            return Err(SimError::InvalidArgument {
+                argument: "speed_m_s",
+                reason: format!(
+                    "the push would take {end_t:.1} s of simulated time at speed_m_s = {} and vertical_speed_m_s = {}, \
+                     more than the {MAX_PUSH_DURATION_S} s limit (MAX_PUSH_DURATION_S): raise the speeds",
+                    params.speed_m_s, params.vertical_speed_m_s
+                ),
+            });
+        }
         let total_steps = (end_t / dt).ceil() as usize + params.settle_steps;
         let mut tip_path = Vec::with_capacity(total_steps);
         let mut max_err: f64 = 0.0;
@@ -320,6 +330,12 @@ impl Scene {
         Ok((knots, planned))
     }
 }
+
+/// The longest push [`Scene::execute_push`] runs, in simulated seconds
+/// (approach, push and retreat): a default push takes about 5 s; a speed so
+/// slow that the push would take longer is refused before anything moves
+/// (at the default 240 Hz, 28 800 physics steps).
+pub const MAX_PUSH_DURATION_S: f64 = 120.0;
 
 fn check(push: &Push, params: &PushParams) -> Result<()> {
     if push.start.iter().chain(&push.end).any(|v| !v.is_finite()) {

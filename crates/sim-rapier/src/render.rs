@@ -161,6 +161,8 @@ pub fn render_world(
     let k = camera.intrinsics();
     let (w, h) = (k.width, k.height);
     check_params(params, w, h)?;
+    let grid = [params.grid_rows, params.grid_cols, codebook.channels()];
+    d3fields_core::limits::buffer_len("channels", "the descriptor map", &grid, 4)?;
     let centre = camera.center_in_world();
     let origin = Vector::new(centre.x as f32, centre.y as f32, centre.z as f32);
     let light = params.light_dir_in_world.try_normalize(1e-12).unwrap_or(Vector3::z()).cast::<f32>();

@@ -337,8 +337,10 @@ impl Scene {
     }
 
     /// Advances the physics by one step of `dt_s`. Errors if any body pose
-    /// became non-finite.
+    /// became non-finite, or if the caller's interrupt hook asks to stop
+    /// (before the step; see [`d3fields_core::interrupt`]).
     pub fn step(&mut self) -> Result<()> {
+        d3fields_core::interrupt::check()?;
         self.world.step();
         self.steps += 1;
         if self.steps.is_multiple_of(64) {
@@ -347,9 +349,12 @@ impl Scene {
         Ok(())
     }
 
-    /// Advances the physics by `n` steps.
+    /// Advances the physics by `n` steps; the caller's interrupt hook (see
+    /// [`d3fields_core::interrupt`]) may stop it between two steps, and the
+    /// steps taken so far stay taken.
     pub fn step_n(&mut self, n: usize) -> Result<()> {
         for _ in 0..n {
+            d3fields_core::interrupt::check()?;
             self.world.step();
             self.steps += 1;
         }

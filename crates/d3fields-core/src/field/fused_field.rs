@@ -13,6 +13,7 @@ use super::geometry::geometry_chunk;
 use super::projection::{Consts, ViewKernel, relative_depth};
 use super::reference::{self, ReferenceSample};
 use crate::error::{Error, Result, check_len};
+use crate::limits;
 use crate::params::FieldParams;
 use crate::projection::Projection;
 use crate::simd::SimdLevel;
@@ -321,10 +322,17 @@ impl Field {
             return Err(Error::Missing("colour"));
         }
         let n = points.len();
+        let output = |asked: bool, what: &str, width: usize| -> Result<Vec<f32>> {
+            if !asked {
+                return Ok(Vec::new());
+            }
+            let len = limits::buffer_len("points_in_world", what, &[n, width], 4)?;
+            limits::try_filled("points_in_world", len, 0.0)
+        };
+        let mut features = output(outputs.features, "the features output (points × channels)", self.channels)?;
+        let mut masks = output(outputs.masks, "the masks output (points × instances)", self.instances)?;
+        let mut color = output(outputs.color, "the colour output", 3)?;
         let geometry = self.geometry(points)?;
-        let mut features = if outputs.features { vec![0.0; n * self.channels] } else { Vec::new() };
-        let mut masks = if outputs.masks { vec![0.0; n * self.instances] } else { Vec::new() };
-        let mut color = if outputs.color { vec![0.0; n * 3] } else { Vec::new() };
         if outputs.features || outputs.masks || outputs.color {
             self.describe_into(points, &mut features, &mut masks, &mut color)?;
         }

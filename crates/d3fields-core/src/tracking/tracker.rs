@@ -35,6 +35,7 @@ use crate::adam::{Adam, AdamParams};
 use crate::error::{Error, Result};
 use crate::field::accumulate::Element;
 use crate::field::{Field, Storage};
+use crate::interrupt;
 use crate::keypoints::Keypoints;
 use crate::so3;
 
@@ -188,7 +189,10 @@ impl Tracker {
     }
 
     /// Tracks every instance into the frame observed by `field`, updating
-    /// the keypoints. Instances are optimised in parallel.
+    /// the keypoints. Instances are optimised in parallel. The caller's
+    /// interrupt flag ([`crate::interrupt`]) stops it between two Adam
+    /// iterations with [`Error::Interrupted`]: tracks that had finished keep
+    /// their new points, the others their old ones.
     pub fn step(&mut self, field: &Field) -> Result<Vec<TrackStep>> {
         if let Some(t) =
             self.tracks.iter().find(|t| t.source_descriptors.len() != t.points_in_world.len() * field.channels())
@@ -201,7 +205,11 @@ impl Tracker {
             });
         }
         let params = self.params;
-        self.tracks.par_iter_mut().map(|t| track_one(field, &params, t)).collect()
+        let token = interrupt::token();
+        self.tracks
+            .par_iter_mut()
+            .map(|t| interrupt::with_token(token.clone(), || track_one(field, &params, t)))
+            .collect()
     }
 }
 
@@ -377,6 +385,7 @@ fn track_rigid<T: Element>(
     let mut best = (f32::INFINITY, theta, 0usize);
     let mut first = None;
     for i in 0..params.iterations.max(1) {
+        interrupt::check()?;
         let (loss, n_valid, grad) = rigid_loss(gram, mu, params, track, centroid, &theta, ws);
         first.get_or_insert(loss);
         if n_valid > 0 && loss < best.0 {
@@ -421,6 +430,7 @@ fn track_non_rigid<T: Element>(
     let inv_e = 1.0 / track.edges.len().max(1) as f32;
     let inv_n = 1.0 / n as f32;
     for i in 0..params.iterations.max(1) {
+        interrupt::check()?;
         for (j, (m, x)) in ws.moved.iter_mut().zip(&track.points_in_world).enumerate() {
             *m = std::array::from_fn(|k| x[k] + delta[3 * j + k]);
         }

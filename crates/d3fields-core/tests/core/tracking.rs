@@ -108,3 +108,19 @@ fn non_rigid_tracking_follows_a_moving_box() {
     eprintln!("non-rigid tracking after 6 cm + 20°: median {:.2} mm, p95 {:.2} mm", median * 1e3, p95 * 1e3);
     assert!(median < 0.01 && p95 < 0.02, "median {median} p95 {p95}");
 }
+
+#[test]
+fn farthest_point_sampling_never_repeats_an_index_even_for_coincident_or_nan_points() {
+    // Three coincident points, two far ones, one NaN: all six are chosen once.
+    let points = [[0.0; 3], [0.0; 3], [0.0; 3], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [f32::NAN, 0.0, 0.0]];
+    for seed in 0..6 {
+        let mut chosen = farthest_point_sampling(&points, 100, seed);
+        assert_eq!(chosen.len(), points.len());
+        // Unless drawn first, the NaN point comes last: it is farthest from nothing.
+        if chosen[0] != 5 {
+            assert_eq!(*chosen.last().unwrap(), 5, "seed {seed}: {chosen:?}");
+        }
+        chosen.sort_unstable();
+        assert_eq!(chosen, vec![0, 1, 2, 3, 4, 5], "seed {seed}");
+    }
+}

@@ -123,3 +123,22 @@ fn a_paddle_held_across_the_push_sweeps_what_the_rod_passes_by_in_any_direction(
     let bad = SceneSpec { pusher_width_m: 0.5, ..SceneSpec::with_objects(6, vec![ObjectSpec::new(Category::Box)]) };
     assert!(matches!(Scene::new(&bad), Err(SimError::InvalidArgument { argument: "SceneSpec::pusher_width_m", .. })));
 }
+
+#[test]
+fn a_push_too_slow_to_finish_in_the_time_limit_is_refused_and_nothing_moves() {
+    let mut scene =
+        Scene::new(&SceneSpec::with_objects(6, vec![ObjectSpec::at(Category::Box, -0.1, 0.0, 0.0)])).unwrap();
+    let steps = scene.steps();
+    let q = scene.robot_joint_positions().unwrap();
+    let push = Push::new([-0.2, 0.0], [0.0, 0.0]);
+    // 0.2 m at 1 mm/s is 200 s of simulated time, over MAX_PUSH_DURATION_S.
+    let slow = PushParams { speed_m_s: 1e-3, ..PushParams::default() };
+    let err = scene.execute_push(&push, &slow).expect_err("too slow");
+    assert!(matches!(err, SimError::InvalidArgument { argument: "speed_m_s", .. }), "{err}");
+    assert_eq!(scene.steps(), steps);
+    assert_eq!(scene.robot_joint_positions().unwrap(), q);
+    // 5 mm/s (40 s) is inside the limit and runs.
+    let fine = PushParams { speed_m_s: 5e-3, ..PushParams::default() };
+    const { assert!(sim_rapier::MAX_PUSH_DURATION_S > 40.0) };
+    assert!(scene.execute_push(&push, &fine).is_ok());
+}

@@ -105,3 +105,26 @@ fn keypoints_follow_the_object_pose() {
     assert!((kp[0].z - 2.0 * h.z).abs() < 2e-3, "top face at {} (expected {})", kp[0].z, 2.0 * h.z);
     assert!(scene.keypoints_in_world(9, &[top]).is_err());
 }
+
+#[test]
+fn a_raised_interrupt_flag_stops_stepping_between_steps() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    use d3fields_core::interrupt;
+
+    let mut scene = Scene::new(&mixed_spec(4)).expect("scene");
+    let before = scene.steps();
+    let flag = Arc::new(AtomicBool::new(false));
+    // Lowered: the steps run.
+    interrupt::with_flag(flag.clone(), || scene.step_n(10)).expect("steps");
+    assert_eq!(scene.steps(), before + 10);
+    // Raised: nothing more is stepped, the error says why, and the scene
+    // still steps once the flag is gone.
+    flag.store(true, Ordering::Relaxed);
+    let err = interrupt::with_flag(flag, || scene.step_n(1_000_000_000)).expect_err("interrupted");
+    assert!(matches!(err, sim_rapier::SimError::Core(d3fields_core::Error::Interrupted)), "{err}");
+    assert_eq!(scene.steps(), before + 10);
+    scene.step_n(1).expect("steps after");
+    assert_eq!(scene.steps(), before + 11);
+}
