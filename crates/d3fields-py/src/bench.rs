@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
 use sim_rapier::Category;
 
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyResult, compute_long, type_error, value_error};
 use crate::sim::category;
 
 /// rearrange_tasks() -> list[str]
@@ -174,7 +174,7 @@ pub fn benchmark_episode<'py>(
         ids: bench_ids_name(ids.unwrap_or("sim")).to_py()?,
     };
     let settings = settings(push_budget, samples, iterations);
-    let summary = compute(py, || run_bench_unit(&unit, &settings))?.to_py()?;
+    let summary = compute_long(py, || run_bench_unit(&unit, &settings))?.to_py()?;
     summary_dict(py, &summary)
 }
 
@@ -220,7 +220,7 @@ pub fn rearrange_bench(
         bench_units(&tasks, &names, first_seed.unwrap_or(BENCH_FIRST_SEED), seeds.unwrap_or(BENCH_SEEDS)).to_py()?;
     let settings = settings(push_budget, samples, iterations);
     let episodes: Vec<EpisodeSummary> =
-        compute(py, || units.iter().filter_map(|u| run_bench_unit(u, &settings).ok()).collect())?;
+        compute_long(py, || units.iter().filter_map(|u| run_bench_unit(u, &settings).ok()).collect())?;
     Ok((bench_table(&units, &episodes), bench_json(&episodes)))
 }
 
@@ -291,6 +291,6 @@ pub fn generate_push_shard<'py>(
         push_length_m,
         categories: parse_categories(Some(categories), "categories")?,
     };
-    let bytes = compute(py, || push_data::generate_shard(&shard))?.to_py()?;
+    let bytes = compute_long(py, || push_data::generate_shard(&shard))?.to_py()?;
     Ok(PyBytes::new(py, &bytes))
 }

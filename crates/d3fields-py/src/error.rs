@@ -18,13 +18,21 @@
 //!   its source (core, planner, simulator as above); an invalid argument
 //!   becomes `ValueError`, a failed output write `OSError`; a push-data
 //!   [`d3fields::push_data::PushDataError`] likewise.
+//! * A size over a documented cap ([`d3fields_core::limits`]) becomes
+//!   `MemoryError`; an interrupted call (Ctrl-C) `KeyboardInterrupt`.
 //! * Heavy calls run through [`compute`], which releases the GIL and turns a
 //!   Rust panic (a bug: the core promises not to panic) into `RuntimeError`
-//!   instead of letting it reach Python as a `PanicException`.
+//!   instead of letting it reach Python as a `PanicException`; long ones
+//!   through [`compute_long`], which also lets Ctrl-C stop them.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::time::Duration;
 
-use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError, PyValueError};
+use d3fields_core::interrupt;
+
+use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 /// Converts a core result into a Python result.
@@ -102,8 +110,11 @@ pub(crate) fn sim_error(err: sim_rapier::SimError) -> PyErr {
 
 /// A core error as `ValueError` (`OSError` for I/O) with the core's message.
 pub(crate) fn core_error(err: d3fields_core::Error) -> PyErr {
+    use d3fields_core::Error;
     match err {
-        e @ d3fields_core::Error::Io { .. } => PyOSError::new_err(e.to_string()),
+        e @ Error::Io { .. } => PyOSError::new_err(e.to_string()),
+        e @ Error::TooLarge { .. } => PyMemoryError::new_err(e.to_string()),
+        e @ Error::Interrupted => PyKeyboardInterrupt::new_err(e.to_string()),
         e => PyValueError::new_err(e.to_string()),
     }
 }
@@ -112,6 +123,7 @@ pub(crate) fn core_error(err: d3fields_core::Error) -> PyErr {
 /// crate's message.
 pub(crate) fn mppi_error(err: d3fields_mppi::Error) -> PyErr {
     match err {
+        d3fields_mppi::Error::Core(e) => core_error(e),
         e @ d3fields_mppi::Error::Io(_) => PyOSError::new_err(e.to_string()),
         e => PyValueError::new_err(e.to_string()),
     }
@@ -137,18 +149,82 @@ pub(crate) fn type_error(argument: &str, reason: &str) -> PyErr {
     PyTypeError::new_err(format!("`{argument}`: {reason}"))
 }
 
+/// How often [`compute_long`] wakes to run the interpreter's signal
+/// handlers: often enough that Ctrl-C feels immediate, rarely enough that
+/// the waiting costs nothing measurable.
+const SIGNAL_CHECK_INTERVAL: Duration = Duration::from_millis(50);
+
 /// Runs `f` with the GIL released, turning a panic into `RuntimeError`.
+/// For calls that end quickly; long ones go through [`compute_long`].
 pub(crate) fn compute<T, F>(py: Python<'_>, f: F) -> PyResult<T>
 where
     F: Send + FnOnce() -> T,
     T: Send,
 {
-    py.detach(|| catch_unwind(AssertUnwindSafe(f))).map_err(|payload| {
-        let msg = payload
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| payload.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown panic".into());
-        PyRuntimeError::new_err(format!("d3fields internal error (please report): {msg}"))
-    })
+    py.detach(|| catch_unwind(AssertUnwindSafe(f))).map_err(panic_error)
+}
+
+/// [`compute`] for calls that may run long (physics, pushes, tracking,
+/// planning, rearrangement): `f` runs on a scoped worker thread with a stop
+/// flag installed (see [`d3fields_core::interrupt`]) while this thread waits
+/// without the GIL, waking every [`SIGNAL_CHECK_INTERVAL`] to run
+/// `Python::check_signals`. When a signal handler raises (Ctrl-C:
+/// `KeyboardInterrupt`), the flag is raised, the loop inside `f` stops at
+/// its next step, and this returns that exception whatever `f` returned.
+pub(crate) fn compute_long<T, F>(py: Python<'_>, f: F) -> PyResult<T>
+where
+    F: Send + FnOnce() -> T,
+    T: Send,
+{
+    let flag = Arc::new(AtomicBool::new(false));
+    // Set by the worker when `f` has returned (or unwound), with a wake-up.
+    let done = (Mutex::new(false), Condvar::new());
+    let mut pending: Option<PyErr> = None;
+    let result = std::thread::scope(|scope| {
+        let worker_flag = Arc::clone(&flag);
+        let done = &done;
+        let worker = scope.spawn(move || {
+            let result = interrupt::with_flag(worker_flag, || catch_unwind(AssertUnwindSafe(f)));
+            *done.0.lock().unwrap_or_else(PoisonError::into_inner) = true;
+            done.1.notify_all();
+            result
+        });
+        loop {
+            let finished = py.detach(|| {
+                let guard = done.0.lock().unwrap_or_else(PoisonError::into_inner);
+                let (guard, _) = done
+                    .1
+                    .wait_timeout_while(guard, SIGNAL_CHECK_INTERVAL, |finished| !*finished)
+                    .unwrap_or_else(PoisonError::into_inner);
+                *guard
+            });
+            if finished {
+                break;
+            }
+            if pending.is_none()
+                && let Err(e) = py.check_signals()
+            {
+                flag.store(true, Ordering::Relaxed);
+                pending = Some(e);
+            }
+        }
+        worker.join()
+    });
+    if let Some(err) = pending {
+        return Err(err);
+    }
+    match result {
+        Ok(Ok(value)) => Ok(value),
+        Ok(Err(payload)) | Err(payload) => Err(panic_error(payload)),
+    }
+}
+
+/// A Rust panic (a bug: the core promises not to panic) as `RuntimeError`.
+fn panic_error(payload: Box<dyn std::any::Any + Send>) -> PyErr {
+    let msg = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into());
+    PyRuntimeError::new_err(format!("d3fields internal error (please report): {msg}"))
 }

@@ -298,8 +298,11 @@ impl PyField {
     fn reference<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let input = convert::floats64(points, "points", &[Dim::Any("N"), Dim::Is(3)])?;
         let pts = convert::rows3(input.as_slice()?);
+        let (c, m) = (self.inner.channels(), self.inner.instances());
+        // Each sample holds C + M + 5 float64 (twice: the samples, then the arrays).
+        d3fields_core::limits::buffer_len("points", "the reference output", &[2 * pts.len(), c + m + 5], 8).to_py()?;
         let samples = compute(py, || self.inner.reference(pts))?;
-        let (n, c, m) = (samples.len(), self.inner.channels(), self.inner.instances());
+        let n = samples.len();
         let mut d = Vec::with_capacity(n);
         let mut valid = Vec::with_capacity(n);
         let mut weight = Vec::with_capacity(n);

@@ -26,6 +26,7 @@ mod projection;
 mod rearrange;
 mod record;
 mod ros2;
+mod shared;
 mod sim;
 mod synthetic;
 mod tracking;

@@ -11,6 +11,7 @@ use crate::defaults;
 use crate::dynamics::{PyPushDynamics, instance_ids};
 use crate::error::{ToPyResult, compute, shape_error};
 use crate::goal_cost::PyGoalCost;
+use crate::shared::Shared;
 
 /// Action components: a push `[start_x, start_y, end_x, end_y]` (metres).
 const NU: usize = 4;
@@ -43,11 +44,20 @@ const NU: usize = 4;
 ///   of threads.
 ///
 /// Raises `ValueError` for parameters out of range or shapes that disagree
-/// (`cost.n_keypoints` must equal N), `TypeError` for wrong types.
-#[pyclass(name = "PushPlanner", module = "d3fields")]
+/// (`cost.n_keypoints` must equal N), `TypeError` for wrong types, and
+/// `MemoryError` beyond the planner's caps (`samples` ≤ 65 536, `horizon`
+/// ≤ 1024).
+///
+/// A `PushPlanner` may be shared between Python threads: a call waits for
+/// the one in progress. `command` stops between MPPI rounds on Ctrl-C and
+/// raises `KeyboardInterrupt`.
+#[pyclass(frozen, name = "PushPlanner", module = "d3fields")]
 pub struct PyPushPlanner {
-    inner: Mppi<PushDynamics, GoalBatchCost>,
+    inner: Shared<Mppi<PushDynamics, GoalBatchCost>>,
     n: usize,
+    /// Samples K and horizon T (fixed at construction).
+    samples: usize,
+    horizon: usize,
 }
 
 /// The noise covariance: `full`, else from `std`, else `default`.
@@ -158,8 +168,9 @@ impl PyPushPlanner {
         )
         .to_py()?;
         let dynamics = dynamics.for_instances(ids)?;
+        let (samples, horizon) = (params.samples, params.horizon);
         let inner = compute(py, || Mppi::new(dynamics, goal, params))?.to_py()?;
-        Ok(Self { inner, n })
+        Ok(Self { inner: Shared::new(inner), n, samples, horizon })
     }
 
     /// command(keypoints) -> (4,) float32
@@ -169,62 +180,65 @@ impl PyPushPlanner {
     /// sequence, then shifts the sequence (warm start). GIL released. Raises
     /// `ValueError` for a wrong shape, non-finite keypoints, or when every
     /// sample's cost is non-finite.
-    fn command<'py>(&mut self, py: Python<'py>, keypoints: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn command<'py>(&self, py: Python<'py>, keypoints: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let k = convert::floats(keypoints, "keypoints", &[Dim::Is(self.n), Dim::Is(3)])?;
         let state = k.as_slice()?;
-        let mppi = &mut self.inner;
-        let u = compute(py, || mppi.command(state).map(<[f32]>::to_vec))?.to_py()?;
+        let u = self.inner.write_long(py, |mppi| mppi.command(state).map(<[f32]>::to_vec))?.to_py()?;
         convert::owned(py, u, &[NU])
     }
 
     /// The nominal push sequence (T, 4) float32, metres (a copy).
     #[getter]
     fn nominal<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        convert::owned(py, self.inner.nominal().to_vec(), &[self.inner.params().horizon, NU])
+        let nominal = self.inner.read(py, |m| m.nominal().to_vec())?;
+        convert::owned(py, nominal, &[self.horizon, NU])
     }
 
     /// set_nominal(nominal: (T, 4)) -> None: replaces the nominal sequence
     /// (clamped to the bounds).
-    fn set_nominal(&mut self, nominal: &Bound<'_, PyAny>) -> PyResult<()> {
-        let a = convert::floats(nominal, "nominal", &[Dim::Is(self.inner.params().horizon), Dim::Is(NU)])?;
-        self.inner.set_nominal(a.as_slice()?).to_py()
+    fn set_nominal(&self, py: Python<'_>, nominal: &Bound<'_, PyAny>) -> PyResult<()> {
+        let a = convert::floats(nominal, "nominal", &[Dim::Is(self.horizon), Dim::Is(NU)])?;
+        let a = a.as_slice()?;
+        self.inner.write(py, |m| m.set_nominal(a))?.to_py()
     }
 
     /// reset() -> None: the nominal sequence back to `u_init` and the random
     /// streams to their start, so the next commands repeat a fresh planner's.
-    fn reset(&mut self) {
-        self.inner.reset();
+    fn reset(&self, py: Python<'_>) -> PyResult<()> {
+        self.inner.write(py, |m| m.reset())
     }
 
     /// The sample costs S_k of the last round (K,) float32 (a copy).
     #[getter]
     fn costs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        convert::owned(py, self.inner.costs().to_vec(), &[self.inner.params().samples])
+        let costs = self.inner.read(py, |m| m.costs().to_vec())?;
+        convert::owned(py, costs, &[self.samples])
     }
 
     /// The normalised sample weights w_k of the last round (K,) float32 (a copy).
     #[getter]
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        convert::owned(py, self.inner.weights().to_vec(), &[self.inner.params().samples])
+        let weights = self.inner.read(py, |m| m.weights().to_vec())?;
+        convert::owned(py, weights, &[self.samples])
     }
 
     /// The sampled (clamped) push sequences of the last round (K, T, 4)
     /// float32, metres (a copy).
     #[getter]
     fn sampled_actions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let p = self.inner.params();
-        convert::owned(py, self.inner.sampled_actions().to_vec(), &[p.samples, p.horizon, NU])
+        let actions = self.inner.read(py, |m| m.sampled_actions().to_vec())?;
+        convert::owned(py, actions, &[self.samples, self.horizon, NU])
     }
 
     /// Number of samples K.
     #[getter]
     fn samples(&self) -> usize {
-        self.inner.params().samples
+        self.samples
     }
     /// Horizon T (pushes per sequence).
     #[getter]
     fn horizon(&self) -> usize {
-        self.inner.params().horizon
+        self.horizon
     }
     /// Keypoints N.
     #[getter]
@@ -232,11 +246,11 @@ impl PyPushPlanner {
         self.n
     }
 
-    fn __repr__(&self) -> String {
-        let p = self.inner.params();
-        format!(
-            "PushPlanner(samples={}, horizon={}, lambda_={}, seed={}, n_keypoints={})",
-            p.samples, p.horizon, p.lambda, p.seed, self.n
-        )
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let (lambda, seed) = self.inner.read(py, |m| (m.params().lambda, m.params().seed))?;
+        Ok(format!(
+            "PushPlanner(samples={}, horizon={}, lambda_={lambda}, seed={seed}, n_keypoints={})",
+            self.samples, self.horizon, self.n
+        ))
     }
 }

@@ -14,7 +14,7 @@ use crate::camera::PyCamera;
 use crate::convert;
 use crate::correspondence::PyGoalImage;
 use crate::defaults;
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyResult, compute, compute_long, type_error, value_error};
 
 /// The seeded task spec, each argument left out from [`defaults`].
 fn task_spec(task: Option<&str>, seed: Option<u64>) -> PyResult<TaskSpec> {
@@ -202,7 +202,7 @@ pub fn rearrange<'py>(
         params.planner.iterations = i;
     }
     let views = goal_images.filter(|g| !g.is_none()).map(goal_views).transpose()?;
-    let report = compute(py, || -> d3fields::rearrange::Result<_> {
+    let report = compute_long(py, || -> d3fields::rearrange::Result<_> {
         let mut recorder = record.as_ref().map(Recorder::create).transpose()?;
         let report = run_episode(&spec, &params, views, recorder.as_mut())?;
         if let Some(r) = recorder {

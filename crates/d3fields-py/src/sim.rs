@@ -16,7 +16,8 @@ use sim_rapier::{
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
 use crate::defaults;
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyResult, compute_long, type_error, value_error};
+use crate::shared::Shared;
 use crate::view::PyView;
 
 /// Sim(seed=..., objects=None, debris_count=None, pusher_radius_m=..., pusher_width_m=...)
@@ -44,9 +45,15 @@ use crate::view::PyView;
 ///
 /// The descriptors are **synthetic** stand-ins for DINOv2 features (a fixed
 /// function of category and canonical object coordinates), not a model's.
-#[pyclass(name = "Sim", module = "d3fields")]
+///
+/// A `Sim` may be shared between Python threads: renders run at once, and a
+/// call that changes the scene (`step`, `push`, `pick_place`, `add_camera`)
+/// waits for the calls in progress instead of failing. Long calls (`step`,
+/// `push`, `pick_place`) stop at the next physics step on Ctrl-C and raise
+/// `KeyboardInterrupt`, leaving the scene where the interrupt found it.
+#[pyclass(frozen, name = "Sim", module = "d3fields")]
 pub struct PySim {
-    inner: Scene,
+    inner: Shared<Scene>,
 }
 
 /// The category named `name`, or `ValueError` naming `argument`.
@@ -163,26 +170,26 @@ impl PySim {
             gripper: gripper.unwrap_or(false).then(GripperGeometry::default),
             ..SceneSpec::with_objects(seed.unwrap_or(d.seed), object_specs(objects)?)
         };
-        let scene = compute(py, || Scene::new(&spec))?.to_py()?;
-        Ok(Self { inner: scene })
+        let scene = compute_long(py, || Scene::new(&spec))?.to_py()?;
+        Ok(Self { inner: Shared::new(scene) })
     }
 
     /// The seed the scene was built from.
     #[getter]
-    fn seed(&self) -> u64 {
-        self.inner.spec().seed
+    fn seed(&self, py: Python<'_>) -> PyResult<u64> {
+        self.inner.read(py, |s| s.spec().seed)
     }
 
     /// Radius of the arm's pusher rod, metres.
     #[getter]
-    fn pusher_radius_m(&self) -> f64 {
-        self.inner.spec().pusher_radius_m
+    fn pusher_radius_m(&self, py: Python<'_>) -> PyResult<f64> {
+        self.inner.read(py, |s| s.spec().pusher_radius_m)
     }
 
     /// Width of the arm's paddle, metres (0: the round rod).
     #[getter]
-    fn pusher_width_m(&self) -> f64 {
-        self.inner.spec().pusher_width_m
+    fn pusher_width_m(&self, py: Python<'_>) -> PyResult<f64> {
+        self.inner.read(py, |s| s.spec().pusher_width_m)
     }
 
     /// The objects, in instance-id order: dicts with `instance_id` (int, its
@@ -191,18 +198,25 @@ impl PySim {
     /// seeded size factor) and `num_bodies` (1, or the debris pieces).
     #[getter]
     fn objects<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        self.inner
-            .objects()
-            .iter()
-            .map(|o| {
+        let objects = self.inner.read(py, |s| {
+            s.objects()
+                .iter()
+                .map(|o| {
+                    let h: [f64; 3] = o.bodies.first().map_or([0.0; 3], |b| b.geometry.half_extents_m.into());
+                    (o.instance_id, o.category.name(), o.mass_kg, h, o.variation.scale, o.bodies.len())
+                })
+                .collect::<Vec<_>>()
+        })?;
+        objects
+            .into_iter()
+            .map(|(instance_id, category, mass_kg, h, scale, num_bodies)| {
                 let d = PyDict::new(py);
-                d.set_item("instance_id", o.instance_id)?;
-                d.set_item("category", o.category.name())?;
-                d.set_item("mass_kg", o.mass_kg)?;
-                let h = o.bodies.first().map_or([0.0; 3], |b| b.geometry.half_extents_m.into());
+                d.set_item("instance_id", instance_id)?;
+                d.set_item("category", category)?;
+                d.set_item("mass_kg", mass_kg)?;
                 d.set_item("half_extents_m", (h[0], h[1], h[2]))?;
-                d.set_item("scale", o.variation.scale)?;
-                d.set_item("num_bodies", o.bodies.len())?;
+                d.set_item("scale", scale)?;
+                d.set_item("num_bodies", num_bodies)?;
                 Ok(d)
             })
             .collect()
@@ -211,46 +225,42 @@ impl PySim {
     /// Label channels M of a rendered view: the table (0), every object and
     /// the robot (the last label).
     #[getter]
-    fn num_labels(&self) -> usize {
-        self.inner.num_labels()
+    fn num_labels(&self, py: Python<'_>) -> PyResult<usize> {
+        self.inner.read(py, |s| s.num_labels())
     }
 
     /// The robot's label in label images (number of objects + 1).
     #[getter]
-    fn robot_label(&self) -> u16 {
-        self.inner.robot_label()
+    fn robot_label(&self, py: Python<'_>) -> PyResult<u16> {
+        self.inner.read(py, |s| s.robot_label())
     }
 
     /// Physics steps taken since construction (settling included).
     #[getter]
-    fn steps(&self) -> u64 {
-        self.inner.steps()
+    fn steps(&self, py: Python<'_>) -> PyResult<u64> {
+        self.inner.read(py, |s| s.steps())
     }
 
     /// The physics time step, seconds.
     #[getter]
-    fn dt_s(&self) -> f64 {
-        self.inner.dt_s()
+    fn dt_s(&self, py: Python<'_>) -> PyResult<f64> {
+        self.inner.read(py, |s| s.dt_s())
     }
 
     /// The rig's cameras as (name, Camera), corner cameras first (copies).
     #[getter]
-    fn cameras(&self) -> Vec<(String, PyCamera)> {
-        self.inner
-            .camera_rig()
-            .cameras()
-            .iter()
-            .map(|c| (c.name.clone(), PyCamera { inner: c.camera.clone() }))
-            .collect()
+    fn cameras(&self, py: Python<'_>) -> PyResult<Vec<(String, PyCamera)>> {
+        self.inner.read(py, |s| {
+            s.camera_rig().cameras().iter().map(|c| (c.name.clone(), PyCamera { inner: c.camera.clone() })).collect()
+        })
     }
 
     /// add_camera(name, camera)
     ///
     /// Adds `camera` to the rig under `name`; `views()` renders it too.
-    fn add_camera(&mut self, name: String, camera: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn add_camera(&self, py: Python<'_>, name: String, camera: &Bound<'_, PyAny>) -> PyResult<()> {
         let camera = camera_arg(camera)?;
-        self.inner.camera_rig_mut().add(name, camera);
-        Ok(())
+        self.inner.write(py, |s| s.camera_rig_mut().add(name, camera))
     }
 
     /// Sim.top_down_camera(width=..., height=..., focal_px=..., target=(0, 0, 0), height_m=...) -> Camera
@@ -309,8 +319,7 @@ impl PySim {
     ) -> PyResult<Bound<'py, PyDict>> {
         let camera = camera_arg(camera)?;
         let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
-        let scene = &self.inner;
-        let r = compute(py, || scene.render(&camera, &params))?.to_py()?;
+        let r = self.inner.read(py, |scene| scene.render(&camera, &params))?.to_py()?;
         let (h, w) = (r.height, r.width);
         let out = PyDict::new(py);
         out.set_item("depth", convert::owned(py, r.depth_m, &[h, w])?)?;
@@ -342,17 +351,18 @@ impl PySim {
         seed: Option<u64>,
     ) -> PyResult<Vec<PyView>> {
         let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
-        let scene = &self.inner;
-        let views = compute(py, || -> sim_rapier::Result<Vec<View>> {
-            let n = scene.num_labels();
-            scene
-                .camera_rig()
-                .cameras()
-                .iter()
-                .map(|c| Ok(scene.render(&c.camera, &params)?.to_view(&c.camera, n)?))
-                .collect()
-        })?
-        .to_py()?;
+        let views = self
+            .inner
+            .read(py, |scene| -> sim_rapier::Result<Vec<View>> {
+                let n = scene.num_labels();
+                scene
+                    .camera_rig()
+                    .cameras()
+                    .iter()
+                    .map(|c| Ok(scene.render(&c.camera, &params)?.to_view(&c.camera, n)?))
+                    .collect()
+            })?
+            .to_py()?;
         Ok(views.into_iter().map(|inner| PyView { inner }).collect())
     }
 
@@ -361,10 +371,9 @@ impl PySim {
     /// Advances the physics by `n` steps of `dt_s` (GIL released). Raises
     /// `RuntimeError` if the physics diverged.
     #[pyo3(signature = (n = None))]
-    fn step(&mut self, py: Python<'_>, n: Option<usize>) -> PyResult<()> {
+    fn step(&self, py: Python<'_>, n: Option<usize>) -> PyResult<()> {
         let n = n.unwrap_or(defaults::SIM_STEPS);
-        let scene = &mut self.inner;
-        compute(py, || scene.step_n(n))?.to_py()
+        self.inner.write_long(py, |scene| scene.step_n(n))?.to_py()
     }
 
     /// pose(instance_id) -> (4, 4) float64
@@ -372,7 +381,8 @@ impl PySim {
     /// The object's object→world transform now (for debris: at the pieces'
     /// centroid, world-aligned). Raises `ValueError` for an unknown id.
     fn pose<'py>(&self, py: Python<'py>, instance_id: i64) -> PyResult<Bound<'py, PyAny>> {
-        let pose = self.inner.pose_in_world(self::instance_id(instance_id)?).to_py()?;
+        let id = self::instance_id(instance_id)?;
+        let pose = self.inner.read(py, |s| s.pose_in_world(id))?.to_py()?;
         convert::owned(py, matrix4(&pose), &[4, 4])
     }
 
@@ -390,7 +400,7 @@ impl PySim {
         let input = convert::floats64(points_in_object, "points_in_object", &[Dim::Any("N"), Dim::Is(3)])?;
         let pts: Vec<Point3<f64>> =
             convert::rows3(input.as_slice()?).iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
-        let world = self.inner.keypoints_in_world(id, &pts).to_py()?;
+        let world = self.inner.read(py, |s| s.keypoints_in_world(id, &pts))?.to_py()?;
         convert::owned(py, flat3(world.iter()), &[world.len(), 3])
     }
 
@@ -407,7 +417,7 @@ impl PySim {
     /// nothing) if a waypoint is unreachable or a setting is invalid.
     #[pyo3(signature = (start, end, speed_m_s = None, height_m = None))]
     fn push<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         start: &Bound<'py, PyAny>,
         end: &Bound<'py, PyAny>,
@@ -424,8 +434,7 @@ impl PySim {
             tip_height_m: height_m.unwrap_or(d.tip_height_m),
             ..d
         };
-        let scene = &mut self.inner;
-        let report = compute(py, || scene.execute_push(&push, &params))?.to_py()?;
+        let report = self.inner.write_long(py, |scene| scene.execute_push(&push, &params))?.to_py()?;
         let k = report.tip_path_in_world.len();
         let times: Vec<f64> = report.tip_path_in_world.iter().map(|(t, _)| *t).collect();
         let out = PyDict::new(py);
@@ -451,7 +460,7 @@ impl PySim {
     /// nothing) without a gripper, for an unreachable waypoint or bad values.
     /// Releases the GIL.
     fn pick_place<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         grasp: &Bound<'py, PyAny>,
         grasp_yaw_rad: f64,
@@ -462,8 +471,8 @@ impl PySim {
         let p = convert::floats64(place, "place", &[Dim::Is(3)])?;
         let (g, p) = (g.as_slice()?, p.as_slice()?);
         let pick = PickPlace::new([g[0], g[1], g[2]], grasp_yaw_rad, [p[0], p[1], p[2]], place_yaw_rad);
-        let scene = &mut self.inner;
-        let report = compute(py, || scene.execute_pick_place(&pick, &PickPlaceParams::default()))?.to_py()?;
+        let report =
+            self.inner.write_long(py, |scene| scene.execute_pick_place(&pick, &PickPlaceParams::default()))?.to_py()?;
         let (outcome, instance_id) = match report.outcome {
             GraspOutcome::Placed { instance_id } => ("placed", Some(instance_id)),
             GraspOutcome::Missed => ("missed", None),
@@ -483,19 +492,21 @@ impl PySim {
     /// The robot's joint angles now, (7,) float64 radians.
     #[getter]
     fn joint_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let q = self.inner.robot_joint_positions().to_py()?;
+        let q = self.inner.read(py, |s| s.robot_joint_positions())?.to_py()?;
         let n = q.len();
         convert::owned(py, q, &[n])
     }
 
-    fn __repr__(&self) -> String {
-        let names: Vec<&str> = self.inner.objects().iter().map(|o| o.category.name()).collect();
-        format!(
-            "Sim(seed={}, objects=[{}], cameras={}, steps={})",
-            self.inner.spec().seed,
-            names.join(", "),
-            self.inner.camera_rig().cameras().len(),
-            self.inner.steps()
-        )
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        self.inner.read(py, |s| {
+            let names: Vec<&str> = s.objects().iter().map(|o| o.category.name()).collect();
+            format!(
+                "Sim(seed={}, objects=[{}], cameras={}, steps={})",
+                s.spec().seed,
+                names.join(", "),
+                s.camera_rig().cameras().len(),
+                s.steps()
+            )
+        })
     }
 }

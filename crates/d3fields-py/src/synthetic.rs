@@ -1,6 +1,7 @@
 //! `d3fields.synthetic`: the core's analytic tabletop scene (binds
 //! [`d3fields_core::synthetic`]), for tests and examples without data files.
 
+use d3fields_core::limits;
 use d3fields_core::synthetic::{
     Motion, RenderSpec, Tabletop, corner_cameras as core_corner_cameras, w1_cameras as core_w1_cameras, w1_scene,
 };
@@ -34,8 +35,12 @@ fn triple(v: [f64; 3]) -> Triple {
 }
 
 /// `(channels, seed)` of a tabletop, each left out from [`defaults`].
-fn tabletop_args(channels: Option<usize>, seed: Option<u64>) -> (usize, u64) {
-    (channels.unwrap_or(defaults::TABLETOP_CHANNELS), seed.unwrap_or(defaults::TABLETOP_SEED))
+/// The arguments with their defaults; `MemoryError` for more channels than
+/// [`d3fields_core::limits::MAX_CHANNELS`].
+fn tabletop_args(channels: Option<usize>, seed: Option<u64>) -> PyResult<(usize, u64)> {
+    let channels = channels.unwrap_or(defaults::TABLETOP_CHANNELS);
+    limits::check_count("channels", channels, limits::MAX_CHANNELS, "MAX_CHANNELS").to_py()?;
+    Ok((channels, seed.unwrap_or(defaults::TABLETOP_SEED)))
 }
 
 #[pymethods]
@@ -43,9 +48,9 @@ impl PyTabletop {
     /// The default tabletop with `channels` descriptor channels.
     #[new]
     #[pyo3(signature = (channels = None, seed = None))]
-    fn new(channels: Option<usize>, seed: Option<u64>) -> Self {
-        let (channels, seed) = tabletop_args(channels, seed);
-        Self { inner: Tabletop::new(channels, seed) }
+    fn new(channels: Option<usize>, seed: Option<u64>) -> PyResult<Self> {
+        let (channels, seed) = tabletop_args(channels, seed)?;
+        Ok(Self { inner: Tabletop::new(channels, seed) })
     }
 
     /// Tabletop.w1(channels=..., seed=...) -> Tabletop
@@ -53,9 +58,9 @@ impl PyTabletop {
     /// The W1 workload's scene: table top at z = −0.15 m with four boxes.
     #[staticmethod]
     #[pyo3(signature = (channels = None, seed = None))]
-    fn w1(channels: Option<usize>, seed: Option<u64>) -> Self {
-        let (channels, seed) = tabletop_args(channels, seed);
-        Self { inner: w1_scene(channels, seed) }
+    fn w1(channels: Option<usize>, seed: Option<u64>) -> PyResult<Self> {
+        let (channels, seed) = tabletop_args(channels, seed)?;
+        Ok(Self { inner: w1_scene(channels, seed) })
     }
 
     /// with_motion(box, yaw, translation) -> Tabletop

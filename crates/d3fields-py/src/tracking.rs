@@ -7,10 +7,11 @@ use pyo3::types::PyDict;
 
 use crate::convert;
 use crate::defaults;
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyResult, type_error, value_error};
 use crate::field::PyField;
 use crate::keypoints::PyKeypoints;
 use crate::names;
+use crate::shared::Shared;
 
 /// Tracker(lr=..., lr_final=..., iterations=..., descriptor_weight=...,
 /// distance_weight=..., regularizer_weight=..., mode=...,
@@ -25,10 +26,14 @@ use crate::names;
 /// nearest neighbours with weight `rigidity_weight` (offsets learned at
 /// `offset_lr` metres). The `rigidity_weight`, `neighbours` and `offset_lr`
 /// arguments are used in non-rigid mode only.
-#[pyclass(name = "Tracker", module = "d3fields")]
-#[derive(Debug, Clone)]
+///
+/// A `Tracker` may be shared between Python threads: a `step` or `add`
+/// waits for the call in progress. `step` stops at the next Adam iteration
+/// on Ctrl-C and raises `KeyboardInterrupt` (tracks that had finished keep
+/// their new points, the others their old ones).
+#[pyclass(frozen, name = "Tracker", module = "d3fields")]
 pub struct PyTracker {
-    inner: Tracker,
+    inner: Shared<Tracker>,
 }
 
 #[pymethods]
@@ -75,40 +80,43 @@ impl PyTracker {
             regularizer_weight: regularizer_weight.unwrap_or(d.regularizer_weight),
             mode,
         };
-        Ok(Self { inner: Tracker::new(params) })
+        Ok(Self { inner: Shared::new(Tracker::new(params)) })
     }
 
     /// add(keypoints: Keypoints) -> int
     ///
     /// Starts tracking `keypoints` (their descriptors become the sources);
     /// returns the track's index.
-    fn add(&mut self, keypoints: &Bound<'_, PyAny>) -> PyResult<usize> {
+    fn add(&self, py: Python<'_>, keypoints: &Bound<'_, PyAny>) -> PyResult<usize> {
         let kp = keypoints.cast::<PyKeypoints>().map_err(|_| {
             type_error("keypoints", &format!("expected a d3fields.Keypoints, got {}", keypoints.get_type()))
         })?;
-        self.inner.add(kp.get().inner.clone()).to_py()
+        let kp = kp.get().inner.clone();
+        self.inner.write(py, |t| t.add(kp))?.to_py()
     }
 
     /// Number of tracks.
     #[getter]
-    fn num_tracks(&self) -> usize {
-        self.inner.tracks().len()
+    fn num_tracks(&self, py: Python<'_>) -> PyResult<usize> {
+        self.inner.read(py, |t| t.tracks().len())
     }
 
     /// points(track: int) -> (n, 3) float32: the track's current keypoints, metres (a copy).
     fn points<'py>(&self, py: Python<'py>, track: usize) -> PyResult<Bound<'py, PyAny>> {
-        let t = self.inner.tracks().get(track).ok_or_else(|| {
-            value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len()))
+        let (points, tracks) = self.inner.read(py, |t| {
+            (t.tracks().get(track).map(|t| t.points_in_world.as_flattened().to_vec()), t.tracks().len())
         })?;
-        let n = t.points_in_world.len();
-        convert::owned(py, t.points_in_world.as_flattened().to_vec(), &[n, 3])
+        let points = points
+            .ok_or_else(|| value_error("track", &format!("index {track} is out of range for {tracks} tracks")))?;
+        let n = points.len() / 3;
+        convert::owned(py, points, &[n, 3])
     }
 
     /// instance(track: int) -> int: the track's instance channel.
-    fn instance(&self, track: usize) -> PyResult<usize> {
-        self.inner.tracks().get(track).map(|t| t.instance).ok_or_else(|| {
-            value_error("track", &format!("index {track} is out of range for {} tracks", self.inner.tracks().len()))
-        })
+    fn instance(&self, py: Python<'_>, track: usize) -> PyResult<usize> {
+        let (instance, tracks) =
+            self.inner.read(py, |t| (t.tracks().get(track).map(|t| t.instance), t.tracks().len()))?;
+        instance.ok_or_else(|| value_error("track", &format!("index {track} is out of range for {tracks} tracks")))
     }
 
     /// step(field: Field) -> list[dict]
@@ -118,10 +126,9 @@ impl PyTracker {
     /// "loss_before", "loss_after", "valid_fraction" (floats) and the rigid
     /// increment "translation" (3,) metres and "rotation" (3,) rotation
     /// vector in radians (zero in non-rigid mode).
-    fn step<'py>(&mut self, py: Python<'py>, field: PyRef<'py, PyField>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    fn step<'py>(&self, py: Python<'py>, field: PyRef<'py, PyField>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         let field = field.inner();
-        let tracker = &mut self.inner;
-        let steps = compute(py, move || tracker.step(field))?.to_py()?;
+        let steps = self.inner.write_long(py, move |tracker| tracker.step(field))?.to_py()?;
         steps
             .into_iter()
             .map(|s| {
@@ -136,14 +143,11 @@ impl PyTracker {
             .collect()
     }
 
-    fn __repr__(&self) -> String {
-        let p = self.inner.params();
-        let mode = names::mode_name(p.mode);
-        format!(
-            "Tracker(tracks={}, mode={mode:?}, iterations={}, lr={})",
-            self.inner.tracks().len(),
-            p.iterations,
-            p.lr
-        )
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        self.inner.read(py, |t| {
+            let p = t.params();
+            let mode = names::mode_name(p.mode);
+            format!("Tracker(tracks={}, mode={mode:?}, iterations={}, lr={})", t.tracks().len(), p.iterations, p.lr)
+        })
     }
 }

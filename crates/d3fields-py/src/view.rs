@@ -204,7 +204,7 @@ fn instance_masks(
             let labels = convert::labels(&array, "masks")?;
             match num_instances {
                 Some(m) => InstanceMasks::labels(labels, m).to_py(),
-                None => Ok(InstanceMasks::labels_auto(labels)),
+                None => InstanceMasks::labels_auto(labels).to_py(),
             }
         }
         3 => {

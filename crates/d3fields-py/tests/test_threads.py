@@ -94,3 +94,87 @@ def test_threads_backward_and_geometry(tabletop) -> None:
         t.join()
     np.testing.assert_array_equal(out["g"], want_g)
     np.testing.assert_array_equal(out["d"], want_d)
+
+
+# Objects with mutable state wait their turn under contention instead of
+# failing with "Already borrowed"; the results equal the serial ones.
+
+
+def _run_threads(*targets) -> list:
+    errors: list = []
+    barrier = threading.Barrier(len(targets))
+
+    def wrap(target):
+        def run() -> None:
+            try:
+                barrier.wait()
+                target()
+            except Exception as e:  # reported below
+                errors.append(e)
+
+        return run
+
+    threads = [threading.Thread(target=wrap(t)) for t in targets]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return errors
+
+
+def test_sim_step_waits_for_render() -> None:
+    sim = d3fields.Sim(seed=3)
+    serial = d3fields.Sim(seed=3)
+    camera = sim.cameras[0][1]
+    renders: list = []
+
+    def render() -> None:
+        for _ in range(6):
+            renders.append(sim.render(camera, grid_rows=12, grid_cols=16)["depth"])
+
+    def step() -> None:
+        for _ in range(6):
+            sim.step(20)
+
+    errors = _run_threads(render, step)
+    assert not errors, errors
+    assert len(renders) == 6
+    serial.step(120)
+    assert sim.steps == serial.steps
+    for instance in range(1, sim.num_labels - 1):
+        np.testing.assert_array_equal(sim.pose(instance), serial.pose(instance))
+
+
+def test_tracker_steps_wait_their_turn(tabletop) -> None:
+    field, _ = tabletop
+    bounds = [[-0.35, -0.35, -0.05], [0.35, 0.35, 0.2]]
+    kp = d3fields.sample_keypoints(field, 1, bounds, count=32)
+    shared, serial = d3fields.Tracker(iterations=20), d3fields.Tracker(iterations=20)
+    shared.add(kp)
+    serial.add(kp)
+    errors = _run_threads(lambda: shared.step(field), lambda: shared.step(field), lambda: shared.points(0))
+    assert not errors, errors
+    serial.step(field)
+    serial.step(field)
+    np.testing.assert_array_equal(shared.points(0), serial.points(0))
+
+
+def test_planner_commands_wait_their_turn() -> None:
+    net = d3fields.PushDynamics.load()
+    cam = d3fields.reference_camera()
+    cost = d3fields.GoalCost(4, [(cam, np.arange(4), np.full((4, 2), 300.0), np.ones(4))])
+    ids = np.ones(4, np.int64)
+    keypoints = np.array([[0.0, 0.0, 0.02], [0.05, 0.0, 0.02], [0.0, 0.05, 0.02], [0.05, 0.05, 0.02]], np.float32)
+    params = dict(samples=64, horizon=3, iterations=2, seed=5)
+    shared = d3fields.PushPlanner(net, cost, ids, **params)  # type: ignore[arg-type]
+    serial = d3fields.PushPlanner(net, cost, ids, **params)  # type: ignore[arg-type]
+    out: list = []
+    errors = _run_threads(
+        lambda: out.append(shared.command(keypoints)),
+        lambda: out.append(shared.command(keypoints)),
+        lambda: shared.costs,
+    )
+    assert not errors, errors
+    expected = [serial.command(keypoints), serial.command(keypoints)]
+    # Whichever thread went first got the first command.
+    assert sorted(map(tuple, out)) == sorted(map(tuple, expected))
