@@ -37,6 +37,18 @@ use std::collections::HashMap;
 use std::path::Path;
 
 const FORMAT: &str = "d3fields-propnet-v2";
+
+/// The largest `hidden` width a checkpoint may declare. A file must also
+/// hold the `[H, 3H]` and `[H, 2H]` propagator weights, so `hidden` is
+/// checked against the file's size too before anything is allocated.
+pub const MAX_HIDDEN: usize = 4096;
+/// The most `propagation_steps` a checkpoint may declare (each push step
+/// runs this many message-passing rounds).
+pub const MAX_PROPAGATION_STEPS: usize = 64;
+/// The most `pusher_points` a checkpoint may declare.
+pub const MAX_PUSHER_POINTS: usize = 1024;
+/// The most `max_neighbors` (and `max_pusher_neighbors`) a checkpoint may declare.
+pub const MAX_NEIGHBORS: usize = 1024;
 const FORMAT_V1: &str = "d3fields-propnet-v1";
 
 /// Serialises the network's weights and configuration to safetensors bytes.
@@ -120,10 +132,33 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
         graph.instance_roots = meta_value(&meta, "instance_roots")?;
     }
     graph.frame = named_meta(&meta, "frame", GraphFrame::from_name)?.unwrap_or_default();
+    let hidden: usize = meta_value(&meta, "hidden")?;
+    let propagation_steps: usize = meta_value(&meta, "propagation_steps")?;
+    // The propagators alone hold 5 H² f32 weights.
+    let hidden_in_file = ((bytes.len() / 20) as f64).sqrt() as usize;
+    if hidden > MAX_HIDDEN {
+        return Err(Error::Safetensors(format!("metadata `hidden` = {hidden} is too large: the limit is {MAX_HIDDEN}")));
+    }
+    if hidden > hidden_in_file {
+        return Err(Error::Safetensors(format!(
+            "metadata `hidden` = {hidden} is too large: the file's {} bytes hold weights for hidden ≤ {hidden_in_file}",
+            bytes.len()
+        )));
+    }
+    for (key, value, limit) in [
+        ("propagation_steps", propagation_steps, MAX_PROPAGATION_STEPS),
+        ("pusher_points", graph.pusher.points, MAX_PUSHER_POINTS),
+        ("max_neighbors", graph.max_neighbors, MAX_NEIGHBORS),
+        ("max_pusher_neighbors", graph.max_pusher_neighbors, MAX_NEIGHBORS),
+    ] {
+        if value > limit {
+            return Err(Error::Safetensors(format!("metadata `{key}` = {value} is too large: the limit is {limit}")));
+        }
+    }
     let config = NetworkConfig {
-        hidden: meta_value(&meta, "hidden")?,
+        hidden,
         mlp_layers: meta_value(&meta, "mlp_layers")?,
-        propagation_steps: meta_value(&meta, "propagation_steps")?,
+        propagation_steps,
         graph,
         threads: 0,
         head: named_meta(&meta, "head", OutputHead::from_name)?.unwrap_or_default(),
@@ -145,7 +180,11 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
                     t.shape()
                 )));
             }
-            net.params_mut()[start..start + len].copy_from_slice(&bytes_f32(t.data()));
+            let values = bytes_f32(t.data());
+            if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+                return Err(Error::Safetensors(format!("`{name}` element {k} is {}, weights must be finite", values[k])));
+            }
+            net.params_mut()[start..start + len].copy_from_slice(&values);
         }
     }
     Ok(net)
@@ -153,11 +192,14 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
 
 /// Writes the network to `path` (see [`to_safetensors`]).
 pub fn save(net: &PropNet, path: &Path) -> Result<()> {
-    std::fs::write(path, to_safetensors(net)?)?;
-    Ok(())
+    std::fs::write(path, to_safetensors(net)?).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
 }
 
-/// Reads a network from `path` (see [`from_safetensors`]).
+/// Reads a network from `path` (see [`from_safetensors`]); errors name the path.
 pub fn load(path: &Path) -> Result<PropNet> {
-    from_safetensors(&std::fs::read(path)?)
+    let bytes = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+    from_safetensors(&bytes).map_err(|e| match e {
+        Error::Safetensors(m) => Error::Safetensors(format!("{}: {m}", path.display())),
+        e => e,
+    })
 }

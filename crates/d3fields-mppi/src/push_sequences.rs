@@ -204,12 +204,12 @@ impl PushSequences {
 
     /// Writes the data set to `path`.
     pub fn save(&self, path: &Path) -> Result<()> {
-        std::fs::write(path, self.to_bytes()?)?;
-        Ok(())
+        std::fs::write(path, self.to_bytes()?).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
     }
-    /// Reads a data set from `path`.
+    /// Reads a data set from `path`; errors name the path.
     pub fn load(path: &Path) -> Result<Self> {
-        Self::from_bytes(&std::fs::read(path)?)
+        let bytes = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+        Self::from_bytes(&bytes)
     }
 }
 

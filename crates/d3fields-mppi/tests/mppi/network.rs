@@ -486,6 +486,52 @@ fn checkpoint_round_trip() {
     assert!(checkpoint::from_safetensors(&with_metadata(&push_bytes, meta)).is_err());
 }
 
+/// Checkpoint metadata that claims a huge network or an endless forward
+/// pass is an error at load naming the field and its limit (before anything
+/// is allocated: `hidden = 1e9` was a "capacity overflow" panic,
+/// `propagation_steps = 1e8` an endless predict); non-finite weights are
+/// rejected; a missing file's error names its path.
+#[test]
+fn checkpoint_limits_and_finite_weights() {
+    let net = PropNet::new(NetworkConfig { hidden: 8, ..Default::default() }, 3).expect("net");
+    let bytes = checkpoint::to_safetensors(&net).expect("save");
+    for (key, value, expect) in [
+        ("hidden", "1000000000", "metadata `hidden` = 1000000000 is too large: the limit is 4096"),
+        ("hidden", "4000", "hold weights for hidden ≤"),
+        ("propagation_steps", "100000000", "`propagation_steps` = 100000000 is too large: the limit is 64"),
+        ("pusher_points", "1000000000000", "`pusher_points` = 1000000000000 is too large: the limit is 1024"),
+        ("max_neighbors", "99999999", "`max_neighbors` = 99999999 is too large"),
+        ("max_pusher_neighbors", "99999999", "`max_pusher_neighbors` = 99999999 is too large"),
+    ] {
+        let mut meta = st_metadata(&bytes);
+        meta.insert(key.into(), value.into());
+        let err = checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect_err(key).to_string();
+        assert!(err.contains(expect), "{key} = {value}: {err}");
+    }
+    // At the limits' edge the original still loads.
+    let mut meta = st_metadata(&bytes);
+    meta.insert("propagation_steps".into(), "64".into());
+    assert_eq!(checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect("64 steps").config().propagation_steps, 64);
+    // One NaN (then one inf) weight.
+    for bad in [f32::NAN, f32::INFINITY] {
+        let st = safetensors::SafeTensors::deserialize(&bytes).expect("parse");
+        let mut data = st.tensor("decoder.0.bias").expect("tensor").data().to_vec();
+        data[4..8].copy_from_slice(&bad.to_le_bytes());
+        let mut views: Vec<(String, safetensors::tensor::TensorView<'_>)> =
+            st.tensors().into_iter().filter(|(n, _)| n != "decoder.0.bias").collect();
+        views.push((
+            "decoder.0.bias".into(),
+            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![8], &data).expect("view"),
+        ));
+        let file = safetensors::serialize(views, Some(st_metadata(&bytes))).expect("serialize");
+        let err = checkpoint::from_safetensors(&file).expect_err("non-finite weight").to_string();
+        assert!(err.contains("`decoder.0.bias` element 1") && err.contains("must be finite"), "{err}");
+    }
+    let missing = std::env::temp_dir().join("d3fields-no-such-dir").join("net.safetensors");
+    let err = checkpoint::load(&missing).expect_err("missing").to_string();
+    assert!(err.contains(&missing.display().to_string()), "{err}");
+}
+
 /// Turns `p`'s planar part by `psi` about the origin.
 fn turned(p: [f32; 3], psi: f32) -> [f32; 3] {
     let (s, c) = psi.sin_cos();
