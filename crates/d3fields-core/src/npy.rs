@@ -8,13 +8,68 @@ use npyz::WriterBuilder;
 
 use crate::error::{Error, Result};
 
-/// The file's header, checked to be C order.
-fn open<'a>(path: &Path, bytes: &'a [u8]) -> Result<npyz::NpyFile<&'a [u8]>> {
-    let npy = npyz::NpyFile::new(bytes).map_err(|e| Error::format(path.display(), format!("not an .npy file: {e}")))?;
+/// The most values an `.npy` file read here may hold (2^28, 2 GiB of
+/// float64); a header claiming more is an error before anything is allocated.
+pub const MAX_VALUES: u64 = 1 << 28;
+
+/// The file's header, checked to be C order, and its shape checked against
+/// [`MAX_VALUES`] and against the bytes the file holds after the header.
+fn open<'a>(source: &dyn std::fmt::Display, bytes: &'a [u8]) -> Result<npyz::NpyFile<&'a [u8]>> {
+    // npyz multiplies the shape out unchecked (an overflow panic in debug
+    // builds, a wrapped count in release ones), so the header's shape is
+    // checked here first.
+    if let Some(shape) = header_shape(bytes) {
+        let values = shape.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
+        if !values.is_some_and(|n| n <= MAX_VALUES) {
+            return Err(Error::format(
+                source,
+                format!("header claims shape {shape:?}, more than the limit of {MAX_VALUES} values"),
+            ));
+        }
+    }
+    let npy = npyz::NpyFile::new(bytes).map_err(|e| Error::format(source, format!("not an .npy file: {e}")))?;
     if npy.order() != npyz::Order::C {
-        return Err(Error::format(path.display(), "Fortran order, expected C order"));
+        return Err(Error::format(source, "Fortran order, expected C order"));
+    }
+    let values = npy.shape().iter().try_fold(1u64, |n, &d| n.checked_mul(d)).filter(|&n| n <= MAX_VALUES);
+    let Some(values) = values else {
+        return Err(Error::format(
+            source,
+            format!("header claims shape {:?}, more than the limit of {MAX_VALUES} values", npy.shape()),
+        ));
+    };
+    let item = npy.dtype().num_bytes().unwrap_or(0) as u64;
+    // The header is part of `bytes`, so this is a loose (but allocation-safe) bound.
+    if values.saturating_mul(item) > bytes.len() as u64 {
+        return Err(Error::format(
+            source,
+            format!(
+                "header claims shape {:?} ({} bytes of data), but the file has only {} bytes",
+                npy.shape(),
+                values.saturating_mul(item),
+                bytes.len()
+            ),
+        ));
     }
     Ok(npy)
+}
+
+/// The shape tuple of an `.npy` header's dictionary, when the header has
+/// one that reads as integers (anything else is left to npyz to refuse).
+fn header_shape(bytes: &[u8]) -> Option<Vec<u64>> {
+    if bytes.get(..6)? != b"\x93NUMPY" {
+        return None;
+    }
+    let (len, start): (usize, usize) = match bytes.get(6)? {
+        1 => (u16::from_le_bytes([*bytes.get(8)?, *bytes.get(9)?]) as usize, 10),
+        _ => (u32::from_le_bytes(bytes.get(8..12)?.try_into().ok()?) as usize, 12),
+    };
+    let header = bytes.get(start..start.checked_add(len)?.min(bytes.len()))?;
+    let text = std::str::from_utf8(header).ok()?;
+    let after = &text[text.find("shape")? + 5..];
+    let tuple = &after[after.find('(')? + 1..];
+    let tuple = &tuple[..tuple.find(')')?];
+    tuple.split(',').map(str::trim).filter(|d| !d.is_empty()).map(|d| d.parse().ok()).collect()
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>> {
@@ -24,16 +79,20 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>> {
 /// A float64 array of exactly `shape`, as its values in C order.
 pub fn read_f64(path: impl AsRef<Path>, shape: &[u64]) -> Result<Vec<f64>> {
     let path = path.as_ref();
-    let bytes = read_bytes(path)?;
-    let npy = open(path, &bytes)?;
+    parse_f64(&read_bytes(path)?, &path.display(), shape)
+}
+
+/// [`read_f64`] of a file's bytes; `source` names it in errors.
+pub fn parse_f64(bytes: &[u8], source: &dyn std::fmt::Display, shape: &[u64]) -> Result<Vec<f64>> {
+    let npy = open(source, bytes)?;
     let descr = npy.dtype().descr();
     if !matches!(descr.as_str(), "'<f8'" | "'>f8'") {
-        return Err(Error::format(path.display(), format!("dtype {descr}, expected float64 ('<f8')")));
+        return Err(Error::format(source, format!("dtype {descr}, expected float64 ('<f8')")));
     }
     if npy.shape() != shape {
-        return Err(Error::format(path.display(), format!("shape {:?}, expected {shape:?}", npy.shape())));
+        return Err(Error::format(source, format!("shape {:?}, expected {shape:?}", npy.shape())));
     }
-    npy.into_vec::<f64>().map_err(|e| Error::format(path.display(), e))
+    npy.into_vec::<f64>().map_err(|e| Error::format(source, e))
 }
 
 /// A float64 or float32 array of any shape: its shape and its values in C
@@ -48,16 +107,20 @@ pub fn read_f64(path: impl AsRef<Path>, shape: &[u64]) -> Result<Vec<f64>> {
 /// ```
 pub fn read_floats(path: impl AsRef<Path>) -> Result<(Vec<u64>, Vec<f64>)> {
     let path = path.as_ref();
-    let bytes = read_bytes(path)?;
-    let npy = open(path, &bytes)?;
+    parse_floats(&read_bytes(path)?, &path.display())
+}
+
+/// [`read_floats`] of a file's bytes; `source` names it in errors.
+pub fn parse_floats(bytes: &[u8], source: &dyn std::fmt::Display) -> Result<(Vec<u64>, Vec<f64>)> {
+    let npy = open(source, bytes)?;
     let shape = npy.shape().to_vec();
     let descr = npy.dtype().descr();
     let values = match descr.as_str() {
         "'<f8'" | "'>f8'" => npy.into_vec::<f64>(),
         "'<f4'" | "'>f4'" => npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect()),
-        _ => return Err(Error::format(path.display(), format!("dtype {descr}, expected float64 or float32"))),
+        _ => return Err(Error::format(source, format!("dtype {descr}, expected float64 or float32"))),
     }
-    .map_err(|e| Error::format(path.display(), e))?;
+    .map_err(|e| Error::format(source, e))?;
     Ok((shape, values))
 }
 

@@ -113,3 +113,117 @@ fn npyz_write(path: &std::path::Path, shape: &[u64], data: &[f64]) {
     w.finish().unwrap();
     std::fs::write(path, buf).unwrap();
 }
+
+/// Frame names must be one plain path component, for the writer and the
+/// reader: `../../escaped` used to write outside `root`.
+#[test]
+fn frame_names_stay_inside_the_root() {
+    let dir = temp_dir("layout_names");
+    let root = dir.join("root");
+    let views = views();
+    for t in ["../../escaped", "../x", "a/b", "a\\b", "", ".", "..", "nul\0"] {
+        let err = write_frame(&root, t, &views).unwrap_err().to_string();
+        assert!(err.contains("frame") && err.contains("not a plain file name"), "{t:?}: {err}");
+    }
+    assert!(!dir.exists(), "nothing may be written for a bad frame name");
+    write_frame(&root, "0", &views).unwrap();
+    let data = ReferenceLayout::open(&root).unwrap();
+    for t in ["../0", "../../root/camera_0/color/0", ""] {
+        assert!(data.load_frame(t, &color_descriptor, None).is_err(), "{t:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Depth the 16-bit millimetre PNG cannot hold is an error naming the value
+/// and the range (it used to be written as 0, "no reading"); 65.535 m is
+/// still written, and missing readings stay 0.
+#[test]
+fn depth_beyond_the_png_range_is_an_error() {
+    let dir = temp_dir("layout_far");
+    let view = views().remove(0);
+    let far = |d: f32| {
+        let mut depth = view.depth_m().to_vec();
+        depth[7] = d;
+        depth[8] = f32::NAN;
+        View::new(view.camera().clone(), depth, view.descriptors().clone(), view.masks().clone())
+            .unwrap()
+            .with_color(view.color().unwrap().to_vec())
+            .unwrap()
+    };
+    for d in [65.536f32, 70.0, 1e9] {
+        let err = write_frame(&dir, "0", &[far(d)]).unwrap_err().to_string();
+        assert!(err.contains(&format!("pixel 7 is {d} m")) && err.contains("0 to 65.535 m"), "{err}");
+        assert!(!dir.exists(), "nothing may be written when a view fails");
+    }
+    write_frame(&dir, "0", &[far(65.535)]).unwrap();
+    let loaded = ReferenceLayout::open(&dir).unwrap().load_frame("0", &color_descriptor, None).unwrap();
+    assert_eq!((loaded[0].depth_m()[7], loaded[0].depth_m()[8]), (65.535, 0.0));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// CRC-32 of PNG chunks (ISO 3309), bit by bit: for patching a header.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = 0xffff_ffffu32;
+    for &b in bytes {
+        c ^= u32::from(b);
+        for _ in 0..8 {
+            c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+        }
+    }
+    !c
+}
+
+/// A valid PNG whose IHDR claims `w × h`: the reader refuses it from the
+/// header (a limit, and what the file's bytes can hold) before allocating.
+#[test]
+fn png_header_claiming_a_huge_size_is_an_error() {
+    use d3fields_core::dataset::{decode_color_png, decode_depth_png};
+    let mut png = Vec::new();
+    image::RgbImage::from_raw(2, 2, vec![7; 12])
+        .unwrap()
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    assert_eq!(decode_color_png(&png, &"c.png").unwrap().0, 2);
+    let claim = |w: u32, h: u32| {
+        let mut p = png.clone();
+        // Signature (8), length (4), "IHDR" (4), then width and height.
+        p[16..20].copy_from_slice(&w.to_be_bytes());
+        p[20..24].copy_from_slice(&h.to_be_bytes());
+        let crc = crc32(&p[12..29]);
+        p[29..33].copy_from_slice(&crc.to_be_bytes());
+        p
+    };
+    let err = decode_color_png(&claim(60_000, 60_000), &"c.png").unwrap_err().to_string();
+    assert!(err.contains("c.png") && err.contains("60000×60000") && err.contains("limit"), "{err}");
+    let err = decode_color_png(&claim(4000, 4000), &"c.png").unwrap_err().to_string();
+    assert!(err.contains("more than its") && err.contains("bytes can hold"), "{err}");
+    let err = decode_depth_png(&claim(4000, 4000), &"d.png", 4000, 4000, 1000.0).unwrap_err().to_string();
+    assert!(err.contains("d.png") && err.contains("bytes can hold"), "{err}");
+}
+
+/// An `.npy` header claiming more values than the file holds (or than the
+/// limit) is an error before anything is allocated.
+#[test]
+fn npy_header_claiming_a_huge_shape_is_an_error() {
+    use d3fields_core::npy::{parse_f64, parse_floats};
+    let npy = |shape: &str| {
+        let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        b.extend_from_slice(header.as_bytes());
+        b.extend_from_slice(&[0; 16]);
+        b
+    };
+    assert_eq!(parse_floats(&npy("(2,)"), &"a.npy").unwrap(), (vec![2], vec![0.0, 0.0]));
+    let err = parse_floats(&npy("(1000000000000,)"), &"a.npy").unwrap_err().to_string();
+    assert!(err.contains("a.npy") && err.contains("[1000000000000]") && err.contains("limit"), "{err}");
+    let err = parse_floats(&npy("(1000, 1000)"), &"a.npy").unwrap_err().to_string();
+    assert!(err.contains("8000000 bytes of data") && err.contains("only"), "{err}");
+    let err = parse_floats(&npy("(4294967296, 4294967296, 4294967296)"), &"a.npy").unwrap_err().to_string();
+    assert!(err.contains("limit"), "{err}");
+    assert!(parse_f64(&npy("(4, 4)"), &"a.npy", &[4, 4]).is_err());
+}
