@@ -17,6 +17,10 @@ use pyo3::prelude::*;
 use crate::convert::{self, Dim};
 use crate::error::{shape_error, type_error, value_error};
 
+/// The most descriptor channels a `features(rgb)` callable may return
+/// (DINOv2 ViT-g has 1536); checked before its values are copied.
+pub(crate) const MAX_FEATURE_CHANNELS: usize = 4096;
+
 /// The first Python error raised by a provider during one load.
 #[derive(Default)]
 pub(crate) struct Pending(Mutex<Option<PyErr>>);
@@ -85,12 +89,19 @@ pub(crate) fn descriptors(
     Python::attach(|py| -> PyResult<DescriptorMap> {
         let out = f.bind(py).call1((rgb_u8(py, &image)?,))?;
         let name = "features(rgb)";
-        let a = convert::floats(&out, name, &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
-        let [h, w, c] = [a.shape()[0], a.shape()[1], a.shape()[2]];
-        if h == 0 || w == 0 || c == 0 || h > image.height || w > image.width {
-            let expected = format!("(h, w, C) with 1 ≤ h ≤ {}, 1 ≤ w ≤ {}, C ≥ 1", image.height, image.width);
-            return Err(shape_error(name, &expected, &convert::fmt_shape(a.shape())));
+        // The shape is checked before the values are converted (a zero-stride
+        // view can claim terabytes that a copy would then allocate).
+        let array = convert::as_ndarray(&out, name)?;
+        convert::check_shape(&array, name, &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
+        let [h, w, c] = [array.shape()[0], array.shape()[1], array.shape()[2]];
+        if h == 0 || w == 0 || c == 0 || h > image.height || w > image.width || c > MAX_FEATURE_CHANNELS {
+            let expected = format!(
+                "(h, w, C) with 1 ≤ h ≤ {}, 1 ≤ w ≤ {}, 1 ≤ C ≤ {MAX_FEATURE_CHANNELS}",
+                image.height, image.width
+            );
+            return Err(shape_error(name, &expected, &convert::fmt_shape(array.shape())));
         }
+        let a = convert::floats(array.as_any(), name, &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
         crate::error::ToPyResult::to_py(DescriptorMap::new(h, w, c, a.as_slice()?.to_vec()))
     })
     .map_err(|e| pending.keep("features", e))

@@ -64,10 +64,11 @@ impl PyRecorder {
 
     /// log_views(t_ns, views) -> None
     ///
-    /// Logs every view at `t_ns`: colour (if the view has it; values in
-    /// [0, 1] stored as 8 bits), depth (float32 metres, no reading = 0),
-    /// calibration and the `world → camera_<i>_optical` transforms; view `i`
-    /// is camera `i`. GIL released.
+    /// Logs every view at `t_ns`: colour (values in [0, 1] stored as 8
+    /// bits), depth (float32 metres, no reading = 0), calibration and the
+    /// `world → camera_<i>_optical` transforms; view `i` is camera `i`. Every
+    /// view must have colour (a replayed frame is colour and depth): a view
+    /// without it raises `ValueError` and nothing is logged. GIL released.
     fn log_views(&mut self, py: Python<'_>, t_ns: u64, views: &Bound<'_, PyAny>) -> PyResult<()> {
         let views = views_arg(views)?;
         let rec = self.recorder()?;

@@ -156,10 +156,22 @@ impl Recorder {
         &self.cameras[i]
     }
 
-    /// Logs every view at `t_ns`: colour (if any) and depth images, the
-    /// calibration, and the `world → camera_<i>_optical` transforms.
+    /// Logs every view at `t_ns`: colour and depth images, the calibration,
+    /// and the `world → camera_<i>_optical` transforms. Every view must have
+    /// colour: a frame of [`super::Replay`] is colour and depth, so a
+    /// colourless view would be written but never read back (an error here,
+    /// before anything of this call is logged).
     pub fn log_views(&mut self, t_ns: u64, views: &[View]) -> Result<()> {
         let t = check_time(t_ns)?;
+        if let Some(i) = views.iter().position(|v| v.color().is_none()) {
+            return Err(Error::InvalidValue {
+                location: format!("view {i}: "),
+                argument: "views",
+                reason: "has no colour; a recording's frames are colour and depth (Replay reads only those), \
+                         so give the view colour (with_color)"
+                    .into(),
+            });
+        }
         let mut tfs = Vec::with_capacity(views.len());
         for (i, view) in views.iter().enumerate() {
             let k = *view.camera().intrinsics();

@@ -185,9 +185,18 @@ impl Replay {
     }
 }
 
+/// The most pixels a replayed image may have (2²⁸, as the ROS 2 reader's
+/// limit); the message's data must hold them too.
+pub const MAX_PIXELS: usize = 1 << 28;
+
 fn rows(img: &RawImage, bpp: usize, w: usize, h: usize) -> std::result::Result<impl Iterator<Item = &[u8]>, String> {
     let step = img.step as usize;
-    if step < w * bpp || img.data.len() < step * h.saturating_sub(1) + w * bpp {
+    if w.saturating_mul(h) > MAX_PIXELS {
+        return Err(format!("image {w}×{h} has more than 2^28 pixels"));
+    }
+    // In u128: `step × (h − 1) + w × bpp` of u32 fields overflows u64.
+    let needed = (step as u128) * (h.saturating_sub(1) as u128) + (w * bpp) as u128;
+    if step < w * bpp || (img.data.len() as u128) < needed {
         return Err(format!("{} bytes with step {step} for {w}×{h}×{bpp}", img.data.len()));
     }
     Ok((0..h).map(move |v| &img.data[v * step..v * step + w * bpp]))
@@ -196,8 +205,10 @@ fn rows(img: &RawImage, bpp: usize, w: usize, h: usize) -> std::result::Result<i
 fn color_to_f32(img: &RawImage, w: usize, h: usize) -> std::result::Result<Vec<f32>, String> {
     let (bpp, order) = crate::pixel_format::color_layout(&img.encoding)
         .ok_or_else(|| format!("unsupported colour encoding {}", img.encoding))?;
+    // Reserved once the rows are known to be in the data.
+    let rows = rows(img, bpp, w, h)?;
     let mut out = Vec::with_capacity(w * h * 3);
-    for row in rows(img, bpp, w, h)? {
+    for row in rows {
         for px in row.chunks_exact(bpp) {
             out.extend(order.iter().map(|&c| px[c] as f32 / 255.0));
         }
@@ -206,15 +217,19 @@ fn color_to_f32(img: &RawImage, w: usize, h: usize) -> std::result::Result<Vec<f
 }
 
 fn depth_to_m(img: &RawImage, w: usize, h: usize) -> std::result::Result<Vec<f32>, String> {
-    let mut out = Vec::with_capacity(w * h);
+    let mut out = Vec::new();
     match img.encoding.as_str() {
         "32FC1" => {
-            for row in rows(img, 4, w, h)? {
+            let rows = rows(img, 4, w, h)?;
+            out.reserve_exact(w * h);
+            for row in rows {
                 out.extend(row.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
             }
         }
         "16UC1" => {
-            for row in rows(img, 2, w, h)? {
+            let rows = rows(img, 2, w, h)?;
+            out.reserve_exact(w * h);
+            for row in rows {
                 out.extend(row.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]]) as f32 * 1e-3));
             }
         }

@@ -116,3 +116,97 @@ fn episode_round_trip() {
     assert!(same as f64 / g.valid.len() as f64 > 0.999);
     std::fs::remove_file(&path).ok();
 }
+
+/// An MCAP with the messages `Replay` reads, written with the `mcap` crate
+/// (not the recorder), so that headers can claim anything: a colour and a
+/// depth image of `w × h` with `step`s and `data`, a calibration and a
+/// transform of frame `cam` at t = 5.
+fn raw_recording(w: u32, h: u32, color_step: u32, depth_step: u32, data_len: usize) -> Vec<u8> {
+    use foxglove::Encode;
+    use foxglove::schemas::{CameraCalibration, FrameTransform, FrameTransforms, RawImage, Vector3};
+    let mut out = Vec::new();
+    {
+        let mut w_ = mcap::Writer::new(std::io::Cursor::new(&mut out)).unwrap();
+        let mut channel = |name: &str, topic: &str| {
+            let schema = w_.add_schema(name, "protobuf", &[]).unwrap();
+            w_.add_channel(schema, topic, "protobuf", &BTreeMap::new()).unwrap()
+        };
+        let (ci, di, ki, ti) = (
+            channel("foxglove.RawImage", "/c"),
+            channel("foxglove.RawImage", "/d"),
+            channel("foxglove.CameraCalibration", "/k"),
+            channel("foxglove.FrameTransforms", "/tf"),
+        );
+        let image = |encoding: &str, step: u32| RawImage {
+            frame_id: "cam".into(),
+            width: w,
+            height: h,
+            encoding: encoding.into(),
+            step,
+            data: vec![9u8; data_len].into(),
+            ..Default::default()
+        };
+        let calib = CameraCalibration {
+            frame_id: "cam".into(),
+            width: w,
+            height: h,
+            k: vec![10.0, 0.0, 1.0, 0.0, 10.0, 1.0, 0.0, 0.0, 1.0],
+            ..Default::default()
+        };
+        let tf = FrameTransforms {
+            transforms: vec![FrameTransform {
+                parent_frame_id: "world".into(),
+                child_frame_id: "cam".into(),
+                translation: Some(Vector3 { x: 0.0, y: 0.0, z: 1.0 }),
+                ..Default::default()
+            }],
+        };
+        let mut bytes: Vec<Vec<u8>> = vec![Vec::new(); 4];
+        image("rgb8", color_step).encode(&mut bytes[0]).unwrap();
+        image("32FC1", depth_step).encode(&mut bytes[1]).unwrap();
+        calib.encode(&mut bytes[2]).unwrap();
+        tf.encode(&mut bytes[3]).unwrap();
+        for (channel_id, data) in [ci, di, ki, ti].into_iter().zip(&bytes) {
+            let header = mcap::records::MessageHeader { channel_id, sequence: 0, log_time: 5, publish_time: 5 };
+            w_.write_to_known_channel(&header, data).unwrap();
+        }
+        w_.finish().unwrap();
+    }
+    out
+}
+
+/// Image headers that claim far more pixels than the message holds (or than
+/// the limit) are errors naming the image, not allocations; the same file
+/// with honest headers loads.
+#[test]
+fn replay_refuses_images_whose_header_claims_a_huge_size() {
+    let ok = Replay::from_bytes(&raw_recording(2, 2, 8, 8, 16), "ok.mcap").unwrap();
+    assert_eq!(ok.load(5, &color_descriptor).unwrap().len(), 1);
+    let big = 1u32 << 24;
+    for (w, h, cs, ds, what) in [
+        (big, big, 3 * big, 4 * big, "2^28 pixels"),
+        (4096, 4096, 3 * 4096, 4 * 4096, "bytes with step"),
+        (2, 2, u32::MAX, 8, "bytes with step"),
+    ] {
+        let replay = Replay::from_bytes(&raw_recording(w, h, cs, ds, 16), "big.mcap").unwrap();
+        assert_eq!(replay.times_ns(), vec![5]);
+        let err = replay.load(5, &color_descriptor).unwrap_err().to_string();
+        assert!(err.contains("big.mcap") && err.contains(what), "{w}×{h}: {err}");
+    }
+}
+
+/// Views without colour are an error for the recorder (they used to be
+/// written as depth-only frames that `Replay.times_ns` never lists).
+#[test]
+fn log_views_needs_colour() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let scene = Tabletop::new(2, 3);
+    let grey = scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 2, grid_cols: 2, color: false }).unwrap();
+    let path = std::env::temp_dir().join(format!("d3fields_colourless_{}.mcap", std::process::id()));
+    let mut rec = Recorder::create(&path).unwrap();
+    let err = rec.log_views(1, &[grey]).unwrap_err().to_string();
+    assert!(err.contains("view 0") && err.contains("views") && err.contains("no colour"), "{err}");
+    rec.finish().unwrap();
+    assert!(Replay::open(&path).unwrap().times_ns().is_empty());
+    std::fs::remove_file(&path).ok();
+}

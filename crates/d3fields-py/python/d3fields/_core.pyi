@@ -684,7 +684,7 @@ class Recorder:
     def finished(self) -> bool:
         """Whether finish() was called."""
     def log_views(self, t_ns: int, views: Sequence[View]) -> None:
-        """Colour (rgb8), depth (32FC1 m), calibration and /tf of every view."""
+        """Colour (rgb8), depth (32FC1 m), calibration and /tf of every view; ValueError for a view without colour."""
     def log_point_cloud(self, t_ns: int, points: ArrayLike, colors: ArrayLike) -> None:
         """(N, 3) world points, metres, with (N, 3) uint8 colours."""
     def log_mesh(self, t_ns: int, id: str, vertices: ArrayLike, faces: ArrayLike, colors: ArrayLike) -> None:
