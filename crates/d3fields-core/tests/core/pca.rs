@@ -98,3 +98,19 @@ fn save_and_load_round_trip() {
     assert!(err.contains(&path.display().to_string()), "{err}");
     std::fs::remove_file(&path).ok();
 }
+
+/// A basis file whose header claims more channels than its bytes hold (up
+/// to 2^64 − 1, whose byte count overflows) is an error, not an allocation.
+#[test]
+fn header_claiming_huge_channels_is_an_error() {
+    let pca = Pca::from_parts(vec![0.0; 2], vec![1.0, 0.0, 0.0, 1.0, 0.0, 0.0], [[0.0, 1.0]; 3]).unwrap();
+    let mut bytes = Vec::new();
+    pca.write(&mut bytes).unwrap();
+    assert_eq!(Pca::read(bytes.as_slice()).unwrap(), pca);
+    for c in [3u64, 1 << 40, u64::MAX / 16, u64::MAX] {
+        let mut b = bytes.clone();
+        b[8..16].copy_from_slice(&c.to_le_bytes());
+        let err = Pca::read(b.as_slice()).unwrap_err().to_string();
+        assert!(err.contains(&format!("{} bytes for C = {c}", b.len())), "{err}");
+    }
+}

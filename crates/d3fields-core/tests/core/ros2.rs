@@ -666,3 +666,33 @@ fn depth_in_another_frame_than_colour_is_an_error() {
     let err = first_error(&path, &SyncParams::default());
     assert_message(&err, &topic(0, "depth"), 0, "depth is in frame `cam_0_depth_optical_frame`");
 }
+
+/// Image messages whose width × height (or step) claim more than the data
+/// holds, or more than 2^28 pixels, are errors before anything is allocated.
+#[test]
+fn image_header_claiming_a_huge_size_is_an_error() {
+    use d3fields_core::ros2::image::{color_rgb, depth_m};
+    use d3fields_core::ros2::messages::{Bytes, Header, Image};
+    let data = [7u8; 64];
+    let image = |encoding: &str, width: u32, height: u32, step: u32| Image {
+        header: Header::default(),
+        height,
+        width,
+        encoding: encoding.into(),
+        is_bigendian: 0,
+        step,
+        data: Bytes(&data),
+    };
+    assert_eq!(color_rgb(&image("rgb8", 2, 2, 6)).unwrap().values.len(), 12);
+    for (w, h, step, what) in [
+        (1 << 20, 1 << 20, 3 << 20, "more than 2^28 pixels"),
+        (u32::MAX, u32::MAX, u32::MAX, "more than 2^28 pixels"),
+        (4096, 4096, 3 * 4096, "exceeds the 64 bytes"),
+        (2, 1 << 27, u32::MAX, "exceeds the 64 bytes"),
+    ] {
+        let err = color_rgb(&image("rgb8", w, h, step)).unwrap_err();
+        assert!(err.contains(what), "{w}×{h} step {step}: {err}");
+        let err = depth_m(&image("16UC1", w, h, step)).unwrap_err();
+        assert!(err.contains(what), "{w}×{h} step {step}: {err}");
+    }
+}
