@@ -20,7 +20,7 @@ fn open<'a>(source: &dyn std::fmt::Display, bytes: &'a [u8]) -> Result<npyz::Npy
     // checked here first.
     if let Some(shape) = header_shape(bytes) {
         let values = shape.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
-        if !values.is_some_and(|n| n <= MAX_VALUES) {
+        if values.is_none_or(|n| n > MAX_VALUES) {
             return Err(Error::format(
                 source,
                 format!("header claims shape {shape:?}, more than the limit of {MAX_VALUES} values"),

@@ -137,7 +137,9 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
     // The propagators alone hold 5 H² f32 weights.
     let hidden_in_file = ((bytes.len() / 20) as f64).sqrt() as usize;
     if hidden > MAX_HIDDEN {
-        return Err(Error::Safetensors(format!("metadata `hidden` = {hidden} is too large: the limit is {MAX_HIDDEN}")));
+        return Err(Error::Safetensors(format!(
+            "metadata `hidden` = {hidden} is too large: the limit is {MAX_HIDDEN}"
+        )));
     }
     if hidden > hidden_in_file {
         return Err(Error::Safetensors(format!(
@@ -182,7 +184,10 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<PropNet> {
             }
             let values = bytes_f32(t.data());
             if let Some(k) = values.iter().position(|v| !v.is_finite()) {
-                return Err(Error::Safetensors(format!("`{name}` element {k} is {}, weights must be finite", values[k])));
+                return Err(Error::Safetensors(format!(
+                    "`{name}` element {k} is {}, weights must be finite",
+                    values[k]
+                )));
             }
             net.params_mut()[start..start + len].copy_from_slice(&values);
         }

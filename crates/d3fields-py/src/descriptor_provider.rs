@@ -12,6 +12,7 @@ use std::sync::Mutex;
 
 use d3fields_core::descriptor_provider::{ColorImage, color_descriptor};
 use d3fields_core::{DescriptorMap, Error};
+use numpy::PyUntypedArrayMethods;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};

@@ -201,7 +201,8 @@ fn replay_refuses_images_whose_header_claims_a_huge_size() {
 fn log_views_needs_colour() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let scene = Tabletop::new(2, 3);
-    let grey = scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 2, grid_cols: 2, color: false }).unwrap();
+    let grey =
+        scene.render(&random_camera(&mut rng), &RenderSpec { grid_rows: 2, grid_cols: 2, color: false }).unwrap();
     let path = std::env::temp_dir().join(format!("d3fields_colourless_{}.mcap", std::process::id()));
     let mut rec = Recorder::create(&path).unwrap();
     let err = rec.log_views(1, &[grey]).unwrap_err().to_string();

@@ -511,7 +511,10 @@ fn checkpoint_limits_and_finite_weights() {
     // At the limits' edge the original still loads.
     let mut meta = st_metadata(&bytes);
     meta.insert("propagation_steps".into(), "64".into());
-    assert_eq!(checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect("64 steps").config().propagation_steps, 64);
+    assert_eq!(
+        checkpoint::from_safetensors(&with_metadata(&bytes, meta)).expect("64 steps").config().propagation_steps,
+        64
+    );
     // One NaN (then one inf) weight.
     for bad in [f32::NAN, f32::INFINITY] {
         let st = safetensors::SafeTensors::deserialize(&bytes).expect("parse");
