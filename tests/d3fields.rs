@@ -6,6 +6,7 @@ mod d3fields {
     pub mod common;
     pub mod correspondence_sim;
     pub mod dynamics_sim;
+    pub mod fuzz_corpus;
     pub mod pick_place_sim;
     pub mod push_data;
     pub mod rearrange_sim;

@@ -1,0 +1,67 @@
+//! The fuzz corpora in the stable test command: every file of every corpus
+//! (`fuzz/corpus/<target>/`) and every kept crash
+//! (`fuzz/artifacts-kept/<target>/`) goes through the same function as the
+//! fuzz target (`fuzz/src/lib.rs`, included here), so CI keeps the fuzzers'
+//! guarantee (no panic, abort, hang or huge allocation on these inputs)
+//! without a nightly toolchain. A kept crash must now be refused (`Err`),
+//! and each corpus must hold inputs the reader accepts (so the target
+//! reaches past the parser).
+
+use std::path::{Path, PathBuf};
+
+#[allow(dead_code)]
+#[path = "../../fuzz/src/lib.rs"]
+mod harness;
+
+fn files(dir: &Path) -> Vec<PathBuf> {
+    let mut out: Vec<PathBuf> = match std::fs::read_dir(dir) {
+        Ok(entries) => entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_file()).collect(),
+        Err(_) => Vec::new(),
+    };
+    out.sort();
+    out
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz")
+}
+
+/// Runs `f` on `file`, naming the file when it panics.
+fn run(target: &str, f: fn(&[u8]) -> bool, file: &Path) -> bool {
+    let bytes = std::fs::read(file).unwrap();
+    match std::panic::catch_unwind(|| f(&bytes)) {
+        Ok(accepted) => accepted,
+        Err(_) => panic!("target `{target}` panicked on {}", file.display()),
+    }
+}
+
+#[test]
+fn every_corpus_file_runs_without_panicking() {
+    for &(target, f) in harness::TARGETS {
+        let corpus = files(&root().join("corpus").join(target));
+        assert!(!corpus.is_empty(), "fuzz/corpus/{target} is empty");
+        let accepted = corpus.iter().filter(|file| run(target, f, file)).count();
+        assert!(accepted > 0, "no file of fuzz/corpus/{target} is accepted by its reader");
+    }
+}
+
+#[test]
+fn kept_crashes_are_refused() {
+    let mut kept = 0;
+    for &(target, f) in harness::TARGETS {
+        for file in files(&root().join("artifacts-kept").join(target)) {
+            assert!(!run(target, f, &file), "kept crash {} of `{target}` is accepted", file.display());
+            kept += 1;
+        }
+    }
+    assert!(kept > 0, "no kept crash inputs under fuzz/artifacts-kept");
+}
+
+/// The packing of multi-file inputs round-trips (what the seed generator
+/// and the `reference_layout` target agree on).
+#[test]
+fn pack_then_unpack() {
+    let parts: [&[u8]; 4] = [b"png", b"", b"npy\x00", b"rest"];
+    assert_eq!(harness::unpack(&harness::pack(&parts), 4), parts);
+    assert_eq!(harness::unpack(b"\xff\xff\xff\xffab", 3), [&b"ab"[..], b"", b""]);
+}
