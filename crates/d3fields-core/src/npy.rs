@@ -18,6 +18,14 @@ fn open<'a>(source: &dyn std::fmt::Display, bytes: &'a [u8]) -> Result<npyz::Npy
     // npyz multiplies the shape out unchecked (an overflow panic in debug
     // builds, a wrapped count in release ones), so the header's shape is
     // checked here first.
+    // npyz also allocates the header's declared length (a u32 in versions 2
+    // and 3) before reading it.
+    if let Some(len) = header_len(bytes).filter(|&(len, start)| len.saturating_add(start) > bytes.len()) {
+        return Err(Error::format(
+            source,
+            format!("header claims {} bytes, but the file has only {} bytes", len.0, bytes.len()),
+        ));
+    }
     if let Some(shape) = header_shape(bytes) {
         let values = shape.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
         if values.is_none_or(|n| n > MAX_VALUES) {
@@ -54,16 +62,21 @@ fn open<'a>(source: &dyn std::fmt::Display, bytes: &'a [u8]) -> Result<npyz::Npy
     Ok(npy)
 }
 
-/// The shape tuple of an `.npy` header's dictionary, when the header has
-/// one that reads as integers (anything else is left to npyz to refuse).
-fn header_shape(bytes: &[u8]) -> Option<Vec<u64>> {
+/// The declared length of an `.npy` header and where it starts.
+fn header_len(bytes: &[u8]) -> Option<(usize, usize)> {
     if bytes.get(..6)? != b"\x93NUMPY" {
         return None;
     }
-    let (len, start): (usize, usize) = match bytes.get(6)? {
-        1 => (u16::from_le_bytes([*bytes.get(8)?, *bytes.get(9)?]) as usize, 10),
-        _ => (u32::from_le_bytes(bytes.get(8..12)?.try_into().ok()?) as usize, 12),
-    };
+    match bytes.get(6)? {
+        1 => Some((u16::from_le_bytes([*bytes.get(8)?, *bytes.get(9)?]) as usize, 10)),
+        _ => Some((u32::from_le_bytes(bytes.get(8..12)?.try_into().ok()?) as usize, 12)),
+    }
+}
+
+/// The shape tuple of an `.npy` header's dictionary, when the header has
+/// one that reads as integers (anything else is left to npyz to refuse).
+fn header_shape(bytes: &[u8]) -> Option<Vec<u64>> {
+    let (len, start) = header_len(bytes)?;
     let header = bytes.get(start..start.checked_add(len)?.min(bytes.len()))?;
     let text = std::str::from_utf8(header).ok()?;
     let after = &text[text.find("shape")? + 5..];

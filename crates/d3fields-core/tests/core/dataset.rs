@@ -226,4 +226,11 @@ fn npy_header_claiming_a_huge_shape_is_an_error() {
     let err = parse_floats(&npy("(4294967296, 4294967296, 4294967296)"), &"a.npy").unwrap_err().to_string();
     assert!(err.contains("limit"), "{err}");
     assert!(parse_f64(&npy("(4, 4)"), &"a.npy", &[4, 4]).is_err());
+    // A version-2 header whose u32 length claims 2 GB (found by the fuzzer:
+    // npyz allocated it).
+    let mut v2 = b"\x93NUMPY\x02\x00".to_vec();
+    v2.extend_from_slice(&0x7b5e_0000u32.to_le_bytes());
+    v2.extend_from_slice(b"{'descr'");
+    let err = parse_floats(&v2, &"a.npy").unwrap_err().to_string();
+    assert!(err.contains("header claims 2069757952 bytes"), "{err}");
 }
