@@ -527,7 +527,11 @@ impl GraphBuilder {
             for dx in -1..=1 {
                 for dy in -1..=1 {
                     for dz in -1..=1 {
-                        let b = hash_cell([c[0] + dx, c[1] + dy, c[2] + dz], mask);
+                        // Saturating: non-finite or huge positions give cells at the i32 range's ends.
+                        let b = hash_cell(
+                            [c[0].saturating_add(dx), c[1].saturating_add(dy), c[2].saturating_add(dz)],
+                            mask,
+                        );
                         if seen[..n_seen].contains(&b) {
                             continue;
                         }
