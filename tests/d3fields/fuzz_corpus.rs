@@ -3,7 +3,8 @@
 //! (`fuzz/artifacts-kept/<target>/`) goes through the same function as the
 //! fuzz target (`fuzz/src/lib.rs`, included here), so CI keeps the fuzzers'
 //! guarantee (no panic, abort, hang or huge allocation on these inputs)
-//! without a nightly toolchain. A kept crash must now be refused (`Err`),
+//! without a nightly toolchain. A kept crash must now be refused (`Err`)
+//! unless it is a valid file that crashed past the reader ([`VALID_KEPT`]),
 //! and each corpus must hold inputs the reader accepts (so the target
 //! reaches past the parser).
 
@@ -45,12 +46,22 @@ fn every_corpus_file_runs_without_panicking() {
     }
 }
 
+/// Kept crashes that are valid files: the crash was past the reader (in
+/// what the target does with what it read), so the reader accepts them.
+const VALID_KEPT: &[(&str, &str)] = &[(
+    "crash-742b041473fe2dfd012efdd2edd99937d8144faf",
+    "a checkpoint whose weights blow the pushed keypoints up to ±inf: the graph's spatial hash overflowed on the cells",
+)];
+
 #[test]
 fn kept_crashes_are_refused() {
     let mut kept = 0;
     for &(target, f) in harness::TARGETS {
         for file in files(&root().join("artifacts-kept").join(target)) {
-            assert!(!run(target, f, &file), "kept crash {} of `{target}` is accepted", file.display());
+            let accepted = run(target, f, &file);
+            let name = file.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+            let valid = VALID_KEPT.iter().any(|&(n, _)| n == name);
+            assert_eq!(accepted, valid, "kept crash {} of `{target}`: accepted = {accepted}", file.display());
             kept += 1;
         }
     }
