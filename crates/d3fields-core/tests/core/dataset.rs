@@ -208,7 +208,7 @@ fn npy_header_claiming_a_huge_shape_is_an_error() {
     use d3fields_core::npy::{parse_f64, parse_floats};
     let npy = |shape: &str| {
         let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-        while (10 + header.len() + 1) % 64 != 0 {
+        while !(10 + header.len() + 1).is_multiple_of(64) {
             header.push(' ');
         }
         header.push('\n');
