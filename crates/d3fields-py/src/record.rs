@@ -13,6 +13,7 @@ use crate::convert::{self, Dim};
 use crate::defaults;
 use crate::descriptor_provider::{self, Pending};
 use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::shared::Shared;
 use crate::view::{PyView, views_arg};
 
 /// Recorder(path)
@@ -24,10 +25,12 @@ use crate::view::{PyView, views_arg};
 /// planned pushes. Times are nanoseconds (`t_ns`, below 2³² s). Call
 /// `finish()` (or use `with Recorder(path) as rec:`) to write the summary;
 /// a recorder that is only dropped is finished silently. Raises `OSError` if
-/// the file cannot be created.
-#[pyclass(name = "Recorder", module = "d3fields")]
+/// the file cannot be created. A `Recorder` may be shared between Python
+/// threads: each call waits for the one in progress (records never
+/// interleave).
+#[pyclass(frozen, name = "Recorder", module = "d3fields")]
 pub struct PyRecorder {
-    inner: Option<Recorder>,
+    inner: Shared<Option<Recorder>>,
     path: PathBuf,
 }
 
@@ -36,8 +39,13 @@ fn colors_arg(obj: &Bound<'_, PyAny>, argument: &str, n: usize) -> PyResult<Vec<
 }
 
 impl PyRecorder {
-    fn recorder(&mut self) -> PyResult<&mut Recorder> {
-        self.inner.as_mut().ok_or_else(|| value_error("self", "the recorder is finished"))
+    /// `log` on the open recorder (GIL released, waiting for other
+    /// threads' calls), `ValueError` once it is finished.
+    fn log(&self, py: Python<'_>, log: impl Send + FnOnce(&mut Recorder) -> d3fields_core::Result<()>) -> PyResult<()> {
+        self.inner
+            .write(py, |slot| slot.as_mut().map(log))?
+            .ok_or_else(|| value_error("self", "the recorder is finished"))?
+            .to_py()
     }
 }
 
@@ -47,7 +55,7 @@ impl PyRecorder {
     #[new]
     fn new(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let rec = compute(py, || Recorder::create(&path))?.to_py()?;
-        Ok(Self { inner: Some(rec), path })
+        Ok(Self { inner: Shared::new(Some(rec)), path })
     }
 
     /// The file's path.
@@ -58,8 +66,8 @@ impl PyRecorder {
 
     /// Whether `finish()` was called.
     #[getter]
-    fn finished(&self) -> bool {
-        self.inner.is_none()
+    fn finished(&self, py: Python<'_>) -> PyResult<bool> {
+        self.inner.read(py, Option::is_none)
     }
 
     /// log_views(t_ns, views) -> None
@@ -69,10 +77,9 @@ impl PyRecorder {
     /// `world → camera_<i>_optical` transforms; view `i` is camera `i`. Every
     /// view must have colour (a replayed frame is colour and depth): a view
     /// without it raises `ValueError` and nothing is logged. GIL released.
-    fn log_views(&mut self, py: Python<'_>, t_ns: u64, views: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn log_views(&self, py: Python<'_>, t_ns: u64, views: &Bound<'_, PyAny>) -> PyResult<()> {
         let views = views_arg(views)?;
-        let rec = self.recorder()?;
-        compute(py, || rec.log_views(t_ns, &views))?.to_py()
+        self.log(py, |rec| rec.log_views(t_ns, &views))
     }
 
     /// log_point_cloud(t_ns, points, colors) -> None
@@ -80,7 +87,7 @@ impl PyRecorder {
     /// Logs (N, 3) points (world frame, metres) with (N, 3) uint8 RGB colours
     /// (e.g. `Pca.colors`) on `/field/points`.
     fn log_point_cloud(
-        &mut self,
+        &self,
         py: Python<'_>,
         t_ns: u64,
         points: &Bound<'_, PyAny>,
@@ -89,8 +96,7 @@ impl PyRecorder {
         let p = convert::points(points, "points")?;
         let pts = convert::rows3(p.as_slice()?);
         let colors = colors_arg(colors, "colors", pts.len())?;
-        let rec = self.recorder()?;
-        compute(py, || rec.log_point_cloud(t_ns, pts, &colors))?.to_py()
+        self.log(py, |rec| rec.log_point_cloud(t_ns, pts, &colors))
     }
 
     /// log_mesh(t_ns, id, vertices, faces, colors) -> None
@@ -100,7 +106,7 @@ impl PyRecorder {
     /// later mesh with the same id replaces it (e.g. `mesh.vertices`,
     /// `mesh.faces`, `pca.colors(mesh.features)`).
     fn log_mesh(
-        &mut self,
+        &self,
         py: Python<'_>,
         t_ns: u64,
         id: &str,
@@ -115,15 +121,14 @@ impl PyRecorder {
         let f = convert::contiguous::<u32>(&f, "faces", convert::Kinds::Integer, "uint32")?;
         let tris = convert::rows3(f.as_slice()?);
         let colors = colors_arg(colors, "colors", verts.len())?;
-        let rec = self.recorder()?;
-        compute(py, || rec.log_mesh(t_ns, id, verts, tris, &colors))?.to_py()
+        self.log(py, |rec| rec.log_mesh(t_ns, id, verts, tris, &colors))
     }
 
     /// log_link_frames(t_ns, links) -> None
     ///
     /// Logs robot link frames on `/tf`: `links` is a sequence of
     /// `(parent, child, parent_from_child (4, 4) rigid)`.
-    fn log_link_frames(&mut self, py: Python<'_>, t_ns: u64, links: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn log_link_frames(&self, py: Python<'_>, t_ns: u64, links: &Bound<'_, PyAny>) -> PyResult<()> {
         let mut frames = Vec::new();
         let iter =
             links.try_iter().map_err(|_| type_error("links", "expected a sequence of (parent, child, (4, 4) pose)"))?;
@@ -136,8 +141,7 @@ impl PyRecorder {
             let m = convert::floats64(&pose, &format!("{name}.parent_from_child"), &[Dim::Is(4), Dim::Is(4)])?;
             frames.push(LinkFrame { parent, child, parent_from_child: Matrix4::from_row_slice(m.as_slice()?) });
         }
-        let rec = self.recorder()?;
-        compute(py, || rec.log_link_frames(t_ns, &frames))?.to_py()
+        self.log(py, |rec| rec.log_link_frames(t_ns, &frames))
     }
 
     /// log_joint_states(t_ns, names, positions) -> None
@@ -145,7 +149,7 @@ impl PyRecorder {
     /// Logs joint positions (radians or metres) by name on
     /// `/robot/joint_states` (e.g. `sim.joint_positions`).
     fn log_joint_states(
-        &mut self,
+        &self,
         py: Python<'_>,
         t_ns: u64,
         names: Vec<String>,
@@ -154,8 +158,7 @@ impl PyRecorder {
         let p = convert::floats64(positions, "positions", &[Dim::Is(names.len())])?;
         let positions = p.as_slice()?;
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
-        let rec = self.recorder()?;
-        compute(py, || rec.log_joint_states(t_ns, &names, positions))?.to_py()
+        self.log(py, |rec| rec.log_joint_states(t_ns, &names, positions))
     }
 
     /// log_keypoints(t_ns, points, radius_m=..., color=...) -> None
@@ -164,7 +167,7 @@ impl PyRecorder {
     /// `/keypoints`, coloured `color` (RGB bytes, default red).
     #[pyo3(signature = (t_ns, points, radius_m = None, color = None))]
     fn log_keypoints(
-        &mut self,
+        &self,
         py: Python<'_>,
         t_ns: u64,
         points: &Bound<'_, PyAny>,
@@ -175,15 +178,14 @@ impl PyRecorder {
         let color = color.unwrap_or(defaults::KEYPOINT_COLOR);
         let p = convert::points(points, "points")?;
         let pts = convert::rows3(p.as_slice()?);
-        let rec = self.recorder()?;
-        compute(py, || rec.log_keypoints(t_ns, pts, radius_m, [color.0, color.1, color.2]))?.to_py()
+        self.log(py, |rec| rec.log_keypoints(t_ns, pts, radius_m, [color.0, color.1, color.2]))
     }
 
     /// log_pushes(t_ns, pushes) -> None
     ///
     /// Logs planned pushes as arrows on `/plan/pushes`: `pushes` is (P, 2, 3)
     /// — start and end points, world frame, metres.
-    fn log_pushes(&mut self, py: Python<'_>, t_ns: u64, pushes: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn log_pushes(&self, py: Python<'_>, t_ns: u64, pushes: &Bound<'_, PyAny>) -> PyResult<()> {
         let p = convert::floats64(pushes, "pushes", &[Dim::Any("P"), Dim::Is(2), Dim::Is(3)])?;
         let list: Vec<PushMark> = p
             .as_slice()?
@@ -192,19 +194,15 @@ impl PyRecorder {
             .iter()
             .map(|r| PushMark { start_in_world: [r[0], r[1], r[2]], end_in_world: [r[3], r[4], r[5]] })
             .collect();
-        let rec = self.recorder()?;
-        compute(py, || rec.log_pushes(t_ns, &list))?.to_py()
+        self.log(py, |rec| rec.log_pushes(t_ns, &list))
     }
 
     /// finish() -> None
     ///
     /// Writes the summary and index and closes the file; later calls raise
     /// `ValueError`. Calling it twice is harmless.
-    fn finish(&mut self, py: Python<'_>) -> PyResult<()> {
-        match self.inner.take() {
-            Some(rec) => compute(py, || rec.finish())?.to_py(),
-            None => Ok(()),
-        }
+    fn finish(&self, py: Python<'_>) -> PyResult<()> {
+        self.inner.write(py, |slot| slot.take().map(Recorder::finish))?.transpose().to_py().map(|_| ())
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {
@@ -212,7 +210,7 @@ impl PyRecorder {
     }
 
     fn __exit__(
-        &mut self,
+        &self,
         py: Python<'_>,
         _exc_type: &Bound<'_, PyAny>,
         _exc: &Bound<'_, PyAny>,
@@ -222,12 +220,9 @@ impl PyRecorder {
         Ok(false)
     }
 
-    fn __repr__(&self) -> String {
-        format!(
-            "Recorder({:?}{})",
-            self.path.display().to_string(),
-            if self.inner.is_none() { ", finished" } else { "" }
-        )
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let finished = self.finished(py)?;
+        Ok(format!("Recorder({:?}{})", self.path.display().to_string(), if finished { ", finished" } else { "" }))
     }
 }
 

@@ -11,6 +11,7 @@ use pyo3::types::PyDict;
 
 use crate::descriptor_provider::{self, Pending};
 use crate::error::{ToPyResult, compute, value_error};
+use crate::shared::Shared;
 use crate::view::PyView;
 
 /// Ros2Bag(path, world_frame=..., tolerance_s=..., undistort=..., resample_depth=..., skip_bad=...)
@@ -154,7 +155,7 @@ impl PyRos2Bag {
         let labels = descriptor_provider::callable(labels, "labels")?;
         let labels = descriptor_provider::labels_with_count(labels, num_instances)?;
         let cursor = FrameCursor::new(&self.bag, &self.params);
-        Ok(PyRos2Frames { bag: Arc::clone(&self.bag), cursor, features, labels })
+        Ok(PyRos2Frames { bag: Arc::clone(&self.bag), cursor: Shared::new(cursor), features, labels })
     }
 
     fn __repr__(&self) -> String {
@@ -168,10 +169,12 @@ impl PyRos2Bag {
 }
 
 /// The frames of a `Ros2Bag` as `(stamp_ns, [View])` (from `Ros2Bag.frames`).
-#[pyclass(name = "Ros2Frames", module = "d3fields")]
+/// Threads sharing one iterator take turns: each frame is decoded once and
+/// goes to one of them.
+#[pyclass(frozen, name = "Ros2Frames", module = "d3fields")]
 pub struct PyRos2Frames {
     bag: Arc<Bag>,
-    cursor: FrameCursor,
+    cursor: Shared<FrameCursor>,
     features: Option<Py<PyAny>>,
     labels: Option<(Py<PyAny>, usize)>,
 }
@@ -182,7 +185,7 @@ impl PyRos2Frames {
         slf
     }
 
-    fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<(i64, Vec<PyView>)>> {
+    fn __next__(&self, py: Python<'_>) -> PyResult<Option<(i64, Vec<PyView>)>> {
         let pending = Pending::default();
         let (bag, features, labels) = (&self.bag, self.features.as_ref(), self.labels.as_ref());
         let descriptors = |image: ColorImage<'_>| descriptor_provider::descriptors(features, &pending, image);
@@ -191,8 +194,7 @@ impl PyRos2Frames {
             None => Ok((vec![0; image.width * image.height], 1)),
         };
         let has_labels = labels.is_some();
-        let cursor = &mut self.cursor;
-        let result = compute(py, || {
+        let result = self.cursor.write(py, |cursor| {
             let label_provider: Option<&LabelProvider<'_>> = if has_labels { Some(&label_fn) } else { None };
             cursor.next_frame(bag, &descriptors, label_provider)
         })?;
@@ -207,13 +209,13 @@ impl PyRos2Frames {
 
     /// The bad messages skipped so far (with `skip_bad=True`), as error messages.
     #[getter]
-    fn skipped(&self) -> Vec<String> {
-        self.cursor.skipped().iter().map(ToString::to_string).collect()
+    fn skipped(&self, py: Python<'_>) -> PyResult<Vec<String>> {
+        self.cursor.read(py, |c| c.skipped().iter().map(ToString::to_string).collect())
     }
 
     /// Frames not yet decoded.
     #[getter]
-    fn remaining(&self) -> usize {
-        self.cursor.remaining()
+    fn remaining(&self, py: Python<'_>) -> PyResult<usize> {
+        self.cursor.read(py, FrameCursor::remaining)
     }
 }

@@ -194,3 +194,35 @@ def test_errors(tmp_path: Path, sim_views: List[d3fields.View]) -> None:
         d3fields.Replay(tmp_path / "junk.mcap")
     with pytest.raises(ValueError, match="no images at t = 9"):
         d3fields.Replay(tmp_path / "e.mcap").load(9)
+
+
+def test_threads_sharing_a_recorder_take_turns(tmp_path: Path, sim_views: List[d3fields.View]) -> None:
+    """Two threads log to one Recorder at once: every frame lands, none is
+    torn (before, the second thread failed with "Already borrowed")."""
+    import threading
+
+    path = tmp_path / "shared.mcap"
+    rec = d3fields.Recorder(path)
+    errors: list = []
+    barrier = threading.Barrier(2)
+
+    def log(offset: int) -> None:
+        try:
+            barrier.wait()
+            for k in range(5):
+                rec.log_views(1_000 * (2 * k + offset) + 1, sim_views)
+        except Exception as e:  # reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=log, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    rec.finish()
+    assert not errors, errors
+    replay = d3fields.Replay(path)
+    assert replay.times_ns == sorted(1_000 * k + 1 for k in range(10))
+    for t_ns in replay.times_ns:
+        back = replay.load(t_ns)
+        np.testing.assert_array_equal(back[1].depth, replay.load(replay.times_ns[0])[1].depth)

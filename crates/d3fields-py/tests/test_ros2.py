@@ -301,3 +301,34 @@ def test_perception_callbacks_on_a_bag(bag_path: Path, tiny_model_folders: Dict[
     assert len({v.num_instances for v in scene}) == 1
     for v, s in zip(scene, views):
         np.testing.assert_array_equal(v.masks > 0, s.masks > 0)
+
+
+def test_threads_sharing_one_frames_iterator_each_get_distinct_frames(bag_path: Path) -> None:
+    import threading
+
+    import time
+
+    def slow_features(rgb: np.ndarray) -> np.ndarray:
+        time.sleep(0.02)  # keep each frame in flight long enough to overlap
+        return np.ones((6, 8, 5), np.float32)
+
+    stamps_serial = [stamp for stamp, _ in d3fields.Ros2Bag(bag_path).frames()]
+    frames = d3fields.Ros2Bag(bag_path).frames(features=slow_features)
+    got: List[List[int]] = [[], []]
+    errors: list = []
+
+    def drain(k: int) -> None:
+        try:
+            for stamp, views in frames:
+                got[k].append(stamp)
+        except Exception as e:  # reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=drain, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors, errors
+    assert sorted(got[0] + got[1]) == sorted(stamps_serial)
+    assert frames.remaining == 0
