@@ -145,11 +145,11 @@ pub fn associate(views: &[ViewSegmentation<'_>], params: &AssociationParams) -> 
             reason: format!("must be positive and finite, got {}", params.voxel_m),
         });
     }
-    if !params.iou_threshold.is_finite() {
+    if !(params.iou_threshold.is_finite() && (0.0..=1.0).contains(&params.iou_threshold)) {
         return Err(Error::InvalidValue {
             location: String::new(),
             argument: "iou_threshold",
-            reason: "must be finite".into(),
+            reason: format!("an IoU must be in [0, 1], got {}", params.iou_threshold),
         });
     }
     for (i, v) in views.iter().enumerate() {

@@ -116,7 +116,22 @@ impl Camera {
     /// assert!((u - 319.5).abs() < 1e-9 && (v - 239.5).abs() < 1e-9);
     /// ```
     pub fn look_at(intrinsics: Intrinsics, eye: Point3<f64>, target: Point3<f64>, up: Vector3<f64>) -> Result<Self> {
-        let forward = target - eye;
+        for (argument, v) in [("eye", eye.coords), ("target", target.coords), ("up", up)] {
+            if !v.iter().all(|c| c.is_finite()) {
+                return Err(Error::InvalidPose {
+                    argument,
+                    reason: format!("{argument} {:?} is not finite", v.as_slice()),
+                });
+            }
+        }
+        // Huge vectors are scaled down by their largest component first, so
+        // that the norms below cannot overflow (ordinary ones are left as
+        // they are: bit-identical poses).
+        let unit_scale = |v: Vector3<f64>| {
+            let m = v.amax();
+            if m > 1e100 && m.is_finite() { v / m } else { v }
+        };
+        let (forward, up) = (unit_scale(target - eye), unit_scale(up));
         let z = forward
             .try_normalize(1e-12)
             .ok_or_else(|| Error::InvalidPose { argument: "target", reason: "target coincides with eye".into() })?;
@@ -132,7 +147,7 @@ impl Camera {
         m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
         if !m.iter().all(|v| v.is_finite()) {
-            return Err(Error::InvalidPose { argument: "eye", reason: "non-finite eye or target".into() });
+            return Err(Error::InvalidPose { argument: "eye", reason: "eye and target give a non-finite pose".into() });
         }
         Self::new(intrinsics, m)
     }

@@ -41,6 +41,15 @@ impl GoalImage {
     /// assert_eq!(goal.cell_center_px(1, 1), [20.5, 20.5]);
     /// ```
     pub fn new(descriptors: DescriptorMap, width: usize, height: usize, labels: Option<Vec<u16>>) -> Result<Self> {
+        for (argument, size) in [("width", width), ("height", height)] {
+            if size == 0 {
+                return Err(Error::InvalidValue {
+                    location: String::new(),
+                    argument,
+                    reason: "the goal image must be at least 1 pixel".into(),
+                });
+            }
+        }
         if width < descriptors.cols() || height < descriptors.rows() {
             return Err(Error::Shape {
                 location: String::new(),
@@ -146,6 +155,13 @@ pub fn goal_correspondence(
             argument: "keypoint_descriptors",
             expected: format!("[n, {c}] with n ≥ 1"),
             actual: format!("{} elements", keypoint_descriptors.len()),
+        });
+    }
+    if let Some(k) = keypoint_descriptors.iter().position(|v| !v.is_finite()) {
+        return Err(Error::InvalidValue {
+            location: format!("keypoint {}: ", k / c),
+            argument: "keypoint_descriptors",
+            reason: format!("channel {} is {}, not finite", k % c, keypoint_descriptors[k]),
         });
     }
     if !(params.scale.is_finite() && params.scale > 0.0) {

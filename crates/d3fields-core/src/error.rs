@@ -47,7 +47,7 @@ pub enum Error {
         reason: String,
     },
     /// A field needs at least one view.
-    #[error("a field needs at least one view, got none")]
+    #[error("`views`: a field needs at least one view, got none")]
     NoViews,
     /// Views of one field disagree on something that must be shared
     /// (descriptor channel count, instance count, presence of colour).

@@ -79,6 +79,13 @@ impl GoalCost {
     /// assert!((cost.cost(&[[0.1, 0.0, 1.0]]).unwrap()).abs() < 1e-6); // projects to (60, 50)
     /// ```
     pub fn new(n_keypoints: usize, terms: Vec<GoalTerm>) -> Result<Self> {
+        if n_keypoints == 0 {
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "n_keypoints",
+                reason: "must be at least 1".into(),
+            });
+        }
         for (t, term) in terms.iter().enumerate() {
             let n = term.keypoint_indices.len();
             if term.goal_px.len() != n || term.weights.len() != n {
@@ -96,11 +103,19 @@ impl GoalCost {
                     reason: format!("index {bad} ≥ {n_keypoints} keypoints"),
                 });
             }
-            if !term.goal_px.iter().flatten().chain(&term.weights).all(|v| v.is_finite()) {
+            if let Some(j) = term.goal_px.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
                 return Err(Error::InvalidValue {
                     location: format!("term {t}: "),
-                    argument: "goal_px/weights",
-                    reason: "non-finite value".into(),
+                    argument: "goal_px",
+                    reason: format!("point {j} {:?} is not finite", term.goal_px[j]),
+                });
+            }
+            // A negative weight rewards moving away from the goal.
+            if let Some(j) = term.weights.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
+                return Err(Error::InvalidValue {
+                    location: format!("term {t}: "),
+                    argument: "weights",
+                    reason: format!("weight {j} is {}, expected finite and ≥ 0", term.weights[j]),
                 });
             }
         }

@@ -48,6 +48,39 @@ impl Default for KeypointParams {
     }
 }
 
+impl KeypointParams {
+    /// An error naming the parameter unless `count ≥ 1`, `max_abs_d_m` is
+    /// positive and finite, `min_instance_probability` is in `[0, 1)`, and
+    /// `0 < fine_step_m ≤ coarse_step_m` (both finite).
+    pub fn validate(&self) -> Result<()> {
+        let invalid = |argument: &'static str, reason: String| {
+            Err(Error::InvalidValue { location: String::new(), argument, reason })
+        };
+        if self.count == 0 {
+            return invalid("count", "must be at least 1".into());
+        }
+        if !(self.max_abs_d_m.is_finite() && self.max_abs_d_m > 0.0) {
+            return invalid("max_abs_d_m", format!("must be positive and finite, got {}", self.max_abs_d_m));
+        }
+        if !(self.min_instance_probability.is_finite() && (0.0..1.0).contains(&self.min_instance_probability)) {
+            return invalid(
+                "min_instance_probability",
+                format!("must be in [0, 1), got {}", self.min_instance_probability),
+            );
+        }
+        if !(self.coarse_step_m.is_finite() && self.coarse_step_m > 0.0) {
+            return invalid("coarse_step_m", format!("must be positive and finite, got {}", self.coarse_step_m));
+        }
+        if !(self.fine_step_m.is_finite() && self.fine_step_m > 0.0 && self.fine_step_m <= self.coarse_step_m) {
+            return invalid(
+                "fine_step_m",
+                format!("must be in (0, coarse_step_m = {}], got {}", self.coarse_step_m, self.fine_step_m),
+            );
+        }
+        Ok(())
+    }
+}
+
 /// Keypoints of one instance and their descriptors (the tracking sources).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Keypoints {
@@ -59,6 +92,39 @@ pub struct Keypoints {
     pub descriptors: Vec<f32>,
     /// Descriptor channels C.
     pub channels: usize,
+}
+
+impl Keypoints {
+    /// An error naming `points` or `descriptors` and the keypoint's index
+    /// unless every position and descriptor value is finite, and `descriptors`
+    /// holds `n × channels` values.
+    pub fn validate(&self) -> Result<()> {
+        let n = self.points_in_world.len();
+        if self.descriptors.len() != n * self.channels {
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "descriptors",
+                expected: format!("{n} × {} values", self.channels),
+                actual: format!("{} values", self.descriptors.len()),
+            });
+        }
+        if let Some(j) = self.points_in_world.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+            return Err(Error::InvalidValue {
+                location: format!("keypoint {j}: "),
+                argument: "points",
+                reason: format!("{:?} is not finite", self.points_in_world[j]),
+            });
+        }
+        if let Some(k) = self.descriptors.iter().position(|c| !c.is_finite()) {
+            let c = self.channels.max(1);
+            return Err(Error::InvalidValue {
+                location: format!("keypoint {}: ", k / c),
+                argument: "descriptors",
+                reason: format!("channel {} is {}, not finite", k % c, self.descriptors[k]),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// Normalised probability of instance `m` in a row of M probabilities.
@@ -84,13 +150,7 @@ pub fn sample_keypoints(
             reason: format!("{instance} is not below the field's {} instance channels", field.instances()),
         });
     }
-    if params.count == 0 || !(params.fine_step_m > 0.0 && params.fine_step_m <= params.coarse_step_m) {
-        return Err(Error::InvalidValue {
-            location: String::new(),
-            argument: "params",
-            reason: "need count ≥ 1 and 0 < fine_step_m ≤ coarse_step_m".into(),
-        });
-    }
+    params.validate()?;
     let m = field.instances();
     let masks_only = QueryOutputs { features: false, masks: true, color: false };
 
@@ -157,6 +217,20 @@ pub fn sample_keypoints(
     let points_in_world: Vec<[f32; 3]> = chosen.iter().map(|&i| candidates[i]).collect();
     let s = field.query(&points_in_world, None, QueryOutputs { features: true, masks: false, color: false })?;
     Ok(Keypoints { instance, points_in_world, descriptors: s.features.unwrap_or_default(), channels: field.channels() })
+}
+
+/// [`farthest_point_sampling`] after checking that every point is finite
+/// (a NaN point makes every distance comparison false and the choice
+/// meaningless): an error naming `points` and the first bad index.
+pub fn try_farthest_point_sampling(points: &[[f32; 3]], count: usize, seed: u64) -> Result<Vec<usize>> {
+    if let Some(k) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(Error::InvalidValue {
+            location: format!("point {k}: "),
+            argument: "points",
+            reason: format!("{:?} is not finite", points[k]),
+        });
+    }
+    Ok(farthest_point_sampling(points, count, seed))
 }
 
 /// Indices of `count` points (or all, if fewer) chosen by farthest-point

@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::camera::{Camera, Intrinsics};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::view::{DescriptorMap, InstanceMasks, View};
 
 /// An axis-aligned box resting on (or floating above) the table.
@@ -202,6 +202,15 @@ impl Tabletop {
     /// Renders a [`View`]: exact z-depth (0 where nothing is hit), the label
     /// image, descriptors at each cell centre's ray, and colour if asked.
     pub fn render(&self, camera: &Camera, spec: &RenderSpec) -> Result<View> {
+        for (argument, n) in [("grid_rows", spec.grid_rows), ("grid_cols", spec.grid_cols)] {
+            if n == 0 {
+                return Err(Error::InvalidValue {
+                    location: String::new(),
+                    argument,
+                    reason: "the descriptor grid needs at least 1 cell".into(),
+                });
+            }
+        }
         let k = *camera.intrinsics();
         let (h, w) = (k.height, k.width);
         let center = camera.center_in_world();
@@ -287,6 +296,14 @@ fn slab(o: Point3<f64>, d: Vector3<f64>, b: &AxisBox) -> Option<f64> {
 /// images, focal length `f`, at `distance` from the table centre horizontally
 /// and `height_m` above it, looking at `(0, 0, 0)`.
 pub fn corner_cameras(width: usize, height: usize, f: f64, distance: f64, height_m: f64) -> Result<Vec<Camera>> {
+    let invalid =
+        |argument: &'static str, reason: String| Err(Error::InvalidValue { location: String::new(), argument, reason });
+    if !(distance.is_finite() && distance > 0.0) {
+        return invalid("distance", format!("must be positive and finite, got {distance}"));
+    }
+    if !height_m.is_finite() {
+        return invalid("height_m", format!("must be finite, got {height_m}"));
+    }
     let k = Intrinsics::new(f, f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height)?;
     let s = distance / std::f64::consts::SQRT_2;
     [(s, s), (-s, s), (-s, -s), (s, -s)]

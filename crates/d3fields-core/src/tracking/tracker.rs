@@ -93,6 +93,42 @@ impl Default for TrackerParams {
     }
 }
 
+impl TrackerParams {
+    /// An error naming the parameter unless the learning rates are positive
+    /// and finite (`lr_final` may be 0: a constant rate), the weights finite
+    /// and non-negative, and, in non-rigid mode, `rigidity_weight` finite and
+    /// non-negative and `offset_lr` positive and finite.
+    pub fn validate(&self) -> Result<()> {
+        let invalid = |argument: &'static str, reason: String| {
+            Err(Error::InvalidValue { location: String::new(), argument, reason })
+        };
+        let positive = |argument: &'static str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                invalid(argument, format!("must be positive and finite, got {v}"))
+            }
+        };
+        let non_negative = |argument: &'static str, v: f32| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                invalid(argument, format!("must be finite and ≥ 0, got {v}"))
+            }
+        };
+        positive("lr", self.lr)?;
+        non_negative("lr_final", self.lr_final)?;
+        non_negative("descriptor_weight", self.descriptor_weight)?;
+        non_negative("distance_weight", self.distance_weight)?;
+        non_negative("regularizer_weight", self.regularizer_weight)?;
+        if let TrackingMode::NonRigid { rigidity_weight, offset_lr, .. } = self.mode {
+            non_negative("rigidity_weight", rigidity_weight)?;
+            positive("offset_lr", offset_lr)?;
+        }
+        Ok(())
+    }
+}
+
 /// One tracked instance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Track {
@@ -157,6 +193,15 @@ impl Tracker {
     /// Returns the track's index.
     pub fn add(&mut self, keypoints: Keypoints) -> Result<usize> {
         let n = keypoints.points_in_world.len();
+        if n > 0 && keypoints.descriptors.len() == n * keypoints.channels {
+            // One non-finite keypoint would make its whole track's loss NaN.
+            keypoints.validate().map_err(|e| match e {
+                Error::InvalidValue { location, argument, reason } => {
+                    Error::InvalidValue { location, argument: "keypoints", reason: format!("{argument}: {reason}") }
+                }
+                e => e,
+            })?;
+        }
         if n == 0 || keypoints.descriptors.len() != n * keypoints.channels {
             return Err(Error::Shape {
                 location: String::new(),
@@ -194,14 +239,21 @@ impl Tracker {
     /// iterations with [`Error::Interrupted`]: tracks that had finished keep
     /// their new points, the others their old ones.
     pub fn step(&mut self, field: &Field) -> Result<Vec<TrackStep>> {
-        if let Some(t) =
-            self.tracks.iter().find(|t| t.source_descriptors.len() != t.points_in_world.len() * field.channels())
+        self.params.validate()?;
+        if let Some((i, t)) = self
+            .tracks
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.source_descriptors.len() != t.points_in_world.len() * field.channels())
         {
-            return Err(Error::InconsistentViews {
-                view: 0,
-                what: "descriptor channels of a track",
-                expected: (t.source_descriptors.len() / t.points_in_world.len().max(1)).to_string(),
-                actual: field.channels().to_string(),
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "field",
+                reason: format!(
+                    "has {} descriptor channels, but track {i}'s keypoints have {}",
+                    field.channels(),
+                    t.source_descriptors.len() / t.points_in_world.len().max(1)
+                ),
             });
         }
         let params = self.params;
