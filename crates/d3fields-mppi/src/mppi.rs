@@ -243,6 +243,9 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
         let u_init = match &p.u_init {
             Some(u) => {
                 check_len("u_init", u.len(), nu)?;
+                if let Some(i) = u.iter().position(|x| !x.is_finite()) {
+                    return Err(invalid("u_init", format!("component {i} is {}, not finite", u[i])));
+                }
                 if let Some(b) = &p.bounds
                     && u.iter().zip(b.lower.iter().zip(&b.upper)).any(|(x, (l, h))| x < l || x > h)
                 {

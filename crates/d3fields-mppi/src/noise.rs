@@ -28,6 +28,32 @@ pub enum Covariance {
     Full(Vec<f32>),
 }
 
+impl Covariance {
+    /// `σ² I` from a standard deviation σ (the action's unit), which must be
+    /// positive and finite: a negative σ would otherwise square to a valid
+    /// variance.
+    pub fn from_std(std: f32) -> Result<Self> {
+        check_std(std, None)?;
+        Ok(Covariance::Isotropic(std * std))
+    }
+
+    /// `diag(σ_i²)` from per-component standard deviations, each positive and finite.
+    pub fn from_stds(stds: &[f32]) -> Result<Self> {
+        for (i, &s) in stds.iter().enumerate() {
+            check_std(s, Some(i))?;
+        }
+        Ok(Covariance::Diagonal(stds.iter().map(|s| s * s).collect()))
+    }
+}
+
+fn check_std(std: f32, component: Option<usize>) -> Result<()> {
+    if std.is_finite() && std > 0.0 {
+        return Ok(());
+    }
+    let at = component.map(|i| format!(" (component {i})")).unwrap_or_default();
+    Err(Error::InvalidParameter { name: "noise_std", reason: format!("must be positive and finite, got {std}{at}") })
+}
+
 impl Default for Covariance {
     fn default() -> Self {
         Covariance::Isotropic(1.0)
