@@ -16,7 +16,7 @@
 use d3fields_core::{Camera, Intrinsics};
 use nalgebra::{Point3, Vector3};
 
-use crate::error::Result;
+use crate::error::{Result, SimError};
 
 /// Settings of the four corner cameras.
 #[derive(Debug, Clone, PartialEq)]
@@ -123,6 +123,18 @@ impl CameraRig {
     /// assert!((cam.center_in_world().z - 1.2).abs() < 1e-12);
     /// ```
     pub fn top_down(intrinsics: Intrinsics, target_in_world: Point3<f64>, height_m: f64) -> Result<Camera> {
+        if !target_in_world.iter().all(|c| c.is_finite()) {
+            return Err(SimError::InvalidArgument {
+                argument: "target",
+                reason: format!("{:?} is not finite", target_in_world.coords.as_slice()),
+            });
+        }
+        if !(height_m.is_finite() && height_m > 0.0) {
+            return Err(SimError::InvalidArgument {
+                argument: "height_m",
+                reason: format!("must be positive and finite, got {height_m}"),
+            });
+        }
         let eye = Point3::new(target_in_world.x, target_in_world.y, target_in_world.z + height_m);
         Ok(Camera::look_at(intrinsics, eye, target_in_world, Vector3::y())?)
     }

@@ -52,7 +52,7 @@ pub enum SimError {
         pointing_error_rad: f64,
     },
     /// An object instance id does not exist in the scene.
-    #[error("no object with instance id {0}")]
+    #[error("`instance_id`: no object with instance id {0}")]
     UnknownInstance(u16),
     /// The physics produced a non-finite state.
     #[error("physics diverged: {0}")]

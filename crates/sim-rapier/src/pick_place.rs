@@ -443,9 +443,14 @@ fn wrap_angle(a: f64) -> f64 {
 }
 
 fn check(pick: &PickPlace, params: &PickPlaceParams) -> Result<()> {
-    let pose_values = pick.grasp_m.iter().chain(&pick.place_m).chain([&pick.grasp_yaw_rad, &pick.place_yaw_rad]);
-    if pose_values.into_iter().any(|v| !v.is_finite()) {
-        return Err(SimError::InvalidArgument { argument: "pick", reason: "non-finite grasp or place pose".into() });
+    let values: [(&'static str, &[f64]); 4] = [
+        ("PickPlace::grasp_m", &pick.grasp_m),
+        ("PickPlace::grasp_yaw_rad", std::slice::from_ref(&pick.grasp_yaw_rad)),
+        ("PickPlace::place_m", &pick.place_m),
+        ("PickPlace::place_yaw_rad", std::slice::from_ref(&pick.place_yaw_rad)),
+    ];
+    if let Some((argument, v)) = values.into_iter().find(|(_, v)| v.iter().any(|x| !x.is_finite())) {
+        return Err(SimError::InvalidArgument { argument, reason: format!("{v:?} is not finite") });
     }
     if pick.grasp_m[2] < 0.0 || pick.place_m[2] < 0.0 {
         return Err(SimError::InvalidArgument {

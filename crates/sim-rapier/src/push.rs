@@ -341,12 +341,13 @@ fn check(push: &Push, params: &PushParams) -> Result<()> {
     if push.start.iter().chain(&push.end).any(|v| !v.is_finite()) {
         return Err(SimError::InvalidArgument { argument: "push", reason: "non-finite start or end".into() });
     }
-    let speeds = [("speed_m_s", params.speed_m_s), ("vertical_speed_m_s", params.vertical_speed_m_s)];
-    for (name, v) in speeds {
+    let speeds =
+        [("PushParams::speed_m_s", params.speed_m_s), ("PushParams::vertical_speed_m_s", params.vertical_speed_m_s)];
+    for (argument, v) in speeds {
         if !(v.is_finite() && v > 0.0 && v <= params.max_cartesian_speed_m_s) {
             return Err(SimError::InvalidArgument {
-                argument: "PushParams",
-                reason: format!("{name} = {v} must be in (0, {}] m/s", params.max_cartesian_speed_m_s),
+                argument,
+                reason: format!("{v} must be in (0, {}] m/s", params.max_cartesian_speed_m_s),
             });
         }
     }
@@ -356,8 +357,11 @@ fn check(push: &Push, params: &PushParams) -> Result<()> {
         && params.approach_height_m >= params.tip_height_m;
     if !heights_ok {
         return Err(SimError::InvalidArgument {
-            argument: "PushParams",
-            reason: "tip_height_m must be ≥ 0 and approach_height_m ≥ tip_height_m".into(),
+            argument: "PushParams::tip_height_m",
+            reason: format!(
+                "{} must be finite, ≥ 0 and at most approach_height_m = {}",
+                params.tip_height_m, params.approach_height_m
+            ),
         });
     }
     if !(params.waypoint_spacing_m.is_finite() && params.waypoint_spacing_m >= 1e-4) {

@@ -234,10 +234,16 @@ fn check_params(params: &RenderParams, w: usize, h: usize) -> Result<()> {
         });
     }
     let noise = &params.depth_noise;
-    if !(noise.sigma_m.is_finite() && noise.sigma_m >= 0.0 && (0.0..=1.0).contains(&noise.dropout_probability)) {
+    if !(noise.sigma_m.is_finite() && noise.sigma_m >= 0.0) {
         return Err(SimError::InvalidArgument {
-            argument: "RenderParams::depth_noise",
-            reason: "sigma must be finite and ≥ 0, dropout in [0, 1]".into(),
+            argument: "RenderParams::depth_noise.sigma_m",
+            reason: format!("must be finite and ≥ 0, got {}", noise.sigma_m),
+        });
+    }
+    if !(0.0..=1.0).contains(&noise.dropout_probability) {
+        return Err(SimError::InvalidArgument {
+            argument: "RenderParams::depth_noise.dropout_probability",
+            reason: format!("must be in [0, 1], got {}", noise.dropout_probability),
         });
     }
     if !(params.max_distance_m.is_finite() && params.max_distance_m > 0.0) {

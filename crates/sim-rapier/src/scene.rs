@@ -311,7 +311,7 @@ impl Scene {
         }
 
         let mut objects = Vec::with_capacity(spec.objects.len());
-        let mut occupied: Vec<([f64; 2], f64)> = Vec::new();
+        let mut occupied: Vec<Footprint> = Vec::new();
         for (index, object_spec) in spec.objects.iter().enumerate() {
             let instance_id = (index + 1) as u16;
             let variation = InstanceVariation::sample(object_spec.category, &mut rng);
@@ -616,7 +616,7 @@ fn spawn_object(
     object_spec: &ObjectSpec,
     instance_id: u16,
     variation: InstanceVariation,
-    occupied: &mut Vec<([f64; 2], f64)>,
+    occupied: &mut Vec<Footprint>,
 ) -> Result<SceneObject> {
     let category = object_spec.category;
     let rgb = variation.rgb.map(|c| c as f32);
@@ -630,7 +630,9 @@ fn spawn_object(
         let spacing = size * 1.6;
         let side = (count as f64).sqrt().ceil() as usize;
         let radius = side as f64 * spacing * 0.5 * std::f64::consts::SQRT_2;
-        let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
+        // The patch is a square grid `side · spacing` wide, axis-aligned.
+        let half = side as f64 * spacing * 0.5;
+        let (yaw, centre) = place(rng, spec, object_spec, instance_id, radius, [half, half], occupied)?;
         let _ = yaw;
         let mut bodies = Vec::with_capacity(count);
         let mut mass_kg = 0.0;
@@ -687,7 +689,7 @@ fn spawn_object(
             (yaw, object_spec.position_xy_m.unwrap_or(support_xy), top_z)
         }
         None => {
-            let (yaw, centre) = place(rng, spec, object_spec, radius, occupied)?;
+            let (yaw, centre) = place(rng, spec, object_spec, instance_id, radius, [h.x, h.y], occupied)?;
             // Set on a pad when its centre is over one.
             let on_pad = spec
                 .pads
@@ -738,31 +740,96 @@ fn support_top(world: &PhysicsWorld, supports: &[SceneObject], instance_id: u16)
     Ok(([t.x, t.y], t.z + geometry.half_extents_m.z))
 }
 
-/// Picks a yaw and a free centre for an object of bounding radius `radius`.
+/// The table area an object covers: centre, bounding radius, and its
+/// footprint, a rectangle of half extents `half_xy_m` turned by `yaw_rad`.
+#[derive(Debug, Clone, Copy)]
+struct Footprint {
+    centre: [f64; 2],
+    radius: f64,
+    half_xy_m: [f64; 2],
+    yaw_rad: f64,
+}
+
+impl Footprint {
+    /// The half extents of its axis-aligned bounding box.
+    fn aabb_half(&self) -> [f64; 2] {
+        let (s, c) = (self.yaw_rad.sin().abs(), self.yaw_rad.cos().abs());
+        let [hx, hy] = self.half_xy_m;
+        [c * hx + s * hy, s * hx + c * hy]
+    }
+
+    /// Whether the two rectangles overlap by more than 1 mm (separating axis
+    /// test on the four edge directions; touching is allowed).
+    fn overlaps(&self, other: &Footprint) -> bool {
+        let axes = |f: &Footprint| {
+            let (s, c) = f.yaw_rad.sin_cos();
+            [[c, s], [-s, c]]
+        };
+        let (a, b) = (axes(self), axes(other));
+        let d = [other.centre[0] - self.centre[0], other.centre[1] - self.centre[1]];
+        let dot = |u: [f64; 2], v: [f64; 2]| u[0] * v[0] + u[1] * v[1];
+        let extent = |f: &Footprint, ax: &[[f64; 2]; 2], n: [f64; 2]| {
+            f.half_xy_m[0] * dot(ax[0], n).abs() + f.half_xy_m[1] * dot(ax[1], n).abs()
+        };
+        a.iter().chain(b.iter()).all(|&n| dot(d, n).abs() < extent(self, &a, n) + extent(other, &b, n) - 1e-3)
+    }
+}
+
+/// Picks a yaw and a free centre for object `instance_id` of bounding radius
+/// `radius` and footprint half extents `half_xy_m`. A given position must
+/// keep the footprint on the table and off every object placed before it.
+#[allow(clippy::too_many_arguments)]
 fn place(
     rng: &mut ChaCha8Rng,
     spec: &SceneSpec,
     object_spec: &ObjectSpec,
+    instance_id: u16,
     radius: f64,
-    occupied: &mut Vec<([f64; 2], f64)>,
+    half_xy_m: [f64; 2],
+    occupied: &mut Vec<Footprint>,
 ) -> Result<(f64, [f64; 2])> {
     let yaw = object_spec.yaw_rad.unwrap_or_else(|| rng.random_range(-std::f64::consts::PI..std::f64::consts::PI));
+    let name = object_spec.category.name();
+    let index = usize::from(instance_id).saturating_sub(1);
     if let Some(xy) = object_spec.position_xy_m {
-        occupied.push((xy, radius));
+        let footprint = Footprint { centre: xy, radius, half_xy_m, yaw_rad: yaw };
+        let [ex, ey] = footprint.aabb_half();
+        let (tx, ty) = (spec.table_length_m / 2.0, spec.table_width_m / 2.0);
+        if xy[0].abs() + ex > tx + 1e-9 || xy[1].abs() + ey > ty + 1e-9 {
+            return Err(SimError::InvalidArgument {
+                argument: "SceneSpec::objects",
+                reason: format!(
+                    "object {index} ({name}) at ({}, {}) m does not fit on the table: it covers ±({ex:.3}, {ey:.3}) m \
+                     around its centre, the table ±({tx}, {ty}) m",
+                    xy[0], xy[1]
+                ),
+            });
+        }
+        if let Some(j) = occupied.iter().position(|f| f.overlaps(&footprint)) {
+            return Err(SimError::InvalidArgument {
+                argument: "SceneSpec::objects",
+                reason: format!(
+                    "object {index} ({name}) at ({}, {}) m overlaps object {j} at ({}, {}) m",
+                    xy[0], xy[1], occupied[j].centre[0], occupied[j].centre[1]
+                ),
+            });
+        }
+        occupied.push(footprint);
         return Ok((yaw, xy));
     }
     let [[x0, x1], [y0, y1]] = spec.spawn_region_m;
     for _ in 0..500 {
         let xy = [rng.random_range(x0..=x1), rng.random_range(y0..=y1)];
-        let free =
-            occupied.iter().all(|(c, r)| ((c[0] - xy[0]).powi(2) + (c[1] - xy[1]).powi(2)).sqrt() > r + radius + 0.01);
+        let free = occupied
+            .iter()
+            .all(|f| ((f.centre[0] - xy[0]).powi(2) + (f.centre[1] - xy[1]).powi(2)).sqrt() > f.radius + radius + 0.01);
         if free {
-            occupied.push((xy, radius));
+            occupied.push(Footprint { centre: xy, radius, half_xy_m, yaw_rad: yaw });
             return Ok((yaw, xy));
         }
     }
     Err(SimError::InvalidArgument {
         argument: "SceneSpec::objects",
-        reason: format!("no free spot for a {} in the spawn region", object_spec.category.name()),
+        reason: format!("no free spot for a {name} in the spawn region"),
     })
 }

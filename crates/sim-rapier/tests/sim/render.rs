@@ -207,7 +207,8 @@ fn segmenter_ids_change_per_view_and_frame_and_map_back_to_the_truth() {
     let objects = vec![
         ObjectSpec::at(Category::Shoe, -0.1, -0.1, 0.0),
         ObjectSpec::at(Category::Shoe, 0.1, 0.1, 0.5),
-        ObjectSpec::at(Category::Mug, 0.05, -0.12, 0.0),
+        // Clear of the first shoe's footprint (at (0.05, -0.12) the two overlap by 5 cm).
+        ObjectSpec::at(Category::Mug, 0.12, -0.15, 0.0),
     ];
     let mut scene = Scene::new(&SceneSpec::with_objects(9, objects)).unwrap();
     let params = RenderParams::default();

@@ -128,3 +128,43 @@ fn a_raised_interrupt_flag_stops_stepping_between_steps() {
     scene.step_n(1).expect("steps after");
     assert_eq!(scene.steps(), before + 11);
 }
+
+/// The error of a scene whose given placements are `objects`, or `None` if it builds.
+fn placement_error(objects: Vec<ObjectSpec>) -> Option<String> {
+    match Scene::new(&SceneSpec::with_objects(3, objects)) {
+        Ok(_) => None,
+        Err(e) => Some(e.to_string()),
+    }
+}
+
+#[test]
+fn a_given_placement_off_the_table_is_an_error() {
+    // The table is 1.0 × 0.8 m around the origin: (5, 5) is far off it, and
+    // a box whose centre is on the edge hangs half over it.
+    let far = placement_error(vec![ObjectSpec::at(Category::Box, 5.0, 5.0, 0.0)]).expect("off the table");
+    assert!(far.contains("does not fit on the table") && far.contains("object 0"), "{far}");
+    let edge = placement_error(vec![ObjectSpec::at(Category::Box, 0.0, 0.4, 0.0)]).expect("over the edge");
+    assert!(edge.contains("does not fit on the table"), "{edge}");
+    assert!(placement_error(vec![ObjectSpec::at(Category::Box, 0.3, 0.25, 0.3)]).is_none());
+}
+
+#[test]
+fn given_placements_that_overlap_are_an_error_and_neighbours_are_not() {
+    let same = placement_error(vec![
+        ObjectSpec::at(Category::Box, 0.0, 0.0, 0.0),
+        ObjectSpec::at(Category::Box, 0.0, 0.0, 0.0),
+    ])
+    .expect("two boxes at one spot");
+    assert!(same.contains("object 1 (box)") && same.contains("overlaps object 0"), "{same}");
+    // Two shoes side by side, 0.12 m apart across their length: their
+    // bounding circles overlap, their footprints do not.
+    let side_by_side =
+        vec![ObjectSpec::at(Category::Shoe, 0.0, -0.06, 0.0), ObjectSpec::at(Category::Shoe, 0.0, 0.06, 0.0)];
+    assert_eq!(placement_error(side_by_side), None);
+    // Turned by 90°, the same two shoes cross each other.
+    let crossed = vec![
+        ObjectSpec::at(Category::Shoe, 0.0, -0.06, 0.0),
+        ObjectSpec::at(Category::Shoe, 0.0, 0.06, std::f64::consts::FRAC_PI_2),
+    ];
+    assert!(placement_error(crossed).is_some_and(|e| e.contains("overlaps")));
+}
