@@ -26,6 +26,12 @@ pub fn run_episode(
     if params.push_budget == 0 {
         return Err(RearrangeError::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
     }
+    // 0 would skip MPPI without a word (the best proposal only).
+    for (argument, n) in [("samples", params.planner.samples), ("iterations", params.planner.iterations)] {
+        if n == 0 {
+            return Err(RearrangeError::InvalidArgument { argument, reason: "must be at least 1".into() });
+        }
+    }
     if task.task == Task::Debris {
         run_debris_episode(task, params, goal_views, recorder)
     } else if task.task.skill() == Skill::PickPlace {
