@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
-use crate::error::{ToPyResult, compute, type_error};
+use crate::error::{ToPyNamed, compute, type_error};
 
 /// One view's owned inputs.
 struct Segmentation {
@@ -96,7 +96,7 @@ pub fn associate<'py>(
             .collect();
         core_associate(&views, &params)
     })?
-    .to_py()?;
+    .to_py_named(&[("iou_threshold", "iou")])?;
     result
         .labels
         .into_iter()

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, Dim};
-use crate::error::{ToPyResult, compute, type_error};
+use crate::error::{ToPyNamed, ToPyResult, compute, type_error};
 
 /// GoalImage(features, width, height, labels=None)
 ///
@@ -33,7 +33,7 @@ impl PyGoalImage {
     ) -> PyResult<Self> {
         let f = convert::floats(features, "features", &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
         let [h, w, c] = [f.shape()[0], f.shape()[1], f.shape()[2]];
-        let map = DescriptorMap::new(h, w, c, f.as_slice()?.to_vec()).to_py()?;
+        let map = DescriptorMap::new(h, w, c, f.as_slice()?.to_vec()).to_py_named(&[("descriptors", "features")])?;
         let labels = match labels.filter(|l| !l.is_none()) {
             Some(l) => {
                 let array = convert::as_ndarray(l, "labels")?;
@@ -43,7 +43,7 @@ impl PyGoalImage {
             }
             None => None,
         };
-        Ok(Self { inner: GoalImage::new(map, width, height, labels).to_py()? })
+        Ok(Self { inner: GoalImage::new(map, width, height, labels).to_py_named(&[("descriptors", "features")])? })
     }
 
     /// cell_center(i, j) -> (u, v): pixel coordinates of cell (i, j)'s centre.

@@ -71,6 +71,84 @@ impl<T> ToPyResult<T> for d3fields::push_data::Result<T> {
     }
 }
 
+/// `(library name, Python name)` pairs: the library's name for an argument
+/// and what the Python call calls it (`("iou_threshold", "iou")`).
+pub(crate) type Names = [(&'static str, &'static str)];
+
+fn python_name(names: &Names, argument: &'static str) -> &'static str {
+    names.iter().find(|(lib, _)| *lib == argument).map_or(argument, |(_, py)| py)
+}
+
+/// A core error whose argument is renamed to the Python call's name.
+pub(crate) fn rename_core(err: d3fields_core::Error, names: &Names) -> d3fields_core::Error {
+    use d3fields_core::Error;
+    match err {
+        Error::InvalidValue { location, argument, reason } => {
+            Error::InvalidValue { location, argument: python_name(names, argument), reason }
+        }
+        Error::Shape { location, argument, expected, actual } => {
+            Error::Shape { location, argument: python_name(names, argument), expected, actual }
+        }
+        Error::InvalidPose { argument, reason } => {
+            Error::InvalidPose { argument: python_name(names, argument), reason }
+        }
+        Error::InvalidIntrinsics { name, value, expected } => {
+            Error::InvalidIntrinsics { name: python_name(names, name), value, expected }
+        }
+        e => e,
+    }
+}
+
+/// A planner/dynamics error whose parameter is renamed to the Python call's name.
+pub(crate) fn rename_mppi(err: d3fields_mppi::Error, names: &Names) -> d3fields_mppi::Error {
+    use d3fields_mppi::Error;
+    match err {
+        Error::Shape { argument, actual, expected } => {
+            Error::Shape { argument: python_name(names, argument), actual, expected }
+        }
+        Error::InvalidParameter { name, reason } => Error::InvalidParameter { name: python_name(names, name), reason },
+        Error::NotPositiveDefinite { name } => Error::NotPositiveDefinite { name: python_name(names, name) },
+        Error::Core(e) => Error::Core(rename_core(e, names)),
+        e => e,
+    }
+}
+
+/// A simulator error whose argument is renamed to the Python call's name.
+pub(crate) fn rename_sim(err: sim_rapier::SimError, names: &Names) -> sim_rapier::SimError {
+    use sim_rapier::SimError;
+    match err {
+        SimError::InvalidArgument { argument, reason } => {
+            SimError::InvalidArgument { argument: python_name(names, argument), reason }
+        }
+        SimError::Core(e) => SimError::Core(rename_core(e, names)),
+        e => e,
+    }
+}
+
+/// Converts a result into a Python result, naming arguments as the Python call does.
+pub(crate) trait ToPyNamed<T> {
+    /// The value, or the error with its argument renamed by `names`.
+    fn to_py_named(self, names: &Names) -> PyResult<T>;
+}
+
+impl<T> ToPyNamed<T> for d3fields_core::Result<T> {
+    fn to_py_named(self, names: &Names) -> PyResult<T> {
+        self.map_err(|e| core_error(rename_core(e, names)))
+    }
+}
+
+impl<T> ToPyNamed<T> for sim_rapier::Result<T> {
+    fn to_py_named(self, names: &Names) -> PyResult<T> {
+        self.map_err(|e| sim_error(rename_sim(e, names)))
+    }
+}
+
+impl<T> ToPyNamed<T> for d3fields_mppi::Result<T> {
+    fn to_py_named(self, names: &Names) -> PyResult<T> {
+        self.map_err(|e| mppi_error(rename_mppi(e, names)))
+    }
+}
+
 /// A push-data error, mapped by its source; an invalid argument becomes
 /// `ValueError`, a failed read or write `OSError`.
 pub(crate) fn push_data_error(err: d3fields::push_data::PushDataError) -> PyErr {

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{self, Dim};
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute, type_error, value_error};
 use crate::grid::{PyGrid, grid_from};
 use crate::mesh::{MeshFeatures, PyMesh};
 use crate::names;
@@ -221,7 +221,7 @@ impl PyField {
         let input = convert::points(points, "points")?;
         let pts = convert::rows3(input.as_slice()?);
         let n = pts.len();
-        let g = compute(py, || self.inner.geometry(pts))?.to_py()?;
+        let g = compute(py, || self.inner.geometry(pts))?.to_py_named(&[("points_in_world", "points")])?;
         Ok((convert::owned(py, g.d, &[n])?, convert::owned(py, g.valid, &[n])?))
     }
 
@@ -246,7 +246,8 @@ impl PyField {
         let pts = convert::rows3(input.as_slice()?);
         let indices = indices.filter(|i| !i.is_none()).map(|i| convert::indices(i, "indices")).transpose()?;
         let outputs = query_outputs(features, masks, color);
-        let s = compute(py, || self.inner.query(pts, indices.as_deref(), outputs))?.to_py()?;
+        let s = compute(py, || self.inner.query(pts, indices.as_deref(), outputs))?
+            .to_py_named(&[("points_in_world", "points")])?;
         let n = s.d.len();
         let out = PyDict::new(py);
         out.set_item("d", convert::owned(py, s.d, &[n])?)?;
@@ -284,7 +285,7 @@ impl PyField {
         let gf = gradient(grad_f, "grad_f", n, Some(self.inner.channels()))?;
         let gp = gradient(grad_p, "grad_p", n, Some(self.inner.instances()))?;
         let cot = Cotangents { grad_d: or_empty(&gd)?, grad_f: or_empty(&gf)?, grad_p: or_empty(&gp)? };
-        let grad_x = compute(py, || self.inner.backward(pts, cot))?.to_py()?;
+        let grad_x = compute(py, || self.inner.backward(pts, cot))?.to_py_named(&[("points_in_world", "points")])?;
         convert::owned(py, grad_x.into_flattened(), &[n, 3])
     }
 
@@ -389,7 +390,7 @@ impl PyField {
     /// for a wrong shape, `TypeError` for another type.
     fn project(&self, py: Python<'_>, projection: &Bound<'_, PyAny>) -> PyResult<Self> {
         let p = projection_from(projection, "projection", self.inner.channels())?.projection();
-        let inner = compute(py, || self.inner.project(&p))?.to_py()?;
+        let inner = compute(py, || self.inner.project(&p))?.to_py_named(&[("matrix", "projection")])?;
         Ok(Self { inner })
     }
 

@@ -2,12 +2,12 @@
 //! [`d3fields_core::keypoints`]).
 
 use d3fields_core::keypoints::{
-    KeypointParams, Keypoints, farthest_point_sampling as core_fps, sample_keypoints as core_sample,
+    KeypointParams, Keypoints, sample_keypoints as core_sample, try_farthest_point_sampling as core_fps,
 };
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{ToPyResult, compute};
+use crate::error::{ToPyNamed, ToPyResult, compute};
 use crate::field::PyField;
 
 /// Keypoints(instance, points, descriptors)
@@ -32,7 +32,9 @@ impl PyKeypoints {
         let d = convert::floats(descriptors, "descriptors", &[Dim::Is(n), Dim::Any("C")])?;
         let channels = d.shape()[1];
         let points_in_world = convert::rows3(p.as_slice()?).to_vec();
-        Ok(Self { inner: Keypoints { instance, points_in_world, descriptors: d.as_slice()?.to_vec(), channels } })
+        let inner = Keypoints { instance, points_in_world, descriptors: d.as_slice()?.to_vec(), channels };
+        inner.validate().to_py()?;
+        Ok(Self { inner })
     }
 
     /// The instance channel.
@@ -110,7 +112,11 @@ pub fn sample_keypoints(
         seed: seed.unwrap_or(d.seed),
     };
     let field = field.inner();
-    let kp = compute(py, || core_sample(field, instance, bounds, &params))?.to_py()?;
+    let kp = compute(py, || core_sample(field, instance, bounds, &params))?.to_py_named(&[
+        ("max_abs_d_m", "max_abs_d"),
+        ("coarse_step_m", "coarse_step"),
+        ("fine_step_m", "fine_step"),
+    ])?;
     Ok(PyKeypoints { inner: kp })
 }
 
@@ -130,7 +136,7 @@ pub fn farthest_point_sampling<'py>(
     let seed = seed.unwrap_or(KeypointParams::default().seed);
     let p = convert::points(points, "points")?;
     let pts = convert::rows3(p.as_slice()?);
-    let chosen = compute(py, || core_fps(pts, count, seed))?;
+    let chosen = compute(py, || core_fps(pts, count, seed))?.to_py()?;
     let n = chosen.len();
     convert::owned(py, chosen.into_iter().map(|i| i as i64).collect(), &[n])
 }

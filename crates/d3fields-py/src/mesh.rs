@@ -14,7 +14,7 @@ use d3fields_core::{Bounds, Field};
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute, type_error, value_error};
 use crate::pca::PyPca;
 use crate::projection::ProjectionArg;
 
@@ -76,7 +76,8 @@ pub(crate) fn field_mesh(
         let empty_reason = surface.empty_reason(field);
         Ok((surface, attributes, pca, empty_reason))
     })?
-    .to_py()?;
+    // Without bounds, the box's margin is `mu + step` (mu checked by Field).
+    .to_py_named(&[("iso_m", "iso"), ("matrix", "features"), ("margin_m", "step")])?;
     let Surface { mesh, bounds, nodes_evaluated, blocks } = surface;
     let projected = !matches!(features, MeshFeatures::Wide(_));
     Ok(PyMesh {
@@ -330,9 +331,10 @@ impl PyMesh {
         compute(py, || -> PyResult<()> {
             let attributes =
                 MeshAttributes { normals: Some(&self.attributes.normals_in_world), colors: colors.as_deref() };
-            let mut out = BufWriter::new(std::fs::File::create(&path)?);
+            let io = |e: std::io::Error| d3fields_core::Error::io(path.display(), e);
+            let mut out = BufWriter::new(std::fs::File::create(&path).map_err(io).to_py()?);
             write_mesh(&mut out, &self.mesh.positions_in_world, &self.mesh.triangles, attributes).to_py()?;
-            out.flush()?;
+            out.flush().map_err(io).to_py()?;
             Ok(())
         })?
     }

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use crate::convert::{self, Dim};
 use crate::defaults;
 use crate::dynamics::{PyPushDynamics, instance_ids};
-use crate::error::{ToPyResult, compute, shape_error};
+use crate::error::{ToPyNamed, ToPyResult, compute, shape_error};
 use crate::goal_cost::PyGoalCost;
 use crate::shared::Shared;
 
@@ -71,11 +71,12 @@ fn covariance(
         return Ok(Covariance::Full(c.as_slice()?.to_vec()));
     }
     let Some(std) = std.filter(|s| !s.is_none()) else { return Ok(default) };
+    let names = [("noise_std", "noise_std_m")];
     if let Ok(s) = std.extract::<f32>() {
-        return Ok(Covariance::Isotropic(s * s));
+        return Covariance::from_std(s).to_py_named(&names);
     }
     let s = convert::floats(std, "noise_std_m", &[Dim::Is(NU)])?;
-    Ok(Covariance::Diagonal(s.as_slice()?.iter().map(|v| v * v).collect()))
+    Covariance::from_stds(s.as_slice()?).to_py_named(&names)
 }
 
 fn vec4(obj: Option<&Bound<'_, PyAny>>, argument: &str) -> PyResult<Option<Vec<f32>>> {
@@ -169,7 +170,12 @@ impl PyPushPlanner {
         .to_py()?;
         let dynamics = dynamics.for_instances(ids)?;
         let (samples, horizon) = (params.samples, params.horizon);
-        let inner = compute(py, || Mppi::new(dynamics, goal, params))?.to_py()?;
+        let inner = compute(py, || Mppi::new(dynamics, goal, params))?.to_py_named(&[
+            ("lambda", "lambda_"),
+            ("covariance", "noise_covariance"),
+            ("support_points", "noise_support_points"),
+            ("bandwidth", "noise_bandwidth"),
+        ])?;
         Ok(Self { inner: Shared::new(inner), n, samples, horizon })
     }
 
@@ -183,7 +189,10 @@ impl PyPushPlanner {
     fn command<'py>(&self, py: Python<'py>, keypoints: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let k = convert::floats(keypoints, "keypoints", &[Dim::Is(self.n), Dim::Is(3)])?;
         let state = k.as_slice()?;
-        let u = self.inner.write_long(py, |mppi| mppi.command(state).map(<[f32]>::to_vec))?.to_py()?;
+        let u = self
+            .inner
+            .write_long(py, |mppi| mppi.command(state).map(<[f32]>::to_vec))?
+            .to_py_named(&[("state", "keypoints")])?;
         convert::owned(py, u, &[NU])
     }
 

@@ -32,9 +32,10 @@ pub fn write_point_cloud_ply(
         None => vec![[255; 3]; pts.len()],
     };
     compute(py, move || -> PyResult<()> {
-        let mut out = BufWriter::new(std::fs::File::create(&path)?);
+        let io = |e: std::io::Error| d3fields_core::Error::io(path.display(), e);
+        let mut out = BufWriter::new(std::fs::File::create(&path).map_err(io).to_py()?);
         d3fields_core::ply::write_point_cloud(&mut out, pts, &colors).to_py()?;
-        out.flush()?;
+        out.flush().map_err(io).to_py()?;
         Ok(())
     })?
 }

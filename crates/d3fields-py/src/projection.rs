@@ -5,7 +5,7 @@ use d3fields_core::projection::Projection;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{ToPyResult, type_error};
+use crate::error::type_error;
 use crate::pca::PyPca;
 
 /// What a projection argument was given as.
@@ -49,5 +49,11 @@ pub(crate) fn projection_from(obj: &Bound<'_, PyAny>, argument: &str, channels: 
         return Err(crate::error::value_error(argument, &format!("element {i} is not finite")));
     }
     let k = data.len() / channels.max(1);
-    Ok(ProjectionArg::Matrix(Projection::from_matrix(channels, k, data).to_py()?))
+    // The core calls the matrix `matrix`; the caller passed it as `argument`.
+    let p = Projection::from_matrix(channels, k, data).map_err(|e| match e {
+        d3fields_core::Error::Shape { expected, actual, .. } => crate::error::shape_error(argument, &expected, &actual),
+        d3fields_core::Error::InvalidValue { reason, .. } => crate::error::value_error(argument, &reason),
+        e => crate::error::core_error(e),
+    })?;
+    Ok(ProjectionArg::Matrix(p))
 }

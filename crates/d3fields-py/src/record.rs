@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 use crate::convert::{self, Dim};
 use crate::defaults;
 use crate::descriptor_provider::{self, Pending};
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute, type_error, value_error};
 use crate::view::{PyView, views_arg};
 
 /// Recorder(path)
@@ -116,7 +116,7 @@ impl PyRecorder {
         let tris = convert::rows3(f.as_slice()?);
         let colors = colors_arg(colors, "colors", verts.len())?;
         let rec = self.recorder()?;
-        compute(py, || rec.log_mesh(t_ns, id, verts, tris, &colors))?.to_py()
+        compute(py, || rec.log_mesh(t_ns, id, verts, tris, &colors))?.to_py_named(&[("triangles", "faces")])
     }
 
     /// log_link_frames(t_ns, links) -> None

@@ -16,7 +16,7 @@ use sim_rapier::{
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
 use crate::defaults;
-use crate::error::{ToPyResult, compute_long, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute_long, type_error, value_error};
 use crate::shared::Shared;
 use crate::view::PyView;
 
@@ -170,7 +170,11 @@ impl PySim {
             gripper: gripper.unwrap_or(false).then(GripperGeometry::default),
             ..SceneSpec::with_objects(seed.unwrap_or(d.seed), object_specs(objects)?)
         };
-        let scene = compute_long(py, || Scene::new(&spec))?.to_py()?;
+        let scene = compute_long(py, || Scene::new(&spec))?.to_py_named(&[
+            ("SceneSpec::objects", "objects"),
+            ("SceneSpec::pusher_radius_m", "pusher_radius_m"),
+            ("SceneSpec::pusher_width_m", "pusher_width_m"),
+        ])?;
         Ok(Self { inner: Shared::new(scene) })
     }
 
@@ -289,7 +293,7 @@ impl PySim {
             }
             None => Point3::origin(),
         };
-        let k = centred_intrinsics(focal_px, width, height).to_py()?;
+        let k = centred_intrinsics(focal_px, width, height).to_py_named(&[("fx", "focal_px"), ("fy", "focal_px")])?;
         Ok(PyCamera { inner: CameraRig::top_down(k, target, height_m).to_py()? })
     }
 
@@ -319,7 +323,12 @@ impl PySim {
     ) -> PyResult<Bound<'py, PyDict>> {
         let camera = camera_arg(camera)?;
         let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
-        let r = self.inner.read(py, |scene| scene.render(&camera, &params))?.to_py()?;
+        let r = self.inner.read(py, |scene| scene.render(&camera, &params))?.to_py_named(&[
+            ("RenderParams::depth_noise.sigma_m", "depth_noise_m"),
+            ("RenderParams::depth_noise.dropout_probability", "dropout"),
+            ("RenderParams::grid_rows/grid_cols", "grid_rows/grid_cols"),
+            ("DescriptorParams::channels", "channels"),
+        ])?;
         let (h, w) = (r.height, r.width);
         let out = PyDict::new(py);
         out.set_item("depth", convert::owned(py, r.depth_m, &[h, w])?)?;
@@ -362,7 +371,12 @@ impl PySim {
                     .map(|c| Ok(scene.render(&c.camera, &params)?.to_view(&c.camera, n)?))
                     .collect()
             })?
-            .to_py()?;
+            .to_py_named(&[
+                ("RenderParams::depth_noise.sigma_m", "depth_noise_m"),
+                ("RenderParams::depth_noise.dropout_probability", "dropout"),
+                ("RenderParams::grid_rows/grid_cols", "grid_rows/grid_cols"),
+                ("DescriptorParams::channels", "channels"),
+            ])?;
         Ok(views.into_iter().map(|inner| PyView { inner }).collect())
     }
 
@@ -434,7 +448,10 @@ impl PySim {
             tip_height_m: height_m.unwrap_or(d.tip_height_m),
             ..d
         };
-        let report = self.inner.write_long(py, |scene| scene.execute_push(&push, &params))?.to_py()?;
+        let report = self
+            .inner
+            .write_long(py, |scene| scene.execute_push(&push, &params))?
+            .to_py_named(&[("PushParams::speed_m_s", "speed_m_s"), ("PushParams::tip_height_m", "height_m")])?;
         let k = report.tip_path_in_world.len();
         let times: Vec<f64> = report.tip_path_in_world.iter().map(|(t, _)| *t).collect();
         let out = PyDict::new(py);
@@ -471,8 +488,15 @@ impl PySim {
         let p = convert::floats64(place, "place", &[Dim::Is(3)])?;
         let (g, p) = (g.as_slice()?, p.as_slice()?);
         let pick = PickPlace::new([g[0], g[1], g[2]], grasp_yaw_rad, [p[0], p[1], p[2]], place_yaw_rad);
-        let report =
-            self.inner.write_long(py, |scene| scene.execute_pick_place(&pick, &PickPlaceParams::default()))?.to_py()?;
+        let report = self
+            .inner
+            .write_long(py, |scene| scene.execute_pick_place(&pick, &PickPlaceParams::default()))?
+            .to_py_named(&[
+            ("PickPlace::grasp_m", "grasp"),
+            ("PickPlace::grasp_yaw_rad", "grasp_yaw_rad"),
+            ("PickPlace::place_m", "place"),
+            ("PickPlace::place_yaw_rad", "place_yaw_rad"),
+        ])?;
         let (outcome, instance_id) = match report.outcome {
             GraspOutcome::Placed { instance_id } => ("placed", Some(instance_id)),
             GraspOutcome::Missed => ("missed", None),

@@ -80,6 +80,7 @@ impl PyTracker {
             regularizer_weight: regularizer_weight.unwrap_or(d.regularizer_weight),
             mode,
         };
+        params.validate().to_py()?;
         Ok(Self { inner: Shared::new(Tracker::new(params)) })
     }
 

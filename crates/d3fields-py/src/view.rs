@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim, Kinds};
-use crate::error::{ToPyResult, compute, dtype_error, shape_error, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute, dtype_error, shape_error, type_error, value_error};
 
 /// View(camera, depth, features, masks, color=None, num_instances=None)
 ///
@@ -84,7 +84,7 @@ impl PyView {
             }
             Ok(if half { view.with_f16_descriptors() } else { view })
         })?
-        .to_py()?;
+        .to_py_named(&[("descriptors", "features")])?;
         Ok(Self { inner: view })
     }
 

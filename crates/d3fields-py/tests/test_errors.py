@@ -126,7 +126,7 @@ def test_view_features_shape_and_values() -> None:
         view(features=np.zeros((3, 4, 0)))
     bad = np.zeros((3, 4, 2))
     bad[1, 2, 1] = np.inf
-    with pytest.raises(ValueError, match=r"`descriptors`: element 13 is not finite"):
+    with pytest.raises(ValueError, match=r"`features`: element 13 is not finite"):
         view(features=bad)
 
 
@@ -203,7 +203,7 @@ def test_query_point_errors() -> None:
         f.geometry(np.zeros((2, 3, 1)))
     pts = np.zeros((5, 3))
     pts[3, 1] = np.nan
-    with pytest.raises(ValueError, match=r"point 3: `points_in_world`: \[0.0, NaN, 0.0\] is not finite"):
+    with pytest.raises(ValueError, match=r"point 3: `points`: \[0.0, NaN, 0.0\] is not finite"):
         f.query(pts)
     with pytest.raises(ValueError, match=r"point 3"):
         f.geometry(pts)

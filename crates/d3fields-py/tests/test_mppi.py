@@ -219,7 +219,7 @@ def test_errors(net: d3fields.PushDynamics, tmp_path: Path) -> None:
     planner = d3fields.PushPlanner(net, cost, ids, samples=8)
     with pytest.raises(ValueError, match=r"`keypoints` has shape \(23, 3\), expected \(24, 3\)"):
         planner.command(kp[:-1])
-    with pytest.raises(ValueError, match="state"):
+    with pytest.raises(ValueError, match="`keypoints`: must be finite"):
         planner.command(np.full((24, 3), np.nan))
     with pytest.raises(ValueError, match=r"`nominal` has shape \(2, 4\), expected \(1, 4\)"):
         planner.set_nominal(np.zeros((2, 4)))

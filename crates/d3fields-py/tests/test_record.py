@@ -170,7 +170,7 @@ def test_errors(tmp_path: Path, sim_views: List[d3fields.View]) -> None:
         rec.log_point_cloud(1, pts, np.zeros((3, 3)))
     with pytest.raises(ValueError, match=r"`points` has shape \(3, 2\), expected \(N, 3\)"):
         rec.log_keypoints(1, np.zeros((3, 2)))
-    with pytest.raises(ValueError, match="triangles"):
+    with pytest.raises(ValueError, match="`faces`: an index is past 3 vertices"):
         rec.log_mesh(1, "m", pts, np.array([[0, 1, 7]]), np.zeros((3, 3), dtype=np.uint8))
     with pytest.raises(ValueError, match=r"`faces` has shape \(3,\), expected \(F, 3\)"):
         rec.log_mesh(1, "m", pts, np.array([0, 1, 2]), np.zeros((3, 3), dtype=np.uint8))

@@ -303,7 +303,7 @@ def test_pick_place_errors_name_the_problem() -> None:
     assert s.steps == steps
     with pytest.raises(ValueError, match="grasp"):
         s.pick_place([0.0, 0.0], 0.0, [0.1, 0.0, 0.03], 0.0)
-    with pytest.raises(ValueError, match="pick"):
+    with pytest.raises(ValueError, match=r"`grasp`: \[0.0, 0.0, NaN\] is not finite"):
         s.pick_place([0.0, 0.0, float("nan")], 0.0, [0.1, 0.0, 0.03], 0.0)
 
 
@@ -350,7 +350,7 @@ def test_errors_name_the_argument(sim: d3fields.Sim) -> None:
         sim.add_camera("x", None)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="grid_rows"):
         sim.render(small_camera(), grid_rows=100)
-    with pytest.raises(ValueError, match="depth_noise"):
+    with pytest.raises(ValueError, match=r"`dropout`: must be in \[0, 1\], got 2"):
         sim.render(small_camera(), dropout=2.0)
     with pytest.raises(ValueError, match=r"`points_in_object` has shape \(2, 2\), expected \(N, 3\)"):
         sim.keypoints(1, np.zeros((2, 2)))
