@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 use crate::convert::{self, Dim};
 use crate::defaults;
 use crate::descriptor_provider::{self, Pending};
-use crate::error::{ToPyResult, compute, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute, type_error, value_error};
 use crate::shared::Shared;
 use crate::view::{PyView, views_arg};
 
@@ -121,7 +121,10 @@ impl PyRecorder {
         let f = convert::contiguous::<u32>(&f, "faces", convert::Kinds::Integer, "uint32")?;
         let tris = convert::rows3(f.as_slice()?);
         let colors = colors_arg(colors, "colors", verts.len())?;
-        self.log(py, |rec| rec.log_mesh(t_ns, id, verts, tris, &colors))
+        self.inner
+            .write(py, |slot| slot.as_mut().map(|rec| rec.log_mesh(t_ns, id, verts, tris, &colors)))?
+            .ok_or_else(|| value_error("self", "the recorder is finished"))?
+            .to_py_named(&[("triangles", "faces")])
     }
 
     /// log_link_frames(t_ns, links) -> None
