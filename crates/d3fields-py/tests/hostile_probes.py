@@ -459,7 +459,7 @@ def build_table() -> List[Entry]:
     }, required=["camera", "depth", "features", "masks"]))
     add(E("View.masks65535", lambda env: (d3fields.View, dict(env.plane_parts, masks=np.full((12, 16), 65535, np.uint16), num_instances=None)), {
         "masks": [Bad("size", lambda a: a, "clean", tag="label65535")],
-    }))
+    }, good="clean"))  # 65 536 instance channels: MemoryError past MAX_INSTANCES
 
     # Grid ------------------------------------------------------------------------------------
     add(E("Grid", lambda env: (d3fields.Grid, dict(bounds=env.bounds, step=0.05)), {
@@ -712,7 +712,7 @@ def build_table() -> List[Entry]:
     }))
     add(E("Sim.render_big_camera", lambda env: (env.fresh_sim().render, dict(camera=d3fields.Camera(100.0, 100.0, 8.0, 8.0, 16, 16, np.eye(4)), channels=2, grid_rows=4, grid_cols=4)), {
         "camera": [Bad("size", lambda c: d3fields.Camera(100.0, 100.0, 8192.0, 8192.0, 16384, 16384, np.eye(4)), tag="16384sq")],
-    }))
+    }, aliases={"camera": ["width × height"]}))
     add(E("Sim.views", lambda env: (env.fresh_sim().views, dict(channels=2, grid_rows=2, grid_cols=2)), {
         "channels": size_bads(10**12),
         "depth_noise_m": float_bads(negative="error"),
