@@ -318,9 +318,10 @@ fn depth_to_mm(depth_m: &[f32], view: usize) -> Result<Vec<u16>> {
 /// must be below this (65.5355 m rounds to the largest value, 65 535 mm).
 pub const MAX_DEPTH_PNG_M: f64 = 65.5355;
 
-/// The most pixels a PNG of the reference layout may have (8192 × 8192); a
-/// header claiming more is an error before anything is allocated.
-pub const MAX_IMAGE_PIXELS: u64 = 1 << 26;
+/// The most pixels a PNG of the reference layout may have: the cameras'
+/// limit, 8192 × 8192; a header claiming more is an error before anything is
+/// allocated.
+const MAX_IMAGE_PIXELS: u64 = crate::limits::MAX_IMAGE_PIXELS as u64;
 
 /// DEFLATE expands at most 1032:1, so a PNG of `n` bytes cannot hold more
 /// than about `1032 n` bytes of scanlines.

@@ -34,6 +34,8 @@ pub mod grid;
 pub mod interrupt;
 pub mod keypoints;
 pub mod limits;
+#[cfg(any(feature = "mcap", feature = "ros2"))]
+pub mod mcap_check;
 pub mod mesh;
 #[cfg(feature = "npy")]
 pub mod npy;

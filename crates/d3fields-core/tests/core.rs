@@ -13,6 +13,8 @@ mod core {
     pub mod goal_region;
     pub mod goals;
     pub mod invariants;
+    #[cfg(all(feature = "mcap", feature = "ros2"))]
+    pub mod mcap_check;
     pub mod mesh;
     pub mod pca;
     pub mod projection;

@@ -73,6 +73,8 @@ impl Replay {
     /// ```
     pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Self> {
         let mut out = Self { source: source.into(), ..Self::default() };
+        // The `mcap` crate trusts the file's lengths; refuse those that do not fit first.
+        crate::mcap_check::check(bytes).map_err(|e| Error::format(source, format!("corrupt MCAP: {e}")))?;
         let stream = mcap::MessageStream::new(bytes).map_err(|e| Error::format(source, e))?;
         for msg in stream {
             let msg = msg.map_err(|e| Error::format(source, e))?;
@@ -185,14 +187,11 @@ impl Replay {
     }
 }
 
-/// The most pixels a replayed image may have (2²⁸, as the ROS 2 reader's
-/// limit); the message's data must hold them too.
-pub const MAX_PIXELS: usize = 1 << 28;
-
 fn rows(img: &RawImage, bpp: usize, w: usize, h: usize) -> std::result::Result<impl Iterator<Item = &[u8]>, String> {
     let step = img.step as usize;
-    if w.saturating_mul(h) > MAX_PIXELS {
-        return Err(format!("image {w}×{h} has more than 2^28 pixels"));
+    // At most `limits::MAX_IMAGE_PIXELS`, and the message's data must hold them.
+    if w.saturating_mul(h) > crate::limits::MAX_IMAGE_PIXELS {
+        return Err(format!("image {w}×{h} has more pixels than MAX_IMAGE_PIXELS = 8192 × 8192"));
     }
     // In u128: `step × (h − 1) + w × bpp` of u32 fields overflows u64.
     let needed = (step as u128) * (h.saturating_sub(1) as u128) + (w * bpp) as u128;

@@ -171,6 +171,9 @@ impl Bag {
     /// [`Bag::from_bytes`] owning the bytes: messages in place when no chunk
     /// is compressed, else through the `mcap` crate's reader.
     fn from_vec(file: Vec<u8>, source: &str, layout: &TopicLayout) -> Result<Self> {
+        // The `mcap` crate trusts the file's lengths; refuse those that do not fit first.
+        crate::mcap_check::check(&file)
+            .map_err(|e| Error::format(source, format!("corrupt or truncated MCAP: {e}")))?;
         let Some(scan) = super::scan::scan(&file) else {
             return Self::read(std::io::Cursor::new(&file), file.len(), source, layout);
         };

@@ -18,9 +18,10 @@ use std::io::Cursor;
 
 use super::messages::{CompressedImage, Image};
 
-/// The most pixels an image may have (2²⁸); larger sizes in a message are
-/// refused before anything is allocated.
-pub const MAX_PIXELS: usize = 1 << 28;
+/// The most pixels an image may have: the cameras' limit,
+/// [`crate::limits::MAX_IMAGE_PIXELS`] (8192 × 8192); larger sizes in a
+/// message are refused before anything is allocated.
+pub const MAX_PIXELS: usize = crate::limits::MAX_IMAGE_PIXELS;
 
 /// A decoded image: `W`, `H` and its `H × W × channels` values.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,7 +46,7 @@ fn checked_size(width: u32, height: u32) -> Result<(usize, usize), String> {
         return Err(format!("empty image {w}×{h}"));
     }
     if w.saturating_mul(h) > MAX_PIXELS {
-        return Err(format!("image {w}×{h} has more than 2^28 pixels"));
+        return Err(format!("image {w}×{h} has more pixels than MAX_IMAGE_PIXELS = 8192 × 8192"));
     }
     Ok((w, h))
 }

@@ -184,7 +184,7 @@ fn replay_refuses_images_whose_header_claims_a_huge_size() {
     assert_eq!(ok.load(5, &color_descriptor).unwrap().len(), 1);
     let big = 1u32 << 24;
     for (w, h, cs, ds, what) in [
-        (big, big, 3 * big, 4 * big, "2^28 pixels"),
+        (big, big, 3 * big, 4 * big, "MAX_IMAGE_PIXELS"),
         (4096, 4096, 3 * 4096, 4 * 4096, "bytes with step"),
         (2, 2, u32::MAX, 8, "bytes with step"),
     ] {

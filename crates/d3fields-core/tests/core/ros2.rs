@@ -668,7 +668,7 @@ fn depth_in_another_frame_than_colour_is_an_error() {
 }
 
 /// Image messages whose width × height (or step) claim more than the data
-/// holds, or more than 2^28 pixels, are errors before anything is allocated.
+/// holds, or more than `MAX_IMAGE_PIXELS`, are errors before anything is allocated.
 #[test]
 fn image_header_claiming_a_huge_size_is_an_error() {
     use d3fields_core::ros2::image::{color_rgb, depth_m};
@@ -685,10 +685,10 @@ fn image_header_claiming_a_huge_size_is_an_error() {
     };
     assert_eq!(color_rgb(&image("rgb8", 2, 2, 6)).unwrap().values.len(), 12);
     for (w, h, step, what) in [
-        (1 << 20, 1 << 20, 3 << 20, "more than 2^28 pixels"),
-        (u32::MAX, u32::MAX, u32::MAX, "more than 2^28 pixels"),
+        (1 << 20, 1 << 20, 3 << 20, "MAX_IMAGE_PIXELS"),
+        (u32::MAX, u32::MAX, u32::MAX, "MAX_IMAGE_PIXELS"),
         (4096, 4096, 3 * 4096, "exceeds the 64 bytes"),
-        (2, 1 << 27, u32::MAX, "exceeds the 64 bytes"),
+        (2, 1 << 24, u32::MAX, "exceeds the 64 bytes"),
     ] {
         let err = color_rgb(&image("rgb8", w, h, step)).unwrap_err();
         assert!(err.contains(what), "{w}×{h} step {step}: {err}");
