@@ -41,11 +41,12 @@ fn colors_arg(obj: &Bound<'_, PyAny>, argument: &str, n: usize) -> PyResult<Vec<
 impl PyRecorder {
     /// `log` on the open recorder (GIL released, waiting for other
     /// threads' calls), `ValueError` once it is finished.
+    /// Errors name the Python arguments (`points`, `vertices`, `faces`).
     fn log(&self, py: Python<'_>, log: impl Send + FnOnce(&mut Recorder) -> d3fields_core::Result<()>) -> PyResult<()> {
         self.inner
             .write(py, |slot| slot.as_mut().map(log))?
             .ok_or_else(|| value_error("self", "the recorder is finished"))?
-            .to_py()
+            .to_py_named(&[("points_in_world", "points"), ("positions_in_world", "vertices"), ("triangles", "faces")])
     }
 }
 
@@ -121,10 +122,7 @@ impl PyRecorder {
         let f = convert::contiguous::<u32>(&f, "faces", convert::Kinds::Integer, "uint32")?;
         let tris = convert::rows3(f.as_slice()?);
         let colors = colors_arg(colors, "colors", verts.len())?;
-        self.inner
-            .write(py, |slot| slot.as_mut().map(|rec| rec.log_mesh(t_ns, id, verts, tris, &colors)))?
-            .ok_or_else(|| value_error("self", "the recorder is finished"))?
-            .to_py_named(&[("triangles", "faces")])
+        self.log(py, |rec| rec.log_mesh(t_ns, id, verts, tris, &colors))
     }
 
     /// log_link_frames(t_ns, links) -> None

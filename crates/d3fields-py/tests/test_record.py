@@ -180,10 +180,25 @@ def test_errors(tmp_path: Path, sim_views: List[d3fields.View]) -> None:
         rec.log_views(1, [3])
     with pytest.raises(ValueError, match=r"`positions` has shape \(1,\), expected \(2,\)"):
         rec.log_joint_states(1, ["a", "b"], [0.0])
-    with pytest.raises(ValueError, match="parent_from_child"):
+    with pytest.raises(ValueError, match=r"`links`: link 0 \(world → x\) parent_from_child: last row"):
         rec.log_link_frames(1, [("world", "x", np.zeros((4, 4)))])
     with pytest.raises(ValueError, match=r"`pushes` has shape \(2, 3\), expected \(P, 2, 3\)"):
         rec.log_pushes(1, np.zeros((2, 3)))
+    bad = pts.copy()
+    bad[1, 2] = np.nan
+    colors = np.zeros((3, 3), dtype=np.uint8)
+    with pytest.raises(ValueError, match="`points`: element 5 is NaN, not finite"):
+        rec.log_point_cloud(1, bad, colors)
+    with pytest.raises(ValueError, match="`points`: element 5 is NaN, not finite"):
+        rec.log_keypoints(1, bad)
+    with pytest.raises(ValueError, match="`vertices`: element 5 is NaN, not finite"):
+        rec.log_mesh(1, "m", bad, np.array([[0, 1, 2]]), colors)
+    with pytest.raises(ValueError, match="`positions`: element 1 is inf, not finite"):
+        rec.log_joint_states(1, ["a", "b"], [0.0, np.inf])
+    with pytest.raises(ValueError, match="`radius_m`: -0.01 is not a positive finite radius"):
+        rec.log_keypoints(1, pts, radius_m=-0.01)
+    with pytest.raises(ValueError, match="`pushes`: element 4 is NaN, not finite"):
+        rec.log_pushes(1, np.array([[[0.0, 0.0, 0.0], [0.1, np.nan, 0.0]]]))
     rec.finish()
     with pytest.raises(OSError):
         d3fields.Recorder(tmp_path / "missing" / "x.mcap")

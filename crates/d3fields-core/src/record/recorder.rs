@@ -107,6 +107,24 @@ fn rgba(c: [u8; 3]) -> Color {
     Color { r: c[0] as f64 / 255.0, g: c[1] as f64 / 255.0, b: c[2] as f64 / 255.0, a: 1.0 }
 }
 
+/// An error naming `argument` and the first of `values` (flattened rows)
+/// that is NaN or infinite: a viewer cannot place such a point, and a file
+/// that holds one is not worth writing.
+fn check_finite(argument: &'static str, values: impl IntoIterator<Item = f64>) -> Result<()> {
+    match values.into_iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        Some((k, v)) => Err(Error::InvalidValue {
+            location: String::new(),
+            argument,
+            reason: format!("element {k} is {v}, not finite"),
+        }),
+        None => Ok(()),
+    }
+}
+
+fn flat3(points: &[[f32; 3]]) -> impl Iterator<Item = f64> + '_ {
+    points.iter().flatten().map(|&v| f64::from(v))
+}
+
 impl Recorder {
     /// Creates (or truncates) the MCAP file at `path`.
     ///
@@ -234,6 +252,7 @@ impl Recorder {
     /// (e.g. PCA colours).
     pub fn log_point_cloud(&mut self, t_ns: u64, points_in_world: &[[f32; 3]], colors: &[[u8; 3]]) -> Result<()> {
         let t = check_time(t_ns)?;
+        check_finite("points_in_world", flat3(points_in_world))?;
         if colors.len() != points_in_world.len() {
             return Err(Error::Shape {
                 location: String::new(),
@@ -285,6 +304,7 @@ impl Recorder {
         colors: &[[u8; 3]],
     ) -> Result<()> {
         let t = check_time(t_ns)?;
+        check_finite("positions_in_world", flat3(positions_in_world))?;
         let n = positions_in_world.len();
         if colors.len() != n {
             return Err(Error::Shape {
@@ -325,8 +345,14 @@ impl Recorder {
     /// Logs robot link frames on `/tf`.
     pub fn log_link_frames(&mut self, t_ns: u64, links: &[LinkFrame]) -> Result<()> {
         let t = check_time(t_ns)?;
-        for l in links {
-            crate::camera::validate_rigid(&l.parent_from_child, "parent_from_child")?;
+        for (i, l) in links.iter().enumerate() {
+            crate::camera::validate_rigid(&l.parent_from_child, "parent_from_child").map_err(|e| match e {
+                Error::InvalidPose { reason, .. } => Error::InvalidPose {
+                    argument: "links",
+                    reason: format!("link {i} ({} → {}) parent_from_child: {reason}", l.parent, l.child),
+                },
+                e => e,
+            })?;
         }
         let transforms = links.iter().map(|l| transform(&l.parent, &l.child, &l.parent_from_child, t)).collect();
         self.tf.log_with_time(&FrameTransforms { transforms }, t_ns);
@@ -344,6 +370,7 @@ impl Recorder {
                 actual: format!("{} values", positions.len()),
             });
         }
+        check_finite("positions", positions.iter().copied())?;
         let joints = names
             .iter()
             .zip(positions)
@@ -362,6 +389,14 @@ impl Recorder {
         color: [u8; 3],
     ) -> Result<()> {
         let t = check_time(t_ns)?;
+        check_finite("points_in_world", flat3(points_in_world))?;
+        if !(radius_m.is_finite() && radius_m > 0.0) {
+            return Err(Error::InvalidValue {
+                location: String::new(),
+                argument: "radius_m",
+                reason: format!("{radius_m} is not a positive finite radius"),
+            });
+        }
         let d = 2.0 * radius_m;
         let spheres = points_in_world
             .iter()
@@ -391,6 +426,7 @@ impl Recorder {
     /// Logs planned pushes as arrows in `world` (entity `pushes`).
     pub fn log_pushes(&mut self, t_ns: u64, pushes: &[PushMark]) -> Result<()> {
         let t = check_time(t_ns)?;
+        check_finite("pushes", pushes.iter().flat_map(|p| p.start_in_world.into_iter().chain(p.end_in_world)))?;
         let arrows = pushes
             .iter()
             .filter_map(|p| {

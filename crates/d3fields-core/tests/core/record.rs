@@ -211,3 +211,36 @@ fn log_views_needs_colour() {
     assert!(Replay::open(&path).unwrap().times_ns().is_empty());
     std::fs::remove_file(&path).ok();
 }
+
+/// Non-finite coordinates (and a non-positive keypoint radius) are errors
+/// naming the argument; nothing is logged and the file still finishes.
+#[test]
+fn recorder_refuses_non_finite_values() {
+    let path = std::env::temp_dir().join(format!("d3fields_nonfinite_{}.mcap", std::process::id()));
+    let mut rec = Recorder::create(&path).unwrap();
+    let bad = [[0.0, 0.0, 0.0], [0.0, f32::NAN, 0.0]];
+    let colors = [[0u8; 3]; 2];
+    let errors = [
+        rec.log_point_cloud(1, &bad, &colors).unwrap_err(),
+        rec.log_mesh(1, "m", &bad, &[[0, 1, 0]], &colors).unwrap_err(),
+        rec.log_keypoints(1, &bad, 0.01, [255, 0, 0]).unwrap_err(),
+        rec.log_keypoints(1, &[[0.0; 3]], 0.0, [255, 0, 0]).unwrap_err(),
+        rec.log_joint_states(1, &["a"], &[f64::INFINITY]).unwrap_err(),
+        rec.log_pushes(1, &[PushMark { start_in_world: [0.0; 3], end_in_world: [f64::NAN, 0.0, 0.0] }]).unwrap_err(),
+    ];
+    let expected = [
+        "`points_in_world`: element 4 is NaN",
+        "`positions_in_world`: element 4 is NaN",
+        "`points_in_world`: element 4 is NaN",
+        "`radius_m`: 0 is not a positive",
+        "`positions`: element 0 is inf",
+        "`pushes`: element 3 is NaN",
+    ];
+    for (err, want) in errors.iter().zip(expected) {
+        let text = err.to_string();
+        assert!(text.contains(want), "{text} lacks {want}");
+    }
+    rec.log_keypoints(1, &[[0.0; 3]], 0.01, [255, 0, 0]).unwrap();
+    rec.finish().unwrap();
+    std::fs::remove_file(&path).ok();
+}
