@@ -162,6 +162,12 @@ impl GenerateParams {
             return Err(PushDataError::InvalidArgument { argument: "categories", reason: "is empty".into() });
         }
         check_push_length(self.push_length_m)?;
+        if self.count > MAX_SCENES {
+            return Err(PushDataError::InvalidArgument {
+                argument: "count",
+                reason: format!("{} scenes is more than the limit {MAX_SCENES} (MAX_SCENES)", self.count),
+            });
+        }
         if self.seed_base.checked_add(self.count as u64).is_none() {
             return Err(PushDataError::InvalidArgument {
                 argument: "count",
@@ -171,6 +177,11 @@ impl GenerateParams {
         Ok(())
     }
 }
+
+/// The most scenes one push-data request may ask for (2²⁰: the shipped
+/// models were trained on a few thousand); more is refused before any list
+/// of shards or scenes is made.
+pub const MAX_SCENES: usize = 1 << 20;
 
 fn check_push_length(push_length_m: f64) -> Result<()> {
     if push_length_m.is_finite() && push_length_m > 0.0 {

@@ -108,6 +108,10 @@ pub fn bench_skip_reason(task: Task, dynamics: &str) -> Option<&'static str> {
         .then_some("the oracle does not copy debris scenes: one rollout of a 300-piece push takes 1–8 s")
 }
 
+/// The most seeds per task a benchmark may ask for (2²⁰): more is refused
+/// before the list of work units is made.
+pub const MAX_BENCH_SEEDS: u64 = 1 << 20;
+
 /// The benchmark's episodes in order: per task, per dynamics, seeds
 /// `first_seed ..first_seed + seeds`; pairs [`bench_skip_reason`] names are
 /// left out, and returned as `"task dynamics: skipped (reason)"` lines.
@@ -131,6 +135,12 @@ pub fn bench_units_with_ids(
     seeds: u64,
 ) -> Result<(Vec<BenchUnit>, Vec<String>)> {
     let ids = ids.iter().map(|i| bench_ids_name(i)).collect::<Result<Vec<_>>>()?;
+    if seeds > MAX_BENCH_SEEDS {
+        return Err(RearrangeError::InvalidArgument {
+            argument: "seeds",
+            reason: format!("{seeds} seeds is more than the limit {MAX_BENCH_SEEDS} (MAX_BENCH_SEEDS)"),
+        });
+    }
     let end = first_seed.checked_add(seeds).ok_or_else(|| RearrangeError::InvalidArgument {
         argument: "seeds",
         reason: format!("first seed {first_seed} + {seeds} overflows u64"),

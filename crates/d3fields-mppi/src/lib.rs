@@ -50,7 +50,7 @@ pub use graph::{
 };
 pub use head::{OutputHead, TURN_ARM_M};
 pub use layers::{Linear, Mlp};
-pub use mppi::{Bounds, MAX_HORIZON, MAX_SAMPLES, Mppi, MppiParams};
+pub use mppi::{Bounds, MAX_HORIZON, MAX_ITERATIONS, MAX_SAMPLES, Mppi, MppiParams};
 pub use network::{Activations, NetworkConfig, PropNet, Record};
 pub use noise::{Covariance, NoiseSampler, NoiseScratch, NoiseShape, standard_normals};
 pub use push::{PushAction, PushDynamics, PushWorkspace, RigidProjection, RolloutParams};

@@ -41,6 +41,11 @@ pub const MAX_SAMPLES: usize = 1 << 16;
 /// The longest horizon `T` a planner takes.
 pub const MAX_HORIZON: usize = 1 << 10;
 
+/// The most refinement rounds one [`Mppi::command`] takes (2¹⁶; MPPI uses
+/// one to a few dozen). Each round checks for an interrupt, so this bounds a
+/// typo's run time, not memory.
+pub const MAX_ITERATIONS: usize = 1 << 16;
+
 /// Box bounds `lower ≤ u ≤ upper` on every action component.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Bounds {
@@ -77,7 +82,8 @@ pub struct MppiParams {
     pub sample_null_action: bool,
     /// Make one more sample the unperturbed nominal `v = U`.
     pub sample_nominal: bool,
-    /// Sample-and-update rounds per `command` (1 in pytorch_mppi).
+    /// Sample-and-update rounds per `command` (1 in pytorch_mppi), at most
+    /// [`MAX_ITERATIONS`].
     pub iterations: usize,
     /// Samples per parallel task; results do not depend on the thread count,
     /// but do depend on this (it decides how random streams are split).
@@ -225,6 +231,12 @@ impl<D: BatchDynamics, C: BatchCost> Mppi<D, C> {
         }
         if !(p.rollout_var_cost >= 0.0) || !p.rollout_var_cost.is_finite() {
             return Err(invalid("rollout_var_cost", "must be non-negative and finite"));
+        }
+        if p.iterations > MAX_ITERATIONS {
+            return Err(invalid(
+                "iterations",
+                format!("{} is more than the limit {MAX_ITERATIONS} (MAX_ITERATIONS)", p.iterations),
+            ));
         }
         if p.iterations == 0 {
             return Err(invalid("iterations", "must be at least 1"));

@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
 use sim_rapier::Category;
 
-use crate::error::{ToPyResult, compute_long, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute_long, type_error, value_error};
 use crate::sim::category;
 
 /// rearrange_tasks() -> list[str]
@@ -256,7 +256,8 @@ pub fn push_data_shards<'py>(
         categories: parse_categories(categories, "categories")?,
     };
     let out = PyList::empty(py);
-    for (k, shard) in all.shards(shard_size.unwrap_or(push_data::SHARD_SCENES)).to_py()?.into_iter().enumerate() {
+    let shards = all.shards(shard_size.unwrap_or(push_data::SHARD_SCENES)).to_py_named(&[("count", "sequences")])?;
+    for (k, shard) in shards.into_iter().enumerate() {
         let d = PyDict::new(py);
         d.set_item("name", push_data::shard_file_name(k))?;
         d.set_item("categories", shard.categories.iter().map(|c| c.name()).collect::<Vec<_>>())?;

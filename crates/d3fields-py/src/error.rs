@@ -149,6 +149,20 @@ impl<T> ToPyNamed<T> for d3fields_mppi::Result<T> {
     }
 }
 
+impl<T> ToPyNamed<T> for d3fields::push_data::Result<T> {
+    fn to_py_named(self, names: &Names) -> PyResult<T> {
+        use d3fields::push_data::PushDataError;
+        self.map_err(|e| {
+            push_data_error(match e {
+                PushDataError::InvalidArgument { argument, reason } => {
+                    PushDataError::InvalidArgument { argument: python_name(names, argument), reason }
+                }
+                e => e,
+            })
+        })
+    }
+}
+
 /// A push-data error, mapped by its source; an invalid argument becomes
 /// `ValueError`, a failed read or write `OSError`.
 pub(crate) fn push_data_error(err: d3fields::push_data::PushDataError) -> PyErr {

@@ -157,7 +157,7 @@ def test_errors(tmp_path: Path) -> None:
         d3fields.ReferenceLayout(tmp_path)
     write_by_hand(tmp_path)
     data = d3fields.ReferenceLayout(tmp_path)
-    with pytest.raises(OSError, match="file not found"):
+    with pytest.raises(OSError, match="001.png: No such file"):
         data.load_frame("001")
     with pytest.raises(ValueError, match=r"`i`: camera 1 does not exist \(1 cameras\)"):
         data.camera(1, 8, 6)

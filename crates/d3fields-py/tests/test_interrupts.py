@@ -57,7 +57,8 @@ except KeyboardInterrupt:
 net = d3fields.PushDynamics.load()
 cam = d3fields.reference_camera()
 cost = d3fields.GoalCost(4, [(cam, np.arange(4), np.full((4, 2), 300.0), np.ones(4))])
-planner = d3fields.PushPlanner(net, cost, np.ones(4, np.int64), samples=64, horizon=2, iterations=10**8)
+# 65 536 rounds (MAX_ITERATIONS, the most a planner takes): about a minute.
+planner = d3fields.PushPlanner(net, cost, np.ones(4, np.int64), samples=64, horizon=2, iterations=65536)
 keypoints = np.array([[0.0, 0.0, 0.02], [0.05, 0.0, 0.02], [0.0, 0.05, 0.02], [0.05, 0.05, 0.02]], np.float32)
 print("ready", flush=True)
 try:
@@ -69,7 +70,7 @@ except KeyboardInterrupt:
     "rearrange": """
 print("ready", flush=True)
 try:
-    d3fields.rearrange("push_single", seed=0, push_budget=10**6, iterations=10**6)
+    d3fields.rearrange("push_single", seed=0, push_budget=10**6, iterations=65536)
 except KeyboardInterrupt:
     print("interrupted", flush=True)
 """,

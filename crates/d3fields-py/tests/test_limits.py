@@ -56,6 +56,15 @@ CASES = {
     "tabletop_channels": ("Tabletop(10**9)", "MemoryError", ["channels", "MAX_CHANNELS"]),
     "planner_samples": ("planner(samples=10**12)", "MemoryError", ["samples", "MAX_SAMPLES"]),
     "planner_samples_1e7": ("planner(samples=10**7)", "MemoryError", ["samples"]),
+    "planner_iterations": ("planner(iterations=10**12)", "ValueError", ["iterations", "MAX_ITERATIONS"]),
+    "rearrange_iterations": ("d3fields.rearrange(iterations=10**12)", "ValueError", ["iterations", "MAX_ITERATIONS"]),
+    "push_data_shards": ("d3fields.push_data_shards(10**15)", "ValueError", ["sequences", "MAX_SCENES"]),
+    "generate_push_shard": (
+        "d3fields.generate_push_shard(['box'], 0, 10**12, 0.1)",
+        "ValueError",
+        ["count", "MAX_SCENES"],
+    ),
+    "benchmark_seeds": ("d3fields.benchmark_units(seeds=10**12)", "ValueError", ["seeds", "MAX_BENCH_SEEDS"]),
     "planner_horizon": ("planner(horizon=10**9)", "MemoryError", ["horizon", "MAX_HORIZON"]),
     "fine_step": (
         "scene = Tabletop(8, 0); f = d3fields.Field([scene.render(c) for c in corner_cameras(width=64, height=48)]); "
