@@ -26,6 +26,21 @@ fn open<'a>(source: &dyn std::fmt::Display, bytes: &'a [u8]) -> Result<npyz::Npy
             format!("header claims {} bytes, but the file has only {} bytes", len.0, bytes.len()),
         ));
     }
+    if let Some((len, start)) = header_len(bytes) {
+        if len > MAX_HEADER_BYTES {
+            return Err(Error::format(
+                source,
+                format!("header claims {len} bytes, more than the limit of {MAX_HEADER_BYTES} (NumPy's default)"),
+            ));
+        }
+        let depth = nesting_depth(bytes.get(start..start.saturating_add(len)).unwrap_or_default());
+        if depth > MAX_HEADER_NESTING {
+            return Err(Error::format(
+                source,
+                format!("header nests brackets {depth} deep, more than the limit of {MAX_HEADER_NESTING}"),
+            ));
+        }
+    }
     if let Some(shape) = header_shape(bytes) {
         let values = shape.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
         if values.is_none_or(|n| n > MAX_VALUES) {
@@ -60,6 +75,33 @@ fn open<'a>(source: &dyn std::fmt::Display, bytes: &'a [u8]) -> Result<npyz::Npy
         ));
     }
     Ok(npy)
+}
+
+/// The longest `.npy` header read here, in bytes: NumPy's own default
+/// (`max_header_size`, since 1.24), which it keeps for the same reason.
+pub const MAX_HEADER_BYTES: usize = 10_000;
+
+/// The deepest nesting of `[`, `(` and `{` an `.npy` header may have. A
+/// plain or structured dtype needs 2 to 5; npyz's header parser (a pest
+/// grammar, `py_literal`) backtracks exponentially in the depth, about 2×
+/// per level (16 deep: 0.15 s, 24 deep: 30 s, found by fuzzing).
+pub const MAX_HEADER_NESTING: usize = 8;
+
+/// The deepest bracket nesting in `header` (quotes are not special: a
+/// bracket in a field name counts too).
+fn nesting_depth(header: &[u8]) -> usize {
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    for &b in header {
+        match b {
+            b'[' | b'(' | b'{' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            b']' | b')' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    deepest
 }
 
 /// The declared length of an `.npy` header and where it starts.

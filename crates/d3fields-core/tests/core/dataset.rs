@@ -234,3 +234,37 @@ fn npy_header_claiming_a_huge_shape_is_an_error() {
     let err = parse_floats(&v2, &"a.npy").unwrap_err().to_string();
     assert!(err.contains("header claims 2069757952 bytes"), "{err}");
 }
+
+/// A header nesting brackets deeper than `MAX_HEADER_NESTING` is refused
+/// before npyz parses it (its parser backtracks exponentially in the depth:
+/// 24 deep took 30 s, found by fuzzing), and so is one longer than NumPy's
+/// 10 000-byte limit; a structured dtype (nesting 3) still reads as far as
+/// npyz does.
+#[test]
+fn npy_header_nesting_and_length_are_bounded() {
+    use d3fields_core::npy::{MAX_HEADER_BYTES, MAX_HEADER_NESTING, parse_floats};
+    let npy = |descr: &str, pad: usize| {
+        let mut header = format!("{{'descr': {descr}, 'fortran_order': False, 'shape': (2,), }}{}", " ".repeat(pad));
+        while !(12 + header.len() + 1).is_multiple_of(64) {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut b = b"\x93NUMPY\x02\x00".to_vec();
+        b.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        b.extend_from_slice(header.as_bytes());
+        b.extend_from_slice(&[0; 16]);
+        b
+    };
+    assert_eq!(parse_floats(&npy("'<f8'", 0), &"a.npy").unwrap(), (vec![2], vec![0.0, 0.0]));
+    let deep = |d: usize| format!("{}'<f8'{}", "[".repeat(d), "]".repeat(d));
+    // The message is this crate's check, which runs before npyz parses
+    // (the parse of 200 levels would not end).
+    let err = parse_floats(&npy(&deep(200), 0), &"a.npy").unwrap_err().to_string();
+    assert!(err.contains("a.npy") && err.contains("nests brackets 201 deep"), "{err}");
+    let err = parse_floats(&npy(&deep(MAX_HEADER_NESTING - 1), 0), &"a.npy").unwrap_err().to_string();
+    assert!(!err.contains("nests brackets"), "{err}");
+    let err = parse_floats(&npy("[('a', '<f8', (2,))]", 0), &"a.npy").unwrap_err().to_string();
+    assert!(!err.contains("nests brackets") && !err.contains("limit"), "{err}");
+    let err = parse_floats(&npy("'<f8'", MAX_HEADER_BYTES), &"a.npy").unwrap_err().to_string();
+    assert!(err.contains("more than the limit of 10000"), "{err}");
+}
