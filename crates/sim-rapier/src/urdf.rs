@@ -107,8 +107,7 @@ impl RobotModel {
     /// assert!(RobotModel::from_urdf_str("<robot", "base_link", "pusher_link").is_err());
     /// ```
     pub fn from_urdf_str(urdf_xml: &str, base_link: &str, tip_link: &str) -> Result<Self> {
-        let robot = urdf_rs::read_from_string(urdf_xml).map_err(|e| SimError::UrdfParse(e.to_string()))?;
-        Self::from_robot(robot, base_link, tip_link)
+        Self::from_robot(parse_urdf(urdf_xml)?, base_link, tip_link)
     }
 
     /// [`Self::from_urdf_str`] on an already parsed URDF.
@@ -423,4 +422,19 @@ fn tool_point(robot: &urdf_rs::Robot, tip_link: &str) -> Point3<f64> {
         return urdf_pose_to_isometry(&collision.origin) * Point3::new(0.0, 0.0, half_length);
     }
     Point3::origin()
+}
+
+/// Parses URDF text with urdf-rs after a strict XML parse (roxmltree): the
+/// XML crate under urdf-rs (RustyXML 0.3) accepts some malformed XML and
+/// then panics while re-serialising it ("No namespace prefix bound", found
+/// by fuzzing), so text that is not well-formed XML, with every namespace
+/// prefix bound, is an error first. A DTD is refused (roxmltree's default:
+/// no entity expansion). A panic inside urdf-rs is still caught and
+/// reported as an error, as a last resort.
+pub(crate) fn parse_urdf(urdf_xml: &str) -> Result<urdf_rs::Robot> {
+    roxmltree::Document::parse(urdf_xml).map_err(|e| SimError::UrdfParse(format!("not well-formed XML: {e}")))?;
+    match std::panic::catch_unwind(|| urdf_rs::read_from_string(urdf_xml)) {
+        Ok(robot) => robot.map_err(|e| SimError::UrdfParse(e.to_string())),
+        Err(_) => Err(SimError::UrdfParse("the URDF reader (urdf-rs) failed on this XML".into())),
+    }
 }

@@ -23,6 +23,24 @@ fn unparsable_xml_is_an_error() {
     assert!(matches!(err, SimError::UrdfParse(_)), "{err:?}");
 }
 
+/// XML that urdf-rs's own parser (RustyXML) accepts and then panics on
+/// while re-serialising it (found by fuzzing: an attribute named
+/// `:velocity` under `xmlns="1"`) is refused by the strict parse first; so
+/// is an unbound namespace prefix. A URDF with a bound prefix, as xacro
+/// leaves them, still loads.
+#[test]
+fn malformed_xml_that_panicked_urdf_rs_is_an_error() {
+    let crash = "=robot name=\"rnk >\n<joit lower=\"-1\" xmlns=\"1\" effort=\"1\":velocity=\"1\"/></joint></robot>";
+    let unbound = "<robot name='r'><link name='a' x:y='1'/></robot>";
+    for xml in [crash, unbound] {
+        let err = RobotModel::from_urdf_str(xml, "a", "a").unwrap_err();
+        assert!(err.to_string().contains("not well-formed XML"), "{err}");
+    }
+    let xacro = GEN3_URDF.replacen("<robot ", "<robot xmlns:xacro=\"http://www.ros.org/wiki/xacro\" ", 1);
+    assert_ne!(xacro, GEN3_URDF);
+    assert_eq!(RobotModel::from_urdf_str(&xacro, "base_link", "pusher_link").unwrap().dof(), 7);
+}
+
 #[test]
 fn unknown_joint_type_is_an_error() {
     let xml = GEN3_URDF.replacen("type=\"continuous\"", "type=\"telescopic\"", 1);
