@@ -201,23 +201,28 @@ fn png_header_claiming_a_huge_size_is_an_error() {
     assert!(err.contains("d.png") && err.contains("bytes can hold"), "{err}");
 }
 
+/// A version-2 `.npy` file of 16 zero bytes of data whose header dict is
+/// `{'descr': DESCR, 'fortran_order': False, 'shape': SHAPE, }`, padded
+/// with `pad` spaces (then to 64 bytes, as NumPy writes it).
+fn npy_file(descr: &str, shape: &str, pad: usize) -> Vec<u8> {
+    let mut header = format!("{{'descr': {descr}, 'fortran_order': False, 'shape': {shape}, }}{}", " ".repeat(pad));
+    while !(12 + header.len() + 1).is_multiple_of(64) {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut b = b"\x93NUMPY\x02\x00".to_vec();
+    b.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    b.extend_from_slice(header.as_bytes());
+    b.extend_from_slice(&[0; 16]);
+    b
+}
+
 /// An `.npy` header claiming more values than the file holds (or than the
 /// limit) is an error before anything is allocated.
 #[test]
 fn npy_header_claiming_a_huge_shape_is_an_error() {
     use d3fields_core::npy::{parse_f64, parse_floats};
-    let npy = |shape: &str| {
-        let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
-        while !(10 + header.len() + 1).is_multiple_of(64) {
-            header.push(' ');
-        }
-        header.push('\n');
-        let mut b = b"\x93NUMPY\x01\x00".to_vec();
-        b.extend_from_slice(&(header.len() as u16).to_le_bytes());
-        b.extend_from_slice(header.as_bytes());
-        b.extend_from_slice(&[0; 16]);
-        b
-    };
+    let npy = |shape: &str| npy_file("'<f8'", shape, 0);
     assert_eq!(parse_floats(&npy("(2,)"), &"a.npy").unwrap(), (vec![2], vec![0.0, 0.0]));
     let err = parse_floats(&npy("(1000000000000,)"), &"a.npy").unwrap_err().to_string();
     assert!(err.contains("a.npy") && err.contains("[1000000000000]") && err.contains("limit"), "{err}");
@@ -243,18 +248,7 @@ fn npy_header_claiming_a_huge_shape_is_an_error() {
 #[test]
 fn npy_header_nesting_and_length_are_bounded() {
     use d3fields_core::npy::{MAX_HEADER_BYTES, MAX_HEADER_NESTING, parse_floats};
-    let npy = |descr: &str, pad: usize| {
-        let mut header = format!("{{'descr': {descr}, 'fortran_order': False, 'shape': (2,), }}{}", " ".repeat(pad));
-        while !(12 + header.len() + 1).is_multiple_of(64) {
-            header.push(' ');
-        }
-        header.push('\n');
-        let mut b = b"\x93NUMPY\x02\x00".to_vec();
-        b.extend_from_slice(&(header.len() as u32).to_le_bytes());
-        b.extend_from_slice(header.as_bytes());
-        b.extend_from_slice(&[0; 16]);
-        b
-    };
+    let npy = |descr: &str, pad: usize| npy_file(descr, "(2,)", pad);
     assert_eq!(parse_floats(&npy("'<f8'", 0), &"a.npy").unwrap(), (vec![2], vec![0.0, 0.0]));
     let deep = |d: usize| format!("{}'<f8'{}", "[".repeat(d), "]".repeat(d));
     // The message is this crate's check, which runs before npyz parses
