@@ -181,7 +181,12 @@ def _run_range(indices: List[int], results: Dict[str, Dict[str, Any]]) -> None:
 def _run_interrupt(i: int) -> Dict[str, Any]:
     """A long call ("hang" probes): SIGINT after 3 s must raise KeyboardInterrupt."""
     probe = hp.PROBES[i]
-    code = f"import hostile_probes as h; p = h.PROBES[{i}]; print('S', flush=True); p.run(h.ENV)"
+    # A child of a background job inherits SIGINT ignored, and Python then
+    # installs no KeyboardInterrupt handler: install it (CI may run us so).
+    code = (
+        "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        f"import hostile_probes as h; p = h.PROBES[{i}]; print('S', flush=True); p.run(h.ENV)"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_env(), cwd=HERE, text=True, preexec_fn=_limit_memory)
     assert proc.stdout is not None
     proc.stdout.readline()
