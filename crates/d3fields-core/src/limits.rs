@@ -23,6 +23,22 @@ pub const MAX_INSTANCES: usize = 4096;
 /// 2²⁶ = 8192 × 8192.
 pub const MAX_IMAGE_PIXELS: usize = 1 << 26;
 
+/// `Err` with a reader's message if a `w × h` image has more than
+/// [`MAX_IMAGE_PIXELS`] (what the MCAP and ROS 2 readers check a message's
+/// header against before allocating).
+///
+/// ```
+/// use d3fields_core::limits::check_image_pixels;
+/// assert!(check_image_pixels(8192, 8192).is_ok());
+/// assert!(check_image_pixels(1 << 20, 1 << 20).unwrap_err().contains("MAX_IMAGE_PIXELS"));
+/// ```
+pub fn check_image_pixels(w: usize, h: usize) -> std::result::Result<(), String> {
+    if w.saturating_mul(h) > MAX_IMAGE_PIXELS {
+        return Err(format!("image {w}×{h} has more pixels than MAX_IMAGE_PIXELS = 8192 × 8192"));
+    }
+    Ok(())
+}
+
 /// The largest single array a call allocates for its output or workspace,
 /// in bytes (2³² = 4 GiB). Larger requests are to be split by the caller
 /// (query points in chunks, fewer samples).

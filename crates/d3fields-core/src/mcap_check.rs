@@ -64,30 +64,35 @@ enum Place {
     Chunk,
 }
 
-/// Checks the records of `bytes[start..stop]`; offsets in messages are
-/// into `bytes` (the file, or a chunk's decompressed records).
+/// Checks the records of `bytes[start..stop]` (the file after its magic,
+/// or a chunk's decompressed records from 0); messages give offsets into
+/// `bytes`.
 fn records(bytes: &[u8], start: usize, stop: usize, place: Place) -> Result<(), String> {
     let mut at = start;
     while at < stop {
         let left = stop - at;
-        let where_ = match place {
+        // Formatted only for an error.
+        let where_ = || match place {
             Place::File => format!("byte {at}"),
-            Place::Chunk => format!("byte {} of a chunk's records", at - start),
+            Place::Chunk => format!("byte {at} of a chunk's records"),
         };
         if left < 9 {
-            return Err(format!("{left} bytes at {where_} are not a whole record header (9 bytes)"));
+            return Err(format!("{left} bytes at {} are not a whole record header (9 bytes)", where_()));
         }
         let opcode = bytes[at];
+        let known = name(opcode);
+        let record = known.unwrap_or("unknown");
         let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().map_err(|_| "record header".to_string())?);
-        let body_len = usize::try_from(len).ok().filter(|&n| n <= left - 9).ok_or_else(|| {
-            format!("{} record at {where_} claims {len} bytes, only {} are left", name(opcode), left - 9)
-        })?;
+        let body_len = usize::try_from(len)
+            .ok()
+            .filter(|&n| n <= left - 9)
+            .ok_or_else(|| format!("{record} record at {} claims {len} bytes, only {} are left", where_(), left - 9))?;
         let body = &bytes[at + 9..at + 9 + body_len];
-        let known_in_chunk = matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE);
-        if place == Place::Chunk && !known_in_chunk && name(opcode) != "unknown" {
-            return Err(format!("{} record at {where_} is inside a chunk", name(opcode)));
+        let allowed_in_chunk = matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) || known.is_none();
+        if place == Place::Chunk && !allowed_in_chunk {
+            return Err(format!("{record} record at {} is inside a chunk", where_()));
         }
-        fields(opcode, body).map_err(|e| format!("{} record at {where_}: {e}", name(opcode)))?;
+        fields(opcode, body).map_err(|e| format!("{record} record at {}: {e}", where_()))?;
         if place == Place::File && opcode == op::FOOTER {
             return Ok(());
         }
@@ -96,9 +101,10 @@ fn records(bytes: &[u8], start: usize, stop: usize, place: Place) -> Result<(), 
     Ok(())
 }
 
-/// The record's name in the specification.
-fn name(opcode: u8) -> &'static str {
-    match opcode {
+/// The record's name in the specification; `None` for an opcode it does
+/// not define (skipped, as the specification asks).
+fn name(opcode: u8) -> Option<&'static str> {
+    Some(match opcode {
         op::HEADER => "Header",
         op::FOOTER => "Footer",
         op::SCHEMA => "Schema",
@@ -114,8 +120,8 @@ fn name(opcode: u8) -> &'static str {
         op::METADATA_INDEX => "MetadataIndex",
         op::SUMMARY_OFFSET => "SummaryOffset",
         op::DATA_END => "DataEnd",
-        _ => "unknown",
-    }
+        _ => return None,
+    })
 }
 
 /// Checks that the fields of a record with `opcode` fit in `body` (and, for

@@ -19,21 +19,22 @@ fn open<'a>(source: &dyn std::fmt::Display, bytes: &'a [u8]) -> Result<npyz::Npy
     // builds, a wrapped count in release ones), so the header's shape is
     // checked here first.
     // npyz also allocates the header's declared length (a u32 in versions 2
-    // and 3) before reading it.
-    if let Some(len) = header_len(bytes).filter(|&(len, start)| len.saturating_add(start) > bytes.len()) {
-        return Err(Error::format(
-            source,
-            format!("header claims {} bytes, but the file has only {} bytes", len.0, bytes.len()),
-        ));
-    }
+    // and 3) before reading it, and parses it in time exponential in its
+    // bracket nesting: both are checked here first too.
     if let Some((len, start)) = header_len(bytes) {
+        if len.saturating_add(start) > bytes.len() {
+            return Err(Error::format(
+                source,
+                format!("header claims {len} bytes, but the file has only {} bytes", bytes.len()),
+            ));
+        }
         if len > MAX_HEADER_BYTES {
             return Err(Error::format(
                 source,
                 format!("header claims {len} bytes, more than the limit of {MAX_HEADER_BYTES} (NumPy's default)"),
             ));
         }
-        let depth = nesting_depth(bytes.get(start..start.saturating_add(len)).unwrap_or_default());
+        let depth = nesting_depth(bytes.get(start..start + len).unwrap_or_default());
         if depth > MAX_HEADER_NESTING {
             return Err(Error::format(
                 source,

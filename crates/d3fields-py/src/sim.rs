@@ -16,9 +16,18 @@ use sim_rapier::{
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
 use crate::defaults;
-use crate::error::{ToPyNamed, ToPyResult, compute_long, type_error, value_error};
+use crate::error::{Names, ToPyNamed, ToPyResult, compute_long, type_error, value_error};
 use crate::shared::Shared;
 use crate::view::PyView;
+
+/// The render parameters' library names and the keywords of `render` and
+/// `views` that set them.
+const RENDER_NAMES: &Names = &[
+    ("RenderParams::depth_noise.sigma_m", "depth_noise_m"),
+    ("RenderParams::depth_noise.dropout_probability", "dropout"),
+    ("RenderParams::grid_rows/grid_cols", "grid_rows/grid_cols"),
+    ("DescriptorParams::channels", "channels"),
+];
 
 /// Sim(seed=..., objects=None, debris_count=None, pusher_radius_m=..., pusher_width_m=...)
 ///
@@ -323,12 +332,7 @@ impl PySim {
     ) -> PyResult<Bound<'py, PyDict>> {
         let camera = camera_arg(camera)?;
         let params = render_params(channels, grid_rows, grid_cols, depth_noise_m, dropout, seed);
-        let r = self.inner.read(py, |scene| scene.render(&camera, &params))?.to_py_named(&[
-            ("RenderParams::depth_noise.sigma_m", "depth_noise_m"),
-            ("RenderParams::depth_noise.dropout_probability", "dropout"),
-            ("RenderParams::grid_rows/grid_cols", "grid_rows/grid_cols"),
-            ("DescriptorParams::channels", "channels"),
-        ])?;
+        let r = self.inner.read(py, |scene| scene.render(&camera, &params))?.to_py_named(RENDER_NAMES)?;
         let (h, w) = (r.height, r.width);
         let out = PyDict::new(py);
         out.set_item("depth", convert::owned(py, r.depth_m, &[h, w])?)?;
@@ -371,12 +375,7 @@ impl PySim {
                     .map(|c| Ok(scene.render(&c.camera, &params)?.to_view(&c.camera, n)?))
                     .collect()
             })?
-            .to_py_named(&[
-                ("RenderParams::depth_noise.sigma_m", "depth_noise_m"),
-                ("RenderParams::depth_noise.dropout_probability", "dropout"),
-                ("RenderParams::grid_rows/grid_cols", "grid_rows/grid_cols"),
-                ("DescriptorParams::channels", "channels"),
-            ])?;
+            .to_py_named(RENDER_NAMES)?;
         Ok(views.into_iter().map(|inner| PyView { inner }).collect())
     }
 

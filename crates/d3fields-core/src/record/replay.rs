@@ -190,9 +190,7 @@ impl Replay {
 fn rows(img: &RawImage, bpp: usize, w: usize, h: usize) -> std::result::Result<impl Iterator<Item = &[u8]>, String> {
     let step = img.step as usize;
     // At most `limits::MAX_IMAGE_PIXELS`, and the message's data must hold them.
-    if w.saturating_mul(h) > crate::limits::MAX_IMAGE_PIXELS {
-        return Err(format!("image {w}×{h} has more pixels than MAX_IMAGE_PIXELS = 8192 × 8192"));
-    }
+    crate::limits::check_image_pixels(w, h)?;
     // In u128: `step × (h − 1) + w × bpp` of u32 fields overflows u64.
     let needed = (step as u128) * (h.saturating_sub(1) as u128) + (w * bpp) as u128;
     if step < w * bpp || (img.data.len() as u128) < needed {

@@ -39,15 +39,13 @@ pub fn is_depth_encoding(encoding: &str) -> bool {
     matches!(encoding, "16UC1" | "mono16" | "32FC1")
 }
 
-/// `W × H` checked against [`MAX_PIXELS`].
+/// `W × H` checked against [`MAX_PIXELS`] ([`crate::limits::check_image_pixels`]).
 fn checked_size(width: u32, height: u32) -> Result<(usize, usize), String> {
     let (w, h) = (width as usize, height as usize);
     if w == 0 || h == 0 {
         return Err(format!("empty image {w}×{h}"));
     }
-    if w.saturating_mul(h) > MAX_PIXELS {
-        return Err(format!("image {w}×{h} has more pixels than MAX_IMAGE_PIXELS = 8192 × 8192"));
-    }
+    crate::limits::check_image_pixels(w, h)?;
     Ok((w, h))
 }
 
