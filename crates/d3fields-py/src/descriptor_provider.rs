@@ -11,12 +11,12 @@
 use std::sync::Mutex;
 
 use d3fields_core::descriptor_provider::{ColorImage, color_descriptor};
-use d3fields_core::{DescriptorMap, Error};
+use d3fields_core::{DescriptorMap, Error, limits};
 use numpy::PyUntypedArrayMethods;
 use pyo3::prelude::*;
 
 use crate::convert::{self, Dim};
-use crate::error::{shape_error, type_error, value_error};
+use crate::error::{ToPyResult, shape_error, type_error, value_error};
 
 /// The most descriptor channels a `features(rgb)` callable may return
 /// (DINOv2 ViT-g has 1536); checked before its values are copied.
@@ -102,8 +102,15 @@ pub(crate) fn descriptors(
             );
             return Err(shape_error(name, &expected, &convert::fmt_shape(array.shape())));
         }
+        // The documented buffer cap (`limits::MAX_BUFFER_BYTES`) before any
+        // conversion or copy: 480 × 640 × 4096 f32 is 5 GB, which the copy
+        // below would otherwise try to allocate (an abort, not an exception).
+        let len = limits::buffer_len("features", "the map features(rgb) returned", &[h, w, c], size_of::<f32>())
+            .to_py()?;
         let a = convert::floats(array.as_any(), name, &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
-        crate::error::ToPyResult::to_py(DescriptorMap::new(h, w, c, a.as_slice()?.to_vec()))
+        let mut data = limits::try_filled("features", len, 0.0f32).to_py()?;
+        data.copy_from_slice(a.as_slice()?);
+        DescriptorMap::new(h, w, c, data).to_py()
     })
     .map_err(|e| pending.keep("features", e))
 }

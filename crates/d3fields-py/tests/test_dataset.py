@@ -176,3 +176,17 @@ def test_errors(tmp_path: Path) -> None:
         d3fields.write_reference_frame(tmp_path / "out", "0", [v])
     with pytest.raises(TypeError, match=r"`views\[0\]`"):
         d3fields.write_reference_frame(tmp_path / "out", "0", ["x"])
+
+
+def test_features_over_the_buffer_cap_raise_memory_error_before_copying(tmp_path: Path) -> None:
+    # 512 × 640 × 4096 float32 is 5.4 GB, over the documented 4 GiB cap
+    # (MAX_BUFFER_BYTES): refused before the copy, which used to abort the
+    # interpreter ("memory allocation of … bytes failed") under a memory
+    # limit. np.zeros maps the pages lazily, so the test itself costs nothing.
+    write_by_hand(tmp_path, h=512, w=640)
+    huge = np.zeros((512, 640, 4096), np.float32)
+    with pytest.raises(MemoryError, match=r"`features`: the map features\(rgb\) returned would need 512 × 640 × 4096"):
+        d3fields.load_reference_frame(tmp_path, "000", features=lambda rgb: huge)
+    # A small map on the same path still loads.
+    (view,) = d3fields.load_reference_frame(tmp_path, "000", features=lambda rgb: huge[:4, :4, :8])
+    assert view.features.shape == (4, 4, 8)
