@@ -1,12 +1,13 @@
 # The two front-door commands (see README.md):
 #   make run    the main job on a default scene, no downloads
 #   make test   fmt + clippy, then every test, Rust and Python (what .ci/run calls)
+# and `make figures`, every benchmark on this machine -> docs/results/<machine>.md.
 # One target/ directory serves cargo, the benches and maturin.
 
 CARGO ?= cargo
 PYTHON ?= python3
 
-.PHONY: run test lint test-rust test-python bench
+.PHONY: run test lint test-rust test-python bench figures
 
 run:
 	$(CARGO) run --release --example rearrange
@@ -36,7 +37,14 @@ test-rust:
 test-python:
 	$(PYTHON) -m pip install -q -r crates/d3fields-py/requirements-test.txt
 	MATURIN_PEP517_ARGS="--profile dev --strip" $(PYTHON) -m pip install ./crates/d3fields-py
-	$(PYTHON) -m pytest crates/d3fields-py/tests -q -rs
+	$(PYTHON) -m pytest crates/d3fields-py/tests tools -q -rs
 
 bench:
 	$(CARGO) bench
+
+# Every benchmark on this machine, into docs/results/<machine>.md (and the
+# README's headline table); FIGURES_FLAGS picks parts and seeds, e.g.
+# `make figures FIGURES_FLAGS="--seeds 2"`. See docs/results.md.
+FIGURES_FLAGS ?=
+figures:
+	$(PYTHON) tools/figures.py --readme $(FIGURES_FLAGS)
