@@ -7,6 +7,7 @@
 
 pub mod camera_rig;
 pub mod convert;
+pub mod descriptor_realism;
 pub mod descriptors;
 pub mod error;
 pub mod gripper;
@@ -23,6 +24,7 @@ pub mod segmenter;
 pub mod urdf;
 
 pub use camera_rig::{CameraRig, CornerRigParams, NamedCamera, centred_intrinsics};
+pub use descriptor_realism::{DINOV2_LIKE_LEVEL, DescriptorRealism, HARSH_LEVEL, REALISM_LEVEL_NAMES};
 pub use descriptors::{DescriptorCodebook, DescriptorParams};
 pub use error::{Result, SimError};
 pub use gripper::{GRIPPER_LEFT_FINGER_LINK, GRIPPER_RIGHT_FINGER_LINK, GripperGeometry};
@@ -34,7 +36,7 @@ pub use objects::{
 };
 pub use pick_place::{GraspOutcome, PickPlace, PickPlaceParams, PickPlaceReport};
 pub use push::{MAX_PUSH_DURATION_S, Push, PushParams, PushReport, PushStep};
-pub use render::{DepthNoise, RenderParams, Rendering, SurfaceMaterial};
+pub use render::{DepthNoise, RenderKey, RenderParams, Rendering, SurfaceMaterial};
 pub use robot::{MotorParams, RobotArm};
 pub use scene::{ObjectSpec, PadSpec, PhysicsParams, Scene, SceneSpec};
 pub use segmenter::{LocalLabels, SegmenterIds};

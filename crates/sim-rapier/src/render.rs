@@ -17,7 +17,10 @@
 //!   point's canonical normalised coordinates, average-pooled over the cells
 //!   of an `h × w` patch grid (default 48 × 64, DINOv2's ViT-14 grid for a
 //!   672 × 896 input) from `m × m` stratified samples per cell; a sample
-//!   whose ray misses everything contributes zeros.
+//!   whose ray misses everything contributes zeros. The
+//!   [error model](crate::descriptor_realism) (off by default) perturbs
+//!   each sample's descriptor, widens the pooling window and adds noise
+//!   per cell.
 
 use d3fields_core::{Camera, DescriptorMap, InstanceMasks, View};
 use nalgebra::Vector3;
@@ -29,6 +32,7 @@ use rapier3d::prelude::*;
 use rayon::prelude::*;
 
 use crate::convert::vector_from_glam;
+use crate::descriptor_realism::{DescriptorRealism, SmoothField, gaussian, mirror_axis, mix_seed};
 use crate::descriptors::{DescriptorCodebook, DescriptorParams};
 use crate::error::{Result, SimError};
 
@@ -83,6 +87,8 @@ pub struct RenderParams {
     pub light_dir_in_world: Vector3<f64>,
     /// Ambient fraction `a`.
     pub ambient: f64,
+    /// The descriptor error model (exact by default).
+    pub descriptor_realism: DescriptorRealism,
 }
 
 impl Default for RenderParams {
@@ -96,6 +102,7 @@ impl Default for RenderParams {
             max_distance_m: 10.0,
             light_dir_in_world: Vector3::new(0.3, 0.2, 1.0),
             ambient: 0.3,
+            descriptor_realism: DescriptorRealism::exact(),
         }
     }
 }
@@ -148,6 +155,17 @@ struct Pixel {
 const MISS: Pixel =
     Pixel { depth_m: 0.0, label: 0, rgb: [0.0; 3], material: 0, canonical: Vector3::new(0.0, 0.0, 0.0) };
 
+/// What seeds the descriptor error model's draws besides
+/// [`DescriptorRealism::seed`]: the scene and the frame (the camera's pose
+/// is mixed in by the renderer).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RenderKey {
+    /// The scene's seed (per-instance draws).
+    pub scene_seed: u64,
+    /// The frame, e.g. the scene's step count (per-view draws).
+    pub frame: u64,
+}
+
 /// Renders `camera`'s view of `world`. Colliders whose user data is not a
 /// valid index into `materials` render as label 0 in grey without
 /// descriptor. Errors on a degenerate grid or out-of-range settings.
@@ -157,6 +175,7 @@ pub fn render_world(
     codebook: &DescriptorCodebook,
     camera: &Camera,
     params: &RenderParams,
+    key: RenderKey,
 ) -> Result<Rendering> {
     let k = camera.intrinsics();
     let (w, h) = (k.width, k.height);
@@ -203,7 +222,11 @@ pub fn render_world(
         labels.push(px.label);
         rgb.extend_from_slice(&px.rgb);
     }
-    let descriptors = pool_descriptors(&pixels, materials, codebook, w, h, params);
+    let descriptors = if params.descriptor_realism.is_exact() {
+        pool_descriptors(&pixels, materials, codebook, w, h, params)
+    } else {
+        pool_realistic_descriptors(&pixels, materials, codebook, camera, w, h, params, key)
+    };
     Ok(Rendering {
         width: w,
         height: h,
@@ -258,7 +281,7 @@ fn check_params(params: &RenderParams, w: usize, h: usize) -> Result<()> {
             reason: "must be in [0, 1]".into(),
         });
     }
-    Ok(())
+    params.descriptor_realism.validate()
 }
 
 /// The first hit of `ray` in the broad-phase BVH: `(collider, t, normal)`.
@@ -327,12 +350,6 @@ fn cylinder_hit(pose: &Pose, cylinder: &Cylinder, ray: &Ray) -> Option<(f32, Vec
     best.map(|(t, n)| (t as f32, pose.transform_vector(Vector::new(n[0] as f32, n[1] as f32, n[2] as f32))))
 }
 
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
 #[allow(clippy::too_many_arguments)]
 fn shade(
     world: &PhysicsWorld,
@@ -396,6 +413,121 @@ fn pool_descriptors(
                     if let Some(mat) = materials.get(px.material as usize - 1) {
                         codebook.accumulate(mat.descriptor_category, px.canonical, weight, cell);
                     }
+                }
+            }
+        }
+    });
+    out
+}
+
+/// The error model's draws for one material in one view.
+struct MaterialModel {
+    category: usize,
+    warp: Option<SmoothField>,
+    view: Option<SmoothField>,
+    mirror: Option<usize>,
+}
+
+impl MaterialModel {
+    fn warped(&self, u: Vector3<f32>, amplitude: f32) -> Vector3<f32> {
+        let mut out = u;
+        if let Some(warp) = &self.warp {
+            warp.add_to(&u, amplitude, out.as_mut_slice());
+        }
+        out
+    }
+}
+
+/// A seed word for the camera's pose and intrinsics.
+fn camera_seed(camera: &Camera) -> u64 {
+    let k = camera.intrinsics();
+    let words: Vec<u64> = camera
+        .world_to_camera()
+        .iter()
+        .chain([k.fx, k.fy, k.cx, k.cy].iter())
+        .map(|v| v.to_bits())
+        .chain([k.width as u64, k.height as u64])
+        .collect();
+    mix_seed(&words)
+}
+
+/// [`pool_descriptors`] under the [error model](crate::descriptor_realism):
+/// each sample's descriptor is warped, mixed with its mirror point's and
+/// perturbed by the view's field; the window is `p` cells wide with
+/// `⌈m·p⌉²` samples (outside the image: misses); then channel noise.
+#[allow(clippy::too_many_arguments)]
+fn pool_realistic_descriptors(
+    pixels: &[Pixel],
+    materials: &[SurfaceMaterial],
+    codebook: &DescriptorCodebook,
+    camera: &Camera,
+    w: usize,
+    h: usize,
+    params: &RenderParams,
+    key: RenderKey,
+) -> Vec<f32> {
+    let r = &params.descriptor_realism;
+    let (rows, cols, c) = (params.grid_rows, params.grid_cols, codebook.channels());
+    let view_seed = mix_seed(&[r.seed, key.scene_seed, key.frame, camera_seed(camera)]);
+    let models: Vec<MaterialModel> = materials
+        .iter()
+        .map(|mat| {
+            let instance_seed = mix_seed(&[r.seed, key.scene_seed, u64::from(mat.label), 1]);
+            MaterialModel {
+                category: mat.descriptor_category,
+                warp: (r.instance_deviation > 0.0).then(|| SmoothField::new(instance_seed, 3, true)),
+                view: (r.view_noise > 0.0)
+                    .then(|| SmoothField::new(mix_seed(&[view_seed, u64::from(mat.label), 2]), c, false)),
+                mirror: if r.symmetry_mix > 0.0 { mirror_axis(mat.descriptor_category) } else { None },
+            }
+        })
+        .collect();
+    let a = r.instance_deviation as f32;
+    let s = r.symmetry_mix as f32;
+    let view_gain = (r.view_noise * std::f64::consts::SQRT_2) as f32;
+    let channel_sigma = r.channel_noise * std::f64::consts::SQRT_2 / (c as f64).sqrt();
+    let footprint = r.patch_footprint_cells;
+    let m = (params.descriptor_samples_per_axis as f64 * footprint).ceil().max(1.0) as usize;
+    let weight = 1.0 / (m * m) as f32;
+    let (cell_h, cell_w) = (h as f64 / rows as f64, w as f64 / cols as f64);
+    let mut out = vec![0.0f32; rows * cols * c];
+    out.par_chunks_mut(cols * c).enumerate().for_each(|(i, row_out)| {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(&[view_seed, i as u64, 3]));
+        for (j, cell) in row_out.chunks_mut(c).enumerate() {
+            let mut hits = 0usize;
+            for sa in 0..m {
+                for sb in 0..m {
+                    // Stratified sample (sa, sb) of a window `footprint` cells wide
+                    // around the cell's centre.
+                    let fy = i as f64 + 0.5 + ((sa as f64 + 0.5) / m as f64 - 0.5) * footprint;
+                    let fx = j as f64 + 0.5 + ((sb as f64 + 0.5) / m as f64 - 0.5) * footprint;
+                    let (y, x) = ((fy * cell_h).floor(), (fx * cell_w).floor());
+                    if y < 0.0 || x < 0.0 || y >= h as f64 || x >= w as f64 {
+                        continue;
+                    }
+                    let px = &pixels[y as usize * w + x as usize];
+                    let Some(model) = (px.material as usize).checked_sub(1).and_then(|k| models.get(k)) else {
+                        continue;
+                    };
+                    hits += 1;
+                    let u = model.warped(px.canonical, a);
+                    match model.mirror {
+                        Some(axis) => {
+                            let mut mirrored = px.canonical;
+                            mirrored[axis] = -mirrored[axis];
+                            codebook.accumulate(model.category, u, (1.0 - s) * weight, cell);
+                            codebook.accumulate(model.category, model.warped(mirrored, a), s * weight, cell);
+                        }
+                        None => codebook.accumulate(model.category, u, weight, cell),
+                    }
+                    if let Some(view) = &model.view {
+                        view.add_to(&u, view_gain * weight, cell);
+                    }
+                }
+            }
+            if hits > 0 && channel_sigma > 0.0 {
+                for v in cell.iter_mut() {
+                    *v += (channel_sigma * gaussian(&mut rng)) as f32;
                 }
             }
         }

@@ -26,7 +26,7 @@ use crate::error::{Result, SimError};
 use crate::gripper::{Fingers, GripperGeometry};
 use crate::ik::GEN3_PARK_Q;
 use crate::objects::{Category, DebrisPiece, InstanceVariation, ObjectBody, PartShape, SceneObject, category_geometry};
-use crate::render::{RenderParams, Rendering, SurfaceMaterial, render_world};
+use crate::render::{RenderKey, RenderParams, Rendering, SurfaceMaterial, render_world};
 use crate::robot::{MotorParams, RobotArm};
 use crate::urdf::{GEN3_PUSHER_RADIUS_M, RobotModel, check_pusher_radius, check_pusher_width};
 
@@ -504,11 +504,12 @@ impl Scene {
 
     /// Renders what `camera` sees now (see [`crate::render`]).
     pub fn render(&self, camera: &d3fields_core::Camera, params: &RenderParams) -> Result<Rendering> {
+        let key = RenderKey { scene_seed: self.spec.seed, frame: self.steps };
         if params.descriptor == DescriptorParams::default() {
-            render_world(&self.world, &self.materials, &self.codebook, camera, params)
+            render_world(&self.world, &self.materials, &self.codebook, camera, params, key)
         } else {
             let codebook = DescriptorCodebook::new(&params.descriptor)?;
-            render_world(&self.world, &self.materials, &codebook, camera, params)
+            render_world(&self.world, &self.materials, &codebook, camera, params, key)
         }
     }
 
