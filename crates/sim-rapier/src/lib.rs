@@ -7,6 +7,7 @@
 
 pub mod camera_rig;
 pub mod convert;
+pub mod correspondence_pck;
 pub mod descriptor_realism;
 pub mod descriptors;
 pub mod error;
@@ -24,6 +25,10 @@ pub mod segmenter;
 pub mod urdf;
 
 pub use camera_rig::{CameraRig, CornerRigParams, NamedCamera, centred_intrinsics};
+pub use correspondence_pck::{
+    CategoryPck, PCK_THRESHOLDS, PairView, PckCounts, PckPair, PckProtocol, PckReport, measure_pck, render_pair,
+    score_pair,
+};
 pub use descriptor_realism::{DINOV2_LIKE_LEVEL, DescriptorRealism, HARSH_LEVEL, REALISM_LEVEL_NAMES};
 pub use descriptors::{DescriptorCodebook, DescriptorParams};
 pub use error::{Result, SimError};

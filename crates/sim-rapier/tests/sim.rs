@@ -2,6 +2,8 @@
 
 #![allow(clippy::unwrap_used)]
 
+#[path = "sim/descriptor_realism.rs"]
+mod descriptor_realism;
 #[path = "sim/ik.rs"]
 mod ik;
 #[path = "sim/kinematics.rs"]
