@@ -105,7 +105,7 @@ pub struct RearrangeParams {
     /// Instance ids as a per-view segmenter gives them (`None`: the
     /// simulator's, the same in every view and frame); the loop then
     /// associates them across views and keeps them across frames
-    /// ([`super::perception`]).
+    /// (`rearrange/perception.rs`).
     pub segmenter: Option<SegmenterIds>,
     /// The instance association across views (with `segmenter`).
     pub association: AssociationParams,

@@ -189,7 +189,7 @@ pub type CameraLabelProvider<'a> = dyn Fn(ColorImage<'_>) -> Result<(Vec<u16>, u
 
 /// One camera's view from its files' bytes, as [`ReferenceLayout::load_frame`]
 /// reads them (the fuzz target `reference_layout` calls this too): the PNGs'
-/// sizes are checked against [`MAX_IMAGE_PIXELS`] and against what their
+/// sizes are checked against [`crate::limits::MAX_IMAGE_PIXELS`] and against what their
 /// bytes can hold before anything is allocated.
 pub fn view_from_files(
     files: &FrameFiles,

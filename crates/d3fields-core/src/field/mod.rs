@@ -1,6 +1,6 @@
 //! The fused field `F(x) → (d, f, p)` (paper Eq. 3–6).
 //!
-//! [`reference`] holds the equations as plain f64 code; [`Field`] evaluates
+//! [`mod@reference`] holds the equations as plain f64 code; [`Field`] evaluates
 //! them fast. The fast path is split by pass: [`geometry`] (d, valid),
 //! `describe` (f, p, colour), [`backward`] (the vector–Jacobian product).
 

@@ -1,5 +1,5 @@
 //! The field's surface in one call: bounds (given or from the data), the
-//! nodes to evaluate (all of a dense [`Grid`], or the blocks around the
+//! nodes to evaluate (all of a dense [`Grid`](crate::Grid), or the blocks around the
 //! readings), the geometry pass and marching cubes.
 
 use crate::block_grid::{BlockGrid, BlockParams};
