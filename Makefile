@@ -6,7 +6,7 @@
 CARGO ?= cargo
 PYTHON ?= python3
 
-.PHONY: run test lint test-rust test-python bench
+.PHONY: run test lint test-rust test-python bench package-check doc-check
 
 run:
 	$(CARGO) run --release --example rearrange
@@ -40,3 +40,15 @@ test-python:
 
 bench:
 	$(CARGO) bench
+
+# The published crates (d3fields-core, d3fields-mppi, sim-rapier) build
+# from their own packages, ship the license texts, and a scratch crate
+# outside the workspace runs one doctest example of each
+# (tools/package_check.sh).
+package-check:
+	CARGO=$(CARGO) tools/package_check.sh
+
+# The API docs build without a warning: no broken intra-doc link, no
+# undocumented public item.
+doc-check:
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps
