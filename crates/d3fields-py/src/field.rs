@@ -62,7 +62,8 @@ fn parse_simd(name: &str) -> PyResult<SimdLevel> {
     }
 }
 
-fn simd_name(level: SimdLevel) -> &'static str {
+/// The Python name of a SIMD level (what `Field.simd` and `simd_level()` return).
+pub(crate) fn simd_name(level: SimdLevel) -> &'static str {
     match level {
         SimdLevel::Scalar => "scalar",
         SimdLevel::Avx2 => "avx2",

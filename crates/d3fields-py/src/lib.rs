@@ -1,10 +1,11 @@
 //! Python bindings of d3fields (module `d3fields._core`): numpy in, numpy
 //! out. Module registration only; each bound core module has its own file,
-//! conversions live in [`convert`], the one error adapter in [`error`] and
-//! the defaults of every optional argument in [`defaults`].
+//! conversions live in `convert.rs`, the one error adapter in `error.rs` and
+//! the defaults of every optional argument in `defaults.rs`.
 
 mod association;
 mod bench;
+mod build_info;
 mod camera;
 mod convert;
 mod correspondence;
@@ -76,6 +77,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRos2Frames>()?;
     m.add_class::<PyPushDynamics>()?;
     m.add_class::<PyPushPlanner>()?;
+    m.add_function(wrap_pyfunction!(build_info::simd_level, m)?)?;
     m.add_function(wrap_pyfunction!(defaults::defaults, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;

@@ -49,6 +49,9 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 * :mod:`d3fields.synthetic` — an analytic tabletop scene.
 * :func:`defaults` — the default of every optional argument (shown as
   ``...`` in the signatures), as the Rust library defines it.
+* :func:`simd_level` — the instruction set the field kernels use on this
+  CPU; ``d3fields --version`` (or ``python -m d3fields``) prints it with the
+  version, for bug reports.
 
 Units: metres, pixels; images are row-major (H, W[, C]).
 """
@@ -91,6 +94,7 @@ from ._core import (
     reference_camera,
     render_goals,
     sample_keypoints,
+    simd_level,
     write_point_cloud_ply,
     write_reference_frame,
 )
@@ -135,6 +139,7 @@ __all__ = [
     "push_data_shards",
     "generate_push_shard",
     "defaults",
+    "simd_level",
     "distributed",
     "features",
     "models",

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "__version__",
     "MAX_VIEWS",
+    "simd_level",
     "Camera",
     "View",
     "Field",
@@ -930,6 +931,9 @@ def rearrange(
     pick-and-place tasks "shoe_row" and "mug_pads" plan with the grasped object's rigid motion, and
     push_budget counts their pick-and-places); ids "segmenter" gives per-view, per-frame renumbered
     instance masks that the loop associates itself (default "sim"); returns errors (m), debris fractions inside the goal region, costs (px²), re-detections, unreachable attempts, pushes, before/after RGB."""
+
+def simd_level() -> str:
+    """The instruction set the field kernels use on this CPU when a ``Field`` is built without ``simd``: "scalar", "avx2" or "avx512"."""
 
 def defaults() -> Dict[str, Dict[str, Any]]:
     """The default of every optional argument shown as ``...``, by callable ("Field", "Field.query", ...) and argument name, from the Rust library."""
