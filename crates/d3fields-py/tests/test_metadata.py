@@ -47,7 +47,7 @@ def test_extras_and_their_requirements() -> None:
     assert {"models", "ray"} <= set(md.get_all("Provides-Extra") or [])
     requires = metadata.requires("d3fields") or []
     def of(extra: str) -> set[str]:
-        return {r.split(";")[0].strip().split("<")[0].split(">")[0].split("=")[0] for r in requires if f'extra == "{extra}"' in r}
+        return {r.split(";")[0].strip().split("<")[0].split(">")[0].split("=")[0] for r in requires if re.search(rf"extra\s*==\s*['\"]{extra}['\"]", r)}
     assert {"torch", "transformers", "pillow"} <= of("models")
     assert of("ray") == {"ray"}
 
