@@ -7,7 +7,7 @@
 CARGO ?= cargo
 PYTHON ?= python3
 
-.PHONY: run test lint test-rust test-python bench figures
+.PHONY: run test lint test-rust test-python bench figures package-check doc-check
 
 run:
 	$(CARGO) run --release --example rearrange
@@ -15,8 +15,9 @@ run:
 test: lint test-rust test-python
 
 # Formatting and lints as CI sees them: any clippy warning fails the run,
-# and so does a file-level import circle in any crate.
-lint:
+# and so does a file-level import circle in any crate or a rustdoc warning
+# (doc-check: about a minute once clippy has checked the dependencies).
+lint: doc-check
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
 	$(PYTHON) tools/import_cycles.py
@@ -48,3 +49,15 @@ bench:
 FIGURES_FLAGS ?=
 figures:
 	$(PYTHON) tools/figures.py --readme $(FIGURES_FLAGS)
+
+# The published crates (d3fields-core, d3fields-mppi, sim-rapier) build
+# from their own packages, ship the license texts, and a scratch crate
+# outside the workspace runs one doctest example of each
+# (tools/package_check.sh).
+package-check:
+	CARGO=$(CARGO) tools/package_check.sh
+
+# The API docs build without a warning: no broken intra-doc link, no
+# undocumented public item.
+doc-check:
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps
