@@ -20,6 +20,7 @@ pub mod render;
 pub mod robot;
 pub mod scene;
 pub mod segmenter;
+mod trajectory;
 pub mod urdf;
 
 pub use camera_rig::{CameraRig, CornerRigParams, NamedCamera, centred_intrinsics};

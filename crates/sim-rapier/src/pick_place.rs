@@ -24,6 +24,7 @@
 //! are timed as pushes are ([`crate::push`]): `Δs / v` or the joint-speed
 //! bound, whichever is longer.
 
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
@@ -31,8 +32,9 @@ use rapier3d::prelude::*;
 
 use crate::convert::{isometry_from_pose, pose_from_isometry};
 use crate::error::{Result, SimError};
-use crate::ik::{GEN3_PARK_Q, IkParams, IkTarget, solve_tool_ik};
+use crate::ik::{GEN3_PARK_Q, IkParams};
 use crate::scene::Scene;
+use crate::trajectory::{Clock, Knot, ToolDown, check_posture, check_timing};
 
 /// A pick-and-place: the TCP's grasp and place poses, world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -139,8 +141,8 @@ pub struct PickPlaceReport {
     pub physics_wall_s: f64,
 }
 
-/// Joint-space knots `(t, q)` of one phase.
-type Knots = Vec<(f64, Vec<f64>)>;
+/// Joint-space knots of one phase.
+type Knots = Vec<Knot>;
 
 /// The planned phases, each starting where the previous ends.
 struct Plan {
@@ -178,10 +180,10 @@ impl Scene {
         let plan = self.plan_pick_place(pick, params)?;
         let planning_wall_s = started.elapsed().as_secs_f64();
         let (k, c) = (self.robot.motor_params().stiffness, self.robot.motor_params().damping);
-        let mut run = Run { steps: 0, physics_wall_s: 0.0 };
+        let mut run = Clock::default();
 
         fingers.command_opening(&mut self.world, fingers.geometry.max_opening_m, k, c)?;
-        self.follow(&plan.to_grasp, &mut run, |_| Ok(true))?;
+        self.follow(&plan.to_grasp, 0, &mut run, |_, _| Ok(ControlFlow::Continue(())))?;
 
         // Close until both fingers touch one object, or fully.
         let g = fingers.geometry;
@@ -199,8 +201,8 @@ impl Scene {
         }
         let Some((instance_id, grasp_opening)) = grasped else {
             fingers.command_opening(&mut self.world, g.max_opening_m, k, c)?;
-            self.follow(&plan.retreat, &mut run, |_| Ok(true))?;
-            return Ok(run.report(self, GraspOutcome::Missed, None, planning_wall_s));
+            self.follow(&plan.retreat, 0, &mut run, |_, _| Ok(ControlFlow::Continue(())))?;
+            return Ok(report(&run, self, GraspOutcome::Missed, None, planning_wall_s));
         };
         // Hold a little tighter than the contact opening, and join.
         fingers.command_opening(&mut self.world, (grasp_opening - 0.004).max(g.min_opening_m), k, c)?;
@@ -208,23 +210,23 @@ impl Scene {
 
         let mut lost = 0usize;
         let grip_lost_steps = params.grip_lost_steps;
-        let carried = self.follow(&plan.to_place, &mut run, |scene| {
+        let carried = self.follow(&plan.to_place, 0, &mut run, |scene, _| {
             if scene.touched_by_either(instance_id) {
                 lost = 0;
             } else {
                 lost += 1;
             }
-            Ok(lost < grip_lost_steps)
+            Ok(if lost < grip_lost_steps { ControlFlow::Continue(()) } else { ControlFlow::Break(()) })
         })?;
         self.release();
         fingers.command_opening(&mut self.world, g.max_opening_m, k, c)?;
         for _ in 0..params.release_steps {
             run.step(self)?;
         }
-        self.follow(&plan.away, &mut run, |_| Ok(true))?;
+        self.follow(&plan.away, 0, &mut run, |_, _| Ok(ControlFlow::Continue(())))?;
         let outcome =
             if carried { GraspOutcome::Placed { instance_id } } else { GraspOutcome::Dropped { instance_id } };
-        Ok(run.report(self, outcome, Some(grasp_opening), planning_wall_s))
+        Ok(report(&run, self, outcome, Some(grasp_opening), planning_wall_s))
     }
 
     /// The object both fingers touch, if any.
@@ -287,151 +289,63 @@ impl Scene {
         }
     }
 
-    /// Runs `knots` with the motors; `keep_going` after every step may stop
-    /// it (returns whether it ran to the end).
-    fn follow(
-        &mut self,
-        knots: &Knots,
-        run: &mut Run,
-        mut keep_going: impl FnMut(&Scene) -> Result<bool>,
-    ) -> Result<bool> {
-        let Some(((t_end, _), (t0, _))) = knots.last().zip(knots.first()) else {
-            return Ok(true);
-        };
-        let dt = self.dt_s();
-        let n = ((t_end - t0) / dt).ceil() as usize;
-        let mut segment = 1;
-        for step in 1..=n {
-            let t = t0 + step as f64 * dt;
-            while segment + 1 < knots.len() && knots[segment].0 < t {
-                segment += 1;
-            }
-            let ((ta, qa), (tb, qb)) = (&knots[segment - 1], &knots[segment]);
-            let span = (tb - ta).max(1e-9);
-            let s = ((t - ta) / span).clamp(0.0, 1.0);
-            let q: Vec<f64> = qa.iter().zip(qb).map(|(a, b)| a + s * (b - a)).collect();
-            let qd: Vec<f64> = qa.iter().zip(qb).map(|(a, b)| if t <= *tb { (b - a) / span } else { 0.0 }).collect();
-            self.robot.set_motor_targets(&mut self.world, &q, &qd)?;
-            run.step(self)?;
-            if !keep_going(self)? {
-                return Ok(false);
-            }
-        }
-        Ok(true)
-    }
-
     fn plan_pick_place(&self, pick: &PickPlace, params: &PickPlaceParams) -> Result<Plan> {
-        let model = self.robot.model();
-        let base_inv = self.robot.base_in_world().inverse();
-        let down_in_base = base_inv * -Vector3::z();
-        let vel_limits = model.velocity_limits_rad_s();
-        let eta = params.joint_speed_fraction;
-        let joint_time = |a: &[f64], b: &[f64]| -> f64 {
-            a.iter().zip(b).zip(&vel_limits).map(|((x, y), v)| (y - x).abs() / (eta * v.max(1e-6))).fold(0.0, f64::max)
+        let arm = ToolDown::new(self, &params.ik, params.joint_speed_fraction);
+        let solve =
+            |p: Point3<f64>, yaw: f64, seed: &[f64]| arm.solve(p, Some(Vector3::new(yaw.cos(), yaw.sin(), 0.0)), seed);
+        let straight = |knots: &mut Knots, from: (Point3<f64>, f64), to: (Point3<f64>, f64), speed: f64| {
+            arm.straight(knots, (to.0 - from.0).norm(), params.waypoint_spacing_m, speed, |s, previous| {
+                solve(from.0 + (to.0 - from.0) * s, from.1 + s * wrap_angle(to.1 - from.1), previous)
+            })
         };
-        let solve = |p: Point3<f64>, yaw: f64, seed: &[f64]| -> Result<Vec<f64>> {
-            let target = IkTarget {
-                tool_point_in_base: base_inv * p,
-                tool_axis_in_base: down_in_base,
-                tool_x_in_base: Some(base_inv * Vector3::new(yaw.cos(), yaw.sin(), 0.0)),
-            };
-            match solve_tool_ik(model, &target, seed, &params.ik) {
-                Ok(sol) => Ok(sol.q),
-                Err(SimError::Unreachable { error_m, pointing_error_rad, .. }) => {
-                    Err(SimError::Unreachable { target_m: p.coords.into(), error_m, pointing_error_rad })
-                }
-                Err(e) => Err(e),
-            }
-        };
-        let transit = |knots: &mut Knots, to: &[f64]| {
-            let (t0, from) = knots.last().cloned().unwrap_or((0.0, to.to_vec()));
-            let duration = joint_time(&from, to).max(0.5) * 1.5;
-            for k in 1..=20 {
-                let s = k as f64 / 20.0;
-                let blend = 0.5 - 0.5 * (std::f64::consts::PI * s).cos();
-                knots.push((t0 + duration * s, from.iter().zip(to).map(|(a, b)| a + blend * (b - a)).collect()));
-            }
-        };
-        let straight =
-            |knots: &mut Knots, from: (Point3<f64>, f64), to: (Point3<f64>, f64), speed: f64| -> Result<()> {
-                let length = (to.0 - from.0).norm();
-                let n = (length / params.waypoint_spacing_m).ceil().max(1.0) as usize;
-                for k in 1..=n {
-                    let s = k as f64 / n as f64;
-                    let p = from.0 + (to.0 - from.0) * s;
-                    let yaw = from.1 + s * wrap_angle(to.1 - from.1);
-                    let (t0, previous) = knots.last().cloned().ok_or(SimError::Diverged("empty plan".into()))?;
-                    let q = solve(p, yaw, &previous)?;
-                    let dt = (length / n as f64 / speed).max(joint_time(&previous, &q));
-                    knots.push((t0 + dt, q));
-                }
-                Ok(())
-            };
         let (g, y_g) = (Point3::from(pick.grasp_m), pick.grasp_yaw_rad);
         let (p, y_p) = (Point3::from(pick.place_m), pick.place_yaw_rad);
         let above = |x: Point3<f64>| Point3::new(x.x, x.y, x.z + params.approach_height_m);
         let carry = |x: Point3<f64>| Point3::new(x.x, x.y, params.carry_height_m.max(x.z + params.approach_height_m));
         let (vz, v) = (params.vertical_speed_m_s, params.speed_m_s);
+        let start = |q: Vec<f64>| vec![Knot { t_s: 0.0, q }];
+        let last_q =
+            |knots: &Knots| knots.last().map(|k| k.q.clone()).ok_or_else(|| SimError::Diverged("empty plan".into()));
 
-        let q_now = self.robot_joint_positions()?;
-        let mut to_grasp: Knots = vec![(0.0, q_now)];
+        let mut to_grasp = start(self.robot_joint_positions()?);
         let q_above = solve(above(g), y_g, &params.ik.home_q)?;
-        transit(&mut to_grasp, &q_above);
+        arm.transit(&mut to_grasp, &q_above);
         straight(&mut to_grasp, (above(g), y_g), (g, y_g), vz)?;
 
-        let at_grasp = to_grasp.last().cloned().ok_or(SimError::Diverged("empty plan".into()))?;
-        let mut to_place: Knots = vec![(0.0, at_grasp.1.clone())];
+        let at_grasp = last_q(&to_grasp)?;
+        let mut to_place = start(at_grasp.clone());
         straight(&mut to_place, (g, y_g), (carry(g), y_g), vz)?;
         straight(&mut to_place, (carry(g), y_g), (carry(p), y_p), v)?;
         straight(&mut to_place, (carry(p), y_p), (p, y_p), vz)?;
 
-        let at_place = to_place.last().cloned().ok_or(SimError::Diverged("empty plan".into()))?;
-        let mut away: Knots = vec![(0.0, at_place.1)];
+        let mut away = start(last_q(&to_place)?);
         straight(&mut away, (p, y_p), (above(p), y_p), vz)?;
-        let mut retreat: Knots = vec![(0.0, at_grasp.1)];
+        let mut retreat = start(at_grasp);
         straight(&mut retreat, (g, y_g), (above(g), y_g), vz)?;
         if let Some(q_back) = &params.return_to {
-            model.check_q(q_back).map_err(|_| SimError::InvalidArgument {
-                argument: "PickPlaceParams::return_to",
-                reason: format!("expected {} finite joint values", model.dof()),
-            })?;
-            transit(&mut away, q_back);
-            transit(&mut retreat, q_back);
+            check_posture(self.robot.model(), q_back, "PickPlaceParams::return_to")?;
+            arm.transit(&mut away, q_back);
+            arm.transit(&mut retreat, q_back);
         }
         Ok(Plan { to_grasp, to_place, away, retreat })
     }
 }
 
-/// Step counting and timing of one execution.
-struct Run {
-    steps: usize,
-    physics_wall_s: f64,
-}
-
-impl Run {
-    fn step(&mut self, scene: &mut Scene) -> Result<()> {
-        let started = Instant::now();
-        scene.step()?;
-        self.physics_wall_s += started.elapsed().as_secs_f64();
-        self.steps += 1;
-        Ok(())
-    }
-
-    fn report(
-        &self,
-        scene: &Scene,
-        outcome: GraspOutcome,
-        grasp_opening_m: Option<f64>,
-        planning_wall_s: f64,
-    ) -> PickPlaceReport {
-        PickPlaceReport {
-            outcome,
-            grasp_opening_m,
-            steps: self.steps,
-            sim_duration_s: self.steps as f64 * scene.dt_s(),
-            planning_wall_s,
-            physics_wall_s: self.physics_wall_s,
-        }
+/// The report of one execution.
+fn report(
+    clock: &Clock,
+    scene: &Scene,
+    outcome: GraspOutcome,
+    grasp_opening_m: Option<f64>,
+    planning_wall_s: f64,
+) -> PickPlaceReport {
+    PickPlaceReport {
+        outcome,
+        grasp_opening_m,
+        steps: clock.steps,
+        sim_duration_s: clock.steps as f64 * scene.dt_s(),
+        planning_wall_s,
+        physics_wall_s: clock.physics_wall_s,
     }
 }
 
@@ -473,18 +387,11 @@ fn check(pick: &PickPlace, params: &PickPlaceParams) -> Result<()> {
             });
         }
     }
-    if !(params.joint_speed_fraction > 0.0 && params.joint_speed_fraction <= 1.0) {
-        return Err(SimError::InvalidArgument {
-            argument: "PickPlaceParams::joint_speed_fraction",
-            reason: "must be in (0, 1]".into(),
-        });
-    }
-    if !(params.waypoint_spacing_m.is_finite() && params.waypoint_spacing_m >= 1e-4) {
-        return Err(SimError::InvalidArgument {
-            argument: "PickPlaceParams::waypoint_spacing_m",
-            reason: "must be ≥ 0.1 mm".into(),
-        });
-    }
+    check_timing(
+        params.waypoint_spacing_m,
+        params.joint_speed_fraction,
+        ["PickPlaceParams::waypoint_spacing_m", "PickPlaceParams::joint_speed_fraction"],
+    )?;
     if params.grip_lost_steps == 0 || params.grip_lost_steps > 100_000 || params.release_steps > 100_000 {
         return Err(SimError::InvalidArgument {
             argument: "PickPlaceParams",

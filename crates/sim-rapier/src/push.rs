@@ -22,14 +22,15 @@
 //! waypoint also holds the tool's `x` axis along the push direction, so the
 //! paddle's face stays across it.
 
-use std::ops::ControlFlow;
+use std::ops::{ControlFlow, Range};
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
 
 use crate::error::{Result, SimError};
-use crate::ik::{GEN3_PARK_Q, IkParams, IkTarget, solve_tool_ik};
+use crate::ik::{GEN3_PARK_Q, IkParams};
 use crate::scene::Scene;
+use crate::trajectory::{Clock, Knot, ToolDown, check_posture, check_timing, transit_timed};
 
 /// A push on the table plane, world frame, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,13 +122,14 @@ pub struct PushReport {
     pub physics_wall_s: f64,
 }
 
-/// A joint-space knot of the plan.
-#[derive(Debug, Clone)]
-struct Knot {
-    t_s: f64,
-    q: Vec<f64>,
-    /// Whether the segment ending at this knot is the push line.
-    pushing: bool,
+/// A planned push.
+struct PushPlan {
+    /// The joint-space knots.
+    knots: Vec<Knot>,
+    /// The knots that end a segment of the push line `start → end`.
+    pushing: Range<usize>,
+    /// The planned tip waypoints of the straight segments, world frame.
+    planned: Vec<Point3<f64>>,
 }
 
 /// One physics step of an executing push, as [`Scene::execute_push_observed`]
@@ -182,10 +184,9 @@ impl Scene {
     ) -> Result<PushReport> {
         check(push, params)?;
         let planning_started = Instant::now();
-        let (knots, planned) = self.plan_push(push, params)?;
+        let PushPlan { knots, pushing, planned } = self.plan_push(push, params)?;
         let planning_wall_s = planning_started.elapsed().as_secs_f64();
 
-        let model = self.robot.model().clone();
         let base = *self.robot.base_in_world();
         let dt = self.dt_s();
         let end_t = knots.last().map_or(0.0, |k| k.t_s);
@@ -202,132 +203,76 @@ impl Scene {
         let total_steps = (end_t / dt).ceil() as usize + params.settle_steps;
         let mut tip_path = Vec::with_capacity(total_steps);
         let mut max_err: f64 = 0.0;
-        let mut physics_wall_s = 0.0;
-        let mut segment = 1;
         let length = push.length_m().max(1e-12);
         let direction = [(push.end[0] - push.start[0]) / length, (push.end[1] - push.start[1]) / length];
-        let mut taken = 0;
-        for step in 1..=total_steps {
-            let t = step as f64 * dt;
-            while segment + 1 < knots.len() && knots[segment].t_s < t {
-                segment += 1;
-            }
-            let (a, b) = (&knots[segment - 1], &knots[segment]);
-            let span = (b.t_s - a.t_s).max(1e-9);
-            let s = ((t - a.t_s) / span).clamp(0.0, 1.0);
-            let moving = t <= b.t_s;
-            let q_target: Vec<f64> = a.q.iter().zip(&b.q).map(|(x, y)| x + s * (y - x)).collect();
-            let qd_target: Vec<f64> =
-                a.q.iter().zip(&b.q).map(|(x, y)| if moving { (y - x) / span } else { 0.0 }).collect();
-            self.robot.set_motor_targets(&mut self.world, &q_target, &qd_target)?;
-            let started = Instant::now();
-            self.step()?;
-            physics_wall_s += started.elapsed().as_secs_f64();
-            let tip = self.tool_point_in_world()?;
+        let mut clock = Clock::default();
+        self.follow(&knots, params.settle_steps, &mut clock, |scene, target| {
+            let tip = scene.tool_point_in_world()?;
             let mut push_progress_m = None;
-            if b.pushing && moving {
-                let planned_tip = base * model.forward_kinematics(&q_target)?.tool_point_in_base;
+            if pushing.contains(&target.segment) && target.moving {
+                let planned_tip = base * scene.robot.model().forward_kinematics(target.q)?.tool_point_in_base;
                 max_err = max_err.max((tip - planned_tip).norm());
                 let along =
                     (planned_tip.x - push.start[0]) * direction[0] + (planned_tip.y - push.start[1]) * direction[1];
                 push_progress_m = Some(along);
             }
-            tip_path.push((t, tip));
-            taken = step;
-            if observe(self, &PushStep { step, t_s: t, tip_in_world: tip, push_progress_m }).is_break() {
-                break;
-            }
-        }
+            tip_path.push((target.t_s, tip));
+            Ok(observe(scene, &PushStep { step: target.step, t_s: target.t_s, tip_in_world: tip, push_progress_m }))
+        })?;
         Ok(PushReport {
             planned_tip_path_in_world: planned,
             tip_path_in_world: tip_path,
             max_push_tracking_error_m: max_err,
-            steps: taken,
-            sim_duration_s: taken as f64 * dt,
+            steps: clock.steps,
+            sim_duration_s: clock.steps as f64 * dt,
             planning_wall_s,
-            physics_wall_s,
+            physics_wall_s: clock.physics_wall_s,
         })
     }
 
-    fn plan_push(&self, push: &Push, params: &PushParams) -> Result<(Vec<Knot>, Vec<Point3<f64>>)> {
-        let model = self.robot.model();
-        let base_inv = self.robot.base_in_world().inverse();
-        let down_in_base = base_inv * -Vector3::z();
+    fn plan_push(&self, push: &Push, params: &PushParams) -> Result<PushPlan> {
         let length = push.length_m();
         let along_in_world = if length > 1e-9 {
             Vector3::new((push.end[0] - push.start[0]) / length, (push.end[1] - push.start[1]) / length, 0.0)
         } else {
             Vector3::x()
         };
-        let tool_x_in_base = (self.spec().pusher_width_m > 0.0).then(|| base_inv * along_in_world);
-        let vel_limits = model.velocity_limits_rad_s();
-        let eta = params.joint_speed_fraction;
-        let joint_time = |a: &[f64], b: &[f64]| -> f64 {
-            a.iter().zip(b).zip(&vel_limits).map(|((x, y), v)| (y - x).abs() / (eta * v.max(1e-6))).fold(0.0, f64::max)
-        };
-        let solve = |p_world: Point3<f64>, seed: &[f64]| -> Result<Vec<f64>> {
-            let target =
-                IkTarget { tool_point_in_base: base_inv * p_world, tool_axis_in_base: down_in_base, tool_x_in_base };
-            match solve_tool_ik(model, &target, seed, &params.ik) {
-                Ok(sol) => Ok(sol.q),
-                Err(SimError::Unreachable { error_m, pointing_error_rad, .. }) => {
-                    Err(SimError::Unreachable { target_m: p_world.coords.into(), error_m, pointing_error_rad })
-                }
-                Err(e) => Err(e),
-            }
-        };
+        let tool_x_in_world = (self.spec().pusher_width_m > 0.0).then_some(along_in_world);
+        let arm = ToolDown::new(self, &params.ik, params.joint_speed_fraction);
         let above_start = Point3::new(push.start[0], push.start[1], params.approach_height_m);
         let at_start = Point3::new(push.start[0], push.start[1], params.tip_height_m);
         let at_end = Point3::new(push.end[0], push.end[1], params.tip_height_m);
         let above_end = Point3::new(push.end[0], push.end[1], params.approach_height_m);
 
         let q_now = self.robot_joint_positions()?;
-        let q_above_start = solve(above_start, &params.ik.home_q)?;
-        let mut knots = vec![Knot { t_s: 0.0, q: q_now.clone(), pushing: false }];
+        let q_above_start = arm.solve(above_start, tool_x_in_world, &params.ik.home_q)?;
         // Joint-space transit, split into short knots so the motors follow a smooth ramp.
-        let transit = joint_time(&q_now, &q_above_start).max(0.5);
-        let pieces = 20;
-        for k in 1..=pieces {
-            let s = k as f64 / pieces as f64;
-            let blend = 0.5 - 0.5 * (std::f64::consts::PI * s).cos();
-            let q = q_now.iter().zip(&q_above_start).map(|(a, b)| a + blend * (b - a)).collect();
-            knots.push(Knot { t_s: transit * s * 1.5, q, pushing: false });
-        }
+        let transit = arm.joint_time(&q_now, &q_above_start).max(0.5);
+        let mut knots = vec![Knot { t_s: 0.0, q: q_now }];
+        transit_timed(&mut knots, &q_above_start, |s| transit * s * 1.5);
         let mut planned = Vec::new();
+        let mut pushing = 0..0;
         let segments = [
             (above_start, at_start, params.vertical_speed_m_s, false),
             (at_start, at_end, params.speed_m_s, true),
             (at_end, above_end, params.vertical_speed_m_s, false),
         ];
-        for (from, to, speed, pushing) in segments {
-            let length = (to - from).norm();
-            let n = (length / params.waypoint_spacing_m).ceil().max(1.0) as usize;
-            for k in 1..=n {
-                let p = from + (to - from) * (k as f64 / n as f64);
-                let previous = knots.last().map_or_else(|| q_now.clone(), |k| k.q.clone());
-                let q = solve(p, &previous)?;
-                let dt = (length / n as f64 / speed).max(joint_time(&previous, &q));
-                let t_s = knots.last().map_or(0.0, |k| k.t_s) + dt;
+        for (from, to, speed, is_push) in segments {
+            let first = knots.len();
+            arm.straight(&mut knots, (to - from).norm(), params.waypoint_spacing_m, speed, |s, previous| {
+                let p = from + (to - from) * s;
                 planned.push(p);
-                knots.push(Knot { t_s, q, pushing });
+                arm.solve(p, tool_x_in_world, previous)
+            })?;
+            if is_push {
+                pushing = first..knots.len();
             }
         }
         if let Some(q_back) = &params.return_to {
-            model.check_q(q_back).map_err(|_| SimError::InvalidArgument {
-                argument: "PushParams::return_to",
-                reason: format!("expected {} finite joint values", model.dof()),
-            })?;
-            let q_from = knots.last().map_or_else(|| q_now.clone(), |k| k.q.clone());
-            let t0 = knots.last().map_or(0.0, |k| k.t_s);
-            let transit = joint_time(&q_from, q_back).max(0.5) * 1.5;
-            for k in 1..=pieces {
-                let s = k as f64 / pieces as f64;
-                let blend = 0.5 - 0.5 * (std::f64::consts::PI * s).cos();
-                let q = q_from.iter().zip(q_back).map(|(a, b)| a + blend * (b - a)).collect();
-                knots.push(Knot { t_s: t0 + transit * s, q, pushing: false });
-            }
+            check_posture(self.robot.model(), q_back, "PushParams::return_to")?;
+            arm.transit(&mut knots, q_back);
         }
-        Ok((knots, planned))
+        Ok(PushPlan { knots, pushing, planned })
     }
 }
 
@@ -364,17 +309,9 @@ fn check(push: &Push, params: &PushParams) -> Result<()> {
             ),
         });
     }
-    if !(params.waypoint_spacing_m.is_finite() && params.waypoint_spacing_m >= 1e-4) {
-        return Err(SimError::InvalidArgument {
-            argument: "PushParams::waypoint_spacing_m",
-            reason: "must be ≥ 0.1 mm".into(),
-        });
-    }
-    if !(params.joint_speed_fraction > 0.0 && params.joint_speed_fraction <= 1.0) {
-        return Err(SimError::InvalidArgument {
-            argument: "PushParams::joint_speed_fraction",
-            reason: "must be in (0, 1]".into(),
-        });
-    }
-    Ok(())
+    check_timing(
+        params.waypoint_spacing_m,
+        params.joint_speed_fraction,
+        ["PushParams::waypoint_spacing_m", "PushParams::joint_speed_fraction"],
+    )
 }

@@ -14,5 +14,7 @@ mod push;
 mod render;
 #[path = "sim/scene.rs"]
 mod scene;
+#[path = "sim/trajectory.rs"]
+mod trajectory;
 #[path = "sim/urdf.rs"]
 mod urdf;
