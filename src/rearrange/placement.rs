@@ -113,15 +113,12 @@ impl SupportMap {
             heights_m: vec![f32::NAN; cols * rows],
         };
         for ((view, labels), r) in obs.views.iter().zip(&obs.labels).zip(&obs.renderings) {
-            let camera = view.camera();
-            let k = camera.intrinsics();
-            let to_world = camera.camera_to_world();
+            let to_world = view.camera().pixel_to_world();
             for (idx, (&z, &l)) in r.depth_m.iter().zip(labels).enumerate() {
                 if !(z.is_finite() && z > 0.0) || l == exclude || l == robot {
                     continue;
                 }
-                let (u, v, z) = ((idx % r.width) as f64, (idx / r.width) as f64, z as f64);
-                let p = to_world * nalgebra::Vector4::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, 1.0);
+                let p = to_world((idx % r.width) as f64, (idx / r.width) as f64, z as f64);
                 if let Some(cell) = map.cell(p.x as f32, p.y as f32) {
                     let h = &mut map.heights_m[cell];
                     *h = if h.is_nan() { p.z as f32 } else { h.max(p.z as f32) };

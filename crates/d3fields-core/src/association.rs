@@ -84,7 +84,7 @@ fn voxel_key(p: [f64; 3], voxel: f64) -> Option<u64> {
 /// Per pixel: the voxel key of its back-projection, if it has a reading.
 fn pixel_voxels(seg: &ViewSegmentation<'_>, voxel: f64) -> Vec<Option<u64>> {
     let k = seg.camera.intrinsics();
-    let m = seg.camera.camera_to_world();
+    let to_world = seg.camera.pixel_to_world();
     seg.depth_m
         .iter()
         .enumerate()
@@ -93,8 +93,7 @@ fn pixel_voxels(seg: &ViewSegmentation<'_>, voxel: f64) -> Vec<Option<u64>> {
                 return None;
             }
             let (u, v, z) = ((idx % k.width) as f64, (idx / k.width) as f64, z as f64);
-            let xc = nalgebra::Vector4::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, 1.0);
-            let xw = m * xc;
+            let xw = to_world(u, v, z);
             voxel_key([xw.x, xw.y, xw.z], voxel)
         })
         .collect()

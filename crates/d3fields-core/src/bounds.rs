@@ -141,20 +141,16 @@ impl Bounds {
 /// The box of one view's back-projected readings in `[min_depth, max_depth]`.
 fn readings_box(view: &View, min_depth_m: f64, max_depth_m: f64) -> Option<([f64; 3], [f64; 3])> {
     let cam = view.camera();
-    let k = cam.intrinsics();
-    let r_t = cam.rotation().transpose();
-    let c = cam.center_in_world();
+    let width = cam.intrinsics().width;
+    let to_world = cam.pixel_to_world();
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
     let mut any = false;
-    for (row, depths) in view.depth_m().chunks(k.width).enumerate() {
-        let y = (row as f64 - k.cy) / k.fy;
+    for (row, depths) in view.depth_m().chunks(width).enumerate() {
         for (col, &z) in depths.iter().enumerate() {
             if !crate::params::is_reading_in(z, min_depth_m, max_depth_m) {
                 continue;
             }
-            let z = f64::from(z);
-            let x = (col as f64 - k.cx) / k.fx;
-            let p = r_t * nalgebra::Vector3::new(x * z, y * z, z) + c.coords;
+            let p = to_world(col as f64, row as f64, f64::from(z));
             for a in 0..3 {
                 lo[a] = lo[a].min(p[a]);
                 hi[a] = hi[a].max(p[a]);

@@ -12,7 +12,7 @@
 //! with pixel centres at integer coordinates: pixel `(u, v) = (0, 0)` covers
 //! `[-0.5, 0.5)²`.
 
-use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, Vector3, Vector4};
 
 use crate::error::{Error, Result};
 
@@ -198,6 +198,33 @@ impl Camera {
         let p = self.to_camera(point_in_world);
         let k = &self.intrinsics;
         (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, p.z)
+    }
+
+    /// Back-projection: the world point `(u, v)` shows at z-depth `z`,
+    ///
+    /// ```text
+    /// X_w = T_cw · ( z (u − cx) / fx,  z (v − cy) / fy,  z,  1 ),
+    /// ```
+    ///
+    /// with `T_cw` the camera→world transform, computed once here so the
+    /// returned function serves a whole depth image.
+    ///
+    /// ```
+    /// use d3fields_core::{Camera, Intrinsics};
+    /// let k = Intrinsics::new(500.0, 480.0, 320.0, 240.0, 640, 480)?;
+    /// let cam = Camera::look_at(k, [0.6, -0.4, 0.5].into(), [0.0, 0.0, 0.0].into(), [0.0, 0.0, 1.0].into())?;
+    /// let p = nalgebra::Point3::new(0.05, -0.02, 0.03);
+    /// let (u, v, z) = cam.project(p);
+    /// assert!((cam.pixel_to_world()(u, v, z) - p).norm() < 1e-12);
+    /// # Ok::<(), d3fields_core::Error>(())
+    /// ```
+    pub fn pixel_to_world(&self) -> impl Fn(f64, f64, f64) -> Point3<f64> + use<> {
+        let k = self.intrinsics;
+        let camera_to_world = self.camera_to_world();
+        move |u, v, z| {
+            let p = camera_to_world * Vector4::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z, 1.0);
+            Point3::new(p.x, p.y, p.z)
+        }
     }
 
     /// Where the ray through pixel `(u, v)` meets the plane `z = z_m` (world
