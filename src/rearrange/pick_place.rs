@@ -164,17 +164,11 @@ pub(super) fn run_pick_place_episode(
             continue;
         };
         // Where the plan put the keypoints (a miss leaves them).
-        let mut predicted = state.clone();
-        if matches!(outcome, GraspOutcome::Placed { .. } | GraspOutcome::Dropped { .. }) {
-            let (s, c) = u[2].sin_cos();
-            let dz = (placement.tcp_z_m - grasp.tcp_m[2] - pp.release_clearance_m) as f32;
-            for k in range.clone() {
-                let (dx, dy) = (state[3 * k] - grasp.tcp_m[0] as f32, state[3 * k + 1] - grasp.tcp_m[1] as f32);
-                predicted[3 * k] = c * dx - s * dy + u[0];
-                predicted[3 * k + 1] = s * dx + c * dy + u[1];
-                predicted[3 * k + 2] = state[3 * k + 2] + dz;
-            }
-        }
+        let predicted = if matches!(outcome, GraspOutcome::Placed { .. } | GraspOutcome::Dropped { .. }) {
+            placement.predict(&state, range)
+        } else {
+            state.clone()
+        };
         let mut at = 0;
         for k in keypoints.iter_mut() {
             let len = k.points_in_world.len();

@@ -161,6 +161,36 @@ pub(super) struct Placement {
     pub(super) tcp_z_m: f64,
     /// The predicted goal cost after it.
     pub(super) predicted_cost: f32,
+    /// The grasp's top-view position `g_xy`, metres.
+    grasp_xy: [f32; 2],
+    /// How far the executed place lowers or lifts the object: the TCP's
+    /// place height less its grasp height and the release clearance, metres.
+    lift_m: f32,
+}
+
+impl Placement {
+    /// `state` with the keypoints `range` moved as the executed place moves
+    /// them: `R(ψ)(p_xy − g_xy) + (x, y)` and `p_z + lift_m`; the other
+    /// keypoints stay.
+    pub(super) fn predict(&self, state: &[f32], range: std::ops::Range<usize>) -> Vec<f32> {
+        let mut next = state.to_vec();
+        turn_about_grasp(state, range.clone(), self.grasp_xy, self.action, &mut next);
+        for k in range {
+            next[3 * k + 2] = state[3 * k + 2] + self.lift_m;
+        }
+        next
+    }
+}
+
+/// `next_xy = R(ψ) (p_xy − g_xy) + (x, y)` for the keypoints `range` of
+/// `state`, `u = (x, y, ψ)`; leaves everything else in `next` as it is.
+fn turn_about_grasp(state: &[f32], range: std::ops::Range<usize>, grasp_xy: [f32; 2], u: [f32; 3], next: &mut [f32]) {
+    let (s, c) = u[2].sin_cos();
+    for k in range {
+        let (dx, dy) = (state[3 * k] - grasp_xy[0], state[3 * k + 1] - grasp_xy[1]);
+        next[3 * k] = c * dx - s * dy + u[0];
+        next[3 * k + 1] = s * dx + c * dy + u[1];
+    }
 }
 
 /// Everything that decides where one keypoint set goes under a place action.
@@ -176,12 +206,7 @@ impl Rigid<'_> {
     /// support step under them.
     fn apply(&self, state: &[f32], u: [f32; 3], next: &mut [f32]) -> (f32, f32) {
         next.copy_from_slice(state);
-        let (s, c) = u[2].sin_cos();
-        for k in self.range.clone() {
-            let (dx, dy) = (state[3 * k] - self.grasp_xy[0], state[3 * k + 1] - self.grasp_xy[1]);
-            next[3 * k] = c * dx - s * dy + u[0];
-            next[3 * k + 1] = s * dx + c * dy + u[1];
-        }
+        turn_about_grasp(state, self.range.clone(), self.grasp_xy, u, next);
         let (hi, lo) = self.support.under(self.range.clone().map(|k| [next[3 * k], next[3 * k + 1]]));
         for k in self.range.clone() {
             next[3 * k + 2] = state[3 * k + 2] + hi - self.support_now_m;
@@ -258,7 +283,8 @@ pub(super) fn plan_placement(
     };
     let tcp_z_m =
         (grasp.tcp_m[2] + (support_after - support_now_m) as f64 + params.release_clearance_m).max(MIN_GRASP_HEIGHT_M);
-    Ok(Some(Placement { action, tcp_z_m, predicted_cost }))
+    let lift_m = (tcp_z_m - grasp.tcp_m[2] - params.release_clearance_m) as f32;
+    Ok(Some(Placement { action, tcp_z_m, predicted_cost, grasp_xy: rigid.grasp_xy, lift_m }))
 }
 
 /// The cost of one sampled place action: Eq. 8 and the support penalty.
@@ -322,4 +348,36 @@ fn rigid_guess(points: &[[f32; 3]], targets: &[Option<[f32; 2]>], grasp_xy: [f32
     let (s, c) = psi.sin_cos();
     let (gx, gy) = (grasp_xy[0] as f64 - mp[0], grasp_xy[1] as f64 - mp[1]);
     Some([(c * gx - s * gy + mq[0]) as f32, (s * gx + c * gy + mq[1]) as f32, psi as f32])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_placement_predicts_the_rigid_turn_about_the_grasp_and_the_lift() {
+        // Object 0: four keypoints around the grasp (0.1, 0); object 1: two
+        // keypoints elsewhere that must stay.
+        let state = [
+            0.12, 0.0, 0.02, 0.1, 0.03, 0.04, 0.08, 0.0, 0.02, 0.1, -0.03, 0.0, //
+            -0.2, 0.1, 0.05, -0.2, 0.15, 0.05,
+        ];
+        let placement = Placement {
+            action: [-0.1, 0.2, std::f32::consts::FRAC_PI_2],
+            tcp_z_m: 0.0,
+            predicted_cost: 0.0,
+            grasp_xy: [0.1, 0.0],
+            lift_m: 0.05,
+        };
+        let next = placement.predict(&state, 0..4);
+        // A quarter turn maps (dx, dy) about the grasp to (−dy, dx), then to
+        // the place position; every height rises by the lift.
+        let expected = [
+            -0.1, 0.22, 0.07, -0.13, 0.2, 0.09, -0.1, 0.18, 0.07, -0.07, 0.2, 0.05, //
+            -0.2, 0.1, 0.05, -0.2, 0.15, 0.05,
+        ];
+        for (k, (a, e)) in next.iter().zip(&expected).enumerate() {
+            assert!((a - e).abs() < 1e-6, "coordinate {k}: {a} vs {e}");
+        }
+    }
 }
