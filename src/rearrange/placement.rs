@@ -207,10 +207,17 @@ impl Rigid<'_> {
     fn apply(&self, state: &[f32], u: [f32; 3], next: &mut [f32]) -> (f32, f32) {
         next.copy_from_slice(state);
         turn_about_grasp(state, self.range.clone(), self.grasp_xy, u, next);
-        let (hi, lo) = self.support.under(self.range.clone().map(|k| [next[3 * k], next[3 * k + 1]]));
+        let (hi, step) = self.support_under(next);
         for k in self.range.clone() {
             next[3 * k + 2] = state[3 * k + 2] + hi - self.support_now_m;
         }
+        (hi, step)
+    }
+
+    /// The support under the object's keypoints in `moved` (already moved
+    /// in the top view) and its step.
+    fn support_under(&self, moved: &[f32]) -> (f32, f32) {
+        let (hi, lo) = self.support.under(self.range.clone().map(|k| [moved[3 * k], moved[3 * k + 1]]));
         (hi, hi - lo)
     }
 }
@@ -240,21 +247,22 @@ pub(super) fn plan_placement(
     let Some(u0) = rigid_guess(&points, &goal.targets_xy[range.clone()], rigid.grasp_xy) else {
         return Ok(None);
     };
-    let reach = params.reach_xy_m;
-    let cost_of = |next: &[f32], step: f32, u: [f32; 3]| -> f32 {
-        let c = goal.cost.cost(next.as_chunks::<3>().0).unwrap_or(f32::INFINITY);
-        c + SUPPORT_STEP_PENALTY * (step - params.max_support_step_m).max(0.0) + out_of_reach(u, &reach)
+    let cost = PlaceCost {
+        goal: &goal.cost,
+        rigid: &rigid,
+        u0,
+        state_dim: state.len(),
+        penalty_step_m: params.max_support_step_m,
+        reach: params.reach_xy_m,
     };
     let mut next = vec![0.0f32; state.len()];
     let (_, step0) = rigid.apply(state, u0, &mut next);
-    let cost0 = cost_of(&next, step0, u0);
+    let cost0 = cost.of(&next, step0, u0);
 
     let dynamics = FnDynamics::new(state.len(), 3, |x: &[f32], d: &[f32], out: &mut [f32]| {
         let u = [u0[0] + d[0], u0[1] + d[1], u0[2] + d[2]];
         rigid.apply(x, u, out);
     });
-    let cost =
-        PlaceCost { goal: &goal.cost, rigid: &rigid, u0, state, penalty_step_m: params.max_support_step_m, reach };
     let sigma = params.sigma;
     let mppi_params = MppiParams {
         samples: params.samples,
@@ -274,7 +282,7 @@ pub(super) fn plan_placement(
     let delta = mppi.command(state)?.to_vec();
     let u = [u0[0] + delta[0], u0[1] + delta[1], u0[2] + delta[2]];
     let (hi, step) = rigid.apply(state, u, &mut next);
-    let cost_u = cost_of(&next, step, u);
+    let cost_u = cost.of(&next, step, u);
     let (action, predicted_cost, support_after) = if cost_u <= cost0 {
         (u, cost_u, hi)
     } else {
@@ -287,14 +295,25 @@ pub(super) fn plan_placement(
     Ok(Some(Placement { action, tcp_z_m, predicted_cost, grasp_xy: rigid.grasp_xy, lift_m }))
 }
 
-/// The cost of one sampled place action: Eq. 8 and the support penalty.
+/// The cost of one sampled place action: Eq. 8, the support penalty and the
+/// reach penalty.
+#[derive(Clone, Copy)]
 struct PlaceCost<'a> {
     goal: &'a GoalCost,
     rigid: &'a Rigid<'a>,
     u0: [f32; 3],
-    state: &'a [f32],
+    /// The length of a state, `3 N`.
+    state_dim: usize,
     penalty_step_m: f32,
     reach: [[f32; 2]; 2],
+}
+
+impl PlaceCost<'_> {
+    /// The cost of the keypoints `next` after the place `u` with the support step `step`.
+    fn of(&self, next: &[f32], step: f32, u: [f32; 3]) -> f32 {
+        let c = self.goal.cost(next.as_chunks::<3>().0).unwrap_or(f32::INFINITY);
+        c + SUPPORT_STEP_PENALTY * (step - self.penalty_step_m).max(0.0) + out_of_reach(u, &self.reach)
+    }
 }
 
 /// The penalty of a place TCP outside the box the arm reaches, pixels² per
@@ -305,14 +324,14 @@ fn out_of_reach(u: [f32; 3], reach: &[[f32; 2]; 2]) -> f32 {
 }
 
 impl d3fields_mppi::BatchCost for PlaceCost<'_> {
+    /// `states` are the keypoints the dynamics already moved: the support
+    /// step is read under them, not moved again.
     fn running(&self, states: &[f32], actions: &[f32], _t: usize, out: &mut [f32]) {
-        let n = self.state.len();
-        let mut scratch = vec![0.0f32; n];
+        let n = self.state_dim;
         for ((o, s), d) in out.iter_mut().zip(states.chunks_exact(n)).zip(actions.chunks_exact(3)) {
             let u = [self.u0[0] + d[0], self.u0[1] + d[1], self.u0[2] + d[2]];
-            let (_, step) = self.rigid.apply(self.state, u, &mut scratch);
-            let c = self.goal.cost(s.as_chunks::<3>().0).unwrap_or(f32::INFINITY);
-            *o = c + SUPPORT_STEP_PENALTY * (step - self.penalty_step_m).max(0.0) + out_of_reach(u, &self.reach);
+            let (_, step) = self.rigid.support_under(s);
+            *o = self.of(s, step, u);
         }
     }
 }
@@ -352,7 +371,67 @@ fn rigid_guess(points: &[[f32; 3]], targets: &[Option<[f32; 2]>], grasp_xy: [f32
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)] // test code: a panic is a failed test
+
+    use d3fields_core::goal_cost::GoalTerm;
+    use d3fields_mppi::BatchCost;
+
+    use super::super::goal::reference_camera;
     use super::*;
+
+    #[test]
+    fn the_sampled_place_cost_reads_the_support_under_the_moved_keypoints() {
+        // The table, with a 2 cm pad over x ∈ [0, 0.05) m.
+        let (cols, rows) = (40, 40);
+        let support = SupportMap {
+            origin_xy_m: [-0.2, -0.2],
+            cell_m: 0.01,
+            cols,
+            rows,
+            heights_m: (0..cols * rows).map(|i| if (20..25).contains(&(i % cols)) { 0.02 } else { 0.0 }).collect(),
+        };
+        let state = [
+            -0.07, 0.0, 0.02, -0.05, 0.02, 0.03, -0.03, 0.0, 0.02, -0.05, -0.02, 0.01, //
+            0.1, 0.1, 0.02, 0.12, 0.1, 0.02,
+        ];
+        let rigid = Rigid { range: 0..4, grasp_xy: [-0.05, 0.0], support_now_m: 0.006, support: &support };
+        let term = GoalTerm {
+            camera: reference_camera().unwrap(),
+            keypoint_indices: (0..6).collect(),
+            goal_px: (0..6).map(|k| [300.0 + 10.0 * k as f32, 240.0]).collect(),
+            weights: vec![1.0 / 6.0; 6],
+        };
+        let goal = GoalCost::new(6, vec![term]).unwrap();
+        let cost = PlaceCost {
+            goal: &goal,
+            rigid: &rigid,
+            u0: [-0.05, 0.0, 0.0],
+            state_dim: state.len(),
+            penalty_step_m: 0.012,
+            reach: [[-0.3, 0.1], [-0.26, 0.26]],
+        };
+        // Stay, onto the pad, across its edge, turned, and out of reach.
+        let actions: Vec<f32> =
+            [[0.0, 0.0, 0.0], [0.075, 0.0, 0.0], [0.05, 0.01, 0.5], [0.06, 0.0, 1.0], [0.3, 0.35, 0.0]].concat();
+        let mut states = vec![0.0f32; 5 * state.len()];
+        for (next, d) in states.chunks_exact_mut(state.len()).zip(actions.chunks_exact(3)) {
+            rigid.apply(&state, [-0.05 + d[0], d[1], d[2]], next);
+        }
+        let mut out = [0.0f32; 5];
+        cost.running(&states, &actions, 0, &mut out);
+        // Each sample afresh: moved from the start, its step as `apply` gives it.
+        let mut penalised = 0;
+        for (b, d) in actions.chunks_exact(3).enumerate() {
+            let u = [-0.05 + d[0], d[1], d[2]];
+            let mut next = vec![0.0f32; state.len()];
+            let (_, step) = rigid.apply(&state, u, &mut next);
+            let c = goal.cost(next.as_chunks::<3>().0).unwrap();
+            let expected = c + SUPPORT_STEP_PENALTY * (step - 0.012).max(0.0) + out_of_reach(u, &cost.reach);
+            assert_eq!(out[b], expected, "sample {b}");
+            penalised += usize::from(expected > c + 1.0);
+        }
+        assert_eq!(penalised, 2, "the pad and the out-of-reach place are penalised");
+    }
 
     #[test]
     fn a_placement_predicts_the_rigid_turn_about_the_grasp_and_the_lift() {
