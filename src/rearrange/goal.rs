@@ -159,52 +159,96 @@ pub struct Goal {
 /// Builds the goal from `views` for the objects' keypoints (`keypoints[i]`
 /// belongs to task object `i`; the cost indexes their concatenation).
 pub fn goal_cost(views: &[GoalView], keypoints: &[Keypoints], params: &CorrespondenceParams) -> Result<Goal> {
-    let offsets: Vec<usize> = keypoints
-        .iter()
-        .scan(0, |acc, k| {
-            let o = *acc;
-            *acc += k.points_in_world.len();
-            Some(o)
-        })
-        .collect();
+    let mut matches = Vec::new();
+    for view in views {
+        for &(label, object) in &view.objects {
+            matches.push(ObjectMatch::new(view, label, object, keypoints, params)?);
+        }
+    }
     let total: usize = keypoints.iter().map(|k| k.points_in_world.len()).sum();
-    let constrained: usize = views.iter().map(|v| v.objects.len()).sum();
-    if constrained == 0 {
+    assemble_goal(&matches.iter().collect::<Vec<_>>(), total)
+}
+
+/// One object's keypoints matched to its label in one goal view (Eq. 7),
+/// before the `m` constrained objects share the weights.
+#[derive(Debug, Clone)]
+pub(super) struct ObjectMatch {
+    camera: Camera,
+    /// The object's keypoints in the concatenation.
+    indices: std::ops::Range<usize>,
+    goal_px: Vec<[f32; 2]>,
+    /// Per keypoint, `(σ_j² + σ₀²)⁻¹`.
+    inverse_variance: Vec<f32>,
+    /// Per keypoint, its goal position `(x, y)` at its own height, metres.
+    targets_xy: Vec<Option<[f32; 2]>>,
+}
+
+impl ObjectMatch {
+    /// Matches object `object`'s keypoints to goal label `label` of `view`.
+    pub(super) fn new(
+        view: &GoalView,
+        label: u16,
+        object: usize,
+        keypoints: &[Keypoints],
+        params: &CorrespondenceParams,
+    ) -> Result<Self> {
+        let kp = keypoints.get(object).ok_or_else(|| RearrangeError::InvalidArgument {
+            argument: "views",
+            reason: format!("goal view names object {object}, but there are {} keypoint sets", keypoints.len()),
+        })?;
+        let offset: usize = keypoints[..object].iter().map(|k| k.points_in_world.len()).sum();
+        let corr = goal_correspondence(
+            &view.image,
+            &kp.descriptors,
+            &CorrespondenceParams { instance: Some(label), ..*params },
+        )?;
+        // Inverse-variance weights: a keypoint whose match is spread over
+        // the image (a face the goal image does not show) counts little.
+        let floor_px = 0.5 * view.image.cell_width_px();
+        let inverse_variance = corr.spread_px.iter().map(|s| 1.0 / (s * s + floor_px * floor_px)).collect();
+        let targets_xy = corr
+            .points_px
+            .iter()
+            .zip(&kp.points_in_world)
+            .map(|(px, p)| ray_at_height(&view.camera, *px, p[2] as f64).map(|q| [q[0] as f32, q[1] as f32]))
+            .collect();
+        Ok(Self {
+            camera: view.camera.clone(),
+            indices: offset..offset + kp.points_in_world.len(),
+            goal_px: corr.points_px,
+            inverse_variance,
+            targets_xy,
+        })
+    }
+}
+
+/// The goal (Eq. 8) over `matches`, the `m` constrained objects, for a
+/// concatenation of `total` keypoints: keypoint `j` weighted
+/// `w_j = (σ_j² + σ₀²)⁻¹ / (m Σ_k (σ_k² + σ₀²)⁻¹)` within its object; a later
+/// match's goal positions replace an earlier one's.
+pub(super) fn assemble_goal(matches: &[&ObjectMatch], total: usize) -> Result<Goal> {
+    if matches.is_empty() {
         return Err(RearrangeError::InvalidArgument {
             argument: "views",
             reason: "no goal view constrains any object".into(),
         });
     }
-    let mut terms = Vec::new();
+    let constrained = matches.len();
     let mut targets_xy = vec![None; total];
-    for view in views {
-        for &(label, object) in &view.objects {
-            let kp = keypoints.get(object).ok_or_else(|| RearrangeError::InvalidArgument {
-                argument: "views",
-                reason: format!("goal view names object {object}, but there are {} keypoint sets", keypoints.len()),
-            })?;
-            let corr = goal_correspondence(
-                &view.image,
-                &kp.descriptors,
-                &CorrespondenceParams { instance: Some(label), ..*params },
-            )?;
-            let n = kp.points_in_world.len();
-            // Inverse-variance weights: a keypoint whose match is spread over
-            // the image (a face the goal image does not show) counts little.
-            let floor_px = 0.5 * view.image.cell_width_px();
-            let inv: Vec<f32> = corr.spread_px.iter().map(|s| 1.0 / (s * s + floor_px * floor_px)).collect();
-            let total_inv: f32 = inv.iter().sum();
-            for (j, (px, p)) in corr.points_px.iter().zip(&kp.points_in_world).enumerate() {
-                targets_xy[offsets[object] + j] =
-                    ray_at_height(&view.camera, *px, p[2] as f64).map(|q| [q[0] as f32, q[1] as f32]);
+    let mut terms = Vec::with_capacity(constrained);
+    for m in matches {
+        for (k, t) in m.indices.clone().zip(&m.targets_xy) {
+            if let Some(slot) = targets_xy.get_mut(k) {
+                *slot = *t;
             }
-            terms.push(GoalTerm {
-                camera: view.camera.clone(),
-                keypoint_indices: (offsets[object]..offsets[object] + n).collect(),
-                goal_px: corr.points_px,
-                weights: inv.iter().map(|w| w / (total_inv * constrained as f32)).collect(),
-            });
         }
+        let total_inv: f32 = m.inverse_variance.iter().sum();
+        terms.push(GoalTerm {
+            camera: m.camera.clone(),
+            keypoint_indices: m.indices.clone().collect(),
+            goal_px: m.goal_px.clone(),
+            weights: m.inverse_variance.iter().map(|w| w / (total_inv * constrained as f32)).collect(),
+        });
     }
     Ok(Goal { cost: GoalCost::new(total, terms)?, targets_xy })
 }

@@ -10,7 +10,7 @@ use d3fields_core::assignment::assign;
 use d3fields_core::keypoints::Keypoints;
 
 use super::error::Result;
-use super::goal::{Goal, GoalView, goal_cost};
+use super::goal::{Goal, GoalView, ObjectMatch, assemble_goal};
 use super::params::RearrangeParams;
 use super::perception::Perception;
 use super::task::TaskSpec;
@@ -57,41 +57,40 @@ impl GoalPlan {
         params: &RearrangeParams,
     ) -> Result<Self> {
         let state: Vec<f32> = keypoints.iter().flat_map(|k| k.points_in_world.iter().flatten().copied()).collect();
-        let single = |j: usize, g: &GoalInstance| -> Vec<GoalView> {
-            views
-                .iter()
-                .enumerate()
-                .map(|(v, view)| GoalView {
-                    objects: if v == g.view { vec![(g.label, j)] } else { Vec::new() },
-                    ..view.clone()
-                })
-                .collect()
-        };
+        let total = keypoints.iter().map(|k| k.points_in_world.len()).sum();
+        // Every feasible pair matched once: its cost decides the assignment,
+        // its goal becomes the object's own term, its match a part of `all`.
         let (n, m) = (keypoints.len(), instances.len());
         let mut costs = vec![f64::INFINITY; n * m];
+        let mut pairs: Vec<Option<(ObjectMatch, Goal)>> = (0..n * m).map(|_| None).collect();
         for j in 0..n {
             for (c, g) in instances.iter().enumerate() {
                 if g.class == perception.classes[j] {
-                    let goal = goal_cost(&single(j, g), keypoints, &params.correspondence)?;
+                    let matched = ObjectMatch::new(&views[g.view], g.label, j, keypoints, &params.correspondence)?;
+                    let goal = assemble_goal(&[&matched], total)?;
                     costs[j * m + c] = goal.cost.cost(state.as_chunks::<3>().0)? as f64;
+                    pairs[j * m + c] = Some((matched, goal));
                 }
             }
         }
         let assignment = assign(&costs, n, m)?;
-        let mut assigned: Vec<GoalView> = views.iter().map(|v| GoalView { objects: Vec::new(), ..v.clone() }).collect();
+        let view_of: Vec<Option<usize>> =
+            assignment.row_to_column.iter().map(|c| c.map(|c| instances[c].view)).collect();
         let mut per_object = Vec::with_capacity(n);
-        let view_of = assignment.row_to_column.iter().map(|c| c.map(|c| instances[c].view)).collect();
+        let mut assigned = Vec::new();
         for (j, c) in assignment.row_to_column.iter().enumerate() {
-            match c {
-                Some(c) => {
-                    let g = &instances[*c];
-                    assigned[g.view].objects.push((g.label, j));
-                    per_object.push(Some(goal_cost(&single(j, g), keypoints, &params.correspondence)?));
+            match c.and_then(|c| pairs[j * m + c].as_ref().map(|pair| (instances[c].view, pair))) {
+                Some((view, (matched, goal))) => {
+                    per_object.push(Some(goal.clone()));
+                    assigned.push((view, j, matched));
                 }
                 None => per_object.push(None),
             }
         }
-        Ok(Self { all: goal_cost(&assigned, keypoints, &params.correspondence)?, per_object, view_of })
+        // `all` lists the views in order, and within one the objects in order.
+        assigned.sort_by_key(|&(view, j, _)| (view, j));
+        let all = assemble_goal(&assigned.iter().map(|(_, _, matched)| *matched).collect::<Vec<_>>(), total)?;
+        Ok(Self { all, per_object, view_of })
     }
 
     /// Per object, its own goal cost's RMS error, pixels (`None`: no goal).
@@ -110,7 +109,7 @@ mod tests {
     use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
     use sim_rapier::Scene;
 
-    use super::super::goal::{reference_camera, render_goals};
+    use super::super::goal::{goal_cost, reference_camera, render_goals};
     use super::super::task::Task;
     use super::*;
 
@@ -163,6 +162,17 @@ mod tests {
         };
         let forward = chosen(&keypoints, &instances);
         assert!(forward.iter().all(Option::is_some), "{forward:?}");
+        // The whole goal is Eq. 8 over the views with every object at its
+        // chosen label, as `goal_cost` builds it afresh from those views.
+        let plan = GoalPlan::solve(&views, &instances, &keypoints, &perception, &params).unwrap();
+        let mut assigned: Vec<GoalView> = views.iter().map(|v| GoalView { objects: Vec::new(), ..v.clone() }).collect();
+        for (j, label) in forward.iter().enumerate() {
+            let inst = instances.iter().find(|i| Some(i.label) == *label).unwrap();
+            assigned[inst.view].objects.push((inst.label, j));
+        }
+        let afresh = goal_cost(&assigned, &keypoints, &params.correspondence).unwrap();
+        assert_eq!(plan.all.cost, afresh.cost);
+        assert_eq!(plan.all.targets_xy, afresh.targets_xy);
         let mut labels: Vec<u16> = forward.iter().flatten().copied().collect();
         labels.sort_unstable();
         assert_eq!(labels, vec![1, 2, 3], "every goal slot taken once");
