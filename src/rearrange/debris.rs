@@ -26,8 +26,6 @@
 //! The reported error is the pieces' mean distance outside the disc, metres
 //! (0 inside).
 
-use std::time::Instant;
-
 use d3fields_core::goal_region::GoalRegion;
 use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
 use d3fields_core::record::Recorder;
@@ -36,12 +34,13 @@ use sim_rapier::{Push, PushParams, PushReport, Scene, SimError};
 
 use super::avoidance::Avoidance;
 use super::error::{RearrangeError, Result};
-use super::goal::{GoalView, goal_region, goal_views_or_rendered, reference_camera, region_on_table};
+use super::goal::{GoalView, goal_region, region_on_table};
 use super::log::{log_frame, log_goal_points};
 use super::model::debris_network;
 use super::params::RearrangeParams;
 use super::planner::{PlannedPush, PlannerParams, debris_proposals, plan_push};
 use super::report::{EpisodeReport, StopReason};
+use super::start::EpisodeStart;
 use super::step::{AfterPush, LoopOutcome, TaskLoop, observe, run_pushes};
 use super::task::TaskSpec;
 use super::truth::DebrisTruth;
@@ -54,16 +53,14 @@ pub(super) fn run_debris_episode(
     goal_views: Option<Vec<GoalView>>,
     mut recorder: Option<&mut Recorder>,
 ) -> Result<EpisodeReport> {
-    let started = Instant::now();
-    let net = debris_network(&params.dynamics)?;
     let spec = task.scene_spec();
+    let caller_views = goal_views.is_some();
+    let EpisodeStart { started, mut scene, reference, views, goal_renderings, reference_before } =
+        EpisodeStart::new(task, &spec, params, goal_views)?;
+    let net = debris_network(&params.dynamics)?;
     let pusher_radius_m = spec.pusher_radius_m as f32;
     // A paddle's centre line, across the push (0 for a round rod).
     let pusher_half_width_m = PusherShape::paddle_half_width(pusher_radius_m, spec.pusher_width_m as f32);
-    let mut scene = Scene::new(&spec)?;
-    let reference = reference_camera()?;
-    let caller_views = goal_views.is_some();
-    let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, &params.render)?;
     let view = views
         .first()
         .ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
@@ -93,7 +90,6 @@ pub(super) fn run_debris_episode(
         .collect();
     log_goal_points(&mut recorder, &scene, &ring)?;
 
-    let reference_before = scene.render(&reference, &params.render)?;
     let state = debris_keypoints(&scene, params, 0, &mut recorder)?;
     let initial_cost = region.cost(state.as_chunks::<3>().0)?;
     let initial_error_m = truth.error_m(&scene)?;

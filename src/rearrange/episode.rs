@@ -19,7 +19,6 @@
 //! current pose and at its goal pose, in 3D, ≤ `success_m` (2 cm).
 
 use std::ops::ControlFlow;
-use std::time::Instant;
 
 use d3fields_core::Field;
 use d3fields_core::QueryOutputs;
@@ -32,7 +31,7 @@ use sim_rapier::{Push, PushReport, Scene, SimError};
 
 use super::avoidance::Avoidance;
 use super::error::{RearrangeError, Result};
-use super::goal::{Goal, GoalView, goal_cost, goal_views_or_rendered, reference_camera};
+use super::goal::{Goal, GoalView, goal_cost};
 use super::goal_assignment::{GoalInstance, GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
 use super::model::object_network;
@@ -41,6 +40,7 @@ use super::params::RearrangeParams;
 use super::perception::Perception;
 use super::planner::{PlannedPush, PlannerParams, plan_push, proposals};
 use super::report::{EpisodeReport, StopReason};
+use super::start::EpisodeStart;
 use super::step::{AfterPush, LoopOutcome, TaskLoop, run_pushes};
 use super::task::TaskSpec;
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
@@ -53,10 +53,8 @@ pub(super) fn run_object_episode(
     goal_views: Option<Vec<GoalView>>,
     mut recorder: Option<&mut Recorder>,
 ) -> Result<EpisodeReport> {
-    let started = Instant::now();
-    let mut scene = Scene::new(&task.scene_spec())?;
-    let reference = reference_camera()?;
-    let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, &params.render)?;
+    let EpisodeStart { started, mut scene, reference, views, goal_renderings, reference_before } =
+        EpisodeStart::new(task, &task.scene_spec(), params, goal_views)?;
     let truth = Truth::new(task, &scene)?;
     let instances = goal_instances(task, &views);
 
@@ -92,7 +90,6 @@ pub(super) fn run_object_episode(
 
     let net = object_network(&params.dynamics)?;
     let learned = learned_dynamics(&net, &instance_of, params)?;
-    let reference_before = scene.render(&reference, &params.render)?;
     let initial_cost = goal.cost.cost(state.as_chunks::<3>().0)?;
     let initial_error_m = truth.error_m(&scene)?;
     let mut objects = ObjectLoop {

@@ -30,6 +30,7 @@ mod placement;
 mod planner;
 mod report;
 mod run;
+mod start;
 mod step;
 mod task;
 mod truth;

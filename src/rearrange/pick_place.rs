@@ -31,16 +31,17 @@ use std::time::Instant;
 use d3fields_core::keypoints::{KeypointParams, Keypoints, sample_keypoints};
 use d3fields_core::record::Recorder;
 use d3fields_core::tracking::Tracker;
-use sim_rapier::{GraspOutcome, PickPlace, Scene, SimError};
+use sim_rapier::{GraspOutcome, PickPlace, SimError};
 
 use super::error::Result;
-use super::goal::{Goal, GoalView, goal_views_or_rendered, reference_camera};
+use super::goal::{Goal, GoalView};
 use super::goal_assignment::{GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
 use super::params::RearrangeParams;
 use super::perception::{Observation, Perception};
 use super::placement::{SupportMap, grasp_from_keypoints, plan_placement};
 use super::report::{EpisodeReport, PushRecord, StopReason};
+use super::start::EpisodeStart;
 use super::task::{MUG_PAD_RADIUS_M, PICK_PLACE_WORKSPACE_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
 
@@ -52,11 +53,9 @@ pub(super) fn run_pick_place_episode(
     goal_views: Option<Vec<GoalView>>,
     mut recorder: Option<&mut Recorder>,
 ) -> Result<EpisodeReport> {
-    let started = Instant::now();
     let pp = &params.pick_place;
-    let mut scene = Scene::new(&task.scene_spec())?;
-    let reference = reference_camera()?;
-    let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, &params.render)?;
+    let EpisodeStart { started, mut scene, reference, views, goal_renderings, reference_before } =
+        EpisodeStart::new(task, &task.scene_spec(), params, goal_views)?;
     let instances = goal_instances(task, &views);
     let truth = Truth::new(task, &scene)?;
 
@@ -79,7 +78,6 @@ pub(super) fn run_pick_place_episode(
     log_goal_points(&mut recorder, &scene, &goal_points(&plan.all, &state))?;
     log_frame(&mut recorder, &scene, &obs.views, state.as_chunks::<3>().0)?;
 
-    let reference_before = scene.render(&reference, &params.render)?;
     let initial_cost = plan.all.cost.cost(state.as_chunks::<3>().0)?;
     let initial_error_m = truth.error_m(&scene)?;
     let mut records = Vec::new();
