@@ -12,6 +12,7 @@ use sim_rapier::{PickPlaceParams, PushParams, RenderParams, SegmenterIds};
 
 use super::error::{RearrangeError, Result};
 use super::planner::PlannerParams;
+use super::task::PICK_PLACE_WORKSPACE_M;
 
 /// Which dynamics the planner rolls pushes out with.
 #[derive(Debug, Clone, Default)]
@@ -231,7 +232,9 @@ pub struct PickPlaceTaskParams {
     /// Success for mugs: upright within this angle, radians.
     pub upright_within_rad: f64,
     /// The box `[[x0, x1], [y0, y1]]` the place TCP must stay in (where the
-    /// gripper reaches pointing down at carrying height), world, metres.
+    /// gripper reaches pointing down at carrying height), world, metres; by
+    /// default the box the tasks draw object centres in,
+    /// [`PICK_PLACE_WORKSPACE_M`](super::PICK_PLACE_WORKSPACE_M).
     pub reach_xy_m: [[f32; 2]; 2],
 }
 
@@ -250,7 +253,7 @@ impl Default for PickPlaceTaskParams {
             sigma: [0.03, 0.03, 0.4],
             max_support_step_m: 0.012,
             upright_within_rad: 15f64.to_radians(),
-            reach_xy_m: [[-0.30, 0.10], [-0.28, 0.28]],
+            reach_xy_m: PICK_PLACE_WORKSPACE_M.map(|axis| axis.map(|v| v as f32)),
         }
     }
 }

@@ -42,7 +42,7 @@ use super::perception::{Observation, Perception};
 use super::placement::{SupportMap, grasp_from_keypoints, plan_placement};
 use super::report::{EpisodeReport, PushRecord, StopReason};
 use super::start::EpisodeStart;
-use super::task::{MUG_PAD_RADIUS_M, PICK_PLACE_WORKSPACE_M, TaskSpec};
+use super::task::{MUG_PAD_RADIUS_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
 
 /// Runs one pick-and-place rearrangement of `task`; called by
@@ -116,10 +116,8 @@ pub(super) fn run_pick_place_episode(
             skipped[j] = true;
             continue;
         }
-        let bounds = [
-            [PICK_PLACE_WORKSPACE_M[0][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[0][1] as f32 + 0.15],
-            [PICK_PLACE_WORKSPACE_M[1][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[1][1] as f32 + 0.15],
-        ];
+        // The support map covers the reach box and the footprints around it.
+        let bounds = pp.reach_xy_m.map(|[lo, hi]| [lo - 0.15, hi + 0.15]);
         let support = SupportMap::from_observation(&obs, j as u16 + 1, n as u16 + 1, bounds);
         let goal_j = plan.per_object[j].as_ref().unwrap_or(&plan.all);
         let seed = params.keypoints.seed ^ ((records.len() as u64 + 1) | (j as u64) << 32);

@@ -261,8 +261,12 @@ fn draw_objects(
     Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no non-overlapping placement found".into() })
 }
 
-/// Where the pick-and-place tasks put object centres: where the gripper
-/// reaches pointing down at carrying height, metres.
+/// Where the pick-and-place tasks put object centres, and the box the place
+/// TCP is kept in (the default of `PickPlaceTaskParams::reach_xy_m`): where
+/// the gripper reaches pointing down, metres. At `x ≤ 0` IK solves the tool
+/// pointing down at every yaw and height up to `|y| = 0.32` m; the `x = 0.10`
+/// edge is the limit, with 48 of 64 poses solved at `|y| = 0.26` m (and 32 at
+/// 0.28 m).
 pub const PICK_PLACE_WORKSPACE_M: [[f64; 2]; 2] = [[-0.30, 0.10], [-0.26, 0.26]];
 
 /// The part of the table every footprint must stay inside, metres: what the

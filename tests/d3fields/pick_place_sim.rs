@@ -1,11 +1,20 @@
 //! The pick-and-place tasks and the segmenter-id mode, against the
 //! simulator's ground truth.
 
-use d3fields::rearrange::{MUG_PAD_RADIUS_M, RearrangeParams, Skill, Task, TaskSpec, run_episode};
+use d3fields::rearrange::{
+    MUG_PAD_RADIUS_M, PICK_PLACE_WORKSPACE_M, PickPlaceTaskParams, RearrangeParams, Skill, Task, TaskSpec, run_episode,
+};
 use sim_rapier::{Category, Scene, SegmenterIds};
 
 #[test]
 fn pick_and_place_tasks_are_seeded_and_lay_out_clear_starts_and_goals() {
+    // One reach box: the place TCP is kept in the box the starts are drawn in.
+    let reach = PickPlaceTaskParams::default().reach_xy_m;
+    assert_eq!(reach, PICK_PLACE_WORKSPACE_M.map(|axis| axis.map(|v| v as f32)));
+    let inside = |o: &d3fields::rearrange::TaskObject| {
+        (reach[0][0]..=reach[0][1]).contains(&(o.start.x_m as f32))
+            && (reach[1][0]..=reach[1][1]).contains(&(o.start.y_m as f32))
+    };
     for seed in 0..20 {
         let shoes = TaskSpec::new(Task::ShoeRow, seed).unwrap();
         assert_eq!(shoes, TaskSpec::new(Task::ShoeRow, seed).unwrap());
@@ -18,6 +27,7 @@ fn pick_and_place_tasks_are_seeded_and_lay_out_clear_starts_and_goals() {
             assert!((d - 0.125).abs() < 1e-9, "seed {seed}: slots {d} m apart");
         }
         let mugs = TaskSpec::new(Task::MugPads, seed).unwrap();
+        assert!(shoes.objects.iter().chain(&mugs.objects).all(inside), "seed {seed}: a start out of reach");
         assert_eq!(mugs.objects[0].category, Category::Box);
         assert_eq!(mugs.objects[1].start_on, Some(0), "the first mug starts on the box");
         assert_eq!(mugs.pads.len(), mugs.objects.len() - 1);
