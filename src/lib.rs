@@ -7,5 +7,8 @@ pub use d3fields_core as core;
 pub use d3fields_mppi as mppi;
 pub use sim_rapier as sim;
 
+pub use error::{Error, Result};
+
+pub mod error;
 pub mod push_data;
 pub mod rearrange;

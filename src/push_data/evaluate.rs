@@ -6,10 +6,10 @@ use rayon::prelude::*;
 use sim_rapier::Category;
 
 use super::baseline::{rigid_touch, rigid_touch_each};
-use super::error::{PushDataError, Result};
 use super::filter::PlanarFilter;
 use super::generate::{PUSHER_Z_M, PushSample, SUBSTEP_M, generate_push};
 use super::pusher::PusherKind;
+use crate::error::{Error, Result};
 
 /// Length of the held-out evaluation pushes (m).
 pub const HELD_OUT_PUSH_M: f64 = 0.10;
@@ -72,7 +72,7 @@ fn check_sample(sample: &PushSample) -> Result<()> {
     let seq = &sample.sequence;
     let f = seq.num_frames();
     if f == 0 || seq.pusher.len() != 3 * f || seq.keypoints.len() != 3 * f * seq.num_points() {
-        return Err(PushDataError::InvalidArgument {
+        return Err(Error::InvalidArgument {
             argument: "tests",
             reason: format!("sequence of seed {} is not F × N × 3 keypoints with F ≥ 1", seq.seed),
         });
@@ -263,7 +263,7 @@ impl CategoryErrors {
 /// only to within `shift_m`. The pushes are [`HELD_OUT_PUSH_M`] long.
 pub fn sensitivity_m(tests: &[PushSample], category: Category, shift_m: f64) -> Result<f64> {
     if !shift_m.is_finite() {
-        return Err(PushDataError::InvalidArgument { argument: "shift_m", reason: format!("{shift_m} is not finite") });
+        return Err(Error::InvalidArgument { argument: "shift_m", reason: format!("{shift_m} is not finite") });
     }
     for t in tests.iter().filter(|t| t.category == category) {
         check_sample(t)?;

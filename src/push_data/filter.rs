@@ -2,7 +2,7 @@
 
 use d3fields_mppi::{PushSequences, Sequence};
 
-use super::error::{PushDataError, Result};
+use crate::error::{Error, Result};
 
 /// Which sequences count as planar pushes, the kind the dynamics model is
 /// trained on: no keypoint may move more than [`max_step_m`](Self::max_step_m),
@@ -65,7 +65,7 @@ impl PlanarFilter {
     pub fn keep_planar(&self, data: &PushSequences, limit: usize) -> Result<PushSequences> {
         for (argument, value) in [("max_step_m", self.max_step_m), ("max_step_dz_m", self.max_step_dz_m)] {
             if value.is_nan() || value < 0.0 {
-                return Err(PushDataError::InvalidArgument { argument, reason: format!("{value} is not >= 0") });
+                return Err(Error::InvalidArgument { argument, reason: format!("{value} is not >= 0") });
             }
         }
         Ok(PushSequences::new(data.sequences().iter().filter(|q| self.is_planar(q)).take(limit).cloned().collect())?)

@@ -9,9 +9,9 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 use sim_rapier::{Category, ObjectSpec, Push, PushParams, Scene, SceneSpec, SimError};
 
-use super::error::{PushDataError, Result};
 use super::pusher::{PusherKind, front_reach_m};
 use super::seeded::SplitMix;
+use crate::error::{Error, Result};
 use crate::rearrange::DebrisParams;
 
 /// The object categories of the objects' data set, cycled by scene index.
@@ -138,12 +138,12 @@ impl GenerateParams {
     /// assert_eq!(shards.iter().map(|s| (s.seed_base, s.count)).collect::<Vec<_>>(), [(1000, 4), (1004, 4), (1008, 2)]);
     /// assert_eq!(shards[1].categories[0], Category::Box);
     /// assert_eq!(shards[2].categories[0], Category::Box);
-    /// # Ok::<(), d3fields::push_data::PushDataError>(())
+    /// # Ok::<(), d3fields::push_data::Error>(())
     /// ```
     pub fn shards(&self, scenes_per_shard: usize) -> Result<Vec<GenerateParams>> {
         self.validate()?;
         if scenes_per_shard == 0 {
-            return Err(PushDataError::InvalidArgument { argument: "shard_size", reason: "must be at least 1".into() });
+            return Err(Error::InvalidArgument { argument: "shard_size", reason: "must be at least 1".into() });
         }
         let len = self.categories.len();
         Ok((0..self.count)
@@ -159,17 +159,17 @@ impl GenerateParams {
 
     fn validate(&self) -> Result<()> {
         if self.categories.is_empty() {
-            return Err(PushDataError::InvalidArgument { argument: "categories", reason: "is empty".into() });
+            return Err(Error::InvalidArgument { argument: "categories", reason: "is empty".into() });
         }
         check_push_length(self.push_length_m)?;
         if self.count > MAX_SCENES {
-            return Err(PushDataError::InvalidArgument {
+            return Err(Error::InvalidArgument {
                 argument: "count",
                 reason: format!("{} scenes is more than the limit {MAX_SCENES} (MAX_SCENES)", self.count),
             });
         }
         if self.seed_base.checked_add(self.count as u64).is_none() {
-            return Err(PushDataError::InvalidArgument {
+            return Err(Error::InvalidArgument {
                 argument: "count",
                 reason: format!("seed {} + {} overflows u64", self.seed_base, self.count),
             });
@@ -187,7 +187,7 @@ fn check_push_length(push_length_m: f64) -> Result<()> {
     if push_length_m.is_finite() && push_length_m > 0.0 {
         Ok(())
     } else {
-        Err(PushDataError::InvalidArgument { argument: "push_length_m", reason: format!("{push_length_m} is not > 0") })
+        Err(Error::InvalidArgument { argument: "push_length_m", reason: format!("{push_length_m} is not > 0") })
     }
 }
 
@@ -238,10 +238,12 @@ pub fn generate_push(seed: u64, category: Category, push_length_m: f64, fixed: O
     spec.pusher_radius_m = pusher.radius_m();
     spec.pusher_width_m = pusher.width_m();
     let base = Scene::new(&spec)?;
-    let geometry =
-        base.objects().first().and_then(|o| o.bodies.first()).map(|b| b.geometry.clone()).ok_or_else(|| {
-            PushDataError::InvalidArgument { argument: "category", reason: "the scene has no object".into() }
-        })?;
+    let geometry = base
+        .objects()
+        .first()
+        .and_then(|o| o.bodies.first())
+        .map(|b| b.geometry.clone())
+        .ok_or_else(|| Error::InvalidArgument { argument: "category", reason: "the scene has no object".into() })?;
     let keypoints_in_object = geometry.surface_points(KEYPOINTS, seed);
     // Debris: the keypoints are the centres of 100 seeded pieces (every
     // `count / 100`-th), the push aims at all pieces.

@@ -25,7 +25,6 @@
 //!    spread under a sideways shift of the push.
 
 mod baseline;
-mod error;
 mod evaluate;
 mod filter;
 mod generate;
@@ -33,8 +32,8 @@ mod pusher;
 mod seeded;
 mod store;
 
+pub use crate::error::{Error as PushDataError, Result};
 pub use baseline::{rigid_touch, rigid_touch_each};
-pub use error::{PushDataError, Result};
 pub use evaluate::{
     CategoryErrors, CategorySummary, DebrisSummary, HELD_OUT_PUSH_M, MOVED_M, centroid_xy, evaluate_category,
     keypoint_errors_m, keypoint_errors_where_moved_m, median, planar_turn_deg, predict_final, rollout_push,

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use d3fields_mppi::PushSequences;
 
-use super::error::{PushDataError, Result};
 use super::generate::{GenerateParams, PushSample, generate_pushes};
+use crate::error::{Error, Result};
 
 /// The data set's file name inside a data folder.
 pub const DATA_SET_FILE: &str = "dataset.safetensors";
@@ -48,7 +48,7 @@ pub fn write_data_set(samples: Vec<PushSample>, data_dir: &Path) -> Result<PushS
     let data = PushSequences::new(samples.into_iter().map(|x| x.sequence).collect())?;
     data.save(&data_set_path(data_dir))?;
     let path = data_dir.join(MANIFEST_FILE);
-    std::fs::write(&path, manifest).map_err(|source| PushDataError::Io { path: path.display().to_string(), source })?;
+    std::fs::write(&path, manifest).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
     Ok(data)
 }
 
@@ -71,7 +71,7 @@ pub fn generate_shard(shard: &GenerateParams) -> Result<Vec<u8>> {
 /// order (so, for the shards of [`shard_file_name`], in scene order), as one
 /// data set.
 pub fn load_shards(dir: &Path) -> Result<PushSequences> {
-    let read_error = |source| PushDataError::Read { path: dir.display().to_string(), source };
+    let read_error = |source| Error::Read { path: dir.display().to_string(), source };
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(read_error)?
         .map(|e| e.map(|e| e.path()))
@@ -82,7 +82,7 @@ pub fn load_shards(dir: &Path) -> Result<PushSequences> {
     });
     paths.sort();
     if paths.is_empty() {
-        return Err(PushDataError::InvalidArgument {
+        return Err(Error::InvalidArgument {
             argument: "data",
             reason: format!("{} holds no shard-*.safetensors file", dir.display()),
         });

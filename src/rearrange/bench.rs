@@ -8,11 +8,11 @@
 
 use std::fmt::Write as _;
 
-use super::error::{RearrangeError, Result};
 use super::params::{DynamicsChoice, RearrangeParams};
 use super::report::{EpisodeReport, StopReason};
 use super::run::run_episode;
 use super::task::{Skill, Task, TaskSpec};
+use crate::error::{Error, Result};
 use sim_rapier::SegmenterIds;
 
 /// Seeds per task and dynamics when none are given.
@@ -53,10 +53,9 @@ pub fn bench_ids_name(ids: &str) -> Result<&'static str> {
     match ids {
         "sim" => Ok("sim"),
         "segmenter" => Ok("segmenter"),
-        other => Err(RearrangeError::InvalidArgument {
-            argument: "ids",
-            reason: format!("expected sim or segmenter, got `{other}`"),
-        }),
+        other => {
+            Err(Error::InvalidArgument { argument: "ids", reason: format!("expected sim or segmenter, got `{other}`") })
+        }
     }
 }
 
@@ -136,12 +135,12 @@ pub fn bench_units_with_ids(
 ) -> Result<(Vec<BenchUnit>, Vec<String>)> {
     let ids = ids.iter().map(|i| bench_ids_name(i)).collect::<Result<Vec<_>>>()?;
     if seeds > MAX_BENCH_SEEDS {
-        return Err(RearrangeError::InvalidArgument {
+        return Err(Error::InvalidArgument {
             argument: "seeds",
             reason: format!("{seeds} seeds is more than the limit {MAX_BENCH_SEEDS} (MAX_BENCH_SEEDS)"),
         });
     }
-    let end = first_seed.checked_add(seeds).ok_or_else(|| RearrangeError::InvalidArgument {
+    let end = first_seed.checked_add(seeds).ok_or_else(|| Error::InvalidArgument {
         argument: "seeds",
         reason: format!("first seed {first_seed} + {seeds} overflows u64"),
     })?;

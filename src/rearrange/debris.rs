@@ -33,7 +33,6 @@ use d3fields_mppi::{PropNet, PushDynamics, PusherShape, RigidProjection, Rollout
 use sim_rapier::{Push, PushParams, PushReport, Scene, SimError};
 
 use super::avoidance::Avoidance;
-use super::error::{RearrangeError, Result};
 use super::goal::{GoalView, goal_region, region_on_table};
 use super::log::{log_frame, log_goal_points};
 use super::model::debris_network;
@@ -44,6 +43,7 @@ use super::start::EpisodeStart;
 use super::step::{AfterPush, LoopOutcome, TaskLoop, observe, run_pushes};
 use super::task::TaskSpec;
 use super::truth::DebrisTruth;
+use crate::error::{Error, Result};
 
 /// Runs the debris task (see the module documentation); called by
 /// [`super::run_episode`].
@@ -61,11 +61,10 @@ pub(super) fn run_debris_episode(
     let pusher_radius_m = spec.pusher_radius_m as f32;
     // A paddle's centre line, across the push (0 for a round rod).
     let pusher_half_width_m = PusherShape::paddle_half_width(pusher_radius_m, spec.pusher_width_m as f32);
-    let view = views
-        .first()
-        .ok_or_else(|| RearrangeError::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
+    let view =
+        views.first().ok_or_else(|| Error::InvalidArgument { argument: "views", reason: "no goal view".into() })?;
     let region: GoalRegion = goal_region(view)?.with_margin_px(params.debris.margin_px)?;
-    let (centre_xy, radius_m) = region_on_table(&region, 0.0).ok_or_else(|| RearrangeError::InvalidArgument {
+    let (centre_xy, radius_m) = region_on_table(&region, 0.0).ok_or_else(|| Error::InvalidArgument {
         argument: "views",
         reason: "the goal region's rays miss the table".into(),
     })?;
@@ -75,7 +74,7 @@ pub(super) fn run_debris_episode(
     let o = task
         .objects
         .first()
-        .ok_or_else(|| RearrangeError::InvalidArgument { argument: "task", reason: "no debris object".into() })?;
+        .ok_or_else(|| Error::InvalidArgument { argument: "task", reason: "no debris object".into() })?;
     // A region the caller drew is judged as the disc of its area at its centroid.
     let truth = if caller_views {
         DebrisTruth { centre_xy, radius_m }

@@ -30,7 +30,6 @@ use nalgebra::Point3;
 use sim_rapier::{Push, PushReport, Scene, SimError};
 
 use super::avoidance::Avoidance;
-use super::error::{RearrangeError, Result};
 use super::goal::{Goal, GoalView, goal_cost};
 use super::goal_assignment::{GoalInstance, GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
@@ -44,6 +43,7 @@ use super::start::EpisodeStart;
 use super::step::{AfterPush, LoopOutcome, TaskLoop, run_pushes};
 use super::task::TaskSpec;
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
+use crate::error::{Error, Result};
 
 /// Runs one rearrangement of the object task `task` (see the module
 /// documentation); called by [`super::run_episode`].
@@ -212,7 +212,7 @@ impl TaskLoop for ObjectLoop<'_> {
         let tracker = &mut self.tracker;
         let perception = &self.perception;
         let mut next_mark = params.track_every_m;
-        let mut failure: Option<RearrangeError> = None;
+        let mut failure: Option<Error> = None;
         let pushed = scene.execute_push_observed(push, &params.push, |scene, step| {
             if step.push_progress_m.is_some_and(|s| s >= next_mark) {
                 next_mark += params.track_every_m;

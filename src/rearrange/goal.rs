@@ -20,8 +20,8 @@ use d3fields_core::{Camera, DescriptorMap};
 use nalgebra::Point3;
 use sim_rapier::{CameraRig, RenderParams, Rendering, Scene, centred_intrinsics};
 
-use super::error::{RearrangeError, Result};
 use super::task::{Task, TaskSpec};
+use crate::error::{Error, Result};
 
 /// How the debris task's goal region is drawn into the goal image: this
 /// colour, blended half and half with the table.
@@ -115,17 +115,17 @@ pub(super) fn goal_views_or_rendered(
 /// The goal region of a debris goal view: the pixels its labels give its
 /// first `(label, object)` pair. The image's size must be the camera's.
 pub fn goal_region(view: &GoalView) -> Result<GoalRegion> {
-    let &(label, _) = view.objects.first().ok_or_else(|| RearrangeError::InvalidArgument {
-        argument: "views",
-        reason: "the goal view names no object".into(),
-    })?;
-    let labels = view.image.labels().ok_or_else(|| RearrangeError::InvalidArgument {
+    let &(label, _) = view
+        .objects
+        .first()
+        .ok_or_else(|| Error::InvalidArgument { argument: "views", reason: "the goal view names no object".into() })?;
+    let labels = view.image.labels().ok_or_else(|| Error::InvalidArgument {
         argument: "views",
         reason: "a debris goal image needs labels: the goal region's pixels carry its label".into(),
     })?;
     let k = view.camera.intrinsics();
     if view.image.size_px() != (k.width, k.height) {
-        return Err(RearrangeError::InvalidArgument {
+        return Err(Error::InvalidArgument {
             argument: "views",
             reason: format!("goal image {:?} px, but its camera is {} × {}", view.image.size_px(), k.width, k.height),
         });
@@ -192,7 +192,7 @@ impl ObjectMatch {
         keypoints: &[Keypoints],
         params: &CorrespondenceParams,
     ) -> Result<Self> {
-        let kp = keypoints.get(object).ok_or_else(|| RearrangeError::InvalidArgument {
+        let kp = keypoints.get(object).ok_or_else(|| Error::InvalidArgument {
             argument: "views",
             reason: format!("goal view names object {object}, but there are {} keypoint sets", keypoints.len()),
         })?;
@@ -228,10 +228,7 @@ impl ObjectMatch {
 /// match's goal positions replace an earlier one's.
 pub(super) fn assemble_goal(matches: &[&ObjectMatch], total: usize) -> Result<Goal> {
     if matches.is_empty() {
-        return Err(RearrangeError::InvalidArgument {
-            argument: "views",
-            reason: "no goal view constrains any object".into(),
-        });
+        return Err(Error::InvalidArgument { argument: "views", reason: "no goal view constrains any object".into() });
     }
     let constrained = matches.len();
     let mut targets_xy = vec![None; total];

@@ -9,11 +9,11 @@
 use d3fields_core::assignment::assign;
 use d3fields_core::keypoints::Keypoints;
 
-use super::error::Result;
 use super::goal::{Goal, GoalView, ObjectMatch, assemble_goal};
 use super::params::RearrangeParams;
 use super::perception::Perception;
 use super::task::TaskSpec;
+use crate::error::Result;
 
 /// One goal instance a goal view shows: view, label, class.
 #[derive(Debug, Clone, Copy)]

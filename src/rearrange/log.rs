@@ -6,8 +6,8 @@ use d3fields_core::View;
 use d3fields_core::record::{PushMark, Recorder};
 use sim_rapier::Scene;
 
-use super::error::Result;
 use super::planner::PlannedPush;
+use crate::error::Result;
 
 /// Colour of the goal points (pink).
 const GOAL_RGB: [u8; 3] = [255, 60, 200];

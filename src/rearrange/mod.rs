@@ -16,7 +16,6 @@ mod avoidance;
 mod bench;
 mod debris;
 mod episode;
-mod error;
 mod goal;
 mod goal_assignment;
 mod hull;
@@ -35,13 +34,13 @@ mod step;
 mod task;
 mod truth;
 
+pub use crate::error::{Error as RearrangeError, Result};
 pub use avoidance::{Avoidance, UNREACHABLE_RADIUS_M};
 pub use bench::{
     BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_IDS, BENCH_SEEDS, BENCH_TABLE_HEADER, BENCH_TIMING_KEYS, BenchSettings,
     BenchUnit, EpisodeSummary, RIGID_DYNAMICS, bench_ids_name, bench_json, bench_row, bench_skip_reason, bench_table,
     bench_units, bench_units_with_ids, run_bench_unit,
 };
-pub use error::{RearrangeError, Result};
 pub use goal::{
     Goal, GoalView, RenderedGoal, goal_cost, goal_region, ray_at_height, reference_camera, region_on_table,
     render_goals,

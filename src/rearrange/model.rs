@@ -3,8 +3,8 @@
 
 use d3fields_mppi::{PropNet, checkpoint};
 
-use super::error::{RearrangeError, Result};
 use super::params::DynamicsChoice;
+use crate::error::{Error, Result};
 
 /// The trained push dynamics shipped with the crate
 /// (`crates/d3fields-mppi/assets/push_dynamics.safetensors`, made by
@@ -42,7 +42,7 @@ pub(super) fn debris_network(dynamics: &DynamicsChoice) -> Result<PropNet> {
     match dynamics {
         DynamicsChoice::Learned => shipped_debris_model(),
         DynamicsChoice::Network(net) => Ok((**net).clone()),
-        DynamicsChoice::Simulator => Err(RearrangeError::InvalidArgument {
+        DynamicsChoice::Simulator => Err(Error::InvalidArgument {
             argument: "dynamics",
             reason: "the simulator oracle does not copy debris scenes (one rollout of a 300-piece push takes 1–8 s); use the learned model".into(),
         }),

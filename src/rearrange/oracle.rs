@@ -10,7 +10,7 @@ use d3fields_mppi::{BatchDynamics, PlannerRng};
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::{Push, PushParams, Scene, SceneSpec};
 
-use super::error::Result;
+use crate::error::Result;
 
 /// Pushes rolled out in copies of the simulator.
 #[derive(Debug, Clone)]

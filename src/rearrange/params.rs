@@ -10,9 +10,9 @@ use d3fields_core::tracking::TrackerParams;
 use d3fields_mppi::{PropNet, RigidProjection};
 use sim_rapier::{PickPlaceParams, PushParams, RenderParams, SegmenterIds};
 
-use super::error::{RearrangeError, Result};
 use super::planner::PlannerParams;
 use super::task::PICK_PLACE_WORKSPACE_M;
+use crate::error::{Error, Result};
 
 /// Which dynamics the planner rolls pushes out with.
 #[derive(Debug, Clone, Default)]
@@ -37,13 +37,13 @@ impl DynamicsChoice {
 }
 
 impl std::str::FromStr for DynamicsChoice {
-    type Err = RearrangeError;
+    type Err = Error;
     /// `gnn` (the shipped model) or `sim` (the oracle).
     fn from_str(s: &str) -> Result<Self> {
         match s {
             "gnn" => Ok(DynamicsChoice::Learned),
             "sim" => Ok(DynamicsChoice::Simulator),
-            other => Err(RearrangeError::InvalidArgument {
+            other => Err(Error::InvalidArgument {
                 argument: "dynamics",
                 reason: format!("expected \"gnn\" or \"sim\", got {other:?}"),
             }),

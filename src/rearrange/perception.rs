@@ -28,9 +28,9 @@ use d3fields_core::{Field, View};
 use nalgebra::Point3;
 use sim_rapier::{Rendering, Scene, SegmenterIds};
 
-use super::error::{RearrangeError, Result};
 use super::params::RearrangeParams;
 use super::task::TaskSpec;
+use crate::error::{Error, Result};
 
 /// A keypoint votes only where its depth is within this of the reading, metres.
 const VISIBLE_WITHIN_M: f64 = 0.015;
@@ -209,7 +209,7 @@ fn associate_views(
     let local: Vec<_> = renderings.iter().enumerate().map(|(v, r)| scene.segment(r, v, ids)).collect();
     let cameras = scene.camera_rig().cameras();
     if cameras.len() != renderings.len() {
-        return Err(RearrangeError::InvalidArgument {
+        return Err(Error::InvalidArgument {
             argument: "renderings",
             reason: format!("{} renderings for {} cameras", renderings.len(), cameras.len()),
         });

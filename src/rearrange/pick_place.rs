@@ -33,7 +33,6 @@ use d3fields_core::record::Recorder;
 use d3fields_core::tracking::Tracker;
 use sim_rapier::{GraspOutcome, PickPlace, SimError};
 
-use super::error::Result;
 use super::goal::{Goal, GoalView};
 use super::goal_assignment::{GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
@@ -44,6 +43,7 @@ use super::report::{EpisodeReport, PushRecord, StopReason};
 use super::start::EpisodeStart;
 use super::task::{MUG_PAD_RADIUS_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
+use crate::error::Result;
 
 /// Runs one pick-and-place rearrangement of `task`; called by
 /// [`super::run_episode`].

@@ -33,10 +33,10 @@ use d3fields_core::goal_cost::GoalCost;
 use d3fields_mppi::{Bounds, Covariance, FnDynamics, Mppi, MppiParams};
 use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 
-use super::error::Result;
 use super::goal::Goal;
 use super::params::PickPlaceTaskParams;
 use super::perception::Observation;
+use crate::error::Result;
 
 /// Keypoints within this of the top height choose where the TCP closes, metres.
 const TOP_BAND_M: f32 = 0.03;

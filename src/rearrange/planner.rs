@@ -31,8 +31,8 @@ use d3fields_mppi::{BatchCost, BatchDynamics, Bounds, Covariance, Mppi, MppiPara
 use rand::SeedableRng;
 
 use super::avoidance::Avoidance;
-use super::error::{RearrangeError, Result};
 use super::hull::{convex_hull, signed_distance};
+use crate::error::{Error, Result};
 
 /// Half width of the band a pusher of radius 1 cm sweeps, with 1 cm for the
 /// keypoints' spacing, metres.
@@ -177,7 +177,7 @@ impl<'a> PushCost<'a> {
             || goal.n_keypoints().is_some_and(|n| n != rows.len())
             || instance_of.len() != rows.len()
         {
-            return Err(RearrangeError::InvalidArgument {
+            return Err(Error::InvalidArgument {
                 argument: "keypoints",
                 reason: format!(
                     "{} values and {} instance ids for a goal over {:?} keypoints × 3",
@@ -518,7 +518,7 @@ pub fn plan_push<D: BatchDynamics>(
 ) -> Result<PlannedPush> {
     let started = Instant::now();
     if dynamics.state_dim() != keypoints.len() || dynamics.action_dim() != 4 {
-        return Err(RearrangeError::InvalidArgument {
+        return Err(Error::InvalidArgument {
             argument: "dynamics",
             reason: format!(
                 "state/action dims {}/{} for {} keypoint values and 4-value pushes",
@@ -529,17 +529,14 @@ pub fn plan_push<D: BatchDynamics>(
         });
     }
     if instance_of.len() * 3 != keypoints.len() {
-        return Err(RearrangeError::InvalidArgument {
-            argument: "instance_of",
-            reason: "need one entry per keypoint".into(),
-        });
+        return Err(Error::InvalidArgument { argument: "instance_of", reason: "need one entry per keypoint".into() });
     }
     let cost = PushCost::new(goal, keypoints, instance_of, avoid, params)?;
     let (rows, _) = keypoints.as_chunks::<3>();
     let current_cost = goal.cost(rows)?;
     let mut considered = proposals;
     if considered.is_empty() {
-        return Err(RearrangeError::InvalidArgument {
+        return Err(Error::InvalidArgument {
             argument: "proposals",
             reason: "no push to start from (no object has goal points to push toward?)".into(),
         });
@@ -563,10 +560,10 @@ pub fn plan_push<D: BatchDynamics>(
         };
         let mut mppi = Mppi::new(Borrowed(dynamics), cost.clone(), mppi_params)?;
         mppi.set_nominal(&considered[best])?;
-        let u: [f32; 4] = mppi.command(keypoints)?.try_into().map_err(|_| RearrangeError::InvalidArgument {
-            argument: "dynamics",
-            reason: "action is not 4 values".into(),
-        })?;
+        let u: [f32; 4] = mppi
+            .command(keypoints)?
+            .try_into()
+            .map_err(|_| Error::InvalidArgument { argument: "dynamics", reason: "action is not 4 values".into() })?;
         considered.extend(mppi.sampled_actions().as_chunks::<4>().0.iter().copied());
         let c = evaluate(dynamics, &cost, keypoints, &[u], 1)[0];
         if c < chosen.1 {

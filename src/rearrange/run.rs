@@ -6,12 +6,12 @@ use d3fields_core::record::Recorder;
 
 use super::debris::run_debris_episode;
 use super::episode::run_object_episode;
-use super::error::{RearrangeError, Result};
 use super::goal::GoalView;
 use super::params::RearrangeParams;
 use super::pick_place::run_pick_place_episode;
 use super::report::EpisodeReport;
 use super::task::{Skill, Task, TaskSpec};
+use crate::error::{Error, Result};
 
 /// Runs one rearrangement of `task`. `goal_views` replaces the rendered goal
 /// images (e.g. descriptor maps from a foundation model); `recorder` receives
@@ -24,12 +24,12 @@ pub fn run_episode(
     recorder: Option<&mut Recorder>,
 ) -> Result<EpisodeReport> {
     if params.push_budget == 0 {
-        return Err(RearrangeError::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
+        return Err(Error::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
     }
     // 0 would skip MPPI without a word (the best proposal only).
     for (argument, n) in [("samples", params.planner.samples), ("iterations", params.planner.iterations)] {
         if n == 0 {
-            return Err(RearrangeError::InvalidArgument { argument, reason: "must be at least 1".into() });
+            return Err(Error::InvalidArgument { argument, reason: "must be at least 1".into() });
         }
     }
     if task.task == Task::Debris {

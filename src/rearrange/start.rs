@@ -8,10 +8,10 @@ use std::time::Instant;
 use d3fields_core::Camera;
 use sim_rapier::{Rendering, Scene, SceneSpec};
 
-use super::error::Result;
 use super::goal::{GoalView, goal_views_or_rendered, reference_camera};
 use super::params::RearrangeParams;
 use super::task::TaskSpec;
+use crate::error::Result;
 
 /// The start of one episode.
 pub(super) struct EpisodeStart {

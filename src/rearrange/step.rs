@@ -17,11 +17,11 @@ use d3fields_core::{Field, View};
 use sim_rapier::{Push, PushReport, Scene, SimError};
 
 use super::avoidance::Avoidance;
-use super::error::Result;
 use super::log::log_plan;
 use super::params::RearrangeParams;
 use super::planner::{PlannedPush, PlannerParams};
 use super::report::{PushRecord, StopReason};
+use crate::error::Result;
 
 /// What a task's loop supplies to the shared steps ([`run_pushes`]): its
 /// keypoints, cost, planner, arm skill and ground truth.

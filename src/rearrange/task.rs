@@ -16,7 +16,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sim_rapier::{Category, GripperGeometry, ObjectSpec, PadSpec, SceneSpec};
 
-use super::error::{RearrangeError, Result};
+use crate::error::{Error, Result};
 
 /// The tasks of the benchmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -89,9 +89,9 @@ impl fmt::Display for Task {
 }
 
 impl FromStr for Task {
-    type Err = RearrangeError;
+    type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        Task::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| RearrangeError::InvalidArgument {
+        Task::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| Error::InvalidArgument {
             argument: "task",
             reason: format!(
                 "unknown task `{s}`; expected one of {}",
@@ -258,7 +258,7 @@ fn draw_objects(
             return Ok(objects);
         }
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no non-overlapping placement found".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no non-overlapping placement found".into() })
 }
 
 /// Where the pick-and-place tasks put object centres, and the box the place
@@ -370,7 +370,7 @@ fn draw_shoe_row(rng: &mut ChaCha8Rng) -> Result<Vec<TaskObject>> {
             return Ok(objects);
         }
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no shoe row fits the workspace".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no shoe row fits the workspace".into() })
 }
 
 /// The mug pads' radius, metres.
@@ -427,7 +427,7 @@ fn draw_mug_pads(rng: &mut ChaCha8Rng, mugs: usize) -> Result<(Vec<TaskObject>, 
         let pads = pads.iter().map(|p| PadSpec::at(p[0], p[1], MUG_PAD_RADIUS_M)).collect();
         return Ok((objects, pads));
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no mug-pad layout fits the workspace".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no mug-pad layout fits the workspace".into() })
 }
 
 /// The desk: a shoe, a box and a mug at clear starts; the shoe's and the
@@ -471,7 +471,7 @@ fn draw_desk(rng: &mut ChaCha8Rng) -> Result<(Vec<TaskObject>, Vec<PadSpec>)> {
             .collect();
         return Ok((objects, vec![pad]));
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no desk layout fits the workspace".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no desk layout fits the workspace".into() })
 }
 
 /// The nominal edge of a debris piece at scale 1, metres (the simulator's
@@ -518,7 +518,7 @@ fn draw_debris(rng: &mut ChaCha8Rng, radius_m: f64) -> Result<Vec<TaskObject>> {
             }]);
         }
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no debris placement found".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no debris placement found".into() })
 }
 
 /// `a` wrapped into `(−π, π]`.
@@ -634,7 +634,7 @@ impl TaskSpec {
     /// [`GoalImageSpec::objects`]). For [`Task::Debris`], the empty table:
     /// the goal region is drawn onto its image ([`super::render_goals`]).
     pub fn goal_scene_spec(&self, image: usize) -> Result<SceneSpec> {
-        let spec = self.goal_images.get(image).ok_or_else(|| RearrangeError::InvalidArgument {
+        let spec = self.goal_images.get(image).ok_or_else(|| Error::InvalidArgument {
             argument: "image",
             reason: format!("{image} ≥ {} goal images", self.goal_images.len()),
         })?;

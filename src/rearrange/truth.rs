@@ -7,8 +7,8 @@ use d3fields_core::assignment::assign;
 use nalgebra::{Isometry3, Point3};
 use sim_rapier::Scene;
 
-use super::error::{RearrangeError, Result};
 use super::task::{PlanarPose, TaskSpec, wrap};
+use crate::error::{Error, Result};
 
 /// Ground truth of the object tasks: each object's canonical surface points,
 /// and its goal pose.
@@ -32,7 +32,7 @@ impl Truth {
         let mut rest_height_m = Vec::new();
         for (i, object) in task.objects.iter().enumerate() {
             let id = (i + 1) as u16;
-            let body = scene.object(id)?.bodies.first().ok_or_else(|| RearrangeError::InvalidArgument {
+            let body = scene.object(id)?.bodies.first().ok_or_else(|| Error::InvalidArgument {
                 argument: "task",
                 reason: format!("object {id} has no body"),
             })?;

@@ -14,10 +14,9 @@
 //!   arguments, unknown instances, unreachable push targets and core errors,
 //!   and `RuntimeError` otherwise (a diverged physics state, a broken URDF,
 //!   an image write), always with the simulator's message.
-//! * A rearrangement [`d3fields::rearrange::RearrangeError`] is mapped by
-//!   its source (core, planner, simulator as above); an invalid argument
-//!   becomes `ValueError`, a failed output write `OSError`; a push-data
-//!   [`d3fields::push_data::PushDataError`] likewise.
+//! * A rearrangement or push-data [`d3fields::Error`] is mapped by its
+//!   source (core, planner, simulator as above); an invalid argument becomes
+//!   `ValueError`, a failed read or write `OSError`.
 //! * A size over a documented cap ([`d3fields_core::limits`]) becomes
 //!   `MemoryError`; an interrupted call (Ctrl-C) `KeyboardInterrupt`.
 //! * Heavy calls run through [`compute`], which releases the GIL and turns a
@@ -59,15 +58,9 @@ impl<T> ToPyResult<T> for sim_rapier::Result<T> {
     }
 }
 
-impl<T> ToPyResult<T> for d3fields::rearrange::Result<T> {
+impl<T> ToPyResult<T> for d3fields::Result<T> {
     fn to_py(self) -> PyResult<T> {
-        self.map_err(rearrange_error)
-    }
-}
-
-impl<T> ToPyResult<T> for d3fields::push_data::Result<T> {
-    fn to_py(self) -> PyResult<T> {
-        self.map_err(push_data_error)
+        self.map_err(root_error)
     }
 }
 
@@ -149,13 +142,12 @@ impl<T> ToPyNamed<T> for d3fields_mppi::Result<T> {
     }
 }
 
-impl<T> ToPyNamed<T> for d3fields::push_data::Result<T> {
+impl<T> ToPyNamed<T> for d3fields::Result<T> {
     fn to_py_named(self, names: &Names) -> PyResult<T> {
-        use d3fields::push_data::PushDataError;
         self.map_err(|e| {
-            push_data_error(match e {
-                PushDataError::InvalidArgument { argument, reason } => {
-                    PushDataError::InvalidArgument { argument: python_name(names, argument), reason }
+            root_error(match e {
+                d3fields::Error::InvalidArgument { argument, reason } => {
+                    d3fields::Error::InvalidArgument { argument: python_name(names, argument), reason }
                 }
                 e => e,
             })
@@ -163,27 +155,17 @@ impl<T> ToPyNamed<T> for d3fields::push_data::Result<T> {
     }
 }
 
-/// A push-data error, mapped by its source; an invalid argument becomes
-/// `ValueError`, a failed read or write `OSError`.
-pub(crate) fn push_data_error(err: d3fields::push_data::PushDataError) -> PyErr {
-    use d3fields::push_data::PushDataError;
+/// A rearrangement or push-data error, mapped by its source (core, planner,
+/// simulator as their own errors); an invalid argument becomes `ValueError`,
+/// a failed read or write `OSError`.
+pub(crate) fn root_error(err: d3fields::Error) -> PyErr {
+    use d3fields::Error;
     match err {
-        PushDataError::Mppi(e) => mppi_error(e),
-        PushDataError::Sim(e) => sim_error(e),
-        e @ PushDataError::InvalidArgument { .. } => PyValueError::new_err(e.to_string()),
-        e @ (PushDataError::Io { .. } | PushDataError::Read { .. }) => PyOSError::new_err(e.to_string()),
-    }
-}
-
-/// A rearrangement error, mapped by its source.
-pub(crate) fn rearrange_error(err: d3fields::rearrange::RearrangeError) -> PyErr {
-    use d3fields::rearrange::RearrangeError;
-    match err {
-        RearrangeError::Core(e) => core_error(e),
-        RearrangeError::Mppi(e) => mppi_error(e),
-        RearrangeError::Sim(e) => sim_error(e),
-        e @ RearrangeError::InvalidArgument { .. } => PyValueError::new_err(e.to_string()),
-        e @ RearrangeError::Io { .. } => PyOSError::new_err(e.to_string()),
+        Error::Core(e) => core_error(e),
+        Error::Mppi(e) => mppi_error(e),
+        Error::Sim(e) => sim_error(e),
+        e @ Error::InvalidArgument { .. } => PyValueError::new_err(e.to_string()),
+        e @ (Error::Io { .. } | Error::Read { .. }) => PyOSError::new_err(e.to_string()),
     }
 }
 
