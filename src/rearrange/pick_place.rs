@@ -31,18 +31,19 @@ use std::time::Instant;
 use d3fields_core::keypoints::{KeypointParams, Keypoints, sample_keypoints};
 use d3fields_core::record::Recorder;
 use d3fields_core::tracking::Tracker;
-use sim_rapier::{GraspOutcome, PickPlace, Scene, SimError};
+use sim_rapier::{GraspOutcome, PickPlace, SimError};
 
-use super::error::Result;
-use super::goal::{Goal, GoalView, goal_views_or_rendered, reference_camera};
+use super::goal::{Goal, GoalView};
 use super::goal_assignment::{GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
 use super::params::RearrangeParams;
 use super::perception::{Observation, Perception};
 use super::placement::{SupportMap, grasp_from_keypoints, plan_placement};
 use super::report::{EpisodeReport, PushRecord, StopReason};
-use super::task::{MUG_PAD_RADIUS_M, PICK_PLACE_WORKSPACE_M, TaskSpec};
+use super::start::EpisodeStart;
+use super::task::{MUG_PAD_RADIUS_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
+use crate::error::Result;
 
 /// Runs one pick-and-place rearrangement of `task`; called by
 /// [`super::run_episode`].
@@ -52,11 +53,9 @@ pub(super) fn run_pick_place_episode(
     goal_views: Option<Vec<GoalView>>,
     mut recorder: Option<&mut Recorder>,
 ) -> Result<EpisodeReport> {
-    let started = Instant::now();
     let pp = &params.pick_place;
-    let mut scene = Scene::new(&task.scene_spec())?;
-    let reference = reference_camera()?;
-    let (views, goal_renderings) = goal_views_or_rendered(task, goal_views, &reference, &params.render)?;
+    let EpisodeStart { started, mut scene, reference, views, goal_renderings, reference_before } =
+        EpisodeStart::new(task, &task.scene_spec(), params, goal_views)?;
     let instances = goal_instances(task, &views);
     let truth = Truth::new(task, &scene)?;
 
@@ -79,7 +78,6 @@ pub(super) fn run_pick_place_episode(
     log_goal_points(&mut recorder, &scene, &goal_points(&plan.all, &state))?;
     log_frame(&mut recorder, &scene, &obs.views, state.as_chunks::<3>().0)?;
 
-    let reference_before = scene.render(&reference, &params.render)?;
     let initial_cost = plan.all.cost.cost(state.as_chunks::<3>().0)?;
     let initial_error_m = truth.error_m(&scene)?;
     let mut records = Vec::new();
@@ -118,10 +116,8 @@ pub(super) fn run_pick_place_episode(
             skipped[j] = true;
             continue;
         }
-        let bounds = [
-            [PICK_PLACE_WORKSPACE_M[0][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[0][1] as f32 + 0.15],
-            [PICK_PLACE_WORKSPACE_M[1][0] as f32 - 0.15, PICK_PLACE_WORKSPACE_M[1][1] as f32 + 0.15],
-        ];
+        // The support map covers the reach box and the footprints around it.
+        let bounds = pp.reach_xy_m.map(|[lo, hi]| [lo - 0.15, hi + 0.15]);
         let support = SupportMap::from_observation(&obs, j as u16 + 1, n as u16 + 1, bounds);
         let goal_j = plan.per_object[j].as_ref().unwrap_or(&plan.all);
         let seed = params.keypoints.seed ^ ((records.len() as u64 + 1) | (j as u64) << 32);
@@ -164,17 +160,11 @@ pub(super) fn run_pick_place_episode(
             continue;
         };
         // Where the plan put the keypoints (a miss leaves them).
-        let mut predicted = state.clone();
-        if matches!(outcome, GraspOutcome::Placed { .. } | GraspOutcome::Dropped { .. }) {
-            let (s, c) = u[2].sin_cos();
-            let dz = (placement.tcp_z_m - grasp.tcp_m[2] - pp.release_clearance_m) as f32;
-            for k in range.clone() {
-                let (dx, dy) = (state[3 * k] - grasp.tcp_m[0] as f32, state[3 * k + 1] - grasp.tcp_m[1] as f32);
-                predicted[3 * k] = c * dx - s * dy + u[0];
-                predicted[3 * k + 1] = s * dx + c * dy + u[1];
-                predicted[3 * k + 2] = state[3 * k + 2] + dz;
-            }
-        }
+        let predicted = if matches!(outcome, GraspOutcome::Placed { .. } | GraspOutcome::Dropped { .. }) {
+            placement.predict(&state, range)
+        } else {
+            state.clone()
+        };
         let mut at = 0;
         for k in keypoints.iter_mut() {
             let len = k.points_in_world.len();

@@ -16,7 +16,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sim_rapier::{Category, GripperGeometry, ObjectSpec, PadSpec, SceneSpec};
 
-use super::error::{RearrangeError, Result};
+use crate::error::{Error, Result};
 
 /// The tasks of the benchmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -89,9 +89,9 @@ impl fmt::Display for Task {
 }
 
 impl FromStr for Task {
-    type Err = RearrangeError;
+    type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        Task::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| RearrangeError::InvalidArgument {
+        Task::ALL.into_iter().find(|t| t.name() == s).ok_or_else(|| Error::InvalidArgument {
             argument: "task",
             reason: format!(
                 "unknown task `{s}`; expected one of {}",
@@ -258,11 +258,15 @@ fn draw_objects(
             return Ok(objects);
         }
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no non-overlapping placement found".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no non-overlapping placement found".into() })
 }
 
-/// Where the pick-and-place tasks put object centres: where the gripper
-/// reaches pointing down at carrying height, metres.
+/// Where the pick-and-place tasks put object centres, and the box the place
+/// TCP is kept in (the default of `PickPlaceTaskParams::reach_xy_m`): where
+/// the gripper reaches pointing down, metres. At `x ≤ 0` IK solves the tool
+/// pointing down at every yaw and height up to `|y| = 0.32` m; the `x = 0.10`
+/// edge is the limit, with 48 of 64 poses solved at `|y| = 0.26` m (and 32 at
+/// 0.28 m).
 pub const PICK_PLACE_WORKSPACE_M: [[f64; 2]; 2] = [[-0.30, 0.10], [-0.26, 0.26]];
 
 /// The part of the table every footprint must stay inside, metres: what the
@@ -366,7 +370,7 @@ fn draw_shoe_row(rng: &mut ChaCha8Rng) -> Result<Vec<TaskObject>> {
             return Ok(objects);
         }
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no shoe row fits the workspace".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no shoe row fits the workspace".into() })
 }
 
 /// The mug pads' radius, metres.
@@ -423,7 +427,7 @@ fn draw_mug_pads(rng: &mut ChaCha8Rng, mugs: usize) -> Result<(Vec<TaskObject>, 
         let pads = pads.iter().map(|p| PadSpec::at(p[0], p[1], MUG_PAD_RADIUS_M)).collect();
         return Ok((objects, pads));
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no mug-pad layout fits the workspace".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no mug-pad layout fits the workspace".into() })
 }
 
 /// The desk: a shoe, a box and a mug at clear starts; the shoe's and the
@@ -467,7 +471,7 @@ fn draw_desk(rng: &mut ChaCha8Rng) -> Result<(Vec<TaskObject>, Vec<PadSpec>)> {
             .collect();
         return Ok((objects, vec![pad]));
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no desk layout fits the workspace".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no desk layout fits the workspace".into() })
 }
 
 /// The nominal edge of a debris piece at scale 1, metres (the simulator's
@@ -514,7 +518,7 @@ fn draw_debris(rng: &mut ChaCha8Rng, radius_m: f64) -> Result<Vec<TaskObject>> {
             }]);
         }
     }
-    Err(RearrangeError::InvalidArgument { argument: "seed", reason: "no debris placement found".into() })
+    Err(Error::InvalidArgument { argument: "seed", reason: "no debris placement found".into() })
 }
 
 /// `a` wrapped into `(−π, π]`.
@@ -630,7 +634,7 @@ impl TaskSpec {
     /// [`GoalImageSpec::objects`]). For [`Task::Debris`], the empty table:
     /// the goal region is drawn onto its image ([`super::render_goals`]).
     pub fn goal_scene_spec(&self, image: usize) -> Result<SceneSpec> {
-        let spec = self.goal_images.get(image).ok_or_else(|| RearrangeError::InvalidArgument {
+        let spec = self.goal_images.get(image).ok_or_else(|| Error::InvalidArgument {
             argument: "image",
             reason: format!("{image} ≥ {} goal images", self.goal_images.len()),
         })?;
