@@ -105,8 +105,8 @@ pub(crate) fn descriptors(
         // The documented buffer cap (`limits::MAX_BUFFER_BYTES`) before any
         // conversion or copy: 480 × 640 × 4096 f32 is 5 GB, which the copy
         // below would otherwise try to allocate (an abort, not an exception).
-        let len = limits::buffer_len("features", "the map features(rgb) returned", &[h, w, c], size_of::<f32>())
-            .to_py()?;
+        let len =
+            limits::buffer_len("features", "the map features(rgb) returned", &[h, w, c], size_of::<f32>()).to_py()?;
         let a = convert::floats(array.as_any(), name, &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")])?;
         let mut data = limits::try_filled("features", len, 0.0f32).to_py()?;
         data.copy_from_slice(a.as_slice()?);
