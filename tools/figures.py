@@ -226,6 +226,7 @@ def part_criterion(args: argparse.Namespace, env: Dict[str, str], work: Path,
         home.mkdir(parents=True)
         t = time.perf_counter()
         crit_args = ["--measurement-time", str(args.measurement_time)] if args.measurement_time else []
+        crit_args += ["--warm-up-time", str(args.warm_up_time)] if args.warm_up_time else []
         r = run(["cargo", "bench", "--bench", bench, "--", *crit_args], log, {**env, "CRITERION_HOME": str(home)})
         seconds = time.perf_counter() - t
         rows = read_criterion(home)
@@ -426,6 +427,7 @@ def parse(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     p.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated, of {', '.join(PARTS)}")
     p.add_argument("--benches", default="", help="comma-separated criterion benches (default: every one)")
     p.add_argument("--measurement-time", type=float, default=0.0, help="criterion seconds per bench (0: its own)")
+    p.add_argument("--warm-up-time", type=float, default=0.0, help="criterion warm-up seconds (0: its own)")
     p.add_argument("--seeds", type=int, default=20, help="rearrange_bench seeds per task (the full run is 20)")
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--tasks", default="", help="rearrange_bench --tasks (default: every task)")
