@@ -1,4 +1,9 @@
-//! Binary little-endian PLY output of coloured point clouds.
+//! Binary little-endian PLY output of coloured point clouds and meshes.
+//!
+//! The body is fixed-size rows (vertices, then faces), encoded in parallel in
+//! batches of 65 536 rows and written with one `write_all` per batch: no
+//! per-value formatting and no copy of the whole file in memory (an 8.4 M
+//! vertex room mesh with normals and colours is 440 MB of PLY).
 
 use std::io::Write;
 
@@ -31,14 +36,11 @@ pub fn write_point_cloud(mut out: impl Write, points_in_world: &[[f32; 3]], colo
         points_in_world.len()
     );
     out.write_all(header.as_bytes()).map_err(io)?;
-    let mut buf = Vec::with_capacity(points_in_world.len() * 15);
-    for (p, c) in points_in_world.iter().zip(colors) {
-        for v in p {
-            buf.extend_from_slice(&v.to_le_bytes());
-        }
-        buf.extend_from_slice(c);
-    }
-    out.write_all(&buf).map_err(io)
+    write_rows(&mut out, &mut Vec::new(), points_in_world.len(), 15, |k, row| {
+        put3(&mut row[..12], points_in_world[k].map(f32::to_bits));
+        row[12..].copy_from_slice(&colors[k]);
+    })
+    .map_err(io)
 }
 
 /// Optional per-vertex attributes of [`write_mesh`].
@@ -100,27 +102,66 @@ pub fn write_mesh(
     }
     header.push_str(&format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", triangles.len()));
     out.write_all(header.as_bytes()).map_err(io)?;
-    let mut buf = Vec::with_capacity(n * 27 + triangles.len() * 13);
-    for k in 0..n {
-        for v in positions_in_world[k] {
-            buf.extend_from_slice(&v.to_le_bytes());
+    let (normals, colors) = (attributes.normals, attributes.colors);
+    let stride = 12 + if normals.is_some() { 12 } else { 0 } + if colors.is_some() { 3 } else { 0 };
+    let mut buf = Vec::new();
+    write_rows(&mut out, &mut buf, n, stride, |k, row| {
+        put3(&mut row[..12], positions_in_world[k].map(f32::to_bits));
+        let mut at = 12;
+        if let Some(nrm) = normals {
+            put3(&mut row[at..at + 12], nrm[k].map(f32::to_bits));
+            at += 12;
         }
-        if let Some(nrm) = attributes.normals {
-            for v in nrm[k] {
-                buf.extend_from_slice(&v.to_le_bytes());
+        if let Some(c) = colors {
+            row[at..at + 3].copy_from_slice(&c[k]);
+        }
+    })
+    .map_err(io)?;
+    write_rows(&mut out, &mut buf, triangles.len(), 13, |k, row| {
+        row[0] = 3;
+        put3(&mut row[1..], triangles[k]);
+    })
+    .map_err(io)
+}
+
+/// Rows encoded per [`write_rows`] batch: a few MB of buffer however large
+/// the mesh (the whole file is never held in memory).
+const ROWS_PER_BATCH: usize = 1 << 16;
+
+/// Rows per parallel task inside a batch.
+const ROWS_PER_TASK: usize = 4096;
+
+/// Writes `rows` fixed-size binary rows of `stride` bytes, `encode(k, row)`
+/// filling row `k`, in batches of [`ROWS_PER_BATCH`] encoded in parallel into
+/// `buf` and written with one `write_all` each.
+fn write_rows(
+    out: &mut impl Write,
+    buf: &mut Vec<u8>,
+    rows: usize,
+    stride: usize,
+    encode: impl Fn(usize, &mut [u8]) + Sync,
+) -> std::io::Result<()> {
+    use rayon::prelude::*;
+    for start in (0..rows).step_by(ROWS_PER_BATCH) {
+        let len = ROWS_PER_BATCH.min(rows - start);
+        buf.resize(len * stride, 0);
+        buf.par_chunks_mut(ROWS_PER_TASK * stride).enumerate().for_each(|(task, bytes)| {
+            let first = start + task * ROWS_PER_TASK;
+            for (j, row) in bytes.chunks_exact_mut(stride).enumerate() {
+                encode(first + j, row);
             }
-        }
-        if let Some(c) = attributes.colors {
-            buf.extend_from_slice(&c[k]);
-        }
+        });
+        out.write_all(buf)?;
     }
-    for t in triangles {
-        buf.push(3);
-        for &i in t {
-            buf.extend_from_slice(&(i as i32).to_le_bytes());
-        }
+    Ok(())
+}
+
+/// `row[..12]` = the little-endian bytes of three 4-byte words (`f32` bits,
+/// or the `u32` indices that [`write_mesh`] checked fit an `i32`).
+fn put3(row: &mut [u8], words: [u32; 3]) {
+    for (dst, w) in row.chunks_exact_mut(4).zip(words) {
+        dst.copy_from_slice(&w.to_le_bytes());
     }
-    out.write_all(&buf).map_err(io)
 }
 
 /// [`write_mesh`] to a file.
