@@ -19,6 +19,8 @@
 //! Where the gradient vanishes (e.g. every view truncated at ±μ) the
 //! area-weighted face normal of the mesh is used instead.
 
+use rayon::prelude::*;
+
 use crate::error::{Error, Result};
 use crate::field::{Cotangents, Field};
 use crate::mesh::marching_cubes::Mesh;
@@ -80,9 +82,6 @@ pub struct VertexAttributes {
     /// `V × 3` colour (empty if not asked for or the field has none).
     pub color: Vec<f32>,
     grad_d: Vec<f32>,
-    probes: Vec<[f32; 3]>,
-    probe_d: Vec<f32>,
-    probe_valid: Vec<bool>,
 }
 
 impl VertexAttributes {
@@ -130,39 +129,27 @@ impl VertexAttributes {
                         reason: format!("must be positive and finite, got {h_m}"),
                     });
                 }
-                // Probes x ± h e_a, six per vertex.
-                self.probes.clear();
-                for p in points {
-                    for a in 0..3 {
-                        for s in [h_m, -h_m] {
-                            let mut q = *p;
-                            q[a] += s;
-                            self.probes.push(q);
-                        }
-                    }
-                }
-                self.probe_d.resize(6 * n, 0.0);
-                self.probe_valid.resize(6 * n, false);
-                field.geometry_into(&self.probes, &mut self.probe_d, &mut self.probe_valid)?;
-                for (k, g) in self.normals_in_world.iter_mut().enumerate() {
-                    let (d, v) = (&self.probe_d[6 * k..6 * k + 6], &self.probe_valid[6 * k..6 * k + 6]);
-                    // An invalid probe has no distance: the whole gradient is then
-                    // unknown (zero), and the face normal takes over below.
-                    *g = if v.iter().all(|&b| b) {
-                        std::array::from_fn(|a| (d[2 * a] - d[2 * a + 1]) / (2.0 * h_m))
-                    } else {
-                        [0.0; 3]
-                    };
-                }
+                central_difference_gradients(field, points, h_m, &mut self.normals_in_world)?;
             }
         }
-        let mut fallback: Option<Vec<[f32; 3]>> = None;
-        for (k, g) in self.normals_in_world.iter_mut().enumerate() {
-            let l = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-            if l > 1e-6 && l.is_finite() {
-                *g = g.map(|c| c / l);
-            } else {
-                *g = fallback.get_or_insert_with(|| mesh.face_normals_at_vertices())[k];
+        // Normalise; a vanishing gradient is left zero here and takes the face normal.
+        let vanished = self
+            .normals_in_world
+            .par_iter_mut()
+            .with_min_len(VERTICES_PER_TASK)
+            .map(|g| {
+                let l = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+                let ok = l > 1e-6 && l.is_finite();
+                *g = if ok { g.map(|c| c / l) } else { [0.0; 3] };
+                !ok
+            })
+            .reduce(|| false, |a, b| a || b);
+        if vanished {
+            let faces = mesh.face_normals_at_vertices();
+            for (g, f) in self.normals_in_world.iter_mut().zip(faces) {
+                if *g == [0.0; 3] {
+                    *g = f;
+                }
             }
         }
         self.channels = if outputs.features { field.channels() } else { 0 };
@@ -181,6 +168,47 @@ impl VertexAttributes {
         }
         Ok(())
     }
+}
+
+/// Vertices per task of the central-difference pass (and the normalisation):
+/// the six probes per vertex live only in the task's own buffers (6 144 probes,
+/// under the geometry pass's serial chunk), never as a `6 V` array — 600 MB
+/// of probes for an 8.4 M vertex room mesh before.
+const VERTICES_PER_TASK: usize = 1024;
+
+/// `∇d` at every point by central differences of half-width `h_m` (zero where
+/// a probe is invalid), into `out`, in parallel tasks of [`VERTICES_PER_TASK`].
+///
+/// `∂d/∂x_a ≈ (d(x + h e_a) − d(x − h e_a)) / 2h`.
+fn central_difference_gradients(field: &Field, points: &[[f32; 3]], h_m: f32, out: &mut [[f32; 3]]) -> Result<()> {
+    out.par_chunks_mut(VERTICES_PER_TASK).zip(points.par_chunks(VERTICES_PER_TASK)).try_for_each_init(
+        || (Vec::new(), Vec::new(), Vec::new()),
+        |(probes, probe_d, probe_valid): &mut (Vec<[f32; 3]>, Vec<f32>, Vec<bool>), (grads, pts)| {
+            probes.clear();
+            for p in pts {
+                for a in 0..3 {
+                    for s in [h_m, -h_m] {
+                        let mut q = *p;
+                        q[a] += s;
+                        probes.push(q);
+                    }
+                }
+            }
+            probe_d.resize(probes.len(), 0.0);
+            probe_valid.resize(probes.len(), false);
+            field.geometry_into(probes, probe_d, probe_valid)?;
+            for ((g, d), v) in grads.iter_mut().zip(probe_d.chunks_exact(6)).zip(probe_valid.chunks_exact(6)) {
+                // An invalid probe has no distance: the whole gradient is then
+                // unknown (zero), and the face normal takes over.
+                *g = if v.iter().all(|&b| b) {
+                    std::array::from_fn(|a| (d[2 * a] - d[2 * a + 1]) / (2.0 * h_m))
+                } else {
+                    [0.0; 3]
+                };
+            }
+            Ok(())
+        },
+    )
 }
 
 /// The index of the largest value (the first of equals; 0 for an empty slice).
