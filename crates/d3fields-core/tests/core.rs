@@ -13,6 +13,7 @@ mod core {
     pub mod goal_region;
     pub mod goals;
     pub mod invariants;
+    pub mod large_outputs;
     #[cfg(all(feature = "mcap", feature = "ros2"))]
     pub mod mcap_check;
     pub mod mesh;
