@@ -26,6 +26,20 @@
 //! `pca.bin`, `view_<i>_{rgb,depth,labels,pca}.png`, `mesh_pca_render.png`
 //! (an offscreen render from camera 0) and `scene.mcap`. Errors are printed as
 //! one sentence, with exit code 1.
+//!
+//! `scene.mcap`, opened in Foxglove: per camera the colour and depth images
+//! (`/camera_<i>/color/image`, `/camera_<i>/depth/image`, Image panels), the
+//! calibrations and the `world → camera_<i>_optical` transforms (`/tf`), so
+//! the 3D panel draws the camera frusta; and on `/field/mesh` one
+//! vertex-coloured triangle list (entity `scene_pca`, PCA colours) in `world`.
+//! That is the only copy of the geometry in the file (no point cloud of the
+//! same vertices). Foxglove's triangle-list schema stores points and colours
+//! as f64 (24 bytes a point and 32 a colour before protobuf framing), so a
+//! mesh of more than 500 000 triangles is logged decimated by vertex
+//! clustering ([`d3fields_core::mesh::decimate_to`]: cells grown from an
+//! area estimate until at most that many triangles remain; the 4 mm room's
+//! 13.7 M triangles became 0.21 M on 26 mm cells, a 5 MB file); the `mcap`
+//! line says which. The full mesh is in the PLYs.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -35,7 +49,7 @@ use d3fields_core::association::{AssociationParams, ViewSegmentation, associate}
 use d3fields_core::dataset::{DEFAULT_DEPTH_SCALE, ReferenceLayout, color_descriptor};
 use d3fields_core::export::png::{save_rgb, save_view_pngs};
 use d3fields_core::export::{RenderParams, render_mesh};
-use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams, VertexOutputs, VertexPca, VertexPcaParams};
+use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams, VertexOutputs, VertexPca, VertexPcaParams, decimate_to};
 use d3fields_core::pca::to_u8;
 use d3fields_core::ply::{MeshAttributes, save_mesh};
 use d3fields_core::record::Recorder;
@@ -43,6 +57,10 @@ use d3fields_core::synthetic::{label_color, w1_grid, w1_views};
 use d3fields_core::{Bounds, Camera, Field, FieldParams, InstanceMasks, Intrinsics, View};
 
 type AnyError = Box<dyn std::error::Error>;
+
+/// The most triangles `scene.mcap`'s mesh holds; a larger mesh is logged
+/// decimated by vertex clustering ([`decimate_to`]) and kept whole in the PLYs.
+const MCAP_MAX_TRIANGLES: usize = 500_000;
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
@@ -256,20 +274,27 @@ fn run(args: &Args) -> Result<(), AnyError> {
     // PCA colours without the wide pass: the basis from 4 096 vertices' full
     // descriptors, then normals, masks and the 3 projected channels at every vertex.
     let t = Instant::now();
-    let colored = VertexPca::evaluate(&field, mesh, &VertexOutputs::default(), &VertexPcaParams::default())?;
+    // The field's colour at the vertices is written nowhere, and with a single
+    // instance channel every vertex is background (instance 0): neither is computed.
+    let outputs = VertexOutputs { color: false, masks: field.instances() > 1, ..VertexOutputs::default() };
+    let colored = VertexPca::evaluate(&field, mesh, &outputs, &VertexPcaParams::default())?;
     let (attrs, pca, pca_colors) = (&colored.attributes, &colored.pca, &colored.colors);
     pca.save(out.join("pca.bin"))?;
     println!(
         "attributes  {:8.1} ms  normals, {} instance channels; PCA of {} channels fitted on {} vertices, \
          3 projected channels at every vertex",
         ms(t),
-        attrs.num_instances,
+        field.instances(),
         field.channels(),
         colored.fit_vertices.len()
     );
 
     let t = Instant::now();
-    let instance_colors: Vec<[u8; 3]> = attrs.instances.iter().map(|&l| to_u8(label_color(l))).collect();
+    let instance_colors: Vec<[u8; 3]> = if attrs.instances.is_empty() {
+        vec![to_u8(label_color(0)); mesh.num_vertices()]
+    } else {
+        attrs.instances.iter().map(|&l| to_u8(label_color(l))).collect()
+    };
     save_mesh(
         out.join("mesh_pca.ply"),
         &mesh.positions_in_world,
@@ -339,10 +364,23 @@ fn run(args: &Args) -> Result<(), AnyError> {
     let mut rec = Recorder::create(out.join("scene.mcap"))?;
     let t_ns = 1_700_000_000_000_000_000;
     rec.log_views(t_ns, field.views())?;
-    rec.log_point_cloud(t_ns, &mesh.positions_in_world, pca_colors)?;
-    rec.log_mesh(t_ns, "scene_pca", &mesh.positions_in_world, &mesh.triangles, pca_colors)?;
+    // One copy of the geometry: the mesh, decimated above MCAP_MAX_TRIANGLES (the full one is in the PLY).
+    let t_decimate = Instant::now();
+    let decimated = decimate_to(mesh, pca_colors, MCAP_MAX_TRIANGLES)?;
+    let (shown, shown_colors, what) = match &decimated {
+        Some(d) => {
+            (&d.mesh, &d.colors[..], format!("decimated on {:.1} mm cells in {:.1} ms", d.cell_m * 1e3, ms(t_decimate)))
+        }
+        None => (mesh, &pca_colors[..], "full".to_string()),
+    };
+    rec.log_mesh(t_ns, "scene_pca", &shown.positions_in_world, &shown.triangles, shown_colors)?;
     rec.finish()?;
-    println!("mcap        {:8.1} ms", ms(t));
+    println!(
+        "mcap        {:8.1} ms  mesh {what}: {} vertices, {} triangles",
+        ms(t),
+        shown.num_vertices(),
+        shown.num_triangles()
+    );
     match peak_rss_mib() {
         Some(mib) => {
             println!("total       {:8.1} ms; peak memory {mib:.0} MiB; outputs in {}", ms(total), out.display())
