@@ -112,7 +112,7 @@ fn chunked_central_differences_match_one_pass_over_all_probes() {
     let g = field.geometry(&probes).unwrap();
     let faces = mesh.face_normals_at_vertices();
     let mut fallbacks = 0;
-    for k in 0..mesh.num_vertices() {
+    for (k, face) in faces.iter().enumerate() {
         let (d, v) = (&g.d[6 * k..6 * k + 6], &g.valid[6 * k..6 * k + 6]);
         let grad: [f32; 3] = if v.iter().all(|&b| b) {
             std::array::from_fn(|a| (d[2 * a] - d[2 * a + 1]) / (2.0 * h))
@@ -124,15 +124,19 @@ fn chunked_central_differences_match_one_pass_over_all_probes() {
             grad.map(|c| c / l)
         } else {
             fallbacks += 1;
-            faces[k]
+            *face
         };
         assert_eq!(fast.normals_in_world[k], want, "vertex {k}");
     }
     assert!(fallbacks < mesh.num_vertices() / 2, "{fallbacks} face-normal fallbacks");
 }
 
-/// Clustering the slow way: a map from cell to the vertices in it.
-fn reference_clusters(mesh: &Mesh, colors: &[[u8; 3]], cell: f32) -> (BTreeMap<[i64; 3], ([f32; 3], [u8; 3])>, usize) {
+/// A cluster's mean position and colour.
+type Cluster = ([f32; 3], [u8; 3]);
+
+/// Clustering the slow way: a map from cell to the vertices in it; also the
+/// number of surviving triangles.
+fn reference_clusters(mesh: &Mesh, colors: &[[u8; 3]], cell: f32) -> (BTreeMap<[i64; 3], Cluster>, usize) {
     let lo: [f32; 3] =
         std::array::from_fn(|a| mesh.positions_in_world.iter().map(|p| p[a]).fold(f32::INFINITY, f32::min));
     let key = |p: &[f32; 3]| -> [i64; 3] {
