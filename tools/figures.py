@@ -381,11 +381,12 @@ def headline(m: Dict[str, str], stamp: str, crit: List[Dict[str, Any]], episodes
         for e in episodes:
             if e.get("dynamics") in ("gnn", "rigid") and e.get("ids") == "sim":
                 by_task.setdefault(e["task"], []).append(e)
-        for task, eps in by_task.items():
-            ok = sum(1 for e in eps if e.get("success"))
-            seeds = sorted(e["seed"] for e in eps)
-            lines.append(f"| rearrangement `{task}` ({eps[0]['dynamics']} dynamics, seeds {seeds[0]}–{seeds[-1]}) | "
-                         f"{ok} / {len(eps)} succeed | `rearrange_bench` |")
+        seeds = sorted({e["seed"] for eps in by_task.values() for e in eps})
+        if seeds:
+            counts = ", ".join(f"`{task}` {sum(1 for e in eps if e.get('success'))}/{len(eps)}"
+                               for task, eps in by_task.items())
+            lines.append(f"| rearrangement successes (pushes: learned dynamics; pick-and-place: rigid; "
+                         f"the simulator's ids; seeds {seeds[0]}–{seeds[-1]}) | {counts} | `rearrange_bench` |")
     if "room, 4 mm" in o3d:
         rep = o3d["room, 4 mm"]
         lines.append(f"| room at 4 mm: our surface / Open3D's integrate + extract | "

@@ -96,8 +96,8 @@ def test_headline_counts_this_runs_episodes_and_names_the_machine() -> None:
            episode("push_single", 0, True, "sim")]  # the oracle's row is not the headline's
     table = figures.headline(m, "2026-12-24, commit abc", crit, eps, {}, "docs/results/x.md")
     assert "| one tracking frame, 4 instances × 100 keypoints | 25 ms = 40.0 frames/s |" in table
-    assert "| rearrangement `push_single` (gnn dynamics, seeds 0–1) | 1 / 2 succeed |" in table
-    assert "| rearrangement `shoe_row` (rigid dynamics, seeds 0–0) | 1 / 1 succeed |" in table
+    assert ("| rearrangement successes (pushes: learned dynamics; pick-and-place: rigid; the simulator's ids; seeds 0–1) | "
+            "`push_single` 1/2, `shoe_row` 1/1 |") in table
     assert "AMD EPYC (family 26, model 2), 2 CPUs, SIMD level avx512; 2026-12-24, commit abc" in table
     # Rows the run did not measure are left out, not carried over.
     assert "MPPI" not in table and "Open3D" not in table
@@ -128,7 +128,7 @@ def test_main_writes_the_file_the_readme_and_the_index_from_the_run(tmp_path: Pa
     assert "CPU family 26, model 2" in written and "## Rearrangement" in written
     readme = (repo / "README.md").read_text()
     assert "stale" not in readme and readme.endswith("\nend\n")
-    assert "| rearrangement `push_single` (gnn dynamics, seeds 0–0) | 1 / 1 succeed |" in readme
+    assert "seeds 0–0) | `push_single` 1/1 |" in readme
     index = (repo / "docs" / "results.md").read_text()
     assert "- [amd-epyc-f26m2-avx512.md](results/amd-epyc-f26m2-avx512.md): AMD EPYC, family 26" in index
     assert "earlier.md" not in index and index.endswith("\ntail\n")
