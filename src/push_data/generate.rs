@@ -138,7 +138,7 @@ impl GenerateParams {
     /// assert_eq!(shards.iter().map(|s| (s.seed_base, s.count)).collect::<Vec<_>>(), [(1000, 4), (1004, 4), (1008, 2)]);
     /// assert_eq!(shards[1].categories[0], Category::Box);
     /// assert_eq!(shards[2].categories[0], Category::Box);
-    /// # Ok::<(), d3fields::push_data::Error>(())
+    /// # Ok::<(), d3fields::Error>(())
     /// ```
     pub fn shards(&self, scenes_per_shard: usize) -> Result<Vec<GenerateParams>> {
         self.validate()?;
