@@ -1,6 +1,6 @@
 # The two front-door commands (see README.md):
 #   make run    the main job on a default scene, no downloads
-#   make test   fmt + clippy, then every test, Rust and Python (what .ci/run calls)
+#   make test   fmt + clippy + docs, every test, Rust and Python, and the package check (what .ci/run calls)
 # and `make figures`, every benchmark on this machine -> docs/results/<machine>.md.
 # One target/ directory serves cargo, the benches and maturin.
 
@@ -12,7 +12,9 @@ PYTHON ?= python3
 run:
 	$(CARGO) run --release --example rearrange
 
-test: lint test-rust test-python
+# package-check last: it rebuilds the dependencies the packaged crates need
+# with their own feature sets (about 16 CPU-minutes here, once).
+test: lint test-rust test-python package-check
 
 # Formatting and lints as CI sees them: any clippy warning fails the run,
 # and so does a file-level import circle in any crate or a rustdoc warning
