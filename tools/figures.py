@@ -307,7 +307,7 @@ def part_open3d(args: argparse.Namespace, env: Dict[str, str], work: Path,
         run(cmd, log, env)
         reports[case] = json.loads(out_json.read_text())
         rows.append(open3d_rows(case, reports[case]))
-        commands.append(f"`room_scene DIR {' '.join(scene_flags)}`; `python3 benches/open3d_room.py DIR "
+        commands.append(f"`{' '.join(['room_scene', 'DIR', *scene_flags])}`; `python3 benches/open3d_room.py DIR "
                         f"{' '.join(flags)} --runs {args.open3d_runs}`")
     first = next(iter(reports.values()))
     text = ("## Room scale against Open3D\n\n"
@@ -340,9 +340,12 @@ def part_models(args: argparse.Namespace, env: Dict[str, str], work: Path,
         cmd += ["--repeats", str(args.models_repeats)]
     r = run(cmd, log, env)
     report = json.loads(out_json.read_text())
-    table = "\n".join(line for line in r.stdout.splitlines() if line.startswith("|") or "torch" in line)
-    text = (f"## Perception models on the CPU\n\n`python3 {' '.join(cmd[1:-2])}` (random weights at the real "
-            "sizes through `d3fields.models`; seconds per frame are the median of the runs)\n\n" + table + "\n")
+    machine_line = next((line for line in r.stdout.splitlines() if "torch" in line), "")
+    table = "\n".join(line for line in r.stdout.splitlines() if line.startswith("|"))
+    shown = [c for i, c in enumerate(cmd[1:]) if c != "--out" and cmd[i] != "--out"]
+    text = (f"## Perception models on the CPU\n\n`python3 {' '.join(shown)}` (random weights at the real "
+            "sizes through `d3fields.models`; seconds per frame are the median of the runs)\n\n"
+            + machine_line + "\n\n" + table + "\n")
     return text, report
 
 
@@ -394,7 +397,7 @@ def headline(m: Dict[str, str], stamp: str, crit: List[Dict[str, Any]], episodes
                      f"({rep['speedup_open3d_over_our_surface']:.1f}×) | `benches/open3d_room.py` |")
     caption = (f"{m['model_name']} (family {m['family']}, model {m['model']}), {m['cpus']} CPUs, SIMD level "
                f"{m['simd']}; {stamp}; every figure of that run in [{results_link}]({results_link}).")
-    return "\n".join([HEADLINE_START, "", *lines, "", caption, "", HEADLINE_END])
+    return "\n".join([HEADLINE_START, *lines, "", caption, HEADLINE_END])
 
 
 def replace_between(text: str, start_marker: str, end_marker: str, block: str) -> str:
@@ -499,6 +502,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         f"Python {sys.version.split()[0]}",
         f"- parts: {', '.join(args.parts)}; the whole run took {total_s / 60:.1f} min; load average at the end "
         + " ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "",
         "",
     ]
     args.out.mkdir(parents=True, exist_ok=True)
