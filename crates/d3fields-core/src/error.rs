@@ -139,3 +139,17 @@ pub(crate) fn check_len(argument: &'static str, actual: usize, expected: usize) 
     }
     Ok(())
 }
+
+/// An [`Error::Shape`] unless `colors` has one RGB row per vertex
+/// (`vertices` rows), named as the mesh writers and the recorder name it.
+pub(crate) fn check_colors(colors: &[[u8; 3]], vertices: usize) -> Result<()> {
+    if colors.len() != vertices {
+        return Err(Error::Shape {
+            location: String::new(),
+            argument: "colors",
+            expected: format!("[{vertices}, 3]"),
+            actual: format!("[{}, 3]", colors.len()),
+        });
+    }
+    Ok(())
+}

@@ -46,14 +46,7 @@ pub fn render_mesh(
     params: &RenderParams,
 ) -> Result<RgbImage8> {
     let n = positions_in_world.len();
-    if colors.len() != n {
-        return Err(Error::Shape {
-            location: String::new(),
-            argument: "colors",
-            expected: format!("[{n}, 3]"),
-            actual: format!("[{}, 3]", colors.len()),
-        });
-    }
+    crate::error::check_colors(colors, n)?;
     if let Some(k) = triangles.iter().position(|t| t.iter().any(|&i| i as usize >= n)) {
         return Err(Error::InvalidValue {
             location: String::new(),

@@ -54,14 +54,7 @@ const AXIS_BITS: u32 = 21;
 pub fn cluster_vertices(mesh: &Mesh, colors: &[[u8; 3]], cell_m: f32) -> Result<ClusteredMesh> {
     let points = &mesh.positions_in_world;
     let n = points.len();
-    if colors.len() != n {
-        return Err(Error::Shape {
-            location: String::new(),
-            argument: "colors",
-            expected: format!("[{n}, 3]"),
-            actual: format!("[{}, 3]", colors.len()),
-        });
-    }
+    crate::error::check_colors(colors, n)?;
     if !(cell_m.is_finite() && cell_m > 0.0) {
         return Err(invalid("cell_m", format!("must be positive and finite, got {cell_m}")));
     }

@@ -306,14 +306,7 @@ impl Recorder {
         let t = check_time(t_ns)?;
         check_finite("positions_in_world", flat3(positions_in_world))?;
         let n = positions_in_world.len();
-        if colors.len() != n {
-            return Err(Error::Shape {
-                location: String::new(),
-                argument: "colors",
-                expected: format!("[{n}, 3]"),
-                actual: format!("[{}, 3]", colors.len()),
-            });
-        }
+        crate::error::check_colors(colors, n)?;
         if triangles.iter().any(|tri| tri.iter().any(|&i| i as usize >= n)) {
             return Err(Error::InvalidValue {
                 location: String::new(),
