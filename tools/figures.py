@@ -488,7 +488,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             log(f"{part}: {time.perf_counter() - t:.0f} s")
     total_s = time.perf_counter() - t0
     slug = machine_slug(m)
-    stamp = f"{started:%Y-%m-%d}, commit {commit()}"
+    stamp = f"{started:%Y-%m-%d}"  # no commit hash in the README; the results file names it
     header = [
         f"# Figures: {m['model_name']}, family {m['family']} model {m['model']}, {m['simd']}",
         "",
