@@ -77,7 +77,8 @@ pub(super) struct LoopOutcome {
 }
 
 /// Runs the loop (see the module documentation) from a goal cost of
-/// `initial_cost`.
+/// `initial_cost`, the simulator in hand (the debris task; the object tasks
+/// run the same [`LoopState`] through [`super::Controller`]).
 pub(super) fn run_pushes<T: TaskLoop>(
     room: &mut T,
     scene: &mut Scene,
@@ -86,50 +87,35 @@ pub(super) fn run_pushes<T: TaskLoop>(
     recorder: &mut Option<&mut Recorder>,
 ) -> Result<LoopOutcome> {
     let mut pushes = Vec::new();
-    let mut stop = StopReason::BudgetSpent;
-    let mut cost_now = initial_cost;
-    let (mut stalls, mut unreachable) = (0, 0);
-    let mut progress = MeasuredProgress::new(initial_cost);
-    let mut avoid = Avoidance::new();
-    for k in 0..3 * params.push_budget + params.patience {
-        if pushes.len() >= params.push_budget {
-            break;
-        }
-        if params.goal_reached(cost_now) {
-            stop = StopReason::GoalReached;
-            break;
-        }
-        let Some(plan) = room.plan(scene, attempt_planner(params, k, stalls), &avoid)? else {
-            stop = T::NOTHING_TO_PROPOSE;
-            break;
+    let mut state = LoopState::new(initial_cost);
+    let stop = loop {
+        let plan = match state
+            .next(params, pushes.len(), T::NOTHING_TO_PROPOSE, |planner, avoid| room.plan(scene, planner, avoid))?
+        {
+            Next::Push(plan) => plan,
+            Next::Stop(stop) => break stop,
         };
-        match judge_plan(plan.predicted_cost, cost_now, &mut stalls, params) {
-            PlanVerdict::Execute => {}
-            PlanVerdict::Retry => continue,
-            PlanVerdict::GiveUp => {
-                stop = StopReason::NoImprovement;
-                break;
-            }
-        }
         log_plan(recorder, scene, &plan)?;
         let u = plan.push;
         let error_before_m = room.error_m(scene)?;
         let pushed = room.execute(scene, &Push::new([u[0] as f64, u[1] as f64], [u[2] as f64, u[3] as f64]))?;
-        let Some(executed) = executed(pushed, &mut unreachable, params.push_budget, &mut avoid)? else {
-            avoid.tabu.push(u);
-            continue;
+        let executed = match pushed {
+            Ok(_) => true,
+            Err(SimError::Unreachable { target_m, .. }) => {
+                if state.unreachable(u, [target_m[0] as f32, target_m[1] as f32], params.push_budget) {
+                    continue;
+                }
+                false
+            }
+            Err(e) => return Err(e.into()),
         };
         let after = room.observe_after_push(scene, executed, pushes.len(), recorder)?;
-        if after.redetected {
-            avoid.tabu.clear();
-        }
+        let cost_before = state.cost_now();
         let cost_after = room.cost()?;
-        if is_tabu(executed, cost_now, cost_after) {
-            avoid.tabu.push(u);
-        }
+        let stalled = state.after_push(u, executed, after.redetected, cost_after, T::STOPS_WITHOUT_PROGRESS, params);
         pushes.push(PushRecord {
             push: u,
-            cost_before: cost_now,
+            cost_before,
             predicted_cost: plan.predicted_cost,
             cost_after,
             error_before_m,
@@ -139,17 +125,128 @@ pub(super) fn run_pushes<T: TaskLoop>(
             executed,
             planning_s: plan.planning_s,
         });
-        cost_now = cost_after;
-        if T::STOPS_WITHOUT_PROGRESS
-            && executed
-            && progress.stalled(cost_after, after.redetected, params)
-            && !params.goal_reached(cost_now)
-        {
-            stop = StopReason::NoProgress;
-            break;
+        if let Some(stop) = stalled {
+            break stop;
+        }
+    };
+    let final_cost = state.cost_now();
+    Ok(LoopOutcome { pushes, stop, final_cost, avoid: state.avoid })
+}
+
+/// What the loop does next.
+pub(super) enum Next {
+    /// Execute this push.
+    Push(PlannedPush),
+    /// Stop, for this reason.
+    Stop(StopReason),
+}
+
+/// The loop's memory between pushes, with no simulator in it (see the
+/// module documentation): the attempt count, the stalls in a row, the
+/// unreachable replans, the measured progress, the tabu pushes and the
+/// places the arm failed to reach, and the goal cost now.
+#[derive(Debug, Clone)]
+pub(super) struct LoopState {
+    attempt: usize,
+    stalls: usize,
+    unreachable: usize,
+    progress: MeasuredProgress,
+    /// The tabu pushes and the places the arm failed to reach.
+    pub(super) avoid: Avoidance,
+    cost_now: f32,
+}
+
+impl LoopState {
+    /// Before the first push, at a goal cost of `initial_cost`.
+    pub(super) fn new(initial_cost: f32) -> Self {
+        Self {
+            attempt: 0,
+            stalls: 0,
+            unreachable: 0,
+            progress: MeasuredProgress::new(initial_cost),
+            avoid: Avoidance::new(),
+            cost_now: initial_cost,
         }
     }
-    Ok(LoopOutcome { pushes, stop, final_cost: cost_now, avoid })
+
+    /// The goal cost now (pixels², mean over keypoints).
+    pub(super) fn cost_now(&self) -> f32 {
+        self.cost_now
+    }
+
+    /// Plans until a push is worth executing or the loop stops, after
+    /// `pushes_done` recorded pushes: the budget (`3 · push_budget +
+    /// patience` attempts, `push_budget` pushes), the goal, nothing to
+    /// propose (`nothing`), or too many stalls. `plan` plans one attempt
+    /// with that attempt's planner, avoiding what the loop avoids.
+    pub(super) fn next(
+        &mut self,
+        params: &RearrangeParams,
+        pushes_done: usize,
+        nothing: StopReason,
+        mut plan: impl FnMut(PlannerParams, &Avoidance) -> Result<Option<PlannedPush>>,
+    ) -> Result<Next> {
+        loop {
+            if self.attempt >= 3 * params.push_budget + params.patience || pushes_done >= params.push_budget {
+                return Ok(Next::Stop(StopReason::BudgetSpent));
+            }
+            if params.goal_reached(self.cost_now) {
+                return Ok(Next::Stop(StopReason::GoalReached));
+            }
+            let planner = attempt_planner(params, self.attempt, self.stalls);
+            self.attempt += 1;
+            let Some(planned) = plan(planner, &self.avoid)? else {
+                return Ok(Next::Stop(nothing));
+            };
+            match judge_plan(planned.predicted_cost, self.cost_now, &mut self.stalls, params) {
+                PlanVerdict::Execute => return Ok(Next::Push(planned)),
+                PlanVerdict::Retry => continue,
+                PlanVerdict::GiveUp => return Ok(Next::Stop(StopReason::NoImprovement)),
+            }
+        }
+    }
+
+    /// The arm could not reach push `u` (it failed at `at_xy_m`; nothing
+    /// moved): `true` to plan again without it and without spending budget
+    /// (at most `budget` times), `false` to record it as not executed
+    /// ([`Self::after_push`]). The place goes to the avoided ones.
+    pub(super) fn unreachable(&mut self, u: [f32; 4], at_xy_m: [f32; 2], budget: usize) -> bool {
+        self.avoid.unreachable_xy.push(at_xy_m);
+        if self.unreachable < budget {
+            self.unreachable += 1;
+            self.avoid.tabu.push(u);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Push `u` was recorded (`executed` or not), the keypoints re-observed
+    /// (`redetected`: fresh ones) and the goal cost is now `cost_after`:
+    /// updates the tabu pushes and the progress, and says whether the loop
+    /// stops for [`StopReason::NoProgress`] (only when `stops_without_progress`).
+    pub(super) fn after_push(
+        &mut self,
+        u: [f32; 4],
+        executed: bool,
+        redetected: bool,
+        cost_after: f32,
+        stops_without_progress: bool,
+        params: &RearrangeParams,
+    ) -> Option<StopReason> {
+        if redetected {
+            self.avoid.tabu.clear();
+        }
+        if is_tabu(executed, self.cost_now, cost_after) {
+            self.avoid.tabu.push(u);
+        }
+        self.cost_now = cost_after;
+        let stalled = stops_without_progress
+            && executed
+            && self.progress.stalled(cost_after, redetected, params)
+            && !params.goal_reached(cost_after);
+        stalled.then_some(StopReason::NoProgress)
+    }
 }
 
 /// Renders the corner rig and builds the field.
@@ -163,31 +260,6 @@ pub(super) fn observe(scene: &Scene, params: &RearrangeParams) -> Result<(Field,
         .map(|(c, r)| r.to_view(&c.camera, scene.num_labels()))
         .collect::<d3fields_core::Result<Vec<_>>>()?;
     Ok((Field::new(views.clone(), params.field)?, views))
-}
-
-/// Whether an attempted push was executed: `Some(true)`; `None` when the arm
-/// could not reach it and nothing moved — plan again without it, and without
-/// spending budget — up to `budget` times, then `Some(false)` (recorded as
-/// not executed). The waypoint it failed at goes to `avoid`.
-fn executed(
-    pushed: std::result::Result<PushReport, SimError>,
-    unreachable: &mut usize,
-    budget: usize,
-    avoid: &mut Avoidance,
-) -> Result<Option<bool>> {
-    match pushed {
-        Ok(_) => Ok(Some(true)),
-        Err(SimError::Unreachable { target_m, .. }) => {
-            avoid.unreachable_xy.push([target_m[0] as f32, target_m[1] as f32]);
-            if *unreachable < budget {
-                *unreachable += 1;
-                Ok(None)
-            } else {
-                Ok(Some(false))
-            }
-        }
-        Err(e) => Err(e.into()),
-    }
 }
 
 /// What the loop does with a planned push.
@@ -216,6 +288,7 @@ fn judge_plan(predicted: f32, cost_now: f32, stalls: &mut usize, params: &Rearra
 /// The measured goal cost of the executed pushes: the lowest so far, and
 /// how many pushes in a row have not lowered it by
 /// [`RearrangeParams::min_improvement`].
+#[derive(Debug, Clone)]
 struct MeasuredProgress {
     best: f32,
     since_best: usize,
@@ -263,37 +336,61 @@ fn is_tabu(executed: bool, cost_before: f32, cost_after: f32) -> bool {
 mod tests {
     use super::*;
 
-    fn unreachable_at(x: f64, y: f64) -> std::result::Result<PushReport, SimError> {
-        Err(SimError::Unreachable { target_m: [x, y, 0.12], error_m: 0.05, pointing_error_rad: 0.0 })
+    fn planned(push: [f32; 4], predicted_cost: f32) -> PlannedPush {
+        PlannedPush { push, predicted_cost, current_cost: 0.0, considered: Vec::new(), planning_s: 0.0 }
     }
 
     #[test]
-    fn executed_replans_unreachable_pushes_within_the_budget_and_records_where_they_failed() {
-        let mut avoid = Avoidance::new();
-        let mut unreachable = 0;
-        // Two replans allowed: the first two failures plan again (None), the
-        // third is recorded as not executed; every failure's waypoint is kept.
-        assert_eq!(executed(unreachable_at(0.5, 0.1), &mut unreachable, 2, &mut avoid).unwrap(), None);
-        assert_eq!(executed(unreachable_at(0.6, 0.2), &mut unreachable, 2, &mut avoid).unwrap(), None);
-        assert_eq!(executed(unreachable_at(0.7, 0.3), &mut unreachable, 2, &mut avoid).unwrap(), Some(false));
-        assert_eq!(unreachable, 2);
-        assert_eq!(avoid.unreachable_xy, vec![[0.5, 0.1], [0.6, 0.2], [0.7, 0.3]]);
-        assert!(avoid.presumed_unreachable([0.51, 0.1]) && !avoid.presumed_unreachable([0.0, 0.0]));
-        // A push that ran is executed and changes nothing.
-        let ran = PushReport {
-            planned_tip_path_in_world: Vec::new(),
-            tip_path_in_world: Vec::new(),
-            max_push_tracking_error_m: 0.0,
-            steps: 1,
-            sim_duration_s: 0.0,
-            planning_wall_s: 0.0,
-            physics_wall_s: 0.0,
-        };
-        assert_eq!(executed(Ok(ran), &mut unreachable, 2, &mut avoid).unwrap(), Some(true));
-        assert_eq!(avoid.unreachable_xy.len(), 3);
-        // Any other simulator error is an error.
-        let diverged = Err(SimError::Diverged("test".into()));
-        assert!(executed(diverged, &mut unreachable, 2, &mut avoid).is_err());
+    fn unreachable_pushes_are_replanned_within_the_budget_and_remembered_where_they_failed() {
+        let mut state = LoopState::new(100.0);
+        let u = [0.0, 0.0, 0.1, 0.0];
+        // Two replans allowed: the first two failures plan again (and the
+        // push is tabu), the third is recorded as not executed; every
+        // failure's place is kept.
+        assert!(state.unreachable(u, [0.5, 0.1], 2));
+        assert!(state.unreachable(u, [0.6, 0.2], 2));
+        assert!(!state.unreachable(u, [0.7, 0.3], 2));
+        assert_eq!(state.avoid.unreachable_xy, vec![[0.5, 0.1], [0.6, 0.2], [0.7, 0.3]]);
+        assert_eq!(state.avoid.tabu.len(), 2);
+        assert!(state.avoid.presumed_unreachable([0.51, 0.1]) && !state.avoid.presumed_unreachable([0.0, 0.0]));
+        // A push recorded as not executed is tabu too, and never stalls.
+        let params = RearrangeParams::default();
+        assert_eq!(state.after_push(u, false, false, 100.0, true, &params), None);
+        assert_eq!(state.avoid.tabu.len(), 3);
+        // A re-detection clears the tabu pushes; a push that lowered the
+        // cost by more than 1 % is not tabu.
+        assert_eq!(state.after_push(u, true, true, 50.0, true, &params), None);
+        assert!(state.avoid.tabu.is_empty());
+        assert_eq!(state.cost_now(), 50.0);
+    }
+
+    /// The attempts: a plan promising too little is re-planned with a wider
+    /// σ and its own seed, `patience` times, then the loop gives up; the
+    /// goal stops it before planning.
+    #[test]
+    fn next_replans_stalls_wider_then_gives_up_and_stops_at_the_goal() {
+        let params = RearrangeParams::default();
+        let mut state = LoopState::new(1000.0);
+        let mut seen = Vec::new();
+        let next = state
+            .next(&params, 0, StopReason::NoImprovement, |planner, _| {
+                seen.push((planner.seed, planner.sigma_m));
+                Ok(Some(planned([0.0; 4], 999.5)))
+            })
+            .unwrap();
+        assert!(matches!(next, Next::Stop(StopReason::NoImprovement)));
+        assert_eq!(seen.len(), params.patience + 1);
+        for (k, (seed, sigma)) in seen.iter().enumerate() {
+            assert_eq!(*seed, params.planner.seed + k as u64);
+            assert!((sigma - params.planner.sigma_m * (1 + k) as f32).abs() < 1e-6);
+        }
+        let next = state.next(&params, 0, StopReason::NoImprovement, |_, _| Ok(Some(planned([1.0; 4], 10.0)))).unwrap();
+        assert!(matches!(next, Next::Push(p) if p.push == [1.0; 4]));
+        let mut done = LoopState::new(0.0);
+        let next = done.next(&params, 0, StopReason::NoImprovement, |_, _| Ok(None)).unwrap();
+        assert!(matches!(next, Next::Stop(StopReason::GoalReached)));
+        let next = state.next(&params, params.push_budget, StopReason::NoImprovement, |_, _| Ok(None)).unwrap();
+        assert!(matches!(next, Next::Stop(StopReason::BudgetSpent)));
     }
 
     /// Three executed pushes in a row that do not lower the lowest measured
