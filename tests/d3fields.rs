@@ -4,6 +4,7 @@
 
 mod d3fields {
     pub mod common;
+    pub mod controller_sim;
     pub mod correspondence_sim;
     pub mod dynamics_sim;
     pub mod fuzz_corpus;

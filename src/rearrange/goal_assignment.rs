@@ -12,7 +12,6 @@ use d3fields_core::keypoints::Keypoints;
 use super::goal::{Goal, GoalView, ObjectMatch, assemble_goal};
 use super::params::RearrangeParams;
 use super::perception::Perception;
-use super::task::TaskSpec;
 use crate::error::Result;
 
 /// One goal instance a goal view shows: view, label, class.
@@ -23,16 +22,17 @@ pub(super) struct GoalInstance {
     class: u32,
 }
 
-/// Every goal instance the views show, with its class (the category of the
-/// task object the view names it for: the goal image's segmenter class).
-pub(super) fn goal_instances(task: &TaskSpec, views: &[GoalView]) -> Vec<GoalInstance> {
+/// Every goal instance the views show, with its class (`classes[i]` for
+/// the goal object `i` the view names it for: the goal image's segmenter
+/// class).
+pub(super) fn goal_instances(views: &[GoalView], classes: &[u32]) -> Vec<GoalInstance> {
     views
         .iter()
         .enumerate()
         .flat_map(|(v, view)| {
-            view.objects.iter().filter_map(move |&(label, i)| {
-                task.objects.get(i).map(|o| GoalInstance { view: v, label, class: o.category.code() as u32 })
-            })
+            view.objects
+                .iter()
+                .filter_map(move |&(label, i)| classes.get(i).map(|&class| GoalInstance { view: v, label, class }))
         })
         .collect()
 }
@@ -110,7 +110,8 @@ mod tests {
     use sim_rapier::Scene;
 
     use super::super::goal::{goal_cost, reference_camera, render_goals};
-    use super::super::task::Task;
+    use super::super::sim_views::{ids_of, sim_views, task_classes};
+    use super::super::task::{Task, TaskSpec};
     use super::*;
 
     #[test]
@@ -123,8 +124,11 @@ mod tests {
             .into_iter()
             .map(|g| g.view)
             .collect();
-        let instances = goal_instances(&task, &views);
-        let (perception, obs) = Perception::first(&task, &scene, &params).unwrap();
+        let instances = goal_instances(&views, &task_classes(&task));
+        let (first_views, _) = sim_views(&scene, &params).unwrap();
+        let (perception, obs) =
+            Perception::first(&first_views, ids_of(&params), &task_classes(&task), params.association, params.field)
+                .unwrap();
         let keypoints: Vec<Keypoints> = (0..perception.len())
             .map(|j| {
                 let p = KeypointParams { seed: j as u64, ..params.keypoints };

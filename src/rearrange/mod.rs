@@ -3,9 +3,11 @@
 //! → Gen3 pushes in rapier, until the keypoints match the goal.
 //!
 //! The rooms: [`run_episode`] (`run.rs`) hands a task to its loop, the
-//! object tasks' (`episode.rs`) or debris' (`debris.rs`); both run the
-//! shared steps of `step.rs` (observe, plan, judge, execute, the progress
-//! stop) with their settings from `params.rs`, the networks of `model.rs`,
+//! object tasks' (`episode.rs`: the [`Controller`] of `controller/`, which
+//! needs no simulator, driving the [`SimRobot`] of `sim_robot.rs`, whose views are
+//! `sim_views.rs`') or
+//! debris' (`debris.rs`); both run the shared steps of `step.rs` (plan,
+//! judge, the tabu pushes, the progress stop) with their settings from `params.rs`, the networks of `model.rs`,
 //! the ground truth of `truth.rs` and the recording of `log.rs`, and report
 //! in the types of `report.rs`. Planning is `planner.rs` (with `hull.rs` and
 //! `avoidance.rs`, and the oracle of `oracle.rs`), goals `goal.rs`, tasks
@@ -14,6 +16,7 @@
 
 mod avoidance;
 mod bench;
+mod controller;
 mod debris;
 mod episode;
 mod goal;
@@ -29,6 +32,8 @@ mod placement;
 mod planner;
 mod report;
 mod run;
+mod sim_robot;
+mod sim_views;
 mod start;
 mod step;
 mod task;
@@ -40,6 +45,10 @@ pub use bench::{
     BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_IDS, BENCH_SEEDS, BENCH_TABLE_HEADER, BENCH_TIMING_KEYS, BenchSettings,
     BenchUnit, EpisodeSummary, RIGID_DYNAMICS, bench_ids_name, bench_json, bench_row, bench_skip_reason, bench_table,
     bench_units, bench_units_with_ids, run_bench_unit,
+};
+pub use controller::{
+    CameraView, Controller, ControllerGoal, ControllerSettings, ControllerStep, Decision, Execution, Ids, Observation,
+    Observed, Oracle, Outcome, Report, Robot, WorkspaceBox,
 };
 pub use goal::{
     Goal, GoalView, RenderedGoal, goal_cost, goal_region, ray_at_height, reference_camera, region_on_table,
@@ -54,6 +63,7 @@ pub use planner::{
 };
 pub use report::{EpisodeReport, PushRecord, StopReason};
 pub use run::run_episode;
+pub use sim_robot::SimRobot;
 pub use task::{
     DEBRIS_PIECE_M, DEBRIS_PUSHER_RADIUS_M, DEBRIS_PUSHER_WIDTH_M, GoalImageSpec, MUG_PAD_RADIUS_M,
     PICK_PLACE_WORKSPACE_M, PlanarPose, Skill, Task, TaskObject, TaskSpec, WORKSPACE_M, debris_region_radius_m, wrap,

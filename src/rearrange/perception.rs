@@ -1,7 +1,7 @@
-//! What the loop sees: the corner views, with instance ids either as the
-//! simulator gives them (the same in every view and frame) or as a per-view
-//! segmenter gives them ([`sim_rapier::SegmenterIds`]: renumbered per view
-//! and frame, small masks dropped, each with its class).
+//! What the loop sees: a frame's views ([`CameraView`]), with instance ids
+//! either consistent across views and frames ([`Ids::Consistent`], the
+//! simulator's own) or as a per-view segmenter gives them ([`Ids::PerView`]:
+//! renumbered per view and frame, each with its class).
 //!
 //! With a segmenter, every frame runs
 //!
@@ -17,20 +17,16 @@
 //!    (only within a class, only with at least one vote); an unmatched
 //!    instance becomes background.
 //!
-//! The arm's pixels keep the robot label: a robot knows its own mask from
-//! its joint angles. Which simulator instance each object is, is worked out
-//! once (majority of the true labels under it on the first frame) and used
-//! only to judge the episode.
+//! The arm's pixels ([`CameraView::robot_mask`]) take the loop's robot
+//! label `n + 1` (`n` objects) whatever the ids say.
 
 use d3fields_core::assignment::assign;
 use d3fields_core::association::{AssociationParams, ViewSegmentation, associate};
-use d3fields_core::{Field, View};
+use d3fields_core::{Field, FieldParams, View};
 use nalgebra::Point3;
-use sim_rapier::{Rendering, Scene, SegmenterIds};
 
-use super::params::RearrangeParams;
-use super::task::TaskSpec;
-use crate::error::{Error, Result};
+use super::controller::{CameraView, Ids};
+use crate::error::Result;
 
 /// A keypoint votes only where its depth is within this of the reading, metres.
 const VISIBLE_WITHIN_M: f64 = 0.015;
@@ -38,64 +34,42 @@ const VISIBLE_WITHIN_M: f64 = 0.015;
 /// The loop's objects as perception knows them.
 #[derive(Debug, Clone)]
 pub(super) struct Perception {
-    segmenter: Option<SegmenterIds>,
+    ids: Ids,
     association: AssociationParams,
+    field: FieldParams,
     /// Per loop object, its class (category code).
     pub(super) classes: Vec<u32>,
-    /// Per loop object, the simulator instance it is (for judging only).
-    pub(super) truth_instance: Vec<u16>,
 }
 
-/// One observation: the field, its views and the renderings behind them.
-pub(super) struct Observation {
+/// One observation: the field and its views.
+pub(super) struct Perceived {
     pub(super) field: Field,
     pub(super) views: Vec<View>,
     /// Per view, the loop's labels (object `j` is `j + 1`, the arm `n + 1`).
     pub(super) labels: Vec<Vec<u16>>,
-    pub(super) renderings: Vec<Rendering>,
 }
 
 impl Perception {
-    /// The first frame: which objects there are, and their views.
-    pub(super) fn first(task: &TaskSpec, scene: &Scene, params: &RearrangeParams) -> Result<(Self, Observation)> {
-        let renderings = scene.render_rig(&params.render)?;
-        let Some(ids) = params.segmenter else {
-            let perception = Self {
-                segmenter: None,
-                association: params.association,
-                classes: task.objects.iter().map(|o| o.category.code() as u32).collect(),
-                truth_instance: (1..=task.objects.len() as u16).collect(),
-            };
-            let labels = renderings.iter().map(|r| r.labels.clone()).collect();
-            let observation = perception.build(scene, params, renderings, labels)?;
+    /// The first frame: which objects there are, and their views. With
+    /// [`Ids::Consistent`] the objects are the goal's, of `goal_classes`.
+    pub(super) fn first(
+        views: &[CameraView],
+        ids: Ids,
+        goal_classes: &[u32],
+        association: AssociationParams,
+        field: FieldParams,
+    ) -> Result<(Self, Perceived)> {
+        if ids == Ids::Consistent {
+            let perception = Self { ids, association, field, classes: goal_classes.to_vec() };
+            let labels = views.iter().map(|v| perception.with_robot(v.labels.clone(), v)).collect();
+            let observation = perception.build(views, labels)?;
             return Ok((perception, observation));
-        };
-        let (consensus, classes) = associate_views(scene, &renderings, &ids, &params.association)?;
-        let n = classes.len();
-        // The true instance under each consensus id, by majority.
-        let mut votes = vec![vec![0usize; scene.objects().len() + 2]; n + 1];
-        for (labels, r) in consensus.iter().zip(&renderings) {
-            for (&k, &t) in labels.iter().zip(&r.labels) {
-                if let Some(row) = votes.get_mut(k as usize)
-                    && let Some(v) = row.get_mut(t as usize)
-                {
-                    *v += 1;
-                }
-            }
         }
-        let truth_instance = (1..=n)
-            .map(|k| votes[k].iter().enumerate().skip(1).max_by_key(|(_, v)| **v).map_or(0, |(t, _)| t as u16))
-            .collect();
-        let perception = Self { segmenter: Some(ids), association: params.association, classes, truth_instance };
-        let labels = consensus.into_iter().zip(&renderings).map(|(c, r)| perception.with_robot(scene, c, r)).collect();
-        let observation = perception.build(scene, params, renderings, labels)?;
+        let (consensus, classes) = associate_views(views, &association)?;
+        let perception = Self { ids, association, field, classes };
+        let labels = consensus.into_iter().zip(views).map(|(c, v)| perception.with_robot(c, v)).collect();
+        let observation = perception.build(views, labels)?;
         Ok((perception, observation))
-    }
-
-    /// For each entry of `instance_of` (a loop object index), the index of
-    /// the simulator object it is (`instance id − 1`).
-    pub(super) fn simulator_instances(&self, instance_of: &[usize]) -> Vec<usize> {
-        instance_of.iter().map(|&j| self.truth_instance.get(j).map_or(j, |&t| (t as usize).saturating_sub(1))).collect()
     }
 
     /// The number of objects.
@@ -105,31 +79,26 @@ impl Perception {
 
     /// A later frame; `tracked[j]` are object `j`'s keypoints as last
     /// tracked or predicted (world, metres).
-    pub(super) fn observe(
-        &self,
-        scene: &Scene,
-        params: &RearrangeParams,
-        tracked: &[Vec<[f32; 3]>],
-    ) -> Result<Observation> {
-        let renderings = scene.render_rig(&params.render)?;
-        let Some(ids) = self.segmenter else {
-            let labels = renderings.iter().map(|r| r.labels.clone()).collect();
-            return self.build(scene, params, renderings, labels);
-        };
-        let (consensus, classes) = associate_views(scene, &renderings, &ids, &self.association)?;
+    pub(super) fn observe(&self, views: &[CameraView], tracked: &[Vec<[f32; 3]>]) -> Result<Perceived> {
+        if self.ids == Ids::Consistent {
+            let labels = views.iter().map(|v| self.with_robot(v.labels.clone(), v)).collect();
+            return self.build(views, labels);
+        }
+        let (consensus, classes) = associate_views(views, &self.association)?;
         let (k_count, n) = (classes.len(), self.len());
         let mut votes = vec![0usize; k_count * n];
-        let cameras = scene.camera_rig().cameras();
         for (j, points) in tracked.iter().enumerate().take(n) {
             for p in points {
-                for ((cam, labels), r) in cameras.iter().zip(&consensus).zip(&renderings) {
-                    let (u, v, z) = cam.camera.project(Point3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+                for (view, labels) in views.iter().zip(&consensus) {
+                    let cam = &view.camera;
+                    let (width, height) = (cam.intrinsics().width, cam.intrinsics().height);
+                    let (u, v, z) = cam.project(Point3::new(p[0] as f64, p[1] as f64, p[2] as f64));
                     let (ui, vi) = (u.round(), v.round());
-                    if !(z > 0.0 && ui >= 0.0 && vi >= 0.0 && (ui as usize) < r.width && (vi as usize) < r.height) {
+                    if !(z > 0.0 && ui >= 0.0 && vi >= 0.0 && (ui as usize) < width && (vi as usize) < height) {
                         continue;
                     }
-                    let idx = vi as usize * r.width + ui as usize;
-                    let reading = r.depth_m[idx] as f64;
+                    let idx = vi as usize * width + ui as usize;
+                    let reading = view.depth_m[idx] as f64;
                     let k = labels[idx] as usize;
                     if k > 0 && reading > 0.0 && (reading - z).abs() <= VISIBLE_WITHIN_M {
                         votes[(k - 1) * n + j] += 1;
@@ -141,7 +110,7 @@ impl Perception {
             .map(|idx| {
                 let (k, j) = (idx / n, idx % n);
                 // A keypoint votes once per view it is seen in.
-                let total = (tracked.get(j).map_or(0, |t| t.len()) * cameras.len()).max(1) as f64;
+                let total = (tracked.get(j).map_or(0, |t| t.len()) * views.len()).max(1) as f64;
                 if votes[idx] == 0 || classes[k] != self.classes[j] {
                     f64::INFINITY
                 } else {
@@ -156,74 +125,44 @@ impl Perception {
         }
         let labels = consensus
             .into_iter()
-            .zip(&renderings)
-            .map(|(c, r)| {
+            .zip(views)
+            .map(|(c, v)| {
                 let c = c.into_iter().map(|k| object_of.get(k as usize).copied().unwrap_or(0)).collect();
-                self.with_robot(scene, c, r)
+                self.with_robot(c, v)
             })
             .collect();
-        self.build(scene, params, renderings, labels)
+        self.build(views, labels)
     }
 
-    /// `labels` with the arm's pixels (from the renderer, as a robot knows
-    /// them from its joint angles) set to the loop's robot label.
-    fn with_robot(&self, scene: &Scene, mut labels: Vec<u16>, rendering: &Rendering) -> Vec<u16> {
+    /// `labels` with the arm's pixels set to the loop's robot label.
+    fn with_robot(&self, mut labels: Vec<u16>, view: &CameraView) -> Vec<u16> {
         let robot = self.len() as u16 + 1;
-        for (l, &t) in labels.iter_mut().zip(&rendering.labels) {
-            if t == scene.robot_label() {
+        for (l, &arm) in labels.iter_mut().zip(&view.robot_mask) {
+            if arm {
                 *l = robot;
             }
         }
         labels
     }
 
-    fn build(
-        &self,
-        scene: &Scene,
-        params: &RearrangeParams,
-        renderings: Vec<Rendering>,
-        labels: Vec<Vec<u16>>,
-    ) -> Result<Observation> {
+    fn build(&self, views: &[CameraView], labels: Vec<Vec<u16>>) -> Result<Perceived> {
         let instances = self.len() + 2;
-        let views = scene
-            .camera_rig()
-            .cameras()
+        let core_views = views
             .iter()
-            .zip(&renderings)
             .zip(&labels)
-            .map(|((c, r), l)| Rendering { labels: l.clone(), ..r.clone() }.to_view(&c.camera, instances))
+            .map(|(v, l)| v.to_view(l.clone(), instances))
             .collect::<d3fields_core::Result<Vec<_>>>()?;
-        let field = Field::new(views.clone(), params.field)?;
-        Ok(Observation { field, views, labels, renderings })
+        let field = Field::new(core_views.clone(), self.field)?;
+        Ok(Perceived { field, views: core_views, labels })
     }
 }
 
 /// The segmenter's labels of every view, associated into consensus ids:
 /// per view the relabelled image, and the class of each consensus id `1..=K`.
-fn associate_views(
-    scene: &Scene,
-    renderings: &[Rendering],
-    ids: &SegmenterIds,
-    params: &AssociationParams,
-) -> Result<(Vec<Vec<u16>>, Vec<u32>)> {
-    let local: Vec<_> = renderings.iter().enumerate().map(|(v, r)| scene.segment(r, v, ids)).collect();
-    let cameras = scene.camera_rig().cameras();
-    if cameras.len() != renderings.len() {
-        return Err(Error::InvalidArgument {
-            argument: "renderings",
-            reason: format!("{} renderings for {} cameras", renderings.len(), cameras.len()),
-        });
-    }
-    let segs: Vec<ViewSegmentation<'_>> = cameras
+fn associate_views(views: &[CameraView], params: &AssociationParams) -> Result<(Vec<Vec<u16>>, Vec<u32>)> {
+    let segs: Vec<ViewSegmentation<'_>> = views
         .iter()
-        .zip(renderings)
-        .zip(&local)
-        .map(|((c, r), l)| ViewSegmentation {
-            camera: &c.camera,
-            depth_m: &r.depth_m,
-            labels: &l.labels,
-            classes: &l.classes,
-        })
+        .map(|v| ViewSegmentation { camera: &v.camera, depth_m: &v.depth_m, labels: &v.labels, classes: &v.classes })
         .collect();
     let a = associate(&segs, params)?;
     Ok((a.labels, a.classes.into_iter().skip(1).collect()))

@@ -37,9 +37,10 @@ use super::goal::{Goal, GoalView};
 use super::goal_assignment::{GoalPlan, goal_instances};
 use super::log::{log_frame, log_goal_points};
 use super::params::RearrangeParams;
-use super::perception::{Observation, Perception};
+use super::perception::{Perceived, Perception};
 use super::placement::{SupportMap, grasp_from_keypoints, plan_placement};
 use super::report::{EpisodeReport, PushRecord, StopReason};
+use super::sim_views::{ids_of, sim_views, task_classes, truth_instances};
 use super::start::EpisodeStart;
 use super::task::{MUG_PAD_RADIUS_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
@@ -56,11 +57,15 @@ pub(super) fn run_pick_place_episode(
     let pp = &params.pick_place;
     let EpisodeStart { started, mut scene, reference, views, goal_renderings, reference_before } =
         EpisodeStart::new(task, &task.scene_spec(), params, goal_views)?;
-    let instances = goal_instances(task, &views);
+    let instances = goal_instances(&views, &task_classes(task));
     let truth = Truth::new(task, &scene)?;
 
-    let (perception, mut obs) = Perception::first(task, &scene, params)?;
+    let (first_views, first_renderings) = sim_views(&scene, params)?;
+    let ids = ids_of(params);
+    let (perception, mut obs) =
+        Perception::first(&first_views, ids, &task_classes(task), params.association, params.field)?;
     let n = perception.len();
+    let truth_instance = truth_instances(ids, &obs.labels, &first_renderings, n, scene.objects().len());
     let mut keypoints = (0..n).map(|j| sample(&obs, j, params, 0)).collect::<Result<Vec<_>>>()?;
     let mut state = concat(&keypoints);
     let mut plan = GoalPlan::solve(&views, &instances, &keypoints, &perception, params)?;
@@ -69,7 +74,7 @@ pub(super) fn run_pick_place_episode(
             .iter()
             .enumerate()
             .flat_map(|(j, k)| {
-                std::iter::repeat_n((perception.truth_instance[j] as usize).saturating_sub(1), k.points_in_world.len())
+                std::iter::repeat_n((truth_instance[j] as usize).saturating_sub(1), k.points_in_world.len())
             })
             .collect()
     };
@@ -172,8 +177,7 @@ pub(super) fn run_pick_place_episode(
             at += len;
         }
         obs = perception.observe(
-            &scene,
-            params,
+            &sim_views(&scene, params)?.0,
             &keypoints.iter().map(|k| k.points_in_world.clone()).collect::<Vec<_>>(),
         )?;
         let mut tracker = Tracker::new(params.tracker);
@@ -184,7 +188,7 @@ pub(super) fn run_pick_place_episode(
         let mut lost = false;
         for (i, track) in tracker.tracks().iter().enumerate() {
             keypoints[i].points_in_world = track.points_in_world.clone();
-            let frac = super::episode::on_instance_fraction(&obs.field, &track.points_in_world, i + 1)?;
+            let frac = super::controller::on_instance_fraction(&obs.field, &track.points_in_world, i + 1)?;
             // A lost track is sampled afresh; an object the views no longer
             // show (hidden, e.g. under the parked arm) keeps its tracked keypoints.
             if frac < params.redetect_below
@@ -254,7 +258,7 @@ pub(super) fn run_pick_place_episode(
 }
 
 /// Object `j`'s keypoints, sampled on its label in `obs`.
-fn sample(obs: &Observation, j: usize, params: &RearrangeParams, salt: u64) -> Result<Keypoints> {
+fn sample(obs: &Perceived, j: usize, params: &RearrangeParams, salt: u64) -> Result<Keypoints> {
     Ok(sample_keypoints(
         &obs.field,
         j + 1,

@@ -35,7 +35,7 @@ use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 
 use super::goal::Goal;
 use super::params::PickPlaceTaskParams;
-use super::perception::Observation;
+use super::perception::Perceived;
 use crate::error::Result;
 
 /// Keypoints within this of the top height choose where the TCP closes, metres.
@@ -101,7 +101,7 @@ impl SupportMap {
 
     /// The map over `bounds_xy_m` from every view's readings, leaving out
     /// pixels labelled `exclude` (the object to move) or `robot`.
-    pub(super) fn from_observation(obs: &Observation, exclude: u16, robot: u16, bounds_xy_m: [[f32; 2]; 2]) -> Self {
+    pub(super) fn from_observation(obs: &Perceived, exclude: u16, robot: u16, bounds_xy_m: [[f32; 2]; 2]) -> Self {
         let cell_m = Self::CELL_M;
         let cols = (((bounds_xy_m[0][1] - bounds_xy_m[0][0]) / cell_m).ceil().max(1.0)) as usize;
         let rows = (((bounds_xy_m[1][1] - bounds_xy_m[1][0]) / cell_m).ceil().max(1.0)) as usize;
@@ -112,13 +112,14 @@ impl SupportMap {
             rows,
             heights_m: vec![f32::NAN; cols * rows],
         };
-        for ((view, labels), r) in obs.views.iter().zip(&obs.labels).zip(&obs.renderings) {
+        for (view, labels) in obs.views.iter().zip(&obs.labels) {
             let to_world = view.camera().pixel_to_world();
-            for (idx, (&z, &l)) in r.depth_m.iter().zip(labels).enumerate() {
+            let width = view.camera().intrinsics().width;
+            for (idx, (&z, &l)) in view.depth_m().iter().zip(labels).enumerate() {
                 if !(z.is_finite() && z > 0.0) || l == exclude || l == robot {
                     continue;
                 }
-                let p = to_world((idx % r.width) as f64, (idx / r.width) as f64, z as f64);
+                let p = to_world((idx % width) as f64, (idx / width) as f64, z as f64);
                 if let Some(cell) = map.cell(p.x as f32, p.y as f32) {
                     let h = &mut map.heights_m[cell];
                     *h = if h.is_nan() { p.z as f32 } else { h.max(p.z as f32) };

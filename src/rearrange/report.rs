@@ -50,12 +50,19 @@ pub enum StopReason {
     /// [`RearrangeParams::no_progress_pushes`](super::RearrangeParams::no_progress_pushes) executed pushes in a row did
     /// not lower the measured cost.
     NoProgress,
+    /// The first frame showed no object of the goal's classes.
+    NothingToRearrange,
 }
 
 impl StopReason {
     /// Every reason.
-    pub const ALL: [StopReason; 4] =
-        [StopReason::GoalReached, StopReason::NoImprovement, StopReason::BudgetSpent, StopReason::NoProgress];
+    pub const ALL: [StopReason; 5] = [
+        StopReason::GoalReached,
+        StopReason::NoImprovement,
+        StopReason::BudgetSpent,
+        StopReason::NoProgress,
+        StopReason::NothingToRearrange,
+    ];
 
     /// The reason of [`StopReason::name`] `name`, if there is one.
     pub fn from_name(name: &str) -> Option<Self> {
@@ -69,6 +76,7 @@ impl StopReason {
             StopReason::NoImprovement => "no_improvement",
             StopReason::BudgetSpent => "budget_spent",
             StopReason::NoProgress => "no_progress",
+            StopReason::NothingToRearrange => "nothing_to_rearrange",
         }
     }
 }
