@@ -7,6 +7,7 @@ mod association;
 mod bench;
 mod build_info;
 mod camera;
+mod controller;
 mod convert;
 mod correspondence;
 mod dataset;
@@ -68,6 +69,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyGoalImage>()?;
     m.add_class::<PyGoalCost>()?;
     m.add_class::<PySim>()?;
+    m.add_class::<controller::PyController>()?;
+    m.add_class::<controller::PySimRobot>()?;
     m.add_class::<PyMesh>()?;
     m.add_class::<PyPca>()?;
     m.add_class::<PyRecorder>()?;

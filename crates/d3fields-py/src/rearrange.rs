@@ -17,7 +17,7 @@ use crate::defaults;
 use crate::error::{ToPyResult, compute, compute_long, type_error, value_error};
 
 /// The seeded task spec, each argument left out from [`defaults`].
-fn task_spec(task: Option<&str>, seed: Option<u64>) -> PyResult<TaskSpec> {
+pub(crate) fn task_spec(task: Option<&str>, seed: Option<u64>) -> PyResult<TaskSpec> {
     let task = task.map(str::parse::<Task>).transpose().to_py()?.unwrap_or(defaults::TASK);
     TaskSpec::new(task, seed.unwrap_or(defaults::TASK_SEED)).to_py()
 }
@@ -92,7 +92,7 @@ pub fn render_goals<'py>(py: Python<'py>, task: Option<&str>, seed: Option<u64>)
 
 /// Reads `goal_images`: a list of `(GoalImage, [(label, object_index), ...])`
 /// or `(GoalImage, [...], Camera)`.
-fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
+pub(crate) fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalView>> {
     let default_camera = core_reference_camera().to_py()?;
     let mut views = Vec::new();
     for (k, item) in goal_images

@@ -36,6 +36,8 @@ __all__ = [
     "corner_cameras",
     "w1_cameras",
     "Sim",
+    "SimRobot",
+    "Controller",
     "Mesh",
     "Pca",
     "associate",
@@ -556,6 +558,64 @@ def corner_cameras(
 
 #: An object of a Sim: a category name ("box", "t_block", "mug", "shoe",
 #: "debris") or (name, x, y, yaw) placing its centre at (x, y) m with yaw rad.
+#: One camera's images as a Controller takes them and a SimRobot gives them:
+#: "camera" (Camera, robot base frame), "depth" (H, W) metres, "rgb" (H, W, 3)
+#: in [0, 1] (optional), "features" (h, w, C) float32, "labels" (H, W) ids,
+#: "classes" (class of each id; optional), "robot_mask" (H, W) bool (optional).
+_ViewDict = Dict[str, Any]
+
+@final
+class Controller:
+    """The rearrangement loop as a controller fed with views from any source (the robot base frame, metres)."""
+
+    def __new__(
+        cls,
+        goal_images: Sequence[Union[Tuple[GoalImage, Sequence[Tuple[int, int]]], Tuple[GoalImage, Sequence[Tuple[int, int]], Camera]]],
+        classes: Sequence[Union[int, str]],
+        ids: Optional[str] = None,
+        workspace: Optional[Tuple[Tuple[float, float, float], Tuple[float, float, float]]] = None,
+        dynamics: Optional[str] = None,
+        push_budget: Optional[int] = None,
+        samples: Optional[int] = None,
+        iterations: Optional[int] = None,
+    ) -> Self:
+        """Goal images with their cameras, the class of each goal object, ids "consistent" or "per_view", the workspace box ((x0, y0, z0), (x1, y1, z1))."""
+
+    def act(self, views: Sequence[_ViewDict], last: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+        """The next decision: {"kind": "push", "id", "start_m", "end_m", "height_m", "cost", "predicted_cost", "planning_s"} or {"kind": "done", "reason"}; `last` is the previous decision's report (as SimRobot.execute returns it)."""
+
+    @property
+    def keypoints(self) -> NDArray[np.float32]:
+        """The tracked keypoints, (N, 3), metres."""
+
+    @property
+    def goal_points(self) -> NDArray[np.float32]:
+        """The keypoints' goal points, (G, 3): goal (x, y) at each constrained keypoint's height, metres."""
+
+    @property
+    def cost(self) -> float:
+        """The goal cost now, pixels²."""
+
+    @property
+    def history(self) -> List[Dict[str, Any]]:
+        """The recorded steps ("push", "cost_before", "predicted_cost", "cost_after", "redetected", "executed", "planning_s")."""
+
+@final
+class SimRobot:
+    """The simulator as one robot: a task's seeded scene, its corner cameras and the Gen3 pusher."""
+
+    def __new__(cls, task: Optional[str] = None, seed: Optional[int] = None, ids: Optional[str] = None) -> Self:
+        """The task's scene at its start; ids "sim" or "segmenter"."""
+
+    def observe(self) -> List[_ViewDict]:
+        """The corner cameras' view dicts now."""
+
+    def execute(self, decision: Dict[str, Any]) -> Dict[str, Any]:
+        """Runs a push decision: {"decision", "outcome" ("executed" | "unreachable"), "at_m", "during"}."""
+
+    def error_m(self) -> float:
+        """Ground truth: the objects' mean distance to their goal poses, metres (judging only)."""
+
 _ObjectArg = Union[str, Tuple[str, float, float, float]]
 
 @final

@@ -1,0 +1,159 @@
+"""d3fields.Controller and d3fields.SimRobot: the loop fed with views through
+Python, as a lab's robot would feed it. examples/python/robot_loop.py with
+the simulator's descriptors passed through its callbacks reproduces
+``rearrange`` push for push; bad views, reports and settings are errors
+naming the argument."""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Dict, List
+
+import numpy as np
+import pytest
+
+import d3fields
+
+SCRIPT = Path(__file__).resolve().parents[3] / "examples" / "python" / "robot_loop.py"
+SHORT = dict(push_budget=2, samples=32, iterations=1)
+
+
+def robot_loop() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("robot_loop", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["robot_loop"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def controller_for(task: str, seed: int, ids: str = "consistent", **kw: Any) -> d3fields.Controller:
+    loop = robot_loop()
+    perception = loop.sim_perception("sim" if ids == "consistent" else "segmenter")
+    categories = [o["category"] for o in d3fields.rearrange_task(task, seed)["objects"]]
+    return d3fields.Controller(loop.goal_images(task, seed, perception), categories, ids=ids, **kw)
+
+
+def test_robot_loop_with_the_simulators_features_reproduces_rearrange() -> None:
+    reference = d3fields.rearrange(task="push_single", seed=0, **SHORT)
+    loop = robot_loop()
+    perception = loop.sim_perception("sim")
+    robot = d3fields.SimRobot("push_single", 0)
+    controller = controller_for("push_single", 0, **SHORT)
+    assert robot.error_m() == pytest.approx(reference["initial_error_m"], abs=0.0)
+    out = io.StringIO()
+    done = loop.run(robot, controller, perception, out=out)
+    assert done["reason"] == reference["stop"]
+    pushes = [h["push"] for h in controller.history]
+    assert pushes == [p["push"] for p in reference["pushes"]]
+    assert robot.error_m() == reference["final_error_m"]
+    assert controller.cost == pytest.approx(reference["final_cost"], rel=0.0, abs=0.0)
+    assert out.getvalue().count("push ") == len(pushes) and "done: " in out.getvalue()
+    # The keypoints are (N, 3) metres inside the workspace.
+    k = controller.keypoints
+    assert k.ndim == 2 and k.shape[1] == 3 and np.all(np.abs(k[:, :2]) < 0.5)
+
+
+def test_the_sim_robot_gives_views_the_controller_reads_back() -> None:
+    robot = d3fields.SimRobot("push_single", 1, ids="segmenter")
+    views = robot.observe()
+    assert len(views) == 4
+    v = views[0]
+    h, w = v["depth"].shape
+    assert v["labels"].shape == (h, w) and v["robot_mask"].dtype == np.bool_ and v["rgb"].shape == (h, w, 3)
+    assert v["classes"][0] == 0 and len(v["classes"]) == int(v["labels"].max()) + 1
+    controller = controller_for("push_single", 1, ids="per_view", **SHORT)
+    decision = controller.act(views)
+    assert decision["kind"] == "push" and decision["id"] == 0
+    report = robot.execute(decision)
+    assert report["decision"] == 0 and report["outcome"] in ("executed", "unreachable")
+    assert all(len(frame) == 4 for frame in report["during"])
+    nxt = controller.act(robot.observe(), report)
+    assert nxt["kind"] in ("push", "done")
+    assert len(controller.history) == (1 if report["outcome"] == "executed" else len(controller.history))
+
+
+def test_bad_views_reports_and_settings_name_the_argument() -> None:
+    robot = d3fields.SimRobot("push_single", 0)
+    views: List[Dict[str, Any]] = robot.observe()
+    controller = controller_for("push_single", 0, **SHORT)
+    with pytest.raises(ValueError, match="views.*no cameras"):
+        controller.act([])
+    with pytest.raises(ValueError, match="has no 'depth'|has no \"depth\""):
+        controller.act([{k: v for k, v in views[0].items() if k != "depth"}])
+    with pytest.raises(ValueError, match="depth"):
+        controller.act([{**views[0], "depth": views[0]["depth"][:-1]}])
+    c = views[0]["features"].shape[2]
+    more = np.zeros(views[0]["features"].shape[:2] + (c + 3,), np.float32)
+    with pytest.raises(ValueError, match=rf"{c + 3} descriptor channels.*have {c}"):
+        controller.act([{**views[0], "features": more}] + views[1:])
+    with pytest.raises(ValueError, match="last.*no decision was made"):
+        controller.act(views, {"decision": 0, "outcome": "executed"})
+    with pytest.raises(ValueError, match="last"):
+        controller.act(views, {"decision": 0, "outcome": "dropped"})
+    with pytest.raises(TypeError, match="robot_mask"):
+        controller.act([{**views[0], "robot_mask": "no"}] + views[1:])
+    with pytest.raises(ValueError, match="workspace"):
+        controller_for("push_single", 0, workspace=((0.0, 0.0, 0.0), (0.0, 1.0, 1.0)))
+    with pytest.raises(ValueError, match="workspace"):
+        controller_for("push_single", 0, workspace=((float("nan"), 0.0, 0.0), (1.0, 1.0, 1.0)))
+    with pytest.raises(ValueError, match="ids"):
+        controller_for("push_single", 0, ids="sometimes")
+    with pytest.raises(ValueError, match="classes"):
+        d3fields.Controller([], ["not a category"])
+    with pytest.raises(ValueError, match="decision"):
+        robot.execute({"kind": "done", "reason": "goal_reached"})
+    with pytest.raises(ValueError, match="decision"):
+        robot.execute({"kind": "push", "id": 0, "start_m": (float("nan"), 0.0), "end_m": (0.0, 0.0), "height_m": 0.01})
+
+
+PLAN_SCRIPT = SCRIPT.parent / "plan_from_frame.py"
+
+
+def write_frame(root: Path, views: List[d3fields.View], masks: List[np.ndarray]) -> None:
+    d3fields.write_reference_frame(root, "0", views)
+    for i, m in enumerate(masks):
+        (root / f"camera_{i}" / "masks").mkdir(parents=True, exist_ok=True)
+        np.save(root / f"camera_{i}" / "masks" / "0.npy", m)
+
+
+def test_plan_from_a_recorded_frame_prints_the_first_decision_and_records_it(tmp_path: Path) -> None:
+    import subprocess
+
+    # A frame recorded from the simulator in the reference layout, with its
+    # masks (the arm's pixels left out), and the goal image as a one-camera
+    # folder.
+    robot = d3fields.SimRobot("push_single", 0)
+    views, masks = [], []
+    for v in robot.observe():
+        labels = np.where(v["robot_mask"], 0, v["labels"]).astype(np.uint16)
+        views.append(d3fields.View(v["camera"], v["depth"], v["features"], labels, color=v["rgb"]))
+        masks.append(labels)
+    write_frame(tmp_path / "frame", views, masks)
+    g = d3fields.render_goals("push_single", 0)[0]
+    camera = d3fields.reference_camera()
+    goal = d3fields.View(camera, g["depth"], g["features"], g["labels"], color=g["rgb"])
+    write_frame(tmp_path / "goal", [goal], [g["labels"].astype(np.uint16)])
+    out = tmp_path / "plan.mcap"
+    r = subprocess.run(
+        [sys.executable, str(PLAN_SCRIPT), "--data", str(tmp_path / "frame"), "--goal", str(tmp_path / "goal"),
+         "--classes", "1", "--masks", "--samples", "32", "--iterations", "1", "--out", str(out)],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "first decision: " in r.stdout, r.stdout
+    assert out.exists() and out.stat().st_size > 0
+    # The record holds the four cameras and the goal image as a fifth.
+    replay = d3fields.Replay(out)
+    assert replay.times_ns == [0]
+    recorded = replay.load(0)
+    assert len(recorded) == 5
+    # The goal image is the fifth, with the correspondences drawn in pink.
+    marked = recorded[4].color
+    assert marked is not None and np.any(np.all(np.abs(marked - np.array([1.0, 0.24, 0.78])) < 0.01, axis=-1))
+    kept = [line for line in r.stdout.splitlines() if "keypoints" in line]
+    assert kept and int(kept[0].split()[0]) > 0, r.stdout
