@@ -23,7 +23,7 @@ use pyo3::types::{PyDict, PyList};
 use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
 use crate::descriptor_provider::MAX_FEATURE_CHANNELS;
-use crate::error::{ToPyResult, compute_long, shape_error, type_error, value_error};
+use crate::error::{ToPyNamed, ToPyResult, compute_long, shape_error, type_error, value_error};
 use crate::rearrange::{goal_views, task_spec};
 use crate::sim::category;
 
@@ -43,39 +43,47 @@ fn camera_view(item: &Bound<'_, PyAny>, argument: &str, k: usize) -> PyResult<Ca
         .inner
         .clone();
     let (h, w) = (camera.intrinsics().height, camera.intrinsics().width);
-    let depth_m =
-        convert::floats(&entry(view, "depth", argument, k)?, "depth", &[Dim::Is(h), Dim::Is(w)])?.as_slice()?.to_vec();
+    // Each array named as the caller wrote it: views[k]["depth"].
+    let name = |key: &str| format!("{argument}[{k}][{key:?}]");
+    let depth_m = convert::floats(&entry(view, "depth", argument, k)?, &name("depth"), &[Dim::Is(h), Dim::Is(w)])?
+        .as_slice()?
+        .to_vec();
     let rgb = match view.get_item("rgb")?.filter(|v| !v.is_none()) {
-        Some(rgb) => convert::floats(&rgb, "rgb", &[Dim::Is(h), Dim::Is(w), Dim::Is(3)])?.as_slice()?.to_vec(),
+        Some(rgb) => convert::floats(&rgb, &name("rgb"), &[Dim::Is(h), Dim::Is(w), Dim::Is(3)])?.as_slice()?.to_vec(),
         None => Vec::new(),
     };
     let features = convert::floats(
         &entry(view, "features", argument, k)?,
-        "features",
+        &name("features"),
         &[Dim::Any("h"), Dim::Any("w"), Dim::Any("C")],
     )?;
     let [fh, fw, fc] = [features.shape()[0], features.shape()[1], features.shape()[2]];
     if fh == 0 || fw == 0 || fc == 0 || fh > h || fw > w || fc > MAX_FEATURE_CHANNELS {
         return Err(shape_error(
-            "features",
+            &name("features"),
             &format!("(h, w, C) with 1 ≤ h ≤ {h}, 1 ≤ w ≤ {w}, 1 ≤ C ≤ {MAX_FEATURE_CHANNELS}"),
             &convert::fmt_shape(features.shape()),
         ));
     }
-    let descriptors = DescriptorMap::new(fh, fw, fc, features.as_slice()?.to_vec()).to_py()?;
-    let labels_array = convert::as_ndarray(&entry(view, "labels", argument, k)?, "labels")?;
-    convert::check_shape(&labels_array, "labels", &[Dim::Is(h), Dim::Is(w)])?;
-    let labels = convert::labels(&labels_array, "labels")?;
+    let descriptors = DescriptorMap::new(fh, fw, fc, features.as_slice()?.to_vec())
+        .map_err(|e| value_error(&name("features"), &e.to_string()))?;
+    let labels_array = convert::as_ndarray(&entry(view, "labels", argument, k)?, &name("labels"))?;
+    convert::check_shape(&labels_array, &name("labels"), &[Dim::Is(h), Dim::Is(w)])?;
+    let labels = convert::labels(&labels_array, &name("labels"))?;
     let classes: Vec<u32> = match view.get_item("classes")?.filter(|v| !v.is_none()) {
-        Some(c) => c.extract().map_err(|_| type_error("classes", "expected a list of non-negative integers"))?,
+        Some(c) => c.extract().map_err(|_| type_error(&name("classes"), "expected a list of non-negative integers"))?,
         None => Vec::new(),
     };
     let robot_mask = match view.get_item("robot_mask")?.filter(|v| !v.is_none()) {
         Some(m) => {
             let mask: PyReadonlyArrayDyn<'_, bool> =
-                m.extract().map_err(|_| type_error("robot_mask", "expected an (H, W) bool array"))?;
+                m.extract().map_err(|_| type_error(&name("robot_mask"), "expected an (H, W) bool array"))?;
             if mask.shape() != [h, w] {
-                return Err(shape_error("robot_mask", &format!("({h}, {w})"), &convert::fmt_shape(mask.shape())));
+                return Err(shape_error(
+                    &name("robot_mask"),
+                    &format!("({h}, {w})"),
+                    &convert::fmt_shape(mask.shape()),
+                ));
             }
             mask.as_array().iter().copied().collect()
         }
@@ -295,7 +303,7 @@ impl PyController {
         };
         let controller =
             Controller::new(ControllerGoal { views, classes }, ControllerSettings { params, ids, workspace })
-                .to_py()?;
+                .to_py_named(&[("goal", "goal_images")])?;
         Ok(Self { inner: Mutex::new(controller) })
     }
 

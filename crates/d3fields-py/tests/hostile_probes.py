@@ -63,6 +63,26 @@ class Env:
             self._cache[key] = make()
         return self._cache[key]
 
+    # the controller ------------------------------------------------------
+    @property
+    def goal_images(self) -> List[Any]:
+        def make() -> List[Any]:
+            out = []
+            for g in d3fields.render_goals("push_single", 0):
+                h, w = g["labels"].shape
+                image = d3fields.GoalImage(g["features"], w, h, g["labels"])
+                out.append((image, [(k + 1, int(i)) for k, i in enumerate(g["objects"])], d3fields.reference_camera()))
+            return out
+
+        return self._get("goal_images", make)
+
+    @property
+    def robot_views(self) -> List[Dict[str, Any]]:
+        return self._get("robot_views", lambda: d3fields.SimRobot("push_single", 0).observe())
+
+    def fresh_controller(self) -> d3fields.Controller:
+        return d3fields.Controller(self.goal_images, ["t_block"], push_budget=1, samples=8, iterations=1)
+
     # cameras, views, fields -------------------------------------------------
     @property
     def cam(self) -> d3fields.Camera:
@@ -890,6 +910,45 @@ def build_table() -> List[Entry]:
         "goal_images": [Bad("type", 3, tag="int"), Bad("type", [3], tag="item_int")],
         "record": [Bad("file", lambda _: str(ENV.tmp / "no" / "such" / "r.mcap"), tag="missing_parent")],
     }, compare=False, good="skip"))
+    # Controller and SimRobot ---------------------------------------------------------------------------
+    add(E("Controller", lambda env: (d3fields.Controller, dict(goal_images=env.goal_images, classes=["t_block"])), {
+        "goal_images": [Bad("type", 3, tag="int"), Bad("type", [3], tag="item_int"), Bad("empty", [], tag="none_given"),
+                        Bad("none", None)],
+        "classes": [Bad("type", 3, tag="int"), Bad("range", ["nope"], tag="unknown"), Bad("empty", [], tag="too_few"),
+                    Bad("none", None)],
+        "ids": [Bad("range", "nope", tag="unknown"), Bad("type", 3, tag="int")],
+        "workspace": [Bad("range", ((0.0, 0.0, 0.0), (0.0, 1.0, 1.0)), tag="empty"),
+                      Bad("nan", ((NAN, 0.0, 0.0), (1.0, 1.0, 1.0)), tag="x"),
+                      Bad("range", ((0.0, 0.0, 0.5), (1.0, 1.0, 1.0)), tag="pusher_below"),
+                      Bad("type", "abc", tag="str"), Bad("type", (1.0, 2.0), tag="short")],
+        "dynamics": [Bad("range", "nope", tag="unknown")],
+        "push_budget": [Bad("range", 0, tag="zero"), Bad("range", -1, tag="negative")],
+        "samples": [Bad("range", 0, tag="zero"), Bad("range", -1, tag="negative")],
+    }, required=["goal_images", "classes"], compare=False))
+    add(E("Controller.act", lambda env: (env.fresh_controller().act, dict(views=env.robot_views)), {
+        "views": [Bad("type", 3, tag="int"), Bad("type", ["abc"], tag="item_str"), Bad("empty", [], tag="no_cameras"),
+                  Bad("none", None),
+                  Bad("shape", lambda v: [{**v[0], "depth": v[0]["depth"][:-1]}] + v[1:], tag="depth_rows"),
+                  Bad("nan", lambda v: [{**v[0], "features": _nan_at(v[0]["features"])}] + v[1:], tag="features"),
+                  Bad("dtype", lambda v: [{**v[0], "labels": v[0]["labels"].astype(np.float32)}] + v[1:], tag="labels"),
+                  Bad("type", lambda v: [{k: x for k, x in v[0].items() if k != "camera"}] + v[1:], tag="no_camera")],
+        "last": [Bad("type", 3, tag="int"), Bad("range", {"decision": 0, "outcome": "executed"}, tag="never_made"),
+                 Bad("range", {"decision": -1, "outcome": "executed"}, tag="negative")],
+    }, required=["views"], compare=False, good="skip"))
+    add(E("SimRobot", lambda env: (d3fields.SimRobot, dict(task="push_single", seed=0)), {
+        "task": [Bad("range", "nope", tag="unknown"), Bad("type", 3, tag="int")],
+        "seed": [Bad("range", -1, tag="negative"), Bad("type", "abc", tag="str")],
+        "ids": [Bad("range", "nope", tag="unknown")],
+    }, compare=False))
+    add(E("SimRobot.execute", lambda env: (d3fields.SimRobot("push_single", 0).execute, dict(
+            decision={"kind": "push", "id": 0, "start_m": (-0.3, -0.2), "end_m": (-0.28, -0.2), "height_m": 0.01})), {
+        "decision": [Bad("type", 3, tag="int"), Bad("none", None), Bad("range", {"kind": "done"}, tag="done"),
+                     Bad("range", {"kind": "push"}, tag="no_points"),
+                     Bad("nan", {"kind": "push", "id": 0, "start_m": (NAN, 0.0), "end_m": (0.0, 0.0), "height_m": 0.01},
+                         tag="start"),
+                     Bad("nan", {"kind": "push", "id": 0, "start_m": (0.0, 0.0), "end_m": (0.0, 0.0), "height_m": NAN},
+                         tag="height")],
+    }, required=["decision"], compare=False, good="skip"))
     add(E("benchmark_units", lambda env: (d3fields.benchmark_units, dict(seeds=1)), {
         "tasks": [Bad("range", ["nope"], tag="unknown"), Bad("type", 3, tag="int"), Bad("empty", [], "clean")],
         "dynamics": [Bad("range", ["nope"], tag="unknown")],

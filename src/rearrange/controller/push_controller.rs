@@ -161,7 +161,7 @@ impl Controller {
         for (v, view) in goal.views.iter().enumerate() {
             if let Some(&(label, object)) = view.objects.iter().find(|(_, o)| *o >= goal.classes.len()) {
                 return Err(Error::InvalidArgument {
-                    argument: "goal",
+                    argument: "classes",
                     reason: format!(
                         "goal view {v} names goal object {object} for label {label}, but there are {} classes",
                         goal.classes.len()
