@@ -8,7 +8,8 @@
 //! - `controller/field_and_track_frame`: the peer of `observe_frame` in
 //!   the same run, the same work through the core alone (the renderings as
 //!   core views, the field, one tracker step), as the loop did it before
-//!   the controller: `observe_frame − field_and_track_frame` is what the
+//!   the controller, from keypoints sampled on the first frame as the
+//!   controller's: `observe_frame − field_and_track_frame` is what the
 //!   controller itself adds per frame (checks, copies, bookkeeping);
 //! - `controller/report_and_frames`: the report of an executed push with the
 //!   frames streamed along it and the frame after it: tracking through all
@@ -69,6 +70,7 @@ fn controller(c: &mut Criterion) {
     let setup = Setup::new();
     let mut robot = setup.robot();
     let first = Observation { views: must(robot.observe(), "observe"), ..Observation::default() };
+    let first_renderings = robot.last_renderings().to_vec();
     // The first decision, executed: its report and frames.
     let mut planned = setup.controller();
     let decision = must(planned.act(&first), "act");
@@ -92,10 +94,11 @@ fn controller(c: &mut Criterion) {
     let renderings = robot.last_renderings().to_vec();
     let cameras: Vec<_> = robot.scene().camera_rig().cameras().iter().map(|c| c.camera.clone()).collect();
     let labels = robot.scene().num_labels();
-    let core_views = || -> Vec<d3fields_core::View> {
+    let core_views = |renderings: &[sim_rapier::Rendering]| -> Vec<d3fields_core::View> {
         renderings.iter().zip(&cameras).map(|(r, c)| must(r.to_view(c, labels), "view")).collect()
     };
-    let first_field = must(Field::new(core_views(), setup.params.field), "field");
+    // Keypoints sampled on the first frame, as the controller's are.
+    let first_field = must(Field::new(core_views(&first_renderings), setup.params.field), "field");
     let kp = must(
         sample_keypoints(
             &first_field,
@@ -109,7 +112,7 @@ fn controller(c: &mut Criterion) {
     must(tracker.add(kp), "track");
     group.bench_function("field_and_track_frame", |b| {
         b.iter(|| {
-            let field = must(Field::new(core_views(), setup.params.field), "field");
+            let field = must(Field::new(core_views(&renderings), setup.params.field), "field");
             black_box(must(tracker.step(&field), "step"))
         })
     });
