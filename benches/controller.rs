@@ -73,7 +73,7 @@ fn controller(c: &mut Criterion) {
     let first_renderings = robot.last_renderings().to_vec();
     // The first decision, executed: its report and frames.
     let mut planned = setup.controller();
-    let decision = must(planned.act(&first), "act");
+    let decision = must(planned.act(first.clone()), "act");
     let Decision::Push { id, .. } = decision else { panic!("no push planned: {decision:?}") };
     let execution = must(robot.execute(&decision), "execute");
     let after = Observation {
@@ -85,10 +85,14 @@ fn controller(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("controller");
     let mut tracking = setup.controller();
-    must(tracking.observe(&first), "first frame");
+    must(tracking.observe(first.clone()), "first frame");
     let frame = Observation { views: after.views.clone(), ..Observation::default() };
     group.bench_function("observe_frame", |b| {
-        b.iter(|| black_box(must(tracking.observe(black_box(&frame)), "observe")))
+        b.iter_batched(
+            || frame.clone(),
+            |frame| black_box(must(tracking.observe(frame), "observe")),
+            BatchSize::LargeInput,
+        )
     });
     // The peer: the core alone on the same frame's renderings.
     let renderings = robot.last_renderings().to_vec();
@@ -121,10 +125,13 @@ fn controller(c: &mut Criterion) {
         b.iter_batched(
             || {
                 let mut c = setup.controller();
-                must(c.act(&first), "act");
-                c
+                must(c.act(first.clone()), "act");
+                (c, after.clone())
             },
-            |mut c| black_box(must(c.observe(black_box(&after)), "observe")),
+            |(mut c, after)| {
+                let observed = must(c.observe(after), "observe");
+                black_box((c, observed))
+            },
             BatchSize::PerIteration,
         )
     });

@@ -55,7 +55,7 @@ pub(super) fn run_object_episode(
     // First frame: keypoints per object, and which simulator object each
     // loop object is (for judging and for the oracle only).
     let first = Observation { views: robot.observe()?, ..Observation::default() };
-    let observed = controller.observe(&first)?;
+    let observed = controller.observe(first)?;
     let truth_instance = truth_instances(
         ids,
         &observed.labels,
@@ -69,7 +69,12 @@ pub(super) fn run_object_episode(
     let mut keypoint_sim_of = sim_of(controller.object_of_keypoints());
     let mut keypoints_in_object = in_object_frames(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of)?;
     log_goal_points(&mut recorder, robot.scene(), &controller.goal_points_in_world())?;
-    log_frame(&mut recorder, robot.scene(), &observed.views, controller.keypoints_in_world().as_chunks::<3>().0)?;
+    log_frame(
+        &mut recorder,
+        robot.scene(),
+        controller.last_views(),
+        controller.keypoints_in_world().as_chunks::<3>().0,
+    )?;
     let initial_cost = controller.cost();
     let initial_error_m = truth.error_m(robot.scene())?;
 
@@ -99,7 +104,7 @@ pub(super) fn run_object_episode(
             during: execution.during,
             last: Some(Report { decision: id, outcome: execution.outcome }),
         };
-        let observed = controller.observe(&observation)?;
+        let observed = controller.observe(observation)?;
         let Some(step) = observed.step else { continue };
         let tracking_error_m =
             tracking_error_m(robot.scene(), &observed.tracked_in_world, &keypoint_sim_of, &keypoints_in_object)?;
@@ -111,7 +116,7 @@ pub(super) fn run_object_episode(
             log_frame(
                 &mut recorder,
                 robot.scene(),
-                &observed.views,
+                controller.last_views(),
                 controller.keypoints_in_world().as_chunks::<3>().0,
             )?;
         }

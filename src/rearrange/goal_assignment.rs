@@ -127,7 +127,7 @@ mod tests {
         let instances = goal_instances(&views, &task_classes(&task));
         let (first_views, _) = sim_views(&scene, &params).unwrap();
         let (perception, obs) =
-            Perception::first(&first_views, ids_of(&params), &task_classes(&task), params.association, params.field)
+            Perception::first(first_views, ids_of(&params), &task_classes(&task), params.association, params.field)
                 .unwrap();
         let keypoints: Vec<Keypoints> = (0..perception.len())
             .map(|j| {

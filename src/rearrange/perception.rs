@@ -22,7 +22,7 @@
 
 use d3fields_core::assignment::assign;
 use d3fields_core::association::{AssociationParams, ViewSegmentation, associate};
-use d3fields_core::{Field, FieldParams, View};
+use d3fields_core::{Field, FieldParams};
 use nalgebra::Point3;
 
 use super::controller::{CameraView, Ids};
@@ -41,10 +41,9 @@ pub(super) struct Perception {
     pub(super) classes: Vec<u32>,
 }
 
-/// One observation: the field and its views.
+/// One observation: the field (its views are [`Field::views`]).
 pub(super) struct Perceived {
     pub(super) field: Field,
-    pub(super) views: Vec<View>,
     /// Per view, the loop's labels (object `j` is `j + 1`, the arm `n + 1`).
     pub(super) labels: Vec<Vec<u16>>,
 }
@@ -53,7 +52,7 @@ impl Perception {
     /// The first frame: which objects there are, and their views. With
     /// [`Ids::Consistent`] the objects are the goal's, of `goal_classes`.
     pub(super) fn first(
-        views: &[CameraView],
+        views: Vec<CameraView>,
         ids: Ids,
         goal_classes: &[u32],
         association: AssociationParams,
@@ -65,9 +64,9 @@ impl Perception {
             let observation = perception.build(views, labels)?;
             return Ok((perception, observation));
         }
-        let (consensus, classes) = associate_views(views, &association)?;
+        let (consensus, classes) = associate_views(&views, &association)?;
         let perception = Self { ids, association, field, classes };
-        let labels = consensus.into_iter().zip(views).map(|(c, v)| perception.with_robot(c, v)).collect();
+        let labels = consensus.into_iter().zip(&views).map(|(c, v)| perception.with_robot(c, v)).collect();
         let observation = perception.build(views, labels)?;
         Ok((perception, observation))
     }
@@ -79,12 +78,12 @@ impl Perception {
 
     /// A later frame; `tracked[j]` are object `j`'s keypoints as last
     /// tracked or predicted (world, metres).
-    pub(super) fn observe(&self, views: &[CameraView], tracked: &[Vec<[f32; 3]>]) -> Result<Perceived> {
+    pub(super) fn observe(&self, views: Vec<CameraView>, tracked: &[Vec<[f32; 3]>]) -> Result<Perceived> {
         if self.ids == Ids::Consistent {
             let labels = views.iter().map(|v| self.with_robot(v.labels.clone(), v)).collect();
             return self.build(views, labels);
         }
-        let (consensus, classes) = associate_views(views, &self.association)?;
+        let (consensus, classes) = associate_views(&views, &self.association)?;
         let (k_count, n) = (classes.len(), self.len());
         let mut votes = vec![0usize; k_count * n];
         for (j, points) in tracked.iter().enumerate().take(n) {
@@ -125,7 +124,7 @@ impl Perception {
         }
         let labels = consensus
             .into_iter()
-            .zip(views)
+            .zip(&views)
             .map(|(c, v)| {
                 let c = c.into_iter().map(|k| object_of.get(k as usize).copied().unwrap_or(0)).collect();
                 self.with_robot(c, v)
@@ -145,15 +144,16 @@ impl Perception {
         labels
     }
 
-    fn build(&self, views: &[CameraView], labels: Vec<Vec<u16>>) -> Result<Perceived> {
+    /// The field of `views` (moved into it) with the loop's `labels`.
+    fn build(&self, views: Vec<CameraView>, labels: Vec<Vec<u16>>) -> Result<Perceived> {
         let instances = self.len() + 2;
         let core_views = views
-            .iter()
+            .into_iter()
             .zip(&labels)
-            .map(|(v, l)| v.to_view(l.clone(), instances))
+            .map(|(v, l)| v.into_view(l.clone(), instances))
             .collect::<d3fields_core::Result<Vec<_>>>()?;
-        let field = Field::new(core_views.clone(), self.field)?;
-        Ok(Perceived { field, views: core_views, labels })
+        let field = Field::new(core_views, self.field)?;
+        Ok(Perceived { field, labels })
     }
 }
 

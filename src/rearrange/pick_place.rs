@@ -63,7 +63,7 @@ pub(super) fn run_pick_place_episode(
     let (first_views, first_renderings) = sim_views(&scene, params)?;
     let ids = ids_of(params);
     let (perception, mut obs) =
-        Perception::first(&first_views, ids, &task_classes(task), params.association, params.field)?;
+        Perception::first(first_views, ids, &task_classes(task), params.association, params.field)?;
     let n = perception.len();
     let truth_instance = truth_instances(ids, &obs.labels, &first_renderings, n, scene.objects().len());
     let mut keypoints = (0..n).map(|j| sample(&obs, j, params, 0)).collect::<Result<Vec<_>>>()?;
@@ -81,7 +81,7 @@ pub(super) fn run_pick_place_episode(
     let mut sim_of = instance_of_sim(&keypoints);
     let mut keypoints_in_object = in_object_frames(&scene, &state, &sim_of)?;
     log_goal_points(&mut recorder, &scene, &goal_points(&plan.all, &state))?;
-    log_frame(&mut recorder, &scene, &obs.views, state.as_chunks::<3>().0)?;
+    log_frame(&mut recorder, &scene, obs.field.views(), state.as_chunks::<3>().0)?;
 
     let initial_cost = plan.all.cost.cost(state.as_chunks::<3>().0)?;
     let initial_error_m = truth.error_m(&scene)?;
@@ -177,7 +177,7 @@ pub(super) fn run_pick_place_episode(
             at += len;
         }
         obs = perception.observe(
-            &sim_views(&scene, params)?.0,
+            sim_views(&scene, params)?.0,
             &keypoints.iter().map(|k| k.points_in_world.clone()).collect::<Vec<_>>(),
         )?;
         let mut tracker = Tracker::new(params.tracker);
@@ -207,7 +207,7 @@ pub(super) fn run_pick_place_episode(
         }
         let tracking_error_m = tracking_error_m(&scene, &state, &sim_of, &keypoints_in_object)?;
         let cost_after = plan.all.cost.cost(state.as_chunks::<3>().0)?;
-        log_frame(&mut recorder, &scene, &obs.views, state.as_chunks::<3>().0)?;
+        log_frame(&mut recorder, &scene, obs.field.views(), state.as_chunks::<3>().0)?;
         records.push(PushRecord {
             push: [grasp.tcp_m[0] as f32, grasp.tcp_m[1] as f32, u[0], u[1]],
             cost_before: cost_now,

@@ -112,7 +112,7 @@ impl SupportMap {
             rows,
             heights_m: vec![f32::NAN; cols * rows],
         };
-        for (view, labels) in obs.views.iter().zip(&obs.labels) {
+        for (view, labels) in obs.field.views().iter().zip(&obs.labels) {
             let to_world = view.camera().pixel_to_world();
             let width = view.camera().intrinsics().width;
             for (idx, (&z, &l)) in view.depth_m().iter().zip(labels).enumerate() {

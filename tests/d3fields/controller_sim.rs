@@ -46,12 +46,12 @@ fn bad_views_reports_and_workspaces_are_errors_naming_the_argument() {
     let new = || Controller::new(goal.clone(), settings(&params, Ids::Consistent)).unwrap();
 
     // No cameras.
-    let e = new().act(&Observation::default()).unwrap_err();
+    let e = new().act(Observation::default()).unwrap_err();
     assert!(message(&e).contains("views") && message(&e).contains("no cameras"), "{e}");
     // Sizes that disagree with the camera.
     let mut short = views.clone();
     short[1].depth_m.pop();
-    let e = message(new().act(&Observation { views: short, ..Observation::default() }).unwrap_err());
+    let e = message(new().act(Observation { views: short, ..Observation::default() }).unwrap_err());
     assert!(e.contains("views") && e.contains("view 1") && e.contains("depth_m"), "{e}");
     // A descriptor channel count other than the goal's: both counts named.
     let channels = views[0].descriptors.channels();
@@ -59,7 +59,7 @@ fn bad_views_reports_and_workspaces_are_errors_naming_the_argument() {
     let (rows, cols) = (other[0].descriptors.rows(), other[0].descriptors.cols());
     other[0].descriptors =
         DescriptorMap::new(rows, cols, channels + 1, vec![0.0; rows * cols * (channels + 1)]).unwrap();
-    let e = message(new().act(&Observation { views: other, ..Observation::default() }).unwrap_err());
+    let e = message(new().act(Observation { views: other, ..Observation::default() }).unwrap_err());
     assert!(
         e.contains(&format!("{} descriptor channels", channels + 1)) && e.contains(&format!("have {channels}")),
         "{e}"
@@ -67,31 +67,31 @@ fn bad_views_reports_and_workspaces_are_errors_naming_the_argument() {
     // A report before any decision.
     let report = Report { decision: 0, outcome: Outcome::Executed };
     let e = message(
-        new().act(&Observation { views: views.clone(), last: Some(report), ..Observation::default() }).unwrap_err(),
+        new().act(Observation { views: views.clone(), last: Some(report), ..Observation::default() }).unwrap_err(),
     );
     assert!(e.contains("last") && e.contains("no decision was made"), "{e}");
     // After a decision: a report of another one, then none at all, then
     // NaN where the arm failed; the right report is still taken after.
     let mut controller = new();
-    let first = controller.act(&Observation { views: views.clone(), ..Observation::default() }).unwrap();
+    let first = controller.act(Observation { views: views.clone(), ..Observation::default() }).unwrap();
     let Decision::Push { id, .. } = first else { panic!("expected a push, got {first:?}") };
     let wrong = Report { decision: id + 7, outcome: Outcome::Executed };
     let e = message(
-        controller.act(&Observation { views: views.clone(), last: Some(wrong), ..Observation::default() }).unwrap_err(),
+        controller.act(Observation { views: views.clone(), last: Some(wrong), ..Observation::default() }).unwrap_err(),
     );
     assert!(e.contains("last") && e.contains(&format!("the last decision was {id}")), "{e}");
-    let e = message(controller.act(&Observation { views: views.clone(), ..Observation::default() }).unwrap_err());
+    let e = message(controller.act(Observation { views: views.clone(), ..Observation::default() }).unwrap_err());
     assert!(e.contains("last") && e.contains("has no report"), "{e}");
     let nan = Report { decision: id, outcome: Outcome::Unreachable { at_m: [f64::NAN, 0.0, 0.1] } };
     let e = message(
-        controller.act(&Observation { views: views.clone(), last: Some(nan), ..Observation::default() }).unwrap_err(),
+        controller.act(Observation { views: views.clone(), last: Some(nan), ..Observation::default() }).unwrap_err(),
     );
     assert!(e.contains("last") && e.contains("not finite"), "{e}");
     let ok = Report { decision: id, outcome: Outcome::Unreachable { at_m: [0.0, 0.0, 0.1] } };
-    assert!(controller.act(&Observation { views: views.clone(), last: Some(ok), ..Observation::default() }).is_ok());
+    assert!(controller.act(Observation { views: views.clone(), last: Some(ok), ..Observation::default() }).is_ok());
     // A report of a decision already reported.
     let again = Report { decision: id, outcome: Outcome::Executed };
-    let e = message(controller.act(&Observation { views, last: Some(again), ..Observation::default() }).unwrap_err());
+    let e = message(controller.act(Observation { views, last: Some(again), ..Observation::default() }).unwrap_err());
     assert!(e.contains("last"), "{e}");
     // A pusher below the workspace box; goal images that disagree on channels.
     let mut low = settings(&params, Ids::Consistent);
@@ -114,7 +114,7 @@ fn a_frame_without_the_goals_classes_is_done_with_nothing_to_rearrange() {
     goal.classes = vec![999; goal.classes.len()];
     let mut controller = Controller::new(goal, settings(&params, Ids::PerView)).unwrap();
     let views = robot_of(&task, &params).observe().unwrap();
-    let decision = controller.act(&Observation { views, ..Observation::default() }).unwrap();
+    let decision = controller.act(Observation { views, ..Observation::default() }).unwrap();
     assert_eq!(decision, Decision::Done { reason: StopReason::NothingToRearrange });
 }
 

@@ -337,7 +337,7 @@ impl PyController {
                 argument: "controller",
                 reason: "an earlier call panicked; make a new Controller".into(),
             })?;
-            controller.act(&observation)
+            controller.act(observation)
         })?
         .to_py()?;
         decision_dict(py, &decision)

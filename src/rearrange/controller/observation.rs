@@ -34,12 +34,12 @@ pub struct CameraView {
 }
 
 impl CameraView {
-    /// The core [`View`] of these images with `labels` (the loop's: object `j`
-    /// is `j + 1`) and `instances` label channels.
-    pub(in crate::rearrange) fn to_view(&self, labels: Vec<u16>, instances: usize) -> d3fields_core::Result<View> {
+    /// The core [`View`] of these images (moved, not copied) with `labels`
+    /// (the loop's: object `j` is `j + 1`) and `instances` label channels.
+    pub(in crate::rearrange) fn into_view(self, labels: Vec<u16>, instances: usize) -> d3fields_core::Result<View> {
         let masks = InstanceMasks::labels(labels, instances)?;
-        let view = View::new(self.camera.clone(), self.depth_m.clone(), self.descriptors.clone(), masks)?;
-        if self.rgb.is_empty() { Ok(view) } else { view.with_color(self.rgb.clone()) }
+        let view = View::new(self.camera, self.depth_m, self.descriptors, masks)?;
+        if self.rgb.is_empty() { Ok(view) } else { view.with_color(self.rgb) }
     }
 
     /// `H × W`.

@@ -69,8 +69,6 @@ pub struct Observed {
     /// Per view, the labels the loop read (object `j` is `j + 1`, the arm
     /// `n + 1`); empty when the views were not used (nothing was executed).
     pub labels: Vec<Vec<u16>>,
-    /// The loop's core views of this frame (empty when not used).
-    pub views: Vec<View>,
     /// The tracked keypoints (`N × 3`, base frame, metres) before any
     /// re-detection.
     pub tracked_in_world: Vec<f32>,
@@ -131,6 +129,8 @@ struct Tracking {
     state: Vec<f32>,
     /// The learned dynamics over `object_of` (`None`: the oracle).
     learned: Option<PushDynamics>,
+    /// The field of the last frame taken in.
+    last_field: Field,
 }
 
 impl Controller {
@@ -190,15 +190,16 @@ impl Controller {
 
     /// What the robot should do now, after `observation`
     /// ([`Self::observe`], then [`Self::decide`] without an oracle).
-    pub fn act(&mut self, observation: &Observation) -> Result<Decision> {
+    pub fn act(&mut self, observation: Observation) -> Result<Decision> {
         self.observe(observation)?;
         self.decide(None)
     }
 
-    /// Takes in an observation: on the first call, the objects, their
-    /// keypoints and the goal; on later calls, the report of the last
-    /// decision and the views during and after it.
-    pub fn observe(&mut self, observation: &Observation) -> Result<Observed> {
+    /// Takes in an observation (its images move into the field, uncopied):
+    /// on the first call, the objects, their keypoints and the goal; on
+    /// later calls, the report of the last decision and the views during
+    /// and after it.
+    pub fn observe(&mut self, observation: Observation) -> Result<Observed> {
         let channels = goal_channels(&self.goal_views)?;
         check_views("views", &observation.views, channels)?;
         for (k, during) in observation.during.iter().enumerate() {
@@ -220,13 +221,13 @@ impl Controller {
                     reason: format!("a report for decision {}, but no decision was made yet", report.decision),
                 });
             }
-            return self.first(&observation.views);
+            return self.first(observation.views);
         };
         let pending = self.pending.take();
         let (planned, report) = match (pending, observation.last) {
             (None, None) => {
-                let (labels, views, tracked, _) = tracking.follow(&observation.views, &self.settings.params, None)?;
-                return Ok(Observed { labels, views, tracked_in_world: tracked, step: None });
+                let (labels, tracked, _) = tracking.follow(observation.views, &self.settings.params, None)?;
+                return Ok(Observed { labels, tracked_in_world: tracked, step: None });
             }
             (None, Some(report)) => {
                 return Err(Error::InvalidArgument {
@@ -262,18 +263,18 @@ impl Controller {
             Outcome::Unreachable { at_m } => {
                 if self.loop_state.unreachable(u, [at_m[0] as f32, at_m[1] as f32], params.push_budget) {
                     let tracked_in_world = tracking.state.clone();
-                    return Ok(Observed { labels: Vec::new(), views: Vec::new(), tracked_in_world, step: None });
+                    return Ok(Observed { labels: Vec::new(), tracked_in_world, step: None });
                 }
                 false
             }
         };
-        let (labels, views, tracked_in_world, redetected) = if executed {
-            for frame in &observation.during {
+        let (labels, tracked_in_world, redetected) = if executed {
+            for frame in observation.during {
                 tracking.track(frame)?;
             }
-            tracking.follow(&observation.views, params, Some(self.history.len()))?
+            tracking.follow(observation.views, params, Some(self.history.len()))?
         } else {
-            (Vec::new(), Vec::new(), tracking.state.clone(), false)
+            (Vec::new(), tracking.state.clone(), false)
         };
         if redetected {
             self.redetections += 1;
@@ -295,7 +296,7 @@ impl Controller {
         if let Some(stop) = stop {
             self.stopped = Some(stop);
         }
-        Ok(Observed { labels, views, tracked_in_world, step: Some(step) })
+        Ok(Observed { labels, tracked_in_world, step: Some(step) })
     }
 
     /// Plans the next decision from what was observed; `oracle` gives the
@@ -353,15 +354,14 @@ impl Controller {
         }
     }
 
-    fn first(&mut self, views: &[CameraView]) -> Result<Observed> {
+    fn first(&mut self, views: Vec<CameraView>) -> Result<Observed> {
         let params = &self.settings.params;
         let (perception, first) =
             Perception::first(views, self.settings.ids, &self.goal_classes, params.association, params.field)?;
         let labels = first.labels.clone();
-        let core_views = first.views.clone();
         if !perception.classes.iter().any(|c| self.goal_classes.contains(c)) {
             self.stopped = Some(StopReason::NothingToRearrange);
-            return Ok(Observed { labels, views: core_views, tracked_in_world: Vec::new(), step: None });
+            return Ok(Observed { labels, tracked_in_world: Vec::new(), step: None });
         }
         let mut tracker = Tracker::new(params.tracker);
         let mut keypoints: Vec<Keypoints> = Vec::new();
@@ -379,12 +379,19 @@ impl Controller {
         let object_of = object_of_keypoints(&keypoints);
         let state = tracked_points(&tracker);
         let learned = learned_dynamics(&self.net, &object_of, params)?;
-        let tracking = Tracking { perception, tracker, keypoints, goal, object_of, state, learned };
+        let tracking =
+            Tracking { perception, tracker, keypoints, goal, object_of, state, learned, last_field: first.field };
         let initial_cost = tracking.cost()?;
         self.loop_state = LoopState::new(initial_cost);
         let tracked_in_world = tracking.state.clone();
         self.tracking = Some(tracking);
-        Ok(Observed { labels, views: core_views, tracked_in_world, step: None })
+        Ok(Observed { labels, tracked_in_world, step: None })
+    }
+
+    /// The views of the last frame taken in, as the field fused them (the
+    /// loop's labels; empty before the first).
+    pub fn last_views(&self) -> &[View] {
+        self.tracking.as_ref().map_or(&[], |t| t.last_field.views())
     }
 
     /// The number of objects the loop found on the first frame.
@@ -486,7 +493,7 @@ impl Tracking {
     }
 
     /// Tracks the keypoints into a frame seen part-way along a push.
-    fn track(&mut self, views: &[CameraView]) -> Result<()> {
+    fn track(&mut self, views: Vec<CameraView>) -> Result<()> {
         let obs = self.perception.observe(views, &tracks_of(&self.tracker))?;
         self.tracker.step(&obs.field)?;
         Ok(())
@@ -496,16 +503,15 @@ impl Tracking {
     /// recorded before it; `None`: no push, no re-detection). A track whose
     /// keypoints no longer sit on their object's observed surface is lost (a
     /// fast turn can leave the tracker's local optimum): that object's
-    /// keypoints are sampled afresh. Returns the labels and views read, the
+    /// keypoints are sampled afresh. Returns the labels read, the
     /// tracked keypoints before any re-detection, and whether one happened
     /// (then [`Self::regoal`] must follow).
-    #[allow(clippy::type_complexity)]
     fn follow(
         &mut self,
-        views: &[CameraView],
+        views: Vec<CameraView>,
         params: &RearrangeParams,
         pushes_done: Option<usize>,
-    ) -> Result<(Vec<Vec<u16>>, Vec<View>, Vec<f32>, bool)> {
+    ) -> Result<(Vec<Vec<u16>>, Vec<f32>, bool)> {
         let obs = self.perception.observe(views, &tracks_of(&self.tracker))?;
         self.tracker.step(&obs.field)?;
         let tracked = tracked_points(&self.tracker);
@@ -541,7 +547,8 @@ impl Tracking {
             }
         }
         self.state = tracked_points(&self.tracker);
-        Ok((obs.labels, obs.views, tracked, lost))
+        self.last_field = obs.field;
+        Ok((obs.labels, tracked, lost))
     }
 
     /// After a re-detection: the goal, the objects of the keypoints and the

@@ -33,7 +33,7 @@ impl Controller {
     pub fn run(&mut self, robot: &mut impl Robot) -> Result<StopReason> {
         let mut observation = Observation { views: robot.observe()?, ..Observation::default() };
         loop {
-            let decision = self.act(&observation)?;
+            let decision = self.act(observation)?;
             let id = match decision {
                 Decision::Done { reason } => return Ok(reason),
                 Decision::Push { id, .. } => id,
