@@ -13,7 +13,7 @@ use super::report::{EpisodeReport, StopReason};
 use super::run::run_episode;
 use super::task::{Skill, Task, TaskSpec};
 use crate::error::{Error, Result};
-use sim_rapier::SegmenterIds;
+use sim_rapier::{DescriptorRealism, SegmenterIds, SimError};
 
 /// Seeds per task and dynamics when none are given.
 pub const BENCH_SEEDS: u64 = 20;
@@ -59,8 +59,56 @@ pub fn bench_ids_name(ids: &str) -> Result<&'static str> {
     }
 }
 
+/// The descriptor level a benchmark renders with when none is given: the
+/// exact synthetic descriptors (the error model off).
+pub const BENCH_DESCRIPTORS: &str = "exact";
+
+/// The descriptor error model of a benchmark's renders, with the name it
+/// was given (`exact`, `dinov2-like`, `harsh` or a level), so that the
+/// table can say which level ran.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchDescriptors {
+    name: String,
+    realism: DescriptorRealism,
+}
+
+impl Default for BenchDescriptors {
+    fn default() -> Self {
+        Self { name: BENCH_DESCRIPTORS.to_string(), realism: DescriptorRealism::exact() }
+    }
+}
+
+impl BenchDescriptors {
+    /// The level `name` of [`DescriptorRealism::named`]: `exact`,
+    /// `dinov2-like`, `harsh` or a number. An unknown name is an error that
+    /// lists the valid ones.
+    pub fn named(name: &str) -> Result<Self> {
+        let name = name.trim();
+        let realism = DescriptorRealism::named(name).map_err(|e| match e {
+            SimError::InvalidArgument { reason, .. } => Error::InvalidArgument { argument: "descriptors", reason },
+            other => Error::Sim(other),
+        })?;
+        Ok(Self { name: name.to_string(), realism })
+    }
+
+    /// The name it was made from.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The error model the renderer gets.
+    pub fn realism(&self) -> &DescriptorRealism {
+        &self.realism
+    }
+
+    /// Whether the descriptors are the exact synthetic ones.
+    pub fn is_exact(&self) -> bool {
+        self.realism.is_exact()
+    }
+}
+
 /// The settings every unit of a benchmark shares.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BenchSettings {
     /// Pushes per episode.
     pub push_budget: usize,
@@ -68,11 +116,20 @@ pub struct BenchSettings {
     pub samples: Option<usize>,
     /// MPPI iterations, `None`: the dynamics' default.
     pub iterations: Option<usize>,
+    /// The descriptor error model of every render of the episode
+    /// ([`sim_rapier::RenderParams::descriptor_realism`]); default exact
+    /// (off).
+    pub descriptors: BenchDescriptors,
 }
 
 impl Default for BenchSettings {
     fn default() -> Self {
-        Self { push_budget: RearrangeParams::default().push_budget, samples: None, iterations: None }
+        Self {
+            push_budget: RearrangeParams::default().push_budget,
+            samples: None,
+            iterations: None,
+            descriptors: BenchDescriptors::default(),
+        }
     }
 }
 
@@ -96,7 +153,26 @@ impl BenchSettings {
         if let Some(i) = self.iterations {
             params.planner.iterations = i;
         }
+        params.render.descriptor_realism = *self.descriptors.realism();
         Ok(params)
+    }
+
+    /// The line that says which descriptor level ran, for above the
+    /// table; `None` for the exact descriptors, so an exact run's table is
+    /// byte for byte what it was before the error model existed.
+    pub fn descriptors_line(&self) -> Option<String> {
+        (!self.descriptors.is_exact()).then(|| {
+            let r = self.descriptors.realism();
+            format!(
+                "Descriptors: `{}` (DescriptorRealism: instance deviation {:.3}, symmetric mix {:.3}, view noise {:.3}, patch footprint {:.2} cells, channel noise {:.3})",
+                self.descriptors.name(),
+                r.instance_deviation,
+                r.symmetry_mix,
+                r.view_noise,
+                r.patch_footprint_cells,
+                r.channel_noise
+            )
+        })
     }
 }
 
@@ -366,6 +442,70 @@ mod tests {
         let got: Vec<(&str, &str)> = units.iter().map(|u| (u.dynamics, u.ids)).collect();
         assert_eq!(got, vec![("rigid", "sim"), ("rigid", "segmenter")]);
         assert!(bench_units_with_ids(&[Task::ShoeRow], &["gnn"], &["oracle"], 0, 1).is_err());
+    }
+
+    #[test]
+    fn dinov2_like_settings_change_the_descriptors_the_episode_renders() {
+        use super::super::goal::reference_camera;
+        use sim_rapier::{RenderParams, Scene};
+
+        let unit = BenchUnit { task: Task::PushSingle, seed: 0, dynamics: "gnn", ids: "sim" };
+        let exact = BenchSettings::default();
+        let dinov2 = BenchSettings { descriptors: BenchDescriptors::named("dinov2-like").unwrap(), ..exact.clone() };
+        let (pe, pd) = (exact.params(&unit).unwrap(), dinov2.params(&unit).unwrap());
+        // The default is off, so an exact run renders what it always did.
+        assert!(pe.render.descriptor_realism.is_exact());
+        assert_eq!(pe.render, RearrangeParams::default().render);
+        assert_eq!(pd.render.descriptor_realism, DescriptorRealism::named("dinov2-like").unwrap());
+        // Everything but the error model is the same episode.
+        assert_eq!(RenderParams { descriptor_realism: DescriptorRealism::exact(), ..pd.render.clone() }, pe.render);
+        assert_eq!(pd.push_budget, pe.push_budget);
+
+        // The reference view the episode starts from (`EpisodeStart`
+        // renders it with `params.render`): same geometry, other
+        // descriptors on the object's cells.
+        let scene = Scene::new(&TaskSpec::new(unit.task, unit.seed).unwrap().scene_spec()).unwrap();
+        let camera = reference_camera().unwrap();
+        let (re, rd) = (scene.render(&camera, &pe.render).unwrap(), scene.render(&camera, &pd.render).unwrap());
+        assert_eq!(re.depth_m, rd.depth_m);
+        assert_eq!(re.labels, rd.labels);
+        assert_eq!(re.descriptors.len(), rd.descriptors.len());
+        let c = re.channels;
+        let (mut changed, mut cells) = (0usize, 0usize);
+        for (a, b) in re.descriptors.chunks(c).zip(rd.descriptors.chunks(c)) {
+            let norm = a.iter().map(|x| x * x).sum::<f32>().sqrt();
+            if norm > 0.0 {
+                cells += 1;
+                let diff = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f32>().sqrt();
+                changed += usize::from(diff > 0.05 * norm);
+            }
+        }
+        assert!(cells > 0, "no descriptor cell saw a surface");
+        // The channel and view noise alone are 35 % and 45 % of the norm:
+        // nearly every cell moves by more than 5 %.
+        assert!(changed as f64 > 0.9 * cells as f64, "{changed} of {cells} cells changed by more than 5 %");
+    }
+
+    #[test]
+    fn an_unknown_descriptor_level_is_an_error_naming_the_valid_ones() {
+        let err = BenchDescriptors::named("dino").unwrap_err().to_string();
+        assert!(err.starts_with("invalid `descriptors`: unknown realism level `dino`"), "{err}");
+        for name in sim_rapier::REALISM_LEVEL_NAMES {
+            assert!(err.contains(name), "{err} does not name {name}");
+        }
+        assert!(BenchDescriptors::named("7").unwrap_err().to_string().starts_with("invalid `descriptors`"));
+        let level = BenchDescriptors::named("0.5").unwrap();
+        assert_eq!((level.name(), *level.realism()), ("0.5", DescriptorRealism::at_level(0.5).unwrap()));
+        assert!(BenchDescriptors::named("exact").unwrap().is_exact());
+    }
+
+    #[test]
+    fn only_a_run_with_inexact_descriptors_says_its_level_above_the_table() {
+        assert_eq!(BenchSettings::default().descriptors_line(), None);
+        let harsh = BenchSettings { descriptors: BenchDescriptors::named("harsh").unwrap(), ..Default::default() };
+        let line = harsh.descriptors_line().unwrap();
+        assert!(line.starts_with("Descriptors: `harsh` (DescriptorRealism: instance deviation 0.093,"), "{line}");
+        assert!(!line.contains('|'), "a table row: {line}");
     }
 
     #[test]

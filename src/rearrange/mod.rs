@@ -37,9 +37,9 @@ mod truth;
 pub use crate::error::{Error as RearrangeError, Result};
 pub use avoidance::{Avoidance, UNREACHABLE_RADIUS_M};
 pub use bench::{
-    BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_IDS, BENCH_SEEDS, BENCH_TABLE_HEADER, BENCH_TIMING_KEYS, BenchSettings,
-    BenchUnit, EpisodeSummary, RIGID_DYNAMICS, bench_ids_name, bench_json, bench_row, bench_skip_reason, bench_table,
-    bench_units, bench_units_with_ids, run_bench_unit,
+    BENCH_DESCRIPTORS, BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_IDS, BENCH_SEEDS, BENCH_TABLE_HEADER, BENCH_TIMING_KEYS,
+    BenchDescriptors, BenchSettings, BenchUnit, EpisodeSummary, RIGID_DYNAMICS, bench_ids_name, bench_json, bench_row,
+    bench_skip_reason, bench_table, bench_units, bench_units_with_ids, run_bench_unit,
 };
 pub use goal::{
     Goal, GoalView, RenderedGoal, goal_cost, goal_region, ray_at_height, reference_camera, region_on_table,

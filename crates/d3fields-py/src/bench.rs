@@ -141,7 +141,7 @@ pub fn benchmark_units<'py>(
 
 fn settings(push_budget: Option<usize>, samples: Option<usize>, iterations: Option<usize>) -> BenchSettings {
     let d = BenchSettings::default();
-    BenchSettings { push_budget: push_budget.unwrap_or(d.push_budget), samples, iterations }
+    BenchSettings { push_budget: push_budget.unwrap_or(d.push_budget), samples, iterations, ..d }
 }
 
 /// benchmark_episode(task, seed, dynamics, push_budget=..., samples=None, iterations=None) -> dict
