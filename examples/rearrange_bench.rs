@@ -11,7 +11,12 @@
 //!
 //! `cargo run --release --example rearrange_bench [-- --seeds N (20) --first-seed N (0)
 //! --tasks push_single,push_multi,debris,compositional,shoe_row,mug_pads,desk --dynamics gnn,sim
-//! --ids sim,segmenter --budget N (15) --out DIR (out)]`
+//! --ids sim,segmenter --budget N (15) --descriptors exact|dinov2-like|harsh|LEVEL (exact) --out DIR (out)]`
+//!
+//! `--descriptors` renders every view (and goal image) of every episode
+//! with `sim_rapier::DescriptorRealism`'s error model at that level (see
+//! docs/descriptor_realism.md); `exact` (the default) leaves it off. A run
+//! with another level says so in a line above the table.
 //!
 //! `--ids segmenter` gives every episode instance ids as a per-view segmenter
 //! would (seeded by the episode seed). The pick-and-place tasks plan with the
@@ -22,13 +27,25 @@
 
 use std::error::Error;
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use d3fields::rearrange::{
-    BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_IDS, BENCH_SEEDS, BenchSettings, Task, bench_json, bench_table,
-    bench_units_with_ids, run_bench_unit,
+    BENCH_DYNAMICS, BENCH_FIRST_SEED, BENCH_IDS, BENCH_SEEDS, BenchDescriptors, BenchSettings, Task, bench_json,
+    bench_table, bench_units_with_ids, run_bench_unit,
 };
 
-fn main() -> Result<(), Box<dyn Error>> {
+/// Prints an error as one sentence (its `Display`), not a `Debug` dump.
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rearrange_bench: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<(), Box<dyn Error>> {
     let (mut seeds, mut first, mut out) = (BENCH_SEEDS, BENCH_FIRST_SEED, PathBuf::from("out"));
     let mut settings = BenchSettings::default();
     let mut tasks = Task::ALL.to_vec();
@@ -45,6 +62,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             "--tasks" => tasks = value.split(',').map(str::parse).collect::<Result<_, _>>()?,
             "--dynamics" => dynamics = value.split(',').map(String::from).collect(),
             "--ids" => ids = value.split(',').map(String::from).collect(),
+            "--descriptors" => settings.descriptors = BenchDescriptors::named(&value)?,
             other => return Err(format!("unknown flag {other}").into()),
         }
     }
@@ -67,7 +85,10 @@ fn main() -> Result<(), Box<dyn Error>> {
             Err(e) => println!("{} {} ids {} seed {}: error: {e}", unit.task, unit.dynamics, unit.ids, unit.seed),
         }
     }
-    let table = bench_table(&units, &episodes);
+    let table = match settings.descriptors_line() {
+        Some(line) => format!("{line}\n\n{}", bench_table(&units, &episodes)),
+        None => bench_table(&units, &episodes),
+    };
     println!("\n{table}");
     std::fs::write(out.join("rearrange_bench.md"), &table)?;
     std::fs::write(out.join("rearrange_bench.json"), bench_json(&episodes))?;
