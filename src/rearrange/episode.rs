@@ -30,7 +30,7 @@ use super::oracle::SimDynamics;
 use super::params::RearrangeParams;
 use super::report::{EpisodeReport, PushRecord};
 use super::sim_robot::SimRobot;
-use super::sim_views::{ids_of, task_classes, truth_instances};
+use super::sim_views::{ids_of, simulator_objects, task_classes, truth_instances};
 use super::start::EpisodeStart;
 use super::task::TaskSpec;
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
@@ -63,18 +63,11 @@ pub(super) fn run_object_episode(
         controller.objects(),
         robot.scene().objects().len(),
     );
-    let sim_of = |object_of: &[usize]| -> Vec<usize> {
-        object_of.iter().map(|&j| truth_instance.get(j).map_or(j, |&t| (t as usize).saturating_sub(1))).collect()
-    };
+    let sim_of = |object_of: &[usize]| simulator_objects(&truth_instance, object_of.iter().copied());
     let mut keypoint_sim_of = sim_of(controller.object_of_keypoints());
     let mut keypoints_in_object = in_object_frames(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of)?;
     log_goal_points(&mut recorder, robot.scene(), &controller.goal_points_in_world())?;
-    log_frame(
-        &mut recorder,
-        robot.scene(),
-        controller.last_views(),
-        controller.keypoints_in_world().as_chunks::<3>().0,
-    )?;
+    log_controller_frame(&mut recorder, &robot, &controller)?;
     let initial_cost = controller.cost();
     let initial_error_m = truth.error_m(robot.scene())?;
 
@@ -113,12 +106,7 @@ pub(super) fn run_object_episode(
             keypoints_in_object = in_object_frames(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of)?;
         }
         if step.executed {
-            log_frame(
-                &mut recorder,
-                robot.scene(),
-                controller.last_views(),
-                controller.keypoints_in_world().as_chunks::<3>().0,
-            )?;
+            log_controller_frame(&mut recorder, &robot, &controller)?;
         }
         pushes.push(PushRecord {
             push: step.push,
@@ -160,4 +148,10 @@ pub(super) fn run_object_episode(
         reference_after: scene.render(&reference, &params.render)?,
         goal_renderings,
     })
+}
+
+/// Logs the frame the controller last took in: its views, its keypoints and
+/// the arm's joints.
+fn log_controller_frame(recorder: &mut Option<&mut Recorder>, robot: &SimRobot, controller: &Controller) -> Result<()> {
+    log_frame(recorder, robot.scene(), controller.last_views(), controller.keypoints_in_world().as_chunks::<3>().0)
 }

@@ -115,6 +115,22 @@ pub struct RearrangeParams {
 }
 
 impl RearrangeParams {
+    /// An error unless the push budget, the MPPI samples and iterations are
+    /// each at least 1 (0 samples or iterations would skip MPPI without a
+    /// word: the best proposal only).
+    pub(super) fn check_counts(&self) -> Result<()> {
+        for (argument, n) in [
+            ("push_budget", self.push_budget),
+            ("samples", self.planner.samples),
+            ("iterations", self.planner.iterations),
+        ] {
+            if n == 0 {
+                return Err(Error::InvalidArgument { argument, reason: "must be at least 1".into() });
+            }
+        }
+        Ok(())
+    }
+
     /// Whether a goal cost (pixels², mean over keypoints) has reached the
     /// goal: its RMS error is at most [`Self::stop_rms_px`].
     pub(super) fn goal_reached(&self, cost: f32) -> bool {

@@ -40,7 +40,7 @@ use super::params::RearrangeParams;
 use super::perception::{Perceived, Perception};
 use super::placement::{SupportMap, grasp_from_keypoints, plan_placement};
 use super::report::{EpisodeReport, PushRecord, StopReason};
-use super::sim_views::{ids_of, sim_views, task_classes, truth_instances};
+use super::sim_views::{ids_of, sim_views, simulator_objects, task_classes, truth_instances};
 use super::start::EpisodeStart;
 use super::task::{MUG_PAD_RADIUS_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
@@ -70,13 +70,8 @@ pub(super) fn run_pick_place_episode(
     let mut state = concat(&keypoints);
     let mut plan = GoalPlan::solve(&views, &instances, &keypoints, &perception, params)?;
     let instance_of_sim = |keypoints: &[Keypoints]| -> Vec<usize> {
-        keypoints
-            .iter()
-            .enumerate()
-            .flat_map(|(j, k)| {
-                std::iter::repeat_n((truth_instance[j] as usize).saturating_sub(1), k.points_in_world.len())
-            })
-            .collect()
+        let object_of = keypoints.iter().enumerate().flat_map(|(j, k)| std::iter::repeat_n(j, k.points_in_world.len()));
+        simulator_objects(&truth_instance, object_of)
     };
     let mut sim_of = instance_of_sim(&keypoints);
     let mut keypoints_in_object = in_object_frames(&scene, &state, &sim_of)?;

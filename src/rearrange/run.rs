@@ -11,7 +11,7 @@ use super::params::RearrangeParams;
 use super::pick_place::run_pick_place_episode;
 use super::report::EpisodeReport;
 use super::task::{Skill, Task, TaskSpec};
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// Runs one rearrangement of `task`. `goal_views` replaces the rendered goal
 /// images (e.g. descriptor maps from a foundation model); `recorder` receives
@@ -23,15 +23,7 @@ pub fn run_episode(
     goal_views: Option<Vec<GoalView>>,
     recorder: Option<&mut Recorder>,
 ) -> Result<EpisodeReport> {
-    if params.push_budget == 0 {
-        return Err(Error::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
-    }
-    // 0 would skip MPPI without a word (the best proposal only).
-    for (argument, n) in [("samples", params.planner.samples), ("iterations", params.planner.iterations)] {
-        if n == 0 {
-            return Err(Error::InvalidArgument { argument, reason: "must be at least 1".into() });
-        }
-    }
+    params.check_counts()?;
     if task.task == Task::Debris {
         run_debris_episode(task, params, goal_views, recorder)
     } else if task.task.skill() == Skill::PickPlace {

@@ -81,3 +81,10 @@ pub(super) fn truth_instances(
         .map(|k| votes[k].iter().enumerate().skip(1).max_by_key(|(_, v)| **v).map_or(0, |(t, _)| t as u16))
         .collect()
 }
+
+/// For each keypoint on loop object `object_of[k]`, the index of the
+/// simulator object it is (`truth_instance − 1`; itself where the loop
+/// object has no truth instance): for judging and for the oracle only.
+pub(super) fn simulator_objects(truth_instance: &[u16], object_of: impl IntoIterator<Item = usize>) -> Vec<usize> {
+    object_of.into_iter().map(|j| truth_instance.get(j).map_or(j, |&t| (t as usize).saturating_sub(1))).collect()
+}

@@ -104,6 +104,8 @@ pub type Oracle<'a> = &'a dyn Fn(&[usize]) -> Result<SimDynamics>;
 pub struct Controller {
     settings: ControllerSettings,
     goal_views: Vec<GoalView>,
+    /// The goal images' descriptor channel count, which every view must have.
+    goal_channels: usize,
     goal_classes: Vec<u32>,
     instances: Vec<GoalInstance>,
     net: Option<PropNet>,
@@ -140,14 +142,7 @@ impl Controller {
     /// count.
     pub fn new(goal: ControllerGoal, mut settings: ControllerSettings) -> Result<Self> {
         let params = &settings.params;
-        if params.push_budget == 0 {
-            return Err(Error::InvalidArgument { argument: "push_budget", reason: "must be at least 1".into() });
-        }
-        for (argument, n) in [("samples", params.planner.samples), ("iterations", params.planner.iterations)] {
-            if n == 0 {
-                return Err(Error::InvalidArgument { argument, reason: "must be at least 1".into() });
-            }
-        }
+        params.check_counts()?;
         let [.., z0] = settings.workspace.min_m;
         let [.., z1] = settings.workspace.max_m;
         let h = params.push.tip_height_m;
@@ -157,7 +152,7 @@ impl Controller {
                 reason: format!("the pusher's height {h} m lies outside the box's z range [{z0}, {z1}] m"),
             });
         }
-        goal_channels(&goal.views)?;
+        let channels = goal_channels(&goal.views)?;
         for (v, view) in goal.views.iter().enumerate() {
             if let Some(&(label, object)) = view.objects.iter().find(|(_, o)| *o >= goal.classes.len()) {
                 return Err(Error::InvalidArgument {
@@ -175,6 +170,7 @@ impl Controller {
         Ok(Self {
             settings,
             goal_views: goal.views,
+            goal_channels: channels,
             goal_classes: goal.classes,
             instances,
             net,
@@ -200,7 +196,7 @@ impl Controller {
     /// later calls, the report of the last decision and the views during
     /// and after it.
     pub fn observe(&mut self, observation: Observation) -> Result<Observed> {
-        let channels = goal_channels(&self.goal_views)?;
+        let channels = self.goal_channels;
         check_views("views", &observation.views, channels)?;
         for (k, during) in observation.during.iter().enumerate() {
             check_views(if k == 0 { "during" } else { "during (later frames)" }, during, channels)?;
