@@ -11,10 +11,9 @@
 use std::sync::Mutex;
 
 use d3fields::rearrange::{
-    CameraView, Controller, ControllerGoal, ControllerSettings, Decision, DynamicsChoice, Ids, Observation, Outcome,
-    RearrangeParams, Report, Robot, SimRobot, TaskSpec, WorkspaceBox,
+    CameraView, Controller, ControllerGoal, ControllerSettings, Decision, Ids, Observation, Outcome, Report, Robot,
+    SimRobot, TaskSpec, WorkspaceBox,
 };
-use d3fields::sim::SegmenterIds;
 use d3fields_core::{DescriptorMap, DescriptorStorage};
 use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -24,7 +23,7 @@ use crate::camera::PyCamera;
 use crate::convert::{self, Dim};
 use crate::descriptor_provider::MAX_FEATURE_CHANNELS;
 use crate::error::{ToPyNamed, ToPyResult, compute_long, shape_error, type_error, value_error};
-use crate::rearrange::{goal_views, task_spec};
+use crate::rearrange::{episode_params, goal_views, task_spec};
 use crate::sim::category;
 
 /// The dict entry `key` of `view` (item `k` of `argument`), or `ValueError`.
@@ -210,30 +209,6 @@ fn report_of(last: &Bound<'_, PyAny>) -> PyResult<(Report, Vec<Vec<CameraView>>)
     Ok((Report { decision, outcome }, during))
 }
 
-/// The loop's settings from the keywords, each left out from
-/// [`RearrangeParams::default`].
-fn loop_params(
-    dynamics: Option<&str>,
-    push_budget: Option<usize>,
-    samples: Option<usize>,
-    iterations: Option<usize>,
-) -> PyResult<RearrangeParams> {
-    let mut params = match dynamics {
-        Some(name) => RearrangeParams::default().with_dynamics(name.parse::<DynamicsChoice>().to_py()?),
-        None => RearrangeParams::default(),
-    };
-    if let Some(b) = push_budget {
-        params.push_budget = b;
-    }
-    if let Some(k) = samples {
-        params.planner.samples = k;
-    }
-    if let Some(i) = iterations {
-        params.planner.iterations = i;
-    }
-    Ok(params)
-}
-
 /// Controller(goal_images, classes, ids="consistent", workspace=None, dynamics=None, push_budget=None, samples=None, iterations=None)
 ///
 /// The rearrangement loop as a controller: give it each frame's views and
@@ -291,7 +266,8 @@ impl PyController {
                 return Err(value_error("ids", &format!("expected \"consistent\" or \"per_view\", got {other:?}")));
             }
         };
-        let mut params = loop_params(dynamics, push_budget, samples, iterations)?;
+        // The ids are the controller's own (`ids` above), not a simulated segmenter's.
+        let mut params = episode_params(0, dynamics, None, push_budget, samples, iterations)?;
         let workspace = match workspace {
             Some((lo, hi)) => {
                 let workspace = WorkspaceBox::new(lo, hi).to_py()?;
@@ -413,14 +389,7 @@ impl PySimRobot {
     #[pyo3(signature = (task = None, seed = None, ids = None))]
     fn new(task: Option<&str>, seed: Option<u64>, ids: Option<&str>) -> PyResult<Self> {
         let spec: TaskSpec = task_spec(task, seed)?;
-        let segmenter = match ids {
-            None | Some("sim") => None,
-            Some("segmenter") => Some(SegmenterIds { seed: spec.seed, ..SegmenterIds::default() }),
-            Some(other) => {
-                return Err(value_error("ids", &format!("expected \"sim\" or \"segmenter\", got {other:?}")));
-            }
-        };
-        let params = RearrangeParams { segmenter, ..RearrangeParams::default() };
+        let params = episode_params(spec.seed, None, ids, None, None, None)?;
         Ok(Self { inner: Mutex::new(SimRobot::for_task(&spec, params).to_py()?) })
     }
 

@@ -22,6 +22,43 @@ pub(crate) fn task_spec(task: Option<&str>, seed: Option<u64>) -> PyResult<TaskS
     TaskSpec::new(task, seed.unwrap_or(defaults::TASK_SEED)).to_py()
 }
 
+/// An episode's settings from the Python keywords, each left out from
+/// [`RearrangeParams::default`]: the dynamics ("gnn" or "sim"), the ids
+/// ("sim", or "segmenter" seeded by the task seed `seed`), the push
+/// budget (pick-and-places too), the MPPI samples and iterations.
+pub(crate) fn episode_params(
+    seed: u64,
+    dynamics: Option<&str>,
+    ids: Option<&str>,
+    push_budget: Option<usize>,
+    samples: Option<usize>,
+    iterations: Option<usize>,
+) -> PyResult<RearrangeParams> {
+    let d = match dynamics {
+        Some(name) => RearrangeParams::default().with_dynamics(name.parse::<DynamicsChoice>().to_py()?),
+        None => RearrangeParams::default(),
+    };
+    let segmenter = match ids {
+        None | Some("sim") => None,
+        Some("segmenter") => Some(SegmenterIds { seed, ..SegmenterIds::default() }),
+        Some(other) => {
+            return Err(value_error("ids", &format!("expected \"sim\" or \"segmenter\", got {other:?}")));
+        }
+    };
+    let mut params = RearrangeParams { segmenter, ..d };
+    if let Some(b) = push_budget {
+        params.push_budget = b;
+        params.pick_place.budget = b;
+    }
+    if let Some(k) = samples {
+        params.planner.samples = k;
+    }
+    if let Some(i) = iterations {
+        params.planner.iterations = i;
+    }
+    Ok(params)
+}
+
 /// reference_camera() -> Camera
 ///
 /// The virtual reference camera goals are seen from: 0.75 m above the
@@ -179,28 +216,7 @@ pub fn rearrange<'py>(
     ids: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = task_spec(task, seed)?;
-    let d = match dynamics {
-        Some(name) => RearrangeParams::default().with_dynamics(name.parse::<DynamicsChoice>().to_py()?),
-        None => RearrangeParams::default(),
-    };
-    let segmenter = match ids {
-        None | Some("sim") => None,
-        Some("segmenter") => Some(SegmenterIds { seed: spec.seed, ..SegmenterIds::default() }),
-        Some(other) => {
-            return Err(value_error("ids", &format!("expected \"sim\" or \"segmenter\", got {other:?}")));
-        }
-    };
-    let mut params = RearrangeParams { segmenter, ..d };
-    if let Some(b) = push_budget {
-        params.push_budget = b;
-        params.pick_place.budget = b;
-    }
-    if let Some(k) = samples {
-        params.planner.samples = k;
-    }
-    if let Some(i) = iterations {
-        params.planner.iterations = i;
-    }
+    let params = episode_params(spec.seed, dynamics, ids, push_budget, samples, iterations)?;
     let views = goal_images.filter(|g| !g.is_none()).map(goal_views).transpose()?;
     let report = compute_long(py, || -> d3fields::rearrange::Result<_> {
         let mut recorder = record.as_ref().map(Recorder::create).transpose()?;
