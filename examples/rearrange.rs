@@ -127,7 +127,10 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
         "final_fraction_inside": report.final_fraction_inside,
         "initial_cost_px2": report.initial_cost,
         "final_cost_px2": report.final_cost,
+        "final_cost_floor_px2": report.final_cost_floor,
         "pushes_executed": report.pushes_executed(),
+        "idle_pushes": report.idle_pushes(),
+        "rejected_plans": report.rejected_plans,
         "redetections": report.redetections,
         "unreachable_attempts": report.unreachable_attempts,
         "stop": report.stop.name(),
@@ -141,6 +144,8 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
             "error_before_m": p.error_before_m,
             "error_after_m": p.error_after_m,
             "tracking_error_m": p.tracking_error_m,
+            "moved_m": p.moved_m,
+            "cost_floor_px2": p.cost_floor,
             "redetected": p.redetected,
             "executed": p.executed,
             "planning_s": p.planning_s,
@@ -205,7 +210,7 @@ fn run() -> Result<(), Box<dyn Error>> {
     );
     for (k, p) in report.pushes.iter().enumerate() {
         println!(
-            "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}), error {:.1} → {:.1} mm (tracking {:.1} mm{}), planned in {:.2} s",
+            "push {:2}: ({:+.3}, {:+.3}) → ({:+.3}, {:+.3}) {} cost {:.0} → {:.0} px² (predicted {:.0}, floor {:.0}), moved {} mm, error {:.1} → {:.1} mm (tracking {:.1} mm{}), planned in {:.2} s",
             k + 1,
             p.push[0],
             p.push[1],
@@ -215,6 +220,8 @@ fn run() -> Result<(), Box<dyn Error>> {
             p.cost_before,
             p.cost_after,
             p.predicted_cost,
+            p.cost_floor,
+            p.moved_m.map_or("-".to_string(), |m| format!("{:.1}", m * 1e3)),
             p.error_before_m * 1e3,
             p.error_after_m * 1e3,
             p.tracking_error_m * 1e3,
@@ -223,7 +230,7 @@ fn run() -> Result<(), Box<dyn Error>> {
         );
     }
     println!(
-        "{} {} seed {} ({} dynamics): {} after {} pushes ({}, {} re-detections, {} unreachable attempts); error {:.1} → {:.1} mm; {:.1} s",
+        "{} {} seed {} ({} dynamics): {} after {} pushes ({}, {} idle, {} plans rejected for no contact, {} re-detections, {} unreachable attempts); error {:.1} → {:.1} mm; {:.1} s",
         task.task,
         if report.success { "SUCCESS" } else { "FAILURE" },
         task.seed,
@@ -231,6 +238,8 @@ fn run() -> Result<(), Box<dyn Error>> {
         if report.success { "reached" } else { "not reached" },
         report.pushes_executed(),
         report.stop.name(),
+        report.idle_pushes(),
+        report.rejected_plans,
         report.redetections,
         report.unreachable_attempts,
         report.initial_error_m * 1e3,

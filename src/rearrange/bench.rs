@@ -33,7 +33,7 @@ pub const BENCH_IDS: [&str; 1] = ["sim"];
 pub const RIGID_DYNAMICS: &str = "rigid";
 
 /// The table's header (two lines, each ending in a newline).
-pub const BENCH_TABLE_HEADER: &str = "| task | dynamics | ids | episodes | success | final error median (mm) | p90 (mm) | debris inside (median) | pushes (mean) | planning per push (s) |\n|---|---|---|---|---|---|---|---|---|---|\n";
+pub const BENCH_TABLE_HEADER: &str = "| task | dynamics | ids | episodes | success | final error median (mm) | p90 (mm) | debris inside (median) | pushes (mean) | idle pushes | plans rejected | successes stopped at the goal | planning per push (s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 
 /// One episode of the benchmark: a task, a seed and the dynamics' name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -265,8 +265,14 @@ pub struct EpisodeSummary {
     pub final_fraction_inside: Option<f64>,
     /// [`EpisodeReport::pushes_executed`].
     pub pushes: usize,
+    /// [`EpisodeReport::idle_pushes`].
+    pub idle_pushes: usize,
+    /// [`EpisodeReport::rejected_plans`].
+    pub rejected_plans: usize,
     /// [`EpisodeReport::unreachable_attempts`].
     pub unreachable_attempts: usize,
+    /// [`EpisodeReport::final_cost_floor`], pixels².
+    pub final_cost_floor: f32,
     /// [`EpisodeReport::stop`].
     pub stop: StopReason,
     /// [`EpisodeReport::mean_planning_s`] (a timing).
@@ -292,7 +298,10 @@ impl EpisodeSummary {
             initial_fraction_inside: report.initial_fraction_inside,
             final_fraction_inside: report.final_fraction_inside,
             pushes: report.pushes_executed(),
+            idle_pushes: report.idle_pushes(),
+            rejected_plans: report.rejected_plans,
             unreachable_attempts: report.unreachable_attempts,
+            final_cost_floor: report.final_cost_floor,
             stop: report.stop,
             mean_planning_s: report.mean_planning_s(),
             wall_s: report.wall_s,
@@ -306,7 +315,7 @@ impl EpisodeSummary {
             _ => String::new(),
         };
         format!(
-            "{} {} ids {} seed {}: {} error {:.1} → {:.1} mm{inside}, {} pushes ({} unreachable attempts), {:.1} s",
+            "{} {} ids {} seed {}: {} error {:.1} → {:.1} mm{inside}, {} pushes ({} idle, {} plans rejected, {} unreachable attempts), stop {}, {:.1} s",
             self.task,
             self.dynamics,
             self.ids,
@@ -315,7 +324,10 @@ impl EpisodeSummary {
             self.initial_error_m * 1e3,
             self.final_error_m * 1e3,
             self.pushes,
+            self.idle_pushes,
+            self.rejected_plans,
             self.unreachable_attempts,
+            self.stop.name(),
             self.wall_s
         )
     }
@@ -326,7 +338,9 @@ impl EpisodeSummary {
             "task": self.task.name(), "dynamics": self.dynamics, "ids": self.ids, "seed": self.seed, "success": self.success,
             "initial_error_m": self.initial_error_m, "final_error_m": self.final_error_m,
             "initial_fraction_inside": self.initial_fraction_inside, "final_fraction_inside": self.final_fraction_inside,
-            "pushes": self.pushes, "unreachable_attempts": self.unreachable_attempts, "stop": self.stop.name(),
+            "pushes": self.pushes, "idle_pushes": self.idle_pushes, "rejected_plans": self.rejected_plans,
+            "unreachable_attempts": self.unreachable_attempts, "final_cost_floor_px2": self.final_cost_floor,
+            "stop": self.stop.name(),
             "mean_planning_s": self.mean_planning_s, "wall_s": self.wall_s,
         })
     }
@@ -355,13 +369,17 @@ pub fn bench_row(task: Task, dynamics: &str, ids: &str, attempted: usize, episod
     let inside: Vec<f64> = episodes.iter().filter_map(|r| r.final_fraction_inside).collect();
     let inside =
         if inside.is_empty() { "—".to_string() } else { format!("{:.0}%", 100.0 * percentile(&inside, 0.5)) };
+    let successes = episodes.iter().filter(|r| r.success).count();
+    let at_goal = episodes.iter().filter(|r| r.success && r.stop == StopReason::GoalReached).count();
     format!(
-        "| {task} | {dynamics} | {ids} | {} | {:.0}% | {:.1} | {:.1} | {inside} | {:.1} | {:.2} |",
+        "| {task} | {dynamics} | {ids} | {} | {:.0}% | {:.1} | {:.1} | {inside} | {:.1} | {} | {} | {at_goal}/{successes} | {:.2} |",
         attempted.max(episodes.len()),
-        100.0 * episodes.iter().filter(|r| r.success).count() as f64 / attempted_f,
+        100.0 * successes as f64 / attempted_f,
         percentile(&errors, 0.5),
         percentile(&errors, 0.9),
         episodes.iter().map(|r| r.pushes as f64).sum::<f64>() / n,
+        episodes.iter().map(|r| r.idle_pushes).sum::<usize>(),
+        episodes.iter().map(|r| r.rejected_plans).sum::<usize>(),
         episodes.iter().map(|r| r.mean_planning_s).sum::<f64>() / n,
     )
 }
@@ -411,8 +429,11 @@ mod tests {
             initial_fraction_inside: None,
             final_fraction_inside: None,
             pushes: 3,
+            idle_pushes: seed as usize,
+            rejected_plans: 2 * seed as usize,
             unreachable_attempts: 0,
-            stop: StopReason::GoalReached,
+            final_cost_floor: 100.0,
+            stop: if seed == 2 { StopReason::NoProgress } else { StopReason::GoalReached },
             mean_planning_s: 0.5,
             wall_s: 10.0,
         }
@@ -512,7 +533,9 @@ mod tests {
     fn the_table_counts_per_pair_and_takes_the_median() {
         let (units, _) = bench_units(&[Task::PushSingle, Task::PushMulti], &["gnn"], 0, 3).unwrap();
         // Errors 10, 30, 20 mm: median 20, p90 (index round(1.8) = 2) 30;
-        // push_multi's three episodes failed to run: failures, 0 %.
+        // 0 + 1 + 2 idle pushes, 0 + 2 + 4 rejected plans; of the two
+        // successes, seed 2 stopped without progress. push_multi's three
+        // episodes failed to run: failures, 0 %.
         let episodes = vec![
             summary(Task::PushSingle, 0, 0.010, true),
             summary(Task::PushSingle, 1, 0.030, false),
@@ -521,7 +544,7 @@ mod tests {
         let table = bench_table(&units, &episodes);
         let rows: Vec<&str> = table.lines().collect();
         assert_eq!(rows.len(), 4);
-        assert_eq!(rows[2], "| push_single | gnn | sim | 3 | 67% | 20.0 | 30.0 | — | 3.0 | 0.50 |");
+        assert_eq!(rows[2], "| push_single | gnn | sim | 3 | 67% | 20.0 | 30.0 | — | 3.0 | 3 | 6 | 1/2 | 0.50 |");
         assert!(rows[3].starts_with("| push_multi | gnn | sim | 3 | 0% | NaN | NaN |"), "{}", rows[3]);
         let json: serde_json::Value = serde_json::from_str(&bench_json(&episodes)).unwrap();
         assert_eq!(json[1]["final_error_m"], 0.030);

@@ -111,7 +111,7 @@ pub(super) fn run_debris_episode(
         truth,
         state,
     };
-    let LoopOutcome { pushes, stop, final_cost, avoid } =
+    let LoopOutcome { pushes, stop, final_cost, rejected_plans, avoid } =
         run_pushes(&mut debris, &mut scene, initial_cost, params, &mut recorder)?;
 
     let truth = &debris.truth;
@@ -127,12 +127,14 @@ pub(super) fn run_debris_episode(
         final_error_per_object_m: vec![final_error_m],
         final_planar_error: vec![((centroid.x - truth.centre_xy[0]).hypot(centroid.y - truth.centre_xy[1]), 0.0)],
         redetections: 0,
+        rejected_plans,
         unreachable_attempts: avoid.unreachable_xy.len(),
         success: final_fraction >= params.debris.success_fraction,
         initial_fraction_inside: Some(initial_fraction),
         final_fraction_inside: Some(final_fraction),
         initial_cost,
         final_cost,
+        final_cost_floor: 0.0,
         pushes,
         stop,
         wall_s: started.elapsed().as_secs_f64(),

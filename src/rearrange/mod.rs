@@ -9,18 +9,22 @@
 //! debris' (`debris.rs`); both run the shared steps of `step.rs` (plan,
 //! judge, the tabu pushes, the progress stop) with their settings from `params.rs`, the networks of `model.rs`,
 //! the ground truth of `truth.rs` and the recording of `log.rs`, and report
-//! in the types of `report.rs`. Planning is `planner.rs` (with `hull.rs` and
-//! `avoidance.rs`, and the oracle of `oracle.rs`), goals `goal.rs`, tasks
+//! in the types of `report.rs`. Planning is `planner.rs` (with `hull.rs`,
+//! `planar_fit.rs` and `avoidance.rs`, and the oracle of `oracle.rs`), the
+//! check that a plan touches an object `contact.rs`, goals `goal.rs` (and
+//! the floor perception leaves, `goal_floor.rs`), tasks
 //! `task.rs`. The success benchmark's work units and its one table and JSON
 //! formatter are `bench.rs`.
 
 mod avoidance;
 mod bench;
+mod contact;
 mod controller;
 mod debris;
 mod episode;
 mod goal;
 mod goal_assignment;
+mod goal_floor;
 mod hull;
 mod log;
 mod model;
@@ -29,6 +33,7 @@ mod params;
 mod perception;
 mod pick_place;
 mod placement;
+mod planar_fit;
 mod planner;
 mod report;
 mod run;
@@ -46,6 +51,7 @@ pub use bench::{
     BenchDescriptors, BenchSettings, BenchUnit, EpisodeSummary, RIGID_DYNAMICS, bench_ids_name, bench_json, bench_row,
     bench_skip_reason, bench_table, bench_units, bench_units_with_ids, run_bench_unit,
 };
+pub use contact::{Footprints, Pusher};
 pub use controller::{
     CameraView, Controller, ControllerGoal, ControllerSettings, ControllerStep, Decision, Execution, Ids, Observation,
     Observed, Oracle, Outcome, Report, Robot, WorkspaceBox,
@@ -61,7 +67,7 @@ pub use params::{DebrisParams, DynamicsChoice, PickPlaceTaskParams, RearrangePar
 pub use planner::{
     Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost, debris_proposals, evaluate, plan_push, proposals,
 };
-pub use report::{EpisodeReport, PushRecord, StopReason};
+pub use report::{EpisodeReport, IDLE_PUSH_M, PushRecord, StopReason};
 pub use run::run_episode;
 pub use sim_robot::SimRobot;
 pub use task::{

@@ -60,6 +60,15 @@ pub struct RearrangeParams {
     pub push_budget: usize,
     /// Stop when the goal cost's RMS error is below this, pixels.
     pub stop_rms_px: f32,
+    /// Stop, too, when the goal cost is within this RMS error of the floor
+    /// that perception leaves (`c − c_floor ≤ floor_margin_px²`,
+    /// `goal_floor.rs`), pixels: about the tracker's own error seen from
+    /// the goal camera (5 mm at 0.75 m is 4 px).
+    pub floor_margin_px: f32,
+    /// A planned push whose pusher would overlap no object's footprint by at
+    /// least this much is not executed but planned again (a rejected plan;
+    /// `contact.rs`), metres. Negative turns the check off.
+    pub min_contact_m: f32,
     /// Stop when the best push is predicted to lower the cost by less than
     /// this fraction.
     pub min_improvement: f32,
@@ -132,9 +141,13 @@ impl RearrangeParams {
     }
 
     /// Whether a goal cost (pixels², mean over keypoints) has reached the
-    /// goal: its RMS error is at most [`Self::stop_rms_px`].
-    pub(super) fn goal_reached(&self, cost: f32) -> bool {
-        cost.max(0.0).sqrt() <= self.stop_rms_px
+    /// goal, given the floor perception leaves (`floor`, pixels²; see
+    /// `goal_floor.rs`): its RMS error is at most [`Self::stop_rms_px`], or
+    /// what is left above the floor is at most [`Self::floor_margin_px`]²,
+    /// `c − c_floor ≤ floor_margin_px²`.
+    pub(super) fn goal_reached(&self, cost: f32, floor: f32) -> bool {
+        cost <= self.stop_rms_px * self.stop_rms_px
+            || cost - floor.max(0.0) <= self.floor_margin_px * self.floor_margin_px
     }
 
     /// These settings planning with `dynamics`; the oracle, whose every
@@ -159,6 +172,8 @@ impl Default for RearrangeParams {
             dynamics: DynamicsChoice::Learned,
             push_budget: 15,
             stop_rms_px: 8.0,
+            floor_margin_px: 6.0,
+            min_contact_m: 0.003,
             min_improvement: 0.01,
             patience: 2,
             no_progress_pushes: 3,

@@ -32,6 +32,7 @@ use rand::SeedableRng;
 
 use super::avoidance::Avoidance;
 use super::hull::{convex_hull, signed_distance};
+use super::planar_fit::PlanarFit;
 use crate::error::{Error, Result};
 
 /// Half width of the band a pusher of radius 1 cm sweeps, with 1 cm for the
@@ -54,6 +55,9 @@ pub struct PlannerParams {
     /// The start's clearance `r_clear` from every keypoint, metres: from the
     /// pusher's centre, or for a paddle from its face's centre line.
     pub clearance_m: f32,
+    /// The pusher's radius (a rod's, or half a paddle's thickness), for
+    /// checking that a plan touches an object (`contact.rs`), metres.
+    pub pusher_radius_m: f32,
     /// Half the length of a paddle's centre line, held across the push
     /// (`w/2 − r` for a paddle `w` wide and `2r` thick), metres; 0 (the
     /// default) for a round rod.
@@ -83,6 +87,7 @@ impl Default for PlannerParams {
             lambda_rel: 0.05,
             max_push_m: 0.2,
             clearance_m: 0.025,
+            pusher_radius_m: sim_rapier::GEN3_PUSHER_RADIUS_M as f32,
             pusher_half_width_m: 0.0,
             penalty: 4.0,
             push_area_m: [[-0.4, 0.16], [-0.32, 0.32]],
@@ -315,19 +320,10 @@ pub fn proposals(
             .filter(|&j| instance_of[j] == object)
             .filter_map(|j| targets_xy[j].map(|g| ([keypoints[3 * j], keypoints[3 * j + 1]], g)))
             .collect();
-        if pairs.len() < 3 {
+        let Some(fit) = PlanarFit::new(&pairs) else {
             continue;
-        }
-        let n = pairs.len() as f32;
-        let c = pairs.iter().fold([0.0, 0.0], |a, (p, _)| [a[0] + p[0] / n, a[1] + p[1] / n]);
-        let g = pairs.iter().fold([0.0, 0.0], |a, (_, q)| [a[0] + q[0] / n, a[1] + q[1] / n]);
-        let t = [g[0] - c[0], g[1] - c[1]];
-        // The 2D rigid fit's rotation: atan2(Σ p × q, Σ p · q) of centred pairs.
-        let (cross, dot) = pairs.iter().fold((0.0f32, 0.0f32), |(x, d), (p, q)| {
-            let (a, b) = ([p[0] - c[0], p[1] - c[1]], [q[0] - g[0], q[1] - g[1]]);
-            (x + a[0] * b[1] - a[1] * b[0], d + a[0] * b[0] + a[1] * b[1])
-        });
-        let rotation = cross.atan2(dot);
+        };
+        let (c, t, rotation) = (fit.from, fit.translation(), fit.rotation);
         let dist = t[0].hypot(t[1]);
         // Translation pushes: along t, rotated and offset sideways (which also turns).
         if dist > 0.005 {

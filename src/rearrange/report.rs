@@ -27,6 +27,15 @@ pub struct PushRecord {
     /// any re-detection. 0 for debris, whose keypoints are sampled afresh on
     /// every frame.
     pub tracking_error_m: f64,
+    /// How far the push moved the tracked keypoints: over objects, the
+    /// largest mean displacement of an object's keypoints from before the
+    /// push to after it (before any re-detection), metres. `None` for
+    /// debris (its keypoints are sampled afresh on every frame) and
+    /// pick-and-place. Below [`IDLE_PUSH_M`] the push is idle.
+    pub moved_m: Option<f64>,
+    /// After it, the goal cost's floor that perception leaves (pixels²;
+    /// `goal_floor.rs`); 0 where there is none (debris, pick-and-place).
+    pub cost_floor: f32,
     /// Whether a lost track was re-detected after this push.
     pub redetected: bool,
     /// Whether the arm could execute it (false: unreachable, nothing moved;
@@ -35,6 +44,10 @@ pub struct PushRecord {
     /// Planning wall time, seconds.
     pub planning_s: f64,
 }
+
+/// An executed push that moved the tracked keypoints less than this is idle
+/// ([`PushRecord::moved_m`]), metres.
+pub const IDLE_PUSH_M: f64 = 0.002;
 
 /// Why the loop stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -103,6 +116,9 @@ pub struct EpisodeReport {
     /// How many times a lost track was re-detected (see
     /// [`RearrangeParams::redetect_below`](super::RearrangeParams::redetect_below)).
     pub redetections: usize,
+    /// Plans rejected before the arm moved because the pusher would touch
+    /// no object (`contact.rs`; [`super::RearrangeParams::min_contact_m`]).
+    pub rejected_plans: usize,
     /// Planned pushes the arm could not reach (nothing moved; each was
     /// replanned without spending budget, and the waypoint it failed at
     /// avoided afterwards, see [`super::Avoidance`]).
@@ -119,6 +135,9 @@ pub struct EpisodeReport {
     pub initial_cost: f32,
     /// … at the end.
     pub final_cost: f32,
+    /// The floor of the goal cost at the end, what perception alone leaves
+    /// (pixels²; `goal_floor.rs`); 0 where there is none.
+    pub final_cost_floor: f32,
     /// The pushes, in order.
     pub pushes: Vec<PushRecord>,
     /// Why it stopped.
@@ -137,6 +156,11 @@ impl EpisodeReport {
     /// Pushes executed (unreachable ones not counted).
     pub fn pushes_executed(&self) -> usize {
         self.pushes.iter().filter(|p| p.executed).count()
+    }
+    /// Executed pushes that moved the tracked keypoints less than
+    /// [`IDLE_PUSH_M`] (pushes with no measured motion are not counted).
+    pub fn idle_pushes(&self) -> usize {
+        self.pushes.iter().filter(|p| p.executed && p.moved_m.is_some_and(|m| m < IDLE_PUSH_M)).count()
     }
     /// Mean planning time per push, seconds.
     pub fn mean_planning_s(&self) -> f64 {

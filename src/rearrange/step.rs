@@ -10,6 +10,12 @@
 //! A push the arm cannot reach moves nothing and is re-planned without
 //! spending budget (at most `push_budget` times); a push that was not
 //! executed or changed the cost by less than 1 % is tabu for later plans.
+//! A plan whose pusher would touch no object ([`super::contact`]) is
+//! rejected before the arm moves: it is tabu, counts as a stall (so the next
+//! plan searches wider) and is counted apart from the pushes. The goal is
+//! reached when the cost's RMS error is below `stop_rms_px`, or the cost is
+//! within `floor_margin_px²` of the floor perception leaves
+//! ([`super::goal_floor`]).
 //! The loop makes at most `3 · push_budget + patience` attempts.
 
 use d3fields_core::record::Recorder;
@@ -20,7 +26,7 @@ use super::avoidance::Avoidance;
 use super::log::log_plan;
 use super::params::RearrangeParams;
 use super::planner::{PlannedPush, PlannerParams};
-use super::report::{PushRecord, StopReason};
+use super::report::{IDLE_PUSH_M, PushRecord, StopReason};
 use crate::error::Result;
 
 /// What a task's loop supplies to the shared steps ([`run_pushes`]): its
@@ -72,6 +78,8 @@ pub(super) struct LoopOutcome {
     pub(super) stop: StopReason,
     /// The goal cost at the end.
     pub(super) final_cost: f32,
+    /// Plans rejected for touching nothing.
+    pub(super) rejected_plans: usize,
     /// The tabu pushes and the places the arm failed to reach.
     pub(super) avoid: Avoidance,
 }
@@ -87,11 +95,18 @@ pub(super) fn run_pushes<T: TaskLoop>(
     recorder: &mut Option<&mut Recorder>,
 ) -> Result<LoopOutcome> {
     let mut pushes = Vec::new();
-    let mut state = LoopState::new(initial_cost);
+    let mut state = LoopState::new(initial_cost, 0.0);
     let stop = loop {
-        let plan = match state
-            .next(params, pushes.len(), T::NOTHING_TO_PROPOSE, |planner, avoid| room.plan(scene, planner, avoid))?
-        {
+        let plan = match state.next(
+            params,
+            pushes.len(),
+            T::NOTHING_TO_PROPOSE,
+            |planner, avoid| room.plan(scene, planner, avoid),
+            // Debris sweeps are not checked for contact: they aim at pieces
+            // outside the region, re-sampled on every frame (issue 39
+            // leaves debris for later).
+            |_| f32::INFINITY,
+        )? {
             Next::Push(plan) => plan,
             Next::Stop(stop) => break stop,
         };
@@ -112,7 +127,8 @@ pub(super) fn run_pushes<T: TaskLoop>(
         let after = room.observe_after_push(scene, executed, pushes.len(), recorder)?;
         let cost_before = state.cost_now();
         let cost_after = room.cost()?;
-        let stalled = state.after_push(u, executed, after.redetected, cost_after, T::STOPS_WITHOUT_PROGRESS, params);
+        let pushed = Pushed { executed, redetected: after.redetected, cost_after, floor_after: 0.0, moved_m: None };
+        let stalled = state.after_push(u, pushed, T::STOPS_WITHOUT_PROGRESS, params);
         pushes.push(PushRecord {
             push: u,
             cost_before,
@@ -121,6 +137,8 @@ pub(super) fn run_pushes<T: TaskLoop>(
             error_before_m,
             error_after_m: room.error_m(scene)?,
             tracking_error_m: after.tracking_error_m,
+            moved_m: None,
+            cost_floor: 0.0,
             redetected: after.redetected,
             executed,
             planning_s: plan.planning_s,
@@ -130,7 +148,38 @@ pub(super) fn run_pushes<T: TaskLoop>(
         }
     };
     let final_cost = state.cost_now();
-    Ok(LoopOutcome { pushes, stop, final_cost, avoid: state.avoid })
+    Ok(LoopOutcome { pushes, stop, final_cost, rejected_plans: state.rejected_plans(), avoid: state.avoid })
+}
+
+/// How far a push moved the keypoints from `before` to `after` (both `N × 3`,
+/// flattened; keypoint `j` on object `object_of[j]`): over objects, the
+/// largest mean displacement of an object's keypoints, metres (0 with no
+/// keypoints).
+pub(super) fn moved_m(before: &[f32], after: &[f32], object_of: &[usize]) -> f64 {
+    let objects = object_of.iter().copied().max().map_or(0, |m| m + 1);
+    let mut sums = vec![(0.0f64, 0usize); objects];
+    for ((a, b), &o) in before.chunks_exact(3).zip(after.chunks_exact(3)).zip(object_of) {
+        let d = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt();
+        sums[o].0 += d;
+        sums[o].1 += 1;
+    }
+    sums.iter().filter(|(_, n)| *n > 0).map(|(s, n)| s / *n as f64).fold(0.0, f64::max)
+}
+
+/// What re-observing after a recorded push measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Pushed {
+    /// Whether the arm executed it.
+    pub(super) executed: bool,
+    /// Whether the keypoints were re-detected (fresh ones).
+    pub(super) redetected: bool,
+    /// The goal cost after it (pixels²).
+    pub(super) cost_after: f32,
+    /// The floor of the goal cost after it (pixels²; 0 where there is none).
+    pub(super) floor_after: f32,
+    /// How far it moved the tracked keypoints ([`moved_m`]), metres, where
+    /// the loop tracks them.
+    pub(super) moved_m: Option<f64>,
 }
 
 /// What the loop does next.
@@ -144,28 +193,34 @@ pub(super) enum Next {
 /// The loop's memory between pushes, with no simulator in it (see the
 /// module documentation): the attempt count, the stalls in a row, the
 /// unreachable replans, the measured progress, the tabu pushes and the
-/// places the arm failed to reach, and the goal cost now.
+/// places the arm failed to reach, the plans rejected for touching nothing,
+/// and the goal cost and its floor now.
 #[derive(Debug, Clone)]
 pub(super) struct LoopState {
     attempt: usize,
     stalls: usize,
     unreachable: usize,
+    rejected: usize,
     progress: MeasuredProgress,
     /// The tabu pushes and the places the arm failed to reach.
     pub(super) avoid: Avoidance,
     cost_now: f32,
+    floor_now: f32,
 }
 
 impl LoopState {
-    /// Before the first push, at a goal cost of `initial_cost`.
-    pub(super) fn new(initial_cost: f32) -> Self {
+    /// Before the first push, at a goal cost of `initial_cost` over a floor
+    /// of `initial_floor` ([`super::goal_floor`]; 0 where there is none).
+    pub(super) fn new(initial_cost: f32, initial_floor: f32) -> Self {
         Self {
             attempt: 0,
             stalls: 0,
             unreachable: 0,
+            rejected: 0,
             progress: MeasuredProgress::new(initial_cost),
             avoid: Avoidance::new(),
             cost_now: initial_cost,
+            floor_now: initial_floor,
         }
     }
 
@@ -174,23 +229,37 @@ impl LoopState {
         self.cost_now
     }
 
+    /// The floor of the goal cost now (pixels²; [`super::goal_floor`]).
+    pub(super) fn floor_now(&self) -> f32 {
+        self.floor_now
+    }
+
+    /// How many plans were rejected for touching nothing.
+    pub(super) fn rejected_plans(&self) -> usize {
+        self.rejected
+    }
+
     /// Plans until a push is worth executing or the loop stops, after
     /// `pushes_done` recorded pushes: the budget (`3 · push_budget +
     /// patience` attempts, `push_budget` pushes), the goal, nothing to
     /// propose (`nothing`), or too many stalls. `plan` plans one attempt
-    /// with that attempt's planner, avoiding what the loop avoids.
+    /// with that attempt's planner, avoiding what the loop avoids;
+    /// `contact_m` gives a push's deepest contact with the objects, and a
+    /// plan below [`RearrangeParams::min_contact_m`] is rejected (tabu, a
+    /// stall, counted in [`Self::rejected_plans`]).
     pub(super) fn next(
         &mut self,
         params: &RearrangeParams,
         pushes_done: usize,
         nothing: StopReason,
         mut plan: impl FnMut(PlannerParams, &Avoidance) -> Result<Option<PlannedPush>>,
+        contact_m: impl Fn([f32; 4]) -> f32,
     ) -> Result<Next> {
         loop {
             if self.attempt >= 3 * params.push_budget + params.patience || pushes_done >= params.push_budget {
                 return Ok(Next::Stop(StopReason::BudgetSpent));
             }
-            if params.goal_reached(self.cost_now) {
+            if params.goal_reached(self.cost_now, self.floor_now) {
                 return Ok(Next::Stop(StopReason::GoalReached));
             }
             let planner = attempt_planner(params, self.attempt, self.stalls);
@@ -198,7 +267,17 @@ impl LoopState {
             let Some(planned) = plan(planner, &self.avoid)? else {
                 return Ok(Next::Stop(nothing));
             };
+            let stalls_before = self.stalls;
+            let touches = |u| params.min_contact_m < 0.0 || contact_m(u) >= params.min_contact_m;
             match judge_plan(planned.predicted_cost, self.cost_now, &mut self.stalls, params) {
+                PlanVerdict::Execute if !touches(planned.push) => {
+                    self.rejected += 1;
+                    self.avoid.tabu.push(planned.push);
+                    self.stalls = stalls_before + 1;
+                    if self.stalls > params.patience {
+                        return Ok(Next::Stop(StopReason::NoImprovement));
+                    }
+                }
                 PlanVerdict::Execute => return Ok(Next::Push(planned)),
                 PlanVerdict::Retry => continue,
                 PlanVerdict::GiveUp => return Ok(Next::Stop(StopReason::NoImprovement)),
@@ -221,30 +300,29 @@ impl LoopState {
         }
     }
 
-    /// Push `u` was recorded (`executed` or not), the keypoints re-observed
-    /// (`redetected`: fresh ones) and the goal cost is now `cost_after`:
-    /// updates the tabu pushes and the progress, and says whether the loop
-    /// stops for [`StopReason::NoProgress`] (only when `stops_without_progress`).
+    /// Push `u` was recorded and re-observed (`after`): updates the tabu
+    /// pushes and the progress, and says whether the loop stops for
+    /// [`StopReason::NoProgress`] (only when `stops_without_progress`).
     pub(super) fn after_push(
         &mut self,
         u: [f32; 4],
-        executed: bool,
-        redetected: bool,
-        cost_after: f32,
+        after: Pushed,
         stops_without_progress: bool,
         params: &RearrangeParams,
     ) -> Option<StopReason> {
+        let Pushed { executed, redetected, cost_after, floor_after, moved_m } = after;
         if redetected {
             self.avoid.tabu.clear();
         }
-        if is_tabu(executed, self.cost_now, cost_after) {
+        if is_tabu(executed, self.cost_now, cost_after, moved_m) {
             self.avoid.tabu.push(u);
         }
         self.cost_now = cost_after;
+        self.floor_now = floor_after;
         let stalled = stops_without_progress
             && executed
             && self.progress.stalled(cost_after, redetected, params)
-            && !params.goal_reached(cost_after);
+            && !params.goal_reached(cost_after, floor_after);
         stalled.then_some(StopReason::NoProgress)
     }
 }
@@ -327,14 +405,19 @@ fn attempt_planner(params: &RearrangeParams, k: usize, stalls: usize) -> Planner
 }
 
 /// Whether a push showed the model wrong where it was planned — it was not
-/// executed, or changed the cost by less than 1 % — so later plans avoid it.
-fn is_tabu(executed: bool, cost_before: f32, cost_after: f32) -> bool {
-    !executed || (cost_after - cost_before).abs() < 0.01 * cost_before
+/// executed, changed the cost by less than 1 %, or moved the keypoints less
+/// than [`IDLE_PUSH_M`] (an idle push) — so later plans avoid it.
+fn is_tabu(executed: bool, cost_before: f32, cost_after: f32, moved_m: Option<f64>) -> bool {
+    !executed || (cost_after - cost_before).abs() < 0.01 * cost_before || moved_m.is_some_and(|m| m < IDLE_PUSH_M)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn pushed(executed: bool, redetected: bool, cost_after: f32) -> Pushed {
+        Pushed { executed, redetected, cost_after, floor_after: 0.0, moved_m: None }
+    }
 
     fn planned(push: [f32; 4], predicted_cost: f32) -> PlannedPush {
         PlannedPush { push, predicted_cost, current_cost: 0.0, considered: Vec::new(), planning_s: 0.0 }
@@ -342,7 +425,7 @@ mod tests {
 
     #[test]
     fn unreachable_pushes_are_replanned_within_the_budget_and_remembered_where_they_failed() {
-        let mut state = LoopState::new(100.0);
+        let mut state = LoopState::new(100.0, 0.0);
         let u = [0.0, 0.0, 0.1, 0.0];
         // Two replans allowed: the first two failures plan again (and the
         // push is tabu), the third is recorded as not executed; every
@@ -355,13 +438,21 @@ mod tests {
         assert!(state.avoid.presumed_unreachable([0.51, 0.1]) && !state.avoid.presumed_unreachable([0.0, 0.0]));
         // A push recorded as not executed is tabu too, and never stalls.
         let params = RearrangeParams::default();
-        assert_eq!(state.after_push(u, false, false, 100.0, true, &params), None);
+        assert_eq!(state.after_push(u, pushed(false, false, 100.0), true, &params), None);
         assert_eq!(state.avoid.tabu.len(), 3);
         // A re-detection clears the tabu pushes; a push that lowered the
         // cost by more than 1 % is not tabu.
-        assert_eq!(state.after_push(u, true, true, 50.0, true, &params), None);
+        assert_eq!(state.after_push(u, pushed(true, true, 50.0), true, &params), None);
         assert!(state.avoid.tabu.is_empty());
         assert_eq!(state.cost_now(), 50.0);
+        // A push that lowered the cost but moved the keypoints 1 mm (an idle
+        // push) is tabu; 3 mm is not.
+        let idle = Pushed { moved_m: Some(0.001), ..pushed(true, false, 40.0) };
+        assert_eq!(state.after_push(u, idle, true, &params), None);
+        assert_eq!(state.avoid.tabu.len(), 1);
+        let moving = Pushed { moved_m: Some(0.003), ..pushed(true, false, 30.0) };
+        assert_eq!(state.after_push(u, moving, true, &params), None);
+        assert_eq!(state.avoid.tabu.len(), 1);
     }
 
     /// The attempts: a plan promising too little is re-planned with a wider
@@ -370,13 +461,19 @@ mod tests {
     #[test]
     fn next_replans_stalls_wider_then_gives_up_and_stops_at_the_goal() {
         let params = RearrangeParams::default();
-        let mut state = LoopState::new(1000.0);
+        let mut state = LoopState::new(1000.0, 0.0);
         let mut seen = Vec::new();
         let next = state
-            .next(&params, 0, StopReason::NoImprovement, |planner, _| {
-                seen.push((planner.seed, planner.sigma_m));
-                Ok(Some(planned([0.0; 4], 999.5)))
-            })
+            .next(
+                &params,
+                0,
+                StopReason::NoImprovement,
+                |planner, _| {
+                    seen.push((planner.seed, planner.sigma_m));
+                    Ok(Some(planned([0.0; 4], 999.5)))
+                },
+                |_| f32::INFINITY,
+            )
             .unwrap();
         assert!(matches!(next, Next::Stop(StopReason::NoImprovement)));
         assert_eq!(seen.len(), params.patience + 1);
@@ -384,13 +481,80 @@ mod tests {
             assert_eq!(*seed, params.planner.seed + k as u64);
             assert!((sigma - params.planner.sigma_m * (1 + k) as f32).abs() < 1e-6);
         }
-        let next = state.next(&params, 0, StopReason::NoImprovement, |_, _| Ok(Some(planned([1.0; 4], 10.0)))).unwrap();
+        let next = state
+            .next(&params, 0, StopReason::NoImprovement, |_, _| Ok(Some(planned([1.0; 4], 10.0))), |_| f32::INFINITY)
+            .unwrap();
         assert!(matches!(next, Next::Push(p) if p.push == [1.0; 4]));
-        let mut done = LoopState::new(0.0);
-        let next = done.next(&params, 0, StopReason::NoImprovement, |_, _| Ok(None)).unwrap();
+        let mut done = LoopState::new(0.0, 0.0);
+        let next = done.next(&params, 0, StopReason::NoImprovement, |_, _| Ok(None), |_| f32::INFINITY).unwrap();
         assert!(matches!(next, Next::Stop(StopReason::GoalReached)));
-        let next = state.next(&params, params.push_budget, StopReason::NoImprovement, |_, _| Ok(None)).unwrap();
+        let next = state
+            .next(&params, params.push_budget, StopReason::NoImprovement, |_, _| Ok(None), |_| f32::INFINITY)
+            .unwrap();
         assert!(matches!(next, Next::Stop(StopReason::BudgetSpent)));
+    }
+
+    /// A plan that touches nothing is rejected before the arm moves: it is
+    /// tabu, counted, and a stall (the next plan is wider); `patience + 1`
+    /// in a row give up. The goal is reached below `stop_rms_px²` or within
+    /// `floor_margin_px²` of the floor.
+    #[test]
+    fn plans_touching_nothing_are_rejected_and_the_goal_is_measured_from_the_floor() {
+        let params = RearrangeParams::default();
+        let mut state = LoopState::new(1000.0, 0.0);
+        let (mut sigmas, mut k) = (Vec::new(), 0.0f32);
+        // The first two plans reach 1 mm into an object (below the 3 mm
+        // margin), the third 5 mm.
+        let next = state
+            .next(
+                &params,
+                0,
+                StopReason::NoImprovement,
+                |planner, _| {
+                    sigmas.push(planner.sigma_m);
+                    k += 1.0;
+                    Ok(Some(planned([k, 0.0, 0.0, 0.0], 500.0)))
+                },
+                |u| if u[0] < 3.0 { 0.001 } else { 0.005 },
+            )
+            .unwrap();
+        assert!(matches!(next, Next::Push(p) if p.push[0] == 3.0));
+        assert_eq!(state.rejected_plans(), 2);
+        assert_eq!(state.avoid.tabu, vec![[1.0, 0.0, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]]);
+        let s = params.planner.sigma_m;
+        assert!(sigmas.iter().zip([s, 2.0 * s, 3.0 * s]).all(|(a, b)| (a - b).abs() < 1e-7), "{sigmas:?}");
+        // Every plan touching nothing: patience + 1 rejections give up.
+        let mut never = LoopState::new(1000.0, 0.0);
+        let next = never
+            .next(&params, 0, StopReason::NoImprovement, |_, _| Ok(Some(planned([0.0; 4], 500.0))), |_| f32::NAN)
+            .unwrap();
+        assert!(matches!(next, Next::Stop(StopReason::NoImprovement)));
+        assert_eq!(never.rejected_plans(), params.patience + 1);
+        // A negative margin turns the check off.
+        let off = RearrangeParams { min_contact_m: -1.0, ..RearrangeParams::default() };
+        let mut unchecked = LoopState::new(1000.0, 0.0);
+        let next = unchecked
+            .next(&off, 0, StopReason::NoImprovement, |_, _| Ok(Some(planned([0.0; 4], 500.0))), |_| f32::NAN)
+            .unwrap();
+        assert!(matches!(next, Next::Push(_)));
+        // A cost of 280 px² is 17 px RMS, far from an absolute 8 px, but
+        // within 6² of a floor of 250: the goal is reached; 290 is not.
+        assert!(!params.goal_reached(280.0, 0.0) && params.goal_reached(280.0, 250.0));
+        assert!(!params.goal_reached(290.0, 250.0));
+        assert!(params.goal_reached(64.0, 0.0) && !params.goal_reached(64.5, 0.0));
+        let mut near = LoopState::new(280.0, 250.0);
+        let next = near.next(&params, 0, StopReason::NoImprovement, |_, _| Ok(None), |_| 1.0).unwrap();
+        assert!(matches!(next, Next::Stop(StopReason::GoalReached)));
+    }
+
+    #[test]
+    fn the_motion_of_a_push_is_the_largest_mean_motion_of_an_object() {
+        // Object 0 does not move; object 1's two keypoints move 3 mm and 1 mm.
+        let before = [0.0f32, 0.0, 0.0, 0.1, 0.0, 0.0, 0.2, 0.0, 0.0, 0.3, 0.0, 0.0];
+        let after = [0.0f32, 0.0, 0.0, 0.1, 0.0, 0.0, 0.2, 0.003, 0.0, 0.3, 0.0, 0.001];
+        assert!((moved_m(&before, &after, &[0, 0, 1, 1]) - 0.002).abs() < 1e-6);
+        assert_eq!(moved_m(&before, &before, &[0, 0, 1, 1]), 0.0);
+        assert_eq!(moved_m(&[], &[], &[]), 0.0);
     }
 
     /// Three executed pushes in a row that do not lower the lowest measured

@@ -4,8 +4,8 @@
 
 use d3fields::rearrange::{
     CameraView, Controller, ControllerGoal, ControllerSettings, Decision, GoalView, Ids, Observation, Outcome,
-    RearrangeParams, Report, Robot, SimRobot, StopReason, Task, TaskSpec, WorkspaceBox, reference_camera, render_goals,
-    run_episode,
+    PlanarPose, RearrangeParams, Report, Robot, SimRobot, StopReason, Task, TaskSpec, WorkspaceBox, reference_camera,
+    render_goals, run_episode,
 };
 use d3fields_core::DescriptorMap;
 use sim_rapier::{Scene, SegmenterIds};
@@ -150,4 +150,42 @@ fn driving_the_simulator_through_the_controller_is_run_episodes_loop() {
         replay.execute(&d).unwrap();
     }
     assert_eq!(replay.scene().pose_in_world(1).unwrap(), moved);
+}
+
+/// The floor of the goal cost (what no planar rigid motion removes) against
+/// ground truth: the keypoints moved by the object's true motion from its
+/// start to its goal pose cost no less than the floor (that motion is one
+/// the floor's search could find), and the floor is most of that cost (the
+/// goal image shows another instance, so the correspondences themselves
+/// leave it). Seen here: floors 236, 499 px² against 263, 515 px² at the true
+/// pose for seeds 0 and 1; an unweighted fit without the descent gave 756
+/// against 515 for seed 1.
+#[test]
+fn the_cost_floor_is_most_of_the_cost_at_the_true_goal_pose() {
+    for seed in [0, 1, 2] {
+        let task = TaskSpec::new(Task::PushSingle, seed).unwrap();
+        let params = short_params();
+        let mut robot = robot_of(&task, &params);
+        let mut controller = Controller::new(goal_of(&task, &params), settings(&params, Ids::Consistent)).unwrap();
+        controller.observe(Observation { views: robot.observe().unwrap(), ..Observation::default() }).unwrap();
+        let start = PlanarPose::of(&robot.scene().pose_in_world(1).unwrap());
+        let goal = task.objects[0].goal;
+        let (s, c) = (goal.yaw_rad - start.yaw_rad).sin_cos();
+        let at_goal: Vec<[f32; 3]> = controller
+            .keypoints_in_world()
+            .chunks_exact(3)
+            .map(|p| {
+                let (x, y) = (p[0] as f64 - start.x_m, p[1] as f64 - start.y_m);
+                [(goal.x_m + c * x - s * y) as f32, (goal.y_m + s * x + c * y) as f32, p[2]]
+            })
+            .collect();
+        let at_truth = controller.goal().unwrap().cost.cost(&at_goal).unwrap();
+        let floor = controller.cost_floor();
+        eprintln!(
+            "push_single seed {seed}: floor {floor:.0} px², at the true goal pose {at_truth:.0} px², now {:.0}",
+            controller.cost()
+        );
+        assert!(floor <= at_truth && floor >= 0.8 * at_truth, "floor {floor}, at the true goal pose {at_truth}");
+        assert!(floor < 0.1 * controller.cost());
+    }
 }

@@ -23,15 +23,17 @@ use d3fields_core::tracking::Tracker;
 use d3fields_core::{Field, QueryOutputs, View};
 use d3fields_mppi::{PropNet, PushDynamics, RolloutParams};
 
+use super::super::contact::{Footprints, Pusher};
 use super::super::goal::{Goal, GoalView, goal_cost};
 use super::super::goal_assignment::{GoalInstance, GoalPlan, goal_instances};
+use super::super::goal_floor::cost_floor;
 use super::super::model::object_network;
 use super::super::oracle::SimDynamics;
 use super::super::params::RearrangeParams;
 use super::super::perception::Perception;
 use super::super::planner::{PlannedPush, PlannerParams, plan_push, proposals};
 use super::super::report::StopReason;
-use super::super::step::{LoopState, Next};
+use super::super::step::{LoopState, Next, Pushed, moved_m};
 use super::decision::Decision;
 use super::observation::{CameraView, Ids, Observation, Outcome, check_views};
 use super::workspace::WorkspaceBox;
@@ -88,6 +90,13 @@ pub struct ControllerStep {
     pub predicted_cost: f32,
     /// Goal cost after it, from the tracked keypoints.
     pub cost_after: f32,
+    /// How far it moved the tracked keypoints: the largest mean
+    /// displacement of an object's keypoints, before any re-detection
+    /// (0 when not executed), metres.
+    pub moved_m: f64,
+    /// After it, the floor of the goal cost that perception leaves
+    /// (pixels²; `goal_floor.rs`).
+    pub cost_floor: f32,
     /// Whether a lost track was re-detected after it.
     pub redetected: bool,
     /// Whether the arm executed it.
@@ -175,7 +184,7 @@ impl Controller {
             instances,
             net,
             tracking: None,
-            loop_state: LoopState::new(0.0),
+            loop_state: LoopState::new(0.0, 0.0),
             pending: None,
             next_id: 0,
             stopped: None,
@@ -264,6 +273,7 @@ impl Controller {
                 false
             }
         };
+        let before = tracking.state.clone();
         let (labels, tracked_in_world, redetected) = if executed {
             for frame in observation.during {
                 tracking.track(frame)?;
@@ -278,12 +288,17 @@ impl Controller {
         }
         let cost_before = self.loop_state.cost_now();
         let cost_after = tracking.cost()?;
-        let stop = self.loop_state.after_push(u, executed, redetected, cost_after, true, params);
+        let cost_floor = tracking.floor()?;
+        let moved_m = if executed { moved_m(&before, &tracked_in_world, &tracking.object_of) } else { 0.0 };
+        let pushed = Pushed { executed, redetected, cost_after, floor_after: cost_floor, moved_m: Some(moved_m) };
+        let stop = self.loop_state.after_push(u, pushed, true, params);
         let step = ControllerStep {
             push: u,
             cost_before,
             predicted_cost: planned.predicted_cost,
             cost_after,
+            moved_m,
+            cost_floor,
             redetected,
             executed,
             planning_s: planned.planning_s,
@@ -315,9 +330,16 @@ impl Controller {
             });
         }
         let params = &self.settings.params;
-        let next = self.loop_state.next(params, self.history.len(), StopReason::NoImprovement, |planner, avoid| {
-            tracking.plan(planner, avoid, oracle)
-        })?;
+        let footprints = Footprints::new(&tracking.state, &tracking.object_of);
+        let pusher =
+            Pusher { radius_m: params.planner.pusher_radius_m, half_width_m: params.planner.pusher_half_width_m };
+        let next = self.loop_state.next(
+            params,
+            self.history.len(),
+            StopReason::NoImprovement,
+            |planner, avoid| tracking.plan(planner, avoid, oracle),
+            |u| footprints.deepest_contact_m(u, pusher),
+        )?;
         match next {
             Next::Stop(reason) => {
                 self.stopped = Some(reason);
@@ -378,7 +400,7 @@ impl Controller {
         let tracking =
             Tracking { perception, tracker, keypoints, goal, object_of, state, learned, last_field: first.field };
         let initial_cost = tracking.cost()?;
-        self.loop_state = LoopState::new(initial_cost);
+        self.loop_state = LoopState::new(initial_cost, tracking.floor()?);
         let tracked_in_world = tracking.state.clone();
         self.tracking = Some(tracking);
         Ok(Observed { labels, tracked_in_world, step: None })
@@ -421,9 +443,28 @@ impl Controller {
             .collect()
     }
 
+    /// The goal the keypoints are matched to (Eq. 7–8), once the first frame
+    /// is taken in.
+    pub fn goal(&self) -> Option<&Goal> {
+        self.tracking.as_ref().map(|t| &t.goal)
+    }
+
     /// The goal cost now (pixels², mean over keypoints).
     pub fn cost(&self) -> f32 {
         self.loop_state.cost_now()
+    }
+
+    /// The floor of the goal cost now, what perception alone leaves
+    /// (pixels²; `goal_floor.rs`): the loop stops within
+    /// `floor_margin_px²` of it.
+    pub fn cost_floor(&self) -> f32 {
+        self.loop_state.floor_now()
+    }
+
+    /// How many plans were rejected before the arm moved because the pusher
+    /// would touch no object.
+    pub fn rejected_plans(&self) -> usize {
+        self.loop_state.rejected_plans()
     }
 
     /// The push the last decision planned, with every push it considered.
@@ -457,6 +498,11 @@ impl Tracking {
     /// The goal cost of the current keypoints (pixels², mean over keypoints).
     fn cost(&self) -> Result<f32> {
         Ok(self.goal.cost.cost(self.state.as_chunks::<3>().0)?)
+    }
+
+    /// The floor of the goal cost of the current keypoints (pixels²).
+    fn floor(&self) -> Result<f32> {
+        cost_floor(&self.goal, &self.state, &self.object_of)
     }
 
     /// Plans one push with `planner`, avoiding `avoid`; `None` when there is
