@@ -75,7 +75,10 @@ fn summary_dict<'py>(py: Python<'py>, s: &EpisodeSummary) -> PyResult<Bound<'py,
     d.set_item("initial_fraction_inside", s.initial_fraction_inside)?;
     d.set_item("final_fraction_inside", s.final_fraction_inside)?;
     d.set_item("pushes", s.pushes)?;
+    d.set_item("idle_pushes", s.idle_pushes)?;
+    d.set_item("rejected_plans", s.rejected_plans)?;
     d.set_item("unreachable_attempts", s.unreachable_attempts)?;
+    d.set_item("final_cost_floor_px2", s.final_cost_floor)?;
     d.set_item("stop", s.stop.name())?;
     d.set_item("mean_planning_s", s.mean_planning_s)?;
     d.set_item("wall_s", s.wall_s)?;
@@ -96,7 +99,10 @@ fn parse_summary(d: &Bound<'_, PyAny>) -> PyResult<EpisodeSummary> {
         initial_fraction_inside: get(d, "initial_fraction_inside", "episodes")?,
         final_fraction_inside: get(d, "final_fraction_inside", "episodes")?,
         pushes: get(d, "pushes", "episodes")?,
+        idle_pushes: get(d, "idle_pushes", "episodes")?,
+        rejected_plans: get(d, "rejected_plans", "episodes")?,
         unreachable_attempts: get(d, "unreachable_attempts", "episodes")?,
+        final_cost_floor: get(d, "final_cost_floor_px2", "episodes")?,
         stop: StopReason::from_name(&stop)
             .ok_or_else(|| value_error("episodes", &format!("unknown stop reason {stop:?}")))?,
         mean_planning_s: get(d, "mean_planning_s", "episodes")?,
@@ -150,7 +156,8 @@ fn settings(push_budget: Option<usize>, samples: Option<usize>, iterations: Opti
 /// images) and returns its record, the dict `rearrange_bench` writes to its
 /// JSON: "task", "dynamics", "seed", "success", "initial_error_m",
 /// "final_error_m", "initial_fraction_inside", "final_fraction_inside",
-/// "pushes" (executed), "unreachable_attempts", "stop", "mean_planning_s"
+/// "pushes" (executed), "idle_pushes", "rejected_plans",
+/// "unreachable_attempts", "final_cost_floor_px2", "stop", "mean_planning_s"
 /// and "wall_s". `samples` and `iterations` (None: the dynamics' own)
 /// shorten the planner. Releases the GIL.
 #[pyfunction]

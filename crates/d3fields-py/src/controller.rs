@@ -342,8 +342,24 @@ impl PyController {
         self.locked(|c| c.cost())
     }
 
+    /// The floor of the goal cost now, what perception alone leaves
+    /// (pixels²): the controller stops within `floor_margin_px`² of it.
+    #[getter]
+    fn cost_floor(&self) -> PyResult<f32> {
+        self.locked(|c| c.cost_floor())
+    }
+
+    /// Plans rejected before the arm moved because the pusher would touch no
+    /// object.
+    #[getter]
+    fn rejected_plans(&self) -> PyResult<usize> {
+        self.locked(|c| c.rejected_plans())
+    }
+
     /// The recorded steps: dicts with "push" (sx, sy, ex, ey), "cost_before",
-    /// "predicted_cost", "cost_after", "redetected", "executed", "planning_s".
+    /// "predicted_cost", "cost_after", "cost_floor", "moved_m" (how far the
+    /// push moved the tracked keypoints), "redetected", "executed",
+    /// "planning_s".
     #[getter]
     fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let steps = self.locked(|c| c.history().to_vec())?;
@@ -354,6 +370,8 @@ impl PyController {
             d.set_item("cost_before", s.cost_before)?;
             d.set_item("predicted_cost", s.predicted_cost)?;
             d.set_item("cost_after", s.cost_after)?;
+            d.set_item("cost_floor", s.cost_floor)?;
+            d.set_item("moved_m", s.moved_m)?;
             d.set_item("redetected", s.redetected)?;
             d.set_item("executed", s.executed)?;
             d.set_item("planning_s", s.planning_s)?;

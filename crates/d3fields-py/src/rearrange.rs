@@ -187,13 +187,17 @@ pub(crate) fn goal_views(goal_images: &Bound<'_, PyAny>) -> PyResult<Vec<GoalVie
 /// "final_fraction_inside" (debris pieces in the region; None for objects),
 /// "final_error_per_object_m", "final_planar_error"
 /// (per object (position m, |yaw| rad)), "initial_cost",
-/// "final_cost" (pixels²), "redetections" (lost tracks re-detected),
+/// "final_cost" and "final_cost_floor" (pixels²; the floor perception
+/// leaves), "redetections" (lost tracks re-detected), "idle_pushes"
+/// (executed pushes that moved the keypoints < 2 mm), "rejected_plans"
+/// (plans whose pusher would touch nothing, not executed),
 /// "unreachable_attempts" (planned pushes the arm could not reach, replanned
 /// without spending budget), "stop", "wall_s", "pushes" (list of dicts with
 /// "push" (sx, sy, ex, ey) metres, "cost_before", "cost_after",
 /// "predicted_cost", "error_before_m", "error_after_m", "tracking_error_m"
 /// (tracked keypoints against their true positions, before any
-/// re-detection), "redetected", "executed",
+/// re-detection), "moved_m" (None for debris and pick-and-place),
+/// "cost_floor", "redetected", "executed",
 /// "planning_s"), "before" and "after" (480, 640, 3) reference-camera RGB.
 /// Releases the GIL.
 #[pyfunction]
@@ -240,7 +244,10 @@ pub fn rearrange<'py>(
     out.set_item("final_planar_error", report.final_planar_error.clone())?;
     out.set_item("initial_cost", report.initial_cost)?;
     out.set_item("final_cost", report.final_cost)?;
+    out.set_item("final_cost_floor", report.final_cost_floor)?;
     out.set_item("redetections", report.redetections)?;
+    out.set_item("idle_pushes", report.idle_pushes())?;
+    out.set_item("rejected_plans", report.rejected_plans)?;
     out.set_item("unreachable_attempts", report.unreachable_attempts)?;
     out.set_item("stop", report.stop.name())?;
     out.set_item("wall_s", report.wall_s)?;
@@ -254,6 +261,8 @@ pub fn rearrange<'py>(
         d.set_item("error_before_m", p.error_before_m)?;
         d.set_item("error_after_m", p.error_after_m)?;
         d.set_item("tracking_error_m", p.tracking_error_m)?;
+        d.set_item("moved_m", p.moved_m)?;
+        d.set_item("cost_floor", p.cost_floor)?;
         d.set_item("redetected", p.redetected)?;
         d.set_item("executed", p.executed)?;
         d.set_item("planning_s", p.planning_s)?;

@@ -52,6 +52,9 @@ def test_robot_loop_with_the_simulators_features_reproduces_rearrange() -> None:
     assert pushes == [p["push"] for p in reference["pushes"]]
     assert robot.error_m() == reference["final_error_m"]
     assert controller.cost == pytest.approx(reference["final_cost"], rel=0.0, abs=0.0)
+    assert controller.cost_floor == reference["final_cost_floor"]
+    assert controller.rejected_plans == reference["rejected_plans"]
+    assert [h["moved_m"] for h in controller.history] == [p["moved_m"] for p in reference["pushes"]]
     assert out.getvalue().count("push ") == len(pushes) and "done: " in out.getvalue()
     # The keypoints are (N, 3) metres inside the workspace.
     k = controller.keypoints

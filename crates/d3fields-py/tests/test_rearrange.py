@@ -88,6 +88,12 @@ def test_a_short_push_single_lowers_the_ground_truth_error(short_run: dict) -> N
     assert r["final_cost"] < r["initial_cost"]
     assert isinstance(r["unreachable_attempts"], int) and r["unreachable_attempts"] >= 0
     assert isinstance(r["redetections"], int) and r["redetections"] >= 0
+    # Pushes counted honestly: an idle push is an executed one that moved
+    # the tracked keypoints under 2 mm; the floor lies below the cost.
+    idle = sum(1 for p in r["pushes"] if p["executed"] and p["moved_m"] < 0.002)
+    assert r["idle_pushes"] == idle and isinstance(r["rejected_plans"], int) and r["rejected_plans"] >= 0
+    assert 0.0 <= r["final_cost_floor"] <= r["final_cost"]
+    assert all(p["moved_m"] > 0.0 and 0.0 <= p["cost_floor"] for p in r["pushes"] if p["executed"])
     first = r["pushes"][0]
     assert len(first["push"]) == 4 and first["error_before_m"] == pytest.approx(r["initial_error_m"])
     assert r["before"].shape == (480, 640, 3) and r["after"].shape == (480, 640, 3)

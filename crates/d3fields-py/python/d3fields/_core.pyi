@@ -597,8 +597,16 @@ class Controller:
         """The goal cost now, pixels²."""
 
     @property
+    def cost_floor(self) -> float:
+        """The floor of the goal cost perception leaves, pixels²; the controller stops within floor_margin_px² of it."""
+
+    @property
+    def rejected_plans(self) -> int:
+        """Plans not executed because the pusher would touch no object."""
+
+    @property
     def history(self) -> List[Dict[str, Any]]:
-        """The recorded steps ("push", "cost_before", "predicted_cost", "cost_after", "redetected", "executed", "planning_s")."""
+        """The recorded steps ("push", "cost_before", "predicted_cost", "cost_after", "cost_floor", "moved_m", "redetected", "executed", "planning_s")."""
 
 @final
 class SimRobot:
