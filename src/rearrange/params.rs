@@ -69,6 +69,10 @@ pub struct RearrangeParams {
     /// least this much is not executed but planned again (a rejected plan;
     /// `contact.rs`), metres. Negative turns the check off.
     pub min_contact_m: f32,
+    /// Plans rejected for no contact allowed in a row before stopping
+    /// ([`super::StopReason::NoImprovement`]). A rejection widens the next
+    /// search as a stall does, but does not spend [`Self::patience`].
+    pub contact_replans: usize,
     /// Stop when the best push is predicted to lower the cost by less than
     /// this fraction.
     pub min_improvement: f32,
@@ -174,6 +178,7 @@ impl Default for RearrangeParams {
             stop_rms_px: 8.0,
             floor_margin_px: 6.0,
             min_contact_m: 0.003,
+            contact_replans: 4,
             min_improvement: 0.01,
             patience: 2,
             no_progress_pushes: 3,

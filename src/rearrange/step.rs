@@ -11,8 +11,9 @@
 //! spending budget (at most `push_budget` times); a push that was not
 //! executed or changed the cost by less than 1 % is tabu for later plans.
 //! A plan whose pusher would touch no object ([`super::contact`]) is
-//! rejected before the arm moves: it is tabu, counts as a stall (so the next
-//! plan searches wider) and is counted apart from the pushes. The goal is
+//! rejected before the arm moves: it is tabu, the next plan searches wider
+//! (as after a stall, without spending the patience; at most
+//! `contact_replans` in a row) and it is counted apart from the pushes. The goal is
 //! reached when the cost's RMS error is below `stop_rms_px`, or the cost is
 //! within `floor_margin_px²` of the floor perception leaves
 //! ([`super::goal_floor`]).
@@ -201,6 +202,7 @@ pub(super) struct LoopState {
     stalls: usize,
     unreachable: usize,
     rejected: usize,
+    rejected_in_a_row: usize,
     progress: MeasuredProgress,
     /// The tabu pushes and the places the arm failed to reach.
     pub(super) avoid: Avoidance,
@@ -217,6 +219,7 @@ impl LoopState {
             stalls: 0,
             unreachable: 0,
             rejected: 0,
+            rejected_in_a_row: 0,
             progress: MeasuredProgress::new(initial_cost),
             avoid: Avoidance::new(),
             cost_now: initial_cost,
@@ -245,8 +248,9 @@ impl LoopState {
     /// propose (`nothing`), or too many stalls. `plan` plans one attempt
     /// with that attempt's planner, avoiding what the loop avoids;
     /// `contact_m` gives a push's deepest contact with the objects, and a
-    /// plan below [`RearrangeParams::min_contact_m`] is rejected (tabu, a
-    /// stall, counted in [`Self::rejected_plans`]).
+    /// plan below [`RearrangeParams::min_contact_m`] is rejected (tabu, the
+    /// next search wider, counted in [`Self::rejected_plans`]; more than
+    /// [`RearrangeParams::contact_replans`] in a row stop).
     pub(super) fn next(
         &mut self,
         params: &RearrangeParams,
@@ -262,7 +266,7 @@ impl LoopState {
             if params.goal_reached(self.cost_now, self.floor_now) {
                 return Ok(Next::Stop(StopReason::GoalReached));
             }
-            let planner = attempt_planner(params, self.attempt, self.stalls);
+            let planner = attempt_planner(params, self.attempt, self.stalls + self.rejected_in_a_row);
             self.attempt += 1;
             let Some(planned) = plan(planner, &self.avoid)? else {
                 return Ok(Next::Stop(nothing));
@@ -272,13 +276,17 @@ impl LoopState {
             match judge_plan(planned.predicted_cost, self.cost_now, &mut self.stalls, params) {
                 PlanVerdict::Execute if !touches(planned.push) => {
                     self.rejected += 1;
+                    self.rejected_in_a_row += 1;
                     self.avoid.tabu.push(planned.push);
-                    self.stalls = stalls_before + 1;
-                    if self.stalls > params.patience {
+                    self.stalls = stalls_before;
+                    if self.rejected_in_a_row > params.contact_replans {
                         return Ok(Next::Stop(StopReason::NoImprovement));
                     }
                 }
-                PlanVerdict::Execute => return Ok(Next::Push(planned)),
+                PlanVerdict::Execute => {
+                    self.rejected_in_a_row = 0;
+                    return Ok(Next::Push(planned));
+                }
                 PlanVerdict::Retry => continue,
                 PlanVerdict::GiveUp => return Ok(Next::Stop(StopReason::NoImprovement)),
             }
@@ -495,8 +503,8 @@ mod tests {
     }
 
     /// A plan that touches nothing is rejected before the arm moves: it is
-    /// tabu, counted, and a stall (the next plan is wider); `patience + 1`
-    /// in a row give up. The goal is reached below `stop_rms_px²` or within
+    /// tabu, counted, and the next plan is wider, as after a stall, but the
+    /// patience is not spent; `contact_replans + 1` in a row give up. The goal is reached below `stop_rms_px²` or within
     /// `floor_margin_px²` of the floor.
     #[test]
     fn plans_touching_nothing_are_rejected_and_the_goal_is_measured_from_the_floor() {
@@ -523,13 +531,36 @@ mod tests {
         assert_eq!(state.avoid.tabu, vec![[1.0, 0.0, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]]);
         let s = params.planner.sigma_m;
         assert!(sigmas.iter().zip([s, 2.0 * s, 3.0 * s]).all(|(a, b)| (a - b).abs() < 1e-7), "{sigmas:?}");
-        // Every plan touching nothing: patience + 1 rejections give up.
+        // Every plan touching nothing: contact_replans + 1 rejections give up.
         let mut never = LoopState::new(1000.0, 0.0);
         let next = never
             .next(&params, 0, StopReason::NoImprovement, |_, _| Ok(Some(planned([0.0; 4], 500.0))), |_| f32::NAN)
             .unwrap();
         assert!(matches!(next, Next::Stop(StopReason::NoImprovement)));
-        assert_eq!(never.rejected_plans(), params.patience + 1);
+        assert_eq!(never.rejected_plans(), params.contact_replans + 1);
+        // `patience` stalls, then rejections: the patience is not spent by
+        // them, and the plan after is executed (searched 1 + patience + 2
+        // times wider).
+        let mut patient = LoopState::new(1000.0, 0.0);
+        let (mut calls, mut sigmas) = (0usize, Vec::new());
+        let next = patient
+            .next(
+                &params,
+                0,
+                StopReason::NoImprovement,
+                |planner, _| {
+                    calls += 1;
+                    sigmas.push(planner.sigma_m);
+                    let predicted = if calls <= params.patience { 999.5 } else { 500.0 };
+                    Ok(Some(planned([calls as f32, 0.0, 0.0, 0.0], predicted)))
+                },
+                |u| if u[0] <= (params.patience + 2) as f32 { 0.0 } else { 0.005 },
+            )
+            .unwrap();
+        assert!(matches!(next, Next::Push(p) if p.push[0] == (params.patience + 3) as f32));
+        assert_eq!(patient.rejected_plans(), 2);
+        let widest = params.planner.sigma_m * (params.patience + 3) as f32;
+        assert!((sigmas.last().unwrap() - widest).abs() < 1e-7, "{sigmas:?}");
         // A negative margin turns the check off.
         let off = RearrangeParams { min_contact_m: -1.0, ..RearrangeParams::default() };
         let mut unchecked = LoopState::new(1000.0, 0.0);
