@@ -46,14 +46,17 @@ impl PlanarFit {
         if n < 3 {
             return None;
         }
+        // Written so that unit weights give the unweighted sums' exact
+        // rounding (`w · p / n` is `p / n` for `w = 1`): the planner's
+        // proposals are the same as before weights existed.
         let (c, g) = pairs.clone().fold(([0.0f32; 2], [0.0f32; 2]), |(c, g), (p, q, w)| {
-            let w = weight(w) / total;
-            ([c[0] + w * p[0], c[1] + w * p[1]], [g[0] + w * q[0], g[1] + w * q[1]])
+            let w = weight(w);
+            ([c[0] + w * p[0] / total, c[1] + w * p[1] / total], [g[0] + w * q[0] / total, g[1] + w * q[1] / total])
         });
         let (cross, dot) = pairs.fold((0.0f32, 0.0f32), |(x, d), (p, q, w)| {
             let w = weight(w);
-            let (a, b) = ([p[0] - c[0], p[1] - c[1]], [q[0] - g[0], q[1] - g[1]]);
-            (x + w * (a[0] * b[1] - a[1] * b[0]), d + w * (a[0] * b[0] + a[1] * b[1]))
+            let (a, b) = ([w * (p[0] - c[0]), w * (p[1] - c[1])], [q[0] - g[0], q[1] - g[1]]);
+            (x + a[0] * b[1] - a[1] * b[0], d + a[0] * b[0] + a[1] * b[1])
         });
         Some(Self { from: c, to: g, rotation: cross.atan2(dot) })
     }
