@@ -282,6 +282,9 @@ impl Controller {
         } else {
             (Vec::new(), tracking.state.clone(), false)
         };
+        // Before a re-detection gives the keypoints their objects anew: both
+        // sets are the tracked keypoints of the objects as they were.
+        let moved_m = if executed { moved_m(&before, &tracked_in_world, &tracking.object_of) } else { 0.0 };
         if redetected {
             self.redetections += 1;
             tracking.regoal(&self.goal_views, &self.instances, &self.net, self.settings.ids, params)?;
@@ -289,7 +292,6 @@ impl Controller {
         let cost_before = self.loop_state.cost_now();
         let cost_after = tracking.cost()?;
         let cost_floor = tracking.floor()?;
-        let moved_m = if executed { moved_m(&before, &tracked_in_world, &tracking.object_of) } else { 0.0 };
         let pushed = Pushed { executed, redetected, cost_after, floor_after: cost_floor, moved_m: Some(moved_m) };
         let stop = self.loop_state.after_push(u, pushed, true, params);
         let step = ControllerStep {
