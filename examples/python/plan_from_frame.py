@@ -4,7 +4,7 @@ anything moves.
 
     python examples/python/plan_from_frame.py (--data DIR --frame T | --bag RIG.mcap [--frame-index K]
         [--world-frame base_link]) --goal GOAL_DIR [--goal-frame T] --classes C [C ...]
-        [--masks] [--dinov2 DIR [--detector DIR --sam DIR --prompt P ...]]
+        [--masks [DIR]] [--dinov2 DIR] [--detector DIR --sam DIR --prompt P ...]
         [--workspace X0 Y0 Z0 X1 Y1 Z1] [--out plan.mcap]
 
 * The views: a folder in the reference layout (``--data``, frame ``--frame``)
@@ -14,7 +14,9 @@ anything moves.
   object ``k``, of class ``--classes[k]``.
 * Instances: ``--masks`` reads ``camera_<i>/masks/<T>.npy`` (an (H, W)
   integer label image per camera, ids consistent across views and with the
-  goal's; 0 = background); or Grounding DINO + SAM with ``--detector --sam
+  goal's; 0 = background) from ``--data``'s folder, or with ``--bag`` from
+  ``--masks DIR`` (``T`` = ``--frame-index``; camera ``i`` is the bag's
+  ``i``-th camera by name); or Grounding DINO + SAM with ``--detector --sam
   --prompt`` (per-view ids, classes = prompt index + 1; the controller
   associates them across views).
 * Descriptors: DINOv2 from a local folder (``--dinov2``), or without it the
@@ -108,7 +110,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument("--goal", type=Path, required=True, help="a one-camera folder in the reference layout")
     p.add_argument("--goal-frame", default="0")
     p.add_argument("--classes", type=int, nargs="+", required=True, help="the class of each goal object")
-    p.add_argument("--masks", action="store_true", help="read camera_<i>/masks/<T>.npy label images")
+    p.add_argument(
+        "--masks", nargs="?", const=True, default=None, metavar="DIR",
+        help="read camera_<i>/masks/<T>.npy label images: from --data's folder, or with --bag from DIR",
+    )
     p.add_argument("--dinov2", help="a local transformers Dinov2Model folder")
     p.add_argument("--detector", help="a local Grounding DINO folder")
     p.add_argument("--sam", help="a local SAM folder")
@@ -118,12 +123,17 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument("--iterations", type=int, default=None)
     p.add_argument("--out", type=Path, default=Path("out/plan.mcap"))
     args = p.parse_args(argv)
-    if args.masks == bool(args.detector):
+    if (args.masks is not None) == bool(args.detector):
         p.error("give --masks or --detector/--sam/--prompt for the instances")
     if args.detector and not (args.sam and args.prompt):
         p.error("--detector, --sam and --prompt go together")
-    if args.bag is not None and args.masks:
-        p.error("--masks reads a reference-layout folder; use --detector/--sam with --bag")
+    if args.bag is not None and args.masks is True:
+        p.error("--masks with --bag needs the folder of the label images: --masks DIR")
+    if args.data is not None and args.masks is not None and args.masks is not True:
+        p.error("--masks DIR is for --bag; --data reads the masks from its own folder")
+    mask_root: Optional[Path] = None
+    if args.masks is not None:
+        mask_root = args.data if args.masks is True else Path(args.masks)
 
     features = None
     if args.dinov2:
@@ -145,23 +155,24 @@ def main(argv: Optional[List[str]] = None) -> int:
         per_view_classes.append([int(c) for c in s.classes])
         return s.labels.astype(np.uint16)
 
+    frame = args.frame if args.data is not None else str(args.frame_index)
+    labels = masks_reader(mask_root, frame) if mask_root is not None else segment
+    count = num_instances(mask_root, frame) if mask_root is not None else 1 + 32
     if args.data is not None:
-        labels = masks_reader(args.data, args.frame) if args.masks else segment
-        count = num_instances(args.data, args.frame) if args.masks else 1 + 32
         views = d3fields.load_reference_frame(args.data, args.frame, features=features, labels=labels, num_instances=count)
     else:
         bag = d3fields.Ros2Bag(args.bag, world_frame=args.world_frame)
-        frames = bag.frames(features=features, labels=segment, num_instances=33)
+        frames = bag.frames(features=features, labels=labels, num_instances=count)
         for _ in range(args.frame_index):
             per_view_classes.clear()
             next(frames)
         per_view_classes.clear()
         views = next(frames)[1]
-    ids = "consistent" if args.masks else "per_view"
+    ids = "consistent" if mask_root is not None else "per_view"
     camera_views = view_dicts(views, per_view_classes if ids == "per_view" else None)
 
-    goal_labels = masks_reader(args.goal, args.goal_frame) if args.masks else segment
-    goal_count = num_instances(args.goal, args.goal_frame) if args.masks else 33
+    goal_labels = masks_reader(args.goal, args.goal_frame) if mask_root is not None else segment
+    goal_count = num_instances(args.goal, args.goal_frame) if mask_root is not None else 33
     goal_view = d3fields.load_reference_frame(args.goal, args.goal_frame, features=features, labels=goal_labels, num_instances=goal_count)[0]
     goal = d3fields.GoalImage(goal_view.features, goal_view.width, goal_view.height, goal_view.masks)
     objects = [(k + 1, k) for k in range(len(args.classes))]

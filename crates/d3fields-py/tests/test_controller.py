@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import io
+import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -124,39 +125,86 @@ def write_frame(root: Path, views: List[d3fields.View], masks: List[np.ndarray])
         np.save(root / f"camera_{i}" / "masks" / "0.npy", m)
 
 
-def test_plan_from_a_recorded_frame_prints_the_first_decision_and_records_it(tmp_path: Path) -> None:
-    import subprocess
+def plan(*args: str) -> subprocess.CompletedProcess[str]:
+    """plan_from_frame.py with a short search (32 samples, one iteration)."""
 
-    # A frame recorded from the simulator in the reference layout, with its
-    # masks (the arm's pixels left out), and the goal image as a one-camera
-    # folder.
+    return subprocess.run(
+        [sys.executable, str(PLAN_SCRIPT), *args, "--classes", "1", "--samples", "32", "--iterations", "1"],
+        capture_output=True, text=True, timeout=600,
+    )
+
+
+def first_decision(stdout: str) -> str:
+    """The printed first decision without its planning time."""
+    lines = [line for line in stdout.splitlines() if line.startswith("first decision: ")]
+    assert len(lines) == 1, stdout
+    return lines[0].split(" (planned in")[0]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A frame recorded from the simulator in the reference layout, with its
+    masks (the arm's pixels left out), and the goal image as a one-camera
+    folder."""
+    root = tmp_path_factory.mktemp("recorded")
     robot = d3fields.SimRobot("push_single", 0)
     views, masks = [], []
     for v in robot.observe():
         labels = np.where(v["robot_mask"], 0, v["labels"]).astype(np.uint16)
         views.append(d3fields.View(v["camera"], v["depth"], v["features"], labels, color=v["rgb"]))
         masks.append(labels)
-    write_frame(tmp_path / "frame", views, masks)
+    write_frame(root / "frame", views, masks)
     g = d3fields.render_goals("push_single", 0)[0]
     camera = d3fields.reference_camera()
     goal = d3fields.View(camera, g["depth"], g["features"], g["labels"], color=g["rgb"])
-    write_frame(tmp_path / "goal", [goal], [g["labels"].astype(np.uint16)])
-    out = tmp_path / "plan.mcap"
-    r = subprocess.run(
-        [sys.executable, str(PLAN_SCRIPT), "--data", str(tmp_path / "frame"), "--goal", str(tmp_path / "goal"),
-         "--classes", "1", "--masks", "--samples", "32", "--iterations", "1", "--out", str(out)],
-        capture_output=True, text=True, timeout=600,
-    )
+    write_frame(root / "goal", [goal], [g["labels"].astype(np.uint16)])
+    return root
+
+
+@pytest.fixture(scope="module")
+def folder_plan(recorded: Path) -> subprocess.CompletedProcess[str]:
+    r = plan("--data", str(recorded / "frame"), "--goal", str(recorded / "goal"), "--masks",
+             "--out", str(recorded / "plan.mcap"))
     assert r.returncode == 0, r.stderr
-    assert "first decision: " in r.stdout, r.stdout
+    return r
+
+
+def test_plan_from_a_recorded_frame_prints_the_first_decision_and_records_it(
+    recorded: Path, folder_plan: subprocess.CompletedProcess[str]
+) -> None:
+    r, out = folder_plan, recorded / "plan.mcap"
+    assert first_decision(r.stdout).startswith("first decision: push ("), r.stdout
     assert out.exists() and out.stat().st_size > 0
     # The record holds the four cameras and the goal image as a fifth.
     replay = d3fields.Replay(out)
     assert replay.times_ns == [0]
-    recorded = replay.load(0)
-    assert len(recorded) == 5
+    recorded_views = replay.load(0)
+    assert len(recorded_views) == 5
     # The goal image is the fifth, with the correspondences drawn in pink.
-    marked = recorded[4].color
+    marked = recorded_views[4].color
     assert marked is not None and np.any(np.all(np.abs(marked - np.array([1.0, 0.24, 0.78])) < 0.01, axis=-1))
     kept = [line for line in r.stdout.splitlines() if "keypoints" in line]
     assert kept and int(kept[0].split()[0]) > 0, r.stdout
+
+
+def test_plan_from_a_ros2_bag_is_the_plan_from_the_same_frame_in_a_folder(
+    recorded: Path, folder_plan: subprocess.CompletedProcess[str], tmp_path: Path
+) -> None:
+    # The folder's frame as a RealSense rig records it (rgb8, 16UC1 depth,
+    # camera_info, the cameras on /tf_static in base_link), written by
+    # mcap-ros2-support; its masks stay in the folder (--masks DIR, frame
+    # index 0 reads masks/0.npy).
+    from ros2_messages import write_views
+
+    bag = tmp_path / "rig.mcap"
+    write_views(bag, d3fields.load_reference_frame(recorded / "frame", "0"), 1_700_000_000_000_000_000)
+    r = plan("--bag", str(bag), "--goal", str(recorded / "goal"), "--masks", str(recorded / "frame"),
+             "--out", str(tmp_path / "plan.mcap"))
+    assert r.returncode == 0, r.stderr
+    # The same pixels, the same poses (through a quaternion and back): the
+    # same push to the millimetre and the same costs.
+    assert first_decision(r.stdout) == first_decision(folder_plan.stdout)
+    assert len(d3fields.Replay(tmp_path / "plan.mcap").load(0)) == 5
+    # --masks without its folder cannot serve a bag: a usage error.
+    bad = plan("--bag", str(bag), "--goal", str(recorded / "goal"), "--masks")
+    assert bad.returncode == 2 and "--masks DIR" in bad.stderr

@@ -6,13 +6,14 @@ the same fused geometry; bad messages are errors naming topic and index."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Dict, List, Tuple
+from typing import Dict, List
 
 import numpy as np
 import pytest
 
 import d3fields
 from d3fields.synthetic import Tabletop, corner_cameras
+from ros2_messages import CAMERA_INFO, IMAGE, TF, camera_info, stamp, transform
 
 mcap_ros2_writer = pytest.importorskip("mcap_ros2.writer")
 
@@ -20,62 +21,6 @@ W, H = 64, 48
 T0 = 1_700_000_000_000_000_000
 DT = 100_000_000
 FRAMES = 4
-SEP = "=" * 80 + "\n"
-HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
-TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-IMAGE = (
-    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\n"
-    "uint8[] data\n" + SEP + HEADER + SEP + TIME
-)
-CAMERA_INFO = (
-    "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\n"
-    "float64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n"
-    + SEP + HEADER + SEP + TIME + SEP
-    + "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"
-)
-TF = (
-    "geometry_msgs/TransformStamped[] transforms\n" + SEP
-    + "MSG: geometry_msgs/TransformStamped\nstd_msgs/Header header\nstring child_frame_id\n"
-    "geometry_msgs/Transform transform\n" + SEP + HEADER + SEP + TIME + SEP
-    + "MSG: geometry_msgs/Transform\ngeometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n" + SEP
-    + "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n" + SEP
-    + "MSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"
-)
-
-
-def stamp(ns: int) -> Dict[str, int]:
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-
-
-def quaternion(r: np.ndarray) -> Tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (Shepperd's method)."""
-    t = np.trace(r)
-    if t > 0:
-        s = 2.0 * np.sqrt(1.0 + t)
-        return ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s)
-    i = int(np.argmax(np.diag(r)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (r[j, i] + r[i, j]) / s
-    q[k] = (r[k, i] + r[i, k]) / s
-    q[3] = (r[k, j] - r[j, k]) / s
-    return (q[0], q[1], q[2], q[3])
-
-
-def transform(parent: str, child: str, t_ns: int, m: np.ndarray) -> Dict[str, Any]:
-    x, y, z, w = quaternion(m[:3, :3])
-    return {
-        "header": {"stamp": stamp(t_ns), "frame_id": parent},
-        "child_frame_id": child,
-        "transform": {
-            "translation": {"x": float(m[0, 3]), "y": float(m[1, 3]), "z": float(m[2, 3])},
-            "rotation": {"x": float(x), "y": float(y), "z": float(z), "w": float(w)},
-        },
-    }
-
-
 class Rig:
     """Three cameras: 16UC1 + rgb8, 32FC1 + bgr8 (row padding), 16UC1 + rgba8;
     tf world → base_link (static) → rig (dynamic) → cam_i optical (static)."""
@@ -124,14 +69,7 @@ class Rig:
                 w.write_message("/tf", tf, {"transforms": [transform("base_link", "rig", t, self.rig)]},
                                 log_time=t, publish_time=t)
             for i, cam in enumerate(self.cameras):
-                k = [cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0]
-                msg = {
-                    "header": {"stamp": stamp(T0), "frame_id": f"cam_{i}_optical"},
-                    "height": H, "width": W, "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k,
-                    "r": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], "p": k[:3] + [0.0] + k[3:6] + [0.0] + k[6:] + [0.0],
-                    "binning_x": 0, "binning_y": 0,
-                    "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
-                }
+                msg = camera_info(cam, T0, f"cam_{i}_optical")
                 w.write_message(f"/cam_{i}/color/camera_info", info, msg, log_time=T0, publish_time=T0)
                 for frame in range(FRAMES):
                     jitter = ((i * 3 + frame * 5) % 7 - 3) * 1_000_000
