@@ -9,6 +9,7 @@
 //! Outputs: a Rust `Vec` is handed to numpy as the array's buffer
 //! ([`owned`]): no copy.
 
+use d3fields_core::{DescriptorMap, DescriptorStorage};
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::prelude::*;
 use numpy::{Element, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray, dtype};
@@ -228,6 +229,16 @@ pub(crate) fn owned<'py, T: Element>(py: Python<'py>, data: Vec<T>, shape: &[usi
         pyo3::exceptions::PyRuntimeError::new_err(format!("d3fields internal error: output shape {shape:?}: {e}"))
     })?;
     Ok(array.into_pyarray(py).into_any())
+}
+
+/// A descriptor map as an (h, w, C) float32 array (a copy; f16 storage is
+/// widened).
+pub(crate) fn descriptor_array<'py>(py: Python<'py>, map: &DescriptorMap) -> PyResult<Bound<'py, PyAny>> {
+    let data = match map.storage() {
+        DescriptorStorage::F32(v) => v.clone(),
+        DescriptorStorage::F16(v) => v.iter().map(|x| x.to_f32()).collect(),
+    };
+    owned(py, data, &[map.rows(), map.cols(), map.channels()])
 }
 
 /// Integer colour bytes as u8, checking the range: a C-contiguous uint8

@@ -134,3 +134,33 @@ pub(crate) fn labels(
     })
     .map_err(|e| pending.keep("labels", e))
 }
+
+/// color_features(rgb) -> (h, w, 3) float32
+///
+/// The core's colour stand-in descriptor of `rgb`, an (H, W, 3) uint8 RGB
+/// image: the mean colour of each 10 × 10-pixel cell (values / 255),
+/// centred to [−0.5, 0.5], on ⌈H/10⌉ × ⌈W/10⌉ cells that tile the image.
+/// It is what the loaders give when no `features` callable is passed, so a
+/// goal image described with it matches views loaded without one. Not
+/// semantic: it separates objects by colour only. Raises `ValueError` or
+/// `TypeError` naming `rgb` for another shape, dtype or an empty image.
+#[pyfunction]
+pub fn color_features<'py>(py: Python<'py>, rgb: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let expected = [Dim::Any("H"), Dim::Any("W"), Dim::Is(3)];
+    let bytes = convert::bytes(rgb, "rgb", &expected)?;
+    let shape = convert::as_ndarray(rgb, "rgb")?.shape().to_vec();
+    let [height, width] = [shape[0], shape[1]];
+    if height == 0 || width == 0 {
+        return Err(shape_error("rgb", "(H, W, 3) with H, W ≥ 1", &convert::fmt_shape(&shape)));
+    }
+    let len = limits::buffer_len("rgb", "the image as floats", &[height, width, 3], size_of::<f32>()).to_py()?;
+    let map = crate::error::compute(py, move || {
+        let mut floats = limits::try_filled("rgb", len, 0.0f32)?;
+        for (f, &b) in floats.iter_mut().zip(&bytes) {
+            *f = f32::from(b) / 255.0;
+        }
+        color_descriptor(ColorImage { width, height, rgb: &floats })
+    })?
+    .to_py()?;
+    convert::descriptor_array(py, &map)
+}

@@ -90,6 +90,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ply::write_point_cloud_ply, m)?)?;
     m.add_function(wrap_pyfunction!(association::associate, m)?)?;
     m.add_function(wrap_pyfunction!(dataset::load_reference_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(descriptor_provider::color_features, m)?)?;
     m.add_function(wrap_pyfunction!(dataset::write_reference_frame, m)?)?;
     m.add_function(wrap_pyfunction!(rearrange::reference_camera, m)?)?;
     m.add_function(wrap_pyfunction!(rearrange::rearrange_task, m)?)?;

@@ -141,12 +141,7 @@ impl PyView {
     /// The (h, w, C) descriptors as float32 (a copy; f16 storage is widened).
     #[getter]
     fn features<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let d = self.inner.descriptors();
-        let data = match d.storage() {
-            DescriptorStorage::F32(v) => v.clone(),
-            DescriptorStorage::F16(v) => v.iter().map(|x| x.to_f32()).collect(),
-        };
-        convert::owned(py, data, &[d.rows(), d.cols(), d.channels()])
+        convert::descriptor_array(py, self.inner.descriptors())
     }
 
     /// The masks as given: an (H, W) uint16 label image or (h, w, M) float32

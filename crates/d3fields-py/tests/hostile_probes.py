@@ -841,6 +841,9 @@ def build_table() -> List[Entry]:
         "root": [Bad("file", lambda _: str(ENV.tmp / "missing-root"), tag="missing")],
         "t": [Bad("file", "7", tag="absent")],
     }, required=["root", "t"], compare=False))
+    add(E("color_features", lambda env: (d3fields.color_features, dict(rgb=np.zeros((12, 21, 3), np.uint8))), {
+        "rgb": array_bads(integer=True) + [Bad("range", lambda a: np.asarray(a, np.int64) + 256, tag="above255")],
+    }, required=["rgb"]))
     add(E("write_reference_frame", lambda env: (d3fields.write_reference_frame, dict(root=str(env.tmp / "w"), t="1", views=[env.plane])), {
         "root": [Bad("file", lambda _: ENV.mcap, tag="is_file"), Bad("type", 3, tag="int")],
         "t": [Bad("file", "../../escaped", tag="escape"), Bad("file", "a/b", tag="slash"), Bad("type", 3, tag="int")],

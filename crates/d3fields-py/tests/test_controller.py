@@ -208,3 +208,103 @@ def test_plan_from_a_ros2_bag_is_the_plan_from_the_same_frame_in_a_folder(
     # --masks without its folder cannot serve a bag: a usage error.
     bad = plan("--bag", str(bag), "--goal", str(recorded / "goal"), "--masks")
     assert bad.returncode == 2 and "--masks DIR" in bad.stderr
+
+
+def cell_means(rgb: np.ndarray) -> np.ndarray:
+    """The colour stand-in by hand for an image of whole 10-pixel cells."""
+    h, w, _ = rgb.shape
+    cells = rgb.astype(np.float64).reshape(h // 10, 10, w // 10, 10, 3) / 255.0
+    return (cells.mean(axis=(1, 3)) - 0.5).astype(np.float32)
+
+
+def test_color_features_are_the_loaders_stand_in(recorded: Path) -> None:
+    goal = d3fields.load_reference_frame(recorded / "goal", "0")[0]
+    assert goal.color is not None
+    rgb = np.round(goal.color * 255.0).astype(np.uint8)
+    got = d3fields.color_features(rgb)
+    assert got.shape == goal.features.shape and got.dtype == np.float32
+    assert np.array_equal(got, goal.features)
+    np.testing.assert_allclose(got, cell_means(rgb), atol=1e-6)
+    # Cells that do not divide the image: ⌈H/10⌉ × ⌈W/10⌉, each the mean of its pixels.
+    odd = np.random.default_rng(0).integers(0, 256, (25, 33, 3), dtype=np.uint8)
+    assert d3fields.color_features(odd).shape == (3, 4, 3)
+    with pytest.raises(TypeError, match="rgb"):
+        d3fields.color_features(rgb.astype(np.float32))
+    with pytest.raises(ValueError, match="rgb"):
+        d3fields.color_features(rgb[:, :, :2])
+    with pytest.raises(ValueError, match="rgb"):
+        d3fields.color_features(rgb[:0])
+
+
+def truth_segmenter(labels: np.ndarray) -> Any:
+    """A GroundedSam whose detector and box segmenter are the goal image's
+    true instances (prompt 0 for each): what Grounding DINO + SAM would give
+    at best."""
+    from d3fields import models as M
+
+    ids = [int(k) for k in np.unique(labels) if k != 0]
+    masks = [labels == k for k in ids]
+    boxes = []
+    for m in masks:
+        rows, cols = np.nonzero(m)
+        boxes.append([cols.min(), rows.min(), cols.max() + 1, rows.max() + 1])
+
+    def detector(img: np.ndarray, prompts: List[str], box_t: float, text_t: float) -> Any:
+        scores = [0.9 - 0.01 * i for i in range(len(ids))]
+        return M.Detections(np.array(boxes, np.float32).reshape(-1, 4), np.array(scores, np.float32),
+                            np.zeros(len(ids), np.int64))
+
+    def box_masks(img: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.array(masks[: len(b)], bool).reshape(-1, *labels.shape)
+
+    return M.GroundedSam(detector, box_masks)
+
+
+def test_a_goal_from_an_rgb_image_through_a_perception_plans_as_the_recorded_goal(recorded: Path) -> None:
+    from d3fields import models as M
+
+    spec = importlib.util.spec_from_file_location("plan_from_frame", PLAN_SCRIPT)
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    frame = recorded / "frame"
+    views = d3fields.load_reference_frame(frame, "0", labels=script.masks_reader(frame, "0"),
+                                          num_instances=script.num_instances(frame, "0"))
+    camera_views = script.view_dicts(views)
+    loaded = d3fields.load_reference_frame(recorded / "goal", "0", labels=script.masks_reader(recorded / "goal", "0"),
+                                           num_instances=script.num_instances(recorded / "goal", "0"))[0]
+    assert loaded.color is not None
+    by_hand = d3fields.GoalImage(loaded.features, loaded.width, loaded.height, loaded.masks)
+
+    # The same goal from its RGB image and camera: the colour stand-in, the
+    # instances from a segmenter (here the true masks).
+    rgb = np.round(loaded.color * 255.0).astype(np.uint8)
+    perception = M.Perception(segmenter=truth_segmenter(loaded.masks), prompts=["shoe"])
+    seen_from = loaded.camera
+    (goal, objects, camera), classes = perception.goal(rgb, seen_from)
+    assert objects == [(1, 0)] and classes == [1] and camera is seen_from
+
+    def first(goal_images: List[Any]) -> Dict[str, Any]:
+        c = d3fields.Controller(goal_images, [1], ids="consistent", samples=32, iterations=1)
+        return c.act(camera_views)
+
+    want, got = first([(by_hand, [(1, 0)], loaded.camera)]), first([(goal, objects, camera)])
+    assert want["kind"] == got["kind"] == "push"
+    for key in ("start_m", "end_m", "cost", "predicted_cost"):
+        assert got[key] == want[key], key
+
+    # Without a segmenter the labels and their classes are given; bad ones
+    # are errors naming the argument.
+    plain = M.Perception()
+    (_, objects, _), classes = plain.goal(rgb, loaded.camera, labels=loaded.masks, classes=[1], first_object=2)
+    assert objects == [(1, 2)] and classes == [1]
+    with pytest.raises(ValueError, match="labels"):
+        plain.goal(rgb, loaded.camera)
+    with pytest.raises(ValueError, match="classes"):
+        plain.goal(rgb, loaded.camera, labels=loaded.masks, classes=[1, 2])
+    with pytest.raises(ValueError, match="image"):
+        plain.goal(rgb[:-1], loaded.camera, labels=loaded.masks[:-1], classes=[1])
+    with pytest.raises(TypeError, match="image"):
+        plain.goal(loaded.color, loaded.camera, labels=loaded.masks, classes=[1])
+    with pytest.raises(TypeError, match="camera"):
+        plain.goal(rgb, "camera", labels=loaded.masks, classes=[1])

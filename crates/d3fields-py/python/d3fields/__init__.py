@@ -25,7 +25,8 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
   loaded back into views.
 * :class:`ReferenceLayout`, :func:`load_reference_frame`,
   :func:`write_reference_frame` — the reference implementation's data
-  layout (colour/depth PNGs, extrinsics/intrinsics ``.npy``).
+  layout (colour/depth PNGs, extrinsics/intrinsics ``.npy``);
+  :func:`color_features`, the loaders' colour stand-in descriptor.
 * :class:`Ros2Bag` — ROS 2 recordings (rosbag2 MCAP: CDR images,
   CameraInfo, tf) as synchronised frames of views.
 * :class:`PushDynamics`, :class:`PushPlanner` — the learned push dynamics
@@ -83,6 +84,7 @@ from ._core import (
     benchmark_episode,
     benchmark_report,
     benchmark_units,
+    color_features,
     defaults,
     farthest_point_sampling,
     generate_push_shard,
@@ -129,6 +131,7 @@ __all__ = [
     "Ros2Frames",
     "load_reference_frame",
     "write_reference_frame",
+    "color_features",
     "PushDynamics",
     "PushPlanner",
     "reference_camera",

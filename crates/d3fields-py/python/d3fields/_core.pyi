@@ -49,6 +49,7 @@ __all__ = [
     "Ros2Frames",
     "load_reference_frame",
     "write_reference_frame",
+    "color_features",
     "PushDynamics",
     "PushPlanner",
     "reference_camera",
@@ -881,6 +882,9 @@ def load_reference_frame(
 
 def write_reference_frame(root: _Path, t: str, views: Sequence[View]) -> None:
     """Writes views (with colour) as frame t in the reference layout."""
+
+def color_features(rgb: ArrayLike) -> NDArray[np.float32]:
+    """The loaders' colour stand-in descriptor of an (H, W, 3) uint8 image: (⌈H/10⌉, ⌈W/10⌉, 3) cell mean colours − 0.5."""
 
 @final
 class PushDynamics:

@@ -28,7 +28,9 @@ run; nothing here downloads anything: every model comes from a local folder
   :class:`d3fields.View`; :meth:`Perception.associate` merges the per-view ids
   into scene instances with :func:`d3fields.associate` (voxel IoU, one class
   per prompt); :meth:`Perception.views` does all of it for views you already
-  have, with one batched DINOv2 pass per frame.
+  have, with one batched DINOv2 pass per frame; :meth:`Perception.goal`
+  turns a goal image (RGB and its camera) into what
+  :class:`d3fields.Controller` takes.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._core import Pca, View, associate
+from ._core import Camera, GoalImage, Pca, View, associate, color_features
 from .features import PIXELS_PER_PATCH, DINOv2Extractor, check_image, tokens_to_grid
 
 __all__ = [
@@ -603,6 +605,68 @@ class Perception:
             View(v.camera, v.depth, v.features, c, color=v.color, num_instances=k)
             for v, c in zip(views, consensus)
         ]
+
+    def goal(
+        self,
+        image: Any,
+        camera: Camera,
+        labels: Optional[ArrayLike] = None,
+        classes: Optional[Sequence[int]] = None,
+        first_object: int = 0,
+    ) -> Tuple[Tuple[GoalImage, List[Tuple[int, int]], Camera], List[int]]:
+        """A goal image for :class:`d3fields.Controller` from an (H, W, 3)
+        uint8 RGB image and the camera that saw it (W × H pixels).
+
+        Descriptors come from ``features`` (the colour stand-in,
+        :func:`d3fields.color_features`, without it: then the views must be
+        loaded without ``features`` too). Instances come from the segmenter
+        with this perception's prompts (label k's class is its prompt index +
+        1, as the views' per-view ids), or, without one, from ``labels`` (an
+        (H, W) integer image, 0 = background) with ``classes``, the class of
+        each label 1..K. Label k becomes goal object ``first_object + k − 1``
+        (give the next goal image ``first_object`` = the objects so far).
+        Returns ``((goal, objects, camera), classes)``: the tuple is one item
+        of the controller's ``goal_images``, ``classes`` the class of each of
+        its objects::
+
+            goal, classes = perception.goal(rgb, camera)
+            controller = d3fields.Controller([goal], classes, ids="per_view")
+        """
+        rgb = check_image(image)
+        if not isinstance(camera, Camera):
+            raise TypeError(f"`camera` must be a d3fields.Camera, got {type(camera).__name__}")
+        height, width = rgb.shape[:2]
+        if (camera.width, camera.height) != (width, height):
+            raise ValueError(
+                f"`image` is {width} × {height} pixels but `camera` is {camera.width} × {camera.height}"
+            )
+        if first_object < 0:
+            raise ValueError(f"`first_object` must be ≥ 0, got {first_object}")
+        if self.segmenter is not None:
+            if labels is not None or classes is not None:
+                raise ValueError("`labels` and `classes` are for a Perception without a segmenter")
+            seg = self.segment(rgb)
+            label_image = np.asarray(seg.labels)
+            goal_classes = [int(c) for c in seg.classes[1:]]
+        else:
+            if labels is None or classes is None:
+                raise ValueError("without a segmenter, give the goal's `labels` (H, W) and the `classes` of labels 1..K")
+            label_image = np.asarray(labels)
+            if label_image.shape != (height, width) or not np.issubdtype(label_image.dtype, np.integer):
+                raise ValueError(f"`labels` must be ({height}, {width}) integers, got {label_image.shape} {label_image.dtype}")
+            if label_image.size and label_image.min() < 0:
+                raise ValueError("`labels` must be ≥ 0 (0 = background)")
+            goal_classes = [int(c) for c in classes]
+            largest = int(label_image.max()) if label_image.size else 0
+            if len(goal_classes) != largest:
+                raise ValueError(f"`classes` has {len(goal_classes)} items for labels 1..{largest}")
+        if self.features is None:
+            feats = color_features(rgb)
+        else:
+            feats = np.asarray(self.features(rgb), np.float32)
+        goal = GoalImage(feats, width, height, label_image)
+        objects = [(k, first_object + k - 1) for k in range(1, len(goal_classes) + 1)]
+        return (goal, objects, camera), goal_classes
 
     def views(self, views: Sequence[View]) -> List[View]:
         """Views (with colour) of one frame -> views with this perception's
