@@ -24,6 +24,7 @@
 //! of executing it ([`super::step`]).
 
 use super::hull::{convex_hull, signed_distance};
+use super::object_count::object_count;
 
 /// The pusher whose swept area is checked.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,7 +63,7 @@ impl Footprints {
     /// assert!((f.deepest_contact_m([-0.1, 0.07, 0.1, 0.07], rod) + 0.035).abs() < 1e-5);
     /// ```
     pub fn new(keypoints_in_world: &[f32], object_of: &[usize]) -> Self {
-        let count = object_of.iter().copied().max().map_or(0, |m| m + 1);
+        let count = object_count(object_of);
         let mut points = vec![Vec::new(); count];
         for (p, &o) in keypoints_in_world.chunks_exact(3).zip(object_of) {
             points[o].push([p[0], p[1]]);

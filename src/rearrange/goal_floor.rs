@@ -29,6 +29,7 @@
 use d3fields_core::goal_cost::GoalCost;
 
 use super::goal::Goal;
+use super::object_count::object_count;
 use super::planar_fit::PlanarFit;
 use crate::error::Result;
 
@@ -42,7 +43,7 @@ pub(super) fn cost_floor(goal: &Goal, keypoints_in_world: &[f32], object_of: &[u
     let rows = keypoints_in_world.as_chunks::<3>().0;
     let cost_now = goal.cost.cost(rows)?;
     let weights = keypoint_weights(&goal.cost, rows.len());
-    let objects = object_of.iter().copied().max().map_or(0, |m| m + 1);
+    let objects = object_count(object_of);
     let fits: Vec<Option<PlanarFit>> = (0..objects)
         .map(|o| {
             let pairs =

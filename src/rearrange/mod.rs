@@ -10,7 +10,7 @@
 //! judge, the tabu pushes, the progress stop) with their settings from `params.rs`, the networks of `model.rs`,
 //! the ground truth of `truth.rs` and the recording of `log.rs`, and report
 //! in the types of `report.rs`. Planning is `planner.rs` (with `hull.rs`,
-//! `planar_fit.rs` and `avoidance.rs`, and the oracle of `oracle.rs`), the
+//! `planar_fit.rs`, `avoidance.rs` and `object_count.rs`, and the oracle of `oracle.rs`), the
 //! check that a plan touches an object `contact.rs`, goals `goal.rs` (and
 //! the floor perception leaves, `goal_floor.rs`), tasks
 //! `task.rs`. The success benchmark's work units and its one table and JSON
@@ -28,6 +28,7 @@ mod goal_floor;
 mod hull;
 mod log;
 mod model;
+mod object_count;
 mod oracle;
 mod params;
 mod perception;

@@ -32,6 +32,7 @@ use rand::SeedableRng;
 
 use super::avoidance::Avoidance;
 use super::hull::{convex_hull, signed_distance};
+use super::object_count::object_count;
 use super::planar_fit::PlanarFit;
 use crate::error::{Error, Result};
 
@@ -193,7 +194,7 @@ impl<'a> PushCost<'a> {
             });
         }
         let current = goal.cost(rows)?;
-        let objects = instance_of.iter().copied().max().map_or(0, |m| m + 1);
+        let objects = object_count(instance_of);
         let hulls = (0..objects)
             .map(|o| {
                 convex_hull(rows.iter().zip(instance_of).filter(|(_, i)| **i == o).map(|(p, _)| [p[0], p[1]]).collect())
@@ -313,7 +314,7 @@ pub fn proposals(
     targets_xy: &[Option<[f32; 2]>],
     params: &PlannerParams,
 ) -> Vec<[f32; 4]> {
-    let objects = instance_of.iter().copied().max().map_or(0, |m| m + 1);
+    let objects = object_count(instance_of);
     let mut out = Vec::new();
     for object in 0..objects {
         let pairs: Vec<([f32; 2], [f32; 2])> = (0..instance_of.len())

@@ -25,6 +25,7 @@ use sim_rapier::{Push, PushReport, Scene, SimError};
 
 use super::avoidance::Avoidance;
 use super::log::log_plan;
+use super::object_count::object_count;
 use super::params::RearrangeParams;
 use super::planner::{PlannedPush, PlannerParams};
 use super::report::{IDLE_PUSH_M, PushRecord, StopReason};
@@ -157,7 +158,7 @@ pub(super) fn run_pushes<T: TaskLoop>(
 /// largest mean displacement of an object's keypoints, metres (0 with no
 /// keypoints).
 pub(super) fn moved_m(before: &[f32], after: &[f32], object_of: &[usize]) -> f64 {
-    let objects = object_of.iter().copied().max().map_or(0, |m| m + 1);
+    let objects = object_count(object_of);
     let mut sums = vec![(0.0f64, 0usize); objects];
     for ((a, b), &o) in before.chunks_exact(3).zip(after.chunks_exact(3)).zip(object_of) {
         let d = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt();
