@@ -51,6 +51,42 @@ impl std::str::FromStr for DynamicsChoice {
     }
 }
 
+/// Finer pushes near the goal (issue 39): when what is left of the goal
+/// cost above its floor is at most `within_px` RMS, `c − c_floor ≤
+/// within_px²`, the planner searches with its noise `σ · sigma_scale`.
+/// There the learned model's own error (7–9 mm median after a 10 cm push)
+/// is as large as what is left, and the full σ mostly samples pushes that
+/// overshoot. (A shorter longest push was measured too and dropped:
+/// clipped proposals stop short of the object, and the contact check
+/// rejects them; `docs/every_push.md`.)
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FinePushes {
+    /// The RMS error above the floor below which pushes are fine, pixels
+    /// (0: never).
+    pub within_px: f32,
+    /// The factor on the planner's noise σ.
+    pub sigma_scale: f32,
+}
+
+impl Default for FinePushes {
+    fn default() -> Self {
+        Self { within_px: 16.0, sigma_scale: 0.5 }
+    }
+}
+
+impl FinePushes {
+    /// Whether a goal cost `cost` over a floor `floor` (pixels²) is near
+    /// enough to the goal for fine pushes.
+    ///
+    /// ```
+    /// let fine = d3fields::rearrange::FinePushes::default();
+    /// assert!(fine.applies(300.0, 100.0) && !fine.applies(400.0, 100.0));
+    /// ```
+    pub fn applies(&self, cost: f32, floor: f32) -> bool {
+        cost - floor.max(0.0) <= self.within_px * self.within_px
+    }
+}
+
 /// Settings of one rearrangement.
 #[derive(Debug, Clone)]
 pub struct RearrangeParams {
@@ -65,6 +101,8 @@ pub struct RearrangeParams {
     /// `goal_floor.rs`), pixels: about the tracker's own error seen from
     /// the goal camera (5 mm at 0.75 m is 4 px).
     pub floor_margin_px: f32,
+    /// Finer pushes near the goal ([`FinePushes`]).
+    pub fine: FinePushes,
     /// A planned push whose pusher would overlap no object's footprint by at
     /// least this much is not executed but planned again (a rejected plan;
     /// `contact.rs`), metres. Negative turns the check off.
@@ -177,6 +215,7 @@ impl Default for RearrangeParams {
             push_budget: 15,
             stop_rms_px: 8.0,
             floor_margin_px: 6.0,
+            fine: FinePushes::default(),
             min_contact_m: 0.003,
             contact_replans: 4,
             min_improvement: 0.01,

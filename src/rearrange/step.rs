@@ -16,7 +16,8 @@
 //! `contact_replans` in a row) and it is counted apart from the pushes. The goal is
 //! reached when the cost's RMS error is below `stop_rms_px`, or the cost is
 //! within `floor_margin_px²` of the floor perception leaves
-//! ([`super::goal_floor`]).
+//! ([`super::goal_floor`]). Near it (`c − c_floor ≤ fine.within_px²`) the
+//! object tasks plan finer pushes: `σ` scaled down ([`super::FinePushes`]).
 //! The loop makes at most `3 · push_budget + patience` attempts.
 
 use d3fields_core::record::Recorder;
@@ -26,7 +27,7 @@ use sim_rapier::{Push, PushReport, Scene, SimError};
 use super::avoidance::Avoidance;
 use super::log::log_plan;
 use super::object_count::object_count;
-use super::params::RearrangeParams;
+use super::params::{FinePushes, RearrangeParams};
 use super::planner::{PlannedPush, PlannerParams};
 use super::report::{IDLE_PUSH_M, PushRecord, StopReason};
 use crate::error::Result;
@@ -97,7 +98,9 @@ pub(super) fn run_pushes<T: TaskLoop>(
     recorder: &mut Option<&mut Recorder>,
 ) -> Result<LoopOutcome> {
     let mut pushes = Vec::new();
-    let mut state = LoopState::new(initial_cost, 0.0);
+    // The debris region's cost has no floor, and its sweeps are long by
+    // design: no fine pushes.
+    let mut state = LoopState::new(initial_cost, 0.0).without_fine_pushes();
     let stop = loop {
         let plan = match state.next(
             params,
@@ -209,6 +212,7 @@ pub(super) struct LoopState {
     pub(super) avoid: Avoidance,
     cost_now: f32,
     floor_now: f32,
+    fine_pushes: bool,
 }
 
 impl LoopState {
@@ -225,7 +229,14 @@ impl LoopState {
             avoid: Avoidance::new(),
             cost_now: initial_cost,
             floor_now: initial_floor,
+            fine_pushes: true,
         }
+    }
+
+    /// This state planning every push with the full search, whatever
+    /// [`RearrangeParams::fine`] says.
+    pub(super) fn without_fine_pushes(self) -> Self {
+        Self { fine_pushes: false, ..self }
     }
 
     /// The goal cost now (pixels², mean over keypoints).
@@ -267,7 +278,9 @@ impl LoopState {
             if params.goal_reached(self.cost_now, self.floor_now) {
                 return Ok(Next::Stop(StopReason::GoalReached));
             }
-            let planner = attempt_planner(params, self.attempt, self.stalls + self.rejected_in_a_row);
+            let near = self.fine_pushes && params.fine.applies(self.cost_now, self.floor_now);
+            let fine = near.then_some(&params.fine);
+            let planner = attempt_planner(params, self.attempt, self.stalls + self.rejected_in_a_row, fine);
             self.attempt += 1;
             let Some(planned) = plan(planner, &self.avoid)? else {
                 return Ok(Next::Stop(nothing));
@@ -404,11 +417,13 @@ impl MeasuredProgress {
 
 /// The planner of attempt `k` after `stalls` stalls in a row: its own seed,
 /// and after a plan that promised too little, a wider search (`σ · (1 +
-/// stalls)`) before giving up.
-fn attempt_planner(params: &RearrangeParams, k: usize, stalls: usize) -> PlannerParams {
+/// stalls)`) before giving up; near the goal (`fine`), that σ scaled down
+/// ([`FinePushes`]).
+fn attempt_planner(params: &RearrangeParams, k: usize, stalls: usize, fine: Option<&FinePushes>) -> PlannerParams {
+    let scale = fine.map_or(1.0, |f| f.sigma_scale);
     PlannerParams {
         seed: params.planner.seed.wrapping_add(k as u64),
-        sigma_m: params.planner.sigma_m * (1.0 + stalls as f32),
+        sigma_m: params.planner.sigma_m * (1.0 + stalls as f32) * scale,
         ..params.planner.clone()
     }
 }
@@ -501,6 +516,41 @@ mod tests {
             .next(&params, params.push_budget, StopReason::NoImprovement, |_, _| Ok(None), |_| f32::INFINITY)
             .unwrap();
         assert!(matches!(next, Next::Stop(StopReason::BudgetSpent)));
+    }
+
+    /// Near the goal (what is left above the floor within `fine.within_px`)
+    /// the planner's σ is scaled down; far from it, or in a loop without
+    /// fine pushes (debris), the full search.
+    #[test]
+    fn pushes_near_the_goal_are_planned_finer() {
+        let params = RearrangeParams::default();
+        let f = params.fine;
+        let within = f.within_px * f.within_px;
+        let planner_at = |state: LoopState| {
+            let mut state = state;
+            let mut seen = None;
+            state
+                .next(
+                    &params,
+                    0,
+                    StopReason::NoImprovement,
+                    |planner, _| {
+                        seen = Some(planner.sigma_m);
+                        Ok(Some(planned([0.0; 4], 0.0)))
+                    },
+                    |_| f32::INFINITY,
+                )
+                .unwrap();
+            seen.unwrap()
+        };
+        let s = params.planner.sigma_m;
+        // Above the goal's margin, but within the fine band, of a floor of 400 px².
+        let near = LoopState::new(400.0 + within - 1.0, 400.0);
+        assert!(!params.goal_reached(400.0 + within - 1.0, 400.0));
+        assert_eq!(planner_at(near.clone()), s * f.sigma_scale);
+        assert_eq!(planner_at(near.without_fine_pushes()), s);
+        assert_eq!(planner_at(LoopState::new(400.0 + within + 1.0, 400.0)), s);
+        assert!(f.sigma_scale < 1.0);
     }
 
     /// A plan that touches nothing is rejected before the arm moves: it is
