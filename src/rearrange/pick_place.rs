@@ -46,6 +46,11 @@ use super::task::{MUG_PAD_RADIUS_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
 use crate::error::Result;
 
+/// A place whose gripper moves less than `min_move_m` and turns less than
+/// this is not executed either, however far the turn would swing a long
+/// object's ends, radians.
+const MIN_TURN_RAD: f64 = 0.05;
+
 /// Runs one pick-and-place rearrangement of `task`; called by
 /// [`super::run_episode`].
 pub(super) fn run_pick_place_episode(
@@ -125,13 +130,15 @@ pub(super) fn run_pick_place_episode(
             skipped[j] = true;
             continue;
         };
-        // A plan that barely moves the object, or is predicted to do no
-        // better than leaving it (the goal cost's floor), is not executed:
-        // the object is done.
+        // A plan that moves no keypoint of the object by `min_move_m`, or
+        // is predicted to do no better than leaving it (the goal cost's
+        // floor), is not executed: the object is done.
         let cost_j = goal_j.cost.cost(state.as_chunks::<3>().0)?;
         let u = placement.action;
-        let moves_m = (u[0] as f64 - grasp.tcp_m[0]).hypot(u[1] as f64 - grasp.tcp_m[1]);
-        let small = moves_m < pp.min_move_m && (u[2] as f64).abs() < pp.min_turn_rad;
+        let placed = placement.predict(&state, range.clone());
+        let tcp_moves_m = (u[0] as f64 - grasp.tcp_m[0]).hypot(u[1] as f64 - grasp.tcp_m[1]);
+        let small = largest_planar_move_m(&state, &placed, range.clone()) < pp.min_move_m
+            || (tcp_moves_m < pp.min_move_m && (u[2] as f64).abs() < MIN_TURN_RAD);
         if small || placement.predicted_cost >= (1.0 - params.min_improvement) * cost_j {
             skipped[j] = true;
             continue;
@@ -161,7 +168,7 @@ pub(super) fn run_pick_place_episode(
         };
         // Where the plan put the keypoints (a miss leaves them).
         let predicted = if matches!(outcome, GraspOutcome::Placed { .. } | GraspOutcome::Dropped { .. }) {
-            placement.predict(&state, range)
+            placed
         } else {
             state.clone()
         };
@@ -266,6 +273,14 @@ fn sample(obs: &Perceived, j: usize, params: &RearrangeParams, salt: u64) -> Res
     )?)
 }
 
+/// The largest distance on the table between keypoints `range` of `before`
+/// and of `after` (both flattened `N × 3`), metres.
+fn largest_planar_move_m(before: &[f32], after: &[f32], range: std::ops::Range<usize>) -> f64 {
+    range
+        .map(|k| f64::from(after[3 * k] - before[3 * k]).hypot(f64::from(after[3 * k + 1] - before[3 * k + 1])))
+        .fold(0.0, f64::max)
+}
+
 /// The keypoints concatenated, flattened `N × 3`.
 fn concat(keypoints: &[Keypoints]) -> Vec<f32> {
     keypoints.iter().flat_map(|k| k.points_in_world.iter().flatten().copied()).collect()
@@ -279,4 +294,25 @@ fn offset(keypoints: &[Keypoints], j: usize) -> usize {
 /// The goal points of the constrained keypoints (for the recording).
 fn goal_points(goal: &Goal, state: &[f32]) -> Vec<[f32; 3]> {
     goal.targets_xy.iter().zip(state.chunks_exact(3)).filter_map(|(g, p)| g.map(|g| [g[0], g[1], p[2]])).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_turn_in_place_moves_the_keypoints_far_from_the_turn_axis() {
+        // Keypoints 1 and 5 cm from the z axis, turned by ψ about it: the far
+        // one moves 2 · 5 cm · sin(ψ/2), the near one a fifth of that; a
+        // lift does not count, nor do keypoints outside the range.
+        let before = [0.01, 0.0, 0.0, 0.05, 0.0, 0.0, 1.0, 1.0, 1.0];
+        let turned = |psi: f32| {
+            let (s, c) = psi.sin_cos();
+            [0.01 * c, 0.01 * s, 0.1, 0.05 * c, 0.05 * s, 0.1, 9.0, 9.0, 9.0]
+        };
+        let moved = |psi: f32| largest_planar_move_m(&before, &turned(psi), 0..2);
+        assert!((moved(0.1) - 0.1 * (0.05f64).sin()).abs() < 1e-6, "{}", moved(0.1));
+        assert!(moved(0.1) < 0.01 && moved(0.3) > 0.01);
+        assert_eq!(largest_planar_move_m(&before, &before, 0..3), 0.0);
+    }
 }
