@@ -6,6 +6,7 @@ instance-coloured mesh.
     python examples/python/perceive_and_fuse.py [--data DIR --frame T]
         [--dinov2 DIR] [--detector DIR --sam DIR --prompt mug --prompt shoe]
         [--out mesh.ply]
+    python examples/python/perceive_and_fuse.py --pck [--dinov2 DIR] [--pck-pairs 16] [--pck-level exact]
 
 Views come from a folder in the reference implementation's layout::
 
@@ -33,6 +34,14 @@ from a local folder, nothing downloaded):
 Without them the stand-ins stay: the simulator's synthetic descriptors and
 labels (no ``--data``), or the core's colour stand-in and no instances (with
 ``--data``).
+
+``--pck`` measures instead how well the descriptors match across instances,
+in SPair-71k's protocol on the simulator's renders
+(``d3fields.correspondence_pck``, docs/descriptor_realism.md): PCK@0.05,
+0.1 and 0.15 per category, of the ``--dinov2`` model (DINOv2-B/14 scores
+about 55 % at 0.1 on SPair) or, without one, of the simulator's own
+descriptors at ``--pck-level`` (``exact``, ``dinov2-like``, ``harsh`` or a
+number). One command calibrates a model against the simulator's levels.
 
 The field's zero level set is extracted by marching cubes on a lattice of
 ``--step`` metres over ``--bounds`` (evaluated only in blocks around the
@@ -88,7 +97,25 @@ def parse_args(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     p.add_argument("--mu", type=float, default=0.02, help="truncation distance, metres")
     p.add_argument("--seed", type=int, default=0, help="simulator scene seed")
     p.add_argument("--channels", type=int, default=16, help="synthetic descriptor channels")
+    p.add_argument("--pck", action="store_true", help="print the cross-instance PCK of the descriptors instead of meshing")
+    p.add_argument("--pck-pairs", type=int, default=16, help="pairs per category for --pck")
+    p.add_argument("--pck-level", default="exact", help="the simulator's descriptor level for --pck without a model")
     return p.parse_args(argv)
+
+
+def print_pck(args: argparse.Namespace) -> None:
+    """The PCK table of the model asked for (or the simulator's level)."""
+    features = descriptor_model(args)
+    what = type(features).__name__ if features is not None else f"the simulator's, level {args.pck_level}"
+    t0 = time.perf_counter()
+    report = d3fields.correspondence_pck(features=features, descriptors=args.pck_level, pairs=args.pck_pairs)
+    print(f"PCK, SPair-71k's protocol on the simulator's renders, {args.pck_pairs} pairs per category; descriptors: {what}")
+    print(f"{'category':<10} {'pairs':>5} {'points':>7} {'PCK@0.05':>9} {'PCK@0.1':>8} {'PCK@0.15':>9}")
+    for c in report["categories"]:
+        p05, p10, p15 = c["pck"]
+        print(f"{c['category']:<10} {c['pairs']:>5} {c['points']:>7} {p05:>8.1f}% {p10:>7.1f}% {p15:>8.1f}%")
+    p05, p10, p15 = report["mean"]
+    print(f"{'mean':<10} {'':>5} {'':>7} {p05:>8.1f}% {p10:>7.1f}% {p15:>8.1f}%   ({time.perf_counter() - t0:.1f} s)")
 
 
 def descriptor_model(args: argparse.Namespace) -> Optional[Callable[[np.ndarray], np.ndarray]]:
@@ -144,6 +171,9 @@ def simulator_views(args: argparse.Namespace) -> List[d3fields.View]:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parse_args(argv)
+    if args.pck:
+        print_pck(args)
+        return 0
     perceive = perception(args)
     t0 = time.perf_counter()
     if args.data is not None:

@@ -115,6 +115,12 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let a = AssociationParams::default();
     entry!(out, "associate", { "voxel_m" => a.voxel_m, "iou" => a.iou_threshold });
     entry!(out, "goal_correspondence", { "scale" => CorrespondenceParams::default().scale });
+    let pck = sim_rapier::PckProtocol::default();
+    entry!(out, "correspondence_pck", {
+        "descriptors" => sim_rapier::REALISM_LEVEL_NAMES[0],
+        "pairs" => pck.pairs_per_category,
+        "seed" => pck.seed,
+    });
     let p = d3fields_mppi::RolloutParams::default();
     entry!(out, "PushDynamics.load", {
         "step_length_m" => p.step_length,

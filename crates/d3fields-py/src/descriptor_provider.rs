@@ -38,7 +38,7 @@ impl Pending {
     }
 
     /// The loader's result, or the kept Python error if there is one.
-    pub(crate) fn finish<T>(self, result: d3fields_core::Result<T>) -> PyResult<T> {
+    pub(crate) fn finish<T>(self, result: impl crate::error::ToPyResult<T>) -> PyResult<T> {
         if let Some(err) = self.0.into_inner().ok().flatten() {
             return Err(err);
         }

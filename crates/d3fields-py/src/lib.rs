@@ -10,6 +10,7 @@ mod camera;
 mod controller;
 mod convert;
 mod correspondence;
+mod correspondence_pck;
 mod dataset;
 mod defaults;
 mod descriptor_provider;
@@ -85,6 +86,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;
+    m.add_function(wrap_pyfunction!(correspondence_pck::correspondence_pck, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::corner_cameras, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic::w1_cameras, m)?)?;
     m.add_function(wrap_pyfunction!(ply::write_point_cloud_ply, m)?)?;

@@ -844,6 +844,12 @@ def build_table() -> List[Entry]:
     add(E("color_features", lambda env: (d3fields.color_features, dict(rgb=np.zeros((12, 21, 3), np.uint8))), {
         "rgb": array_bads(integer=True) + [Bad("range", lambda a: np.asarray(a, np.int64) + 256, tag="above255")],
     }, required=["rgb"]))
+    add(E("correspondence_pck", lambda env: (d3fields.correspondence_pck, dict(pairs=1)), {
+        "pairs": int_bads(zero="error") + size_bads(10**12),
+        "descriptors": [Bad("range", "dino", tag="unknown"), Bad("range", "-1", tag="negative"), Bad("type", 3, tag="int")],
+        "features": callback_bads(),
+        "seed": [Bad("range", -1, tag="negative"), Bad("type", "abc", tag="str")],
+    }, compare=False))
     add(E("write_reference_frame", lambda env: (d3fields.write_reference_frame, dict(root=str(env.tmp / "w"), t="1", views=[env.plane])), {
         "root": [Bad("file", lambda _: ENV.mcap, tag="is_file"), Bad("type", 3, tag="int")],
         "t": [Bad("file", "../../escaped", tag="escape"), Bad("file", "a/b", tag="slash"), Bad("type", 3, tag="int")],

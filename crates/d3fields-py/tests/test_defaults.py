@@ -285,6 +285,8 @@ def cases(scene: Tabletop, cams: list, field: d3fields.Field, sim: d3fields.Sim,
     return {
         "associate": lambda **kw: d3fields.associate(segs, **kw),
         "goal_correspondence": lambda **kw: d3fields.goal_correspondence(goal, kp.descriptors, **kw),
+        # One pair: the default 16 would take seconds; the other defaults are compared.
+        "correspondence_pck": lambda **kw: d3fields.correspondence_pck(**{**kw, "pairs": 1}),
         "PushDynamics.load": apply,
         "Field": lambda **kw: d3fields.Field(views, **kw).query(kp.points),
         "Field.query": lambda **kw: field.query(kp.points, **kw),

@@ -120,3 +120,32 @@ def test_with_the_three_tiny_model_folders(tmp_path: Path, tiny_model_folders: D
     np.testing.assert_array_equal(inst["x"], v["x"])
     colours = {tuple(c) for c in np.stack([inst["red"], inst["green"], inst["blue"]], axis=1)}
     assert len(colours) >= 2  # background and at least one instance
+
+
+def pck_rows(stdout: str) -> Dict[str, List[float]]:
+    """The --pck table: category (and mean) → [PCK@0.05, @0.1, @0.15]."""
+    rows = {}
+    for line in stdout.splitlines():
+        words = line.split()
+        if words and words[0] in ("box", "t_block", "mug", "shoe", "mean"):
+            rows[words[0]] = [float(w.rstrip("%")) for w in words if w.endswith("%")]
+    return rows
+
+
+def test_pck_of_a_model_and_of_the_simulators_levels(tmp_path: Path, tiny_model_folders: Dict[str, Path]) -> None:
+    """--pck prints the cross-instance PCK table: the tiny random DINOv2's
+    (computed, no claim on its value), and the simulator's exact
+    descriptors', which match nearly perfectly, against dinov2-like's."""
+    def pck(*args: str) -> Dict[str, List[float]]:
+        r = subprocess.run([sys.executable, str(SCRIPT), "--pck", "--pck-pairs", "1", *args],
+                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert r.returncode == 0, r.stdout + r.stderr
+        rows = pck_rows(r.stdout)
+        assert sorted(rows) == ["box", "mean", "mug", "shoe", "t_block"], r.stdout
+        assert all(len(v) == 3 and all(0.0 <= x <= 100.0 for x in v) for v in rows.values()), r.stdout
+        return rows
+
+    model = pck("--dinov2", str(tiny_model_folders["dinov2"]))
+    assert model["mean"][0] <= model["mean"][1] <= model["mean"][2]
+    exact, dinov2_like = pck("--pck-level", "exact"), pck("--pck-level", "dinov2-like")
+    assert exact["mean"][1] >= 90.0 and dinov2_like["mean"][1] < exact["mean"][1] - 20.0

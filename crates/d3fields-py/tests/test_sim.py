@@ -378,3 +378,31 @@ def test_ply_errors(tmp_path: Path) -> None:
         d3fields.write_point_cloud_ply(tmp_path / "a.ply", pts, np.full((4, 3), 256))
     with pytest.raises(OSError):
         d3fields.write_point_cloud_ply(tmp_path / "missing" / "a.ply", pts)
+
+
+def test_correspondence_pck_scores_any_features_on_their_own_grid() -> None:
+    # The renderer's exact descriptors match across instances nearly
+    # perfectly; the colour stand-in (10-pixel cells, colour only) does far
+    # worse; both are scored on their own grids.
+    exact = d3fields.correspondence_pck(pairs=1)
+    assert [c["category"] for c in exact["categories"]] == ["box", "t_block", "mug", "shoe"]
+    assert list(exact["thresholds"]) == [0.05, 0.1, 0.15]
+    assert exact["mean"][1] >= 90.0 and all(c["points"] > 50 for c in exact["categories"])
+    seen = []
+
+    def colour(rgb: np.ndarray) -> np.ndarray:
+        seen.append(rgb.shape)
+        return d3fields.color_features(rgb)
+
+    stand_in = d3fields.correspondence_pck(features=colour, pairs=1)
+    assert seen and all(s == (144, 192, 3) for s in seen) and len(seen) == 8
+    assert stand_in["mean"][1] < exact["mean"][1] - 20.0
+    assert all(0 < c["points"] < e["points"] for c, e in zip(stand_in["categories"], exact["categories"]))
+    with pytest.raises(ValueError, match="pairs"):
+        d3fields.correspondence_pck(pairs=0)
+    with pytest.raises(ValueError, match="dinov2-like"):
+        d3fields.correspondence_pck(descriptors="dino")
+    with pytest.raises(ValueError, match="features"):
+        d3fields.correspondence_pck(features=lambda rgb: np.zeros((3,), np.float32), pairs=1)
+    with pytest.raises(ZeroDivisionError):
+        d3fields.correspondence_pck(features=lambda rgb: 1 / 0, pairs=1)

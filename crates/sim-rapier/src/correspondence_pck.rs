@@ -25,9 +25,12 @@
 //!
 //! PCK is pooled over the points of a category; the overall figure is the
 //! mean over categories. [`render_pair`] and [`score_pair`] are separate so
-//! that descriptors from a real model can be scored on the same renders.
+//! that descriptors from a real model, on its own grid (a DINOv2 patch grid),
+//! can be scored on the same renders ([`measure_pck_with`]).
 
-use d3fields_core::Camera;
+use std::borrow::Cow;
+
+use d3fields_core::{Camera, DescriptorMap, DescriptorStorage};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -232,16 +235,25 @@ pub fn render_pair(protocol: &PckProtocol, category: Category, index: usize, par
     Ok(PckPair { category, source, target })
 }
 
-/// The foreground cells of a view: `(cell index, centre pixel x, y)`.
-fn foreground_cells(view: &PairView) -> Vec<(usize, usize, usize)> {
+/// A descriptor map's cells on an image of `width × height` pixels: the
+/// centre pixel `(x, y)` of cell `(i, j)` of a `rows × cols` grid that tiles
+/// it.
+fn cell_pixel(rows: usize, cols: usize, width: usize, height: usize, i: usize, j: usize) -> (usize, usize) {
+    let y = (((i as f64 + 0.5) * height as f64 / rows as f64).floor() as usize).min(height - 1);
+    let x = (((j as f64 + 0.5) * width as f64 / cols as f64).floor() as usize).min(width - 1);
+    (x, y)
+}
+
+/// The foreground cells of a view on a `rows × cols` grid: `(cell index,
+/// centre pixel x, y)`.
+fn foreground_cells(view: &PairView, rows: usize, cols: usize) -> Vec<(usize, usize, usize)> {
     let r = &view.rendering;
     let mut cells = Vec::new();
-    for i in 0..r.grid_rows {
-        for j in 0..r.grid_cols {
-            let y = (((i as f64 + 0.5) * r.height as f64 / r.grid_rows as f64).floor() as usize).min(r.height - 1);
-            let x = (((j as f64 + 0.5) * r.width as f64 / r.grid_cols as f64).floor() as usize).min(r.width - 1);
+    for i in 0..rows {
+        for j in 0..cols {
+            let (x, y) = cell_pixel(rows, cols, r.width, r.height, i, j);
             if r.labels[y * r.width + x] == view.instance_id && r.depth_m[y * r.width + x] > 0.0 {
-                cells.push((i * r.grid_cols + j, x, y));
+                cells.push((i * cols + j, x, y));
             }
         }
     }
@@ -255,32 +267,56 @@ fn unit_descriptor(descriptors: &[f32], channels: usize, cell: usize) -> Option<
     (norm > 1e-12).then(|| d.iter().map(|v| v / norm).collect())
 }
 
-/// Scores one pair with descriptor maps `source_descriptors` and
-/// `target_descriptors` (each `h × w × channels`, row-major, on the pair's
-/// grid), e.g. the renderer's own or a real model's. Errors if a map has
-/// the wrong length.
-pub fn score_pair(
-    pair: &PckPair,
-    source_descriptors: &[f32],
-    target_descriptors: &[f32],
-    channels: usize,
-) -> Result<PckCounts> {
-    for (argument, view, d) in [
-        ("source_descriptors", &pair.source, source_descriptors),
-        ("target_descriptors", &pair.target, target_descriptors),
-    ] {
-        let want = view.rendering.grid_rows * view.rendering.grid_cols * channels;
-        if channels == 0 || d.len() != want {
+/// A map's values as f32 (f16 storage widened once).
+fn values(map: &DescriptorMap) -> Cow<'_, [f32]> {
+    match map.storage() {
+        DescriptorStorage::F32(v) => Cow::Borrowed(v),
+        DescriptorStorage::F16(v) => Cow::Owned(v.iter().map(|x| x.to_f32()).collect()),
+    }
+}
+
+/// The renderer's own descriptors of a view, as a map on its grid.
+pub fn rendered_descriptors(view: &PairView) -> Result<DescriptorMap> {
+    let r = &view.rendering;
+    Ok(DescriptorMap::new(r.grid_rows, r.grid_cols, r.channels, r.descriptors.clone())?)
+}
+
+/// Scores one pair with descriptor maps `source` and `target`, e.g. the
+/// renderer's own ([`rendered_descriptors`]) or a real model's. Each map
+/// tiles its view's image on its own grid (at most one cell per pixel);
+/// both have the same channels. A point's prediction is the centre of the
+/// target cell whose descriptor is nearest in cosine. Errors if the grids
+/// are larger than the images or the channels differ.
+pub fn score_pair(pair: &PckPair, source: &DescriptorMap, target: &DescriptorMap) -> Result<PckCounts> {
+    for (argument, view, d) in
+        [("source descriptors", &pair.source, source), ("target descriptors", &pair.target, target)]
+    {
+        let r = &view.rendering;
+        if d.rows() > r.height || d.cols() > r.width {
             return Err(SimError::InvalidArgument {
                 argument,
-                reason: format!("has {} values, the grid needs {want} ({channels} channels)", d.len()),
+                reason: format!(
+                    "a {} × {} grid is finer than the {} × {} image",
+                    d.rows(),
+                    d.cols(),
+                    r.height,
+                    r.width
+                ),
             });
         }
     }
+    if source.channels() != target.channels() {
+        return Err(SimError::InvalidArgument {
+            argument: "target descriptors",
+            reason: format!("have {} channels, the source's {}", target.channels(), source.channels()),
+        });
+    }
+    let channels = source.channels();
+    let (source_values, target_values) = (values(source), values(target));
     let (src, tgt) = (&pair.source, &pair.target);
-    let targets: Vec<(usize, usize, Vec<f32>)> = foreground_cells(tgt)
+    let targets: Vec<(usize, usize, Vec<f32>)> = foreground_cells(tgt, target.rows(), target.cols())
         .into_iter()
-        .filter_map(|(cell, x, y)| unit_descriptor(target_descriptors, channels, cell).map(|d| (x, y, d)))
+        .filter_map(|(cell, x, y)| unit_descriptor(&target_values, channels, cell).map(|d| (x, y, d)))
         .collect();
     let mut counts = PckCounts::default();
     let Some(bbox_px) = mask_bbox_side_px(tgt) else {
@@ -288,14 +324,14 @@ pub fn score_pair(
     };
     let (tr, sr) = (&tgt.rendering, &src.rendering);
     let depth_tol = (0.03 * 2.0 * tgt.half_extents_m.max()).max(0.005);
-    let cell_centre = |r: &Rendering, x: usize, y: usize| {
-        // The centre of the cell whose centre pixel is (x, y), pixel coordinates.
-        let (cw, ch) = (r.width as f64 / r.grid_cols as f64, r.height as f64 / r.grid_rows as f64);
+    let cell_centre = |x: usize, y: usize| {
+        // The centre of the target cell whose centre pixel is (x, y), pixel coordinates.
+        let (cw, ch) = (tr.width as f64 / target.cols() as f64, tr.height as f64 / target.rows() as f64);
         let (j, i) = ((x as f64 / cw).floor(), (y as f64 / ch).floor());
         ((j + 0.5) * cw - 0.5, (i + 0.5) * ch - 0.5)
     };
-    for (cell, x, y) in foreground_cells(src) {
-        let Some(query) = unit_descriptor(source_descriptors, channels, cell) else { continue };
+    for (cell, x, y) in foreground_cells(src, source.rows(), source.cols()) {
+        let Some(query) = unit_descriptor(&source_values, channels, cell) else { continue };
         let z = f64::from(sr.depth_m[y * sr.width + x]);
         let (dir, scale) = src.camera.pixel_ray_in_world(x as f64, y as f64);
         let point = src.camera.center_in_world() + dir * (z * scale);
@@ -315,7 +351,7 @@ pub fn score_pair(
             .map(|(bx, by, d)| (*bx, *by, d.iter().zip(&query).map(|(a, b)| a * b).sum::<f32>()))
             .max_by(|a, b| a.2.total_cmp(&b.2));
         let Some((bx, by, _)) = best else { continue };
-        let (cx, cy) = cell_centre(tr, bx, by);
+        let (cx, cy) = cell_centre(bx, by);
         let error_px = (cx - tx).hypot(cy - ty);
         counts.points += 1;
         for (correct, alpha) in counts.correct.iter_mut().zip(PCK_THRESHOLDS) {
@@ -348,6 +384,17 @@ fn mask_bbox_side_px(view: &PairView) -> Option<f64> {
 /// println!("PCK@0.1 {:.1} %", report.mean_pck_percent()[1]);
 /// ```
 pub fn measure_pck(protocol: &PckProtocol, params: &RenderParams) -> Result<PckReport> {
+    measure_pck_with(protocol, params, rendered_descriptors)
+}
+
+/// PCK per category of the descriptors `describe` gives each view of the
+/// protocol's pairs (rendered with `params`): a real model's, from the
+/// view's colour image, on the model's own grid.
+pub fn measure_pck_with(
+    protocol: &PckProtocol,
+    params: &RenderParams,
+    mut describe: impl FnMut(&PairView) -> Result<DescriptorMap>,
+) -> Result<PckReport> {
     check_protocol(protocol)?;
     let mut categories = Vec::with_capacity(protocol.categories.len());
     for &category in &protocol.categories {
@@ -355,9 +402,7 @@ pub fn measure_pck(protocol: &PckProtocol, params: &RenderParams) -> Result<PckR
         let mut pair_pck01_percent = Vec::with_capacity(protocol.pairs_per_category);
         for index in 0..protocol.pairs_per_category {
             let pair = render_pair(protocol, category, index, params)?;
-            let c = pair.source.rendering.channels;
-            let pair_counts =
-                score_pair(&pair, &pair.source.rendering.descriptors, &pair.target.rendering.descriptors, c)?;
+            let pair_counts = score_pair(&pair, &describe(&pair.source)?, &describe(&pair.target)?)?;
             if pair_counts.points > 0 {
                 pair_pck01_percent.push(pair_counts.pck_percent()[1]);
             }

@@ -168,7 +168,13 @@ impl DescriptorRealism {
             "dinov2-like" => Self::at_level(DINOV2_LIKE_LEVEL),
             "harsh" => Self::at_level(HARSH_LEVEL),
             other => match other.parse::<f64>() {
-                Ok(level) => Self::at_level(level),
+                // A number out of range is the `descriptors` argument's error too.
+                Ok(level) => Self::at_level(level).map_err(|e| match e {
+                    SimError::InvalidArgument { reason, .. } => {
+                        SimError::InvalidArgument { argument: "descriptors", reason }
+                    }
+                    other => other,
+                }),
                 Err(_) => Err(SimError::InvalidArgument {
                     argument: "descriptors",
                     reason: format!(

@@ -27,8 +27,8 @@ pub mod urdf;
 
 pub use camera_rig::{CameraRig, CornerRigParams, NamedCamera, centred_intrinsics};
 pub use correspondence_pck::{
-    CategoryPck, PCK_THRESHOLDS, PairView, PckCounts, PckPair, PckProtocol, PckReport, measure_pck, render_pair,
-    score_pair,
+    CategoryPck, PCK_THRESHOLDS, PairView, PckCounts, PckPair, PckProtocol, PckReport, measure_pck, measure_pck_with,
+    render_pair, rendered_descriptors, score_pair,
 };
 pub use descriptor_realism::{DINOV2_LIKE_LEVEL, DescriptorRealism, HARSH_LEVEL, REALISM_LEVEL_NAMES};
 pub use descriptors::{DescriptorCodebook, DescriptorParams};

@@ -50,6 +50,7 @@ __all__ = [
     "load_reference_frame",
     "write_reference_frame",
     "color_features",
+    "correspondence_pck",
     "PushDynamics",
     "PushPlanner",
     "reference_camera",
@@ -882,6 +883,11 @@ def load_reference_frame(
 
 def write_reference_frame(root: _Path, t: str, views: Sequence[View]) -> None:
     """Writes views (with colour) as frame t in the reference layout."""
+
+def correspondence_pck(
+    features: Optional[_Features] = None, descriptors: Optional[str] = ..., pairs: Optional[int] = ..., seed: Optional[int] = ...
+) -> Dict[str, Any]:
+    """SPair-style cross-instance PCK on the simulator's renders: {"thresholds", "mean", "categories": [{"category", "pairs", "points", "pck", "pair_pck01"}]}."""
 
 def color_features(rgb: ArrayLike) -> NDArray[np.float32]:
     """The loaders' colour stand-in descriptor of an (H, W, 3) uint8 image: (⌈H/10⌉, ⌈W/10⌉, 3) cell mean colours − 0.5."""

@@ -1,7 +1,7 @@
 use nalgebra::{Point3, Vector3};
 use sim_rapier::{
     Category, DescriptorRealism, ObjectSpec, PckProtocol, RenderParams, Rendering, Scene, SceneSpec, SimError,
-    centred_intrinsics, measure_pck,
+    centred_intrinsics, measure_pck, measure_pck_with, render_pair, rendered_descriptors, score_pair,
 };
 
 fn params_with(realism: DescriptorRealism) -> RenderParams {
@@ -155,6 +155,46 @@ fn the_protocol_scores_exact_descriptors_near_perfect() {
         let [p05, p10, _] = c.counts.pck_percent();
         assert!(p10 >= 95.0 && p05 >= 80.0, "{:?}: PCK@0.05 {p05:.1}, @0.1 {p10:.1}", c.category);
     }
+}
+
+/// The exact descriptors averaged over 4 × 4 cells (a 12 × 16 grid, as a
+/// DINOv2 patch grid is coarser than the renderer's).
+fn pooled(map: &d3fields_core::DescriptorMap, k: usize) -> d3fields_core::DescriptorMap {
+    let (rows, cols, c) = (map.rows() / k, map.cols() / k, map.channels());
+    let mut out = vec![0.0f32; rows * cols * c];
+    for i in 0..rows * k {
+        for j in 0..cols * k {
+            for ch in 0..c {
+                out[((i / k) * cols + j / k) * c + ch] += map.get(i, j, ch) / (k * k) as f32;
+            }
+        }
+    }
+    d3fields_core::DescriptorMap::new(rows, cols, c, out).unwrap()
+}
+
+#[test]
+fn descriptors_on_a_coarser_grid_are_scored_at_their_own_cells() {
+    // A model's map on its own, coarser grid is scored at its own cells:
+    // the exact descriptors pooled 4 × 4 still match (PCK@0.15 high), but
+    // predictions are cell centres 4× further apart, so PCK@0.05 drops.
+    let protocol = PckProtocol { pairs_per_category: 2, ..PckProtocol::default() };
+    let params = RenderParams::default();
+    let fine = measure_pck(&protocol, &params).unwrap();
+    assert_eq!(measure_pck_with(&protocol, &params, rendered_descriptors).unwrap(), fine);
+    let coarse = measure_pck_with(&protocol, &params, |v| Ok(pooled(&rendered_descriptors(v)?, 4))).unwrap();
+    let ([f05, _, _], [c05, _, c15]) = (fine.mean_pck_percent(), coarse.mean_pck_percent());
+    assert!(c15 >= 80.0 && c05 < f05 - 10.0, "coarse {c05:.1} / {c15:.1} against fine {f05:.1}");
+    for (f, c) in fine.categories.iter().zip(&coarse.categories) {
+        assert!(c.counts.points * 8 < f.counts.points, "{:?}: a point per coarse cell", c.category);
+    }
+    // A grid finer than the image, or channels that differ, are errors.
+    let pair = render_pair(&protocol, Category::Mug, 0, &params).unwrap();
+    let src = rendered_descriptors(&pair.source).unwrap();
+    let too_fine = d3fields_core::DescriptorMap::new(200, 10, 1, vec![1.0; 2000]).unwrap();
+    assert!(matches!(score_pair(&pair, &too_fine, &src), Err(SimError::InvalidArgument { .. })));
+    let one = d3fields_core::DescriptorMap::new(4, 4, 1, vec![1.0; 16]).unwrap();
+    let err = score_pair(&pair, &src, &one).unwrap_err().to_string();
+    assert!(err.contains("channels"), "{err}");
 }
 
 #[test]
