@@ -170,9 +170,10 @@ impl DescriptorRealism {
             other => match other.parse::<f64>() {
                 // A number out of range is the `descriptors` argument's error too.
                 Ok(level) => Self::at_level(level).map_err(|e| match e {
-                    SimError::InvalidArgument { reason, .. } => {
-                        SimError::InvalidArgument { argument: "descriptors", reason }
-                    }
+                    SimError::InvalidArgument { reason, .. } => SimError::InvalidArgument {
+                        argument: "descriptors",
+                        reason: format!("the realism level {reason}"),
+                    },
                     other => other,
                 }),
                 Err(_) => Err(SimError::InvalidArgument {
