@@ -290,10 +290,13 @@ pub struct PickPlaceTaskParams {
     /// The object is let go this far above where its support would hold it, metres.
     pub release_clearance_m: f64,
     /// A planned place that moves none of the object's keypoints this far
-    /// on the table (its shift and its turn together) is not executed: the
-    /// object is where the plan wants it (issue 39: "no place within 1 cm
-    /// of where the object already is"), metres.
+    /// on the table (its shift and its turn together), or whose gripper
+    /// moves less than this and turns less than `min_turn_rad`, is not
+    /// executed: the object is where the plan wants it (issue 39: "no place
+    /// within 1 cm of where the object already is"), metres.
     pub min_move_m: f64,
+    /// See `min_move_m`, radians.
+    pub min_turn_rad: f64,
     /// Samples per MPPI iteration over the place pose.
     pub samples: usize,
     /// MPPI iterations over the place pose.
@@ -321,6 +324,7 @@ impl Default for PickPlaceTaskParams {
             grasp_depth_m: 0.025,
             release_clearance_m: 0.004,
             min_move_m: 0.01,
+            min_turn_rad: 0.05,
             samples: 256,
             iterations: 6,
             sigma: [0.03, 0.03, 0.4],

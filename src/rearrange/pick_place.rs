@@ -46,11 +46,6 @@ use super::task::{MUG_PAD_RADIUS_M, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
 use crate::error::Result;
 
-/// A place whose gripper moves less than `min_move_m` and turns less than
-/// this is not executed either, however far the turn would swing a long
-/// object's ends, radians.
-const MIN_TURN_RAD: f64 = 0.05;
-
 /// Runs one pick-and-place rearrangement of `task`; called by
 /// [`super::run_episode`].
 pub(super) fn run_pick_place_episode(
@@ -138,7 +133,7 @@ pub(super) fn run_pick_place_episode(
         let placed = placement.predict(&state, range.clone());
         let tcp_moves_m = (u[0] as f64 - grasp.tcp_m[0]).hypot(u[1] as f64 - grasp.tcp_m[1]);
         let small = largest_planar_move_m(&state, &placed, range.clone()) < pp.min_move_m
-            || (tcp_moves_m < pp.min_move_m && (u[2] as f64).abs() < MIN_TURN_RAD);
+            || (tcp_moves_m < pp.min_move_m && (u[2] as f64).abs() < pp.min_turn_rad);
         if small || placement.predicted_cost >= (1.0 - params.min_improvement) * cost_j {
             skipped[j] = true;
             continue;

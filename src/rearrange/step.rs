@@ -27,7 +27,7 @@ use sim_rapier::{Push, PushReport, Scene, SimError};
 use super::avoidance::Avoidance;
 use super::log::log_plan;
 use super::object_count::object_count;
-use super::params::{FinePushes, RearrangeParams};
+use super::params::RearrangeParams;
 use super::planner::{PlannedPush, PlannerParams};
 use super::report::{IDLE_PUSH_M, PushRecord, StopReason};
 use crate::error::Result;
@@ -279,8 +279,8 @@ impl LoopState {
                 return Ok(Next::Stop(StopReason::GoalReached));
             }
             let near = self.fine_pushes && params.fine.applies(self.cost_now, self.floor_now);
-            let fine = near.then_some(&params.fine);
-            let planner = attempt_planner(params, self.attempt, self.stalls + self.rejected_in_a_row, fine);
+            let sigma_scale = if near { params.fine.sigma_scale } else { 1.0 };
+            let planner = attempt_planner(params, self.attempt, self.stalls + self.rejected_in_a_row, sigma_scale);
             self.attempt += 1;
             let Some(planned) = plan(planner, &self.avoid)? else {
                 return Ok(Next::Stop(nothing));
@@ -417,13 +417,12 @@ impl MeasuredProgress {
 
 /// The planner of attempt `k` after `stalls` stalls in a row: its own seed,
 /// and after a plan that promised too little, a wider search (`σ · (1 +
-/// stalls)`) before giving up; near the goal (`fine`), that σ scaled down
-/// ([`FinePushes`]).
-fn attempt_planner(params: &RearrangeParams, k: usize, stalls: usize, fine: Option<&FinePushes>) -> PlannerParams {
-    let scale = fine.map_or(1.0, |f| f.sigma_scale);
+/// stalls)`) before giving up, times `sigma_scale` (near the goal,
+/// [`super::FinePushes`]'s; 1 elsewhere).
+fn attempt_planner(params: &RearrangeParams, k: usize, stalls: usize, sigma_scale: f32) -> PlannerParams {
     PlannerParams {
         seed: params.planner.seed.wrapping_add(k as u64),
-        sigma_m: params.planner.sigma_m * (1.0 + stalls as f32) * scale,
+        sigma_m: params.planner.sigma_m * (1.0 + stalls as f32) * sigma_scale,
         ..params.planner.clone()
     }
 }

@@ -147,8 +147,10 @@ pub(crate) fn labels(
 #[pyfunction]
 pub fn color_features<'py>(py: Python<'py>, rgb: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
     let expected = [Dim::Any("H"), Dim::Any("W"), Dim::Is(3)];
-    let bytes = convert::bytes(rgb, "rgb", &expected)?;
-    let shape = convert::as_ndarray(rgb, "rgb")?.shape().to_vec();
+    // One conversion of a list or other array-like, then its bytes.
+    let array = convert::as_ndarray(rgb, "rgb")?;
+    let bytes = convert::bytes(array.as_any(), "rgb", &expected)?;
+    let shape = array.shape().to_vec();
     let [height, width] = [shape[0], shape[1]];
     if height == 0 || width == 0 {
         return Err(shape_error("rgb", "(H, W, 3) with H, W ≥ 1", &convert::fmt_shape(&shape)));
