@@ -94,6 +94,21 @@ impl DescriptorMap {
     pub fn storage(&self) -> &DescriptorStorage {
         &self.data
     }
+    /// Every value as f32, row-major `(i, j, c)`: borrowed from f32 storage,
+    /// widened once from f16 storage.
+    ///
+    /// ```
+    /// use d3fields_core::DescriptorMap;
+    /// let map = DescriptorMap::new(1, 2, 1, vec![0.5, -2.0]).unwrap();
+    /// assert_eq!(&*map.values_f32(), &[0.5, -2.0]);
+    /// assert_eq!(&*map.to_f16().values_f32(), &[0.5, -2.0]);
+    /// ```
+    pub fn values_f32(&self) -> std::borrow::Cow<'_, [f32]> {
+        match &self.data {
+            DescriptorStorage::F32(v) => std::borrow::Cow::Borrowed(v),
+            DescriptorStorage::F16(v) => std::borrow::Cow::Owned(v.iter().map(|x| x.to_f32()).collect()),
+        }
+    }
     /// Value at cell `(i, j)`, channel `c`, as f32 (no bounds promise beyond
     /// slice indexing; for tests and slow paths).
     pub fn get(&self, i: usize, j: usize, c: usize) -> f32 {

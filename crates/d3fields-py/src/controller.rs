@@ -14,7 +14,7 @@ use d3fields::rearrange::{
     CameraView, Controller, ControllerGoal, ControllerSettings, Decision, Ids, Observation, Outcome, Report, Robot,
     SimRobot, TaskSpec, WorkspaceBox,
 };
-use d3fields_core::{DescriptorMap, DescriptorStorage};
+use d3fields_core::DescriptorMap;
 use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -105,12 +105,7 @@ fn camera_views(views: &Bound<'_, PyAny>, argument: &str) -> PyResult<Vec<Camera
 fn view_dict<'py>(py: Python<'py>, v: CameraView) -> PyResult<Bound<'py, PyDict>> {
     let (h, w) = (v.camera.intrinsics().height, v.camera.intrinsics().width);
     let d = PyDict::new(py);
-    let (rows, cols, channels) = (v.descriptors.rows(), v.descriptors.cols(), v.descriptors.channels());
-    let features = match v.descriptors.storage() {
-        DescriptorStorage::F32(data) => data.clone(),
-        DescriptorStorage::F16(data) => data.iter().map(|x| x.to_f32()).collect(),
-    };
-    d.set_item("features", convert::owned(py, features, &[rows, cols, channels])?)?;
+    d.set_item("features", convert::descriptor_array(py, &v.descriptors)?)?;
     d.set_item("camera", PyCamera { inner: v.camera })?;
     d.set_item("depth", convert::owned(py, v.depth_m, &[h, w])?)?;
     d.set_item("rgb", convert::owned(py, v.rgb, &[h, w, 3])?)?;

@@ -9,7 +9,7 @@
 //! Outputs: a Rust `Vec` is handed to numpy as the array's buffer
 //! ([`owned`]): no copy.
 
-use d3fields_core::{DescriptorMap, DescriptorStorage};
+use d3fields_core::DescriptorMap;
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::prelude::*;
 use numpy::{Element, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray, dtype};
@@ -234,11 +234,7 @@ pub(crate) fn owned<'py, T: Element>(py: Python<'py>, data: Vec<T>, shape: &[usi
 /// A descriptor map as an (h, w, C) float32 array (a copy; f16 storage is
 /// widened).
 pub(crate) fn descriptor_array<'py>(py: Python<'py>, map: &DescriptorMap) -> PyResult<Bound<'py, PyAny>> {
-    let data = match map.storage() {
-        DescriptorStorage::F32(v) => v.clone(),
-        DescriptorStorage::F16(v) => v.iter().map(|x| x.to_f32()).collect(),
-    };
-    owned(py, data, &[map.rows(), map.cols(), map.channels()])
+    owned(py, map.values_f32().into_owned(), &[map.rows(), map.cols(), map.channels()])
 }
 
 /// Integer colour bytes as u8, checking the range: a C-contiguous uint8

@@ -28,9 +28,8 @@
 //! that descriptors from a real model, on its own grid (a DINOv2 patch grid),
 //! can be scored on the same renders ([`measure_pck_with`]).
 
-use std::borrow::Cow;
 
-use d3fields_core::{Camera, DescriptorMap, DescriptorStorage};
+use d3fields_core::{Camera, DescriptorMap};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -267,14 +266,6 @@ fn unit_descriptor(descriptors: &[f32], channels: usize, cell: usize) -> Option<
     (norm > 1e-12).then(|| d.iter().map(|v| v / norm).collect())
 }
 
-/// A map's values as f32 (f16 storage widened once).
-fn values(map: &DescriptorMap) -> Cow<'_, [f32]> {
-    match map.storage() {
-        DescriptorStorage::F32(v) => Cow::Borrowed(v),
-        DescriptorStorage::F16(v) => Cow::Owned(v.iter().map(|x| x.to_f32()).collect()),
-    }
-}
-
 /// The renderer's own descriptors of a view, as a map on its grid.
 pub fn rendered_descriptors(view: &PairView) -> Result<DescriptorMap> {
     let r = &view.rendering;
@@ -312,7 +303,7 @@ pub fn score_pair(pair: &PckPair, source: &DescriptorMap, target: &DescriptorMap
         });
     }
     let channels = source.channels();
-    let (source_values, target_values) = (values(source), values(target));
+    let (source_values, target_values) = (source.values_f32(), target.values_f32());
     let (src, tgt) = (&pair.source, &pair.target);
     let targets: Vec<(usize, usize, Vec<f32>)> = foreground_cells(tgt, target.rows(), target.cols())
         .into_iter()

@@ -395,7 +395,8 @@ impl Bag {
     }
 
     /// The pixels and cameras of `frame` (from [`Bag::synced_frames`]),
-    /// decoded in parallel over cameras. Errors name the topic and message.
+    /// decoded in parallel over cameras. Errors name the topic and message;
+    /// of several, the one of the lowest camera index.
     pub fn decode_frame(&self, frame: &SyncedFrame, params: &SyncParams) -> Result<Vec<DecodedView>> {
         if frame.messages.len() != self.cameras.len() {
             return Err(Error::InvalidValue {
@@ -404,11 +405,16 @@ impl Bag {
                 reason: format!("has {} cameras, the bag {}", frame.messages.len(), self.cameras.len()),
             });
         }
-        self.cameras
+        // Every camera decodes in parallel; the error reported is the lowest
+        // camera's, whichever thread finished first (rayon's own `collect`
+        // into a `Result` keeps the first error to arrive).
+        let decoded: Vec<Result<DecodedView>> = self
+            .cameras
             .par_iter()
             .zip(&frame.messages)
             .map(|(cam, &(ci, di))| self.decode_camera(cam, ci, di, params))
-            .collect()
+            .collect();
+        decoded.into_iter().collect()
     }
 
     fn decode_camera(&self, cam: &CameraStreams, ci: usize, di: usize, params: &SyncParams) -> Result<DecodedView> {
