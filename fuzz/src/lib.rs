@@ -239,6 +239,15 @@ pub fn field(data: &[u8]) -> bool {
         },
         min_depth_m: f64::from(b.value(0.0, 0.5)),
         max_depth_m: if b.u8() % 2 == 0 { f64::INFINITY } else { f64::from(b.value(0.5, 5.0)) },
+        noise_truncation: if b.u8() % 2 == 0 {
+            None
+        } else {
+            Some(d3fields_core::NoiseTruncation {
+                k: f64::from(b.value(0.0, 5.0)),
+                sigma_0_m: f64::from(b.value(0.0, 0.01)),
+                sigma_per_m2: f64::from(b.value(0.0, 0.05)),
+            })
+        },
     };
     let Ok(field) = Field::new(views, params) else { return false };
     let n = usize::from(b.u16() % 64);

@@ -4,15 +4,18 @@
 //! # Which blocks
 //! The lattice is that of a [`Grid`] (nodes `min + i·step`, `i < dims`), cut
 //! into blocks of [`BLOCK_EDGE`]³ nodes. A node can only have `d < iso` if, in
-//! some view, it lies between `iso` in front of and μ behind a reading along
-//! that pixel's ray (`v_i` needs `d_i > −μ`, and `d < 0` needs some `d_i < 0`;
+//! some view, it lies between `iso` in front of and μ_i behind a reading along
+//! that pixel's ray (`v_i` needs `d_i > −μ_i`, and `d < 0` needs some `d_i < 0`;
 //! see [`crate::field::reference`]). So for every reading `z = depth(u, v)`
 //! within the field's depth range, [`BlockGrid::around_readings`] takes the
 //! segment of the pixel's ray
 //!
 //! ```text
-//! z ∈ [z − max(iso, 0) − a,  z + μ + a],      a = margin_steps · step
+//! z ∈ [z − max(iso, 0) − a,  z + b(z) + a],      a = margin_steps · step
 //! ```
+//!
+//! where `b(z)` is how far behind a reading the field still sees it
+//! ([`crate::FieldParams::band_behind_m`]: μ, or more with a noise truncation)
 //!
 //! grows its box by `a` plus the pixel's footprint at the far end (the
 //! distance from a pixel's ray to the points that read it: half a pixel
@@ -144,7 +147,7 @@ impl BlockGrid {
         let fp = field.params();
         let band = Band {
             front_m: f64::from(params.iso_m.max(0.0)),
-            back_m: fp.mu,
+            field: *fp,
             margin_m: f64::from(params.margin_steps) * f64::from(params.step_m),
             footprint_px: match fp.depth_interp {
                 DepthInterp::Nearest => std::f64::consts::FRAC_1_SQRT_2,
@@ -299,7 +302,9 @@ fn block_dims(lattice: &Grid) -> Result<([usize; 3], u64)> {
 /// The band around each reading, in metres (see the module documentation).
 struct Band {
     front_m: f64,
-    back_m: f64,
+    /// The field's parameters, for the band behind a reading
+    /// ([`crate::FieldParams::band_behind_m`]).
+    field: crate::params::FieldParams,
     margin_m: f64,
     footprint_px: f64,
 }
@@ -359,7 +364,9 @@ fn mark_view(
     // neighbour outside [near, far] counts as at the bound: the mixed depths
     // reach that far into the box.
     let far_m = z_box_hi + band.front_m + band.margin_m + band.footprint_px * 2.0 * z_box_hi / f_min + 1e-3;
-    let near_m = z_box_lo - band.back_m - 2.0 * band.margin_m - 1e-3;
+    // b(z) grows with z, so a reading nearer than `z_box_lo − b(z_box_lo)`
+    // reaches no node of the box.
+    let near_m = z_box_lo - band.field.band_behind_m(z_box_lo) - 2.0 * band.margin_m - 1e-3;
     let kept = |z: f32| params.is_reading(z) && (near_m..=far_m).contains(&f64::from(z));
     // The nearest and farthest depth among pixels `cols × rows` (clipped to the
     // image), if one of them is a kept reading.
@@ -381,7 +388,9 @@ fn mark_view(
     let border = usize::from(bilinear);
     // The band of depths [z_lo, z_hi] along the rays `corners`.
     let mark_band = |corners: &[nalgebra::Vector3<f64>], z_lo: f64, z_hi: f64, last: &mut [[usize; 3]; 2]| {
-        let z1 = z_hi + band.back_m + band.margin_m;
+        // Nodes deeper than the box's far corner do not exist: the band need not reach past it.
+        let back_m = band.field.band_behind_m(z_hi).min((z_box_hi - z_hi).max(0.0) + band.margin_m);
+        let z1 = z_hi + back_m + band.margin_m;
         let grow = band.margin_m + band.footprint_px * z1 / f_min;
         // Clipped to the box's depths, widened by the growth (a rotation keeps lengths).
         let z0 = (z_lo - band.front_m - band.margin_m).max(z_box_lo - grow).max(1e-4);

@@ -24,6 +24,7 @@ pub mod camera;
 pub mod correspondence;
 #[cfg(all(feature = "png", feature = "npy"))]
 pub mod dataset;
+pub mod depth_smoothing;
 pub mod descriptor_provider;
 pub mod error;
 pub mod export;
@@ -62,6 +63,6 @@ pub use camera::{Camera, Intrinsics};
 pub use error::{Error, Result};
 pub use field::{Cotangents, Field, Geometry, QueryOutputs, Samples};
 pub use grid::Grid;
-pub use params::{DepthInterp, FieldParams};
+pub use params::{DepthInterp, FieldParams, NoiseTruncation};
 pub use simd::SimdLevel;
 pub use view::{DescriptorMap, DescriptorStorage, InstanceMasks, View};

@@ -135,7 +135,9 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         "depth_interp" => crate::names::interp_name(f.depth_interp),
         "min_depth_m" => f.min_depth_m,
         "max_depth_m" => f.max_depth_m,
+        "noise_truncation" => f.noise_truncation.is_some(),
     });
+
     entry!(out, "Field.bounds", { "margin_m" => BoundsParams::default().margin_m });
     let q = QueryOutputs::default();
     entry!(out, "Field.query", { "features" => q.features, "masks" => q.masks, "color" => q.color });

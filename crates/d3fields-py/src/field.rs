@@ -2,7 +2,9 @@
 //! [`d3fields_core::Field`]).
 
 use d3fields_core::mesh::{Evaluation, SurfaceParams, VertexOutputs};
-use d3fields_core::{Bounds, BoundsParams, Cotangents, Field, FieldParams, QueryOutputs, SimdLevel, View};
+use d3fields_core::{
+    Bounds, BoundsParams, Cotangents, Field, FieldParams, NoiseTruncation, QueryOutputs, SimdLevel, View,
+};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -94,6 +96,21 @@ fn gradient<'py>(
     convert::floats(obj, argument, &dims).map(Some)
 }
 
+/// `noise_truncation`: False (a fixed μ), True (the default model) or
+/// `(k, sigma_0_m, sigma_per_m2)`; the core checks the numbers.
+fn noise_truncation_from(v: &Bound<'_, PyAny>) -> PyResult<Option<NoiseTruncation>> {
+    if let Ok(on) = v.extract::<bool>() {
+        return Ok(on.then(NoiseTruncation::default));
+    }
+    let (k, sigma_0_m, sigma_per_m2) = v.extract::<(f64, f64, f64)>().map_err(|_| {
+        type_error(
+            "noise_truncation",
+            &format!("expected a bool or (k, sigma_0_m, sigma_per_m2), got {}", v.get_type()),
+        )
+    })?;
+    Ok(Some(NoiseTruncation { k, sigma_0_m, sigma_per_m2 }))
+}
+
 impl PyField {
     /// The core field.
     pub(crate) fn inner(&self) -> &Field {
@@ -106,7 +123,8 @@ impl PyField {
     /// A field over `views`.
     #[new]
     #[pyo3(signature = (
-        views, mu = None, delta = None, depth_interp = None, min_depth_m = None, max_depth_m = None, simd = None
+        views, mu = None, delta = None, depth_interp = None, min_depth_m = None, max_depth_m = None, simd = None,
+        noise_truncation = None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -118,14 +136,20 @@ impl PyField {
         min_depth_m: Option<f64>,
         max_depth_m: Option<f64>,
         simd: Option<&str>,
+        noise_truncation: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let d = FieldParams::default();
+        let noise_truncation = match noise_truncation {
+            None => d.noise_truncation,
+            Some(v) => noise_truncation_from(v)?,
+        };
         let params = FieldParams {
             mu: mu.unwrap_or(d.mu),
             delta: delta.unwrap_or(d.delta),
             depth_interp: depth_interp.map(names::parse_interp).transpose()?.unwrap_or(d.depth_interp),
             min_depth_m: min_depth_m.unwrap_or(d.min_depth_m),
             max_depth_m: max_depth_m.unwrap_or(d.max_depth_m),
+            noise_truncation,
         };
         let simd = simd.map(parse_simd).transpose()?;
         let mut items: Vec<Bound<'_, PyView>> = Vec::new();
@@ -178,6 +202,12 @@ impl PyField {
     #[getter]
     fn mu(&self) -> f64 {
         self.inner.params().mu
+    }
+    /// The noise truncation `(k, sigma_0_m, sigma_per_m2)`, or None for a
+    /// fixed μ.
+    #[getter]
+    fn noise_truncation(&self) -> Option<(f64, f64, f64)> {
+        self.inner.params().noise_truncation.map(|n| (n.k, n.sigma_0_m, n.sigma_per_m2))
     }
     /// Denominator regulariser δ.
     #[getter]

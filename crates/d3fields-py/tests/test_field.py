@@ -139,6 +139,40 @@ def test_plane_backward_closed_form(plane) -> None:
     np.testing.assert_allclose(g[:, 2], expected, rtol=1e-4, atol=1e-4)
 
 
+def test_noise_truncation_closed_form() -> None:
+    # A wall 10 m away: view truncation mu_i = max(mu, k * (s0 + s2 * z**2)) at the point's depth z.
+    wall = plane_view(10.0)
+    mu, (k, s0, s2) = 0.012, (2.0, 0.001, 0.0004)
+    field = d3fields.Field([wall], mu=mu, delta=0.0, noise_truncation=(k, s0, s2))
+    assert field.noise_truncation == (k, s0, s2)
+    assert d3fields.Field([wall]).noise_truncation is None
+    default_model = d3fields.Field([wall], noise_truncation=True).noise_truncation
+    assert default_model is not None and default_model[0] > 0
+    z = np.linspace(9.6, 10.3, 141)
+    pts = np.column_stack([0.05 * z, 0.02 * z, z]).astype(np.float32)
+    mu_i = np.maximum(mu, k * (s0 + s2 * z**2))
+    di = 10.0 - z
+    out = field.query(pts)
+    np.testing.assert_array_equal(out["valid"], di > -mu_i)
+    np.testing.assert_allclose(out["d"], np.where(di > -mu_i, np.clip(di, -mu_i, mu_i), mu), atol=2e-6)
+    # Where the band is k·sigma, d reaches beyond mu, which a fixed mu cannot give.
+    assert (np.abs(out["d"][out["valid"]]) > 2 * mu).sum() > 20
+    # d = mu_i in front of the band: the gradient is d(mu_i)/dz = 2·k·s2·z there.
+    front = np.array([9.7, 9.75])
+    g = field.backward(np.column_stack([0 * front, 0 * front, front]).astype(np.float32), grad_d=np.ones(2))
+    np.testing.assert_allclose(g[:, 2], 2 * k * s2 * front, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "value, error, words",
+    [("yes", TypeError, "noise_truncation"), ((1.0, 2.0), TypeError, "noise_truncation"),
+     ((-1.0, 0.0, 0.0), ValueError, "noise_truncation.k"), ((1.0, 0.0, float("nan")), ValueError, "sigma_per_m2")],
+)
+def test_noise_truncation_errors_name_it(plane, value, error, words) -> None:
+    with pytest.raises(error, match=words):
+        d3fields.Field([plane], noise_truncation=value)
+
+
 # --- consistency between calls -----------------------------------------------
 
 

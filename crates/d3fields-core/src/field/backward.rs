@@ -45,7 +45,6 @@ impl<T: Element> Sources<'_, T> {
     pub(crate) fn backward_chunk(&self, points: &[[f32; 3]], up: Upstream<'_>, out: &mut [[f32; 3]]) {
         let mut terms = vec![Term::default(); self.kernels.len()];
         let (c, m) = (self.channels, self.instances);
-        let mu = self.consts.mu;
         for (n, (&x, g_out)) in points.iter().zip(out.iter_mut()).enumerate() {
             *g_out = [0.0; 3];
             let Some(inv_norm) = terms_at(self.kernels, self.depths_rel, &self.consts, x, &mut terms) else {
@@ -67,7 +66,7 @@ impl<T: Element> Sources<'_, T> {
                     (cs, dot4(self.simd, gf, rows))
                 });
                 samples[1] = gp.map(|gp| mask_corner_dots(view, t, gp));
-                let g = view_gradient(k, t, inv_norm, mu, gd, samples.iter().flatten());
+                let g = view_gradient(k, t, inv_norm, gd, samples.iter().flatten());
                 for a in 0..3 {
                     g_out[a] += g[a];
                 }
@@ -80,11 +79,15 @@ impl<T: Element> Sources<'_, T> {
 /// (`gd`) and, for each bilinearly sampled quantity (descriptors, masks), its
 /// corners and the upstream gradient's dot product with each corner value
 /// (`s_k = g·F(corner k)`). `inv_norm = 1/(δ + Σ v)`.
+///
+/// With a noise truncation μ_i depends on the point's depth `z_c`, so the
+/// clamped `d'_i = μ_i` (for `d_i ≥ μ_i`) and the weight
+/// `w_i = exp(1 − |d_i|/μ_i)` (for `|d_i| > μ_i`, where
+/// `∂w_i/∂μ_i = w_i·|d_i|/μ_i²`) also vary with `z_c` through `∂μ_i/∂z_c`.
 pub(crate) fn view_gradient<'s>(
     k: &ViewKernel,
     t: &Term,
     inv_norm: f32,
-    mu: f32,
     gd: f32,
     samples: impl Iterator<Item = &'s (Corners, [f32; 4])>,
 ) -> [f32; 3] {
@@ -95,19 +98,26 @@ pub(crate) fn view_gradient<'s>(
     let [ddu, ddv] = t.depth_grad_uv;
     let dd_dxc: [f32; 3] = std::array::from_fn(|a| ddu * du_dxc[a] + ddv * dv_dxc[a] - if a == 2 { 1.0 } else { 0.0 });
     // Coefficients of ∂d_i/∂x_c, ∂u/∂x_c and ∂v/∂x_c in this view's contribution.
+    let mu = t.mu;
     let mut coef_d = if t.d < mu { gd } else { 0.0 };
+    // The coefficient of ∂μ_i/∂z_c.
+    let mut coef_mu = if t.d < mu { 0.0 } else { gd };
     let mut coef_u = 0.0f32;
     let mut coef_v = 0.0f32;
-    let dw_dd = if t.d.abs() > mu { -t.d.signum() * t.w / mu } else { 0.0 };
+    let (dw_dd, dw_dmu) =
+        if t.d.abs() > mu { (-t.d.signum() * t.w / mu, t.w * t.d.abs() / (mu * mu)) } else { (0.0, 0.0) };
     for (cs, s) in samples {
         let g_i: f32 = s.iter().zip(cs.weight).map(|(s, b)| s * b).sum();
         let [duv_u, duv_v] = bilinear_duv(cs, *s);
         coef_d += g_i * dw_dd;
+        coef_mu += g_i * dw_dmu;
         coef_u += t.w * duv_u;
         coef_v += t.w * duv_v;
     }
-    let g_cam: [f32; 3] =
-        std::array::from_fn(|a| inv_norm * (coef_d * dd_dxc[a] + coef_u * du_dxc[a] + coef_v * dv_dxc[a]));
+    let g_cam: [f32; 3] = std::array::from_fn(|a| {
+        let mu_term = if a == 2 { coef_mu * t.dmu_dz } else { 0.0 };
+        inv_norm * (coef_d * dd_dxc[a] + coef_u * du_dxc[a] + coef_v * dv_dxc[a] + mu_term)
+    });
     // Rotate back to the world: ∂L/∂x = Rᵀ ∂L/∂x_c.
     let r = &k.rot;
     std::array::from_fn(|a| r[a] * g_cam[0] + r[3 + a] * g_cam[1] + r[6 + a] * g_cam[2])

@@ -138,6 +138,9 @@ impl Field {
             });
         }
         crate::params::check_depth_range(params.min_depth_m, params.max_depth_m)?;
+        if let Some(n) = &params.noise_truncation {
+            n.validate()?;
+        }
         let first = views.first().ok_or(Error::NoViews)?;
         if views.len() > MAX_VIEWS {
             return Err(Error::InvalidValue {

@@ -46,7 +46,7 @@ pub(crate) fn geometry_scalar(
         for (kernel, depth) in kernels.iter().zip(depths_rel) {
             let t = term(kernel, depth, consts, *x);
             if t.visible {
-                d_sum += t.d.clamp(-consts.mu, consts.mu);
+                d_sum += t.d.clamp(-t.mu, t.mu);
                 v_sum += 1.0;
             }
         }
@@ -118,7 +118,7 @@ unsafe fn geometry_avx2(
     let one = _mm256_set1_ps(1.0);
     let half = _mm256_set1_ps(0.5);
     let mu = _mm256_set1_ps(consts.mu);
-    let neg_mu = _mm256_set1_ps(-consts.mu);
+    let (mu_0, mu_2) = (_mm256_set1_ps(consts.mu_0), _mm256_set1_ps(consts.mu_2));
     let min_z = _mm256_set1_ps(1e-4);
     let delta = _mm256_set1_ps(consts.delta);
     let bilinear = consts.interp == DepthInterp::Bilinear;
@@ -230,8 +230,11 @@ unsafe fn geometry_avx2(
                 _mm256_fmadd_ps(_mm256_set1_ps(r[7]), y, _mm256_mul_ps(_mm256_set1_ps(r[8]), z)),
             );
             let di = _mm256_sub_ps(dep, r_rel);
-            let vis = _mm256_and_ps(reading, _mm256_cmp_ps::<_CMP_GT_OQ>(di, neg_mu));
-            let dcl = _mm256_min_ps(_mm256_max_ps(di, neg_mu), mu);
+            // μ_i = max(μ, mu_0 + mu_2·z²) (projection.rs: Consts::mu_at).
+            let mu_i = _mm256_max_ps(_mm256_fmadd_ps(mu_2, _mm256_mul_ps(zc, zc), mu_0), mu);
+            let neg_mu_i = _mm256_sub_ps(zero, mu_i);
+            let vis = _mm256_and_ps(reading, _mm256_cmp_ps::<_CMP_GT_OQ>(di, neg_mu_i));
+            let dcl = _mm256_min_ps(_mm256_max_ps(di, neg_mu_i), mu_i);
             d_sum = _mm256_add_ps(d_sum, _mm256_and_ps(vis, dcl));
             v_sum = _mm256_add_ps(v_sum, _mm256_and_ps(vis, one));
         }
@@ -292,7 +295,7 @@ unsafe fn geometry_avx512(
     let one = _mm512_set1_ps(1.0);
     let half = _mm512_set1_ps(0.5);
     let mu = _mm512_set1_ps(consts.mu);
-    let neg_mu = _mm512_set1_ps(-consts.mu);
+    let (mu_0, mu_2) = (_mm512_set1_ps(consts.mu_0), _mm512_set1_ps(consts.mu_2));
     let min_z = _mm512_set1_ps(1e-4);
     let delta = _mm512_set1_ps(consts.delta);
     let bilinear = consts.interp == DepthInterp::Bilinear;
@@ -377,8 +380,11 @@ unsafe fn geometry_avx512(
             };
             // d = (r' − t_z) − R₃·x (see projection.rs: depth relative to the world origin).
             let di = _mm512_sub_ps(dep, r_rel);
-            let vis = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(reading, di, neg_mu);
-            let dcl = _mm512_min_ps(_mm512_max_ps(di, neg_mu), mu);
+            // μ_i = max(μ, mu_0 + mu_2·z²) (projection.rs: Consts::mu_at).
+            let mu_i = _mm512_max_ps(_mm512_fmadd_ps(mu_2, _mm512_mul_ps(zc, zc), mu_0), mu);
+            let neg_mu_i = _mm512_sub_ps(zero, mu_i);
+            let vis = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(reading, di, neg_mu_i);
+            let dcl = _mm512_min_ps(_mm512_max_ps(di, neg_mu_i), mu_i);
             d_sum = _mm512_mask_add_ps(d_sum, vis, d_sum, dcl);
             v_sum = _mm512_mask_add_ps(v_sum, vis, v_sum, one);
         }

@@ -67,14 +67,30 @@ impl ViewKernel {
 /// Scalars of the equations, in f32.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Consts {
+    /// The base truncation μ (also the value of `d` where no view sees a point).
     pub mu: f32,
+    /// `k·sigma_0_m` and `k·sigma_per_m2` of the noise truncation (both 0
+    /// for a fixed μ): μ_i = max(μ, mu_0 + mu_2·z²).
+    pub mu_0: f32,
+    pub mu_2: f32,
     pub delta: f32,
     pub interp: DepthInterp,
 }
 
 impl Consts {
     pub fn new(params: &FieldParams) -> Self {
-        Self { mu: params.mu as f32, delta: params.delta as f32, interp: params.depth_interp }
+        let (mu_0, mu_2) = match &params.noise_truncation {
+            Some(n) => ((n.k * n.sigma_0_m) as f32, (n.k * n.sigma_per_m2) as f32),
+            None => (0.0, 0.0),
+        };
+        Self { mu: params.mu as f32, mu_0, mu_2, delta: params.delta as f32, interp: params.depth_interp }
+    }
+
+    /// μ_i at camera depth `z` and `∂μ_i/∂z` (0 where the base μ holds).
+    #[inline]
+    pub fn mu_at(&self, z: f32) -> (f32, f32) {
+        let noise = self.mu_2.mul_add(z * z, self.mu_0);
+        if noise > self.mu { (noise, 2.0 * self.mu_2 * z) } else { (self.mu, 0.0) }
     }
 }
 
@@ -91,6 +107,11 @@ pub(crate) struct Term {
     pub visible: bool,
     /// `w_i`.
     pub w: f32,
+    /// The truncation μ_i of this term (μ, or the noise truncation at the
+    /// point's depth).
+    pub mu: f32,
+    /// `∂μ_i/∂z_c` (0 for a fixed μ).
+    pub dmu_dz: f32,
     /// `∂r'_i/∂(u, v)` (zero for nearest depth).
     pub depth_grad_uv: [f32; 2],
 }
@@ -167,9 +188,12 @@ pub(crate) fn term(kernel: &ViewKernel, depth_rel: &[f32], consts: &Consts, x: [
     let inv = 1.0 / r;
     t.uv = [kernel.fx * (xc[0] * inv) + kernel.cx, kernel.fy * (xc[1] * inv) + kernel.cy];
     if let Some((depth_rel, grad)) = read_depth(depth_rel, kernel, consts.interp, t.uv) {
+        let (mu, dmu_dz) = consts.mu_at(r);
         t.d = depth_rel - r_rel;
-        t.visible = t.d > -consts.mu;
-        t.w = ((consts.mu - t.d.abs()).min(0.0) / consts.mu).exp();
+        t.visible = t.d > -mu;
+        t.w = ((mu - t.d.abs()).min(0.0) / mu).exp();
+        t.mu = mu;
+        t.dmu_dz = dmu_dz;
         t.depth_grad_uv = grad;
     }
     t

@@ -9,9 +9,10 @@
 //! r'_i = depth_i(u_i)                            (no reading outside the image, or
 //!                                                 outside [min_depth_m, max_depth_m])
 //! d_i  = r'_i − r_i                              (> 0 in front of the surface)
-//! v_i  = 1  iff  r'_i exists, r_i > 1e-4 and d_i > −μ,   else 0
-//! w_i  = exp( min(μ − |d_i|, 0) / μ )
-//! d'_i = clamp(d_i, −μ, μ)
+//! v_i  = 1  iff  r'_i exists, r_i > 1e-4 and d_i > −μ_i,   else 0
+//! w_i  = exp( min(μ_i − |d_i|, 0) / μ_i )
+//! d'_i = clamp(d_i, −μ_i, μ_i)
+//! μ_i  = μ, or max(μ, k·σ(r_i)) with a noise truncation   (crate::NoiseTruncation)
 //!
 //! d = Σ v_i d'_i      / (δ + Σ v_i)
 //! f = Σ v_i w_i f_i   / (δ + Σ v_i)            f_i = descriptors_i(u_i), bilinear
@@ -20,8 +21,9 @@
 //! valid = Σ v_i > 0;   invalid points return d = μ, f = 0, p = 0, c = 0.
 //! ```
 //!
-//! This is the paper's Eq. 3–6 with the sign of d flipped, as the reference
-//! code does (TSDF convention: positive in free space). Depth lookup is
+//! With a fixed μ (the default) this is the paper's Eq. 3–6 with the sign of
+//! d flipped, as the reference code does (TSDF convention: positive in free
+//! space). Depth lookup is
 //! [`DepthInterp::Nearest`] (the pixel whose centre is closest, round half up)
 //! or [`DepthInterp::Bilinear`] (the four neighbours, no reading if any has
 //! none). Descriptor, mask and colour lookups are bilinear between cell
@@ -63,6 +65,8 @@ pub struct ViewTerm {
     pub visible: bool,
     /// `w_i`.
     pub w: f64,
+    /// The truncation μ_i at this point ([`FieldParams::mu_at`] of `r`).
+    pub mu: f64,
 }
 
 /// The per-view terms of the point `x` in `view`.
@@ -76,9 +80,10 @@ pub fn view_term(view: &View, params: &FieldParams, x: [f64; 3]) -> ViewTerm {
     let uv = [k.fx * xc.x / r + k.cx, k.fy * xc.y / r + k.cy];
     let depth = if r > 1e-4 { read_depth(view, params, uv) } else { None };
     let d = depth.map_or(0.0, |dep| dep - r);
-    let visible = depth.is_some() && d > -params.mu;
-    let w = (f64::min(params.mu - d.abs(), 0.0) / params.mu).exp();
-    ViewTerm { r, uv, depth, d, visible, w }
+    let mu = params.mu_at(r);
+    let visible = depth.is_some() && d > -mu;
+    let w = (f64::min(mu - d.abs(), 0.0) / mu).exp();
+    ViewTerm { r, uv, depth, d, visible, w, mu }
 }
 
 /// A depth reading: finite, positive and within the depth range.
@@ -159,7 +164,7 @@ pub fn evaluate(views: &[View], params: &FieldParams, x: [f64; 3]) -> ReferenceS
             continue;
         }
         v_sum += 1.0;
-        d_sum += term.d.clamp(-params.mu, params.mu);
+        d_sum += term.d.clamp(-term.mu, term.mu);
         weight += term.w;
         let k = view.camera().intrinsics();
         let desc = view.descriptors();

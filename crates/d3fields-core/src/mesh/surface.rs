@@ -83,7 +83,16 @@ impl Surface {
             Some(b) => b,
             None => {
                 let fp = field.params();
-                let margin_m = fp.mu + f64::from(params.step_m.max(0.0));
+                // The band behind the deepest reading (μ for a fixed truncation).
+                let deepest_m = field
+                    .views()
+                    .iter()
+                    .flat_map(|v| v.depth_m().iter().copied())
+                    .filter(|&z| fp.is_reading(z))
+                    .fold(0.0f32, f32::max);
+                // (capped at the deepest reading: past ~166 m a noise band is unbounded).
+                let behind_m = fp.band_behind_m(f64::from(deepest_m)).min(f64::from(deepest_m).max(fp.mu));
+                let margin_m = behind_m + f64::from(params.step_m.max(0.0));
                 Bounds::from_views(
                     field.views(),
                     &BoundsParams { min_depth_m: fp.min_depth_m, max_depth_m: fp.max_depth_m, margin_m },

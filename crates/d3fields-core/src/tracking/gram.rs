@@ -198,7 +198,7 @@ impl<'f, T: Element> GramLoss<'f, T> {
             if !t.visible {
                 continue;
             }
-            d += t.d.clamp(-mu, mu) * inv_norm;
+            d += t.d.clamp(-t.mu, t.mu) * inv_norm;
             let intr = self.views[i].camera().intrinsics();
             let desc = self.views[i].descriptors();
             let c = corners(desc.rows(), desc.cols(), intr.height, intr.width, t.uv);
@@ -227,8 +227,8 @@ impl<'f, T: Element> GramLoss<'f, T> {
         for (i, t) in terms.iter().enumerate() {
             let Some(c) = cs[i] else { continue };
             let sk: [f32; 4] = std::array::from_fn(|q| (gw[4 * i + q] - r[4 * i + q]) * inv_e);
-            let gdesc = view_gradient(&self.kernels[i], t, inv_norm, mu, 0.0, [(c, sk)].iter());
-            let gdist = view_gradient(&self.kernels[i], t, inv_norm, mu, d.signum(), std::iter::empty());
+            let gdesc = view_gradient(&self.kernels[i], t, inv_norm, 0.0, [(c, sk)].iter());
+            let gdist = view_gradient(&self.kernels[i], t, inv_norm, d.signum(), std::iter::empty());
             for a in 0..3 {
                 grad_descriptor[a] += gdesc[a];
                 grad_abs_d[a] += gdist[a];

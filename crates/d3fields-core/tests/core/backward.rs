@@ -4,7 +4,7 @@ use d3fields_core::{Cotangents, DepthInterp, SimdLevel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::scenes::{near_discontinuity, random_scene, to_f64};
+use super::scenes::{near_discontinuity, random_scene, to_f64, with_noise_truncation};
 
 /// A point is smooth for FD if no view has a kink or jump within the FD
 /// step's reach: pixel/cell boundaries, the clamp and weight kinks at |d| = μ,
@@ -14,24 +14,41 @@ fn smooth(field: &d3fields_core::Field, x: [f64; 3]) -> bool {
     if near_discontinuity(field, x, 0.02, 2e-4) {
         return false;
     }
-    let mu = field.params().mu;
+    let p = field.params();
     field.views().iter().all(|view| {
-        let t = view_term(view, field.params(), x);
+        let t = view_term(view, p, x);
         if !t.visible {
             return true;
         }
+        // The kink of μ_i = max(μ, k·σ(z)) where the two meet.
+        let noise_kink =
+            p.noise_truncation.is_some_and(|n| (n.k * (n.sigma_0_m + n.sigma_per_m2 * t.r * t.r) - p.mu).abs() < 2e-4);
         let k = view.camera().intrinsics();
         let d = view.descriptors();
         let j = (t.uv[0] + 0.5) * d.cols() as f64 / k.width as f64 - 0.5;
         let i = (t.uv[1] + 0.5) * d.rows() as f64 / k.height as f64 - 0.5;
         let near_int = |c: f64| (c - c.round()).abs() < 0.02;
-        (t.d.abs() - mu).abs() > 2e-4 && !near_int(j) && !near_int(i) && !near_int(t.uv[0]) && !near_int(t.uv[1])
+        !noise_kink
+            && (t.d.abs() - t.mu).abs() > 2e-4
+            && !near_int(j)
+            && !near_int(i)
+            && !near_int(t.uv[0])
+            && !near_int(t.uv[1])
     })
 }
 
 fn check(seed: u64, interp: DepthInterp, level: SimdLevel) {
+    check_with(seed, interp, level, false);
+}
+
+/// `check`, optionally with a noise truncation ([`with_noise_truncation`]),
+/// where μ_i and so the clamp and the weights vary with the point's depth.
+fn check_with(seed: u64, interp: DepthInterp, level: SimdLevel, noise: bool) {
     let scene = random_scene(seed, 24, interp, 3000);
-    let field = scene.field.clone().with_simd(level);
+    let mut field = scene.field.clone().with_simd(level);
+    if noise {
+        field = with_noise_truncation(&field);
+    }
     let (c, m) = (field.channels(), field.instances());
     let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
     let pts: Vec<[f32; 3]> = scene
@@ -71,7 +88,24 @@ fn check(seed: u64, interp: DepthInterp, level: SimdLevel) {
             assert!(err < 2e-3, "seed {seed} {interp:?} {level:?} point {k} axis {a}: analytic {an} vs FD {fd}");
         }
     }
-    eprintln!("backward seed {seed} {interp:?} {level:?}: worst rel err {worst:.2e} over {n} points");
+    // Points where some view's noise band is in force beyond its kinks: the
+    // terms whose gradient goes through ∂μ_i/∂z.
+    let through_mu = pts
+        .iter()
+        .filter(|p| {
+            field.views().iter().any(|v| {
+                let t = d3fields_core::field::reference::view_term(v, field.params(), to_f64(**p));
+                t.visible && t.mu > field.params().mu && t.d.abs() > t.mu
+            })
+        })
+        .count();
+    if noise {
+        assert!(through_mu >= 20, "only {through_mu} points exercise ∂μ_i/∂z");
+    }
+    eprintln!(
+        "backward seed {seed} {interp:?} {level:?} noise {noise}: worst rel err {worst:.2e} over {n} points \
+         ({through_mu} through ∂μ_i/∂z)"
+    );
 }
 
 #[test]
@@ -85,6 +119,18 @@ fn backward_matches_finite_differences_nearest() {
 fn backward_matches_finite_differences_bilinear() {
     for level in [SimdLevel::Scalar, SimdLevel::Avx2] {
         check(2, DepthInterp::Bilinear, level);
+    }
+}
+
+/// With μ_i = max(μ, k·σ(z)) the clamped d (= μ_i) and the weights
+/// beyond μ_i depend on the depth through μ_i: their gradient is checked
+/// too, at points where the noise band is the one in force.
+#[test]
+fn backward_matches_finite_differences_with_a_noise_truncation() {
+    for (seed, interp, level) in
+        [(1, DepthInterp::Nearest, SimdLevel::Scalar), (2, DepthInterp::Bilinear, SimdLevel::Avx512)]
+    {
+        check_with(seed, interp, level, true);
     }
 }
 

@@ -2,7 +2,7 @@
 
 use d3fields_core::{DepthInterp, QueryOutputs, SimdLevel};
 
-use super::scenes::{near_depth_edge, near_discontinuity, random_scene, to_f64};
+use super::scenes::{near_depth_edge, near_discontinuity, random_scene, to_f64, with_noise_truncation};
 
 /// Relative error of d, normalised by μ; of f, p, colour, normalised by the
 /// magnitude of the view values (≤ 1 here). f32 query points carry an
@@ -12,8 +12,17 @@ use super::scenes::{near_depth_edge, near_discontinuity, random_scene, to_f64};
 /// the depth varies by up to the edge height per pixel, and an f32 rounding
 /// of the pixel coordinate moves it by more than the tolerance.
 fn check(seed: u64, channels: usize, interp: DepthInterp, level: SimdLevel, f16: bool) -> usize {
+    check_with(seed, channels, interp, level, f16, false)
+}
+
+/// `check`, optionally with the noise truncation of
+/// [`with_noise_truncation`]; the d tolerance is relative to μ (its smallest value).
+fn check_with(seed: u64, channels: usize, interp: DepthInterp, level: SimdLevel, f16: bool, noise: bool) -> usize {
     let scene = random_scene(seed, channels, interp, 4000);
     let mut field = scene.field.clone().with_simd(level);
+    if noise {
+        field = with_noise_truncation(&field);
+    }
     if f16 {
         let views = field.views().iter().cloned().map(|v| v.with_f16_descriptors()).collect();
         field = d3fields_core::Field::new(views, *field.params()).unwrap().with_simd(level);
@@ -86,6 +95,25 @@ fn bilinear_depth_all_levels() {
         for level in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512] {
             check(seed, 70, DepthInterp::Bilinear, level, false);
         }
+    }
+}
+
+/// A truncation that grows with depth (μ_i = max(μ, 0.031·z²)): the SIMD
+/// kernels' per-lane μ_i against the reference's, and d beyond μ where the
+/// noise band holds (a fixed μ could not give it).
+#[test]
+fn noise_truncation_all_levels() {
+    for seed in [0, 10] {
+        let interp = if seed == 0 { DepthInterp::Nearest } else { DepthInterp::Bilinear };
+        for level in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512] {
+            check_with(seed, 19, interp, level, false, true);
+        }
+        let field = with_noise_truncation(&random_scene(seed, 19, interp, 1).field);
+        let scene = random_scene(seed, 19, interp, 4000);
+        let mu = field.params().mu as f32;
+        let g = field.geometry(&scene.points).unwrap();
+        let beyond = g.d.iter().zip(&g.valid).filter(|&(&d, &v)| v && d.abs() > 1.05 * mu).count();
+        assert!(beyond > 50, "seed {seed}: only {beyond} points with |d| beyond μ");
     }
 }
 

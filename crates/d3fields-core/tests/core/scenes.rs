@@ -100,7 +100,6 @@ pub fn random_scene(seed: u64, channels: usize, interp: DepthInterp, n_points: u
 /// visibility threshold), where f32 and f64 may legitimately disagree.
 pub fn near_discontinuity(field: &Field, x: [f64; 3], eps_px: f64, eps_m: f64) -> bool {
     use d3fields_core::field::reference::view_term;
-    let mu = field.params().mu;
     field.views().iter().any(|view| {
         let t = view_term(view, field.params(), x);
         if t.r <= 1e-4 - eps_m || !t.uv.iter().all(|c| c.is_finite()) {
@@ -120,9 +119,18 @@ pub fn near_discontinuity(field: &Field, x: [f64; 3], eps_px: f64, eps_m: f64) -
             || t.uv[1].abs() < eps_px
             || (t.uv[0] - (k.width as f64 - 1.0)).abs() < eps_px
             || (t.uv[1] - (k.height as f64 - 1.0)).abs() < eps_px;
-        let threshold = t.depth.is_some() && (t.d + mu).abs() < eps_m;
+        let threshold = t.depth.is_some() && (t.d + t.mu).abs() < eps_m;
         rounding || edge || threshold
     })
+}
+
+/// The same field with a noise truncation that is active beyond 0.8 m of
+/// depth, inside the random scenes' range (cameras 0.6–1.2 m from the
+/// origin): μ_i = max(μ, 0.031·z²) with μ = 2 cm.
+pub fn with_noise_truncation(field: &Field) -> Field {
+    let noise = d3fields_core::NoiseTruncation { k: 1.0, sigma_0_m: 0.0, sigma_per_m2: 0.02 / 0.64 };
+    let params = FieldParams { noise_truncation: Some(noise), ..*field.params() };
+    Field::new(field.views().to_vec(), params).unwrap().with_simd(field.simd())
 }
 
 pub fn to_f64(p: [f32; 3]) -> [f64; 3] {

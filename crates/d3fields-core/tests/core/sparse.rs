@@ -11,7 +11,7 @@ use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::scenes::{random_scene, to_f64};
+use super::scenes::{random_scene, to_f64, with_noise_truncation};
 
 /// A mesh with its vertices sorted by position bits and each triangle rotated
 /// to start at its smallest index, triangles sorted: equal meshes compare equal.
@@ -97,6 +97,71 @@ fn sparse_mesh_equals_the_dense_mesh_on_random_scenes() {
         let dense = Surface::extract(&scene.field, &SurfaceParams { evaluation: Evaluation::Dense, ..params }).unwrap();
         assert!(dense.mesh.num_triangles() > 1000, "seed {seed}: {} triangles", dense.mesh.num_triangles());
         assert_same_mesh(&sparse.mesh, &dense.mesh, &format!("seed {seed} {interp:?}"));
+    }
+}
+
+/// With a noise truncation the band behind a reading grows with its depth
+/// (`FieldParams::band_behind_m`): the sparse blocks still hold every cell
+/// of the dense mesh.
+#[test]
+fn sparse_mesh_equals_the_dense_mesh_with_a_noise_truncation() {
+    for seed in 0..2 {
+        let interp = if seed % 2 == 0 { DepthInterp::Nearest } else { DepthInterp::Bilinear };
+        let field = with_noise_truncation(&random_scene(seed, 2, interp, 1).field);
+        let bounds = Bounds::new([-0.35, -0.35, -0.05], [0.35, 0.35, 0.2]).unwrap();
+        let params = SurfaceParams { step_m: 0.005, bounds: Some(bounds), ..Default::default() };
+        let sparse = Surface::extract(&field, &params).unwrap();
+        let dense = Surface::extract(&field, &SurfaceParams { evaluation: Evaluation::Dense, ..params }).unwrap();
+        assert!(dense.mesh.num_triangles() > 1000, "seed {seed}: {} triangles", dense.mesh.num_triangles());
+        assert_same_mesh(&sparse.mesh, &dense.mesh, &format!("noise truncation, seed {seed} {interp:?}"));
+    }
+}
+
+/// A wall 10 m away, exact depth: 10 cm behind it a fixed μ = 12 mm sees
+/// nothing, while the noise truncation μ_i = max(μ, 3·(0.5 mm + 0.5 mm·z²))
+/// (15.2 cm at z = 10.1 m) sees it, with d = −0.1 m and the weight
+/// exp(min(μ_i − 0.1, 0)/μ_i) = 1; 20 cm behind, beyond μ_i, it is unseen again.
+#[test]
+fn a_noise_truncation_sees_behind_a_far_reading_by_k_sigma() {
+    let k = Intrinsics::new(8.0, 8.0, 3.5, 2.5, 8, 6).unwrap();
+    let cam = Camera::look_at(k, Point3::new(0.0, 0.0, 0.0), Point3::new(0.0, 0.0, 1.0), Vector3::y()).unwrap();
+    let view = View::new(
+        cam,
+        vec![10.0; 48],
+        DescriptorMap::new(1, 1, 1, vec![0.0]).unwrap(),
+        InstanceMasks::labels(vec![0; 48], 1).unwrap(),
+    )
+    .unwrap();
+    let fixed = FieldParams { mu: 0.012, ..FieldParams::default() };
+    let noisy = FieldParams { noise_truncation: Some(d3fields_core::NoiseTruncation::default()), ..fixed };
+    let points = [[0.0f32, 0.0, 10.1], [0.0, 0.0, 10.2], [0.0, 0.0, 9.9]];
+    let g_fixed = Field::new(vec![view.clone()], fixed).unwrap().geometry(&points).unwrap();
+    let g_noisy = Field::new(vec![view], noisy).unwrap().geometry(&points).unwrap();
+    assert_eq!(g_fixed.valid, vec![false, false, true]);
+    assert_eq!(g_noisy.valid, vec![true, false, true]);
+    let mu_i = 3.0 * (0.0005 + 0.0005 * 10.1f64 * 10.1);
+    assert!((noisy.mu_at(10.1) - mu_i).abs() < 1e-12);
+    // f32 points 10 m out: d to ~1e-6 m.
+    assert!((f64::from(g_noisy.d[0]) + 0.1).abs() < 1e-5, "{}", g_noisy.d[0]);
+    // In front: clamped to μ_i at 9.9 m (0.1485 m), not to μ.
+    assert!((f64::from(g_noisy.d[2]) - 0.1).abs() < 1e-5 && (f64::from(g_fixed.d[2]) - 0.012).abs() < 1e-6);
+    // The band behind a 10 m reading: where d_i = −b meets −μ_i(10 + b).
+    let b = noisy.band_behind_m(10.0);
+    assert!((b - noisy.mu_at(10.0 + b)).abs() < 1e-9 && b > 0.15 && b < 0.2, "{b}");
+    // A negative or non-finite model is an error naming its field.
+    for (bad, name) in [
+        (d3fields_core::NoiseTruncation { k: -1.0, ..Default::default() }, "noise_truncation.k"),
+        (
+            d3fields_core::NoiseTruncation { sigma_per_m2: f64::NAN, ..Default::default() },
+            "noise_truncation.sigma_per_m2",
+        ),
+    ] {
+        let params = FieldParams { noise_truncation: Some(bad), ..fixed };
+        let view = wall_view(1.0);
+        match Field::new(vec![view], params) {
+            Err(d3fields_core::Error::InvalidValue { argument, .. }) => assert_eq!(argument, name),
+            other => panic!("{name}: {other:?}"),
+        }
     }
 }
 
@@ -271,11 +336,19 @@ fn sizes_beyond_the_budgets_are_errors_that_say_what_they_would_need() {
 /// force over every node of the dense lattice that could hold `d < 0`.
 #[test]
 fn allocated_blocks_cover_every_node_inside_the_surface() {
-    let field = Field::new(w1_views(2, 0).unwrap(), FieldParams::default()).unwrap();
+    covered_nodes_inside(&Field::new(w1_views(2, 0).unwrap(), FieldParams::default()).unwrap(), 0.008);
+    // With a noise truncation μ_i = max(μ, 0.1·z²): about 10 cm at 1 m, so
+    // nodes up to ~10 cm behind a reading (three 4 mm blocks) are seen and
+    // need their blocks.
+    let noise = d3fields_core::NoiseTruncation { k: 1.0, sigma_0_m: 0.0, sigma_per_m2: 0.1 };
+    let params = FieldParams { noise_truncation: Some(noise), ..FieldParams::default() };
+    covered_nodes_inside(&Field::new(w1_views(2, 0).unwrap(), params).unwrap(), 0.004);
+}
+
+fn covered_nodes_inside(field: &Field, step_m: f32) {
     let bounds = w1_bounds();
-    let blocks =
-        BlockGrid::around_readings(&field, &bounds, &BlockParams { step_m: 0.008, ..Default::default() }).unwrap();
-    let grid = bounds.grid(0.008).unwrap();
+    let blocks = BlockGrid::around_readings(field, &bounds, &BlockParams { step_m, ..Default::default() }).unwrap();
+    let grid = bounds.grid(step_m).unwrap();
     let g = field.geometry(&grid.points()).unwrap();
     let [nx, ny, _] = grid.dims;
     let mut inside = 0;
@@ -288,6 +361,7 @@ fn allocated_blocks_cover_every_node_inside_the_surface() {
         }
     }
     assert!(inside > 1000, "{inside}");
+    eprintln!("{inside} nodes inside, noise truncation {:?}", field.params().noise_truncation.is_some());
 }
 
 mod room {

@@ -218,10 +218,14 @@ class Field:
         min_depth_m: Optional[float] = ...,
         max_depth_m: Optional[float] = ...,
         simd: Optional[str] = None,
+        noise_truncation: Optional[Union[bool, Tuple[float, float, float]]] = ...,
     ) -> Self:
         """views: 1 to MAX_VIEWS Views; mu metres; depth_interp "nearest" | "bilinear";
         readings outside [min_depth_m, max_depth_m] metres are no reading;
-        simd None | "scalar" | "avx2" | "avx512"."""
+        simd None | "scalar" | "avx2" | "avx512"; noise_truncation True (the
+        library's sensor model, read back by .noise_truncation) or (k,
+        sigma_0_m, sigma_per_m2): view i's truncation at a point of depth z is
+        max(mu, k * (sigma_0_m + sigma_per_m2 * z**2))."""
     @property
     def channels(self) -> int:
         """Descriptor channels C."""
@@ -237,6 +241,9 @@ class Field:
     @property
     def mu(self) -> float:
         """Truncation distance, metres."""
+    @property
+    def noise_truncation(self) -> Optional[Tuple[float, float, float]]:
+        """(k, sigma_0_m, sigma_per_m2), or None for a fixed mu."""
     @property
     def delta(self) -> float:
         """Denominator regulariser."""
