@@ -304,7 +304,7 @@ def parent(args: argparse.Namespace) -> None:
         for r in range(args.runs):
             up0 = _uptime()
             cmd = [args.reconstruct, args.data_dir, "--step", str(args.step), "--mu", str(args.mu),
-                   "--frame", args.frame, "--out", ours_out]
+                   "--frame", args.frame, "--out", ours_out] + _noise_args(args)
             stdout, wall, rss = _run_child(cmd, f"reconstruct (run {r})")
             res = _parse_ours(stdout)
             res.update(wall_s=wall, peak_rss_mib=rss)
@@ -348,7 +348,9 @@ def parent(args: argparse.Namespace) -> None:
     last_o3d = o3d_runs[-1]
     report["ours"] = {
         "command": f"{args.reconstruct} {args.data_dir} --step {args.step} --mu {args.mu} --frame {args.frame} "
-                   "--out TMPDIR",
+                   + "".join(f"{a} " for a in _noise_args(args)) + "--out TMPDIR",
+        "noise_k": args.noise_k,
+        "smooth_depth": args.smooth_depth,
         "best_surface_s": best(ours_runs, "surface_s"),
         "best_total_s": best(ours_runs, "total_s"),
         "best_wall_s": best(ours_runs, "wall_s"),
@@ -404,6 +406,8 @@ def parent(args: argparse.Namespace) -> None:
     simd = ", ".join(k for k, v in m.get("simd", {}).items() if v) or "none of avx2/avx512f/fma"
     print(f"{args.data_dir} frame {args.frame}: step {args.step * 1e3:g} mm, mu {args.mu * 1e3:g} mm, "
           f"best of {args.runs}; {m['model_name']}, {m['cpus']} CPUs ({simd})")
+    print("ours: " + (f"noise truncation max(mu, {args.noise_k:g}·sigma(z))" if args.noise_k > 0 else "fixed mu")
+          + (", depth smoothed where sigma(z) > 4 mm" if args.smooth_depth else ""))
     print(f"Open3D {o['version']} VoxelBlockGrid CPU: block_resolution 8, trunc_voxel_multiplier "
           f"{o['trunc_voxel_multiplier']:g}, depth_max {o['depth_max_m']:.3f} m, weight_threshold "
           f"{args.weight_threshold:g} ({o['weight_threshold_reason']})")
@@ -439,6 +443,12 @@ def parent(args: argparse.Namespace) -> None:
         print(f"-> {args.json}")
 
 
+def _noise_args(args: argparse.Namespace) -> list[str]:
+    """reconstruct's noise flags: --noise-k (none for 0) and --smooth-depth."""
+    return (["--noise-k", str(args.noise_k)] if args.noise_k > 0 else []) + (
+        ["--smooth-depth"] if args.smooth_depth else [])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("data_dir")
@@ -446,6 +456,12 @@ def main() -> None:
     ap.add_argument("--mu", type=float, default=0.012, help="truncation distance, metres")
     ap.add_argument("--frame", default="0")
     ap.add_argument("--long", action="store_true", help="the data is the long room (room_scene --far)")
+    ap.add_argument("--noise-k", type=float, default=0.0,
+                    help="ours with the noise truncation max(mu, K*sigma(z)) (reconstruct --noise-k K, the "
+                         "library's sigma(z), the room scene's own); 0 = a fixed mu. Open3D keeps its fixed truncation")
+    ap.add_argument("--smooth-depth", action="store_true",
+                    help="ours on depth smoothed where its noise exceeds 4 mm (reconstruct --smooth-depth); "
+                         "Open3D integrates the raw depth")
     ap.add_argument("--reconstruct", default=str(REPO / "target/release/examples/reconstruct"))
     ap.add_argument("--room-scene", default=str(REPO / "target/release/examples/room_scene"))
     ap.add_argument("--samples", help="N x 3 .npy of true surface samples (default DATA_DIR/surface_samples.npy)")

@@ -4,7 +4,8 @@
 //!
 //! ```text
 //! cargo run --release --example reconstruct [-- DATA_DIR] [--bounds X0,Y0,Z0,X1,Y1,Z1 | --auto-bounds]
-//!     [--step M] [--mu M] [--min-depth M] [--max-depth M] [--depth-scale S] [--frame T] [--dense] [--out DIR]
+//!     [--step M] [--mu M] [--noise-k K] [--depth-sigma S0,S2] [--smooth-depth] [--min-depth M] [--max-depth M]
+//!     [--depth-scale S] [--frame T] [--dense] [--out DIR]
 //! cargo run --release --example reconstruct -- --ros2 BAG.mcap [--world-frame F] [--frame-index N] [...]
 //! ```
 //!
@@ -21,6 +22,12 @@
 //! 0) of a rosbag2 MCAP recording (see `d3fields_core::ros2`), extrinsics in
 //! frame F of its tf tree (default `world`), the colour stand-in descriptor,
 //! no segmentation, the box of its readings unless `--bounds` is given.
+//! `--noise-k K` (and `--depth-sigma S0,S2`) turns on the noise truncation
+//! μ_i = max(μ, K·σ(z)), σ(z) = S0 + S2·z² ([`d3fields_core::NoiseTruncation`],
+//! default K = 3, σ = 0.5 mm + 0.5 mm·z²): far, noisy readings keep one sheet.
+//! `--smooth-depth` replaces each reading whose σ(z) exceeds 4 mm by a plane
+//! fitted to its neighbours on the same surface over a window that grows with
+//! σ(z) ([`d3fields_core::depth_smoothing`]); its time counts in `surface`.
 //!
 //! Writes into `out/` (or `--out`): `mesh_pca.ply`, `mesh_instances.ply`,
 //! `pca.bin`, `view_<i>_{rgb,depth,labels,pca}.png`, `mesh_pca_render.png`
@@ -47,6 +54,7 @@ use std::time::Instant;
 
 use d3fields_core::association::{AssociationParams, ViewSegmentation, associate};
 use d3fields_core::dataset::{DEFAULT_DEPTH_SCALE, ReferenceLayout, color_descriptor};
+use d3fields_core::depth_smoothing::DepthSmoothing;
 use d3fields_core::export::png::{save_rgb, save_view_pngs};
 use d3fields_core::export::{RenderParams, render_mesh};
 use d3fields_core::mesh::{Evaluation, Surface, SurfaceParams, VertexOutputs, VertexPca, VertexPcaParams, decimate_to};
@@ -54,7 +62,7 @@ use d3fields_core::pca::to_u8;
 use d3fields_core::ply::{MeshAttributes, save_mesh};
 use d3fields_core::record::Recorder;
 use d3fields_core::synthetic::{label_color, w1_grid, w1_views};
-use d3fields_core::{Bounds, Camera, Field, FieldParams, InstanceMasks, Intrinsics, View};
+use d3fields_core::{Bounds, Camera, Field, FieldParams, InstanceMasks, Intrinsics, NoiseTruncation, View};
 
 type AnyError = Box<dyn std::error::Error>;
 
@@ -86,6 +94,8 @@ struct Args {
     dense: bool,
     out: PathBuf,
     ros2: Option<Ros2Source>,
+    /// `--smooth-depth`: every view's depth smoothed before the field.
+    smooth_depth: Option<DepthSmoothing>,
 }
 
 /// `--ros2 BAG [--world-frame F] [--frame-index N]`.
@@ -124,6 +134,10 @@ fn number<T: std::str::FromStr>(flag: &str, value: Option<String>) -> Result<T, 
 }
 
 fn parse_args() -> Result<Args, AnyError> {
+    // --noise-k and --depth-sigma, in either order.
+    let mut noise = NoiseTruncation::default();
+    let mut noise_set = false;
+    let mut smooth = false;
     let mut args = Args {
         data: None,
         bounds: BoundsChoice::Default,
@@ -134,6 +148,7 @@ fn parse_args() -> Result<Args, AnyError> {
         dense: false,
         out: PathBuf::from("out"),
         ros2: None,
+        smooth_depth: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -153,11 +168,31 @@ fn parse_args() -> Result<Args, AnyError> {
             "--auto-bounds" => args.bounds = BoundsChoice::Auto,
             "--step" => args.step_m = number("--step", it.next())?,
             "--mu" => args.field.mu = number("--mu", it.next())?,
+            "--noise-k" => {
+                noise.k = number("--noise-k", it.next())?;
+                noise_set = true;
+            }
+            "--depth-sigma" => {
+                let v = it.next().ok_or("--depth-sigma needs SIGMA_0_M,SIGMA_PER_M2")?;
+                let s: Vec<f64> = v
+                    .split(',')
+                    .map(|x| x.trim().parse())
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| format!("--depth-sigma {v} is not two comma-separated numbers"))?;
+                let [s0, s2] = s[..] else {
+                    return Err(
+                        format!("--depth-sigma needs two numbers SIGMA_0_M,SIGMA_PER_M2, got {}", s.len()).into()
+                    );
+                };
+                (noise.sigma_0_m, noise.sigma_per_m2, noise_set) = (s0, s2, true);
+            }
             "--min-depth" => args.field.min_depth_m = number("--min-depth", it.next())?,
             "--max-depth" => args.field.max_depth_m = number("--max-depth", it.next())?,
             "--depth-scale" => args.depth_scale = number("--depth-scale", it.next())?,
             "--frame" => args.frame = Some(it.next().ok_or("--frame needs a frame name")?),
             "--dense" => args.dense = true,
+            "--smooth-depth" => smooth = true,
+            "--bilinear" => args.field.depth_interp = d3fields_core::DepthInterp::Bilinear,
             "--ros2" => {
                 let bag = PathBuf::from(it.next().ok_or("--ros2 needs a bag (.mcap)")?);
                 args.ros2 = Some(Ros2Source { bag, world_frame: "world".into(), frame_index: 0 });
@@ -181,8 +216,12 @@ fn parse_args() -> Result<Args, AnyError> {
             "-h" | "--help" => {
                 println!(
                     "usage: reconstruct [DATA_DIR] [--bounds X0,Y0,Z0,X1,Y1,Z1 | --auto-bounds] [--step M] [--mu M] \
-                     [--min-depth M] [--max-depth M] [--depth-scale S] [--frame T] [--dense] [--out DIR] \
-                     [--ros2 BAG [--world-frame F] [--frame-index N]]"
+                     [--noise-k K] [--depth-sigma S0,S2] [--smooth-depth] [--min-depth M] [--max-depth M] \
+                     [--depth-scale S] [--frame T] [--dense] [--out DIR] [--ros2 BAG [--world-frame F] [--frame-index N]]\n\
+                     --noise-k K: truncation max(mu, K·sigma(z)) with sigma(z) = S0 + S2·z² metres \
+                     (--depth-sigma, default 0.0005,0.0005); without either flag, mu everywhere\n\
+                     --smooth-depth: readings whose sigma(z) exceeds 4 mm replaced by a plane fitted to their \
+                     neighbours on the same surface"
                 );
                 std::process::exit(0);
             }
@@ -190,6 +229,13 @@ fn parse_args() -> Result<Args, AnyError> {
             dir if args.data.is_none() => args.data = Some(PathBuf::from(dir)),
             extra => return Err(format!("one data folder only; {extra} is a second one").into()),
         }
+    }
+    if noise_set {
+        args.field.noise_truncation = Some(noise);
+    }
+    if smooth {
+        let d = DepthSmoothing::default();
+        args.smooth_depth = Some(DepthSmoothing { sigma_0_m: noise.sigma_0_m, sigma_per_m2: noise.sigma_per_m2, ..d });
     }
     if args.ros2.is_some() && matches!(args.bounds, BoundsChoice::Default) {
         args.bounds = BoundsChoice::Auto;
@@ -237,7 +283,16 @@ fn run(args: &Args) -> Result<(), AnyError> {
     };
     println!("load        {:8.1} ms  {} views of {source}", ms(t), views.len());
 
+    // Smoothing the depth counts in the surface's time.
     let t = Instant::now();
+    let views = match &args.smooth_depth {
+        Some(s) => {
+            let smoothed = views.iter().map(|v| s.apply(v)).collect::<Result<Vec<_>, _>>()?;
+            println!("smooth      {:8.1} ms  depth of {} views (counted in surface)", ms(t), smoothed.len());
+            smoothed
+        }
+        None => views,
+    };
     let field = Field::new(views, args.field)?;
     let bounds = match (&args.bounds, &args.data) {
         (BoundsChoice::Given(b), _) => Some(*b),

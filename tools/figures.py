@@ -295,7 +295,11 @@ def part_open3d(args: argparse.Namespace, env: Dict[str, str], work: Path,
     room_scene = str(REPO / "target/release/examples/room_scene")
     cases = [("room, 4 mm", "room", [], ["--step", "0.004", "--mu", "0.012"]),
              ("room, 8 mm", "room", [], ["--step", "0.008", "--mu", "0.024"]),
-             ("one far frame to 10.6 m, 4 mm", "far", ["--far"], ["--step", "0.004", "--mu", "0.012", "--long"])]
+             ("one far frame to 10.6 m, 4 mm", "far", ["--far"], ["--step", "0.004", "--mu", "0.012", "--long"]),
+             ("room, 4 mm, noise-aware", "room", [],
+              ["--step", "0.004", "--mu", "0.012", "--noise-k", "3", "--smooth-depth"]),
+             ("one far frame, 4 mm, noise-aware", "far", ["--far"],
+              ["--step", "0.004", "--mu", "0.012", "--long", "--noise-k", "3", "--smooth-depth"])]
     reports, rows, commands = {}, [], []
     for case, data, scene_flags, flags in cases:
         data_dir = work / data
@@ -315,7 +319,9 @@ def part_open3d(args: argparse.Namespace, env: Dict[str, str], work: Path,
             + f"\nOpen3D {first['open3d']['version']} tensor `VoxelBlockGrid` on the CPU, same frames, voxel size "
             "and truncation, best of the runs; ours: `reconstruct`'s surface time / its whole run with every "
             "file written; peak memory of the whole run; vertex errors against the scene's exact surfaces; "
-            "completeness = true surface samples within 1 cm of a vertex.\n\n"
+            "completeness = true surface samples within 1 cm of a vertex. "noise-aware" rows: ours with the "
+            "truncation μ_i = max(μ, 3·σ(z)) and the depth smoothed where σ(z) > 4 mm (`reconstruct --noise-k 3 "
+            "--smooth-depth`), Open3D on the raw depth with its fixed truncation.\n\n"
             "| case | ours: surface / whole run | Open3D integrate + extract | Open3D / our surface | "
             "Open3D / our whole run | peak memory ours / Open3D | median vertex error ours / Open3D | "
             "p90 ours / Open3D | completeness ours / Open3D |\n|---|---|---|---|---|---|---|---|---|\n"

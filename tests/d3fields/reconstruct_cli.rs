@@ -80,6 +80,31 @@ fn a_folder_is_meshed_in_its_own_bounds() {
     let (code, _, stderr) = run(&[data.to_str().unwrap(), "--depth-scale", "0", "--out", out.to_str().unwrap()]);
     assert_eq!(code, 1);
     assert_sentence(&stderr, "depth_scale");
+    // The noise-aware flags run (σ ≤ 4 mm at 1 m: the smoothing changes
+    // nothing, so the surface is the plain one), and bad ones are named.
+    let (code, plain, _) = run(&[data.to_str().unwrap(), "--step", "0.01", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    let (code, noisy, stderr) = run(&[
+        data.to_str().unwrap(),
+        "--step",
+        "0.01",
+        "--noise-k",
+        "3",
+        "--smooth-depth",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{noisy}\n{stderr}");
+    assert!(noisy.lines().any(|l| l.starts_with("smooth")), "{noisy}");
+    let vertices =
+        |s: &str| s.lines().find(|l| l.starts_with("surface")).map(|l| l.split(": ").last().map(str::to_owned));
+    assert_eq!(vertices(&plain), vertices(&noisy), "3σ ≤ μ at these depths: the same mesh");
+    let (code, _, stderr) = run(&[data.to_str().unwrap(), "--noise-k", "-1", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert_sentence(&stderr, "noise_truncation.k");
+    let (code, _, stderr) = run(&[data.to_str().unwrap(), "--depth-sigma", "0.001", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert_sentence(&stderr, "--depth-sigma");
     // A depth PNG of the wrong size names the file.
     std::fs::copy(data.join("camera_0/color/0.png"), data.join("camera_1/depth/0.png")).unwrap();
     let (code, _, stderr) = run(&[data.to_str().unwrap(), "--out", out.to_str().unwrap()]);

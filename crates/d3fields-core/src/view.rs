@@ -316,6 +316,22 @@ impl View {
         })
     }
 
+    /// This view with another `H × W` depth image (metres; e.g. a smoothed
+    /// one, [`crate::depth_smoothing`]), sharing the camera, descriptors,
+    /// masks and colour.
+    pub fn with_depth_m(&self, depth_m: Vec<f32>) -> Result<Self> {
+        let (h, w) = (self.camera.intrinsics().height, self.camera.intrinsics().width);
+        if depth_m.len() != h * w {
+            return Err(Error::Shape {
+                location: String::new(),
+                argument: "depth",
+                expected: format!("[{h}, {w}]"),
+                actual: format!("{} elements", depth_m.len()),
+            });
+        }
+        Ok(Self { depth_m: Arc::new(depth_m), ..self.clone() })
+    }
+
     /// Attaches an `H × W × 3` colour image, f32 RGB (any finite range; \[0, 1\]
     /// by convention).
     pub fn with_color(mut self, rgb: Vec<f32>) -> Result<Self> {

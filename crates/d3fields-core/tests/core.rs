@@ -8,6 +8,7 @@ mod core {
     pub mod backward;
     #[cfg(all(feature = "png", feature = "npy"))]
     pub mod dataset;
+    pub mod depth_smoothing;
     pub mod errors;
     pub mod fast_vs_reference;
     pub mod goal_region;
