@@ -28,7 +28,6 @@
 //! that descriptors from a real model, on its own grid (a DINOv2 patch grid),
 //! can be scored on the same renders ([`measure_pck_with`]).
 
-
 use d3fields_core::{Camera, DescriptorMap};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
