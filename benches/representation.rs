@@ -20,7 +20,8 @@
 //! The host's speed drifts, so each stage is compared with the roofline
 //! measured in the same run (`benches/common/roofline.rs`): [`REPS`] rounds,
 //! each measuring the FMA peak and the triad bandwidth and then timing every
-//! stage once (after one untimed call); the table has the medians. A stage's bound is
+//! stage once (after one untimed call; the field and the total from views
+//! cloned just before, as criterion's rows); the table has the medians. A stage's bound is
 //! `max(FLOPs / peak, bytes / bandwidth)` and its fraction `bound / time`.
 //!
 //! The counts come from the workload's sizes at run time (K views of `P`
@@ -198,16 +199,20 @@ impl Sizes {
     }
 }
 
-/// Seconds of one call of `f` after an untimed one (caches and the
-/// allocator warm, as in criterion's loops); the result is dropped outside
-/// the timed part.
-fn time<T>(mut f: impl FnMut() -> T) -> f64 {
-    drop(std::hint::black_box(f()));
+/// Seconds of one call of `f`; the result is dropped outside the timed part.
+fn time_once<T>(f: impl FnOnce() -> T) -> f64 {
     let start = Instant::now();
     let out = std::hint::black_box(f());
     let s = start.elapsed().as_secs_f64();
     drop(out);
     s
+}
+
+/// Seconds of one call of `f` after an untimed one (caches and the
+/// allocator warm, as in criterion's `iter` loops).
+fn time<T>(mut f: impl FnMut() -> T) -> f64 {
+    drop(std::hint::black_box(f()));
+    time_once(f)
 }
 
 /// The roofline table of W1's stages (see the module documentation), to stderr.
@@ -265,9 +270,11 @@ fn roofline_table(field: &Field, views: &[View], sparse: &SurfaceParams, s: &Sur
         let r = Roofline::measure(level, &mut stream, 1);
         peaks.push(r.flops_per_s);
         bandwidths.push(r.bytes_per_s);
-        // The views are cloned outside the timed part (a caller hands them over).
-        let mut v = [views.to_vec(), views.to_vec()].into_iter();
-        t[0].push(time(|| Field::new(v.next().expect("views"), FieldParams::default()).expect("field")));
+        // A fresh field from views cloned just before, outside the timed part
+        // (a caller hands them over), as criterion's `iter_batched` does: a
+        // warm-up call would let the field reuse the pages of the one before.
+        let v = views.to_vec();
+        t[0].push(time_once(|| Field::new(v, FieldParams::default()).expect("field")));
         t[1].push(time(|| BlockGrid::around_readings(field, &bounds, &block_params).expect("blocks")));
         t[2].push(time(|| field.geometry_on_blocks(&blocks).expect("geometry")));
         t[3].push(time(|| BlockMarchingCubes::new().extract(&blocks, &g.d, &g.valid, &mesh_params).expect("mesh")));
@@ -275,8 +282,8 @@ fn roofline_table(field: &Field, views: &[View], sparse: &SurfaceParams, s: &Sur
         t[5].push(time(|| VertexPca::evaluate(field, &s.mesh, &outputs(), &pca_params).expect("pca")));
         t[6].push(time(|| field.project(&projection).expect("projection")));
         t[7].push(time(|| VertexAttributes::evaluate(&projected, &s.mesh, &attribute_outputs).expect("attributes")));
-        let mut v = [views.to_vec(), views.to_vec()].into_iter();
-        t[8].push(time(|| representation(v.next().expect("views"), sparse)));
+        let v = views.to_vec();
+        t[8].push(time_once(|| representation(v, sparse)));
     }
     let roof = Roofline { flops_per_s: median(&peaks), bytes_per_s: median(&bandwidths) };
     let range = |x: &[f64]| {
