@@ -234,13 +234,29 @@ def _subsample(v: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     return v[np.random.default_rng(seed).choice(len(v), n, replace=False)]
 
 
-def _surface_metrics(d_true: np.ndarray, vertices: np.ndarray, samples: np.ndarray) -> dict:
+#: Bands of camera 0's z-depth (metres) for the per-depth figures.
+DEPTH_BANDS = ((0.0, 2.0), (2.0, 4.0), (4.0, 6.0), (6.0, 8.0), (8.0, 10.0), (10.0, 12.0))
+
+
+def _surface_metrics(d_true: np.ndarray, vertices: np.ndarray, samples: np.ndarray,
+                     world_to_cam0: np.ndarray) -> dict:
     comp = _nn_distances(vertices, samples)
+    z_v = vertices @ world_to_cam0[:3, :3].T[:, 2] + world_to_cam0[2, 3]
+    z_s = samples @ world_to_cam0[:3, :3].T[:, 2] + world_to_cam0[2, 3]
+    bands = []
+    for lo, hi in DEPTH_BANDS:
+        v, s = (z_v >= lo) & (z_v < hi), (z_s >= lo) & (z_s < hi)
+        if s.sum() == 0:
+            continue
+        bands.append({"depth_m": [lo, hi], "vertex_fraction": float(v.mean()),
+                      "vertex_distance_p90_m": float(np.percentile(d_true[v], 90)) if v.any() else None,
+                      "sample_fraction": float(s.mean()), "completeness_1cm": float(np.mean(comp[s] <= 0.01))})
     return {
         "vertex_distance_median_m": float(np.median(d_true)),
         "vertex_distance_p90_m": float(np.percentile(d_true, 90)),
         "vertex_distance_max_m": float(d_true.max()),
         "completeness_1cm": float(np.mean(comp <= 0.01)),
+        "by_camera0_depth": bands,
     }
 
 
@@ -336,8 +352,9 @@ def parent(args: argparse.Namespace) -> None:
         t = time.perf_counter()
         d_ours = _true_distances(args.room_scene, ours_v, args.long, tmp)
         d_o3d = _true_distances(args.room_scene, o3d_v, args.long, tmp)
-        ours_surface = _surface_metrics(d_ours, ours_v, samples)
-        o3d_surface = _surface_metrics(d_o3d, o3d_v, samples)
+        cam0 = np.load(Path(args.data_dir) / "camera_0" / "camera_extrinsics.npy").astype(np.float64).reshape(4, 4)
+        ours_surface = _surface_metrics(d_ours, ours_v, samples, cam0)
+        o3d_surface = _surface_metrics(d_o3d, o3d_v, samples, cam0)
         a, b = _subsample(ours_v, args.chamfer_max), _subsample(o3d_v, args.chamfer_max)
         a_to_b, b_to_a = _nn_distances(b, a), _nn_distances(a, b)
         t_metrics = time.perf_counter() - t
@@ -436,6 +453,13 @@ def parent(args: argparse.Namespace) -> None:
           f"Open3D->ours {c['open3d_to_ours_mean_m'] * 1e3:.3f}; "
           + (f"subsampled to {c['points_used']} points, seed 0)" if c["subsampled"] else "all vertices)"))
     print("  (completeness by nearest vertex: a lower bound, tight at these vertex spacings)")
+    print("  by camera 0's depth: band, p90 vertex error ours / Open3D, completeness ours / Open3D")
+    fmt = lambda b: "-" if b is None else f"{b * 1e3:.1f}"  # noqa: E731
+    for bq, bo in zip(q["surface"]["by_camera0_depth"], o["surface"]["by_camera0_depth"]):
+        lo, hi = bq["depth_m"]
+        print(f"    {lo:4.0f}-{hi:<4.0f} m  p90 {fmt(bq['vertex_distance_p90_m']):>6} / "
+              f"{fmt(bo['vertex_distance_p90_m']):>6} mm  completeness {bq['completeness_1cm'] * 100:5.1f} / "
+              f"{bo['completeness_1cm'] * 100:5.1f} %  ({bq['sample_fraction'] * 100:.0f} % of the surface)")
     print(f"  load: start [{report['uptime_start']}] end [{report['uptime_end']}]")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

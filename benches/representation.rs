@@ -34,12 +34,14 @@
 //! outputs once (repeated passes over an array may hit the cache and are not
 //! counted). Views are counted as visible everywhere (the culling and
 //! visibility tests skip work), so the FLOPs are upper bounds; so is the
-//! geometry term's 37 on AVX-512, whose kernel shares `R₃·x` (32).
+//! geometry term's 42 on AVX-512, whose kernel shares `R₃·x` (37).
 //!
 //! * Geometry term, one view at one point: `R x + t` (9 FMA), `R₃·x` (2
 //!   FMA, 1 mul), `1/z`, `u, v` (2 mul, 2 FMA), the ½ of the rounding (2),
-//!   `d = r' − R₃·x`, the clamp (2), the two sums (2): 37
-//!   ([`GEOMETRY_TERM_FLOPS`]); per point `d = Σ / (δ + Σv)`: 2.
+//!   `d = r' − R₃·x`, the truncation `μ_i = max(μ, mu_0 + mu_2·z²)` and `−μ_i`
+//!   (mul, FMA, max, sub: 5, computed whether or not a noise truncation is
+//!   set), the clamp (2), the two sums (2): 42 ([`GEOMETRY_TERM_FLOPS`]);
+//!   per point `d = Σ / (δ + Σv)`: 2.
 //! * Descriptor term (`describe`): the same projection, `d`, and the weight
 //!   `exp(min(μ − |d|, 0)/μ)`: 37; per point `1/(δ + Σv)`: 2; per view the
 //!   bilinear corners and weights of a map (29) and `4 C` FMAs; per view the
@@ -93,7 +95,7 @@ use roofline::{Roofline, STREAM_BYTES, Stream, Work, median};
 /// Rounds of the roofline table (roofline + every stage once each).
 const REPS: usize = 11;
 /// FLOPs of one view's geometry term at one point (see the module documentation).
-const GEOMETRY_TERM_FLOPS: f64 = 37.0;
+const GEOMETRY_TERM_FLOPS: f64 = 42.0;
 /// FLOPs of one view's descriptor term at one point.
 const DESCRIBE_TERM_FLOPS: f64 = 37.0;
 /// FLOPs per view of a descriptor map's bilinear corners and weights.
