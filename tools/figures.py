@@ -319,7 +319,7 @@ def part_open3d(args: argparse.Namespace, env: Dict[str, str], work: Path,
             + f"\nOpen3D {first['open3d']['version']} tensor `VoxelBlockGrid` on the CPU, same frames, voxel size "
             "and truncation, best of the runs; ours: `reconstruct`'s surface time / its whole run with every "
             "file written; peak memory of the whole run; vertex errors against the scene's exact surfaces; "
-            "completeness = true surface samples within 1 cm of a vertex. "noise-aware" rows: ours with the "
+            "completeness = true surface samples within 1 cm of a vertex. The noise-aware rows: ours with the "
             "truncation μ_i = max(μ, 3·σ(z)) and the depth smoothed where σ(z) > 4 mm (`reconstruct --noise-k 3 "
             "--smooth-depth`), Open3D on the raw depth with its fixed truncation.\n\n"
             "| case | ours: surface / whole run | Open3D integrate + extract | Open3D / our surface | "

@@ -138,6 +138,14 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         "noise_truncation" => f.noise_truncation.is_some(),
     });
 
+    let s = d3fields_core::depth_smoothing::DepthSmoothing::default();
+    entry!(out, "smooth_depth", {
+        "sigma_0_m" => s.sigma_0_m,
+        "sigma_per_m2" => s.sigma_per_m2,
+        "target_sigma_m" => s.target_sigma_m,
+        "max_radius_px" => s.max_radius_px,
+        "gate_k" => s.gate_k,
+    });
     entry!(out, "Field.bounds", { "margin_m" => BoundsParams::default().margin_m });
     let q = QueryOutputs::default();
     entry!(out, "Field.query", { "features" => q.features, "masks" => q.masks, "color" => q.color });

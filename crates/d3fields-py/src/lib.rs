@@ -13,6 +13,7 @@ mod correspondence;
 mod correspondence_pck;
 mod dataset;
 mod defaults;
+mod depth_smoothing;
 mod descriptor_provider;
 mod dynamics;
 mod error;
@@ -83,6 +84,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPushPlanner>()?;
     m.add_function(wrap_pyfunction!(build_info::simd_level, m)?)?;
     m.add_function(wrap_pyfunction!(defaults::defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(depth_smoothing::smooth_depth, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::sample_keypoints, m)?)?;
     m.add_function(wrap_pyfunction!(keypoints::farthest_point_sampling, m)?)?;
     m.add_function(wrap_pyfunction!(correspondence::goal_correspondence, m)?)?;

@@ -315,6 +315,10 @@ def cases(scene: Tabletop, cams: list, field: d3fields.Field, sim: d3fields.Sim,
         "push_data_shards": lambda **kw: d3fields.push_data_shards(40, **kw),
         "PushPlanner": plan,
         "Ros2Bag": ros2_bag,
+        # Depth from 4 to 12 m with noise, so every default matters.
+        "smooth_depth": lambda **kw: d3fields.smooth_depth(
+            (np.linspace(4.0, 12.0, 48 * 64).reshape(48, 64)
+             + 0.03 * np.random.default_rng(0).standard_normal((48, 64))).astype(np.float32), **kw),
     }
 
 

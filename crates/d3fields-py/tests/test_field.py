@@ -173,6 +173,33 @@ def test_noise_truncation_errors_name_it(plane, value, error, words) -> None:
         d3fields.Field([plane], noise_truncation=value)
 
 
+def test_smooth_depth_fits_a_far_wall_and_keeps_near_readings() -> None:
+    rng = np.random.default_rng(0)
+    h, w = 24, 32
+    far = 10.0 + 0.05 * rng.standard_normal((h, w))
+    smoothed = d3fields.smooth_depth(far.astype(np.float32))
+    assert smoothed.dtype == np.float32 and smoothed.shape == (h, w)
+    inner = (slice(6, -6), slice(6, -6))
+    # 13 x 13 windows: the noise falls by about 13.
+    assert np.abs(smoothed[inner] - 10.0).std() < np.abs(far[inner] - 10.0).std() / 5
+    near = np.full((h, w), 1.0, np.float32)
+    near[3, 4] = 0.0
+    np.testing.assert_array_equal(d3fields.smooth_depth(near), near)
+    # A target above the noise changes nothing either.
+    np.testing.assert_array_equal(d3fields.smooth_depth(far.astype(np.float32), target_sigma_m=1.0), far.astype(np.float32))
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, words",
+    [({"depth": np.zeros((2, 3, 4), np.float32)}, ValueError, "depth"),
+     ({"depth": np.ones((4, 4), np.float32), "target_sigma_m": 0.0}, ValueError, "target_sigma_m"),
+     ({"depth": np.ones((4, 4), np.float32), "max_radius_px": 1000}, ValueError, "max_radius_px")],
+)
+def test_smooth_depth_errors_name_the_argument(kwargs, error, words) -> None:
+    with pytest.raises(error, match=words):
+        d3fields.smooth_depth(**kwargs)
+
+
 # --- consistency between calls -----------------------------------------------
 
 

@@ -26,7 +26,8 @@ numpy in, numpy out. The heavy work runs in Rust with the GIL released.
 * :class:`ReferenceLayout`, :func:`load_reference_frame`,
   :func:`write_reference_frame` — the reference implementation's data
   layout (colour/depth PNGs, extrinsics/intrinsics ``.npy``);
-  :func:`color_features`, the loaders' colour stand-in descriptor.
+  :func:`color_features`, the loaders' colour stand-in descriptor;
+  :func:`smooth_depth`, noise-aware smoothing of far, noisy depth.
 * :class:`Ros2Bag` — ROS 2 recordings (rosbag2 MCAP: CDR images,
   CameraInfo, tf) as synchronised frames of views.
 * :class:`PushDynamics`, :class:`PushPlanner` — the learned push dynamics
@@ -85,6 +86,7 @@ from ._core import (
     benchmark_report,
     benchmark_units,
     color_features,
+    smooth_depth,
     correspondence_pck,
     defaults,
     farthest_point_sampling,
@@ -133,6 +135,7 @@ __all__ = [
     "load_reference_frame",
     "write_reference_frame",
     "color_features",
+    "smooth_depth",
     "correspondence_pck",
     "PushDynamics",
     "PushPlanner",

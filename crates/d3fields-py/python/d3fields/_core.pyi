@@ -50,6 +50,7 @@ __all__ = [
     "load_reference_frame",
     "write_reference_frame",
     "color_features",
+    "smooth_depth",
     "correspondence_pck",
     "PushDynamics",
     "PushPlanner",
@@ -898,6 +899,17 @@ def correspondence_pck(
 
 def color_features(rgb: ArrayLike) -> NDArray[np.float32]:
     """The loaders' colour stand-in descriptor of an (H, W, 3) uint8 image: (⌈H/10⌉, ⌈W/10⌉, 3) cell mean colours − 0.5."""
+
+def smooth_depth(
+    depth: ArrayLike,
+    sigma_0_m: Optional[float] = ...,
+    sigma_per_m2: Optional[float] = ...,
+    target_sigma_m: Optional[float] = ...,
+    max_radius_px: Optional[int] = ...,
+    gate_k: Optional[float] = ...,
+) -> NDArray[np.float32]:
+    """(H, W) depth in metres with each reading whose noise sigma_0_m + sigma_per_m2*z**2 exceeds target_sigma_m
+    replaced by a plane fitted to its neighbours on the same surface; others unchanged."""
 
 @final
 class PushDynamics:
