@@ -15,7 +15,12 @@
 //!
 //! `cargo run --release --example rearrange [-- --task push_single|push_multi|debris|compositional|shoe_row|mug_pads
 //! --seed N --dynamics gnn|sim --ids sim|segmenter --budget N --samples N --iterations N --track-every-m M --out DIR
-//! --record PATH --no-record]`
+//! --record PATH --no-record --descriptors exact|dinov2-like|harsh|LEVEL]`
+//!
+//! `--descriptors` renders the views and goal image under the descriptor
+//! error model (`rearrange_bench`'s levels, default exact). `metrics.json`
+//! also says how far the goal the loop matched is from the true one at the
+//! first frame (`goal_belief_*`, ground truth for profiling).
 //!
 //! `--ids segmenter` gives the loop instance ids as a per-view segmenter
 //! would (renumbered per view and frame, small masks dropped); it then
@@ -26,7 +31,9 @@ use std::error::Error;
 use std::path::PathBuf;
 
 use d3fields::core::record::Recorder;
-use d3fields::rearrange::{DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec, run_episode};
+use d3fields::rearrange::{
+    BenchDescriptors, DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec, run_episode,
+};
 use d3fields::sim::{Rendering, SegmenterIds};
 
 struct Args {
@@ -40,6 +47,7 @@ struct Args {
     out: PathBuf,
     record: Option<PathBuf>,
     segmenter: bool,
+    descriptors: BenchDescriptors,
 }
 
 fn parse() -> Result<Args, Box<dyn Error>> {
@@ -54,6 +62,7 @@ fn parse() -> Result<Args, Box<dyn Error>> {
         out: PathBuf::from("out"),
         record: None,
         segmenter: false,
+        descriptors: BenchDescriptors::default(),
     };
     let mut record = Some(None);
     let mut it = std::env::args().skip(1);
@@ -71,6 +80,7 @@ fn parse() -> Result<Args, Box<dyn Error>> {
             "--samples" => a.samples = Some(value.parse()?),
             "--iterations" => a.iterations = Some(value.parse()?),
             "--track-every-m" => a.track_every_m = Some(value.parse()?),
+            "--descriptors" => a.descriptors = BenchDescriptors::named(&value)?,
             "--out" => a.out = PathBuf::from(value),
             "--ids" => {
                 a.segmenter = match value.as_str() {
@@ -128,6 +138,8 @@ fn metrics(report: &EpisodeReport) -> serde_json::Value {
         "initial_cost_px2": report.initial_cost,
         "final_cost_px2": report.final_cost,
         "final_cost_floor_px2": report.final_cost_floor,
+        "goal_belief_keypoint_weighted_mean_m": report.goal_belief.map(|g| g.keypoint_weighted_mean_m),
+        "goal_belief_fit_mean_m": report.goal_belief.map(|g| g.fit_mean_m),
         "pushes_executed": report.pushes_executed(),
         "idle_pushes": report.idle_pushes(),
         "rejected_plans": report.rejected_plans,
@@ -184,6 +196,7 @@ fn run() -> Result<(), Box<dyn Error>> {
     if let Some(t) = args.track_every_m {
         params.track_every_m = t;
     }
+    params.render.descriptor_realism = *args.descriptors.realism();
     for o in &task.objects {
         println!(
             "{} {}: start ({:+.3}, {:+.3}, {:+.0}°) → goal ({:+.3}, {:+.3}, {:+.0}°)",

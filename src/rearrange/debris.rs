@@ -141,6 +141,7 @@ pub(super) fn run_debris_episode(
         reference_before,
         reference_after: scene.render(&reference, &params.render)?,
         goal_renderings,
+        goal_belief: None,
     })
 }
 

@@ -70,6 +70,9 @@ pub(super) fn run_object_episode(
     log_controller_frame(&mut recorder, &robot, &controller)?;
     let initial_cost = controller.cost();
     let initial_error_m = truth.error_m(robot.scene())?;
+    let goal_belief = controller.goal().and_then(|goal| {
+        truth.goal_belief(goal, controller.keypoints_in_world(), &keypoints_in_object, &keypoint_sim_of)
+    });
 
     let mut pushes = Vec::new();
     let stop = loop {
@@ -151,6 +154,7 @@ pub(super) fn run_object_episode(
         reference_before,
         reference_after: scene.render(&reference, &params.render)?,
         goal_renderings,
+        goal_belief,
     })
 }
 

@@ -73,7 +73,7 @@ pub(super) fn cost_floor(goal: &Goal, keypoints_in_world: &[f32], object_of: &[u
 }
 
 /// Per keypoint, its summed weight in the goal's terms.
-fn keypoint_weights(cost: &GoalCost, n: usize) -> Vec<f32> {
+pub(super) fn keypoint_weights(cost: &GoalCost, n: usize) -> Vec<f32> {
     let mut weights = vec![0.0f32; n];
     for term in cost.terms() {
         for (&j, &w) in term.keypoint_indices.iter().zip(&term.weights) {

@@ -68,7 +68,7 @@ pub use params::{DebrisParams, DynamicsChoice, FinePushes, PickPlaceTaskParams, 
 pub use planner::{
     Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost, debris_proposals, evaluate, plan_push, proposals,
 };
-pub use report::{EpisodeReport, IDLE_PUSH_M, PushRecord, StopReason};
+pub use report::{EpisodeReport, GoalBelief, IDLE_PUSH_M, PushRecord, StopReason};
 pub use run::run_episode;
 pub use sim_robot::SimRobot;
 pub use task::{

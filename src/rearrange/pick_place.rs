@@ -255,6 +255,7 @@ pub(super) fn run_pick_place_episode(
         reference_before,
         reference_after: scene.render(&reference, &params.render)?,
         goal_renderings,
+        goal_belief: None,
     })
 }
 

@@ -150,6 +150,25 @@ pub struct EpisodeReport {
     pub reference_after: Rendering,
     /// … of each goal image (empty when goal views were given).
     pub goal_renderings: Vec<Rendering>,
+    /// How far the goal the loop matched (Eq. 7) is from the true one, at
+    /// the first frame (ground truth, for profiling; the push tasks only).
+    pub goal_belief: Option<GoalBelief>,
+}
+
+/// The error of the goal the loop believes in, against the simulator's goal
+/// poses: per keypoint, its matched goal point `(x, y)` against where the
+/// true goal pose puts that keypoint; and per object, the planar rigid fit
+/// of its keypoints onto their matched goal points (the motion the planner
+/// aims for) against the true goal positions. Keypoints are weighted as in
+/// the goal cost. The goal image shows another instance of the category, so
+/// even exact descriptors leave the instances' shape difference in both.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalBelief {
+    /// The weighted mean over matched keypoints of `|matched − true|`, metres.
+    pub keypoint_weighted_mean_m: f64,
+    /// The mean over the keypoints of `|fit(keypoint) − true|` with the
+    /// weighted fit, averaged over the objects, metres.
+    pub fit_mean_m: f64,
 }
 
 impl EpisodeReport {

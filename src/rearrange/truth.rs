@@ -126,6 +126,60 @@ impl Truth {
             .collect()
     }
 
+    /// The error of the goal `goal` the loop matched for the keypoints
+    /// `keypoints_in_world` (flat `x y z`), which are the points
+    /// `keypoints_in_object` of objects `instance_of` (see
+    /// [`super::report::GoalBelief`]). Keypoints count with their weights in
+    /// the goal cost (a match spread over the image counts little, as in the
+    /// planner). Each object is judged against the goal, among those it may
+    /// take, that its matched points are nearest to. `None` if no keypoint
+    /// has a goal point of positive weight.
+    pub(super) fn goal_belief(
+        &self,
+        goal: &super::goal::Goal,
+        keypoints_in_world: &[f32],
+        keypoints_in_object: &[Point3<f64>],
+        instance_of: &[usize],
+    ) -> Option<super::report::GoalBelief> {
+        use super::planar_fit::PlanarFit;
+        let weights = super::goal_floor::keypoint_weights(&goal.cost, instance_of.len());
+        let (mut sum_w, mut sum_we) = (0.0f64, 0.0f64);
+        let mut per_object = Vec::new();
+        for (i, goals) in self.may_take.iter().enumerate() {
+            let members: Vec<(usize, [f32; 2], f64)> = (0..instance_of.len())
+                .filter_map(|k| match (instance_of[k] == i, goal.targets_xy.get(k).copied().flatten()) {
+                    (true, Some(t)) if weights[k] > 0.0 => Some((k, t, f64::from(weights[k]))),
+                    _ => None,
+                })
+                .collect();
+            let true_xy = |g: usize, k: usize| {
+                let p = self.goal_pose(i, g) * keypoints_in_object[k];
+                [p.x, p.y]
+            };
+            let error = |g: usize, k: usize, t: [f32; 2]| {
+                let q = true_xy(g, k);
+                (f64::from(t[0]) - q[0]).hypot(f64::from(t[1]) - q[1])
+            };
+            let weighted = |g: usize| members.iter().map(|&(k, t, w)| w * error(g, k, t)).sum::<f64>();
+            let Some(&g) = goals.iter().min_by(|&&a, &&b| weighted(a).total_cmp(&weighted(b))) else { continue };
+            if members.is_empty() {
+                continue;
+            }
+            sum_we += weighted(g);
+            sum_w += members.iter().map(|m| m.2).sum::<f64>();
+            let xy = |k: usize| [keypoints_in_world[3 * k], keypoints_in_world[3 * k + 1]];
+            let fit = PlanarFit::weighted(members.iter().map(|&(k, t, w)| (xy(k), t, w as f32)));
+            if let Some(fit) = fit {
+                let errors: Vec<f64> = members.iter().map(|&(k, _, _)| error(g, k, fit.apply(xy(k)))).collect();
+                per_object.push(mean(&errors));
+            }
+        }
+        (sum_w > 0.0).then(|| super::report::GoalBelief {
+            keypoint_weighted_mean_m: sum_we / sum_w,
+            fit_mean_m: mean(&per_object),
+        })
+    }
+
     /// The mean of [`Self::errors_m`] over the objects.
     pub(super) fn error_m(&self, scene: &Scene) -> Result<f64> {
         Ok(mean(&self.errors_m(scene)?))

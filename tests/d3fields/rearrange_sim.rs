@@ -164,6 +164,20 @@ fn a_short_push_single_halves_the_ground_truth_error() {
     );
     // The tracked keypoints agree with the cost the loop reports.
     assert!(report.final_cost < report.initial_cost);
+    // Exact descriptors: the matched goal (Eq. 7) is where the true goal pose
+    // puts the keypoints up to the two instances' shape difference (the goal
+    // image shows another instance): 15 mm per keypoint, 6 mm for the rigid
+    // fit here, against a start 23 cm away (a wrong goal pose or keypoint
+    // pairing gives errors of that size).
+    let belief = report.goal_belief.expect("push_single has a goal belief");
+    eprintln!(
+        "goal belief: keypoints {:.1} mm weighted mean, rigid fit {:.1} mm; initial error {:.1} mm",
+        belief.keypoint_weighted_mean_m * 1e3,
+        belief.fit_mean_m * 1e3,
+        report.initial_error_m * 1e3
+    );
+    assert!(belief.fit_mean_m < 0.01 && belief.keypoint_weighted_mean_m < 0.025, "{belief:?}");
+    assert!(report.initial_error_m > 0.05, "{}", report.initial_error_m);
 }
 
 #[test]
