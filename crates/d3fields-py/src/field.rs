@@ -5,6 +5,7 @@ use d3fields_core::mesh::{Evaluation, SurfaceParams, VertexOutputs};
 use d3fields_core::{
     Bounds, BoundsParams, Cotangents, Field, FieldParams, NoiseTruncation, QueryOutputs, SimdLevel, View,
 };
+use numpy::PyUntypedArrayMethods;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -273,10 +274,15 @@ impl PyField {
         color: Option<bool>,
         indices: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let input = convert::points(points, "points")?;
-        let pts = convert::rows3(input.as_slice()?);
         let indices = indices.filter(|i| !i.is_none()).map(|i| convert::indices(i, "indices")).transpose()?;
         let outputs = query_outputs(features, masks, color);
+        // The outputs' size is known from the shape: check it before the
+        // points are converted (a broadcast (N, 3) array would be copied first).
+        let rows = convert::as_ndarray(points, "points")?.shape().first().copied().unwrap_or(0);
+        let n_out = indices.as_ref().map_or(rows, Vec::len);
+        self.inner.check_query_size(n_out, outputs).to_py_named(&[("points_in_world", "points")])?;
+        let input = convert::points(points, "points")?;
+        let pts = convert::rows3(input.as_slice()?);
         let s = compute(py, || self.inner.query(pts, indices.as_deref(), outputs))?
             .to_py_named(&[("points_in_world", "points")])?;
         let n = s.d.len();

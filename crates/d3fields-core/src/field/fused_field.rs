@@ -294,6 +294,36 @@ impl Field {
         Ok(())
     }
 
+    /// Errors, as [`Field::query`] would, if querying `n` points for
+    /// `outputs` needs an output buffer beyond
+    /// [`limits::MAX_BUFFER_BYTES`](crate::limits::MAX_BUFFER_BYTES); a
+    /// caller holding the points in another form (a binding) can check this
+    /// before converting them.
+    ///
+    /// ```
+    /// use d3fields_core::{Field, FieldParams, QueryOutputs};
+    /// use d3fields_core::synthetic::w1_views;
+    /// let field = Field::new(w1_views(8, 0).unwrap(), FieldParams::default()).unwrap();
+    /// assert!(field.check_query_size(1000, QueryOutputs::default()).is_ok());
+    /// assert!(field.check_query_size(1 << 40, QueryOutputs::default()).is_err());
+    /// ```
+    pub fn check_query_size(&self, n: usize, outputs: QueryOutputs) -> Result<()> {
+        self.output_lens(n, outputs).map(|_| ())
+    }
+
+    /// The lengths of the features, masks and colour outputs of `n` points
+    /// (0 for those not asked for), checked against the buffer cap.
+    fn output_lens(&self, n: usize, outputs: QueryOutputs) -> Result<[usize; 3]> {
+        let len = |asked: bool, what: &str, width: usize| -> Result<usize> {
+            if asked { limits::buffer_len("points_in_world", what, &[n, width], 4) } else { Ok(0) }
+        };
+        Ok([
+            len(outputs.features, "the features output (points × channels)", self.channels)?,
+            len(outputs.masks, "the masks output (points × instances)", self.instances)?,
+            len(outputs.color, "the colour output", 3)?,
+        ])
+    }
+
     /// The field at the points (all of them, or `indices` into them, in that
     /// order): `d`, `valid` and the outputs asked for.
     pub fn query(
@@ -324,17 +354,11 @@ impl Field {
         if outputs.color && !self.has_color {
             return Err(Error::Missing("colour"));
         }
-        let n = points.len();
-        let output = |asked: bool, what: &str, width: usize| -> Result<Vec<f32>> {
-            if !asked {
-                return Ok(Vec::new());
-            }
-            let len = limits::buffer_len("points_in_world", what, &[n, width], 4)?;
-            limits::try_filled("points_in_world", len, 0.0)
-        };
-        let mut features = output(outputs.features, "the features output (points × channels)", self.channels)?;
-        let mut masks = output(outputs.masks, "the masks output (points × instances)", self.instances)?;
-        let mut color = output(outputs.color, "the colour output", 3)?;
+        let [features_len, masks_len, color_len] = self.output_lens(points.len(), outputs)?;
+        let output = |len: usize| limits::try_filled("points_in_world", len, 0.0f32);
+        let mut features = output(features_len)?;
+        let mut masks = output(masks_len)?;
+        let mut color = output(color_len)?;
         let geometry = self.geometry(points)?;
         if outputs.features || outputs.masks || outputs.color {
             self.describe_into(points, &mut features, &mut masks, &mut color)?;
