@@ -15,12 +15,14 @@
 //!
 //! `cargo run --release --example rearrange [-- --task push_single|push_multi|debris|compositional|shoe_row|mug_pads
 //! --seed N --dynamics gnn|sim --ids sim|segmenter --budget N --samples N --iterations N --track-every-m M --out DIR
-//! --record PATH --no-record --descriptors exact|dinov2-like|harsh|LEVEL]`
+//! --record PATH --no-record --descriptors exact|dinov2-like|harsh|LEVEL --robust-goal]`
 //!
 //! `--descriptors` renders the views and goal image under the descriptor
 //! error model (`rearrange_bench`'s levels, default exact). `metrics.json`
 //! also says how far the goal the loop matched is from the true one at the
-//! first frame (`goal_belief_*`, ground truth for profiling).
+//! first frame (`goal_belief_*`, ground truth for profiling). `--robust-goal`
+//! weights each object's goal matches by their agreement with its rigid
+//! motion (`RearrangeParams::robust_goal`).
 //!
 //! `--ids segmenter` gives the loop instance ids as a per-view segmenter
 //! would (renumbered per view and frame, small masks dropped); it then
@@ -32,7 +34,7 @@ use std::path::PathBuf;
 
 use d3fields::core::record::Recorder;
 use d3fields::rearrange::{
-    BenchDescriptors, DynamicsChoice, EpisodeReport, RearrangeParams, Task, TaskSpec, run_episode,
+    BenchDescriptors, DynamicsChoice, EpisodeReport, RearrangeParams, RobustGoal, Task, TaskSpec, run_episode,
 };
 use d3fields::sim::{Rendering, SegmenterIds};
 
@@ -48,6 +50,7 @@ struct Args {
     record: Option<PathBuf>,
     segmenter: bool,
     descriptors: BenchDescriptors,
+    robust_goal: bool,
 }
 
 fn parse() -> Result<Args, Box<dyn Error>> {
@@ -63,10 +66,15 @@ fn parse() -> Result<Args, Box<dyn Error>> {
         record: None,
         segmenter: false,
         descriptors: BenchDescriptors::default(),
+        robust_goal: false,
     };
     let mut record = Some(None);
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
+        if flag == "--robust-goal" {
+            a.robust_goal = true;
+            continue;
+        }
         if flag == "--no-record" {
             record = None;
             continue;
@@ -197,6 +205,9 @@ fn run() -> Result<(), Box<dyn Error>> {
         params.track_every_m = t;
     }
     params.render.descriptor_realism = *args.descriptors.realism();
+    if args.robust_goal {
+        params.robust_goal = Some(RobustGoal::default());
+    }
     for o in &task.objects {
         println!(
             "{} {}: start ({:+.3}, {:+.3}, {:+.0}°) → goal ({:+.3}, {:+.3}, {:+.0}°)",

@@ -20,6 +20,7 @@ use d3fields_core::{Camera, DescriptorMap};
 use nalgebra::Point3;
 use sim_rapier::{CameraRig, RenderParams, Rendering, Scene, centred_intrinsics};
 
+use super::planar_fit::RobustGoal;
 use super::task::{Task, TaskSpec};
 use crate::error::{Error, Result};
 
@@ -158,11 +159,19 @@ pub struct Goal {
 
 /// Builds the goal from `views` for the objects' keypoints (`keypoints[i]`
 /// belongs to task object `i`; the cost indexes their concatenation).
-pub fn goal_cost(views: &[GoalView], keypoints: &[Keypoints], params: &CorrespondenceParams) -> Result<Goal> {
+///
+/// With `robust`, each object's matches are weighted by how well they agree
+/// with its rigid motion ([`super::planar_fit::robust_weights`]).
+pub fn goal_cost(
+    views: &[GoalView],
+    keypoints: &[Keypoints],
+    params: &CorrespondenceParams,
+    robust: Option<&RobustGoal>,
+) -> Result<Goal> {
     let mut matches = Vec::new();
     for view in views {
         for &(label, object) in &view.objects {
-            matches.push(ObjectMatch::new(view, label, object, keypoints, params)?);
+            matches.push(ObjectMatch::new(view, label, object, keypoints, params, robust)?);
         }
     }
     let total: usize = keypoints.iter().map(|k| k.points_in_world.len()).sum();
@@ -191,6 +200,7 @@ impl ObjectMatch {
         object: usize,
         keypoints: &[Keypoints],
         params: &CorrespondenceParams,
+        robust: Option<&RobustGoal>,
     ) -> Result<Self> {
         let kp = keypoints.get(object).ok_or_else(|| Error::InvalidArgument {
             argument: "views",
@@ -205,13 +215,32 @@ impl ObjectMatch {
         // Inverse-variance weights: a keypoint whose match is spread over
         // the image (a face the goal image does not show) counts little.
         let floor_px = 0.5 * view.image.cell_width_px();
-        let inverse_variance = corr.spread_px.iter().map(|s| 1.0 / (s * s + floor_px * floor_px)).collect();
-        let targets_xy = corr
+        let mut inverse_variance: Vec<f32> =
+            corr.spread_px.iter().map(|s| 1.0 / (s * s + floor_px * floor_px)).collect();
+        let targets_xy: Vec<Option<[f32; 2]>> = corr
             .points_px
             .iter()
             .zip(&kp.points_in_world)
             .map(|(px, p)| ray_at_height(&view.camera, *px, p[2] as f64).map(|q| [q[0] as f32, q[1] as f32]))
             .collect();
+        if let Some(robust) = robust {
+            // Down-weight the matches the object's rigid motion disagrees with.
+            let pairs: Vec<([f32; 2], [f32; 2], f32)> = kp
+                .points_in_world
+                .iter()
+                .zip(&targets_xy)
+                .zip(&inverse_variance)
+                .map(|((p, t), &w)| match t {
+                    Some(t) => ([p[0], p[1]], *t, w),
+                    None => ([p[0], p[1]], [p[0], p[1]], 0.0),
+                })
+                .collect();
+            if let Some(rho) = super::planar_fit::robust_weights(&pairs, robust) {
+                for (w, r) in inverse_variance.iter_mut().zip(rho) {
+                    *w *= r;
+                }
+            }
+        }
         Ok(Self {
             camera: view.camera.clone(),
             indices: offset..offset + kp.points_in_world.len(),

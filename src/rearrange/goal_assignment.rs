@@ -66,7 +66,14 @@ impl GoalPlan {
         for j in 0..n {
             for (c, g) in instances.iter().enumerate() {
                 if g.class == perception.classes[j] {
-                    let matched = ObjectMatch::new(&views[g.view], g.label, j, keypoints, &params.correspondence)?;
+                    let matched = ObjectMatch::new(
+                        &views[g.view],
+                        g.label,
+                        j,
+                        keypoints,
+                        &params.correspondence,
+                        params.robust_goal.as_ref(),
+                    )?;
                     let goal = assemble_goal(&[&matched], total)?;
                     costs[j * m + c] = goal.cost.cost(state.as_chunks::<3>().0)? as f64;
                     pairs[j * m + c] = Some((matched, goal));
@@ -155,7 +162,7 @@ mod tests {
                                         ..view.clone()
                                     })
                                     .collect();
-                                let c = goal_cost(&single, keypoints, &params.correspondence).unwrap();
+                                let c = goal_cost(&single, keypoints, &params.correspondence, None).unwrap();
                                 c.cost.cost(state.as_chunks::<3>().0).unwrap() == own
                             })
                             .map(|inst| inst.label)
@@ -174,7 +181,7 @@ mod tests {
             let inst = instances.iter().find(|i| Some(i.label) == *label).unwrap();
             assigned[inst.view].objects.push((inst.label, j));
         }
-        let afresh = goal_cost(&assigned, &keypoints, &params.correspondence).unwrap();
+        let afresh = goal_cost(&assigned, &keypoints, &params.correspondence, None).unwrap();
         assert_eq!(plan.all.cost, afresh.cost);
         assert_eq!(plan.all.targets_xy, afresh.targets_xy);
         let mut labels: Vec<u16> = forward.iter().flatten().copied().collect();

@@ -65,6 +65,7 @@ pub use hull::{convex_hull, signed_distance};
 pub use model::{SHIPPED_DEBRIS_MODEL, SHIPPED_MODEL, shipped_debris_model, shipped_model};
 pub use oracle::SimDynamics;
 pub use params::{DebrisParams, DynamicsChoice, FinePushes, PickPlaceTaskParams, RearrangeParams};
+pub use planar_fit::RobustGoal;
 pub use planner::{
     Borrowed, KeypointCost, PlannedPush, PlannerParams, PushCost, debris_proposals, evaluate, plan_push, proposals,
 };

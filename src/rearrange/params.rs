@@ -10,6 +10,7 @@ use d3fields_core::tracking::TrackerParams;
 use d3fields_mppi::{PropNet, RigidProjection};
 use sim_rapier::{PickPlaceParams, PushParams, RenderParams, SegmenterIds};
 
+use super::planar_fit::RobustGoal;
 use super::planner::PlannerParams;
 use super::task::PICK_PLACE_WORKSPACE_M;
 use crate::error::{Error, Result};
@@ -148,6 +149,10 @@ pub struct RearrangeParams {
     pub tracker: TrackerParams,
     /// Goal correspondence (the instance is set per object).
     pub correspondence: CorrespondenceParams,
+    /// Weight each object's goal matches by their agreement with its rigid
+    /// motion (an M-estimator, [`RobustGoal`]); `None` (the default): Eq. 7's
+    /// weights alone.
+    pub robust_goal: Option<RobustGoal>,
     /// The arm's push skill.
     pub push: PushParams,
     /// The region keypoints are sampled in, `(min, max)` corners, world, metres.
@@ -231,6 +236,7 @@ impl Default for RearrangeParams {
             keypoints: KeypointParams::default(),
             tracker: TrackerParams::default(),
             correspondence: CorrespondenceParams { scale: 20.0, ..CorrespondenceParams::default() },
+            robust_goal: None,
             push: PushParams::default(),
             keypoint_bounds_m: ([-0.45, -0.38, 0.0], [0.42, 0.38, 0.2]),
             debris: DebrisParams::default(),

@@ -74,9 +74,102 @@ impl PlanarFit {
     }
 }
 
+/// Settings of [`robust_weights`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustGoal {
+    /// The Cauchy constant `c` (2.385: 95 % efficiency on Gaussian residuals).
+    pub cauchy_c: f32,
+    /// The residual scale's floor, metres: residuals below about this are
+    /// never down-weighted (the instances' shape difference, a few mm).
+    pub scale_floor_m: f32,
+    /// Reweighting passes.
+    pub iterations: usize,
+}
+
+impl Default for RobustGoal {
+    /// `c = 2.385`, a 5 mm floor, 8 passes.
+    fn default() -> Self {
+        Self { cauchy_c: 2.385, scale_floor_m: 0.005, iterations: 8 }
+    }
+}
+
+/// Per pair, the factor an M-estimator of the planar rigid motion gives its
+/// weight: iteratively reweighted least squares with Cauchy weights
+///
+/// ```text
+/// r_j = |fit(p_j) − q_j|,   s = max(1.4826 · median_j r_j, scale_floor_m),
+/// ρ_j = 1 / (1 + (r_j / (c·s))²)
+/// ```
+///
+/// starting from the weighted fit of `pairs` (weights `w_j`) and refitting
+/// with `w_j · ρ_j`. Pairs far from the motion most pairs agree on (a
+/// keypoint matched to the mirror side of a symmetric object, say) end near
+/// 0. `None` if the fit needs more pairs ([`PlanarFit::weighted`]).
+pub(super) fn robust_weights(pairs: &[([f32; 2], [f32; 2], f32)], params: &RobustGoal) -> Option<Vec<f32>> {
+    let mut rho = vec![1.0f32; pairs.len()];
+    for _ in 0..params.iterations {
+        let fit = PlanarFit::weighted(pairs.iter().zip(&rho).map(|(&(p, q, w), &r)| (p, q, w * r)))?;
+        let residuals: Vec<f32> = pairs
+            .iter()
+            .map(|&(p, q, _)| {
+                let m = fit.apply(p);
+                (m[0] - q[0]).hypot(m[1] - q[1])
+            })
+            .collect();
+        let mut sorted: Vec<f32> = residuals.iter().copied().filter(|r| r.is_finite()).collect();
+        sorted.sort_by(f32::total_cmp);
+        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        let scale = params.cauchy_c * (1.4826 * median).max(params.scale_floor_m);
+        for (r, res) in rho.iter_mut().zip(&residuals) {
+            *r = 1.0 / (1.0 + (res / scale).powi(2));
+        }
+    }
+    Some(rho)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn robust_weights_recover_a_motion_that_a_third_of_mirrored_pairs_bias() {
+        // A 12 × 6 cm object turned 0.3 rad and moved; a third of its
+        // keypoints matched to the mirror point across its long axis.
+        let (theta, t) = (0.3f32, [0.08f32, -0.04f32]);
+        let (s, c) = theta.sin_cos();
+        let motion = |p: [f32; 2]| [c * p[0] - s * p[1] + t[0], s * p[0] + c * p[1] + t[1]];
+        let points: Vec<[f32; 2]> =
+            (0..30).map(|k| [-0.06 + 0.004 * k as f32, if k % 2 == 0 { 0.02 } else { -0.025 }]).collect();
+        let pairs: Vec<([f32; 2], [f32; 2], f32)> = points
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| (p, motion(if k % 3 == 0 { [p[0], -p[1] - 0.01] } else { p }), 1.0))
+            .collect();
+        let error = |fit: &PlanarFit| {
+            points
+                .iter()
+                .map(|&p| {
+                    let (a, b) = (fit.apply(p), motion(p));
+                    (a[0] - b[0]).hypot(a[1] - b[1])
+                })
+                .fold(0.0f32, f32::max)
+        };
+        let plain = PlanarFit::weighted(pairs.iter().copied()).unwrap();
+        let rho = robust_weights(&pairs, &RobustGoal::default()).unwrap();
+        let robust = PlanarFit::weighted(pairs.iter().zip(&rho).map(|(&(p, q, w), &r)| (p, q, w * r))).unwrap();
+        assert!(error(&plain) > 0.004, "plain {}", error(&plain));
+        assert!(error(&robust) < 0.001, "robust {} (plain {})", error(&robust), error(&plain));
+        for (k, r) in rho.iter().enumerate() {
+            let mirrored = k % 3 == 0 && (points[k][1] + points[k][1] + 0.01).abs() > 0.02;
+            if mirrored {
+                assert!(*r < 0.1, "pair {k}: {r}");
+            } else if k % 3 != 0 {
+                assert!(*r > 0.9, "pair {k}: {r}");
+            }
+        }
+        // Too few pairs: no fit, no weights.
+        assert!(robust_weights(&pairs[..2], &RobustGoal::default()).is_none());
+    }
 
     #[test]
     fn the_fit_recovers_a_known_motion_and_needs_three_pairs() {

@@ -93,7 +93,8 @@ fn the_goal_image_cost_is_lowest_at_the_true_goal_pose() {
         let goals = render_goals(&task, &reference_camera().unwrap(), &RenderParams::default()).unwrap();
         let field = field_of(&scene, &rig(), &RenderParams::default());
         let kp = sample_keypoints(&field, 1, params.keypoint_bounds_m, &KeypointParams::default()).unwrap();
-        let goal = goal_cost(&[goals[0].view.clone()], std::slice::from_ref(&kp), &params.correspondence).unwrap();
+        let goal =
+            goal_cost(&[goals[0].view.clone()], std::slice::from_ref(&kp), &params.correspondence, None).unwrap();
         let pose = scene.pose_in_world(1).unwrap();
         // The keypoints as they would be with the object at `goal`.
         let moved_to = |goal: d3fields::rearrange::PlanarPose| -> Vec<[f32; 3]> {

@@ -667,7 +667,7 @@ fn object_goal(
 ) -> Result<Goal> {
     match ids {
         Ids::PerView => Ok(GoalPlan::solve(views, instances, keypoints, perception, params)?.all),
-        Ids::Consistent => goal_cost(views, keypoints, &params.correspondence),
+        Ids::Consistent => goal_cost(views, keypoints, &params.correspondence, params.robust_goal.as_ref()),
     }
 }
 
