@@ -259,14 +259,7 @@ impl View {
     /// ```
     pub fn new(camera: Camera, depth_m: Vec<f32>, descriptors: DescriptorMap, masks: InstanceMasks) -> Result<Self> {
         let (h, w) = (camera.intrinsics().height, camera.intrinsics().width);
-        if depth_m.len() != h * w {
-            return Err(Error::Shape {
-                location: String::new(),
-                argument: "depth",
-                expected: format!("[{h}, {w}]"),
-                actual: format!("{} elements", depth_m.len()),
-            });
-        }
+        check_depth_len(&camera, depth_m.len())?;
         check_descriptor_grid(&descriptors, h, w)?;
         match &masks {
             InstanceMasks::Labels { labels, .. } if labels.len() != h * w => {
@@ -320,15 +313,7 @@ impl View {
     /// one, [`crate::depth_smoothing`]), sharing the camera, descriptors,
     /// masks and colour.
     pub fn with_depth_m(&self, depth_m: Vec<f32>) -> Result<Self> {
-        let (h, w) = (self.camera.intrinsics().height, self.camera.intrinsics().width);
-        if depth_m.len() != h * w {
-            return Err(Error::Shape {
-                location: String::new(),
-                argument: "depth",
-                expected: format!("[{h}, {w}]"),
-                actual: format!("{} elements", depth_m.len()),
-            });
-        }
+        check_depth_len(&self.camera, depth_m.len())?;
         Ok(Self { depth_m: Arc::new(depth_m), ..self.clone() })
     }
 
@@ -381,6 +366,20 @@ impl View {
     pub fn color(&self) -> Option<&[f32]> {
         self.color.as_deref().map(Vec::as_slice)
     }
+}
+
+/// An error naming `depth` unless `len` is the camera's `H × W`.
+fn check_depth_len(camera: &Camera, len: usize) -> Result<()> {
+    let (h, w) = (camera.intrinsics().height, camera.intrinsics().width);
+    if len == h * w {
+        return Ok(());
+    }
+    Err(Error::Shape {
+        location: String::new(),
+        argument: "depth",
+        expected: format!("[{h}, {w}]"),
+        actual: format!("{len} elements"),
+    })
 }
 
 /// A descriptor grid must have channels and tile (at most) the `h × w` image.
