@@ -161,7 +161,7 @@ pub struct Goal {
 /// belongs to task object `i`; the cost indexes their concatenation).
 ///
 /// With `robust`, each object's matches are weighted by how well they agree
-/// with its rigid motion ([`super::planar_fit::robust_weights`]).
+/// with its rigid motion ([`RobustGoal`]).
 pub fn goal_cost(
     views: &[GoalView],
     keypoints: &[Keypoints],

@@ -74,7 +74,9 @@ impl PlanarFit {
     }
 }
 
-/// Settings of [`robust_weights`].
+/// An M-estimator's weighting of an object's goal matches by how well they
+/// agree with its planar rigid motion: iteratively reweighted least squares
+/// with Cauchy weights (`robust_weights` in this module has the formula).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobustGoal {
     /// The Cauchy constant `c` (2.385: 95 % efficiency on Gaussian residuals).
