@@ -10,6 +10,13 @@
 # 3. A scratch crate outside the workspace depends on the unpacked packages
 #    by path (core through [patch.crates-io], as a registry would resolve
 #    it) and runs one doctest example of each (tools/package_check/main.rs).
+#
+# In a warm target dir (not CI's clean clone) the verification builds can
+# link a stale d3fields-core: cargo builds the packaged core as a registry
+# crate of the same name and version, and never rebuilds a registry crate
+# it has built before. A change to core's API that mppi or sim-rapier uses
+# then fails here with "no method named ...". `cargo clean -p d3fields-core
+# -p d3fields-mppi -p sim-rapier` first clears it.
 set -euo pipefail
 
 CARGO=${CARGO:-cargo}
