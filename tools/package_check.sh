@@ -11,12 +11,14 @@
 #    by path (core through [patch.crates-io], as a registry would resolve
 #    it) and runs one doctest example of each (tools/package_check/main.rs).
 #
-# In a warm target dir (not CI's clean clone) the verification builds can
-# link a stale d3fields-core: cargo builds the packaged core as a registry
-# crate of the same name and version, and never rebuilds a registry crate
-# it has built before. A change to core's API that mppi or sim-rapier uses
-# then fails here with "no method named ...". `cargo clean -p d3fields-core
-# -p d3fields-mppi -p sim-rapier` first clears it.
+# Stale packages: the verification builds take the packaged crates from a
+# temporary registry, which cargo unpacks under $CARGO_HOME/registry/src/
+# only if a copy of that name and version is not there already, and whose
+# builds it never redoes. After an earlier run on this machine (same clone
+# path), a change to core's API that mppi or sim-rapier uses would then fail
+# here ("no method named ..."), against the earlier run's core. So the
+# unpacked copies of our packages are removed first (crates.io's own are not
+# touched) and, if there were any, our crates' builds are cleaned.
 set -euo pipefail
 
 CARGO=${CARGO:-cargo}
@@ -27,6 +29,20 @@ VERSION=0.1.0
 CRATES=(d3fields-core d3fields-mppi sim-rapier)
 
 cd "$ROOT"
+stale=0
+for c in "${CRATES[@]}"; do
+    for d in "${CARGO_HOME:-$HOME/.cargo}"/registry/src/*/"$c-$VERSION"; do
+        case "$d" in */index.crates.io-*) continue ;; esac
+        if [ -d "$d" ]; then
+            rm -rf "$d"
+            stale=1
+        fi
+    done
+done
+if (( stale )); then
+    echo "package-check: removed stale unpacked packages of an earlier run; cleaning their builds"
+    "$CARGO" clean $(printf -- '-p %s ' "${CRATES[@]}")
+fi
 # --allow-dirty: the check is of what the working tree would publish. The
 # verification builds take the workspace's dev profile (Cargo.toml) through
 # --config, so they reuse the test build's dependencies instead of building
