@@ -278,10 +278,12 @@ impl PyField {
         let outputs = query_outputs(features, masks, color);
         // The outputs' size is known from the shape: check it before the
         // points are converted (a broadcast (N, 3) array would be copied first).
-        let rows = convert::as_ndarray(points, "points")?.shape().first().copied().unwrap_or(0);
+        let array = convert::as_ndarray(points, "points")?;
+        let rows = array.shape().first().copied().unwrap_or(0);
         let n_out = indices.as_ref().map_or(rows, Vec::len);
         self.inner.check_query_size(n_out, outputs).to_py_named(&[("points_in_world", "points")])?;
-        let input = convert::points(points, "points")?;
+        // The array just made (a list is converted once, not twice).
+        let input = convert::points(array.as_any(), "points")?;
         let pts = convert::rows3(input.as_slice()?);
         let s = compute(py, || self.inner.query(pts, indices.as_deref(), outputs))?
             .to_py_named(&[("points_in_world", "points")])?;

@@ -83,15 +83,21 @@ impl Surface {
             Some(b) => b,
             None => {
                 let fp = field.params();
-                // The band behind the deepest reading (μ for a fixed truncation).
-                let deepest_m = field
-                    .views()
-                    .iter()
-                    .flat_map(|v| v.depth_m().iter().copied())
-                    .filter(|&z| fp.is_reading(z))
-                    .fold(0.0f32, f32::max);
-                // (capped at the deepest reading: past ~166 m a noise band is unbounded).
-                let behind_m = fp.band_behind_m(f64::from(deepest_m)).min(f64::from(deepest_m).max(fp.mu));
+                // The band behind the deepest reading: μ for a fixed truncation;
+                // with a noise truncation, capped at the deepest reading (past
+                // ~166 m a noise band is unbounded).
+                let behind_m = match fp.noise_truncation {
+                    None => fp.mu,
+                    Some(_) => {
+                        let deepest_m = field
+                            .views()
+                            .iter()
+                            .flat_map(|v| v.depth_m().iter().copied())
+                            .filter(|&z| fp.is_reading(z))
+                            .fold(0.0f32, f32::max);
+                        fp.band_behind_m(f64::from(deepest_m)).min(f64::from(deepest_m).max(fp.mu))
+                    }
+                };
                 let margin_m = behind_m + f64::from(params.step_m.max(0.0));
                 Bounds::from_views(
                     field.views(),

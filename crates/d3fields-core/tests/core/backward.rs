@@ -21,8 +21,7 @@ fn smooth(field: &d3fields_core::Field, x: [f64; 3]) -> bool {
             return true;
         }
         // The kink of μ_i = max(μ, k·σ(z)) where the two meet.
-        let noise_kink =
-            p.noise_truncation.is_some_and(|n| (n.k * (n.sigma_0_m + n.sigma_per_m2 * t.r * t.r) - p.mu).abs() < 2e-4);
+        let noise_kink = p.noise_truncation.is_some_and(|n| (n.mu_at(0.0, t.r) - p.mu).abs() < 2e-4);
         let k = view.camera().intrinsics();
         let d = view.descriptors();
         let j = (t.uv[0] + 0.5) * d.cols() as f64 / k.width as f64 - 0.5;
