@@ -22,7 +22,7 @@
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use d3fields::rearrange::{
     Controller, ControllerGoal, ControllerSettings, Decision, GoalView, Ids, Observation, RearrangeParams, Report,
-    Robot, SimRobot, Task, TaskSpec, WorkspaceBox, reference_camera, render_goals,
+    Robot, SimRobot, Skill, Task, TaskSpec, WorkspaceBox, reference_camera, render_goals,
 };
 use d3fields_core::Field;
 use d3fields_core::keypoints::{KeypointParams, sample_keypoints};
@@ -57,7 +57,8 @@ impl Setup {
 
     fn controller(&self) -> Controller {
         let workspace = must(WorkspaceBox::simulator(&self.params), "workspace");
-        let settings = ControllerSettings { params: self.params.clone(), ids: Ids::Consistent, workspace };
+        let settings =
+            ControllerSettings { params: self.params.clone(), ids: Ids::Consistent, workspace, skill: Skill::Push };
         must(Controller::new(self.goal.clone(), settings), "controller")
     }
 

@@ -3,7 +3,7 @@
 decisions, a perception turns colour into descriptors and instances, and
 ``d3fields.Controller`` decides what to do next.
 
-    python examples/python/robot_loop.py [--task push_single --seed 0]
+    python examples/python/robot_loop.py [--task push_single|shoe_row|... --seed 0]
         [--features sim | --dinov2 DIR --detector DIR --sam DIR --prompt shoe ...]
 
 The simulator (``d3fields.SimRobot``) is the one ``Robot`` shipped; a lab
@@ -12,13 +12,16 @@ README's "Your robot"). Perception comes from callbacks:
 
 * ``--features sim``: the simulator's own descriptors and instance ids,
   passed through the callback path unchanged: this reproduces
-  ``rearrange(task, seed)`` push for push (the same final error);
+  ``rearrange(task, seed)`` push for push, or pick-and-place for
+  pick-and-place (the same final error);
 * ``--dinov2 DIR``: a local transformers ``Dinov2Model`` folder gives the
   descriptors of every view and of the goal images; with ``--detector DIR
   --sam DIR --prompt P ...`` Grounding DINO + SAM give per-view instances
   (the controller associates them across views). Nothing is downloaded.
 
-Prints one line per decision and the final ground-truth error.
+The pick-and-place tasks (shoe_row, mug_pads, desk) run the controller with
+``skill="pick_place"``: its decisions are grasps and places for the
+gripper. Prints one line per decision and the final ground-truth error.
 """
 
 from __future__ import annotations
@@ -37,8 +40,8 @@ View = Dict[str, Any]
 
 class Robot(Protocol):
     """What a lab implements for its arm: cameras calibrated to the base
-    frame (depth registered to colour) and a Cartesian push its own motion
-    planner executes."""
+    frame (depth registered to colour) and the Cartesian push or
+    pick-and-place its own motion planner executes."""
 
     def observe(self) -> List[View]:
         """One view dict per camera: "camera", "depth", "rgb" (and whatever
@@ -46,9 +49,10 @@ class Robot(Protocol):
         ...
 
     def execute(self, decision: Dict[str, Any]) -> Dict[str, Any]:
-        """Runs a push; returns {"decision": id, "outcome": "executed" or
-        "unreachable", "at_m": where it failed, "during": frames seen along
-        the push (may be empty)}."""
+        """Runs a push (or a pick-and-place); returns {"decision": id,
+        "outcome": "executed", "unreachable" (or "missed", "dropped"),
+        "at_m": where it failed, "during": frames seen along the push (may
+        be empty)}."""
         ...
 
 
@@ -126,10 +130,15 @@ def run(robot: Robot, controller: d3fields.Controller, perception: Perception, o
         if decision["kind"] == "done":
             print(f"done: {decision['reason']}", file=out)
             return decision
-        (sx, sy), (ex, ey) = decision["start_m"], decision["end_m"]
+        if decision["kind"] == "pick_place":
+            (sx, sy, _), (ex, ey, _) = decision["grasp_m"], decision["place_m"]
+            what = f"pick_place {decision['id']}: grasp ({sx:.3f}, {sy:.3f}) → place ({ex:.3f}, {ey:.3f}) m"
+        else:
+            (sx, sy), (ex, ey) = decision["start_m"], decision["end_m"]
+            what = f"push {decision['id']}: ({sx:.3f}, {sy:.3f}) → ({ex:.3f}, {ey:.3f}) m"
         print(
-            f"push {decision['id']}: ({sx:.3f}, {sy:.3f}) → ({ex:.3f}, {ey:.3f}) m, cost {decision['cost']:.0f} → "
-            f"{decision['predicted_cost']:.0f} px² predicted, planned in {decision['planning_s']:.2f} s",
+            f"{what}, cost {decision['cost']:.0f} → {decision['predicted_cost']:.0f} px² predicted, "
+            f"planned in {decision['planning_s']:.2f} s",
             file=out,
         )
         report = robot.execute(decision)
@@ -140,7 +149,11 @@ def run(robot: Robot, controller: d3fields.Controller, perception: Perception, o
 
 def main(argv: Optional[List[str]] = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="push_single", choices=["push_single", "push_multi", "compositional"])
+    p.add_argument(
+        "--task",
+        default="push_single",
+        choices=["push_single", "push_multi", "compositional", "shoe_row", "mug_pads", "desk"],
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--ids", default="sim", choices=["sim", "segmenter"], help="the simulator's instance ids")
     p.add_argument("--features", choices=["sim"], help="the simulator's descriptors through the callbacks")
@@ -178,12 +191,14 @@ def main(argv: Optional[List[str]] = None) -> int:
         push_budget=args.push_budget,
         samples=args.samples,
         iterations=args.iterations,
+        skill=task["skill"],
     )
     before = robot.error_m()
     decision = run(robot, controller, perception)
     after = robot.error_m()
-    pushes = len(controller.history)
-    print(f"{args.task} seed {args.seed}: error {before * 1e3:.1f} → {after * 1e3:.1f} mm, {pushes} pushes, stop {decision['reason']}")
+    steps = len(controller.history)
+    what = "pick-and-places" if task["skill"] == "pick_place" else "pushes"
+    print(f"{args.task} seed {args.seed}: error {before * 1e3:.1f} → {after * 1e3:.1f} mm, {steps} {what}, stop {decision['reason']}")
     return 0
 
 

@@ -32,7 +32,7 @@ use super::report::{EpisodeReport, PushRecord};
 use super::sim_robot::SimRobot;
 use super::sim_views::{ids_of, simulator_objects, task_classes, truth_instances};
 use super::start::EpisodeStart;
-use super::task::TaskSpec;
+use super::task::{Skill, TaskSpec};
 use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
 use crate::error::Result;
 
@@ -48,7 +48,8 @@ pub(super) fn run_object_episode(
         EpisodeStart::new(task, &task.scene_spec(), params, goal_views)?;
     let truth = Truth::new(task, &scene)?;
     let ids = ids_of(params);
-    let settings = ControllerSettings { params: params.clone(), ids, workspace: WorkspaceBox::simulator(params)? };
+    let workspace = WorkspaceBox::simulator(params)?;
+    let settings = ControllerSettings { params: params.clone(), ids, workspace, skill: Skill::Push };
     let mut controller = Controller::new(ControllerGoal { views, classes: task_classes(task) }, settings)?;
     let mut robot = SimRobot::new(scene, params.clone());
 
@@ -88,7 +89,7 @@ pub(super) fn run_object_episode(
         };
         let id = match decision {
             Decision::Done { reason } => break reason,
-            Decision::Push { id, .. } => id,
+            Decision::Push { id, .. } | Decision::PickPlace { id, .. } => id,
         };
         if let Some(plan) = controller.last_plan() {
             log_plan(&mut recorder, robot.scene(), plan)?;
@@ -141,7 +142,7 @@ pub(super) fn run_object_episode(
         final_planar_error,
         redetections: controller.redetections(),
         rejected_plans: controller.rejected_plans(),
-        unreachable_attempts: controller.unreachable_xy_m().len(),
+        unreachable_attempts: controller.unreachable_attempts(),
         success: final_error_m <= params.success_m,
         initial_fraction_inside: None,
         final_fraction_inside: None,

@@ -54,8 +54,8 @@ pub use bench::{
 };
 pub use contact::{Footprints, Pusher};
 pub use controller::{
-    CameraView, Controller, ControllerGoal, ControllerSettings, ControllerStep, Decision, Execution, Ids, Observation,
-    Observed, Oracle, Outcome, Report, Robot, WorkspaceBox,
+    CameraView, Controller, ControllerGoal, ControllerSettings, ControllerStep, Decision, Execution, GRASP_SLACK_M,
+    Ids, Observation, Observed, Oracle, Outcome, Report, Robot, WorkspaceBox,
 };
 pub use goal::{
     Goal, GoalView, RenderedGoal, goal_cost, goal_region, ray_at_height, reference_camera, region_on_table,

@@ -314,6 +314,9 @@ pub struct PickPlaceTaskParams {
     pub max_support_step_m: f32,
     /// Success for mugs: upright within this angle, radians.
     pub upright_within_rad: f64,
+    /// The gripper's stroke (its widest opening), metres: a pick-and-place
+    /// decision's opening is at most this.
+    pub stroke_m: f64,
     /// The box `[[x0, x1], [y0, y1]]` the place TCP must stay in (where the
     /// gripper reaches pointing down at carrying height), world, metres; by
     /// default the box the tasks draw object centres in,
@@ -336,6 +339,7 @@ impl Default for PickPlaceTaskParams {
             sigma: [0.03, 0.03, 0.4],
             max_support_step_m: 0.012,
             upright_within_rad: 15f64.to_radians(),
+            stroke_m: sim_rapier::GripperGeometry::default().max_opening_m,
             reach_xy_m: PICK_PLACE_WORKSPACE_M.map(|axis| axis.map(|v| v as f32)),
         }
     }

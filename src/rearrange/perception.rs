@@ -22,7 +22,7 @@
 
 use d3fields_core::assignment::assign;
 use d3fields_core::association::{AssociationParams, ViewSegmentation, associate};
-use d3fields_core::{Field, FieldParams};
+use d3fields_core::{Field, FieldParams, QueryOutputs};
 use nalgebra::Point3;
 
 use super::controller::{CameraView, Ids};
@@ -166,4 +166,20 @@ fn associate_views(views: &[CameraView], params: &AssociationParams) -> Result<(
         .collect();
     let a = associate(&segs, params)?;
     Ok((a.labels, a.classes.into_iter().skip(1).collect()))
+}
+
+/// Fraction of `points` the field sees on `instance`'s surface: valid,
+/// `|d| < 1 cm` and normalised instance probability above ½.
+pub(super) fn on_instance_fraction(field: &Field, points: &[[f32; 3]], instance: usize) -> Result<f32> {
+    let s = field.query(points, None, QueryOutputs { features: false, masks: true, color: false })?;
+    let m = field.instances();
+    let p = s.masks.unwrap_or_default();
+    let on = (0..points.len())
+        .filter(|&k| {
+            let row = &p[k * m..(k + 1) * m];
+            let total: f32 = row.iter().sum();
+            s.valid[k] && s.d[k].abs() < 0.01 && total > 0.0 && row.get(instance).is_some_and(|&q| q / total > 0.5)
+        })
+        .count();
+    Ok(on as f32 / points.len().max(1) as f32)
 }

@@ -1,12 +1,13 @@
 //! The simulator as one robot ([`SimRobot`]): its corner cameras give the
 //! views (with the simulator's ids, or a simulated per-view segmenter's),
-//! its Gen3 executes the controller's pushes and streams views during them.
+//! its Gen3 executes the controller's pushes (and streams views during them)
+//! and pick-and-places.
 //! It implements [`Robot`] here, beside the controller, because sim-rapier
 //! sits below the crate that defines the controller.
 
 use std::ops::ControlFlow;
 
-use sim_rapier::{Push, PushParams, Rendering, Scene, SimError};
+use sim_rapier::{GraspOutcome, PickPlace, Push, PushParams, Rendering, Scene, SimError};
 
 use super::controller::{CameraView, Decision, Execution, Outcome, Robot};
 use super::params::RearrangeParams;
@@ -24,9 +25,9 @@ pub struct SimRobot {
 }
 
 impl SimRobot {
-    /// `scene` seen and pushed with `params`' rendering, segmenter and push
-    /// skill; views are streamed every `params.track_every_m` of pusher
-    /// travel.
+    /// `scene` seen and moved with `params`' rendering, segmenter, push
+    /// skill and pick-and-place skill; views are streamed every
+    /// `params.track_every_m` of pusher travel.
     pub fn new(scene: Scene, params: RearrangeParams) -> Self {
         Self { scene, params, last_renderings: Vec::new(), truth: None }
     }
@@ -71,8 +72,26 @@ impl Robot for SimRobot {
     }
 
     fn execute(&mut self, decision: &Decision) -> Result<Execution> {
-        let Decision::Push { start_m, end_m, height_m, .. } = *decision else {
-            return Err(Error::InvalidArgument { argument: "decision", reason: "done: nothing to execute".into() });
+        let (start_m, end_m, height_m) = match *decision {
+            Decision::Push { start_m, end_m, height_m, .. } => (start_m, end_m, height_m),
+            Decision::PickPlace { grasp_m, grasp_yaw_rad, place_m, place_yaw_rad, .. } => {
+                // The simulated gripper opens fully: the decision's opening
+                // is never narrower than what it approaches.
+                let pick = PickPlace::new(grasp_m, grasp_yaw_rad, place_m, place_yaw_rad);
+                let outcome = match self.scene.execute_pick_place(&pick, &self.params.pick_place.skill) {
+                    Ok(report) => match report.outcome {
+                        GraspOutcome::Placed { .. } => Outcome::Executed,
+                        GraspOutcome::Missed => Outcome::GraspMissed,
+                        GraspOutcome::Dropped { .. } => Outcome::Dropped,
+                    },
+                    Err(SimError::Unreachable { target_m, .. }) => Outcome::Unreachable { at_m: target_m },
+                    Err(e) => return Err(e.into()),
+                };
+                return Ok(Execution { outcome, during: Vec::new() });
+            }
+            Decision::Done { .. } => {
+                return Err(Error::InvalidArgument { argument: "decision", reason: "done: nothing to execute".into() });
+            }
         };
         let push = Push::new(start_m, end_m);
         let skill = PushParams { tip_height_m: height_m, ..self.params.push.clone() };

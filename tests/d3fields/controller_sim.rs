@@ -3,9 +3,9 @@
 //! the simulator through it is `run_episode`'s loop push for push.
 
 use d3fields::rearrange::{
-    CameraView, Controller, ControllerGoal, ControllerSettings, Decision, GoalView, Ids, Observation, Outcome,
-    PlanarPose, RearrangeParams, Report, Robot, SimRobot, StopReason, Task, TaskSpec, WorkspaceBox, reference_camera,
-    render_goals, run_episode,
+    CameraView, Controller, ControllerGoal, ControllerSettings, Decision, Execution, GoalView, Ids, Observation,
+    Outcome, PlanarPose, RearrangeParams, Report, Robot, SimRobot, Skill, StopReason, Task, TaskSpec, WorkspaceBox,
+    reference_camera, render_goals, run_episode,
 };
 use d3fields_core::DescriptorMap;
 use sim_rapier::{Scene, SegmenterIds};
@@ -25,7 +25,8 @@ fn goal_of(task: &TaskSpec, params: &RearrangeParams) -> ControllerGoal {
 }
 
 fn settings(params: &RearrangeParams, ids: Ids) -> ControllerSettings {
-    ControllerSettings { params: params.clone(), ids, workspace: WorkspaceBox::simulator(params).unwrap() }
+    let workspace = WorkspaceBox::simulator(params).unwrap();
+    ControllerSettings { params: params.clone(), ids, workspace, skill: Skill::Push }
 }
 
 fn robot_of(task: &TaskSpec, params: &RearrangeParams) -> SimRobot {
@@ -188,4 +189,145 @@ fn the_cost_floor_is_most_of_the_cost_at_the_true_goal_pose() {
         assert!(floor <= at_truth && floor >= 0.8 * at_truth, "floor {floor}, at the true goal pose {at_truth}");
         assert!(floor < 0.1 * controller.cost());
     }
+}
+
+/// A short pick-and-place episode's settings: 3 pick-and-places.
+fn pick_place_params() -> RearrangeParams {
+    let mut params = RearrangeParams::default();
+    params.pick_place.budget = 3;
+    params
+}
+
+fn pick_place_settings(params: &RearrangeParams) -> ControllerSettings {
+    let workspace = WorkspaceBox::simulator_pick_place(params).unwrap();
+    ControllerSettings { params: params.clone(), ids: Ids::Consistent, workspace, skill: Skill::PickPlace }
+}
+
+/// The simulator robot, with the decisions it was given recorded and, for
+/// the decisions named in `fail`, the outcome given there reported instead
+/// of executing them (nothing moves).
+struct Scripted {
+    robot: SimRobot,
+    decisions: Vec<Decision>,
+    fail: Vec<(usize, Outcome)>,
+    /// What each decision's report said.
+    outcomes: Vec<Outcome>,
+}
+
+impl Robot for Scripted {
+    fn observe(&mut self) -> d3fields::Result<Vec<CameraView>> {
+        self.robot.observe()
+    }
+    fn execute(&mut self, decision: &Decision) -> d3fields::Result<Execution> {
+        self.decisions.push(decision.clone());
+        let execution = match self.fail.iter().find(|(k, _)| *k == self.decisions.len() - 1) {
+            Some(&(_, outcome)) => Execution { outcome, during: Vec::new() },
+            None => self.robot.execute(decision)?,
+        };
+        self.outcomes.push(execution.outcome);
+        Ok(execution)
+    }
+}
+
+/// The pick-and-place fields of a decision: grasp, grasp yaw, place, place
+/// yaw, opening.
+fn pick_of(d: &Decision) -> ([f64; 3], f64, [f64; 3], f64, f64) {
+    match *d {
+        Decision::PickPlace { grasp_m, grasp_yaw_rad, place_m, place_yaw_rad, opening_m, .. } => {
+            (grasp_m, grasp_yaw_rad, place_m, place_yaw_rad, opening_m)
+        }
+        ref other => panic!("expected a pick-and-place, got {other:?}"),
+    }
+}
+
+/// `Controller::run` with the pick-and-place skill over the simulator robot
+/// places exactly what `run_episode` places, every decision inside the
+/// workspace box (its grasp within the slack) with an opening the gripper
+/// has, and the true error falls; the controller never sees the poses.
+#[test]
+fn the_pick_and_place_controller_drives_the_simulator_as_run_episode_does() {
+    let task = TaskSpec::new(Task::ShoeRow, 0).unwrap();
+    let params = pick_place_params();
+    let report = run_episode(&task, &params, None, None).unwrap();
+    let mut controller = Controller::new(goal_of(&task, &params), pick_place_settings(&params)).unwrap();
+    let mut robot =
+        Scripted { robot: robot_of(&task, &params), decisions: Vec::new(), fail: Vec::new(), outcomes: Vec::new() };
+    let stop = controller.run(&mut robot).unwrap();
+    assert_eq!(stop, report.stop);
+    let places: Vec<[f32; 4]> = controller.history().iter().map(|s| s.push).collect();
+    assert_eq!(places, report.pushes.iter().map(|p| p.push).collect::<Vec<_>>());
+    assert_eq!(controller.cost(), report.final_cost);
+    assert_eq!(controller.unreachable_attempts(), report.unreachable_attempts);
+    assert!(report.final_error_m < 0.2 * report.initial_error_m, "{report:?}");
+    let ws = WorkspaceBox::simulator_pick_place(&params).unwrap();
+    let slack = d3fields::rearrange::GRASP_SLACK_M;
+    assert!(!robot.decisions.is_empty());
+    for d in &robot.decisions {
+        let (grasp, _, place, _, opening) = pick_of(d);
+        assert!(ws.contains_xy([place[0], place[1]]), "{d:?}");
+        assert!((ws.min_m[2]..=ws.max_m[2]).contains(&place[2]) && (ws.min_m[2]..=ws.max_m[2]).contains(&grasp[2]));
+        for ((g, lo), hi) in grasp.iter().zip(ws.min_m).zip(ws.max_m).take(2) {
+            assert!(*g >= lo - slack && *g <= hi + slack, "{d:?}");
+        }
+        // A shoe is 8–11 cm across; the stroke is the 2F-140's.
+        assert!(opening > 0.07 && opening <= params.pick_place.stroke_m, "{d:?}");
+    }
+}
+
+/// An unreachable pick-and-place is answered with the same grasp and place,
+/// the gripper turned half a turn; a second one leaves that object (the
+/// next decision is another's); a missed grasp is a step that moved nothing,
+/// and the object is planned again.
+#[test]
+fn an_unreachable_pick_is_turned_once_then_left_and_a_missed_grasp_is_planned_again() {
+    let task = TaskSpec::new(Task::ShoeRow, 0).unwrap();
+    let params = pick_place_params();
+    let pi = std::f64::consts::PI;
+
+    let fail = vec![(0, Outcome::Unreachable { at_m: [0.0, 0.0, 0.1] }), (1, Outcome::Unreachable { at_m: [0.0; 3] })];
+    let mut controller = Controller::new(goal_of(&task, &params), pick_place_settings(&params)).unwrap();
+    let mut robot = Scripted { robot: robot_of(&task, &params), decisions: Vec::new(), fail, outcomes: Vec::new() };
+    controller.run(&mut robot).unwrap();
+    let d = &robot.decisions;
+    assert!(d.len() >= 3, "{d:?}");
+    let (g0, yaw0, p0, place_yaw0, _) = pick_of(&d[0]);
+    let (g1, yaw1, p1, place_yaw1, _) = pick_of(&d[1]);
+    assert_eq!((g0, p0), (g1, p1));
+    assert!((yaw1 - yaw0 - pi).abs() < 1e-12 && (place_yaw1 - place_yaw0 - pi).abs() < 1e-12);
+    let (g2, ..) = pick_of(&d[2]);
+    assert!((g2[0] - g0[0]).hypot(g2[1] - g0[1]) > 0.05, "the left object was planned again: {g0:?}, {g2:?}");
+    assert!(controller.unreachable_attempts() >= 2);
+    let reached = robot.outcomes.iter().filter(|o| !matches!(o, Outcome::Unreachable { .. })).count();
+    assert_eq!(controller.history().len(), reached, "an unreachable try is no step: {:?}", robot.outcomes);
+
+    let fail = vec![(0, Outcome::GraspMissed)];
+    let mut controller = Controller::new(goal_of(&task, &params), pick_place_settings(&params)).unwrap();
+    let mut robot = Scripted { robot: robot_of(&task, &params), decisions: Vec::new(), fail, outcomes: Vec::new() };
+    controller.run(&mut robot).unwrap();
+    let first = &controller.history()[0];
+    assert!(!first.executed && first.moved_m < 0.002, "{first:?}");
+    assert!((first.cost_after - first.cost_before).abs() < 0.05 * first.cost_before, "{first:?}");
+    let (g0, ..) = pick_of(&robot.decisions[0]);
+    let (g1, ..) = pick_of(&robot.decisions[1]);
+    assert!((g1[0] - g0[0]).hypot(g1[1] - g0[1]) < 0.01, "the missed object comes first again: {g0:?}, {g1:?}");
+}
+
+/// A push's report cannot say the grasp missed, and the decision keeps
+/// waiting for its true report.
+#[test]
+fn a_push_reported_as_a_missed_grasp_is_an_error_naming_last() {
+    let task = TaskSpec::new(Task::PushSingle, 0).unwrap();
+    let params = short_params();
+    let mut controller = Controller::new(goal_of(&task, &params), settings(&params, Ids::Consistent)).unwrap();
+    let views = robot_of(&task, &params).observe().unwrap();
+    let first = controller.act(Observation { views: views.clone(), ..Observation::default() }).unwrap();
+    let id = first.id().unwrap();
+    for outcome in [Outcome::GraspMissed, Outcome::Dropped] {
+        let last = Some(Report { decision: id, outcome });
+        let e =
+            message(controller.act(Observation { views: views.clone(), last, ..Observation::default() }).unwrap_err());
+        assert!(e.contains("last") && e.contains("was a push"), "{e}");
+    }
+    let last = Some(Report { decision: id, outcome: Outcome::Executed });
+    assert!(controller.act(Observation { views, last, ..Observation::default() }).is_ok());
 }

@@ -12,7 +12,7 @@ use std::sync::Mutex;
 
 use d3fields::rearrange::{
     CameraView, Controller, ControllerGoal, ControllerSettings, Decision, Ids, Observation, Outcome, Report, Robot,
-    SimRobot, TaskSpec, WorkspaceBox,
+    SimRobot, Skill, TaskSpec, WorkspaceBox,
 };
 use d3fields_core::DescriptorMap;
 use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
@@ -129,6 +129,28 @@ fn decision_dict<'py>(py: Python<'py>, decision: &Decision) -> PyResult<Bound<'p
             d.set_item("predicted_cost", predicted_cost)?;
             d.set_item("planning_s", planning_s)?;
         }
+        Decision::PickPlace {
+            id,
+            grasp_m,
+            grasp_yaw_rad,
+            place_m,
+            place_yaw_rad,
+            opening_m,
+            cost,
+            predicted_cost,
+            planning_s,
+        } => {
+            d.set_item("kind", "pick_place")?;
+            d.set_item("id", id)?;
+            d.set_item("grasp_m", grasp_m.to_vec())?;
+            d.set_item("grasp_yaw_rad", grasp_yaw_rad)?;
+            d.set_item("place_m", place_m.to_vec())?;
+            d.set_item("place_yaw_rad", place_yaw_rad)?;
+            d.set_item("opening_m", opening_m)?;
+            d.set_item("cost", cost)?;
+            d.set_item("predicted_cost", predicted_cost)?;
+            d.set_item("planning_s", planning_s)?;
+        }
         Decision::Done { reason } => {
             d.set_item("kind", "done")?;
             d.set_item("reason", reason.name())?;
@@ -142,9 +164,6 @@ fn decision_of(d: &Bound<'_, PyAny>) -> PyResult<Decision> {
     let d = d.cast::<PyDict>().map_err(|_| type_error("decision", "expected the dict Controller.act returned"))?;
     let get = |key: &str| d.get_item(key)?.ok_or_else(|| value_error("decision", &format!("has no {key:?}")));
     let kind: String = get("kind")?.extract().map_err(|_| type_error("decision", "\"kind\" must be a string"))?;
-    if kind != "push" {
-        return Err(value_error("decision", &format!("only a \"push\" can be executed, got {kind:?}")));
-    }
     let pair = |key: &str| -> PyResult<[f64; 2]> {
         let v: [f64; 2] =
             get(key)?.extract().map_err(|_| type_error("decision", &format!("{key:?} must be (x, y)")))?;
@@ -153,25 +172,54 @@ fn decision_of(d: &Bound<'_, PyAny>) -> PyResult<Decision> {
         }
         Ok(v)
     };
-    let height_m: f64 =
-        get("height_m")?.extract().map_err(|_| type_error("decision", "\"height_m\" must be a float"))?;
-    if !height_m.is_finite() {
-        return Err(value_error("decision", &format!("\"height_m\" {height_m} is not finite")));
+    let point = |key: &str| -> PyResult<[f64; 3]> {
+        let v: [f64; 3] =
+            get(key)?.extract().map_err(|_| type_error("decision", &format!("{key:?} must be (x, y, z)")))?;
+        if !v.iter().all(|c| c.is_finite()) {
+            return Err(value_error("decision", &format!("{key:?} {v:?} is not finite")));
+        }
+        Ok(v)
+    };
+    let float = |key: &str| -> PyResult<f64> {
+        let v: f64 = get(key)?.extract().map_err(|_| type_error("decision", &format!("{key:?} must be a float")))?;
+        if !v.is_finite() {
+            return Err(value_error("decision", &format!("{key:?} {v} is not finite")));
+        }
+        Ok(v)
+    };
+    let id = || -> PyResult<u64> {
+        get("id")?.extract().map_err(|_| type_error("decision", "\"id\" must be a non-negative integer"))
+    };
+    match kind.as_str() {
+        "push" => Ok(Decision::Push {
+            id: id()?,
+            start_m: pair("start_m")?,
+            end_m: pair("end_m")?,
+            height_m: float("height_m")?,
+            cost: 0.0,
+            predicted_cost: 0.0,
+            planning_s: 0.0,
+        }),
+        "pick_place" => Ok(Decision::PickPlace {
+            id: id()?,
+            grasp_m: point("grasp_m")?,
+            grasp_yaw_rad: float("grasp_yaw_rad")?,
+            place_m: point("place_m")?,
+            place_yaw_rad: float("place_yaw_rad")?,
+            opening_m: float("opening_m")?,
+            cost: 0.0,
+            predicted_cost: 0.0,
+            planning_s: 0.0,
+        }),
+        other => {
+            Err(value_error("decision", &format!("only a \"push\" or a \"pick_place\" can be executed, got {other:?}")))
+        }
     }
-    Ok(Decision::Push {
-        id: get("id")?.extract().map_err(|_| type_error("decision", "\"id\" must be a non-negative integer"))?,
-        start_m: pair("start_m")?,
-        end_m: pair("end_m")?,
-        height_m,
-        cost: 0.0,
-        predicted_cost: 0.0,
-        planning_s: 0.0,
-    })
 }
 
-/// A report dict (`{"decision": id, "outcome": "executed" | "unreachable",
-/// "at_m": (x, y, z)}`, e.g. what `SimRobot.execute` returns) and the views
-/// streamed during it (its "during", if any).
+/// A report dict (`{"decision": id, "outcome": "executed" | "unreachable" |
+/// "missed" | "dropped", "at_m": (x, y, z)}`, e.g. what `SimRobot.execute`
+/// returns) and the views streamed during it (its "during", if any).
 fn report_of(last: &Bound<'_, PyAny>) -> PyResult<(Report, Vec<Vec<CameraView>>)> {
     let d =
         last.cast::<PyDict>().map_err(|_| type_error("last", "expected a dict with \"decision\" and \"outcome\""))?;
@@ -181,6 +229,8 @@ fn report_of(last: &Bound<'_, PyAny>) -> PyResult<(Report, Vec<Vec<CameraView>>)
     let outcome: String = get("outcome")?.extract().map_err(|_| type_error("last", "\"outcome\" must be a string"))?;
     let outcome = match outcome.as_str() {
         "executed" => Outcome::Executed,
+        "missed" => Outcome::GraspMissed,
+        "dropped" => Outcome::Dropped,
         "unreachable" => {
             let at_m: [f64; 3] =
                 get("at_m")?.extract().map_err(|_| type_error("last", "\"at_m\" must be (x, y, z) metres"))?;
@@ -189,7 +239,7 @@ fn report_of(last: &Bound<'_, PyAny>) -> PyResult<(Report, Vec<Vec<CameraView>>)
         other => {
             return Err(value_error(
                 "last",
-                &format!("\"outcome\" must be \"executed\" or \"unreachable\", got {other:?}"),
+                &format!("\"outcome\" must be \"executed\", \"unreachable\", \"missed\" or \"dropped\", got {other:?}"),
             ));
         }
     };
@@ -204,7 +254,7 @@ fn report_of(last: &Bound<'_, PyAny>) -> PyResult<(Report, Vec<Vec<CameraView>>)
     Ok((Report { decision, outcome }, during))
 }
 
-/// Controller(goal_images, classes, ids="consistent", workspace=None, dynamics=None, push_budget=None, samples=None, iterations=None)
+/// Controller(goal_images, classes, ids="consistent", workspace=None, dynamics=None, push_budget=None, samples=None, iterations=None, skill="push")
 ///
 /// The rearrangement loop as a controller: give it each frame's views and
 /// it answers what the robot should do now. `goal_images` as
@@ -214,9 +264,12 @@ fn report_of(last: &Bound<'_, PyAny>) -> PyResult<(Report, Vec<Vec<CameraView>>)
 /// is goal object `k − 1` in every view and frame) or "per_view" (a
 /// segmenter's ids, each with its class in the view's "classes").
 /// `workspace`: `((x_min, y_min, z_min), (x_max, y_max, z_max))` in the
-/// robot base frame, metres: the pushes and the keypoints lie in it
-/// (default: the simulator's). `dynamics`:
-/// "gnn" (the shipped model; the default).
+/// robot base frame, metres: the decisions and the keypoints lie in it
+/// (default: the simulator's for the skill). `dynamics`: "gnn" (the
+/// shipped model; the default). `skill`: "push" (the pusher) or
+/// "pick_place" (the gripper: decisions `{"kind": "pick_place", ...}`, the
+/// grasped object's rigid motion as its dynamics). `push_budget`: at most
+/// this many decisions executed.
 #[pyclass(frozen, name = "Controller", module = "d3fields")]
 pub struct PyController {
     inner: Mutex<Controller>,
@@ -227,7 +280,7 @@ impl PyController {
     #[new]
     #[pyo3(signature = (
         goal_images, classes, ids = None, workspace = None, dynamics = None, push_budget = None, samples = None,
-        iterations = None
+        iterations = None, skill = None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -239,7 +292,15 @@ impl PyController {
         push_budget: Option<usize>,
         samples: Option<usize>,
         iterations: Option<usize>,
+        skill: Option<&str>,
     ) -> PyResult<Self> {
+        let skill = match skill {
+            None | Some("push") => Skill::Push,
+            Some("pick_place") => Skill::PickPlace,
+            Some(other) => {
+                return Err(value_error("skill", &format!("expected \"push\" or \"pick_place\", got {other:?}")));
+            }
+        };
         let views = goal_views(goal_images)?;
         let classes = classes
             .try_iter()
@@ -270,11 +331,12 @@ impl PyController {
                 params.keypoint_bounds_m = (lo.map(|v| v as f32), hi.map(|v| v as f32));
                 workspace
             }
+            None if skill == Skill::PickPlace => WorkspaceBox::simulator_pick_place(&params).to_py()?,
             None => WorkspaceBox::simulator(&params).to_py()?,
         };
+        let settings = ControllerSettings { params, ids, workspace, skill };
         let controller =
-            Controller::new(ControllerGoal { views, classes }, ControllerSettings { params, ids, workspace })
-                .to_py_named(&[("goal", "goal_images")])?;
+            Controller::new(ControllerGoal { views, classes }, settings).to_py_named(&[("goal", "goal_images")])?;
         Ok(Self { inner: Mutex::new(controller) })
     }
 
@@ -282,11 +344,14 @@ impl PyController {
     ///
     /// The next decision after `views` (this frame's view dicts) and `last`
     /// (the report of the previous decision: `{"decision": id, "outcome":
-    /// "executed" | "unreachable", "at_m": (x, y, z)}` with the frames
-    /// streamed during it under "during", as `SimRobot.execute` returns it;
-    /// None on the first call). Returns `{"kind": "push", "id", "start_m",
-    /// "end_m", "height_m", "cost", "predicted_cost", "planning_s"}` or
-    /// `{"kind": "done", "reason"}`. Releases the GIL.
+    /// "executed" | "unreachable" | "missed" | "dropped", "at_m": (x, y,
+    /// z)}` with the frames streamed during it under "during", as
+    /// `SimRobot.execute` returns it; None on the first call). Returns
+    /// `{"kind": "push", "id", "start_m", "end_m", "height_m", "cost",
+    /// "predicted_cost", "planning_s"}`, `{"kind": "pick_place", "id",
+    /// "grasp_m", "grasp_yaw_rad", "place_m", "place_yaw_rad", "opening_m",
+    /// "cost", "predicted_cost", "planning_s"}` or `{"kind": "done",
+    /// "reason"}`. Releases the GIL.
     #[pyo3(signature = (views, last = None))]
     fn act<'py>(
         &self,
@@ -351,7 +416,15 @@ impl PyController {
         self.locked(|c| c.rejected_plans())
     }
 
-    /// The recorded steps: dicts with "push" (sx, sy, ex, ey), "cost_before",
+    /// Decisions the arm reported unreachable (and pick-and-places whose
+    /// grasp lay beyond the workspace box).
+    #[getter]
+    fn unreachable_attempts(&self) -> PyResult<usize> {
+        self.locked(|c| c.unreachable_attempts())
+    }
+
+    /// The recorded steps: dicts with "push" (sx, sy, ex, ey; for a
+    /// pick-and-place the grasp's and the place's x, y), "cost_before",
     /// "predicted_cost", "cost_after", "cost_floor", "moved_m" (how far the
     /// push moved the tracked keypoints), "redetected", "executed",
     /// "planning_s".
@@ -386,10 +459,11 @@ impl PyController {
 /// SimRobot(task=None, seed=None, ids=None)
 ///
 /// The simulator as one robot: the task's seeded scene, its four corner
-/// cameras and the Gen3 pusher. `ids`: "sim" (the simulator's, the same in
+/// cameras and the Gen3 with the task's tool (the pusher, or the gripper for
+/// the pick-and-place tasks). `ids`: "sim" (the simulator's, the same in
 /// every view) or "segmenter" (a per-view segmenter's, seeded by the task
 /// seed). `observe()` gives the view dicts `Controller.act` takes;
-/// `execute(decision)` runs a push and gives the report for the next
+/// `execute(decision)` runs a push or a pick-and-place and gives the report for the next
 /// `act`; `error_m()` is the ground truth, for judging only.
 #[pyclass(frozen, name = "SimRobot", module = "d3fields")]
 pub struct PySimRobot {
@@ -416,9 +490,10 @@ impl PySimRobot {
         Ok(out)
     }
 
-    /// execute(decision) -> dict: runs a "push" decision; returns
-    /// `{"decision": id, "outcome": "executed" | "unreachable", "at_m", "during"}`
-    /// ("during": the frames streamed along the push). Releases the GIL.
+    /// execute(decision) -> dict: runs a "push" or "pick_place" decision;
+    /// returns `{"decision": id, "outcome": "executed" | "unreachable" |
+    /// "missed" | "dropped", "at_m", "during"}` ("during": the frames
+    /// streamed along a push). Releases the GIL.
     fn execute<'py>(&self, py: Python<'py>, decision: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let decision = decision_of(decision)?;
         let id = decision.id().unwrap_or_default();
@@ -426,8 +501,13 @@ impl PySimRobot {
         let out = PyDict::new(py);
         out.set_item("decision", id)?;
         match execution.outcome {
-            Outcome::Executed => {
-                out.set_item("outcome", "executed")?;
+            Outcome::Executed | Outcome::GraspMissed | Outcome::Dropped => {
+                let name = match execution.outcome {
+                    Outcome::GraspMissed => "missed",
+                    Outcome::Dropped => "dropped",
+                    _ => "executed",
+                };
+                out.set_item("outcome", name)?;
                 out.set_item("at_m", py.None())?;
             }
             Outcome::Unreachable { at_m } => {

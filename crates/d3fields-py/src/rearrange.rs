@@ -2,7 +2,7 @@
 //! [`d3fields::rearrange`]: the end-to-end loop in the simulator).
 
 use d3fields::rearrange::{
-    DynamicsChoice, GoalView, RearrangeParams, Task, TaskSpec, reference_camera as core_reference_camera,
+    DynamicsChoice, GoalView, RearrangeParams, Skill, Task, TaskSpec, reference_camera as core_reference_camera,
     render_goals as core_render_goals, run_episode,
 };
 use d3fields::sim::SegmenterIds;
@@ -74,7 +74,8 @@ pub fn reference_camera() -> PyResult<PyCamera> {
 /// "goal" as (x_m, y_m, yaw_rad)), "goal_images" (list of lists of the
 /// object indices each goal image shows), and for "debris" the pieces'
 /// "debris_count" and the goal region's "goal_radius_m" around the goal
-/// position (both 0 for the other tasks).
+/// position (both 0 for the other tasks), and the "skill" that moves the
+/// objects ("push" or "pick_place", as `Controller(skill=...)` takes it).
 #[pyfunction]
 #[pyo3(signature = (task = None, seed = None))]
 pub fn rearrange_task<'py>(py: Python<'py>, task: Option<&str>, seed: Option<u64>) -> PyResult<Bound<'py, PyDict>> {
@@ -92,6 +93,11 @@ pub fn rearrange_task<'py>(py: Python<'py>, task: Option<&str>, seed: Option<u64
     out.set_item("goal_images", spec.goal_images.iter().map(|g| g.objects.clone()).collect::<Vec<_>>())?;
     out.set_item("debris_count", spec.debris_count)?;
     out.set_item("goal_radius_m", spec.goal_radius_m)?;
+    let skill = match spec.task.skill() {
+        Skill::Push => "push",
+        Skill::PickPlace => "pick_place",
+    };
+    out.set_item("skill", skill)?;
     Ok(out)
 }
 

@@ -62,6 +62,49 @@ def test_robot_loop_with_the_simulators_features_reproduces_rearrange() -> None:
     assert k.ndim == 2 and k.shape[1] == 3 and np.all(np.abs(k[:, :2]) < 0.5)
 
 
+def test_robot_loop_with_pick_and_place_reproduces_rearrange() -> None:
+    """shoe_row through the Python callbacks and SimRobot's gripper places
+    what rearrange places, with the same final error; every decision is a
+    pick_place inside the workspace box."""
+    short = {"push_budget": 2}
+    reference = d3fields.rearrange(task="shoe_row", seed=1, **short)
+    loop = robot_loop()
+    perception = loop.sim_perception("sim")
+    robot = d3fields.SimRobot("shoe_row", 1)
+    assert d3fields.rearrange_task("shoe_row", 1)["skill"] == "pick_place"
+    controller = controller_for("shoe_row", 1, skill="pick_place", **short)
+    out = io.StringIO()
+    done = loop.run(robot, controller, perception, out=out)
+    assert done["reason"] == reference["stop"]
+    assert [h["push"] for h in controller.history] == [p["push"] for p in reference["pushes"]]
+    assert robot.error_m() == reference["final_error_m"]
+    assert controller.unreachable_attempts == reference["unreachable_attempts"]
+    assert robot.error_m() < 0.5 * reference["initial_error_m"]
+    # One line per decision: every step, and any try the arm could not reach.
+    assert out.getvalue().count("pick_place ") >= len(controller.history) > 0
+
+
+def test_a_pick_place_decision_is_checked_before_the_gripper_moves() -> None:
+    robot = d3fields.SimRobot("shoe_row", 0)
+    views = robot.observe()
+    controller = controller_for("shoe_row", 0, skill="pick_place", push_budget=1)
+    d = controller.act(views)
+    assert d["kind"] == "pick_place" and len(d["grasp_m"]) == 3 and len(d["place_m"]) == 3
+    assert 0.0 < d["opening_m"] <= 0.14
+    for key, bad in [("grasp_m", (float("nan"), 0.0, 0.1)), ("place_yaw_rad", float("inf")), ("place_m", (0.0, 0.1))]:
+        with pytest.raises((ValueError, TypeError), match=f"decision.*{key}|{key}"):
+            robot.execute({**d, key: bad})
+    # A missed grasp is reported as such, and the next decision tries again.
+    report = {"decision": d["id"], "outcome": "missed", "at_m": None}
+    nxt = controller.act(robot.observe(), report)
+    assert controller.history[0]["executed"] is False
+    assert nxt["kind"] == "done" and nxt["reason"] == "budget_spent"
+    with pytest.raises(ValueError, match="skill"):
+        controller_for("shoe_row", 0, skill="throw")
+    with pytest.raises(ValueError, match="outcome"):
+        controller.act(views, {"decision": 5, "outcome": "fell over"})
+
+
 def test_the_sim_robot_gives_views_the_controller_reads_back() -> None:
     robot = d3fields.SimRobot("push_single", 1, ids="segmenter")
     views = robot.observe()

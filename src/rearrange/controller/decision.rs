@@ -1,4 +1,5 @@
-//! What a controller answers: the next push, or that it is done.
+//! What a controller answers: the next push or pick-and-place, or that it
+//! is done.
 
 use super::super::report::StopReason;
 
@@ -24,6 +25,32 @@ pub enum Decision {
         /// Planning wall time, seconds.
         planning_s: f64,
     },
+    /// Pick-and-place: open the gripper to `opening_m`, come down onto
+    /// `grasp_m` with the tool's `x` axis at `grasp_yaw_rad` (the fingers
+    /// close across it), close, carry the object to `place_m` with the tool
+    /// turned to `place_yaw_rad`, open, withdraw.
+    PickPlace {
+        /// This decision's id, for its [`super::Report`].
+        id: u64,
+        /// Where the TCP closes, `[x, y, z]`, metres.
+        grasp_m: [f64; 3],
+        /// The tool `x` axis' yaw at the grasp, radians.
+        grasp_yaw_rad: f64,
+        /// Where the TCP opens, `[x, y, z]`, metres.
+        place_m: [f64; 3],
+        /// The tool `x` axis' yaw at the place, radians.
+        place_yaw_rad: f64,
+        /// The opening to approach with: the object's width across the
+        /// fingers (the extent of its keypoints) and 1 cm on each side, at
+        /// most the gripper's stroke, metres.
+        opening_m: f64,
+        /// The goal cost now (pixels², mean over keypoints).
+        cost: f32,
+        /// The cost the plan predicts after the place.
+        predicted_cost: f32,
+        /// Planning wall time, seconds.
+        planning_s: f64,
+    },
     /// Nothing more to do, and why.
     Done {
         /// Why the controller stopped.
@@ -35,7 +62,7 @@ impl Decision {
     /// The id a report of this decision names (`None` for [`Decision::Done`]).
     pub fn id(&self) -> Option<u64> {
         match self {
-            Decision::Push { id, .. } => Some(*id),
+            Decision::Push { id, .. } | Decision::PickPlace { id, .. } => Some(*id),
             Decision::Done { .. } => None,
         }
     }

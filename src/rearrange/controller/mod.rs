@@ -2,19 +2,24 @@
 //! lab's rig or the simulator, which is one robot among others.
 //!
 //! The rooms: what the controller is given (`observation.rs`), what it
-//! answers (`decision.rs`), the box the arm reaches (`workspace.rs`), the
-//! loop itself (`push_controller.rs`) and the robot a lab implements
+//! answers (`decision.rs`), what it records (`history.rs`), the box the
+//! arm reaches (`workspace.rs`), the push loop itself
+//! (`push_controller.rs`), the pick-and-place loop
+//! (`pick_place_controller.rs`) and the robot a lab implements
 //! (`robot.rs`).
 
 mod decision;
+mod history;
 mod observation;
+mod pick_place_controller;
 mod push_controller;
 mod robot;
 mod workspace;
 
 pub use decision::Decision;
+pub use history::{ControllerStep, Observed};
 pub use observation::{CameraView, Ids, Observation, Outcome, Report};
-pub(super) use push_controller::on_instance_fraction;
-pub use push_controller::{Controller, ControllerGoal, ControllerSettings, ControllerStep, Observed, Oracle};
+pub use pick_place_controller::GRASP_SLACK_M;
+pub use push_controller::{Controller, ControllerGoal, ControllerSettings, Oracle};
 pub use robot::{Execution, Robot};
 pub use workspace::WorkspaceBox;

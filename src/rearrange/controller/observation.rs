@@ -64,8 +64,14 @@ pub enum Ids {
 /// What became of a decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
-    /// The arm executed it.
+    /// The arm executed it (a pick-and-place: the object was placed).
     Executed,
+    /// A pick-and-place whose fingers closed on nothing: the object was not
+    /// lifted (the arm withdrew).
+    GraspMissed,
+    /// A pick-and-place whose object slipped out while it was carried and
+    /// fell (it lies somewhere between the grasp and the place).
+    Dropped,
     /// The arm could not reach it and nothing moved; `at_m` is where it
     /// failed (base frame, metres).
     Unreachable {
@@ -131,4 +137,29 @@ pub(super) fn check_views(argument: &'static str, views: &[CameraView], goal_cha
         }
     }
     Ok(())
+}
+
+/// The report `last` against the decision awaiting one (`pending`, its id):
+/// `None` when neither is there, the report when it names that decision, an
+/// error naming `last` otherwise.
+pub(super) fn match_report(pending: Option<u64>, last: Option<Report>) -> Result<Option<Report>> {
+    match (pending, last) {
+        (None, None) => Ok(None),
+        (None, Some(report)) => Err(Error::InvalidArgument {
+            argument: "last",
+            reason: format!(
+                "a report for decision {}, which was never made (or was reported already)",
+                report.decision
+            ),
+        }),
+        (Some(id), None) => Err(Error::InvalidArgument {
+            argument: "last",
+            reason: format!("decision {id} has no report: say whether it was executed"),
+        }),
+        (Some(id), Some(report)) if report.decision != id => Err(Error::InvalidArgument {
+            argument: "last",
+            reason: format!("a report for decision {}, but the last decision was {id}", report.decision),
+        }),
+        (Some(_), Some(report)) => Ok(Some(report)),
+    }
 }

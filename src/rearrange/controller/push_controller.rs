@@ -20,7 +20,7 @@
 
 use d3fields_core::keypoints::{KeypointParams, Keypoints, sample_keypoints};
 use d3fields_core::tracking::Tracker;
-use d3fields_core::{Field, QueryOutputs, View};
+use d3fields_core::{Field, View};
 use d3fields_mppi::{PropNet, PushDynamics, RolloutParams};
 
 use super::super::contact::{Footprints, Pusher};
@@ -30,12 +30,15 @@ use super::super::goal_floor::cost_floor;
 use super::super::model::object_network;
 use super::super::oracle::SimDynamics;
 use super::super::params::RearrangeParams;
-use super::super::perception::Perception;
+use super::super::perception::{Perception, on_instance_fraction};
 use super::super::planner::{PlannedPush, PlannerParams, plan_push, proposals};
 use super::super::report::StopReason;
 use super::super::step::{LoopState, Next, Pushed, moved_m};
+use super::super::task::Skill;
 use super::decision::Decision;
-use super::observation::{CameraView, Ids, Observation, Outcome, check_views};
+use super::history::{ControllerStep, Observed};
+use super::observation::{CameraView, Ids, Observation, Outcome, check_views, match_report};
+use super::pick_place_controller::{PlaceLoop, placed_in};
 use super::workspace::WorkspaceBox;
 use crate::error::{Error, Result};
 
@@ -63,46 +66,11 @@ pub struct ControllerSettings {
     pub ids: Ids,
     /// The box the arm reaches (robot base frame).
     pub workspace: WorkspaceBox,
-}
-
-/// What one call of [`Controller::observe`] did with its observation.
-#[derive(Debug, Clone)]
-pub struct Observed {
-    /// Per view, the labels the loop read (object `j` is `j + 1`, the arm
-    /// `n + 1`); empty when the views were not used (nothing was executed).
-    pub labels: Vec<Vec<u16>>,
-    /// The tracked keypoints (`N × 3`, base frame, metres) before any
-    /// re-detection.
-    pub tracked_in_world: Vec<f32>,
-    /// The step the report closed, if it closed one (an unreachable push
-    /// that is planned again closes none).
-    pub step: Option<ControllerStep>,
-}
-
-/// One recorded step of the loop.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ControllerStep {
-    /// `[sx, sy, ex, ey]`, base frame, metres.
-    pub push: [f32; 4],
-    /// Goal cost before it (pixels², mean over keypoints).
-    pub cost_before: f32,
-    /// The dynamics' prediction of the cost after it.
-    pub predicted_cost: f32,
-    /// Goal cost after it, from the tracked keypoints.
-    pub cost_after: f32,
-    /// How far it moved the tracked keypoints: the largest mean
-    /// displacement of an object's keypoints, before any re-detection
-    /// (0 when not executed), metres.
-    pub moved_m: f64,
-    /// After it, the floor of the goal cost that perception leaves
-    /// (pixels²; `goal_floor.rs`).
-    pub cost_floor: f32,
-    /// Whether a lost track was re-detected after it.
-    pub redetected: bool,
-    /// Whether the arm executed it.
-    pub executed: bool,
-    /// Planning wall time, seconds.
-    pub planning_s: f64,
+    /// How the arm moves the objects: pushes with the pusher of
+    /// `params.planner` at `params.push.tip_height_m`, or pick-and-place
+    /// with the gripper of `params.pick_place` (its stroke, its place box
+    /// the workspace's).
+    pub skill: Skill,
 }
 
 /// The oracle dynamics for keypoints on loop objects `object_of` (a
@@ -125,6 +93,9 @@ pub struct Controller {
     stopped: Option<StopReason>,
     history: Vec<ControllerStep>,
     redetections: usize,
+    /// The pick-and-place loop, which answers instead when the skill is
+    /// [`Skill::PickPlace`].
+    places: PlaceLoop,
 }
 
 /// What the loop keeps of the objects between calls.
@@ -145,17 +116,17 @@ struct Tracking {
 }
 
 impl Controller {
-    /// A controller for `goal`. The planner's push area becomes the
-    /// workspace's `x`–`y` rectangle; the pusher's height must lie in its
-    /// `z` range, and the goal images must share one descriptor channel
-    /// count.
+    /// A controller for `goal`. The planner's push area (or, for
+    /// pick-and-place, the places' box) becomes the workspace's `x`–`y`
+    /// rectangle; the pusher's height must lie in its `z` range, and the
+    /// goal images must share one descriptor channel count.
     pub fn new(goal: ControllerGoal, mut settings: ControllerSettings) -> Result<Self> {
         let params = &settings.params;
         params.check_counts()?;
         let [.., z0] = settings.workspace.min_m;
         let [.., z1] = settings.workspace.max_m;
         let h = params.push.tip_height_m;
-        if !(z0..=z1).contains(&h) {
+        if settings.skill == Skill::Push && !(z0..=z1).contains(&h) {
             return Err(Error::InvalidArgument {
                 argument: "workspace",
                 reason: format!("the pusher's height {h} m lies outside the box's z range [{z0}, {z1}] m"),
@@ -173,8 +144,16 @@ impl Controller {
                 });
             }
         }
-        settings.params.planner.push_area_m = settings.workspace.push_area_m();
-        let net = object_network(&settings.params.dynamics)?;
+        let net = match settings.skill {
+            Skill::Push => {
+                settings.params.planner.push_area_m = settings.workspace.push_area_m();
+                object_network(&settings.params.dynamics)?
+            }
+            Skill::PickPlace => {
+                placed_in(&mut settings.params.pick_place, &settings.workspace);
+                None
+            }
+        };
         let instances = goal_instances(&goal.views, &goal.classes);
         Ok(Self {
             settings,
@@ -190,6 +169,7 @@ impl Controller {
             stopped: None,
             history: Vec::new(),
             redetections: 0,
+            places: PlaceLoop::new(),
         })
     }
 
@@ -219,6 +199,10 @@ impl Controller {
                 reason: format!("the unreachable point {at_m:?} is not finite"),
             });
         }
+        if self.settings.skill == Skill::PickPlace {
+            let goal = (self.goal_views.as_slice(), self.instances.as_slice(), self.goal_classes.as_slice());
+            return self.places.observe(observation, goal, self.settings.ids, &self.settings.params);
+        }
         let Some(tracking) = self.tracking.as_mut() else {
             if let Some(report) = observation.last {
                 return Err(Error::InvalidArgument {
@@ -228,43 +212,28 @@ impl Controller {
             }
             return self.first(observation.views);
         };
-        let pending = self.pending.take();
-        let (planned, report) = match (pending, observation.last) {
-            (None, None) => {
-                let (labels, tracked, _) = tracking.follow(observation.views, &self.settings.params, None)?;
-                return Ok(Observed { labels, tracked_in_world: tracked, step: None });
-            }
-            (None, Some(report)) => {
-                return Err(Error::InvalidArgument {
-                    argument: "last",
-                    reason: format!(
-                        "a report for decision {}, which was never made (or was reported already)",
-                        report.decision
-                    ),
-                });
-            }
-            (Some(planned), None) => {
-                let id = self.next_id - 1;
-                self.pending = Some(planned);
-                return Err(Error::InvalidArgument {
-                    argument: "last",
-                    reason: format!("decision {id} has no report: say whether it was executed"),
-                });
-            }
-            (Some(planned), Some(report)) if report.decision != self.next_id - 1 => {
-                let id = self.next_id - 1;
-                self.pending = Some(planned);
-                return Err(Error::InvalidArgument {
-                    argument: "last",
-                    reason: format!("a report for decision {}, but the last decision was {id}", report.decision),
-                });
-            }
-            (Some(planned), Some(report)) => (planned, report),
+        let pending_id = self.pending.as_ref().map(|_| self.next_id - 1);
+        let Some(report) = match_report(pending_id, observation.last)? else {
+            let (labels, tracked, _) = tracking.follow(observation.views, &self.settings.params, None)?;
+            return Ok(Observed { labels, tracked_in_world: tracked, step: None });
+        };
+        let Some(planned) = self.pending.take() else {
+            return Err(Error::InvalidArgument { argument: "last", reason: "no decision awaits a report".into() });
         };
         let params = &self.settings.params;
         let u = planned.push;
         let executed = match report.outcome {
             Outcome::Executed => true,
+            Outcome::GraspMissed | Outcome::Dropped => {
+                self.pending = Some(planned);
+                return Err(Error::InvalidArgument {
+                    argument: "last",
+                    reason: format!(
+                        "decision {} was a push: it cannot miss a grasp or drop an object (report \"executed\" or \"unreachable\")",
+                        report.decision
+                    ),
+                });
+            }
             Outcome::Unreachable { at_m } => {
                 if self.loop_state.unreachable(u, [at_m[0] as f32, at_m[1] as f32], params.push_budget) {
                     let tracked_in_world = tracking.state.clone();
@@ -316,6 +285,9 @@ impl Controller {
     /// simulator's dynamics when the settings ask for the oracle
     /// ([`super::super::DynamicsChoice::Simulator`]).
     pub fn decide(&mut self, oracle: Option<Oracle<'_>>) -> Result<Decision> {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.decide(&self.settings.params, &self.settings.workspace);
+        }
         if let Some(reason) = self.stopped {
             return Ok(Decision::Done { reason });
         }
@@ -411,28 +383,40 @@ impl Controller {
     /// The views of the last frame taken in, as the field fused them (the
     /// loop's labels; empty before the first).
     pub fn last_views(&self) -> &[View] {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.last_views();
+        }
         self.tracking.as_ref().map_or(&[], |t| t.last_field.views())
     }
 
     /// The number of objects the loop found on the first frame.
     pub fn objects(&self) -> usize {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.objects();
+        }
         self.tracking.as_ref().map_or(0, |t| t.perception.len())
     }
 
     /// The tracked keypoints now, flattened `N × 3`, base frame, metres.
     pub fn keypoints_in_world(&self) -> &[f32] {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.tracking_state();
+        }
         self.tracking.as_ref().map_or(&[], |t| &t.state)
     }
 
     /// For each keypoint, the index of its object.
     pub fn object_of_keypoints(&self) -> &[usize] {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.object_of();
+        }
         self.tracking.as_ref().map_or(&[], |t| &t.object_of)
     }
 
     /// Per keypoint, its goal position `(x, y)` (base frame, metres), if a
     /// goal image constrains it.
     pub fn goal_targets_xy(&self) -> &[Option<[f32; 2]>] {
-        self.tracking.as_ref().map_or(&[], |t| &t.goal.targets_xy)
+        self.goal().map_or(&[], |g| &g.targets_xy)
     }
 
     /// Each keypoint that has a goal point, at it: the goal `(x, y)` at the
@@ -448,17 +432,24 @@ impl Controller {
     /// The goal the keypoints are matched to (Eq. 7–8), once the first frame
     /// is taken in.
     pub fn goal(&self) -> Option<&Goal> {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.goal();
+        }
         self.tracking.as_ref().map(|t| &t.goal)
     }
 
     /// The goal cost now (pixels², mean over keypoints).
     pub fn cost(&self) -> f32 {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.cost();
+        }
         self.loop_state.cost_now()
     }
 
     /// The floor of the goal cost now, what perception alone leaves
     /// (pixels²; `goal_floor.rs`): the loop stops within
-    /// `floor_margin_px²` of it.
+    /// `floor_margin_px²` of it (0 for pick-and-place, which stops per
+    /// object at `done_rms_px`).
     pub fn cost_floor(&self) -> f32 {
         self.loop_state.floor_now()
     }
@@ -474,17 +465,33 @@ impl Controller {
         self.pending.as_ref()
     }
 
-    /// The recorded steps so far.
+    /// The recorded steps so far (for pick-and-place, `push` is the grasp's
+    /// and the place's `[x, y]`).
     pub fn history(&self) -> &[ControllerStep] {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.history();
+        }
         &self.history
     }
 
     /// How many times a lost track was re-detected.
     pub fn redetections(&self) -> usize {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.redetections();
+        }
         self.redetections
     }
 
-    /// The places the arm failed to reach so far (base frame, metres).
+    /// How many decisions the arm reported unreachable.
+    pub fn unreachable_attempts(&self) -> usize {
+        if self.settings.skill == Skill::PickPlace {
+            return self.places.unreachable_attempts();
+        }
+        self.loop_state.avoid.unreachable_xy.len()
+    }
+
+    /// The places the arm failed to reach so far with a push (base frame,
+    /// metres).
     pub fn unreachable_xy_m(&self) -> &[[f32; 2]] {
         &self.loop_state.avoid.unreachable_xy
     }
@@ -684,20 +691,4 @@ fn tracked_points(tracker: &Tracker) -> Vec<f32> {
 /// For each keypoint (concatenated over objects), its object's index.
 fn object_of_keypoints(keypoints: &[Keypoints]) -> Vec<usize> {
     keypoints.iter().enumerate().flat_map(|(i, k)| std::iter::repeat_n(i, k.points_in_world.len())).collect()
-}
-
-/// Fraction of `points` the field sees on `instance`'s surface: valid,
-/// `|d| < 1 cm` and normalised instance probability above ½.
-pub(in crate::rearrange) fn on_instance_fraction(field: &Field, points: &[[f32; 3]], instance: usize) -> Result<f32> {
-    let s = field.query(points, None, QueryOutputs { features: false, masks: true, color: false })?;
-    let m = field.instances();
-    let p = s.masks.unwrap_or_default();
-    let on = (0..points.len())
-        .filter(|&k| {
-            let row = &p[k * m..(k + 1) * m];
-            let total: f32 = row.iter().sum();
-            s.valid[k] && s.d[k].abs() < 0.01 && total > 0.0 && row.get(instance).is_some_and(|&q| q / total > 0.5)
-        })
-        .count();
-    Ok(on as f32 / points.len().max(1) as f32)
 }

@@ -10,7 +10,8 @@ use crate::rearrange::StopReason;
 /// What a robot did with a decision.
 #[derive(Debug, Clone)]
 pub struct Execution {
-    /// Executed, or unreachable (nothing moved).
+    /// Executed, unreachable (nothing moved), or for a pick-and-place a
+    /// missed grasp or a drop.
     pub outcome: Outcome,
     /// The views streamed while it ran, one frame every
     /// [`Controller::track_every_m`] of pusher travel (empty: none).
@@ -18,12 +19,13 @@ pub struct Execution {
 }
 
 /// A robot the controller can drive: its cameras, calibrated to its base
-/// frame, and an arm that executes Cartesian pushes with its own motion
-/// planner. The simulator is one ([`crate::rearrange::SimRobot`]).
+/// frame, and an arm that executes Cartesian pushes or pick-and-places with
+/// its own motion planner. The simulator is one ([`crate::rearrange::SimRobot`]).
 pub trait Robot {
     /// The views now, one per camera.
     fn observe(&mut self) -> Result<Vec<CameraView>>;
-    /// Executes a [`Decision::Push`] (never given [`Decision::Done`]).
+    /// Executes a [`Decision::Push`] or a [`Decision::PickPlace`] (never
+    /// given [`Decision::Done`]).
     fn execute(&mut self, decision: &Decision) -> Result<Execution>;
 }
 
@@ -36,7 +38,7 @@ impl Controller {
             let decision = self.act(observation)?;
             let id = match decision {
                 Decision::Done { reason } => return Ok(reason),
-                Decision::Push { id, .. } => id,
+                Decision::Push { id, .. } | Decision::PickPlace { id, .. } => id,
             };
             let execution = robot.execute(&decision)?;
             observation = Observation {

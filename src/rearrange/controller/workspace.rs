@@ -1,12 +1,13 @@
 //! The box the arm reaches, in the robot base frame: every decision lies in
-//! it.
+//! it (a grasp up to `GRASP_SLACK_M` outside its `x`–`y` rectangle).
 
 use super::super::params::RearrangeParams;
 use crate::error::{Error, Result};
 
 /// An axis-aligned box, robot base frame, metres: the pushes' start and end
 /// points lie in its `x`–`y` rectangle and the pusher's height in its `z`
-/// range.
+/// range; so do the places of a pick-and-place, and its grasps within
+/// [`super::GRASP_SLACK_M`] of the rectangle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WorkspaceBox {
     /// The lower corner `[x, y, z]`, metres.
@@ -51,12 +52,20 @@ impl WorkspaceBox {
         Self::new([x0, y0, 0.0], [x1, y1, 0.3])
     }
 
+    /// The simulator's box for pick-and-place: the places' box of `params`
+    /// (`pick_place.reach_xy_m`, where the gripper reaches pointing down at
+    /// carrying height), and TCP heights from the table to 50 cm.
+    pub fn simulator_pick_place(params: &RearrangeParams) -> Result<Self> {
+        let [[x0, x1], [y0, y1]] = params.pick_place.reach_xy_m.map(|a| a.map(f64::from));
+        Self::new([x0, y0, 0.0], [x1, y1, 0.5])
+    }
+
     /// Whether `[x, y]` lies in the box's `x`–`y` rectangle.
     pub fn contains_xy(&self, xy_m: [f64; 2]) -> bool {
         (self.min_m[0]..=self.max_m[0]).contains(&xy_m[0]) && (self.min_m[1]..=self.max_m[1]).contains(&xy_m[1])
     }
 
-    /// The `x`–`y` rectangle as the planner takes it, `[[x_min, x_max], [y_min, y_max]]`.
+    /// The `x`–`y` rectangle as the planners take it, `[[x_min, x_max], [y_min, y_max]]`.
     pub(super) fn push_area_m(&self) -> [[f32; 2]; 2] {
         [[self.min_m[0] as f32, self.max_m[0] as f32], [self.min_m[1] as f32, self.max_m[1] as f32]]
     }

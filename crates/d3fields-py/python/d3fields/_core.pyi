@@ -588,11 +588,12 @@ class Controller:
         push_budget: Optional[int] = None,
         samples: Optional[int] = None,
         iterations: Optional[int] = None,
+        skill: Optional[str] = None,
     ) -> Self:
-        """Goal images with their cameras, the class of each goal object, ids "consistent" or "per_view", the workspace box ((x0, y0, z0), (x1, y1, z1))."""
+        """Goal images with their cameras, the class of each goal object, ids "consistent" or "per_view", the workspace box ((x0, y0, z0), (x1, y1, z1)), skill "push" or "pick_place"."""
 
     def act(self, views: Sequence[_ViewDict], last: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
-        """The next decision: {"kind": "push", "id", "start_m", "end_m", "height_m", "cost", "predicted_cost", "planning_s"} or {"kind": "done", "reason"}; `last` is the previous decision's report (as SimRobot.execute returns it)."""
+        """The next decision: {"kind": "push", "id", "start_m", "end_m", "height_m", ...}, {"kind": "pick_place", "id", "grasp_m", "grasp_yaw_rad", "place_m", "place_yaw_rad", "opening_m", ...} or {"kind": "done", "reason"}; `last` is the previous decision's report (as SimRobot.execute returns it)."""
 
     @property
     def keypoints(self) -> NDArray[np.float32]:
@@ -615,12 +616,16 @@ class Controller:
         """Plans not executed because the pusher would touch no object."""
 
     @property
+    def unreachable_attempts(self) -> int:
+        """Decisions the arm reported unreachable (and grasps beyond the workspace box)."""
+
+    @property
     def history(self) -> List[Dict[str, Any]]:
         """The recorded steps ("push", "cost_before", "predicted_cost", "cost_after", "cost_floor", "moved_m", "redetected", "executed", "planning_s")."""
 
 @final
 class SimRobot:
-    """The simulator as one robot: a task's seeded scene, its corner cameras and the Gen3 pusher."""
+    """The simulator as one robot: a task's seeded scene, its corner cameras and the Gen3 with the task's pusher or gripper."""
 
     def __new__(cls, task: Optional[str] = None, seed: Optional[int] = None, ids: Optional[str] = None) -> Self:
         """The task's scene at its start; ids "sim" or "segmenter"."""
@@ -629,7 +634,7 @@ class SimRobot:
         """The corner cameras' view dicts now."""
 
     def execute(self, decision: Dict[str, Any]) -> Dict[str, Any]:
-        """Runs a push decision: {"decision", "outcome" ("executed" | "unreachable"), "at_m", "during"}."""
+        """Runs a push or pick_place decision: {"decision", "outcome" ("executed" | "unreachable" | "missed" | "dropped"), "at_m", "during"}."""
 
     def error_m(self) -> float:
         """Ground truth: the objects' mean distance to their goal poses, metres (judging only)."""
@@ -1008,7 +1013,7 @@ def reference_camera() -> Camera:
     """The virtual reference camera of goals: top-down, 0.75 m above (-0.04, 0, 0), 640 × 480, f = 600."""
 
 def rearrange_task(task: Optional[str] = ..., seed: Optional[int] = ...) -> Dict[str, Any]:
-    """The seeded task: {"objects": [{"category", "start", "goal"}], "goal_images": [[object indices]]}; poses (x_m, y_m, yaw_rad)."""
+    """The seeded task: {"objects": [{"category", "start", "goal"}], "goal_images": [[object indices]], "skill": "push" or "pick_place", ...}; poses (x_m, y_m, yaw_rad)."""
 
 def render_goals(task: Optional[str] = ..., seed: Optional[int] = ...) -> List[Dict[str, Any]]:
     """Goal images from the reference camera: "rgb" (480, 640, 3), "depth" (480, 640), "labels" (480, 640) uint16, "features" (48, 64, 64), "objects"."""
