@@ -15,14 +15,15 @@
 //!
 //! `cargo run --release --example rearrange [-- --task push_single|push_multi|debris|compositional|shoe_row|mug_pads
 //! --seed N --dynamics gnn|sim --ids sim|segmenter --budget N --samples N --iterations N --track-every-m M --out DIR
-//! --record PATH --no-record --descriptors exact|dinov2-like|harsh|LEVEL --robust-goal]`
+//! --record PATH --no-record --descriptors exact|dinov2-like|harsh|LEVEL --robust-goal --correspondence-scale S]`
 //!
 //! `--descriptors` renders the views and goal image under the descriptor
 //! error model (`rearrange_bench`'s levels, default exact). `metrics.json`
 //! also says how far the goal the loop matched is from the true one at the
 //! first frame (`goal_belief_*`, ground truth for profiling). `--robust-goal`
 //! weights each object's goal matches by their agreement with its rigid
-//! motion (`RearrangeParams::robust_goal`).
+//! motion (`RearrangeParams::robust_goal`). `--correspondence-scale`
+//! sets Eq. 7's softmax sharpness (`CorrespondenceParams::scale`).
 //!
 //! `--ids segmenter` gives the loop instance ids as a per-view segmenter
 //! would (renumbered per view and frame, small masks dropped); it then
@@ -51,6 +52,7 @@ struct Args {
     segmenter: bool,
     descriptors: BenchDescriptors,
     robust_goal: bool,
+    correspondence_scale: Option<f32>,
 }
 
 fn parse() -> Result<Args, Box<dyn Error>> {
@@ -67,6 +69,7 @@ fn parse() -> Result<Args, Box<dyn Error>> {
         segmenter: false,
         descriptors: BenchDescriptors::default(),
         robust_goal: false,
+        correspondence_scale: None,
     };
     let mut record = Some(None);
     let mut it = std::env::args().skip(1);
@@ -89,6 +92,7 @@ fn parse() -> Result<Args, Box<dyn Error>> {
             "--iterations" => a.iterations = Some(value.parse()?),
             "--track-every-m" => a.track_every_m = Some(value.parse()?),
             "--descriptors" => a.descriptors = BenchDescriptors::named(&value)?,
+            "--correspondence-scale" => a.correspondence_scale = Some(value.parse()?),
             "--out" => a.out = PathBuf::from(value),
             "--ids" => {
                 a.segmenter = match value.as_str() {
@@ -205,6 +209,9 @@ fn run() -> Result<(), Box<dyn Error>> {
         params.track_every_m = t;
     }
     params.render.descriptor_realism = *args.descriptors.realism();
+    if let Some(s) = args.correspondence_scale {
+        params.correspondence.scale = s;
+    }
     if args.robust_goal {
         params.robust_goal = Some(RobustGoal::default());
     }
