@@ -15,14 +15,16 @@
 //!
 //! `cargo run --release --example rearrange [-- --task push_single|push_multi|debris|compositional|shoe_row|mug_pads
 //! --seed N --dynamics gnn|sim --ids sim|segmenter --budget N --samples N --iterations N --track-every-m M --out DIR
-//! --record PATH --no-record --descriptors exact|dinov2-like|harsh|LEVEL --robust-goal --correspondence-scale S]`
+//! --record PATH --no-record --descriptors exact|dinov2-like|harsh|LEVEL --robust-goal --rigid-goal --correspondence-scale S]`
 //!
 //! `--descriptors` renders the views and goal image under the descriptor
 //! error model (`rearrange_bench`'s levels, default exact). `metrics.json`
 //! also says how far the goal the loop matched is from the true one at the
 //! first frame (`goal_belief_*`, ground truth for profiling). `--robust-goal`
 //! weights each object's goal matches by their agreement with its rigid
-//! motion (`RearrangeParams::robust_goal`). `--correspondence-scale`
+//! motion (`RearrangeParams::robust_goal`); `--rigid-goal` moves them
+//! onto its fitted rigid motion (`RobustGoal::rigid_targets`; with
+//! `--robust-goal`, after the weighting). `--correspondence-scale`
 //! sets Eq. 7's softmax sharpness (`CorrespondenceParams::scale`).
 //!
 //! `--ids segmenter` gives the loop instance ids as a per-view segmenter
@@ -53,6 +55,7 @@ struct Args {
     descriptors: BenchDescriptors,
     robust_goal: bool,
     correspondence_scale: Option<f32>,
+    rigid_goal: bool,
 }
 
 fn parse() -> Result<Args, Box<dyn Error>> {
@@ -70,12 +73,17 @@ fn parse() -> Result<Args, Box<dyn Error>> {
         descriptors: BenchDescriptors::default(),
         robust_goal: false,
         correspondence_scale: None,
+        rigid_goal: false,
     };
     let mut record = Some(None);
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         if flag == "--robust-goal" {
             a.robust_goal = true;
+            continue;
+        }
+        if flag == "--rigid-goal" {
+            a.rigid_goal = true;
             continue;
         }
         if flag == "--no-record" {
@@ -212,8 +220,10 @@ fn run() -> Result<(), Box<dyn Error>> {
     if let Some(s) = args.correspondence_scale {
         params.correspondence.scale = s;
     }
-    if args.robust_goal {
-        params.robust_goal = Some(RobustGoal::default());
+    if args.robust_goal || args.rigid_goal {
+        let passes = if args.robust_goal { RobustGoal::default().iterations } else { 0 };
+        params.robust_goal =
+            Some(RobustGoal { iterations: passes, rigid_targets: args.rigid_goal, ..RobustGoal::default() });
     }
     for o in &task.objects {
         println!(

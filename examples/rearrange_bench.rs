@@ -11,7 +11,12 @@
 //!
 //! `cargo run --release --example rearrange_bench [-- --seeds N (20) --first-seed N (0)
 //! --tasks push_single,push_multi,debris,compositional,shoe_row,mug_pads,desk --dynamics gnn,sim
-//! --ids sim,segmenter --budget N (15) --descriptors exact|dinov2-like|harsh|LEVEL (exact) --out DIR (out)]`
+//! --ids sim,segmenter --budget N (15) --descriptors exact|dinov2-like|harsh|LEVEL (exact) --out DIR (out)
+//! --rigid-goal --correspondence-scale S]`
+//!
+//! `--rigid-goal` moves each object's goal matches onto its fitted rigid
+//! motion and `--correspondence-scale` sets Eq. 7's softmax sharpness (see
+//! docs/descriptor_realism.md); a line above the table says so.
 //!
 //! `--descriptors` renders every view (and goal image) of every episode
 //! with `sim_rapier::DescriptorRealism`'s error model at that level (see
@@ -53,6 +58,10 @@ fn run() -> Result<(), Box<dyn Error>> {
     let mut ids: Vec<String> = BENCH_IDS.iter().map(|d| d.to_string()).collect();
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
+        if flag == "--rigid-goal" {
+            settings.rigid_goal = true;
+            continue;
+        }
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
         match flag.as_str() {
             "--seeds" => seeds = value.parse()?,
@@ -63,6 +72,7 @@ fn run() -> Result<(), Box<dyn Error>> {
             "--dynamics" => dynamics = value.split(',').map(String::from).collect(),
             "--ids" => ids = value.split(',').map(String::from).collect(),
             "--descriptors" => settings.descriptors = BenchDescriptors::named(&value)?,
+            "--correspondence-scale" => settings.correspondence_scale = Some(value.parse()?),
             other => return Err(format!("unknown flag {other}").into()),
         }
     }
@@ -85,9 +95,11 @@ fn run() -> Result<(), Box<dyn Error>> {
             Err(e) => println!("{} {} ids {} seed {}: error: {e}", unit.task, unit.dynamics, unit.ids, unit.seed),
         }
     }
-    let table = match settings.descriptors_line() {
-        Some(line) => format!("{line}\n\n{}", bench_table(&units, &episodes)),
-        None => bench_table(&units, &episodes),
+    let lines: Vec<String> = [settings.descriptors_line(), settings.goal_line()].into_iter().flatten().collect();
+    let table = if lines.is_empty() {
+        bench_table(&units, &episodes)
+    } else {
+        format!("{}\n\n{}", lines.join("\n\n"), bench_table(&units, &episodes))
     };
     println!("\n{table}");
     std::fs::write(out.join("rearrange_bench.md"), &table)?;

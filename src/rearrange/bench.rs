@@ -120,6 +120,12 @@ pub struct BenchSettings {
     /// ([`sim_rapier::RenderParams::descriptor_realism`]); default exact
     /// (off).
     pub descriptors: BenchDescriptors,
+    /// Move each object's goal matches onto its fitted rigid motion
+    /// ([`super::RobustGoal::rigid_targets`], no reweighting); default off.
+    pub rigid_goal: bool,
+    /// Eq. 7's softmax sharpness ([`d3fields_core::correspondence::CorrespondenceParams::scale`]),
+    /// `None`: the loop's default.
+    pub correspondence_scale: Option<f32>,
 }
 
 impl Default for BenchSettings {
@@ -129,6 +135,8 @@ impl Default for BenchSettings {
             samples: None,
             iterations: None,
             descriptors: BenchDescriptors::default(),
+            rigid_goal: false,
+            correspondence_scale: None,
         }
     }
 }
@@ -154,7 +162,23 @@ impl BenchSettings {
             params.planner.iterations = i;
         }
         params.render.descriptor_realism = *self.descriptors.realism();
+        if self.rigid_goal {
+            params.robust_goal = Some(super::RobustGoal { iterations: 0, rigid_targets: true, ..Default::default() });
+        }
+        if let Some(s) = self.correspondence_scale {
+            params.correspondence.scale = s;
+        }
         Ok(params)
+    }
+
+    /// The line that says how the goal was matched, for above the table;
+    /// `None` for the loop's defaults.
+    pub fn goal_line(&self) -> Option<String> {
+        (self.rigid_goal || self.correspondence_scale.is_some()).then(|| {
+            let scale = self.correspondence_scale.unwrap_or(RearrangeParams::default().correspondence.scale);
+            let rigid = if self.rigid_goal { ", each object's matches moved onto its rigid fit" } else { "" };
+            format!("Goal: Eq. 7 softmax scale {scale}{rigid}")
+        })
     }
 
     /// The line that says which descriptor level ran, for above the

@@ -217,7 +217,7 @@ impl ObjectMatch {
         let floor_px = 0.5 * view.image.cell_width_px();
         let mut inverse_variance: Vec<f32> =
             corr.spread_px.iter().map(|s| 1.0 / (s * s + floor_px * floor_px)).collect();
-        let targets_xy: Vec<Option<[f32; 2]>> = corr
+        let mut targets_xy: Vec<Option<[f32; 2]>> = corr
             .points_px
             .iter()
             .zip(&kp.points_in_world)
@@ -241,13 +241,46 @@ impl ObjectMatch {
                 }
             }
         }
+        let mut goal_px = corr.points_px;
+        if robust.is_some_and(|r| r.rigid_targets) {
+            rigid_targets(&view.camera, &kp.points_in_world, &inverse_variance, &mut targets_xy, &mut goal_px);
+        }
         Ok(Self {
             camera: view.camera.clone(),
             indices: offset..offset + kp.points_in_world.len(),
-            goal_px: corr.points_px,
+            goal_px,
             inverse_variance,
             targets_xy,
         })
+    }
+}
+
+/// Moves every matched goal point onto the weighted planar rigid fit of the
+/// object's keypoints `points` onto them ([`super::planar_fit::PlanarFit`],
+/// weights `weights`): `q_j ← fit(p_j)` at the keypoint's own height, and
+/// its goal pixel to where `camera` sees it. Leaves them as they are when
+/// the fit needs more matches, and a point the camera does not see in
+/// front of it.
+fn rigid_targets(
+    camera: &Camera,
+    points: &[[f32; 3]],
+    weights: &[f32],
+    targets_xy: &mut [Option<[f32; 2]>],
+    goal_px: &mut [[f32; 2]],
+) {
+    let pairs =
+        points.iter().zip(targets_xy.iter()).zip(weights).filter_map(|((p, t), &w)| t.map(|t| ([p[0], p[1]], t, w)));
+    let Some(fit) = super::planar_fit::PlanarFit::weighted(pairs) else { return };
+    for ((t, px), p) in targets_xy.iter_mut().zip(goal_px.iter_mut()).zip(points) {
+        if t.is_none() {
+            continue;
+        }
+        let q = fit.apply([p[0], p[1]]);
+        let (u, v, z) = camera.project(Point3::new(q[0] as f64, q[1] as f64, p[2] as f64));
+        if z > 0.0 && u.is_finite() && v.is_finite() {
+            *t = Some(q);
+            *px = [u as f32, v as f32];
+        }
     }
 }
 
@@ -283,4 +316,73 @@ pub(super) fn assemble_goal(matches: &[&ObjectMatch], total: usize) -> Result<Go
 /// (world frame), if it does in front of the camera.
 pub fn ray_at_height(camera: &Camera, px: [f32; 2], height_m: f64) -> Option<[f64; 2]> {
     camera.pixel_on_plane_z(px[0] as f64, px[1] as f64, height_m).map(|p| [p.x, p.y])
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // test code: a panic is a failed test
+
+    use super::*;
+
+    /// Keypoints of a 12 × 6 cm object at two heights, turned 0.4 rad and
+    /// moved (−6, +3) cm; their matches that motion plus a different error
+    /// each.
+    fn object() -> (Vec<[f32; 3]>, Vec<[f32; 2]>) {
+        let points: Vec<[f32; 3]> = (0..12)
+            .map(|k| {
+                let (i, j) = (k % 4, k / 4);
+                [-0.06 + 0.04 * i as f32, -0.03 + 0.03 * j as f32, if k % 2 == 0 { 0.02 } else { 0.04 }]
+            })
+            .collect();
+        let (s, c) = 0.4f32.sin_cos();
+        let moved = points
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let e = 0.004 * (k as f32 * 1.7).sin();
+                [c * p[0] - s * p[1] - 0.06 + e, s * p[0] + c * p[1] + 0.03 - 0.5 * e]
+            })
+            .collect();
+        (points, moved)
+    }
+
+    #[test]
+    fn rigid_targets_lie_on_one_rigid_motion_and_the_goal_camera_sees_them_at_their_pixels() {
+        let camera = reference_camera().unwrap();
+        let (points, matched) = object();
+        let mut targets: Vec<Option<[f32; 2]>> = matched.iter().map(|q| Some(*q)).collect();
+        targets[5] = None; // a keypoint with no goal point keeps none
+        let mut px = vec![[0.0f32; 2]; points.len()];
+        let weights = vec![1.0f32; points.len()];
+        rigid_targets(&camera, &points, &weights, &mut targets, &mut px);
+        assert!(targets[5].is_none() && px[5] == [0.0, 0.0]);
+        // Every pair of targets is as far apart as its keypoints: one rigid
+        // motion, which the matches' errors alone would not give.
+        let d = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        let mut moved_any = false;
+        for i in (0..points.len()).filter(|&i| i != 5) {
+            let ti = targets[i].unwrap();
+            moved_any |= d(ti, matched[i]) > 1e-4;
+            for j in (0..points.len()).filter(|&j| j != 5) {
+                let tj = targets[j].unwrap();
+                let pd = d([points[i][0], points[i][1]], [points[j][0], points[j][1]]);
+                assert!((d(ti, tj) - pd).abs() < 1e-5, "{i} {j}: {} against {pd}", d(ti, tj));
+            }
+            // Its pixel is where the goal camera sees the target at the keypoint's height.
+            let back = ray_at_height(&camera, px[i], points[i][2] as f64).unwrap();
+            assert!(d([back[0] as f32, back[1] as f32], ti) < 1e-5, "{i}");
+            // And it is near the match: the fit's motion is the true one.
+            assert!(d(ti, matched[i]) < 0.006, "{i}: {}", d(ti, matched[i]));
+        }
+        assert!(moved_any, "the matches were not all on a rigid motion, the targets must have moved");
+        // Matches already on a rigid motion stay where they are.
+        let mut exact: Vec<Option<[f32; 2]>> = targets.clone();
+        let mut px2 = px.clone();
+        rigid_targets(&camera, &points, &weights, &mut exact, &mut px2);
+        for (a, b) in exact.iter().zip(&targets) {
+            if let (Some(a), Some(b)) = (a, b) {
+                assert!(d(*a, *b) < 1e-6);
+            }
+        }
+    }
 }

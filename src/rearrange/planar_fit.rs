@@ -84,14 +84,21 @@ pub struct RobustGoal {
     /// The residual scale's floor, metres: residuals below about this are
     /// never down-weighted (the instances' shape difference, a few mm).
     pub scale_floor_m: f32,
-    /// Reweighting passes.
+    /// Reweighting passes (0: Eq. 7's weights as they are).
     pub iterations: usize,
+    /// After the weighting, move every match onto the object's weighted
+    /// rigid fit, `q_j ← fit(p_j)`: the goal the planner aims at is then a
+    /// pose of the object, not a set of points no pose reaches. A shared
+    /// bias of the matches shrinks into the fit's translation and rotation
+    /// instead of pulling each keypoint its own way.
+    pub rigid_targets: bool,
 }
 
 impl Default for RobustGoal {
-    /// `c = 2.385`, a 5 mm floor, 8 passes.
+    /// `c = 2.385`, a 5 mm floor, 8 passes, the matches left where Eq. 7
+    /// puts them.
     fn default() -> Self {
-        Self { cauchy_c: 2.385, scale_floor_m: 0.005, iterations: 8 }
+        Self { cauchy_c: 2.385, scale_floor_m: 0.005, iterations: 8, rigid_targets: false }
     }
 }
 
