@@ -37,6 +37,8 @@
 
 use crate::error::{Error, Result, check_len};
 use crate::frame::{GraphFrame, IDENTITY, turn, turn_back};
+use crate::kernels::within_radius;
+use d3fields_core::SimdLevel;
 
 /// The number of node input features.
 pub const NODE_INPUTS: usize = 5;
@@ -332,6 +334,8 @@ pub(crate) fn check_roots(batch: &GraphBatch, n: usize) -> Result<()> {
 #[derive(Clone, Debug, Default)]
 pub struct GraphBuilder {
     params: GraphParams,
+    simd: Detected,
+    search: Search,
     cell: Vec<[i32; 3]>,
     bucket: Vec<u32>,
     bucket_start: Vec<u32>,
@@ -342,6 +346,93 @@ pub struct GraphBuilder {
     instances: Vec<(u32, usize, [f64; 3])>,
     root_of: Vec<u32>,
     pos: Vec<f32>,
+    /// The scene's positions by coordinate, for the direct search.
+    xyz: [Vec<f32>; 3],
+    /// One receiver's squared distances to every node, for the direct search.
+    d2: Vec<f32>,
+    /// The nodes within the radius of one receiver (direct search).
+    near: Vec<u32>,
+    /// The direct search's candidates of one receiver as [`neighbour_key`]s:
+    /// the object senders (all senders when pusher and object senders share
+    /// the slots), then the pusher senders.
+    keys: Vec<u64>,
+    pusher_keys: Vec<u64>,
+    select: Vec<u64>,
+}
+
+/// The SIMD level a builder runs its distance kernel at; detected by default.
+#[derive(Clone, Copy, Debug)]
+struct Detected(SimdLevel);
+
+impl Default for Detected {
+    fn default() -> Self {
+        Self(SimdLevel::detect())
+    }
+}
+
+/// How a builder finds each receiver's candidate senders (the same set, see
+/// [`GraphBuilder::build_edges`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Search {
+    /// The direct search for scenes of at most [`DIRECT_SEARCH_MAX_NODES`]
+    /// nodes, the spatial hash above.
+    #[default]
+    Auto,
+    /// Always the spatial hash (the tests' reference).
+    #[cfg(test)]
+    Hash,
+    /// Always the direct search.
+    #[cfg(test)]
+    Direct,
+}
+
+/// The most nodes (keypoints and pusher nodes) of a scene whose edges the
+/// direct search builds; larger scenes go through the spatial hash, whose
+/// work grows with the neighbourhoods instead of the scene.
+const DIRECT_SEARCH_MAX_NODES: usize = 512;
+
+/// The candidate `(d², j)` as one integer whose order is the spatial hash's
+/// `(d², j)` order (`f32::total_cmp`, then `j`): for `d² ≥ +0`, as every
+/// squared distance is, the float's bits order as the float does.
+fn neighbour_key(d2: f32, j: usize) -> u64 {
+    (u64::from(d2.to_bits()) << 32) | j as u64
+}
+
+/// The node index of a [`neighbour_key`].
+fn key_node(key: u64) -> usize {
+    (key & u64::from(u32::MAX)) as usize
+}
+
+/// Keeps, in their order, the `k` least of `keys` (distinct keys), using
+/// `scratch`: with the keys in node order, the `k` nearest candidates (ties
+/// by index) in node order, as [`keep_nearest`] and a sort by node give.
+fn keep_least_in_order(keys: &mut Vec<u64>, k: usize, scratch: &mut Vec<u64>) {
+    if keys.len() > k && k > 0 {
+        scratch.clear();
+        scratch.extend_from_slice(keys);
+        let (_, &mut kth, _) = scratch.select_nth_unstable(k - 1);
+        keys.retain(|&key| key <= kth);
+    } else if k == 0 {
+        keys.clear();
+    }
+}
+
+/// Whether node `j` (cell `cj`, hash bucket `bj`) lies in one of the buckets
+/// the spatial hash visits for a receiver in cell `ci`: the 27 cells around
+/// `ci` (saturating at the `i32` range's ends). A neighbouring cell always
+/// is; otherwise only a hash collision makes it one.
+fn hash_visits(ci: [i32; 3], cj: [i32; 3], bj: u32, mask: u32) -> bool {
+    if (0..3).all(|d| (i64::from(cj[d]) - i64::from(ci[d])).abs() <= 1) {
+        return true;
+    }
+    (-1..=1).any(|dx| {
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dz| {
+                let c = [ci[0].saturating_add(dx), ci[1].saturating_add(dy), ci[2].saturating_add(dz)];
+                hash_cell(c, mask) == bj
+            })
+        })
+    })
 }
 
 fn hash_cell(c: [i32; 3], mask: u32) -> u32 {
@@ -369,6 +460,26 @@ impl GraphBuilder {
     pub fn new(params: GraphParams) -> Result<Self> {
         params.validate()?;
         Ok(Self { params, ..Default::default() })
+    }
+
+    /// The builder with its distance kernel run at SIMD `level`, or the best
+    /// level this CPU supports below it; every level builds the same graphs
+    /// bit for bit (the kernel's arithmetic is the same scalar code).
+    ///
+    /// ```
+    /// use d3fields_mppi::{GraphBuilder, GraphParams, SimdLevel};
+    /// let builder = GraphBuilder::new(GraphParams::default())?.with_simd(SimdLevel::Scalar);
+    /// assert_eq!(builder.simd(), SimdLevel::Scalar);
+    /// # Ok::<(), d3fields_mppi::Error>(())
+    /// ```
+    pub fn with_simd(mut self, level: SimdLevel) -> Self {
+        self.simd = Detected(SimdLevel::at_most(level));
+        self
+    }
+
+    /// The SIMD level of the distance kernel.
+    pub fn simd(&self) -> SimdLevel {
+        self.simd.0
     }
 
     /// The parameters.
@@ -482,23 +593,120 @@ impl GraphBuilder {
     }
 
     /// Edges of the scene occupying nodes `first..first + n` (objects first).
+    ///
+    /// Each object receiver `i` takes its candidate senders from
+    /// `{j ≠ i : bucket(j) ∈ H_i, d²(i, j) < radius²}`, `H_i` the hash
+    /// buckets of the 27 cells of side `radius` around `i`'s cell, and keeps
+    /// the nearest ones by `(d², j)` (module docs). Small scenes find that
+    /// set directly: `d²` to every node in one vectorised pass, then the
+    /// bucket test for the few within the radius (a neighbouring cell passes
+    /// it at once). Larger ones ([`DIRECT_SEARCH_MAX_NODES`]) walk the
+    /// buckets of `H_i`. Both give the same set, and the edges kept depend
+    /// only on the set, so the graphs are the same bit for bit.
     fn build_edges(&mut self, first: usize, n: usize, n_obj: usize, cs: [f32; 2], batch: &mut GraphBatch) {
-        let p = &self.params;
-        let r2 = p.radius * p.radius;
-        let inv_r = 1.0 / p.radius;
+        let inv_r = 1.0 / self.params.radius;
         self.pos.clear();
         self.pos.extend_from_slice(&batch.positions[first * 3..(first + n) * 3]);
-        let pos = &self.pos;
-        // Counting sort of nodes into hashed cells of side `radius`.
         let table = (2 * n).next_power_of_two().max(16);
         let mask = (table - 1) as u32;
         self.cell.clear();
         self.bucket.clear();
         for i in 0..n {
-            let c = [0, 1, 2].map(|d| (pos[i * 3 + d] * inv_r).floor() as i32);
+            let c = [0, 1, 2].map(|d| (self.pos[i * 3 + d] * inv_r).floor() as i32);
             self.cell.push(c);
             self.bucket.push(hash_cell(c, mask));
         }
+        let direct = match self.search {
+            Search::Auto => n <= DIRECT_SEARCH_MAX_NODES,
+            #[cfg(test)]
+            Search::Hash => false,
+            #[cfg(test)]
+            Search::Direct => true,
+        };
+        if direct {
+            self.direct_edges(first, n, n_obj, mask, cs, batch);
+        } else {
+            self.hashed_edges(first, n, n_obj, table, cs, batch);
+        }
+        // Roots receive from every keypoint of their instance.
+        for k in 0..self.instances.len() {
+            let gr = first + n + k;
+            batch.recv_start.push(batch.receivers.len() as u32);
+            batch.roots.push(gr as u32);
+            batch.root_start.push(batch.root_members.len() as u32);
+            for i in (0..n_obj).filter(|&i| self.root_of[i] as usize == k) {
+                push_edge(batch, gr, first + i, inv_r, cs);
+                batch.root_members.push((first + i) as u32);
+            }
+        }
+    }
+
+    /// [`GraphBuilder::build_edges`]' direct search (cells and buckets in
+    /// `self.cell`, `self.bucket`, hash table mask `mask`): the candidates in
+    /// node order as [`neighbour_key`]s, the nearest kept by
+    /// [`keep_least_in_order`], so the edges come out in node order.
+    fn direct_edges(&mut self, first: usize, n: usize, n_obj: usize, mask: u32, cs: [f32; 2], batch: &mut GraphBatch) {
+        let p = &self.params;
+        let r2 = p.radius * p.radius;
+        let inv_r = 1.0 / p.radius;
+        for (d, coord) in self.xyz.iter_mut().enumerate() {
+            coord.clear();
+            coord.extend(self.pos.chunks_exact(3).map(|q| q[d]));
+        }
+        self.d2.resize(n, 0.0);
+        self.near.resize(n, 0);
+        let [xs, ys, zs] = &self.xyz;
+        let shared = p.max_pusher_neighbors == 0;
+        for i in 0..n {
+            batch.recv_start.push(batch.receivers.len() as u32);
+            if i >= n_obj {
+                continue; // pusher nodes receive nothing
+            }
+            let at = [self.pos[i * 3], self.pos[i * 3 + 1], self.pos[i * 3 + 2]];
+            let count = within_radius(self.simd.0, at, (xs, ys, zs), r2, &mut self.d2, &mut self.near);
+            self.keys.clear();
+            self.pusher_keys.clear();
+            let ci = self.cell[i];
+            for &j in &self.near[..count] {
+                let j = j as usize;
+                if j == i || !hash_visits(ci, self.cell[j], self.bucket[j], mask) {
+                    continue;
+                }
+                let key = neighbour_key(self.d2[j], j);
+                if j < n_obj || shared { self.keys.push(key) } else { self.pusher_keys.push(key) }
+            }
+            keep_least_in_order(&mut self.keys, p.max_neighbors, &mut self.select);
+            keep_least_in_order(&mut self.pusher_keys, p.max_pusher_neighbors, &mut self.select);
+            // Object senders precede pusher senders (j < n_obj), so this is node order.
+            let gi = first + i;
+            for &key in self.keys.iter().chain(&self.pusher_keys) {
+                push_edge(batch, gi, first + key_node(key), inv_r, cs);
+            }
+            if !self.root_of.is_empty() {
+                push_edge(batch, gi, first + n + self.root_of[i] as usize, inv_r, cs);
+            }
+        }
+    }
+
+    /// [`GraphBuilder::build_edges`]' spatial hash (cells and buckets in
+    /// `self.cell`, `self.bucket`, a table of `table` buckets): nodes
+    /// counting-sorted by bucket, each receiver's candidates gathered from the
+    /// distinct buckets of its 27 neighbouring cells.
+    fn hashed_edges(
+        &mut self,
+        first: usize,
+        n: usize,
+        n_obj: usize,
+        table: usize,
+        cs: [f32; 2],
+        batch: &mut GraphBatch,
+    ) {
+        let p = &self.params;
+        let r2 = p.radius * p.radius;
+        let inv_r = 1.0 / p.radius;
+        let mask = (table - 1) as u32;
+        let pos = &self.pos;
+        // Counting sort of nodes into hashed cells of side `radius`.
         self.bucket_start.clear();
         self.bucket_start.resize(table + 1, 0);
         for &b in &self.bucket {
@@ -569,17 +777,6 @@ impl GraphBuilder {
                 push_edge(batch, gi, first + n + self.root_of[i] as usize, inv_r, cs);
             }
         }
-        // Roots receive from every keypoint of their instance.
-        for k in 0..self.instances.len() {
-            let gr = first + n + k;
-            batch.recv_start.push(batch.receivers.len() as u32);
-            batch.roots.push(gr as u32);
-            batch.root_start.push(batch.root_members.len() as u32);
-            for i in (0..n_obj).filter(|&i| self.root_of[i] as usize == k) {
-                push_edge(batch, gr, first + i, inv_r, cs);
-                batch.root_members.push((first + i) as u32);
-            }
-        }
     }
 }
 
@@ -621,4 +818,184 @@ fn push_edge(batch: &mut GraphBatch, gi: usize, gj: usize, inv_r: f32, cs: [f32;
         ks[0],
         ks[1],
     ]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every field of a batch, floats as bits.
+    fn contents(b: &GraphBatch) -> Vec<Vec<u64>> {
+        let f = |v: &[f32]| v.iter().map(|x| u64::from(x.to_bits())).collect::<Vec<_>>();
+        let u = |v: &[u32]| v.iter().map(|&x| u64::from(x)).collect::<Vec<_>>();
+        vec![
+            f(&b.positions),
+            u(&b.instance),
+            b.is_object.iter().map(|&x| u64::from(x)).collect(),
+            f(&b.node_features),
+            f(&b.edge_features),
+            u(&b.receivers),
+            u(&b.senders),
+            u(&b.recv_start),
+            b.scene_start.iter().map(|&x| x as u64).collect(),
+            b.scene_objects.iter().map(|&x| x as u64).collect(),
+            u(&b.roots),
+            u(&b.root_start),
+            u(&b.root_members),
+            b.scene_heading.iter().flat_map(|h| h.map(|x| u64::from(x.to_bits()))).collect(),
+        ]
+    }
+
+    fn build(params: &GraphParams, search: Search, level: SimdLevel, scenes: &[GraphInput<'_>]) -> GraphBatch {
+        let mut builder = GraphBuilder::new(params.clone()).expect("builder").with_simd(level);
+        builder.search = search;
+        let mut batch = GraphBatch::default();
+        builder.build(scenes, &mut batch).expect("build");
+        batch
+    }
+
+    /// The direct search against the spatial hash, at every SIMD level:
+    /// the same batches bit for bit.
+    fn assert_same_graphs(params: &GraphParams, scenes: &[GraphInput<'_>], what: &str) -> GraphBatch {
+        let want = build(params, Search::Hash, SimdLevel::Scalar, scenes);
+        for level in [SimdLevel::Scalar, SimdLevel::Avx2, SimdLevel::Avx512].map(SimdLevel::at_most) {
+            let got = build(params, Search::Direct, level, scenes);
+            assert_eq!(contents(&got), contents(&want), "{what}, {level:?}");
+        }
+        want
+    }
+
+    struct Lcg(u64);
+    impl Lcg {
+        fn unit(&mut self) -> f32 {
+            self.0 = self.0.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (self.0 >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
+    /// Random scenes of every size up to past the direct search's limit:
+    /// keypoints packed closer than the radius (far more candidates than
+    /// `max_neighbors`), some snapped to cell borders (multiples of the
+    /// radius) and some in pairs exactly the radius apart, with the pusher
+    /// among them, for the default and the legacy rules in both frames.
+    #[test]
+    fn direct_search_matches_the_spatial_hash() {
+        let mut rng = Lcg(5);
+        // A radius that is a power of two: multiples of it are exact and a
+        // pair on the lattice is exactly `radius` apart (`d² = radius²`).
+        for radius in [0.0625f32, 0.06] {
+            let mut params = vec![
+                GraphParams { radius, ..GraphParams::default() },
+                GraphParams { radius, frame: GraphFrame::Push, max_pusher_neighbors: 3, ..GraphParams::default() },
+                GraphParams::legacy(radius, 4, 0.02, PusherShape::rod(0.01, 8)),
+                GraphParams { radius, instance_roots: false, max_neighbors: 1, ..GraphParams::default() },
+            ];
+            params.push(GraphParams { pusher: PusherShape::paddle(0.01, 0.12, 12), ..params[1].clone() });
+            for p in &params {
+                for n in [1usize, 2, 7, 40, 130, 600] {
+                    let extent = radius * (n as f32).cbrt();
+                    let mut objects = Vec::with_capacity(3 * n);
+                    for i in 0..n {
+                        let q: [f32; 3] = std::array::from_fn(|_| (rng.unit() - 0.5) * extent);
+                        let q = match i % 5 {
+                            // On cell borders.
+                            0 => q.map(|v| (v / radius).round() * radius),
+                            // Exactly the radius from the previous point along x.
+                            1 => {
+                                let prev = &objects[objects.len() - 3..];
+                                [prev[0] + radius, prev[1], prev[2]]
+                            }
+                            _ => q,
+                        };
+                        objects.extend_from_slice(&q);
+                    }
+                    let ids: Vec<u32> = (0..n as u32).map(|i| i % 3).collect();
+                    let scenes: Vec<GraphInput> = (0..3)
+                        .map(|k| GraphInput {
+                            objects: &objects,
+                            instance_ids: &ids,
+                            pusher: [0.01 * k as f32, -0.5 * radius, 0.0],
+                            pusher_displacement: [0.02, 0.01 * k as f32, 0.0],
+                        })
+                        .collect();
+                    let batch = assert_same_graphs(p, &scenes, &format!("{p:?}, {n} keypoints"));
+                    let least = scenes.len() * n * p.max_neighbors.min(3) / 2;
+                    if n >= 40 {
+                        assert!(batch.num_edges() > least, "{n} keypoints: only {} edges", batch.num_edges());
+                    }
+                }
+            }
+        }
+    }
+
+    /// A pair exactly the radius apart (a power of two, so `d² = radius²`
+    /// exactly) is not connected; one float step closer it is, across a
+    /// cell border, in both searches.
+    #[test]
+    fn pairs_at_the_radius() {
+        let radius = 0.0625f32;
+        let params = GraphParams { radius, instance_roots: false, ..GraphParams::default() };
+        for (b, edges) in [(radius, 0), (f32::from_bits(radius.to_bits() - 1), 2)] {
+            let objects = [0.0, 0.0, 0.0, b, 0.0, 0.0];
+            let scene = GraphInput {
+                objects: &objects,
+                instance_ids: &[0, 1],
+                pusher: [9.0, 0.0, 0.0],
+                pusher_displacement: [0.0; 3],
+            };
+            let batch = assert_same_graphs(&params, &[scene], &format!("a pair {b} apart"));
+            assert_eq!(batch.num_edges(), edges, "a pair {b} apart");
+        }
+        // The second point on a border: cells 0 and 1, and -1 and 0.
+        for x in [0.03125f32, -0.03125] {
+            let objects = [x, 0.0, 0.0, x + radius / 2.0, 0.0, 0.0];
+            let scene = GraphInput {
+                objects: &objects,
+                instance_ids: &[0, 0],
+                pusher: [9.0, 0.0, 0.0],
+                pusher_displacement: [0.0; 3],
+            };
+            assert_eq!(assert_same_graphs(&params, &[scene], "across a border").num_edges(), 2);
+        }
+    }
+
+    /// `hash_visits` is true for the 27 neighbouring cells and for a far
+    /// cell that shares a bucket with one of them, false for other far cells.
+    #[test]
+    fn hash_visits_follows_the_buckets() {
+        let mask = 15;
+        let ci = [3, -2, 7];
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let cj = [ci[0] + dx, ci[1] + dy, ci[2] + dz];
+                    assert!(hash_visits(ci, cj, hash_cell(cj, mask), mask));
+                }
+            }
+        }
+        let near: Vec<u32> =
+            (0..27).map(|k| hash_cell([ci[0] + k / 9 - 1, ci[1] + k / 3 % 3 - 1, ci[2] + k % 3 - 1], mask)).collect();
+        let (mut colliding, mut apart) = (0, 0);
+        for x in 10..40 {
+            let cj = [x, 5, -9];
+            let b = hash_cell(cj, mask);
+            assert_eq!(hash_visits(ci, cj, b, mask), near.contains(&b));
+            if near.contains(&b) { colliding += 1 } else { apart += 1 }
+        }
+        assert!(colliding > 0 && apart > 0, "{colliding} colliding, {apart} apart");
+    }
+
+    /// `keep_least_in_order` keeps the `k` least keys in their order.
+    #[test]
+    fn keep_least_in_order_keeps_order() {
+        let mut scratch = Vec::new();
+        let mut keys =
+            vec![neighbour_key(0.5, 0), neighbour_key(0.25, 3), neighbour_key(0.5, 4), neighbour_key(0.0, 9)];
+        keep_least_in_order(&mut keys, 3, &mut scratch);
+        assert_eq!(keys.iter().map(|&k| key_node(k)).collect::<Vec<_>>(), [0, 3, 9]);
+        keep_least_in_order(&mut keys, 5, &mut scratch);
+        assert_eq!(keys.len(), 3);
+        keep_least_in_order(&mut keys, 0, &mut scratch);
+        assert!(keys.is_empty());
+    }
 }

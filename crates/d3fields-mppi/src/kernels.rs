@@ -14,24 +14,28 @@
 use d3fields_core::SimdLevel;
 
 /// Defines, beside the scalar kernel `$scalar` (an `#[inline(always)]`
-/// function), `$avx2` and `$avx512`: the same body compiled with AVX2+FMA and
+/// function, returning `$ret` where the call names one), `$avx2` and
+/// `$avx512`: the same body compiled with AVX2+FMA and
 /// with AVX-512F enabled (only the compiler's vectorisation changes, not the
 /// arithmetic). The kernel itself, `pub(crate) fn` with one `match` on a
 /// [`SimdLevel`], is written out beside them.
 macro_rules! compiled_for_simd {
     ($scalar:ident => $avx2:ident, $avx512:ident ($($arg:ident: $ty:ty),* $(,)?)) => {
+        compiled_for_simd!($scalar => $avx2, $avx512 ($($arg: $ty),*) -> ());
+    };
+    ($scalar:ident => $avx2:ident, $avx512:ident ($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty) => {
         /// The scalar kernel compiled with AVX2 and FMA enabled.
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2,fma")]
         #[allow(clippy::too_many_arguments)] // The kernel's own arguments.
-        fn $avx2($($arg: $ty),*) {
+        fn $avx2($($arg: $ty),*) -> $ret {
             $scalar($($arg),*)
         }
         /// The scalar kernel compiled with AVX-512F enabled.
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx512f")]
         #[allow(clippy::too_many_arguments)] // The kernel's own arguments.
-        fn $avx512($($arg: $ty),*) {
+        fn $avx512($($arg: $ty),*) -> $ret {
             $scalar($($arg),*)
         }
     };
@@ -114,6 +118,63 @@ fn residual_relu_scalar(q: &mut [f32], c: &[f32], h_prev: &[f32], h_out: &mut [f
 }
 
 compiled_for_simd!(residual_relu_scalar => residual_relu_avx2, residual_relu_avx512(q: &mut [f32], c: &[f32], h_prev: &[f32], h_out: &mut [f32]));
+
+/// The graph builder's distance test of one receiver at `p` against the
+/// points `(xs[j], ys[j], zs[j])`, `j = 0..d2.len()`: writes
+/// `d2[j] = ((p_x − x_j)² + (p_y − y_j)²) + (p_z − z_j)²` (each square one
+/// rounded product, summed left to right: the bits of the scalar
+/// `Σ_d (p_d − q_d)²` the spatial hash computes), then writes the `j` with
+/// `d2[j] < r2`, ascending, to the front of `near` (at least `d2.len()`
+/// long) and returns how many there are.
+pub(crate) fn within_radius(
+    simd: SimdLevel,
+    p: [f32; 3],
+    (xs, ys, zs): (&[f32], &[f32], &[f32]),
+    r2: f32,
+    d2: &mut [f32],
+    near: &mut [u32],
+) -> usize {
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a level above `Scalar` was detected on this CPU (every level
+        // that reaches a kernel went through `SimdLevel::at_most`).
+        SimdLevel::Avx512 => unsafe { within_radius_avx512(p, xs, ys, zs, r2, d2, near) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        SimdLevel::Avx2 => unsafe { within_radius_avx2(p, xs, ys, zs, r2, d2, near) },
+        _ => within_radius_scalar(p, xs, ys, zs, r2, d2, near),
+    }
+}
+
+/// [`within_radius`] in portable code, the body of every level's build: the
+/// distances in one branch-free loop (which the compiler vectorises), then a
+/// branch-free compaction of the indices within the radius.
+#[inline(always)]
+fn within_radius_scalar(
+    p: [f32; 3],
+    xs: &[f32],
+    ys: &[f32],
+    zs: &[f32],
+    r2: f32,
+    d2: &mut [f32],
+    near: &mut [u32],
+) -> usize {
+    for (((d, &x), &y), &z) in d2.iter_mut().zip(xs).zip(ys).zip(zs) {
+        let (dx, dy, dz) = (p[0] - x, p[1] - y, p[2] - z);
+        *d = dx * dx + dy * dy + dz * dz;
+    }
+    let mut count = 0;
+    for (j, &d) in d2.iter().enumerate() {
+        // `count ≤ j < near.len()` whenever `near` is long enough.
+        if let Some(slot) = near.get_mut(count) {
+            *slot = j as u32;
+        }
+        count += usize::from(d < r2);
+    }
+    count.min(near.len())
+}
+
+compiled_for_simd!(within_radius_scalar => within_radius_avx2, within_radius_avx512(p: [f32; 3], xs: &[f32], ys: &[f32], zs: &[f32], r2: f32, d2: &mut [f32], near: &mut [u32]) -> usize);
 
 /// For the receivers `j = 0..out.len()/h` of a range of nodes:
 /// `out_j = Σ_{e ∈ recv_start[j]..recv_start[j+1]} max(a_e + R_j + S_{send e}, 0)`,
@@ -547,6 +608,40 @@ mod tests {
                 assert_eq!(bits(&add), bits(&add_want), "bias_add {level:?} width {width}");
                 assert_eq!(bits(&q), bits(&q_want), "residual_relu q {level:?} width {width}");
                 assert_eq!(bits(&h_out), bits(&h_want), "residual_relu h {level:?} width {width}");
+            }
+        }
+    }
+
+    /// The graph builder's distance kernel at every level against its scalar
+    /// fallback and against the spatial hash's `Σ_d (p_d − q_d)²`, bit for
+    /// bit, with the indices within the radius in order, on lengths with
+    /// partial vectors and points exactly at the radius.
+    #[test]
+    fn within_radius_matches_scalar_at_every_level() {
+        let mut seed = 3u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        let r2 = 0.0625f32;
+        for n in [0usize, 1, 5, 16, 17, 33, 130] {
+            let xyz: [Vec<f32>; 3] = std::array::from_fn(|_| (0..n).map(|_| rnd()).collect());
+            let mut xyz = xyz;
+            let p = [0.125f32, -0.0625, 0.0];
+            if n > 3 {
+                // Exactly 0.25 from p: d² = r2, not within.
+                (xyz[0][3], xyz[1][3], xyz[2][3]) = (p[0] + 0.25, p[1], p[2]);
+            }
+            let want_d2: Vec<f32> = (0..n)
+                .map(|j| [xyz[0][j], xyz[1][j], xyz[2][j]].iter().zip(&p).map(|(q, c)| (c - q).powi(2)).sum::<f32>())
+                .collect();
+            let want_near: Vec<u32> = (0..n as u32).filter(|&j| want_d2[j as usize] < r2).collect();
+            assert!(n < 17 || (!want_near.is_empty() && want_near.len() < n), "{n}: {} near", want_near.len());
+            for level in LEVELS.map(SimdLevel::at_most) {
+                let (mut d2, mut near) = (vec![f32::NAN; n], vec![u32::MAX; n]);
+                let count = within_radius(level, p, (&xyz[0], &xyz[1], &xyz[2]), r2, &mut d2, &mut near);
+                assert_eq!(bits(&d2), bits(&want_d2), "d² {level:?}, {n} points");
+                assert_eq!(&near[..count], &want_near[..], "near {level:?}, {n} points");
             }
         }
     }

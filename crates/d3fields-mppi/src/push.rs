@@ -229,7 +229,7 @@ impl BatchDynamics for PushDynamics {
     }
     fn workspace(&self, _max_batch: usize) -> PushWorkspace {
         // The graph parameters were validated when the network was made.
-        let builder = GraphBuilder::new(self.net.config().graph.clone()).unwrap_or_default();
+        let builder = GraphBuilder::new(self.net.config().graph.clone()).unwrap_or_default().with_simd(self.net.simd());
         PushWorkspace {
             builder,
             batch: GraphBatch::default(),
