@@ -12,7 +12,7 @@ use crate::graph::{EDGE_INPUTS, GraphBatch, NODE_INPUTS, check_roots};
 use crate::kernels::{
     DenseT, FUSED_WIDTH, bias_add, edge_messages, edge_pipeline_fused, fused_available, residual_relu,
 };
-use crate::layers::xwt;
+use crate::layers::{Block, Linear, xwt};
 use d3fields_core::SimdLevel;
 use faer::{Accum, Par};
 use rayon::prelude::*;
@@ -207,7 +207,14 @@ impl PropNet {
         } else {
             None
         };
+        let fused_nodes = if fused_store.is_some() {
+            let pad = self.fused_node_weights(&mut acts.fused_node_wt);
+            Some(self.fused_node_layers(&acts.fused_node_wt[pad..]))
+        } else {
+            None
+        };
         let fused = fused_store.as_ref().map(|(layers, k)| &layers[..*k]);
+        let fused = fused.zip(fused_nodes.as_ref());
         acts.output.clear();
         acts.output.resize(batch.num_nodes() * 3, 0.0);
         let slots = if self.config.threads == 1 { 1 } else { rayon::current_num_threads().max(1) };
@@ -239,7 +246,7 @@ impl PropNet {
         out: &mut [f32],
         base: usize,
         pool: &[Mutex<ChunkScratch>],
-        fused: Option<&[DenseT<'_>]>,
+        fused: Option<(&[DenseT<'_>], &FusedNodes<'_>)>,
     ) {
         match chunks {
             [] => {}
@@ -274,7 +281,7 @@ impl PropNet {
         &self,
         batch: &GraphBatch,
         (n0, n1): (usize, usize),
-        fused: Option<&[DenseT<'_>]>,
+        fused: Option<(&[DenseT<'_>], &FusedNodes<'_>)>,
         s: &mut ChunkScratch,
         out: &mut [f32],
     ) {
@@ -284,25 +291,40 @@ impl PropNet {
         let (e0, e1) = (rs[n0] as usize, rs[n1] as usize);
         let nc = n1 - n0;
         let ChunkScratch { node, a_rel, c_part, h: hs, proj_r, proj_s, agg, q, dec, tile } = s;
-        self.node_encoder.forward(
-            prm,
-            &batch.node_features[n0 * NODE_INPUTS..n1 * NODE_INPUTS],
-            nc,
-            node,
-            Par::Seq,
-            self.simd,
-        );
+        let (fused_edges, nodes) = match fused {
+            Some((edges, nodes)) => (Some(edges), Some(nodes)),
+            None => (None, None),
+        };
+        // `x Wᵀ` for the node rows `x` into `y`: with the fused kernel when it
+        // runs (the same in-order FMA chains as faer's product), else faer.
+        let simd = self.simd;
+        let product = |y: &mut [f32], x: &[f32], fused: Option<&DenseT<'_>>, w: Block<'_>| match fused {
+            Some(layer) => edge_pipeline_fused(simd, x, std::slice::from_ref(layer), y),
+            None => xwt(y, nc, x, w, Accum::Replace, Par::Seq),
+        };
+        let features = &batch.node_features[n0 * NODE_INPUTS..n1 * NODE_INPUTS];
+        match nodes {
+            Some(f) => {
+                // The whole encoder in one pass, into its last layer's buffer.
+                node.resize_with(self.node_encoder.layers.len(), Vec::new);
+                if let Some(y) = node.last_mut() {
+                    y.resize(nc * h, 0.0);
+                    edge_pipeline_fused(simd, features, &f.encoder[..f.n_encoder], y);
+                }
+            }
+            None => self.node_encoder.forward(prm, features, nc, node, Par::Seq, simd),
+        }
         // a W_raᵀ (the relation bias is added on the receiver side, R_i below).
         a_rel.resize((e1 - e0) * h, 0.0);
         let x = &batch.edge_features[e0 * EDGE_INPUTS..e1 * EDGE_INPUTS];
-        match fused {
-            Some(layers) => edge_pipeline_fused(self.simd, x, layers, a_rel),
+        match fused_edges {
+            Some(layers) => edge_pipeline_fused(simd, x, layers, a_rel),
             None => self.edge_tiles(x, a_rel, tile),
         }
         let c = node.last().map(Vec::as_slice).unwrap_or(&[]);
         c_part.resize(nc * h, 0.0);
-        xwt(c_part, nc, c, self.particle.block(prm, 0, h), Accum::Replace, Par::Seq);
-        bias_add(self.simd, c_part, &prm[self.particle.bias..self.particle.bias + h]);
+        product(c_part, c, nodes.map(|f| &f.w_pc), self.particle.block(prm, 0, h));
+        bias_add(simd, c_part, &prm[self.particle.bias..self.particle.bias + h]);
         let [h0, h1] = hs;
         h0.clear();
         h0.extend_from_slice(c);
@@ -313,15 +335,28 @@ impl PropNet {
         let (recv, senders) = (&rs[n0..=n1], &batch.senders[e0..e1]);
         for p in 0..self.config.propagation_steps {
             let (hp, ho) = if p % 2 == 0 { (&*h0, &mut *h1) } else { (&*h1, &mut *h0) };
-            xwt(proj_r, nc, hp, self.relation.block(prm, h, h), Accum::Replace, Par::Seq);
-            bias_add(self.simd, proj_r, &prm[self.relation.bias..self.relation.bias + h]);
-            xwt(proj_s, nc, hp, self.relation.block(prm, 2 * h, h), Accum::Replace, Par::Seq);
-            edge_messages(self.simd, recv, e0, senders, n0, a_rel, proj_r, proj_s, h, agg, &mut []);
-            xwt(q, nc, agg, self.particle.block(prm, h, h), Accum::Replace, Par::Seq);
-            residual_relu(self.simd, q, c_part, hp, ho);
+            product(proj_r, hp, nodes.map(|f| &f.w_rr), self.relation.block(prm, h, h));
+            bias_add(simd, proj_r, &prm[self.relation.bias..self.relation.bias + h]);
+            product(proj_s, hp, nodes.map(|f| &f.w_rs), self.relation.block(prm, 2 * h, h));
+            edge_messages(simd, recv, e0, senders, n0, a_rel, proj_r, proj_s, h, agg, &mut []);
+            product(q, agg, nodes.map(|f| &f.w_pa), self.particle.block(prm, h, h));
+            residual_relu(simd, q, c_part, hp, ho);
         }
         let last = if self.config.propagation_steps.is_multiple_of(2) { &*h0 } else { &*h1 };
-        self.decoder.forward(prm, last, nc, dec, Par::Seq, self.simd);
+        match (nodes, self.decoder.layers.last()) {
+            (Some(f), Some(out_layer)) => {
+                // The hidden layers in one pass, into the last hidden layer's
+                // buffer; the last layer (to 3 outputs) through faer.
+                dec.resize_with(self.decoder.layers.len(), Vec::new);
+                if let [.., hidden, y] = dec.as_mut_slice() {
+                    hidden.resize(nc * h, 0.0);
+                    edge_pipeline_fused(simd, last, &f.decoder[..f.n_decoder], hidden);
+                    y.resize(nc * out_layer.out_dim, 0.0);
+                    out_layer.forward(prm, hidden, nc, y, false, Par::Seq, simd);
+                }
+            }
+            _ => self.decoder.forward(prm, last, nc, dec, Par::Seq, simd),
+        }
         let scale = self.config.graph.displacement_scale;
         if let Some(d) = dec.last() {
             for (o, v) in out.iter_mut().zip(d) {
@@ -404,6 +439,87 @@ impl PropNet {
         }
         layers[n_layers - 1] = DenseT { wt: &wt[start..start + h * h], bias: &[], in_dim: h };
         (layers, n_layers)
+    }
+}
+
+/// The node-side products of the chunked inference forward in the fused
+/// kernel's layout ([`PropNet::fused_node_layers`]): `Wᵀ` of the node
+/// encoder's layers (bias and ReLU), of the blocks `W_pc`, `W_pa` of `W_p`
+/// and `W_rr`, `W_rs` of `W_r` (plain products), and of the decoder's hidden
+/// layers (bias and ReLU). The decoder's last layer (to 3 outputs) stays with
+/// faer.
+pub(super) struct FusedNodes<'a> {
+    encoder: [DenseT<'a>; 3],
+    n_encoder: usize,
+    w_pc: DenseT<'a>,
+    w_pa: DenseT<'a>,
+    w_rr: DenseT<'a>,
+    w_rs: DenseT<'a>,
+    decoder: [DenseT<'a>; 2],
+    n_decoder: usize,
+}
+
+impl PropNet {
+    /// Fills `wt` with [`FusedNodes`]' weights, each `Wᵀ` (`in × 64`,
+    /// row-major) in turn: the node encoder's layers, `W_pc`, `W_pa`, `W_rr`,
+    /// `W_rs`, the decoder's hidden layers; from a 64-byte boundary, whose
+    /// offset it returns (as [`PropNet::fused_weights`]).
+    fn fused_node_weights(&self, wt: &mut Vec<f32>) -> usize {
+        let h = self.config.hidden;
+        let prm = &self.params;
+        let hidden = &self.decoder.layers[..self.decoder.layers.len().saturating_sub(1)];
+        let total: usize =
+            self.node_encoder.layers.iter().chain(hidden).map(|l| l.in_dim * h).sum::<usize>() + 4 * h * h;
+        wt.clear();
+        wt.reserve(total + 16);
+        let pad = wt.as_ptr().align_offset(64).min(16);
+        wt.resize(pad, 0.0);
+        // Columns `col0..col0 + cols` of layer `l`'s `W`, transposed.
+        let mut push = |l: &Linear, col0: usize, cols: usize| {
+            for k in col0..col0 + cols {
+                wt.extend((0..l.out_dim).map(|j| prm[l.weight + j * l.in_dim + k]));
+            }
+        };
+        for l in &self.node_encoder.layers {
+            push(l, 0, l.in_dim);
+        }
+        push(&self.particle, 0, h);
+        push(&self.particle, h, h);
+        push(&self.relation, h, h);
+        push(&self.relation, 2 * h, h);
+        for l in hidden {
+            push(l, 0, l.in_dim);
+        }
+        pad
+    }
+
+    /// [`FusedNodes`] over `wt` as laid out by [`PropNet::fused_node_weights`]
+    /// (from its boundary). Only for `H = 64` ([`PropNet::fused_edges`]); at
+    /// most 3 encoder and 2 hidden decoder layers
+    /// ([`NetworkConfig::validate`](super::NetworkConfig::validate)).
+    fn fused_node_layers<'a>(&'a self, wt: &'a [f32]) -> FusedNodes<'a> {
+        let h = self.config.hidden;
+        let prm = &self.params;
+        let empty = DenseT { wt: &[], bias: &[], in_dim: 0 };
+        let mut start = 0;
+        let mut take = |in_dim: usize, bias: &'a [f32]| {
+            let layer = DenseT { wt: &wt[start..start + in_dim * h], bias, in_dim };
+            start += in_dim * h;
+            layer
+        };
+        let mut encoder = [empty; 3];
+        let n_encoder = self.node_encoder.layers.len().min(encoder.len());
+        for (slot, l) in encoder.iter_mut().zip(&self.node_encoder.layers) {
+            *slot = take(l.in_dim, &prm[l.bias..l.bias + h]);
+        }
+        let (w_pc, w_pa, w_rr, w_rs) = (take(h, &[]), take(h, &[]), take(h, &[]), take(h, &[]));
+        let mut decoder = [empty; 2];
+        let hidden = &self.decoder.layers[..self.decoder.layers.len().saturating_sub(1)];
+        let n_decoder = hidden.len().min(decoder.len());
+        for (slot, l) in decoder.iter_mut().zip(hidden) {
+            *slot = take(l.in_dim, &prm[l.bias..l.bias + h]);
+        }
+        FusedNodes { encoder, n_encoder, w_pc, w_pa, w_rr, w_rs, decoder, n_decoder }
     }
 }
 

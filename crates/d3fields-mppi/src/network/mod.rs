@@ -51,7 +51,12 @@
 //! fused edge pipeline) run at the [`PropNet::simd`] level, detected when the
 //! network is made and forceable with [`PropNet::with_simd`]; every level
 //! gives the same bits (see `kernels.rs`). faer chooses the instruction set
-//! of its products itself.
+//! of its products itself. For `H = 64` on a CPU with FMA, the chunked
+//! inference forward runs its node-side products (the node encoder, `W_pc`,
+//! `W_rr`, `W_rs`, `W_pa`, the decoder's hidden layers) in the fused
+//! kernel too: the same in-order FMA chains as faer's products on a chunk's
+//! `N_c ≥ 2` rows, without faer's packing and dispatch per product; the
+//! decoder's last layer (3 outputs) stays with faer.
 //!
 //! The files, by stage: `config.rs` ([`NetworkConfig`]), `prop_net.rs`
 //! ([`PropNet`]: parameters and layout), `record.rs` ([`Record`]),

@@ -91,6 +91,9 @@ pub struct Activations {
     pub(super) tiles: Vec<TileScratch>,
     /// The edge pipeline's weights transposed, for the fused kernel.
     pub(super) fused_wt: Vec<f32>,
+    /// The chunked forward's node-side weights transposed, for the fused
+    /// kernel.
+    pub(super) fused_node_wt: Vec<f32>,
     /// The chunked inference forward's chunks (node ranges of whole scenes).
     pub(super) chunks: Vec<(usize, usize)>,
     /// The chunked inference forward's per-worker scratch.
@@ -125,6 +128,7 @@ impl Activations {
             back: Vec::new(),
             tiles: Vec::new(),
             fused_wt: Vec::new(),
+            fused_node_wt: Vec::new(),
             chunks: Vec::new(),
             pool: ScratchPool::default(),
         }
