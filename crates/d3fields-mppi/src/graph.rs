@@ -1,6 +1,8 @@
 //! The particle graph the dynamics network runs on: nodes (object keypoints and
-//! pusher points), edges built each step with a spatial hash, and the node and
-//! edge input features.
+//! pusher points), edges built each step from the cells of a spatial hash
+//! (found by one vectorised distance pass in scenes of up to 512 nodes, by
+//! walking the hash's buckets in larger ones: the same edges either way, see
+//! [`GraphBuilder::build`]), and the node and edge input features.
 //!
 //! **Nodes.** Each scene contributes its object keypoints, then
 //! `pusher.points` pusher nodes on the pusher's outline in the `xy` plane
@@ -330,7 +332,8 @@ pub(crate) fn check_roots(batch: &GraphBatch, n: usize) -> Result<()> {
     Ok(())
 }
 
-/// Builds [`GraphBatch`]es, keeping its spatial-hash buffers between calls.
+/// Builds [`GraphBatch`]es, keeping its spatial-hash and distance buffers
+/// between calls.
 #[derive(Clone, Debug, Default)]
 pub struct GraphBuilder {
     params: GraphParams,
@@ -491,6 +494,13 @@ impl GraphBuilder {
     }
 
     /// Clears `batch` and fills it with `scenes` (reusing its memory).
+    ///
+    /// An object receiver's candidate senders are the other nodes with
+    /// `d² < radius²` whose hash bucket is one of the 27 cells' (side
+    /// `radius`) around its own; the nearest are kept by `(d², index)`. Scenes
+    /// of up to 512 nodes find them by `d²` to every node in one vectorised
+    /// pass, then the bucket test; larger ones by walking the buckets. Both
+    /// give the same set, so the same edges, bit for bit.
     pub fn build(&mut self, scenes: &[GraphInput<'_>], batch: &mut GraphBatch) -> Result<()> {
         Self::clear(batch);
         for s in scenes {
