@@ -16,8 +16,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use d3fields::rearrange::{
     Avoidance, Controller, ControllerGoal, ControllerSettings, GoalView, Ids, Observation, PushCost, RearrangeParams,
-    Robot, SimRobot, Task, TaskSpec, WorkspaceBox, evaluate, plan_push, proposals, reference_camera, render_goals,
-    shipped_model,
+    Robot, SimRobot, Skill, Task, TaskSpec, WorkspaceBox, evaluate, plan_push, proposals, reference_camera,
+    render_goals, shipped_model,
 };
 use d3fields_mppi::{PushDynamics, RolloutParams};
 use std::hint::black_box;
@@ -38,7 +38,7 @@ fn planner(c: &mut Criterion) {
         .collect();
     let classes = task.objects.iter().map(|o| o.category.code() as u32).collect();
     let workspace = must(WorkspaceBox::simulator(&params), "workspace");
-    let settings = ControllerSettings { params: params.clone(), ids: Ids::Consistent, workspace };
+    let settings = ControllerSettings { params: params.clone(), ids: Ids::Consistent, workspace, skill: Skill::Push };
     let mut controller = must(Controller::new(ControllerGoal { views, classes }, settings), "controller");
     let mut robot = must(SimRobot::for_task(&task, params.clone()), "robot");
     must(
