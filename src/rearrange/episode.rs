@@ -25,15 +25,16 @@ use super::controller::{
     Controller, ControllerGoal, ControllerSettings, Decision, Observation, Report, Robot, WorkspaceBox,
 };
 use super::goal::GoalView;
-use super::log::{log_frame, log_goal_points, log_plan};
+use super::keypoint_truth::KeypointTruth;
+use super::log::{log_goal_points, log_plan};
 use super::oracle::SimDynamics;
 use super::params::RearrangeParams;
 use super::report::{EpisodeReport, PushRecord};
-use super::sim_robot::SimRobot;
-use super::sim_views::{ids_of, simulator_objects, task_classes, truth_instances};
+use super::sim_robot::{SimRobot, log_controller_frame};
+use super::sim_views::{ids_of, task_classes};
 use super::start::EpisodeStart;
 use super::task::{Skill, TaskSpec};
-use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
+use super::truth::{Truth, mean};
 use crate::error::Result;
 
 /// Runs one rearrangement of the object task `task` (see the module
@@ -57,22 +58,16 @@ pub(super) fn run_object_episode(
     // loop object is (for judging and for the oracle only).
     let first = Observation { views: robot.observe()?, ..Observation::default() };
     let observed = controller.observe(first)?;
-    let truth_instance = truth_instances(
-        ids,
-        &observed.labels,
-        robot.last_renderings(),
-        controller.objects(),
-        robot.scene().objects().len(),
-    );
-    let sim_of = |object_of: &[usize]| simulator_objects(&truth_instance, object_of.iter().copied());
-    let mut keypoint_sim_of = sim_of(controller.object_of_keypoints());
-    let mut keypoints_in_object = in_object_frames(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of)?;
+    let keypoints = (controller.keypoints_in_world(), controller.object_of_keypoints());
+    let scene = robot.scene();
+    let mut kp_truth =
+        KeypointTruth::new(ids, &observed.labels, robot.last_renderings(), scene, controller.objects(), keypoints)?;
     log_goal_points(&mut recorder, robot.scene(), &controller.goal_points_in_world())?;
     log_controller_frame(&mut recorder, &robot, &controller)?;
     let initial_cost = controller.cost();
     let initial_error_m = truth.error_m(robot.scene())?;
     let goal_belief = controller.goal().and_then(|goal| {
-        truth.goal_belief(goal, controller.keypoints_in_world(), &keypoints_in_object, &keypoint_sim_of)
+        truth.goal_belief(goal, controller.keypoints_in_world(), &kp_truth.in_object, &kp_truth.sim_of)
     });
 
     let mut pushes = Vec::new();
@@ -83,7 +78,7 @@ pub(super) fn run_object_episode(
                 let poses = (0..task.objects.len())
                     .map(|i| Ok(((i + 1) as u16, scene.pose_in_world((i + 1) as u16)?)))
                     .collect::<Result<Vec<_>>>()?;
-                Ok(SimDynamics::new(task.scene_spec(), poses, sim_of(object_of), params.push.clone()))
+                Ok(SimDynamics::new(task.scene_spec(), poses, kp_truth.sim_objects(object_of), params.push.clone()))
             };
             controller.decide(Some(&oracle))?
         };
@@ -103,11 +98,10 @@ pub(super) fn run_object_episode(
         };
         let observed = controller.observe(observation)?;
         let Some(step) = observed.step else { continue };
-        let tracking_error_m =
-            tracking_error_m(robot.scene(), &observed.tracked_in_world, &keypoint_sim_of, &keypoints_in_object)?;
+        let tracking_error_m = kp_truth.tracking_error_m(robot.scene(), &observed.tracked_in_world)?;
         if step.redetected {
-            keypoint_sim_of = sim_of(controller.object_of_keypoints());
-            keypoints_in_object = in_object_frames(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of)?;
+            let keypoints = (controller.keypoints_in_world(), controller.object_of_keypoints());
+            kp_truth.resampled(robot.scene(), keypoints)?;
         }
         if step.executed {
             log_controller_frame(&mut recorder, &robot, &controller)?;
@@ -157,10 +151,4 @@ pub(super) fn run_object_episode(
         goal_renderings,
         goal_belief,
     })
-}
-
-/// Logs the frame the controller last took in: its views, its keypoints and
-/// the arm's joints.
-fn log_controller_frame(recorder: &mut Option<&mut Recorder>, robot: &SimRobot, controller: &Controller) -> Result<()> {
-    log_frame(recorder, robot.scene(), controller.last_views(), controller.keypoints_in_world().as_chunks::<3>().0)
 }

@@ -26,6 +26,7 @@ mod goal;
 mod goal_assignment;
 mod goal_floor;
 mod hull;
+mod keypoint_truth;
 mod log;
 mod model;
 mod object_count;

@@ -13,14 +13,15 @@ use super::controller::{
     Controller, ControllerGoal, ControllerSettings, Decision, Observation, Report, Robot, WorkspaceBox,
 };
 use super::goal::GoalView;
-use super::log::{log_frame, log_goal_points};
+use super::keypoint_truth::KeypointTruth;
+use super::log::log_goal_points;
 use super::params::RearrangeParams;
 use super::report::{EpisodeReport, PushRecord};
-use super::sim_robot::SimRobot;
-use super::sim_views::{ids_of, simulator_objects, task_classes, truth_instances};
+use super::sim_robot::{SimRobot, log_controller_frame};
+use super::sim_views::{ids_of, task_classes};
 use super::start::EpisodeStart;
 use super::task::{MUG_PAD_RADIUS_M, Skill, TaskSpec};
-use super::truth::{Truth, in_object_frames, mean, tracking_error_m};
+use super::truth::{Truth, mean};
 use crate::error::Result;
 
 /// Runs one pick-and-place rearrangement of `task`; called by
@@ -44,16 +45,10 @@ pub(super) fn run_pick_place_episode(
     // First frame: keypoints per object, and which simulator object each
     // loop object is (for judging only).
     let observed = controller.observe(Observation { views: robot.observe()?, ..Observation::default() })?;
-    let truth_instance = truth_instances(
-        ids,
-        &observed.labels,
-        robot.last_renderings(),
-        controller.objects(),
-        robot.scene().objects().len(),
-    );
-    let sim_of = |object_of: &[usize]| simulator_objects(&truth_instance, object_of.iter().copied());
-    let mut keypoint_sim_of = sim_of(controller.object_of_keypoints());
-    let mut keypoints_in_object = in_object_frames(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of)?;
+    let keypoints = (controller.keypoints_in_world(), controller.object_of_keypoints());
+    let scene = robot.scene();
+    let mut kp_truth =
+        KeypointTruth::new(ids, &observed.labels, robot.last_renderings(), scene, controller.objects(), keypoints)?;
     log_goal_points(&mut recorder, robot.scene(), &controller.goal_points_in_world())?;
     log_controller_frame(&mut recorder, &robot, &controller)?;
     let initial_cost = controller.cost();
@@ -77,11 +72,10 @@ pub(super) fn run_pick_place_episode(
         // gripper, or leaves the object.
         let Some(step) = controller.observe(observation)?.step else { continue };
         if step.redetected {
-            keypoint_sim_of = sim_of(controller.object_of_keypoints());
-            keypoints_in_object = in_object_frames(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of)?;
+            let keypoints = (controller.keypoints_in_world(), controller.object_of_keypoints());
+            kp_truth.resampled(robot.scene(), keypoints)?;
         }
-        let tracking_error_m =
-            tracking_error_m(robot.scene(), controller.keypoints_in_world(), &keypoint_sim_of, &keypoints_in_object)?;
+        let tracking_error_m = kp_truth.tracking_error_m(robot.scene(), controller.keypoints_in_world())?;
         log_controller_frame(&mut recorder, &robot, &controller)?;
         records.push(PushRecord {
             push: step.push,
@@ -135,10 +129,4 @@ pub(super) fn run_pick_place_episode(
         goal_renderings,
         goal_belief: None,
     })
-}
-
-/// Logs the frame the controller last took in: its views, its keypoints and
-/// the arm's joints.
-fn log_controller_frame(recorder: &mut Option<&mut Recorder>, robot: &SimRobot, controller: &Controller) -> Result<()> {
-    log_frame(recorder, robot.scene(), controller.last_views(), controller.keypoints_in_world().as_chunks::<3>().0)
 }

@@ -7,9 +7,11 @@
 
 use std::ops::ControlFlow;
 
+use d3fields_core::record::Recorder;
 use sim_rapier::{GraspOutcome, PickPlace, Push, PushParams, Rendering, Scene, SimError};
 
-use super::controller::{CameraView, Decision, Execution, Outcome, Robot};
+use super::controller::{CameraView, Controller, Decision, Execution, Outcome, Robot};
+use super::log::log_frame;
 use super::params::RearrangeParams;
 use super::sim_views::sim_views;
 use super::task::TaskSpec;
@@ -122,4 +124,14 @@ impl Robot for SimRobot {
         };
         Ok(Execution { outcome, during })
     }
+}
+
+/// Logs the frame `controller` last took in (its views and keypoints) with
+/// `robot`'s arm joints, for the simulator's judges' recordings.
+pub(super) fn log_controller_frame(
+    recorder: &mut Option<&mut Recorder>,
+    robot: &SimRobot,
+    controller: &Controller,
+) -> Result<()> {
+    log_frame(recorder, robot.scene(), controller.last_views(), controller.keypoints_in_world().as_chunks::<3>().0)
 }

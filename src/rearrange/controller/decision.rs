@@ -2,6 +2,7 @@
 //! is done.
 
 use super::super::report::StopReason;
+use crate::error::Error;
 
 /// The controller's answer to "what should the robot do now?". Points are
 /// in the robot base frame (REP 103: metres, x forward, z up).
@@ -66,4 +67,17 @@ impl Decision {
             Decision::Done { .. } => None,
         }
     }
+}
+
+/// The error of planning before the first frame is taken in.
+pub(super) fn not_observed() -> Error {
+    Error::InvalidArgument {
+        argument: "observation",
+        reason: "nothing observed yet: call observe (or act) with the first views".into(),
+    }
+}
+
+/// The error of planning while decision `id` awaits its report.
+pub(super) fn awaiting_report(id: u64) -> Error {
+    Error::InvalidArgument { argument: "last", reason: format!("decision {id} has no report yet") }
 }

@@ -41,7 +41,7 @@ use super::super::perception::{Perceived, Perception, on_instance_fraction};
 use super::super::placement::{Grasp, Placement, SupportMap, grasp_from_keypoints, plan_placement};
 use super::super::report::StopReason;
 use super::super::step::moved_m;
-use super::decision::Decision;
+use super::decision::{Decision, awaiting_report, not_observed};
 use super::history::{ControllerStep, Observed};
 use super::observation::{CameraView, Ids, Observation, Outcome, match_report};
 use super::workspace::WorkspaceBox;
@@ -232,17 +232,9 @@ impl PlaceLoop {
         if let Some(reason) = self.stopped {
             return Ok(Decision::Done { reason });
         }
-        let Some(tracking) = self.tracking.as_mut() else {
-            return Err(Error::InvalidArgument {
-                argument: "observation",
-                reason: "nothing observed yet: call observe (or act) with the first views".into(),
-            });
-        };
+        let Some(tracking) = self.tracking.as_mut() else { return Err(not_observed()) };
         if self.pending.is_some() {
-            return Err(Error::InvalidArgument {
-                argument: "last",
-                reason: format!("decision {} has no report yet", self.next_id - 1),
-            });
+            return Err(awaiting_report(self.next_id - 1));
         }
         let planned = match self.retry.take() {
             Some(retry) => Some(retry),

@@ -35,7 +35,7 @@ use super::super::planner::{PlannedPush, PlannerParams, plan_push, proposals};
 use super::super::report::StopReason;
 use super::super::step::{LoopState, Next, Pushed, moved_m};
 use super::super::task::Skill;
-use super::decision::Decision;
+use super::decision::{Decision, awaiting_report, not_observed};
 use super::history::{ControllerStep, Observed};
 use super::observation::{CameraView, Ids, Observation, Outcome, check_views, match_report};
 use super::pick_place_controller::{PlaceLoop, placed_in};
@@ -291,17 +291,9 @@ impl Controller {
         if let Some(reason) = self.stopped {
             return Ok(Decision::Done { reason });
         }
-        let Some(tracking) = self.tracking.as_ref() else {
-            return Err(Error::InvalidArgument {
-                argument: "observation",
-                reason: "nothing observed yet: call observe (or act) with the first views".into(),
-            });
-        };
+        let Some(tracking) = self.tracking.as_ref() else { return Err(not_observed()) };
         if self.pending.is_some() {
-            return Err(Error::InvalidArgument {
-                argument: "last",
-                reason: format!("decision {} has no report yet", self.next_id - 1),
-            });
+            return Err(awaiting_report(self.next_id - 1));
         }
         let params = &self.settings.params;
         let footprints = Footprints::new(&tracking.state, &tracking.object_of);
