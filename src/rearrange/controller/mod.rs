@@ -2,14 +2,15 @@
 //! lab's rig or the simulator, which is one robot among others.
 //!
 //! The rooms: what the controller is given (`observation.rs`), what it
-//! answers (`decision.rs`), what it records (`history.rs`), the box the
-//! arm reaches (`workspace.rs`), the push loop itself
-//! (`push_controller.rs`), the pick-and-place loop
+//! answers (`decision.rs`), what it records (`history.rs`), its keypoint
+//! sets (`keypoint_sets.rs`), the box the arm reaches (`workspace.rs`), the
+//! push loop itself (`push_controller.rs`), the pick-and-place loop
 //! (`pick_place_controller.rs`) and the robot a lab implements
 //! (`robot.rs`).
 
 mod decision;
 mod history;
+mod keypoint_sets;
 mod observation;
 mod pick_place_controller;
 mod push_controller;

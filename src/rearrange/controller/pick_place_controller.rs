@@ -43,6 +43,7 @@ use super::super::report::StopReason;
 use super::super::step::moved_m;
 use super::decision::{Decision, awaiting_report, not_observed};
 use super::history::{ControllerStep, Observed};
+use super::keypoint_sets::{concat, object_of_keypoints, tracked_points};
 use super::observation::{CameraView, Ids, Observation, Outcome, match_report};
 use super::workspace::WorkspaceBox;
 use crate::error::{Error, Result};
@@ -219,8 +220,7 @@ impl PlaceLoop {
         let state = concat(&keypoints);
         let plan = GoalPlan::solve(goal_views, instances, &keypoints, &perception, params)?;
         self.cost_now = plan.all.cost.cost(state.as_chunks::<3>().0)?;
-        let object_of =
-            keypoints.iter().enumerate().flat_map(|(j, k)| std::iter::repeat_n(j, k.points_in_world.len())).collect();
+        let object_of = object_of_keypoints(&keypoints);
         let tracked_in_world = state.clone();
         self.tracking =
             Some(PlaceTracking { perception, obs, keypoints, state, object_of, plan, skipped: vec![false; n] });
@@ -433,8 +433,7 @@ impl PlaceTracking {
             tracker.add(k.clone())?;
         }
         tracker.step(&obs.field)?;
-        let tracked: Vec<f32> =
-            tracker.tracks().iter().flat_map(|t| t.points_in_world.iter().flatten().copied()).collect();
+        let tracked = tracked_points(&tracker);
         let mut lost = false;
         for (i, track) in tracker.tracks().iter().enumerate() {
             self.keypoints[i].points_in_world = track.points_in_world.clone();
@@ -449,12 +448,7 @@ impl PlaceTracking {
         }
         self.state = concat(&self.keypoints);
         if lost {
-            self.object_of = self
-                .keypoints
-                .iter()
-                .enumerate()
-                .flat_map(|(j, k)| std::iter::repeat_n(j, k.points_in_world.len()))
-                .collect();
+            self.object_of = object_of_keypoints(&self.keypoints);
         }
         let labels = obs.labels.clone();
         self.obs = obs;
@@ -493,11 +487,6 @@ fn largest_planar_move_m(before: &[f32], after: &[f32], range: std::ops::Range<u
     range
         .map(|k| f64::from(after[3 * k] - before[3 * k]).hypot(f64::from(after[3 * k + 1] - before[3 * k + 1])))
         .fold(0.0, f64::max)
-}
-
-/// The keypoints concatenated, flattened `N × 3`.
-fn concat(keypoints: &[Keypoints]) -> Vec<f32> {
-    keypoints.iter().flat_map(|k| k.points_in_world.iter().flatten().copied()).collect()
 }
 
 #[cfg(test)]

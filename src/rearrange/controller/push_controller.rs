@@ -37,6 +37,7 @@ use super::super::step::{LoopState, Next, Pushed, moved_m};
 use super::super::task::Skill;
 use super::decision::{Decision, awaiting_report, not_observed};
 use super::history::{ControllerStep, Observed};
+use super::keypoint_sets::{object_of_keypoints, tracked_points};
 use super::observation::{CameraView, Ids, Observation, Outcome, check_views, match_report};
 use super::pick_place_controller::{PlaceLoop, placed_in};
 use super::workspace::WorkspaceBox;
@@ -673,14 +674,4 @@ fn object_goal(
 /// Each track's keypoints, for keeping ids across frames.
 fn tracks_of(tracker: &Tracker) -> Vec<Vec<[f32; 3]>> {
     tracker.tracks().iter().map(|t| t.points_in_world.clone()).collect()
-}
-
-/// The tracked keypoints, concatenated over objects, flattened `N × 3`.
-fn tracked_points(tracker: &Tracker) -> Vec<f32> {
-    tracker.tracks().iter().flat_map(|t| t.points_in_world.iter().flatten().copied()).collect()
-}
-
-/// For each keypoint (concatenated over objects), its object's index.
-fn object_of_keypoints(keypoints: &[Keypoints]) -> Vec<usize> {
-    keypoints.iter().enumerate().flat_map(|(i, k)| std::iter::repeat_n(i, k.points_in_world.len())).collect()
 }
